@@ -1,0 +1,128 @@
+"""Seeded families of velocity QPs from real robot configurations (tests, studies, benchmarks).
+
+Four categories, each built so that its label is true by construction, not by a solver:
+
+* ``box_inactive`` — ``b = J u₀`` with ``u₀`` small; the minimum-norm solution ``J⁺b`` lies
+  strictly inside Ω, so it is the optimum.
+* ``box_active`` — ``b = J u₀`` with ``u₀`` near a vertex of Ω (feasible by construction) and
+  ``J⁺b`` outside Ω, so some bounds are active at the optimum.
+* ``near_singular`` — configurations whose Jacobian has ``σ_min/σ_max`` below 5e-3, found by
+  sampling; ``b = J u₀`` with ``u₀ ∈ Ω``, so still feasible.
+* ``infeasible`` — ``b = s d`` with ``dᵀb = 1.5 h(d)`` where ``h(d) = max_{u∈Ω} dᵀJu =
+  Σ|(Jᵀd)_i| ũ_i`` is the support function of the (symmetric) box image: no ``u ∈ Ω`` reaches b.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .problem import VelocityQP
+from .robot import Robot, load_robot
+
+__all__ = ["CATEGORIES", "FamilyQP", "qp_family"]
+
+CATEGORIES = ("box_inactive", "box_active", "near_singular", "infeasible")
+
+
+@dataclass(frozen=True)
+class FamilyQP:
+    """One problem of a family: its label, where it came from, and the QP."""
+
+    label: str
+    robot: str
+    category: str
+    theta: np.ndarray
+    qp: VelocityQP
+
+    @property
+    def feasible(self) -> bool:
+        """True for every category but ``infeasible``."""
+        return self.category != "infeasible"
+
+
+def _near_singular_thetas(robot: Robot, rng: np.random.Generator, count: int) -> list[np.ndarray]:
+    """Real configurations with ``σ_min/σ_max < 5e-3``: random starts, then a seeded local
+    search that accepts only moves lowering the ratio (and stays inside the angle limits).
+    """
+    lower = np.where(np.isfinite(robot.joint_limits.lower), robot.joint_limits.lower, -np.pi)
+    upper = np.where(np.isfinite(robot.joint_limits.upper), robot.joint_limits.upper, np.pi)
+    model = robot.true_model
+
+    def ratio(theta: np.ndarray) -> float:
+        s = np.linalg.svd(model.jacobian(theta), compute_uv=False)
+        return float(s[-1] / s[0])
+
+    found: list[np.ndarray] = []
+    while len(found) < count:
+        theta = rng.uniform(lower, upper)
+        best = ratio(theta)
+        step = 0.3
+        for _ in range(400):
+            trial = np.clip(theta + rng.normal(0.0, step, robot.n), lower, upper)
+            value = ratio(trial)
+            if value < best:
+                theta, best = trial, value
+            else:
+                step = max(step * 0.97, 1e-3)
+            if best < 5e-3:
+                found.append(theta)
+                break
+    return found
+
+
+def qp_family(
+    per_category: int = 30, seed: int = 0, robots: tuple[str, ...] = ("jaco2", "panda")
+) -> list[FamilyQP]:
+    """``per_category`` problems of each category for each robot (default 2 × 4 × 30 = 240).
+
+    The box is the robot's speed box; J is the true Jacobian at a random configuration inside the
+    angle limits.  Deterministic for a given seed.
+    """
+    rng = np.random.default_rng(seed)
+    family: list[FamilyQP] = []
+    for name in robots:
+        robot = load_robot(name)
+        lb, ub = robot.speed_limits.lower, robot.speed_limits.upper
+        lower = np.where(np.isfinite(robot.joint_limits.lower), robot.joint_limits.lower, -np.pi)
+        upper = np.where(np.isfinite(robot.joint_limits.upper), robot.joint_limits.upper, np.pi)
+
+        def add(category: str, theta: np.ndarray, b: np.ndarray, J: np.ndarray) -> None:
+            label = f"{name}-{category}-{sum(f.robot == name and f.category == category for f in family)}"
+            qp = VelocityQP(J, b, lb, ub)
+            family.append(FamilyQP(label, name, category, theta, qp))
+
+        def random_theta() -> np.ndarray:
+            return rng.uniform(lower, upper)
+
+        count = 0
+        while count < per_category:  # box inactive
+            theta = random_theta()
+            J = robot.true_model.jacobian(theta).copy()
+            b = J @ (rng.uniform(-0.1, 0.1, robot.n) * ub)
+            u_min_norm = np.linalg.pinv(J) @ b
+            if np.all(np.abs(u_min_norm) < 0.9 * ub):
+                add("box_inactive", theta, b, J)
+                count += 1
+        count = 0
+        while count < per_category:  # box active
+            theta = random_theta()
+            J = robot.true_model.jacobian(theta).copy()
+            u0 = rng.choice([-1.0, 1.0], robot.n) * rng.uniform(0.85, 0.99, robot.n) * ub
+            b = J @ u0
+            if np.any(np.abs(np.linalg.pinv(J) @ b) > ub * (1 + 1e-6)):
+                add("box_active", theta, b, J)
+                count += 1
+        for theta in _near_singular_thetas(robot, rng, per_category):
+            J = robot.true_model.jacobian(theta).copy()
+            b = J @ (rng.uniform(-0.5, 0.5, robot.n) * ub)
+            add("near_singular", theta, b, J)
+        for _ in range(per_category):  # infeasible
+            theta = random_theta()
+            J = robot.true_model.jacobian(theta).copy()
+            d = rng.normal(size=robot.m)
+            d /= np.linalg.norm(d)
+            support = float(np.abs(J.T @ d) @ ub)  # symmetric box: h(d) = Σ |(Jᵀd)_i| ub_i
+            add("infeasible", theta, 1.5 * support * d, J)
+    return family

@@ -1,0 +1,64 @@
+"""What a solver returns: :class:`SolveResult` and its :class:`Status`."""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+__all__ = ["SolveResult", "Status"]
+
+
+class Status(str, enum.Enum):
+    """Outcome of one solve, as the backend reported it (mapped to a common vocabulary)."""
+
+    OPTIMAL = "optimal"  #: solved to the solver's tolerance
+    INACCURATE = "inaccurate"  #: the backend says solved, but to a looser tolerance
+    INFEASIBLE = "infeasible"  #: the backend proved (or reports) J u = b has no solution in Ω
+    MAX_ITER = "max_iter"  #: iteration or step cap reached before the tolerance
+    ERROR = "error"  #: the backend failed or returned garbage (NaN, no solution)
+
+    def __str__(self) -> str:
+        return self.value
+
+
+@dataclass
+class SolveResult:
+    """One solve of a :class:`~rr_toolkit.VelocityQP`.
+
+    Attributes:
+        u: joint velocities [rad/s], shape (n,); NaN-filled when the backend returned nothing.
+        lam: equality multiplier, shape (m,), with the convention of :mod:`rr_toolkit.problem`
+            (``W u + Jᵀ lam + z_box = 0``; for W = I, ``u = P_Ω(−Jᵀ lam)``, the RNN's λ).
+            ``None`` when the method has no multiplier (the JMPI/DLS baselines).
+        status: :class:`Status`.
+        iterations: the backend's iteration count (RNN: integration steps); 0 if not reported.
+        solve_time_s: wall time of the backend call alone [s] (no problem set-up, no checks).
+        z_box: box multipliers if the backend gives them (positive at the upper bound).
+        extras: backend-specific outputs (raw status string, fallback flags, ...).
+    """
+
+    u: np.ndarray
+    lam: np.ndarray | None
+    status: Status
+    iterations: int = 0
+    solve_time_s: float = 0.0
+    z_box: np.ndarray | None = None
+    extras: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        """True when the solver reports an optimal solution."""
+        return self.status is Status.OPTIMAL
+
+    @property
+    def solve_time_us(self) -> float:
+        """:attr:`solve_time_s` in microseconds."""
+        return self.solve_time_s * 1e6
+
+    @classmethod
+    def failed(cls, n: int, m: int, status: Status, **extras: Any) -> SolveResult:
+        """A result with no solution (NaN u) and the given status."""
+        return cls(np.full(n, np.nan), None, status, extras=dict(extras))

@@ -1,0 +1,486 @@
+"""Pinocchio kinematics of a robot with uncertain joint placements, and its kinematic regressor.
+
+The uncertain parameters ``a`` are translation components of joint placements (and of the
+end-effector frame's placement), expressed in the parent joint's frame.  For fixed joint angles
+``θ`` the end-effector position is affine in ``a`` and the Jacobian satisfies (2.3)::
+
+    J(θ, a) u = Y(θ, u) a        for every a,
+
+where column ``c`` of ``Y`` (translation component ``j`` of a placement whose parent body is
+``p``) is ``ω_p × (R_p e_j)``: the world angular velocity of body ``p`` under ``θ̇ = u`` crossed
+with that body's ``j``-th axis in the world.  Neither ``ω_p`` nor ``R_p`` depends on ``a``.
+
+:class:`KinematicModel` is one Pinocchio ``Model``/``Data`` pair whose placements carry one
+parameter vector; a :class:`Robot` owns a *true* model (the plant), a scratch model for queries
+with arbitrary ``params``, and hands out separate *estimated* models to controllers, so updating
+an estimate never touches the plant.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ElementTree
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from ._validation import as_vector
+from .errors import InvalidInputError, ModelFileError, UnknownNameError
+from .robots import ROBOTS, ParameterSpec, RobotDefinition, get_definition
+
+__all__ = ["KinematicModel", "Limits", "Robot", "load_robot", "robot_names"]
+
+_AXES = "xyz"
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Element-wise bounds ``lower <= value <= upper`` (infinite where there is no bound)."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+
+
+def robot_names() -> list[str]:
+    """Names accepted by :func:`load_robot`."""
+    return sorted(ROBOTS)
+
+
+def load_robot(name: str) -> Robot:
+    """Load robot ``name`` (see :func:`robot_names`) with its true parameters."""
+    return Robot.from_definition(get_definition(name))
+
+
+def _read_urdf(path: Path, locked_joints: tuple[str, ...]) -> pin.Model:
+    if not path.is_file():
+        raise ModelFileError(f"URDF file not found: {path}")
+    try:
+        ElementTree.parse(path)
+    except ElementTree.ParseError as exc:
+        raise ModelFileError(f"URDF file {path} is not well-formed XML: {exc}") from exc
+    try:
+        model = pin.buildModelFromUrdf(str(path))
+    except (ValueError, RuntimeError) as exc:
+        raise ModelFileError(f"Pinocchio cannot read URDF {path}: {exc}") from exc
+    if locked_joints:
+        names = list(model.names)
+        missing = [j for j in locked_joints if j not in names]
+        if missing:
+            raise UnknownNameError("joint", missing[0], names[1:])
+        ids = [model.getJointId(j) for j in locked_joints]
+        model = pin.buildReducedModel(model, ids, pin.neutral(model))
+    return model
+
+
+class _AngleMap:
+    """Maps plain joint angles θ (length nv) to Pinocchio's configuration q (length nq).
+
+    Revolute/prismatic joints copy θ; continuous joints (``nq = 2``, ``nv = 1``) take
+    ``(cos θ, sin θ)``.  Built once per model; ``q`` is a reused buffer.
+    """
+
+    def __init__(self, model: pin.Model) -> None:
+        plain_q, plain_v, cont_q, cont_v = [], [], [], []
+        for joint in model.joints[1:]:
+            if joint.nq == joint.nv:
+                plain_q.extend(range(joint.idx_q, joint.idx_q + joint.nq))
+                plain_v.extend(range(joint.idx_v, joint.idx_v + joint.nv))
+            elif joint.nq == 2 and joint.nv == 1:
+                cont_q.append(joint.idx_q)
+                cont_v.append(joint.idx_v)
+            else:
+                raise ModelFileError(
+                    f"joint {joint.shortname()} (nq={joint.nq}, nv={joint.nv}) is not supported: "
+                    "rr-toolkit handles revolute, prismatic and continuous joints"
+                )
+        self.plain_q = np.array(plain_q, dtype=int)
+        self.plain_v = np.array(plain_v, dtype=int)
+        self.cos_q = np.array(cont_q, dtype=int)
+        self.sin_q = self.cos_q + 1
+        self.cont_v = np.array(cont_v, dtype=int)
+        self.continuous = np.zeros(model.nv, dtype=bool)
+        self.continuous[self.cont_v] = True
+        self.q = pin.neutral(model)
+
+    def __call__(self, theta: np.ndarray) -> np.ndarray:
+        q = self.q
+        q[self.plain_q] = theta[self.plain_v]
+        if self.cont_v.size:
+            angles = theta[self.cont_v]
+            q[self.cos_q] = np.cos(angles)
+            q[self.sin_q] = np.sin(angles)
+        return q
+
+
+@dataclass(frozen=True)
+class _Slot:
+    """Where parameter ``c`` lives in a Pinocchio model."""
+
+    is_frame: bool
+    index: int  # joint id, or frame id when is_frame
+    axis: int
+    parent_joint: int  # joint whose body the translation is expressed in
+
+
+class KinematicModel:
+    """One Pinocchio model/data whose placements carry one parameter vector ``a``.
+
+    Position and Jacobian are of the end-effector frame's origin, position rows only, in the base
+    (world) frame.  ``set_parameters`` writes the translations in place; nothing else changes.
+    """
+
+    def __init__(
+        self, model: pin.Model, frame_id: int, slots: tuple[_Slot, ...], params: np.ndarray
+    ) -> None:
+        self._model = model
+        self._data = model.createData()
+        self._frame_id = frame_id
+        self._slots = slots
+        self._angles = _AngleMap(model)
+        self._params = np.empty(len(slots))
+        self.set_parameters(params)
+
+    @property
+    def n(self) -> int:
+        """Number of joints (velocity dimension)."""
+        return int(self._model.nv)
+
+    @property
+    def parameters(self) -> np.ndarray:
+        """A copy of the parameter vector the placements carry [m]."""
+        return self._params.copy()
+
+    def set_parameters(self, params: np.ndarray) -> None:
+        """Write ``params`` [m] into the placements (unchecked: callers validate)."""
+        model = self._model
+        for slot, value in zip(self._slots, params, strict=True):
+            if slot.is_frame:
+                model.frames[slot.index].placement.translation[slot.axis] = value
+            else:
+                model.jointPlacements[slot.index].translation[slot.axis] = value
+        self._params[:] = params
+
+    def position(self, theta: np.ndarray) -> np.ndarray:
+        """End-effector position x(θ, a) [m] (unchecked θ of length n)."""
+        pin.forwardKinematics(self._model, self._data, self._angles(theta))
+        return pin.updateFramePlacement(self._model, self._data, self._frame_id).translation.copy()
+
+    def position_and_jacobian(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(x, J)``: position [m] and (3, n) position Jacobian [m/rad], one kinematics pass."""
+        model, data, fid = self._model, self._data, self._frame_id
+        pin.computeJointJacobians(model, data, self._angles(theta))
+        x = pin.updateFramePlacement(model, data, fid).translation.copy()
+        jac = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
+        return x, jac
+
+    def jacobian(self, theta: np.ndarray) -> np.ndarray:
+        """(3, n) position Jacobian [m/rad] in the base frame (unchecked θ)."""
+        return self.position_and_jacobian(theta)[1]
+
+
+class _Regressor:
+    """Fast Y(θ, u): one Pinocchio Jacobian pass on a model with a prismatic joint per parameter.
+
+    The augmented model inserts, before each joint that carries parameters (and after the
+    end-effector frame's parent joint), prismatic joints along the parent frame's axes with
+    identity placements.  At zero prismatic displacement it has the base model's kinematics, and
+    its world Jacobian gives, for parameter ``c``, the direction ``R_p e_j`` (the prismatic column,
+    linear part) and the revolute columns whose cumulative sum is ``ω_p``.  So Y is a masked
+    matrix product and one vectorised cross product, no per-joint Python loop.
+    """
+
+    def __init__(self, base: pin.Model, slots: tuple[_Slot, ...]) -> None:
+        aug = pin.Model()
+        before_joint: dict[int, list[int]] = {}  # joint id -> params on its placement
+        after_joint: dict[int, list[int]] = {}  # joint id -> params on a frame it carries
+        for c, slot in enumerate(slots):
+            table = after_joint if slot.is_frame else before_joint
+            table.setdefault(slot.parent_joint if slot.is_frame else slot.index, []).append(c)
+        prismatic = (pin.JointModelPX, pin.JointModelPY, pin.JointModelPZ)
+        param_joint = [0] * len(slots)
+
+        def add_prismatic(parent: int, params: list[int]) -> int:
+            for c in params:
+                parent = aug.addJoint(
+                    parent, prismatic[slots[c].axis](), pin.SE3.Identity(), f"_param_{c}"
+                )
+                param_joint[c] = parent
+            return parent
+
+        new_id = {0: 0}
+        for jid in range(1, base.njoints):
+            parent = add_prismatic(new_id[base.parents[jid]], before_joint.get(jid, []))
+            new_id[jid] = aug.addJoint(
+                parent, base.joints[jid], base.jointPlacements[jid], base.names[jid]
+            )
+            add_prismatic(new_id[jid], after_joint.get(jid, []))
+        base_v = {new_id[jid]: base.joints[jid].idx_v for jid in range(1, base.njoints)}
+        self._model = aug
+        self._data = aug.createData()
+        self._angles = _AngleMap(aug)
+        self._theta_aug = np.zeros(aug.nv)
+        self._revolute_v = np.array(
+            [aug.joints[new_id[jid]].idx_v for jid in range(1, base.njoints)], dtype=int
+        )
+        self._param_v = np.array([aug.joints[j].idx_v for j in param_joint], dtype=int)
+        # support[k, c] = 1 when base joint k (velocity index) moves the body of parameter c.
+        support = np.zeros((base.nv, len(slots)))
+        for c, joint in enumerate(param_joint):
+            for ancestor in aug.supports[joint]:
+                if ancestor in base_v:
+                    support[base_v[ancestor], c] = 1.0
+        self._support = support
+        self._y = np.empty((3, len(slots)))
+
+    def __call__(self, theta: np.ndarray, u: np.ndarray) -> np.ndarray:
+        theta_aug = self._theta_aug
+        theta_aug[self._revolute_v] = theta
+        jac = pin.computeJointJacobians(self._model, self._data, self._angles(theta_aug))
+        direction = jac[:3, self._param_v]  # R_p e_j, shape (3, l)
+        omega = (jac[3:, self._revolute_v] * u) @ self._support  # ω_p, shape (3, l)
+        y = self._y
+        y[0] = omega[1] * direction[2] - omega[2] * direction[1]
+        y[1] = omega[2] * direction[0] - omega[0] * direction[2]
+        y[2] = omega[0] * direction[1] - omega[1] * direction[0]
+        return y.copy()
+
+
+def _resolve_slots(
+    model: pin.Model, frame_id: int, specs: tuple[ParameterSpec, ...] | None
+) -> tuple[tuple[_Slot, ...], tuple[str, ...]]:
+    frame = model.frames[frame_id]
+    if specs is None:  # every joint-placement translation, then the end-effector frame offset
+        specs = tuple(
+            ParameterSpec(f"{model.names[j]}.{_AXES[k]}", model.names[j], k)
+            for j in range(1, model.njoints)
+            for k in range(3)
+        ) + tuple(ParameterSpec(f"{frame.name}.{_AXES[k]}", frame.name, k) for k in range(3))
+    joint_names = list(model.names)[1:]
+    slots = []
+    for spec in specs:
+        if spec.owner == frame.name:
+            slots.append(_Slot(True, frame_id, spec.axis, frame.parentJoint))
+        elif spec.owner in joint_names:
+            jid = model.getJointId(spec.owner)
+            slots.append(_Slot(False, jid, spec.axis, model.parents[jid]))
+        else:
+            raise UnknownNameError("parameter owner", spec.owner, [*joint_names, frame.name])
+    return tuple(slots), tuple(spec.label for spec in specs)
+
+
+class Robot:
+    """A serial arm: true kinematics (the plant), parameter sets, limits and the regressor.
+
+    Users pass plain joint-angle vectors ``theta`` of length ``n`` [rad] whatever the joint types
+    (continuous joints are mapped to Pinocchio's ``(cos, sin)`` inside).  ``m = 3``: position of the
+    end-effector frame's origin in the base frame [m].
+    """
+
+    m = 3
+
+    def __init__(
+        self,
+        name: str,
+        model: pin.Model,
+        frame: str,
+        default_theta: np.ndarray,
+        specs: tuple[ParameterSpec, ...] | None = None,
+        parameter_sets: dict[str, np.ndarray] | None = None,
+        true_parameters: np.ndarray | None = None,
+    ) -> None:
+        frames = [f.name for f in model.frames]
+        if frame not in frames or model.frames[model.getFrameId(frame)].name != frame:
+            raise UnknownNameError("frame", frame, frames)
+        self.name = name
+        self.frame = frame
+        self._model = model
+        self._frame_id = model.getFrameId(frame)
+        self._slots, self.parameter_names = _resolve_slots(model, self._frame_id, specs)
+        self._specs = specs
+        self.n = int(model.nv)
+        self.l = len(self._slots)
+        urdf_values = self._read_parameters(model)
+        #: Parameter values as written in the URDF [m].
+        self.urdf_parameters = urdf_values
+        sets = {"nominal": urdf_values.copy()}
+        for key, values in (parameter_sets or {}).items():
+            sets[key] = as_vector(values, self.l, f"parameter set {key!r} of {name}")
+        true = urdf_values if true_parameters is None else true_parameters
+        sets["true"] = as_vector(true, self.l, "true_parameters").copy()
+        self.parameter_sets: dict[str, np.ndarray] = sets
+        angles = _AngleMap(model)
+        lower = np.full(self.n, -np.inf)
+        upper = np.full(self.n, np.inf)
+        plain = angles.plain_v
+        lower[plain] = model.lowerPositionLimit[angles.plain_q]
+        upper[plain] = model.upperPositionLimit[angles.plain_q]
+        #: Joint-angle limits [rad]; infinite for continuous joints.
+        self.joint_limits = Limits(lower, upper)
+        vmax = np.asarray(model.velocityLimit, dtype=float).copy()
+        vmax[vmax <= 0] = np.inf  # URDFs without a velocity limit
+        #: Joint-speed limits [rad/s] from the URDF.
+        self.speed_limits = Limits(-vmax, vmax)
+        self.default_theta = as_vector(default_theta, self.n, f"default_theta of {name}")
+        self.true_model = self.model(self.true_parameters)
+        self._query = self.model(self.true_parameters)
+        self._regressor = _Regressor(model, self._slots)
+
+    # ----------------------------------------------------------------------------- building
+    @classmethod
+    def from_definition(cls, definition: RobotDefinition) -> Robot:
+        """Build from a :class:`~rr_toolkit.robots.RobotDefinition`."""
+        model = _read_urdf(definition.urdf(), definition.locked_joints)
+        return cls(
+            definition.name,
+            model,
+            definition.frame,
+            np.asarray(definition.default_theta, dtype=float),
+            definition.parameters,
+            {k: np.asarray(v, dtype=float) for k, v in definition.parameter_sets.items()},
+        )
+
+    @classmethod
+    def from_urdf(
+        cls,
+        path: str | Path,
+        frame: str,
+        *,
+        name: str | None = None,
+        default_theta: np.ndarray | None = None,
+        locked_joints: tuple[str, ...] = (),
+    ) -> Robot:
+        """Build from any URDF; parameters: every joint-placement translation + frame offset."""
+        path = Path(path)
+        model = _read_urdf(path, locked_joints)
+        theta0 = pin.neutral(model)[: model.nv] if default_theta is None else default_theta
+        if default_theta is None and model.nq != model.nv:
+            theta0 = np.zeros(model.nv)
+        return cls(name or path.stem, model, frame, np.asarray(theta0, dtype=float))
+
+    def _read_parameters(self, model: pin.Model) -> np.ndarray:
+        values = []
+        for slot in self._slots:
+            placement = (
+                model.frames[slot.index].placement
+                if slot.is_frame
+                else model.jointPlacements[slot.index]
+            )
+            values.append(float(placement.translation[slot.axis]))
+        return np.array(values)
+
+    def model(self, params: np.ndarray | None = None) -> KinematicModel:
+        """A new, separate Pinocchio model/data carrying ``params`` (default: nominal).
+
+        Controllers hold one of these as their estimate ``â``; updating it changes nothing else.
+        """
+        values = self.nominal_parameters if params is None else self.check_parameters(params)
+        return KinematicModel(pin.Model(self._model), self._frame_id, self._slots, values)
+
+    def perturbed(self, sigma_m: float, seed: int) -> Robot:
+        """The same robot whose TRUE parameters are drawn around the URDF values.
+
+        Manufacturing error: each parameter gets independent Gaussian noise of standard
+        deviation ``sigma_m`` [m] (seeded).  Named sets (``nominal`` ...) are unchanged.
+        """
+        if not np.isfinite(sigma_m) or sigma_m < 0:
+            raise InvalidInputError(f"sigma_m must be a finite value >= 0 [m], got {sigma_m}")
+        rng = np.random.default_rng(seed)
+        true = self.urdf_parameters + rng.normal(0.0, sigma_m, self.l)
+        sets = {k: v for k, v in self.parameter_sets.items() if k not in ("true", "nominal")}
+        robot = Robot(
+            self.name, self._model, self.frame, self.default_theta, self._specs, sets, true
+        )
+        robot.parameter_sets["nominal"] = self.nominal_parameters
+        return robot
+
+    # ----------------------------------------------------------------------------- parameters
+    @property
+    def true_parameters(self) -> np.ndarray:
+        """The plant's parameter values a [m] (a copy)."""
+        return self.parameter_sets["true"].copy()
+
+    @property
+    def nominal_parameters(self) -> np.ndarray:
+        """The nominal estimate a⁰ [m] a controller starts from (a copy)."""
+        return self.parameter_sets["nominal"].copy()
+
+    def parameter_set(self, name: str) -> np.ndarray:
+        """A named parameter set (``true``, ``nominal`` and robot-specific ones) [m]."""
+        try:
+            return self.parameter_sets[name].copy()
+        except KeyError:
+            raise UnknownNameError("parameter set", name, self.parameter_sets) from None
+
+    def check_theta(self, theta: object) -> np.ndarray:
+        """Validate joint angles [rad]: n finite values."""
+        return as_vector(theta, self.n, f"theta (joint angles of {self.name}, n={self.n})")
+
+    def check_velocity(self, u: object) -> np.ndarray:
+        """Validate joint velocities [rad/s]: n finite values."""
+        return as_vector(u, self.n, f"u (joint velocities of {self.name}, n={self.n})")
+
+    def check_parameters(self, params: object) -> np.ndarray:
+        """Validate a parameter vector [m]: l finite values."""
+        return as_vector(params, self.l, f"params ({self.name} has l={self.l} parameters)")
+
+    # ----------------------------------------------------------------------------- kinematics
+    def _with(self, params: np.ndarray | None) -> KinematicModel:
+        if params is None:
+            return self.true_model
+        self._query.set_parameters(self.check_parameters(params))
+        return self._query
+
+    def position(self, theta: object, params: np.ndarray | None = None) -> np.ndarray:
+        """End-effector position x = f(θ, a) [m] in the base frame (default a: true values)."""
+        return self._with(params).position(self.check_theta(theta))
+
+    def jacobian(self, theta: object, params: np.ndarray | None = None) -> np.ndarray:
+        """(3, n) position Jacobian J(θ, a) [m/rad] in the base frame (default a: true)."""
+        return self._with(params).jacobian(self.check_theta(theta)).copy()
+
+    def regressor(self, theta: object, u: object) -> np.ndarray:
+        """Kinematic regressor Y(θ, u), shape (3, l): ``J(θ, a) u == Y(θ, u) a`` for all a (2.3)."""
+        return self._regressor(self.check_theta(theta), self.check_velocity(u))
+
+    def regressor_unchecked(self, theta: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """:meth:`regressor` without argument checks, for per-cycle use by the controller."""
+        return self._regressor(theta, u)
+
+    def regressor_reference(self, theta: object, u: object) -> np.ndarray:
+        """Y(θ, u) the slow, obvious way: body velocities from Pinocchio, one column at a time.
+
+        Kept as the independent reference the fast :meth:`regressor` is tested against.
+        """
+        theta = self.check_theta(theta)
+        u = self.check_velocity(u)
+        model = self.true_model._model
+        data = model.createData()
+        pin.forwardKinematics(model, data, _AngleMap(model)(theta), u)
+        columns = []
+        for slot in self._slots:
+            rotation = data.oMi[slot.parent_joint].rotation
+            omega = rotation @ data.v[slot.parent_joint].angular
+            columns.append(np.cross(omega, rotation[:, slot.axis]))
+        return np.array(columns).T.reshape(3, self.l)
+
+    def describe(self) -> dict[str, object]:
+        """A JSON-ready summary: n, m, l, frame, parameter names and sets, limits."""
+        return {
+            "name": self.name,
+            "n": self.n,
+            "m": self.m,
+            "l": self.l,
+            "frame": self.frame,
+            "parameter_names": list(self.parameter_names),
+            "parameter_sets": {k: v.tolist() for k, v in self.parameter_sets.items()},
+            "joint_limits_rad": [
+                self.joint_limits.lower.tolist(),
+                self.joint_limits.upper.tolist(),
+            ],
+            "speed_limits_rad_s": [
+                self.speed_limits.lower.tolist(),
+                self.speed_limits.upper.tolist(),
+            ],
+            "default_theta_rad": self.default_theta.tolist(),
+        }

@@ -1,0 +1,1 @@
+"""Built-in solver adapters, one file per backend (registered as entry points)."""

@@ -1,0 +1,1 @@
+"""Study scripts: each answers one question with a CSV table."""
