@@ -99,6 +99,34 @@ def _run_kinematics(args: argparse.Namespace) -> int:
     return 0
 
 
+# ----------------------------------------------------------------------------------- solvers
+@verb
+def _solvers(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "solvers",
+        help="list every known solver: available or not, with the install command",
+        description="List the solvers registered in the entry-point group rr_toolkit.solvers "
+        "(built-ins and plugins alike): whether the backend is installed, and if not, the "
+        "pip command that installs it.",
+    )
+    p.add_argument("--json", action="store_true", help="print as JSON")
+    p.set_defaults(handler=_run_solvers)
+
+
+def _run_solvers(args: argparse.Namespace) -> int:
+    from .solver import known_solvers
+
+    infos = known_solvers()
+    if args.json:
+        _print_json([info.__dict__ for info in infos])
+        return 0
+    width = max(len(info.name) for info in infos)
+    for info in infos:
+        state = "available" if info.available else f"unavailable ({info.install})"
+        print(f"{info.name:{width}}  {state:40}  {info.description}")
+    return 0
+
+
 # ------------------------------------------------------------------------------------- main
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser (every verb registered with :func:`verb`)."""
