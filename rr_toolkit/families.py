@@ -43,8 +43,10 @@ class FamilyQP:
 
 
 def _near_singular_thetas(robot: Robot, rng: np.random.Generator, count: int) -> list[np.ndarray]:
-    """Real configurations with ``σ_min/σ_max < 5e-3``: random starts, then a seeded local
-    search that accepts only moves lowering the ratio (and stays inside the angle limits).
+    """Real configurations with ``σ_min/σ_max < 5e-3``.
+
+    Random starts, then a seeded local search that accepts only moves lowering the ratio (and
+    stays inside the angle limits).
     """
     lower = np.where(np.isfinite(robot.joint_limits.lower), robot.joint_limits.lower, -np.pi)
     upper = np.where(np.isfinite(robot.joint_limits.upper), robot.joint_limits.upper, np.pi)
@@ -72,6 +74,45 @@ def _near_singular_thetas(robot: Robot, rng: np.random.Generator, count: int) ->
     return found
 
 
+def _robot_family(name: str, per_category: int, rng: np.random.Generator) -> list[FamilyQP]:
+    robot = load_robot(name)
+    lb, ub = robot.speed_limits.lower, robot.speed_limits.upper
+    lower = np.where(np.isfinite(robot.joint_limits.lower), robot.joint_limits.lower, -np.pi)
+    upper = np.where(np.isfinite(robot.joint_limits.upper), robot.joint_limits.upper, np.pi)
+    model = robot.true_model
+    out: list[FamilyQP] = []
+
+    def add(category: str, theta: np.ndarray, J: np.ndarray, b: np.ndarray) -> None:
+        index = sum(item.category == category for item in out)
+        qp = VelocityQP(J, b, lb, ub)
+        out.append(FamilyQP(f"{name}-{category}-{index}", name, category, theta, qp))
+
+    while sum(item.category == "box_inactive" for item in out) < per_category:
+        theta = rng.uniform(lower, upper)
+        J = model.jacobian(theta).copy()
+        b = J @ (rng.uniform(-0.1, 0.1, robot.n) * ub)
+        if np.all(np.abs(np.linalg.pinv(J) @ b) < 0.9 * ub):
+            add("box_inactive", theta, J, b)
+    while sum(item.category == "box_active" for item in out) < per_category:
+        theta = rng.uniform(lower, upper)
+        J = model.jacobian(theta).copy()
+        u0 = rng.choice([-1.0, 1.0], robot.n) * rng.uniform(0.85, 0.99, robot.n) * ub
+        b = J @ u0
+        if np.any(np.abs(np.linalg.pinv(J) @ b) > ub * (1 + 1e-6)):
+            add("box_active", theta, J, b)
+    for theta in _near_singular_thetas(robot, rng, per_category):
+        J = model.jacobian(theta).copy()
+        add("near_singular", theta, J, J @ (rng.uniform(-0.5, 0.5, robot.n) * ub))
+    for _ in range(per_category):
+        theta = rng.uniform(lower, upper)
+        J = model.jacobian(theta).copy()
+        d = rng.normal(size=robot.m)
+        d /= np.linalg.norm(d)
+        support = float(np.abs(J.T @ d) @ ub)  # symmetric box: h(d) = Σ |(Jᵀd)_i| ub_i
+        add("infeasible", theta, J, 1.5 * support * d)
+    return out
+
+
 def qp_family(
     per_category: int = 30, seed: int = 0, robots: tuple[str, ...] = ("jaco2", "panda")
 ) -> list[FamilyQP]:
@@ -81,48 +122,4 @@ def qp_family(
     angle limits.  Deterministic for a given seed.
     """
     rng = np.random.default_rng(seed)
-    family: list[FamilyQP] = []
-    for name in robots:
-        robot = load_robot(name)
-        lb, ub = robot.speed_limits.lower, robot.speed_limits.upper
-        lower = np.where(np.isfinite(robot.joint_limits.lower), robot.joint_limits.lower, -np.pi)
-        upper = np.where(np.isfinite(robot.joint_limits.upper), robot.joint_limits.upper, np.pi)
-
-        def add(category: str, theta: np.ndarray, b: np.ndarray, J: np.ndarray) -> None:
-            label = f"{name}-{category}-{sum(f.robot == name and f.category == category for f in family)}"
-            qp = VelocityQP(J, b, lb, ub)
-            family.append(FamilyQP(label, name, category, theta, qp))
-
-        def random_theta() -> np.ndarray:
-            return rng.uniform(lower, upper)
-
-        count = 0
-        while count < per_category:  # box inactive
-            theta = random_theta()
-            J = robot.true_model.jacobian(theta).copy()
-            b = J @ (rng.uniform(-0.1, 0.1, robot.n) * ub)
-            u_min_norm = np.linalg.pinv(J) @ b
-            if np.all(np.abs(u_min_norm) < 0.9 * ub):
-                add("box_inactive", theta, b, J)
-                count += 1
-        count = 0
-        while count < per_category:  # box active
-            theta = random_theta()
-            J = robot.true_model.jacobian(theta).copy()
-            u0 = rng.choice([-1.0, 1.0], robot.n) * rng.uniform(0.85, 0.99, robot.n) * ub
-            b = J @ u0
-            if np.any(np.abs(np.linalg.pinv(J) @ b) > ub * (1 + 1e-6)):
-                add("box_active", theta, b, J)
-                count += 1
-        for theta in _near_singular_thetas(robot, rng, per_category):
-            J = robot.true_model.jacobian(theta).copy()
-            b = J @ (rng.uniform(-0.5, 0.5, robot.n) * ub)
-            add("near_singular", theta, b, J)
-        for _ in range(per_category):  # infeasible
-            theta = random_theta()
-            J = robot.true_model.jacobian(theta).copy()
-            d = rng.normal(size=robot.m)
-            d /= np.linalg.norm(d)
-            support = float(np.abs(J.T @ d) @ ub)  # symmetric box: h(d) = Σ |(Jᵀd)_i| ub_i
-            add("infeasible", theta, 1.5 * support * d, J)
-    return family
+    return [item for name in robots for item in _robot_family(name, per_category, rng)]

@@ -124,9 +124,8 @@ def solver_class(name: str) -> type[BaseSolver]:
     points = _entry_points()
     if name not in points:
         available = [n for n in sorted(points) if _load(points[n]).missing_backend() is None]
-        raise UnknownNameError(
-            "solver", name, available, hint="'rr-toolkit solvers' lists known ones with install hints"
-        )
+        hint = "'rr-toolkit solvers' lists every known one with its install command"
+        raise UnknownNameError("solver", name, available, hint=hint)
     return _load(points[name])
 
 
