@@ -12,20 +12,49 @@ from .errors import (
     SolverUnavailableError,
     UnknownNameError,
 )
+from .families import CATEGORIES, FamilyQP, qp_family
+from .problem import VelocityQP, build_velocity_qp, velocity_box
+from .result import SolveResult, Status
 from .robot import KinematicModel, Limits, Robot, load_robot, robot_names
+from .solver import (
+    ENTRY_POINT_GROUP,
+    BaseSolver,
+    Solver,
+    SolverInfo,
+    available_solvers,
+    get_solver,
+    known_solvers,
+    solver_class,
+)
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "CATEGORIES",
+    "ENTRY_POINT_GROUP",
+    "BaseSolver",
+    "FamilyQP",
     "InvalidInputError",
     "KinematicModel",
     "Limits",
     "ModelFileError",
     "RRToolkitError",
     "Robot",
+    "SolveResult",
+    "Solver",
+    "SolverInfo",
     "SolverUnavailableError",
+    "Status",
     "UnknownNameError",
+    "VelocityQP",
     "__version__",
+    "available_solvers",
+    "build_velocity_qp",
+    "get_solver",
+    "known_solvers",
     "load_robot",
+    "qp_family",
     "robot_names",
+    "solver_class",
+    "velocity_box",
 ]
