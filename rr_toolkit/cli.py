@@ -6,6 +6,8 @@ import argparse
 import json
 import sys
 from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -124,6 +126,124 @@ def _run_solvers(args: argparse.Namespace) -> int:
     for info in infos:
         state = "available" if info.available else f"unavailable ({info.install})"
         print(f"{info.name:{width}}  {state:40}  {info.description}")
+    return 0
+
+
+# ---------------------------------------------------------------------------------- simulate
+def parse_setting(text: str) -> tuple[str, Any]:
+    """Parse ``key=value`` (value: int, float, true/false, none, or a string)."""
+    key, sep, raw = text.partition("=")
+    if not sep or not key:
+        raise RRToolkitError(f"settings are key=value, got {text!r}")
+    lowered = raw.strip().lower()
+    if lowered in ("true", "false"):
+        return key, lowered == "true"
+    if lowered in ("none", "null"):
+        return key, None
+    for kind in (int, float):
+        try:
+            return key, kind(raw)
+        except ValueError:
+            pass
+    return key, raw
+
+
+def _parameter_spec(text: str | None) -> str | list[float] | None:
+    if text is None:
+        return None
+    if text[0].isalpha():
+        return text
+    return parse_float_list(text, "parameters").tolist()
+
+
+@verb
+def _simulate(sub: argparse._SubParsersAction) -> None:
+    from .scenarios import scenario_names
+
+    p = sub.add_parser(
+        "simulate",
+        help="run one closed-loop scenario with one solver: per-cycle CSV + JSON summary",
+        description="Closed loop of the chapter: position loop (2.6), redundancy resolution "
+        "(2.10) by SOLVER, adaptation (2.9), the TRUE robot as plant. Writes the per-cycle CSV "
+        "(--out) and prints a JSON summary: convergence_time_s (first time after which ||e|| "
+        "stays below 1 mm), error RMS/max over the last half, per-axis peaks after the "
+        "transient, max |u|, time outside Omega, fallback count, final a_hat, median/p95 "
+        "whole-step time. Every scenario value can be overridden here or in a TOML file.",
+    )
+    p.add_argument(
+        "--scenario",
+        default="regulation",
+        help=f"built-in ({', '.join(scenario_names())}) or a TOML file; default regulation",
+    )
+    p.add_argument("--robot", help="robot name (default: the scenario's, jaco2)")
+    p.add_argument("--solver", default="rnn", help="solver name (rr-toolkit solvers); default rnn")
+    p.add_argument(
+        "--setting",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="solver setting, repeatable (e.g. --setting integrator=rk4)",
+    )
+    p.add_argument("--dt", type=float, help="control period [s] (default 0.001)")
+    p.add_argument("--duration", type=float, help="simulated time [s] (default 20)")
+    p.add_argument("--no-adapt", action="store_true", help="switch the adaptation law (2.9) off")
+    p.add_argument("--epsilon", type=float, help="RNN time constant epsilon [s] (default 0.008)")
+    p.add_argument("--k", type=float, help="position-loop gain k [1/s] (default 8)")
+    p.add_argument("--rho", type=float, help="finite-time exponent rho (default 1 = (2.6))")
+    p.add_argument("--gamma", type=float, help="adaptation gain, Gamma = gamma I (default 0.5)")
+    p.add_argument("--speed-limit", type=float, help="speed box +-value [rad/s] (default 2)")
+    p.add_argument("--alpha", type=float, help="angle-limit gain alpha [1/s] (default: off)")
+    p.add_argument(
+        "--fallback",
+        help="fallback policy for unsolved cycles: box_least_squares (default), task_scaling, zero",
+    )
+    p.add_argument("--a-hat0", help="initial estimate: set name (nominal, true, ...) or values")
+    p.add_argument("--plant-params", help="plant parameters: set name or values (default true)")
+    p.add_argument("--theta0", help="initial joint angles [rad], comma-separated")
+    p.add_argument("--noise", type=float, help="measurement noise std on x [m] (default 0)")
+    p.add_argument("--seed", type=int, help="seed of the measurement noise (default 0)")
+    p.add_argument(
+        "--accuracy", action="store_true", help="also log ||u - u*|| against the exact solver"
+    )
+    p.add_argument("--out", type=Path, help="write the per-cycle CSV here")
+    p.add_argument("--plot", type=Path, help="write the chapter-style figure here (PNG)")
+    p.set_defaults(handler=_run_simulate)
+
+
+def _run_simulate(args: argparse.Namespace) -> int:
+    from .scenarios import load_scenario, run_scenario
+
+    scenario = load_scenario(args.scenario).with_overrides(
+        robot=args.robot,
+        dt_s=args.dt,
+        duration_s=args.duration,
+        epsilon_s=args.epsilon,
+        k=args.k,
+        rho=args.rho,
+        gamma=args.gamma,
+        speed_limit_rad_s=args.speed_limit,
+        alpha=args.alpha,
+        fallback=args.fallback,
+        a_hat0=_parameter_spec(args.a_hat0),
+        plant_params=_parameter_spec(args.plant_params),
+        theta0_rad=None
+        if args.theta0 is None
+        else parse_float_list(args.theta0, "--theta0").tolist(),
+        noise_std_m=args.noise,
+        seed=args.seed,
+        adapt=False if args.no_adapt else None,
+    )
+    settings = dict(parse_setting(text) for text in args.setting)
+    log, summary = run_scenario(scenario, args.solver, settings, record_accuracy=args.accuracy)
+    if args.out:
+        log.write_csv(args.out)
+        summary["csv"] = str(args.out)
+    if args.plot:
+        from .plotting import plot_run
+
+        plot_run(log, scenario.build_robot(), args.plot, f"{scenario.name} - {args.solver}")
+        summary["plot"] = str(args.plot)
+    print(json.dumps(summary, indent=1))
     return 0
 
 

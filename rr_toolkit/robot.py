@@ -178,6 +178,12 @@ class KinematicModel:
         """(3, n) position Jacobian [m/rad] in the base frame (unchecked θ)."""
         return self.position_and_jacobian(theta)[1]
 
+    def joint_positions(self, theta: np.ndarray) -> np.ndarray:
+        """World positions of the base, every joint and the end effector, shape (n + 2, 3) [m]."""
+        x = self.position(theta)  # runs forward kinematics
+        joints = [self._data.oMi[i].translation.copy() for i in range(self._model.njoints)]
+        return np.vstack([*joints, x])
+
 
 class _Regressor:
     """Fast Y(θ, u): one Pinocchio Jacobian pass on a model with a prismatic joint per parameter.
@@ -386,10 +392,14 @@ class Robot:
         if not np.isfinite(sigma_m) or sigma_m < 0:
             raise InvalidInputError(f"sigma_m must be a finite value >= 0 [m], got {sigma_m}")
         rng = np.random.default_rng(seed)
-        true = self.urdf_parameters + rng.normal(0.0, sigma_m, self.l)
+        return self.with_true_parameters(self.urdf_parameters + rng.normal(0.0, sigma_m, self.l))
+
+    def with_true_parameters(self, params: np.ndarray) -> Robot:
+        """The same robot with the plant's (true) parameters replaced by ``params`` [m]."""
+        params = self.check_parameters(params)
         sets = {k: v for k, v in self.parameter_sets.items() if k not in ("true", "nominal")}
         robot = Robot(
-            self.name, self._model, self.frame, self.default_theta, self._specs, sets, true
+            self.name, self._model, self.frame, self.default_theta, self._specs, sets, params
         )
         robot.parameter_sets["nominal"] = self.nominal_parameters
         return robot

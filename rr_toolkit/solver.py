@@ -71,6 +71,9 @@ class BaseSolver:
     install: ClassVar[str] = ""
     defaults: ClassVar[Mapping[str, Any]] = {}
     passthrough: ClassVar[bool] = False
+    #: True for a solver that is a dynamical system whose state *is* the command (the RNN in
+    #: track use): the controller applies its u every period and never substitutes a fallback.
+    continuous: ClassVar[bool] = False
 
     def __init__(self, **settings: Any) -> None:
         unknown = set(settings) - set(self.defaults)

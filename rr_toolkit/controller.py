@@ -1,0 +1,216 @@
+"""The chapter's controller, one control period at a time, with any solver of the interface.
+
+One :meth:`Controller.step` maps ``(θ, measured x, x_d, ẋ_d)`` to the joint-velocity command u:
+
+1. position loop (2.6), or its finite-time variant: ``b₀ = ẋ_d + k |e|^ρ sgn(e)``, e = x_d − x;
+2. Ω of (2.10c) from the speed limits and, optionally, the angle limits with gain α;
+3. the QP (2.10) with ``Ĵ = J(θ, â)`` from the controller's own estimated Pinocchio model, solved
+   by the solver (the RNN in *track* use integrates (2.12a,b) over the period from its carried
+   state; discrete solvers solve once per period);
+4. if a discrete solver does not return a usable solution (infeasible, iteration cap, error, or
+   non-finite u), the **fallback policy** replaces u — one policy for every discrete solver,
+   configurable, counted (SPEC §1);
+5. adaptation (2.9): ``â ← â − dt Γ Y(θ, u)ᵀ e`` (explicit Euler over the period, u held).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ._validation import as_vector
+from .errors import InvalidInputError, UnknownNameError
+from .problem import VelocityQP, velocity_box
+from .result import SolveResult, Status
+from .robot import Limits, Robot
+from .solver import BaseSolver
+
+__all__ = ["FALLBACK_POLICIES", "Controller", "ControllerConfig", "StepOutput"]
+
+#: Statuses whose u the controller applies as is.
+USABLE = (Status.OPTIMAL, Status.INACCURATE)
+
+
+def _fallback_box_least_squares(qp: VelocityQP) -> np.ndarray:
+    from .solvers.exact import box_least_squares
+
+    return box_least_squares(qp)
+
+
+def _fallback_task_scaling(qp: VelocityQP) -> np.ndarray:
+    """Largest s in [0, 1] with s·b₀ feasible (bisection), then the exact QP at s·b₀."""
+    from .solvers.exact import ExactSolver
+
+    solver = ExactSolver(warm_start=False)
+    low, high, best = 0.0, 1.0, np.zeros(qp.n)
+    if not (np.all(qp.lb <= 0) and np.all(qp.ub >= 0)):
+        return _fallback_box_least_squares(qp)
+    for _ in range(30):
+        mid = 0.5 * (low + high)
+        result = solver.solve(VelocityQP.trusted(qp.J, mid * qp.b, qp.lb, qp.ub, qp.W))
+        if result.ok:
+            low, best = mid, result.u
+        else:
+            high = mid
+    return best
+
+
+def _fallback_zero(qp: VelocityQP) -> np.ndarray:
+    """Stop: u = P_Ω(0)."""
+    return qp.project(np.zeros(qp.n))
+
+
+#: Fallback policies for cycles a discrete solver cannot solve (name -> function of the QP).
+FALLBACK_POLICIES: dict[str, Callable[[VelocityQP], np.ndarray]] = {
+    "box_least_squares": _fallback_box_least_squares,
+    "task_scaling": _fallback_task_scaling,
+    "zero": _fallback_zero,
+}
+
+
+@dataclass
+class ControllerConfig:
+    """Gains and options; defaults are the chapter's set-up (Sect. 2.4.1).
+
+    Attributes:
+        k: position-loop gain [1/s] (2.6).
+        rho: exponent of the finite-time variant ``k |e|^ρ sgn(e)``; 1 is (2.6).
+        gamma: adaptation gain Γ (scalar or diagonal, length l) (2.9).
+        adapt: run the adaptation law; off keeps â at its initial value.
+        speed_limit_rad_s: symmetric speed box ±value; ``None`` uses the robot's URDF limits.
+        alpha: angle-limit gain α [1/s] of (2.10c); ``None`` = speed box only (the chapter).
+        fallback: name in :data:`FALLBACK_POLICIES`, applied to every discrete solver alike.
+        dt_s: control period [s].
+    """
+
+    k: float = 8.0
+    rho: float = 1.0
+    gamma: float | list[float] = 0.5
+    adapt: bool = True
+    speed_limit_rad_s: float | None = 2.0
+    alpha: float | None = None
+    fallback: str = "box_least_squares"
+    dt_s: float = 1e-3
+
+    def __post_init__(self) -> None:
+        for name in ("k", "rho", "dt_s"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise InvalidInputError(
+                    f"controller {name} must be a finite number > 0, got {value!r}"
+                )
+        if self.fallback not in FALLBACK_POLICIES:
+            raise UnknownNameError("fallback policy", self.fallback, FALLBACK_POLICIES)
+        if self.speed_limit_rad_s is not None and not self.speed_limit_rad_s > 0:
+            raise InvalidInputError(f"speed_limit_rad_s must be > 0, got {self.speed_limit_rad_s}")
+        if self.alpha is not None and not self.alpha > 0:
+            raise InvalidInputError(f"alpha must be > 0 [1/s], got {self.alpha}")
+
+
+@dataclass
+class StepOutput:
+    """What one control period produced (arrays are fresh copies)."""
+
+    u: np.ndarray
+    a_hat: np.ndarray
+    b0: np.ndarray
+    J_hat_u: np.ndarray
+    result: SolveResult
+    qp: VelocityQP
+    fallback_used: bool
+    step_time_s: float = 0.0
+    extras: dict[str, float] = field(default_factory=dict)
+
+
+class Controller:
+    """Position loop + redundancy resolution by ``solver`` + online adaptation, for ``robot``.
+
+    The controller owns a separate estimated Pinocchio model carrying â (the plant's model is
+    never touched).  ``a_hat0`` defaults to the robot's nominal parameters.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        solver: BaseSolver,
+        config: ControllerConfig | None = None,
+        a_hat0: np.ndarray | None = None,
+    ) -> None:
+        self.robot = robot
+        self.solver = solver
+        self.config = config or ControllerConfig()
+        cfg = self.config
+        a0 = robot.nominal_parameters if a_hat0 is None else robot.check_parameters(a_hat0)
+        self.a_hat = a0.copy()
+        self.estimate = robot.model(a0)
+        gamma = np.broadcast_to(np.asarray(cfg.gamma, dtype=float), (robot.l,)).copy()
+        self.gamma = as_vector(gamma, robot.l, "gamma (diagonal of Γ)")
+        if np.any(self.gamma <= 0):
+            raise InvalidInputError(f"gamma must be > 0, got {self.gamma}")
+        if cfg.speed_limit_rad_s is None:
+            self.speed_limits = robot.speed_limits
+        else:
+            v = np.full(robot.n, float(cfg.speed_limit_rad_s))
+            self.speed_limits = Limits(-v, v)
+        self.joint_limits = robot.joint_limits if cfg.alpha is not None else None
+        self._fallback = FALLBACK_POLICIES[cfg.fallback]
+        self._is_rnn = getattr(solver, "continuous", False)
+        self.fallback_count = 0
+        self.cycles = 0
+
+    def reset(self, a_hat0: np.ndarray | None = None) -> None:
+        """Back to â(0) and a fresh solver state."""
+        a0 = (
+            self.robot.nominal_parameters if a_hat0 is None else self.robot.check_parameters(a_hat0)
+        )
+        self.a_hat = a0.copy()
+        self.estimate.set_parameters(a0)
+        self.solver.reset()
+        self.fallback_count = 0
+        self.cycles = 0
+
+    def build_qp(self, theta: np.ndarray, e: np.ndarray, xd_dot: np.ndarray) -> VelocityQP:
+        """The QP (2.10) of this period: b₀ from (2.6), Ĵ from the estimate, Ω from (2.10c)."""
+        cfg = self.config
+        if cfg.rho == 1.0:
+            b0 = xd_dot + cfg.k * e
+        else:
+            b0 = xd_dot + cfg.k * np.abs(e) ** cfg.rho * np.sign(e)
+        J_hat = self.estimate.jacobian(theta).copy()
+        lb, ub = velocity_box(theta, self.speed_limits, self.joint_limits, cfg.alpha)
+        return VelocityQP.trusted(J_hat, b0, lb, ub)
+
+    def step(
+        self, theta: np.ndarray, x: np.ndarray, x_d: np.ndarray, xd_dot: np.ndarray
+    ) -> StepOutput:
+        """One control period; returns the command and what went into it."""
+        start = time.perf_counter()
+        e = x_d - x
+        qp = self.build_qp(theta, e, xd_dot)
+        result = self.solver.solve(qp)
+        u = result.u
+        fallback = False
+        if not self._is_rnn and (result.status not in USABLE or not np.isfinite(u).all()):
+            u = self._fallback(qp)
+            fallback = True
+            self.fallback_count += 1
+        if self.config.adapt:
+            Y = self.robot.regressor_unchecked(theta, u)
+            self.a_hat -= self.config.dt_s * self.gamma * (Y.T @ e)
+            self.estimate.set_parameters(self.a_hat)
+        self.cycles += 1
+        elapsed = time.perf_counter() - start
+        return StepOutput(
+            u=u.copy(),
+            a_hat=self.a_hat.copy(),
+            b0=qp.b,
+            J_hat_u=qp.J @ u,
+            result=result,
+            qp=qp,
+            fallback_used=fallback,
+            step_time_s=elapsed,
+        )
