@@ -247,6 +247,42 @@ def _run_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+# --------------------------------------------------------------------------------- reproduce
+@verb
+def _reproduce(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "reproduce",
+        help="the main job: the chapter's three scenarios for every solver -> CSV, figures",
+        description="Run regulation, circle and square (the chapter's Sect. 2.4) for the RNN and "
+        "every available discrete solver and baseline; write DIR/summary.csv (scenario x "
+        "solver), DIR/claims.csv (claim, chapter value, measured value, verdict), DIR/runs/*.csv "
+        "(per-cycle logs), DIR/figures/*.png and DIR/report.md. Same as "
+        "'python studies/reproduce_chapter.py'.",
+    )
+    p.add_argument("--out", type=Path, default=Path("results"), help="output folder (results)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the measurement noise")
+    p.add_argument("--solvers", nargs="+", help="solver names (default: rnn + every available)")
+    p.add_argument("--scenarios", nargs="+", help="subset of regulation circle square")
+    p.add_argument("--duration", type=float, help="override the 20 s run length [s]")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.set_defaults(handler=_run_reproduce)
+
+
+def _run_reproduce(args: argparse.Namespace) -> int:
+    from .studies import reproduce_chapter
+
+    argv = ["--out", str(args.out), "--seed", str(args.seed)]
+    if args.solvers:
+        argv += ["--solvers", *args.solvers]
+    if args.scenarios:
+        argv += ["--scenarios", *args.scenarios]
+    if args.duration is not None:
+        argv += ["--duration", str(args.duration)]
+    if args.no_figures:
+        argv.append("--no-figures")
+    return reproduce_chapter.main(argv)
+
+
 # ------------------------------------------------------------------------------------- main
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser (every verb registered with :func:`verb`)."""
