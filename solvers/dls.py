@@ -1,0 +1,67 @@
+"""Damped least squares, the chapter's second baseline: ``u = P_Ω(Jᵀ(JJᵀ + μ²I)⁻¹ b)``.
+
+The damping μ trades the equality ``J u = b`` for a bounded ``‖u‖`` near singularities; then u
+is clipped to Ω.  With μ > 0 the answer is never exactly the optimum of (2.10) (``J u ≠ b``
+unless b = 0), so it is reported INACCURATE — or INFEASIBLE when a certificate proves that no
+u ∈ Ω reaches b (see :func:`.jmpi.baseline_result`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from rr_toolkit.errors import InvalidInputError
+from rr_toolkit.problem import VelocityQP
+from rr_toolkit.result import SolveResult, Status
+from rr_toolkit.solver import BaseSolver
+
+from .jmpi import baseline_result
+
+__all__ = ["DLSSolver"]
+
+
+class DLSSolver(BaseSolver):
+    """DLS: ``u = clip(Jᵀ(JJᵀ + μ²I)⁻¹ b, lb, ub)``.
+
+    Settings:
+        damping: μ ≥ 0 [m/rad] (the units of J), default 0.05 — a common choice for arms of
+            about 1 m reach, where σ_min(J) below ~0.05 m/rad is "near singular".  μ = 0 is the
+            undamped right pseudo-inverse (JMPI when J has full row rank; then it can be
+            reported optimal, and a singular JJᵀ gives status error).
+
+    No multiplier, no iterations; ``solve_time_s`` covers the linear solve and the clipping.
+    W is ignored.
+    """
+
+    name = "dls"
+    description = "damped least squares Jᵀ(JJᵀ+μ²I)⁻¹b, then clipped to Ω"
+    requires = ()
+    install = "(numpy only)"
+    defaults = {"damping": 0.05}
+
+    def __init__(self, **settings: Any) -> None:
+        super().__init__(**settings)
+        mu = self.settings["damping"]
+        if isinstance(mu, bool) or not isinstance(mu, (int, float)) or not math.isfinite(mu):
+            raise InvalidInputError(f"dls damping must be a finite number >= 0, got {mu!r}")
+        if mu < 0:
+            raise InvalidInputError(f"dls damping must be >= 0 [m/rad], got {mu}")
+        self._mu2 = float(mu) ** 2
+
+    def solve(self, qp: VelocityQP, warm_start: SolveResult | None = None) -> SolveResult:
+        """``clip(Jᵀ(JJᵀ + μ²I)⁻¹ b)``; ``warm_start`` is ignored (nothing to seed)."""
+        t0 = time.perf_counter()
+        gram = qp.J @ qp.J.T + self._mu2 * np.eye(qp.m)
+        try:
+            v = np.linalg.solve(gram, qp.b)
+        except np.linalg.LinAlgError as exc:  # only possible with damping = 0
+            return SolveResult.failed(qp.n, qp.m, Status.ERROR, reason=f"JJᵀ is singular: {exc}")
+        u_raw = qp.J.T @ v
+        solve_time_s = time.perf_counter() - t0
+        return baseline_result(
+            qp, u_raw, solve_time_s, can_be_exact=self._mu2 == 0.0, damping=self.settings["damping"]
+        )

@@ -1,0 +1,222 @@
+"""OSQP 1.x through its own persistent, warm-startable API.
+
+The QP (2.10) is handed to OSQP as ``min ½ uᵀWu  s.t.  l ≤ A u ≤ u_``, with ``A = [J; I]``,
+``l = [b; lb]``, ``u_ = [b; ub]``.  One ``osqp.OSQP`` object is kept per problem size (m, n); its
+matrices have a FIXED sparsity pattern (all m·n entries of J and the full upper triangle of W are
+stored, explicit zeros included), so every later call is ``update(l, u, Ax, Px)`` on the same
+object, never a new set-up, even when J has exact zeros.
+
+Multipliers: OSQP's Lagrangian is ``½uᵀWu + yᵀ(A u − z)``, so ``W u + Jᵀ y[:m] + y[m:] = 0`` —
+the convention of :mod:`rr_toolkit.problem`: ``lam = y[:m]``, ``z_box = y[m:]`` (positive at ub).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from rr_toolkit.errors import InvalidInputError
+from rr_toolkit.problem import VelocityQP
+from rr_toolkit.result import SolveResult, Status
+from rr_toolkit.solver import BaseSolver
+
+__all__ = ["OSQPSolver"]
+
+
+class _Slot:
+    """The persistent OSQP object of one problem size and the last result it produced."""
+
+    __slots__ = ("backend", "last")
+
+    def __init__(self, backend: Any) -> None:
+        self.backend = backend
+        self.last: SolveResult | None = None
+
+
+def _pattern(m: int, n: int) -> tuple[Any, Any]:
+    """Fixed-pattern CSC templates: P = full upper triangle (n×n), A = [J; I] ((m+n)×n)."""
+    import scipy.sparse as spa
+
+    p_indices = np.concatenate([np.arange(j + 1) for j in range(n)]).astype(np.int64)
+    p_indptr = np.concatenate([[0], np.cumsum(np.arange(1, n + 1))]).astype(np.int64)
+    P = spa.csc_matrix((np.ones(p_indices.size), p_indices, p_indptr), shape=(n, n))
+    a_indices = np.concatenate([np.r_[np.arange(m), m + j] for j in range(n)]).astype(np.int64)
+    a_indptr = np.arange(0, (m + 1) * (n + 1), m + 1, dtype=np.int64)
+    A = spa.csc_matrix((np.ones(a_indices.size), a_indices, a_indptr), shape=(m + n, n))
+    return P, A
+
+
+def _p_data(qp: VelocityQP) -> np.ndarray:
+    """Upper triangle of W in CSC (column-major) order, explicit zeros kept."""
+    W = qp.P
+    return np.concatenate([W[: j + 1, j] for j in range(qp.n)])
+
+
+def _a_data(qp: VelocityQP) -> np.ndarray:
+    """``[J; I]`` data in CSC order: column j is ``J[:, j]`` then the 1 of the identity."""
+    return np.vstack([qp.J, np.ones((1, qp.n))]).T.ravel()
+
+
+def _usable(result: SolveResult | None) -> bool:
+    """A previous result worth carrying: the backend said it solved (even if loosely)."""
+    return result is not None and result.status in (Status.OPTIMAL, Status.INACCURATE)
+
+
+class OSQPSolver(BaseSolver):
+    """OSQP 1.x (ADMM) with one persistent object per (m, n), ``update`` + warm start every call.
+
+    Settings:
+        warm_start: ``True`` (default) seeds every solve with the previous result of the same
+            size (``warm_start(x, y)`` after ``update``).  ``False`` makes every solve cold: a
+            freshly set-up OSQP object, so no iterate, ρ or scaling carries over.  A previous
+            result that is not optimal/inaccurate (after an infeasible QP the ADMM iterate
+            diverges) is not carried: that one call starts cold on a fresh object.
+        verbose: OSQP's printing, ``False`` by default (a comparison runs thousands of solves).
+        Any other setting (``eps_abs``, ``eps_rel``, ``max_iter``, ``polishing``, ``rho``, ...)
+        is passed through to OSQP unchanged; OSQP's own defaults apply otherwise (notably
+        ``eps_abs = eps_rel = 1e-3`` and no polishing).
+
+    ``solve_time_s`` is ``time.perf_counter()`` around OSQP's ``solve()`` call alone.  The matrix
+    update (which refactors the KKT system) is outside it; it is reported as
+    ``extras["update_time_s"]``, and OSQP's own ``info.solve_time``/``info.update_time`` [s] as
+    ``extras["osqp_solve_time_s"]``/``extras["osqp_update_time_s"]``.
+
+    Status: solved → optimal, solved inaccurate → inaccurate, primal infeasible (also its
+    inaccurate variant) → infeasible, max iterations or time limit → max_iter, anything else
+    (dual infeasible, non-convex, interrupted, unsolved) → error.  The raw status string is
+    ``extras["raw_status"]``.
+    """
+
+    name = "osqp"
+    description = "OSQP 1.x, persistent object per size, update + warm start (ADMM)"
+    requires = ("osqp",)
+    install = "pip install osqp"
+    defaults = {"warm_start": True, "verbose": False}
+    passthrough = True
+
+    def __init__(self, **settings: Any) -> None:
+        super().__init__(**settings)
+        warm = self.settings["warm_start"]
+        if not isinstance(warm, bool):
+            raise InvalidInputError(f"osqp setting warm_start must be True or False, got {warm!r}")
+        import osqp
+
+        self._osqp = osqp
+        self._backend_settings = {k: v for k, v in self.settings.items() if k != "warm_start"}
+        self._slots: dict[tuple[int, int], _Slot] = {}
+
+    def reset(self) -> None:
+        """Drop every persistent OSQP object and the results carried for warm starts."""
+        self._slots.clear()
+
+    # ------------------------------------------------------------------------------ set-up
+    def _setup(self, qp: VelocityQP) -> Any:
+        P, A = _pattern(qp.m, qp.n)
+        P.data = _p_data(qp)
+        A.data = _a_data(qp)
+        solver = self._osqp.OSQP()
+        solver.setup(
+            P=P,
+            q=np.zeros(qp.n),
+            A=A,
+            l=np.concatenate([qp.b, qp.lb]),
+            u=np.concatenate([qp.b, qp.ub]),
+            **self._backend_settings,
+        )
+        return solver
+
+    def _seed(
+        self, qp: VelocityQP, source: SolveResult | None
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(x, y)`` for ``warm_start`` from a previous result, or ``None`` if it has none."""
+        if source is None:
+            return None
+        x = np.asarray(source.u, dtype=float)
+        if x.shape != (qp.n,):
+            raise InvalidInputError(
+                f"warm_start result has u of shape {x.shape}, the QP needs ({qp.n},)"
+            )
+        if not np.all(np.isfinite(x)):
+            return np.zeros(qp.n), np.zeros(qp.m + qp.n)
+        lam = np.zeros(qp.m) if source.lam is None else np.asarray(source.lam, dtype=float)
+        if source.z_box is not None:
+            z = np.asarray(source.z_box, dtype=float)
+        elif source.lam is not None:
+            z = qp.box_multiplier(x, lam)
+        else:
+            z = np.zeros(qp.n)
+        y = np.concatenate([lam, z])
+        if not np.all(np.isfinite(y)):
+            y = np.zeros(qp.m + qp.n)
+        return x, y
+
+    # ------------------------------------------------------------------------------- solve
+    def solve(self, qp: VelocityQP, warm_start: SolveResult | None = None) -> SolveResult:
+        """Solve ``qp`` with the persistent object of its size (see the class docstring)."""
+        key = (qp.m, qp.n)
+        slot = self._slots.get(key) if self.settings["warm_start"] else None
+        if slot is not None and not _usable(slot.last):
+            slot = None  # a diverged iterate (e.g. after infeasibility) is no seed: start cold
+        update_time_s = 0.0
+        if slot is None:
+            t0 = time.perf_counter()
+            slot = _Slot(self._setup(qp))
+            setup_time_s = time.perf_counter() - t0
+            if self.settings["warm_start"]:
+                self._slots[key] = slot
+            seed = self._seed(qp, warm_start)
+        else:
+            setup_time_s = 0.0
+            t0 = time.perf_counter()
+            slot.backend.update(
+                l=np.concatenate([qp.b, qp.lb]),
+                u=np.concatenate([qp.b, qp.ub]),
+                Px=_p_data(qp),
+                Ax=_a_data(qp),
+            )
+            update_time_s = time.perf_counter() - t0
+            seed = self._seed(qp, warm_start if warm_start is not None else slot.last)
+        if seed is not None:
+            slot.backend.warm_start(x=seed[0], y=seed[1])
+
+        t0 = time.perf_counter()
+        res = slot.backend.solve(raise_error=False)
+        solve_time_s = time.perf_counter() - t0
+
+        info = res.info
+        x = np.array(res.x, dtype=float)
+        y = np.array(res.y, dtype=float)
+        status = self._status(info.status_val)
+        result = SolveResult(
+            u=x,
+            lam=y[: qp.m].copy(),
+            status=status,
+            iterations=int(info.iter),
+            solve_time_s=solve_time_s,
+            z_box=y[qp.m :].copy(),
+            extras={
+                "raw_status": str(info.status),
+                "warm_started": seed is not None,
+                "setup_time_s": setup_time_s,
+                "update_time_s": update_time_s,
+                "osqp_solve_time_s": float(info.solve_time),
+                "osqp_update_time_s": float(info.update_time),
+                "rho_updates": int(info.rho_updates),
+            },
+        )
+        slot.last = result
+        return result
+
+    def _status(self, value: int) -> Status:
+        S = self._osqp.SolverStatus
+        if value == S.OSQP_SOLVED:
+            return Status.OPTIMAL
+        if value == S.OSQP_SOLVED_INACCURATE:
+            return Status.INACCURATE
+        if value in (S.OSQP_PRIMAL_INFEASIBLE, S.OSQP_PRIMAL_INFEASIBLE_INACCURATE):
+            return Status.INFEASIBLE
+        if value in (S.OSQP_MAX_ITER_REACHED, S.OSQP_TIME_LIMIT_REACHED):
+            return Status.MAX_ITER
+        return Status.ERROR

@@ -1,0 +1,235 @@
+"""ProxSuite's ProxQP, dense backend with native box constraints, persistent and warm-started.
+
+One ``proxsuite.proxqp.dense.QP(n, n_eq=m, n_in=0, box_constraints=True)`` per problem size,
+``init`` once, then ``update(H, g, A, b, C, l, u, l_box, u_box)`` and ``solve`` each call.
+
+Multipliers: ProxQP's stationarity is ``H x + g + Aᵀy + z = 0`` (box part of z positive at the
+upper bound), the convention of :mod:`rr_toolkit.problem`: ``lam = results.y``,
+``z_box = results.z`` (with ``n_in = 0`` the whole of z is the box multiplier).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from rr_toolkit.errors import InvalidInputError, UnknownNameError
+from rr_toolkit.problem import VelocityQP
+from rr_toolkit.result import SolveResult, Status
+from rr_toolkit.solver import BaseSolver
+
+__all__ = ["ProxSuiteSolver"]
+
+#: ProxSuite's initial-guess modes by their setting value (lower-case enum names).
+INITIAL_GUESSES = (
+    "no_initial_guess",
+    "equality_constrained_initial_guess",
+    "warm_start_with_previous_result",
+    "warm_start",
+    "cold_start_with_previous_result",
+)
+_CARRYING = ("warm_start_with_previous_result", "cold_start_with_previous_result")
+
+
+class _Slot:
+    __slots__ = ("backend", "last")
+
+    def __init__(self, backend: Any) -> None:
+        self.backend = backend
+        self.last: SolveResult | None = None
+
+
+def _usable(result: SolveResult | None) -> bool:
+    """A previous result worth carrying: the backend said it solved (even if loosely)."""
+    return result is not None and result.status in (Status.OPTIMAL, Status.INACCURATE)
+
+
+class ProxSuiteSolver(BaseSolver):
+    """ProxQP (proximal augmented Lagrangian), dense, box constraints native, warm-started.
+
+    Settings:
+        warm_start: ``True`` (default): one persistent object per (m, n), updated in place and
+            solved with ``initial_guess`` (default ``"warm_start_with_previous_result"``: x, y, z,
+            the proximal step sizes and the factorisation carry over).  ``False``: every solve
+            is cold, on a freshly initialised object, with ``initial_guess`` defaulting to
+            ProxSuite's own default ``"equality_constrained_initial_guess"``.
+        initial_guess: one of :data:`INITIAL_GUESSES` or ``None`` (derived from
+            ``warm_start`` as above).  A mode that carries the previous result contradicts
+            ``warm_start=False`` and is rejected.
+        update_preconditioner: re-run the Ruiz equilibration on every ``update`` (ProxSuite's
+            default ``False`` keeps the one computed at ``init``).
+        Any other setting (``eps_abs``, ``eps_rel``, ``max_iter``, ``verbose``, ...) is set on
+        ``QP.settings`` unchanged; ProxSuite's defaults apply otherwise (``eps_abs = 1e-5``,
+        ``eps_rel = 0``).
+
+    A ``warm_start`` result passed to :meth:`solve` seeds (x, y, z) explicitly in every mode
+    (ProxSuite's ``solve(x, y, z)``; its box multipliers are written to ``results.z`` first,
+    because ProxSuite 0.8 sizes the z argument by ``n_in`` only).
+
+    ``solve_time_s`` is ``time.perf_counter()`` around ``QP.solve`` alone (the factorisation
+    happens inside it); the ``init``/``update`` time is ``extras["update_time_s"]``.
+
+    Status: solved → optimal, max iterations → max_iter, primal infeasible → infeasible,
+    solved-closest-primal-feasible (only with ``primal_infeasibility_solving``) → infeasible
+    (the QP itself has no solution; u is the closest feasible point), dual infeasible / not run
+    → error.
+    """
+
+    name = "proxsuite"
+    description = "ProxSuite ProxQP dense with box constraints, persistent, warm-started"
+    requires = ("proxsuite",)
+    install = "pip install proxsuite"
+    defaults = {
+        "warm_start": True,
+        "initial_guess": None,
+        "update_preconditioner": False,
+        "reset_proximal": True,
+        "check_duality_gap": True,
+    }
+    passthrough = True
+
+    def __init__(self, **settings: Any) -> None:
+        super().__init__(**settings)
+        from proxsuite import proxqp
+
+        self._proxqp = proxqp
+        warm = self.settings["warm_start"]
+        if not isinstance(warm, bool):
+            raise InvalidInputError(f"proxsuite setting warm_start must be a bool, got {warm!r}")
+        guess = self.settings["initial_guess"]
+        if guess is None:
+            guess = (
+                "warm_start_with_previous_result" if warm else "equality_constrained_initial_guess"
+            )
+        if guess not in INITIAL_GUESSES:
+            raise UnknownNameError("proxsuite initial_guess", str(guess), INITIAL_GUESSES)
+        if not warm and guess in _CARRYING:
+            raise InvalidInputError(
+                f"proxsuite initial_guess={guess!r} carries the previous result, which "
+                "contradicts warm_start=False; use warm_start=True or another initial_guess"
+            )
+        self._guess = getattr(proxqp.InitialGuess, guess.upper())
+        self.settings["initial_guess"] = guess
+        self._backend_settings = {
+            k: v
+            for k, v in self.settings.items()
+            if k not in self.defaults or k == "check_duality_gap"
+        }
+        valid = [k for k in dir(proxqp.dense.QP(1, 0, 0).settings) if not k.startswith("_")]
+        unknown = sorted(set(self._backend_settings) - set(valid))
+        if unknown:
+            raise UnknownNameError("ProxSuite setting", unknown[0], valid)
+        self._slots: dict[tuple[int, int], _Slot] = {}
+
+    def reset(self) -> None:
+        """Drop every persistent ProxQP object and the results carried for warm starts."""
+        self._slots.clear()
+
+    def _new(self, qp: VelocityQP) -> Any:
+        backend = self._proxqp.dense.QP(qp.n, qp.m, 0, True)
+        for key, value in self._backend_settings.items():
+            setattr(backend.settings, key, value)
+        backend.settings.initial_guess = self._guess
+        backend.init(qp.P, None, qp.J, qp.b, None, None, None, qp.lb, qp.ub)
+        s = backend.settings
+        self._proximal = (s.default_rho, s.default_mu_eq, s.default_mu_in)
+        return backend
+
+    def solve(self, qp: VelocityQP, warm_start: SolveResult | None = None) -> SolveResult:
+        """Solve ``qp`` with the persistent object of its size (see the class docstring)."""
+        key = (qp.m, qp.n)
+        slot = self._slots.get(key) if self.settings["warm_start"] else None
+        if slot is not None and not _usable(slot.last):
+            slot = None  # a diverged iterate (e.g. after infeasibility) is no seed: start cold
+        t0 = time.perf_counter()
+        if slot is None:
+            slot = _Slot(self._new(qp))
+            if self.settings["warm_start"]:
+                self._slots[key] = slot
+        else:
+            rho, mu_eq, mu_in = self._proximal if self.settings["reset_proximal"] else (None,) * 3
+            slot.backend.update(
+                qp.P,
+                None,
+                qp.J,
+                qp.b,
+                None,
+                None,
+                None,
+                qp.lb,
+                qp.ub,
+                update_preconditioner=self.settings["update_preconditioner"],
+                rho=rho,
+                mu_eq=mu_eq,
+                mu_in=mu_in,
+            )
+        update_time_s = time.perf_counter() - t0
+        backend = slot.backend
+        seed = self._seed(qp, warm_start)
+        if seed is not None:
+            backend.results.z = seed[2]
+            t0 = time.perf_counter()
+            backend.solve(seed[0], seed[1], None)
+            solve_time_s = time.perf_counter() - t0
+            backend.settings.initial_guess = self._guess  # solve(x, y, z) switched it
+        else:
+            t0 = time.perf_counter()
+            backend.solve()
+            solve_time_s = time.perf_counter() - t0
+
+        res = backend.results
+        result = SolveResult(
+            u=np.array(res.x, dtype=float),
+            lam=np.array(res.y, dtype=float),
+            status=self._status(res.info.status),
+            iterations=int(res.info.iter),
+            solve_time_s=solve_time_s,
+            z_box=np.array(res.z, dtype=float)[-qp.n :],
+            extras={
+                "raw_status": str(res.info.status),
+                "initial_guess": "explicit warm_start"
+                if seed is not None
+                else self.settings["initial_guess"],
+                "update_time_s": update_time_s,
+                "rho": float(res.info.rho),
+                "mu_updates": int(res.info.mu_updates),
+            },
+        )
+        slot.last = result
+        return result
+
+    @staticmethod
+    def _seed(
+        qp: VelocityQP, source: SolveResult | None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        if source is None:
+            return None
+        x = np.asarray(source.u, dtype=float)
+        if x.shape != (qp.n,):
+            raise InvalidInputError(
+                f"warm_start result has u of shape {x.shape}, the QP needs ({qp.n},)"
+            )
+        if not np.all(np.isfinite(x)):
+            return None
+        lam = np.zeros(qp.m) if source.lam is None else np.asarray(source.lam, dtype=float)
+        if source.z_box is not None:
+            z = np.asarray(source.z_box, dtype=float)
+        elif source.lam is not None:
+            z = qp.box_multiplier(x, lam)
+        else:
+            z = np.zeros(qp.n)
+        if not (np.all(np.isfinite(lam)) and np.all(np.isfinite(z))):
+            lam, z = np.zeros(qp.m), np.zeros(qp.n)
+        return x, lam, z
+
+    def _status(self, value: Any) -> Status:
+        out = self._proxqp.QPSolverOutput
+        if value == out.PROXQP_SOLVED:
+            return Status.OPTIMAL
+        if value == out.PROXQP_MAX_ITER_REACHED:
+            return Status.MAX_ITER
+        if value in (out.PROXQP_PRIMAL_INFEASIBLE, out.PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE):
+            return Status.INFEASIBLE
+        return Status.ERROR
