@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from rr_toolkit.errors import InvalidInputError
+from rr_toolkit.errors import InvalidInputError, UnknownNameError
 from rr_toolkit.problem import VelocityQP
 from rr_toolkit.result import SolveResult, Status
 from rr_toolkit.solver import BaseSolver
@@ -105,6 +105,11 @@ class OSQPSolver(BaseSolver):
 
         self._osqp = osqp
         self._backend_settings = {k: v for k, v in self.settings.items() if k != "warm_start"}
+        valid = {k for k in vars(osqp.OSQP().ext.OSQPSettings) if not k.startswith("_")}
+        valid |= {"solver_type", "cg_preconditioner", "polish"}  # names OSQP's setup() maps
+        unknown = sorted(set(self._backend_settings) - valid)
+        if unknown:
+            raise UnknownNameError("OSQP setting", unknown[0], valid)
         self._slots: dict[tuple[int, int], _Slot] = {}
 
     def reset(self) -> None:

@@ -60,9 +60,22 @@ class ProxSuiteSolver(BaseSolver):
             ``warm_start=False`` and is rejected.
         update_preconditioner: re-run the Ruiz equilibration on every ``update`` (ProxSuite's
             default ``False`` keeps the one computed at ``init``).
+        reset_proximal: ``True`` (default) passes ProxSuite's default ρ, μ_eq, μ_in to every
+            ``update`` (the iterate still carries over).  ProxSuite's own behaviour
+            (``False``) keeps the last μ, which shrinks solve after solve (1e-3 → 1e-9 over ~40
+            unrelated QPs); with it ProxQP then declares feasible QPs primal infeasible and
+            stops "solved" at non-KKT points.  On a sequence of nearby QPs ``False`` is much
+            faster (2 iterations per solve instead of ~9): a study may choose it.
+        check_duality_gap: ``True`` here (ProxSuite's default is ``False``): without it ProxQP
+            reports solved at points whose box multipliers have the wrong sign (‖u − u*‖∞ up to
+            0.08 rad/s on the test family); the duality gap rules them out.
         Any other setting (``eps_abs``, ``eps_rel``, ``max_iter``, ``verbose``, ...) is set on
         ``QP.settings`` unchanged; ProxSuite's defaults apply otherwise (``eps_abs = 1e-5``,
         ``eps_rel = 0``).
+
+    A previous result that is not optimal/inaccurate (after an infeasible QP the iterate has
+    diverged, |y| ~ 1e9, and re-detecting infeasibility from there takes 10 000 iterations) is
+    not carried: that one call starts cold on a fresh object.
 
     A ``warm_start`` result passed to :meth:`solve` seeds (x, y, z) explicitly in every mode
     (ProxSuite's ``solve(x, y, z)``; its box multipliers are written to ``results.z`` first,

@@ -1,0 +1,123 @@
+"""The ONE tolerance table of the solver tests: how close to u* each solver must come.
+
+Distances are ``‖u − u*‖∞`` [rad/s] with u* from the ``exact`` solver, on the seeded family of
+:func:`rr_toolkit.families.qp_family` (speed boxes of ±0.6…±2.6 rad/s).  ``well_conditioned``
+applies to the ``box_inactive`` and ``box_active`` categories, ``near_singular`` to that one
+(σ_min/σ_max < 5e-3: a residual r in J u = b moves u by up to about r/σ_min).  A solver must
+report OPTIMAL on every category in ``optimal_on``; wherever it reports OPTIMAL, the distance
+must be within the bound (an OPTIMAL claim is checked everywhere).  ``tight`` is a set of
+settings under which the iterative methods must reach ``tight_tol`` on the well-conditioned
+categories: it checks the adapter (signs, updates, warm starts), not the backend's defaults.
+Every entry says why its numbers are what they are.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+__all__ = ["FEASIBLE", "TOLERANCES", "Tolerance", "tolerance"]
+
+FEASIBLE = ("box_inactive", "box_active", "near_singular")
+
+
+@dataclass(frozen=True)
+class Tolerance:
+    """Bounds on ``‖u − u*‖∞`` [rad/s] for one solver, and why."""
+
+    well_conditioned: float
+    near_singular: float
+    why: str
+    optimal_on: tuple[str, ...] = FEASIBLE
+    tight: dict[str, Any] | None = None
+    tight_tol: float = 1e-6
+    skip: str | None = None
+
+    def bound(self, category: str) -> float:
+        """The distance bound for a family category."""
+        return self.near_singular if category == "near_singular" else self.well_conditioned
+
+
+_DIRECT = Tolerance(
+    1e-8,
+    1e-7,
+    "active-set / exact KKT solves: round-off times cond(J) (≤ ~1e4 on near_singular)",
+)
+
+TOLERANCES: dict[str, Tolerance] = {
+    "exact": Tolerance(1e-12, 1e-12, "it is the reference: u* is its own answer"),
+    "qpsolvers:daqp": _DIRECT,
+    "qpsolvers:quadprog": _DIRECT,
+    "qpsolvers:highs": _DIRECT,
+    "jmpi": Tolerance(
+        1e-8,
+        1e-7,
+        "pinv via SVD: exact where J⁺b ∈ Ω; optimal by construction only on box_inactive",
+        optimal_on=("box_inactive",),
+    ),
+    "dls": Tolerance(
+        1e-8,
+        1e-7,
+        "μ > 0 is never exact, so never OPTIMAL; box_inactive is checked against the DLS bound",
+        optimal_on=(),
+    ),
+    "qpsolvers:clarabel": Tolerance(
+        1e-5, 1e-5, "interior point at Clarabel's default tolerances (1e-8 gap, scaled)"
+    ),
+    "qpsolvers:piqp": Tolerance(
+        1e-5, 1e-5, "proximal interior point at PIQP's default eps_abs = 1e-8 (relative parts)"
+    ),
+    "proxsuite": Tolerance(
+        1e-2,
+        1e-2,
+        "ProxQP default eps_abs = 1e-5 (eps_rel = 0), duality-gap check on; warm-started"
+        " solves stop with a bound not quite active (≤ 3e-3 seen)",
+        tight={"eps_abs": 1e-9},
+    ),
+    "qpsolvers:proxqp": Tolerance(
+        1e-3,
+        0.2,
+        "ProxQP eps_abs = 1e-5 and no duality-gap check: OPTIMAL with wrong-sign box duals",
+        tight={"eps_abs": 1e-9},
+    ),
+    "osqp": Tolerance(
+        0.1,
+        1.0,
+        "ADMM at OSQP's default eps_abs = eps_rel = 1e-3, no polishing: ~1e-3 / σ_min;"
+        " near-singular QPs may end 'solved inaccurate'",
+        optimal_on=("box_inactive", "box_active"),
+        tight={"eps_abs": 1e-9, "eps_rel": 0.0, "polishing": True},
+    ),
+    "qpsolvers:osqp": Tolerance(
+        0.1,
+        1.0,
+        "same OSQP defaults as 'osqp', one-shot set-up through qpsolvers",
+        optimal_on=("box_inactive", "box_active"),
+        tight={"eps_abs": 1e-9, "eps_rel": 0.0, "polishing": True},
+    ),
+    # Backends not installed on the development machine: bounds from their documented
+    # default tolerances, not measured here (they show as skipped when absent).
+    "qpsolvers:cvxopt": Tolerance(1e-5, 1e-4, "interior point, default abstol 1e-7 (not measured)"),
+    "qpsolvers:ecos": Tolerance(1e-5, 1e-4, "interior point, default feastol 1e-8 (not measured)"),
+    "qpsolvers:hpipm": Tolerance(1e-5, 1e-4, "interior point, default tol 1e-8 (not measured)"),
+    "qpsolvers:qpalm": Tolerance(
+        0.1,
+        1.0,
+        "augmented Lagrangian, default eps 1e-4 (not measured)",
+        tight={"eps_abs": 1e-9, "eps_rel": 0.0},
+    ),
+    "qpsolvers:scs": Tolerance(
+        0.1,
+        1.0,
+        "conic ADMM, default eps 1e-4 (not measured)",
+        tight={"eps_abs": 1e-9, "eps_rel": 0.0},
+    ),
+}
+
+#: For a solver without an entry (a plugin): the direct-solver bound, i.e. "be exact".
+DEFAULT = _DIRECT
+
+
+def tolerance(name: str) -> Tolerance:
+    """The entry for ``name`` (``DEFAULT`` when the table has none)."""
+    return TOLERANCES.get(name, DEFAULT)
