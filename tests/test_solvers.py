@@ -28,6 +28,7 @@ def _distance(result: SolveResult, u_star: np.ndarray) -> float:
 
 
 def _solver(make_solver: MakeSolver, name: str, **settings: object) -> BaseSolver:
+    """The solver as a plain QP solver: skipped where the table says it is not one."""
     reason = tolerance(name).skip
     if reason is not None:
         pytest.skip(reason)
@@ -41,7 +42,7 @@ def test_every_tolerance_entry_names_a_known_solver() -> None:
 
 @pytest.mark.parametrize("name", NAMES)
 def test_is_a_solver(name: str, make_solver: MakeSolver) -> None:
-    solver = _solver(make_solver, name)
+    solver = make_solver(name)
     assert isinstance(solver, Solver)
     assert solver.name == name
 
@@ -71,7 +72,7 @@ def test_feasible_family(
 def test_infeasible_family_is_not_reported_optimal(
     name: str, make_solver: MakeSolver, family: list[FamilyQP]
 ) -> None:
-    solver = _solver(make_solver, name)
+    solver = make_solver(name)  # whatever its use, an infeasible QP is never "optimal"
     statuses = [solver.solve(item.qp).status for item in family if not item.feasible]
     assert len(statuses) == 60
     assert Status.OPTIMAL not in statuses

@@ -46,6 +46,12 @@ _DIRECT = Tolerance(
 
 TOLERANCES: dict[str, Tolerance] = {
     "exact": Tolerance(1e-12, 1e-12, "it is the reference: u* is its own answer"),
+    "rnn": Tolerance(
+        1e-6,
+        1e-6,
+        "default track use integrates one 1 ms period, not to convergence: not a plain solver",
+        skip="cross-validated in tests/test_rnn.py",
+    ),
     "qpsolvers:daqp": _DIRECT,
     "qpsolvers:quadprog": _DIRECT,
     "qpsolvers:highs": _DIRECT,
