@@ -127,3 +127,15 @@ DEFAULT = _DIRECT
 def tolerance(name: str) -> Tolerance:
     """The entry for ``name`` (``DEFAULT`` when the table has none)."""
     return TOLERANCES.get(name, DEFAULT)
+
+# --- tests/test_exact.py and tests/test_rnn.py (appended by the exact/RNN work) -------------
+#: exact vs quadprog.solve_qp, box_inactive/box_active: two direct KKT solves, round-off only.
+EXACT_VS_QUADPROG_WELL = 1e-9
+#: exact vs quadprog on near_singular: quadprog's round-off residual r moves u by ~r/σ_min
+#: (σ_min/σ_max < 5e-3); 1.6e-9 measured, exact's own KKT residual there is ≤ 2e-13.
+EXACT_VS_QUADPROG_NEAR_SINGULAR = 1e-8
+#: RNN converge use vs u* on the well-conditioned categories: the client's cross-validation level.
+RNN_CONVERGE_DIST = 1e-6
+#: RNN converge use on near_singular after its step cap: the error left off the slowest right
+#: singular direction of J (2.1e-5 measured at 20000 Euler steps; that mode itself needs > 5e5).
+RNN_NEAR_SINGULAR_FAST_MODES = 1e-4
