@@ -128,6 +128,7 @@ def tolerance(name: str) -> Tolerance:
     """The entry for ``name`` (``DEFAULT`` when the table has none)."""
     return TOLERANCES.get(name, DEFAULT)
 
+
 # --- tests/test_exact.py and tests/test_rnn.py (appended by the exact/RNN work) -------------
 #: exact vs quadprog.solve_qp, box_inactive/box_active: two direct KKT solves, round-off only.
 EXACT_VS_QUADPROG_WELL = 1e-9
