@@ -104,7 +104,6 @@ class JMPISolver(BaseSolver):
     description = "JMPI baseline: pseudo-inverse J⁺b, then clipped to Ω"
     requires = ()
     install = "(numpy only)"
-    defaults: dict[str, Any] = {}
 
     def solve(self, qp: VelocityQP, warm_start: SolveResult | None = None) -> SolveResult:
         """``clip(J⁺ b)``; ``warm_start`` is ignored (nothing to seed)."""
