@@ -72,8 +72,9 @@ class BaseSolver:
     defaults: ClassVar[Mapping[str, Any]] = {}
     passthrough: ClassVar[bool] = False
     #: True for a solver that is a dynamical system whose state *is* the command (the RNN in
-    #: track use): the controller applies its u every period and never substitutes a fallback.
-    continuous: ClassVar[bool] = False
+    #: track use): the controller applies its u every period and never substitutes a fallback,
+    #: and scenarios hand it their ε and control period.  Instances may override it.
+    continuous: bool = False
 
     def __init__(self, **settings: Any) -> None:
         unknown = set(settings) - set(self.defaults)

@@ -285,6 +285,7 @@ class RNNSolver(BaseSolver):
 
     name = "rnn"
     description = "the chapter's recurrent neural network (2.12a,b): track or converge use"
+    continuous = True
     defaults = {
         "epsilon": 0.008,
         "integrator": "rk4",
@@ -314,6 +315,8 @@ class RNNSolver(BaseSolver):
                 raise InvalidInputError(
                     f"RNN setting {key} must be an integer >= 1, got {s[key]!r}"
                 )
+        # In track use the network is the controller (no fallback); in converge use a QP solver.
+        self.continuous = s["mode"] == "track"
         self._stepper: _Stepper | None = None
         self.reset()
 

@@ -6,11 +6,12 @@ import math
 
 import numpy as np
 import pytest
+from rr_toolkit.robots import jaco2 as jaco2_dh
+from rr_toolkit.robots.generate_jaco2_urdf import DEFAULT_PATH
+from rr_toolkit.robots.generate_jaco2_urdf import main as generate_urdf
 
 import rr_toolkit
 from rr_toolkit import InvalidInputError, ModelFileError, Robot, UnknownNameError, load_robot
-from rr_toolkit.robots import jaco2 as jaco2_dh
-from rr_toolkit.robots.generate_jaco2_urdf import DEFAULT_PATH, main as generate_urdf
 
 ROBOTS = rr_toolkit.robot_names()
 # Central differences with step 1e-6 on functions with O(1) second derivatives: truncation
@@ -238,6 +239,8 @@ def test_malformed_xml(tmp_path) -> None:
 
 def test_xml_that_is_not_a_urdf(tmp_path) -> None:
     path = tmp_path / "odd.urdf"
-    path.write_text("<robot name='x'><joint name='j' type='revolute'><parent link='a'/></joint></robot>")
+    path.write_text(
+        "<robot name='x'><joint name='j' type='revolute'><parent link='a'/></joint></robot>"
+    )
     with pytest.raises(ModelFileError, match="Pinocchio cannot read"):
         Robot.from_urdf(path, "a")

@@ -140,3 +140,10 @@ RNN_CONVERGE_DIST = 1e-6
 #: RNN converge use on near_singular after its step cap: the error left off the slowest right
 #: singular direction of J (2.1e-5 measured at 20000 Euler steps; that mode itself needs > 5e5).
 RNN_NEAR_SINGULAR_FAST_MODES = 1e-4
+
+# --- tests/test_closed_loop.py ------------------------------------------------------------
+#: RNN track use in the closed loop, default RK4 with one 1 ms step per period (h/ε = 0.125):
+#: RK4 is not a convex combination, so u may overshoot a bound by the stage error; the bound in
+#: solvers/rnn.py is ν(h/ε)·max(ub − lb); 1e-6 rad/s leaves margin over what the chapter's three
+#: scenarios show (0 measured on regulation/square at 2 s).
+RNN_BOX_TOL_RAD_S = 1e-6

@@ -1,0 +1,246 @@
+"""The closed loop on short horizons: convergence, boundedness, Ω, V₃, logs, errors, fallback."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+from tolerances import RNN_BOX_TOL_RAD_S
+
+from rr_toolkit import InvalidInputError, RRToolkitError, UnknownNameError, load_robot
+from rr_toolkit.cli import main
+from rr_toolkit.controller import Controller, ControllerConfig
+from rr_toolkit.scenarios import Scenario, load_scenario, run_scenario
+from rr_toolkit.simulator import SimulationConfig, simulate
+from rr_toolkit.solver import get_solver
+from rr_toolkit.trajectories import (
+    FunctionTrajectory,
+    Waypoints,
+    chapter_square,
+    waypoints_from_csv,
+)
+
+SUMMARY_KEYS = {
+    "convergence_time_s",
+    "error_rms_last_half_m",
+    "error_max_last_half_m",
+    "peak_abs_error_after_transient_m",
+    "max_abs_u_rad_s",
+    "time_outside_omega_s",
+    "fallback_count",
+    "final_a_hat_m",
+    "median_step_time_us",
+    "p95_step_time_us",
+}
+
+
+def short(name: str, **overrides: object) -> Scenario:
+    return load_scenario(name).with_overrides(**{"duration_s": 2.0, **overrides})
+
+
+@pytest.mark.parametrize(("solver", "duration_s"), [("exact", 2.0), ("rnn", 10.0)])
+def test_regulation_converges(solver: str, duration_s: float) -> None:
+    """Below 1 mm and staying there, at the chapter's settings.
+
+    The RNN gets a longer horizon: at θ(0) the estimated Jacobian has σ_min ≈ 2.7e-3, and the
+    network's slowest mode has time constant ε/σ² (the root −σ² of s² + s + σ² = 0 in units of
+    1/ε), so with ε = 0.008 s it lags the exact solver by seconds (6.2 s measured over 20 s).
+    """
+    log, summary = run_scenario(short("regulation", duration_s=duration_s), solver)
+    assert summary["convergence_time_s"] is not None
+    assert summary["convergence_time_s"] < duration_s - 1.0
+    assert np.linalg.norm(log.e[-1]) < 1e-3
+
+
+def test_regulation_with_known_parameters_and_no_adaptation_goes_below_1_mm() -> None:
+    log, summary = run_scenario(short("regulation", a_hat0="true", adapt=False), "exact")
+    assert np.linalg.norm(log.e[-1]) < 1e-3
+    np.testing.assert_array_equal(log.a_hat[-1], load_robot("jaco2").true_parameters)
+
+
+@pytest.mark.parametrize(("solver", "fraction"), [("exact", 0.05), ("rnn", 1.0)])
+def test_circle_error_stays_bounded(solver: str, fraction: float) -> None:
+    """After 1 s, ‖e‖ stays below ``fraction`` of ‖e(0)‖ = 0.40 m.
+
+    The exact QP settles within 1 s to the model-error floor (≈ 6 mm measured).  The RNN at the
+    chapter's ε = 0.008 s does not settle in 2 s (its slow modes ε/σ² near the start
+    configuration, where σ_min(Ĵ) ≈ 2.7e-3): bounded is all that holds, and all that is asserted
+    (0.23 m max after 1 s measured; 20 s runs are in the reproduction report).
+    """
+    log, _ = run_scenario(short("circle"), solver)
+    norm = log.error_norm()
+    assert np.isfinite(norm).all()
+    assert norm[log.t >= 1.0].max() < fraction * norm[0]
+
+
+@pytest.mark.parametrize(
+    ("solver", "tol"), [("exact", 0.0), ("jmpi", 0.0), ("dls", 0.0), ("rnn", RNN_BOX_TOL_RAD_S)]
+)
+def test_box_never_violated(solver: str, tol: float) -> None:
+    for name in ("regulation", "square"):
+        log, summary = run_scenario(short(name), solver)
+        assert summary["max_box_violation_rad_s"] <= tol, name
+
+
+def test_lyapunov_v3_is_non_increasing_when_the_qp_is_solved_exactly() -> None:
+    """(2.28): V̇₃ = −k|e|² ≤ 0 when Ĵu = b₀ holds; checked cycle by cycle on feasible cycles.
+
+    The discrete loop holds u over each 1 ms period and adapts with explicit Euler, so V₃'s
+    increment is −k dt |e|² + O(dt²); on the smooth circle it must never increase.
+    """
+    scenario = short("circle", duration_s=3.0)
+    log, _ = run_scenario(scenario, "exact")
+    robot = scenario.build_robot()
+    v3 = log.lyapunov_v3(robot.true_parameters, np.full(robot.l, scenario.gamma))
+    feasible = ~log.fallback[:-1] & ~log.fallback[1:]
+    increments = np.diff(v3)[feasible]
+    assert feasible.sum() > 2000
+    assert increments.max() <= 1e-12
+    assert v3[-1] < 0.7 * v3[0]
+
+
+def test_infeasible_cycles_engage_and_count_the_fallback() -> None:
+    # At the start of regulation b₀ = 8 e(0) is out of reach inside the ±2 rad/s box.
+    log, summary = run_scenario(short("regulation"), "exact")
+    assert summary["fallback_count"] == int(log.fallback.sum()) > 0
+    assert log.fallback[0]
+    assert np.all(log.box_violation[log.fallback] == 0.0)
+    assert summary["status_counts"]["infeasible"] == summary["fallback_count"]
+
+
+@pytest.mark.parametrize("policy", ["task_scaling", "zero"])
+def test_fallback_policies_are_configurable(policy: str) -> None:
+    _, summary = run_scenario(short("regulation", fallback=policy, duration_s=0.03), "exact")
+    assert summary["fallback_count"] > 0 and summary["max_box_violation_rad_s"] == 0.0
+
+
+def test_the_rnn_never_uses_the_fallback() -> None:
+    _, summary = run_scenario(short("regulation", duration_s=0.5), "rnn")
+    assert summary["fallback_count"] == 0
+
+
+def test_csv_columns_and_summary_keys(tmp_path) -> None:
+    log, summary = run_scenario(short("square", duration_s=0.2), "exact")
+    assert SUMMARY_KEYS <= set(summary)
+    path = log.write_csv(tmp_path / "run.csv")
+    with path.open() as handle:
+        rows = list(csv.reader(handle))
+    assert rows[0] == log.columns()
+    assert len(rows) == 1 + log.cycles == 201
+    assert {"t_s", "u_6_rad_s", "a_hat_6_m", "status", "fallback", "step_time_us"} <= set(rows[0])
+    assert not list(tmp_path.glob(".*tmp"))
+
+
+def test_identical_seeds_give_identical_runs() -> None:
+    scenario = short("circle", duration_s=0.3, noise_std_m=1e-4, seed=3)
+    one, _ = run_scenario(scenario, "exact")
+    two, _ = run_scenario(scenario, "exact")
+    other, _ = run_scenario(scenario.with_overrides(seed=4), "exact")
+    np.testing.assert_array_equal(one.u, two.u)
+    np.testing.assert_array_equal(one.a_hat, two.a_hat)
+    assert not np.array_equal(one.u, other.u)
+
+
+def test_user_defined_callable_trajectory() -> None:
+    robot = load_robot("jaco2")
+    x0 = robot.position(robot.default_theta)
+
+    def line(t: float) -> tuple[np.ndarray, np.ndarray]:
+        v = np.array([0.0, 0.0, 0.05])
+        return x0 + v * t, v
+
+    controller = Controller(robot, get_solver("exact"), ControllerConfig(), robot.true_parameters)
+    log = simulate(
+        controller, FunctionTrajectory(line), robot.default_theta, SimulationConfig(duration_s=0.5)
+    )
+    assert log.cycles == 500 and log.error_norm().max() < 1e-3
+
+
+def test_waypoints_from_csv(tmp_path) -> None:
+    path = tmp_path / "wp.csv"
+    path.write_text("x,y,z,duration_s\n0.3,0.4,0.4,1.0\n0.3,0.35,0.4,1.0\n0.3,0.35,0.35,\n")
+    traj = waypoints_from_csv(path)
+    np.testing.assert_allclose(traj(0.5)[0], [0.3, 0.375, 0.4])
+    np.testing.assert_allclose(traj(5.0)[0], [0.3, 0.35, 0.35])
+    toml = tmp_path / "wp.toml"
+    toml.write_text(f'duration_s = 0.3\n[trajectory]\nkind = "csv"\npath = "{path}"\n')
+    _, summary = run_scenario(load_scenario(toml), "exact")
+    assert summary["cycles"] == 300
+
+
+def test_square_corners_at_quarter_periods() -> None:
+    square = chapter_square()
+    for i, corner in enumerate([(0.4, 0.3, 0.4), (0.3, 0.2, 0.2), (0.2, 0.3, 0.3)], start=1):
+        np.testing.assert_allclose(square(3.14 * i)[0], corner, atol=1e-12)
+
+
+# --------------------------------------------------------------------------------- errors
+def test_nan_in_a_trajectory_is_a_clear_error() -> None:
+    robot = load_robot("jaco2")
+    bad = FunctionTrajectory(lambda t: ([0.3, float("nan"), 0.4], [0, 0, 0]))
+    controller = Controller(robot, get_solver("exact"))
+    with pytest.raises(InvalidInputError, match="x_d at t=0"):
+        simulate(controller, bad, robot.default_theta, SimulationConfig(duration_s=0.1))
+
+
+@pytest.mark.parametrize(
+    ("text", "error", "message"),
+    [
+        ("duration_s = [", InvalidInputError, "not valid TOML"),
+        ("durations = 3\n", UnknownNameError, "unknown scenario key 'durations'"),
+        ('[trajectory]\nkind = "spiral"\n', UnknownNameError, "trajectory kind 'spiral'"),
+        (
+            '[trajectory]\nkind = "circle"\ncenter = [0.3, 0.3, 0.3]\n',
+            InvalidInputError,
+            "radius_m",
+        ),
+        ('[trajectory]\nkind = "fixed"\npoint = [0.3, 0.4]\n', InvalidInputError, "3 entries"),
+        ('fallback = "pray"\n', UnknownNameError, "box_least_squares"),
+    ],
+)
+def test_bad_scenario_files(tmp_path, text: str, error: type, message: str) -> None:
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(error, match=message):
+        scenario = load_scenario(path)
+        scenario.controller_config()
+
+
+def test_unknown_scenario_and_solver() -> None:
+    with pytest.raises(UnknownNameError, match="circle, regulation, square"):
+        load_scenario("figure8")
+    with pytest.raises(UnknownNameError, match="unknown solver 'osq'"):
+        run_scenario(short("regulation"), "osq")
+
+
+def test_waypoints_validate() -> None:
+    with pytest.raises(InvalidInputError, match="durations"):
+        Waypoints(np.zeros((3, 3)), np.array([1.0, -1.0, 1.0]))
+
+
+def test_simulate_cli_writes_csv_and_prints_summary(tmp_path, capsys) -> None:
+    out = tmp_path / "run.csv"
+    argv = [
+        "simulate",
+        "--scenario",
+        "regulation",
+        "--solver",
+        "exact",
+        "--duration",
+        "0.2",
+        "--no-adapt",
+        "--out",
+        str(out),
+    ]
+    assert main(argv) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert SUMMARY_KEYS <= set(summary) and out.is_file()
+    assert summary["adapt"] is False
+
+
+def test_simulate_cli_reports_errors(capsys) -> None:
+    assert main(["simulate", "--solver", "nope", "--duration", "0.1"]) == 2
+    assert "unknown solver 'nope'" in capsys.readouterr().err
+    assert issubclass(UnknownNameError, RRToolkitError)
