@@ -157,7 +157,15 @@ class Controller:
             v = np.full(robot.n, float(cfg.speed_limit_rad_s))
             self.speed_limits = Limits(-v, v)
         self.joint_limits = robot.joint_limits if cfg.alpha is not None else None
+        # Without angle limits Ω is the same every period: build it once, read-only.
+        self._fixed_box: tuple[np.ndarray, np.ndarray] | None = None
+        if self.joint_limits is None:
+            lb, ub = velocity_box(robot.default_theta, self.speed_limits)
+            lb.flags.writeable = False
+            ub.flags.writeable = False
+            self._fixed_box = (lb, ub)
         self._fallback = FALLBACK_POLICIES[cfg.fallback]
+        self._dt_gamma = cfg.dt_s * self.gamma
         self._is_rnn = getattr(solver, "continuous", False)
         self.fallback_count = 0
         self.cycles = 0
@@ -180,8 +188,11 @@ class Controller:
             b0 = xd_dot + cfg.k * e
         else:
             b0 = xd_dot + cfg.k * np.abs(e) ** cfg.rho * np.sign(e)
-        J_hat = self.estimate.jacobian(theta).copy()
-        lb, ub = velocity_box(theta, self.speed_limits, self.joint_limits, cfg.alpha)
+        J_hat = self.estimate.jacobian(theta)  # a fresh array from Pinocchio each call
+        if self._fixed_box is not None:
+            lb, ub = self._fixed_box
+        else:
+            lb, ub = velocity_box(theta, self.speed_limits, self.joint_limits, cfg.alpha)
         return VelocityQP.trusted(J_hat, b0, lb, ub)
 
     def step(
@@ -199,8 +210,8 @@ class Controller:
             fallback = True
             self.fallback_count += 1
         if self.config.adapt:
-            Y = self.robot.regressor_unchecked(theta, u)
-            self.a_hat -= self.config.dt_s * self.gamma * (Y.T @ e)
+            yte = self.robot.regressor_transpose_times(theta, u, e)  # Y(θ, u)ᵀ e
+            self.a_hat -= self._dt_gamma * yte
             self.estimate.set_parameters(self.a_hat)
         self.cycles += 1
         elapsed = time.perf_counter() - start

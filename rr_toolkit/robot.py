@@ -74,38 +74,55 @@ def _read_urdf(path: Path, locked_joints: tuple[str, ...]) -> pin.Model:
 
 
 class _AngleMap:
-    """Maps plain joint angles θ (length nv) to Pinocchio's configuration q (length nq).
+    """Maps plain joint angles θ (length n) to Pinocchio's configuration q (length nq).
 
     Revolute/prismatic joints copy θ; continuous joints (``nq = 2``, ``nv = 1``) take
-    ``(cos θ, sin θ)``.  Built once per model; ``q`` is a reused buffer.
+    ``(cos θ, sin θ)``.  ``joints`` lists the joint ids that θ drives, in θ's order (default:
+    every joint); the others stay at their neutral value.  Built once per model; ``q`` is a
+    reused buffer, and when θ's continuous joints sit at evenly spaced q indices (every joint
+    continuous, as on jaco2) the map is two ufunc calls writing through strided views.
     """
 
-    def __init__(self, model: pin.Model) -> None:
-        plain_q, plain_v, cont_q, cont_v = [], [], [], []
-        for joint in model.joints[1:]:
-            if joint.nq == joint.nv:
-                plain_q.extend(range(joint.idx_q, joint.idx_q + joint.nq))
-                plain_v.extend(range(joint.idx_v, joint.idx_v + joint.nv))
+    def __init__(self, model: pin.Model, joints: list[int] | None = None) -> None:
+        joints = list(range(1, model.njoints)) if joints is None else joints
+        plain_q, plain_t, cont_q, cont_t = [], [], [], []
+        for t_index, jid in enumerate(joints):
+            joint = model.joints[jid]
+            if joint.nq == joint.nv == 1:
+                plain_q.append(joint.idx_q)
+                plain_t.append(t_index)
             elif joint.nq == 2 and joint.nv == 1:
                 cont_q.append(joint.idx_q)
-                cont_v.append(joint.idx_v)
+                cont_t.append(t_index)
             else:
                 raise ModelFileError(
                     f"joint {joint.shortname()} (nq={joint.nq}, nv={joint.nv}) is not supported: "
-                    "rr-toolkit handles revolute, prismatic and continuous joints"
+                    "rr-toolkit handles 1-DOF revolute, prismatic and continuous joints"
                 )
         self.plain_q = np.array(plain_q, dtype=int)
-        self.plain_v = np.array(plain_v, dtype=int)
+        self.plain_v = np.array(plain_t, dtype=int)
         self.cos_q = np.array(cont_q, dtype=int)
         self.sin_q = self.cos_q + 1
-        self.cont_v = np.array(cont_v, dtype=int)
-        self.continuous = np.zeros(model.nv, dtype=bool)
-        self.continuous[self.cont_v] = True
+        self.cont_v = np.array(cont_t, dtype=int)
         self.q = pin.neutral(model)
+        self._cos_view = self._sin_view = None
+        n = len(joints)
+        if not plain_q and cont_t == list(range(n)) and n > 0:
+            steps = np.diff(self.cos_q)
+            if n == 1 or np.all(steps == steps[0]):
+                stride = int(steps[0]) if n > 1 else 2
+                start = int(self.cos_q[0])
+                self._cos_view = self.q[start : start + stride * n : stride]
+                self._sin_view = self.q[start + 1 : start + 1 + stride * n : stride]
 
     def __call__(self, theta: np.ndarray) -> np.ndarray:
         q = self.q
-        q[self.plain_q] = theta[self.plain_v]
+        if self._cos_view is not None:
+            np.cos(theta, out=self._cos_view)
+            np.sin(theta, out=self._sin_view)
+            return q
+        if self.plain_q.size:
+            q[self.plain_q] = theta[self.plain_v]
         if self.cont_v.size:
             angles = theta[self.cont_v]
             q[self.cos_q] = np.cos(angles)
@@ -138,6 +155,17 @@ class KinematicModel:
         self._frame_id = frame_id
         self._slots = slots
         self._angles = _AngleMap(model)
+        # Views into the placements' translation vectors (Pinocchio returns references), so
+        # writing a parameter is one scalar store, not two binding look-ups.
+        self._targets = [
+            (
+                model.frames[slot.index].placement.translation
+                if slot.is_frame
+                else model.jointPlacements[slot.index].translation,
+                slot.axis,
+            )
+            for slot in slots
+        ]
         self._params = np.empty(len(slots))
         self.set_parameters(params)
 
@@ -153,12 +181,8 @@ class KinematicModel:
 
     def set_parameters(self, params: np.ndarray) -> None:
         """Write ``params`` [m] into the placements (unchecked: callers validate)."""
-        model = self._model
-        for slot, value in zip(self._slots, params, strict=True):
-            if slot.is_frame:
-                model.frames[slot.index].placement.translation[slot.axis] = value
-            else:
-                model.jointPlacements[slot.index].translation[slot.axis] = value
+        for (translation, axis), value in zip(self._targets, params.tolist(), strict=True):
+            translation[axis] = value
         self._params[:] = params
 
     def position(self, theta: np.ndarray) -> np.ndarray:
@@ -175,8 +199,14 @@ class KinematicModel:
         return x, jac
 
     def jacobian(self, theta: np.ndarray) -> np.ndarray:
-        """(3, n) position Jacobian [m/rad] in the base frame (unchecked θ)."""
-        return self.position_and_jacobian(theta)[1]
+        """(3, n) position Jacobian [m/rad] in the base frame (unchecked θ; a fresh array).
+
+        ``getFrameJacobian`` composes the frame's placement with its parent joint's itself, so
+        no ``updateFramePlacement`` is needed here.
+        """
+        model, data = self._model, self._data
+        pin.computeJointJacobians(model, data, self._angles(theta))
+        return pin.getFrameJacobian(model, data, self._frame_id, pin.LOCAL_WORLD_ALIGNED)[:3]
 
     def joint_positions(self, theta: np.ndarray) -> np.ndarray:
         """World positions of the base, every joint and the end effector, shape (n + 2, 3) [m]."""
@@ -186,14 +216,15 @@ class KinematicModel:
 
 
 class _Regressor:
-    """Fast Y(θ, u): one Pinocchio Jacobian pass on a model with a prismatic joint per parameter.
+    """Fast Y(θ, u): one Pinocchio call on a model with a prismatic joint per parameter.
 
     The augmented model inserts, before each joint that carries parameters (and after the
     end-effector frame's parent joint), prismatic joints along the parent frame's axes with
-    identity placements.  At zero prismatic displacement it has the base model's kinematics, and
-    its world Jacobian gives, for parameter ``c``, the direction ``R_p e_j`` (the prismatic column,
-    linear part) and the revolute columns whose cumulative sum is ``ω_p``.  So Y is a masked
-    matrix product and one vectorised cross product, no per-joint Python loop.
+    identity placements; held at zero displacement it has the base model's kinematics.  The
+    world-frame Jacobian column of the prismatic joint of parameter ``c`` is ``[R_p e_j; 0]``,
+    and its time derivative under ``θ̇ = u`` is ``[ω_p × R_p e_j; 0]`` — exactly column ``c`` of
+    Y.  So ``computeJointJacobiansTimeVariation`` gives the whole regressor in one call (its
+    ``dJ``), with no per-joint Python loop; :meth:`transpose_times` gives ``Yᵀe`` directly.
     """
 
     def __init__(self, base: pin.Model, slots: tuple[_Slot, ...]) -> None:
@@ -221,35 +252,28 @@ class _Regressor:
                 parent, base.joints[jid], base.jointPlacements[jid], base.names[jid]
             )
             add_prismatic(new_id[jid], after_joint.get(jid, []))
-        base_v = {new_id[jid]: base.joints[jid].idx_v for jid in range(1, base.njoints)}
+        base_joints = [new_id[jid] for jid in range(1, base.njoints)]
         self._model = aug
         self._data = aug.createData()
-        self._angles = _AngleMap(aug)
-        self._theta_aug = np.zeros(aug.nv)
-        self._revolute_v = np.array(
-            [aug.joints[new_id[jid]].idx_v for jid in range(1, base.njoints)], dtype=int
-        )
+        self._angles = _AngleMap(aug, base_joints)
+        self._v = np.zeros(aug.nv)
+        self._base_v = np.array([aug.joints[j].idx_v for j in base_joints], dtype=int)
         self._param_v = np.array([aug.joints[j].idx_v for j in param_joint], dtype=int)
-        # support[k, c] = 1 when base joint k (velocity index) moves the body of parameter c.
-        support = np.zeros((base.nv, len(slots)))
-        for c, joint in enumerate(param_joint):
-            for ancestor in aug.supports[joint]:
-                if ancestor in base_v:
-                    support[base_v[ancestor], c] = 1.0
-        self._support = support
-        self._y = np.empty((3, len(slots)))
+
+    def _dJ(self, theta: np.ndarray, u: np.ndarray) -> np.ndarray:
+        self._v[self._base_v] = u
+        pin.computeJointJacobiansTimeVariation(
+            self._model, self._data, self._angles(theta), self._v
+        )
+        return self._data.dJ
 
     def __call__(self, theta: np.ndarray, u: np.ndarray) -> np.ndarray:
-        theta_aug = self._theta_aug
-        theta_aug[self._revolute_v] = theta
-        jac = pin.computeJointJacobians(self._model, self._data, self._angles(theta_aug))
-        direction = jac[:3, self._param_v]  # R_p e_j, shape (3, l)
-        omega = (jac[3:, self._revolute_v] * u) @ self._support  # ω_p, shape (3, l)
-        y = self._y
-        y[0] = omega[1] * direction[2] - omega[2] * direction[1]
-        y[1] = omega[2] * direction[0] - omega[0] * direction[2]
-        y[2] = omega[0] * direction[1] - omega[1] * direction[0]
-        return y.copy()
+        """Y(θ, u), shape (3, l) (a new array)."""
+        return self._dJ(theta, u)[:3, self._param_v]
+
+    def transpose_times(self, theta: np.ndarray, u: np.ndarray, e: np.ndarray) -> np.ndarray:
+        """``Y(θ, u)ᵀ e``, shape (l,), without forming Y: what the adaptation law (2.9) needs."""
+        return (e @ self._dJ(theta, u)[:3])[self._param_v]
 
 
 def _resolve_slots(
@@ -456,6 +480,12 @@ class Robot:
     def regressor_unchecked(self, theta: np.ndarray, u: np.ndarray) -> np.ndarray:
         """:meth:`regressor` without argument checks, for per-cycle use by the controller."""
         return self._regressor(theta, u)
+
+    def regressor_transpose_times(
+        self, theta: np.ndarray, u: np.ndarray, e: np.ndarray
+    ) -> np.ndarray:
+        """``Y(θ, u)ᵀ e`` (unchecked), shape (l,): the adaptation law's (2.9) input."""
+        return self._regressor.transpose_times(theta, u, e)
 
     def regressor_reference(self, theta: object, u: object) -> np.ndarray:
         """Y(θ, u) the slow, obvious way: body velocities from Pinocchio, one column at a time.

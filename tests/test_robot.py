@@ -244,3 +244,27 @@ def test_xml_that_is_not_a_urdf(tmp_path) -> None:
     )
     with pytest.raises(ModelFileError, match="Pinocchio cannot read"):
         Robot.from_urdf(path, "a")
+
+
+def test_regressor_transpose_times_is_y_transpose_e(robot: Robot) -> None:
+    rng = np.random.default_rng(9)
+    for _ in range(20):
+        theta, u, e = random_theta(robot, rng), rng.normal(size=robot.n), rng.normal(size=3)
+        np.testing.assert_allclose(
+            robot.regressor_transpose_times(theta, u, e),
+            robot.regressor(theta, u).T @ e,
+            atol=EXACT_TOL,
+            rtol=0,
+        )
+
+
+def test_buffers_do_not_leak_between_robots_and_sizes() -> None:
+    """Reused q/v buffers: interleaving robots and configurations changes no answer."""
+    rng = np.random.default_rng(10)
+    robots = [load_robot(name) for name in ROBOTS]
+    cases = [(r, random_theta(r, rng), rng.normal(size=r.n)) for r in robots for _ in range(5)]
+    first = [(r.jacobian(t), r.regressor(t, u), r.position(t)) for r, t, u in cases]
+    for (r, t, u), (J, Y, x) in zip(reversed(cases), reversed(first), strict=True):
+        np.testing.assert_array_equal(r.jacobian(t), J)
+        np.testing.assert_array_equal(r.regressor(t, u), Y)
+        np.testing.assert_array_equal(r.position(t), x)
