@@ -1,0 +1,441 @@
+"""Robustness: how each controller holds up as the model gets worse.
+
+Question: with the plant's kinematics different from the controller's model, how fast does each
+controller (every solver of (2.10) plus the JMPI/DLS baselines, all inside the same closed loop
+(2.6)/(2.9)/(2.10)) still converge, how small does the error get, how often does the fallback
+fire, does the command stay in Ω — and does the adaptation (2.9) move â toward the true a, in
+the part of a the run can identify at all?
+
+The parameter error is swept two ways (``case`` column):
+
+* ``chapter`` — the chapter's case: plant = the true JACO2 lengths, â(0) = a⁰ =
+  [0.25, 0.2, 0, −0.2, −0.1, −0.2] m (‖â(0) − a‖ ≈ 0.21 m, mostly a₂: 0.2 vs 0.41 m).
+* ``perturbed`` — manufacturing error: the plant's joint-placement translations are drawn as
+  URDF value + N(0, σ²) per parameter (:meth:`Robot.perturbed`, seed = ``seed``), and â(0) is
+  the URDF value — the controller believes the data sheet.  For the ``jaco2`` the URDF carries
+  the DH table of SPEC §2 (the chapter's *true* lengths), so â(0) = [0.2755, 0.41, −0.0098,
+  −0.2502, −0.0858, −0.2116] m and **not** the robot's ``nominal`` set a⁰ (that is the
+  ``chapter`` case).  σ = 0 is therefore "true parameters known" (one row, no seeds).
+
+Task: the chapter's regulation to x_d = [0.3, 0.4, 0.4] m from θ(0) = [0.5, 0, 1.5, 0, 0, 0]
+rad (``--scenario`` picks another built-in), everything else the chapter's set-up (k = 8,
+Γ = 0.5 I, Ω = [−2, 2]⁶ rad/s, ε = 0.008 s, dt = 1 ms), one fallback policy
+(``box_least_squares``) for every discrete solver.  **Run length: 6 s** in the full form (the
+chapter runs 20 s): the discrete solvers converge in < 1 s, the RNN at ε = 0.008 s with â(0) =
+URDF in ≈ 2.5 s; in the ``chapter`` case its slow mode (time constant ≈ ε/σ², σ_min(Ĵ(θ(0)))
+≈ 2.7e-3) keeps it from converging until ≈ 6 s, so 6 s is the shortest run that shows it and
+keeps the full study (82 plants × 2 adaptation settings × 7 controllers) near 10 minutes on 2
+workers.  Sigmas 0, 2, 5, 10, 20 mm with 20 seeds each.
+
+**Identifiable part.**  The adaptation (2.9) can only learn the directions of a that the
+regressor excites along the run: â̇ = −Γ Yᵀe lies in the row space of the stacked
+Y(θ_k, u_k).  The study stacks Y(θ_k, u_k) over every ``REGRESSOR_EVERY``-th cycle (10 ms), takes
+its SVD, keeps the right singular vectors with singular value ≥ ``RANK_RTOL`` × the largest
+(10⁻³), and projects with P onto their span.  ``a_err_proj_initial_m`` = ‖P(â(0) − a)‖,
+``a_err_proj_final_m`` = ‖P(â(T) − a)‖; ``moved_toward_a`` is True when the final one is
+smaller (so always False without adaptation, and False when there was no error to remove).
+d1's column of Y is identically zero (SPEC §1), so d1 is never in the span.
+
+Columns (one row per case × σ × seed × solver × adaptation; ``_s`` seconds, ``_m`` metres,
+``_rad_s`` rad/s, ``_us`` microseconds):
+
+* ``run_key``, ``status`` (``ok``, ``diverged`` — the state went non-finite — or ``error``),
+  ``message`` (the exception of an ``error`` row).
+* ``case``, ``scenario``, ``solver``, ``adapt`` (adaptation (2.9) on/off), ``sigma_m`` (σ of
+  the perturbation; empty in the ``chapter`` case), ``seed`` (perturbation seed), ``duration_s``.
+* ``a_err_initial_m`` ‖â(0) − a‖, ``a_err_final_m`` ‖â(T) − a‖.
+* ``convergence_time_s``: first time after which ‖e‖ stays < 1 mm to the end (empty if never);
+  ``converged``: it exists.
+* ``final_error_m`` ‖e(T)‖; ``error_rms_m`` RMS of ‖e‖ over the whole run;
+  ``error_rms_last_half_m`` over t ≥ T/2; ``error_max_last_half_m``.
+* ``fallback_count``: cycles whose QP the solver could not solve (the fallback replaced u).
+* ``max_box_violation_rad_s``: max over the run of the distance of the applied u outside Ω.
+* ``identifiable_rank``, ``a_err_proj_initial_m``, ``a_err_proj_final_m``, ``moved_toward_a``:
+  see above.
+* ``median_solve_time_us``: median solver time per control period; ``wall_time_s`` of the run.
+
+Also written next to the CSV: ``<stem>.md`` (medians per solver × adaptation × σ) and
+``<stem>.png`` (final error and convergence time against σ).
+
+Run: ``python studies/robustness.py --workers 2 --out results/robustness.csv``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rr_toolkit.reporting import markdown_table
+from rr_toolkit.robot import load_robot
+from rr_toolkit.scenarios import load_scenario, run_scenario
+from rr_toolkit.simulator import SimulationLog
+from rr_toolkit.sweep import Sweep, add_study_arguments, run_sweep
+
+DEFAULT_SOLVERS = ("exact", "rnn", "osqp", "proxsuite", "qpsolvers:daqp", "jmpi", "dls")
+QUICK_SOLVERS = ("exact", "rnn", "jmpi")
+SIGMAS_MM = (0.0, 2.0, 5.0, 10.0, 20.0)
+QUICK_SIGMAS_MM = (0.0, 10.0)
+SEEDS = 20
+DURATION_S = 6.0
+QUICK_DURATION_S = 1.5
+#: Regressor rows are sampled every this many control cycles for the identifiable subspace.
+REGRESSOR_EVERY = 10
+#: Singular values of the stacked regressor below this fraction of the largest are "not excited".
+RANK_RTOL = 1e-3
+#: ‖e‖ threshold of the convergence time [m].
+CONVERGENCE_THRESHOLD_M = 1e-3
+
+
+@dataclass(frozen=True)
+class Config:
+    """One closed-loop run of the sweep (everything the worker needs to rebuild it)."""
+
+    case: str  # "chapter" | "perturbed"
+    scenario: str
+    solver: str
+    adapt: bool
+    sigma_m: float
+    seed: int
+    duration_s: float
+    robot: str = "jaco2"
+
+
+@dataclass
+class Row:
+    """One run's measurements (see the module docstring for every column)."""
+
+    run_key: str
+    status: str
+    message: str
+    case: str
+    scenario: str
+    solver: str
+    adapt: bool
+    sigma_m: float
+    seed: int
+    duration_s: float
+    a_err_initial_m: float
+    a_err_final_m: float
+    convergence_time_s: float
+    converged: bool
+    final_error_m: float
+    error_rms_m: float
+    error_rms_last_half_m: float
+    error_max_last_half_m: float
+    fallback_count: int
+    max_box_violation_rad_s: float
+    identifiable_rank: int
+    a_err_proj_initial_m: float
+    a_err_proj_final_m: float
+    moved_toward_a: bool
+    median_solve_time_us: float
+    wall_time_s: float
+
+
+def run_key(config: Config) -> str:
+    """Unique key of a configuration (the CSV's first column)."""
+    sigma = "nan" if math.isnan(config.sigma_m) else f"{config.sigma_m * 1e3:g}mm"
+    adapt = "adapt" if config.adapt else "fixed"
+    return (
+        f"{config.case}/{config.scenario}/{config.robot}/sigma={sigma}/seed={config.seed}/"
+        f"{config.solver}/{adapt}/T={config.duration_s:g}"
+    )
+
+
+def configurations(
+    solvers: Sequence[str],
+    sigmas_m: Sequence[float],
+    seeds: int,
+    base_seed: int,
+    duration_s: float,
+    scenario: str = "regulation",
+    robot: str = "jaco2",
+) -> list[Config]:
+    """The grid: the chapter's case, then σ × seeds (σ = 0 once), × solvers × adaptation."""
+    plants: list[tuple[str, float, int]] = [("chapter", math.nan, base_seed)]
+    for sigma in sigmas_m:
+        if sigma == 0:
+            plants.append(("perturbed", 0.0, base_seed))
+        else:
+            plants += [("perturbed", float(sigma), base_seed + i) for i in range(seeds)]
+    return [
+        Config(case, scenario, solver, adapt, sigma, seed, duration_s, robot)
+        for case, sigma, seed in plants
+        for solver in solvers
+        for adapt in (True, False)
+    ]
+
+
+def identifiable_projector(log: SimulationLog, regressor: Any) -> tuple[np.ndarray, int]:
+    """P onto the row space of the stacked Y(θ_k, u_k) (every ``REGRESSOR_EVERY``-th cycle)."""
+    cycles = range(0, log.cycles, REGRESSOR_EVERY)
+    stacked = np.vstack([regressor(log.theta[k], log.u[k]) for k in cycles])
+    _, sv, vt = np.linalg.svd(stacked, full_matrices=False)
+    if sv.size == 0 or sv[0] == 0.0:
+        return np.zeros((vt.shape[1], vt.shape[1])), 0
+    basis = vt[sv >= RANK_RTOL * sv[0]]
+    return basis.T @ basis, int(basis.shape[0])
+
+
+def _nan(value: Any) -> float:
+    return math.nan if value is None else float(value)
+
+
+def run_one(config: Config) -> Row:
+    """Run one configuration and measure it (module-level: picklable for worker processes)."""
+    robot = load_robot(config.robot)
+    scenario = load_scenario(config.scenario).with_overrides(
+        robot=config.robot, adapt=config.adapt, duration_s=config.duration_s
+    )
+    if config.case == "chapter":
+        scenario = scenario.with_overrides(a_hat0="nominal", plant_params="true")
+    else:
+        scenario = scenario.with_overrides(
+            a_hat0=robot.urdf_parameters.tolist(),
+            perturb_sigma_m=config.sigma_m,
+            perturb_seed=config.seed,
+        )
+    start = time.perf_counter()
+    log, summary = run_scenario(scenario, config.solver)
+    wall = time.perf_counter() - start
+    a_true = np.asarray(summary["true_parameters_m"])
+    # log.a_hat[k] is â after cycle k's update; â(0) is the configured start.
+    a0 = (
+        robot.parameter_set("nominal") if config.case == "chapter" else robot.urdf_parameters.copy()
+    )
+    a_final = log.a_hat[-1] if log.cycles else a0
+    projector, rank = identifiable_projector(log, robot.regressor)
+    proj0 = float(np.linalg.norm(projector @ (a0 - a_true)))
+    proj_t = float(np.linalg.norm(projector @ (a_final - a_true)))
+    norm = log.error_norm()
+    conv = summary["convergence_time_s"]
+    return Row(
+        run_key="",
+        status="diverged" if summary["diverged"] else "ok",
+        message="",
+        case=config.case,
+        scenario=config.scenario,
+        solver=config.solver,
+        adapt=config.adapt,
+        sigma_m=config.sigma_m,
+        seed=config.seed,
+        duration_s=config.duration_s,
+        a_err_initial_m=float(np.linalg.norm(a0 - a_true)),
+        a_err_final_m=float(np.linalg.norm(a_final - a_true)),
+        convergence_time_s=_nan(conv),
+        converged=conv is not None and not summary["diverged"],
+        final_error_m=float(norm[-1]) if norm.size else math.nan,
+        error_rms_m=float(np.sqrt(np.mean(norm**2))) if norm.size else math.nan,
+        error_rms_last_half_m=_nan(summary["error_rms_last_half_m"]),
+        error_max_last_half_m=_nan(summary["error_max_last_half_m"]),
+        fallback_count=int(summary["fallback_count"]),
+        max_box_violation_rad_s=_nan(summary["max_box_violation_rad_s"]),
+        identifiable_rank=rank,
+        a_err_proj_initial_m=proj0,
+        a_err_proj_final_m=proj_t,
+        moved_toward_a=proj_t < proj0,
+        median_solve_time_us=_nan(summary["median_solve_time_us"]),
+        wall_time_s=wall,
+    )
+
+
+def error_row(config: Config, key: str, message: str) -> Row:
+    """The row of a run that raised: status ``error``, the message, measurements empty."""
+    values: dict[str, Any] = {f.name: math.nan for f in dataclasses.fields(Row)}
+    values.update(
+        run_key=key,
+        status="error",
+        message=message,
+        case=config.case,
+        scenario=config.scenario,
+        solver=config.solver,
+        adapt=config.adapt,
+        sigma_m=config.sigma_m,
+        seed=config.seed,
+        duration_s=config.duration_s,
+        converged=False,
+        fallback_count=0,
+        identifiable_rank=0,
+        moved_toward_a=False,
+    )
+    return Row(**values)
+
+
+# ------------------------------------------------------------------------------ the writer
+@dataclass
+class SummaryRow:
+    """Medians over seeds of one case × σ × solver × adaptation (the Markdown table)."""
+
+    case: str
+    sigma_mm: str
+    solver: str
+    adapt: bool
+    runs: int
+    converged_fraction: float
+    median_convergence_time_s: float
+    median_final_error_m: float
+    median_error_rms_last_half_m: float
+    median_fallback_count: float
+    max_box_violation_rad_s: float
+    moved_toward_a_fraction: float
+    median_proj_ratio: float
+
+
+def _float(value: str) -> float:
+    return math.nan if value in ("", "None") else float(value)
+
+
+def _median(values: list[float]) -> float:
+    finite = [v for v in values if not math.isnan(v)]
+    return float(np.median(finite)) if finite else math.nan
+
+
+def summarise(rows: Sequence[dict[str, str]]) -> Iterator[SummaryRow]:
+    """Group the CSV rows by case × σ × solver × adaptation, in first-seen order."""
+    groups: dict[tuple[str, str, str, str], list[dict[str, str]]] = {}
+    for row in rows:
+        sigma = "" if row["sigma_m"] in ("", "nan") else f"{float(row['sigma_m']) * 1e3:g}"
+        groups.setdefault((row["case"], sigma, row["solver"], row["adapt"]), []).append(row)
+    for (case, sigma, solver, adapt), members in groups.items():
+        ok = [r for r in members if r["status"] != "error"]
+        ratios = [
+            _float(r["a_err_proj_final_m"]) / _float(r["a_err_proj_initial_m"])
+            for r in ok
+            if _float(r["a_err_proj_initial_m"]) > 0
+        ]
+        yield SummaryRow(
+            case=case,
+            sigma_mm=sigma,
+            solver=solver,
+            adapt=adapt == "True",
+            runs=len(members),
+            converged_fraction=sum(r["converged"] == "True" for r in ok) / max(1, len(members)),
+            median_convergence_time_s=_median([_float(r["convergence_time_s"]) for r in ok]),
+            median_final_error_m=_median([_float(r["final_error_m"]) for r in ok]),
+            median_error_rms_last_half_m=_median([_float(r["error_rms_last_half_m"]) for r in ok]),
+            median_fallback_count=_median([_float(r["fallback_count"]) for r in ok]),
+            max_box_violation_rad_s=max(
+                (_float(r["max_box_violation_rad_s"]) for r in ok), default=math.nan
+            ),
+            moved_toward_a_fraction=sum(r["moved_toward_a"] == "True" for r in ok)
+            / max(1, len(ok)),
+            median_proj_ratio=_median(ratios),
+        )
+
+
+def write_report(out: Path, rows: Sequence[dict[str, str]], duration_s: float) -> Path:
+    """``<stem>.md`` next to the CSV: the medians table, errors, the figure."""
+    table = list(summarise(rows))
+    errors = [r for r in rows if r["status"] == "error"]
+    lines = [
+        "# Robustness: each controller as the model gets worse",
+        "",
+        f"Regulation-style closed loop of {duration_s:g} s per run (see the study's docstring "
+        "for the set-up). `case = chapter`: â(0) = a⁰ against the true JACO2; `perturbed`: "
+        "plant = URDF + N(0, σ²) per parameter, â(0) = URDF. Medians over seeds; "
+        "`median_proj_ratio` = median of ‖P(â(T) − a)‖ / ‖P(â(0) − a)‖ in the identifiable "
+        "subspace (< 1: the adaptation moved â toward a there).",
+        "",
+        markdown_table(
+            table,
+            [
+                "case",
+                "sigma_mm",
+                "solver",
+                "adapt",
+                "runs",
+                "converged_fraction",
+                "median_convergence_time_s",
+                "median_final_error_m",
+                "median_error_rms_last_half_m",
+                "median_fallback_count",
+                "max_box_violation_rad_s",
+                "moved_toward_a_fraction",
+                "median_proj_ratio",
+            ],
+        ),
+        "",
+        f"{len(rows)} runs, {len(errors)} failed.",
+    ]
+    for row in errors[:20]:
+        lines.append(f"- `{row['run_key']}`: {row['message']}")
+    lines += ["", f"![robustness]({out.with_suffix('.png').name})", ""]
+    path = out.with_suffix(".md")
+    path.write_text("\n".join(lines), encoding="utf-8")
+    return path
+
+
+def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
+    """``<stem>.png``: median final error and convergence time against σ, per solver."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    table = [r for r in summarise(rows) if r.case == "perturbed"]
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
+    for col, adapt in enumerate((True, False)):
+        for solver in dict.fromkeys(r.solver for r in table):
+            mine = [r for r in table if r.solver == solver and r.adapt == adapt]
+            sigma = [float(r.sigma_mm) for r in mine]
+            axes[0, col].plot(sigma, [r.median_final_error_m for r in mine], "o-", label=solver)
+            axes[1, col].plot(sigma, [r.median_convergence_time_s for r in mine], "o-")
+        axes[0, col].set_title(f"adaptation {'on' if adapt else 'off'}")
+        axes[0, col].set_yscale("symlog", linthresh=1e-9)
+        axes[1, col].set_xlabel("σ of the joint-placement perturbation [mm]")
+    axes[0, 0].set_ylabel("median final ‖e‖ [m]")
+    axes[1, 0].set_ylabel("median convergence time [s]")
+    axes[0, 0].legend(fontsize=8)
+    fig.tight_layout()
+    path = out.with_suffix(".png")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """CLI: run the sweep into ``--out`` (CSV), then write the Markdown summary and figure."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    add_study_arguments(parser, "results/robustness.csv")
+    parser.add_argument("--solvers", nargs="+", help=f"default: {' '.join(DEFAULT_SOLVERS)}")
+    parser.add_argument(
+        "--sigmas-mm", nargs="+", type=float, help="σ values [mm] (default 0 2 5 10 20)"
+    )
+    parser.add_argument("--seeds", type=int, help=f"seeds per σ > 0 (default {SEEDS})")
+    parser.add_argument("--duration", type=float, help=f"run length [s] (default {DURATION_S})")
+    parser.add_argument("--scenario", default="regulation", help="built-in scenario (regulation)")
+    args = parser.parse_args(argv)
+    quick = args.quick
+    solvers = args.solvers or (QUICK_SOLVERS if quick else DEFAULT_SOLVERS)
+    sigmas = [s * 1e-3 for s in (args.sigmas_mm or (QUICK_SIGMAS_MM if quick else SIGMAS_MM))]
+    seeds = args.seeds or (1 if quick else SEEDS)
+    duration = args.duration or (QUICK_DURATION_S if quick else DURATION_S)
+    configs = configurations(solvers, sigmas, seeds, args.seed, duration, args.scenario)
+    sweep = Sweep(run_one, configs, run_key, Row, error_row)
+    start = time.perf_counter()
+    rows = run_sweep(
+        sweep,
+        args.out,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        resume=args.resume,
+        progress=not args.no_progress,
+    )
+    report = write_report(args.out, rows, duration)
+    plot(args.out, rows)
+    print(f"{len(rows)} rows in {time.perf_counter() - start:.1f} s -> {args.out}, {report}")
+    return 0
+
+
+if __name__ == "__main__":
+    from rr_toolkit.studies.robustness import main as _main
+
+    raise SystemExit(_main())
