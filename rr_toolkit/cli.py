@@ -195,7 +195,8 @@ def _simulate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--alpha", type=float, help="angle-limit gain alpha [1/s] (default: off)")
     p.add_argument(
         "--fallback",
-        help="fallback policy for unsolved cycles: box_least_squares (default), task_scaling, zero",
+        help="fallback policy for unsolved cycles: least_squares (default), box_least_squares, "
+        "task_scaling, zero",
     )
     p.add_argument("--a-hat0", help="initial estimate: set name (nominal, true, ...) or values")
     p.add_argument("--plant-params", help="plant parameters: set name or values (default true)")

@@ -36,9 +36,22 @@ USABLE = (Status.OPTIMAL, Status.INACCURATE)
 
 
 def _fallback_box_least_squares(qp: VelocityQP) -> np.ndarray:
+    """Lexicographic: u ∈ Ω minimising ‖Ĵu − b₀‖, then the least ‖u‖ among those (exact, slow)."""
     from .solvers.exact import box_least_squares
 
     return box_least_squares(qp)
+
+
+def _fallback_least_squares(qp: VelocityQP) -> np.ndarray:
+    """Box least squares on the task, lightly regularised: ``min ‖Ĵu − b₀‖² + δ‖u‖²`` over Ω.
+
+    δ = 1e-8‖Ĵ‖²_F/m; a primal-dual active set on the box, verified by its projected-gradient
+    residual (the exact lexicographic :func:`box_least_squares` if that check fails).
+    """
+    from .solvers.exact import regularised_box_least_squares
+
+    u = regularised_box_least_squares(qp.J, qp.b, qp.lb, qp.ub)
+    return _fallback_box_least_squares(qp) if u is None else u
 
 
 def _fallback_task_scaling(qp: VelocityQP) -> np.ndarray:
@@ -66,6 +79,7 @@ def _fallback_zero(qp: VelocityQP) -> np.ndarray:
 
 #: Fallback policies for cycles a discrete solver cannot solve (name -> function of the QP).
 FALLBACK_POLICIES: dict[str, Callable[[VelocityQP], np.ndarray]] = {
+    "least_squares": _fallback_least_squares,
     "box_least_squares": _fallback_box_least_squares,
     "task_scaling": _fallback_task_scaling,
     "zero": _fallback_zero,
@@ -83,7 +97,10 @@ class ControllerConfig:
         adapt: run the adaptation law; off keeps â at its initial value.
         speed_limit_rad_s: symmetric speed box ±value; ``None`` uses the robot's URDF limits.
         alpha: angle-limit gain α [1/s] of (2.10c); ``None`` = speed box only (the chapter).
-        fallback: name in :data:`FALLBACK_POLICIES`, applied to every discrete solver alike.
+        fallback: name in :data:`FALLBACK_POLICIES`, applied to every discrete solver alike:
+            ``least_squares`` (default: box least squares on the task, regularised by
+            1e-8‖Ĵ‖²‖u‖²), ``box_least_squares`` (lexicographic, exact but slower),
+            ``task_scaling`` (largest feasible fraction of b₀, bisection), ``zero`` (stop).
         dt_s: control period [s].
     """
 
@@ -93,7 +110,7 @@ class ControllerConfig:
     adapt: bool = True
     speed_limit_rad_s: float | None = 2.0
     alpha: float | None = None
-    fallback: str = "box_least_squares"
+    fallback: str = "least_squares"
     dt_s: float = 1e-3
 
     def __post_init__(self) -> None:

@@ -102,7 +102,7 @@ class Scenario:
     adapt: bool = True
     speed_limit_rad_s: float | None = 2.0
     alpha: float | None = None
-    fallback: str = "box_least_squares"
+    fallback: str = "least_squares"
     dt_s: float = 1e-3
     epsilon_s: float = 0.008
     duration_s: float = 20.0

@@ -41,7 +41,12 @@ from rr_toolkit.problem import VelocityQP
 from rr_toolkit.result import SolveResult, Status
 from rr_toolkit.solver import BaseSolver
 
-__all__ = ["ExactSolver", "box_least_squares", "infeasibility_margin"]
+__all__ = [
+    "ExactSolver",
+    "box_least_squares",
+    "infeasibility_margin",
+    "regularised_box_least_squares",
+]
 
 _PIVOT_RTOL = 1e-12  # smallest Cholesky pivot (relative to its diagonal) the hot path accepts
 
@@ -402,6 +407,93 @@ def _polish_ls(
     return u if _ls_kkt(J, b, lb, ub, u) <= scale else None
 
 
+#: Tikhonov weight of :func:`regularised_box_least_squares`, relative to ‖J‖²_F / m.
+LS_REGULARISATION = 1e-8
+
+
+def _box_qp_primal_active_set(
+    H: np.ndarray, g: np.ndarray, lb: np.ndarray, ub: np.ndarray, u: np.ndarray, max_iter: int
+) -> np.ndarray:
+    """``min ½uᵀHu + gᵀu`` over the box (H SPD) by a primal active set from a feasible ``u``.
+
+    Nocedal & Wright Alg. 16.3 specialised to bounds: the working set is the bounds u sits on;
+    each iteration solves the free-variable system, steps to the first blocking bound (adding
+    it) or, at the working-set optimum, releases the bound with the most wrongly signed
+    multiplier.  Finite termination (the objective strictly decreases between working sets).
+    """
+    n = u.size
+    at = np.where(u >= ub, 1, np.where(u <= lb, -1, 0))
+    for _ in range(max_iter):
+        free = at == 0
+        target = u.copy()
+        if free.any():
+            rhs = -g[free] - H[np.ix_(free, ~free)] @ u[~free]
+            target[free] = np.linalg.solve(H[np.ix_(free, free)], rhs)
+        step = target - u
+        if np.max(np.abs(step)) <= 1e-15 * (1.0 + np.max(np.abs(u))):
+            z = -(H @ u + g)  # the multiplier of each held bound: ≥ 0 at ub, ≤ 0 at lb
+            wrong = np.where(at > 0, -z, np.where(at < 0, z, 0.0))
+            k = int(np.argmax(wrong))
+            if wrong[k] <= 0.0:
+                return u
+            at[k] = 0
+            continue
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(step > 0, (ub - u) / step, np.where(step < 0, (lb - u) / step, np.inf))
+        ratio[~free] = np.inf
+        k = int(np.argmin(ratio))
+        alpha = min(1.0, float(ratio[k]))
+        u = u + alpha * step
+        if alpha < 1.0:
+            u[k] = ub[k] if step[k] > 0 else lb[k]
+            at[k] = 1 if step[k] > 0 else -1
+    del n
+    return u
+
+
+def regularised_box_least_squares(
+    J: np.ndarray, b: np.ndarray, lb: np.ndarray, ub: np.ndarray, max_iter: int = 8
+) -> np.ndarray | None:
+    """``argmin_{u∈Ω} ½‖Ju − b‖² + ½δ‖u‖²`` with ``δ = 1e-8‖J‖²_F/m``, or ``None``.
+
+    A strictly convex box QP (Hessian ``JᵀJ + δI``).  First a primal-dual active set
+    (Hintermüller–Ito–Kunisch), one n×n solve per iteration, usually done in 1–5; if it cycles
+    (it can when the Hessian is not an M-matrix) a primal active set with finite termination
+    takes over from its clipped point.  The answer is returned only if its projected-gradient
+    residual is at round-off level (else ``None``: use :func:`box_least_squares`).  As δ → 0
+    this is box least squares with the least-norm tie-break; with δ = 1e-8‖J‖² the task
+    residual differs from the exact minimum by O(δ‖u‖²).
+    """
+    m, n = J.shape
+    delta = LS_REGULARISATION * max(float(np.sum(J * J)) / m, 1e-300)
+    H = J.T @ J + delta * np.eye(n)
+    g = -(J.T @ b)
+    u = np.clip(np.linalg.solve(H, -g), lb, ub)
+    upper = u >= ub
+    lower = u <= lb
+    converged = False
+    for _ in range(max_iter):
+        free = ~(upper | lower)
+        u = np.where(upper, ub, np.where(lower, lb, 0.0))
+        if free.any():
+            rhs = -g[free] - H[np.ix_(free, ~free)] @ u[~free]
+            u[free] = np.linalg.solve(H[np.ix_(free, free)], rhs)
+        z = -(H @ u + g)  # box multiplier: > 0 where the upper bound holds u back
+        new_upper = (z + (u - ub) > 0) & np.isfinite(ub)
+        new_lower = (z + (u - lb) < 0) & np.isfinite(lb) & ~new_upper
+        if np.array_equal(new_upper, upper) and np.array_equal(new_lower, lower):
+            converged = True
+            break
+        upper, lower = new_upper, new_lower
+    u = np.minimum(np.maximum(u, lb), ub)
+    if not converged:
+        u = _box_qp_primal_active_set(H, g, lb, ub, u, max_iter=8 * n + 8)
+    grad = H @ u + g
+    residual = float(np.max(np.abs(u - np.minimum(np.maximum(u - grad, lb), ub))))
+    scale = 1e-10 * (1.0 + float(np.max(np.abs(g)))) * (1.0 + float(np.max(np.abs(H))))
+    return u if residual <= scale else None
+
+
 def box_least_squares(qp: VelocityQP) -> np.ndarray:
     """A point of Ω that minimises ‖J u − b‖², the least-‖u‖_W one among the minimisers.
 
@@ -500,8 +592,38 @@ class ExactSolver(BaseSolver):
                 extras={"path": "newton", "equality_residual": res},
             )
         if W is None or sqrt_w is not None:
+            quick = self._quick_certificate(qp, J, lb, ub, start)
+            if quick is not None:
+                return quick
             return self._globalised(qp, J, lb, ub, sqrt_w, start)
         return self._robust(qp, start)
+
+    def _quick_certificate(
+        self, qp: VelocityQP, J: np.ndarray, lb: np.ndarray, ub: np.ndarray, start: float
+    ) -> SolveResult | None:
+        """INFEASIBLE at once, with a checked proof, when one cheap least-squares solve shows it.
+
+        If the regularised box least-squares point leaves a residual ``d = b − J u_ls`` whose
+        margin ``dᵀb − max_{u∈Ω} dᵀJu`` is positive, no u ∈ Ω solves ``Ju = b`` (the margin is
+        recomputed here and does not depend on how u_ls was found); ``None`` to go on otherwise.
+        """
+        if not (np.isfinite(lb).all() and np.isfinite(ub).all()):
+            return None
+        u_ls = regularised_box_least_squares(J, qp.b, lb, ub)
+        if u_ls is None:
+            return None
+        d = qp.b - J @ u_ls
+        if float(np.max(np.abs(d))) <= 1e-9 * (1.0 + float(np.max(np.abs(qp.b)))):
+            return None
+        margin = infeasibility_margin_arrays(J, qp.b, lb, ub, d)
+        if not margin > 0.0:
+            return None
+        self.reset()
+        result = SolveResult.failed(
+            qp.n, qp.m, Status.INFEASIBLE, certificate=d, certificate_margin=margin, path="ls"
+        )
+        result.solve_time_s = time.perf_counter() - start
+        return result
 
     def _globalised(
         self,
