@@ -214,8 +214,10 @@ def test_unknown_setting_is_rejected() -> None:
 def test_regularised_box_least_squares_matches_the_exact_one(family: list[FamilyQP]) -> None:
     """The controller's default fallback equals the lexicographic box least squares.
 
-    Same task residual up to the O(δ‖u‖²) its 1e-8‖J‖² regularisation allows (1e-6 m/s bounds
-    3e-8 measured), inside Ω, and never refused on the family.
+    Same task residual up to what its δ = 1e-8‖J‖² regularisation allows, inside Ω, and never
+    refused on the family.  The regularisation moves u by ~δ/σ² along a singular direction, so
+    the bound is 1e-6 m/s (3e-8 measured) except on near_singular J (σ_min/σ_max < 5e-3, so
+    δ/σ_min² ≈ 4e-4 relative): 1e-5 m/s there (1.4e-6 measured).
     """
     from rr_toolkit.solvers.exact import regularised_box_least_squares
 
@@ -226,4 +228,4 @@ def test_regularised_box_least_squares_matches_the_exact_one(family: list[Family
         assert qp.box_violation(u) == 0.0
         reference = box_least_squares(qp)
         gap = np.linalg.norm(qp.J @ u - qp.b) - np.linalg.norm(qp.J @ reference - qp.b)
-        assert abs(gap) <= 1e-6, item.label
+        assert abs(gap) <= (1e-5 if item.category == "near_singular" else 1e-6), item.label
