@@ -1,0 +1,556 @@
+"""RNN time scales: what ε, the integrator and the control period do to the RNN controller.
+
+Question: the chapter's network (2.12a,b) is a continuous-time system with time constant ε,
+integrated numerically once per control period dt with some step h.  How do ε, the integrator
+(explicit Euler, Heun, RK4), the ratio h/ε and dt change the closed loop's tracking error, the
+per-cycle cost, and whether the integration is stable at all — and how does that compare with
+an exact QP solve every period on the same scenario?
+
+Grid (full form), on the chapter's ``circle`` and ``regulation`` (20 s, k = 8, Γ = 0.5 I,
+Ω = [−2, 2]⁶ rad/s, â(0) = a⁰ — everything the chapter's except the swept settings):
+
+* ε ∈ {0.0003, 0.0004, 0.0005, 0.001, 0.002, 0.004, 0.008, 0.016, 0.032} s, each integrator;
+* at dt = 1 ms: s = 1, 2, 4, 8 integration steps per period (h = dt/s, so h/ε = dt/(s ε));
+* with one step per period (h = dt): dt ∈ {0.5, 2, 4} ms.
+
+In track use the RNN integrates exactly one control period per call, so h ≤ dt always; h/ε
+above the stability bound is reached with small ε (0.0003–0.0005 s at dt = 1 ms) or a long
+period.  One ``exact`` reference row per scenario × dt (``solver = exact``) runs the exact QP
+controller on the same closed loop; its error is also copied into every RNN row
+(``exact_*`` columns).
+
+**Stability.**  ``bound_h_over_eps`` is the smallest over the run (every 500th cycle and the
+first) of :func:`rr_toolkit.solvers.rnn.max_stable_step` for the Ĵ the network saw, divided by
+ε — the linearised bound (Euler/Heun: 2 when σ_max(Ĵ) < ½, RK4: ≈ 2.785).  ``predicted`` is
+``stable`` / ``marginal`` (|h/ε / bound − 1| < 1e-6: on the bound, where the null-space mode
+neither grows nor decays) / ``unstable``.  Measured: ``nonfinite`` (the state overflowed and the
+run stopped) and ``diverged`` = nonfinite, or the applied u left Ω by more than 1 rad/s (half
+the box; a stable network leaves it only by an integration error ≪ that), or max ‖e‖ over the
+last half ≥ ‖e(0)‖ (no progress at all).
+
+Columns (``_s`` seconds, ``_m`` metres, ``_rad_s`` rad/s, ``_us`` microseconds):
+
+* ``run_key``, ``status`` (``ok`` / ``diverged`` / ``error``), ``message``.
+* ``scenario``, ``solver`` (``rnn`` or the ``exact`` reference), ``integrator``, ``epsilon_s``
+  (ε), ``dt_s`` (control period), ``steps_per_period`` (s), ``step_s`` (h = dt/s),
+  ``h_over_eps``, ``bound_h_over_eps``, ``bound_step_s`` (= bound · ε), ``predicted``,
+  ``diverged``, ``nonfinite``, ``cycles_run`` (control periods simulated before a stop).
+* ``convergence_time_s`` (‖e‖ < 1 mm from then on; empty if never), ``error_rms_last_half_m``
+  and ``error_max_last_half_m`` (‖e‖ over t ≥ T/2), ``max_abs_u_rad_s``,
+  ``max_box_violation_rad_s``.
+* ``median_solve_time_us``: the per-cycle cost, median solver time per control period (all s
+  steps); ``median_step_time_us``: the whole controller step.
+* ``exact_convergence_time_s``, ``exact_error_rms_last_half_m``, ``exact_error_max_last_half_m``:
+  the exact-QP controller on the same scenario and dt; ``error_rms_ratio_to_exact``.
+* ``wall_time_s``: of this run.
+
+Also written next to the CSV: ``<stem>.md`` (stability check, error and cost per ε) and
+``<stem>.png`` (error and cost against ε per integrator, exact reference dashed).
+
+Run: ``python studies/rnn_timescale.py --workers 2 --out results/rnn_timescale.csv``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import functools
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from rr_toolkit.solvers.rnn import INTEGRATORS, max_stable_step
+
+from rr_toolkit.reporting import markdown_table
+from rr_toolkit.scenarios import load_scenario, run_scenario
+from rr_toolkit.sweep import Sweep, add_study_arguments, run_sweep
+
+SCENARIOS = ("circle", "regulation")
+EPSILONS_S = (0.0003, 0.0004, 0.0005, 0.001, 0.002, 0.004, 0.008, 0.016, 0.032)
+BASE_DT_S = 1e-3
+STEPS_PER_PERIOD = (1, 2, 4, 8)
+OTHER_DT_S = (0.5e-3, 2e-3, 4e-3)
+DURATION_S = 20.0
+QUICK = {
+    "scenarios": ("regulation",),
+    "integrators": ("euler", "rk4"),
+    "epsilons": (0.0004, 0.008),
+    "steps": (1, 2),
+    "other_dt": (2e-3,),
+    "duration": 1.0,
+}
+#: u further than this outside Ω counts as a diverged network [rad/s].
+DIVERGED_BOX_VIOLATION_RAD_S = 1.0
+#: |h/ε / bound − 1| below this is "marginal".
+MARGINAL_RTOL = 1e-6
+#: The stability bound is evaluated on Ĵ every this many cycles (and at the first).
+BOUND_EVERY = 500
+
+
+@dataclass(frozen=True)
+class Config:
+    """One closed-loop run: an RNN setting, or the exact reference (``solver = exact``)."""
+
+    scenario: str
+    solver: str
+    integrator: str
+    epsilon_s: float
+    dt_s: float
+    steps_per_period: int
+    duration_s: float
+    seed: int = 0
+
+
+@dataclass
+class Row:
+    """One run's measurements (see the module docstring for every column)."""
+
+    run_key: str
+    status: str
+    message: str
+    scenario: str
+    solver: str
+    integrator: str
+    epsilon_s: float
+    dt_s: float
+    steps_per_period: int
+    step_s: float
+    h_over_eps: float
+    bound_h_over_eps: float
+    bound_step_s: float
+    predicted: str
+    diverged: bool
+    nonfinite: bool
+    cycles_run: int
+    convergence_time_s: float
+    error_rms_last_half_m: float
+    error_max_last_half_m: float
+    max_abs_u_rad_s: float
+    max_box_violation_rad_s: float
+    median_solve_time_us: float
+    median_step_time_us: float
+    exact_convergence_time_s: float
+    exact_error_rms_last_half_m: float
+    exact_error_max_last_half_m: float
+    error_rms_ratio_to_exact: float
+    wall_time_s: float
+
+
+def run_key(config: Config) -> str:
+    """Unique key of a configuration (the CSV's first column)."""
+    if config.solver == "exact":
+        return f"{config.scenario}/exact/dt={config.dt_s:g}/T={config.duration_s:g}"
+    return (
+        f"{config.scenario}/rnn/{config.integrator}/eps={config.epsilon_s:g}/dt={config.dt_s:g}/"
+        f"s={config.steps_per_period}/T={config.duration_s:g}"
+    )
+
+
+def configurations(
+    scenarios: Sequence[str],
+    integrators: Sequence[str],
+    epsilons: Sequence[float],
+    steps: Sequence[int],
+    other_dt: Sequence[float],
+    duration_s: float,
+    seed: int = 0,
+) -> list[Config]:
+    """Exact references first (scenario × dt), then the RNN grid (see the module docstring)."""
+    dts = [BASE_DT_S, *other_dt]
+    configs = [
+        Config(sc, "exact", "", math.nan, dt, 1, duration_s, seed) for sc in scenarios for dt in dts
+    ]
+    for sc in scenarios:
+        for integ in integrators:
+            for eps in epsilons:
+                configs += [
+                    Config(sc, "rnn", integ, eps, BASE_DT_S, s, duration_s, seed) for s in steps
+                ]
+                configs += [
+                    Config(sc, "rnn", integ, eps, dt, 1, duration_s, seed) for dt in other_dt
+                ]
+    return configs
+
+
+def _nan(value: Any) -> float:
+    return math.nan if value is None else float(value)
+
+
+@functools.lru_cache(maxsize=64)
+def exact_reference(scenario: str, dt_s: float, duration_s: float, seed: int) -> dict[str, Any]:
+    """The exact-QP controller on the same closed loop (cached per worker process)."""
+    sc = load_scenario(scenario).with_overrides(dt_s=dt_s, duration_s=duration_s, seed=seed)
+    start = time.perf_counter()
+    log, summary = run_scenario(sc, "exact")
+    summary["wall_s"] = time.perf_counter() - start
+    return summary
+
+
+def run_one(config: Config) -> Row:
+    """Run one configuration (module-level: picklable for worker processes)."""
+    ref = exact_reference(config.scenario, config.dt_s, config.duration_s, config.seed)
+    exact_cols = {
+        "exact_convergence_time_s": _nan(ref["convergence_time_s"]),
+        "exact_error_rms_last_half_m": _nan(ref["error_rms_last_half_m"]),
+        "exact_error_max_last_half_m": _nan(ref["error_max_last_half_m"]),
+    }
+    if config.solver == "exact":
+        return Row(
+            run_key="",
+            status="ok",
+            message="",
+            scenario=config.scenario,
+            solver="exact",
+            integrator="",
+            epsilon_s=math.nan,
+            dt_s=config.dt_s,
+            steps_per_period=0,
+            step_s=math.nan,
+            h_over_eps=math.nan,
+            bound_h_over_eps=math.nan,
+            bound_step_s=math.nan,
+            predicted="",
+            diverged=bool(ref["diverged"]),
+            nonfinite=bool(ref["diverged"]),
+            cycles_run=int(ref["cycles"]),
+            convergence_time_s=exact_cols["exact_convergence_time_s"],
+            error_rms_last_half_m=exact_cols["exact_error_rms_last_half_m"],
+            error_max_last_half_m=exact_cols["exact_error_max_last_half_m"],
+            max_abs_u_rad_s=_nan(ref["max_abs_u_rad_s"]),
+            max_box_violation_rad_s=_nan(ref["max_box_violation_rad_s"]),
+            median_solve_time_us=_nan(ref["median_solve_time_us"]),
+            median_step_time_us=_nan(ref["median_step_time_us"]),
+            error_rms_ratio_to_exact=1.0,
+            wall_time_s=ref["wall_s"],
+            **exact_cols,
+        )
+    sc = load_scenario(config.scenario).with_overrides(
+        dt_s=config.dt_s,
+        duration_s=config.duration_s,
+        seed=config.seed,
+        epsilon_s=config.epsilon_s,
+    )
+    step = config.dt_s / config.steps_per_period
+    settings = {"integrator": config.integrator, "step_s": step}
+    start = time.perf_counter()
+    with np.errstate(over="ignore", invalid="ignore"):
+        log, summary = run_scenario(sc, "rnn", settings)
+    wall = time.perf_counter() - start
+    robot = sc.build_robot()
+    # The bound for the Ĵ the network saw: every BOUND_EVERY-th cycle and the first.
+    # (cycle k used â after cycle k − 1's update; cycle 0 used â(0)).
+    a0 = robot.parameter_set(sc.a_hat0) if isinstance(sc.a_hat0, str) else np.array(sc.a_hat0)
+    bounds = [
+        max_stable_step(
+            robot.jacobian(log.theta[k], a0 if k == 0 else log.a_hat[k - 1]),
+            1.0,
+            config.integrator,
+        )
+        for k in range(0, log.cycles, BOUND_EVERY)
+    ]
+    bound = min(bounds) if bounds else math.nan
+    ratio = step / config.epsilon_s
+    if abs(ratio / bound - 1.0) < MARGINAL_RTOL:
+        predicted = "marginal"
+    else:
+        predicted = "stable" if ratio < bound else "unstable"
+    norm = log.error_norm()
+    nonfinite = bool(summary["diverged"])
+    last_half_max = _nan(summary["error_max_last_half_m"])
+    violation = _nan(summary["max_box_violation_rad_s"])
+    diverged = (
+        nonfinite
+        or not violation <= DIVERGED_BOX_VIOLATION_RAD_S
+        or (norm.size > 0 and not last_half_max < float(norm[0]))
+    )
+    rms = _nan(summary["error_rms_last_half_m"])
+    ref_rms = exact_cols["exact_error_rms_last_half_m"]
+    return Row(
+        run_key="",
+        status="diverged" if diverged else "ok",
+        message="",
+        scenario=config.scenario,
+        solver="rnn",
+        integrator=config.integrator,
+        epsilon_s=config.epsilon_s,
+        dt_s=config.dt_s,
+        steps_per_period=config.steps_per_period,
+        step_s=step,
+        h_over_eps=ratio,
+        bound_h_over_eps=bound,
+        bound_step_s=bound * config.epsilon_s,
+        predicted=predicted,
+        diverged=diverged,
+        nonfinite=nonfinite,
+        cycles_run=int(summary["cycles"]),
+        convergence_time_s=_nan(summary["convergence_time_s"]),
+        error_rms_last_half_m=rms,
+        error_max_last_half_m=last_half_max,
+        max_abs_u_rad_s=_nan(summary["max_abs_u_rad_s"]),
+        max_box_violation_rad_s=violation,
+        median_solve_time_us=_nan(summary["median_solve_time_us"]),
+        median_step_time_us=_nan(summary["median_step_time_us"]),
+        error_rms_ratio_to_exact=rms / ref_rms if ref_rms > 0 else math.nan,
+        wall_time_s=wall,
+        **exact_cols,
+    )
+
+
+def error_row(config: Config, key: str, message: str) -> Row:
+    """The row of a run that raised: status ``error``, the message, measurements empty."""
+    values: dict[str, Any] = {f.name: math.nan for f in dataclasses.fields(Row)}
+    values.update(
+        run_key=key,
+        status="error",
+        message=message,
+        scenario=config.scenario,
+        solver=config.solver,
+        integrator=config.integrator,
+        epsilon_s=config.epsilon_s,
+        dt_s=config.dt_s,
+        steps_per_period=config.steps_per_period,
+        predicted="",
+        diverged=False,
+        nonfinite=False,
+        cycles_run=0,
+    )
+    return Row(**values)
+
+
+# ------------------------------------------------------------------------------ the writer
+@dataclass
+class StabilityRow:
+    """Predicted against measured stability, counted per integrator."""
+
+    integrator: str
+    predicted: str
+    runs: int
+    diverged: int
+    not_diverged: int
+
+
+@dataclass
+class BestRow:
+    """Per scenario × integrator: the cheapest stable setting within 2× the exact error."""
+
+    scenario: str
+    integrator: str
+    epsilon_s: float
+    dt_s: float
+    steps_per_period: int
+    h_over_eps: float
+    error_rms_last_half_m: float
+    exact_error_rms_last_half_m: float
+    median_solve_time_us: float
+
+
+def _float(value: str) -> float:
+    return math.nan if value in ("", "None") else float(value)
+
+
+def stability_table(rows: Sequence[dict[str, str]]) -> list[StabilityRow]:
+    """Count measured divergence per integrator × predicted class."""
+    table: dict[tuple[str, str], StabilityRow] = {}
+    for row in rows:
+        if row["solver"] != "rnn" or row["status"] == "error":
+            continue
+        key = (row["integrator"], row["predicted"])
+        entry = table.setdefault(key, StabilityRow(*key, 0, 0, 0))
+        entry.runs += 1
+        if row["diverged"] == "True":
+            entry.diverged += 1
+        else:
+            entry.not_diverged += 1
+    return sorted(table.values(), key=lambda r: (r.integrator, r.predicted))
+
+
+def best_table(rows: Sequence[dict[str, str]]) -> list[BestRow]:
+    """The cheapest non-diverged RNN setting whose error is within 2× the exact controller's."""
+    best: dict[tuple[str, str], BestRow] = {}
+    for row in rows:
+        if row["solver"] != "rnn" or row["status"] != "ok":
+            continue
+        rms, ref = _float(row["error_rms_last_half_m"]), _float(row["exact_error_rms_last_half_m"])
+        if not rms <= 2.0 * max(ref, 1e-6):
+            continue
+        cand = BestRow(
+            row["scenario"],
+            row["integrator"],
+            _float(row["epsilon_s"]),
+            _float(row["dt_s"]),
+            int(row["steps_per_period"]),
+            _float(row["h_over_eps"]),
+            rms,
+            ref,
+            _float(row["median_solve_time_us"]),
+        )
+        key = (cand.scenario, cand.integrator)
+        if key not in best or cand.median_solve_time_us < best[key].median_solve_time_us:
+            best[key] = cand
+    return sorted(best.values(), key=lambda r: (r.scenario, r.integrator))
+
+
+def write_report(out: Path, rows: Sequence[dict[str, str]], duration_s: float) -> Path:
+    """``<stem>.md``: stability check, the best settings, the dt = 1 ms one-step rows."""
+
+    @dataclass
+    class Line:
+        scenario: str
+        integrator: str
+        epsilon_s: str
+        dt_s: str
+        steps_per_period: str
+        h_over_eps: float
+        predicted: str
+        diverged: str
+        convergence_time_s: float
+        error_rms_last_half_m: float
+        exact_error_rms_last_half_m: float
+        median_solve_time_us: float
+
+    lines_rnn = [
+        Line(
+            r["scenario"],
+            r["integrator"],
+            r["epsilon_s"],
+            r["dt_s"],
+            r["steps_per_period"],
+            _float(r["h_over_eps"]),
+            r["predicted"],
+            r["diverged"],
+            _float(r["convergence_time_s"]),
+            _float(r["error_rms_last_half_m"]),
+            _float(r["exact_error_rms_last_half_m"]),
+            _float(r["median_solve_time_us"]),
+        )
+        for r in rows
+        if r["solver"] == "rnn" and r["status"] != "error"
+    ]
+    errors = [r for r in rows if r["status"] == "error"]
+    text = [
+        "# RNN time scales: ε, integrator, h/ε and dt",
+        "",
+        f"{duration_s:g} s per run, the chapter's set-up otherwise (see the study's docstring).",
+        "",
+        "## Stability: predicted (max_stable_step) against measured",
+        "",
+        markdown_table(
+            stability_table(rows), ["integrator", "predicted", "runs", "diverged", "not_diverged"]
+        ),
+        "",
+        "## Cheapest stable setting within 2× the exact controller's RMS error (last half)",
+        "",
+        markdown_table(
+            best_table(rows),
+            [f.name for f in dataclasses.fields(BestRow)],
+        ),
+        "",
+        "## Every RNN run",
+        "",
+        markdown_table(lines_rnn, [f.name for f in dataclasses.fields(Line)]),
+        "",
+        f"{len(rows)} rows, {len(errors)} failed.",
+    ]
+    text += [f"- `{r['run_key']}`: {r['message']}" for r in errors[:20]]
+    text += ["", f"![rnn timescale]({out.with_suffix('.png').name})", ""]
+    path = out.with_suffix(".md")
+    path.write_text("\n".join(text), encoding="utf-8")
+    return path
+
+
+def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
+    """``<stem>.png``: per scenario, error and cost against ε at dt = 1 ms, one step/period."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
+    fig, axes = plt.subplots(2, len(scenarios), figsize=(5.5 * len(scenarios), 7), squeeze=False)
+    for col, scenario in enumerate(scenarios):
+        mine = [r for r in rows if r["scenario"] == scenario and r["status"] != "error"]
+        one_step = [
+            r
+            for r in mine
+            if r["solver"] == "rnn"
+            and _float(r["dt_s"]) == BASE_DT_S
+            and r["steps_per_period"] == "1"
+        ]
+        for integ in dict.fromkeys(r["integrator"] for r in one_step):
+            pts = sorted(
+                (r for r in one_step if r["integrator"] == integ),
+                key=lambda r: _float(r["epsilon_s"]),
+            )
+            eps = [_float(r["epsilon_s"]) for r in pts]
+            err = [_float(r["error_rms_last_half_m"]) for r in pts]
+            (line,) = axes[0, col].loglog(eps, err, "o-", label=integ)
+            bad = [(e, v) for e, v, r in zip(eps, err, pts, strict=True) if r["diverged"] == "True"]
+            if bad:
+                axes[0, col].loglog(*zip(*bad, strict=True), "x", color=line.get_color(), ms=10)
+            axes[1, col].semilogx(
+                eps, [_float(r["median_solve_time_us"]) for r in pts], "o-", label=integ
+            )
+        for r in mine:
+            if r["solver"] == "exact" and _float(r["dt_s"]) == BASE_DT_S:
+                axes[0, col].axhline(
+                    _float(r["error_rms_last_half_m"]), ls="--", color="k", label="exact QP"
+                )
+                axes[1, col].axhline(
+                    _float(r["median_solve_time_us"]), ls="--", color="k", label="exact QP"
+                )
+        axes[0, col].set_title(f"{scenario}: dt = 1 ms, one step per period (x: diverged)")
+        axes[0, col].set_ylabel("RMS ‖e‖, last half [m]")
+        axes[1, col].set_ylabel("median solver time per period [µs]")
+        axes[1, col].set_xlabel("ε [s]")
+        axes[0, col].legend(fontsize=8)
+    fig.tight_layout()
+    path = out.with_suffix(".png")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """CLI: run the sweep into ``--out`` (CSV), then write the Markdown summary and figure."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    add_study_arguments(parser, "results/rnn_timescale.csv")
+    parser.add_argument("--scenarios", nargs="+", help=f"default: {' '.join(SCENARIOS)}")
+    parser.add_argument("--integrators", nargs="+", choices=INTEGRATORS)
+    parser.add_argument("--epsilons", nargs="+", type=float, help="ε values [s]")
+    parser.add_argument("--duration", type=float, help=f"run length [s] (default {DURATION_S})")
+    args = parser.parse_args(argv)
+    q = args.quick
+    duration = args.duration or (QUICK["duration"] if q else DURATION_S)
+    configs = configurations(
+        args.scenarios or (QUICK["scenarios"] if q else SCENARIOS),
+        args.integrators or (QUICK["integrators"] if q else INTEGRATORS),
+        args.epsilons or (QUICK["epsilons"] if q else EPSILONS_S),
+        QUICK["steps"] if q else STEPS_PER_PERIOD,
+        QUICK["other_dt"] if q else OTHER_DT_S,
+        duration,
+        args.seed,
+    )
+    sweep = Sweep(run_one, configs, run_key, Row, error_row)
+    start = time.perf_counter()
+    rows = run_sweep(
+        sweep,
+        args.out,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        resume=args.resume,
+        progress=not args.no_progress,
+    )
+    report = write_report(args.out, rows, duration)
+    plot(args.out, rows)
+    print(f"{len(rows)} rows in {time.perf_counter() - start:.1f} s -> {args.out}, {report}")
+    return 0
+
+
+if __name__ == "__main__":
+    from rr_toolkit.studies.rnn_timescale import main as _main
+
+    raise SystemExit(_main())
