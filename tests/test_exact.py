@@ -214,10 +214,10 @@ def test_unknown_setting_is_rejected() -> None:
 def test_regularised_box_least_squares_matches_the_exact_one(family: list[FamilyQP]) -> None:
     """The controller's default fallback equals the lexicographic box least squares.
 
-    Same task residual up to what its δ = 1e-8‖J‖² regularisation allows, inside Ω, and never
-    refused on the family.  The regularisation moves u by ~δ/σ² along a singular direction, so
-    the bound is 1e-6 m/s (3e-8 measured) except on near_singular J (σ_min/σ_max < 5e-3, so
-    δ/σ_min² ≈ 4e-4 relative): 1e-5 m/s there (1.4e-6 measured).
+    Same task residual up to what its δ = 1e-8‖J‖²_F/m regularisation allows, inside Ω, and
+    never refused on the family.  Unconstrained, the regularised residual is
+    ``δ (JJᵀ + δI)⁻¹ b``, of norm ≤ δ‖b‖/σ_min²; the bound is ten times that plus 1e-9 (the free
+    columns of a box-active problem can have a smaller σ_min than J).
     """
     from rr_toolkit.solvers.exact import regularised_box_least_squares
 
@@ -228,4 +228,6 @@ def test_regularised_box_least_squares_matches_the_exact_one(family: list[Family
         assert qp.box_violation(u) == 0.0
         reference = box_least_squares(qp)
         gap = np.linalg.norm(qp.J @ u - qp.b) - np.linalg.norm(qp.J @ reference - qp.b)
-        assert abs(gap) <= (1e-5 if item.category == "near_singular" else 1e-6), item.label
+        delta = 1e-8 * float(np.sum(qp.J**2)) / qp.m
+        sigma_min = np.linalg.svd(qp.J, compute_uv=False)[-1]
+        assert abs(gap) <= 10 * delta * np.linalg.norm(qp.b) / sigma_min**2 + 1e-9, item.label
