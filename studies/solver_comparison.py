@@ -1,0 +1,750 @@
+"""Solver comparison on the control loop's own QPs.
+
+Question: which solver should my control loop use?  The QPs (2.10) a control loop actually
+poses are recorded once along closed-loop runs, then replayed for every available solver, cold
+and warm-started, at qpbenchmark's tolerance tiers, and every answer is checked with the QP's
+own self-checks (:class:`rr_toolkit.VelocityQP`).
+
+**Recorded QPs.**  The chapter's three scenarios on the JACO2 (``regulation``, ``circle``,
+``square``: SPEC §3, 20 s at 1 kHz) and one Panda run, :data:`PANDA_SCENARIO`
+(``panda-circle``): a horizontal circle, centre [0.4, 0.0, 0.45] m, radius 0.1 m, 0.5 rad/s,
+started from the Panda's default pose (x(0) ≈ [0.307, 0, 0.487] m, 0.2 m off the path), the
+URDF speed limits (±2.175/±2.61 rad/s) and the angle limits in Ω with α = 5 1/s (2.10c), the
+plant's 24 joint-placement translations perturbed with σ = 5 mm (seed ``--seed``) while the
+controller starts from the nominal ones, k = 8, Γ = 0.5 I, 20 s.  Each run is closed by the
+``exact`` solver (the reference loop) and every ``EVERY``-th QP is kept (every 10th: one per
+10 ms, 2000 per run, 8000 in all; ``--quick``: 0.6 s runs, every 20th, 120 QPs).  They are
+written once per run to ``OUT/qps/recorded_qps.npz`` with their reference optima u*
+(``exact``, KKT residual ≤ 1e-12) in ``OUT/qps/reference.npz``; workers load these files,
+nothing is re-simulated per configuration (on a Dask cluster OUT must be on a file system the
+workers see).  A QP that ``exact`` certifies infeasible (b₀ out of reach inside Ω, the start
+of each run) stays in the sequence (a warm-started solver meets it in the loop too) but is
+left out of every accuracy and time statistic; ``infeasible_reported`` counts how many of them
+the solver said were infeasible.
+
+**Configurations** (one sweep run each; :func:`rr_toolkit.sweep.run_sweep`, so ``--workers``,
+``--scheduler`` and ``--resume`` work): every available solver × tier × warm start.
+
+* Tiers (qpbenchmark's): ``low`` 1e-3, ``mid`` 1e-6, ``high`` 1e-9, set through the solver's
+  own tolerance settings as qpbenchmark's ``SolverSettings.set_eps_abs(tol)`` /
+  ``set_eps_rel(0)`` name them (:data:`TOLERANCE_SETTINGS`: OSQP ``eps_abs``/``eps_rel``;
+  ProxSuite and ``qpsolvers:proxqp`` ``eps_abs``/``eps_rel`` and ``eps_duality_gap_abs``/
+  ``_rel``; Clarabel ``tol_feas``/``tol_gap_abs``/``tol_gap_rel``; DAQP ``primal_tol``/
+  ``dual_tol``; HiGHS ``primal_``/``dual_feasibility_tolerance``; PIQP ``eps_abs``/``eps_rel``/
+  ``eps_duality_gap_abs``/``_rel`` with ``check_duality_gap``; RNN in converge use ``tol``, its
+  KKT-residual stopping rule).  A solver without a tolerance setting (``exact``, quadprog, the
+  JMPI/DLS baselines, the RNN in track use, plugins) runs once at its defaults, tier
+  ``default``, and is judged at every tier from that one run (``success_rate_low/mid/high``).
+* ``warm_start = False`` (cold): ``reset()`` before every QP and the solver's ``warm_start``
+  setting off where it has one.  ``warm_start = True``: each run's QPs in recorded order, state
+  carried (persistent solvers through their own ``warm_start`` setting, qpsolvers backends whose
+  interface takes a primal guess through the previous result), ``reset()`` between runs.
+  Solvers with nothing to carry (no ``warm_start`` setting, no primal guess) run cold only.
+* The RNN (2.12a,b) twice: ``rnn[converge]``, integrated (its defaults: RK4, 1 ms steps,
+  h/ε = 0.125) until its KKT residual is ≤ the tier, with a step cap ``max_steps`` = 3000
+  steps = 3 s of network time = 375 ε (``--quick``: 200), on every 10th recorded QP
+  (``stride``; ``--quick``: every 4th) because a capped solve costs ~36 ms — its slow modes
+  decay like exp(−σ²t/ε) along the small singular values σ of Ĵ; and
+  ``rnn[track]``, the chapter's controller: warm only, state carried, each call integrating the
+  ``EVERY`` control periods (``horizon_s = EVERY · dt``) that separate two recorded QPs with the
+  recorded QP held over them — its ``dist`` columns are its lag ‖u − u*‖∞ behind the optimum
+  and its time columns the cost per control period (call time / ``periods_per_solve``).
+
+**Success** at a tolerance (qpbenchmark's rule): status ``optimal`` and qpbenchmark's primal
+residual, dual residual and duality gap (as :class:`~rr_toolkit.VelocityQP` defines them, with
+the solver's own box multipliers where it returns them) all ≤ the tolerance.  A solver that
+returns no multipliers (JMPI, DLS) cannot be checked and never succeeds.
+
+**Columns** of ``OUT/solver_comparison.csv`` (one row per configuration, :class:`ComparisonRow`):
+
+* ``run_key`` — ``LABEL|TIER|warm|cold``; ``status`` — ``ok`` or ``error`` (then ``message``);
+* ``solver`` (registry name), ``label`` (``rnn[converge]``/``rnn[track]`` for the two RNN uses,
+  the solver name otherwise), ``use`` (``qp``, ``converge``, ``track``), ``settings`` (every
+  setting of the solver instance, ``key=value;...``), ``tier`` (low/mid/high/default),
+  ``tolerance`` (the tier's, default 1.0 as qpbenchmark's default tier), ``warm_start``;
+* ``problems`` — feasible QPs replayed; ``infeasible_problems``; ``infeasible_reported``;
+  ``stride`` — every stride-th recorded QP was replayed (1 but for the RNN's converge use);
+  ``periods_per_solve`` — control periods one call covers (``EVERY`` for track use, else 1);
+* ``optimal_rate`` — fraction of the feasible QPs with status optimal;
+* ``success_rate`` — at ``tolerance``; ``success_rate_low``/``_mid``/``_high`` — at 1e-3, 1e-6,
+  1e-9, from this row's answers (fractions in [0, 1]);
+* ``median_solve_time_us``, ``p95_solve_time_us`` [µs] — the solver call alone
+  (``SolveResult.solve_time_s``; per control period for track use);
+* ``shgeom_time_us`` [µs] — qpbenchmark's shifted geometric mean
+  ``exp(mean(log(t + sh))) − sh`` with sh = 10 and a QP not solved (status not optimal) counted
+  at the time limit, here one control period (1000 µs).  qpbenchmark applies sh = 10 to times in
+  seconds; with µs-scale solves that makes every solver 10 s ± 1e-5 (ratio 1.000), so the
+  same formula is applied to microseconds;
+* ``median_dist_to_exact_rad_s``, ``max_dist_to_exact_rad_s`` [rad/s] — ‖u − u*‖∞;
+* ``max_equality_residual_m_s`` [m/s] — ‖Ĵu − b₀‖∞; ``max_box_violation_rad_s`` [rad/s];
+* ``max_primal_residual`` (max of the two above, mixed units as qpbenchmark), ``max_dual_residual``
+  [rad/s] — ‖u + Ĵᵀλ + z‖∞, ``max_duality_gap`` [rad²/s²] — |uᵀu + b₀ᵀλ + lbᵀz⁻ + ubᵀz⁺|;
+  maxima over the feasible QPs whose u is finite; ``nonfinite_u`` counts the others;
+* ``median_iterations`` — the backend's iteration count (RNN: integration steps; 0 where the
+  backend reports none);
+* ``wall_time_s`` [s] — the whole configuration, metrics included.
+
+Also written: ``OUT/solver_comparison.md`` (per tier, the solvers with success rate 1 ranked by
+``shgeom_time_us``; the RNN's track use; the settings) and ``OUT/solver_comparison.png`` (median
+solve time against max ‖u − u*‖∞, one point per configuration).
+
+Run: ``python studies/solver_comparison.py --out results/solver_comparison --workers 2``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rr_toolkit.errors import InvalidInputError
+from rr_toolkit.recording import RecordedQP, load_records, record_qps, save_records
+from rr_toolkit.reporting import markdown_table
+from rr_toolkit.result import Status
+from rr_toolkit.scenarios import Scenario, load_scenario
+from rr_toolkit.solver import available_solvers, get_solver, solver_class
+from rr_toolkit.sweep import Sweep, add_study_arguments, run_sweep
+
+__all__ = [
+    "ComparisonRow",
+    "Config",
+    "PANDA_SCENARIO",
+    "TIERS",
+    "TOLERANCE_SETTINGS",
+    "configurations",
+    "main",
+    "replay",
+]
+
+#: qpbenchmark's tolerance tiers (its low/mid/high_accuracy settings).
+TIERS: dict[str, float] = {"low": 1e-3, "mid": 1e-6, "high": 1e-9}
+#: qpbenchmark's "default" tier validates at 1.0 (primal, dual and gap).
+DEFAULT_TOLERANCE = 1.0
+#: Time charged to a QP not solved, in the shifted geometric mean: one control period [µs].
+TIME_LIMIT_US = 1000.0
+#: Shift of the shifted geometric mean (qpbenchmark's), here in µs.
+SHIFT = 10.0
+#: Recording period in control cycles (full form, --quick).
+EVERY = 10
+EVERY_QUICK = 20
+#: Run length of the recorded scenarios under --quick [s].
+QUICK_DURATION_S = 0.6
+#: RNN converge use: step cap (full form, --quick) and the stride through the recorded QPs.
+RNN_MAX_STEPS = 3000
+RNN_MAX_STEPS_QUICK = 200
+RNN_STRIDE = 10
+RNN_STRIDE_QUICK = 4
+JACO2_SCENARIOS = ("regulation", "circle", "square")
+
+#: The Panda run (values in the module docstring); ``perturb_seed`` is set from ``--seed``.
+PANDA_SCENARIO = Scenario(
+    name="panda-circle",
+    robot="panda",
+    trajectory={
+        "kind": "circle",
+        "center": [0.4, 0.0, 0.45],
+        "radius_m": 0.1,
+        "omega_rad_s": 0.5,
+        "tilt_rad": 0.0,
+    },
+    speed_limit_rad_s=None,
+    alpha=5.0,
+    perturb_sigma_m=0.005,
+)
+
+
+def _eps_abs_rel(tol: float) -> dict[str, Any]:
+    return {"eps_abs": tol, "eps_rel": 0.0}
+
+
+def _eps_with_gap(tol: float) -> dict[str, Any]:
+    return {
+        "eps_abs": tol,
+        "eps_rel": 0.0,
+        "eps_duality_gap_abs": tol,
+        "eps_duality_gap_rel": 0.0,
+    }
+
+
+#: Per solver, its settings at a tolerance tier, named as qpbenchmark's ``SolverSettings``
+#: names them (``set_eps_abs(tol)``, ``set_eps_rel(0)``, ``check_duality_gap`` for PIQP/ProxQP).
+TOLERANCE_SETTINGS: dict[str, Callable[[float], dict[str, Any]]] = {
+    "osqp": _eps_abs_rel,
+    "proxsuite": _eps_with_gap,  # the adapter already checks the duality gap
+    "qpsolvers:clarabel": lambda t: {"tol_feas": t, "tol_gap_abs": t, "tol_gap_rel": 0.0},
+    "qpsolvers:cvxopt": lambda t: {"feastol": t},
+    "qpsolvers:daqp": lambda t: {"primal_tol": t, "dual_tol": t},
+    "qpsolvers:ecos": lambda t: {"feastol": t},
+    "qpsolvers:highs": lambda t: {
+        "primal_feasibility_tolerance": t,
+        "dual_feasibility_tolerance": t,
+    },
+    "qpsolvers:hpipm": lambda t: {"tol_dual_gap": t, "tol_eq": t, "tol_ineq": t, "tol_stat": t},
+    "qpsolvers:osqp": _eps_abs_rel,
+    "qpsolvers:piqp": lambda t: {**_eps_with_gap(t), "check_duality_gap": True},
+    "qpsolvers:proxqp": lambda t: {**_eps_with_gap(t), "check_duality_gap": True},
+    "qpsolvers:qpalm": _eps_abs_rel,
+    "qpsolvers:scs": _eps_abs_rel,
+}
+
+
+# ------------------------------------------------------------------------------------ rows
+@dataclass(frozen=True)
+class Config:
+    """One configuration of the sweep (picklable: plain values only).
+
+    Attributes:
+        solver: registry name; label: name in the tables; use: qp | converge | track.
+        tier, tolerance: the tolerance tier and its value (default: 1.0, no setting changed).
+        warm_start: sequence in order with state carried, or reset before every QP.
+        settings: solver settings as ``(key, value)`` pairs.
+        explicit_warm: pass the previous result to ``solve`` (solvers that do not carry
+            state themselves).
+        periods_per_solve: control periods one call covers (track use: EVERY).
+        stride: replay every stride-th recorded QP (RNN converge use), in order.
+        data: folder with ``recorded_qps.npz`` and ``reference.npz``.
+    """
+
+    solver: str
+    label: str
+    use: str
+    tier: str
+    tolerance: float
+    warm_start: bool
+    settings: tuple[tuple[str, Any], ...]
+    explicit_warm: bool
+    periods_per_solve: int
+    data: str
+    stride: int = 1
+
+    @property
+    def key(self) -> str:
+        """``LABEL|TIER|warm`` or ``...|cold``."""
+        return f"{self.label}|{self.tier}|{'warm' if self.warm_start else 'cold'}"
+
+
+@dataclass
+class ComparisonRow:
+    """One configuration's statistics over the recorded QPs (columns: module docstring)."""
+
+    run_key: str
+    status: str
+    message: str
+    solver: str
+    label: str
+    use: str
+    settings: str
+    tier: str
+    tolerance: float
+    warm_start: bool
+    problems: int
+    infeasible_problems: int
+    infeasible_reported: int
+    stride: int
+    periods_per_solve: int
+    optimal_rate: float
+    success_rate: float
+    success_rate_low: float
+    success_rate_mid: float
+    success_rate_high: float
+    median_solve_time_us: float
+    p95_solve_time_us: float
+    shgeom_time_us: float
+    median_dist_to_exact_rad_s: float
+    max_dist_to_exact_rad_s: float
+    max_equality_residual_m_s: float
+    max_box_violation_rad_s: float
+    max_primal_residual: float
+    max_dual_residual: float
+    max_duality_gap: float
+    nonfinite_u: int
+    median_iterations: float
+    wall_time_s: float
+
+
+def error_row(config: Config, key: str, message: str) -> ComparisonRow:
+    """The row of a configuration that raised: its labels, the message, NaN statistics."""
+    values: dict[str, Any] = {f.name: math.nan for f in dataclasses.fields(ComparisonRow)}
+    values.update(
+        run_key=key,
+        status="error",
+        message=message,
+        solver=config.solver,
+        label=config.label,
+        use=config.use,
+        settings=";".join(f"{k}={v}" for k, v in config.settings),
+        tier=config.tier,
+        tolerance=config.tolerance,
+        warm_start=config.warm_start,
+        problems=0,
+        infeasible_problems=0,
+        infeasible_reported=0,
+        stride=config.stride,
+        periods_per_solve=config.periods_per_solve,
+        nonfinite_u=0,
+    )
+    return ComparisonRow(**values)
+
+
+# ------------------------------------------------------------------------- configurations
+def _can_warm_start(solver: str) -> tuple[bool, bool]:
+    """``(can warm-start, needs the previous result passed in)`` for a registry name."""
+    cls = solver_class(solver)
+    if "warm_start" in cls.defaults:
+        return True, False
+    backend = getattr(cls, "backend", None)
+    if backend is not None and getattr(backend, "initvals", False):
+        return True, True
+    return False, False
+
+
+def _variants(
+    solver: str,
+    label: str,
+    use: str,
+    tier: str,
+    tol: float,
+    settings: dict[str, Any],
+    data: Path,
+    warm_options: tuple[bool, ...] | None = None,
+    periods: int = 1,
+    stride: int = 1,
+) -> list[Config]:
+    """The cold (and, where the solver can carry state, warm) configurations of one setting."""
+    can_warm, explicit = _can_warm_start(solver)
+    if warm_options is None:
+        warm_options = (False, True) if can_warm else (False,)
+    has_setting = "warm_start" in solver_class(solver).defaults
+    out = []
+    for warm in warm_options:
+        values = {**settings, "warm_start": warm} if has_setting else dict(settings)
+        out.append(
+            Config(
+                solver=solver,
+                label=label,
+                use=use,
+                tier=tier,
+                tolerance=tol,
+                warm_start=warm,
+                settings=tuple(sorted(values.items())),
+                explicit_warm=explicit and warm,
+                periods_per_solve=periods,
+                data=str(data),
+                stride=stride,
+            )
+        )
+    return out
+
+
+def configurations(
+    solvers: Sequence[str], data: Path, every: int, dt_s: float, epsilon_s: float, quick: bool
+) -> list[Config]:
+    """Every solver × tier × warm start (see the module docstring)."""
+    out: list[Config] = []
+    cap = RNN_MAX_STEPS_QUICK if quick else RNN_MAX_STEPS
+    stride = RNN_STRIDE_QUICK if quick else RNN_STRIDE
+    for solver in solvers:
+        if solver == "rnn":
+            base = {"epsilon": epsilon_s}
+            for tier, tol in TIERS.items():
+                settings = {**base, "mode": "converge", "tol": tol, "max_steps": cap}
+                out += _variants(
+                    solver, "rnn[converge]", "converge", tier, tol, settings, data, stride=stride
+                )
+            track = {**base, "mode": "track", "horizon_s": every * dt_s}
+            out += _variants(
+                solver,
+                "rnn[track]",
+                "track",
+                "default",
+                DEFAULT_TOLERANCE,
+                track,
+                data,
+                warm_options=(True,),
+                periods=every,
+            )
+        elif solver in TOLERANCE_SETTINGS:
+            for tier, tol in TIERS.items():
+                out += _variants(
+                    solver, solver, "qp", tier, tol, TOLERANCE_SETTINGS[solver](tol), data
+                )
+        else:
+            out += _variants(solver, solver, "qp", "default", DEFAULT_TOLERANCE, {}, data)
+    return out
+
+
+# -------------------------------------------------------------------------------- replay
+_LOADED: dict[str, tuple[list[RecordedQP], list[np.ndarray | None]]] = {}
+
+
+def _load(data: str) -> tuple[list[RecordedQP], list[np.ndarray | None]]:
+    """The recorded QPs and their u* (``None`` = infeasible), loaded once per process."""
+    if data not in _LOADED:
+        folder = Path(data)
+        records = load_records(folder / "recorded_qps.npz")
+        with np.load(folder / "reference.npz", allow_pickle=False) as ref:
+            u_star, feasible = ref["u_star"], ref["feasible"]
+        if len(records) != len(feasible):
+            raise InvalidInputError(
+                f"{folder}: {len(records)} recorded QPs but {len(feasible)} reference optima"
+            )
+        stars = [u_star[i, : r.qp.n].copy() if feasible[i] else None for i, r in enumerate(records)]
+        _LOADED.clear()
+        _LOADED[data] = (records, stars)
+    return _LOADED[data]
+
+
+def shgeom(values: np.ndarray, shift: float = SHIFT) -> float:
+    """The shifted geometric mean of qpbenchmark ``exp(mean(log(v + sh))) − sh`` (v ≥ 0)."""
+    values = np.asarray(values, dtype=float)
+    if values.size == 0:
+        return math.nan
+    return float(np.exp(np.mean(np.log(values + shift))) - shift)
+
+
+def _success(found: np.ndarray, residuals: np.ndarray, tol: float) -> float:
+    """Fraction with ``found`` and every residual ≤ tol (NaN residuals fail)."""
+    if found.size == 0:
+        return math.nan
+    ok = found & np.all(np.nan_to_num(residuals, nan=np.inf) <= tol, axis=1)
+    return float(np.mean(ok))
+
+
+def _nanmax(values: list[float]) -> float:
+    finite = [v for v in values if not math.isnan(v)]
+    return max(finite) if finite else math.nan
+
+
+def replay(config: Config) -> ComparisonRow:
+    """Solve every recorded QP with one configuration and summarise (the sweep's function)."""
+    wall = time.perf_counter()
+    records, stars = _load(config.data)
+    solver = get_solver(config.solver, **dict(config.settings))
+    infeasible = reported = nonfinite = 0
+    found: list[bool] = []
+    times: list[float] = []
+    iterations: list[float] = []
+    dist: list[float] = []
+    eq: list[float] = []
+    box: list[float] = []
+    residuals: list[tuple[float, float, float]] = []
+    previous = None
+    sequence = None
+    for record, star in list(zip(records, stars, strict=True))[:: config.stride]:
+        if not config.warm_start or (record.scenario, record.robot) != sequence:
+            solver.reset()
+            previous = None
+        sequence = (record.scenario, record.robot)
+        qp = record.qp
+        result = solver.solve(qp, previous if config.explicit_warm else None)
+        previous = result
+        if star is None:
+            infeasible += 1
+            reported += result.status is Status.INFEASIBLE
+            continue
+        found.append(result.status is Status.OPTIMAL)
+        times.append(result.solve_time_us / config.periods_per_solve)
+        iterations.append(float(result.iterations))
+        u = result.u
+        if not np.all(np.isfinite(u)):
+            nonfinite += 1
+            residuals.append((math.nan, math.nan, math.nan))
+            continue
+        dist.append(float(np.max(np.abs(u - star))))
+        eq.append(qp.equality_residual(u))
+        box.append(qp.box_violation(u))
+        if result.lam is not None and np.all(np.isfinite(result.lam)):
+            dual = qp.dual_residual(u, result.lam, result.z_box)
+            gap = qp.duality_gap(u, result.lam, result.z_box)
+        else:
+            dual = gap = math.nan
+        residuals.append((qp.primal_residual(u), dual, gap))
+    found_a = np.array(found, dtype=bool)
+    res_a = np.array(residuals, dtype=float).reshape(-1, 3)
+    time_a = np.array(times, dtype=float)
+    charged = np.where(found_a, time_a, TIME_LIMIT_US)
+    return ComparisonRow(
+        run_key=config.key,
+        status="ok",
+        message="",
+        solver=config.solver,
+        label=config.label,
+        use=config.use,
+        settings=solver.settings_label(),
+        tier=config.tier,
+        tolerance=config.tolerance,
+        warm_start=config.warm_start,
+        problems=len(found),
+        infeasible_problems=infeasible,
+        infeasible_reported=reported,
+        stride=config.stride,
+        periods_per_solve=config.periods_per_solve,
+        optimal_rate=float(np.mean(found_a)) if found else math.nan,
+        success_rate=_success(found_a, res_a, config.tolerance),
+        success_rate_low=_success(found_a, res_a, TIERS["low"]),
+        success_rate_mid=_success(found_a, res_a, TIERS["mid"]),
+        success_rate_high=_success(found_a, res_a, TIERS["high"]),
+        median_solve_time_us=float(np.median(time_a)) if times else math.nan,
+        p95_solve_time_us=float(np.percentile(time_a, 95)) if times else math.nan,
+        shgeom_time_us=shgeom(charged),
+        median_dist_to_exact_rad_s=float(np.median(dist)) if dist else math.nan,
+        max_dist_to_exact_rad_s=max(dist) if dist else math.nan,
+        max_equality_residual_m_s=max(eq) if eq else math.nan,
+        max_box_violation_rad_s=max(box) if box else math.nan,
+        max_primal_residual=_nanmax(res_a[:, 0].tolist()),
+        max_dual_residual=_nanmax(res_a[:, 1].tolist()),
+        max_duality_gap=_nanmax(res_a[:, 2].tolist()),
+        nonfinite_u=nonfinite,
+        median_iterations=float(np.median(iterations)) if iterations else math.nan,
+        wall_time_s=time.perf_counter() - wall,
+    )
+
+
+# ----------------------------------------------------------------------------- recording
+def scenarios(seed: int, quick: bool) -> list[Scenario]:
+    """The recorded runs: the chapter's three on the JACO2 and :data:`PANDA_SCENARIO`."""
+    runs = [load_scenario(name) for name in JACO2_SCENARIOS]
+    runs.append(dataclasses.replace(PANDA_SCENARIO, perturb_seed=seed))
+    if quick:
+        runs = [s.with_overrides(duration_s=QUICK_DURATION_S) for s in runs]
+    return [s.with_overrides(seed=seed) for s in runs]
+
+
+def record(folder: Path, runs: Sequence[Scenario], every: int) -> int:
+    """Record the QPs of ``runs`` and their exact optima into ``folder``; returns the count."""
+    records: list[RecordedQP] = []
+    for scenario in runs:
+        records += record_qps(scenario, every=every, solver="exact")
+    exact = get_solver("exact", warm_start=False)
+    n_max = max(r.qp.n for r in records)
+    u_star = np.full((len(records), n_max), np.nan)
+    feasible = np.zeros(len(records), dtype=bool)
+    for i, r in enumerate(records):
+        result = exact.solve(r.qp)
+        if result.status is Status.OPTIMAL:
+            u_star[i, : r.qp.n] = result.u
+            feasible[i] = True
+        elif result.status is not Status.INFEASIBLE:
+            raise InvalidInputError(
+                f"exact returned {result.status} on {r.name}: no reference optimum"
+            )
+    folder.mkdir(parents=True, exist_ok=True)
+    save_records(folder / "recorded_qps.npz", records)
+    np.savez_compressed(folder / "reference.npz", u_star=u_star, feasible=feasible)
+    return len(records)
+
+
+# ------------------------------------------------------------------------------- reports
+@dataclass
+class RankRow:
+    """One line of a tier's ranking in the Markdown summary."""
+
+    rank: int
+    label: str
+    run_at: str
+    warm_start: str
+    shgeom_time_us: float
+    median_solve_time_us: float
+    p95_solve_time_us: float
+    max_dist_to_exact_rad_s: float
+    median_iterations: float
+
+
+def _float(row: dict[str, str], key: str) -> float:
+    text = row.get(key, "")
+    return float(text) if text not in ("", None) else math.nan
+
+
+def ranking(rows: Sequence[dict[str, str]], tier: str) -> tuple[list[RankRow], list[str]]:
+    """Rows that succeed on every feasible QP at ``tier`` (run there or at defaults), by time.
+
+    Returns the ranking and one line per candidate that did not make it.
+    """
+    key = f"success_rate_{tier}"
+    candidates = [r for r in rows if r["status"] == "ok" and r["tier"] in (tier, "default")]
+    ranked = sorted(
+        (r for r in candidates if _float(r, key) >= 1.0),
+        key=lambda r: _float(r, "shgeom_time_us"),
+    )
+    out = [
+        RankRow(
+            i + 1,
+            r["label"],
+            r["tier"],
+            "warm" if r["warm_start"] == "True" else "cold",
+            _float(r, "shgeom_time_us"),
+            _float(r, "median_solve_time_us"),
+            _float(r, "p95_solve_time_us"),
+            _float(r, "max_dist_to_exact_rad_s"),
+            _float(r, "median_iterations"),
+        )
+        for i, r in enumerate(ranked)
+    ]
+    failed = [
+        f"{r['label']} ({r['tier']}, {'warm' if r['warm_start'] == 'True' else 'cold'}): "
+        f"{100 * _float(r, key):.1f} %"
+        for r in candidates
+        if not _float(r, key) >= 1.0
+    ]
+    return out, failed
+
+
+def write_summary(path: Path, rows: Sequence[dict[str, str]], header: Sequence[str]) -> Path:
+    """The Markdown summary: per-tier rankings, the RNN's track use, settings, errors."""
+    lines = ["# Which solver should my control loop use?", "", *header, ""]
+    for tier, tol in TIERS.items():
+        ranked, failed = ranking(rows, tier)
+        lines += [
+            f"## Tier {tier} ({tol:g}): success rate 1, ranked by shifted geometric mean time",
+            "",
+            markdown_table(ranked, [f.name for f in dataclasses.fields(RankRow)])
+            if ranked
+            else "No solver succeeded on every feasible QP.",
+            "",
+        ]
+        if failed:
+            lines += ["Success rate below 1 at this tier: " + "; ".join(failed) + ".", ""]
+    track = [r for r in rows if r["use"] == "track" and r["status"] == "ok"]
+    if track:
+        r = track[0]
+        lines += [
+            "## The RNN in track use (the chapter's controller)",
+            "",
+            f"Per control period: median {_float(r, 'median_solve_time_us'):.1f} µs, p95 "
+            f"{_float(r, 'p95_solve_time_us'):.1f} µs; lag behind u*: median "
+            f"{_float(r, 'median_dist_to_exact_rad_s'):.2e} rad/s, max "
+            f"{_float(r, 'max_dist_to_exact_rad_s'):.2e} rad/s (state carried through each "
+            f"run, {r['periods_per_solve']} periods integrated per recorded QP).",
+            "",
+        ]
+    errors = [r for r in rows if r["status"] == "error"]
+    if errors:
+        lines += ["## Failed configurations", ""]
+        lines += [f"- {r['run_key']}: {r['message']}" for r in errors]
+        lines.append("")
+    lines += ["## Settings", "", "| run_key | settings |", "|---|---|"]
+    lines += [f"| {r['run_key']} | {r['settings']} |" for r in rows]
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
+
+
+def write_figure(path: Path, rows: Sequence[dict[str, str]]) -> Path | None:
+    """Median solve time against max ‖u − u*‖∞, one marker per configuration."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    markers = {"low": "o", "mid": "s", "high": "^", "default": "D"}
+    fig, ax = plt.subplots(figsize=(9, 6))
+    for r in rows:
+        x, y = _float(r, "median_solve_time_us"), _float(r, "max_dist_to_exact_rad_s")
+        if r["status"] != "ok" or not (x > 0) or math.isnan(y):
+            continue
+        y = max(y, 1e-17)
+        warm = r["warm_start"] == "True"
+        ax.scatter(
+            x,
+            y,
+            marker=markers.get(r["tier"], "x"),
+            facecolors="C0" if warm else "none",
+            edgecolors="C0" if _float(r, "success_rate") >= 1.0 else "C3",
+        )
+        ax.annotate(r["label"].replace("qpsolvers:", "qs:"), (x, y), fontsize=6, alpha=0.7)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("median solve time [µs]")
+    ax.set_ylabel("max ‖u − u*‖∞ [rad/s] (floored at 1e-17)")
+    ax.set_title(
+        "Recorded control-loop QPs: marker = tier (o low, □ mid, △ high, ◇ default); "
+        "filled = warm; red edge = success rate < 1 at its tier",
+        fontsize=8,
+    )
+    ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+# ---------------------------------------------------------------------------------- main
+def _paths(out: Path) -> tuple[Path, Path]:
+    """``(folder, csv)``: ``--out`` is a folder, or a ``.csv`` path inside one."""
+    if out.suffix == ".csv":
+        return out.parent, out
+    return out, out / "solver_comparison.csv"
+
+
+def iter_solvers(requested: Sequence[str] | None) -> Iterator[str]:
+    """The requested solvers (validated), or every available one."""
+    names = list(requested) if requested else available_solvers()
+    for name in names:
+        solver_class(name)  # unknown names fail here, before anything runs
+        yield name
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The study's command line."""
+    parser = argparse.ArgumentParser(
+        description="Record the control loop's QPs (chapter scenarios on the JACO2 and a Panda "
+        "run), replay them for every solver cold and warm-started at qpbenchmark's tolerance "
+        "tiers, and rank the solvers. Writes OUT/solver_comparison.{csv,md,png} and OUT/qps/."
+    )
+    add_study_arguments(parser, "results/solver_comparison")
+    parser.add_argument(
+        "--solvers", nargs="+", help="solver names to compare (default: every available)"
+    )
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the study; returns 0."""
+    args = build_parser().parse_args(argv)
+    start = time.perf_counter()
+    folder, csv_path = _paths(Path(args.out))
+    solvers = list(iter_solvers(args.solvers))
+    runs = scenarios(args.seed, args.quick)
+    data = folder / "qps"
+    every = EVERY_QUICK if args.quick else EVERY
+    if not (args.resume and (data / "reference.npz").exists()):
+        record(data, runs, every)
+    _LOADED.pop(str(data), None)
+    configs = configurations(solvers, data, every, runs[0].dt_s, runs[0].epsilon_s, args.quick)
+    sweep = Sweep(replay, configs, lambda c: c.key, ComparisonRow, error_row)
+    rows = run_sweep(
+        sweep,
+        csv_path,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        resume=args.resume,
+        progress=not args.no_progress,
+    )
+    wall = time.perf_counter() - start
+    records = load_records(data / "recorded_qps.npz")
+    counts = {}
+    for r in records:
+        counts[r.scenario] = counts.get(r.scenario, 0) + 1
+    header = [
+        f"{len(records)} QPs recorded every {every} control periods along "
+        + ", ".join(f"{name} ({k})" for name, k in counts.items())
+        + f"{' (--quick)' if args.quick else ''}; {len(configs)} configurations; "
+        f"wall time {wall:.1f} s with {args.workers} worker(s). Columns: see the module "
+        "docstring of studies/solver_comparison.py.",
+    ]
+    write_summary(folder / "solver_comparison.md", rows, header)
+    write_figure(folder / "solver_comparison.png", rows)
+    print(f"solver_comparison: {len(rows)} rows in {csv_path} ({wall:.1f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    from rr_toolkit.studies import solver_comparison as _module  # picklable by module name
+
+    raise SystemExit(_module.main())
