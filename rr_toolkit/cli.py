@@ -284,6 +284,14 @@ def _run_reproduce(args: argparse.Namespace) -> int:
     return reproduce_chapter.main(argv)
 
 
+# -------------------------------------------------------------------------------- export-qps
+@verb
+def _export_qps(sub: argparse._SubParsersAction) -> None:
+    from .qp_export import add_export_parser
+
+    add_export_parser(sub)
+
+
 # ------------------------------------------------------------------------------------- main
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser (every verb registered with :func:`verb`)."""
