@@ -21,11 +21,14 @@ Task: the chapter's regulation to x_d = [0.3, 0.4, 0.4] m from θ(0) = [0.5, 0, 
 rad (``--scenario`` picks another built-in), everything else the chapter's set-up (k = 8,
 Γ = 0.5 I, Ω = [−2, 2]⁶ rad/s, ε = 0.008 s, dt = 1 ms), one fallback policy
 (``box_least_squares``) for every discrete solver.  **Run length: 6 s** in the full form (the
-chapter runs 20 s): the discrete solvers converge in < 1 s, the RNN at ε = 0.008 s with â(0) =
-URDF in ≈ 2.5 s; in the ``chapter`` case its slow mode (time constant ≈ ε/σ², σ_min(Ĵ(θ(0)))
-≈ 2.7e-3) keeps it from converging until ≈ 6 s, so 6 s is the shortest run that shows it and
-keeps the full study (82 plants × 2 adaptation settings × 7 controllers) near 10 minutes on 2
-workers.  Sigmas 0, 2, 5, 10, 20 mm with 20 seeds each.
+chapter runs 20 s; ``--duration`` changes it): the discrete solvers converge in < 1 s and the
+RNN at ε = 0.008 s with â(0) = URDF in ≈ 2.5 s.  In the ``chapter`` case the RNN's slow mode
+(time constant ≈ ε/σ², σ_min(Ĵ(θ(0))) ≈ 2.7e-3) brings ‖e‖ below 1 mm only after ≈ 6.2 s, so
+at 6 s it shows as not converged and its ``final_error_m`` says how far it got.  The cost of a
+run is dominated by the fallback's ≈ 300 box-least-squares solves at the start (≈ 0.8 s), so
+the length matters little; 6 s keeps the full study (82 plants × 2 adaptation settings × 7
+controllers = 1148 runs, ≈ 1450 CPU-seconds) near 12 minutes on 2 otherwise idle cores.
+Sigmas 0, 2, 5, 10, 20 mm with 20 seeds each (σ = 0 once).
 
 **Identifiable part.**  The adaptation (2.9) can only learn the directions of a that the
 regressor excites along the run: â̇ = −Γ Yᵀe lies in the row space of the stacked
@@ -35,6 +38,9 @@ its SVD, keeps the right singular vectors with singular value ≥ ``RANK_RTOL`` 
 ``a_err_proj_final_m`` = ‖P(â(T) − a)‖; ``moved_toward_a`` is True when the final one is
 smaller (so always False without adaptation, and False when there was no error to remove).
 d1's column of Y is identically zero (SPEC §1), so d1 is never in the span.
+Nothing guarantees True: V₃ = ½eᵀe + ½ãᵀΓ⁻¹ã of (2.26) is non-increasing only while Ĵu = b₀,
+so it bounds ã but lets the initial ½‖e(0)‖² move into it, and the fallback cycles (Ĵu ≠ b₀)
+are outside that argument altogether.
 
 Columns (one row per case × σ × seed × solver × adaptation; ``_s`` seconds, ``_m`` metres,
 ``_rad_s`` rad/s, ``_us`` microseconds):
