@@ -23,8 +23,9 @@ rad (``--scenario`` picks another built-in), everything else the chapter's set-u
 (``box_least_squares``) for every discrete solver.  **Run length: 6 s** in the full form (the
 chapter runs 20 s; ``--duration`` changes it): the discrete solvers converge in < 1 s and the
 RNN at ε = 0.008 s with â(0) = URDF in ≈ 2.5 s.  In the ``chapter`` case the RNN's slow mode
-(time constant ≈ ε/σ², σ_min(Ĵ(θ(0))) ≈ 2.7e-3) brings ‖e‖ below 1 mm only after ≈ 6.2 s, so
-at 6 s it shows as not converged and its ``final_error_m`` says how far it got.  The cost of a
+(time constant ≈ ε/σ², σ_min(Ĵ(θ(0))) ≈ 2.7e-3) brings ‖e‖ below 1 mm only near the end: the
+convergence time is measured within the run, so an excursion above 1 mm after T is not seen
+(that run shows 5.77 s at T = 6 s but 6.23 s at T = 10 s).  The cost of a
 run is dominated by the fallback's ≈ 300 box-least-squares solves at the start (≈ 0.8 s), so
 the length matters little; 6 s keeps the full study (82 plants × 2 adaptation settings × 7
 controllers = 1148 runs, ≈ 1450 CPU-seconds) near 12 minutes on 2 otherwise idle cores.
