@@ -8,11 +8,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from rr_toolkit.studies import solver_comparison as study
 
 from rr_toolkit.errors import UnknownNameError
 from rr_toolkit.recording import load_records
 from rr_toolkit.solver import available_solvers
-from rr_toolkit.studies import solver_comparison as study
 
 
 @pytest.fixture(scope="module")
