@@ -28,11 +28,17 @@ __all__ = ["OSQPSolver"]
 class _Slot:
     """The persistent OSQP object of one problem size and the last result it produced."""
 
-    __slots__ = ("backend", "last")
+    __slots__ = ("backend", "last", "identity_p", "lower", "upper", "a_data")
 
-    def __init__(self, backend: Any) -> None:
+    def __init__(self, backend: Any, identity_p: bool, m: int, n: int) -> None:
         self.backend = backend
         self.last: SolveResult | None = None
+        self.identity_p = identity_p  # P holds the identity (W = I)
+        # Reused update buffers: l = [b; lb], u = [b; ub], and A's CSC data as an (n, m + 1)
+        # array whose row j is column j of [J; I] (its last entry, the 1, never changes).
+        self.lower = np.empty(m + n)
+        self.upper = np.empty(m + n)
+        self.a_data = np.ones((n, m + 1))
 
 
 def _pattern(m: int, n: int) -> tuple[Any, Any]:
@@ -80,8 +86,8 @@ class OSQPSolver(BaseSolver):
 
     ``solve_time_s`` is ``time.perf_counter()`` around OSQP's ``solve()`` call alone.  The matrix
     update (which refactors the KKT system) is outside it; it is reported as
-    ``extras["update_time_s"]``, and OSQP's own ``info.solve_time``/``info.update_time`` [s] as
-    ``extras["osqp_solve_time_s"]``/``extras["osqp_update_time_s"]``.
+    ``extras["update_time_s"]``, and OSQP's own ``info.solve_time`` [s] as
+    ``extras["osqp_solve_time_s"]``.
 
     Status: solved → optimal, solved inaccurate → inaccurate, primal infeasible (also its
     inaccurate variant) → infeasible, max iterations or time limit → max_iter, anything else
@@ -111,6 +117,7 @@ class OSQPSolver(BaseSolver):
         if unknown:
             raise UnknownNameError("OSQP setting", unknown[0], valid)
         self._slots: dict[tuple[int, int], _Slot] = {}
+        self._status_table: dict[int, Status] | None = None
 
     def reset(self) -> None:
         """Drop every persistent OSQP object and the results carried for warm starts."""
@@ -167,7 +174,7 @@ class OSQPSolver(BaseSolver):
         update_time_s = 0.0
         if slot is None:
             t0 = time.perf_counter()
-            slot = _Slot(self._setup(qp))
+            slot = _Slot(self._setup(qp), qp.W is None, qp.m, qp.n)
             setup_time_s = time.perf_counter() - t0
             if self.settings["warm_start"]:
                 self._slots[key] = slot
@@ -175,14 +182,27 @@ class OSQPSolver(BaseSolver):
         else:
             setup_time_s = 0.0
             t0 = time.perf_counter()
-            slot.backend.update(
-                l=np.concatenate([qp.b, qp.lb]),
-                u=np.concatenate([qp.b, qp.ub]),
-                Px=_p_data(qp),
-                Ax=_a_data(qp),
-            )
+            if qp.W is None and slot.identity_p:  # P = I already: update only what changed
+                m = qp.m
+                lower, upper, a_data = slot.lower, slot.upper, slot.a_data
+                lower[:m] = qp.b
+                lower[m:] = qp.lb
+                upper[:m] = qp.b
+                upper[m:] = qp.ub
+                a_data[:, :m] = qp.J.T
+                slot.backend.update(l=lower, u=upper, Ax=a_data.ravel())
+            else:
+                slot.backend.update(
+                    l=np.concatenate([qp.b, qp.lb]),
+                    u=np.concatenate([qp.b, qp.ub]),
+                    Px=_p_data(qp),
+                    Ax=_a_data(qp),
+                )
+            slot.identity_p = qp.W is None
             update_time_s = time.perf_counter() - t0
-            seed = self._seed(qp, warm_start if warm_start is not None else slot.last)
+            # OSQP warm-starts from its own previous (x, y) by itself (``warm_starting`` is on
+            # by default), so only an explicitly passed result is handed over.
+            seed = self._seed(qp, warm_start)
         if seed is not None:
             slot.backend.warm_start(x=seed[0], y=seed[1])
 
@@ -202,26 +222,26 @@ class OSQPSolver(BaseSolver):
             solve_time_s=solve_time_s,
             z_box=y[qp.m :].copy(),
             extras={
-                "raw_status": str(info.status),
+                "raw_status": info.status,
                 "warm_started": seed is not None,
                 "setup_time_s": setup_time_s,
                 "update_time_s": update_time_s,
-                "osqp_solve_time_s": float(info.solve_time),
-                "osqp_update_time_s": float(info.update_time),
-                "rho_updates": int(info.rho_updates),
+                "osqp_solve_time_s": info.solve_time,
             },
         )
         slot.last = result
         return result
 
     def _status(self, value: int) -> Status:
-        S = self._osqp.SolverStatus
-        if value == S.OSQP_SOLVED:
-            return Status.OPTIMAL
-        if value == S.OSQP_SOLVED_INACCURATE:
-            return Status.INACCURATE
-        if value in (S.OSQP_PRIMAL_INFEASIBLE, S.OSQP_PRIMAL_INFEASIBLE_INACCURATE):
-            return Status.INFEASIBLE
-        if value in (S.OSQP_MAX_ITER_REACHED, S.OSQP_TIME_LIMIT_REACHED):
-            return Status.MAX_ITER
-        return Status.ERROR
+        table = self._status_table
+        if table is None:
+            S = self._osqp.SolverStatus
+            table = self._status_table = {
+                S.OSQP_SOLVED: Status.OPTIMAL,
+                S.OSQP_SOLVED_INACCURATE: Status.INACCURATE,
+                S.OSQP_PRIMAL_INFEASIBLE: Status.INFEASIBLE,
+                S.OSQP_PRIMAL_INFEASIBLE_INACCURATE: Status.INFEASIBLE,
+                S.OSQP_MAX_ITER_REACHED: Status.MAX_ITER,
+                S.OSQP_TIME_LIMIT_REACHED: Status.MAX_ITER,
+            }
+        return table.get(value, Status.ERROR)

@@ -34,11 +34,12 @@ _CARRYING = ("warm_start_with_previous_result", "cold_start_with_previous_result
 
 
 class _Slot:
-    __slots__ = ("backend", "last")
+    __slots__ = ("backend", "last", "identity_h")
 
-    def __init__(self, backend: Any) -> None:
+    def __init__(self, backend: Any, identity_h: bool) -> None:
         self.backend = backend
         self.last: SolveResult | None = None
+        self.identity_h = identity_h  # H holds the identity (W = I)
 
 
 def _usable(result: SolveResult | None) -> bool:
@@ -135,6 +136,7 @@ class ProxSuiteSolver(BaseSolver):
         if unknown:
             raise UnknownNameError("ProxSuite setting", unknown[0], valid)
         self._slots: dict[tuple[int, int], _Slot] = {}
+        self._status_table: dict[Any, Status] | None = None
 
     def reset(self) -> None:
         """Drop every persistent ProxQP object and the results carried for warm starts."""
@@ -158,13 +160,13 @@ class ProxSuiteSolver(BaseSolver):
             slot = None  # a diverged iterate (e.g. after infeasibility) is no seed: start cold
         t0 = time.perf_counter()
         if slot is None:
-            slot = _Slot(self._new(qp))
+            slot = _Slot(self._new(qp), qp.W is None)
             if self.settings["warm_start"]:
                 self._slots[key] = slot
         else:
             rho, mu_eq, mu_in = self._proximal if self.settings["reset_proximal"] else (None,) * 3
             slot.backend.update(
-                qp.P,
+                None if qp.W is None and slot.identity_h else qp.P,  # H = I stays as it is
                 None,
                 qp.J,
                 qp.b,
@@ -178,6 +180,7 @@ class ProxSuiteSolver(BaseSolver):
                 mu_eq=mu_eq,
                 mu_in=mu_in,
             )
+            slot.identity_h = qp.W is None
         update_time_s = time.perf_counter() - t0
         backend = slot.backend
         seed = self._seed(qp, warm_start)
@@ -193,21 +196,21 @@ class ProxSuiteSolver(BaseSolver):
             solve_time_s = time.perf_counter() - t0
 
         res = backend.results
+        info = res.info  # each binding access converts: read every field once
+        raw_status = info.status
         result = SolveResult(
             u=np.array(res.x, dtype=float),
             lam=np.array(res.y, dtype=float),
-            status=self._status(res.info.status),
-            iterations=int(res.info.iter),
+            status=self._status(raw_status),
+            iterations=int(info.iter),
             solve_time_s=solve_time_s,
             z_box=np.array(res.z, dtype=float)[-qp.n :],
             extras={
-                "raw_status": str(res.info.status),
+                "raw_status": raw_status,
                 "initial_guess": "explicit warm_start"
                 if seed is not None
                 else self.settings["initial_guess"],
                 "update_time_s": update_time_s,
-                "rho": float(res.info.rho),
-                "mu_updates": int(res.info.mu_updates),
             },
         )
         slot.last = result
@@ -238,11 +241,13 @@ class ProxSuiteSolver(BaseSolver):
         return x, lam, z
 
     def _status(self, value: Any) -> Status:
-        out = self._proxqp.QPSolverOutput
-        if value == out.PROXQP_SOLVED:
-            return Status.OPTIMAL
-        if value == out.PROXQP_MAX_ITER_REACHED:
-            return Status.MAX_ITER
-        if value in (out.PROXQP_PRIMAL_INFEASIBLE, out.PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE):
-            return Status.INFEASIBLE
-        return Status.ERROR
+        table = self._status_table
+        if table is None:
+            out = self._proxqp.QPSolverOutput
+            table = self._status_table = {
+                out.PROXQP_SOLVED: Status.OPTIMAL,
+                out.PROXQP_MAX_ITER_REACHED: Status.MAX_ITER,
+                out.PROXQP_PRIMAL_INFEASIBLE: Status.INFEASIBLE,
+                out.PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE: Status.INFEASIBLE,
+            }
+        return table.get(value, Status.ERROR)

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import platform
 import time
 from collections.abc import Callable, Sequence
@@ -139,31 +140,39 @@ def record(scenario: Scenario, count: int) -> Recorded:
 
 
 # ------------------------------------------------------------------------------ raw calls
-def raw_backend(name: str, qps: Sequence[VelocityQP]) -> Callable[[int], Any] | None:
-    """The backend's own API on QP i, inputs prepared beforehand, persistent where it is."""
-    if name == "qpsolvers:quadprog" or name == "quadprog":
-        import quadprog
+def _quadprog_raw(qps: Sequence[VelocityQP]) -> Callable[[int], Any]:
+    import quadprog
 
-        data = []
-        for qp in qps:
-            C = np.hstack([qp.J.T, np.eye(qp.n), -np.eye(qp.n)])
-            data.append(
-                (np.eye(qp.n), np.zeros(qp.n), C, np.concatenate([qp.b, qp.lb, -qp.ub]), qp.m)
-            )
-        return lambda i: quadprog.solve_qp(*data[i])
-    if name == "qpsolvers:daqp" or name == "daqp":
-        import ctypes
+    data = []
+    for qp in qps:
+        C = np.hstack([qp.J.T, np.eye(qp.n), -np.eye(qp.n)])
+        data.append((np.eye(qp.n), np.zeros(qp.n), C, np.concatenate([qp.b, qp.lb, -qp.ub]), qp.m))
+    return lambda i: quadprog.solve_qp(*data[i])
 
-        import daqp
 
-        data = []
-        for qp in qps:
-            sense = np.zeros(qp.n + qp.m, dtype=ctypes.c_int)
-            sense[qp.n :] = 5
-            upper = np.concatenate([qp.ub, qp.b])
-            lower = np.concatenate([qp.lb, qp.b])
-            data.append((np.eye(qp.n), np.zeros(qp.n), qp.J.copy(), upper, lower, sense))
-        return lambda i: daqp.solve(*data[i])
+def _daqp_raw(qps: Sequence[VelocityQP]) -> Callable[[int], Any]:
+    import ctypes
+
+    import daqp
+
+    data = []
+    for qp in qps:
+        sense = np.zeros(qp.n + qp.m, dtype=ctypes.c_int)
+        sense[qp.n :] = 5  # equality rows
+        upper = np.concatenate([qp.ub, qp.b])
+        lower = np.concatenate([qp.lb, qp.b])
+        data.append((np.eye(qp.n), np.zeros(qp.n), qp.J.copy(), upper, lower, sense))
+    return lambda i: daqp.solve(*data[i])
+
+
+def raw_backends(name: str, qps: Sequence[VelocityQP]) -> list[tuple[str, Callable[[int], Any]]]:
+    """The backend calls a solver's adapter makes, inputs prepared beforehand.
+
+    First entry: exactly the call sequence the adapter makes (the reference of the interface
+    ratio); for ``qpsolvers:daqp``/``qpsolvers:quadprog`` also the library's own function,
+    which shows what qpsolvers' conversion costs.
+    """
+    out: list[tuple[str, Callable[[int], Any]]] = []
     if name.startswith("qpsolvers:"):
         import qpsolvers
 
@@ -177,22 +186,24 @@ def raw_backend(name: str, qps: Sequence[VelocityQP]) -> Callable[[int], Any] | 
 
                 P, J = spa.csc_matrix(P), spa.csc_matrix(J)
             problems.append(qpsolvers.Problem(P, np.zeros(qp.n), None, None, J, qp.b, qp.lb, qp.ub))
-        return lambda i: qpsolvers.solve_problem(problems[i], solver=backend)
-    if name == "osqp":
+        out.append(
+            (
+                "qpsolvers.solve_problem",
+                lambda i: qpsolvers.solve_problem(problems[i], solver=backend),
+            )
+        )
+        if backend == "daqp":
+            out.append(("daqp.solve", _daqp_raw(qps)))
+        if backend == "quadprog":
+            out.append(("quadprog.solve_qp", _quadprog_raw(qps)))
+    elif name == "osqp":
         import osqp
         import scipy.sparse as spa
 
         qp0 = qps[0]
-        A = spa.csc_matrix(np.vstack([np.where(qp0.J == 0, 1e-30, qp0.J), np.eye(qp0.n)]))
-        solver = osqp.OSQP()
-        solver.setup(
-            P=spa.csc_matrix(np.eye(qp0.n)),
-            q=np.zeros(qp0.n),
-            A=A,
-            l=np.concatenate([qp0.b, qp0.lb]),
-            u=np.concatenate([qp0.b, qp0.ub]),
-            verbose=False,
-        )
+        solver = get_solver("osqp")
+        solver.solve(qp0)
+        backend_obj = solver._slots[(qp0.m, qp0.n)].backend  # the same set-up as the adapter's
         data = [
             (
                 np.concatenate([qp.b, qp.lb]),
@@ -201,30 +212,45 @@ def raw_backend(name: str, qps: Sequence[VelocityQP]) -> Callable[[int], Any] | 
             )
             for qp in qps
         ]
+        del osqp, spa
 
         def call(i: int) -> Any:
             lo, hi, ax = data[i]
-            solver.update(l=lo, u=hi, Ax=ax)
-            return solver.solve(raise_error=False)
+            backend_obj.update(l=lo, u=hi, Ax=ax)
+            res = backend_obj.solve(raise_error=False)
+            return res.x, res.y, res.info.status_val  # reading the answer is part of the call
 
-        return call
-    if name == "proxsuite":
-        from proxsuite import proxqp
-
+        out.append(("OSQP update+solve", call))
+    elif name == "proxsuite":
         qp0 = qps[0]
-        backend = proxqp.dense.QP(qp0.n, qp0.m, 0, True)
-        backend.settings.check_duality_gap = True
-        backend.settings.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
-        backend.init(np.eye(qp0.n), None, qp0.J, qp0.b, None, None, None, qp0.lb, qp0.ub)
+        solver = get_solver("proxsuite")
+        solver.solve(qp0)
+        backend_obj = solver._slots[(qp0.m, qp0.n)].backend  # same settings as the adapter's
+        rho, mu_eq, mu_in = solver._proximal
 
         def call(i: int) -> Any:
             qp = qps[i]
-            backend.update(None, None, qp.J, qp.b, None, None, None, qp.lb, qp.ub)
-            backend.solve()
-            return backend.results
+            backend_obj.update(
+                None,
+                None,
+                qp.J,
+                qp.b,
+                None,
+                None,
+                None,
+                qp.lb,
+                qp.ub,
+                update_preconditioner=False,
+                rho=rho,
+                mu_eq=mu_eq,
+                mu_in=mu_in,
+            )
+            backend_obj.solve()
+            res = backend_obj.results
+            return res.x, res.y, res.info.status  # reading the answer is part of the call
 
-        return call
-    return None
+        out.append(("ProxQP update+solve", call))
+    return out
 
 
 def pinocchio_raw(
@@ -313,21 +339,20 @@ def bench_robot(
         if name == "rnn":
             continue
         solver = get_solver(name)
-        raw = raw_backend(name, rec.qps)
+        raws = raw_backends(name, rec.qps)
         fns: list[Callable[[int], Any]] = [lambda i, s=solver: s.solve(rec.qps[i])]
-        if raw is not None:
-            fns.append(raw)
-        out = time_calls(
-            fns, n_items, max(reps // 4, 200) if name.startswith("qpsolvers:") else reps
-        )
-        if raw is not None:
-            med_raw, _ = _stats(out[1])
-            raw_us[name] = med_raw
-            add("raw", f"{name} backend call (raw)", out[1])
-            add("solver", name, out[0], _stats(out[0])[0] / med_raw, "interface / raw backend call")
-        else:
+        fns += [fn for _, fn in raws]
+        calls = max(reps // 4, 200) if name.startswith("qpsolvers:") else reps
+        out = time_calls(fns, n_items, calls)
+        if not raws:
             raw_us[name] = _stats(out[0])[0]  # the toolkit's own solver: no library below it
-            add("solver", name, out[0], note="pure Python/NumPy: no raw backend")
+            add("solver", name, out[0], note="pure Python/NumPy: no library call below it")
+            continue
+        reference = _stats(out[1])[0]
+        raw_us[name] = reference
+        for (label, _), samples_raw in zip(raws, out[1:], strict=True):
+            add("raw", f"{name}: {label}", samples_raw)
+        add("solver", name, out[0], _stats(out[0])[0] / reference, f"interface / {raws[0][0]}")
 
     for name in solvers:
         qp_solver = make_solver(scenario, name)
@@ -393,14 +418,12 @@ def bench_robot(
 
 def print_table(rows: Sequence[BenchRow]) -> None:
     """The rows as an aligned text table."""
-    print(
-        f"{'robot':6} {'group':9} {'name':58} {'median_us':>10} {'p95_us':>10} {'ratio':>8}  ratio_of"
-    )
+    head = f"{'robot':6} {'group':9} {'name':58} {'median_us':>10} {'p95_us':>10} {'ratio':>8}"
+    print(head + "  ratio_of")
     for r in rows:
         ratio = "" if math.isnan(r.ratio) else f"{r.ratio:8.2f}"
-        print(
-            f"{r.robot:6} {r.group:9} {r.name[:58]:58} {r.median_us:10.2f} {r.p95_us:10.2f} {ratio:>8}  {r.ratio_of}"
-        )
+        cells = f"{r.robot:6} {r.group:9} {r.name[:58]:58} {r.median_us:10.2f} {r.p95_us:10.2f}"
+        print(f"{cells} {ratio:>8}  {r.ratio_of}")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -423,8 +446,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.reps, args.qps, args.scenario_s = 300, 30, 2.0
     solvers = args.solvers or available_solvers()
     print(
-        f"machine: {platform.processor() or platform.machine()}, {platform.python_implementation()} "
-        f"{platform.python_version()}, numpy {np.__version__}, pinocchio {pin.__version__}"
+        f"machine: {platform.machine()}, {os.cpu_count()} cores, "
+        f"{platform.python_implementation()} {platform.python_version()}, "
+        f"numpy {np.__version__}, pinocchio {pin.__version__}"
     )
     rows: list[BenchRow] = []
     for robot in args.robots:
