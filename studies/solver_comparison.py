@@ -729,7 +729,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     wall = time.perf_counter() - start
     records = load_records(data / "recorded_qps.npz")
-    counts = {}
+    counts: dict[str, int] = {}
     for r in records:
         counts[r.scenario] = counts.get(r.scenario, 0) + 1
     header = [

@@ -137,11 +137,10 @@ def _stub_qpbenchmark() -> types.ModuleType:
             super().__init__(P, q, G, h, A, b, lb, ub)
             self.name = name
 
-        @staticmethod
-        def load(file: str) -> Problem:
-            loaded = qpsolvers.Problem.load(file)
-            name = Path(file).stem
-            return Problem(*(getattr(loaded, k) for k in "P q G h A b lb ub".split()), name)
+        @classmethod
+        def load(cls, file: str) -> Problem:
+            p = qpsolvers.Problem.load(file)
+            return cls(p.P, p.q, p.G, p.h, p.A, p.b, p.lb, p.ub, Path(file).stem)
 
     class TestSet(abc.ABC):
         @abc.abstractmethod
