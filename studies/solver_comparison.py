@@ -17,10 +17,11 @@ controller starts from the nominal ones, k = 8, Γ = 0.5 I, 20 s.  Each run is c
 written once per run to ``OUT/qps/recorded_qps.npz`` with their reference optima u*
 (``exact``, KKT residual ≤ 1e-12) in ``OUT/qps/reference.npz``; workers load these files,
 nothing is re-simulated per configuration (on a Dask cluster OUT must be on a file system the
-workers see).  A QP that ``exact`` certifies infeasible (b₀ out of reach inside Ω, the start
-of each run) stays in the sequence (a warm-started solver meets it in the loop too) but is
-left out of every accuracy and time statistic; ``infeasible_reported`` counts how many of them
-the solver said were infeasible.
+workers see).  ``--resume`` reuses them if ``OUT/qps/recipe.json`` (seed, quick, every) matches
+the run, and refuses otherwise.  A QP that ``exact`` certifies infeasible (b₀ out of reach
+inside Ω, the start of each run) stays in the sequence (a warm-started solver meets it in the
+loop too) but is left out of every accuracy and time statistic; ``infeasible_reported`` counts
+how many of them the solver said were infeasible.
 
 **Configurations** (one sweep run each; :func:`rr_toolkit.sweep.run_sweep`, so ``--workers``,
 ``--scheduler`` and ``--resume`` work): every available solver × tier × warm start.
@@ -96,6 +97,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import math
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -714,8 +716,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     runs = scenarios(args.seed, args.quick)
     data = folder / "qps"
     every = EVERY_QUICK if args.quick else EVERY
-    if not (args.resume and (data / "reference.npz").exists()):
+    recipe = {"seed": args.seed, "quick": args.quick, "every": every}
+    recipe_path = data / "recipe.json"
+    if args.resume and (data / "reference.npz").exists():
+        found = json.loads(recipe_path.read_text()) if recipe_path.exists() else None
+        if found != recipe:
+            raise InvalidInputError(
+                f"cannot resume: {data} holds QPs recorded with {found}, this run asks for "
+                f"{recipe}; rerun without --resume or use another --out"
+            )
+    else:
         record(data, runs, every)
+        recipe_path.write_text(json.dumps(recipe))
     _LOADED.pop(str(data), None)
     configs = configurations(solvers, data, every, runs[0].dt_s, runs[0].epsilon_s, args.quick)
     sweep = Sweep(replay, configs, lambda c: c.key, ComparisonRow, error_row)

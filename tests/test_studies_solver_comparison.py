@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from rr_toolkit.studies import solver_comparison as study
 
-from rr_toolkit.errors import UnknownNameError
+from rr_toolkit.errors import InvalidInputError, UnknownNameError
 from rr_toolkit.recording import load_records
 from rr_toolkit.solver import available_solvers
 
@@ -146,6 +146,9 @@ def test_resume_keeps_rows_and_recorded_qps(quick: Path) -> None:
     stamp = recorded.stat().st_mtime_ns
     assert study.main(["--quick", "--out", str(quick), "--resume", "--no-progress"]) == 0
     assert recorded.stat().st_mtime_ns == stamp
+    assert _rows(quick) == before
+    with pytest.raises(InvalidInputError, match="cannot resume"):
+        study.main(["--quick", "--seed", "1", "--out", str(quick), "--resume", "--no-progress"])
     assert _rows(quick) == before
 
 
