@@ -266,13 +266,18 @@ def _reproduce(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--scenarios", nargs="+", help="subset of regulation circle square")
     p.add_argument("--duration", type=float, help="override the 20 s run length [s]")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    p.add_argument(
+        "--csv-every", type=int, default=10, help="keep every k-th cycle in runs/*.csv (10)"
+    )
     p.set_defaults(handler=_run_reproduce)
 
 
 def _run_reproduce(args: argparse.Namespace) -> int:
     from .studies import reproduce_chapter
 
-    argv = ["--out", str(args.out), "--seed", str(args.seed)]
+    argv = ["--out", str(args.out), "--seed", str(args.seed), "--workers", str(args.workers)]
+    argv += ["--csv-every", str(args.csv_every)]
     if args.solvers:
         argv += ["--solvers", *args.solvers]
     if args.scenarios:

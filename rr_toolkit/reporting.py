@@ -15,7 +15,13 @@ import numpy as np
 
 from .simulator import SimulationLog
 
-__all__ = ["markdown_table", "progress", "write_reproduction_report", "write_rows"]
+__all__ = [
+    "markdown_table",
+    "progress",
+    "progress_iter",
+    "write_reproduction_report",
+    "write_rows",
+]
 
 T = TypeVar("T")
 
@@ -27,6 +33,15 @@ def progress(items: Sequence[T], desc: str, unit: str = "it") -> Iterable[T]:
     except ImportError:
         return items
     return tqdm(items, desc=desc, unit=unit, dynamic_ncols=True)
+
+
+def progress_iter(items: Iterable[T], total: int, desc: str = "reproduce") -> Iterable[T]:
+    """A progress bar over an iterator of known length (plain iteration without tqdm)."""
+    try:
+        from tqdm import tqdm
+    except ImportError:
+        return items
+    return tqdm(items, total=total, desc=desc, dynamic_ncols=True)
 
 
 def _cell(value: Any) -> str:
@@ -82,55 +97,115 @@ def _model_mismatch(log: SimulationLog) -> float:
     return float(np.mean(np.linalg.norm(xdot[half] - log.J_hat_u[:-1][half], axis=1)))
 
 
-def _explain(row: Any, claim: Any, log: SimulationLog | None, k: float) -> str:
-    """One sentence per disagreement: what the measurement shows and which setting explains it."""
+def _explain(
+    row: Any, claim: Any, log: SimulationLog | None, k: float, diag: Mapping[str, float] | None
+) -> str:
+    """What the measurement shows and which setting explains it, from one run's log."""
     if log is None:
-        return f"- **{row.solver}**, {claim.claim}: the run failed ({row.message})."
-    head = f"- **{row.solver}**, {claim.claim}: measured {claim.measured_value}."
+        return f"the run failed ({row.message})."
     if "converges" in claim.claim:
         e0 = float(np.linalg.norm(log.e[0]))
         t_k = math.log(max(e0, 1e-3) / 1e-3) / k
-        sat = _saturated_time(log)
         floor = _model_mismatch(log) / k
         parts = [
-            f"From ‖e(0)‖ = {e0:.3f} m the position loop ė = −k e alone needs "
-            f"ln(‖e(0)‖/1 mm)/k = {t_k:.2f} s to reach 1 mm with k = {k:g}",
-            f"the command sat on the Ω bound for the first {sat:.2f} s",
+            f"from ‖e(0)‖ = {e0:.3f} m a pure exponential ė = −k e would need "
+            f"ln(‖e(0)‖/1 mm)/k = {t_k:.2f} s to reach 1 mm with k = {k:g} (a solver that is "
+            "exact each period gets there sooner only while u rides the speed bounds)"
         ]
         if row.fallback_count:
             parts.append(
-                f"{row.fallback_count} cycles had b₀ out of reach inside Ω and used the fallback"
+                f"the first {row.fallback_count * float(log.meta.get('dt_s', 1e-3)):.2f} s "
+                f"({row.fallback_count} cycles) b₀ was out of reach inside Ω and the fallback "
+                "policy ran, with u on the bounds"
+            )
+        if diag:
+            parts.append(
+                f"the RNN's slowest mode has time constant ε/σ_min(Ĵ)² (the root −σ² of "
+                f"s² + s + σ² = 0, in units of 1/ε): σ_min(Ĵ) = {diag['sigma_min_0']:.1e} at θ(0) "
+                f"and {diag['sigma_min_median_2s']:.1e} (median) over the first 2 s, i.e. "
+                f"{diag['tau_0_s']:.0f} s and {diag['tau_median_s']:.2f} s with ε = "
+                f"{diag['epsilon_s']:g} s, so the network lags the QP optimum by far more than the "
+                "position loop's 1/k"
             )
         parts.append(
-            f"after that the model error left ‖ẋ − Ĵu‖ ≈ {floor * k:.2e} m/s over the last half, "
-            f"an error floor of about ‖ẋ − Ĵu‖/k = {floor:.1e} m that the adaptation "
-            f"(Γ = 0.5 I) erodes only slowly"
+            f"over the last half ‖ẋ − Ĵu‖ ≈ {floor * k:.1e} m/s remains (the estimate's error: "
+            f"Γ = 0.5 I adapts â slowly), an error floor of about ‖ẋ − Ĵu‖/k = {floor:.1e} m"
         )
-        return head + " " + "; ".join(parts) + "."
+        return "; ".join(parts) + "."
     if "corner" in claim.claim:
         jumps = np.linalg.norm(np.diff(log.b0 - log.e * k, axis=0), axis=1)
         dv = float(jumps.max()) if jumps.size else 0.0
         dt = float(log.meta.get("dt_s", 1e-3))
         floor = _model_mismatch(log) / k
-        lag = (
-            "the RNN's ε lag adds about ε·Δv"
-            if row.solver == "rnn"
-            else "a solver exact each period adds only dt·Δv"
+        text = (
+            f"ẋ_d jumps by up to Δv = {dv:.3f} m/s at the corners; a solver exact each period "
+            f"adds only about dt·Δv = {dt * dv:.1e} m there, while the model-error floor "
+            f"‖ẋ − Ĵu‖/k is {floor:.1e} m: the peaks measure the estimate's error (and how fast "
+            "Γ = 0.5 I removes it) more than the corners"
         )
-        return (
-            f"{head} ẋ_d jumps by up to Δv = {dv:.3f} m/s at the corners; {lag} "
-            f"(dt·Δv = {dt * dv:.1e} m, 0.008·Δv = {0.008 * dv:.1e} m) on top of the model-error "
-            f"floor ‖ẋ − Ĵu‖/k ≈ {floor:.1e} m, so the peaks measure the estimate's error more "
-            f"than the corners."
-        )
+        if diag:
+            text += (
+                f"; the RNN adds its own lag, ε·Δv = {diag['epsilon_s'] * dv:.1e} m at best and "
+                f"far more where σ_min(Ĵ) is small (slowest mode ε/σ² ≈ "
+                f"{diag['tau_median_s']:.2f} s over the first 2 s)"
+            )
+        return text + "."
     if "Omega" in claim.claim:
         return (
-            f"{head} the solver returns u to its own tolerance (max ‖u − u*‖∞ = "
-            f"{row.max_dist_to_exact_rad_s:.1e} rad/s against the exact solver), so components "
-            f"at a bound overshoot it by up to that much ({row.time_outside_omega_s:.3f} s "
-            f"outside Ω in all)."
+            f"the solver returns u only to its own tolerance (max ‖u − u*‖∞ = "
+            f"{row.max_dist_to_exact_rad_s:.1e} rad/s against the exact solver), so components at "
+            f"a bound overshoot it by up to that much ({row.time_outside_omega_s:.3f} s outside Ω "
+            "in all); its tolerance setting, not the method, decides this."
         )
-    return head
+    return ""
+
+
+def _disagreements(
+    claims: Sequence[Any],
+    rows: Sequence[Any],
+    logs: Mapping[str, Mapping[str, SimulationLog]],
+    diagnostics: Mapping[tuple[str, str], Mapping[str, float]],
+    k: float,
+) -> list[str]:
+    """One paragraph per disagreeing claim: the RNN apart, the discrete solvers together."""
+    by_key = {(r.scenario, r.solver): r for r in rows}
+    groups: dict[str, list[Any]] = {}
+    for claim in claims:
+        if claim.verdict != "agrees":
+            groups.setdefault(claim.claim, []).append(claim)
+    lines: list[str] = []
+    if not groups:
+        return ["Nowhere: every claim agrees for every solver."]
+    for text, items in groups.items():
+        lines.append(f"**{text}** (chapter: {items[0].chapter_value})")
+        lines.append("")
+        rnn = [c for c in items if c.solver == "rnn"]
+        others = [c for c in items if c.solver != "rnn"]
+        if others:
+            rep = next((c for c in others if c.solver == "exact"), others[0])
+            measured = "; ".join(f"{c.solver}: {c.measured_value}" for c in others)
+            why = _explain(
+                by_key[(rep.scenario, rep.solver)],
+                rep,
+                logs.get(rep.scenario, {}).get(rep.solver),
+                k,
+                None,
+            )
+            lines.append(
+                f"- {len(others)} discrete solver(s) measured {measured}. Why "
+                f"(from the {rep.solver} run): {why}"
+            )
+        for c in rnn:
+            why = _explain(
+                by_key[(c.scenario, c.solver)],
+                c,
+                logs.get(c.scenario, {}).get("rnn"),
+                k,
+                diagnostics.get((c.scenario, "rnn")),
+            )
+            lines.append(f"- rnn measured {c.measured_value}. Why: {why}")
+        lines.append("")
+    return lines
 
 
 def write_reproduction_report(
@@ -140,6 +215,8 @@ def write_reproduction_report(
     figures: Mapping[str, Sequence[str]],
     logs: Mapping[str, Mapping[str, SimulationLog]],
     k: float = 8.0,
+    diagnostics: Mapping[tuple[str, str], Mapping[str, float]] | None = None,
+    csv_every: int = 1,
 ) -> Path:
     """report.md of ``studies/reproduce_chapter.py``: tables, figures, explained disagreements."""
     lines = [
@@ -148,7 +225,10 @@ def write_reproduction_report(
         "Every number below was measured by this run; the chapter's values are quoted for "
         "comparison, never used. Set-up (the chapter's, SPEC §3): θ(0) = [0.5, 0, 1.5, 0, 0, 0] "
         "rad, â(0) = a⁰, Ω = [−2, 2]⁶ rad/s, k = 8, Γ = 0.5 I, ε = 0.008 s, control period "
-        "1 ms, 20 s, plant = the TRUE JACO2 kinematics.",
+        "1 ms, 20 s, plant = the TRUE JACO2 kinematics. The RNN is integrated with its default "
+        "integrator (RK4, one step per period); discrete solvers run at their backends' "
+        f"default settings. Per-run CSVs in runs/ hold every {csv_every}th cycle; every number "
+        "here comes from all cycles.",
         "",
         "## Summary (one row per scenario × solver)",
         "",
@@ -182,13 +262,7 @@ def write_reproduction_report(
         "## Where the measurement disagrees with the chapter",
         "",
     ]
-    by_key = {(r.scenario, r.solver): r for r in rows}
-    disagreements = [c for c in claims if c.verdict != "agrees"]
-    if not disagreements:
-        lines.append("Nowhere: every claim agrees for every solver.")
-    for claim in disagreements:
-        row = by_key[(claim.scenario, claim.solver)]
-        lines.append(_explain(row, claim, logs.get(claim.scenario, {}).get(claim.solver), k))
+    lines += _disagreements(claims, rows, logs, diagnostics or {}, k)
     failed = [r for r in rows if r.status == "error"]
     if failed:
         lines += ["", "## Failed runs", ""]

@@ -106,16 +106,21 @@ class SimulationLog:
         cols += ["box_violation_rad_s", "equality_residual_m_s", "dist_to_exact_rad_s"]
         return cols
 
-    def write_csv(self, path: str | Path) -> Path:
-        """Write the whole log; written to a temporary file and renamed, so never partial."""
+    def write_csv(self, path: str | Path, every: int = 1) -> Path:
+        """Write the log (every ``every``-th cycle; 1 = all), atomically: never a partial file."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
+        if every < 1:
+            raise InvalidInputError(f"every must be >= 1, got {every}")
+        rows = slice(None, None, every)
         numeric = np.column_stack(
             [self.t, self.x_d, self.x, self.e, self.theta, self.u, self.b0, self.J_hat_u]
             + [self.a_hat]
-        )
-        status = [_STATUS_NAMES[c].value for c in self.status]
-        tail = np.column_stack([self.box_violation, self.equality_residual, self.dist_to_exact])
+        )[rows]
+        status = [_STATUS_NAMES[c].value for c in self.status[rows]]
+        tail = np.column_stack([self.box_violation, self.equality_residual, self.dist_to_exact])[
+            rows
+        ]
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
         try:
             with os.fdopen(fd, "w", newline="") as handle:
@@ -124,10 +129,10 @@ class SimulationLog:
                 for row, st, it, ts, tw, fb, tl in zip(
                     numeric.tolist(),
                     status,
-                    self.iterations.tolist(),
-                    (self.solve_time_s * 1e6).tolist(),
-                    (self.step_time_s * 1e6).tolist(),
-                    self.fallback.astype(int).tolist(),
+                    self.iterations[rows].tolist(),
+                    (self.solve_time_s[rows] * 1e6).tolist(),
+                    (self.step_time_s[rows] * 1e6).tolist(),
+                    self.fallback[rows].astype(int).tolist(),
                     tail.tolist(),
                     strict=True,
                 ):

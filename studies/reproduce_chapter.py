@@ -23,6 +23,7 @@ Run: ``python studies/reproduce_chapter.py --out results`` (same as ``rr-toolkit
 from __future__ import annotations
 
 import argparse
+import concurrent.futures as cf
 import dataclasses
 import math
 import time
@@ -34,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from rr_toolkit.reporting import progress, write_rows
+from rr_toolkit.reporting import progress, progress_iter, write_rows
 from rr_toolkit.scenarios import Scenario, load_scenario, run_scenario
 from rr_toolkit.simulator import SimulationLog
 from rr_toolkit.solver import available_solvers
@@ -211,33 +212,73 @@ def claim_rows(row: SummaryRow, log: SimulationLog | None) -> Iterator[ClaimRow]
         )
 
 
+def _run_one(
+    job: tuple[str, str, dict[str, Any], Path, int],
+) -> tuple[SummaryRow, SimulationLog | None]:
+    """One scenario × solver run (module-level, so worker processes can run it)."""
+    name, solver, overrides, out, csv_every = job
+    scenario = load_scenario(name).with_overrides(**overrides)
+    try:
+        log, summary = run_scenario(scenario, solver, record_accuracy=True)
+    except Exception as exc:  # noqa: BLE001 - a failed run becomes an error row
+        traceback.print_exc()
+        return error_row(scenario, solver, exc), None
+    path = out / "runs" / f"{scenario.name}-{solver.replace(':', '_')}.csv"
+    log.write_csv(path, every=csv_every)
+    return summary_row(scenario, solver, summary, str(path.relative_to(out))), log
+
+
+def rnn_diagnostics(scenario: Scenario, log: SimulationLog, epsilon_s: float) -> dict[str, float]:
+    """σ_min(Ĵ) along the first 2 s and the RNN's slowest time constant ε/σ² it implies."""
+    robot = scenario.build_robot()
+    estimate = robot.model(robot.nominal_parameters)
+    index = np.flatnonzero(log.t <= 2.0)
+    index = index[np.linspace(0, index.size - 1, min(50, index.size)).astype(int)]
+    sigmas = []
+    for k in index:
+        estimate.set_parameters(log.a_hat[k])
+        sigmas.append(np.linalg.svd(estimate.jacobian(log.theta[k]), compute_uv=False)[-1])
+    sigma0 = float(sigmas[0])
+    median = float(np.median(sigmas))
+    return {
+        "sigma_min_0": sigma0,
+        "sigma_min_median_2s": median,
+        "tau_0_s": epsilon_s / sigma0**2,
+        "tau_median_s": epsilon_s / median**2,
+        "epsilon_s": epsilon_s,
+    }
+
+
 def run_all(
     out: Path,
     solvers: Sequence[str],
     scenarios: Sequence[str] = SCENARIOS,
     overrides: dict[str, Any] | None = None,
     figures: bool = True,
+    workers: int = 1,
+    csv_every: int = 10,
 ) -> tuple[list[SummaryRow], list[ClaimRow]]:
     """Run every scenario × solver, write runs/, figures/, summary.csv, claims.csv, report.md."""
     out.mkdir(parents=True, exist_ok=True)
+    overrides = {k: v for k, v in (overrides or {}).items() if v is not None}
+    jobs = [(name, solver, overrides, out, csv_every) for name in scenarios for solver in solvers]
+    if workers > 1:
+        with cf.ProcessPoolExecutor(max_workers=workers) as pool:
+            results = list(progress_iter(pool.map(_run_one, jobs), len(jobs)))
+    else:
+        results = [_run_one(job) for job in progress(jobs, desc="reproduce", unit="run")]
     rows: list[SummaryRow] = []
     claims: list[ClaimRow] = []
     logs: dict[str, dict[str, SimulationLog]] = {}
-    jobs = [(name, solver) for name in scenarios for solver in solvers]
-    for name, solver in progress(jobs, desc="reproduce", unit="run"):
-        scenario = load_scenario(name).with_overrides(**(overrides or {}))
-        try:
-            log, summary = run_scenario(scenario, solver, record_accuracy=True)
-        except Exception as exc:  # noqa: BLE001 - a failed run becomes an error row
-            traceback.print_exc()
-            row, log = error_row(scenario, solver, exc), None
-        else:
-            path = out / "runs" / f"{scenario.name}-{solver.replace(':', '_')}.csv"
-            log.write_csv(path)
-            row = summary_row(scenario, solver, summary, str(path.relative_to(out)))
-            logs.setdefault(scenario.name, {})[solver] = log
+    diagnostics: dict[tuple[str, str], dict[str, float]] = {}
+    for (name, solver, *_), (row, log) in zip(jobs, results, strict=True):
         rows.append(row)
         claims.extend(claim_rows(row, log))
+        if log is not None:
+            logs.setdefault(name, {})[solver] = log
+            scenario = load_scenario(name).with_overrides(**overrides)
+            if solver == "rnn":
+                diagnostics[(name, solver)] = rnn_diagnostics(scenario, log, scenario.epsilon_s)
     write_rows(out / "summary.csv", rows, SummaryRow)
     write_rows(out / "claims.csv", claims, ClaimRow)
     figure_paths: dict[str, list[str]] = {}
@@ -245,18 +286,20 @@ def run_all(
         from rr_toolkit.plotting import plot_comparison, plot_run
 
         for name, by_solver in logs.items():
-            scenario = load_scenario(name).with_overrides(**(overrides or {}))
+            scenario = load_scenario(name).with_overrides(**overrides)
             robot = scenario.build_robot()
             paths = []
-            chapter = "rnn" if "rnn" in by_solver else next(iter(by_solver))
-            paths.append(
-                plot_run(
-                    by_solver[chapter],
-                    robot,
-                    out / "figures" / f"{name}-{chapter.replace(':', '_')}.png",
-                    f"{name}: {chapter} (cf. the chapter's Figs 2.3-2.5)",
+            for chapter in [s for s in ("rnn", "exact") if s in by_solver] or [
+                next(iter(by_solver))
+            ]:
+                paths.append(
+                    plot_run(
+                        by_solver[chapter],
+                        robot,
+                        out / "figures" / f"{name}-{chapter.replace(':', '_')}.png",
+                        f"{name}: {chapter} (cf. the chapter's Figs 2.3-2.5)",
+                    )
                 )
-            )
             paths.append(
                 plot_comparison(
                     by_solver, out / "figures" / f"{name}-comparison.png", f"{name}: every solver"
@@ -265,7 +308,15 @@ def run_all(
             figure_paths[name] = [str(p.relative_to(out)) for p in paths]
     from rr_toolkit.reporting import write_reproduction_report
 
-    write_reproduction_report(out / "report.md", rows, claims, figure_paths, logs)
+    write_reproduction_report(
+        out / "report.md",
+        rows,
+        claims,
+        figure_paths,
+        logs,
+        diagnostics=diagnostics,
+        csv_every=csv_every,
+    )
     return rows, claims
 
 
@@ -283,6 +334,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, help="override the 20 s run length [s]")
     parser.add_argument("--noise", type=float, help="measurement noise std [m] (default 0)")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="worker processes (default 1: timing columns "
+        "are cleanest when runs do not share the cores)",
+    )
+    parser.add_argument(
+        "--csv-every",
+        type=int,
+        default=10,
+        help="write every k-th cycle to runs/*.csv (default 10; summaries use every cycle)",
+    )
     args = parser.parse_args(argv)
     overrides = {"seed": args.seed, "duration_s": args.duration, "noise_std_m": args.noise}
     start = time.perf_counter()
