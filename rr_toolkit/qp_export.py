@@ -23,8 +23,9 @@ line finds it.  :func:`export_qps` writes, into DIR:
       qpbenchmark DIR/rr_toolkit_qps.py --results-path DIR/results/rr_toolkit_qps.csv run
 
   ``run`` also writes qpbenchmark's report (``DIR/results/rr_toolkit_qps.md``; it asks for an
-  author name unless ``--author`` is given); ``--solver daqp --settings low_accuracy`` narrow
-  a run; ``report`` rewrites the report from the results.
+  author name unless ``--author`` is given); ``--solver daqp`` narrows a run (with
+  ``--settings``, qpbenchmark 2.7's report stops on the missing tiers); ``report`` rewrites
+  the report from the results.  Checked with qpbenchmark 2.7.1 (daqp, quadprog).
 """
 
 from __future__ import annotations
@@ -132,8 +133,9 @@ qpbenchmark's own command (`--results-path` comes before the command):
 
     qpbenchmark {module}.py --results-path results/{module}.csv run --author NAME
 
-`--solver daqp`, `--settings low_accuracy` or `--problem NAME` narrow a run. The test set class
-is `{cls}` in `{module}.py` (qpbenchmark finds it from the file name).
+`--solver daqp` or `--problem NAME` narrow a run (with `--settings low_accuracy`, qpbenchmark
+2.7's report after the run stops with `KeyError: 'default'`; its CSV is written). The test set
+class is `{cls}` in `{module}.py` (qpbenchmark finds it from the file name).
 """
 
 
