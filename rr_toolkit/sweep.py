@@ -158,8 +158,8 @@ def run_sweep(
     done: set[str] = set()
     if resume and out.exists():
         _repair(out)
-        with out.open(newline="") as handle:
-            reader = csv.reader(handle)
+        with out.open(newline="") as existing:
+            reader = csv.reader(existing)
             header = next(reader, None)
             if header is not None and header != columns:
                 raise InvalidInputError(

@@ -31,6 +31,7 @@ import platform
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -197,13 +198,12 @@ def raw_backends(name: str, qps: Sequence[VelocityQP]) -> list[tuple[str, Callab
         if backend == "quadprog":
             out.append(("quadprog.solve_qp", _quadprog_raw(qps)))
     elif name == "osqp":
-        import osqp
-        import scipy.sparse as spa
+        from rr_toolkit.solvers.osqp_ import OSQPSolver
 
         qp0 = qps[0]
-        solver = get_solver("osqp")
-        solver.solve(qp0)
-        backend_obj = solver._slots[(qp0.m, qp0.n)].backend  # the same set-up as the adapter's
+        osqp_solver = OSQPSolver()
+        osqp_solver.solve(qp0)
+        backend_obj = osqp_solver._slots[(qp0.m, qp0.n)].backend  # the adapter's own set-up
         data = [
             (
                 np.concatenate([qp.b, qp.lb]),
@@ -212,7 +212,6 @@ def raw_backends(name: str, qps: Sequence[VelocityQP]) -> list[tuple[str, Callab
             )
             for qp in qps
         ]
-        del osqp, spa
 
         def call(i: int) -> Any:
             lo, hi, ax = data[i]
@@ -222,11 +221,13 @@ def raw_backends(name: str, qps: Sequence[VelocityQP]) -> list[tuple[str, Callab
 
         out.append(("OSQP update+solve", call))
     elif name == "proxsuite":
+        from rr_toolkit.solvers.proxsuite_ import ProxSuiteSolver
+
         qp0 = qps[0]
-        solver = get_solver("proxsuite")
-        solver.solve(qp0)
-        backend_obj = solver._slots[(qp0.m, qp0.n)].backend  # same settings as the adapter's
-        rho, mu_eq, mu_in = solver._proximal
+        prox_solver = ProxSuiteSolver()
+        prox_solver.solve(qp0)
+        backend_obj = prox_solver._slots[(qp0.m, qp0.n)].backend  # the adapter's own settings
+        rho, mu_eq, mu_in = prox_solver._proximal
 
         def call(i: int) -> Any:
             qp = qps[i]
@@ -282,6 +283,10 @@ def pinocchio_raw(
 
 
 # ---------------------------------------------------------------------------------- bench
+def _solve_item(solver: Any, qps: Sequence[VelocityQP], i: int) -> Any:
+    return solver.solve(qps[i])
+
+
 def bench_robot(
     robot_name: str, solvers: Sequence[str], reps: int, count: int, scenario_s: float
 ) -> list[BenchRow]:
@@ -340,7 +345,7 @@ def bench_robot(
             continue
         solver = get_solver(name)
         raws = raw_backends(name, rec.qps)
-        fns: list[Callable[[int], Any]] = [lambda i, s=solver: s.solve(rec.qps[i])]
+        fns: list[Callable[[int], Any]] = [partial(_solve_item, solver, rec.qps)]
         fns += [fn for _, fn in raws]
         calls = max(reps // 4, 200) if name.startswith("qpsolvers:") else reps
         out = time_calls(fns, n_items, calls)
@@ -387,7 +392,7 @@ def bench_robot(
         for integrator in ("euler", "heun", "rk4"):
             for step_s in (1e-3, 5e-4, 2.5e-4):
                 rnn = get_solver("rnn", integrator=integrator, step_s=step_s, horizon_s=1e-3)
-                out = time_calls([lambda i, s=rnn: s.solve(rec.qps[i])], n_items, reps)
+                out = time_calls([partial(_solve_item, rnn, rec.qps)], n_items, reps)
                 add(
                     "rnn_track",
                     f"rnn {integrator} h={step_s:g} s",

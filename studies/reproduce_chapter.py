@@ -289,9 +289,8 @@ def run_all(
             scenario = load_scenario(name).with_overrides(**overrides)
             robot = scenario.build_robot()
             paths = []
-            for chapter in [s for s in ("rnn", "exact") if s in by_solver] or [
-                next(iter(by_solver))
-            ]:
+            shown = [s for s in ("rnn", "exact") if s in by_solver] or list(by_solver)[:1]
+            for chapter in shown:
                 paths.append(
                     plot_run(
                         by_solver[chapter],
