@@ -62,7 +62,8 @@ Columns (one row per case × σ × seed × solver × adaptation; ``_s`` seconds,
 * ``median_solve_time_us``: median solver time per control period; ``wall_time_s`` of the run.
 
 Also written next to the CSV: ``<stem>.md`` (medians per solver × adaptation × σ) and
-``<stem>.png`` (final error and convergence time against σ).
+``<stem>.png`` (final error, convergence time, the identifiable-part ratio and the fallback
+count against σ).
 
 Run: ``python studies/robustness.py --workers 2 --out results/robustness.csv``.
 """
@@ -342,6 +343,11 @@ def write_report(out: Path, rows: Sequence[dict[str, str]], duration_s: float) -
     """``<stem>.md`` next to the CSV: the medians table, errors, the figure."""
     table = list(summarise(rows))
     errors = [r for r in rows if r["status"] == "error"]
+    adaptive = [
+        r
+        for r in rows
+        if r["adapt"] == "True" and r["status"] != "error" and _float(r["a_err_proj_initial_m"]) > 0
+    ]
     lines = [
         "# Robustness: each controller as the model gets worse",
         "",
@@ -370,7 +376,10 @@ def write_report(out: Path, rows: Sequence[dict[str, str]], duration_s: float) -
             ],
         ),
         "",
-        f"{len(rows)} runs, {len(errors)} failed.",
+        f"{len(rows)} runs, {len(errors)} failed. Converged within the run: "
+        f"{sum(r['converged'] == 'True' for r in rows)} of {len(rows)}. Adaptive runs with an "
+        f"initial error in the identifiable part whose â moved toward a there: "
+        f"{sum(r['moved_toward_a'] == 'True' for r in adaptive)} of {len(adaptive)}.",
     ]
     for row in errors[:20]:
         lines.append(f"- `{row['run_key']}`: {row['message']}")
@@ -381,25 +390,32 @@ def write_report(out: Path, rows: Sequence[dict[str, str]], duration_s: float) -
 
 
 def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
-    """``<stem>.png``: median final error and convergence time against σ, per solver."""
+    """``<stem>.png``: medians against σ per solver (error, convergence, â ratio, fallback)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     table = [r for r in summarise(rows) if r.case == "perturbed"]
-    fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
+    fig, axes = plt.subplots(3, 2, figsize=(11, 10), sharex=True)
     for col, adapt in enumerate((True, False)):
         for solver in dict.fromkeys(r.solver for r in table):
             mine = [r for r in table if r.solver == solver and r.adapt == adapt]
             sigma = [float(r.sigma_mm) for r in mine]
-            axes[0, col].plot(sigma, [r.median_final_error_m for r in mine], "o-", label=solver)
+            final = [max(r.median_final_error_m, 1e-16) for r in mine]
+            axes[0, col].semilogy(sigma, final, "o-", label=solver)
             axes[1, col].plot(sigma, [r.median_convergence_time_s for r in mine], "o-")
+            if adapt:
+                axes[2, 0].semilogy(sigma, [r.median_proj_ratio for r in mine], "o-")
+            else:
+                axes[2, 1].plot(sigma, [r.median_fallback_count for r in mine], "o-")
         axes[0, col].set_title(f"adaptation {'on' if adapt else 'off'}")
-        axes[0, col].set_yscale("symlog", linthresh=1e-9)
-        axes[1, col].set_xlabel("σ of the joint-placement perturbation [mm]")
-    axes[0, 0].set_ylabel("median final ‖e‖ [m]")
+        axes[2, col].set_xlabel("σ of the joint-placement perturbation [mm]")
+    axes[0, 0].set_ylabel("median final ‖e‖ [m] (floor 1e-16)")
     axes[1, 0].set_ylabel("median convergence time [s]")
+    axes[2, 0].set_ylabel("median ‖P(â(T) − a)‖ / ‖P(â(0) − a)‖")
+    axes[2, 0].axhline(1.0, color="k", lw=0.8, ls="--")
+    axes[2, 1].set_ylabel("median fallback cycles")
     axes[0, 0].legend(fontsize=8)
     fig.tight_layout()
     path = out.with_suffix(".png")
