@@ -23,18 +23,23 @@ controller on the same closed loop; its error is also copied into every RNN row
 first) of :func:`rr_toolkit.solvers.rnn.max_stable_step` for the Ĵ the network saw, divided by
 ε — the linearised bound (Euler/Heun: 2 when σ_max(Ĵ) < ½, RK4: ≈ 2.785).  ``predicted`` is
 ``stable`` / ``marginal`` (|h/ε / bound − 1| < 1e-6: on the bound, where the null-space mode
-neither grows nor decays) / ``unstable``.  Measured: ``nonfinite`` (the state overflowed and the
-run stopped) and ``diverged`` = nonfinite, or the applied u left Ω by more than 1 rad/s (half
-the box; a stable network leaves it only by an integration error ≪ that), or max ‖e‖ over the
-last half ≥ ‖e(0)‖ (no progress at all).
+neither grows nor decays) / ``unstable``.  Measured, kept apart because they are different
+failures: ``nonfinite`` (the state overflowed and the run stopped); ``integration_diverged`` =
+nonfinite, or the applied u left Ω by more than 1 rad/s (half the box; a stable network leaves
+it only by an integration error ≪ that) — this is what the bound predicts; ``lost_track`` =
+max ‖e‖ over the last half ≥ ‖e(0)‖ (the closed loop made no progress at all: with a slow
+network, ε = 0.032 s on the circle, the arm loses the path although the integration is fine);
+``diverged`` = either.
 
 Columns (``_s`` seconds, ``_m`` metres, ``_rad_s`` rad/s, ``_us`` microseconds):
 
-* ``run_key``, ``status`` (``ok`` / ``diverged`` / ``error``), ``message``.
+* ``run_key``, ``status`` (``ok`` / ``diverged`` (integration) / ``lost_track`` / ``error``),
+  ``message``.
 * ``scenario``, ``solver`` (``rnn`` or the ``exact`` reference), ``integrator``, ``epsilon_s``
   (ε), ``dt_s`` (control period), ``steps_per_period`` (s), ``step_s`` (h = dt/s),
   ``h_over_eps``, ``bound_h_over_eps``, ``bound_step_s`` (= bound · ε), ``predicted``,
-  ``diverged``, ``nonfinite``, ``cycles_run`` (control periods simulated before a stop).
+  ``nonfinite``, ``integration_diverged``, ``lost_track``, ``diverged``, ``cycles_run``
+  (control periods simulated before a stop).
 * ``convergence_time_s`` (‖e‖ < 1 mm from then on; empty if never), ``error_rms_last_half_m``
   and ``error_max_last_half_m`` (‖e‖ over t ≥ T/2), ``max_abs_u_rad_s``,
   ``max_box_violation_rad_s``.
@@ -123,8 +128,10 @@ class Row:
     bound_h_over_eps: float
     bound_step_s: float
     predicted: str
-    diverged: bool
     nonfinite: bool
+    integration_diverged: bool
+    lost_track: bool
+    diverged: bool
     cycles_run: int
     convergence_time_s: float
     error_rms_last_half_m: float
@@ -214,8 +221,10 @@ def run_one(config: Config) -> Row:
             bound_h_over_eps=math.nan,
             bound_step_s=math.nan,
             predicted="",
-            diverged=bool(ref["diverged"]),
             nonfinite=bool(ref["diverged"]),
+            integration_diverged=False,
+            lost_track=bool(ref["diverged"]),
+            diverged=bool(ref["diverged"]),
             cycles_run=int(ref["cycles"]),
             convergence_time_s=exact_cols["exact_convergence_time_s"],
             error_rms_last_half_m=exact_cols["exact_error_rms_last_half_m"],
@@ -262,16 +271,17 @@ def run_one(config: Config) -> Row:
     nonfinite = bool(summary["diverged"])
     last_half_max = _nan(summary["error_max_last_half_m"])
     violation = _nan(summary["max_box_violation_rad_s"])
-    diverged = (
-        nonfinite
-        or not violation <= DIVERGED_BOX_VIOLATION_RAD_S
-        or (norm.size > 0 and not last_half_max < float(norm[0]))
-    )
+    integration_diverged = nonfinite or not violation <= DIVERGED_BOX_VIOLATION_RAD_S
+    lost_track = bool(norm.size > 0 and not last_half_max < float(norm[0]))
+    if integration_diverged:
+        status = "diverged"
+    else:
+        status = "lost_track" if lost_track else "ok"
     rms = _nan(summary["error_rms_last_half_m"])
     ref_rms = exact_cols["exact_error_rms_last_half_m"]
     return Row(
         run_key="",
-        status="diverged" if diverged else "ok",
+        status=status,
         message="",
         scenario=config.scenario,
         solver="rnn",
@@ -284,8 +294,10 @@ def run_one(config: Config) -> Row:
         bound_h_over_eps=bound,
         bound_step_s=bound * config.epsilon_s,
         predicted=predicted,
-        diverged=diverged,
         nonfinite=nonfinite,
+        integration_diverged=integration_diverged,
+        lost_track=lost_track,
+        diverged=integration_diverged or lost_track,
         cycles_run=int(summary["cycles"]),
         convergence_time_s=_nan(summary["convergence_time_s"]),
         error_rms_last_half_m=rms,
@@ -314,8 +326,10 @@ def error_row(config: Config, key: str, message: str) -> Row:
         dt_s=config.dt_s,
         steps_per_period=config.steps_per_period,
         predicted="",
-        diverged=False,
         nonfinite=False,
+        integration_diverged=False,
+        lost_track=False,
+        diverged=False,
         cycles_run=0,
     )
     return Row(**values)
@@ -324,13 +338,14 @@ def error_row(config: Config, key: str, message: str) -> Row:
 # ------------------------------------------------------------------------------ the writer
 @dataclass
 class StabilityRow:
-    """Predicted against measured stability, counted per integrator."""
+    """Predicted against measured stability of the integration, counted per integrator."""
 
     integrator: str
     predicted: str
     runs: int
-    diverged: int
-    not_diverged: int
+    integration_diverged: int
+    integration_stable: int
+    lost_track: int
 
 
 @dataclass
@@ -359,12 +374,13 @@ def stability_table(rows: Sequence[dict[str, str]]) -> list[StabilityRow]:
         if row["solver"] != "rnn" or row["status"] == "error":
             continue
         key = (row["integrator"], row["predicted"])
-        entry = table.setdefault(key, StabilityRow(*key, 0, 0, 0))
+        entry = table.setdefault(key, StabilityRow(*key, 0, 0, 0, 0))
         entry.runs += 1
-        if row["diverged"] == "True":
-            entry.diverged += 1
+        if row["integration_diverged"] == "True":
+            entry.integration_diverged += 1
         else:
-            entry.not_diverged += 1
+            entry.integration_stable += 1
+        entry.lost_track += row["lost_track"] == "True"
     return sorted(table.values(), key=lambda r: (r.integrator, r.predicted))
 
 
@@ -406,7 +422,7 @@ def write_report(out: Path, rows: Sequence[dict[str, str]], duration_s: float) -
         steps_per_period: str
         h_over_eps: float
         predicted: str
-        diverged: str
+        status: str
         convergence_time_s: float
         error_rms_last_half_m: float
         exact_error_rms_last_half_m: float
@@ -421,7 +437,7 @@ def write_report(out: Path, rows: Sequence[dict[str, str]], duration_s: float) -
             r["steps_per_period"],
             _float(r["h_over_eps"]),
             r["predicted"],
-            r["diverged"],
+            r["status"],
             _float(r["convergence_time_s"]),
             _float(r["error_rms_last_half_m"]),
             _float(r["exact_error_rms_last_half_m"]),
@@ -431,6 +447,13 @@ def write_report(out: Path, rows: Sequence[dict[str, str]], duration_s: float) -
         if r["solver"] == "rnn" and r["status"] != "error"
     ]
     errors = [r for r in rows if r["status"] == "error"]
+    disagreements = [
+        r
+        for r in rows
+        if r["solver"] == "rnn"
+        and (r["predicted"], r["integration_diverged"])
+        in (("stable", "True"), ("unstable", "False"))
+    ]
     text = [
         "# RNN time scales: ε, integrator, h/ε and dt",
         "",
@@ -438,9 +461,12 @@ def write_report(out: Path, rows: Sequence[dict[str, str]], duration_s: float) -
         "",
         "## Stability: predicted (max_stable_step) against measured",
         "",
-        markdown_table(
-            stability_table(rows), ["integrator", "predicted", "runs", "diverged", "not_diverged"]
-        ),
+        markdown_table(stability_table(rows), [f.name for f in dataclasses.fields(StabilityRow)]),
+        "",
+        "Disagreements (predicted stable but the integration diverged, or predicted unstable "
+        "but it did not): "
+        + (", ".join(f"`{r['run_key']}`" for r in disagreements) or "none")
+        + ".",
         "",
         "## Cheapest stable setting within 2× the exact controller's RMS error (last half)",
         "",
@@ -502,7 +528,7 @@ def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
                 axes[1, col].axhline(
                     _float(r["median_solve_time_us"]), ls="--", color="k", label="exact QP"
                 )
-        axes[0, col].set_title(f"{scenario}: dt = 1 ms, one step per period (x: diverged)")
+        axes[0, col].set_title(f"{scenario}: dt = 1 ms, 1 step/period (x: diverged or lost track)")
         axes[0, col].set_ylabel("RMS ‖e‖, last half [m]")
         axes[1, col].set_ylabel("median solver time per period [µs]")
         axes[1, col].set_xlabel("ε [s]")

@@ -135,9 +135,10 @@ def test_timescale_stability_matches_max_stable_step(timescale_rows: Rows) -> No
     assert unstable and stable
     for row in unstable:
         assert _f(row["h_over_eps"]) > _f(row["bound_h_over_eps"])
-        assert row["diverged"] == "True", row["run_key"]
+        assert row["integration_diverged"] == "True", row["run_key"]
+        assert row["diverged"] == "True" and row["status"] == "diverged"
     for row in stable:
-        assert row["diverged"] == "False", row["run_key"]
+        assert row["integration_diverged"] == "False", row["run_key"]
     # RK4's region is larger than Euler's: the same h/ε = 2.5 is stable for RK4 only
     at = {(r["integrator"], r["h_over_eps"]): r["predicted"] for r in rnn if r["dt_s"] == "0.001"}
     assert at[("euler", "2.5")] == "unstable"
