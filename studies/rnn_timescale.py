@@ -80,14 +80,13 @@ BASE_DT_S = 1e-3
 STEPS_PER_PERIOD = (1, 2, 4, 8)
 OTHER_DT_S = (0.5e-3, 2e-3, 4e-3)
 DURATION_S = 20.0
-QUICK = {
-    "scenarios": ("regulation",),
-    "integrators": ("euler", "rk4"),
-    "epsilons": (0.0004, 0.008),
-    "steps": (1, 2),
-    "other_dt": (2e-3,),
-    "duration": 1.0,
-}
+#: The --quick grid: regulation only, Euler and RK4, ε on both sides of the bound, 1 s.
+QUICK_SCENARIOS = ("regulation",)
+QUICK_INTEGRATORS = ("euler", "rk4")
+QUICK_EPSILONS_S = (0.0004, 0.008)
+QUICK_STEPS_PER_PERIOD = (1, 2)
+QUICK_OTHER_DT_S = (2e-3,)
+QUICK_DURATION_S = 1.0
 #: u further than this outside Ω counts as a diverged network [rad/s].
 DIVERGED_BOX_VIOLATION_RAD_S = 1.0
 #: |h/ε / bound − 1| below this is "marginal".
@@ -550,13 +549,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, help=f"run length [s] (default {DURATION_S})")
     args = parser.parse_args(argv)
     q = args.quick
-    duration = args.duration or (QUICK["duration"] if q else DURATION_S)
+    duration = args.duration or (QUICK_DURATION_S if q else DURATION_S)
     configs = configurations(
-        args.scenarios or (QUICK["scenarios"] if q else SCENARIOS),
-        args.integrators or (QUICK["integrators"] if q else INTEGRATORS),
-        args.epsilons or (QUICK["epsilons"] if q else EPSILONS_S),
-        QUICK["steps"] if q else STEPS_PER_PERIOD,
-        QUICK["other_dt"] if q else OTHER_DT_S,
+        args.scenarios or (QUICK_SCENARIOS if q else SCENARIOS),
+        args.integrators or (QUICK_INTEGRATORS if q else INTEGRATORS),
+        args.epsilons or (QUICK_EPSILONS_S if q else EPSILONS_S),
+        QUICK_STEPS_PER_PERIOD if q else STEPS_PER_PERIOD,
+        QUICK_OTHER_DT_S if q else OTHER_DT_S,
         duration,
         args.seed,
     )
