@@ -351,8 +351,9 @@ def write_report(out: Path, rows: Sequence[dict[str, str]], duration_s: float) -
     lines = [
         "# Robustness: each controller as the model gets worse",
         "",
-        f"Regulation-style closed loop of {duration_s:g} s per run (see the study's docstring "
-        "for the set-up). `case = chapter`: â(0) = a⁰ against the true JACO2; `perturbed`: "
+        f"Scenario {', '.join(sorted({r['scenario'] for r in rows}))}, {duration_s:g} s per "
+        "run (see the study's docstring for the set-up). `case = chapter`: â(0) = a⁰ against "
+        "the true JACO2; `perturbed`: "
         "plant = URDF + N(0, σ²) per parameter, â(0) = URDF. Medians over seeds; "
         "`median_proj_ratio` = median of ‖P(â(T) − a)‖ / ‖P(â(0) − a)‖ in the identifiable "
         "subspace (< 1: the adaptation moved â toward a there).",
