@@ -28,7 +28,8 @@ convergence time is measured within the run, so an excursion above 1 mm after T 
 (that run shows 5.77 s at T = 6 s but 6.23 s at T = 10 s).  The cost of a
 run is dominated by the fallback's ≈ 300 box-least-squares solves at the start (≈ 0.8 s), so
 the length matters little; 6 s keeps the full study (82 plants × 2 adaptation settings × 7
-controllers = 1148 runs, ≈ 1450 CPU-seconds) near 12 minutes on 2 otherwise idle cores.
+controllers = 1148 runs, measured ≈ 1050 CPU-seconds) at ≈ 9 minutes on 2 otherwise idle cores
+(18.8 minutes were measured with ``--workers 2`` on a 2-core machine shared with other jobs).
 Sigmas 0, 2, 5, 10, 20 mm with 20 seeds each (σ = 0 once).
 
 **Identifiable part.**  The adaptation (2.9) can only learn the directions of a that the
