@@ -19,17 +19,16 @@ The parameter error is swept two ways (``case`` column):
 
 Task: the chapter's regulation to x_d = [0.3, 0.4, 0.4] m from θ(0) = [0.5, 0, 1.5, 0, 0, 0]
 rad (``--scenario`` picks another built-in), everything else the chapter's set-up (k = 8,
-Γ = 0.5 I, Ω = [−2, 2]⁶ rad/s, ε = 0.008 s, dt = 1 ms), one fallback policy
-(``box_least_squares``) for every discrete solver.  **Run length: 6 s** in the full form (the
+Γ = 0.5 I, Ω = [−2, 2]⁶ rad/s, ε = 0.008 s, dt = 1 ms), one fallback policy (the scenario
+default, ``least_squares``) for every discrete solver.  **Run length: 6 s** in the full form (the
 chapter runs 20 s; ``--duration`` changes it): the discrete solvers converge in < 1 s and the
 RNN at ε = 0.008 s with â(0) = URDF in ≈ 2.5 s.  In the ``chapter`` case the RNN's slow mode
 (time constant ≈ ε/σ², σ_min(Ĵ(θ(0))) ≈ 2.7e-3) brings ‖e‖ below 1 mm only near the end: the
 convergence time is measured within the run, so an excursion above 1 mm after T is not seen
-(that run shows 5.77 s at T = 6 s but 6.23 s at T = 10 s).  The cost of a
-run is dominated by the fallback's ≈ 300 box-least-squares solves at the start (≈ 0.8 s), so
-the length matters little; 6 s keeps the full study (82 plants × 2 adaptation settings × 7
-controllers = 1148 runs, measured ≈ 1050 CPU-seconds) at ≈ 9 minutes on 2 otherwise idle cores
-(18.8 minutes were measured with ``--workers 2`` on a 2-core machine shared with other jobs).
+(that run shows 5.77 s at T = 6 s but 6.23 s at T = 10 s).  6 s keeps the full study
+(82 plants × 2 adaptation settings × 7 controllers = 1148 runs) within about 10 minutes on 2
+cores (18.8 minutes were measured with ``--workers 2`` on a 2-core machine shared with other
+jobs, when the fallback was still the slower lexicographic box least squares).
 Sigmas 0, 2, 5, 10, 20 mm with 20 seeds each (σ = 0 once).
 
 **Identifiable part.**  The adaptation (2.9) can only learn the directions of a that the
