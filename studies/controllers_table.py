@@ -9,7 +9,8 @@ the adaptation (2.9), on regulation and on tracking (circle, square), started on
 path.
 
 Set-up: the chapter's (Sect. 2.4.1: k = 8, Γ = 0.5 I, Ω = [−2, 2]⁶ rad/s, dt = 1 ms, 20 s, one
-fallback policy — the scenario default, ``least_squares`` — for every discrete solver), plant = the true JACO2.
+fallback policy — the scenario default, ``least_squares`` — for every discrete solver), plant =
+the true JACO2.
 
 * **Off-path start** (``start = off``): the chapter's θ(0) = [0.5, 0, 1.5, 0, 0, 0] rad
   (‖e(0)‖ ≈ 0.27–0.42 m).
