@@ -2,7 +2,7 @@
 """Set-up and run rr-toolkit from a fresh clone with nothing but Python >= 3.10.
 
     python3 dev.py reproduce [--out results]   # main job: chapter's scenarios -> CSV + figures
-    python3 dev.py test [pytest args]          # lint + the test suite
+    python3 dev.py test [pytest args]          # lint (ruff), types (mypy), the test suite
     python3 dev.py run ARGS...                 # any other command inside the project venv
 
 Each command creates the project virtual environment ``.venv`` if it is missing and (re)installs

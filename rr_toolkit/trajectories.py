@@ -13,7 +13,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -132,7 +132,7 @@ class Waypoints:
 class FunctionTrajectory:
     """Wrap a user callable ``fn(t) -> (x_d, xd_dot)``; outputs are checked at every call."""
 
-    def __init__(self, fn: Callable[[float], tuple[Sequence[float], Sequence[float]]]) -> None:
+    def __init__(self, fn: Callable[[float], tuple[Any, Any]]) -> None:
         if not callable(fn):
             raise InvalidInputError(f"trajectory must be callable, got {fn!r}")
         self._fn = fn

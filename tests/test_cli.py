@@ -12,7 +12,7 @@ from rr_toolkit.cli import build_parser, main
 def verbs() -> list[str]:
     parser = build_parser()
     sub = next(a for a in parser._actions if a.dest == "verb")
-    return sorted(sub.choices)
+    return sorted(sub.choices or {})
 
 
 @pytest.mark.parametrize("verb", verbs())

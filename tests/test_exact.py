@@ -130,7 +130,7 @@ def test_weighted_problems_match_quadprog(family: list[FamilyQP], kind: str) -> 
     for item in [f for f in family if f.category in ("box_inactive", "box_active")][::4]:
         n = item.qp.n
         if kind == "diagonal":
-            weights: np.ndarray = rng.uniform(0.2, 5.0, n)
+            weights: np.ndarray = np.asarray(rng.uniform(0.2, 5.0, n))
         else:
             A = rng.normal(size=(n, n))
             weights = A @ A.T + 0.5 * np.eye(n)

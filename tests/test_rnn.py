@@ -64,7 +64,9 @@ def _interior_growth(J: np.ndarray, integrator: str, factor: float, steps: int =
     h = factor * max_stable_step(J, EPS, integrator)
     solver = RNNSolver(integrator=integrator, step_s=h, horizon_s=steps * h)
     rng = np.random.default_rng(0)
-    start = SolveResult(rng.normal(size=n), rng.normal(size=J.shape[0]), Status.OPTIMAL)
+    start = SolveResult(
+        np.asarray(rng.normal(size=n)), np.asarray(rng.normal(size=J.shape[0])), Status.OPTIMAL
+    )
     out = solver.solve(qp, warm_start=start)
     return float(np.linalg.norm(np.concatenate([out.u, out.lam]))) / float(
         np.linalg.norm(np.concatenate([start.u, start.lam]))
