@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import re
 import time
-import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -149,7 +148,9 @@ class QpsolversSolver(BaseSolver):
 
     Status: ``Solution.found`` → optimal; otherwise the backend's status as qpsolvers kept it
     (``extras["raw_status"]``) decides: infeasible, max_iter or inaccurate when it says so,
-    error otherwise.  Warnings the backend or qpsolvers emit go to ``extras["warnings"]``.
+    error otherwise.  Warnings the backend or qpsolvers emit go through Python's warning machinery
+    (shown once per place by default); catching them on every call would cost more than a DAQP
+    solve.
     """
 
     backend: Backend
@@ -166,28 +167,40 @@ class QpsolversSolver(BaseSolver):
                 f"{', '.join(qpsolvers.available_solvers)}"
             )
         self._qpsolvers = qpsolvers
+        self._constant: dict[int, tuple[Any, np.ndarray]] = {}
 
     def solve(self, qp: VelocityQP, warm_start: SolveResult | None = None) -> SolveResult:
         """One ``qpsolvers.solve_problem`` call (see the class docstring)."""
-        P: Any = qp.P
         J: Any = qp.J
+        if qp.W is None:  # P = I and q = 0 are the same every call: built once per size
+            cached = self._constant.get(qp.n)
+            if cached is None:
+                eye: Any = np.eye(qp.n)
+                if self.backend.sparse:
+                    import scipy.sparse as spa
+
+                    eye = spa.csc_matrix(eye)
+                cached = self._constant[qp.n] = (eye, np.zeros(qp.n))
+            P, q = cached
+        else:
+            P, q = qp.P, np.zeros(qp.n)
         if self.backend.sparse:
             import scipy.sparse as spa
 
-            P, J = spa.csc_matrix(P), spa.csc_matrix(J)
-        problem = self._qpsolvers.Problem(P, np.zeros(qp.n), None, None, J, qp.b, qp.lb, qp.ub)
+            J = spa.csc_matrix(J)
+            if qp.W is not None:
+                P = spa.csc_matrix(P)
+        problem = self._qpsolvers.Problem(P, q, None, None, J, qp.b, qp.lb, qp.ub)
         initvals = None
         if warm_start is not None and self.backend.initvals:
             seed = np.asarray(warm_start.u, dtype=float)
             if seed.shape == (qp.n,) and np.all(np.isfinite(seed)):
                 initvals = seed
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            t0 = time.perf_counter()
-            solution = self._qpsolvers.solve_problem(
-                problem, solver=self.backend.solver, initvals=initvals, **self.settings
-            )
-            solve_time_s = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        solution = self._qpsolvers.solve_problem(
+            problem, solver=self.backend.solver, initvals=initvals, **self.settings
+        )
+        solve_time_s = time.perf_counter() - t0
         extras_in = solution.extras if isinstance(solution.extras, dict) else {}
         raw = "solved" if solution.found else _raw_status(self.backend.solver, extras_in)
         status = Status.OPTIMAL if solution.found else _status_when_not_found(raw)
@@ -198,7 +211,6 @@ class QpsolversSolver(BaseSolver):
             "build_time_s": solution.build_time,
             "backend_solve_time_s": solution.solve_time,
             "warm_started": initvals is not None,
-            "warnings": [str(w.message) for w in caught],
         }
         has_duals = status in (Status.OPTIMAL, Status.INACCURATE)
         return SolveResult(

@@ -14,7 +14,9 @@ Rows (``--out``, default ``bench_cycle.csv``; printed as a table too):
   controller step), ``rnn_track`` (the RNN's cost per 1 ms period in track use), ``scenario``
   (a whole 20 s chapter scenario at 1 kHz).
 * ``name`` — what was timed.
-* ``median_us``, ``p95_us`` — per call [µs] (``scenario``: per control cycle).
+* ``median_us``, ``p95_us`` — per call [µs]; for ``scenario`` rows ``median_us`` is the mean wall
+  time per cycle of the whole loop (plant, trajectory and logging included) and ``p95_us`` the
+  95th percentile of the controller step alone.
 * ``calls`` — timed calls.
 * ``ratio`` and ``ratio_of`` — ``solver``: interface / raw backend call (paired, same QPs);
   ``step``: whole step / sum of the raw calls it makes (Pinocchio Jacobian + Pinocchio
@@ -169,9 +171,11 @@ def _daqp_raw(qps: Sequence[VelocityQP]) -> Callable[[int], Any]:
 def raw_backends(name: str, qps: Sequence[VelocityQP]) -> list[tuple[str, Callable[[int], Any]]]:
     """The backend calls a solver's adapter makes, inputs prepared beforehand.
 
-    First entry: exactly the call sequence the adapter makes (the reference of the interface
-    ratio); for ``qpsolvers:daqp``/``qpsolvers:quadprog`` also the library's own function,
-    which shows what qpsolvers' conversion costs.
+    First entry: the call a user makes without the toolkit, the reference of the interface
+    ratio: for OSQP/ProxSuite exactly the adapter's backend call sequence on its persistent
+    object; for ``qpsolvers:<backend>`` ``qpsolvers.solve_qp`` (which builds the Problem the
+    adapter builds); for ``qpsolvers:daqp``/``qpsolvers:quadprog`` also the library's own
+    function, which shows what qpsolvers' conversion costs.
     """
     out: list[tuple[str, Callable[[int], Any]]] = []
     if name.startswith("qpsolvers:"):
@@ -179,20 +183,20 @@ def raw_backends(name: str, qps: Sequence[VelocityQP]) -> list[tuple[str, Callab
 
         backend = name.split(":", 1)[1]
         sparse = backend in ("clarabel", "ecos", "highs", "osqp", "qpalm", "scs")
-        problems = []
+        inputs = []
         for qp in qps:
             P, J = np.eye(qp.n), qp.J
             if sparse:
                 import scipy.sparse as spa
 
                 P, J = spa.csc_matrix(P), spa.csc_matrix(J)
-            problems.append(qpsolvers.Problem(P, np.zeros(qp.n), None, None, J, qp.b, qp.lb, qp.ub))
-        out.append(
-            (
-                "qpsolvers.solve_problem",
-                lambda i: qpsolvers.solve_problem(problems[i], solver=backend),
-            )
-        )
+            inputs.append((P, np.zeros(qp.n), J, qp.b, qp.lb, qp.ub))
+
+        def solve_qp(i: int) -> Any:
+            P, q, J, b, lb, ub = inputs[i]
+            return qpsolvers.solve_qp(P, q, A=J, b=b, lb=lb, ub=ub, solver=backend)
+
+        out.append(("qpsolvers.solve_qp", solve_qp))
         if backend == "daqp":
             out.append(("daqp.solve", _daqp_raw(qps)))
         if backend == "quadprog":
