@@ -32,7 +32,14 @@ from typing import Any
 
 from .errors import InvalidInputError, RRToolkitError
 
-__all__ = ["Sweep", "add_study_arguments", "read_rows", "run_sweep"]
+__all__ = [
+    "Sweep",
+    "add_study_arguments",
+    "empty_row",
+    "read_rows",
+    "run_sweep",
+    "run_sweep_from_args",
+]
 
 REQUIRED_FIELDS = ("run_key", "status", "message")
 
@@ -239,3 +246,30 @@ def add_study_arguments(parser: Any, default_out: str) -> None:
     )
     parser.add_argument("--quick", action="store_true", help="a small grid for a smoke run")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run_sweep_from_args(sweep: Sweep, args: Any) -> list[dict[str, str]]:
+    """:func:`run_sweep` with the options :func:`add_study_arguments` parsed into ``args``."""
+    return run_sweep(
+        sweep,
+        args.out,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        resume=args.resume,
+        progress=not args.no_progress,
+    )
+
+
+def empty_row(row_type: type, key: str, message: str, config: Any = None, **values: Any) -> Any:
+    """The row of a configuration that raised: status ``error`` and the message.
+
+    Every field starts as NaN; fields the configuration (a dataclass) has under the same name are
+    copied from it, so the row still says which run failed; ``values`` set the rest.
+    """
+    row: dict[str, Any] = {f.name: math.nan for f in dataclasses.fields(row_type)}
+    if config is not None and dataclasses.is_dataclass(config):
+        for f in dataclasses.fields(config):
+            if f.name in row:
+                row[f.name] = getattr(config, f.name)
+    row.update(run_key=key, status="error", message=message, **values)
+    return row_type(**row)

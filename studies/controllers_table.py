@@ -74,7 +74,7 @@ from rr_toolkit.errors import RRToolkitError
 from rr_toolkit.reporting import markdown_table
 from rr_toolkit.robot import Robot
 from rr_toolkit.scenarios import Scenario, load_scenario, run_scenario
-from rr_toolkit.sweep import Sweep, add_study_arguments, run_sweep
+from rr_toolkit.sweep import Sweep, add_study_arguments, empty_row, run_sweep_from_args
 
 CONTROLLERS = ("jmpi", "dls", "rnn", "exact", "osqp", "proxsuite", "qpsolvers:daqp")
 QUICK_CONTROLLERS = ("jmpi", "rnn", "exact")
@@ -287,17 +287,12 @@ def run_one(config: Config) -> Row:
 
 def error_row(config: Config, key: str, message: str) -> Row:
     """The row of a configuration that raised: status ``error``, the message, rest empty."""
-    values: dict[str, Any] = {f.name: math.nan for f in dataclasses.fields(Row)}
     pinv, method = method_of(config.controller)
-    values.update(
-        run_key=key,
-        status="error",
-        message=message,
-        controller=config.controller,
-        adapt=config.adapt,
-        task=config.task,
-        start=config.start,
-        duration_s=config.duration_s,
+    return empty_row(
+        Row,
+        key,
+        message,
+        config,
         threshold_m=THRESHOLD_M.get(config.task, math.nan),
         theta0_rad="",
         pseudo_inverse=pinv,
@@ -309,7 +304,6 @@ def error_row(config: Config, key: str, message: str) -> Row:
         fallback_count_nominal=0,
         fallback_count_true=0,
     )
-    return Row(**values)
 
 
 # ------------------------------------------------------------------------------ the writer
@@ -469,14 +463,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     sweep = Sweep(run_one, configs, run_key, Row, error_row)
     start = time.perf_counter()
-    rows = run_sweep(
-        sweep,
-        args.out,
-        workers=args.workers,
-        scheduler=args.scheduler,
-        resume=args.resume,
-        progress=not args.no_progress,
-    )
+    rows = run_sweep_from_args(sweep, args)
     report = write_report(args.out, rows, duration)
     plot(args.out, rows)
     print(f"{len(rows)} rows in {time.perf_counter() - start:.1f} s -> {args.out}, {report}")

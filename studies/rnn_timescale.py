@@ -72,7 +72,7 @@ from rr_toolkit.solvers.rnn import INTEGRATORS, max_stable_step
 
 from rr_toolkit.reporting import markdown_table
 from rr_toolkit.scenarios import load_scenario, run_scenario
-from rr_toolkit.sweep import Sweep, add_study_arguments, run_sweep
+from rr_toolkit.sweep import Sweep, add_study_arguments, empty_row, run_sweep_from_args
 
 SCENARIOS = ("circle", "regulation")
 EPSILONS_S = (0.0003, 0.0004, 0.0005, 0.001, 0.002, 0.004, 0.008, 0.016, 0.032)
@@ -313,17 +313,11 @@ def run_one(config: Config) -> Row:
 
 def error_row(config: Config, key: str, message: str) -> Row:
     """The row of a run that raised: status ``error``, the message, measurements empty."""
-    values: dict[str, Any] = {f.name: math.nan for f in dataclasses.fields(Row)}
-    values.update(
-        run_key=key,
-        status="error",
-        message=message,
-        scenario=config.scenario,
-        solver=config.solver,
-        integrator=config.integrator,
-        epsilon_s=config.epsilon_s,
-        dt_s=config.dt_s,
-        steps_per_period=config.steps_per_period,
+    return empty_row(
+        Row,
+        key,
+        message,
+        config,
         predicted="",
         nonfinite=False,
         integration_diverged=False,
@@ -331,7 +325,6 @@ def error_row(config: Config, key: str, message: str) -> Row:
         diverged=False,
         cycles_run=0,
     )
-    return Row(**values)
 
 
 # ------------------------------------------------------------------------------ the writer
@@ -561,14 +554,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     sweep = Sweep(run_one, configs, run_key, Row, error_row)
     start = time.perf_counter()
-    rows = run_sweep(
-        sweep,
-        args.out,
-        workers=args.workers,
-        scheduler=args.scheduler,
-        resume=args.resume,
-        progress=not args.no_progress,
-    )
+    rows = run_sweep_from_args(sweep, args)
     report = write_report(args.out, rows, duration)
     plot(args.out, rows)
     print(f"{len(rows)} rows in {time.perf_counter() - start:.1f} s -> {args.out}, {report}")

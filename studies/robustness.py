@@ -71,7 +71,6 @@ Run: ``python studies/robustness.py --workers 2 --out results/robustness.csv``.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import time
 from collections.abc import Iterator, Sequence
@@ -85,7 +84,7 @@ from rr_toolkit.reporting import markdown_table
 from rr_toolkit.robot import load_robot
 from rr_toolkit.scenarios import load_scenario, run_scenario
 from rr_toolkit.simulator import SimulationLog
-from rr_toolkit.sweep import Sweep, add_study_arguments, run_sweep
+from rr_toolkit.sweep import Sweep, add_study_arguments, empty_row, run_sweep_from_args
 
 DEFAULT_SOLVERS = ("exact", "rnn", "osqp", "proxsuite", "qpsolvers:daqp", "jmpi", "dls")
 QUICK_SOLVERS = ("exact", "rnn", "jmpi")
@@ -257,24 +256,16 @@ def run_one(config: Config) -> Row:
 
 def error_row(config: Config, key: str, message: str) -> Row:
     """The row of a run that raised: status ``error``, the message, measurements empty."""
-    values: dict[str, Any] = {f.name: math.nan for f in dataclasses.fields(Row)}
-    values.update(
-        run_key=key,
-        status="error",
-        message=message,
-        case=config.case,
-        scenario=config.scenario,
-        solver=config.solver,
-        adapt=config.adapt,
-        sigma_m=config.sigma_m,
-        seed=config.seed,
-        duration_s=config.duration_s,
+    return empty_row(
+        Row,
+        key,
+        message,
+        config,
         converged=False,
         fallback_count=0,
         identifiable_rank=0,
         moved_toward_a=False,
     )
-    return Row(**values)
 
 
 # ------------------------------------------------------------------------------ the writer
@@ -445,14 +436,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     configs = configurations(solvers, sigmas, seeds, args.seed, duration, args.scenario)
     sweep = Sweep(run_one, configs, run_key, Row, error_row)
     start = time.perf_counter()
-    rows = run_sweep(
-        sweep,
-        args.out,
-        workers=args.workers,
-        scheduler=args.scheduler,
-        resume=args.resume,
-        progress=not args.no_progress,
-    )
+    rows = run_sweep_from_args(sweep, args)
     report = write_report(args.out, rows, duration)
     plot(args.out, rows)
     print(f"{len(rows)} rows in {time.perf_counter() - start:.1f} s -> {args.out}, {report}")

@@ -113,7 +113,7 @@ from rr_toolkit.reporting import markdown_table
 from rr_toolkit.result import Status
 from rr_toolkit.scenarios import Scenario, load_scenario
 from rr_toolkit.solver import available_solvers, get_solver, solver_class
-from rr_toolkit.sweep import Sweep, add_study_arguments, run_sweep
+from rr_toolkit.sweep import Sweep, add_study_arguments, empty_row, run_sweep
 
 __all__ = [
     "ComparisonRow",
@@ -274,26 +274,17 @@ class ComparisonRow:
 
 def error_row(config: Config, key: str, message: str) -> ComparisonRow:
     """The row of a configuration that raised: its labels, the message, NaN statistics."""
-    values: dict[str, Any] = {f.name: math.nan for f in dataclasses.fields(ComparisonRow)}
-    values.update(
-        run_key=key,
-        status="error",
-        message=message,
-        solver=config.solver,
-        label=config.label,
-        use=config.use,
+    return empty_row(
+        ComparisonRow,
+        key,
+        message,
+        config,
         settings=";".join(f"{k}={v}" for k, v in config.settings),
-        tier=config.tier,
-        tolerance=config.tolerance,
-        warm_start=config.warm_start,
         problems=0,
         infeasible_problems=0,
         infeasible_reported=0,
-        stride=config.stride,
-        periods_per_solve=config.periods_per_solve,
         nonfinite_u=0,
     )
-    return ComparisonRow(**values)
 
 
 # ------------------------------------------------------------------------- configurations

@@ -183,3 +183,31 @@ def test_table_starts(table_rows: Rows) -> None:
     assert reg["converges_true"] == "True"
     assert _f(reg["convergence_time_true_s"]) < 1.5
     assert reg["needs_exact_model"] in ("no", "yes", "fails with both")
+
+
+def test_every_study_records_a_failed_run_as_a_labelled_error_row() -> None:
+    import dataclasses
+
+    from rr_toolkit.studies import controllers_table, rnn_timescale, robustness
+
+    configs = {
+        robustness: robustness.configurations(["exact"], [0.0], 1, 0, 1.0, "regulation"),
+        rnn_timescale: rnn_timescale.configurations(
+            ["regulation"], ["euler"], [0.008], [1], [], 1.0, 0
+        ),
+        controllers_table: controllers_table.configurations(
+            ["exact"], ["regulation"], ["off"], 1.0, [True], 0
+        ),
+    }
+    for module, grid in configs.items():
+        config = grid[0]
+        row = module.error_row(config, "key-0", "ValueError: boom")
+        assert (row.run_key, row.status, row.message) == ("key-0", "error", "ValueError: boom")
+        shared = {f.name for f in dataclasses.fields(config)} & {
+            f.name for f in dataclasses.fields(row)
+        }
+        assert shared, module.__name__
+        for name in shared:
+            value, expected = getattr(row, name), getattr(config, name)
+            same = value == expected or (value != value and expected != expected)  # NaN == NaN
+            assert same, (module.__name__, name)
