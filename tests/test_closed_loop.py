@@ -244,3 +244,26 @@ def test_simulate_cli_reports_errors(capsys) -> None:
     assert main(["simulate", "--solver", "nope", "--duration", "0.1"]) == 2
     assert "unknown solver 'nope'" in capsys.readouterr().err
     assert issubclass(UnknownNameError, RRToolkitError)
+
+
+def test_angle_limits_shrink_omega_with_alpha() -> None:
+    """(2.10c): u_max = min(α(θ_max − θ), θ̇_max); near a limit the box keeps θ inside."""
+    from rr_toolkit.problem import velocity_box
+
+    robot = load_robot("panda")
+    theta = robot.default_theta.copy()
+    upper = robot.joint_limits.upper
+    theta[3] = upper[3] - 1e-4  # joint 4 just below its upper limit
+    lb, ub = velocity_box(theta, robot.speed_limits, robot.joint_limits, alpha=10.0)
+    assert ub[3] == pytest.approx(10.0 * 1e-4)
+    np.testing.assert_array_equal(lb <= ub, True)
+    assert np.all(ub <= robot.speed_limits.upper) and np.all(lb >= robot.speed_limits.lower)
+    config = ControllerConfig(alpha=10.0, speed_limit_rad_s=None)
+    controller = Controller(robot, get_solver("exact"), config, robot.true_parameters)
+    x = robot.position(theta)
+    push = x + np.array([0.05, 0.0, 0.05])  # a target that asks for more than Ω allows
+    out = controller.step(theta, x, push, np.zeros(3))
+    assert out.qp.box_violation(out.u) == 0.0
+    assert theta[3] + out.u[3] * config.dt_s <= upper[3]
+    with pytest.raises(InvalidInputError, match="alpha"):
+        ControllerConfig(alpha=-1.0)
