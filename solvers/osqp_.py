@@ -211,8 +211,8 @@ class OSQPSolver(BaseSolver):
         solve_time_s = time.perf_counter() - t0
 
         info = res.info
-        x = np.array(res.x, dtype=float)
-        y = np.array(res.y, dtype=float)
+        x = res.x.copy()  # the result arrays are views into OSQP's workspace
+        y = res.y.copy()
         status = self._status(info.status_val)
         result = SolveResult(
             u=x,

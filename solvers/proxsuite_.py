@@ -199,12 +199,12 @@ class ProxSuiteSolver(BaseSolver):
         info = res.info  # each binding access converts: read every field once
         raw_status = info.status
         result = SolveResult(
-            u=np.array(res.x, dtype=float),
-            lam=np.array(res.y, dtype=float),
+            u=res.x.copy(),  # views into ProxQP's workspace: the next solve overwrites them
+            lam=res.y.copy(),
             status=self._status(raw_status),
             iterations=int(info.iter),
             solve_time_s=solve_time_s,
-            z_box=np.array(res.z, dtype=float)[-qp.n :],
+            z_box=res.z[-qp.n :].copy(),
             extras={
                 "raw_status": raw_status,
                 "initial_guess": "explicit warm_start"

@@ -230,8 +230,8 @@ def _vector(value: Any, size: int) -> np.ndarray:
     """``value`` as a float vector of ``size``, NaN-filled when the backend gave nothing."""
     if value is None:
         return np.full(size, np.nan)
-    array = np.asarray(value, dtype=float).ravel()
-    return array.copy() if array.shape == (size,) else np.full(size, np.nan)
+    array = np.array(value, dtype=float).reshape(-1)  # a copy, whatever the backend returned
+    return array if array.size == size else np.full(size, np.nan)
 
 
 def _adapter(solver: str) -> type[QpsolversSolver]:
