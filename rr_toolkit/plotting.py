@@ -17,10 +17,11 @@ from .errors import RRToolkitError
 from .robot import Robot
 from .simulator import SimulationLog
 
-__all__ = ["plot_comparison", "plot_run"]
+__all__ = ["plot_comparison", "plot_run", "pyplot"]
 
 
-def _pyplot() -> Any:
+def pyplot() -> Any:
+    """matplotlib.pyplot on the non-interactive Agg backend (clear error without matplotlib)."""
     try:
         import matplotlib
     except ImportError as exc:
@@ -40,7 +41,7 @@ def plot_run(log: SimulationLog, robot: Robot, path: str | Path, title: str = ""
     (c) joint angles; (d) joint velocities with the Ω bounds; (e–g) b₀ against Ĵu per axis;
     (h) ‖u‖².
     """
-    plt = _pyplot()
+    plt = pyplot()
     path = Path(path)
     fig = plt.figure(figsize=(16, 10), constrained_layout=True)
     grid = fig.add_gridspec(3, 4)
@@ -98,7 +99,7 @@ def plot_run(log: SimulationLog, robot: Robot, path: str | Path, title: str = ""
 
 def plot_comparison(logs: Mapping[str, SimulationLog], path: str | Path, title: str = "") -> Path:
     """‖e(t)‖ (log scale) and max |u| per solver for one scenario, side by side."""
-    plt = _pyplot()
+    plt = pyplot()
     path = Path(path)
     fig, (left, right) = plt.subplots(1, 2, figsize=(14, 5), constrained_layout=True)
     for name, log in logs.items():

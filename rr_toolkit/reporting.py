@@ -16,9 +16,11 @@ import numpy as np
 from .simulator import SimulationLog
 
 __all__ = [
+    "failed_runs",
     "markdown_table",
     "progress",
     "progress_iter",
+    "write_markdown",
     "write_reproduction_report",
     "write_rows",
 ]
@@ -67,6 +69,19 @@ def write_rows(path: Path, rows: Sequence[Any], row_type: type) -> Path:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    return path
+
+
+def failed_runs(rows: Sequence[dict[str, str]], limit: int = 20) -> list[str]:
+    """Markdown bullets for the sweep rows with ``status == "error"`` (the first ``limit``)."""
+    return [f"- `{r['run_key']}`: {r['message']}" for r in rows if r["status"] == "error"][:limit]
+
+
+def write_markdown(out: Path, lines: Sequence[str], figure_alt: str) -> Path:
+    """``<out stem>.md`` next to a study's CSV: ``lines`` then the study's figure embedded."""
+    path = out.with_suffix(".md")
+    body = [*lines, "", f"![{figure_alt}]({out.with_suffix('.png').name})", ""]
+    path.write_text("\n".join(body), encoding="utf-8")
     return path
 
 

@@ -37,6 +37,7 @@ __all__ = [
     "add_study_arguments",
     "empty_row",
     "read_rows",
+    "run_study",
     "run_sweep",
     "run_sweep_from_args",
 ]
@@ -273,3 +274,20 @@ def empty_row(row_type: type, key: str, message: str, config: Any = None, **valu
                 row[f.name] = getattr(config, f.name)
     row.update(run_key=key, status="error", message=message, **values)
     return row_type(**row)
+
+
+def run_study(
+    sweep: Sweep,
+    args: Any,
+    write_report: Callable[[Path, list[dict[str, str]]], Path],
+    plot: Callable[[Path, list[dict[str, str]]], Any],
+) -> int:
+    """A study's ``main`` after parsing: run the sweep, write its summary and figure, report."""
+    import time
+
+    start = time.perf_counter()
+    rows = run_sweep_from_args(sweep, args)
+    report = write_report(args.out, rows)
+    plot(args.out, rows)
+    print(f"{len(rows)} rows in {time.perf_counter() - start:.1f} s -> {args.out}, {report}")
+    return 0

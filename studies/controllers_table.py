@@ -65,16 +65,18 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from rr_toolkit.errors import RRToolkitError
-from rr_toolkit.reporting import markdown_table
+from rr_toolkit.plotting import pyplot
+from rr_toolkit.reporting import failed_runs, markdown_table, write_markdown
 from rr_toolkit.robot import Robot
 from rr_toolkit.scenarios import Scenario, load_scenario, run_scenario
-from rr_toolkit.sweep import Sweep, add_study_arguments, empty_row, run_sweep_from_args
+from rr_toolkit.sweep import Sweep, add_study_arguments, empty_row, run_study
 
 CONTROLLERS = ("jmpi", "dls", "rnn", "exact", "osqp", "proxsuite", "qpsolvers:daqp")
 QUICK_CONTROLLERS = ("jmpi", "rnn", "exact")
@@ -403,20 +405,13 @@ def write_report(out: Path, rows: Sequence[dict[str, str]], duration_s: float) -
         "",
     ]
     lines += [f"- {task}: [{theta.replace(';', ', ')}]" for task, theta in starts.items()]
-    lines += ["", f"{len(rows)} rows, {len(errors)} failed."]
-    lines += [f"- `{r['run_key']}`: {r['message']}" for r in errors[:20]]
-    lines += ["", f"![controllers]({out.with_suffix('.png').name})", ""]
-    path = out.with_suffix(".md")
-    path.write_text("\n".join(lines), encoding="utf-8")
-    return path
+    lines += ["", f"{len(rows)} rows, {len(errors)} failed.", *failed_runs(rows)]
+    return write_markdown(out, lines, "controllers")
 
 
 def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
     """``<stem>.png``: per task, RMS error (â(0) = a⁰ and = a) per controller, off-path start."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     tasks = list(dict.fromkeys(r["task"] for r in rows))
     fig, axes = plt.subplots(1, len(tasks), figsize=(5 * len(tasks), 4.5), squeeze=False)
@@ -462,12 +457,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.seed,
     )
     sweep = Sweep(run_one, configs, run_key, Row, error_row)
-    start = time.perf_counter()
-    rows = run_sweep_from_args(sweep, args)
-    report = write_report(args.out, rows, duration)
-    plot(args.out, rows)
-    print(f"{len(rows)} rows in {time.perf_counter() - start:.1f} s -> {args.out}, {report}")
-    return 0
+    return run_study(sweep, args, partial(write_report, duration_s=duration), plot)
 
 
 if __name__ == "__main__":

@@ -64,15 +64,17 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from rr_toolkit.solvers.rnn import INTEGRATORS, max_stable_step
 
-from rr_toolkit.reporting import markdown_table
+from rr_toolkit.plotting import pyplot
+from rr_toolkit.reporting import failed_runs, markdown_table, write_markdown
 from rr_toolkit.scenarios import load_scenario, run_scenario
-from rr_toolkit.sweep import Sweep, add_study_arguments, empty_row, run_sweep_from_args
+from rr_toolkit.sweep import Sweep, add_study_arguments, empty_row, run_study
 
 SCENARIOS = ("circle", "regulation")
 EPSILONS_S = (0.0003, 0.0004, 0.0005, 0.001, 0.002, 0.004, 0.008, 0.016, 0.032)
@@ -473,19 +475,13 @@ def write_report(out: Path, rows: Sequence[dict[str, str]], duration_s: float) -
         "",
         f"{len(rows)} rows, {len(errors)} failed.",
     ]
-    text += [f"- `{r['run_key']}`: {r['message']}" for r in errors[:20]]
-    text += ["", f"![rnn timescale]({out.with_suffix('.png').name})", ""]
-    path = out.with_suffix(".md")
-    path.write_text("\n".join(text), encoding="utf-8")
-    return path
+    text += failed_runs(rows)
+    return write_markdown(out, text, "rnn timescale")
 
 
 def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
     """``<stem>.png``: per scenario, error and cost against ε at dt = 1 ms, one step/period."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
     fig, axes = plt.subplots(2, len(scenarios), figsize=(5.5 * len(scenarios), 7), squeeze=False)
@@ -553,12 +549,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.seed,
     )
     sweep = Sweep(run_one, configs, run_key, Row, error_row)
-    start = time.perf_counter()
-    rows = run_sweep_from_args(sweep, args)
-    report = write_report(args.out, rows, duration)
-    plot(args.out, rows)
-    print(f"{len(rows)} rows in {time.perf_counter() - start:.1f} s -> {args.out}, {report}")
-    return 0
+    return run_study(sweep, args, partial(write_report, duration_s=duration), plot)
 
 
 if __name__ == "__main__":

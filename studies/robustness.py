@@ -75,16 +75,18 @@ import math
 import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from rr_toolkit.reporting import markdown_table
+from rr_toolkit.plotting import pyplot
+from rr_toolkit.reporting import failed_runs, markdown_table, write_markdown
 from rr_toolkit.robot import load_robot
 from rr_toolkit.scenarios import load_scenario, run_scenario
 from rr_toolkit.simulator import SimulationLog
-from rr_toolkit.sweep import Sweep, add_study_arguments, empty_row, run_sweep_from_args
+from rr_toolkit.sweep import Sweep, add_study_arguments, empty_row, run_study
 
 DEFAULT_SOLVERS = ("exact", "rnn", "osqp", "proxsuite", "qpsolvers:daqp", "jmpi", "dls")
 QUICK_SOLVERS = ("exact", "rnn", "jmpi")
@@ -373,20 +375,13 @@ def write_report(out: Path, rows: Sequence[dict[str, str]], duration_s: float) -
         f"initial error in the identifiable part whose â moved toward a there: "
         f"{sum(r['moved_toward_a'] == 'True' for r in adaptive)} of {len(adaptive)}.",
     ]
-    for row in errors[:20]:
-        lines.append(f"- `{row['run_key']}`: {row['message']}")
-    lines += ["", f"![robustness]({out.with_suffix('.png').name})", ""]
-    path = out.with_suffix(".md")
-    path.write_text("\n".join(lines), encoding="utf-8")
-    return path
+    lines += failed_runs(rows)
+    return write_markdown(out, lines, "robustness")
 
 
 def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
     """``<stem>.png``: medians against σ per solver (error, convergence, â ratio, fallback)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     table = [r for r in summarise(rows) if r.case == "perturbed"]
     fig, axes = plt.subplots(3, 2, figsize=(11, 10), sharex=True)
@@ -435,12 +430,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     duration = args.duration or (QUICK_DURATION_S if quick else DURATION_S)
     configs = configurations(solvers, sigmas, seeds, args.seed, duration, args.scenario)
     sweep = Sweep(run_one, configs, run_key, Row, error_row)
-    start = time.perf_counter()
-    rows = run_sweep_from_args(sweep, args)
-    report = write_report(args.out, rows, duration)
-    plot(args.out, rows)
-    print(f"{len(rows)} rows in {time.perf_counter() - start:.1f} s -> {args.out}, {report}")
-    return 0
+    return run_study(sweep, args, partial(write_report, duration_s=duration), plot)
 
 
 if __name__ == "__main__":
