@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from collections.abc import Callable, Sequence
@@ -156,6 +157,18 @@ def _parameter_spec(text: str | None) -> str | list[float] | None:
     return parse_float_list(text, "parameters").tolist()
 
 
+def _speed_limit(text: str) -> float | None:
+    """``--speed-limit``: ``urdf`` (None: the robot's URDF limits) or a number [rad/s]."""
+    if text.strip().lower() == "urdf":
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise RRToolkitError(
+            f"--speed-limit takes a number [rad/s] or 'urdf', got {text!r}"
+        ) from None
+
+
 @verb
 def _simulate(sub: argparse._SubParsersAction) -> None:
     from .scenarios import scenario_names
@@ -191,7 +204,11 @@ def _simulate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--k", type=float, help="position-loop gain k [1/s] (default 8)")
     p.add_argument("--rho", type=float, help="finite-time exponent rho (default 1 = (2.6))")
     p.add_argument("--gamma", type=float, help="adaptation gain, Gamma = gamma I (default 0.5)")
-    p.add_argument("--speed-limit", type=float, help="speed box +-value [rad/s] (default 2)")
+    p.add_argument(
+        "--speed-limit",
+        help="speed box: +-VALUE [rad/s], or 'urdf' for the robot's URDF limits (default 2, "
+        "the chapter's)",
+    )
     p.add_argument("--alpha", type=float, help="angle-limit gain alpha [1/s] (default: off)")
     p.add_argument(
         "--fallback",
@@ -222,7 +239,6 @@ def _run_simulate(args: argparse.Namespace) -> int:
         k=args.k,
         rho=args.rho,
         gamma=args.gamma,
-        speed_limit_rad_s=args.speed_limit,
         alpha=args.alpha,
         fallback=args.fallback,
         a_hat0=_parameter_spec(args.a_hat0),
@@ -234,6 +250,8 @@ def _run_simulate(args: argparse.Namespace) -> int:
         seed=args.seed,
         adapt=False if args.no_adapt else None,
     )
+    if args.speed_limit is not None:
+        scenario = dataclasses.replace(scenario, speed_limit_rad_s=_speed_limit(args.speed_limit))
     settings = dict(parse_setting(text) for text in args.setting)
     log, summary = run_scenario(scenario, args.solver, settings, record_accuracy=args.accuracy)
     if args.out:

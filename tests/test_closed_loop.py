@@ -267,3 +267,15 @@ def test_angle_limits_shrink_omega_with_alpha() -> None:
     assert theta[3] + out.u[3] * config.dt_s <= upper[3]
     with pytest.raises(InvalidInputError, match="alpha"):
         ControllerConfig(alpha=-1.0)
+
+
+def test_simulate_cli_speed_limit_from_the_urdf(capsys) -> None:
+    argv = ["simulate", "--robot", "panda", "--solver", "exact", "--duration", "0.3"]
+    assert main([*argv, "--speed-limit", "urdf"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["max_abs_u_rad_s"] > 2.0  # Panda's wrist joints may reach 2.61 rad/s
+    assert summary["max_abs_u_rad_s"] <= 2.61 + 1e-9
+    assert main([*argv, "--speed-limit", "1.0"]) == 0
+    assert json.loads(capsys.readouterr().out)["max_abs_u_rad_s"] <= 1.0 + 1e-9
+    assert main([*argv, "--speed-limit", "fast"]) == 2
+    assert "'urdf'" in capsys.readouterr().err
