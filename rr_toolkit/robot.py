@@ -477,10 +477,6 @@ class Robot:
         """Kinematic regressor Y(θ, u), shape (3, l): ``J(θ, a) u == Y(θ, u) a`` for all a (2.3)."""
         return self._regressor(self.check_theta(theta), self.check_velocity(u))
 
-    def regressor_unchecked(self, theta: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """:meth:`regressor` without argument checks, for per-cycle use by the controller."""
-        return self._regressor(theta, u)
-
     def regressor_transpose_times(
         self, theta: np.ndarray, u: np.ndarray, e: np.ndarray
     ) -> np.ndarray:

@@ -65,6 +65,17 @@ _TRAJECTORY_KEYS: dict[str, tuple[str, ...]] = {
 }
 
 
+_CONTROLLER = ControllerConfig()
+_SIMULATION = SimulationConfig()
+
+
+def _shared(config_type: type, source: Any, **extra: Any) -> Any:
+    """``config_type`` built from the fields ``source`` has under the same names."""
+    names = {f.name for f in dataclasses.fields(config_type)}
+    values = {name: getattr(source, name) for name in names if hasattr(source, name)}
+    return config_type(**values, **extra)
+
+
 @dataclass
 class Scenario:
     """One closed-loop experiment (defaults: the chapter's, Sect. 2.4.1).
@@ -96,18 +107,20 @@ class Scenario:
     plant_params: str | list[float] = "true"
     perturb_sigma_m: float = 0.0
     perturb_seed: int = 0
-    k: float = 8.0
-    rho: float = 1.0
-    gamma: float | list[float] = 0.5
-    adapt: bool = True
-    speed_limit_rad_s: float | None = 2.0
-    alpha: float | None = None
-    fallback: str = "least_squares"
-    dt_s: float = 1e-3
+    # Controller and simulation settings: their defaults are ControllerConfig's and
+    # SimulationConfig's own, read from there so the two cannot drift apart.
+    k: float = _CONTROLLER.k
+    rho: float = _CONTROLLER.rho
+    gamma: float | list[float] = _CONTROLLER.gamma
+    adapt: bool = _CONTROLLER.adapt
+    speed_limit_rad_s: float | None = _CONTROLLER.speed_limit_rad_s
+    alpha: float | None = _CONTROLLER.alpha
+    fallback: str = _CONTROLLER.fallback
+    dt_s: float = _CONTROLLER.dt_s
     epsilon_s: float = 0.008
-    duration_s: float = 20.0
-    noise_std_m: float = 0.0
-    seed: int = 0
+    duration_s: float = _SIMULATION.duration_s
+    noise_std_m: float = _SIMULATION.noise_std_m
+    seed: int = _SIMULATION.seed
 
     # ----------------------------------------------------------------------------- building
     def with_overrides(self, **values: Any) -> Scenario:
@@ -175,25 +188,11 @@ class Scenario:
 
     def controller_config(self) -> ControllerConfig:
         """The controller settings of this scenario."""
-        return ControllerConfig(
-            k=self.k,
-            rho=self.rho,
-            gamma=self.gamma,
-            adapt=self.adapt,
-            speed_limit_rad_s=self.speed_limit_rad_s,
-            alpha=self.alpha,
-            fallback=self.fallback,
-            dt_s=self.dt_s,
-        )
+        return _shared(ControllerConfig, self)
 
     def simulation_config(self, record_accuracy: bool = False) -> SimulationConfig:
         """The simulation settings of this scenario."""
-        return SimulationConfig(
-            duration_s=self.duration_s,
-            noise_std_m=self.noise_std_m,
-            seed=self.seed,
-            record_accuracy=record_accuracy,
-        )
+        return _shared(SimulationConfig, self, record_accuracy=record_accuracy)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-dict form (JSON/TOML-ready)."""
