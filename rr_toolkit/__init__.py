@@ -17,11 +17,15 @@ from .problem import VelocityQP, build_velocity_qp, velocity_box
 from .result import SolveResult, Status
 from .robot import KinematicModel, Limits, Robot, load_robot, robot_names
 from .solver import (
+    CONTRACT,
     ENTRY_POINT_GROUP,
+    BackendFailure,
     BaseSolver,
     Solver,
     SolverInfo,
     available_solvers,
+    check_numeric_name,
+    check_setting,
     get_solver,
     known_solvers,
     solver_class,
@@ -31,7 +35,9 @@ __version__ = "0.1.0"
 
 __all__ = [
     "CATEGORIES",
+    "CONTRACT",
     "ENTRY_POINT_GROUP",
+    "BackendFailure",
     "BaseSolver",
     "FamilyQP",
     "InvalidInputError",
@@ -50,6 +56,8 @@ __all__ = [
     "__version__",
     "available_solvers",
     "build_velocity_qp",
+    "check_numeric_name",
+    "check_setting",
     "get_solver",
     "known_solvers",
     "load_robot",

@@ -24,61 +24,85 @@ import numpy as np
 
 from ._validation import as_vector
 from .errors import InvalidInputError, UnknownNameError
+from .kernels import box_least_squares, regularised_box_least_squares
 from .problem import VelocityQP, velocity_box
 from .result import SolveResult, Status
 from .robot import Limits, Robot
 from .solver import BaseSolver
 
-__all__ = ["FALLBACK_POLICIES", "Controller", "ControllerConfig", "StepOutput"]
+__all__ = [
+    "FALLBACK_POINT",
+    "FALLBACK_POLICIES",
+    "OMEGA_POLICIES",
+    "USABLE",
+    "Controller",
+    "ControllerConfig",
+    "StepOutput",
+]
 
-#: Statuses whose u the controller applies as is.
+#: Statuses whose u the controller applies (after the Ω policy).
 USABLE = (Status.OPTIMAL, Status.INACCURATE)
 
+#: ``extras`` key of a solver result holding a box least-squares point the solver computed
+#: anyway (the ``exact`` solver's infeasibility test): the ``least_squares`` fallback reuses it
+#: instead of solving again, so an infeasible cycle costs about what a feasible one does.
+FALLBACK_POINT = "least_squares_u"
 
-def _fallback_box_least_squares(qp: VelocityQP) -> np.ndarray:
+#: What the controller does with a usable answer outside Ω (see ``ControllerConfig``).
+OMEGA_POLICIES = ("clip", "fallback")
+
+
+def _fallback_box_least_squares(qp: VelocityQP, hint: np.ndarray | None = None) -> np.ndarray:
     """Lexicographic: u ∈ Ω minimising ‖Ĵu − b₀‖, then the least ‖u‖ among those (exact, slow)."""
-    from .solvers.exact import box_least_squares
-
+    del hint
     return box_least_squares(qp)
 
 
-def _fallback_least_squares(qp: VelocityQP) -> np.ndarray:
+def _fallback_least_squares(qp: VelocityQP, hint: np.ndarray | None = None) -> np.ndarray:
     """Box least squares on the task, lightly regularised: ``min ‖Ĵu − b₀‖² + δ‖u‖²`` over Ω.
 
-    δ = 1e-8‖Ĵ‖²_F/m; a primal-dual active set on the box, verified by its projected-gradient
-    residual (the exact lexicographic :func:`box_least_squares` if that check fails).
+    δ = 1e-8‖Ĵ‖²_F/m (:func:`~rr_toolkit.kernels.regularised_box_least_squares`); the
+    exact lexicographic :func:`~rr_toolkit.kernels.box_least_squares` if its check fails.
+    ``hint`` is that same point when the solver computed it already (``FALLBACK_POINT``).
     """
-    from .solvers.exact import regularised_box_least_squares
-
+    if hint is not None:
+        return hint
     u = regularised_box_least_squares(qp.J, qp.b, qp.lb, qp.ub)
-    return _fallback_box_least_squares(qp) if u is None else u
+    return box_least_squares(qp) if u is None else u
 
 
-def _fallback_task_scaling(qp: VelocityQP) -> np.ndarray:
-    """Largest s in [0, 1] with s·b₀ feasible (bisection), then the exact QP at s·b₀."""
-    from .solvers.exact import ExactSolver
+def _fallback_task_scaling(qp: VelocityQP, hint: np.ndarray | None = None) -> np.ndarray:
+    """Largest s in [0, 1] with s·b₀ reachable in Ω (bisection), then the QP's optimum at s·b₀.
 
-    solver = ExactSolver(warm_start=False)
-    low, high, best = 0.0, 1.0, np.zeros(qp.n)
+    Reachability of s·b₀ is decided by the regularised box least-squares residual (a point
+    with ‖Ĵu − s b₀‖ at round-off level exists); the optimum at the largest such s is
+    :func:`~rr_toolkit.kernels.box_least_squares`, which is the optimum of (2.10) for a
+    feasible right-hand side.  Needs 0 ∈ Ω (else: the lexicographic box least squares).
+    """
+    del hint
     if not (np.all(qp.lb <= 0) and np.all(qp.ub >= 0)):
-        return _fallback_box_least_squares(qp)
+        return box_least_squares(qp)
+    low, high = 0.0, 1.0
+    scale = 1e-9 * (1.0 + float(np.max(np.abs(qp.b))))
     for _ in range(30):
         mid = 0.5 * (low + high)
-        result = solver.solve(VelocityQP.trusted(qp.J, mid * qp.b, qp.lb, qp.ub, qp.W))
-        if result.ok:
-            low, best = mid, result.u
+        u = regularised_box_least_squares(qp.J, mid * qp.b, qp.lb, qp.ub)
+        if u is not None and float(np.max(np.abs(qp.J @ u - mid * qp.b))) <= scale:
+            low = mid
         else:
             high = mid
-    return best
+    return box_least_squares(VelocityQP.trusted(qp.J, low * qp.b, qp.lb, qp.ub, qp.W))
 
 
-def _fallback_zero(qp: VelocityQP) -> np.ndarray:
+def _fallback_zero(qp: VelocityQP, hint: np.ndarray | None = None) -> np.ndarray:
     """Stop: u = P_Ω(0)."""
+    del hint
     return qp.project(np.zeros(qp.n))
 
 
-#: Fallback policies for cycles a discrete solver cannot solve (name -> function of the QP).
-FALLBACK_POLICIES: dict[str, Callable[[VelocityQP], np.ndarray]] = {
+#: Fallback policies for cycles a discrete solver cannot solve (name -> function of the QP and
+#: of the solver's least-squares point if it has one).
+FALLBACK_POLICIES: dict[str, Callable[[VelocityQP, np.ndarray | None], np.ndarray]] = {
     "least_squares": _fallback_least_squares,
     "box_least_squares": _fallback_box_least_squares,
     "task_scaling": _fallback_task_scaling,
@@ -101,6 +125,15 @@ class ControllerConfig:
             ``least_squares`` (default: box least squares on the task, regularised by
             1e-8‖Ĵ‖²‖u‖²), ``box_least_squares`` (lexicographic, exact but slower),
             ``task_scaling`` (largest feasible fraction of b₀, bisection), ``zero`` (stop).
+            It replaces u when the solver returns no usable answer: a status other than
+            optimal/inaccurate, a non-finite or malformed u, or an exception (counted, the
+            first message kept).
+        fallback_for_baselines: put the JMPI/DLS baselines (solvers that always answer) behind
+            the fallback policy too; default ``False``: they apply their own clipped answer
+            every cycle, as published.
+        outside_omega: what to do with a usable answer outside Ω (by more than 1e-12 rad/s):
+            ``clip`` (default: project it onto Ω and count the cycle and the amount) or
+            ``fallback`` (treat it as unusable).  The plant never receives u outside Ω.
         dt_s: control period [s].
     """
 
@@ -111,6 +144,8 @@ class ControllerConfig:
     speed_limit_rad_s: float | None = 2.0
     alpha: float | None = None
     fallback: str = "least_squares"
+    fallback_for_baselines: bool = False
+    outside_omega: str = "clip"
     dt_s: float = 1e-3
 
     def __post_init__(self) -> None:
@@ -122,6 +157,12 @@ class ControllerConfig:
                 )
         if self.fallback not in FALLBACK_POLICIES:
             raise UnknownNameError("fallback policy", self.fallback, FALLBACK_POLICIES)
+        if self.outside_omega not in OMEGA_POLICIES:
+            raise UnknownNameError("outside-Omega policy", self.outside_omega, OMEGA_POLICIES)
+        if not isinstance(self.fallback_for_baselines, bool):
+            raise InvalidInputError(
+                f"fallback_for_baselines must be true or false, got {self.fallback_for_baselines!r}"
+            )
         if self.speed_limit_rad_s is not None and not self.speed_limit_rad_s > 0:
             raise InvalidInputError(f"speed_limit_rad_s must be > 0, got {self.speed_limit_rad_s}")
         if self.alpha is not None and not self.alpha > 0:
@@ -140,6 +181,7 @@ class StepOutput:
     qp: VelocityQP
     fallback_used: bool
     step_time_s: float = 0.0
+    clip_rad_s: float = 0.0
     extras: dict[str, float] = field(default_factory=dict)
 
 
@@ -183,8 +225,22 @@ class Controller:
             self._fixed_box = (lb, ub)
         self._fallback = FALLBACK_POLICIES[cfg.fallback]
         self._dt_gamma = cfg.dt_s * self.gamma
-        self._is_rnn = getattr(solver, "continuous", False)
+        self._is_rnn = bool(getattr(solver, "continuous", False))
+        self._own_answer = self._is_rnn or (
+            bool(getattr(solver, "always_answers", False)) and not cfg.fallback_for_baselines
+        )
+        self._clip = cfg.outside_omega == "clip"
+        self._reset_counts()
+
+    def _reset_counts(self) -> None:
+        #: Cycles whose u the fallback policy replaced.
         self.fallback_count = 0
+        #: Cycles whose usable answer was outside Ω and clipped onto it.
+        self.clipped_count = 0
+        #: Solver calls that raised or returned a malformed result (then: status error).
+        self.solver_error_count = 0
+        #: The first such error's message ("" if none).
+        self.first_solver_error = ""
         self.cycles = 0
 
     def reset(self, a_hat0: np.ndarray | None = None) -> None:
@@ -195,8 +251,7 @@ class Controller:
         self.a_hat = a0.copy()
         self.estimate.set_parameters(a0)
         self.solver.reset()
-        self.fallback_count = 0
-        self.cycles = 0
+        self._reset_counts()
 
     def build_qp(self, theta: np.ndarray, e: np.ndarray, xd_dot: np.ndarray) -> VelocityQP:
         """The QP (2.10) of this period: b₀ from (2.6), Ĵ from the estimate, Ω from (2.10c)."""
@@ -219,13 +274,8 @@ class Controller:
         start = time.perf_counter()
         e = x_d - x
         qp = self.build_qp(theta, e, xd_dot)
-        result = self.solver.solve(qp)
-        u = result.u
-        fallback = False
-        if not self._is_rnn and (result.status not in USABLE or not np.isfinite(u).all()):
-            u = self._fallback(qp)
-            fallback = True
-            self.fallback_count += 1
+        result = self._solve(qp)
+        u, fallback, clip = self._command(qp, result)
         if self.config.adapt:
             yte = self.robot.regressor_transpose_times(theta, u, e)  # Y(θ, u)ᵀ e
             self.a_hat -= self._dt_gamma * yte
@@ -241,4 +291,46 @@ class Controller:
             qp=qp,
             fallback_used=fallback,
             step_time_s=elapsed,
+            clip_rad_s=clip,
         )
+
+    def _solve(self, qp: VelocityQP) -> SolveResult:
+        """The solver's result; an exception or a malformed result becomes status ERROR."""
+        try:
+            result = self.solver.solve(qp)
+            if not isinstance(result, SolveResult):
+                raise TypeError(f"solve() returned {type(result).__name__}, not a SolveResult")
+            u = np.asarray(result.u, dtype=float)
+            if u.shape != (qp.n,):
+                raise ValueError(f"solve() returned u of shape {u.shape}, expected ({qp.n},)")
+            result.u = u
+        except Exception as exc:  # noqa: BLE001 - a misbehaving solver is counted, not fatal
+            self.solver_error_count += 1
+            if not self.first_solver_error:
+                name = getattr(self.solver, "name", type(self.solver).__name__)
+                self.first_solver_error = f"solver {name!r}: {type(exc).__name__}: {exc}"
+            return SolveResult.failed(qp.n, Status.ERROR, exception=str(exc))
+        return result
+
+    def _command(self, qp: VelocityQP, result: SolveResult) -> tuple[np.ndarray, bool, float]:
+        """``(u, fallback used, amount clipped [rad/s])``: the command the plant receives."""
+        u = result.u
+        finite = bool(np.isfinite(u).all())
+        if self._is_rnn and not finite:
+            return u, False, 0.0  # the network itself diverged: the simulator reports it
+        usable = finite and (self._own_answer or result.status in USABLE)
+        clip = 0.0
+        if usable:
+            violation = qp.residuals(u)[1]
+            if violation > 1e-12:
+                if not self._clip:
+                    usable = False
+                else:
+                    u = qp.project(u)
+                    clip = violation
+                    self.clipped_count += 1
+        if not usable:
+            u = self._fallback(qp, result.extras.get(FALLBACK_POINT))
+            self.fallback_count += 1
+            return u, True, 0.0
+        return u, False, clip

@@ -21,8 +21,11 @@ class InvalidInputError(RRToolkitError, ValueError):
     """An argument has the wrong shape, a non-finite value, or is out of its valid range."""
 
 
-class UnknownNameError(RRToolkitError, LookupError):
-    """A robot, frame, solver, scenario or setting name that does not exist."""
+class UnknownNameError(InvalidInputError, LookupError):
+    """A robot, frame, solver, scenario or setting name that does not exist.
+
+    It is an :class:`InvalidInputError` too: a wrong name is a wrong input.
+    """
 
     def __init__(self, kind: str, name: str, choices: Iterable[str], hint: str = "") -> None:
         self.kind = kind

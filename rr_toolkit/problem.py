@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._validation import as_matrix, as_vector
+from .compiled import residuals
 from .errors import InvalidInputError
 from .robot import KinematicModel, Limits, Robot
 
@@ -121,6 +122,19 @@ class VelocityQP:
     def box_violation(self, u: np.ndarray) -> float:
         """``max(0, max(lb − u), max(u − ub))`` [rad/s]: 0 inside Ω."""
         return float(max(0.0, np.max(self.lb - u), np.max(u - self.ub)))
+
+    def residuals(self, u: np.ndarray) -> tuple[float, float]:
+        """``(equality_residual(u), box_violation(u))`` by one compiled pass (the hot path).
+
+        The same numbers as the two methods (``tests/test_problem.py`` holds them equal);
+        NaN in u gives NaN.  Used by every solver's answer check.
+        """
+        return residuals(self.J, u, self.b, self.lb, self.ub)
+
+    def bound_scale(self) -> float:
+        """``max |finite bound|`` [rad/s] (0 if none): the scale of box-violation tolerances."""
+        finite = np.concatenate([self.lb[np.isfinite(self.lb)], self.ub[np.isfinite(self.ub)]])
+        return float(np.max(np.abs(finite))) if finite.size else 0.0
 
     def primal_residual(self, u: np.ndarray) -> float:
         """Qpbenchmark's primal residual: ``max(‖Ju − b‖∞, [lb − u]⁺, [u − ub]⁺)``."""

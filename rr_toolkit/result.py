@@ -28,14 +28,32 @@ class Status(str, enum.Enum):
 class SolveResult:
     """One solve of a :class:`~rr_toolkit.VelocityQP`.
 
+    **The timing contract** (the same for every solver, plugins included; held by
+    ``tests/test_contract.py``):
+
+    * ``solve_time_s`` is the whole ``solver.solve(qp)`` call as a control cycle pays for it,
+      from the :class:`~rr_toolkit.VelocityQP` to this returned result: data conversion, set-up
+      or update of the backend, the backend's solve, reading its answer, deciding the status
+      (the QP's own checks of an optimal answer included).  :class:`~rr_toolkit.BaseSolver`
+      measures it around the adapter's ``_solve``, so no adapter can time a different boundary.
+    * ``backend_time_s`` is the part of it spent in the backend library's own calls (set-up,
+      update and solve), timed the same way in every adapter with
+      :meth:`~rr_toolkit.BaseSolver.backend_call`; for the toolkit's own solvers (``exact``,
+      ``rnn``, the JMPI/DLS baselines) it is their numerical kernel.
+      ``0 < backend_time_s <= solve_time_s`` always; the difference is interface cost.
+
     Attributes:
         u: joint velocities [rad/s], shape (n,); NaN-filled when the backend returned nothing.
         lam: equality multiplier, shape (m,), with the convention of :mod:`rr_toolkit.problem`
             (``W u + Jᵀ lam + z_box = 0``; for W = I, ``u = P_Ω(−Jᵀ lam)``, the RNN's λ).
             ``None`` when the method has no multiplier (the JMPI/DLS baselines).
-        status: :class:`Status`.
+        status: :class:`Status`.  ``OPTIMAL`` only when the answer also passes the QP's own
+            checks (equality residual and box violation within the solver's acceptance
+            tolerance); a backend that says "solved" to an answer failing them gets ``ERROR``
+            with the reason in ``extras["check_failed"]``.
         iterations: the backend's iteration count (RNN: integration steps); 0 if not reported.
-        solve_time_s: wall time of the backend call alone [s] (no problem set-up, no checks).
+        solve_time_s: the whole call [s] (see above).
+        backend_time_s: the backend library's own calls within it [s] (see above).
         z_box: box multipliers if the backend gives them (positive at the upper bound).
         extras: backend-specific outputs (raw status string, fallback flags, ...).
     """
@@ -47,6 +65,7 @@ class SolveResult:
     solve_time_s: float = 0.0
     z_box: np.ndarray | None = None
     extras: dict[str, Any] = field(default_factory=dict)
+    backend_time_s: float = 0.0
 
     @property
     def ok(self) -> bool:
@@ -58,7 +77,12 @@ class SolveResult:
         """:attr:`solve_time_s` in microseconds."""
         return self.solve_time_s * 1e6
 
+    @property
+    def backend_time_us(self) -> float:
+        """:attr:`backend_time_s` in microseconds."""
+        return self.backend_time_s * 1e6
+
     @classmethod
-    def failed(cls, n: int, m: int, status: Status, **extras: Any) -> SolveResult:
-        """A result with no solution (NaN u) and the given status."""
+    def failed(cls, n: int, status: Status, **extras: Any) -> SolveResult:
+        """A result with no solution (NaN u, shape (n,)) and the given status."""
         return cls(np.full(n, np.nan), None, status, extras=dict(extras))

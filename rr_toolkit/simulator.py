@@ -76,6 +76,8 @@ class SimulationLog:
         self.solve_time_s = np.zeros(cycles)
         self.step_time_s = np.zeros(cycles)
         self.fallback = np.zeros(cycles, dtype=bool)
+        #: How far the solver's answer was outside Ω before the controller clipped it [rad/s].
+        self.clip = np.zeros(cycles)
         self.box_violation = np.zeros(cycles)
         self.equality_residual = np.zeros(cycles)
         self.dist_to_exact = np.full(cycles, np.nan)
@@ -211,6 +213,7 @@ class SimulationLog:
                 else None
             ),
             "fallback_count": int(self.fallback.sum()),
+            "clipped_count": int(np.sum(self.clip > 0.0)),
             "status_counts": {k: v for k, v in statuses.items() if v},
             "final_a_hat_m": self.a_hat[-1].tolist() if self.cycles else None,
             "median_step_time_us": float(np.median(step_us)) if self.cycles else None,
@@ -242,9 +245,9 @@ def simulate(
     rng = np.random.default_rng(cfg.seed)
     exact = None
     if cfg.record_accuracy:
-        from .solvers.exact import ExactSolver
+        from .solver import get_solver
 
-        exact = ExactSolver()
+        exact = get_solver("exact")
     codes = _STATUS_CODES
     wall = time.perf_counter()
     for k in range(cycles):
@@ -273,6 +276,7 @@ def simulate(
         log.solve_time_s[k] = result.solve_time_s
         log.step_time_s[k] = out.step_time_s
         log.fallback[k] = out.fallback_used
+        log.clip[k] = out.clip_rad_s
         if exact is not None:
             star = exact.solve(qp)
             if star.ok:
@@ -283,8 +287,10 @@ def simulate(
     log.meta["dt_s"] = dt
     log.trimmed()
     # Residuals of the applied command, vectorised over the run (kept out of the cycle).
+    # The solver's answer's violation: what it left outside Ω, even where the controller's
+    # Ω policy clipped it before the plant (then the applied u itself is inside).
     log.box_violation = np.maximum(
-        0.0, np.maximum(log.lb - log.u, log.u - log.ub).max(axis=1, initial=0.0)
+        log.clip, np.maximum(log.lb - log.u, log.u - log.ub).max(axis=1, initial=0.0)
     )
     log.equality_residual = np.abs(log.J_hat_u - log.b0).max(axis=1, initial=0.0)
     return log

@@ -12,20 +12,28 @@ from __future__ import annotations
 
 import importlib.metadata
 import importlib.util
-from collections.abc import Mapping
+import math
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from time import perf_counter
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
-from .errors import RRToolkitError, SolverUnavailableError, UnknownNameError
+import numpy as np
+
+from .errors import InvalidInputError, RRToolkitError, SolverUnavailableError, UnknownNameError
 from .problem import VelocityQP
-from .result import SolveResult
+from .result import SolveResult, Status
 
 __all__ = [
+    "CONTRACT",
     "ENTRY_POINT_GROUP",
+    "BackendFailure",
     "BaseSolver",
     "Solver",
     "SolverInfo",
     "available_solvers",
+    "check_numeric_name",
+    "check_setting",
     "get_solver",
     "known_solvers",
     "solver_class",
@@ -36,16 +44,55 @@ ENTRY_POINT_GROUP = "rr_toolkit.solvers"
 
 @runtime_checkable
 class Solver(Protocol):
-    """What the controller, the studies and the tests call.
+    """Every member the controller, the studies and the tests rely on (the solver contract).
 
-    ``solve(qp, warm_start)`` returns a :class:`SolveResult`.  ``warm_start`` is a previous
-    result whose ``u``/``lam`` seed the solve; with ``None`` a persistent solver warm-starts
-    from its own previous call when its ``warm_start`` setting is on (the default) and starts
-    cold otherwise.  ``reset()`` forgets all carried state (RNN state, backend objects,
-    previous active sets).
+    :class:`BaseSolver` implements all of them but :meth:`BaseSolver._solve`; a registered
+    solver class must subclass it (checked when its entry point is loaded), so the timing
+    contract and the answer checks of :meth:`BaseSolver.solve` hold for plugins too.
+
+    * ``name`` — the registry name (set by :func:`get_solver`); ``description``, ``requires``
+      (import names of the backend), ``install`` (the command that installs it),
+      ``defaults`` (every accepted setting and its default), ``continuous`` (a dynamical
+      system whose state is the command: the RNN in track use), ``always_answers`` (a method
+      with a command even for an infeasible QP: the JMPI/DLS baselines);
+    * ``settings`` — the instance's settings; ``settings_label()`` — them as ``k=v;...``;
+    * ``missing_backend()`` — the first backend module not importable, or ``None``;
+    * ``tolerance_settings(tol)`` — this solver's own settings that make it solve to ``tol``
+      (qpbenchmark's tiers 1e-3/1e-6/1e-9), or ``None`` if it has no tolerance setting;
+    * ``acceptance_tolerance(qp)`` — the equality residual and box violation an OPTIMAL answer
+      may have on ``qp`` (derived from the solver's tolerance settings);
+    * ``solve(qp, warm_start)`` → :class:`SolveResult`; ``warm_start`` is a previous result
+      whose ``u``/``lam`` seed the solve; with ``None`` a persistent solver warm-starts from
+      its own previous call when its ``warm_start`` setting is on; ``reset()`` forgets all
+      carried state (RNN state, backend objects, previous active sets).
     """
 
     name: str
+    description: str
+    requires: tuple[str, ...]
+    install: str
+    defaults: Mapping[str, Any]
+    continuous: bool
+    always_answers: bool
+    settings: dict[str, Any]
+
+    def settings_label(self) -> str:
+        """Settings as ``key=value;...``."""
+        ...
+
+    @classmethod
+    def missing_backend(cls) -> str | None:
+        """The first backend module that is not importable, or ``None``."""
+        ...
+
+    @classmethod
+    def tolerance_settings(cls, tolerance: float) -> dict[str, Any] | None:
+        """Settings that make the solver solve to ``tolerance``; ``None`` if it has none."""
+        ...
+
+    def acceptance_tolerance(self, qp: VelocityQP) -> float:
+        """Largest equality residual / box violation an OPTIMAL answer may have."""
+        ...
 
     def solve(self, qp: VelocityQP, warm_start: SolveResult | None = None) -> SolveResult:
         """Solve ``qp``."""
@@ -56,13 +103,101 @@ class Solver(Protocol):
         ...
 
 
-class BaseSolver:
-    """Convenience base for adapters: settings with defaults, availability, description.
+#: Members a registered solver class must provide (see :class:`Solver`).
+CONTRACT = (
+    "description",
+    "requires",
+    "install",
+    "defaults",
+    "continuous",
+    "always_answers",
+    "settings_label",
+    "missing_backend",
+    "tolerance_settings",
+    "acceptance_tolerance",
+    "solve",
+    "reset",
+)
 
-    Subclasses set ``defaults`` (every accepted setting and its default; unknown settings are
-    rejected with the valid list), ``requires`` (import names of the backend), ``install``
-    (the pip command) and ``description``.  ``passthrough = True`` forwards settings not in
-    ``defaults`` to the backend unchanged (the backend validates them).
+
+class BackendFailure(RRToolkitError):
+    """An exception raised inside a backend call (:meth:`BaseSolver.backend_call`).
+
+    :meth:`BaseSolver.solve` turns it into a result with status ``ERROR`` and the message in
+    ``extras["exception"]``: a backend that fails on a QP is an outcome, not a crash.  An
+    exception anywhere else in an adapter is a bug and propagates.
+    """
+
+
+def _number(value: Any) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+        value, (bool, np.bool_)
+    )
+
+
+def check_setting(solver: str, key: str, value: Any, default: Any) -> None:
+    """Check ``value`` against the type of ``default`` (and sanity for numbers); raise clearly.
+
+    bool defaults take bools only; int defaults take integers (not bools); float defaults take
+    finite real numbers (not bools); str defaults take strings; a ``None`` default takes
+    anything.  Names that are tolerances (``tol``, ``eps``) must be >= 0, iteration caps >= 1.
+    """
+    where = f"setting {key!r} of solver {solver!r}"
+    if isinstance(default, bool):
+        if not isinstance(value, (bool, np.bool_)):
+            raise InvalidInputError(f"{where} must be true or false, got {value!r}")
+        return
+    if isinstance(default, int) and not isinstance(value, bool):
+        if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool)):
+            raise InvalidInputError(f"{where} must be an integer, got {value!r}")
+    elif isinstance(default, float):
+        if not _number(value) or not math.isfinite(float(value)):
+            raise InvalidInputError(f"{where} must be a finite number, got {value!r}")
+    elif isinstance(default, str) and not isinstance(value, str):
+        raise InvalidInputError(f"{where} must be a string, got {value!r}")
+    check_numeric_name(solver, key, value)
+
+
+def check_numeric_name(solver: str, key: str, value: Any) -> None:
+    """Range rules by name: tolerances (``tol``, ``eps``) >= 0, iteration caps >= 1, finite."""
+    where = f"setting {key!r} of solver {solver!r}"
+    if isinstance(value, str):
+        lowered = key.lower()
+        if "tol" in lowered or "eps" in lowered or "iter" in lowered or "time_limit" in lowered:
+            raise InvalidInputError(f"{where} must be a number, got the string {value!r}")
+        return
+    if not _number(value):
+        return
+    if not math.isfinite(float(value)):
+        raise InvalidInputError(f"{where} must be finite, got {value!r}")
+    lowered = key.lower()
+    if ("tol" in lowered or "eps" in lowered) and value < 0:
+        raise InvalidInputError(f"{where} is a tolerance and must be >= 0, got {value!r}")
+    if ("max_iter" in lowered or "time_limit" in lowered) and value <= 0:
+        raise InvalidInputError(f"{where} must be > 0, got {value!r}")
+
+
+class BaseSolver:
+    """The base class of every solver: the contract of :class:`Solver`, timed and checked.
+
+    An adapter implements :meth:`_solve` (and usually ``reset``); :meth:`solve` wraps it:
+
+    * it times the whole call (``SolveResult.solve_time_s``, the timing contract of
+      :class:`SolveResult`); the adapter times its backend calls with :meth:`backend_call`
+      (or sets ``backend_time_s`` itself for the toolkit's own kernels);
+    * an exception inside :meth:`backend_call` becomes status ``ERROR`` (message in
+      ``extras["exception"]``);
+    * an ``OPTIMAL`` answer must pass the QP's own checks (finite u, equality residual and box
+      violation ≤ :meth:`acceptance_tolerance`); otherwise the status becomes ``ERROR`` with
+      the reason in ``extras["check_failed"]``.
+
+    Class attributes: ``defaults`` (every accepted setting and its default; values are checked
+    against the default's type by :func:`check_setting`, and :meth:`validate` adds an
+    adapter's own range checks), ``requires`` (import names of the backend), ``install`` (the
+    pip command), ``description``, ``check_tolerance`` (the default acceptance tolerance,
+    relative to ``1 + ‖b‖∞``).  ``passthrough = True`` forwards settings not in ``defaults`` to
+    the backend; the adapter then validates them in :meth:`validate` (by default: finite
+    numbers, tolerances >= 0).
     """
 
     name: ClassVar[str] = ""
@@ -71,18 +206,37 @@ class BaseSolver:
     install: ClassVar[str] = ""
     defaults: ClassVar[Mapping[str, Any]] = {}
     passthrough: ClassVar[bool] = False
+    #: Acceptance tolerance of an OPTIMAL answer (equality residual and box violation),
+    #: relative to ``1 + ‖b‖∞`` (resp. ``1 + max |finite bound|``).  Adapters of iterative
+    #: backends derive theirs from their tolerance settings in ``__init__``.
+    check_tolerance: float = 1e-6
     #: True for a solver that is a dynamical system whose state *is* the command (the RNN in
     #: track use): the controller applies its u every period and never substitutes a fallback,
     #: and scenarios hand it their ε and control period.  Instances may override it.
     continuous: bool = False
+    #: True for a method that always produces a command, even when the QP is infeasible (the
+    #: JMPI/DLS baselines clip their answer to Ω): the controller applies it as published
+    #: unless ``ControllerConfig.fallback_for_baselines`` puts it behind the fallback policy.
+    always_answers: bool = False
 
     def __init__(self, **settings: Any) -> None:
+        label = self.name or type(self).__name__
         unknown = set(settings) - set(self.defaults)
         if unknown and not self.passthrough:
             raise UnknownNameError(
-                f"setting of solver {self.name!r}", sorted(unknown)[0], self.defaults
+                f"setting of solver {label!r}", sorted(unknown)[0], self.defaults
             )
+        for key, value in settings.items():
+            if key in self.defaults:
+                check_setting(label, key, value, self.defaults[key])
+            else:
+                check_numeric_name(label, key, value)
         self.settings: dict[str, Any] = {**self.defaults, **settings}
+        self._backend_s = 0.0
+        self.validate()
+
+    def validate(self) -> None:
+        """Adapter-specific checks of ``self.settings`` (raise :class:`InvalidInputError`)."""
 
     @classmethod
     def missing_backend(cls) -> str | None:
@@ -92,6 +246,16 @@ class BaseSolver:
                 return module
         return None
 
+    @classmethod
+    def tolerance_settings(cls, tolerance: float) -> dict[str, Any] | None:
+        """Settings that make this solver solve to ``tolerance`` (default: none exist)."""
+        del tolerance
+        return None
+
+    def acceptance_tolerance(self, qp: VelocityQP) -> float:
+        """``check_tolerance · (1 + ‖b‖∞)``: the residual an OPTIMAL answer may have."""
+        return self.check_tolerance * (1.0 + float(np.abs(qp.b).max()))
+
     def settings_label(self) -> str:
         """Settings as a compact ``key=value;...`` string for CSV columns."""
         return ";".join(f"{k}={v}" for k, v in sorted(self.settings.items()))
@@ -99,9 +263,60 @@ class BaseSolver:
     def reset(self) -> None:
         """Forget carried state (default: nothing carried)."""
 
+    # --------------------------------------------------------------------------- the call
+    def backend_call(self, fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
+        """Call the backend library's ``fn``; time it into ``backend_time_s``.
+
+        An exception raised by ``fn`` is re-raised as :class:`BackendFailure` (→ status ERROR).
+        """
+        t0 = perf_counter()
+        try:
+            return fn(*args, **kwargs)
+        except Exception as exc:  # noqa: BLE001 - a backend failure is an outcome (status error)
+            raise BackendFailure(f"{type(exc).__name__}: {exc}") from exc
+        finally:
+            self._backend_s += perf_counter() - t0
+
     def solve(self, qp: VelocityQP, warm_start: SolveResult | None = None) -> SolveResult:
-        """Solve ``qp`` (implemented by each adapter)."""
-        raise NotImplementedError
+        """Solve ``qp``: :meth:`_solve`, timed and checked (see the class docstring)."""
+        start = perf_counter()
+        self._backend_s = 0.0
+        try:
+            result = self._solve(qp, warm_start)
+        except BackendFailure as exc:
+            result = SolveResult.failed(qp.n, Status.ERROR, exception=str(exc))
+            self.reset()  # a backend that raised may hold a broken state: start afresh
+        if not isinstance(result, SolveResult):
+            raise RRToolkitError(
+                f"solver {self.name!r} returned {type(result).__name__}, not a SolveResult"
+            )
+        if result.status is Status.OPTIMAL:
+            failure = self._check(qp, result.u)
+            if failure is not None:
+                result.status = Status.ERROR
+                result.extras["check_failed"] = failure
+        if self._backend_s > 0.0:
+            result.backend_time_s = self._backend_s
+        result.solve_time_s = perf_counter() - start
+        return result
+
+    def _check(self, qp: VelocityQP, u: np.ndarray) -> str | None:
+        """Why an OPTIMAL ``u`` fails the QP's checks, or ``None`` if it passes."""
+        if u.shape != (qp.n,):
+            return f"u has shape {u.shape}, the QP has n = {qp.n}"
+        eq, box = qp.residuals(u)
+        if not (math.isfinite(eq) and math.isfinite(box)):
+            return "u is not finite"
+        tol = self.acceptance_tolerance(qp)
+        if eq > tol:
+            return f"equality residual {eq:.3g} > acceptance tolerance {tol:.3g}"
+        if box > tol and box > tol * (1.0 + qp.bound_scale()):
+            return f"box violation {box:.3g} > acceptance tolerance {tol:.3g}"
+        return None
+
+    def _solve(self, qp: VelocityQP, warm_start: SolveResult | None) -> SolveResult:
+        """The adapter's solve (every subclass implements it)."""
+        raise NotImplementedError(f"{type(self).__name__} does not implement _solve()")
 
 
 @dataclass(frozen=True)
@@ -140,8 +355,23 @@ def _load(ep: importlib.metadata.EntryPoint) -> type[BaseSolver]:
         raise RRToolkitError(
             f"solver adapter {ep.name!r} ({ep.value}) is broken and cannot be imported: {exc!r}"
         ) from exc
-    if not isinstance(cls, type) or not callable(getattr(cls, "solve", None)):
-        raise RRToolkitError(f"entry point {ep.name!r} ({ep.value}) is not a solver class")
+    if not (isinstance(cls, type) and issubclass(cls, BaseSolver)):
+        raise RRToolkitError(
+            f"entry point {ep.name!r} ({ep.value}) is not a solver class: it must subclass "
+            "rr_toolkit.BaseSolver (see docs/plugins.md)"
+        )
+    missing = [m for m in CONTRACT if not hasattr(cls, m)]
+    if cls._solve is BaseSolver._solve:
+        missing.append("_solve")
+    if cls.solve is not BaseSolver.solve:
+        raise RRToolkitError(
+            f"solver {ep.name!r} ({ep.value}) overrides solve(); implement _solve() instead "
+            "(BaseSolver.solve times the whole call and checks the answer for every solver)"
+        )
+    if missing:
+        raise RRToolkitError(
+            f"solver {ep.name!r} ({ep.value}) lacks {', '.join(missing)} of the solver contract"
+        )
     return cls
 
 
@@ -150,13 +380,13 @@ def known_solvers() -> list[SolverInfo]:
     infos = []
     for name, ep in sorted(_entry_points().items()):
         cls = _load(ep)
-        missing = cls.missing_backend() if hasattr(cls, "missing_backend") else None
+        missing = cls.missing_backend()
         infos.append(
             SolverInfo(
                 name=name,
                 available=missing is None,
-                description=getattr(cls, "description", ""),
-                install=getattr(cls, "install", ""),
+                description=cls.description,
+                install=cls.install,
                 missing=missing,
                 entry_point=ep.value,
             )
@@ -173,16 +403,19 @@ def get_solver(name: str, **settings: Any) -> BaseSolver:
     """A new solver instance by name, with ``settings`` applied.
 
     Raises:
-        UnknownNameError: no solver of that name (lists the available ones).
+        UnknownNameError: no solver of that name (lists the available ones), or an unknown
+            setting (lists the valid ones).
+        InvalidInputError: a setting of the wrong type or out of its range.
         SolverUnavailableError: known, but its backend is not installed (gives the pip command).
     """
     cls = solver_class(name)
-    missing = cls.missing_backend() if hasattr(cls, "missing_backend") else None
+    missing = cls.missing_backend()
     if missing is not None:
         raise SolverUnavailableError(
             f"solver {name!r} needs the Python module {missing!r}, which is not installed; "
             f"install it with: {cls.install}"
         )
-    solver = cls(**settings)
+    solver = cls.__new__(cls)
     solver.name = name  # type: ignore[misc]  # the registry name, e.g. "qpsolvers:daqp"
+    solver.__init__(**settings)  # type: ignore[misc]  # errors name the registry name
     return solver

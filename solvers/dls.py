@@ -8,9 +8,7 @@ u ∈ Ω reaches b (see :func:`.jmpi.baseline_result`).
 
 from __future__ import annotations
 
-import math
 import time
-from typing import Any
 
 import numpy as np
 
@@ -19,7 +17,7 @@ from rr_toolkit.problem import VelocityQP
 from rr_toolkit.result import SolveResult, Status
 from rr_toolkit.solver import BaseSolver
 
-from .jmpi import baseline_result
+from .jmpi import EXACT_TOL, baseline_result
 
 __all__ = ["DLSSolver"]
 
@@ -33,8 +31,8 @@ class DLSSolver(BaseSolver):
             undamped right pseudo-inverse (JMPI when J has full row rank; then it can be
             reported optimal, and a singular JJᵀ gives status error).
 
-    No multiplier, no iterations; ``solve_time_s`` covers the linear solve and the clipping.
-    W is ignored.
+    No multiplier, no iterations; ``backend_time_s`` is the linear solve (its kernel).
+    W is ignored.  It always answers (``always_answers``), like JMPI.
     """
 
     name = "dls"
@@ -42,26 +40,27 @@ class DLSSolver(BaseSolver):
     requires = ()
     install = "(numpy only)"
     defaults = {"damping": 0.05}
+    check_tolerance = EXACT_TOL
+    always_answers = True
 
-    def __init__(self, **settings: Any) -> None:
-        super().__init__(**settings)
+    def validate(self) -> None:
+        """``damping`` >= 0 [m/rad]."""
         mu = self.settings["damping"]
-        if isinstance(mu, bool) or not isinstance(mu, (int, float)) or not math.isfinite(mu):
-            raise InvalidInputError(f"dls damping must be a finite number >= 0, got {mu!r}")
         if mu < 0:
             raise InvalidInputError(f"dls damping must be >= 0 [m/rad], got {mu}")
         self._mu2 = float(mu) ** 2
 
-    def solve(self, qp: VelocityQP, warm_start: SolveResult | None = None) -> SolveResult:
+    def _solve(self, qp: VelocityQP, warm_start: SolveResult | None) -> SolveResult:
         """``clip(Jᵀ(JJᵀ + μ²I)⁻¹ b)``; ``warm_start`` is ignored (nothing to seed)."""
         t0 = time.perf_counter()
         gram = qp.J @ qp.J.T + self._mu2 * np.eye(qp.m)
         try:
             v = np.linalg.solve(gram, qp.b)
         except np.linalg.LinAlgError as exc:  # only possible with damping = 0
-            return SolveResult.failed(qp.n, qp.m, Status.ERROR, reason=f"JJᵀ is singular: {exc}")
+            self._backend_s = time.perf_counter() - t0
+            return SolveResult.failed(qp.n, Status.ERROR, reason=f"JJᵀ is singular: {exc}")
         u_raw = qp.J.T @ v
-        solve_time_s = time.perf_counter() - t0
+        self._backend_s = time.perf_counter() - t0
         return baseline_result(
-            qp, u_raw, solve_time_s, can_be_exact=self._mu2 == 0.0, damping=self.settings["damping"]
+            qp, u_raw, can_be_exact=self._mu2 == 0.0, damping=self.settings["damping"]
         )

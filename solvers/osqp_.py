@@ -12,7 +12,6 @@ the convention of :mod:`rr_toolkit.problem`: ``lam = y[:m]``, ``z_box = y[m:]`` 
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import numpy as np
@@ -20,9 +19,13 @@ import numpy as np
 from rr_toolkit.errors import InvalidInputError, UnknownNameError
 from rr_toolkit.problem import VelocityQP
 from rr_toolkit.result import SolveResult, Status
-from rr_toolkit.solver import BaseSolver
+from rr_toolkit.solver import BaseSolver, check_setting
 
-__all__ = ["OSQPSolver"]
+__all__ = ["TIME_LIMIT_S", "OSQPSolver"]
+
+#: Default time limit of one solve [s]: 200 periods at 1 kHz.  A cycle that takes longer
+#: is lost anyway; without it a hard QP could hold the loop for seconds.
+TIME_LIMIT_S = 0.2
 
 
 class _Slot:
@@ -84,10 +87,16 @@ class OSQPSolver(BaseSolver):
         is passed through to OSQP unchanged; OSQP's own defaults apply otherwise (notably
         ``eps_abs = eps_rel = 1e-3`` and no polishing).
 
-    ``solve_time_s`` is ``time.perf_counter()`` around OSQP's ``solve()`` call alone.  The matrix
-    update (which refactors the KKT system) is outside it; it is reported as
-    ``extras["update_time_s"]``, and OSQP's own ``info.solve_time`` [s] as
-    ``extras["osqp_solve_time_s"]``.
+        time_limit: OSQP's own time limit [s], :data:`TIME_LIMIT_S` by default here (OSQP's own
+            default is none: a hard QP could hold a control cycle for seconds); 0 = none.
+
+    Timing (the contract of :class:`~rr_toolkit.SolveResult`): ``solve_time_s`` is the whole
+    call; ``backend_time_s`` OSQP's ``setup``/``update``/``warm_start``/``solve`` calls; OSQP's
+    own ``info.solve_time`` [s] is ``extras["osqp_solve_time_s"]``.  An exception raised by
+    OSQP (e.g. ``OSQPException`` on a J scaled by 1e80) becomes status error.
+
+    Acceptance of an OPTIMAL answer: OSQP's own criterion ``eps_abs + eps_rel·scale`` on the
+    unscaled residuals, times 10 (``acceptance_tolerance``).
 
     Status: solved → optimal, solved inaccurate → inaccurate, primal infeasible (also its
     inaccurate variant) → infeasible, max iterations or time limit → max_iter, anything else
@@ -99,25 +108,42 @@ class OSQPSolver(BaseSolver):
     description = "OSQP 1.x, persistent object per size, update + warm start (ADMM)"
     requires = ("osqp",)
     install = "pip install osqp"
-    defaults = {"warm_start": True, "verbose": False}
+    defaults = {"warm_start": True, "verbose": False, "time_limit": TIME_LIMIT_S}
     passthrough = True
 
-    def __init__(self, **settings: Any) -> None:
-        super().__init__(**settings)
-        warm = self.settings["warm_start"]
-        if not isinstance(warm, bool):
-            raise InvalidInputError(f"osqp setting warm_start must be True or False, got {warm!r}")
+    def validate(self) -> None:
+        """Every backend setting is an OSQP setting of the right type (ints/flags, floats)."""
         import osqp
 
         self._osqp = osqp
         self._backend_settings = {k: v for k, v in self.settings.items() if k != "warm_start"}
-        valid = {k for k in vars(osqp.OSQP().ext.OSQPSettings) if not k.startswith("_")}
-        valid |= {"solver_type", "cg_preconditioner", "polish"}  # names OSQP's setup() maps
-        unknown = sorted(set(self._backend_settings) - valid)
-        if unknown:
-            raise UnknownNameError("OSQP setting", unknown[0], valid)
+        struct = osqp.OSQP().ext.OSQPSettings()
+        kinds = {k: type(getattr(struct, k)) for k in dir(struct) if not k.startswith("_")}
+        aliases = {"solver_type", "cg_preconditioner", "polish"}  # names OSQP's setup() maps
+        for key, value in self._backend_settings.items():
+            if key not in kinds and key not in aliases:
+                raise UnknownNameError("OSQP setting", key, sorted(kinds.keys() | aliases))
+            kind = kinds.get(key)
+            if kind is float:
+                check_setting("osqp", key, value, 0.0)
+            elif kind is int and not isinstance(value, (bool, int)):
+                raise InvalidInputError(
+                    f"setting {key!r} of solver 'osqp' must be an integer or a bool, got {value!r}"
+                )
+        self.check_tolerance = 10.0 * float(self.settings.get("eps_abs", 1e-3))
+        self._eps_rel = 10.0 * float(self.settings.get("eps_rel", 1e-3))
         self._slots: dict[tuple[int, int], _Slot] = {}
         self._status_table: dict[int, Status] | None = None
+
+    @classmethod
+    def tolerance_settings(cls, tolerance: float) -> dict[str, Any] | None:
+        """``eps_abs``, ``eps_rel``: qpbenchmark's ``set_eps_abs(tol)``, ``set_eps_rel(0)``."""
+        return {"eps_abs": tolerance, "eps_rel": 0.0}
+
+    def acceptance_tolerance(self, qp: VelocityQP) -> float:
+        """10 × OSQP's criterion ``eps_abs + eps_rel·max(‖b‖∞, ‖bounds‖∞)``."""
+        scale = max(float(np.abs(qp.b).max()), 1.0)
+        return self.check_tolerance + self._eps_rel * scale
 
     def reset(self) -> None:
         """Drop every persistent OSQP object and the results carried for warm starts."""
@@ -129,7 +155,8 @@ class OSQPSolver(BaseSolver):
         P.data = _p_data(qp)
         A.data = _a_data(qp)
         solver = self._osqp.OSQP()
-        solver.setup(
+        self.backend_call(
+            solver.setup,
             P=P,
             q=np.zeros(qp.n),
             A=A,
@@ -165,23 +192,20 @@ class OSQPSolver(BaseSolver):
         return x, y
 
     # ------------------------------------------------------------------------------- solve
-    def solve(self, qp: VelocityQP, warm_start: SolveResult | None = None) -> SolveResult:
+    def _solve(self, qp: VelocityQP, warm_start: SolveResult | None) -> SolveResult:
         """Solve ``qp`` with the persistent object of its size (see the class docstring)."""
         key = (qp.m, qp.n)
         slot = self._slots.get(key) if self.settings["warm_start"] else None
         if slot is not None and not _usable(slot.last):
             slot = None  # a diverged iterate (e.g. after infeasibility) is no seed: start cold
-        update_time_s = 0.0
+        call = self.backend_call
+        set_up = slot is None
         if slot is None:
-            t0 = time.perf_counter()
             slot = _Slot(self._setup(qp), qp.W is None, qp.m, qp.n)
-            setup_time_s = time.perf_counter() - t0
             if self.settings["warm_start"]:
                 self._slots[key] = slot
             seed = self._seed(qp, warm_start)
         else:
-            setup_time_s = 0.0
-            t0 = time.perf_counter()
             if qp.W is None and slot.identity_p:  # P = I already: update only what changed
                 m = qp.m
                 lower, upper, a_data = slot.lower, slot.upper, slot.a_data
@@ -190,26 +214,22 @@ class OSQPSolver(BaseSolver):
                 upper[:m] = qp.b
                 upper[m:] = qp.ub
                 a_data[:, :m] = qp.J.T
-                slot.backend.update(l=lower, u=upper, Ax=a_data.ravel())
+                call(slot.backend.update, l=lower, u=upper, Ax=a_data.ravel())
             else:
-                slot.backend.update(
+                call(
+                    slot.backend.update,
                     l=np.concatenate([qp.b, qp.lb]),
                     u=np.concatenate([qp.b, qp.ub]),
                     Px=_p_data(qp),
                     Ax=_a_data(qp),
                 )
             slot.identity_p = qp.W is None
-            update_time_s = time.perf_counter() - t0
             # OSQP warm-starts from its own previous (x, y) by itself (``warm_starting`` is on
             # by default), so only an explicitly passed result is handed over.
             seed = self._seed(qp, warm_start)
         if seed is not None:
-            slot.backend.warm_start(x=seed[0], y=seed[1])
-
-        t0 = time.perf_counter()
-        res = slot.backend.solve(raise_error=False)
-        solve_time_s = time.perf_counter() - t0
-
+            call(slot.backend.warm_start, x=seed[0], y=seed[1])
+        res = call(slot.backend.solve, raise_error=False)
         info = res.info
         x = res.x.copy()  # the result arrays are views into OSQP's workspace
         y = res.y.copy()
@@ -219,13 +239,11 @@ class OSQPSolver(BaseSolver):
             lam=y[: qp.m].copy(),
             status=status,
             iterations=int(info.iter),
-            solve_time_s=solve_time_s,
             z_box=y[qp.m :].copy(),
             extras={
                 "raw_status": info.status,
                 "warm_started": seed is not None,
-                "setup_time_s": setup_time_s,
-                "update_time_s": update_time_s,
+                "set_up": set_up,
                 "osqp_solve_time_s": info.solve_time,
             },
         )

@@ -10,7 +10,6 @@ upper bound), the convention of :mod:`rr_toolkit.problem`: ``lam = results.y``,
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import numpy as np
@@ -18,7 +17,7 @@ import numpy as np
 from rr_toolkit.errors import InvalidInputError, UnknownNameError
 from rr_toolkit.problem import VelocityQP
 from rr_toolkit.result import SolveResult, Status
-from rr_toolkit.solver import BaseSolver
+from rr_toolkit.solver import BaseSolver, check_setting
 
 __all__ = ["ProxSuiteSolver"]
 
@@ -82,8 +81,12 @@ class ProxSuiteSolver(BaseSolver):
     (ProxSuite's ``solve(x, y, z)``; its box multipliers are written to ``results.z`` first,
     because ProxSuite 0.8 sizes the z argument by ``n_in`` only).
 
-    ``solve_time_s`` is ``time.perf_counter()`` around ``QP.solve`` alone (the factorisation
-    happens inside it); the ``init``/``update`` time is ``extras["update_time_s"]``.
+    Timing (the contract of :class:`~rr_toolkit.SolveResult`): ``solve_time_s`` is the whole
+    call; ``backend_time_s`` ProxSuite's ``init``/``update``/``solve`` calls.  ProxSuite has no
+    time limit setting; its ``max_iter`` (default 10 000) bounds a solve.  An exception raised
+    by ProxSuite becomes status error.
+
+    Acceptance of an OPTIMAL answer: 10 × (``eps_abs`` + ``eps_rel``·scale).
 
     Status: solved → optimal, max iterations → max_iter, primal infeasible → infeasible,
     solved-closest-primal-feasible (only with ``primal_infeasibility_solving``) → infeasible
@@ -104,14 +107,12 @@ class ProxSuiteSolver(BaseSolver):
     }
     passthrough = True
 
-    def __init__(self, **settings: Any) -> None:
-        super().__init__(**settings)
+    def validate(self) -> None:
+        """Initial-guess mode, and every backend setting a ProxSuite setting of the right type."""
         from proxsuite import proxqp
 
         self._proxqp = proxqp
         warm = self.settings["warm_start"]
-        if not isinstance(warm, bool):
-            raise InvalidInputError(f"proxsuite setting warm_start must be a bool, got {warm!r}")
         guess = self.settings["initial_guess"]
         if guess is None:
             guess = (
@@ -131,12 +132,32 @@ class ProxSuiteSolver(BaseSolver):
             for k, v in self.settings.items()
             if k not in self.defaults or k == "check_duality_gap"
         }
-        valid = [k for k in dir(proxqp.dense.QP(1, 0, 0).settings) if not k.startswith("_")]
-        unknown = sorted(set(self._backend_settings) - set(valid))
-        if unknown:
-            raise UnknownNameError("ProxSuite setting", unknown[0], valid)
+        reference = proxqp.dense.QP(1, 0, 0).settings
+        valid = [k for k in dir(reference) if not k.startswith("_")]
+        for key, value in self._backend_settings.items():
+            if key not in valid:
+                raise UnknownNameError("ProxSuite setting", key, valid)
+            default = getattr(reference, key)
+            if isinstance(default, (bool, int, float)):
+                check_setting("proxsuite", key, value, default)
+        self.check_tolerance = 10.0 * float(self.settings.get("eps_abs", 1e-5))
+        self._eps_rel = 10.0 * float(self.settings.get("eps_rel", 0.0))
         self._slots: dict[tuple[int, int], _Slot] = {}
         self._status_table: dict[Any, Status] | None = None
+
+    @classmethod
+    def tolerance_settings(cls, tolerance: float) -> dict[str, Any] | None:
+        """``eps_abs``/``eps_rel`` and the duality-gap tolerances (qpbenchmark's ProxQP)."""
+        return {
+            "eps_abs": tolerance,
+            "eps_rel": 0.0,
+            "eps_duality_gap_abs": tolerance,
+            "eps_duality_gap_rel": 0.0,
+        }
+
+    def acceptance_tolerance(self, qp: VelocityQP) -> float:
+        """10 × ProxQP's primal criterion ``eps_abs + eps_rel·‖b‖∞``."""
+        return self.check_tolerance + self._eps_rel * max(float(np.abs(qp.b).max()), 1.0)
 
     def reset(self) -> None:
         """Drop every persistent ProxQP object and the results carried for warm starts."""
@@ -147,25 +168,27 @@ class ProxSuiteSolver(BaseSolver):
         for key, value in self._backend_settings.items():
             setattr(backend.settings, key, value)
         backend.settings.initial_guess = self._guess
-        backend.init(qp.P, None, qp.J, qp.b, None, None, None, qp.lb, qp.ub)
+        self.backend_call(backend.init, qp.P, None, qp.J, qp.b, None, None, None, qp.lb, qp.ub)
         s = backend.settings
         self._proximal = (s.default_rho, s.default_mu_eq, s.default_mu_in)
         return backend
 
-    def solve(self, qp: VelocityQP, warm_start: SolveResult | None = None) -> SolveResult:
+    def _solve(self, qp: VelocityQP, warm_start: SolveResult | None) -> SolveResult:
         """Solve ``qp`` with the persistent object of its size (see the class docstring)."""
         key = (qp.m, qp.n)
         slot = self._slots.get(key) if self.settings["warm_start"] else None
         if slot is not None and not _usable(slot.last):
             slot = None  # a diverged iterate (e.g. after infeasibility) is no seed: start cold
-        t0 = time.perf_counter()
+        call = self.backend_call
+        set_up = slot is None
         if slot is None:
             slot = _Slot(self._new(qp), qp.W is None)
             if self.settings["warm_start"]:
                 self._slots[key] = slot
         else:
             rho, mu_eq, mu_in = self._proximal if self.settings["reset_proximal"] else (None,) * 3
-            slot.backend.update(
+            call(
+                slot.backend.update,
                 None if qp.W is None and slot.identity_h else qp.P,  # H = I stays as it is
                 None,
                 qp.J,
@@ -181,19 +204,14 @@ class ProxSuiteSolver(BaseSolver):
                 mu_in=mu_in,
             )
             slot.identity_h = qp.W is None
-        update_time_s = time.perf_counter() - t0
         backend = slot.backend
         seed = self._seed(qp, warm_start)
         if seed is not None:
             backend.results.z = seed[2]
-            t0 = time.perf_counter()
-            backend.solve(seed[0], seed[1], None)
-            solve_time_s = time.perf_counter() - t0
+            call(backend.solve, seed[0], seed[1], None)
             backend.settings.initial_guess = self._guess  # solve(x, y, z) switched it
         else:
-            t0 = time.perf_counter()
-            backend.solve()
-            solve_time_s = time.perf_counter() - t0
+            call(backend.solve)
 
         res = backend.results
         info = res.info  # each binding access converts: read every field once
@@ -203,14 +221,13 @@ class ProxSuiteSolver(BaseSolver):
             lam=res.y.copy(),
             status=self._status(raw_status),
             iterations=int(info.iter),
-            solve_time_s=solve_time_s,
             z_box=res.z[-qp.n :].copy(),
             extras={
                 "raw_status": raw_status,
                 "initial_guess": "explicit warm_start"
                 if seed is not None
                 else self.settings["initial_guess"],
-                "update_time_s": update_time_s,
+                "set_up": set_up,
             },
         )
         slot.last = result

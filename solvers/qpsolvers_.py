@@ -11,7 +11,7 @@ so the multiplier convention is qpsolvers' — the same as :mod:`rr_toolkit.prob
 from __future__ import annotations
 
 import re
-import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -20,7 +20,9 @@ import numpy as np
 from rr_toolkit.errors import SolverUnavailableError
 from rr_toolkit.problem import VelocityQP
 from rr_toolkit.result import SolveResult, Status
-from rr_toolkit.solver import BaseSolver
+from rr_toolkit.solver import BackendFailure, BaseSolver
+
+from .osqp_ import TIME_LIMIT_S
 
 __all__ = [
     "BACKENDS",
@@ -46,6 +48,11 @@ class Backend:
 
     ``initvals``: qpsolvers' interface uses a primal warm start for it.  ``sparse``: the
     backend wants CSC matrices (passed as such, so qpsolvers does not convert and warn).
+    ``tolerance``: its settings at a tolerance ``tol``, named as qpbenchmark's
+    ``SolverSettings`` names them (``set_eps_abs(tol)``, ``set_eps_rel(0)``); ``None`` when the
+    backend has no tolerance setting (quadprog).  ``default_tol``: the acceptance tolerance of
+    an OPTIMAL answer at the backend's defaults (10 × its documented default feasibility
+    tolerance).
     """
 
     solver: str
@@ -54,17 +61,93 @@ class Backend:
     initvals: bool
     sparse: bool
     description: str
+    tolerance: Callable[[float], dict[str, Any]] | None
+    default_tol: float
+    #: Name of the setting through which the backend takes a time limit [s], or "".
+    time_limit: str = ""
+
+
+def _eps_abs_rel(tol: float) -> dict[str, Any]:
+    return {"eps_abs": tol, "eps_rel": 0.0}
+
+
+def _eps_with_gap(tol: float) -> dict[str, Any]:
+    return {**_eps_abs_rel(tol), "eps_duality_gap_abs": tol, "eps_duality_gap_rel": 0.0}
+
+
+def _tol_clarabel(tol: float) -> dict[str, Any]:
+    return {"tol_feas": tol, "tol_gap_abs": tol, "tol_gap_rel": 0.0}
+
+
+def _tol_daqp(tol: float) -> dict[str, Any]:
+    return {"primal_tol": tol, "dual_tol": tol}
+
+
+def _tol_highs(tol: float) -> dict[str, Any]:
+    return {"primal_feasibility_tolerance": tol, "dual_feasibility_tolerance": tol}
+
+
+def _tol_hpipm(tol: float) -> dict[str, Any]:
+    return {"tol_dual_gap": tol, "tol_eq": tol, "tol_ineq": tol, "tol_stat": tol}
+
+
+def _tol_gap_checked(tol: float) -> dict[str, Any]:
+    return {**_eps_with_gap(tol), "check_duality_gap": True}
+
+
+def _tol_feastol(tol: float) -> dict[str, Any]:
+    return {"feastol": tol}
 
 
 #: The one table of qpsolvers backends (``solver`` is qpsolvers' name for it).
 BACKENDS: dict[str, Backend] = {
     b.solver: b
     for b in (
-        Backend("clarabel", "clarabel", "pip install clarabel", False, True, "interior point"),
-        Backend("cvxopt", "cvxopt", "pip install cvxopt", True, False, "interior point"),
-        Backend("daqp", "daqp", "pip install daqp", True, False, "dual active set"),
-        Backend("ecos", "ecos", "pip install ecos", False, True, "conic interior point"),
-        Backend("highs", "highspy", "pip install highspy", False, True, "active set"),
+        Backend(
+            "clarabel",
+            "clarabel",
+            "pip install clarabel",
+            False,
+            True,
+            "interior point",
+            _tol_clarabel,
+            1e-6,
+            "time_limit",
+        ),
+        Backend(
+            "cvxopt",
+            "cvxopt",
+            "pip install cvxopt",
+            True,
+            False,
+            "interior point",
+            _tol_feastol,
+            1e-5,
+        ),
+        Backend(
+            "daqp", "daqp", "pip install daqp", True, False, "dual active set", _tol_daqp, 1e-5
+        ),
+        Backend(
+            "ecos",
+            "ecos",
+            "pip install ecos",
+            False,
+            True,
+            "conic interior point",
+            _tol_feastol,
+            1e-6,
+        ),
+        Backend(
+            "highs",
+            "highspy",
+            "pip install highspy",
+            False,
+            True,
+            "active set",
+            _tol_highs,
+            1e-6,
+            "time_limit",
+        ),
         Backend(
             "hpipm",
             "hpipm_python",
@@ -72,13 +155,61 @@ BACKENDS: dict[str, Backend] = {
             True,
             False,
             "interior point",
+            _tol_hpipm,
+            1e-6,
         ),
-        Backend("osqp", "osqp", "pip install osqp", True, True, "ADMM, one-shot set-up"),
-        Backend("piqp", "piqp", "pip install piqp", False, False, "proximal interior point"),
-        Backend("proxqp", "proxsuite", "pip install proxsuite", True, False, "ProxQP, one-shot"),
-        Backend("qpalm", "qpalm", "pip install qpalm", True, True, "proximal augmented Lagrangian"),
-        Backend("quadprog", "quadprog", "pip install quadprog", False, False, "Goldfarb-Idnani"),
-        Backend("scs", "scs", "pip install scs", True, True, "conic ADMM"),
+        Backend(
+            "osqp",
+            "osqp",
+            "pip install osqp",
+            True,
+            True,
+            "ADMM, one-shot set-up",
+            _eps_abs_rel,
+            4e-2,
+            "time_limit",
+        ),
+        Backend(
+            "piqp",
+            "piqp",
+            "pip install piqp",
+            False,
+            False,
+            "proximal interior point",
+            _tol_gap_checked,
+            1e-6,
+        ),
+        Backend(
+            "proxqp",
+            "proxsuite",
+            "pip install proxsuite",
+            True,
+            False,
+            "ProxQP, one-shot",
+            _tol_gap_checked,
+            1e-4,
+        ),
+        Backend(
+            "qpalm",
+            "qpalm",
+            "pip install qpalm",
+            True,
+            True,
+            "proximal augmented Lagrangian",
+            _eps_abs_rel,
+            1e-3,
+        ),
+        Backend(
+            "quadprog",
+            "quadprog",
+            "pip install quadprog",
+            False,
+            False,
+            "Goldfarb-Idnani",
+            None,
+            1e-8,
+        ),
+        Backend("scs", "scs", "pip install scs", True, True, "conic ADMM", _eps_abs_rel, 1e-3),
     )
 }
 
@@ -141,10 +272,12 @@ class QpsolversSolver(BaseSolver):
     interface uses it (``Backend.initvals``); for the others it is ignored.  Every setting is
     passed through to the backend by qpsolvers; the backends' defaults apply otherwise.
 
-    ``solve_time_s`` is ``time.perf_counter()`` around ``solve_problem``: it includes qpsolvers'
-    conversion of the problem into the backend's format (stacking the box, building its
-    matrices) and the backend's set-up, not only its iterations.  qpsolvers' own split is kept in
-    ``extras["build_time_s"]``/``extras["backend_solve_time_s"]``.
+    Timing (the contract of :class:`~rr_toolkit.SolveResult`): ``solve_time_s`` is the whole
+    call, the ``Problem`` built here and qpsolvers' conversion into the backend's format
+    included; ``backend_time_s`` is the backend's own call as qpsolvers times it
+    (``Solution.solve_time``, ``time.perf_counter`` around the backend function), so
+    ``solve_time_s − backend_time_s`` is what the generic interface costs.  Backends that take
+    a time limit get :data:`~rr_toolkit.solvers.osqp_.TIME_LIMIT_S` unless it is set.
 
     Status: ``Solution.found`` → optimal; otherwise the backend's status as qpsolvers kept it
     (``extras["raw_status"]``) decides: infeasible, max_iter or inaccurate when it says so,
@@ -156,8 +289,14 @@ class QpsolversSolver(BaseSolver):
     backend: Backend
     passthrough = True
 
-    def __init__(self, **settings: Any) -> None:
-        super().__init__(**settings)
+    @classmethod
+    def tolerance_settings(cls, tolerance: float) -> dict[str, Any] | None:
+        """The backend's settings at ``tolerance`` (see :class:`Backend`), or ``None``."""
+        make = cls.backend.tolerance
+        return None if make is None else make(tolerance)
+
+    def validate(self) -> None:
+        """The backend is available to qpsolvers; the acceptance tolerance from its settings."""
         import qpsolvers
 
         if self.backend.solver not in qpsolvers.available_solvers:
@@ -168,8 +307,15 @@ class QpsolversSolver(BaseSolver):
             )
         self._qpsolvers = qpsolvers
         self._constant: dict[int, tuple[Any, np.ndarray]] = {}
+        self._call_settings = dict(self.settings)
+        if self.backend.time_limit:
+            self._call_settings.setdefault(self.backend.time_limit, TIME_LIMIT_S)
+        if self.backend.solver == "highs":
+            self._call_settings.setdefault("output_flag", False)  # no banner on stdout
+        tols = [float(v) for k, v in self.settings.items() if _is_tolerance(k) and _real(v)]
+        self.check_tolerance = 10.0 * max(tols) if tols else self.backend.default_tol
 
-    def solve(self, qp: VelocityQP, warm_start: SolveResult | None = None) -> SolveResult:
+    def _solve(self, qp: VelocityQP, warm_start: SolveResult | None) -> SolveResult:
         """One ``qpsolvers.solve_problem`` call (see the class docstring)."""
         J: Any = qp.J
         if qp.W is None:  # P = I and q = 0 are the same every call: built once per size
@@ -196,11 +342,13 @@ class QpsolversSolver(BaseSolver):
             seed = np.asarray(warm_start.u, dtype=float)
             if seed.shape == (qp.n,) and np.all(np.isfinite(seed)):
                 initvals = seed
-        t0 = time.perf_counter()
-        solution = self._qpsolvers.solve_problem(
-            problem, solver=self.backend.solver, initvals=initvals, **self.settings
-        )
-        solve_time_s = time.perf_counter() - t0
+        try:
+            solution = self._qpsolvers.solve_problem(
+                problem, solver=self.backend.solver, initvals=initvals, **self._call_settings
+            )
+        except Exception as exc:  # noqa: BLE001 - a backend failure is an outcome (status error)
+            raise BackendFailure(f"{type(exc).__name__}: {exc}") from exc
+        self._backend_s = solution.solve_time or 0.0
         extras_in = solution.extras if isinstance(solution.extras, dict) else {}
         raw = "solved" if solution.found else _raw_status(self.backend.solver, extras_in)
         status = Status.OPTIMAL if solution.found else _status_when_not_found(raw)
@@ -208,8 +356,6 @@ class QpsolversSolver(BaseSolver):
         extras = {
             "raw_status": raw,
             "found": bool(solution.found),
-            "build_time_s": solution.build_time,
-            "backend_solve_time_s": solution.solve_time,
             "warm_started": initvals is not None,
         }
         has_duals = status in (Status.OPTIMAL, Status.INACCURATE)
@@ -218,12 +364,20 @@ class QpsolversSolver(BaseSolver):
             lam=_vector(solution.y, qp.m) if has_duals and solution.y is not None else None,
             status=status,
             iterations=_iterations(extras_in),
-            solve_time_s=solve_time_s,
             z_box=_vector(solution.z_box, qp.n)
             if has_duals and solution.z_box is not None
             else None,
             extras=extras,
         )
+
+
+def _is_tolerance(key: str) -> bool:
+    lowered = key.lower()
+    return "tol" in lowered or "eps" in lowered
+
+
+def _real(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
 def _vector(value: Any, size: int) -> np.ndarray:

@@ -300,6 +300,20 @@ class RNNSolver(BaseSolver):
 
     def __init__(self, **settings: Any) -> None:
         super().__init__(**settings)
+        self._stepper: _Stepper | None = None
+        self.reset()
+
+    @classmethod
+    def tolerance_settings(cls, tolerance: float) -> dict[str, Any] | None:
+        """``{"tol": tolerance}``: the KKT-residual stopping rule of converge use."""
+        return {"tol": tolerance}
+
+    def acceptance_tolerance(self, qp: VelocityQP) -> float:
+        """The ``tol`` of its KKT-residual rule (OPTIMAL means kkt_residual ≤ tol already)."""
+        return 10.0 * float(self.settings["tol"]) * (1.0 + float(np.abs(qp.b).max()))
+
+    def validate(self) -> None:
+        """Names of integrator and mode, positive step sizes, tolerance and caps."""
         s = self.settings
         if s["integrator"] not in INTEGRATORS:
             raise UnknownNameError("integrator", s["integrator"], INTEGRATORS)
@@ -317,14 +331,13 @@ class RNNSolver(BaseSolver):
                 )
         # In track use the network is the controller (no fallback); in converge use a QP solver.
         self.continuous = s["mode"] == "track"
-        self._stepper: _Stepper | None = None
-        self.reset()
 
     def reset(self) -> None:
         """Zero the state: the next call starts from u = 0, λ = 0."""
         self._has_state = False
-        if self._stepper is not None:
-            self._stepper.x[:] = 0.0
+        stepper = getattr(self, "_stepper", None)
+        if stepper is not None:
+            stepper.x[:] = 0.0
 
     @property
     def state(self) -> tuple[np.ndarray, np.ndarray] | None:
@@ -334,9 +347,11 @@ class RNNSolver(BaseSolver):
         n = self._stepper.n
         return self._stepper.x[:n].copy(), self._stepper.x[n:].copy()
 
-    def solve(self, qp: VelocityQP, warm_start: SolveResult | None = None) -> SolveResult:
-        """Integrate (2.12a,b) on ``qp`` (track: ``horizon_s``; converge: to ``tol``)."""
-        start = time.perf_counter()
+    def _solve(self, qp: VelocityQP, warm_start: SolveResult | None) -> SolveResult:
+        """Integrate (2.12a,b) on ``qp`` (track: ``horizon_s``; converge: to ``tol``).
+
+        ``backend_time_s`` is the integration and its KKT checks (the kernel).
+        """
         s = self.settings
         n, m = qp.n, qp.m
         w = _diagonal_weights(qp)
@@ -357,6 +372,7 @@ class RNNSolver(BaseSolver):
             x[:] = 0.0
         eps = float(s["epsilon"])
         integrate = getattr(stepper, s["integrator"])
+        start = time.perf_counter()
         if s["mode"] == "track":
             horizon = float(s["horizon_s"])
             steps = max(1, math.ceil(horizon / s["step_s"] - 1e-9))
@@ -378,13 +394,12 @@ class RNNSolver(BaseSolver):
             u, lam = x[:n].copy(), x[n:].copy()
             status = Status.OPTIMAL if kkt <= tol else Status.MAX_ITER
         self._has_state = True
-        elapsed = time.perf_counter() - start
+        self._backend_s = time.perf_counter() - start
         return SolveResult(
             u,
             lam,
             status,
             steps,
-            elapsed,
             extras={
                 "kkt_residual": kkt,
                 "steps": steps,

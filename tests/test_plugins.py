@@ -23,8 +23,6 @@ from rr_toolkit.solver import available_solvers, get_solver, known_solvers
 
 DEMO = '''
 """A third-party solver: a plain KKT solve of the equality-constrained QP (box ignored)."""
-import time
-
 import numpy as np
 
 from rr_toolkit.result import SolveResult, Status
@@ -39,16 +37,14 @@ class DemoSolver(BaseSolver):
     install = "pip install rr-plugin-demo"
     defaults = {"regularisation": 0.0}
 
-    def solve(self, qp, warm_start=None):
-        t0 = time.perf_counter()
+    def _solve(self, qp, warm_start=None):
         m, n = qp.m, qp.n
         kkt = np.block([[qp.P, qp.J.T], [qp.J, -self.settings["regularisation"] * np.eye(m)]])
-        sol = np.linalg.solve(kkt, np.concatenate([np.zeros(n), qp.b]))
-        elapsed = time.perf_counter() - t0
+        sol = self.backend_call(np.linalg.solve, kkt, np.concatenate([np.zeros(n), qp.b]))
         u, lam = sol[:n], sol[n:]
         inside = qp.box_violation(u) == 0.0
         status = Status.OPTIMAL if inside else Status.INACCURATE
-        return SolveResult(u, lam, status, iterations=1, solve_time_s=elapsed)
+        return SolveResult(u, lam, status, iterations=1)
 '''
 
 
@@ -86,6 +82,36 @@ def test_plugin_is_listed_available_and_solves(
     assert np.max(np.abs(result.u - u_star[item.label])) <= 1e-9
     with pytest.raises(UnknownNameError, match="regularisation"):
         get_solver(demo_plugin, regularization=1.0)
+
+
+BAD_CLASSES = {
+    "not_a_base_solver": (
+        "class S:\n    def solve(self, qp, warm_start=None):\n        return None\n",
+        "must subclass rr_toolkit.BaseSolver",
+    ),
+    "overrides_solve": (
+        "from rr_toolkit.solver import BaseSolver\n"
+        "class S(BaseSolver):\n    def solve(self, qp, warm_start=None):\n        return None\n",
+        "overrides solve\\(\\); implement _solve\\(\\)",
+    ),
+    "no_solve_at_all": (
+        "from rr_toolkit.solver import BaseSolver\nclass S(BaseSolver):\n    pass\n",
+        "lacks _solve",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_CLASSES))
+def test_a_plugin_breaking_the_contract_is_refused_at_registration(
+    case: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    source, message = BAD_CLASSES[case]
+    _distribution(
+        tmp_path, f"rr_plugin_{case}", f"rr_plugin_{case}", source, f"{case} = rr_plugin_{case}:S"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    with pytest.raises(RRToolkitError, match=message):
+        get_solver(case)
 
 
 def test_plugin_disappears_with_its_distribution() -> None:
@@ -128,6 +154,9 @@ def test_known_but_unavailable_solver_gives_the_install_command(
             description = "needs a backend that is not installed"
             requires = ("rr_ghost_backend_not_installed",)
             install = "pip install rr-ghost-backend"
+
+            def _solve(self, qp, warm_start=None):
+                raise AssertionError("never called: the backend is not installed")
     """
     _distribution(
         tmp_path,

@@ -248,7 +248,7 @@ def test_osqp_keeps_its_sparsity_pattern_when_j_has_exact_zeros(
         result = solver.solve(qp)
         assert result.status is Status.OPTIMAL
         if k > 0:  # the same OSQP object was updated in place, not set up again
-            assert result.extras["setup_time_s"] == 0.0 and result.extras["update_time_s"] > 0
+            assert result.extras["set_up"] is False
         assert _distance(result, exact.solve(qp).u) <= 1e-6
 
 
