@@ -2,7 +2,7 @@
 """Set-up and run rr-toolkit from a fresh clone with nothing but Python >= 3.10.
 
     python3 dev.py reproduce [--out results]   # main job: chapter's scenarios -> CSV + figures
-    python3 dev.py test [pytest args]          # lint (ruff), types (mypy), the test suite
+    python3 dev.py test [pytest args]          # lint (ruff), types (mypy), then the test suite
     python3 dev.py run ARGS...                 # any other command inside the project venv
 
 Each command creates the project virtual environment ``.venv`` if it is missing and (re)installs
@@ -55,21 +55,18 @@ def main(argv: list[str]) -> int:
             rest = ["--out", "results", *rest]
         return _run([str(BIN / "rr-toolkit"), "reproduce", *rest])
     if verb == "test":
-        lint = _run(
-            [
-                str(BIN / "ruff"),
-                "check",
-                "rr_toolkit",
-                "solvers",
-                "robots",
-                "studies",
-                "tests",
-                "dev.py",
-            ]
+        folders = ["rr_toolkit", "solvers", "robots", "studies", "tests"]
+        checks = (
+            ("ruff", [str(BIN / "ruff"), "check", *folders, "dev.py"], "run 'ruff check --fix'"),
+            ("mypy", [str(BIN / "mypy"), *folders], "see the errors above"),
         )
-        if lint != 0:
-            print("[dev] ruff found problems (above); fix them or run 'ruff check --fix'")
-            return lint
+        for tool, command, hint in checks:
+            print(f"[dev] {tool}", flush=True)
+            code = _run(command)
+            if code != 0:
+                print(f"[dev] {tool} found problems (above); {hint}", flush=True)
+                return code
+        print("[dev] pytest", flush=True)
         return _run([str(BIN / "python"), "-m", "pytest", *rest])
     return _run([str(BIN / rest[0]), *rest[1:]] if rest and (BIN / rest[0]).exists() else rest)
 

@@ -8,8 +8,8 @@ Four categories, each built so that its label is true by construction, not by a 
   ``J⁺b`` outside Ω, so some bounds are active at the optimum.
 * ``near_singular`` — configurations whose Jacobian has ``σ_min/σ_max`` below 5e-3, found by
   sampling; ``b = J u₀`` with ``u₀ ∈ Ω``, so still feasible.
-* ``infeasible`` — ``b = s d`` with ``dᵀb = 1.5 h(d)`` where ``h(d) = max_{u∈Ω} dᵀJu =
-  Σ|(Jᵀd)_i| ũ_i`` is the support function of the (symmetric) box image: no ``u ∈ Ω`` reaches b.
+* ``infeasible`` — ``b = s d`` with ``dᵀb = 1.5 h(d)`` where ``h(d) = max_{u∈Ω} dᵀJu`` is the
+  support function of the box image (:func:`rr_toolkit.kernels.support`): no ``u ∈ Ω`` reaches b.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .kernels import support
 from .problem import VelocityQP
 from .robot import Robot, load_robot
 
@@ -108,8 +109,7 @@ def _robot_family(name: str, per_category: int, rng: np.random.Generator) -> lis
         J = model.jacobian(theta).copy()
         d = rng.normal(size=robot.m)
         d /= np.linalg.norm(d)
-        support = float(np.abs(J.T @ d) @ ub)  # symmetric box: h(d) = Σ |(Jᵀd)_i| ub_i
-        add("infeasible", theta, J, 1.5 * support * d)
+        add("infeasible", theta, J, 1.5 * support(J, lb, ub, d) * d)
     return out
 
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .boxqp import box_qp
 from .problem import VelocityQP
 
 __all__ = [
@@ -29,6 +30,7 @@ __all__ = [
     "infeasibility_margin_arrays",
     "primal_active_set",
     "regularised_box_least_squares",
+    "regularised_box_least_squares_reference",
     "support",
 ]
 
@@ -320,13 +322,32 @@ def regularised_box_least_squares(
 ) -> np.ndarray | None:
     """``argmin_{u∈Ω} ½‖Ju − b‖² + ½δ‖u‖²`` with ``δ = 1e-8‖J‖²_F/m``, or ``None``.
 
-    A strictly convex box QP (Hessian ``JᵀJ + δI``).  First a primal-dual active set
-    (Hintermüller–Ito–Kunisch), one n×n solve per iteration, usually done in 1–5; if it cycles
-    (it can when the Hessian is not an M-matrix) a primal active set with finite termination
-    takes over from its clipped point.  The answer is returned only if its projected-gradient
-    residual is at round-off level (else ``None``: use :func:`box_least_squares`).  As δ → 0
-    this is box least squares with the least-norm tie-break; with δ = 1e-8‖J‖² the task
-    residual differs from the exact minimum by O(δ‖u‖²).
+    A strictly convex box QP (Hessian ``JᵀJ + δI``), solved by the compiled primal active set
+    of :func:`rr_toolkit.boxqp.box_qp` when every bound is finite (the control loop's case),
+    else by :func:`regularised_box_least_squares_reference`.  The answer is returned only if
+    its projected-gradient residual is at round-off level (else ``None``: use
+    :func:`box_least_squares`).  As δ → 0 this is box least squares with the least-norm
+    tie-break; with δ = 1e-8‖J‖² the task residual differs from the exact minimum by O(δ‖u‖²).
+    """
+    if not (np.isfinite(lb).all() and np.isfinite(ub).all()):
+        return regularised_box_least_squares_reference(J, b, lb, ub, max_iter)
+    m, n = J.shape
+    delta = LS_REGULARISATION * max(float(np.sum(J * J)) / m, 1e-300)
+    H = J.T @ J + delta * np.eye(n)
+    g = -(J.T @ b)
+    u, residual, _ = box_qp(H, g, lb, ub, max_iter=8 * n + 16)
+    scale = 1e-10 * (1.0 + float(np.max(np.abs(g)))) * (1.0 + float(np.max(np.abs(H))))
+    return u if residual <= scale else None
+
+
+def regularised_box_least_squares_reference(
+    J: np.ndarray, b: np.ndarray, lb: np.ndarray, ub: np.ndarray, max_iter: int = 8
+) -> np.ndarray | None:
+    """:func:`regularised_box_least_squares` in NumPy (the readable reference; any bounds).
+
+    First a primal-dual active set (Hintermüller–Ito–Kunisch), one n×n solve per iteration,
+    usually done in 1–5; if it cycles (it can when the Hessian is not an M-matrix) a primal
+    active set with finite termination takes over from its clipped point.
     """
     m, n = J.shape
     delta = LS_REGULARISATION * max(float(np.sum(J * J)) / m, 1e-300)

@@ -1,0 +1,48 @@
+"""The layering rule: the core (rr_toolkit/) depends on nothing above it.
+
+Nothing in ``rr_toolkit/`` imports ``rr_toolkit.solvers`` or ``rr_toolkit.studies`` (the
+folders solvers/ and studies/), except the command line, which dispatches to studies; the core
+reaches solvers only through the registry (``get_solver(name)``).  The test walks every
+module's import statements (``ast``), function-level imports included.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+CORE = sorted((ROOT / "rr_toolkit").glob("*.py"))
+ABOVE = ("rr_toolkit.solvers", "rr_toolkit.studies")
+#: Core modules allowed to import what is above the core, and why.
+EXCEPTIONS = {"cli.py": "the command line dispatches to the study scripts (reproduce)"}
+
+
+def _imports(path: Path) -> list[str]:
+    """Absolute names of every module ``path`` imports (relative imports resolved)."""
+    names = []
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            names += [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:  # from .x import y, inside rr_toolkit/
+                base = "rr_toolkit" + ("." + base if base else "")
+            names += [base] + [f"{base}.{alias.name}" for alias in node.names]
+    return names
+
+
+def test_the_walk_sees_function_level_and_relative_imports(tmp_path: Path) -> None:
+    probe = tmp_path / "probe.py"
+    probe.write_text("def f():\n    from .solvers.exact import ExactSolver\n")
+    assert "rr_toolkit.solvers.exact" in _imports(probe)
+
+
+@pytest.mark.parametrize("path", CORE, ids=[p.name for p in CORE])
+def test_core_module_does_not_import_solvers_or_studies(path: Path) -> None:
+    if path.name in EXCEPTIONS:
+        pytest.skip(EXCEPTIONS[path.name])
+    bad = sorted({n for n in _imports(path) if n.startswith(ABOVE)})
+    assert not bad, f"{path.name} imports {bad}: use the registry (get_solver) or the kernels"
