@@ -60,7 +60,7 @@ def _box_qp_loop(
     """The active-set iteration (see the module docstring); ``(x, residual, iterations)``."""
     n = g.shape[0]
     x = np.empty(n)
-    at = np.zeros(n, dtype=np.int64)  # +1 at ub, -1 at lb, 0 free
+    at = np.zeros(n, dtype=np.int64)  # +1 at ub, -1 at lb, 0 free, 2 fixed (lb = ub)
     free = np.empty(n, dtype=np.int64)
     A = np.empty((n, n))
     L = np.zeros((n, n))
@@ -76,7 +76,10 @@ def _box_qp_loop(
         return x * np.nan, np.inf, 0
     for i in range(n):
         v = y[i]
-        if v >= ub[i]:
+        if lb[i] == ub[i]:  # a fixed variable never leaves its value
+            v = ub[i]
+            at[i] = 2
+        elif v >= ub[i]:
             v = ub[i]
             at[i] = 1
         elif v <= lb[i]:
@@ -113,7 +116,7 @@ def _box_qp_loop(
             # At the working-set minimiser: release the most wrongly signed bound, if any.
             worst, release = 0.0, -1
             for i in range(n):
-                if at[i] != 0:
+                if at[i] == 1 or at[i] == -1:
                     s = g[i]
                     for j in range(n):
                         s += H[i, j] * x[j]

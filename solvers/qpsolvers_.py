@@ -10,7 +10,10 @@ so the multiplier convention is qpsolvers' — the same as :mod:`rr_toolkit.prob
 
 from __future__ import annotations
 
+import os
 import re
+import sys
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -39,6 +42,7 @@ __all__ = [
     "QUADPROG",
     "SCS",
     "QpsolversSolver",
+    "silence_highs_banner",
 ]
 
 
@@ -311,7 +315,12 @@ class QpsolversSolver(BaseSolver):
         if self.backend.time_limit:
             self._call_settings.setdefault(self.backend.time_limit, TIME_LIMIT_S)
         if self.backend.solver == "highs":
-            self._call_settings.setdefault("output_flag", False)  # no banner on stdout
+            self._call_settings.setdefault("output_flag", False)
+            silence_highs_banner()
+        # qpsolvers repeats the backend's failure status as a UserWarning; the status says it.
+        warnings.filterwarnings(
+            "ignore", message=r".*(terminated|exited) with status", module=r"qpsolvers\."
+        )
         tols = [float(v) for k, v in self.settings.items() if _is_tolerance(k) and _real(v)]
         self.check_tolerance = 10.0 * max(tols) if tols else self.backend.default_tol
 
@@ -369,6 +378,32 @@ class QpsolversSolver(BaseSolver):
             else None,
             extras=extras,
         )
+
+
+_HIGHS_SILENCED: list[bool] = []
+
+
+def silence_highs_banner() -> None:
+    """Create HiGHS's first ``Highs`` object with stdout closed: its banner never reaches stdout.
+
+    HiGHS prints a two-line banner on stdout (C-level, file descriptor 1) when the process
+    creates its first ``highspy.Highs``, before any option can switch it off; the CLI's stdout
+    carries JSON only.  Later objects print nothing.
+    """
+    if _HIGHS_SILENCED:
+        return
+    import highspy
+
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+            highspy.Highs()
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+    _HIGHS_SILENCED.append(True)
 
 
 def _is_tolerance(key: str) -> bool:

@@ -76,6 +76,45 @@ def test_optimal_answers_pass_the_qp_checks(
             assert item.qp.box_violation(result.u) <= tol * (1 + item.qp.bound_scale())
 
 
+_J = np.array(
+    [
+        [0.3, -0.2, 0.1, 0.0, 0.05, 0.0],
+        [0.1, 0.4, -0.1, 0.2, 0.0, 0.05],
+        [0.0, 0.1, 0.3, -0.1, 0.2, 0.1],
+    ]
+)
+#: QPs at the backends' edges (issue 11, kind 9) that have no solution: lb = ub off the task;
+#: a tiny J; an astronomically large b.  Every solver must say so (or fail), none claim OPTIMAL.
+NO_SOLUTION = {
+    "lb-equals-ub": VelocityQP(_J, [1.0, 0.0, 0.0], np.full(6, 0.5), np.full(6, 0.5)),
+    "J-times-1e-80": VelocityQP(1e-80 * _J, [1.0, 0.0, 0.0], -np.ones(6), np.ones(6)),
+    "b-1e30": VelocityQP(_J, [1e30, 0.0, 0.0], -np.ones(6), np.ones(6)),
+}
+#: Solvable, but badly scaled: J × 1e80 (OSQP raises OSQPException on it), u* ≈ 1e-80.
+BADLY_SCALED = VelocityQP(1e80 * _J, [1.0, 0.0, 0.0], -np.ones(6), np.ones(6))
+
+
+@pytest.mark.parametrize("edge", sorted(NO_SOLUTION))
+@pytest.mark.parametrize("name", NAMES)
+def test_backends_at_their_edges_never_claim_optimal(
+    name: str, edge: str, make_solver: MakeSolver
+) -> None:
+    result = make_solver(name).solve(NO_SOLUTION[edge])
+    assert result.status is not Status.OPTIMAL, (result.status, result.extras)
+    assert 0.0 < result.backend_time_s <= result.solve_time_s
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_a_badly_scaled_qp_gives_a_result_not_an_exception(
+    name: str, make_solver: MakeSolver
+) -> None:
+    """Whatever the backend makes of it, the call returns; an OPTIMAL answer passes the checks."""
+    result = make_solver(name).solve(BADLY_SCALED)
+    if result.status is Status.OPTIMAL:
+        eq, box = BADLY_SCALED.residuals(result.u)
+        assert eq <= make_solver(name).acceptance_tolerance(BADLY_SCALED) and box <= 1e-6
+
+
 UNSOLVABLE = VelocityQP(np.zeros((3, 6)), [1.0, 0.0, 0.0], -2 * np.ones(6), 2 * np.ones(6))
 #: J has rank 1 along x only: b asks for motion along y, which no u produces.
 RANK_ONE = VelocityQP(
@@ -143,8 +182,7 @@ def test_an_unknown_setting_lists_the_valid_ones(make_solver: MakeSolver) -> Non
 
 
 def test_a_backend_exception_is_status_error(make_solver: MakeSolver) -> None:
-    """OSQP raises on a J scaled by 1e80; the adapter reports it instead of crashing."""
-    qp = VelocityQP(1e80 * np.eye(3, 6), [0.1, 0.0, 0.0], -np.ones(6), np.ones(6))
-    result = make_solver("osqp").solve(qp)
-    assert result.status in (Status.ERROR, Status.INFEASIBLE, Status.MAX_ITER), result.status
-    assert result.status is not Status.OPTIMAL
+    """OSQP raises OSQPException on a J scaled by 1e80; the adapter reports status error."""
+    result = make_solver("osqp").solve(BADLY_SCALED)
+    assert result.status is Status.ERROR
+    assert "exception" in result.extras

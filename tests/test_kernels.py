@@ -67,3 +67,15 @@ def test_box_qp_finds_the_vertex_and_the_interior_optimum() -> None:
     assert residual == 0.0
     bad, residual, _ = box_qp(-H, np.zeros(2), lb, ub)
     assert np.isnan(bad).all() and residual == np.inf
+
+
+def test_box_qp_keeps_fixed_variables_fixed() -> None:
+    """lb = ub: the variable is fixed; the iteration must not cycle releasing it (it did)."""
+    H = np.array([[2.0, 0.5, 0.0], [0.5, 1.0, 0.2], [0.0, 0.2, 1.5]])
+    lb = np.array([0.5, -1.0, 0.5])
+    ub = np.array([0.5, 1.0, 0.5])
+    x, residual, iterations = box_qp(H, np.array([1.0, -0.3, 2.0]), lb, ub)
+    assert x[0] == 0.5 and x[2] == 0.5
+    free = (0.3 - 0.5 * 0.5 - 0.2 * 0.5) / 1.0  # ∂/∂x₁: 0.5·x₀ + x₁ + 0.2·x₂ − 0.3 = 0
+    assert x[1] == pytest.approx(free, abs=1e-14)
+    assert residual <= 1e-14 and iterations < 10
