@@ -1,60 +1,24 @@
-"""Robot definitions loadable by name with :func:`rr_toolkit.load_robot`.
+"""The built-in robots: one :class:`~rr_toolkit.robot.RobotDefinition` each.
 
-Each :class:`RobotDefinition` says where the URDF is, which frame is the end effector, which
-joint-placement translation components are the uncertain kinematic parameters, and the named
-parameter sets.  ``jaco2`` is generated from the chapter's DH table (committed URDF +
-``generate_jaco2_urdf.py``); ``kinova`` and ``panda`` are example-robot-data's URDFs, found where
-the installed wheel puts them (never copied).
+Each definition is registered as an entry point in the group ``rr_toolkit.robots`` of this
+project's ``pyproject.toml`` (the same table a third-party robot package uses), and
+:func:`rr_toolkit.load_robot` finds them there.  A definition says where the URDF is, which
+frame is the end effector, which joint-placement translation components are the uncertain
+kinematic parameters, and the named parameter sets.  ``jaco2`` is generated from the chapter's
+DH table (committed URDF + ``generate_jaco2_urdf.py``); ``kinova`` and ``panda`` are
+example-robot-data's URDFs, found where the installed wheel puts them (never copied).
 """
 
 from __future__ import annotations
 
 import importlib.metadata
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..errors import ModelFileError, UnknownNameError
+from ..errors import ModelFileError
+from ..robot import ParameterSpec, RobotDefinition
 from . import jaco2
 
-__all__ = [
-    "ROBOTS",
-    "ParameterSpec",
-    "RobotDefinition",
-    "example_robot_data_dir",
-    "get_definition",
-]
-
-
-@dataclass(frozen=True)
-class ParameterSpec:
-    """One uncertain parameter: component ``axis`` (0=x, 1=y, 2=z) of a placement translation.
-
-    ``owner`` is a joint name (the joint's placement in its parent joint's frame) or the
-    end-effector frame's name (its placement on its parent joint).  ``label`` is the name users
-    see, e.g. ``"d4"`` or ``"panda_joint3.y"``.
-    """
-
-    label: str
-    owner: str
-    axis: int
-
-
-@dataclass(frozen=True)
-class RobotDefinition:
-    """Everything needed to build a :class:`rr_toolkit.Robot` from a URDF."""
-
-    name: str
-    description: str
-    urdf: Callable[[], Path]
-    frame: str
-    default_theta: tuple[float, ...]
-    #: Explicit parameter list, or ``None`` for "every joint-placement translation component plus
-    #: the end-effector frame offset" (the scheme of ``kinova`` and ``panda``).
-    parameters: tuple[ParameterSpec, ...] | None = None
-    #: Named parameter sets besides ``true``; ``nominal`` defaults to the URDF values.
-    parameter_sets: Mapping[str, tuple[float, ...]] = field(default_factory=dict)
-    locked_joints: tuple[str, ...] = ()
+__all__ = ["JACO2", "KINOVA", "PANDA", "example_robot_data_dir"]
 
 
 def example_robot_data_dir() -> Path:
@@ -72,45 +36,48 @@ def _jaco2_urdf() -> Path:
     return Path(__file__).with_name("jaco2_j2n6s300_dh.urdf")
 
 
+def _kinova_urdf() -> Path:
+    return example_robot_data_dir() / "kinova_description" / "robots" / "kinova.urdf"
+
+
+def _panda_urdf() -> Path:
+    return example_robot_data_dir() / "panda_description" / "urdf" / "panda.urdf"
+
+
 _JACO2_OWNERS = ("joint_2", "joint_3", "joint_4", "joint_5", "joint_6", "end_effector")
 _JACO2_AXES = (2, 0, 2, 2, 2, 2)  # d1 -> z of joint 2's origin, a2 -> x of joint 3's, ...
 
-ROBOTS: dict[str, RobotDefinition] = {
-    "jaco2": RobotDefinition(
-        name="jaco2",
-        description="Kinova JACO2 j2n6s300 (60° wrist) from the chapter's DH table",
-        urdf=_jaco2_urdf,
-        frame="end_effector",
-        default_theta=(0.5, 0.0, 1.5, 0.0, 0.0, 0.0),
-        parameters=tuple(
-            ParameterSpec(label, owner, axis)
-            for label, owner, axis in zip(
-                jaco2.PARAMETER_LABELS, _JACO2_OWNERS, _JACO2_AXES, strict=True
-            )
-        ),
-        parameter_sets={"nominal": jaco2.NOMINAL_LENGTHS, "firmware": jaco2.FIRMWARE_LENGTHS},
+#: Kinova JACO2 j2n6s300 from the chapter's DH table (SPEC §2).
+JACO2 = RobotDefinition(
+    name="jaco2",
+    description="Kinova JACO2 j2n6s300 (60° wrist) from the chapter's DH table",
+    urdf=_jaco2_urdf,
+    frame="end_effector",
+    default_theta=(0.5, 0.0, 1.5, 0.0, 0.0, 0.0),
+    parameters=tuple(
+        ParameterSpec(label, owner, axis)
+        for label, owner, axis in zip(
+            jaco2.PARAMETER_LABELS, _JACO2_OWNERS, _JACO2_AXES, strict=True
+        )
     ),
-    "kinova": RobotDefinition(
-        name="kinova",
-        description="example-robot-data kinova.urdf (JACO2 j2s6s200, spherical wrist)",
-        urdf=lambda: example_robot_data_dir() / "kinova_description" / "robots" / "kinova.urdf",
-        frame="j2s6s200_end_effector",
-        default_theta=(0.0, 2.9, 1.3, -2.07, 1.4, 0.0),
-    ),
-    "panda": RobotDefinition(
-        name="panda",
-        description="example-robot-data panda.urdf (Franka Panda, 7 DOF, fingers locked)",
-        urdf=lambda: example_robot_data_dir() / "panda_description" / "urdf" / "panda.urdf",
-        frame="panda_hand_tcp",
-        default_theta=(0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785),
-        locked_joints=("panda_finger_joint1", "panda_finger_joint2"),
-    ),
-}
+    parameter_sets={"nominal": jaco2.NOMINAL_LENGTHS, "firmware": jaco2.FIRMWARE_LENGTHS},
+)
 
+#: example-robot-data's kinova.urdf (a JACO2 j2s6s200 with the spherical wrist).
+KINOVA = RobotDefinition(
+    name="kinova",
+    description="example-robot-data kinova.urdf (JACO2 j2s6s200, spherical wrist)",
+    urdf=_kinova_urdf,
+    frame="j2s6s200_end_effector",
+    default_theta=(0.0, 2.9, 1.3, -2.07, 1.4, 0.0),
+)
 
-def get_definition(name: str) -> RobotDefinition:
-    """Return the definition of robot ``name`` or raise :class:`UnknownNameError`."""
-    try:
-        return ROBOTS[name]
-    except KeyError:
-        raise UnknownNameError("robot", name, ROBOTS) from None
+#: example-robot-data's panda.urdf with the two finger joints locked.
+PANDA = RobotDefinition(
+    name="panda",
+    description="example-robot-data panda.urdf (Franka Panda, 7 DOF, fingers locked)",
+    urdf=_panda_urdf,
+    frame="panda_hand_tcp",
+    default_theta=(0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785),
+    locked_joints=("panda_finger_joint1", "panda_finger_joint2"),
+)

@@ -13,25 +13,47 @@ with that body's ``j``-th axis in the world.  Neither ``ω_p`` nor ``R_p`` depen
 :class:`KinematicModel` is one Pinocchio ``Model``/``Data`` pair whose placements carry one
 parameter vector; a :class:`Robot` owns a *true* model (the plant), a scratch model for queries
 with arbitrary ``params``, and hands out separate *estimated* models to controllers, so updating
-an estimate never touches the plant.
+an estimate never touches the plant.  :class:`DynamicModel` is the same with rigid-body dynamics
+(ABA, RNEA, gravity) for a plant with mass (:mod:`rr_toolkit.plant`).
+
+Robots are found by name in one registry: entry points in the group ``rr_toolkit.robots`` whose
+value is a :class:`RobotDefinition` (the built-ins are listed in this project's
+``pyproject.toml``, exactly as a third-party robot package lists its own).  An entry point that
+fails to import raises naming it; it never vanishes from :func:`robot_names`.
 """
 
 from __future__ import annotations
 
 import xml.etree.ElementTree as ElementTree
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
+from ._entry_points import entry_points, load_entry_point
 from ._validation import as_vector
-from .errors import InvalidInputError, ModelFileError, UnknownNameError
-from .robots import ROBOTS, ParameterSpec, RobotDefinition, get_definition
+from .errors import InvalidInputError, ModelFileError, RRToolkitError, UnknownNameError
 
-__all__ = ["KinematicModel", "Limits", "Robot", "load_robot", "robot_names"]
+__all__ = [
+    "ROBOT_ENTRY_POINT_GROUP",
+    "DynamicModel",
+    "KinematicModel",
+    "Limits",
+    "ParameterSpec",
+    "Robot",
+    "RobotDefinition",
+    "load_robot",
+    "robot_definition",
+    "robot_names",
+]
 
 _AXES = "xyz"
+
+#: Entry-point group in which every robot, built-in or third-party, is registered: the value
+#: is a :class:`RobotDefinition` (built-ins are listed in this project's ``pyproject.toml``).
+ROBOT_ENTRY_POINT_GROUP = "rr_toolkit.robots"
 
 
 @dataclass(frozen=True)
@@ -42,14 +64,74 @@ class Limits:
     upper: np.ndarray
 
 
+@dataclass(frozen=True)
+class ParameterSpec:
+    """One uncertain parameter: component ``axis`` (0=x, 1=y, 2=z) of a placement translation.
+
+    ``owner`` is a joint name (the joint's placement in its parent joint's frame) or the
+    end-effector frame's name (its placement on its parent joint).  ``label`` is the name users
+    see, e.g. ``"d4"`` or ``"panda_joint3.y"``.
+    """
+
+    label: str
+    owner: str
+    axis: int
+
+
+@dataclass(frozen=True)
+class RobotDefinition:
+    """Everything needed to build a :class:`Robot` from a URDF: what a robot entry point holds.
+
+    ``name`` must equal the entry point's name.  ``urdf`` is called when the robot is loaded
+    (so a definition can point into an installed package without touching the disk at import).
+    """
+
+    name: str
+    description: str
+    urdf: Callable[[], Path]
+    frame: str
+    default_theta: tuple[float, ...]
+    #: Explicit parameter list, or ``None`` for "every joint-placement translation component plus
+    #: the end-effector frame offset" (the scheme of ``kinova`` and ``panda``).
+    parameters: tuple[ParameterSpec, ...] | None = None
+    #: Named parameter sets besides ``true``; ``nominal`` defaults to the URDF values.
+    parameter_sets: Mapping[str, tuple[float, ...]] = field(default_factory=dict)
+    locked_joints: tuple[str, ...] = ()
+
+
 def robot_names() -> list[str]:
-    """Names accepted by :func:`load_robot`."""
-    return sorted(ROBOTS)
+    """Names of the registered robots (entry points in ``rr_toolkit.robots``), sorted."""
+    return sorted(entry_points(ROBOT_ENTRY_POINT_GROUP))
+
+
+def robot_definition(name: str) -> RobotDefinition:
+    """The :class:`RobotDefinition` registered as ``name`` (its entry point is loaded).
+
+    Raises:
+        UnknownNameError: no robot of that name (lists the registered ones).
+        RRToolkitError: the entry point cannot be imported or holds something else.
+    """
+    points = entry_points(ROBOT_ENTRY_POINT_GROUP)
+    if name not in points:
+        raise UnknownNameError("robot", name, points)
+    ep = points[name]
+    definition = load_entry_point(ep, "robot")
+    if not isinstance(definition, RobotDefinition):
+        raise RRToolkitError(
+            f"robot entry point {name!r} ({ep.value}) holds a {type(definition).__name__}, "
+            "not a RobotDefinition"
+        )
+    if definition.name != name:
+        raise RRToolkitError(
+            f"robot entry point {name!r} ({ep.value}) holds the definition of "
+            f"{definition.name!r}; the two names must agree"
+        )
+    return definition
 
 
 def load_robot(name: str) -> Robot:
     """Load robot ``name`` (see :func:`robot_names`) with its true parameters."""
-    return Robot.from_definition(get_definition(name))
+    return Robot.from_definition(robot_definition(name))
 
 
 def _read_urdf(path: Path, locked_joints: tuple[str, ...]) -> pin.Model:
@@ -215,6 +297,55 @@ class KinematicModel:
         return np.vstack([*joints, x])
 
 
+class DynamicModel(KinematicModel):
+    """A :class:`KinematicModel` that also answers rigid-body dynamics questions.
+
+    Its Pinocchio model keeps the URDF's masses and inertias, its joint placements carry the
+    parameter vector ``a`` (``set_parameters`` updates them, as for kinematics).  Every vector
+    is a plain n-vector: joint angles θ [rad], velocities θ̇ [rad/s], accelerations θ̈
+    [rad/s²], joint torques τ [N·m] (continuous joints map to ``(cos, sin)`` inside).  Arguments
+    are unchecked: callers validate, as the plant does once where it is built.
+    """
+
+    @property
+    def model(self) -> pin.Model:
+        """The Pinocchio model itself (placements carry the current parameters)."""
+        return self._model
+
+    @property
+    def effort_limits_Nm(self) -> np.ndarray:
+        """Joint torque limits τ_max [N·m] from the URDF (``inf`` where the URDF gives none)."""
+        effort = np.asarray(self._model.effortLimit, dtype=float).copy()
+        effort[effort <= 0] = np.inf
+        return effort
+
+    @property
+    def damping_Nms_per_rad(self) -> np.ndarray:
+        """Viscous joint damping from the URDF's ``<dynamics damping>`` [N·m·s/rad]."""
+        return np.asarray(self._model.damping, dtype=float).copy()
+
+    def forward_dynamics(self, theta: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """θ̈ = M(θ)⁻¹ (τ − h(θ, θ̇)) by Pinocchio's ABA [rad/s²] (a fresh array)."""
+        return pin.aba(self._model, self._data, self._angles(theta), v, tau).copy()
+
+    def inverse_dynamics(self, theta: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """τ = M(θ) θ̈ + h(θ, θ̇) by Pinocchio's RNEA [N·m] (a fresh array)."""
+        return pin.rnea(self._model, self._data, self._angles(theta), v, a).copy()
+
+    def gravity(self, theta: np.ndarray) -> np.ndarray:
+        """Generalized gravity g(θ) [N·m]: the torque that holds the arm still at θ."""
+        return pin.computeGeneralizedGravity(self._model, self._data, self._angles(theta)).copy()
+
+    def mass_matrix(self, theta: np.ndarray) -> np.ndarray:
+        """Joint-space inertia M(θ), shape (n, n) [kg·m²], symmetric (CRBA)."""
+        upper = pin.crba(self._model, self._data, self._angles(theta))
+        return np.triu(upper) + np.triu(upper, 1).T
+
+    def nonlinear_effects(self, theta: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """h(θ, θ̇) = C(θ, θ̇) θ̇ + g(θ) [N·m]."""
+        return pin.nonLinearEffects(self._model, self._data, self._angles(theta), v).copy()
+
+
 class _Regressor:
     """Fast Y(θ, u): one Pinocchio call on a model with a prismatic joint per parameter.
 
@@ -356,10 +487,13 @@ class Robot:
         self._query = self.model(self.true_parameters)
         self._regressor = _Regressor(model, self._slots)
 
+    def __repr__(self) -> str:
+        return f"Robot({self.name!r}, n={self.n}, m={self.m}, l={self.l}, frame={self.frame!r})"
+
     # ----------------------------------------------------------------------------- building
     @classmethod
     def from_definition(cls, definition: RobotDefinition) -> Robot:
-        """Build from a :class:`~rr_toolkit.robots.RobotDefinition`."""
+        """Build from a :class:`RobotDefinition` (what :func:`load_robot` does)."""
         model = _read_urdf(definition.urdf(), definition.locked_joints)
         return cls(
             definition.name,
@@ -406,6 +540,15 @@ class Robot:
         """
         values = self.nominal_parameters if params is None else self.check_parameters(params)
         return KinematicModel(pin.Model(self._model), self._frame_id, self._slots, values)
+
+    def dynamics_model(self, params: np.ndarray) -> DynamicModel:
+        """A new, separate model with the URDF's inertias whose placements carry ``params`` [m].
+
+        ``robot.dynamics_model(robot.true_parameters)`` is the plant's forward dynamics; a
+        controller's estimate ``â`` gives the model its gravity compensation is computed from.
+        """
+        values = self.check_parameters(params)
+        return DynamicModel(pin.Model(self._model), self._frame_id, self._slots, values)
 
     def perturbed(self, sigma_m: float, seed: int) -> Robot:
         """The same robot whose TRUE parameters are drawn around the URDF values.
