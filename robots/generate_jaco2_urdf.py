@@ -1,6 +1,9 @@
 """Write ``robots/jaco2_j2n6s300_dh.urdf`` from the DH table in ``robots/jaco2.py``.
 
-Run ``python robots/generate_jaco2_urdf.py`` after changing the table; a test checks that the
+The kinematics are the chapter's DH table; the link masses, inertias and joint effort limits are
+``jaco2.LINK_INERTIAS``, taken from example-robot-data's ``kinova.urdf`` (Kinova's published
+JACO2 j2s6s200 figures) and mapped onto the DH links as documented there.  Run
+``python robots/generate_jaco2_urdf.py`` after changing either; a test checks that the
 committed URDF equals this script's output.
 """
 
