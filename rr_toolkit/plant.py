@@ -133,14 +133,11 @@ def _check_period(dt_s: float) -> float:
     return float(dt_s)
 
 
-class KinematicPlant:
-    """The chapter's plant: ``θ ← θ + u·dt``, u held over the period (θ̇ = u exactly)."""
+class _JointState:
+    """θ and θ̇ of a plant, read as copies."""
 
-    def __init__(self, robot: Robot) -> None:
-        self._robot = robot
-        self._theta = robot.default_theta.copy()
-        self._v = np.zeros(robot.n)
-        self._periods = 0
+    _theta: np.ndarray
+    _v: np.ndarray
 
     @property
     def theta(self) -> np.ndarray:
@@ -149,8 +146,16 @@ class KinematicPlant:
 
     @property
     def velocity(self) -> np.ndarray:
-        """The last command u [rad/s]: the kinematic plant moves at it exactly."""
+        """Current joint velocities θ̇ [rad/s] (a copy; the kinematic plant's is the last u)."""
         return self._v.copy()
+
+
+class KinematicPlant(_JointState):
+    """The chapter's plant: ``θ ← θ + u·dt``, u held over the period (θ̇ = u exactly)."""
+
+    def __init__(self, robot: Robot) -> None:
+        self._robot = robot
+        self.reset(robot.default_theta)
 
     def reset(self, theta0: np.ndarray) -> None:
         """Start at rest at ``theta0`` [rad]."""
@@ -203,7 +208,7 @@ def _gain(value: PerJoint, n: int, name: str) -> np.ndarray:
     return array
 
 
-class DynamicPlant:
+class DynamicPlant(_JointState):
     """An arm with mass: the TRUE robot's ABA under per-joint PI velocity loops (module doc).
 
     Args:
@@ -325,16 +330,6 @@ class DynamicPlant:
         self._substeps = 0
 
     # ----------------------------------------------------------------------------- stepping
-    @property
-    def theta(self) -> np.ndarray:
-        """Current joint angles θ [rad] (a copy)."""
-        return self._theta.copy()
-
-    @property
-    def velocity(self) -> np.ndarray:
-        """Current joint velocities θ̇ [rad/s] (a copy)."""
-        return self._v.copy()
-
     def _substep_count(self, dt_s: float) -> int:
         if dt_s != self._dt_s:  # validated once per distinct period, not every call
             self._dt_s = _check_period(dt_s)
