@@ -336,15 +336,17 @@ class DynamicPlant(_JointState):
             self._substeps = max(1, round(dt_s * self.inner_rate_hz))
         return self._substeps
 
-    def _torque(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The velocity loops' τ for this inner step, and which joints it clipped."""
+    def _torque(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """The velocity loops' τ for this inner step, and which joints it clipped (or None)."""
         tau = self.kp_Nms_per_rad * (u - self._v) + self.ki_Nm_per_rad * self._integral
         if self._compensation is not None:
             tau += self._compensation.gravity(self._theta)
         limit = self.torque_limits_Nm
-        clipped = np.abs(tau) > limit
-        if clipped.any():
+        clipped: np.ndarray | None = np.abs(tau) > limit
+        if clipped is not None and clipped.any():
             tau = np.clip(tau, -limit, limit)
+        else:
+            clipped = None
         np.maximum(self._max_torque, np.abs(tau), out=self._max_torque)
         return tau, clipped
 
@@ -387,7 +389,7 @@ class DynamicPlant(_JointState):
             # ∫(u − θ̇)dt over the step is h·u − Δθ exactly (whatever the integrator); joints
             # at their torque limit do not integrate (conditional integration: no wind-up).
             moved = h * applied - (self._theta - before)
-            if clipped.any():
+            if clipped is not None:
                 moved[clipped] = 0.0
                 self._at_limit_s[clipped] += h
             self._integral += moved
