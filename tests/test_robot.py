@@ -268,3 +268,41 @@ def test_buffers_do_not_leak_between_robots_and_sizes() -> None:
         np.testing.assert_array_equal(r.jacobian(t), J)
         np.testing.assert_array_equal(r.regressor(t, u), Y)
         np.testing.assert_array_equal(r.position(t), x)
+
+
+# ------------------------------------------------------------------------------- dynamics
+def test_jaco2_carries_the_documented_inertias_and_efforts() -> None:
+    robot = load_robot("jaco2")
+    model = robot.dynamics_model(robot.true_parameters)
+    inertias = model.model.inertias
+    for i, body in enumerate(jaco2_dh.LINK_INERTIAS, start=1):
+        # Pinocchio rebuilds the inertia from the URDF's values: a few ulps of O(0.1) numbers.
+        assert inertias[i].mass == pytest.approx(body.mass_kg, abs=EXACT_TOL)
+        np.testing.assert_allclose(inertias[i].lever, body.com_m, atol=EXACT_TOL, rtol=0)
+        np.testing.assert_allclose(
+            np.diag(inertias[i].inertia), body.principal_kg_m2, atol=EXACT_TOL, rtol=0
+        )
+    np.testing.assert_array_equal(model.effort_limits_Nm, [40, 80, 40, 20, 20, 20])
+    assert np.all(np.isinf(robot.joint_limits.upper))  # still continuous joints
+
+
+def test_every_robot_has_mass_on_every_moving_link(robot: Robot) -> None:
+    model = robot.dynamics_model(robot.true_parameters)
+    masses = [model.model.inertias[j].mass for j in range(1, model.model.njoints)]
+    assert min(masses) > 0, masses
+    assert np.all(np.isfinite(model.effort_limits_Nm))
+    # M(θ) is positive definite wherever the arm is: every link has inertia about its joint.
+    rng = np.random.default_rng(12)
+    for _ in range(10):
+        assert np.linalg.eigvalsh(model.mass_matrix(random_theta(robot, rng))).min() > 0
+
+
+def test_dynamics_model_carries_the_given_placements(robot: Robot) -> None:
+    rng = np.random.default_rng(13)
+    params = robot.true_parameters + rng.uniform(-0.02, 0.02, robot.l)
+    theta = random_theta(robot, rng)
+    model = robot.dynamics_model(params)
+    np.testing.assert_array_equal(model.position(theta), robot.position(theta, params))
+    np.testing.assert_array_equal(robot.true_model.parameters, robot.true_parameters)
+    with pytest.raises(InvalidInputError, match="parameters"):
+        robot.dynamics_model(params[:-1])
