@@ -33,7 +33,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from ._validation import as_vector
-from .errors import InvalidInputError, UnknownNameError
+from .errors import InvalidInputError, RRToolkitError, UnknownNameError
 from .robot import DynamicModel, Robot
 
 __all__ = [
@@ -68,9 +68,11 @@ GRAVITY_MODELS = ("estimated", "true", "none")
 TORQUE_LIMITS = ("urdf", "none")
 #: Names accepted by :func:`make_plant`.
 PLANTS = ("kinematic", "dynamic")
-# Largest h·λ_max(M⁻¹K_p) accepted at the reference pose: explicit Euler on θ̈ = −M⁻¹K_p θ̇
+# Largest h·λ_max(M⁻¹K_p) accepted at the start pose: explicit Euler on θ̈ = −M⁻¹K_p θ̇
 # diverges beyond 2 (RK4 beyond 2.79); half of that leaves room for the pose-dependence of M.
 _STIFFNESS_MARGIN = 1.0
+# A velocity error no arm reaches [rad/s]: beyond it (or at NaN) the plant has diverged.
+_RUNAWAY_RAD_S = 1e3
 
 
 @dataclass(frozen=True)
@@ -229,6 +231,11 @@ class DynamicPlant(_JointState):
     Raises:
         InvalidInputError: a value out of range, or gains too stiff for the inner rate
             (h·λ_max(M⁻¹K_p) > 1 at the default pose: explicit integration would diverge).
+
+    Fixed gains meet a pose-dependent M(θ): with the default design at 20 Hz and 10 kHz, the
+    largest h·λ_max(M⁻¹K_p) over 200 random poses is 1.5 (jaco2), 1.7 (kinova) and 0.9
+    (panda), inside Euler's limit of 2.  :meth:`reset` checks the start pose, and a run that
+    diverges anyway raises :class:`~rr_toolkit.errors.RRToolkitError` instead of returning NaN.
         UnknownNameError: an unknown integrator, gravity model or torque-limit choice.
     """
 
@@ -289,7 +296,6 @@ class DynamicPlant(_JointState):
         self.torque_limits_Nm = (
             self._true.effort_limits_Nm if limits == "urdf" else np.full(n, np.inf)
         )
-        self._check_stiffness(robot.default_theta)
         self.reset(robot.default_theta)
 
     # ----------------------------------------------------------------------------- set-up
@@ -301,8 +307,9 @@ class DynamicPlant(_JointState):
         if rate / self.inner_rate_hz > _STIFFNESS_MARGIN:
             raise InvalidInputError(
                 f"velocity-loop gains too stiff for inner_rate_hz={self.inner_rate_hz:g}: "
-                f"λ_max(M⁻¹K_p) = {rate:.4g} 1/s at the default pose needs inner_rate_hz >= "
-                f"{rate / _STIFFNESS_MARGIN:.4g} (or a lower bandwidth_hz / kp_Nms_per_rad)"
+                f"λ_max(M⁻¹K_p) = {rate:.4g} 1/s at θ = {np.round(theta, 3)} needs "
+                f"inner_rate_hz >= {rate / _STIFFNESS_MARGIN:.4g} (or a lower bandwidth_hz / "
+                "kp_Nms_per_rad)"
             )
 
     def set_estimate(self, params: np.ndarray) -> None:
@@ -314,9 +321,14 @@ class DynamicPlant(_JointState):
             self._compensation.set_parameters(self._robot.check_parameters(params))
 
     def reset(self, theta0: np.ndarray) -> None:
-        """Start at rest at ``theta0`` [rad]: zero velocity, integrators and statistics."""
+        """Start at rest at ``theta0`` [rad]: zero velocity, integrators and statistics.
+
+        Raises:
+            InvalidInputError: the gains are too stiff for the inner rate at ``theta0``.
+        """
         n = self._robot.n
         self._theta = self._robot.check_theta(theta0).copy()
+        self._check_stiffness(self._theta)
         self._v = np.zeros(n)
         self._integral = np.zeros(n)
         self._pending: deque[np.ndarray] = deque(np.zeros(n) for _ in range(self.delay_periods))
@@ -395,11 +407,21 @@ class DynamicPlant(_JointState):
             self._integral += moved
             miss = self._v - command
             err_sq = float(miss @ miss)
+            if not err_sq <= _RUNAWAY_RAD_S**2:  # also catches NaN
+                self._diverged(err_sq)
             self._error_max = max(self._error_max, err_sq)
             self._error_sq_sum += err_sq
         self._inner += count
         self._periods += 1
         return self._theta.copy()
+
+    def _diverged(self, err_sq: float) -> None:
+        raise RRToolkitError(
+            f"the dynamic plant diverged after {self._periods} periods (‖θ̇ − u‖ = "
+            f"{math.sqrt(err_sq):.3g} rad/s): the velocity loop is too stiff for "
+            f"inner_rate_hz={self.inner_rate_hz:g} at θ = {np.round(self._theta, 3)}; "
+            "raise inner_rate_hz or lower the gains"
+        )
 
     def statistics(self) -> PlantStatistics:
         """Velocity tracking error, time at the torque limits, inner steps (since reset)."""

@@ -9,7 +9,7 @@ import pytest
 import scipy.linalg
 
 import rr_toolkit
-from rr_toolkit.errors import InvalidInputError, UnknownNameError
+from rr_toolkit.errors import InvalidInputError, RRToolkitError, UnknownNameError
 from rr_toolkit.plant import DynamicPlant, KinematicPlant, make_plant
 from rr_toolkit.robot import Robot, load_robot
 
@@ -212,6 +212,15 @@ def test_settings_are_checked_where_the_plant_is_built(
 ) -> None:
     with pytest.raises(error, match=message):
         DynamicPlant(load_robot("jaco2"), **settings)  # type: ignore[arg-type]
+
+
+def test_a_diverging_plant_raises_instead_of_returning_nan() -> None:
+    robot = load_robot("panda")
+    # K_i h² / m ≫ 4: the discrete PI loop is unstable (the construction check covers K_p only).
+    plant = DynamicPlant(robot, ki_Nm_per_rad=1e9, torque_limits="none")
+    with pytest.raises(RRToolkitError, match="diverged after .* periods"):
+        for _ in range(1000):
+            plant.step(np.full(robot.n, 0.1), DT_S)
 
 
 def test_make_plant_names_the_valid_choices() -> None:
