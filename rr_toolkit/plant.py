@@ -184,9 +184,10 @@ def velocity_loop_gains(
     """Default PI gains ``(K_p [N·m·s/rad], K_i [N·m/rad])`` of the joint velocity loops.
 
     Each joint is tuned as a critically damped PI on a pure inertia: with ω = 2π·bandwidth and
-    the joint's effective inertia m_i = 1 / (M(θ)⁻¹)_ii (what joint i feels with the others
-    free, at ``theta``, default the robot's default pose), ``K_p = 2 ω m_i`` and
-    ``K_i = ω² m_i`` place both poles of ``m s² + K_p s + K_i`` at −ω.
+    the joint's effective inertia m_i = 1 / (M(θ)⁻¹)_ii of the TRUE robot (what joint i feels
+    with the others free, at ``theta``, default the robot's default pose), ``K_p = 2 ω m_i``
+    and ``K_i = ω² m_i`` place both poles of ``m s² + K_p s + K_i`` at −ω.  Coupled joints
+    make some modes slower and less damped than that (jaco2's 60° wrist most of all).
     """
     if not (math.isfinite(bandwidth_hz) and bandwidth_hz > 0):
         raise InvalidInputError(f"bandwidth_hz must be a finite value > 0 [Hz], got {bandwidth_hz}")
