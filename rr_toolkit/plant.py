@@ -17,8 +17,9 @@ model with the estimated joint placements â, updated with :meth:`DynamicPlant.s
 number of control periods late (``delay_periods``).  The controller above a plant is unchanged:
 it sees only θ (and x computed from θ).
 
-Both plants share one small interface: ``reset(theta0)``, ``step(u, dt_s) -> theta``,
-``theta``, ``velocity`` and ``statistics()`` (what a run's summary shows).
+Both plants share one small interface (:class:`Plant`): ``reset(theta0)``,
+``step(u, dt_s) -> theta``, ``set_estimate(a_hat)``, ``theta``, ``velocity`` and
+``statistics()`` (what a run's summary shows).
 """
 
 from __future__ import annotations
@@ -124,6 +125,10 @@ class Plant(Protocol):
         """Apply command ``u`` [rad/s] for one control period ``dt_s`` [s]; return θ [rad]."""
         ...
 
+    def set_estimate(self, params: np.ndarray) -> None:
+        """Hand the plant the controller's current estimate â [m] (used by gravity compensation)."""
+        ...
+
     def statistics(self) -> PlantStatistics:
         """What the plant measured since the last reset."""
         ...
@@ -164,6 +169,9 @@ class KinematicPlant(_JointState):
         self._theta = self._robot.check_theta(theta0).copy()
         self._v = np.zeros(self._robot.n)
         self._periods = 0
+
+    def set_estimate(self, params: np.ndarray) -> None:
+        """Nothing to do: the kinematic plant has no model-based joint controller."""
 
     def step(self, u: np.ndarray, dt_s: float) -> np.ndarray:
         """``θ ← θ + u·dt_s``; returns θ [rad] (a copy)."""

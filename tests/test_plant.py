@@ -10,7 +10,7 @@ import scipy.linalg
 
 import rr_toolkit
 from rr_toolkit.errors import InvalidInputError, RRToolkitError, UnknownNameError
-from rr_toolkit.plant import DynamicPlant, KinematicPlant, make_plant
+from rr_toolkit.plant import DynamicPlant, KinematicPlant, Plant, make_plant
 from rr_toolkit.robot import Robot, load_robot
 
 ROBOTS = rr_toolkit.robot_names()
@@ -189,6 +189,7 @@ def test_statistics_count_steps_and_tracking_error() -> None:
     u = _command(robot, 0.3)[0]
     np.testing.assert_array_equal(kinematic.step(u, DT_S), robot.default_theta + u * DT_S)
     np.testing.assert_array_equal(kinematic.velocity, u)
+    kinematic.set_estimate(robot.nominal_parameters)  # accepted, as by every plant
     assert kinematic.statistics().velocity_error_max_rad_s == 0.0
 
 
@@ -225,7 +226,8 @@ def test_a_diverging_plant_raises_instead_of_returning_nan() -> None:
 
 def test_make_plant_names_the_valid_choices() -> None:
     robot = load_robot("jaco2")
-    assert isinstance(make_plant("kinematic", robot), KinematicPlant)
+    plants: list[Plant] = [make_plant("kinematic", robot), make_plant("dynamic", robot)]
+    assert isinstance(plants[0], KinematicPlant) and isinstance(plants[1], DynamicPlant)
     dynamic = make_plant("dynamic", robot, delay_periods=1)
     assert isinstance(dynamic, DynamicPlant) and dynamic.delay_periods == 1
     with pytest.raises(UnknownNameError, match="valid plants are: dynamic, kinematic"):
