@@ -301,6 +301,7 @@ class DynamicPlant(_JointState):
             if friction_Nms_per_rad is None
             else _gain(friction_Nms_per_rad, n, "friction_Nms_per_rad")
         )
+        self._frictionless = not np.any(self.friction_Nms_per_rad)
         #: Torque limits τ_max [N·m] per joint (``inf`` with ``torque_limits="none"``).
         self.torque_limits_Nm = (
             self._true.effort_limits_Nm if limits == "urdf" else np.full(n, np.inf)
@@ -363,15 +364,19 @@ class DynamicPlant(_JointState):
         if self._compensation is not None:
             tau += self._compensation.gravity(self._theta)
         limit = self.torque_limits_Nm
-        clipped: np.ndarray | None = np.abs(tau) > limit
+        magnitude = np.abs(tau)
+        clipped: np.ndarray | None = magnitude > limit
         if clipped is not None and clipped.any():
             tau = np.clip(tau, -limit, limit)
+            np.minimum(magnitude, limit, out=magnitude)
         else:
             clipped = None
-        np.maximum(self._max_torque, np.abs(tau), out=self._max_torque)
+        np.maximum(self._max_torque, magnitude, out=self._max_torque)
         return tau, clipped
 
     def _acceleration(self, theta: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        if self._frictionless:
+            return self._true.forward_dynamics(theta, v, tau)
         return self._true.forward_dynamics(theta, v, tau - self.friction_Nms_per_rad * v)
 
     def _integrate(self, tau: np.ndarray, h: float) -> None:
@@ -403,13 +408,14 @@ class DynamicPlant(_JointState):
         if self.delay_periods:
             self._pending.append(command)
             applied = self._pending.popleft()
+        step_command = h * applied
         for _ in range(count):
             tau, clipped = self._torque(applied)
             before = self._theta
             self._integrate(tau, h)
             # ∫(u − θ̇)dt over the step is h·u − Δθ exactly (whatever the integrator); joints
             # at their torque limit do not integrate (conditional integration: no wind-up).
-            moved = h * applied - (self._theta - before)
+            moved = step_command - (self._theta - before)
             if clipped is not None:
                 moved[clipped] = 0.0
                 self._at_limit_s[clipped] += h
