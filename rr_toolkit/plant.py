@@ -13,7 +13,8 @@ that inner rate and tracks u::
 
 ``ĝ`` is the gravity torque of a model (by default the controller's ESTIMATED one: a Pinocchio
 model with the estimated joint placements â, updated with :meth:`DynamicPlant.set_estimate`),
-``τ_max`` the URDF effort limits, ``f_v`` viscous friction.  u can reach the joints a whole
+``τ_max`` the URDF effort limits (a joint's integral pauses while its torque is clipped),
+``f_v`` viscous friction.  u can reach the joints a whole
 number of control periods late (``delay_periods``).  The controller above a plant is unchanged:
 it sees only θ (and x computed from θ).
 
@@ -58,7 +59,9 @@ PerJoint = float | Sequence[float] | np.ndarray
 
 #: Rate of the dynamics integration and of the joint velocity loops [Hz].
 DEFAULT_INNER_RATE_HZ = 10_000.0
-#: Default velocity-loop bandwidth ω/2π [Hz] of :func:`velocity_loop_gains`.
+#: Default velocity-loop bandwidth ω/2π [Hz] of :func:`velocity_loop_gains`: about the
+#: stiffest whose explicit integration at 10 kHz stays stable over random poses of every
+#: built-in robot (see :class:`DynamicPlant`).
 DEFAULT_BANDWIDTH_HZ = 20.0
 #: Integrators of the inner step: semi-implicit (symplectic) Euler, or classic RK4.
 INTEGRATORS = ("euler", "rk4")
