@@ -13,9 +13,21 @@ from .errors import (
     UnknownNameError,
 )
 from .families import CATEGORIES, FamilyQP, qp_family
+from .plant import PLANTS, DynamicPlant, KinematicPlant, Plant, PlantStatistics, make_plant
 from .problem import VelocityQP, build_velocity_qp, velocity_box
 from .result import SolveResult, Status
-from .robot import KinematicModel, Limits, Robot, load_robot, robot_names
+from .robot import (
+    ROBOT_ENTRY_POINT_GROUP,
+    DynamicModel,
+    KinematicModel,
+    Limits,
+    ParameterSpec,
+    Robot,
+    RobotDefinition,
+    load_robot,
+    robot_definition,
+    robot_names,
+)
 from .solver import (
     CONTRACT,
     ENTRY_POINT_GROUP,
@@ -37,15 +49,24 @@ __all__ = [
     "CATEGORIES",
     "CONTRACT",
     "ENTRY_POINT_GROUP",
+    "PLANTS",
+    "ROBOT_ENTRY_POINT_GROUP",
     "BackendFailure",
     "BaseSolver",
+    "DynamicModel",
+    "DynamicPlant",
     "FamilyQP",
     "InvalidInputError",
     "KinematicModel",
+    "KinematicPlant",
     "Limits",
     "ModelFileError",
+    "ParameterSpec",
+    "Plant",
+    "PlantStatistics",
     "RRToolkitError",
     "Robot",
+    "RobotDefinition",
     "SolveResult",
     "Solver",
     "SolverInfo",
@@ -61,7 +82,9 @@ __all__ = [
     "get_solver",
     "known_solvers",
     "load_robot",
+    "make_plant",
     "qp_family",
+    "robot_definition",
     "robot_names",
     "solver_class",
     "velocity_box",

@@ -20,6 +20,7 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
+from ._entry_points import entry_points, load_entry_point
 from .errors import InvalidInputError, RRToolkitError, SolverUnavailableError, UnknownNameError
 from .problem import VelocityQP
 from .result import SolveResult, Status
@@ -332,10 +333,7 @@ class SolverInfo:
 
 
 def _entry_points() -> dict[str, importlib.metadata.EntryPoint]:
-    found: dict[str, importlib.metadata.EntryPoint] = {}
-    for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
-        found.setdefault(ep.name, ep)
-    return found
+    return entry_points(ENTRY_POINT_GROUP)
 
 
 def solver_class(name: str) -> type[BaseSolver]:
@@ -349,12 +347,7 @@ def solver_class(name: str) -> type[BaseSolver]:
 
 
 def _load(ep: importlib.metadata.EntryPoint) -> type[BaseSolver]:
-    try:
-        cls = ep.load()
-    except Exception as exc:  # noqa: BLE001 - re-raised with the entry point named
-        raise RRToolkitError(
-            f"solver adapter {ep.name!r} ({ep.value}) is broken and cannot be imported: {exc!r}"
-        ) from exc
+    cls = load_entry_point(ep, "solver adapter")
     if not (isinstance(cls, type) and issubclass(cls, BaseSolver)):
         raise RRToolkitError(
             f"entry point {ep.name!r} ({ep.value}) is not a solver class: it must subclass "

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from distributions import write_distribution
 
 from rr_toolkit.errors import RRToolkitError, SolverUnavailableError, UnknownNameError
 from rr_toolkit.families import FamilyQP
@@ -49,11 +50,8 @@ class DemoSolver(BaseSolver):
 
 
 def _distribution(root: Path, dist: str, module: str, source: str, entry_points: str) -> None:
-    (root / f"{module}.py").write_text(textwrap.dedent(source))
-    info = root / f"{dist}-0.1.dist-info"
-    info.mkdir()
-    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {dist}\nVersion: 0.1\n")
-    (info / "entry_points.txt").write_text(f"[rr_toolkit.solvers]\n{entry_points}\n")
+    assert module == dist  # the helper names the module after the distribution
+    write_distribution(root, dist, source, "rr_toolkit.solvers", entry_points)
 
 
 @pytest.fixture
