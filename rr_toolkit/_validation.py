@@ -2,13 +2,24 @@
 
 from __future__ import annotations
 
+import math
+import numbers
 from typing import Any
 
 import numpy as np
 
 from .errors import InvalidInputError
 
-__all__ = ["as_matrix", "as_vector", "parse_float_list"]
+__all__ = [
+    "as_matrix",
+    "as_vector",
+    "check_bool",
+    "check_int",
+    "check_number",
+    "check_numbers",
+    "check_str",
+    "parse_float_list",
+]
 
 
 def as_vector(value: Any, size: int | None, name: str, *, allow_inf: bool = False) -> np.ndarray:
@@ -56,3 +67,62 @@ def parse_float_list(text: str, name: str) -> np.ndarray:
             f"{name} must be comma-separated numbers like 0.5,0,1.5; got {text!r}"
         ) from exc
     return as_vector(values, None, name)
+
+
+# ------------------------------------------------------------ strict scalar types (TOML, CLI)
+def _is_bool(value: Any) -> bool:
+    return isinstance(value, (bool, np.bool_))
+
+
+def check_bool(value: Any, name: str) -> bool:
+    """``value`` if it is a boolean (``true``/``false``); a number or a string is an error."""
+    if not _is_bool(value):
+        raise InvalidInputError(f"{name} must be true or false (a boolean), got {value!r}")
+    return bool(value)
+
+
+def check_number(
+    value: Any,
+    name: str,
+    *,
+    minimum: float | None = None,
+    strict: bool = False,
+    unit: str = "",
+) -> float:
+    """``value`` as a finite float: a real number (not a bool), ``>= minimum`` (``>`` if strict)."""
+    if _is_bool(value) or not isinstance(value, numbers.Real):
+        raise InvalidInputError(f"{name} must be a number{unit}, got {value!r}")
+    number = float(value)
+    if not math.isfinite(number):
+        raise InvalidInputError(f"{name} must be finite, got {value!r}")
+    if minimum is not None and (number <= minimum if strict else number < minimum):
+        raise InvalidInputError(
+            f"{name} must be {'>' if strict else '>='} {minimum:g}{unit}, got {value!r}"
+        )
+    return number
+
+
+def check_int(value: Any, name: str, *, minimum: int | None = None) -> int:
+    """``value`` as an int: an integer (not a bool, not 1.5 nor 1.0), ``>= minimum``."""
+    if _is_bool(value) or not isinstance(value, numbers.Integral):
+        raise InvalidInputError(f"{name} must be an integer, got {value!r}")
+    if minimum is not None and value < minimum:
+        raise InvalidInputError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def check_str(value: Any, name: str) -> str:
+    """``value`` if it is a non-empty string."""
+    if not isinstance(value, str) or not value:
+        raise InvalidInputError(f"{name} must be a non-empty string, got {value!r}")
+    return value
+
+
+def check_numbers(value: Any, name: str, size: int | None = None) -> list[float]:
+    """A list of finite numbers (no bools, no strings), of ``size`` entries if given."""
+    if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple, np.ndarray)):
+        raise InvalidInputError(f"{name} must be a list of numbers, got {value!r}")
+    items = [check_number(v, f"{name}[{i}]") for i, v in enumerate(list(value))]
+    if size is not None and len(items) != size:
+        raise InvalidInputError(f"{name} must have {size} entries, got {len(items)}")
+    return items

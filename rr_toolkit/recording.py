@@ -11,7 +11,8 @@ one ``.npz`` file (no pickles), so a study records once and its workers load the
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+import os
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -20,6 +21,7 @@ import numpy as np
 
 from .controller import Controller
 from .errors import InvalidInputError
+from .outputs import atomic_output, check_output_file
 from .problem import VelocityQP
 from .result import SolveResult
 from .scenarios import Scenario, make_solver
@@ -113,24 +115,26 @@ def record_qps(
     every: int = 1,
     solver: str = "exact",
     settings: dict[str, Any] | None = None,
+    progress: Callable[[int], None] | None = None,
 ) -> list[RecordedQP]:
     """Run ``scenario`` closed loop with ``solver`` and return every ``every``-th QP it posed.
 
     The run is :func:`~rr_toolkit.scenarios.run_scenario`'s (same robot, trajectory, â(0),
     controller and simulation settings); the recorder only copies QPs.  The QP of cycle k is the
     one the controller built from θ(k dt), x(k dt), x_d(k dt) and â at that time.
+    ``progress`` is called now and then with the cycles done (see :func:`simulate`).
     """
-    robot = scenario.build_robot()
+    robot = scenario.check()
     trajectory = scenario.build_trajectory()
     recorder = RecordingSolver(make_solver(scenario, solver, settings), every)
-    a0 = Scenario._params(robot, scenario.a_hat0, "a_hat0")
+    a0 = scenario.parameter_values(robot, scenario.a_hat0, "a_hat0")
     controller = Controller(robot, recorder, scenario.controller_config(), a0)  # type: ignore[arg-type]
-    theta0 = robot.default_theta if scenario.theta0_rad is None else scenario.theta0_rad
     simulate(
         controller,
         trajectory,
-        np.asarray(theta0, dtype=float),
+        scenario.initial_theta(robot),
         scenario.simulation_config(),
+        progress,
     )
     dt = scenario.dt_s
     return [
@@ -147,10 +151,10 @@ def save_records(path: str | Path, records: Sequence[RecordedQP]) -> Path:
     robot labels), and per group g the stacked arrays ``g{g}_J`` (N, m, n), ``g{g}_b`` (N, m),
     ``g{g}_lb``/``g{g}_ub`` (N, n), ``g{g}_cycle`` (N,), ``g{g}_t_s`` (N,) and, if any QP of the
     group has weights, ``g{g}_W`` (N, n, n).  Record order is kept within a group, and groups
-    are consecutive runs of records with the same scenario, robot and size.
+    are consecutive runs of records with the same scenario, robot and size.  The file is
+    written by :func:`rr_toolkit.outputs.atomic_output` (``.npz`` only; links followed).
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    check_output_file(path, what="recorded-QP file", suffixes=(".npz",))
     groups: list[list[RecordedQP]] = []
     for record in records:
         last = groups[-1][-1] if groups else None
@@ -175,10 +179,9 @@ def save_records(path: str | Path, records: Sequence[RecordedQP]) -> Path:
         if any(r.qp.W is not None for r in group):
             arrays[f"g{g}_W"] = np.stack([r.qp.P for r in group])
     arrays["meta"] = np.array(json.dumps(meta))
-    tmp = path.with_name(f".{path.name}.tmp.npz")
-    np.savez_compressed(tmp, **arrays)  # type: ignore[arg-type]
-    tmp.replace(path)
-    return path
+    with atomic_output(path, binary=True, what="recorded-QP file") as handle:
+        np.savez_compressed(handle, **arrays)  # type: ignore[arg-type]
+    return Path(os.path.realpath(path))
 
 
 def load_records(path: str | Path) -> list[RecordedQP]:

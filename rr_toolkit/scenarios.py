@@ -11,10 +11,15 @@ A :class:`Scenario` holds everything a closed-loop run needs except the solver. 
     duration_s = 5.0
     k = 4.0
     [trajectory]
-    kind = "circle"          # fixed | circle | square | waypoints | csv
+    kind = "circle"          # rr_toolkit.trajectories.trajectory_kinds() lists every kind
     center = [0.3, 0.3, 0.3]
     radius_m = 0.1
     omega_rad_s = 1.0
+
+Every key is checked where the Scenario is built, strictly (a bool is a bool, a number is not a
+bool, ``seed`` an integer >= 0); lengths against the robot by :meth:`Scenario.check`.  In a file,
+``base = "other.toml"`` (or a built-in name) starts from that scenario, a path is read relative
+to the file that names it, and a cycle of ``base`` files is an error naming the files.
 """
 
 from __future__ import annotations
@@ -22,25 +27,20 @@ from __future__ import annotations
 import dataclasses
 import math
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .controller import Controller, ControllerConfig
-from .errors import InvalidInputError, UnknownNameError
+from ._validation import check_bool, check_int, check_number, check_numbers, check_str
+from .controller import FALLBACK_POLICIES, Controller, ControllerConfig
+from .errors import InvalidInputError, RRToolkitError, UnknownNameError
 from .robot import Robot, load_robot
-from .simulator import SimulationConfig, SimulationLog, simulate
+from .simulator import SimulationConfig, SimulationLog, cycle_count, simulate
 from .solver import get_solver, solver_class
-from .trajectories import (
-    Circle,
-    FixedPoint,
-    Trajectory,
-    Waypoints,
-    chapter_square,
-    waypoints_from_csv,
-)
+from .trajectories import Trajectory, build_trajectory, resolve_paths
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -49,21 +49,12 @@ else:  # pragma: no cover - Python 3.10
 
 __all__ = [
     "BUILTIN_SCENARIOS",
+    "SCENARIO_KEYS",
     "Scenario",
     "load_scenario",
     "run_scenario",
     "scenario_names",
 ]
-
-#: Trajectory kinds and the keys each one accepts.
-_TRAJECTORY_KEYS: dict[str, tuple[str, ...]] = {
-    "fixed": ("point",),
-    "circle": ("center", "radius_m", "omega_rad_s", "tilt_rad"),
-    "square": ("period_s",),
-    "waypoints": ("points", "durations_s", "loop"),
-    "csv": ("path", "loop"),
-}
-
 
 _CONTROLLER = ControllerConfig()
 _SIMULATION = SimulationConfig()
@@ -93,8 +84,12 @@ class Scenario:
             URDF values (:meth:`Robot.perturbed`), overriding ``plant_params``.
         k, rho, gamma, adapt, speed_limit_rad_s, alpha, fallback, dt_s: controller settings
             (:class:`~rr_toolkit.controller.ControllerConfig`).
-        epsilon_s: the RNN's ε (used by continuous solvers only).
-        duration_s, noise_std_m, seed: simulation settings.
+        epsilon_s: the RNN's ε [s] (used by continuous solvers only); default: the RNN
+            solver's own default (``solver_class("rnn").defaults["epsilon"]``).
+        duration_s, noise_std_m, seed: simulation settings (seed an integer >= 0).
+
+    Every field is type-checked when the scenario is built (:data:`SCENARIO_KEYS` says how);
+    :meth:`check` adds the checks that need the robot (lengths, parameter-set names).
     """
 
     name: str = "custom"
@@ -117,18 +112,23 @@ class Scenario:
     alpha: float | None = _CONTROLLER.alpha
     fallback: str = _CONTROLLER.fallback
     dt_s: float = _CONTROLLER.dt_s
-    epsilon_s: float = 0.008
+    epsilon_s: float = field(default_factory=lambda: _rnn_epsilon_s())
     duration_s: float = _SIMULATION.duration_s
     noise_std_m: float = _SIMULATION.noise_std_m
     seed: int = _SIMULATION.seed
 
+    def __post_init__(self) -> None:
+        for name, (check, _) in SCENARIO_KEYS.items():
+            setattr(self, name, check(getattr(self, name), name))
+        if self.duration_s < self.dt_s:
+            cycle_count(self.duration_s, self.dt_s)  # raises: fewer than one cycle
+
     # ----------------------------------------------------------------------------- building
     def with_overrides(self, **values: Any) -> Scenario:
         """A copy with fields replaced (``None`` values are ignored); unknown keys rejected."""
-        names = {f.name for f in dataclasses.fields(self)}
         for key in values:
-            if key not in names:
-                raise UnknownNameError("scenario key", key, names)
+            if key not in SCENARIO_KEYS:
+                raise UnknownNameError("scenario key", key, SCENARIO_KEYS)
         return dataclasses.replace(self, **{k: v for k, v in values.items() if v is not None})
 
     def build_robot(self) -> Robot:
@@ -137,54 +137,74 @@ class Scenario:
         if self.perturb_sigma_m > 0:
             return robot.perturbed(self.perturb_sigma_m, self.perturb_seed)
         if self.plant_params != "true":
-            values = self._params(robot, self.plant_params, "plant_params")
-            return robot.with_true_parameters(values)
+            return robot.with_true_parameters(
+                self.parameter_values(robot, self.plant_params, "plant_params")
+            )
         return robot
 
     @staticmethod
-    def _params(robot: Robot, spec: str | list[float], key: str) -> np.ndarray:
+    def parameter_values(
+        robot: Robot, spec: str | list[float], name: str = "parameters"
+    ) -> np.ndarray:
+        """The parameter vector [m] that ``spec`` names for ``robot``.
+
+        Args:
+            robot: the robot whose parameters these are.
+            spec: a parameter-set name (``"nominal"``, ``"true"``, ``"firmware"``...) or l values.
+            name: the scenario key it came from, for the error message (``"a_hat0"``...).
+
+        Raises:
+            UnknownNameError: an unknown set name (the robot's sets listed).
+            InvalidInputError: values that are not l finite numbers.
+        """
         if isinstance(spec, str):
             return robot.parameter_set(spec)
-        return robot.check_parameters(np.asarray(spec, dtype=float))
+        values = np.asarray(spec, dtype=float)
+        if values.shape != (robot.l,):
+            raise InvalidInputError(
+                f"{name} must have {robot.l} entries for {robot.name} "
+                f"({', '.join(robot.parameter_names)}), got {values.size}"
+            )
+        return robot.check_parameters(values)
+
+    #: Deprecated alias of :meth:`parameter_values` (kept while studies still call it).
+    _params = parameter_values
+
+    def initial_estimate(self, robot: Robot) -> np.ndarray:
+        """â(0) [m] for ``robot`` (:attr:`a_hat0` resolved)."""
+        return self.parameter_values(robot, self.a_hat0, "a_hat0")
+
+    def initial_theta(self, robot: Robot) -> np.ndarray:
+        """θ(0) [rad]: :attr:`theta0_rad`, or the robot's default when it is ``None``."""
+        if self.theta0_rad is None:
+            return robot.default_theta.copy()
+        if len(self.theta0_rad) != robot.n:
+            raise InvalidInputError(
+                f"theta0_rad must have {robot.n} entries for {robot.name} (n = {robot.n}), "
+                f"got {len(self.theta0_rad)}"
+            )
+        return robot.check_theta(self.theta0_rad)
+
+    def check(self) -> Robot:
+        """Validate what needs the robot (lengths, set names, trajectory); return the plant.
+
+        Raises:
+            RRToolkitError: the first problem found, naming the key.
+        """
+        robot = self.build_robot()
+        self.initial_theta(robot)
+        self.initial_estimate(robot)
+        if isinstance(self.gamma, list) and len(self.gamma) != robot.l:
+            raise InvalidInputError(
+                f"gamma must be one number or {robot.l} (l of {robot.name}), "
+                f"got {len(self.gamma)} values"
+            )
+        self.build_trajectory()
+        return robot
 
     def build_trajectory(self) -> Trajectory:
-        """The desired path from the ``trajectory`` table."""
-        spec = dict(self.trajectory)
-        kind = spec.pop("kind", None)
-        if kind not in _TRAJECTORY_KEYS:
-            raise UnknownNameError("trajectory kind", str(kind), _TRAJECTORY_KEYS)
-        for key in spec:
-            if key not in _TRAJECTORY_KEYS[kind]:
-                raise UnknownNameError(
-                    f"key of trajectory kind {kind!r}", key, _TRAJECTORY_KEYS[kind]
-                )
-        try:
-            if kind == "fixed":
-                return FixedPoint(np.asarray(spec.pop("point"), dtype=float))
-            if kind == "circle":
-                return Circle(
-                    np.asarray(spec.pop("center"), dtype=float),
-                    float(spec.pop("radius_m")),
-                    float(spec.pop("omega_rad_s")),
-                    float(spec.pop("tilt_rad", math.pi / 4)),
-                )
-            if kind == "square":
-                return chapter_square(float(spec.pop("period_s", 12.56)))
-            if kind == "waypoints":
-                return Waypoints(
-                    np.asarray(spec.pop("points"), dtype=float),
-                    np.asarray(spec.pop("durations_s"), dtype=float),
-                    bool(spec.pop("loop", True)),
-                )
-            return waypoints_from_csv(spec.pop("path"), bool(spec.pop("loop", False)))
-        except KeyError as exc:
-            raise InvalidInputError(
-                f"scenario {self.name!r}: trajectory kind {kind!r} needs the key {exc.args[0]!r}"
-            ) from None
-        except (TypeError, ValueError) as exc:
-            if isinstance(exc, InvalidInputError):
-                raise
-            raise InvalidInputError(f"scenario {self.name!r}: bad trajectory value: {exc}") from exc
+        """The desired path from the ``trajectory`` table (:func:`build_trajectory`)."""
+        return build_trajectory(self.trajectory, f"scenario {self.name!r}: trajectory")
 
     def controller_config(self) -> ControllerConfig:
         """The controller settings of this scenario."""
@@ -197,6 +217,96 @@ class Scenario:
     def to_dict(self) -> dict[str, Any]:
         """Plain-dict form (JSON/TOML-ready)."""
         return dataclasses.asdict(self)
+
+
+def _rnn_epsilon_s() -> float:
+    """The RNN solver's default ε [s], read from its own defaults (no second copy here)."""
+    return float(solver_class("rnn").defaults["epsilon"])
+
+
+def _positive(value: Any, name: str) -> float:
+    return check_number(value, name, minimum=0.0, strict=True)
+
+
+def _non_negative(value: Any, name: str) -> float:
+    return check_number(value, name, minimum=0.0)
+
+
+def _seed(value: Any, name: str) -> int:
+    return check_int(value, name, minimum=0)
+
+
+def _optional(check: Any) -> Any:
+    def optional(value: Any, name: str) -> Any:
+        return None if value is None else check(value, name)
+
+    return optional
+
+
+def _numbers(value: Any, name: str) -> list[float]:
+    return check_numbers(value, name)
+
+
+def _parameter_spec(value: Any, name: str) -> str | list[float]:
+    if isinstance(value, str):
+        return check_str(value, name)
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return check_numbers(value, name)
+    raise InvalidInputError(
+        f"{name} must be a parameter-set name (a string) or a list of numbers [m], got {value!r}"
+    )
+
+
+def _gamma(value: Any, name: str) -> float | list[float]:
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [_positive(v, f"{name}[{i}]") for i, v in enumerate(list(value))]
+    return _positive(value, name)
+
+
+def _speed_limit(value: Any, name: str) -> float | None:
+    if value is None or (isinstance(value, str) and value.lower() == "urdf"):
+        return None
+    if isinstance(value, str):
+        raise InvalidInputError(f"{name} must be a number > 0 [rad/s] or 'urdf', got {value!r}")
+    return _positive(value, name)
+
+
+def _fallback(value: Any, name: str) -> str:
+    if not isinstance(value, str) or value not in FALLBACK_POLICIES:
+        raise UnknownNameError(f"{name} policy", str(value), FALLBACK_POLICIES)
+    return value
+
+
+def _table(value: Any, name: str) -> dict[str, Any]:
+    if not isinstance(value, dict) or "kind" not in value:
+        raise InvalidInputError(f"{name} must be a table with a 'kind' key, got {value!r}")
+    return dict(value)
+
+
+#: Every scenario key: ``(check(value, key) -> value, meaning)``; a check raises an error
+#: naming the key (load_scenario adds the file).
+SCENARIO_KEYS: dict[str, tuple[Any, str]] = {
+    "name": (check_str, "label used in file names and tables"),
+    "robot": (check_str, "robot name (rr-toolkit robots)"),
+    "trajectory": (_table, "the desired path: a table with 'kind' and the kind's keys"),
+    "theta0_rad": (_optional(_numbers), "initial joint angles [rad], n values"),
+    "a_hat0": (_parameter_spec, "initial estimate: a parameter-set name or l values [m]"),
+    "plant_params": (_parameter_spec, "plant parameters: a set name or l values [m]"),
+    "perturb_sigma_m": (_non_negative, "draw the plant's parameters around the URDF's [m]"),
+    "perturb_seed": (_seed, "seed of that draw (integer >= 0)"),
+    "k": (_positive, "position-loop gain k [1/s]"),
+    "rho": (_positive, "finite-time exponent rho (1 = (2.6))"),
+    "gamma": (_gamma, "adaptation gain: one number > 0 or l of them"),
+    "adapt": (check_bool, "run the adaptation law (true/false)"),
+    "speed_limit_rad_s": (_speed_limit, "speed box +-value [rad/s] or 'urdf'"),
+    "alpha": (_optional(_positive), "angle-limit gain [1/s] (absent: off)"),
+    "fallback": (_fallback, f"fallback policy: {', '.join(FALLBACK_POLICIES)}"),
+    "dt_s": (_positive, "control period [s]"),
+    "epsilon_s": (_positive, "the RNN's time constant epsilon [s]"),
+    "duration_s": (_positive, "simulated time [s], at least dt_s"),
+    "noise_std_m": (_non_negative, "measurement noise std on x [m]"),
+    "seed": (_seed, "seed of the measurement noise (integer >= 0)"),
+}
 
 
 def _chapter(name: str, trajectory: dict[str, Any]) -> Scenario:
@@ -225,8 +335,15 @@ def scenario_names() -> list[str]:
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
-    """A built-in scenario by name, or a scenario from a TOML file (validated)."""
-    key = str(name_or_path)
+    """A built-in scenario by name, or a scenario from a TOML file (every key validated).
+
+    Errors name the file and the key; ``base`` chains are followed relative to each file, and
+    a cycle among them is an error.
+    """
+    return _load(str(name_or_path), ())
+
+
+def _load(key: str, chain: tuple[Path, ...]) -> Scenario:
     if key in BUILTIN_SCENARIOS:
         return dataclasses.replace(BUILTIN_SCENARIOS[key])
     path = Path(key)
@@ -234,18 +351,49 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         raise UnknownNameError("scenario", key, BUILTIN_SCENARIOS, hint="or give a .toml file")
     if not path.is_file():
         raise InvalidInputError(f"scenario file not found: {path}")
+    resolved = path.resolve()
+    if resolved in chain:
+        cycle = " -> ".join(str(p) for p in (*chain, resolved))
+        raise InvalidInputError(f"scenario files form a cycle through 'base': {cycle}")
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise InvalidInputError(f"scenario file {path} is not valid TOML: {exc}") from exc
-    base = data.pop("base", None)
-    scenario = load_scenario(base) if base else Scenario(name=path.stem)
-    if "trajectory" in data and not isinstance(data["trajectory"], dict):
-        raise InvalidInputError(f"{path}: 'trajectory' must be a table ([trajectory])")
-    data.setdefault("name", path.stem)
-    scenario = scenario.with_overrides(**data)
-    scenario.build_trajectory()  # validate now, not deep inside a run
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise InvalidInputError(f"scenario file {path} is not valid TOML: {exc}") from None
+    try:
+        base = data.pop("base", None)
+        if base is not None and not isinstance(base, str):
+            raise InvalidInputError(f"base must be a scenario name or a file, got {base!r}")
+        if base is not None and base not in BUILTIN_SCENARIOS:
+            base = str(_relative_to(path, base))
+        if isinstance(data.get("trajectory"), dict):
+            data["trajectory"] = resolve_paths(data["trajectory"], path.parent)
+        data.setdefault("name", path.stem)
+    except RRToolkitError as exc:
+        raise _in_file(exc, path) from None
+    scenario = _load(base, (*chain, resolved)) if base else Scenario(name=path.stem)
+    try:
+        scenario = scenario.with_overrides(**data)
+        scenario.build_trajectory()  # validate now, not deep inside a run
+    except RRToolkitError as exc:
+        raise _in_file(exc, path) from None
     return scenario
+
+
+def _relative_to(path: Path, name: str) -> Path:
+    """``name`` read relative to the folder of the file ``path`` (absolute paths kept)."""
+    other = Path(name)
+    return other if other.is_absolute() else path.parent / other
+
+
+def _in_file(exc: RRToolkitError, path: Path) -> RRToolkitError:
+    """The same error with the file name in front of its message."""
+    located: RRToolkitError
+    if isinstance(exc, UnknownNameError):
+        located = UnknownNameError(exc.kind, exc.name, exc.choices)
+    else:
+        located = type(exc)()
+    located.args = (f"{path}: {exc}",)
+    return located
 
 
 def make_solver(scenario: Scenario, solver: str, settings: dict[str, Any] | None = None) -> Any:
@@ -262,19 +410,24 @@ def run_scenario(
     solver: str,
     settings: dict[str, Any] | None = None,
     record_accuracy: bool = False,
+    progress: Callable[[int], None] | None = None,
 ) -> tuple[SimulationLog, dict[str, Any]]:
-    """Run one scenario with one solver; returns the log and its summary."""
-    robot = scenario.build_robot()
+    """Run one scenario with one solver; returns the log and its summary.
+
+    ``progress`` is called now and then with the cycles done (see :func:`simulate`).
+    """
+    robot = scenario.check()
     trajectory = scenario.build_trajectory()
     qp_solver = make_solver(scenario, solver, settings)
-    a0 = Scenario._params(robot, scenario.a_hat0, "a_hat0")
-    controller = Controller(robot, qp_solver, scenario.controller_config(), a0)
-    theta0 = robot.default_theta if scenario.theta0_rad is None else scenario.theta0_rad
+    controller = Controller(
+        robot, qp_solver, scenario.controller_config(), scenario.initial_estimate(robot)
+    )
     log = simulate(
         controller,
         trajectory,
-        np.asarray(theta0, dtype=float),
+        scenario.initial_theta(robot),
         scenario.simulation_config(record_accuracy),
+        progress,
     )
     log.meta.update(
         scenario=scenario.name,

@@ -10,25 +10,52 @@ TRUE model f(θ, a), optionally plus seeded Gaussian measurement noise.  The con
 from __future__ import annotations
 
 import csv
-import math
 import os
-import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ._validation import check_int, check_number
 from .controller import Controller
 from .errors import InvalidInputError
+from .outputs import atomic_output
 from .result import Status
 from .trajectories import Trajectory
 
-__all__ = ["SimulationConfig", "SimulationLog", "simulate"]
+__all__ = [
+    "A_HAT_DRIFT_FACTOR",
+    "MAX_LOG_BYTES",
+    "STATUSES",
+    "STATUS_CODES",
+    "THETA_LIMIT_RAD",
+    "U_LIMIT_FACTOR",
+    "SimulationConfig",
+    "SimulationLog",
+    "cycle_count",
+    "log_bytes",
+    "simulate",
+]
 
-_STATUS_CODES = {status: i for i, status in enumerate(Status)}
-_STATUS_NAMES = list(Status)
+#: The statuses in the order of their integer codes in :attr:`SimulationLog.status`.
+STATUSES: tuple[Status, ...] = tuple(Status)
+#: Status -> integer code stored per cycle in :attr:`SimulationLog.status`.
+STATUS_CODES: dict[Status, int] = {status: i for i, status in enumerate(STATUSES)}
+
+#: The sane range of a run (beyond it the run stops, ``diverged``): ``|â − â(0)|∞`` at most
+#: this factor times ``max(|â(0)|∞, 0.1 m)`` (a parameter ten times the arm's size is no
+#: estimate of it).
+A_HAT_DRIFT_FACTOR = 10.0
+#: ``|θ|∞`` at most this [rad] (about 1600 turns: no joint winds up that far in a run).
+THETA_LIMIT_RAD = 1e4
+#: ``|u|∞`` at most this factor times ``max(|lb|∞, |ub|∞, 1 rad/s)`` of the cycle's box Ω.
+U_LIMIT_FACTOR = 10.0
+#: Default cap on the memory of a run's log [bytes] (2 GiB, about 5 million cycles of a
+#: 6-joint arm: 5000 s at 1 kHz); :class:`SimulationConfig` ``max_log_bytes`` changes it.
+MAX_LOG_BYTES = 2 * 1024**3
 
 
 @dataclass
@@ -36,23 +63,36 @@ class SimulationConfig:
     """Run length and measurement model.
 
     Attributes:
-        duration_s: simulated time [s].
+        duration_s: simulated time [s]; at least one control period.
         noise_std_m: standard deviation of the Gaussian noise on the measured x [m].
-        seed: seed of the noise.
+        seed: seed of the noise (an integer >= 0).
         record_accuracy: also solve every cycle's QP with the ``exact`` solver and log
             ‖u − u*‖∞ (outside the timed step; off in timing runs).
+        max_log_bytes: refuse a run whose log would need more memory than this [bytes]
+            (default :data:`MAX_LOG_BYTES`); the estimate is :func:`log_bytes`.
     """
 
     duration_s: float = 20.0
     noise_std_m: float = 0.0
     seed: int = 0
     record_accuracy: bool = False
+    max_log_bytes: int = MAX_LOG_BYTES
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.duration_s) and self.duration_s > 0):
-            raise InvalidInputError(f"duration_s must be > 0, got {self.duration_s}")
-        if not (math.isfinite(self.noise_std_m) and self.noise_std_m >= 0):
-            raise InvalidInputError(f"noise_std_m must be >= 0, got {self.noise_std_m}")
+        check_number(self.duration_s, "duration_s", minimum=0.0, strict=True)
+        check_number(self.noise_std_m, "noise_std_m", minimum=0.0)
+        check_int(self.seed, "seed", minimum=0)
+        check_int(self.max_log_bytes, "max_log_bytes", minimum=1)
+        if not isinstance(self.record_accuracy, (bool, np.bool_)):
+            raise InvalidInputError(
+                f"record_accuracy must be true or false, got {self.record_accuracy!r}"
+            )
+
+
+def log_bytes(cycles: int, n: int, l: int, m: int = 3) -> int:
+    """Memory [bytes] of a :class:`SimulationLog` of ``cycles`` rows (estimated before a run)."""
+    one_row = SimulationLog(1, n, l, m)
+    return cycles * sum(a.nbytes for a in vars(one_row).values() if isinstance(a, np.ndarray))
 
 
 class SimulationLog:
@@ -91,67 +131,93 @@ class SimulationLog:
                 setattr(self, name, value[:k])
         return self
 
-    # ------------------------------------------------------------------------------ CSV
+    # ---------------------------------------------------------------------- CSV and tables
     def columns(self) -> list[str]:
         """CSV header: units in the names."""
+        return [name for names, _, _ in self._blocks() for name in names]
+
+    def _blocks(self) -> list[tuple[list[str], np.ndarray, str]]:
+        """(column names, 2-D values, CSV format) of every column group, in CSV order."""
         axes = "xyz"[: self.m]
-        cols = ["t_s"]
-        cols += [f"xd_{a}_m" for a in axes] + [f"x_{a}_m" for a in axes]
-        cols += [f"e_{a}_m" for a in axes]
-        cols += [f"theta_{i + 1}_rad" for i in range(self.n)]
-        cols += [f"u_{i + 1}_rad_s" for i in range(self.n)]
-        cols += [f"b0_{a}_m_s" for a in axes] + [f"Jhat_u_{a}_m_s" for a in axes]
-        cols += [f"a_hat_{i + 1}_m" for i in range(self.l)]
-        cols += ["status", "iterations", "solve_time_us", "step_time_us", "fallback"]
-        cols += ["box_violation_rad_s", "equality_residual_m_s", "dist_to_exact_rad_s"]
-        return cols
+        joints = range(1, self.n + 1)
+        numeric = [
+            (["t_s"], self.t[:, None]),
+            ([f"xd_{a}_m" for a in axes], self.x_d),
+            ([f"x_{a}_m" for a in axes], self.x),
+            ([f"e_{a}_m" for a in axes], self.e),
+            ([f"theta_{i}_rad" for i in joints], self.theta),
+            ([f"u_{i}_rad_s" for i in joints], self.u),
+            ([f"b0_{a}_m_s" for a in axes], self.b0),
+            ([f"Jhat_u_{a}_m_s" for a in axes], self.J_hat_u),
+            ([f"a_hat_{i}_m" for i in range(1, self.l + 1)], self.a_hat),
+        ]
+        blocks = [(names, values, ".9g") for names, values in numeric]
+        blocks += [
+            (["status"], self.status_names()[:, None], "s"),
+            (["iterations"], self.iterations[:, None], "d"),
+            (["solve_time_us"], self.solve_time_s[:, None] * 1e6, ".2f"),
+            (["step_time_us"], self.step_time_s[:, None] * 1e6, ".2f"),
+            (["fallback"], self.fallback[:, None].astype(int), "d"),
+            (
+                ["box_violation_rad_s", "equality_residual_m_s", "dist_to_exact_rad_s"],
+                np.column_stack([self.box_violation, self.equality_residual, self.dist_to_exact]),
+                ".3g",
+            ),
+        ]
+        return blocks
+
+    def status_names(self) -> np.ndarray:
+        """Per-cycle status as its name (``"optimal"``, ``"infeasible"``...; see STATUSES)."""
+        names = np.array([status.value for status in STATUSES], dtype=object)
+        return names[self.status]
+
+    def to_dict(self) -> dict[str, np.ndarray]:
+        """Column name (the CSV header's, units in the names) -> 1-D array of one row per cycle.
+
+        ``status`` holds the names; :attr:`meta` (scenario, solver, dt_s...) is not included.
+        """
+        return {
+            name: values[:, i]
+            for names, values, _ in self._blocks()
+            for i, name in enumerate(names)
+        }
+
+    def to_dataframe(self) -> Any:
+        """The log as a ``pandas.DataFrame`` (columns of :meth:`to_dict`; ``attrs`` = meta).
+
+        Raises:
+            ImportError: pandas is not installed (``pip install pandas``).
+        """
+        try:
+            import pandas as pd
+        except ImportError as exc:
+            raise ImportError(
+                "SimulationLog.to_dataframe needs pandas: pip install pandas"
+            ) from exc
+        frame = pd.DataFrame(self.to_dict())
+        frame.attrs.update(self.meta)
+        return frame
 
     def write_csv(self, path: str | Path, every: int = 1) -> Path:
-        """Write the log (every ``every``-th cycle; 1 = all), atomically: never a partial file."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        if every < 1:
-            raise InvalidInputError(f"every must be >= 1, got {every}")
+        """Write the log (every ``every``-th cycle; 1 = all), atomically: never a partial file.
+
+        The destination rule is :mod:`rr_toolkit.outputs` (a regular file or a new path;
+        symbolic links followed; the umask respected).  Returns the file written.
+        """
+        if isinstance(every, bool) or not isinstance(every, int) or every < 1:
+            raise InvalidInputError(f"every must be an integer >= 1, got {every!r}")
         rows = slice(None, None, every)
-        numeric = np.column_stack(
-            [self.t, self.x_d, self.x, self.e, self.theta, self.u, self.b0, self.J_hat_u]
-            + [self.a_hat]
-        )[rows]
-        status = [_STATUS_NAMES[c].value for c in self.status[rows]]
-        tail = np.column_stack([self.box_violation, self.equality_residual, self.dist_to_exact])[
-            rows
+        header = self.columns()
+        cells = [
+            [format(v, fmt) for v in column]
+            for _, values, fmt in self._blocks()
+            for column in values[rows].T.tolist()
         ]
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "w", newline="") as handle:
-                writer = csv.writer(handle)
-                writer.writerow(self.columns())
-                for row, st, it, ts, tw, fb, tl in zip(
-                    numeric.tolist(),
-                    status,
-                    self.iterations[rows].tolist(),
-                    (self.solve_time_s[rows] * 1e6).tolist(),
-                    (self.step_time_s[rows] * 1e6).tolist(),
-                    self.fallback[rows].astype(int).tolist(),
-                    tail.tolist(),
-                    strict=True,
-                ):
-                    writer.writerow(
-                        [
-                            *(f"{v:.9g}" for v in row),
-                            st,
-                            it,
-                            f"{ts:.2f}",
-                            f"{tw:.2f}",
-                            fb,
-                            *(f"{v:.3g}" for v in tl),
-                        ]
-                    )
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return path
+        with atomic_output(path, what="CSV file") as handle:
+            writer = csv.writer(handle)
+            writer.writerow(header)
+            writer.writerows(zip(*cells, strict=True))
+        return Path(os.path.realpath(path))
 
     # -------------------------------------------------------------------------- summary
     def error_norm(self) -> np.ndarray:
@@ -184,7 +250,7 @@ class SimulationLog:
         after = self.t >= transient_s
         dt = float(self.t[1] - self.t[0]) if self.cycles > 1 else 0.0
         step_us = self.step_time_s * 1e6
-        statuses = {s.value: int(np.sum(self.status == c)) for s, c in _STATUS_CODES.items()}
+        statuses = {s.value: int(np.sum(self.status == c)) for s, c in STATUS_CODES.items()}
         return {
             **self.meta,
             "cycles": int(self.cycles),
@@ -221,23 +287,94 @@ class SimulationLog:
         }
 
 
+def cycle_count(duration_s: float, dt_s: float) -> int:
+    """Control cycles in ``duration_s`` at period ``dt_s``; fewer than one is an error."""
+    cycles = int(round(duration_s / dt_s))
+    if cycles < 1:
+        raise InvalidInputError(
+            f"duration_s = {duration_s:g} s is shorter than one control period "
+            f"dt_s = {dt_s:g} s: the run would have no cycle"
+        )
+    return cycles
+
+
+def _divergence(
+    theta: np.ndarray, u: np.ndarray, a_hat: np.ndarray, a0: np.ndarray, bound_u: float
+) -> str:
+    """Why the state left the sane range (module constants), or ``""`` while it is inside."""
+    if not (np.isfinite(u).all() and np.isfinite(a_hat).all() and np.isfinite(theta).all()):
+        return "non-finite u, theta or a_hat"
+    drift = float(np.max(np.abs(a_hat - a0), initial=0.0))
+    scale = max(float(np.max(np.abs(a0), initial=0.0)), 0.1)
+    if drift > A_HAT_DRIFT_FACTOR * scale:
+        return f"|a_hat - a_hat(0)| = {drift:.3g} m > {A_HAT_DRIFT_FACTOR:g} x {scale:.3g} m"
+    if float(np.max(np.abs(theta))) > THETA_LIMIT_RAD:
+        return f"|theta| > {THETA_LIMIT_RAD:g} rad"
+    if float(np.max(np.abs(u))) > bound_u:
+        return f"|u| = {float(np.max(np.abs(u))):.3g} rad/s > {bound_u:.3g} rad/s"
+    return ""
+
+
 def simulate(
     controller: Controller,
     trajectory: Trajectory,
     theta0: np.ndarray,
     config: SimulationConfig | None = None,
+    progress: Callable[[int], None] | None = None,
 ) -> SimulationLog:
     """Run the closed loop for ``config.duration_s`` and return the log.
 
-    A run whose state goes non-finite (a diverging integrator, say) stops there with
-    ``log.diverged = True``; the log holds the cycles before it.
+    A run whose state leaves the sane range stops there with ``log.diverged = True`` and the
+    reason in ``log.meta["diverged_reason"]``; the log holds the cycles before it.  The range:
+    u, θ and â finite, ``|â − â(0)|∞ ≤`` :data:`A_HAT_DRIFT_FACTOR` ``· max(|â(0)|∞, 0.1 m)``,
+    ``|θ|∞ ≤`` :data:`THETA_LIMIT_RAD`, ``|u|∞ ≤`` :data:`U_LIMIT_FACTOR` ``· max(|Ω|∞, 1)``.
+
+    Args:
+        controller: the controller (its robot's TRUE model is the plant).
+        trajectory: the desired path x_d(t), ẋ_d(t).
+        theta0: θ(0) [rad].
+        config: run length and measurement model (default :class:`SimulationConfig`).
+        progress: called now and then with the number of cycles done (a progress bar).
+
+    Raises:
+        InvalidInputError: fewer than one cycle, or a log over ``config.max_log_bytes``
+            (checked before anything is allocated).
     """
     cfg = config or SimulationConfig()
     robot = controller.robot
     dt = controller.config.dt_s
     theta = robot.check_theta(theta0).copy()
-    cycles = int(round(cfg.duration_s / dt))
+    cycles = cycle_count(cfg.duration_s, dt)
+    need = log_bytes(cycles, robot.n, robot.l, robot.m)
+    if need > cfg.max_log_bytes:
+        raise InvalidInputError(
+            f"a run of {cycles} cycles ({cfg.duration_s:g} s at dt = {dt:g} s) needs about "
+            f"{need / 1024**3:.2f} GiB for its log, over the limit of "
+            f"{cfg.max_log_bytes / 1024**3:.2f} GiB: shorten duration_s or raise max_log_bytes"
+        )
     log = SimulationLog(cycles, robot.n, robot.l, robot.m)
+    with np.errstate(over="ignore", invalid="ignore"):
+        _run(controller, trajectory, theta, cfg, log, progress)
+    log.meta["dt_s"] = dt
+    log.trimmed()
+    # Residuals of the applied command, vectorised over the run (kept out of the cycle).
+    log.box_violation = np.maximum(
+        0.0, np.maximum(log.lb - log.u, log.u - log.ub).max(axis=1, initial=0.0)
+    )
+    log.equality_residual = np.abs(log.J_hat_u - log.b0).max(axis=1, initial=0.0)
+    return log
+
+
+def _run(
+    controller: Controller,
+    trajectory: Trajectory,
+    theta: np.ndarray,
+    cfg: SimulationConfig,
+    log: SimulationLog,
+    progress: Callable[[int], None] | None,
+) -> None:
+    """The cycles of :func:`simulate`, filling ``log`` in place."""
+    robot, dt = controller.robot, controller.config.dt_s
     plant = robot.true_model
     rng = np.random.default_rng(cfg.seed)
     exact = None
@@ -245,17 +382,26 @@ def simulate(
         from .solvers.exact import ExactSolver
 
         exact = ExactSolver()
-    codes = _STATUS_CODES
+    codes = STATUS_CODES
+    a0 = controller.a_hat.copy()
     wall = time.perf_counter()
-    for k in range(cycles):
+    for k in range(log.t.shape[0]):
         t = k * dt
         x_d, xd_dot = trajectory(t)
         x_true = plant.position(theta)
         x = x_true + rng.normal(0.0, cfg.noise_std_m, 3) if cfg.noise_std_m else x_true
-        out = controller.step(theta, x, x_d, xd_dot)
-        u, qp, result = out.u, out.qp, out.result
-        if not np.isfinite(u).all():
+        try:
+            out = controller.step(theta, x, x_d, xd_dot)
+        except OverflowError:  # a gain so large that a Python float overflows (Gamma = 1e300)
             log.diverged = True
+            log.meta["diverged_reason"] = "overflow in the controller step"
+            break
+        u, qp, result = out.u, out.qp, out.result
+        bound_u = U_LIMIT_FACTOR * max(float(np.max(np.abs(qp.lb))), float(np.max(qp.ub)), 1.0)
+        reason = _divergence(theta, u, out.a_hat, a0, bound_u)
+        if reason:
+            log.diverged = True
+            log.meta["diverged_reason"] = f"cycle {k} (t = {t:g} s): {reason}"
             break
         log.t[k] = t
         log.x_d[k] = x_d
@@ -279,12 +425,8 @@ def simulate(
                 log.dist_to_exact[k] = float(np.max(np.abs(u - star.u)))
         log.cycles = k + 1
         theta = theta + u * dt
+        if progress is not None and k % 256 == 255:
+            progress(k + 1)
     log.meta["wall_time_s"] = time.perf_counter() - wall
-    log.meta["dt_s"] = dt
-    log.trimmed()
-    # Residuals of the applied command, vectorised over the run (kept out of the cycle).
-    log.box_violation = np.maximum(
-        0.0, np.maximum(log.lb - log.u, log.u - log.ub).max(axis=1, initial=0.0)
-    )
-    log.equality_residual = np.abs(log.J_hat_u - log.b0).max(axis=1, initial=0.0)
-    return log
+    if progress is not None:
+        progress(log.cycles)

@@ -1,34 +1,57 @@
-"""Desired end-effector paths x_d(t) with their velocities ẋ_d(t) [m, m/s].
+"""Desired end-effector paths x_d(t) with their velocities ẋ_d(t) [m, m/s], and their registry.
 
-Every trajectory is a callable ``traj(t) -> (x_d, xd_dot)``.  The chapter's three (SPEC §3) are
-:func:`regulation`, :func:`chapter_circle` and :func:`chapter_square`; users bring their own as a
-Python callable (:class:`FunctionTrajectory`) or as waypoints with durations, from a CSV file
-(:func:`waypoints_from_csv`).
+Every trajectory is a callable ``traj(t) -> (x_d, xd_dot)``.  A trajectory *kind* — what a
+scenario's ``[trajectory]`` table names with ``kind = "..."`` — is one class registered with
+:func:`register_trajectory`, which declares its TOML keys and their types in ``KEYS`` (a
+:class:`Key` each); :func:`build_trajectory` checks a table against them and builds the object,
+:func:`trajectory_kinds` lists them.  The built-in kinds: ``fixed`` (:class:`FixedPoint`),
+``circle`` (:class:`Circle`), ``square`` (:class:`Square`, the chapter's), ``waypoints``
+(:class:`Waypoints`), ``csv`` (:class:`WaypointFile`) and ``python`` (:class:`FunctionTrajectory`:
+``function = "package.module:callable"`` or ``"file.py:callable"``).  A new kind::
+
+    @register_trajectory
+    class Line:
+        KIND = "line"
+        KEYS = {"start": Key(vector3, "start [m]"), "speed_m_s": Key(number, "[m/s]", 0.1)}
+
+        @classmethod
+        def from_keys(cls, **values): ...
+        def __call__(self, t): ...
 """
 
 from __future__ import annotations
 
 import csv
+import importlib
+import importlib.util
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
-from ._validation import as_vector
-from .errors import InvalidInputError
+from ._validation import as_vector, check_bool, check_number, check_numbers, check_str
+from .errors import InvalidInputError, UnknownNameError
 
 __all__ = [
+    "REQUIRED",
+    "SQUARE_CORNERS",
+    "TRAJECTORY_KINDS",
     "Circle",
     "FixedPoint",
     "FunctionTrajectory",
+    "Key",
+    "Square",
     "Trajectory",
+    "WaypointFile",
     "Waypoints",
-    "chapter_circle",
+    "build_trajectory",
     "chapter_square",
-    "regulation",
+    "register_trajectory",
+    "resolve_paths",
+    "trajectory_kinds",
     "waypoints_from_csv",
 ]
 
@@ -41,23 +64,193 @@ class Trajectory(Protocol):
         ...
 
 
+# ----------------------------------------------------------------------------- key types
+def vector3(value: Any, name: str) -> np.ndarray:
+    """A point or direction: exactly 3 finite numbers [m]."""
+    return np.array(check_numbers(value, name, 3))
+
+
+def number(value: Any, name: str) -> float:
+    """A finite number (not a bool)."""
+    return check_number(value, name)
+
+
+def positive(value: Any, name: str) -> float:
+    """A finite number > 0."""
+    return check_number(value, name, minimum=0.0, strict=True)
+
+
+def points3(value: Any, name: str) -> np.ndarray:
+    """At least two rows of exactly 3 finite numbers [m] (a row with more or fewer is an error)."""
+    if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple, np.ndarray)):
+        raise InvalidInputError(f"{name} must be a list of [x, y, z] rows, got {value!r}")
+    rows = [vector3(row, f"{name}[{i}]") for i, row in enumerate(list(value))]
+    if len(rows) < 2:
+        raise InvalidInputError(f"{name} needs at least 2 points, got {len(rows)}")
+    return np.array(rows)
+
+
+def durations(value: Any, name: str) -> np.ndarray:
+    """A list of finite numbers > 0 [s]."""
+    items = check_numbers(value, name)
+    for i, v in enumerate(items):
+        positive(v, f"{name}[{i}]")
+    return np.array(items)
+
+
+def text(value: Any, name: str) -> str:
+    """A non-empty string."""
+    return check_str(value, name)
+
+
+def _relative_path(value: Any, base_dir: Path) -> Any:
+    if isinstance(value, str) and value and not Path(value).is_absolute():
+        return str(base_dir / value)
+    return value
+
+
+def _relative_function(value: Any, base_dir: Path) -> Any:
+    if isinstance(value, str) and ":" in value:
+        module, _, attr = value.rpartition(":")
+        if module.endswith(".py"):
+            return f"{_relative_path(module, base_dir)}:{attr}"
+    return value
+
+
+#: Marks a :class:`Key` without a default (the table must give it).
+REQUIRED: Any = object()
+
+
+@dataclass(frozen=True)
+class Key:
+    """One key of a trajectory kind's table: its type check, meaning, default.
+
+    Attributes:
+        check: ``check(value, name) -> value`` raising InvalidInputError with ``name`` in it.
+        doc: meaning and unit, for help texts.
+        default: value when the key is absent; :data:`REQUIRED` if it must be given.
+        relative: ``relative(value, folder)`` rewrites a file path relative to the folder of
+            the scenario file that names it (``None``: not a path).
+    """
+
+    check: Callable[[Any, str], Any]
+    doc: str
+    default: Any = REQUIRED
+    relative: Callable[[Any, Path], Any] | None = None
+
+
+#: Trajectory kind -> its class (filled by :func:`register_trajectory`).
+TRAJECTORY_KINDS: dict[str, type] = {}
+
+
+def register_trajectory(cls: type) -> type:
+    """Class decorator: register ``cls`` under ``cls.KIND`` with its ``KEYS``.
+
+    The class declares ``KIND: str``, ``KEYS: dict[str, Key]`` and a classmethod
+    ``from_keys(**values)`` receiving every key, checked and defaulted.
+    """
+    kind = getattr(cls, "KIND", None)
+    if not isinstance(kind, str) or not isinstance(getattr(cls, "KEYS", None), dict):
+        raise TypeError(f"{cls.__name__} needs KIND (a string) and KEYS (a dict of Key)")
+    if kind in TRAJECTORY_KINDS and TRAJECTORY_KINDS[kind] is not cls:
+        raise ValueError(f"trajectory kind {kind!r} is already registered")
+    TRAJECTORY_KINDS[kind] = cls
+    return cls
+
+
+def trajectory_kinds() -> dict[str, dict[str, str]]:
+    """Every kind with its keys: ``{kind: {key: "doc (default ...)"}}`` (for help texts)."""
+    out: dict[str, dict[str, str]] = {}
+    for kind, cls in sorted(TRAJECTORY_KINDS.items()):
+        keys: dict[str, Key] = cls.KEYS  # type: ignore[attr-defined]
+        out[kind] = {
+            name: key.doc if key.default is REQUIRED else f"{key.doc} (default {key.default!r})"
+            for name, key in keys.items()
+        }
+    return out
+
+
+def _kind_class(spec: Mapping[str, Any], where: str) -> type:
+    kind = spec.get("kind")
+    if not isinstance(kind, str) or kind not in TRAJECTORY_KINDS:
+        raise UnknownNameError("trajectory kind", str(kind), TRAJECTORY_KINDS, hint=f"in {where}")
+    return TRAJECTORY_KINDS[kind]
+
+
+def resolve_paths(spec: Mapping[str, Any], base_dir: Path) -> dict[str, Any]:
+    """A copy of the table with its file-path keys made relative to ``base_dir``."""
+    out = dict(spec)
+    cls = TRAJECTORY_KINDS.get(str(spec.get("kind")))
+    if cls is not None:
+        for name, key in cls.KEYS.items():  # type: ignore[attr-defined]
+            if key.relative is not None and name in out:
+                out[name] = key.relative(out[name], base_dir)
+    return out
+
+
+def build_trajectory(spec: Mapping[str, Any], where: str = "trajectory") -> Trajectory:
+    """Build the trajectory a ``{"kind": ..., key: value...}`` table describes.
+
+    Every key is checked against the kind's :class:`Key` declarations: an unknown key, a
+    missing required key or a value of the wrong type is an error naming ``where.key``.
+    """
+    if not isinstance(spec, Mapping):
+        raise InvalidInputError(f"{where} must be a table with a 'kind', got {spec!r}")
+    cls = _kind_class(spec, where)
+    keys: dict[str, Key] = cls.KEYS  # type: ignore[attr-defined]
+    values: dict[str, Any] = {}
+    for name, value in spec.items():
+        if name == "kind":
+            continue
+        if name not in keys:
+            raise UnknownNameError(f"key of trajectory kind {cls.KIND!r}", name, keys)  # type: ignore[attr-defined]
+        values[name] = keys[name].check(value, f"{where}.{name}")
+    for name, key in keys.items():
+        if name not in values:
+            if key.default is REQUIRED:
+                raise InvalidInputError(
+                    f"{where}: trajectory kind {cls.KIND!r} needs the key {name!r}"  # type: ignore[attr-defined]
+                )
+            values[name] = key.default
+    return cls.from_keys(**values)  # type: ignore[attr-defined]
+
+
+# --------------------------------------------------------------------------------- kinds
+@register_trajectory
 @dataclass(frozen=True)
 class FixedPoint:
     """Regulation to a fixed point: x_d = point, ẋ_d = 0."""
+
+    KIND: ClassVar[str] = "fixed"
+    KEYS: ClassVar[dict[str, Key]] = {"point": Key(vector3, "target [x, y, z] [m]")}
 
     point: np.ndarray
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "point", as_vector(self.point, 3, "fixed point [m]"))
 
+    @classmethod
+    def from_keys(cls, point: np.ndarray) -> FixedPoint:
+        """From the checked keys of a ``kind = "fixed"`` table."""
+        return cls(point)
+
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """See :class:`Trajectory`."""
         return self.point, np.zeros(3)
 
 
+@register_trajectory
 @dataclass(frozen=True)
 class Circle:
     """x_d(t) = c + r Rx(tilt) [cos ωt, sin ωt, 0]: a circle in a plane turned about x."""
+
+    KIND: ClassVar[str] = "circle"
+    KEYS: ClassVar[dict[str, Key]] = {
+        "center": Key(vector3, "centre [x, y, z] [m]"),
+        "radius_m": Key(positive, "radius [m]"),
+        "omega_rad_s": Key(number, "angular speed [rad/s]"),
+        "tilt_rad": Key(number, "turn of the circle's plane about x [rad]", math.pi / 4),
+    }
 
     center: np.ndarray
     radius_m: float
@@ -68,11 +261,17 @@ class Circle:
     def __post_init__(self) -> None:
         object.__setattr__(self, "center", as_vector(self.center, 3, "circle center [m]"))
         for name in ("radius_m", "omega_rad_s", "tilt_rad"):
-            if not math.isfinite(getattr(self, name)):
-                raise InvalidInputError(f"circle {name} must be finite")
+            object.__setattr__(self, name, check_number(getattr(self, name), f"circle {name}"))
         c, s = math.cos(self.tilt_rad), math.sin(self.tilt_rad)
         rot = np.array([[1.0, 0.0], [0.0, c], [0.0, s]])  # first two columns of Rx(tilt)
         object.__setattr__(self, "_rot", rot * self.radius_m)
+
+    @classmethod
+    def from_keys(
+        cls, center: np.ndarray, radius_m: float, omega_rad_s: float, tilt_rad: float
+    ) -> Circle:
+        """From the checked keys of a ``kind = "circle"`` table."""
+        return cls(center, radius_m, omega_rad_s, tilt_rad)
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """See :class:`Trajectory`."""
@@ -82,6 +281,7 @@ class Circle:
         return self.center + rot @ (c, s), rot @ (-w * s, w * c)
 
 
+@register_trajectory
 @dataclass(frozen=True)
 class Waypoints:
     """Piecewise-linear path through ``points``, segment i taking ``durations_s[i]`` seconds.
@@ -90,6 +290,13 @@ class Waypoints:
     segment returns to the first point and the path repeats; otherwise it holds the last point.
     ``durations_s`` has one entry per segment: ``len(points)`` with ``loop``, else one fewer.
     """
+
+    KIND: ClassVar[str] = "waypoints"
+    KEYS: ClassVar[dict[str, Key]] = {
+        "points": Key(points3, "[[x, y, z], ...] [m], at least 2"),
+        "durations_s": Key(durations, "time of each segment [s]"),
+        "loop": Key(check_bool, "return to the first point and repeat", True),
+    }
 
     points: np.ndarray
     durations_s: np.ndarray
@@ -101,16 +308,23 @@ class Waypoints:
             raise InvalidInputError(f"waypoints must be a (k >= 2, 3) array, got {points.shape}")
         if not np.isfinite(points).all():
             raise InvalidInputError("waypoints contain non-finite values")
-        segments = points.shape[0] if self.loop else points.shape[0] - 1
+        loop = check_bool(self.loop, "waypoints loop")
+        segments = points.shape[0] if loop else points.shape[0] - 1
         durations = as_vector(self.durations_s, segments, "waypoint durations [s]")
         if np.any(durations <= 0):
             raise InvalidInputError(f"waypoint durations must be > 0 s, got {durations}")
         object.__setattr__(self, "points", points)
         object.__setattr__(self, "durations_s", durations)
+        object.__setattr__(self, "loop", loop)
         ends = np.roll(points, -1, axis=0)[:segments]
         object.__setattr__(self, "_starts", points[:segments])
         object.__setattr__(self, "_velocities", (ends - points[:segments]) / durations[:, None])
         object.__setattr__(self, "_times", np.concatenate(([0.0], np.cumsum(durations))))
+
+    @classmethod
+    def from_keys(cls, points: np.ndarray, durations_s: np.ndarray, loop: bool) -> Waypoints:
+        """From the checked keys of a ``kind = "waypoints"`` table."""
+        return cls(points, durations_s, loop)
 
     @property
     def period_s(self) -> float:
@@ -129,13 +343,156 @@ class Waypoints:
         return self._starts[i] + v * (t - times[i]), v.copy()  # type: ignore[attr-defined]
 
 
+#: Corners of the chapter's square (Sect. 2.4.4) [m].
+SQUARE_CORNERS = ((0.3, 0.4, 0.4), (0.4, 0.3, 0.4), (0.3, 0.2, 0.2), (0.2, 0.3, 0.3))
+
+
+@register_trajectory
+@dataclass(frozen=True)
+class Square(Waypoints):
+    """Sect. 2.4.4's square (:data:`SQUARE_CORNERS`), each side in a quarter period.
+
+    The four sides differ in length (0.141, 0.245, 0.173, 0.173 m), so "each side in a quarter
+    period" — the reading that puts the corners at t = 3.14, 6.28, 9.42, 12.56 s as the chapter's
+    Fig. 2.5 does — means the speed differs from side to side; the chapter's "constant speed"
+    holds within each side only.
+    """
+
+    KIND: ClassVar[str] = "square"
+    KEYS: ClassVar[dict[str, Key]] = {"period_s": Key(positive, "time of one lap [s]", 12.56)}
+
+    @classmethod
+    def from_keys(cls, period_s: float) -> Square:  # type: ignore[override]
+        """From the checked keys of a ``kind = "square"`` table."""
+        return cls(np.array(SQUARE_CORNERS), np.full(4, period_s / 4), True)
+
+
+def chapter_square(period_s: float = 12.56) -> Square:
+    """The chapter's square with lap time ``period_s`` [s] (:class:`Square`)."""
+    return Square.from_keys(positive(period_s, "square period_s"))
+
+
+@register_trajectory
+@dataclass(frozen=True)
+class WaypointFile(Waypoints):
+    """Waypoints read from a CSV file (:func:`waypoints_from_csv`)."""
+
+    KIND: ClassVar[str] = "csv"
+    KEYS: ClassVar[dict[str, Key]] = {
+        "path": Key(
+            text,
+            "CSV file x,y,z,duration_s (relative to the scenario file)",
+            relative=_relative_path,
+        ),
+        "loop": Key(check_bool, "return to the first point and repeat", False),
+    }
+
+    @classmethod
+    def from_keys(cls, path: str, loop: bool) -> WaypointFile:  # type: ignore[override]
+        """From the checked keys of a ``kind = "csv"`` table."""
+        points, durations_s = _read_waypoint_csv(Path(path), loop)
+        return cls(points, durations_s, loop)
+
+
+_CSV_COLUMNS = ("x", "y", "z", "duration_s")
+
+
+def _read_waypoint_csv(path: Path, loop: bool) -> tuple[np.ndarray, np.ndarray]:
+    if not path.is_file():
+        raise InvalidInputError(f"waypoint file not found: {path}")
+    with path.open(newline="", encoding="utf-8") as handle:
+        reader = csv.DictReader(handle)
+        header = reader.fieldnames
+        if header is None or sorted(header) != sorted(_CSV_COLUMNS):
+            raise InvalidInputError(
+                f"{path}: waypoint CSV needs exactly the header {','.join(_CSV_COLUMNS)}; "
+                f"got {header}"
+            )
+        rows = list(reader)
+    for line, row in enumerate(rows, start=2):
+        if None in row:
+            raise InvalidInputError(f"{path}, line {line}: more than 4 values in the row")
+        if row["z"] is None:
+            raise InvalidInputError(f"{path}, line {line}: fewer than 3 values in the row")
+    try:
+        points = [[float(r["x"]), float(r["y"]), float(r["z"])] for r in rows]
+        durations_s = [float(r["duration_s"]) for r in (rows if loop else rows[:-1])]
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"{path}: non-numeric waypoint value ({exc})") from exc
+    return np.array(points).reshape(-1, 3), np.array(durations_s)
+
+
+def waypoints_from_csv(path: str | Path, loop: bool = False) -> WaypointFile:
+    """Read waypoints from a CSV with header ``x,y,z,duration_s``.
+
+    Row i's ``duration_s`` is the time to travel from waypoint i to waypoint i+1 (with ``loop``,
+    the last row's is the time back to the first; without, the last row's is ignored and may be
+    empty).  A row with more or fewer values than the header is an error.
+    """
+    return WaypointFile.from_keys(str(path), check_bool(loop, "loop"))
+
+
+def _import_callable(spec: str, name: str) -> Callable[..., Any]:
+    """``"package.module:attr"`` or ``"path/file.py:attr"`` -> the object it names."""
+    module_name, sep, attr = spec.rpartition(":")
+    if not sep or not module_name or not attr:
+        raise InvalidInputError(
+            f"{name} must look like 'package.module:callable' or 'file.py:callable', got {spec!r}"
+        )
+    if module_name.endswith(".py"):
+        path = Path(module_name)
+        if not path.is_file():
+            raise InvalidInputError(f"{name}: Python file not found: {path}")
+        loader_spec = importlib.util.spec_from_file_location(path.stem, path)
+        if loader_spec is None or loader_spec.loader is None:
+            raise InvalidInputError(f"{name}: cannot load {path} as a Python module")
+        module = importlib.util.module_from_spec(loader_spec)
+        loader_spec.loader.exec_module(module)
+    else:
+        try:
+            module = importlib.import_module(module_name)
+        except ModuleNotFoundError as exc:
+            raise InvalidInputError(f"{name}: cannot import {module_name!r} ({exc})") from None
+    target: Any = module
+    for part in attr.split("."):
+        if not hasattr(target, part):
+            raise InvalidInputError(f"{name}: {module_name!r} has no attribute {attr!r}")
+        target = getattr(target, part)
+    return target
+
+
+@register_trajectory
 class FunctionTrajectory:
-    """Wrap a user callable ``fn(t) -> (x_d, xd_dot)``; outputs are checked at every call."""
+    """Wrap a user callable ``fn(t) -> (x_d, xd_dot)``; outputs are checked at every call.
+
+    From a scenario: ``kind = "python"``, ``function = "package.module:callable"`` (or
+    ``"file.py:callable"``, relative to the scenario file); it is called once at t = 0 when
+    the scenario is loaded, so a wrong return is an error before the run.
+    """
+
+    KIND: ClassVar[str] = "python"
+    KEYS: ClassVar[dict[str, Key]] = {
+        "function": Key(
+            text,
+            "'package.module:callable' or 'file.py:callable' returning (x_d, xd_dot) at t [s]",
+            relative=_relative_function,
+        )
+    }
 
     def __init__(self, fn: Callable[[float], tuple[Any, Any]]) -> None:
         if not callable(fn):
             raise InvalidInputError(f"trajectory must be callable, got {fn!r}")
         self._fn = fn
+
+    @classmethod
+    def from_keys(cls, function: str) -> FunctionTrajectory:
+        """From the checked keys of a ``kind = "python"`` table (probed once at t = 0)."""
+        fn = _import_callable(function, "trajectory.function")
+        if not callable(fn):
+            raise InvalidInputError(f"trajectory.function {function!r} is not callable")
+        trajectory = cls(fn)
+        trajectory(0.0)
+        return trajectory
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """See :class:`Trajectory`."""
@@ -150,54 +507,3 @@ class FunctionTrajectory:
             as_vector(x_d, 3, f"trajectory x_d at t={t:g} s"),
             as_vector(xd_dot, 3, f"trajectory xd_dot at t={t:g} s"),
         )
-
-
-def waypoints_from_csv(path: str | Path, loop: bool = False) -> Waypoints:
-    """Read waypoints from a CSV with header ``x,y,z,duration_s``.
-
-    Row i's ``duration_s`` is the time to travel from waypoint i to waypoint i+1 (with ``loop``,
-    the last row's is the time back to the first; without, the last row's is ignored and may be
-    empty).
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise InvalidInputError(f"waypoint file not found: {path}")
-    with path.open(newline="") as handle:
-        reader = csv.DictReader(handle)
-        need = ["x", "y", "z", "duration_s"]
-        if reader.fieldnames is None or any(k not in reader.fieldnames for k in need):
-            raise InvalidInputError(
-                f"{path}: waypoint CSV needs the header {','.join(need)}; got {reader.fieldnames}"
-            )
-        rows = list(reader)
-    try:
-        points = [[float(r["x"]), float(r["y"]), float(r["z"])] for r in rows]
-        durations = [float(r["duration_s"]) for r in (rows if loop else rows[:-1])]
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError(f"{path}: non-numeric waypoint value ({exc})") from exc
-    return Waypoints(np.array(points), np.array(durations), loop=loop)
-
-
-def regulation(point: Sequence[float] = (0.3, 0.4, 0.4)) -> FixedPoint:
-    """The chapter's regulation target [0.3, 0.4, 0.4] m (Sect. 2.4.2)."""
-    return FixedPoint(np.asarray(point, dtype=float))
-
-
-def chapter_circle() -> Circle:
-    """Sect. 2.4.3: centre [0.3, 0.3, 0.3] m, r = 0.1732 m, plane turned 45° about x, 0.5 rad/s."""
-    return Circle(np.array([0.3, 0.3, 0.3]), 0.1732, 0.5, math.pi / 4)
-
-
-#: Corners of the chapter's square (Sect. 2.4.4) [m].
-SQUARE_CORNERS = ((0.3, 0.4, 0.4), (0.4, 0.3, 0.4), (0.3, 0.2, 0.2), (0.2, 0.3, 0.3))
-
-
-def chapter_square(period_s: float = 12.56) -> Waypoints:
-    """Sect. 2.4.4's square, each side in a quarter period at constant velocity.
-
-    The four sides differ in length (0.141, 0.245, 0.173, 0.173 m), so "each side in a quarter
-    period" — the reading that puts the corners at t = 3.14, 6.28, 9.42, 12.56 s as the chapter's
-    Fig. 2.5 does — means the speed differs from side to side; the chapter's "constant speed"
-    holds within each side only.
-    """
-    return Waypoints(np.array(SQUARE_CORNERS), np.full(4, period_s / 4), loop=True)
