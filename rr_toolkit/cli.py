@@ -1,22 +1,40 @@
-"""The ``rr-toolkit`` command line: one verb per capability, ``--help`` on each."""
+"""The ``rr-toolkit`` command line: one verb per capability, ``--help`` on each.
+
+Exit codes (:data:`EXIT_CODES`): 0 done; 1 the run finished but failed (it diverged, or the
+solver solved no cycle and every cycle fell back); 2 usage error or bad input (a one-line
+message on stderr, before any work); 130 interrupted; 141 stdout closed early (``| head``).
+stdout carries only the verb's documented output (JSON, tables); messages go to stderr.
+"""
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
 import json
+import os
+import re
+import signal
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
-import numpy as np
-
+from . import __version__
 from ._validation import parse_float_list
-from .errors import RRToolkitError
+from .errors import InvalidInputError, RRToolkitError
+from .outputs import check_output_file
 from .robot import load_robot, robot_names
 
-__all__ = ["build_parser", "main"]
+__all__ = ["EXIT_CODES", "build_parser", "main", "parse_setting"]
+
+#: Exit code -> meaning (the same table is in ``rr-toolkit --help`` and the README).
+EXIT_CODES: dict[int, str] = {
+    0: "done",
+    1: "the run finished but failed: it diverged, or every cycle fell back",
+    2: "usage error or bad input (one line on stderr, before any work)",
+    130: "interrupted (Ctrl-C)",
+    141: "stdout was closed early (a pipe such as '| head')",
+}
 
 Handler = Callable[[argparse.Namespace], int]
 _VERBS: list[Callable[[argparse._SubParsersAction], None]] = []
@@ -30,6 +48,32 @@ def verb(register: Callable[[argparse._SubParsersAction], None]) -> Callable:
 
 def _print_json(payload: object) -> None:
     print(json.dumps(payload, indent=2, allow_nan=True))
+
+
+class _Parser(argparse.ArgumentParser):
+    """The CLI's parsers: no abbreviated flags, usage errors as one line on stderr (exit 2).
+
+    Abbreviations are off so that a flag added later cannot change an old command line.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs["allow_abbrev"] = False
+        super().__init__(*args, **kwargs)
+
+    def error(self, message: str) -> NoReturn:
+        """One line on stderr, exit 2 (argparse's default also prints the usage)."""
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _is_set_name(text: str) -> bool:
+    """A parameter-set name (``nominal``, ``firmware``...), not a number like ``nan`` or ``inf``."""
+    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_-]*", text):
+        return False
+    try:
+        float(text)
+    except ValueError:
+        return True
+    return False
 
 
 # ------------------------------------------------------------------------------------ robots
@@ -81,7 +125,7 @@ def _kinematics(sub: argparse._SubParsersAction) -> None:
 def _run_kinematics(args: argparse.Namespace) -> int:
     robot = load_robot(args.robot)
     theta = robot.check_theta(parse_float_list(args.theta, "--theta"))
-    if args.params and args.params[0].isalpha():
+    if _is_set_name(args.params):
         params = robot.parameter_set(args.params)
     else:
         params = robot.check_parameters(parse_float_list(args.params, "--params"))
@@ -149,12 +193,12 @@ def parse_setting(text: str) -> tuple[str, Any]:
     return key, raw
 
 
-def _parameter_spec(text: str | None) -> str | list[float] | None:
+def _parameter_spec(text: str | None, flag: str) -> str | list[float] | None:
     if text is None:
         return None
-    if text[0].isalpha():
+    if _is_set_name(text):
         return text
-    return parse_float_list(text, "parameters").tolist()
+    return parse_float_list(text, flag).tolist()
 
 
 def _speed_limit(text: str) -> float | None:
@@ -162,7 +206,7 @@ def _speed_limit(text: str) -> float | None:
     if text.strip().lower() == "urdf":
         return None
     try:
-        return float(text)
+        return float(text)  # a non-finite or non-positive value: the Scenario's check says so
     except ValueError:
         raise RRToolkitError(
             f"--speed-limit takes a number [rad/s] or 'urdf', got {text!r}"
@@ -228,8 +272,18 @@ def _simulate(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=_run_simulate)
 
 
-def _run_simulate(args: argparse.Namespace) -> int:
-    from .scenarios import load_scenario, run_scenario
+def _plot_target(path: Path) -> Path:
+    """``--plot``: checked before the run (matplotlib installed, a known extension)."""
+    try:
+        from matplotlib.backend_bases import FigureCanvasBase
+    except ImportError:
+        raise InvalidInputError("--plot needs matplotlib: pip install 'rr-toolkit[plot]'") from None
+    suffixes = [f".{ext}" for ext in FigureCanvasBase.get_supported_filetypes()]
+    return check_output_file(path, what="--plot", suffixes=suffixes)
+
+
+def _scenario_from_args(args: argparse.Namespace) -> Any:
+    from .scenarios import load_scenario
 
     scenario = load_scenario(args.scenario).with_overrides(
         robot=args.robot,
@@ -241,8 +295,8 @@ def _run_simulate(args: argparse.Namespace) -> int:
         gamma=args.gamma,
         alpha=args.alpha,
         fallback=args.fallback,
-        a_hat0=_parameter_spec(args.a_hat0),
-        plant_params=_parameter_spec(args.plant_params),
+        a_hat0=_parameter_spec(args.a_hat0, "--a-hat0"),
+        plant_params=_parameter_spec(args.plant_params, "--plant-params"),
         theta0_rad=None
         if args.theta0 is None
         else parse_float_list(args.theta0, "--theta0").tolist(),
@@ -252,59 +306,67 @@ def _run_simulate(args: argparse.Namespace) -> int:
     )
     if args.speed_limit is not None:
         scenario = dataclasses.replace(scenario, speed_limit_rad_s=_speed_limit(args.speed_limit))
+    scenario.check()
+    return scenario
+
+
+def _failure(summary: dict[str, Any]) -> str:
+    """Why a finished run counts as failed (exit 1), or ``""``."""
+    if summary.get("diverged"):
+        return f"the run diverged ({summary.get('diverged_reason', 'non-finite state')})"
+    cycles = summary.get("cycles", 0)
+    if cycles and summary.get("fallback_count", 0) >= cycles:
+        return f"the solver solved none of the {cycles} cycles: every cycle fell back"
+    return ""
+
+
+def _run_simulate(args: argparse.Namespace) -> int:
+    from .progress import terminal_progress
+    from .scenarios import run_scenario
+
+    out = None if args.out is None else check_output_file(args.out, what="--out")
+    plot = None if args.plot is None else _plot_target(args.plot)
+    scenario = _scenario_from_args(args)
     settings = dict(parse_setting(text) for text in args.setting)
-    log, summary = run_scenario(scenario, args.solver, settings, record_accuracy=args.accuracy)
-    if args.out:
-        log.write_csv(args.out)
+    cycles = max(1, round(scenario.duration_s / scenario.dt_s))
+    with terminal_progress(cycles, f"{scenario.name} / {args.solver}") as progress:
+        log, summary = run_scenario(
+            scenario, args.solver, settings, record_accuracy=args.accuracy, progress=progress
+        )
+    if out is not None:
+        log.write_csv(out)
         summary["csv"] = str(args.out)
-    if args.plot:
+    if plot is not None:
         from .plotting import plot_run
 
-        plot_run(log, scenario.build_robot(), args.plot, f"{scenario.name} - {args.solver}")
+        plot_run(log, scenario.build_robot(), plot, f"{scenario.name} - {args.solver}")
         summary["plot"] = str(args.plot)
     print(json.dumps(summary, indent=1))
+    failure = _failure(summary)
+    if failure:
+        print(f"rr-toolkit simulate: {failure} (exit 1)", file=sys.stderr)
+        return 1
     return 0
 
 
 # --------------------------------------------------------------------------------- reproduce
 @verb
 def _reproduce(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
+    sub.add_parser(
         "reproduce",
-        help="the main job: the chapter's three scenarios for every solver -> CSV, figures",
-        description="Run regulation, circle and square (the chapter's Sect. 2.4) for the RNN and "
-        "every available discrete solver and baseline; write DIR/summary.csv (scenario x "
-        "solver), DIR/claims.csv (claim, chapter value, measured value, verdict), DIR/runs/*.csv "
-        "(per-cycle logs), DIR/figures/*.png and DIR/report.md. Same as "
-        "'python studies/reproduce_chapter.py'.",
+        add_help=False,
+        help="the main job: the chapter's three scenarios for every solver -> CSV, figures "
+        "(its flags: rr-toolkit reproduce --help)",
+        description="Same as 'python -m rr_toolkit.studies.reproduce_chapter ARGS': every "
+        "argument after 'reproduce' is handed to that study unchanged.",
     )
-    p.add_argument("--out", type=Path, default=Path("results"), help="output folder (results)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the measurement noise")
-    p.add_argument("--solvers", nargs="+", help="solver names (default: rnn + every available)")
-    p.add_argument("--scenarios", nargs="+", help="subset of regulation circle square")
-    p.add_argument("--duration", type=float, help="override the 20 s run length [s]")
-    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
-    p.add_argument(
-        "--csv-every", type=int, default=10, help="keep every k-th cycle in runs/*.csv (10)"
-    )
-    p.set_defaults(handler=_run_reproduce)
 
 
-def _run_reproduce(args: argparse.Namespace) -> int:
+def _run_reproduce(argv: Sequence[str]) -> int:
+    """``rr-toolkit reproduce ARGS``: ``reproduce_chapter.main(ARGS)``, ARGS unchanged."""
     from .studies import reproduce_chapter
 
-    argv = ["--out", str(args.out), "--seed", str(args.seed), "--workers", str(args.workers)]
-    argv += ["--csv-every", str(args.csv_every)]
-    if args.solvers:
-        argv += ["--solvers", *args.solvers]
-    if args.scenarios:
-        argv += ["--scenarios", *args.scenarios]
-    if args.duration is not None:
-        argv += ["--duration", str(args.duration)]
-    if args.no_figures:
-        argv.append("--no-figures")
-    return reproduce_chapter.main(argv)
+    return reproduce_chapter.main(list(argv))
 
 
 # -------------------------------------------------------------------------------- export-qps
@@ -318,21 +380,57 @@ def _export_qps(sub: argparse._SubParsersAction) -> None:
 # ------------------------------------------------------------------------------------- main
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser (every verb registered with :func:`verb`)."""
-    parser = argparse.ArgumentParser(
+    codes = "; ".join(f"{code} {meaning}" for code, meaning in EXIT_CODES.items())
+    parser = _Parser(
         prog="rr-toolkit",
         description="Velocity-level redundancy resolution under uncertain kinematics: robots, "
         "solvers, the chapter's closed loop, and studies. Run 'rr-toolkit VERB --help'.",
+        epilog=f"Exit codes: {codes}.",
     )
-    sub = parser.add_subparsers(dest="verb", metavar="VERB", required=True)
+    parser.add_argument("--version", action="version", version=f"rr-toolkit {__version__}")
+    sub = parser.add_subparsers(dest="verb", metavar="VERB", required=True, parser_class=_Parser)
     for register in _VERBS:
         register(sub)
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``rr-toolkit`` console script; returns the exit code."""
+#: A value that starts like a negative number (``-0.5,0,1``, ``-1e9``, ``-inf``).
+_NEGATIVE = re.compile(r"-(\d|\.\d|inf|nan)", re.IGNORECASE)
+
+
+def _one_value_options(parser: argparse.ArgumentParser) -> set[str]:
+    """Option strings (of the parser and its sub-parsers) that take exactly one value."""
+    options: set[str] = set()
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for child in action.choices.values():
+                options |= _one_value_options(child)
+        elif action.option_strings and action.nargs is None:
+            options.update(action.option_strings)
+    return options
+
+
+def _join_negative_values(parser: argparse.ArgumentParser, argv: list[str]) -> list[str]:
+    """``--theta -0.5,0,1.5`` -> ``--theta=-0.5,0,1.5`` (argparse alone rejects the first)."""
+    options = _one_value_options(parser)
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        token = argv[i]
+        if token in options and i + 1 < len(argv) and _NEGATIVE.match(argv[i + 1]):
+            out.append(f"{token}={argv[i + 1]}")
+            i += 2
+        else:
+            out.append(token)
+            i += 1
+    return out
+
+
+def _dispatch(argv: list[str]) -> int:
+    if argv[:1] == ["reproduce"]:
+        return _run_reproduce(argv[1:])
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_join_negative_values(parser, argv))
     handler: Handler = args.handler
     try:
         return handler(args)
@@ -341,7 +439,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
 
 
-np.set_printoptions(precision=6, suppress=True)
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``rr-toolkit`` console script; returns the exit code (EXIT_CODES)."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    try:
+        code = _dispatch(args)
+        sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
+        return code
+    except KeyboardInterrupt:
+        print("rr-toolkit: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        # The reader left (``| head``): send the rest of stdout nowhere, as a killed process.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+        return 128 + signal.SIGPIPE  # 141, what a process killed by SIGPIPE reports
+
 
 if __name__ == "__main__":
     raise SystemExit(main())

@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InvalidInputError
+from .outputs import atomic_output, atomic_write_text, check_output_dir
 from .problem import VelocityQP
 from .recording import RecordedQP, record_qps
 
@@ -150,7 +151,8 @@ def export_qps(records: Sequence[RecordedQP], out: str | Path, every: int | None
     """Write ``records`` as a qpbenchmark test set into ``out`` (layout: module docstring).
 
     Existing ``problems/*.npz`` in ``out`` are removed first, so the folder holds exactly these
-    problems.  Returns the path of the generated test-set module.
+    problems.  ``out`` must be a folder or a new path (:func:`rr_toolkit.outputs.check_output_dir`);
+    the text files are written atomically.  Returns the path of the generated test-set module.
     """
     if not records:
         raise InvalidInputError("no QPs to export (the run recorded nothing)")
@@ -160,7 +162,7 @@ def export_qps(records: Sequence[RecordedQP], out: str | Path, every: int | None
         raise InvalidInputError(
             f"two recorded QPs share the name {duplicate!r}: give each scenario its own name"
         )
-    out = Path(out)
+    out = check_output_dir(out, what="export folder")
     problems = out / "problems"
     problems.mkdir(parents=True, exist_ok=True)
     (out / "results").mkdir(exist_ok=True)
@@ -168,7 +170,7 @@ def export_qps(records: Sequence[RecordedQP], out: str | Path, every: int | None
         old.unlink()
     for record in records:
         to_qpsolvers(record.qp).save(str(problems / f"{record.name}.npz"))  # type: ignore[attr-defined]
-    with (out / "index.csv").open("w", newline="") as handle:
+    with atomic_output(out / "index.csv", what="index file") as handle:
         writer = csv.writer(handle)
         writer.writerow(["name", "scenario", "robot", "cycle", "t_s", "m", "n"])
         for r in records:
@@ -186,8 +188,8 @@ def export_qps(records: Sequence[RecordedQP], out: str | Path, every: int | None
         "every": every if every is not None else "?",
     }
     module = out / f"{TEST_SET_MODULE}.py"
-    module.write_text(_TEST_SET_SOURCE.format(**fields), encoding="utf-8")
-    (out / "README.md").write_text(_README.format(**fields), encoding="utf-8")
+    atomic_write_text(module, _TEST_SET_SOURCE.format(**fields), what="test-set module")
+    atomic_write_text(out / "README.md", _README.format(**fields), what="README")
     return module
 
 
@@ -247,15 +249,23 @@ def add_export_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run_export(args: argparse.Namespace) -> int:
-    """The ``export-qps`` handler."""
+    """The ``export-qps`` handler: every argument and the output folder checked before any run."""
+    from .progress import terminal_progress
     from .scenarios import load_scenario
 
     if args.every < 1:
         raise InvalidInputError(f"--every must be >= 1, got {args.every}")
-    records: list[RecordedQP] = []
+    check_output_dir(args.out, what="--out")
+    scenarios = []
     for spec in args.scenario or ["regulation"]:
         scenario = load_scenario(spec).with_overrides(robot=args.robot, duration_s=args.duration)
-        records += record_qps(scenario, every=args.every)
+        scenario.check()
+        scenarios.append(scenario)
+    records: list[RecordedQP] = []
+    for scenario in scenarios:
+        cycles = max(1, round(scenario.duration_s / scenario.dt_s))
+        with terminal_progress(cycles, f"export {scenario.name}") as progress:
+            records += record_qps(scenario, every=args.every, progress=progress)
     module = export_qps(records, args.out, args.every)
     print(f"wrote {len(records)} QPs to {args.out / 'problems'}; test set: {module}")
     return 0

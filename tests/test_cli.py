@@ -21,7 +21,9 @@ def test_every_verb_has_help(verb: str, capsys: pytest.CaptureFixture[str]) -> N
         main([verb, "--help"])
     assert exc.value.code == 0
     out = capsys.readouterr().out
-    assert f"rr-toolkit {verb}" in out and len(out) > 100
+    # reproduce hands its arguments to the study unchanged: the help is the study's own.
+    assert (f"rr-toolkit {verb}" in out or verb == "reproduce") and "usage:" in out
+    assert len(out) > 100
 
 
 def test_robots_lists_n_m_l_frame(capsys: pytest.CaptureFixture[str]) -> None:

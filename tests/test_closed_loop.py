@@ -229,7 +229,7 @@ def test_simulate_cli_writes_csv_and_prints_summary(tmp_path, capsys) -> None:
         "--solver",
         "exact",
         "--duration",
-        "0.2",
+        "0.5",  # past the first 0.32 s, where b0 is out of reach and every cycle falls back
         "--no-adapt",
         "--out",
         str(out),
@@ -275,7 +275,10 @@ def test_simulate_cli_speed_limit_from_the_urdf(capsys) -> None:
     summary = json.loads(capsys.readouterr().out)
     assert summary["max_abs_u_rad_s"] > 2.0  # Panda's wrist joints may reach 2.61 rad/s
     assert summary["max_abs_u_rad_s"] <= 2.61 + 1e-9
-    assert main([*argv, "--speed-limit", "1.0"]) == 0
-    assert json.loads(capsys.readouterr().out)["max_abs_u_rad_s"] <= 1.0 + 1e-9
+    # Inside +-1 rad/s, b0 stays out of reach for all 0.3 s: every cycle falls back (exit 1).
+    assert main([*argv, "--speed-limit", "1.0"]) == 1
+    captured = capsys.readouterr()
+    assert json.loads(captured.out)["max_abs_u_rad_s"] <= 1.0 + 1e-9
+    assert "every cycle fell back" in captured.err
     assert main([*argv, "--speed-limit", "fast"]) == 2
     assert "'urdf'" in capsys.readouterr().err
