@@ -59,9 +59,17 @@ def as_matrix(value: Any, shape: tuple[int | None, int | None], name: str) -> np
 
 
 def parse_float_list(text: str, name: str) -> np.ndarray:
-    """Parse ``"v1,v2,..."`` (as given on a command line) into a float vector."""
+    """Parse ``"v1,v2,..."`` (as given on a command line) into a finite float vector.
+
+    An empty entry (``"1,,2"``), a word or a non-finite value (``nan``, ``inf``) is an error.
+    """
+    items = text.split(",")
+    if any(not item.strip() for item in items):
+        raise InvalidInputError(
+            f"{name} must be comma-separated numbers like 0.5,0,1.5 (no empty entry); got {text!r}"
+        )
     try:
-        values = [float(item) for item in text.split(",") if item.strip()]
+        values = [float(item) for item in items]
     except ValueError as exc:
         raise InvalidInputError(
             f"{name} must be comma-separated numbers like 0.5,0,1.5; got {text!r}"

@@ -336,7 +336,9 @@ def _run_simulate(args: argparse.Namespace) -> int:
     if out is not None:
         log.write_csv(out)
         summary["csv"] = str(args.out)
-    if plot is not None:
+    if plot is not None and log.cycles == 0:
+        print("rr-toolkit simulate: no cycle to plot; --plot not written", file=sys.stderr)
+    elif plot is not None:
         from .plotting import plot_run
 
         plot_run(log, scenario.build_robot(), plot, f"{scenario.name} - {args.solver}")

@@ -158,6 +158,10 @@ class Scenario:
             InvalidInputError: values that are not l finite numbers.
         """
         if isinstance(spec, str):
+            if spec not in robot.parameter_sets:
+                raise UnknownNameError(
+                    "parameter set", spec, robot.parameter_sets, hint=f"(given as {name})"
+                )
             return robot.parameter_set(spec)
         values = np.asarray(spec, dtype=float)
         if values.shape != (robot.l,):
@@ -273,7 +277,7 @@ def _speed_limit(value: Any, name: str) -> float | None:
 
 def _fallback(value: Any, name: str) -> str:
     if not isinstance(value, str) or value not in FALLBACK_POLICIES:
-        raise UnknownNameError(f"{name} policy", str(value), FALLBACK_POLICIES)
+        raise UnknownNameError(name, str(value), FALLBACK_POLICIES)
     return value
 
 
@@ -373,7 +377,7 @@ def _load(key: str, chain: tuple[Path, ...]) -> Scenario:
     scenario = _load(base, (*chain, resolved)) if base else Scenario(name=path.stem)
     try:
         scenario = scenario.with_overrides(**data)
-        scenario.build_trajectory()  # validate now, not deep inside a run
+        scenario.check()  # lengths against the robot and the trajectory: now, not in a run
     except RRToolkitError as exc:
         raise _in_file(exc, path) from None
     return scenario

@@ -51,7 +51,7 @@ STATUS_CODES: dict[Status, int] = {status: i for i, status in enumerate(STATUSES
 A_HAT_DRIFT_FACTOR = 10.0
 #: ``|θ|∞`` at most this [rad] (about 1600 turns: no joint winds up that far in a run).
 THETA_LIMIT_RAD = 1e4
-#: ``|u|∞`` at most this factor times ``max(|lb|∞, |ub|∞, 1 rad/s)`` of the cycle's box Ω.
+#: ``|u|∞`` at most this factor times ``max(speed limit, 1 rad/s)`` (the largest |Ω| can be).
 U_LIMIT_FACTOR = 10.0
 #: Default cap on the memory of a run's log [bytes] (2 GiB, about 5 million cycles of a
 #: 6-joint arm: 5000 s at 1 kHz); :class:`SimulationConfig` ``max_log_bytes`` changes it.
@@ -298,21 +298,31 @@ def cycle_count(duration_s: float, dt_s: float) -> int:
     return cycles
 
 
-def _divergence(
-    theta: np.ndarray, u: np.ndarray, a_hat: np.ndarray, a0: np.ndarray, bound_u: float
-) -> str:
-    """Why the state left the sane range (module constants), or ``""`` while it is inside."""
-    if not (np.isfinite(u).all() and np.isfinite(a_hat).all() and np.isfinite(theta).all()):
-        return "non-finite u, theta or a_hat"
-    drift = float(np.max(np.abs(a_hat - a0), initial=0.0))
-    scale = max(float(np.max(np.abs(a0), initial=0.0)), 0.1)
-    if drift > A_HAT_DRIFT_FACTOR * scale:
-        return f"|a_hat - a_hat(0)| = {drift:.3g} m > {A_HAT_DRIFT_FACTOR:g} x {scale:.3g} m"
-    if float(np.max(np.abs(theta))) > THETA_LIMIT_RAD:
-        return f"|theta| > {THETA_LIMIT_RAD:g} rad"
-    if float(np.max(np.abs(u))) > bound_u:
-        return f"|u| = {float(np.max(np.abs(u))):.3g} rad/s > {bound_u:.3g} rad/s"
-    return ""
+class _SaneRange:
+    """The sane range of one run (module constants) and a cheap per-cycle test of it."""
+
+    def __init__(self, controller: Controller) -> None:
+        self.a0 = controller.a_hat.copy()
+        scale = max(float(np.max(np.abs(self.a0), initial=0.0)), 0.1)
+        self.a_limit_m = A_HAT_DRIFT_FACTOR * scale
+        limits = controller.speed_limits
+        box = max(float(np.max(np.abs(limits.lower))), float(np.max(np.abs(limits.upper))), 1.0)
+        self.u_limit_rad_s = U_LIMIT_FACTOR * box
+
+    def violation(self, theta: np.ndarray, u: np.ndarray, a_hat: np.ndarray) -> str:
+        """Why the state is outside the range, or ``""`` (NaN fails every comparison)."""
+        drift = np.abs(a_hat - self.a0).max()
+        big_theta = np.abs(theta).max()
+        big_u = np.abs(u).max()
+        if drift <= self.a_limit_m and big_theta <= THETA_LIMIT_RAD and big_u <= self.u_limit_rad_s:
+            return ""
+        if not (np.isfinite(drift) and np.isfinite(big_theta) and np.isfinite(big_u)):
+            return "non-finite u, theta or a_hat"
+        if drift > self.a_limit_m:
+            return f"|a_hat - a_hat(0)| = {drift:.3g} m > {self.a_limit_m:.3g} m"
+        if big_theta > THETA_LIMIT_RAD:
+            return f"|theta| = {big_theta:.3g} rad > {THETA_LIMIT_RAD:g} rad"
+        return f"|u| = {big_u:.3g} rad/s > {self.u_limit_rad_s:.3g} rad/s"
 
 
 def simulate(
@@ -327,7 +337,8 @@ def simulate(
     A run whose state leaves the sane range stops there with ``log.diverged = True`` and the
     reason in ``log.meta["diverged_reason"]``; the log holds the cycles before it.  The range:
     u, θ and â finite, ``|â − â(0)|∞ ≤`` :data:`A_HAT_DRIFT_FACTOR` ``· max(|â(0)|∞, 0.1 m)``,
-    ``|θ|∞ ≤`` :data:`THETA_LIMIT_RAD`, ``|u|∞ ≤`` :data:`U_LIMIT_FACTOR` ``· max(|Ω|∞, 1)``.
+    ``|θ|∞ ≤`` :data:`THETA_LIMIT_RAD`, ``|u|∞ ≤`` :data:`U_LIMIT_FACTOR` ``· max(speed limit
+    [rad/s], 1)``.
 
     Args:
         controller: the controller (its robot's TRUE model is the plant).
@@ -383,7 +394,7 @@ def _run(
 
         exact = ExactSolver()
     codes = STATUS_CODES
-    a0 = controller.a_hat.copy()
+    sane = _SaneRange(controller)
     wall = time.perf_counter()
     for k in range(log.t.shape[0]):
         t = k * dt
@@ -397,8 +408,7 @@ def _run(
             log.meta["diverged_reason"] = "overflow in the controller step"
             break
         u, qp, result = out.u, out.qp, out.result
-        bound_u = U_LIMIT_FACTOR * max(float(np.max(np.abs(qp.lb))), float(np.max(qp.ub)), 1.0)
-        reason = _divergence(theta, u, out.a_hat, a0, bound_u)
+        reason = sane.violation(theta, u, out.a_hat)
         if reason:
             log.diverged = True
             log.meta["diverged_reason"] = f"cycle {k} (t = {t:g} s): {reason}"
