@@ -152,9 +152,9 @@ def save_records(path: str | Path, records: Sequence[RecordedQP]) -> Path:
     ``g{g}_lb``/``g{g}_ub`` (N, n), ``g{g}_cycle`` (N,), ``g{g}_t_s`` (N,) and, if any QP of the
     group has weights, ``g{g}_W`` (N, n, n).  Record order is kept within a group, and groups
     are consecutive runs of records with the same scenario, robot and size.  The file is
-    written by :func:`rr_toolkit.outputs.atomic_output` (``.npz`` only; links followed).
+    written by :func:`rr_toolkit.outputs.atomic_output` (links followed, the umask kept).
     """
-    check_output_file(path, what="recorded-QP file", suffixes=(".npz",))
+    check_output_file(path, what="recorded-QP file")
     groups: list[list[RecordedQP]] = []
     for record in records:
         last = groups[-1][-1] if groups else None
