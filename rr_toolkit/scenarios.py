@@ -374,8 +374,8 @@ def _load(key: str, chain: tuple[Path, ...]) -> Scenario:
         data.setdefault("name", path.stem)
     except RRToolkitError as exc:
         raise _in_file(exc, path) from None
-    scenario = _load(base, (*chain, resolved)) if base else Scenario(name=path.stem)
     try:
+        scenario = _load(base, (*chain, resolved)) if base else Scenario(name=path.stem)
         scenario = scenario.with_overrides(**data)
         scenario.check()  # lengths against the robot and the trajectory: now, not in a run
     except RRToolkitError as exc:
