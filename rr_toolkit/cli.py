@@ -174,6 +174,34 @@ def _run_solvers(args: argparse.Namespace) -> int:
     return 0
 
 
+# ------------------------------------------------------------------------------ trajectories
+@verb
+def _trajectories(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "trajectories",
+        help="list the trajectory kinds a scenario's [trajectory] table can name, with keys",
+        description="List every registered trajectory kind (rr_toolkit.trajectories."
+        "register_trajectory) with the keys its [trajectory] table takes, their meaning, unit "
+        'and default. A scenario file names one with kind = "...".',
+    )
+    p.add_argument("--json", action="store_true", help="print as JSON")
+    p.set_defaults(handler=_run_trajectories)
+
+
+def _run_trajectories(args: argparse.Namespace) -> int:
+    from .trajectories import trajectory_kinds
+
+    kinds = trajectory_kinds()
+    if args.json:
+        _print_json(kinds)
+        return 0
+    for kind, keys in kinds.items():
+        print(kind)
+        for name, doc in keys.items():
+            print(f"  {name:12} {doc}")
+    return 0
+
+
 # ---------------------------------------------------------------------------------- simulate
 def parse_setting(text: str) -> tuple[str, Any]:
     """Parse ``key=value`` (value: int, float, true/false, none, or a string)."""

@@ -49,6 +49,7 @@ else:  # pragma: no cover - Python 3.10
 
 __all__ = [
     "BUILTIN_SCENARIOS",
+    "MAX_DT_S",
     "SCENARIO_KEYS",
     "Scenario",
     "load_scenario",
@@ -74,9 +75,9 @@ class Scenario:
     Attributes:
         name: label used in file names and tables.
         robot: robot name (:func:`rr_toolkit.robot_names`).
-        trajectory: ``{"kind": ..., parameters...}``; kinds: fixed (point), circle (center,
-            radius_m, omega_rad_s, tilt_rad), square (period_s), waypoints (points,
-            durations_s, loop), csv (path, loop).
+        trajectory: ``{"kind": ..., key: value...}``: a kind registered in
+            :mod:`rr_toolkit.trajectories` with its keys (``rr-toolkit trajectories`` lists
+            them).
         theta0_rad: initial joint angles; ``None`` = the robot's default.
         a_hat0: â(0): a parameter-set name (``nominal``, ``true``, ``firmware``...) or values [m].
         plant_params: the plant's true parameters: a set name or values [m].
@@ -236,6 +237,18 @@ def _non_negative(value: Any, name: str) -> float:
     return check_number(value, name, minimum=0.0)
 
 
+#: Longest control period a scenario accepts [s] (the chapter's is 1 ms; a period over a second
+#: is no velocity control loop, and a continuous solver would integrate for that long a cycle).
+MAX_DT_S = 1.0
+
+
+def _period(value: Any, name: str) -> float:
+    period = _positive(value, name)
+    if period > MAX_DT_S:
+        raise InvalidInputError(f"{name} must be at most {MAX_DT_S:g} s, got {value!r}")
+    return period
+
+
 def _seed(value: Any, name: str) -> int:
     return check_int(value, name, minimum=0)
 
@@ -305,7 +318,7 @@ SCENARIO_KEYS: dict[str, tuple[Any, str]] = {
     "speed_limit_rad_s": (_speed_limit, "speed box +-value [rad/s] or 'urdf'"),
     "alpha": (_optional(_positive), "angle-limit gain [1/s] (absent: off)"),
     "fallback": (_fallback, f"fallback policy: {', '.join(FALLBACK_POLICIES)}"),
-    "dt_s": (_positive, "control period [s]"),
+    "dt_s": (_period, f"control period [s], at most {MAX_DT_S:g}"),
     "epsilon_s": (_positive, "the RNN's time constant epsilon [s]"),
     "duration_s": (_positive, "simulated time [s], at least dt_s"),
     "noise_std_m": (_non_negative, "measurement noise std on x [m]"),

@@ -359,9 +359,9 @@ def simulate(
     need = log_bytes(cycles, robot.n, robot.l, robot.m)
     if need > cfg.max_log_bytes:
         raise InvalidInputError(
-            f"a run of {cycles} cycles ({cfg.duration_s:g} s at dt = {dt:g} s) needs about "
-            f"{need / 1024**3:.2f} GiB for its log, over the limit of "
-            f"{cfg.max_log_bytes / 1024**3:.2f} GiB: shorten duration_s or raise max_log_bytes"
+            f"a run of {cycles:.3g} cycles ({cfg.duration_s:g} s at dt = {dt:g} s) needs about "
+            f"{need / 1024**3:.3g} GiB for its log, over the limit of "
+            f"{cfg.max_log_bytes / 1024**3:.3g} GiB: shorten duration_s or raise max_log_bytes"
         )
     log = SimulationLog(cycles, robot.n, robot.l, robot.m)
     with np.errstate(over="ignore", invalid="ignore"):

@@ -4,10 +4,14 @@ Every trajectory is a callable ``traj(t) -> (x_d, xd_dot)``.  A trajectory *kind
 scenario's ``[trajectory]`` table names with ``kind = "..."`` — is one class registered with
 :func:`register_trajectory`, which declares its TOML keys and their types in ``KEYS`` (a
 :class:`Key` each); :func:`build_trajectory` checks a table against them and builds the object,
-:func:`trajectory_kinds` lists them.  The built-in kinds: ``fixed`` (:class:`FixedPoint`),
-``circle`` (:class:`Circle`), ``square`` (:class:`Square`, the chapter's), ``waypoints``
-(:class:`Waypoints`), ``csv`` (:class:`WaypointFile`) and ``python`` (:class:`FunctionTrajectory`:
-``function = "package.module:callable"`` or ``"file.py:callable"``).  A new kind::
+:func:`trajectory_kinds` (and ``rr-toolkit trajectories``) lists them.  The key types
+(:func:`vector3`, :func:`number`, :func:`positive`, :func:`points3`, :func:`durations`,
+:func:`boolean`, :func:`text`) are public for new kinds.
+
+The built-in kinds: ``fixed`` (:class:`FixedPoint`), ``circle`` (:class:`Circle`), ``square``
+(:class:`Square`, the chapter's), ``waypoints`` (:class:`Waypoints`), ``csv``
+(:class:`WaypointFile`) and ``python`` (:class:`FunctionTrajectory`: ``function =
+"package.module:callable"`` or ``"file.py:callable"``).  A new kind, in one file::
 
     @register_trajectory
     class Line:
@@ -24,6 +28,7 @@ from __future__ import annotations
 import csv
 import importlib
 import importlib.util
+import json
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -47,11 +52,18 @@ __all__ = [
     "Trajectory",
     "WaypointFile",
     "Waypoints",
+    "boolean",
     "build_trajectory",
     "chapter_square",
+    "durations",
+    "number",
+    "points3",
+    "positive",
     "register_trajectory",
     "resolve_paths",
+    "text",
     "trajectory_kinds",
+    "vector3",
     "waypoints_from_csv",
 ]
 
@@ -96,6 +108,11 @@ def durations(value: Any, name: str) -> np.ndarray:
     for i, v in enumerate(items):
         positive(v, f"{name}[{i}]")
     return np.array(items)
+
+
+def boolean(value: Any, name: str) -> bool:
+    """``true`` or ``false`` (a number or a string such as ``"false"`` is an error)."""
+    return check_bool(value, name)
 
 
 def text(value: Any, name: str) -> str:
@@ -159,14 +176,20 @@ def register_trajectory(cls: type) -> type:
 
 
 def trajectory_kinds() -> dict[str, dict[str, str]]:
-    """Every kind with its keys: ``{kind: {key: "doc (default ...)"}}`` (for help texts)."""
+    """Every kind with its keys: ``{kind: {key: "TYPE: meaning [unit] (default ...)"}}``.
+
+    TYPE is the name of the key's check (``vector3``, ``number``, ``positive``, ``points3``,
+    ``durations``, ``boolean``, ``text``...).
+    """
     out: dict[str, dict[str, str]] = {}
     for kind, cls in sorted(TRAJECTORY_KINDS.items()):
         keys: dict[str, Key] = cls.KEYS  # type: ignore[attr-defined]
-        out[kind] = {
-            name: key.doc if key.default is REQUIRED else f"{key.doc} (default {key.default!r})"
-            for name, key in keys.items()
-        }
+        out[kind] = {}
+        for name, key in keys.items():
+            line = f"{getattr(key.check, '__name__', 'value')}: {key.doc}"
+            if key.default is not REQUIRED:
+                line += f" (default {json.dumps(key.default)})"
+            out[kind][name] = line
     return out
 
 
@@ -295,7 +318,7 @@ class Waypoints:
     KEYS: ClassVar[dict[str, Key]] = {
         "points": Key(points3, "[[x, y, z], ...] [m], at least 2"),
         "durations_s": Key(durations, "time of each segment [s]"),
-        "loop": Key(check_bool, "return to the first point and repeat", True),
+        "loop": Key(boolean, "return to the first point and repeat", True),
     }
 
     points: np.ndarray
@@ -384,7 +407,7 @@ class WaypointFile(Waypoints):
             "CSV file x,y,z,duration_s (relative to the scenario file)",
             relative=_relative_path,
         ),
-        "loop": Key(check_bool, "return to the first point and repeat", False),
+        "loop": Key(boolean, "return to the first point and repeat", False),
     }
 
     @classmethod

@@ -29,6 +29,7 @@ BAD_INVOCATIONS: list[tuple[list[str], str]] = [
     (["simulate", "--seed", "1.5"], "--seed: invalid int value"),
     (["simulate", "--duration", "0.01", "--dt", "0.5"], "shorter than one control period"),
     (["simulate", "--duration", "100000"], "GiB for its log"),
+    (["simulate", "--dt", "1e300", "--duration", "1e300"], "dt_s must be at most 1 s"),
     (["simulate", "--gamma", "-1e9"], "gamma must be > 0"),
     (["simulate", "--solver", "nosuch"], "unknown solver 'nosuch'"),
     (["simulate", "--setting", "foo"], "key=value"),

@@ -127,4 +127,4 @@ def test_an_over_large_log_is_refused_with_the_estimate(
     need = log_bytes(round(duration_s / 1e-3), robot.n, robot.l, robot.m)
     with pytest.raises(InvalidInputError, match="GiB for its log") as info:
         simulate(controller, target, robot.default_theta, config)
-    assert f"{need / 1024**3:.2f} GiB" in str(info.value)
+    assert f"{need / 1024**3:.3g} GiB" in str(info.value)

@@ -43,6 +43,7 @@ BAD_TOML: list[tuple[str, str]] = [
     ('fallback = "pray"', "valid fallbacks are: box_least_squares"),
     ('speed_limit_rad_s = "fast"', "speed_limit_rad_s must be a number > 0"),
     ("dt_s = 0.5\nduration_s = 0.1", "shorter than one control period"),
+    ("dt_s = 2.0", "dt_s must be at most 1 s"),
     ("trajectory = 3", "trajectory must be a table"),
     ("[trajectory]\npoint = [0.3, 0.4, 0.4]", "trajectory must be a table with a 'kind'"),
     ('[trajectory]\nkind = "spiral"', "unknown trajectory kind 'spiral'"),

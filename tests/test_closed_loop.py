@@ -282,3 +282,138 @@ def test_simulate_cli_speed_limit_from_the_urdf(capsys) -> None:
     assert "every cycle fell back" in captured.err
     assert main([*argv, "--speed-limit", "fast"]) == 2
     assert "'urdf'" in capsys.readouterr().err
+
+
+# ------------------------------------------------- the public closed-loop API (issue 10.5, 10.6)
+def test_a_new_trajectory_kind_is_one_class_reachable_from_toml_and_the_cli(
+    tmp_path, capsys
+) -> None:
+    from rr_toolkit.trajectories import TRAJECTORY_KINDS, Key, number, register_trajectory, vector3
+
+    @register_trajectory
+    class Line:
+        """x_d = start + v t along y."""
+
+        KIND = "test-line"
+        KEYS = {"start": Key(vector3, "start [m]"), "speed_m_s": Key(number, "[m/s]", 0.01)}
+
+        def __init__(self, start: np.ndarray, speed_m_s: float) -> None:
+            self.start, self.v = start, np.array([0.0, speed_m_s, 0.0])
+
+        @classmethod
+        def from_keys(cls, start: np.ndarray, speed_m_s: float) -> Line:
+            return cls(start, speed_m_s)
+
+        def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+            return self.start + self.v * t, self.v
+
+    try:
+        path = tmp_path / "line.toml"
+        path.write_text("[trajectory]\nkind = 'test-line'\nstart = [0.3, 0.3, 0.4]\n")
+        trajectory = load_scenario(path).build_trajectory()
+        assert isinstance(trajectory, Line) and trajectory(2.0)[0][1] == pytest.approx(0.32)
+        assert main(["trajectories", "--json"]) == 0
+        listed = json.loads(capsys.readouterr().out)
+        assert listed["test-line"] == {
+            "start": "vector3: start [m]",
+            "speed_m_s": "number: [m/s] (default 0.01)",
+        }
+        assert main(["simulate", "--scenario", str(path), "--duration", "0.01"]) == 0
+        assert json.loads(capsys.readouterr().out)["scenario"] == "line"
+        path.write_text("[trajectory]\nkind = 'test-line'\nstart = [0.3, 0.3]\n")
+        with pytest.raises(InvalidInputError, match="trajectory.start must have 3 entries"):
+            load_scenario(path)
+    finally:
+        TRAJECTORY_KINDS.pop("test-line")
+
+
+def test_log_to_dict_matches_the_csv(tmp_path) -> None:
+    from rr_toolkit.simulator import STATUSES
+
+    log, _ = run_scenario(short("regulation", duration_s=0.05), "exact")
+    table = log.to_dict()
+    assert list(table) == log.columns()
+    assert all(len(column) == log.cycles for column in table.values())
+    with log.write_csv(tmp_path / "run.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert [r["status"] for r in rows] == list(table["status"])
+    assert set(table["status"]) <= {s.value for s in STATUSES}
+    np.testing.assert_allclose([float(r["u_3_rad_s"]) for r in rows], table["u_3_rad_s"], rtol=1e-8)
+    np.testing.assert_array_equal(table["theta_2_rad"], log.theta[:, 1])
+
+
+def test_log_to_dataframe_or_a_clear_error(monkeypatch: pytest.MonkeyPatch) -> None:
+    import sys
+
+    log, _ = run_scenario(short("regulation", duration_s=0.01), "rnn")
+    monkeypatch.setitem(sys.modules, "pandas", None)  # as if pandas were not installed
+    with pytest.raises(ImportError, match="pip install pandas"):
+        log.to_dataframe()
+    monkeypatch.undo()
+    pandas = pytest.importorskip("pandas")
+    frame = log.to_dataframe()
+    assert isinstance(frame, pandas.DataFrame) and list(frame.columns) == log.columns()
+    assert frame.attrs["solver"] == "rnn"
+
+
+def test_status_codes_are_public_and_round_trip() -> None:
+    from rr_toolkit.result import Status
+    from rr_toolkit.simulator import STATUS_CODES, STATUSES
+
+    assert list(STATUSES) == list(Status)
+    assert all(STATUSES[STATUS_CODES[s]] is s for s in Status)
+
+
+def test_parameter_values_is_public_and_the_old_name_still_works() -> None:
+    robot = load_robot("jaco2")
+    nominal = Scenario.parameter_values(robot, "nominal")
+    np.testing.assert_array_equal(nominal, robot.nominal_parameters)
+    np.testing.assert_array_equal(Scenario._params(robot, "nominal", "a_hat0"), nominal)
+    with pytest.raises(InvalidInputError, match="a_hat0 must have 6 entries"):
+        Scenario.parameter_values(robot, [0.1, 0.2], "a_hat0")
+    with pytest.raises(UnknownNameError, match=r"'best'.*given as plant_params"):
+        Scenario.parameter_values(robot, "best", "plant_params")
+
+
+def test_progress_bar_only_on_a_terminal(monkeypatch: pytest.MonkeyPatch) -> None:
+    import io
+    import sys
+
+    from rr_toolkit.progress import terminal_progress
+
+    with terminal_progress(100, "quiet") as update:
+        assert update is None  # pytest's stderr is no terminal
+
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    fake = Terminal()
+    monkeypatch.setattr(sys, "stderr", fake)
+    pytest.importorskip("tqdm")
+    seen: list[int] = []
+    with terminal_progress(1000, "run") as update:
+        assert update is not None
+        log = simulate(
+            Controller(load_robot("jaco2"), get_solver("rnn")),
+            FunctionTrajectory(lambda t: ([0.3, 0.4, 0.4], [0, 0, 0])),
+            load_robot("jaco2").default_theta,
+            SimulationConfig(duration_s=0.6),
+            progress=lambda done: (seen.append(done), update(done)),
+        )
+    assert seen[-1] == log.cycles == 600 and seen == sorted(seen)
+
+
+def test_python_m_rr_toolkit_is_the_cli() -> None:
+    import subprocess
+    import sys
+
+    import rr_toolkit
+
+    done = subprocess.run(
+        [sys.executable, "-m", "rr_toolkit", "--version"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert (done.returncode, done.stdout.strip()) == (0, f"rr-toolkit {rr_toolkit.__version__}")
