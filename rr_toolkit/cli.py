@@ -76,17 +76,26 @@ def _is_set_name(text: str) -> bool:
     return False
 
 
+def _listing(
+    sub: argparse._SubParsersAction, name: str, handler: Handler, help: str, description: str
+) -> None:
+    """A verb that lists things: a table, or JSON with ``--json``."""
+    p = sub.add_parser(name, help=help, description=description)
+    p.add_argument("--json", action="store_true", help="print as JSON")
+    p.set_defaults(handler=handler)
+
+
 # ------------------------------------------------------------------------------------ robots
 @verb
 def _robots(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
+    _listing(
+        sub,
         "robots",
+        _run_robots,
         help="list the robots with n, m, l and end-effector frame",
         description="List the robots load_robot() knows: joints n, task dimension m, "
         "parameters l, end-effector frame. --json prints each robot's full description.",
     )
-    p.add_argument("--json", action="store_true", help="print full descriptions as JSON")
-    p.set_defaults(handler=_run_robots)
 
 
 def _run_robots(args: argparse.Namespace) -> int:
@@ -149,15 +158,15 @@ def _run_kinematics(args: argparse.Namespace) -> int:
 # ----------------------------------------------------------------------------------- solvers
 @verb
 def _solvers(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
+    _listing(
+        sub,
         "solvers",
+        _run_solvers,
         help="list every known solver: available or not, with the install command",
         description="List the solvers registered in the entry-point group rr_toolkit.solvers "
         "(built-ins and plugins alike): whether the backend is installed, and if not, the "
         "pip command that installs it.",
     )
-    p.add_argument("--json", action="store_true", help="print as JSON")
-    p.set_defaults(handler=_run_solvers)
 
 
 def _run_solvers(args: argparse.Namespace) -> int:
@@ -177,15 +186,15 @@ def _run_solvers(args: argparse.Namespace) -> int:
 # ------------------------------------------------------------------------------ trajectories
 @verb
 def _trajectories(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
+    _listing(
+        sub,
         "trajectories",
+        _run_trajectories,
         help="list the trajectory kinds a scenario's [trajectory] table can name, with keys",
         description="List every registered trajectory kind (rr_toolkit.trajectories."
-        "register_trajectory) with the keys its [trajectory] table takes, their meaning, unit "
+        "register_trajectory) with the keys its [trajectory] table takes: type, meaning, unit "
         'and default. A scenario file names one with kind = "...".',
     )
-    p.add_argument("--json", action="store_true", help="print as JSON")
-    p.set_defaults(handler=_run_trajectories)
 
 
 def _run_trajectories(args: argparse.Namespace) -> int:

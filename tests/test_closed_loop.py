@@ -394,12 +394,18 @@ def test_progress_bar_only_on_a_terminal(monkeypatch: pytest.MonkeyPatch) -> Non
     seen: list[int] = []
     with terminal_progress(1000, "run") as update:
         assert update is not None
+        bar = update
+
+        def progress(done: int) -> None:
+            seen.append(done)
+            bar(done)
+
         log = simulate(
             Controller(load_robot("jaco2"), get_solver("rnn")),
             FunctionTrajectory(lambda t: ([0.3, 0.4, 0.4], [0, 0, 0])),
             load_robot("jaco2").default_theta,
             SimulationConfig(duration_s=0.6),
-            progress=lambda done: (seen.append(done), update(done)),
+            progress=progress,
         )
     assert seen[-1] == log.cycles == 600 and seen == sorted(seen)
 
