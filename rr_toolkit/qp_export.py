@@ -32,13 +32,14 @@ from __future__ import annotations
 
 import argparse
 import csv
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from .errors import InvalidInputError
-from .outputs import atomic_output, atomic_write_text, check_output_dir
+from .outputs import atomic_output, atomic_write_text, check_output_dir, check_output_file
 from .problem import VelocityQP
 from .recording import RecordedQP, record_qps
 
@@ -46,6 +47,7 @@ __all__ = [
     "TEST_SET_CLASS",
     "TEST_SET_MODULE",
     "add_export_parser",
+    "check_export_folder",
     "export_qps",
     "load_exported",
     "to_qpsolvers",
@@ -140,6 +142,21 @@ class is `{cls}` in `{module}.py` (qpbenchmark finds it from the file name).
 """
 
 
+#: The files and folders export_qps writes inside its folder.
+_EXPORT_FILES = ("index.csv", f"{TEST_SET_MODULE}.py", "README.md")
+_EXPORT_FOLDERS = ("problems", "results")
+
+
+def check_export_folder(out: str | Path, what: str = "export folder") -> Path:
+    """Check ``out`` and what :func:`export_qps` writes in it (before any run); return it."""
+    folder = check_output_dir(out, what=what)
+    for name in _EXPORT_FOLDERS:
+        check_output_dir(folder / name, what=f"{what}: the folder")
+    for name in _EXPORT_FILES:
+        check_output_file(folder / name, what=f"{what}: the file")
+    return folder
+
+
 def to_qpsolvers(qp: VelocityQP) -> object:
     """The QP as a ``qpsolvers.Problem``: ``P = W``, ``q = 0``, ``A = J``, ``b``, ``lb``, ``ub``."""
     import qpsolvers
@@ -162,7 +179,7 @@ def export_qps(records: Sequence[RecordedQP], out: str | Path, every: int | None
         raise InvalidInputError(
             f"two recorded QPs share the name {duplicate!r}: give each scenario its own name"
         )
-    out = check_output_dir(out, what="export folder")
+    out = check_export_folder(out)
     problems = out / "problems"
     problems.mkdir(parents=True, exist_ok=True)
     (out / "results").mkdir(exist_ok=True)
@@ -255,7 +272,7 @@ def run_export(args: argparse.Namespace) -> int:
 
     if args.every < 1:
         raise InvalidInputError(f"--every must be >= 1, got {args.every}")
-    check_output_dir(args.out, what="--out")
+    check_export_folder(args.out, what="--out")
     scenarios = []
     for spec in args.scenario or ["regulation"]:
         scenario = load_scenario(spec).with_overrides(robot=args.robot, duration_s=args.duration)
@@ -266,6 +283,9 @@ def run_export(args: argparse.Namespace) -> int:
         cycles = max(1, round(scenario.duration_s / scenario.dt_s))
         with terminal_progress(cycles, f"export {scenario.name}") as progress:
             records += record_qps(scenario, every=args.every, progress=progress)
+    if not records:
+        print("rr-toolkit export-qps: the runs recorded no QP (exit 1)", file=sys.stderr)
+        return 1
     module = export_qps(records, args.out, args.every)
     print(f"wrote {len(records)} QPs to {args.out / 'problems'}; test set: {module}")
     return 0

@@ -38,7 +38,7 @@ from ._validation import check_bool, check_int, check_number, check_numbers, che
 from .controller import FALLBACK_POLICIES, Controller, ControllerConfig
 from .errors import InvalidInputError, RRToolkitError, UnknownNameError
 from .robot import Robot, load_robot
-from .simulator import SimulationConfig, SimulationLog, cycle_count, simulate
+from .simulator import SimulationConfig, SimulationLog, cycle_count, parameter_limit_m, simulate
 from .solver import get_solver, solver_class
 from .trajectories import Trajectory, build_trajectory, resolve_paths
 
@@ -179,6 +179,17 @@ class Scenario:
         """â(0) [m] for ``robot`` (:attr:`a_hat0` resolved)."""
         return self.parameter_values(robot, self.a_hat0, "a_hat0")
 
+    @staticmethod
+    def _in_sane_range(robot: Robot, values: np.ndarray, name: str) -> None:
+        """Parameters beyond the run's sane range (:func:`parameter_limit_m`) are an error."""
+        limit = parameter_limit_m(robot.nominal_parameters)
+        drift = float(np.max(np.abs(values - robot.nominal_parameters)))
+        if drift > limit:
+            raise InvalidInputError(
+                f"{name} is {drift:.3g} m from {robot.name}'s nominal parameters, beyond the "
+                f"sane range of {limit:.3g} m"
+            )
+
     def initial_theta(self, robot: Robot) -> np.ndarray:
         """θ(0) [rad]: :attr:`theta0_rad`, or the robot's default when it is ``None``."""
         if self.theta0_rad is None:
@@ -198,7 +209,8 @@ class Scenario:
         """
         robot = self.build_robot()
         self.initial_theta(robot)
-        self.initial_estimate(robot)
+        self._in_sane_range(robot, self.initial_estimate(robot), "a_hat0")
+        self._in_sane_range(robot, robot.true_parameters, "plant_params")
         if isinstance(self.gamma, list) and len(self.gamma) != robot.l:
             raise InvalidInputError(
                 f"gamma must be one number or {robot.l} (l of {robot.name}), "

@@ -37,6 +37,7 @@ __all__ = [
     "SimulationLog",
     "cycle_count",
     "log_bytes",
+    "parameter_limit_m",
     "simulate",
 ]
 
@@ -45,9 +46,9 @@ STATUSES: tuple[Status, ...] = tuple(Status)
 #: Status -> integer code stored per cycle in :attr:`SimulationLog.status`.
 STATUS_CODES: dict[Status, int] = {status: i for i, status in enumerate(STATUSES)}
 
-#: The sane range of a run (beyond it the run stops, ``diverged``): ``|â − â(0)|∞`` at most
-#: this factor times ``max(|â(0)|∞, 0.1 m)`` (a parameter ten times the arm's size is no
-#: estimate of it).
+#: The sane range of a run (beyond it the run stops, ``diverged``): ``|â − a⁰|∞`` (a⁰ the
+#: robot's nominal parameters) at most this factor times ``max(|a⁰|∞, 0.1 m)`` (a parameter
+#: ten times the arm's size is no estimate of it); :func:`parameter_limit_m`.
 A_HAT_DRIFT_FACTOR = 10.0
 #: ``|θ|∞`` at most this [rad] (about 1600 turns: no joint winds up that far in a run).
 THETA_LIMIT_RAD = 1e4
@@ -298,13 +299,17 @@ def cycle_count(duration_s: float, dt_s: float) -> int:
     return cycles
 
 
+def parameter_limit_m(nominal: np.ndarray) -> float:
+    """Largest ``|â − a⁰|∞`` [m] of the sane range around the nominal parameters a⁰."""
+    return A_HAT_DRIFT_FACTOR * max(float(np.max(np.abs(nominal), initial=0.0)), 0.1)
+
+
 class _SaneRange:
     """The sane range of one run (module constants) and a cheap per-cycle test of it."""
 
     def __init__(self, controller: Controller) -> None:
-        self.a0 = controller.a_hat.copy()
-        scale = max(float(np.max(np.abs(self.a0), initial=0.0)), 0.1)
-        self.a_limit_m = A_HAT_DRIFT_FACTOR * scale
+        self.a0 = controller.robot.nominal_parameters
+        self.a_limit_m = parameter_limit_m(self.a0)
         limits = controller.speed_limits
         box = max(float(np.max(np.abs(limits.lower))), float(np.max(np.abs(limits.upper))), 1.0)
         self.u_limit_rad_s = U_LIMIT_FACTOR * box
@@ -319,7 +324,7 @@ class _SaneRange:
         if not (np.isfinite(drift) and np.isfinite(big_theta) and np.isfinite(big_u)):
             return "non-finite u, theta or a_hat"
         if drift > self.a_limit_m:
-            return f"|a_hat - a_hat(0)| = {drift:.3g} m > {self.a_limit_m:.3g} m"
+            return f"|a_hat - a_nominal| = {drift:.3g} m > {self.a_limit_m:.3g} m"
         if big_theta > THETA_LIMIT_RAD:
             return f"|theta| = {big_theta:.3g} rad > {THETA_LIMIT_RAD:g} rad"
         return f"|u| = {big_u:.3g} rad/s > {self.u_limit_rad_s:.3g} rad/s"
@@ -336,7 +341,7 @@ def simulate(
 
     A run whose state leaves the sane range stops there with ``log.diverged = True`` and the
     reason in ``log.meta["diverged_reason"]``; the log holds the cycles before it.  The range:
-    u, θ and â finite, ``|â − â(0)|∞ ≤`` :data:`A_HAT_DRIFT_FACTOR` ``· max(|â(0)|∞, 0.1 m)``,
+    u, θ and â finite, ``|â − a⁰|∞ ≤`` :func:`parameter_limit_m` (a⁰: nominal parameters),
     ``|θ|∞ ≤`` :data:`THETA_LIMIT_RAD`, ``|u|∞ ≤`` :data:`U_LIMIT_FACTOR` ``· max(speed limit
     [rad/s], 1)``.
 

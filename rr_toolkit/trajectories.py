@@ -423,15 +423,17 @@ _CSV_COLUMNS = ("x", "y", "z", "duration_s")
 def _read_waypoint_csv(path: Path, loop: bool) -> tuple[np.ndarray, np.ndarray]:
     if not path.is_file():
         raise InvalidInputError(f"waypoint file not found: {path}")
-    with path.open(newline="", encoding="utf-8") as handle:
-        reader = csv.DictReader(handle)
-        header = reader.fieldnames
-        if header is None or sorted(header) != sorted(_CSV_COLUMNS):
-            raise InvalidInputError(
-                f"{path}: waypoint CSV needs exactly the header {','.join(_CSV_COLUMNS)}; "
-                f"got {header}"
-            )
-        rows = list(reader)
+    try:
+        with path.open(newline="", encoding="utf-8-sig") as handle:
+            reader = csv.DictReader(handle)
+            header = reader.fieldnames
+            rows = list(reader)
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise InvalidInputError(f"{path}: not a readable CSV text file ({exc})") from None
+    if header is None or sorted(header) != sorted(_CSV_COLUMNS):
+        raise InvalidInputError(
+            f"{path}: waypoint CSV needs exactly the header {','.join(_CSV_COLUMNS)}; got {header}"
+        )
     for line, row in enumerate(rows, start=2):
         if None in row:
             raise InvalidInputError(f"{path}, line {line}: more than 4 values in the row")
@@ -470,7 +472,12 @@ def _import_callable(spec: str, name: str) -> Callable[..., Any]:
         if loader_spec is None or loader_spec.loader is None:
             raise InvalidInputError(f"{name}: cannot load {path} as a Python module")
         module = importlib.util.module_from_spec(loader_spec)
-        loader_spec.loader.exec_module(module)
+        try:
+            loader_spec.loader.exec_module(module)
+        except Exception as exc:  # the user's file: its failure becomes one clear line
+            raise InvalidInputError(
+                f"{name}: running {path} failed: {type(exc).__name__}: {exc}"
+            ) from exc
     else:
         try:
             module = importlib.import_module(module_name)
@@ -514,7 +521,14 @@ class FunctionTrajectory:
         if not callable(fn):
             raise InvalidInputError(f"trajectory.function {function!r} is not callable")
         trajectory = cls(fn)
-        trajectory(0.0)
+        try:
+            trajectory(0.0)
+        except InvalidInputError:
+            raise
+        except Exception as exc:  # the user's callable: its failure becomes one clear line
+            raise InvalidInputError(
+                f"trajectory.function {function!r} failed at t = 0: {type(exc).__name__}: {exc}"
+            ) from exc
         return trajectory
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:

@@ -182,6 +182,33 @@ def test_export_folder_is_checked(
         export_qps([_record()], path)
 
 
+@pytest.mark.parametrize(
+    ("inside", "fragment"),
+    [
+        ("problems", "folder .*/problems is a regular file"),
+        ("results", "folder .*/results is a regular file"),
+        ("index.csv/", "file .*/index.csv is a directory"),
+        ("README.md/", "file .*/README.md is a directory"),
+        ("rr_toolkit_qps.py/", "file .*/rr_toolkit_qps.py is a directory"),
+    ],
+)
+def test_what_export_writes_inside_its_folder_is_checked_first(
+    inside: str, fragment: str, tmp_path: Path
+) -> None:
+    from rr_toolkit.qp_export import check_export_folder
+
+    target = tmp_path / inside.rstrip("/")
+    if inside.endswith("/"):
+        target.mkdir()
+    else:
+        target.write_text("not a folder")
+    with pytest.raises(InvalidInputError, match=fragment):
+        check_export_folder(tmp_path)
+    with pytest.raises(InvalidInputError, match=fragment):
+        export_qps([_record()], tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [target.name]
+
+
 def test_export_through_a_linked_folder(tmp_path: Path) -> None:
     (tmp_path / "real").mkdir()
     (tmp_path / "link").symlink_to(tmp_path / "real")

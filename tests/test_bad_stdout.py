@@ -77,3 +77,18 @@ def test_importing_the_cli_leaves_numpy_print_options_alone() -> None:
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True
     )
     assert done.stdout.strip() == "True"
+
+
+@pytest.mark.parametrize("argv", VERBS[:4], ids=" ".join)
+def test_a_closed_stdout_is_no_traceback(argv: list[str], tmp_path: Path) -> None:
+    command = " ".join([sys.executable, "-m", "rr_toolkit", *argv]) + " >&-"
+    done = subprocess.run(
+        ["sh", "-c", command],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=120,
+        check=False,
+    )
+    assert "Traceback" not in done.stderr and done.stderr == ""
+    assert done.returncode == 0  # with fd 1 closed, Python sets sys.stdout to None

@@ -44,6 +44,8 @@ BAD_TOML: list[tuple[str, str]] = [
     ('speed_limit_rad_s = "fast"', "speed_limit_rad_s must be a number > 0"),
     ("dt_s = 0.5\nduration_s = 0.1", "shorter than one control period"),
     ("dt_s = 2.0", "dt_s must be at most 1 s"),
+    ("a_hat0 = [1e300, 0.4, 0, 0.25, 0.09, 0.2]", "a_hat0 is 1e+300 m from jaco2's nominal"),
+    ("plant_params = [0.2, 40, 0, 0.25, 0.09, 0.2]", "beyond the sane range"),
     ("trajectory = 3", "trajectory must be a table"),
     ("[trajectory]\npoint = [0.3, 0.4, 0.4]", "trajectory must be a table with a 'kind'"),
     ('[trajectory]\nkind = "spiral"', "unknown trajectory kind 'spiral'"),
@@ -164,18 +166,52 @@ def test_cycles_of_base_files_are_detected(length: int, tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("rows", "fragment"),
     [
-        ("0.3,0.4,0.4,1\n0.3,0.3,0.4,1,5,6\n", "line 3: more than 4 values"),
-        ("0.3,0.4,0.4,1\n0.3,0.3\n", "line 3: fewer than 3 values"),
-        ("0.3,0.4,x,1\n0.3,0.3,0.4,1\n", "non-numeric"),
+        (b"0.3,0.4,0.4,1\n0.3,0.3,0.4,1,5,6\n", "line 3: more than 4 values"),
+        (b"0.3,0.4,0.4,1\n0.3,0.3\n", "line 3: fewer than 3 values"),
+        (b"0.3,0.4,x,1\n0.3,0.3,0.4,1\n", "non-numeric"),
+        (b"0.3,0.4,nan,1\n0.3,0.3,0.4,1\n", "non-finite"),
+        (b"0.3,0.4,0.4,1\n", "(k >= 2, 3)"),
+        (b"0.3,0.4,0.4,\xff\xfe\n0.3,0.3,0.4,1\n", "not a readable CSV text file"),
     ],
 )
 def test_waypoint_rows_with_extra_or_missing_values(
-    rows: str, fragment: str, tmp_path: Path
+    rows: bytes, fragment: str, tmp_path: Path
 ) -> None:
-    (tmp_path / "w.csv").write_text("x,y,z,duration_s\n" + rows)
+    (tmp_path / "w.csv").write_bytes(b"x,y,z,duration_s\n" + rows)
     (tmp_path / "s.toml").write_text("[trajectory]\nkind = 'csv'\npath = 'w.csv'\n")
-    with pytest.raises(InvalidInputError, match=fragment):
+    with pytest.raises(InvalidInputError) as info:
         load_scenario(tmp_path / "s.toml")
+    assert fragment in str(info.value) and "s.toml" in str(info.value)
+
+
+def test_a_waypoint_file_with_a_byte_order_mark_is_read(tmp_path: Path) -> None:
+    rows = "x,y,z,duration_s\n0.3,0.4,0.4,1\n0.3,0.3,0.4,\n"
+    (tmp_path / "w.csv").write_text(rows, encoding="utf-8-sig")
+    (tmp_path / "s.toml").write_text("[trajectory]\nkind = 'csv'\npath = 'w.csv'\n")
+    assert load_scenario(tmp_path / "s.toml").build_trajectory()(5.0)[0].tolist() == [0.3, 0.3, 0.4]
+
+
+@pytest.mark.parametrize(
+    ("source", "function", "fragment"),
+    [
+        ("def f(t):\n    return (\n", "user.py:f", "running"),
+        ("raise RuntimeError('no')\n", "user.py:f", "RuntimeError: no"),
+        ("def f(t):\n    return 1 / 0\n", "user.py:f", "ZeroDivisionError"),
+        ("def f():\n    return [0, 0, 0], [0, 0, 0]\n", "user.py:f", "failed at t = 0"),
+        ("def f(t):\n    return [0, 0], [0, 0, 0]\n", "user.py:f", "x_d at t=0"),
+        ("", "user.py:f", "has no attribute 'f'"),
+        ("", "missing.py:f", "Python file not found"),
+        ("", "time:time", "failed at t = 0: TypeError"),
+    ],
+)
+def test_python_trajectories_that_fail_are_one_clear_error(
+    source: str, function: str, fragment: str, tmp_path: Path
+) -> None:
+    (tmp_path / "user.py").write_text(source)
+    (tmp_path / "s.toml").write_text(f"[trajectory]\nkind = 'python'\nfunction = '{function}'\n")
+    with pytest.raises(InvalidInputError) as info:
+        load_scenario(tmp_path / "s.toml")
+    assert fragment in str(info.value) and "s.toml" in str(info.value)
 
 
 def test_a_python_trajectory_from_a_file_next_to_the_scenario(tmp_path: Path) -> None:
