@@ -40,7 +40,7 @@ from .errors import InvalidInputError, RRToolkitError, UnknownNameError
 from .robot import Robot, load_robot
 from .simulator import SimulationConfig, SimulationLog, cycle_count, parameter_limit_m, simulate
 from .solver import get_solver, solver_class
-from .trajectories import Trajectory, build_trajectory, resolve_paths
+from .trajectories import Trajectory, build_trajectory, check_trajectory_table, resolve_paths
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -309,6 +309,7 @@ def _fallback(value: Any, name: str) -> str:
 def _table(value: Any, name: str) -> dict[str, Any]:
     if not isinstance(value, dict) or "kind" not in value:
         raise InvalidInputError(f"{name} must be a table with a 'kind' key, got {value!r}")
+    check_trajectory_table(value, name)  # kind, keys and types; files are read by check()
     return dict(value)
 
 

@@ -55,6 +55,7 @@ __all__ = [
     "boolean",
     "build_trajectory",
     "chapter_square",
+    "check_trajectory_table",
     "durations",
     "number",
     "points3",
@@ -196,7 +197,7 @@ def trajectory_kinds() -> dict[str, dict[str, str]]:
 def _kind_class(spec: Mapping[str, Any], where: str) -> type:
     kind = spec.get("kind")
     if not isinstance(kind, str) or kind not in TRAJECTORY_KINDS:
-        raise UnknownNameError("trajectory kind", str(kind), TRAJECTORY_KINDS, hint=f"in {where}")
+        raise UnknownNameError("trajectory kind", str(kind), TRAJECTORY_KINDS, hint=f"(in {where})")
     return TRAJECTORY_KINDS[kind]
 
 
@@ -211,30 +212,41 @@ def resolve_paths(spec: Mapping[str, Any], base_dir: Path) -> dict[str, Any]:
     return out
 
 
-def build_trajectory(spec: Mapping[str, Any], where: str = "trajectory") -> Trajectory:
-    """Build the trajectory a ``{"kind": ..., key: value...}`` table describes.
+def check_trajectory_table(
+    spec: Mapping[str, Any], where: str = "trajectory"
+) -> tuple[type, dict[str, Any]]:
+    """The kind's class and every key checked and defaulted (no file is read, nothing is run).
 
-    Every key is checked against the kind's :class:`Key` declarations: an unknown key, a
-    missing required key or a value of the wrong type is an error naming ``where.key``.
+    An unknown kind or key, a missing required key or a value of the wrong type is an error
+    naming ``where.key``.
     """
     if not isinstance(spec, Mapping):
         raise InvalidInputError(f"{where} must be a table with a 'kind', got {spec!r}")
     cls = _kind_class(spec, where)
+    kind: str = cls.KIND  # type: ignore[attr-defined]
     keys: dict[str, Key] = cls.KEYS  # type: ignore[attr-defined]
     values: dict[str, Any] = {}
     for name, value in spec.items():
         if name == "kind":
             continue
         if name not in keys:
-            raise UnknownNameError(f"key of trajectory kind {cls.KIND!r}", name, keys)  # type: ignore[attr-defined]
+            raise UnknownNameError(f"key of trajectory kind {kind!r}", name, keys)
         values[name] = keys[name].check(value, f"{where}.{name}")
     for name, key in keys.items():
         if name not in values:
             if key.default is REQUIRED:
-                raise InvalidInputError(
-                    f"{where}: trajectory kind {cls.KIND!r} needs the key {name!r}"  # type: ignore[attr-defined]
-                )
+                raise InvalidInputError(f"{where}: trajectory kind {kind!r} needs the key {name!r}")
             values[name] = key.default
+    return cls, values
+
+
+def build_trajectory(spec: Mapping[str, Any], where: str = "trajectory") -> Trajectory:
+    """Build the trajectory a ``{"kind": ..., key: value...}`` table describes.
+
+    The table is checked by :func:`check_trajectory_table`, then the kind's ``from_keys``
+    builds the object (reading its file, importing its function...).
+    """
+    cls, values = check_trajectory_table(spec, where)
     return cls.from_keys(**values)  # type: ignore[attr-defined]
 
 

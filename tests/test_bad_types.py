@@ -239,3 +239,23 @@ def test_every_kind_declares_typed_keys_and_is_reachable_from_a_table() -> None:
 def test_every_scenario_key_is_checked() -> None:
     fields = {f for f in Scenario.__dataclass_fields__}
     assert set(SCENARIO_KEYS) == fields
+
+
+@pytest.mark.parametrize(
+    ("trajectory", "fragment"),
+    [
+        ({"kind": "spiral"}, "unknown trajectory kind 'spiral'"),
+        ({"kind": "fixed", "point": [0.3, 0.4]}, "trajectory.point must have 3 entries"),
+        ({"kind": "circle", "center": [0, 0, 0], "radius_m": -1, "omega_rad_s": 1}, "radius_m"),
+        (
+            {"kind": "waypoints", "points": [[0, 0, 0]] * 2, "durations_s": [1], "loop": "no"},
+            "loop",
+        ),
+        ({"point": [0.3, 0.4, 0.4]}, "table with a 'kind'"),
+    ],
+)
+def test_a_scenario_built_in_python_checks_its_trajectory_table(
+    trajectory: dict, fragment: str
+) -> None:
+    with pytest.raises(RRToolkitError, match=fragment):
+        Scenario(trajectory=trajectory)
