@@ -25,6 +25,7 @@ to the file that names it, and a cycle of ``base`` files is an error naming the 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import sys
 from collections.abc import Callable
@@ -236,8 +237,9 @@ class Scenario:
         return dataclasses.asdict(self)
 
 
+@functools.cache
 def _rnn_epsilon_s() -> float:
-    """The RNN solver's default ε [s], read from its own defaults (no second copy here)."""
+    """The RNN solver's default ε [s], read once from its own defaults (no second copy here)."""
     return float(solver_class("rnn").defaults["epsilon"])
 
 
