@@ -305,7 +305,11 @@ def _simulate(sub: argparse._SubParsersAction) -> None:
         "--accuracy", action="store_true", help="also log ||u - u*|| against the exact solver"
     )
     p.add_argument("--out", type=Path, help="write the per-cycle CSV here")
-    p.add_argument("--plot", type=Path, help="write the chapter-style figure here (PNG)")
+    p.add_argument(
+        "--plot",
+        type=Path,
+        help="write the chapter-style figure here (.png, .pdf, .svg: any matplotlib format)",
+    )
     p.set_defaults(handler=_run_simulate)
 
 
@@ -347,6 +351,18 @@ def _scenario_from_args(args: argparse.Namespace) -> Any:
     return scenario
 
 
+def _distinct_outputs(paths: dict[str, Path | None]) -> None:
+    """Two options naming the same file (``--out`` over the ``--scenario`` read) is an error."""
+    seen: dict[Path, str] = {}
+    for flag, path in paths.items():
+        if path is None or not (path.exists() or flag != "--scenario"):
+            continue
+        target = path.resolve()
+        if target in seen:
+            raise InvalidInputError(f"{seen[target]} and {flag} name the same file {path}")
+        seen[target] = flag
+
+
 def _failure(summary: dict[str, Any]) -> str:
     """Why a finished run counts as failed (exit 1), or ``""``."""
     if summary.get("diverged"):
@@ -363,6 +379,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
 
     out = None if args.out is None else check_output_file(args.out, what="--out")
     plot = None if args.plot is None else _plot_target(args.plot)
+    _distinct_outputs({"--out": out, "--plot": plot, "--scenario": Path(args.scenario)})
     scenario = _scenario_from_args(args)
     settings = dict(parse_setting(text) for text in args.setting)
     cycles = max(1, round(scenario.duration_s / scenario.dt_s))

@@ -37,6 +37,8 @@ BAD_INVOCATIONS: list[tuple[list[str], str]] = [
     (["simulate", "--out", "{tmp}"], "is a directory"),
     (["simulate", "--out", "/proc/rr-toolkit-x.csv"], "cannot write in /proc"),
     (["simulate", "--plot", "{tmp}/x.xyz"], "unknown extension '.xyz'"),
+    (["simulate", "--out", "{tmp}/x.png", "--plot", "{tmp}/x.png"], "name the same file"),
+    (["simulate", "--scenario", "{tmp}/ok.toml", "--out", "{tmp}/ok.toml"], "name the same file"),
     (["simulate", "--scenario", "{tmp}/self.toml"], "cycle through 'base'"),
     (["simulate", "--scenario", "{tmp}/adapt.toml"], "adapt must be true or false"),
     (["export-qps", "--out", "/dev/null"], "is a device"),
@@ -50,6 +52,7 @@ def scratch(tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = tmp_path_factory.mktemp("bad-cli")
     (folder / "self.toml").write_text('base = "self.toml"\n')
     (folder / "adapt.toml").write_text('adapt = "no"\n')
+    (folder / "ok.toml").write_text("k = 4.0\n")
     return folder
 
 
@@ -156,3 +159,9 @@ def test_no_parser_accepts_abbreviations() -> None:
     found = list(parsers(build_parser()))
     assert len(found) >= 7
     assert all(p.allow_abbrev is False for p in found)
+
+
+def test_refused_runs_left_their_input_alone(bad_runs: dict, scratch: Path) -> None:
+    assert bad_runs  # every bad invocation above has run
+    assert (scratch / "ok.toml").read_text() == "k = 4.0\n"
+    assert sorted(p.name for p in scratch.iterdir()) == ["adapt.toml", "ok.toml", "self.toml"]
