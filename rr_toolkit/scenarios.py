@@ -69,6 +69,12 @@ def _shared(config_type: type, source: Any, **extra: Any) -> Any:
     return config_type(**values, **extra)
 
 
+@functools.cache
+def _rnn_epsilon_s() -> float:
+    """The RNN solver's default ε [s], read once from its own defaults (no second copy here)."""
+    return float(solver_class("rnn").defaults["epsilon"])
+
+
 @dataclass
 class Scenario:
     """One closed-loop experiment (defaults: the chapter's, Sect. 2.4.1).
@@ -114,7 +120,7 @@ class Scenario:
     alpha: float | None = _CONTROLLER.alpha
     fallback: str = _CONTROLLER.fallback
     dt_s: float = _CONTROLLER.dt_s
-    epsilon_s: float = field(default_factory=lambda: _rnn_epsilon_s())
+    epsilon_s: float = field(default_factory=_rnn_epsilon_s)
     duration_s: float = _SIMULATION.duration_s
     noise_std_m: float = _SIMULATION.noise_std_m
     seed: int = _SIMULATION.seed
@@ -235,12 +241,6 @@ class Scenario:
     def to_dict(self) -> dict[str, Any]:
         """Plain-dict form (JSON/TOML-ready)."""
         return dataclasses.asdict(self)
-
-
-@functools.cache
-def _rnn_epsilon_s() -> float:
-    """The RNN solver's default ε [s], read once from its own defaults (no second copy here)."""
-    return float(solver_class("rnn").defaults["epsilon"])
 
 
 def _positive(value: Any, name: str) -> float:
