@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import zipfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -71,7 +72,7 @@ class RecordingSolver:
     """
 
     def __init__(self, inner: Any, every: int = 1) -> None:
-        if not (isinstance(every, int) and every >= 1):
+        if isinstance(every, bool) or not (isinstance(every, int) and every >= 1):
             raise InvalidInputError(f"every must be an integer >= 1, got {every!r}")
         self.inner = inner
         self.every = every
@@ -185,33 +186,50 @@ def save_records(path: str | Path, records: Sequence[RecordedQP]) -> Path:
 
 
 def load_records(path: str | Path) -> list[RecordedQP]:
-    """The records :func:`save_records` wrote, in the same order."""
+    """The records :func:`save_records` wrote, in the same order.
+
+    Raises:
+        InvalidInputError: the file is missing, is not an ``.npz`` of this format, or is
+            damaged (a missing array, an unreadable archive).
+    """
     path = Path(path)
     if not path.is_file():
         raise InvalidInputError(f"recorded-QP file not found: {path}")
-    with np.load(path, allow_pickle=False) as data:
-        meta = json.loads(str(data["meta"]))
-        if meta.get("format") != FORMAT:
-            raise InvalidInputError(
-                f"{path} is not a recorded-QP file of format {FORMAT!r} "
-                f"(found {meta.get('format')!r})"
+    try:
+        data = np.load(path, allow_pickle=False)
+        if not hasattr(data, "files"):  # a bare .npy array
+            raise InvalidInputError(f"{path} is not a recorded-QP file (an .npy array)")
+        with data:
+            if "meta" not in data.files:
+                raise InvalidInputError(f"{path} is not a recorded-QP file (no 'meta' entry)")
+            return _read_records(path, data)
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
+        if isinstance(exc, InvalidInputError):
+            raise
+        raise InvalidInputError(
+            f"{path} is not a readable recorded-QP file ({type(exc).__name__}: {exc})"
+        ) from None
+
+
+def _read_records(path: Path, data: Any) -> list[RecordedQP]:
+    meta = json.loads(str(data["meta"]))
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        found = meta.get("format") if isinstance(meta, dict) else meta
+        raise InvalidInputError(
+            f"{path} is not a recorded-QP file of format {FORMAT!r} (found {found!r})"
+        )
+    out: list[RecordedQP] = []
+    for g, labels in enumerate(meta["groups"]):
+        J, b = data[f"g{g}_J"], data[f"g{g}_b"]
+        lb, ub = data[f"g{g}_lb"], data[f"g{g}_ub"]
+        cycles, times = data[f"g{g}_cycle"], data[f"g{g}_t_s"]
+        W = data[f"g{g}_W"] if f"g{g}_W" in data.files else None
+        for i in range(J.shape[0]):
+            weights = None if W is None else W[i]
+            if weights is not None and np.array_equal(weights, np.eye(weights.shape[0])):
+                weights = None
+            qp = VelocityQP.trusted(J[i].copy(), b[i].copy(), lb[i].copy(), ub[i].copy(), weights)
+            out.append(
+                RecordedQP(labels["scenario"], labels["robot"], int(cycles[i]), float(times[i]), qp)
             )
-        out: list[RecordedQP] = []
-        for g, labels in enumerate(meta["groups"]):
-            J, b = data[f"g{g}_J"], data[f"g{g}_b"]
-            lb, ub = data[f"g{g}_lb"], data[f"g{g}_ub"]
-            cycles, times = data[f"g{g}_cycle"], data[f"g{g}_t_s"]
-            W = data[f"g{g}_W"] if f"g{g}_W" in data.files else None
-            for i in range(J.shape[0]):
-                weights = None if W is None else W[i]
-                if weights is not None and np.array_equal(weights, np.eye(weights.shape[0])):
-                    weights = None
-                qp = VelocityQP.trusted(
-                    J[i].copy(), b[i].copy(), lb[i].copy(), ub[i].copy(), weights
-                )
-                out.append(
-                    RecordedQP(
-                        labels["scenario"], labels["robot"], int(cycles[i]), float(times[i]), qp
-                    )
-                )
     return out

@@ -259,3 +259,52 @@ def test_a_scenario_built_in_python_checks_its_trajectory_table(
 ) -> None:
     with pytest.raises(RRToolkitError, match=fragment):
         Scenario(trajectory=trajectory)
+
+
+def _npy(path: Path) -> None:
+    with path.open("wb") as handle:
+        np.save(handle, np.zeros(3))
+
+
+def _npz(path: Path, **arrays: np.ndarray) -> None:
+    with path.open("wb") as handle:
+        np.savez(handle, **arrays)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    ("write", "fragment"),
+    [
+        (lambda p: p.write_bytes(bytes(range(256))), "not a readable recorded-QP file"),
+        (lambda p: p.write_text("a,b\n1,2\n"), "not a readable recorded-QP file"),
+        (_npy, "an .npy array"),
+        (lambda p: _npz(p, x=np.zeros(3)), "no 'meta' entry"),
+        (lambda p: _npz(p, meta=np.array("[1, 2]")), "found [1, 2]"),
+        (lambda p: _npz(p, meta=np.array('{"format": "other/1"}')), "found 'other/1'"),
+        (
+            lambda p: _npz(
+                p,
+                meta=np.array(
+                    '{"format": "rr-toolkit-recorded-qps/1", '
+                    '"groups": [{"scenario": "s", "robot": "r"}]}'
+                ),
+            ),
+            "KeyError",
+        ),
+    ],
+)
+def test_a_file_that_is_not_recorded_qps_is_a_clear_error(write, fragment: str, tmp_path) -> None:
+    from rr_toolkit.recording import load_records
+
+    path = tmp_path / "records.npz"
+    write(path)
+    with pytest.raises(InvalidInputError) as info:
+        load_records(path)
+    assert fragment in str(info.value) and "records.npz" in str(info.value)
+
+
+@pytest.mark.parametrize("every", [0, -1, True, 1.0, "1"])
+def test_recording_period_is_a_positive_integer(every: object) -> None:
+    from rr_toolkit.recording import RecordingSolver
+
+    with pytest.raises(InvalidInputError, match="every must be an integer >= 1"):
+        RecordingSolver(object(), every)  # type: ignore[arg-type]
