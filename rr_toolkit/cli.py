@@ -262,7 +262,11 @@ def _simulate(sub: argparse._SubParsersAction) -> None:
         "(--out) and prints a JSON summary: convergence_time_s (first time after which ||e|| "
         "stays below 1 mm), error RMS/max over the last half, per-axis peaks after the "
         "transient, max |u|, time outside Omega, fallback count, final a_hat, median/p95 "
-        "whole-step time. Every scenario value can be overridden here or in a TOML file.",
+        "whole-step time. Every scenario value can be overridden here or in a TOML file. "
+        "Exit 1 if the run diverged (u, theta or a_hat non-finite or beyond the sane range: "
+        "|a_hat - a_nominal| > 10 max(|a_nominal|, 0.1 m), |theta| > 1e4 rad, |u| > 10 x the "
+        "speed limit; the summary says where) or if every cycle fell back; exit 2 on bad input, "
+        "before the run.",
     )
     p.add_argument(
         "--scenario",
