@@ -253,6 +253,7 @@ def _speed_limit(text: str) -> float | None:
 @verb
 def _simulate(sub: argparse._SubParsersAction) -> None:
     from .scenarios import scenario_names
+    from .simulator import A_HAT_DRIFT_FACTOR, THETA_LIMIT_RAD, U_LIMIT_FACTOR
 
     p = sub.add_parser(
         "simulate",
@@ -264,9 +265,9 @@ def _simulate(sub: argparse._SubParsersAction) -> None:
         "transient, max |u|, time outside Omega, fallback count, final a_hat, median/p95 "
         "whole-step time. Every scenario value can be overridden here or in a TOML file. "
         "Exit 1 if the run diverged (u, theta or a_hat non-finite or beyond the sane range: "
-        "|a_hat - a_nominal| > 10 max(|a_nominal|, 0.1 m), |theta| > 1e4 rad, |u| > 10 x the "
-        "speed limit; the summary says where) or if every cycle fell back; exit 2 on bad input, "
-        "before the run.",
+        f"|a_hat - a_nominal| > {A_HAT_DRIFT_FACTOR:g} max(|a_nominal|, 0.1 m), |theta| > "
+        f"{THETA_LIMIT_RAD:g} rad, |u| > {U_LIMIT_FACTOR:g} x the speed limit; the summary says "
+        "where) or if every cycle fell back; exit 2 on bad input, before the run.",
     )
     p.add_argument(
         "--scenario",
