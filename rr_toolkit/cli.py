@@ -22,7 +22,7 @@ from typing import Any, NoReturn
 from . import __version__
 from ._validation import parse_float_list
 from .errors import InvalidInputError, RRToolkitError
-from .outputs import check_output_file
+from .outputs import atomic_path, check_output_file
 from .robot import load_robot, robot_names
 
 __all__ = ["EXIT_CODES", "build_parser", "main", "parse_setting"]
@@ -400,7 +400,8 @@ def _run_simulate(args: argparse.Namespace) -> int:
     elif plot is not None:
         from .plotting import plot_run
 
-        plot_run(log, scenario.build_robot(), plot, f"{scenario.name} - {args.solver}")
+        with atomic_path(plot, what="--plot") as tmp:
+            plot_run(log, scenario.build_robot(), tmp, f"{scenario.name} - {args.solver}")
         summary["plot"] = str(args.plot)
     print(json.dumps(summary, indent=1))
     failure = _failure(summary)

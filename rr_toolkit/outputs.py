@@ -10,8 +10,9 @@ recorded QPs, study results):
   the same for an output folder.  Both raise :class:`~rr_toolkit.errors.InvalidInputError` with
   a one-line message naming the option and the path.
 * **Symbolic links are followed**: the link's target is written, the link itself is kept.
-* **Never a partial file**: :func:`atomic_output` writes a temporary file next to the resolved
-  target and renames it over the target only once the content is complete.
+* **Never a partial file**: :func:`atomic_output` (a handle) and :func:`atomic_path` (a file
+  name, for writers such as ``savefig``) write a temporary file next to the resolved target
+  and rename it over the target only once the content is complete.
 * **The umask is respected**: a new file gets mode ``0o666 & ~umask``; a replaced file keeps
   its mode.
 
@@ -39,6 +40,7 @@ from .errors import InvalidInputError
 
 __all__ = [
     "atomic_output",
+    "atomic_path",
     "atomic_write_text",
     "check_output_dir",
     "check_output_file",
@@ -159,6 +161,18 @@ def check_output_dir(path: str | os.PathLike[str], *, what: str = "output folder
     return target
 
 
+def _prepare(
+    path: str | os.PathLike[str], what: str, suffixes: Sequence[str] | None
+) -> tuple[Path, int]:
+    """The checked target (parents created) and the mode its new content gets."""
+    target = check_output_file(path, what=what, suffixes=suffixes)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        return target, stat.S_IMODE(os.stat(target).st_mode)
+    except FileNotFoundError:
+        return target, new_file_mode()
+
+
 @contextlib.contextmanager
 def atomic_output(
     path: str | os.PathLike[str],
@@ -173,12 +187,7 @@ def atomic_output(
     created; on an exception the temporary file is removed and the target is untouched.  Text
     handles are UTF-8 with ``newline=""`` (what :mod:`csv` expects).
     """
-    target = check_output_file(path, what=what, suffixes=suffixes)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        mode = stat.S_IMODE(os.stat(target).st_mode)
-    except FileNotFoundError:
-        mode = new_file_mode()
+    target, mode = _prepare(path, what, suffixes)
     fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
     try:
         os.fchmod(fd, mode)
@@ -190,6 +199,33 @@ def atomic_output(
             yield handle
             handle.flush()
             os.fsync(handle.fileno())
+        os.replace(tmp, target)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+@contextlib.contextmanager
+def atomic_path(
+    path: str | os.PathLike[str],
+    *,
+    what: str = "output file",
+    suffixes: Sequence[str] | None = None,
+) -> Iterator[Path]:
+    """Yield a temporary path next to ``path``'s target, renamed over the target on success.
+
+    For writers that take a file name, not a handle (``Figure.savefig``, ``np.savez``...): the
+    temporary name ends with the target's suffix, so a writer choosing its format by extension
+    chooses the same one; it must write exactly that path.  Same rules as :func:`atomic_output`.
+    """
+    target, mode = _prepare(path, what, suffixes)
+    fd, tmp = tempfile.mkstemp(
+        dir=target.parent, prefix=f".{target.name}.", suffix=f".tmp{target.suffix}"
+    )
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.chmod(tmp, mode)
         os.replace(tmp, target)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -15,6 +15,7 @@ import pytest
 from rr_toolkit import InvalidInputError, VelocityQP
 from rr_toolkit.outputs import (
     atomic_output,
+    atomic_path,
     atomic_write_text,
     check_output_dir,
     check_output_file,
@@ -83,7 +84,14 @@ def _record() -> RecordedQP:
     return RecordedQP("s", "jaco2", 0, 0.0, qp)
 
 
+def _by_name(path: Path) -> None:
+    with atomic_path(path) as tmp:
+        assert tmp.parent == Path(os.path.realpath(path)).parent and tmp.suffix == path.suffix
+        tmp.write_bytes(b"written by name\n")
+
+
 WRITERS: dict[str, Callable[[Path], object]] = {
+    "atomic_path": _by_name,
     "write_csv": lambda path: _log().write_csv(path),
     "save_records": lambda path: save_records(path, [_record()]),
     "atomic_write_text": lambda path: atomic_write_text(path, "text\n"),
@@ -216,3 +224,21 @@ def test_export_through_a_linked_folder(tmp_path: Path) -> None:
     assert (tmp_path / "link").is_symlink()
     assert (tmp_path / "real" / "index.csv").is_file()
     assert len(load_records(save_records(tmp_path / "r.npz", [_record()]))) == 1
+
+
+def test_simulate_plot_through_a_link_keeps_the_link_and_the_umask(tmp_path: Path, capsys) -> None:
+    pytest.importorskip("matplotlib")
+    from rr_toolkit.cli import main
+
+    target = tmp_path / "figure.png"
+    link = tmp_path / "latest.png"
+    link.symlink_to(target)
+    old = os.umask(0o027)
+    try:
+        assert main(["simulate", "--duration", "0.05", "--plot", str(link)]) == 0
+    finally:
+        os.umask(old)
+    assert link.is_symlink() and target.read_bytes()[:4] == b"\x89PNG"
+    assert stat.S_IMODE(target.stat().st_mode) == 0o640
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["figure.png", "latest.png"]
+    assert '"plot"' in capsys.readouterr().out
