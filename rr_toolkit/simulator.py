@@ -57,6 +57,8 @@ U_LIMIT_FACTOR = 10.0
 #: Default cap on the memory of a run's log [bytes] (2 GiB, about 5 million cycles of a
 #: 6-joint arm: 5000 s at 1 kHz); :class:`SimulationConfig` ``max_log_bytes`` changes it.
 MAX_LOG_BYTES = 2 * 1024**3
+#: Rows formatted at a time by :meth:`SimulationLog.write_csv`.
+_CSV_CHUNK_ROWS = 4096
 
 
 @dataclass
@@ -207,17 +209,19 @@ class SimulationLog:
         """
         if isinstance(every, bool) or not isinstance(every, int) or every < 1:
             raise InvalidInputError(f"every must be an integer >= 1, got {every!r}")
-        rows = slice(None, None, every)
-        header = self.columns()
-        cells = [
-            [format(v, fmt) for v in column]
-            for _, values, fmt in self._blocks()
-            for column in values[rows].T.tolist()
-        ]
+        blocks = self._blocks()
         with atomic_output(path, what="CSV file") as handle:
             writer = csv.writer(handle)
-            writer.writerow(header)
-            writer.writerows(zip(*cells, strict=True))
+            writer.writerow(self.columns())
+            # In chunks of rows: the text of a long run never sits in memory all at once.
+            for start in range(0, self.t.shape[0], _CSV_CHUNK_ROWS * every):
+                rows = slice(start, start + _CSV_CHUNK_ROWS * every, every)
+                cells = [
+                    [format(v, fmt) for v in column]
+                    for _, values, fmt in blocks
+                    for column in values[rows].T.tolist()
+                ]
+                writer.writerows(zip(*cells, strict=True))
         return Path(os.path.realpath(path))
 
     # -------------------------------------------------------------------------- summary

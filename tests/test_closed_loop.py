@@ -423,3 +423,18 @@ def test_python_m_rr_toolkit_is_the_cli() -> None:
         check=False,
     )
     assert (done.returncode, done.stdout.strip()) == (0, f"rr-toolkit {rr_toolkit.__version__}")
+
+
+@pytest.mark.parametrize("every", [1, 2, 3, 7, 50])
+def test_csv_written_in_chunks_has_every_kth_row_once(every: int, tmp_path, monkeypatch) -> None:
+    from rr_toolkit import simulator
+    from rr_toolkit.simulator import SimulationLog
+
+    monkeypatch.setattr(simulator, "_CSV_CHUNK_ROWS", 4)  # many chunk boundaries in 45 rows
+    log = SimulationLog(45, 6, 6)
+    log.cycles = 45
+    log.t[:] = np.arange(45) * 1e-3
+    log.iterations[:] = np.arange(45)
+    with log.write_csv(tmp_path / "log.csv", every=every).open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert [int(r["iterations"]) for r in rows] == list(range(0, 45, every))
