@@ -39,7 +39,14 @@ from ._validation import check_bool, check_int, check_number, check_numbers, che
 from .controller import FALLBACK_POLICIES, Controller, ControllerConfig
 from .errors import InvalidInputError, RRToolkitError, UnknownNameError
 from .robot import Robot, load_robot
-from .simulator import SimulationConfig, SimulationLog, cycle_count, parameter_limit_m, simulate
+from .simulator import (
+    THETA_LIMIT_RAD,
+    SimulationConfig,
+    SimulationLog,
+    cycle_count,
+    parameter_limit_m,
+    simulate,
+)
 from .solver import get_solver, solver_class
 from .trajectories import Trajectory, build_trajectory, check_trajectory_table, resolve_paths
 
@@ -206,7 +213,12 @@ class Scenario:
                 f"theta0_rad must have {robot.n} entries for {robot.name} (n = {robot.n}), "
                 f"got {len(self.theta0_rad)}"
             )
-        return robot.check_theta(self.theta0_rad)
+        theta = robot.check_theta(self.theta0_rad)
+        if np.max(np.abs(theta)) > THETA_LIMIT_RAD:
+            raise InvalidInputError(
+                f"theta0_rad must lie within +-{THETA_LIMIT_RAD:g} rad (the run's sane range)"
+            )
+        return theta
 
     def check(self) -> Robot:
         """Validate what needs the robot (lengths, set names, trajectory); return the plant.

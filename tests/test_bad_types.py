@@ -36,6 +36,7 @@ BAD_TOML: list[tuple[str, str]] = [
     ("theta0_rad = [0.5, 0, 1.5]", "theta0_rad must have 6 entries"),
     ('theta0_rad = [0.5, 0, 1.5, 0, 0, "0"]', "theta0_rad[5] must be a number"),
     ("a_hat0 = [0.2, 0.4]", "a_hat0 must have 6 entries"),
+    ("theta0_rad = [0.5, 0, 1.5, 0, 0, 1e300]", "theta0_rad must lie within +-10000 rad"),
     ('a_hat0 = "best"', "unknown parameter set 'best'"),
     ("plant_params = 3", "plant_params must be a parameter-set name"),
     ('robot = "ur5"', "unknown robot 'ur5'"),
