@@ -25,7 +25,7 @@ from .errors import InvalidInputError, RRToolkitError
 from .outputs import atomic_path, check_output_file
 from .robot import load_robot, robot_names
 
-__all__ = ["EXIT_CODES", "build_parser", "main", "parse_setting"]
+__all__ = ["EXIT_CODES", "build_parser", "main", "parse_setting", "verb"]
 
 #: Exit code -> meaning (the same table is in ``rr-toolkit --help`` and the README).
 EXIT_CODES: dict[int, str] = {

@@ -50,6 +50,7 @@ __all__ = [
     "check_export_folder",
     "export_qps",
     "load_exported",
+    "run_export",
     "to_qpsolvers",
 ]
 

@@ -61,6 +61,7 @@ __all__ = [
     "SCENARIO_KEYS",
     "Scenario",
     "load_scenario",
+    "make_solver",
     "run_scenario",
     "scenario_names",
 ]
