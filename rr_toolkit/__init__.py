@@ -5,6 +5,7 @@ The public names are listed in ``__all__``; everything else is internal.
 
 from __future__ import annotations
 
+from .controller import Controller, ControllerConfig
 from .errors import (
     InvalidInputError,
     ModelFileError,
@@ -28,6 +29,8 @@ from .robot import (
     robot_definition,
     robot_names,
 )
+from .scenarios import Scenario, load_scenario, run_scenario, scenario_names
+from .simulator import SimulationConfig, SimulationLog, simulate
 from .solver import (
     CONTRACT,
     ENTRY_POINT_GROUP,
@@ -53,6 +56,8 @@ __all__ = [
     "ROBOT_ENTRY_POINT_GROUP",
     "BackendFailure",
     "BaseSolver",
+    "Controller",
+    "ControllerConfig",
     "DynamicModel",
     "DynamicPlant",
     "FamilyQP",
@@ -67,6 +72,9 @@ __all__ = [
     "RRToolkitError",
     "Robot",
     "RobotDefinition",
+    "Scenario",
+    "SimulationConfig",
+    "SimulationLog",
     "SolveResult",
     "Solver",
     "SolverInfo",
@@ -82,10 +90,14 @@ __all__ = [
     "get_solver",
     "known_solvers",
     "load_robot",
+    "load_scenario",
     "make_plant",
     "qp_family",
     "robot_definition",
     "robot_names",
+    "run_scenario",
+    "scenario_names",
+    "simulate",
     "solver_class",
     "velocity_box",
 ]

@@ -151,7 +151,8 @@ class ControllerConfig:
     def __post_init__(self) -> None:
         for name in ("k", "rho", "dt_s"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            number = isinstance(value, (int, float)) and not isinstance(value, bool)
+            if not (number and math.isfinite(value) and value > 0):
                 raise InvalidInputError(
                     f"controller {name} must be a finite number > 0, got {value!r}"
                 )

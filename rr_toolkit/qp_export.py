@@ -32,12 +32,14 @@ from __future__ import annotations
 
 import argparse
 import csv
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from .errors import InvalidInputError
+from .outputs import atomic_output, atomic_write_text, check_output_dir, check_output_file
 from .problem import VelocityQP
 from .recording import RecordedQP, record_qps
 
@@ -45,8 +47,10 @@ __all__ = [
     "TEST_SET_CLASS",
     "TEST_SET_MODULE",
     "add_export_parser",
+    "check_export_folder",
     "export_qps",
     "load_exported",
+    "run_export",
     "to_qpsolvers",
 ]
 
@@ -139,6 +143,21 @@ class is `{cls}` in `{module}.py` (qpbenchmark finds it from the file name).
 """
 
 
+#: The files and folders export_qps writes inside its folder.
+_EXPORT_FILES = ("index.csv", f"{TEST_SET_MODULE}.py", "README.md")
+_EXPORT_FOLDERS = ("problems", "results")
+
+
+def check_export_folder(out: str | Path, what: str = "export folder") -> Path:
+    """Check ``out`` and what :func:`export_qps` writes in it (before any run); return it."""
+    folder = check_output_dir(out, what=what)
+    for name in _EXPORT_FOLDERS:
+        check_output_dir(folder / name, what=f"{what}: the folder")
+    for name in _EXPORT_FILES:
+        check_output_file(folder / name, what=f"{what}: the file")
+    return folder
+
+
 def to_qpsolvers(qp: VelocityQP) -> object:
     """The QP as a ``qpsolvers.Problem``: ``P = W``, ``q = 0``, ``A = J``, ``b``, ``lb``, ``ub``."""
     import qpsolvers
@@ -150,7 +169,8 @@ def export_qps(records: Sequence[RecordedQP], out: str | Path, every: int | None
     """Write ``records`` as a qpbenchmark test set into ``out`` (layout: module docstring).
 
     Existing ``problems/*.npz`` in ``out`` are removed first, so the folder holds exactly these
-    problems.  Returns the path of the generated test-set module.
+    problems.  ``out`` must be a folder or a new path (:func:`rr_toolkit.outputs.check_output_dir`);
+    the text files are written atomically.  Returns the path of the generated test-set module.
     """
     if not records:
         raise InvalidInputError("no QPs to export (the run recorded nothing)")
@@ -160,7 +180,7 @@ def export_qps(records: Sequence[RecordedQP], out: str | Path, every: int | None
         raise InvalidInputError(
             f"two recorded QPs share the name {duplicate!r}: give each scenario its own name"
         )
-    out = Path(out)
+    out = check_export_folder(out)
     problems = out / "problems"
     problems.mkdir(parents=True, exist_ok=True)
     (out / "results").mkdir(exist_ok=True)
@@ -168,7 +188,7 @@ def export_qps(records: Sequence[RecordedQP], out: str | Path, every: int | None
         old.unlink()
     for record in records:
         to_qpsolvers(record.qp).save(str(problems / f"{record.name}.npz"))  # type: ignore[attr-defined]
-    with (out / "index.csv").open("w", newline="") as handle:
+    with atomic_output(out / "index.csv", what="index file") as handle:
         writer = csv.writer(handle)
         writer.writerow(["name", "scenario", "robot", "cycle", "t_s", "m", "n"])
         for r in records:
@@ -186,8 +206,8 @@ def export_qps(records: Sequence[RecordedQP], out: str | Path, every: int | None
         "every": every if every is not None else "?",
     }
     module = out / f"{TEST_SET_MODULE}.py"
-    module.write_text(_TEST_SET_SOURCE.format(**fields), encoding="utf-8")
-    (out / "README.md").write_text(_README.format(**fields), encoding="utf-8")
+    atomic_write_text(module, _TEST_SET_SOURCE.format(**fields), what="test-set module")
+    atomic_write_text(out / "README.md", _README.format(**fields), what="README")
     return module
 
 
@@ -247,15 +267,26 @@ def add_export_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run_export(args: argparse.Namespace) -> int:
-    """The ``export-qps`` handler."""
+    """The ``export-qps`` handler: every argument and the output folder checked before any run."""
+    from .progress import terminal_progress
     from .scenarios import load_scenario
 
     if args.every < 1:
         raise InvalidInputError(f"--every must be >= 1, got {args.every}")
-    records: list[RecordedQP] = []
+    check_export_folder(args.out, what="--out")
+    scenarios = []
     for spec in args.scenario or ["regulation"]:
         scenario = load_scenario(spec).with_overrides(robot=args.robot, duration_s=args.duration)
-        records += record_qps(scenario, every=args.every)
+        scenario.check()
+        scenarios.append(scenario)
+    records: list[RecordedQP] = []
+    for scenario in scenarios:
+        cycles = max(1, round(scenario.duration_s / scenario.dt_s))
+        with terminal_progress(cycles, f"export {scenario.name}") as progress:
+            records += record_qps(scenario, every=args.every, progress=progress)
+    if not records:
+        print("rr-toolkit export-qps: the runs recorded no QP (exit 1)", file=sys.stderr)
+        return 1
     module = export_qps(records, args.out, args.every)
     print(f"wrote {len(records)} QPs to {args.out / 'problems'}; test set: {module}")
     return 0
