@@ -1,4 +1,6 @@
-"""The sweep runner shared by every study: a grid of configurations mapped over an executor.
+"""The runner every study runs on: a grid of configurations, its flags, its output folder.
+
+**Executors.**
 
 * ``workers = 1``: runs in this process (deterministic, easiest to debug).
 * ``workers = N > 1``: a :class:`concurrent.futures.ProcessPoolExecutor` on this machine.
@@ -6,59 +8,471 @@
   through the ``concurrent.futures`` executor Dask's Client provides (``pip install
   'rr-toolkit[dask]'``).
 
-Results stream to the CSV as they finish.  Every configuration has a key (``run_key``, the
-CSV's first column); all rows of one configuration are written with a single ``write`` and a
-flush, and a partial last line left by a crash is cut off when the file is reopened, so a rerun
-with ``resume=True`` skips exactly the keys already present: a killed sweep loses at most the
-runs in flight and never duplicates a row.  A run that raises becomes a row with
-``status = "error"`` and the message, and the sweep goes on.
+**Flags** (:func:`add_study_arguments`, every study): ``--out DIR``, ``--workers N``,
+``--scheduler ADDRESS``, ``--resume``, ``--overwrite``, ``--quick``, ``--seed``,
+``--no-progress``.
 
-The function mapped must be picklable (a module-level function) and return one row or a list
-of rows (dataclass instances of ``row_type``, which must have ``run_key``, ``status`` and
+**The output folder** ``--out DIR`` holds every file a study writes.  For the whole run the
+study holds an exclusive lock (``fcntl.flock`` on ``DIR/.lock``, which stays behind, empty but
+for the holder's process id): a second run on the same folder stops at once with an error
+naming the holder.  The results file ``DIR/NAME.csv`` (``NAME``: the study, :attr:`Sweep.name`)
+gets one row per configuration result; every configuration has a key (``run_key``, the first
+column) and all rows of one configuration are written with a single ``write`` and a flush.
+
+* Without ``--resume`` an existing non-empty results file is refused unless ``--overwrite``.
+* With ``--resume`` the whole existing file is checked before anything is written: the header
+  must be this study's, every line one row with the right number of fields, a ``run_key`` of
+  one of this run's configurations (no key in two places), and every number, flag and count
+  parseable.  Anything else is refused with an error and the file is left byte for byte as it
+  was.  Then, and only then, a partial last line a killed run left behind is cut off and the
+  configurations already present are skipped: a killed study loses at most the runs in flight
+  and never duplicates a row.
+
+A run that raises becomes a row with ``status = "error"`` and the message, and the sweep goes
+on.  The function mapped must be picklable (a module-level function) and return one row or a
+list of rows (dataclass instances of ``row_type``, which must have ``run_key``, ``status`` and
 ``message`` fields).
+
+**Exit status** of a study's ``main`` (:data:`EXIT_STATUS_HELP`): 0 it ran, 1 every
+configuration failed, 2 a usage error found before any work.
 """
 
 from __future__ import annotations
 
+import argparse
 import concurrent.futures as cf
+import contextlib
+import contextvars
 import csv
 import dataclasses
+import fcntl
 import io
 import math
+import os
+import sys
+import time
 import traceback
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from .errors import InvalidInputError, RRToolkitError
+from .reporting import format_cell
 
 __all__ = [
+    "EXIT_ALL_FAILED",
+    "EXIT_OK",
+    "EXIT_STATUS_HELP",
+    "EXIT_USAGE",
+    "LOCK_NAME",
+    "StudyOutput",
+    "StudyParser",
     "Sweep",
+    "UsageError",
     "add_study_arguments",
     "empty_row",
+    "non_negative_float",
+    "non_negative_int",
+    "open_output",
+    "output_lock",
+    "positive_float",
+    "positive_int",
     "read_rows",
     "run_study",
     "run_sweep",
     "run_sweep_from_args",
+    "study_main",
+    "usage_checks",
 ]
 
 REQUIRED_FIELDS = ("run_key", "status", "message")
+#: The program name errors are printed under (set by :func:`study_main`).
+_PROG: contextvars.ContextVar[str] = contextvars.ContextVar("study_prog")
+#: The lock file every study holds in its output folder.
+LOCK_NAME = ".lock"
+EXIT_OK = 0
+EXIT_ALL_FAILED = 1
+EXIT_USAGE = 2
+EXIT_STATUS_HELP = (
+    "exit status: 0 the study ran (a configuration that failed is a row with status 'error', "
+    "listed in the report); 1 every configuration failed; 2 usage error (a bad option or name, "
+    "an output folder in use or holding files the study must not touch): nothing was run"
+)
 
 
-def _format(value: Any) -> str:
-    if isinstance(value, float):
-        return "" if math.isnan(value) else repr(value)
-    if isinstance(value, bool):
-        return str(value)
-    return str(value)
+class UsageError(InvalidInputError):
+    """A bad command line or output folder, found before any work (exit status 2)."""
 
 
-def _row_line(row: Any, names: Sequence[str]) -> str:
-    buffer = io.StringIO()
-    csv.writer(buffer).writerow([_format(getattr(row, n)) for n in names])
-    return buffer.getvalue()
+@contextlib.contextmanager
+def usage_checks() -> Iterator[None]:
+    """Turn every toolkit error raised inside into a :class:`UsageError` (checks before work)."""
+    try:
+        yield
+    except UsageError:
+        raise
+    except RRToolkitError as exc:
+        raise UsageError(str(exc)) from exc
 
 
+# ------------------------------------------------------------------------------ the flags
+class StudyParser(argparse.ArgumentParser):
+    """A study's parser: no abbreviated flags, the exit status in --help, one-line errors."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("allow_abbrev", False)
+        kwargs.setdefault("epilog", EXIT_STATUS_HELP)
+        super().__init__(*args, **kwargs)
+
+    def error(self, message: str) -> NoReturn:
+        """Raise :class:`UsageError` (:func:`study_main` prints it on one line, exit 2)."""
+        raise UsageError(f"{message} (see --help)")
+
+
+def _number(kind: Callable[[str], Any], text: str, ok: Callable[[Any], bool], rule: str) -> Any:
+    try:
+        value = kind(text)
+    except ValueError:
+        value = None
+    if value is None or not ok(value):
+        raise argparse.ArgumentTypeError(f"must be {rule}, got {text!r}")
+    return value
+
+
+def positive_int(text: str) -> int:
+    """An argparse type: an integer ≥ 1."""
+    return int(_number(int, text, lambda v: v >= 1, "an integer >= 1"))
+
+
+def non_negative_int(text: str) -> int:
+    """An argparse type: an integer ≥ 0."""
+    return int(_number(int, text, lambda v: v >= 0, "an integer >= 0"))
+
+
+def positive_float(text: str) -> float:
+    """An argparse type: a finite number > 0."""
+    return float(_number(float, text, lambda v: math.isfinite(v) and v > 0, "a number > 0"))
+
+
+def non_negative_float(text: str) -> float:
+    """An argparse type: a finite number ≥ 0."""
+    return float(_number(float, text, lambda v: math.isfinite(v) and v >= 0, "a number >= 0"))
+
+
+def add_study_arguments(parser: Any, default_out: str) -> None:
+    """The flags every study takes (module docstring); ``default_out`` is a folder."""
+    default = Path(default_out)
+    if default.suffix == ".csv":  # callers that still name a CSV get its folder form
+        default = default.with_suffix("")
+    parser.add_argument(
+        "--seed", type=non_negative_int, default=0, help="base seed of the study (default 0)"
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=default,
+        metavar="DIR",
+        help=f"output folder: every file the study writes goes inside it (default {default})",
+    )
+    parser.add_argument(
+        "--workers",
+        type=positive_int,
+        default=1,
+        help="worker processes on this machine (default 1)",
+    )
+    parser.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run on a Dask distributed cluster at ADDRESS (e.g. tcp://10.0.0.5:8786)",
+    )
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="keep the runs already in the results file (checked first), run the rest",
+    )
+    parser.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an existing results file (without it, and without --resume, the study "
+        "refuses to touch one)",
+    )
+    parser.add_argument("--quick", action="store_true", help="a small grid for a smoke run")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def study_main(
+    parser: argparse.ArgumentParser, argv: Sequence[str] | None, body: Callable[[Any], int]
+) -> int:
+    """Parse ``argv`` and run ``body(args)``; a :class:`UsageError` is one line, exit 2."""
+    token = _PROG.set(parser.prog)
+    try:
+        args = parser.parse_args(argv)
+        if getattr(args, "resume", False) and getattr(args, "overwrite", False):
+            raise UsageError("--resume and --overwrite exclude each other")
+        return body(args)
+    except UsageError as exc:
+        return _usage_error(exc)
+    finally:
+        _PROG.reset(token)
+
+
+def _usage_error(exc: UsageError, prog: str = "study") -> int:
+    """Print ``PROG: error: MESSAGE`` on one line to stderr; return :data:`EXIT_USAGE`."""
+    print(f"{_PROG.get(prog)}: error: {' '.join(str(exc).split())}", file=sys.stderr)
+    return EXIT_USAGE
+
+
+# ------------------------------------------------------------------------------ the grid
+@dataclasses.dataclass
+class Sweep:
+    """A study's grid: ``fn`` mapped over ``configs``, rows of ``row_type``.
+
+    Attributes:
+        fn: module-level function ``config -> row | list[row]``.
+        configs: the grid.
+        key: ``config -> str``, unique per configuration (stored as ``run_key``).
+        row_type: the row dataclass (header = its fields; must have ``run_key``, ``status``,
+            ``message``).
+        error_row: ``(config, key, message) -> row`` for a run that raised.
+        name: the study's name, which names its results file ``NAME.csv`` (default: the
+            module of ``fn``, e.g. ``robustness``).
+    """
+
+    fn: Callable[[Any], Any]
+    configs: Sequence[Any]
+    key: Callable[[Any], str]
+    row_type: type
+    error_row: Callable[[Any, str, str], Any]
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        names = [f.name for f in dataclasses.fields(self.row_type)]
+        missing = [n for n in REQUIRED_FIELDS if n not in names]
+        if missing:
+            raise InvalidInputError(f"row type {self.row_type.__name__} lacks fields {missing}")
+        keys = [self.key(c) for c in self.configs]
+        if len(set(keys)) != len(keys):
+            duplicate = next(k for k in keys if keys.count(k) > 1)
+            raise InvalidInputError(f"sweep configurations share the key {duplicate!r}")
+        if not self.name:
+            self.name = self.fn.__module__.rsplit(".", 1)[-1]
+
+    @property
+    def columns(self) -> list[str]:
+        """CSV header: ``run_key`` first, then the other fields in order."""
+        names = [f.name for f in dataclasses.fields(self.row_type)]
+        return ["run_key", *[n for n in names if n != "run_key"]]
+
+    def cell_checks(self) -> list[Callable[[str], object]]:
+        """Per column (in :attr:`columns` order), a function that raises on a bad cell."""
+        kinds = {f.name: f.type for f in dataclasses.fields(self.row_type)}
+        return [_cell_check(kinds[name]) for name in self.columns]
+
+
+def _check_number(text: str) -> object:
+    return text == "" or float(text)
+
+
+def _check_count(text: str) -> object:
+    if text != "" and not float(text).is_integer():
+        raise ValueError(f"{text!r} is not a whole number")
+    return True
+
+
+def _check_flag(text: str) -> object:
+    if text not in ("True", "False", ""):
+        raise ValueError(f"{text!r} is not True or False")
+    return True
+
+
+def _cell_check(annotation: Any) -> Callable[[str], object]:
+    name = annotation if isinstance(annotation, str) else getattr(annotation, "__name__", "")
+    return {"float": _check_number, "int": _check_count, "bool": _check_flag}.get(name, str)
+
+
+# ---------------------------------------------------------------------- the output folder
+_HELD: dict[Path, list[int]] = {}  # folder -> [lock fd, depth] held by this process
+
+
+def _close_inherited_locks() -> None:
+    """In a forked worker: drop the parent's lock descriptors (the lock dies with the parent)."""
+    for fd, _ in _HELD.values():
+        with contextlib.suppress(OSError):
+            os.close(fd)
+    _HELD.clear()
+
+
+@contextlib.contextmanager
+def output_lock(folder: Path) -> Iterator[None]:
+    """Hold the exclusive lock of an output folder (re-entrant within this process)."""
+    key = Path(folder).resolve()
+    if key in _HELD:
+        _HELD[key][1] += 1
+        try:
+            yield
+        finally:
+            _HELD[key][1] -= 1
+        return
+    path = key / LOCK_NAME
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
+        os.close(fd)
+        raise UsageError(
+            f"{folder} is in use by another run (process {holder} holds {path}); wait for it "
+            "to finish or choose another --out"
+        ) from None
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+    _HELD[key] = [fd, 1]
+    try:
+        yield
+    finally:
+        del _HELD[key]
+        os.close(fd)  # releases the lock
+
+
+def _check_folder(folder: Path) -> Path:
+    folder = Path(folder)
+    if folder.suffix.lower() == ".csv" and not folder.is_dir():
+        raise UsageError(
+            f"--out is a folder (the study writes its CSV, report and figure inside it), "
+            f"got {folder}"
+        )
+    if folder.exists() and not folder.is_dir():
+        raise UsageError(f"--out {folder} exists and is not a folder")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"cannot create the output folder {folder}: {exc.strerror}") from exc
+    return folder
+
+
+def _refuse(path: Path, why: str, sweep: Sweep) -> NoReturn:
+    raise UsageError(
+        f"cannot resume {path}: {why}; it is not a results file of this {sweep.name} run, so "
+        "it was left untouched (choose another --out, or --overwrite to replace it)"
+    )
+
+
+def _check_rows(path: Path, text: str, sweep: Sweep) -> set[str]:
+    """Every line of ``text`` one row of ``sweep`` (module docstring); returns the keys."""
+    columns, checks = sweep.columns, sweep.cell_checks()
+    wanted = {sweep.key(c) for c in sweep.configs}
+    reader = csv.reader(io.StringIO(text, newline=""), strict=True)
+    done: set[str] = set()
+    current = None
+    try:
+        if next(reader, None) != columns:
+            _refuse(path, "its header is not this study's", sweep)
+        for record in reader:
+            line = reader.line_num
+            if len(record) != len(columns):
+                _refuse(path, f"line {line} has {len(record)} fields, not {len(columns)}", sweep)
+            key = record[0]
+            if key not in wanted:
+                why = "has no run_key" if not key else f"has run_key {key!r}"
+                _refuse(path, f"line {line} {why}, not one of this run's configurations", sweep)
+            if key != current and key in done:
+                _refuse(path, f"line {line} repeats the run {key!r} written before", sweep)
+            for name, cell, check in zip(columns, record, checks, strict=True):
+                try:
+                    check(cell)
+                except ValueError:
+                    _refuse(path, f"line {line}: {name} = {cell[:40]!r} does not parse", sweep)
+            done.add(key)
+            current = key
+        lines = text.count("\n")
+        if reader.line_num != lines:
+            _refuse(path, "a field spans lines (this study writes one row per line)", sweep)
+    except csv.Error as exc:
+        _refuse(path, f"line {reader.line_num} is not valid CSV ({exc})", sweep)
+    return done
+
+
+def _existing_runs(
+    path: Path, sweep: Sweep, resume: bool, overwrite: bool
+) -> tuple[set[str], int]:
+    """``(keys done, bytes to keep)`` of the results file; raises :class:`UsageError`.
+
+    ``bytes to keep`` is -1 for "start a new file".
+    """
+    if not path.exists():
+        return set(), -1
+    if not path.is_file():
+        raise UsageError(f"{path} exists and is not a regular file")
+    data = path.read_bytes()
+    if not data:
+        return set(), -1
+    if not resume:
+        if overwrite:
+            return set(), -1
+        raise UsageError(
+            f"{path} already holds results; --resume continues them, --overwrite replaces them"
+        )
+    keep = data.rfind(b"\n") + 1  # a partial last line (a killed run) is cut, after the check
+    if keep == 0:
+        header = (",".join(sweep.columns)).encode()
+        if header.startswith(data):
+            return set(), -1
+        _refuse(path, "it holds no complete line", sweep)
+    try:
+        text = data[:keep].decode("utf-8")
+    except UnicodeDecodeError:
+        _refuse(path, "it is not UTF-8 text", sweep)
+    return _check_rows(path, text, sweep), keep
+
+
+@dataclasses.dataclass
+class StudyOutput:
+    """An open output folder: its lock held, its results file checked (:func:`open_output`).
+
+    Attributes:
+        folder: the ``--out`` folder.
+        results: the results file ``folder/NAME.csv``.
+        done: run keys already in the results file (``--resume``).
+        keep: bytes of the results file to keep (-1: start a new file).
+    """
+
+    folder: Path
+    results: Path
+    done: set[str]
+    keep: int
+    _lock: contextlib.ExitStack
+
+    def __enter__(self) -> StudyOutput:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Release the folder's lock."""
+        self._lock.close()
+
+
+def open_output(
+    folder: Path, sweep: Sweep, resume: bool = False, overwrite: bool = False
+) -> StudyOutput:
+    """Create ``folder``, take its lock and check its results file (module docstring).
+
+    Raises :class:`UsageError` (and holds no lock) when the folder or the file is refused.
+    """
+    folder = _check_folder(folder)
+    stack = contextlib.ExitStack()
+    stack.enter_context(output_lock(folder))
+    try:
+        results = folder / f"{sweep.name}.csv"
+        done, keep = _existing_runs(results, sweep, resume, overwrite)
+    except BaseException:
+        stack.close()
+        raise
+    return StudyOutput(folder, results, done, keep, stack)
+
+
+# ------------------------------------------------------------------------------ running
 def _safe_call(fn: Callable[[Any], Any], config: Any) -> tuple[list[Any] | None, str | None]:
     """Run ``fn(config)`` in the worker; an exception comes back as its message."""
     try:
@@ -71,58 +485,17 @@ def _safe_call(fn: Callable[[Any], Any], config: Any) -> tuple[list[Any] | None,
     return rows, None
 
 
+def _line(cells: Sequence[str]) -> str:
+    buffer = io.StringIO()
+    csv.writer(buffer).writerow(cells)
+    return buffer.getvalue()
+
+
 def read_rows(path: Path) -> list[dict[str, str]]:
-    """The rows of a sweep CSV as dicts (after cutting a partial last line)."""
-    _repair(path)
-    with path.open(newline="") as handle:
-        return list(csv.DictReader(handle))
-
-
-def _repair(path: Path) -> None:
-    """Cut off a last line that a crash left without its newline."""
-    if not path.exists():
-        return
-    data = path.read_bytes()
-    if data and not data.endswith(b"\n"):
-        cut = data.rfind(b"\n") + 1
-        with path.open("r+b") as handle:
-            handle.truncate(cut)
-
-
-@dataclasses.dataclass
-class Sweep:
-    """A study's grid: ``fn`` mapped over ``configs``, rows of ``row_type`` into ``out``.
-
-    Attributes:
-        fn: module-level function ``config -> row | list[row]``.
-        configs: the grid.
-        key: ``config -> str``, unique per configuration (stored as ``run_key``).
-        row_type: the row dataclass (header = its fields; must have ``run_key``, ``status``,
-            ``message``).
-        error_row: ``(config, key, message) -> row`` for a run that raised.
-    """
-
-    fn: Callable[[Any], Any]
-    configs: Sequence[Any]
-    key: Callable[[Any], str]
-    row_type: type
-    error_row: Callable[[Any, str, str], Any]
-
-    def __post_init__(self) -> None:
-        names = [f.name for f in dataclasses.fields(self.row_type)]
-        missing = [n for n in REQUIRED_FIELDS if n not in names]
-        if missing:
-            raise InvalidInputError(f"row type {self.row_type.__name__} lacks fields {missing}")
-        keys = [self.key(c) for c in self.configs]
-        if len(set(keys)) != len(keys):
-            duplicate = next(k for k in keys if keys.count(k) > 1)
-            raise InvalidInputError(f"sweep configurations share the key {duplicate!r}")
-
-    @property
-    def columns(self) -> list[str]:
-        """CSV header: ``run_key`` first, then the other fields in order."""
-        names = [f.name for f in dataclasses.fields(self.row_type)]
-        return ["run_key", *[n for n in names if n != "run_key"]]
+    """The complete rows of a sweep CSV as dicts (a partial last line is not read)."""
+    data = Path(path).read_bytes()
+    text = data[: data.rfind(b"\n") + 1].decode("utf-8")
+    return list(csv.DictReader(io.StringIO(text, newline="")))
 
 
 def _executor(workers: int, scheduler: Any) -> tuple[cf.Executor | None, Callable[[], None]]:
@@ -130,7 +503,7 @@ def _executor(workers: int, scheduler: Any) -> tuple[cf.Executor | None, Callabl
         try:
             from distributed import Client
         except ImportError as exc:
-            raise RRToolkitError(
+            raise UsageError(
                 "--scheduler needs Dask distributed; install it with: pip install "
                 "'rr-toolkit[dask]'"
             ) from exc
@@ -138,9 +511,20 @@ def _executor(workers: int, scheduler: Any) -> tuple[cf.Executor | None, Callabl
         close = (lambda: None) if client is scheduler else client.close
         return client.get_executor(), close
     if workers > 1:
-        pool = cf.ProcessPoolExecutor(max_workers=workers)
+        pool = cf.ProcessPoolExecutor(max_workers=workers, initializer=_close_inherited_locks)
         return pool, lambda: pool.shutdown(cancel_futures=True)
     return None, lambda: None
+
+
+def _progress(total: int, desc: str, enabled: bool) -> Any:
+    """A tqdm bar on stderr (``None`` when disabled or without tqdm)."""
+    if not enabled:
+        return None
+    try:
+        from tqdm import tqdm
+    except ImportError:
+        return None
+    return tqdm(total=total, desc=desc, unit="run", dynamic_ncols=True)
 
 
 def run_sweep(
@@ -150,113 +534,76 @@ def run_sweep(
     workers: int = 1,
     scheduler: Any = None,
     resume: bool = False,
+    overwrite: bool = False,
     progress: bool = True,
     max_new_runs: int | None = None,
 ) -> list[dict[str, str]]:
-    """Run the configurations not yet in ``out`` and stream their rows; return all rows.
+    """Run the configurations not yet in the results file ``out``; return all its rows.
 
-    Without ``resume`` an existing ``out`` is replaced.  ``max_new_runs`` stops after that many
-    configurations have been written (how the tests simulate a killed sweep).
+    ``out`` is the CSV; its folder is locked and the file checked as the module docstring
+    says.  ``max_new_runs`` stops after that many configurations (how tests simulate a kill).
     """
     if workers < 1:
-        raise InvalidInputError(f"workers must be >= 1, got {workers}")
+        raise UsageError(f"workers must be >= 1, got {workers}")
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
+    folder = _check_folder(out.parent)
+    with output_lock(folder):
+        done, keep = _existing_runs(out, sweep, resume, overwrite)
+        todo = [c for c in sweep.configs if sweep.key(c) not in done]
+        if max_new_runs is not None:
+            todo = todo[:max_new_runs]
+        if keep >= 0:
+            os.truncate(out, keep)
+        with out.open("a" if keep >= 0 else "w", encoding="utf-8", newline="") as handle:
+            if keep < 0:
+                handle.write(_line(sweep.columns))
+                handle.flush()
+            bar = _progress(len(todo), sweep.name, progress)
+            _run_into(handle, sweep, todo, workers, scheduler, bar)
+        return read_rows(out)
+
+
+def _run_into(
+    handle: Any, sweep: Sweep, todo: Sequence[Any], workers: int, scheduler: Any, bar: Any
+) -> None:
+    """Map ``sweep.fn`` over ``todo``, each configuration's rows in one write and a flush."""
     columns = sweep.columns
-    done: set[str] = set()
-    if resume and out.exists():
-        _repair(out)
-        with out.open(newline="") as existing:
-            reader = csv.reader(existing)
-            header = next(reader, None)
-            if header is not None and header != columns:
-                raise InvalidInputError(
-                    f"cannot resume {out}: its columns differ from this study's ({header[:4]}...)"
-                )
-            done = {row[0] for row in reader if row}
-        mode = "a" if header is not None else "w"
-    else:
-        mode = "w"
-    todo = [c for c in sweep.configs if sweep.key(c) not in done]
-    if max_new_runs is not None:
-        todo = todo[:max_new_runs]
-    bar = None
-    if progress:
-        try:
-            from tqdm import tqdm
 
-            bar = tqdm(total=len(todo), desc=out.stem, unit="run", dynamic_ncols=True)
-        except ImportError:
-            bar = None
-    with out.open(mode, newline="") as handle:
-        if mode == "w":
-            handle.write(_row_line_header(columns))
-            handle.flush()
+    def write(config: Any, rows: list[Any] | None, error: str | None) -> None:
+        key = sweep.key(config)
+        if error is not None:
+            rows = [sweep.error_row(config, key, error)]
+        rows = [dataclasses.replace(row, run_key=key) for row in rows or []]
+        lines = [_line([format_cell(getattr(row, n)) for n in columns]) for row in rows]
+        handle.write("".join(lines))  # one write per configuration: whole rows only
+        handle.flush()
+        if bar is not None:
+            bar.update(1)
 
-        def write(config: Any, rows: list[Any] | None, error: str | None) -> None:
-            key = sweep.key(config)
-            if error is not None:
-                rows = [sweep.error_row(config, key, error)]
-            lines = []
-            for row in rows or []:
-                row = dataclasses.replace(row, run_key=key)
-                lines.append(_row_line(row, columns))
-            handle.write("".join(lines))  # one write per configuration: whole rows only
-            handle.flush()
-            if bar is not None:
-                bar.update(1)
-
-        executor, close = _executor(workers, scheduler)
-        try:
-            if executor is None:
-                for config in todo:
-                    write(config, *_safe_call(sweep.fn, config))
-            else:
-                futures = {executor.submit(_safe_call, sweep.fn, c): c for c in todo}
-                for future in cf.as_completed(futures):
-                    write(futures[future], *future.result())
-        finally:
-            close()
-            if bar is not None:
-                bar.close()
-    return read_rows(out)
-
-
-def _row_line_header(columns: Iterable[str]) -> str:
-    buffer = io.StringIO()
-    csv.writer(buffer).writerow(list(columns))
-    return buffer.getvalue()
-
-
-def add_study_arguments(parser: Any, default_out: str) -> None:
-    """The options every study takes: --seed, --out, --workers, --scheduler, --resume, --quick."""
-    parser.add_argument("--seed", type=int, default=0, help="base seed of the study (default 0)")
-    parser.add_argument(
-        "--out", type=Path, default=Path(default_out), help=f"output CSV (default {default_out})"
-    )
-    parser.add_argument(
-        "--workers", type=int, default=1, help="worker processes on this machine (default 1)"
-    )
-    parser.add_argument(
-        "--scheduler",
-        metavar="ADDRESS",
-        help="run on a Dask distributed cluster at ADDRESS (e.g. tcp://10.0.0.5:8786)",
-    )
-    parser.add_argument(
-        "--resume", action="store_true", help="keep the rows already in --out, run the rest"
-    )
-    parser.add_argument("--quick", action="store_true", help="a small grid for a smoke run")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    executor, close = _executor(workers, scheduler)
+    try:
+        if executor is None:
+            for config in todo:
+                write(config, *_safe_call(sweep.fn, config))
+        else:
+            futures = {executor.submit(_safe_call, sweep.fn, c): c for c in todo}
+            for future in cf.as_completed(futures):
+                write(futures[future], *future.result())
+    finally:
+        close()
+        if bar is not None:
+            bar.close()
 
 
 def run_sweep_from_args(sweep: Sweep, args: Any) -> list[dict[str, str]]:
-    """:func:`run_sweep` with the options :func:`add_study_arguments` parsed into ``args``."""
+    """:func:`run_sweep` into ``args.out/NAME.csv`` with :func:`add_study_arguments`' flags."""
     return run_sweep(
         sweep,
-        args.out,
+        Path(args.out) / f"{sweep.name}.csv",
         workers=args.workers,
         scheduler=args.scheduler,
         resume=args.resume,
+        overwrite=getattr(args, "overwrite", False),
         progress=not args.no_progress,
     )
 
@@ -281,13 +628,33 @@ def run_study(
     args: Any,
     write_report: Callable[[Path, list[dict[str, str]]], Path],
     plot: Callable[[Path, list[dict[str, str]]], Any],
+    *,
+    prepare: Callable[[Path], Any] | None = None,
 ) -> int:
-    """A study's ``main`` after parsing: run the sweep, write its summary and figure, report."""
-    import time
+    """A study's ``main`` after parsing; returns the exit status (module docstring).
 
+    Opens ``args.out`` (lock, results-file check), runs ``prepare(folder)`` if given (work
+    the sweep's configurations share, under the lock), the sweep into ``NAME.csv``, then
+    ``write_report(csv, rows)`` and ``plot(csv, rows)``.
+    """
     start = time.perf_counter()
-    rows = run_sweep_from_args(sweep, args)
-    report = write_report(args.out, rows)
-    plot(args.out, rows)
-    print(f"{len(rows)} rows in {time.perf_counter() - start:.1f} s -> {args.out}, {report}")
-    return 0
+    try:
+        output = open_output(args.out, sweep, args.resume, getattr(args, "overwrite", False))
+    except UsageError as exc:
+        return _usage_error(exc, sweep.name)
+    with output:
+        if prepare is not None:
+            prepare(output.folder)
+        rows = run_sweep_from_args(sweep, args)
+        report = write_report(output.results, rows)
+        plot(output.results, rows)
+    failed = sum(r["status"] == "error" for r in rows)
+    print(
+        f"{len(rows)} rows ({failed} failed) in {time.perf_counter() - start:.1f} s -> "
+        f"{output.results}, {report}"
+    )
+    if rows and failed == len(rows):
+        prog = _PROG.get(sweep.name)
+        print(f"{prog}: every configuration failed (see {report})", file=sys.stderr)
+        return EXIT_ALL_FAILED
+    return EXIT_OK

@@ -50,16 +50,16 @@ Columns (``_s`` seconds, ``_m`` metres, ``_rad_s`` rad/s, ``_us`` microseconds; 
   replaced an unsolved QP), ``max_abs_u_*_rad_s``, ``median_solve_time_*_us``.
 * ``wall_time_s`` (both runs).
 
-Also written next to the CSV: ``<stem>.md`` (the table in the chapter's layout: one line per
-controller × adaptation) and ``<stem>.png`` (tracking error and convergence time per
+Written into ``--out``: ``controllers_table.csv`` (the rows), ``controllers_table.md`` (the
+table in the chapter's layout: one line per
+controller × adaptation) and ``controllers_table.png`` (tracking error and convergence time per
 controller).
 
-Run: ``python studies/controllers_table.py --workers 2 --out results/controllers_table.csv``.
+Run: ``python studies/controllers_table.py --workers 2 --out results/controllers_table``.
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import math
 import time
@@ -71,12 +71,13 @@ from typing import Any
 
 import numpy as np
 
+from rr_toolkit import sweep as runner
 from rr_toolkit.errors import RRToolkitError
 from rr_toolkit.plotting import pyplot
-from rr_toolkit.reporting import failed_runs, markdown_table, write_markdown
+from rr_toolkit.reporting import failed_runs, markdown_table, to_float, write_markdown
 from rr_toolkit.robot import Robot
 from rr_toolkit.scenarios import Scenario, load_scenario, run_scenario
-from rr_toolkit.sweep import Sweep, add_study_arguments, empty_row, run_study
+from rr_toolkit.solver import get_solver
 
 CONTROLLERS = ("jmpi", "dls", "rnn", "exact", "osqp", "proxsuite", "qpsolvers:daqp")
 QUICK_CONTROLLERS = ("jmpi", "rnn", "exact")
@@ -214,24 +215,20 @@ def on_path_theta0(robot: Robot, theta: np.ndarray, x_target: np.ndarray) -> np.
     )
 
 
-def _nan(value: Any) -> float:
-    return math.nan if value is None else float(value)
-
-
 def _measure(scenario: Scenario, controller: str, threshold_m: float) -> dict[str, Any]:
     log, summary = run_scenario(scenario, controller)
     conv = log.convergence_time_s(threshold_m) if log.cycles else None
     norm = log.error_norm()
     return {
         "converges": conv is not None and not summary["diverged"],
-        "convergence_time_s": _nan(conv),
-        "error_rms_last_half_m": _nan(summary["error_rms_last_half_m"]),
-        "error_max_last_half_m": _nan(summary["error_max_last_half_m"]),
+        "convergence_time_s": to_float(conv),
+        "error_rms_last_half_m": to_float(summary["error_rms_last_half_m"]),
+        "error_max_last_half_m": to_float(summary["error_max_last_half_m"]),
         "final_error_m": float(norm[-1]) if norm.size else math.nan,
         "fallback_count": int(summary["fallback_count"]),
-        "max_abs_u_rad_s": _nan(summary["max_abs_u_rad_s"]),
-        "median_solve_time_us": _nan(summary["median_solve_time_us"]),
-        "max_box_violation_rad_s": _nan(summary["max_box_violation_rad_s"]),
+        "max_abs_u_rad_s": to_float(summary["max_abs_u_rad_s"]),
+        "median_solve_time_us": to_float(summary["median_solve_time_us"]),
+        "max_box_violation_rad_s": to_float(summary["max_box_violation_rad_s"]),
         "diverged": bool(summary["diverged"]),
         "e0_m": float(norm[0]) if norm.size else math.nan,
     }
@@ -290,22 +287,19 @@ def run_one(config: Config) -> Row:
 def error_row(config: Config, key: str, message: str) -> Row:
     """The row of a configuration that raised: status ``error``, the message, rest empty."""
     pinv, method = method_of(config.controller)
-    return empty_row(
-        Row,
-        key,
-        message,
-        config,
-        threshold_m=THRESHOLD_M.get(config.task, math.nan),
-        theta0_rad="",
-        pseudo_inverse=pinv,
-        method=method,
-        needs_exact_model="",
-        respects_omega=False,
-        converges_nominal=False,
-        converges_true=False,
-        fallback_count_nominal=0,
-        fallback_count_true=0,
-    )
+    values = {
+        "threshold_m": THRESHOLD_M.get(config.task, math.nan),
+        "theta0_rad": "",
+        "pseudo_inverse": pinv,
+        "method": method,
+        "needs_exact_model": "",
+        "respects_omega": False,
+        "converges_nominal": False,
+        "converges_true": False,
+        "fallback_count_nominal": 0,
+        "fallback_count_true": 0,
+    }
+    return runner.empty_row(Row, key, message, config, **values)
 
 
 # ------------------------------------------------------------------------------ the writer
@@ -322,10 +316,6 @@ class TableRow:
     circle_rms_m: str
     square_rms_m: str
     needs_on_path_start: str
-
-
-def _float(value: str) -> float:
-    return math.nan if value in ("", "None") else float(value)
 
 
 def _fmt(value: float) -> str:
@@ -349,7 +339,7 @@ def chapter_table(rows: Sequence[dict[str, str]]) -> list[TableRow]:
 
         def cell(task: str, column: str, cells: dict = cells) -> str:
             values = [
-                _float(cells[(task, s)][column]) if (task, s) in cells else None for s in STARTS
+                to_float(cells[(task, s)][column]) if (task, s) in cells else None for s in STARTS
             ]
             shown = [_fmt(v) for v in values if v is not None]
             return " / ".join(shown) if shown else "—"
@@ -374,7 +364,7 @@ def chapter_table(rows: Sequence[dict[str, str]]) -> list[TableRow]:
                 pseudo_inverse="yes" if pinv else "no",
                 needs_exact_model="; ".join(verdicts) or "—",
                 max_box_violation_rad_s=max(
-                    (_float(r["max_box_violation_rad_s"]) for r in cells.values()),
+                    (to_float(r["max_box_violation_rad_s"]) for r in cells.values()),
                     default=math.nan,
                 ),
                 regulation_convergence_s=cell("regulation", "convergence_time_nominal_s"),
@@ -422,7 +412,7 @@ def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
         ]
         x = np.arange(len(mine))
         for offset, tag in ((-0.2, "nominal"), (0.2, "true")):
-            values = [_float(r[f"error_rms_last_half_{tag}_m"]) for r in mine]
+            values = [to_float(r[f"error_rms_last_half_{tag}_m"]) for r in mine]
             ax.bar(
                 x + offset, values, width=0.4, label=f"â(0) = {'a⁰' if tag == 'nominal' else 'a'}"
             )
@@ -438,26 +428,40 @@ def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
     return path
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """CLI: run the sweep into ``--out`` (CSV), then write the Markdown summary and figure."""
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    add_study_arguments(parser, "results/controllers_table.csv")
+def build_parser() -> runner.StudyParser:
+    """The study's command line."""
+    parser = runner.StudyParser(prog="controllers_table", description=__doc__.split("\n\n")[0])
+    runner.add_study_arguments(parser, "results/controllers_table")
     parser.add_argument("--controllers", nargs="+", help=f"default: {' '.join(CONTROLLERS)}")
     parser.add_argument("--tasks", nargs="+", choices=TASKS, help="default: all three")
-    parser.add_argument("--duration", type=float, help=f"run length [s] (default {DURATION_S})")
-    args = parser.parse_args(argv)
+    parser.add_argument(
+        "--duration", type=runner.positive_float, help=f"run length [s] (default {DURATION_S})"
+    )
+    return parser
+
+
+def _run(args: Any) -> int:
     q = args.quick
+    controllers = args.controllers or (QUICK_CONTROLLERS if q else CONTROLLERS)
+    with runner.usage_checks():
+        for name in controllers:
+            get_solver(name)  # unknown or not installed: fails here, before any run
     duration = args.duration or (QUICK_DURATION_S if q else DURATION_S)
     configs = configurations(
-        args.controllers or (QUICK_CONTROLLERS if q else CONTROLLERS),
+        controllers,
         args.tasks or (QUICK_TASKS if q else TASKS),
         STARTS,
         duration,
         (True,) if q else (True, False),
         args.seed,
     )
-    sweep = Sweep(run_one, configs, run_key, Row, error_row)
-    return run_study(sweep, args, partial(write_report, duration_s=duration), plot)
+    sweep = runner.Sweep(run_one, configs, run_key, Row, error_row)
+    return runner.run_study(sweep, args, partial(write_report, duration_s=duration), plot)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the study into ``--out`` (``--help`` lists the flags and the exit status)."""
+    return runner.study_main(build_parser(), argv, _run)
 
 
 if __name__ == "__main__":

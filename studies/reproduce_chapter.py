@@ -7,40 +7,61 @@ loop?
 
 Writes into ``--out``:
 
-* ``summary.csv`` — one row per scenario × solver (:class:`SummaryRow`; units in the column
-  names: ``_s`` seconds, ``_m`` metres, ``_rad_s`` rad/s, ``_us`` microseconds).  A run that
-  raises becomes a row with ``status = error`` and the message.
+* ``summary.csv`` — the study's results file (:mod:`rr_toolkit.sweep`: ``--resume``,
+  ``--overwrite``, the folder lock): one row per scenario × solver (:class:`SummaryRow`; units
+  in the column names: ``_s`` seconds, ``_m`` metres, ``_rad_s`` rad/s, ``_us``
+  microseconds), with the settings the run used and every measurement the claims and the
+  report need (computed from all cycles in the worker).  A run that raises becomes a row with
+  ``status = error`` and the message.
 * ``claims.csv`` — claim, chapter value, measured value per solver, verdict (:class:`ClaimRow`).
 * ``runs/SCENARIO-SOLVER.csv`` — the per-cycle logs (columns: ``SimulationLog.columns``).
-* ``figures/`` — per scenario, the chapter-style panels for the RNN (Figs 2.3–2.5) and a
-  comparison of ‖e(t)‖ and max |u| across solvers.
-* ``report.md`` — the tables, the figures, and a sentence for every disagreement saying what
-  the measurement shows and which setting explains it.
+* ``figures/`` — per scenario, the chapter-style panels for the RNN and ``exact`` (Figs
+  2.3–2.5, drawn by the worker from the full log) and a comparison of ‖e(t)‖ and max |u|
+  across solvers (drawn from runs/*.csv).
+* ``report.md`` — the set-up as the runs recorded it, the tables, the figures, and a sentence
+  for every disagreement saying what the measurement shows and which setting explains it.
+
+``--quick``: :data:`QUICK_SOLVERS`, :data:`QUICK_DURATION_S` s runs.
 
 Run: ``python studies/reproduce_chapter.py --out results`` (same as ``rr-toolkit reproduce``).
 """
 
 from __future__ import annotations
 
-import argparse
-import concurrent.futures as cf
-import dataclasses
+import csv
 import math
-import time
-import traceback
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from rr_toolkit.studies.chapter_report import write_reproduction_report
 
-from rr_toolkit.reporting import progress, progress_iter, write_rows
+from rr_toolkit import sweep as runner
+from rr_toolkit.reporting import row_from_csv, to_float, write_rows
 from rr_toolkit.scenarios import Scenario, load_scenario, run_scenario
 from rr_toolkit.simulator import SimulationLog
-from rr_toolkit.solver import available_solvers
+from rr_toolkit.solver import available_solvers, get_solver
+
+__all__ = [
+    "ClaimRow",
+    "Config",
+    "SummaryRow",
+    "build_parser",
+    "claim_rows",
+    "configurations",
+    "main",
+    "run_key",
+    "run_one",
+    "solvers_to_run",
+]
 
 SCENARIOS = ("regulation", "circle", "square")
+#: ``--quick``: these solvers (those installed), runs of this length [s].
+QUICK_SOLVERS = ("rnn", "exact", "jmpi")
+QUICK_DURATION_S = 0.5
 CHAPTER_CONVERGENCE_S = 0.5
 CHAPTER_SQUARE_PEAKS_M = (4e-3, 2e-3, 1.5e-3)
 #: "about 0.5 s" is read as 0.25–0.75 s; "peaks about [...]" as each axis within a factor 2.
@@ -48,18 +69,64 @@ CONVERGENCE_AGREE_S = (0.25, 0.75)
 PEAK_AGREE_FACTOR = 2.0
 #: u counts as inside Ω when no component exceeds a bound by more than this [rad/s].
 BOX_TOL_RAD_S = 1e-9
+#: "u saturates at the start": max |u_i| over t ≤ this [s] reaches 99.9 % of the bound.
+SATURATION_WINDOW_S = 0.2
+#: σ_min(Ĵ) is sampled at this many cycles over the first DIAGNOSTIC_WINDOW_S [s].
+DIAGNOSTIC_WINDOW_S = 2.0
+DIAGNOSTIC_SAMPLES = 50
+
+
+@dataclass(frozen=True)
+class Config:
+    """One scenario × solver run (plain values: picklable for worker processes).
+
+    Attributes:
+        scenario, solver: built-in scenario and registry name.
+        duration_s, noise_std_m, seed: the simulation settings of the run.
+        csv_every: keep every k-th cycle in runs/*.csv.
+        figure: draw the chapter's panels of this run.
+        out: the output folder.
+    """
+
+    scenario: str
+    solver: str
+    duration_s: float
+    noise_std_m: float
+    seed: int
+    csv_every: int
+    figure: bool
+    out: str
+
+    def build(self) -> Scenario:
+        """The scenario with this run's settings."""
+        return load_scenario(self.scenario).with_overrides(
+            duration_s=self.duration_s, noise_std_m=self.noise_std_m, seed=self.seed
+        )
 
 
 @dataclass
 class SummaryRow:
-    """One scenario × solver run."""
+    """One scenario × solver run: its settings and its measurements (all cycles)."""
 
+    run_key: str
+    status: str
+    message: str
     scenario: str
     solver: str
     settings: str
     adapt: bool
-    status: str
-    message: str
+    robot: str
+    duration_s: float
+    dt_s: float
+    k: float
+    gamma: str
+    epsilon_s: float
+    seed: int
+    noise_std_m: float
+    speed_limit_rad_s: float
+    theta0_rad: str
+    a_hat0: str
+    csv_every: int
     cycles: int
     convergence_time_s: float
     error_rms_last_half_m: float
@@ -68,11 +135,17 @@ class SummaryRow:
     peak_e_y_m: float
     peak_e_z_m: float
     max_abs_u_rad_s: float
+    early_max_abs_u_rad_s: float
     max_box_violation_rad_s: float
     time_outside_omega_s: float
     max_equality_residual_m_s: float
     max_dist_to_exact_rad_s: float
     fallback_count: int
+    e0_m: float
+    model_mismatch_m_s: float
+    max_xd_jump_m_s: float
+    sigma_min_0: float
+    sigma_min_median_2s: float
     final_a_hat_m: str
     median_step_time_us: float
     p95_step_time_us: float
@@ -83,8 +156,9 @@ class SummaryRow:
 
 @dataclass
 class ClaimRow:
-    """One chapter claim measured for one solver."""
+    """One chapter claim measured for one solver; ``claim_id`` names the kind of claim."""
 
+    claim_id: str
     claim: str
     scenario: str
     solver: str
@@ -94,69 +168,202 @@ class ClaimRow:
     rule: str
 
 
-def solvers_to_run(requested: Sequence[str] | None = None) -> list[str]:
-    """The RNN first, then every available discrete solver and baseline (or ``requested``)."""
+def solvers_to_run(requested: Sequence[str] | None = None, quick: bool = False) -> list[str]:
+    """``requested`` (each checked: unknown or uninstalled is an error), or the default list.
+
+    The default: the RNN first, then every available discrete solver and baseline
+    (``quick``: those of :data:`QUICK_SOLVERS` that are installed).
+    """
     if requested:
-        return list(requested)
+        for name in requested:
+            get_solver(name)  # unknown or not installed: fails here, before any run
+        return list(dict.fromkeys(requested))
     names = available_solvers()
+    if quick:
+        return [n for n in QUICK_SOLVERS if n in names]
     return ["rnn", *[n for n in names if n != "rnn"]] if "rnn" in names else names
 
 
-def _nan(value: Any) -> float:
-    return math.nan if value is None else float(value)
+def run_key(config: Config) -> str:
+    """``SCENARIO/SOLVER/T=../noise=../seed=..``: the settings that make the run."""
+    return (
+        f"{config.scenario}/{config.solver}/T={config.duration_s:g}/"
+        f"noise={config.noise_std_m:g}/seed={config.seed}"
+    )
 
 
-def summary_row(scenario: Scenario, solver: str, summary: dict[str, Any], csv: str) -> SummaryRow:
-    """Turn a run's JSON summary into a table row."""
+def configurations(
+    out: Path,
+    solvers: Sequence[str],
+    scenarios: Sequence[str],
+    duration_s: float | None,
+    noise_std_m: float,
+    seed: int,
+    csv_every: int,
+    figures: bool,
+) -> list[Config]:
+    """Scenario × solver; the RNN's and exact's runs draw the chapter's panels."""
+    shown = [s for s in ("rnn", "exact") if s in solvers] or list(solvers[:1])
+    configs = []
+    for name in scenarios:
+        duration = duration_s or load_scenario(name).duration_s
+        configs += [
+            Config(
+                name, s, duration, noise_std_m, seed, csv_every, figures and s in shown, str(out)
+            )
+            for s in solvers
+        ]
+    return configs
+
+
+# ------------------------------------------------------------------------------ the worker
+def _sigma_min(scenario: Scenario, log: SimulationLog) -> tuple[float, float]:
+    """σ_min(Ĵ) at the first cycle and its median over the first DIAGNOSTIC_WINDOW_S."""
+    robot = scenario.build_robot()
+    estimate = robot.model(robot.nominal_parameters)
+    index = np.flatnonzero(log.t <= DIAGNOSTIC_WINDOW_S)
+    index = index[np.linspace(0, index.size - 1, min(DIAGNOSTIC_SAMPLES, index.size)).astype(int)]
+    sigmas = []
+    for k in index:
+        estimate.set_parameters(log.a_hat[k])
+        sigmas.append(np.linalg.svd(estimate.jacobian(log.theta[k]), compute_uv=False)[-1])
+    return float(sigmas[0]), float(np.median(sigmas))
+
+
+def _measurements(scenario: Scenario, log: SimulationLog) -> dict[str, float]:
+    """What the claims and the report need beyond the run's summary (from all cycles)."""
+    if log.cycles < 2:
+        return {}
+    xdot = np.diff(log.x, axis=0) / scenario.dt_s
+    half = log.t[:-1] >= log.t[-1] / 2
+    early = log.t <= SATURATION_WINDOW_S
+    xd_dot = log.b0 - scenario.k * log.e  # ẋ_d (ρ = 1)
+    sigma0, sigma_median = _sigma_min(scenario, log)
+    return {
+        "e0_m": float(np.linalg.norm(log.e[0])),
+        "early_max_abs_u_rad_s": float(np.abs(log.u[early]).max()),
+        "speed_limit_rad_s": float(np.min(log.ub[0])),
+        "model_mismatch_m_s": float(
+            np.mean(np.linalg.norm(xdot[half] - log.J_hat_u[:-1][half], axis=1))
+        ),
+        "max_xd_jump_m_s": float(np.linalg.norm(np.diff(xd_dot, axis=0), axis=1).max()),
+        "sigma_min_0": sigma0,
+        "sigma_min_median_2s": sigma_median,
+    }
+
+
+def _settings_columns(scenario: Scenario) -> dict[str, Any]:
+    gamma = scenario.gamma
+    robot = scenario.build_robot()
+    theta0 = robot.default_theta if scenario.theta0_rad is None else scenario.theta0_rad
+    a_hat0 = scenario.a_hat0
+    return {
+        "robot": scenario.robot,
+        "dt_s": scenario.dt_s,
+        "k": scenario.k,
+        "gamma": f"{gamma:g} I" if isinstance(gamma, (int, float)) else str(list(gamma)),
+        "epsilon_s": scenario.epsilon_s,
+        "theta0_rad": ", ".join(f"{v:g}" for v in theta0),
+        "a_hat0": f"the {a_hat0!r} set" if isinstance(a_hat0, str) else str(list(a_hat0)),
+        "adapt": scenario.adapt,
+    }
+
+
+def summary_row(
+    config: Config, scenario: Scenario, summary: dict[str, Any], log: SimulationLog, csv: str
+) -> SummaryRow:
+    """Turn a run's summary and log into a table row."""
     peaks = summary["peak_abs_error_after_transient_m"] or [math.nan] * 3
+    measured: dict[str, Any] = dict.fromkeys(_MEASURED, math.nan)
+    measured.update(_measurements(scenario, log))
+    measured.update(
+        (name, to_float(summary[name]))
+        for name in (
+            "convergence_time_s",
+            "error_rms_last_half_m",
+            "error_max_last_half_m",
+            "max_abs_u_rad_s",
+            "max_box_violation_rad_s",
+            "time_outside_omega_s",
+            "max_equality_residual_m_s",
+            "max_dist_to_exact_rad_s",
+            "median_step_time_us",
+            "p95_step_time_us",
+            "median_solve_time_us",
+            "wall_time_s",
+        )
+    )
     return SummaryRow(
-        scenario=scenario.name,
-        solver=solver,
-        settings=summary.get("solver_settings", ""),
-        adapt=scenario.adapt,
+        run_key="",
         status="diverged" if summary["diverged"] else "ok",
         message="",
+        scenario=config.scenario,
+        solver=config.solver,
+        settings=summary.get("solver_settings", ""),
+        duration_s=config.duration_s,
+        seed=config.seed,
+        noise_std_m=config.noise_std_m,
+        csv_every=config.csv_every,
         cycles=summary["cycles"],
-        convergence_time_s=_nan(summary["convergence_time_s"]),
-        error_rms_last_half_m=_nan(summary["error_rms_last_half_m"]),
-        error_max_last_half_m=_nan(summary["error_max_last_half_m"]),
         peak_e_x_m=peaks[0],
         peak_e_y_m=peaks[1],
         peak_e_z_m=peaks[2],
-        max_abs_u_rad_s=_nan(summary["max_abs_u_rad_s"]),
-        max_box_violation_rad_s=_nan(summary["max_box_violation_rad_s"]),
-        time_outside_omega_s=summary["time_outside_omega_s"],
-        max_equality_residual_m_s=_nan(summary["max_equality_residual_m_s"]),
-        max_dist_to_exact_rad_s=_nan(summary["max_dist_to_exact_rad_s"]),
         fallback_count=summary["fallback_count"],
         final_a_hat_m=";".join(f"{v:.5f}" for v in summary["final_a_hat_m"] or []),
-        median_step_time_us=_nan(summary["median_step_time_us"]),
-        p95_step_time_us=_nan(summary["p95_step_time_us"]),
-        median_solve_time_us=_nan(summary["median_solve_time_us"]),
-        wall_time_s=summary["wall_time_s"],
         csv=csv,
+        **_settings_columns(scenario),
+        **measured,
     )
 
 
-def error_row(scenario: Scenario, solver: str, exc: BaseException) -> SummaryRow:
-    """The row of a run that raised: status error and the message, everything else empty."""
-    values: dict[str, Any] = {f.name: math.nan for f in dataclasses.fields(SummaryRow)}
-    values.update(
-        scenario=scenario.name,
-        solver=solver,
-        settings="",
-        adapt=scenario.adapt,
-        status="error",
-        message=f"{type(exc).__name__}: {exc}".replace("\n", " "),
-        cycles=0,
-        fallback_count=0,
-        final_a_hat_m="",
-        csv="",
-    )
-    return SummaryRow(**values)
+_MEASURED = (
+    "e0_m",
+    "early_max_abs_u_rad_s",
+    "speed_limit_rad_s",
+    "model_mismatch_m_s",
+    "max_xd_jump_m_s",
+    "sigma_min_0",
+    "sigma_min_median_2s",
+)
 
 
-def claim_rows(row: SummaryRow, log: SimulationLog | None) -> Iterator[ClaimRow]:
+def run_one(config: Config) -> SummaryRow:
+    """One scenario × solver run: its per-cycle CSV, its panels, its row (picklable)."""
+    scenario = config.build()
+    log, summary = run_scenario(scenario, config.solver, record_accuracy=True)
+    out = Path(config.out)
+    stem = f"{scenario.name}-{config.solver.replace(':', '_')}"
+    path = log.write_csv(out / "runs" / f"{stem}.csv", every=config.csv_every)
+    if config.figure and log.cycles:
+        from rr_toolkit.plotting import plot_run
+
+        plot_run(
+            log,
+            scenario.build_robot(),
+            out / "figures" / f"{stem}.png",
+            f"{scenario.name}: {config.solver} (cf. the chapter's Figs 2.3-2.5)",
+        )
+    return summary_row(config, scenario, summary, log, str(path.relative_to(out)))
+
+
+def error_row(config: Config, key: str, message: str) -> SummaryRow:
+    """The row of a run that raised: status error and the message, measurements empty."""
+    values = {
+        "settings": "",
+        "robot": "",
+        "gamma": "",
+        "theta0_rad": "",
+        "a_hat0": "",
+        "cycles": 0,
+        "fallback_count": 0,
+        "final_a_hat_m": "",
+        "csv": "",
+    }
+    return runner.empty_row(SummaryRow, key, message, config, **values)
+
+
+# ------------------------------------------------------------------------------ the claims
+def claim_rows(row: SummaryRow) -> Iterator[ClaimRow]:
     """The chapter's claims that concern this row's scenario, measured on this run."""
     if row.status == "error":
         return
@@ -164,6 +371,7 @@ def claim_rows(row: SummaryRow, log: SimulationLog | None) -> Iterator[ClaimRow]
     if row.scenario in ("regulation", "circle"):
         t = row.convergence_time_s
         yield ClaimRow(
+            "convergence",
             f"{row.scenario}: error converges in about 0.5 s",
             row.scenario,
             row.solver,
@@ -179,6 +387,7 @@ def claim_rows(row: SummaryRow, log: SimulationLog | None) -> Iterator[ClaimRow]
             for p, c in zip(peaks, CHAPTER_SQUARE_PEAKS_M, strict=True)
         )
         yield ClaimRow(
+            "corner_peaks",
             "square: corner error peaks per axis",
             row.scenario,
             row.solver,
@@ -189,6 +398,7 @@ def claim_rows(row: SummaryRow, log: SimulationLog | None) -> Iterator[ClaimRow]
             "chapter's",
         )
     yield ClaimRow(
+        "inside_omega",
         f"{row.scenario}: u never leaves Omega",
         row.scenario,
         row.solver,
@@ -197,172 +407,125 @@ def claim_rows(row: SummaryRow, log: SimulationLog | None) -> Iterator[ClaimRow]
         "agrees" if row.max_box_violation_rad_s <= BOX_TOL_RAD_S else "disagrees",
         f"max box violation <= {BOX_TOL_RAD_S} rad/s at every cycle",
     )
-    if row.scenario == "regulation" and log is not None:
-        early = log.t <= 0.2
-        limit = float(np.min(log.ub[0]))
-        peak = float(np.abs(log.u[early]).max()) if early.any() else math.nan
+    if row.scenario == "regulation":
+        peak, limit = row.early_max_abs_u_rad_s, row.speed_limit_rad_s
         yield ClaimRow(
+            "saturation",
             "regulation: u saturates at the start",
             row.scenario,
             row.solver,
             "|u_i| reaches the limit",
-            f"max |u| in first 0.2 s = {peak:.3f} rad/s (limit {limit:g})",
+            f"max |u| in first {SATURATION_WINDOW_S} s = {peak:.3f} rad/s (limit {limit:g})",
             "agrees" if peak >= 0.999 * limit else "disagrees",
-            "max |u_i| over t <= 0.2 s reaches 99.9 % of the speed limit",
+            f"max |u_i| over t <= {SATURATION_WINDOW_S} s reaches 99.9 % of the speed limit",
         )
 
 
-def _run_one(
-    job: tuple[str, str, dict[str, Any], Path, int],
-) -> tuple[SummaryRow, SimulationLog | None]:
-    """One scenario × solver run (module-level, so worker processes can run it)."""
-    name, solver, overrides, out, csv_every = job
-    scenario = load_scenario(name).with_overrides(**overrides)
-    try:
-        log, summary = run_scenario(scenario, solver, record_accuracy=True)
-    except Exception as exc:  # noqa: BLE001 - a failed run becomes an error row
-        traceback.print_exc()
-        return error_row(scenario, solver, exc), None
-    path = out / "runs" / f"{scenario.name}-{solver.replace(':', '_')}.csv"
-    log.write_csv(path, every=csv_every)
-    return summary_row(scenario, solver, summary, str(path.relative_to(out))), log
+# ------------------------------------------------------------------------------ the writer
+def read_run(path: Path) -> SimulationLog:
+    """t, e and u of a per-run CSV (runs/*.csv) as a log, for the comparison figure."""
+    with path.open(newline="") as handle:
+        table = list(csv.DictReader(handle))
+    columns = list(table[0]) if table else []
+    e_cols = [c for c in columns if c.startswith("e_") and c.endswith("_m")]
+    u_cols = [c for c in columns if c.startswith("u_") and c.endswith("_rad_s")]
+    log = SimulationLog(len(table), len(u_cols), 0, len(e_cols))
+    log.t = np.array([float(r["t_s"]) for r in table])
+    log.e = np.array([[float(r[c]) for c in e_cols] for r in table]).reshape(-1, len(e_cols))
+    log.u = np.array([[float(r[c]) for c in u_cols] for r in table]).reshape(-1, len(u_cols))
+    log.cycles = len(table)
+    return log
 
 
-def rnn_diagnostics(scenario: Scenario, log: SimulationLog, epsilon_s: float) -> dict[str, float]:
-    """σ_min(Ĵ) along the first 2 s and the RNN's slowest time constant ε/σ² it implies."""
-    robot = scenario.build_robot()
-    estimate = robot.model(robot.nominal_parameters)
-    index = np.flatnonzero(log.t <= 2.0)
-    index = index[np.linspace(0, index.size - 1, min(50, index.size)).astype(int)]
-    sigmas = []
-    for k in index:
-        estimate.set_parameters(log.a_hat[k])
-        sigmas.append(np.linalg.svd(estimate.jacobian(log.theta[k]), compute_uv=False)[-1])
-    sigma0 = float(sigmas[0])
-    median = float(np.median(sigmas))
-    return {
-        "sigma_min_0": sigma0,
-        "sigma_min_median_2s": median,
-        "tau_0_s": epsilon_s / sigma0**2,
-        "tau_median_s": epsilon_s / median**2,
-        "epsilon_s": epsilon_s,
-    }
+def _figures(folder: Path, rows: Sequence[SummaryRow]) -> dict[str, list[str]]:
+    """Per scenario: the panels the workers drew, and the comparison across solvers."""
+    from rr_toolkit.plotting import plot_comparison
+
+    figures: dict[str, list[str]] = {}
+    for scenario in dict.fromkeys(r.scenario for r in rows):
+        ran = [r for r in rows if r.scenario == scenario and r.status != "error"]
+        if not ran:
+            continue
+        stems = [f"{scenario}-{r.solver.replace(':', '_')}" for r in ran]
+        panels = [f"figures/{s}.png" for s in stems if (folder / "figures" / f"{s}.png").exists()]
+        logs = {r.solver: read_run(folder / r.csv) for r in ran if (folder / r.csv).is_file()}
+        path = folder / "figures" / f"{scenario}-comparison.png"
+        plot_comparison(logs, path, f"{scenario}: every solver")
+        figures[scenario] = [*panels, str(path.relative_to(folder))]
+    return figures
 
 
-def run_all(
-    out: Path,
-    solvers: Sequence[str],
-    scenarios: Sequence[str] = SCENARIOS,
-    overrides: dict[str, Any] | None = None,
-    figures: bool = True,
-    workers: int = 1,
-    csv_every: int = 10,
-) -> tuple[list[SummaryRow], list[ClaimRow]]:
-    """Run every scenario × solver, write runs/, figures/, summary.csv, claims.csv, report.md."""
-    out.mkdir(parents=True, exist_ok=True)
-    overrides = {k: v for k, v in (overrides or {}).items() if v is not None}
-    jobs = [(name, solver, overrides, out, csv_every) for name in scenarios for solver in solvers]
-    if workers > 1:
-        with cf.ProcessPoolExecutor(max_workers=workers) as pool:
-            results = list(progress_iter(pool.map(_run_one, jobs), len(jobs)))
-    else:
-        results = [_run_one(job) for job in progress(jobs, desc="reproduce", unit="run")]
-    rows: list[SummaryRow] = []
-    claims: list[ClaimRow] = []
-    logs: dict[str, dict[str, SimulationLog]] = {}
-    diagnostics: dict[tuple[str, str], dict[str, float]] = {}
-    for (name, solver, *_), (row, log) in zip(jobs, results, strict=True):
-        rows.append(row)
-        claims.extend(claim_rows(row, log))
-        if log is not None:
-            logs.setdefault(name, {})[solver] = log
-            scenario = load_scenario(name).with_overrides(**overrides)
-            if solver == "rnn":
-                diagnostics[(name, solver)] = rnn_diagnostics(scenario, log, scenario.epsilon_s)
-    write_rows(out / "summary.csv", rows, SummaryRow)
-    write_rows(out / "claims.csv", claims, ClaimRow)
-    figure_paths: dict[str, list[str]] = {}
-    if figures:
-        from rr_toolkit.plotting import plot_comparison, plot_run
-
-        for name, by_solver in logs.items():
-            scenario = load_scenario(name).with_overrides(**overrides)
-            robot = scenario.build_robot()
-            paths = []
-            shown = [s for s in ("rnn", "exact") if s in by_solver] or list(by_solver)[:1]
-            for chapter in shown:
-                paths.append(
-                    plot_run(
-                        by_solver[chapter],
-                        robot,
-                        out / "figures" / f"{name}-{chapter.replace(':', '_')}.png",
-                        f"{name}: {chapter} (cf. the chapter's Figs 2.3-2.5)",
-                    )
-                )
-            paths.append(
-                plot_comparison(
-                    by_solver, out / "figures" / f"{name}-comparison.png", f"{name}: every solver"
-                )
-            )
-            figure_paths[name] = [str(p.relative_to(out)) for p in paths]
-    from rr_toolkit.reporting import write_reproduction_report
-
-    write_reproduction_report(
-        out / "report.md",
-        rows,
-        claims,
-        figure_paths,
-        logs,
-        diagnostics=diagnostics,
-        csv_every=csv_every,
+def write_outputs(
+    results: Path, table: list[dict[str, str]], order: Sequence[str], figures: bool
+) -> Path:
+    """claims.csv, the comparison figures and report.md from summary.csv's rows."""
+    folder = results.parent
+    rank = {key: i for i, key in enumerate(order)}
+    rows = sorted(
+        (row_from_csv(SummaryRow, r) for r in table), key=lambda r: rank.get(r.run_key, -1)
     )
-    return rows, claims
+    claims = [c for row in rows for c in claim_rows(row)]
+    write_rows(folder / "claims.csv", claims, ClaimRow)
+    shown = _figures(folder, rows) if figures else {}
+    return write_reproduction_report(folder / "report.md", rows, claims, shown)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Command line: ``--out``, ``--seed``, ``--solvers``, ``--scenarios``, ``--duration``."""
-    parser = argparse.ArgumentParser(
+# -------------------------------------------------------------------------------- the CLI
+def build_parser() -> runner.StudyParser:
+    """The study's command line (also ``rr-toolkit reproduce``)."""
+    parser = runner.StudyParser(
         prog="reproduce_chapter",
         description=__doc__.split("\n\n")[0] + " Writes summary.csv, claims.csv, runs/, "
         "figures/ and report.md into --out.",
     )
-    parser.add_argument("--out", type=Path, default=Path("results"), help="output folder")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the measurement noise")
+    runner.add_study_arguments(parser, "results")
     parser.add_argument("--solvers", nargs="+", help="solver names (default: rnn + all available)")
     parser.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), help="scenarios")
-    parser.add_argument("--duration", type=float, help="override the 20 s run length [s]")
-    parser.add_argument("--noise", type=float, help="measurement noise std [m] (default 0)")
-    parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     parser.add_argument(
-        "--workers",
-        type=int,
-        default=1,
-        help="worker processes (default 1: timing columns "
-        "are cleanest when runs do not share the cores)",
+        "--duration",
+        type=runner.positive_float,
+        help="run length [s] (default: the scenario's, 20 s)",
     )
     parser.add_argument(
+        "--noise", type=runner.non_negative_float, default=0.0, help="measurement noise std [m] (0)"
+    )
+    parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    parser.add_argument(
         "--csv-every",
-        type=int,
+        type=runner.positive_int,
         default=10,
         help="write every k-th cycle to runs/*.csv (default 10; summaries use every cycle)",
     )
-    args = parser.parse_args(argv)
-    overrides = {"seed": args.seed, "duration_s": args.duration, "noise_std_m": args.noise}
-    start = time.perf_counter()
-    rows, claims = run_all(
-        args.out,
-        solvers_to_run(args.solvers),
-        args.scenarios,
-        overrides,
-        figures=not args.no_figures,
-    )
-    failed = sum(r.status == "error" for r in rows)
-    print(
-        f"{len(rows)} runs ({failed} failed), {len(claims)} claims measured in "
-        f"{time.perf_counter() - start:.1f} s -> {args.out}/report.md"
-    )
-    return 0
+    return parser
+
+
+def _run(args: Any) -> int:
+    with runner.usage_checks():
+        solvers = solvers_to_run(args.solvers, args.quick)
+        for name in args.scenarios:
+            load_scenario(name)  # unknown names fail here, before any run
+        duration = args.duration or (QUICK_DURATION_S if args.quick else None)
+        configs = configurations(
+            Path(args.out),
+            solvers,
+            list(dict.fromkeys(args.scenarios)),
+            duration,
+            args.noise,
+            args.seed,
+            args.csv_every,
+            not args.no_figures,
+        )
+    sweep = runner.Sweep(run_one, configs, run_key, SummaryRow, error_row, name="summary")
+    write = partial(write_outputs, order=[run_key(c) for c in configs], figures=not args.no_figures)
+    return runner.run_study(sweep, args, write, lambda results, rows: None)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the study (``--help`` lists the flags and the exit status)."""
+    return runner.study_main(build_parser(), argv, _run)
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from rr_toolkit.studies.reproduce_chapter import main as _main
+
+    raise SystemExit(_main())

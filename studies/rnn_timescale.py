@@ -49,15 +49,15 @@ Columns (``_s`` seconds, ``_m`` metres, ``_rad_s`` rad/s, ``_us`` microseconds):
   the exact-QP controller on the same scenario and dt; ``error_rms_ratio_to_exact``.
 * ``wall_time_s``: of this run.
 
-Also written next to the CSV: ``<stem>.md`` (stability check, error and cost per ε) and
-``<stem>.png`` (error and cost against ε per integrator, exact reference dashed).
+Written into ``--out``: ``rnn_timescale.csv`` (the rows), ``rnn_timescale.md`` (stability
+check, error and cost per ε) and ``rnn_timescale.png`` (error and cost against ε per
+integrator, exact reference dashed).
 
-Run: ``python studies/rnn_timescale.py --workers 2 --out results/rnn_timescale.csv``.
+Run: ``python studies/rnn_timescale.py --workers 2 --out results/rnn_timescale``.
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import functools
 import math
@@ -71,10 +71,11 @@ from typing import Any
 import numpy as np
 from rr_toolkit.solvers.rnn import INTEGRATORS, max_stable_step
 
+from rr_toolkit import sweep as runner
 from rr_toolkit.plotting import pyplot
-from rr_toolkit.reporting import failed_runs, markdown_table, write_markdown
-from rr_toolkit.scenarios import load_scenario, run_scenario
-from rr_toolkit.sweep import Sweep, add_study_arguments, empty_row, run_study
+from rr_toolkit.reporting import failed_runs, markdown_table, to_float, write_markdown
+from rr_toolkit.scenarios import Scenario, load_scenario, run_scenario
+from rr_toolkit.simulator import SimulationLog
 
 SCENARIOS = ("circle", "regulation")
 EPSILONS_S = (0.0003, 0.0004, 0.0005, 0.001, 0.002, 0.004, 0.008, 0.016, 0.032)
@@ -184,10 +185,6 @@ def configurations(
     return configs
 
 
-def _nan(value: Any) -> float:
-    return math.nan if value is None else float(value)
-
-
 @functools.lru_cache(maxsize=64)
 def exact_reference(scenario: str, dt_s: float, duration_s: float, seed: int) -> dict[str, Any]:
     """The exact-QP controller on the same closed loop (cached per worker process)."""
@@ -198,46 +195,91 @@ def exact_reference(scenario: str, dt_s: float, duration_s: float, seed: int) ->
     return summary
 
 
+def _measured(summary: dict[str, Any]) -> dict[str, Any]:
+    """The columns every row takes from a run's summary."""
+    names = (
+        "convergence_time_s",
+        "error_rms_last_half_m",
+        "error_max_last_half_m",
+        "max_abs_u_rad_s",
+        "max_box_violation_rad_s",
+        "median_solve_time_us",
+        "median_step_time_us",
+    )
+    return {"cycles_run": int(summary["cycles"]), **{n: to_float(summary[n]) for n in names}}
+
+
+def _exact_columns(config: Config) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The exact reference's summary and the ``exact_*`` columns it gives every row."""
+    ref = exact_reference(config.scenario, config.dt_s, config.duration_s, config.seed)
+    return ref, {
+        "exact_convergence_time_s": to_float(ref["convergence_time_s"]),
+        "exact_error_rms_last_half_m": to_float(ref["error_rms_last_half_m"]),
+        "exact_error_max_last_half_m": to_float(ref["error_max_last_half_m"]),
+    }
+
+
+def _row(config: Config, **values: Any) -> Row:
+    """A row of ``config``'s run with the measured ``values``."""
+    return Row(run_key="", message="", scenario=config.scenario, dt_s=config.dt_s, **values)
+
+
+def _exact_row(config: Config) -> Row:
+    """The reference row: the exact-QP controller on the scenario at ``config.dt_s``."""
+    ref, exact_cols = _exact_columns(config)
+    diverged = bool(ref["diverged"])
+    return _row(
+        config,
+        status="ok",
+        solver="exact",
+        integrator="",
+        epsilon_s=math.nan,
+        steps_per_period=0,
+        step_s=math.nan,
+        h_over_eps=math.nan,
+        bound_h_over_eps=math.nan,
+        bound_step_s=math.nan,
+        predicted="",
+        nonfinite=diverged,
+        integration_diverged=False,
+        lost_track=diverged,
+        diverged=diverged,
+        error_rms_ratio_to_exact=1.0,
+        wall_time_s=ref["wall_s"],
+        **_measured(ref),
+        **exact_cols,
+    )
+
+
+def stability_bound(scenario: Scenario, log: SimulationLog, integrator: str) -> float:
+    """The smallest h/ε bound of ``max_stable_step`` for the Ĵ the network saw.
+
+    Evaluated every ``BOUND_EVERY``-th cycle and at the first (cycle k used â after cycle
+    k − 1's update; cycle 0 used â(0)).
+    """
+    robot = scenario.build_robot()
+    spec = scenario.a_hat0
+    a0 = robot.parameter_set(spec) if isinstance(spec, str) else np.array(spec)
+    bounds = [
+        max_stable_step(
+            robot.jacobian(log.theta[k], a0 if k == 0 else log.a_hat[k - 1]), 1.0, integrator
+        )
+        for k in range(0, log.cycles, BOUND_EVERY)
+    ]
+    return min(bounds) if bounds else math.nan
+
+
+def _predicted(ratio: float, bound: float) -> str:
+    if abs(ratio / bound - 1.0) < MARGINAL_RTOL:
+        return "marginal"
+    return "stable" if ratio < bound else "unstable"
+
+
 def run_one(config: Config) -> Row:
     """Run one configuration (module-level: picklable for worker processes)."""
-    ref = exact_reference(config.scenario, config.dt_s, config.duration_s, config.seed)
-    exact_cols = {
-        "exact_convergence_time_s": _nan(ref["convergence_time_s"]),
-        "exact_error_rms_last_half_m": _nan(ref["error_rms_last_half_m"]),
-        "exact_error_max_last_half_m": _nan(ref["error_max_last_half_m"]),
-    }
     if config.solver == "exact":
-        return Row(
-            run_key="",
-            status="ok",
-            message="",
-            scenario=config.scenario,
-            solver="exact",
-            integrator="",
-            epsilon_s=math.nan,
-            dt_s=config.dt_s,
-            steps_per_period=0,
-            step_s=math.nan,
-            h_over_eps=math.nan,
-            bound_h_over_eps=math.nan,
-            bound_step_s=math.nan,
-            predicted="",
-            nonfinite=bool(ref["diverged"]),
-            integration_diverged=False,
-            lost_track=bool(ref["diverged"]),
-            diverged=bool(ref["diverged"]),
-            cycles_run=int(ref["cycles"]),
-            convergence_time_s=exact_cols["exact_convergence_time_s"],
-            error_rms_last_half_m=exact_cols["exact_error_rms_last_half_m"],
-            error_max_last_half_m=exact_cols["exact_error_max_last_half_m"],
-            max_abs_u_rad_s=_nan(ref["max_abs_u_rad_s"]),
-            max_box_violation_rad_s=_nan(ref["max_box_violation_rad_s"]),
-            median_solve_time_us=_nan(ref["median_solve_time_us"]),
-            median_step_time_us=_nan(ref["median_step_time_us"]),
-            error_rms_ratio_to_exact=1.0,
-            wall_time_s=ref["wall_s"],
-            **exact_cols,
-        )
+        return _exact_row(config)
+    _, exact_cols = _exact_columns(config)
     sc = load_scenario(config.scenario).with_overrides(
         dt_s=config.dt_s,
         duration_s=config.duration_s,
@@ -245,88 +287,56 @@ def run_one(config: Config) -> Row:
         epsilon_s=config.epsilon_s,
     )
     step = config.dt_s / config.steps_per_period
-    settings = {"integrator": config.integrator, "step_s": step}
     start = time.perf_counter()
     with np.errstate(over="ignore", invalid="ignore"):
-        log, summary = run_scenario(sc, "rnn", settings)
+        log, summary = run_scenario(sc, "rnn", {"integrator": config.integrator, "step_s": step})
     wall = time.perf_counter() - start
-    robot = sc.build_robot()
-    # The bound for the Ĵ the network saw: every BOUND_EVERY-th cycle and the first.
-    # (cycle k used â after cycle k − 1's update; cycle 0 used â(0)).
-    a0 = robot.parameter_set(sc.a_hat0) if isinstance(sc.a_hat0, str) else np.array(sc.a_hat0)
-    bounds = [
-        max_stable_step(
-            robot.jacobian(log.theta[k], a0 if k == 0 else log.a_hat[k - 1]),
-            1.0,
-            config.integrator,
-        )
-        for k in range(0, log.cycles, BOUND_EVERY)
-    ]
-    bound = min(bounds) if bounds else math.nan
-    ratio = step / config.epsilon_s
-    if abs(ratio / bound - 1.0) < MARGINAL_RTOL:
-        predicted = "marginal"
-    else:
-        predicted = "stable" if ratio < bound else "unstable"
+    bound = stability_bound(sc, log, config.integrator)
+    measured = _measured(summary)
     norm = log.error_norm()
     nonfinite = bool(summary["diverged"])
-    last_half_max = _nan(summary["error_max_last_half_m"])
-    violation = _nan(summary["max_box_violation_rad_s"])
-    integration_diverged = nonfinite or not violation <= DIVERGED_BOX_VIOLATION_RAD_S
-    lost_track = bool(norm.size > 0 and not last_half_max < float(norm[0]))
-    if integration_diverged:
-        status = "diverged"
-    else:
-        status = "lost_track" if lost_track else "ok"
-    rms = _nan(summary["error_rms_last_half_m"])
+    integration_diverged = nonfinite or not (
+        measured["max_box_violation_rad_s"] <= DIVERGED_BOX_VIOLATION_RAD_S
+    )
+    lost_track = bool(norm.size > 0 and not measured["error_max_last_half_m"] < float(norm[0]))
+    status = "diverged" if integration_diverged else "lost_track" if lost_track else "ok"
     ref_rms = exact_cols["exact_error_rms_last_half_m"]
-    return Row(
-        run_key="",
+    return _row(
+        config,
         status=status,
-        message="",
-        scenario=config.scenario,
         solver="rnn",
         integrator=config.integrator,
         epsilon_s=config.epsilon_s,
-        dt_s=config.dt_s,
         steps_per_period=config.steps_per_period,
         step_s=step,
-        h_over_eps=ratio,
+        h_over_eps=step / config.epsilon_s,
         bound_h_over_eps=bound,
         bound_step_s=bound * config.epsilon_s,
-        predicted=predicted,
+        predicted=_predicted(step / config.epsilon_s, bound),
         nonfinite=nonfinite,
         integration_diverged=integration_diverged,
         lost_track=lost_track,
         diverged=integration_diverged or lost_track,
-        cycles_run=int(summary["cycles"]),
-        convergence_time_s=_nan(summary["convergence_time_s"]),
-        error_rms_last_half_m=rms,
-        error_max_last_half_m=last_half_max,
-        max_abs_u_rad_s=_nan(summary["max_abs_u_rad_s"]),
-        max_box_violation_rad_s=violation,
-        median_solve_time_us=_nan(summary["median_solve_time_us"]),
-        median_step_time_us=_nan(summary["median_step_time_us"]),
-        error_rms_ratio_to_exact=rms / ref_rms if ref_rms > 0 else math.nan,
+        error_rms_ratio_to_exact=(
+            measured["error_rms_last_half_m"] / ref_rms if ref_rms > 0 else math.nan
+        ),
         wall_time_s=wall,
+        **measured,
         **exact_cols,
     )
 
 
 def error_row(config: Config, key: str, message: str) -> Row:
     """The row of a run that raised: status ``error``, the message, measurements empty."""
-    return empty_row(
-        Row,
-        key,
-        message,
-        config,
-        predicted="",
-        nonfinite=False,
-        integration_diverged=False,
-        lost_track=False,
-        diverged=False,
-        cycles_run=0,
-    )
+    values = {
+        "predicted": "",
+        "nonfinite": False,
+        "integration_diverged": False,
+        "lost_track": False,
+        "diverged": False,
+        "cycles_run": 0,
+    }
+    return runner.empty_row(Row, key, message, config, **values)
 
 
 # ------------------------------------------------------------------------------ the writer
@@ -357,10 +367,6 @@ class BestRow:
     median_solve_time_us: float
 
 
-def _float(value: str) -> float:
-    return math.nan if value in ("", "None") else float(value)
-
-
 def stability_table(rows: Sequence[dict[str, str]]) -> list[StabilityRow]:
     """Count measured divergence per integrator × predicted class."""
     table: dict[tuple[str, str], StabilityRow] = {}
@@ -384,19 +390,20 @@ def best_table(rows: Sequence[dict[str, str]]) -> list[BestRow]:
     for row in rows:
         if row["solver"] != "rnn" or row["status"] != "ok":
             continue
-        rms, ref = _float(row["error_rms_last_half_m"]), _float(row["exact_error_rms_last_half_m"])
+        rms = to_float(row["error_rms_last_half_m"])
+        ref = to_float(row["exact_error_rms_last_half_m"])
         if not rms <= 2.0 * max(ref, 1e-6):
             continue
         cand = BestRow(
             row["scenario"],
             row["integrator"],
-            _float(row["epsilon_s"]),
-            _float(row["dt_s"]),
+            to_float(row["epsilon_s"]),
+            to_float(row["dt_s"]),
             int(row["steps_per_period"]),
-            _float(row["h_over_eps"]),
+            to_float(row["h_over_eps"]),
             rms,
             ref,
-            _float(row["median_solve_time_us"]),
+            to_float(row["median_solve_time_us"]),
         )
         key = (cand.scenario, cand.integrator)
         if key not in best or cand.median_solve_time_us < best[key].median_solve_time_us:
@@ -429,13 +436,13 @@ def write_report(out: Path, rows: Sequence[dict[str, str]], duration_s: float) -
             r["epsilon_s"],
             r["dt_s"],
             r["steps_per_period"],
-            _float(r["h_over_eps"]),
+            to_float(r["h_over_eps"]),
             r["predicted"],
             r["status"],
-            _float(r["convergence_time_s"]),
-            _float(r["error_rms_last_half_m"]),
-            _float(r["exact_error_rms_last_half_m"]),
-            _float(r["median_solve_time_us"]),
+            to_float(r["convergence_time_s"]),
+            to_float(r["error_rms_last_half_m"]),
+            to_float(r["exact_error_rms_last_half_m"]),
+            to_float(r["median_solve_time_us"]),
         )
         for r in rows
         if r["solver"] == "rnn" and r["status"] != "error"
@@ -491,30 +498,30 @@ def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
             r
             for r in mine
             if r["solver"] == "rnn"
-            and _float(r["dt_s"]) == BASE_DT_S
+            and to_float(r["dt_s"]) == BASE_DT_S
             and r["steps_per_period"] == "1"
         ]
         for integ in dict.fromkeys(r["integrator"] for r in one_step):
             pts = sorted(
                 (r for r in one_step if r["integrator"] == integ),
-                key=lambda r: _float(r["epsilon_s"]),
+                key=lambda r: to_float(r["epsilon_s"]),
             )
-            eps = [_float(r["epsilon_s"]) for r in pts]
-            err = [_float(r["error_rms_last_half_m"]) for r in pts]
+            eps = [to_float(r["epsilon_s"]) for r in pts]
+            err = [to_float(r["error_rms_last_half_m"]) for r in pts]
             (line,) = axes[0, col].loglog(eps, err, "o-", label=integ)
             bad = [(e, v) for e, v, r in zip(eps, err, pts, strict=True) if r["diverged"] == "True"]
             if bad:
                 axes[0, col].loglog(*zip(*bad, strict=True), "x", color=line.get_color(), ms=10)
             axes[1, col].semilogx(
-                eps, [_float(r["median_solve_time_us"]) for r in pts], "o-", label=integ
+                eps, [to_float(r["median_solve_time_us"]) for r in pts], "o-", label=integ
             )
         for r in mine:
-            if r["solver"] == "exact" and _float(r["dt_s"]) == BASE_DT_S:
+            if r["solver"] == "exact" and to_float(r["dt_s"]) == BASE_DT_S:
                 axes[0, col].axhline(
-                    _float(r["error_rms_last_half_m"]), ls="--", color="k", label="exact QP"
+                    to_float(r["error_rms_last_half_m"]), ls="--", color="k", label="exact QP"
                 )
                 axes[1, col].axhline(
-                    _float(r["median_solve_time_us"]), ls="--", color="k", label="exact QP"
+                    to_float(r["median_solve_time_us"]), ls="--", color="k", label="exact QP"
                 )
         axes[0, col].set_title(f"{scenario}: dt = 1 ms, 1 step/period (x: diverged or lost track)")
         axes[0, col].set_ylabel("RMS ‖e‖, last half [m]")
@@ -528,19 +535,28 @@ def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
     return path
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """CLI: run the sweep into ``--out`` (CSV), then write the Markdown summary and figure."""
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    add_study_arguments(parser, "results/rnn_timescale.csv")
+def build_parser() -> runner.StudyParser:
+    """The study's command line."""
+    parser = runner.StudyParser(prog="rnn_timescale", description=__doc__.split("\n\n")[0])
+    runner.add_study_arguments(parser, "results/rnn_timescale")
     parser.add_argument("--scenarios", nargs="+", help=f"default: {' '.join(SCENARIOS)}")
     parser.add_argument("--integrators", nargs="+", choices=INTEGRATORS)
-    parser.add_argument("--epsilons", nargs="+", type=float, help="ε values [s]")
-    parser.add_argument("--duration", type=float, help=f"run length [s] (default {DURATION_S})")
-    args = parser.parse_args(argv)
+    parser.add_argument("--epsilons", nargs="+", type=runner.positive_float, help="ε values [s]")
+    parser.add_argument(
+        "--duration", type=runner.positive_float, help=f"run length [s] (default {DURATION_S})"
+    )
+    return parser
+
+
+def _run(args: Any) -> int:
     q = args.quick
+    scenarios = args.scenarios or (QUICK_SCENARIOS if q else SCENARIOS)
+    with runner.usage_checks():
+        for name in scenarios:
+            load_scenario(name)  # unknown names fail here, before any run
     duration = args.duration or (QUICK_DURATION_S if q else DURATION_S)
     configs = configurations(
-        args.scenarios or (QUICK_SCENARIOS if q else SCENARIOS),
+        scenarios,
         args.integrators or (QUICK_INTEGRATORS if q else INTEGRATORS),
         args.epsilons or (QUICK_EPSILONS_S if q else EPSILONS_S),
         QUICK_STEPS_PER_PERIOD if q else STEPS_PER_PERIOD,
@@ -548,8 +564,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         duration,
         args.seed,
     )
-    sweep = Sweep(run_one, configs, run_key, Row, error_row)
-    return run_study(sweep, args, partial(write_report, duration_s=duration), plot)
+    sweep = runner.Sweep(run_one, configs, run_key, Row, error_row)
+    return runner.run_study(sweep, args, partial(write_report, duration_s=duration), plot)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the study into ``--out`` (``--help`` lists the flags and the exit status)."""
+    return runner.study_main(build_parser(), argv, _run)
 
 
 if __name__ == "__main__":

@@ -61,16 +61,15 @@ Columns (one row per case × σ × seed × solver × adaptation; ``_s`` seconds,
   see above.
 * ``median_solve_time_us``: median solver time per control period; ``wall_time_s`` of the run.
 
-Also written next to the CSV: ``<stem>.md`` (medians per solver × adaptation × σ) and
-``<stem>.png`` (final error, convergence time, the identifiable-part ratio and the fallback
-count against σ).
+Written into ``--out``: ``robustness.csv`` (the rows), ``robustness.md`` (medians per solver ×
+adaptation × σ) and ``robustness.png`` (final error, convergence time, the identifiable-part
+ratio and the fallback count against σ).
 
-Run: ``python studies/robustness.py --workers 2 --out results/robustness.csv``.
+Run: ``python studies/robustness.py --workers 2 --out results/robustness``.
 """
 
 from __future__ import annotations
 
-import argparse
 import math
 import time
 from collections.abc import Iterator, Sequence
@@ -81,12 +80,13 @@ from typing import Any
 
 import numpy as np
 
+from rr_toolkit import sweep as runner
 from rr_toolkit.plotting import pyplot
-from rr_toolkit.reporting import failed_runs, markdown_table, write_markdown
+from rr_toolkit.reporting import failed_runs, markdown_table, to_float, write_markdown
 from rr_toolkit.robot import load_robot
 from rr_toolkit.scenarios import load_scenario, run_scenario
 from rr_toolkit.simulator import SimulationLog
-from rr_toolkit.sweep import Sweep, add_study_arguments, empty_row, run_study
+from rr_toolkit.solver import get_solver
 
 DEFAULT_SOLVERS = ("exact", "rnn", "osqp", "proxsuite", "qpsolvers:daqp", "jmpi", "dls")
 QUICK_SOLVERS = ("exact", "rnn", "jmpi")
@@ -194,10 +194,6 @@ def identifiable_projector(log: SimulationLog, regressor: Any) -> tuple[np.ndarr
     return basis.T @ basis, int(basis.shape[0])
 
 
-def _nan(value: Any) -> float:
-    return math.nan if value is None else float(value)
-
-
 def run_one(config: Config) -> Row:
     """Run one configuration and measure it (module-level: picklable for worker processes)."""
     robot = load_robot(config.robot)
@@ -239,35 +235,32 @@ def run_one(config: Config) -> Row:
         duration_s=config.duration_s,
         a_err_initial_m=float(np.linalg.norm(a0 - a_true)),
         a_err_final_m=float(np.linalg.norm(a_final - a_true)),
-        convergence_time_s=_nan(conv),
+        convergence_time_s=to_float(conv),
         converged=conv is not None and not summary["diverged"],
         final_error_m=float(norm[-1]) if norm.size else math.nan,
         error_rms_m=float(np.sqrt(np.mean(norm**2))) if norm.size else math.nan,
-        error_rms_last_half_m=_nan(summary["error_rms_last_half_m"]),
-        error_max_last_half_m=_nan(summary["error_max_last_half_m"]),
+        error_rms_last_half_m=to_float(summary["error_rms_last_half_m"]),
+        error_max_last_half_m=to_float(summary["error_max_last_half_m"]),
         fallback_count=int(summary["fallback_count"]),
-        max_box_violation_rad_s=_nan(summary["max_box_violation_rad_s"]),
+        max_box_violation_rad_s=to_float(summary["max_box_violation_rad_s"]),
         identifiable_rank=rank,
         a_err_proj_initial_m=proj0,
         a_err_proj_final_m=proj_t,
         moved_toward_a=proj_t < proj0,
-        median_solve_time_us=_nan(summary["median_solve_time_us"]),
+        median_solve_time_us=to_float(summary["median_solve_time_us"]),
         wall_time_s=wall,
     )
 
 
 def error_row(config: Config, key: str, message: str) -> Row:
     """The row of a run that raised: status ``error``, the message, measurements empty."""
-    return empty_row(
-        Row,
-        key,
-        message,
-        config,
-        converged=False,
-        fallback_count=0,
-        identifiable_rank=0,
-        moved_toward_a=False,
-    )
+    values = {
+        "converged": False,
+        "fallback_count": 0,
+        "identifiable_rank": 0,
+        "moved_toward_a": False,
+    }
+    return runner.empty_row(Row, key, message, config, **values)
 
 
 # ------------------------------------------------------------------------------ the writer
@@ -290,10 +283,6 @@ class SummaryRow:
     median_proj_ratio: float
 
 
-def _float(value: str) -> float:
-    return math.nan if value in ("", "None") else float(value)
-
-
 def _median(values: list[float]) -> float:
     finite = [v for v in values if not math.isnan(v)]
     return float(np.median(finite)) if finite else math.nan
@@ -308,9 +297,9 @@ def summarise(rows: Sequence[dict[str, str]]) -> Iterator[SummaryRow]:
     for (case, sigma, solver, adapt), members in groups.items():
         ok = [r for r in members if r["status"] != "error"]
         ratios = [
-            _float(r["a_err_proj_final_m"]) / _float(r["a_err_proj_initial_m"])
+            to_float(r["a_err_proj_final_m"]) / to_float(r["a_err_proj_initial_m"])
             for r in ok
-            if _float(r["a_err_proj_initial_m"]) > 0
+            if to_float(r["a_err_proj_initial_m"]) > 0
         ]
         yield SummaryRow(
             case=case,
@@ -319,12 +308,14 @@ def summarise(rows: Sequence[dict[str, str]]) -> Iterator[SummaryRow]:
             adapt=adapt == "True",
             runs=len(members),
             converged_fraction=sum(r["converged"] == "True" for r in ok) / max(1, len(members)),
-            median_convergence_time_s=_median([_float(r["convergence_time_s"]) for r in ok]),
-            median_final_error_m=_median([_float(r["final_error_m"]) for r in ok]),
-            median_error_rms_last_half_m=_median([_float(r["error_rms_last_half_m"]) for r in ok]),
-            median_fallback_count=_median([_float(r["fallback_count"]) for r in ok]),
+            median_convergence_time_s=_median([to_float(r["convergence_time_s"]) for r in ok]),
+            median_final_error_m=_median([to_float(r["final_error_m"]) for r in ok]),
+            median_error_rms_last_half_m=_median(
+                [to_float(r["error_rms_last_half_m"]) for r in ok]
+            ),
+            median_fallback_count=_median([to_float(r["fallback_count"]) for r in ok]),
             max_box_violation_rad_s=max(
-                (_float(r["max_box_violation_rad_s"]) for r in ok), default=math.nan
+                (to_float(r["max_box_violation_rad_s"]) for r in ok), default=math.nan
             ),
             moved_toward_a_fraction=sum(r["moved_toward_a"] == "True" for r in ok)
             / max(1, len(ok)),
@@ -339,7 +330,9 @@ def write_report(out: Path, rows: Sequence[dict[str, str]], duration_s: float) -
     adaptive = [
         r
         for r in rows
-        if r["adapt"] == "True" and r["status"] != "error" and _float(r["a_err_proj_initial_m"]) > 0
+        if r["adapt"] == "True"
+        and r["status"] != "error"
+        and to_float(r["a_err_proj_initial_m"]) > 0
     ]
     lines = [
         "# Robustness: each controller as the model gets worse",
@@ -411,26 +404,45 @@ def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
     return path
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """CLI: run the sweep into ``--out`` (CSV), then write the Markdown summary and figure."""
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    add_study_arguments(parser, "results/robustness.csv")
+def build_parser() -> runner.StudyParser:
+    """The study's command line."""
+    parser = runner.StudyParser(prog="robustness", description=__doc__.split("\n\n")[0])
+    runner.add_study_arguments(parser, "results/robustness")
     parser.add_argument("--solvers", nargs="+", help=f"default: {' '.join(DEFAULT_SOLVERS)}")
     parser.add_argument(
-        "--sigmas-mm", nargs="+", type=float, help="σ values [mm] (default 0 2 5 10 20)"
+        "--sigmas-mm",
+        nargs="+",
+        type=runner.non_negative_float,
+        help="σ values [mm] (default 0 2 5 10 20)",
     )
-    parser.add_argument("--seeds", type=int, help=f"seeds per σ > 0 (default {SEEDS})")
-    parser.add_argument("--duration", type=float, help=f"run length [s] (default {DURATION_S})")
+    parser.add_argument(
+        "--seeds", type=runner.positive_int, help=f"seeds per σ > 0 (default {SEEDS})"
+    )
+    parser.add_argument(
+        "--duration", type=runner.positive_float, help=f"run length [s] (default {DURATION_S})"
+    )
     parser.add_argument("--scenario", default="regulation", help="built-in scenario (regulation)")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def _run(args: Any) -> int:
     quick = args.quick
-    solvers = args.solvers or (QUICK_SOLVERS if quick else DEFAULT_SOLVERS)
+    with runner.usage_checks():
+        solvers = args.solvers or (QUICK_SOLVERS if quick else DEFAULT_SOLVERS)
+        for name in solvers:
+            get_solver(name)  # unknown or not installed: fails here, before any run
+        load_scenario(args.scenario)
     sigmas = [s * 1e-3 for s in (args.sigmas_mm or (QUICK_SIGMAS_MM if quick else SIGMAS_MM))]
     seeds = args.seeds or (1 if quick else SEEDS)
     duration = args.duration or (QUICK_DURATION_S if quick else DURATION_S)
     configs = configurations(solvers, sigmas, seeds, args.seed, duration, args.scenario)
-    sweep = Sweep(run_one, configs, run_key, Row, error_row)
-    return run_study(sweep, args, partial(write_report, duration_s=duration), plot)
+    sweep = runner.Sweep(run_one, configs, run_key, Row, error_row)
+    return runner.run_study(sweep, args, partial(write_report, duration_s=duration), plot)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the study into ``--out`` (``--help`` lists the flags and the exit status)."""
+    return runner.study_main(build_parser(), argv, _run)
 
 
 if __name__ == "__main__":

@@ -95,7 +95,6 @@ Run: ``python studies/solver_comparison.py --out results/solver_comparison --wor
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import math
@@ -107,13 +106,14 @@ from typing import Any
 
 import numpy as np
 
+from rr_toolkit import sweep as runner
 from rr_toolkit.errors import InvalidInputError
+from rr_toolkit.plotting import pyplot
 from rr_toolkit.recording import RecordedQP, load_records, record_qps, save_records
-from rr_toolkit.reporting import markdown_table
+from rr_toolkit.reporting import markdown_table, to_float, write_text_atomic
 from rr_toolkit.result import Status
 from rr_toolkit.scenarios import Scenario, load_scenario
 from rr_toolkit.solver import available_solvers, get_solver, solver_class
-from rr_toolkit.sweep import Sweep, add_study_arguments, empty_row, run_sweep
 
 __all__ = [
     "ComparisonRow",
@@ -274,17 +274,14 @@ class ComparisonRow:
 
 def error_row(config: Config, key: str, message: str) -> ComparisonRow:
     """The row of a configuration that raised: its labels, the message, NaN statistics."""
-    return empty_row(
-        ComparisonRow,
-        key,
-        message,
-        config,
-        settings=";".join(f"{k}={v}" for k, v in config.settings),
-        problems=0,
-        infeasible_problems=0,
-        infeasible_reported=0,
-        nonfinite_u=0,
-    )
+    values = {
+        "settings": ";".join(f"{k}={v}" for k, v in config.settings),
+        "problems": 0,
+        "infeasible_problems": 0,
+        "infeasible_reported": 0,
+        "nonfinite_u": 0,
+    }
+    return runner.empty_row(ComparisonRow, key, message, config, **values)
 
 
 # ------------------------------------------------------------------------- configurations
@@ -416,19 +413,50 @@ def _nanmax(values: list[float]) -> float:
     return max(finite) if finite else math.nan
 
 
-def replay(config: Config) -> ComparisonRow:
-    """Solve every recorded QP with one configuration and summarise (the sweep's function)."""
-    wall = time.perf_counter()
+@dataclass
+class Answers:
+    """What one configuration's solver returned on the recorded QPs (feasible ones only)."""
+
+    found: list[bool] = dataclasses.field(default_factory=list)
+    times_us: list[float] = dataclasses.field(default_factory=list)
+    iterations: list[float] = dataclasses.field(default_factory=list)
+    dist: list[float] = dataclasses.field(default_factory=list)
+    eq: list[float] = dataclasses.field(default_factory=list)
+    box: list[float] = dataclasses.field(default_factory=list)
+    residuals: list[tuple[float, float, float]] = dataclasses.field(default_factory=list)
+    infeasible: int = 0
+    reported: int = 0
+    nonfinite: int = 0
+
+    def add(self, config: Config, qp: Any, result: Any, star: np.ndarray | None) -> None:
+        """Check one answer against u* and the QP's own residuals (module docstring)."""
+        if star is None:
+            self.infeasible += 1
+            self.reported += result.status is Status.INFEASIBLE
+            return
+        self.found.append(result.status is Status.OPTIMAL)
+        self.times_us.append(result.solve_time_us / config.periods_per_solve)
+        self.iterations.append(float(result.iterations))
+        u = result.u
+        if not np.all(np.isfinite(u)):
+            self.nonfinite += 1
+            self.residuals.append((math.nan, math.nan, math.nan))
+            return
+        self.dist.append(float(np.max(np.abs(u - star))))
+        self.eq.append(qp.equality_residual(u))
+        self.box.append(qp.box_violation(u))
+        if result.lam is not None and np.all(np.isfinite(result.lam)):
+            dual = qp.dual_residual(u, result.lam, result.z_box)
+            gap = qp.duality_gap(u, result.lam, result.z_box)
+        else:
+            dual = gap = math.nan
+        self.residuals.append((qp.primal_residual(u), dual, gap))
+
+
+def _solve_all(config: Config, solver: Any) -> Answers:
+    """Every ``stride``-th recorded QP through ``solver``, cold or warm as configured."""
     records, stars = _load(config.data)
-    solver = get_solver(config.solver, **dict(config.settings))
-    infeasible = reported = nonfinite = 0
-    found: list[bool] = []
-    times: list[float] = []
-    iterations: list[float] = []
-    dist: list[float] = []
-    eq: list[float] = []
-    box: list[float] = []
-    residuals: list[tuple[float, float, float]] = []
+    answers = Answers()
     previous = None
     sequence = None
     for record, star in list(zip(records, stars, strict=True))[:: config.stride]:
@@ -436,34 +464,24 @@ def replay(config: Config) -> ComparisonRow:
             solver.reset()
             previous = None
         sequence = (record.scenario, record.robot)
-        qp = record.qp
-        result = solver.solve(qp, previous if config.explicit_warm else None)
+        result = solver.solve(record.qp, previous if config.explicit_warm else None)
         previous = result
-        if star is None:
-            infeasible += 1
-            reported += result.status is Status.INFEASIBLE
-            continue
-        found.append(result.status is Status.OPTIMAL)
-        times.append(result.solve_time_us / config.periods_per_solve)
-        iterations.append(float(result.iterations))
-        u = result.u
-        if not np.all(np.isfinite(u)):
-            nonfinite += 1
-            residuals.append((math.nan, math.nan, math.nan))
-            continue
-        dist.append(float(np.max(np.abs(u - star))))
-        eq.append(qp.equality_residual(u))
-        box.append(qp.box_violation(u))
-        if result.lam is not None and np.all(np.isfinite(result.lam)):
-            dual = qp.dual_residual(u, result.lam, result.z_box)
-            gap = qp.duality_gap(u, result.lam, result.z_box)
-        else:
-            dual = gap = math.nan
-        residuals.append((qp.primal_residual(u), dual, gap))
-    found_a = np.array(found, dtype=bool)
-    res_a = np.array(residuals, dtype=float).reshape(-1, 3)
-    time_a = np.array(times, dtype=float)
-    charged = np.where(found_a, time_a, TIME_LIMIT_US)
+        answers.add(config, record.qp, result, star)
+    return answers
+
+
+def _median(values: list[float]) -> float:
+    return float(np.median(values)) if values else math.nan
+
+
+def replay(config: Config) -> ComparisonRow:
+    """Solve every recorded QP with one configuration and summarise (the sweep's function)."""
+    wall = time.perf_counter()
+    solver = get_solver(config.solver, **dict(config.settings))
+    answers = _solve_all(config, solver)
+    found = np.array(answers.found, dtype=bool)
+    res = np.array(answers.residuals, dtype=float).reshape(-1, 3)
+    times = np.array(answers.times_us, dtype=float)
     return ComparisonRow(
         run_key=config.key,
         status="ok",
@@ -476,27 +494,27 @@ def replay(config: Config) -> ComparisonRow:
         tolerance=config.tolerance,
         warm_start=config.warm_start,
         problems=len(found),
-        infeasible_problems=infeasible,
-        infeasible_reported=reported,
+        infeasible_problems=answers.infeasible,
+        infeasible_reported=answers.reported,
         stride=config.stride,
         periods_per_solve=config.periods_per_solve,
-        optimal_rate=float(np.mean(found_a)) if found else math.nan,
-        success_rate=_success(found_a, res_a, config.tolerance),
-        success_rate_low=_success(found_a, res_a, TIERS["low"]),
-        success_rate_mid=_success(found_a, res_a, TIERS["mid"]),
-        success_rate_high=_success(found_a, res_a, TIERS["high"]),
-        median_solve_time_us=float(np.median(time_a)) if times else math.nan,
-        p95_solve_time_us=float(np.percentile(time_a, 95)) if times else math.nan,
-        shgeom_time_us=shgeom(charged),
-        median_dist_to_exact_rad_s=float(np.median(dist)) if dist else math.nan,
-        max_dist_to_exact_rad_s=max(dist) if dist else math.nan,
-        max_equality_residual_m_s=max(eq) if eq else math.nan,
-        max_box_violation_rad_s=max(box) if box else math.nan,
-        max_primal_residual=_nanmax(res_a[:, 0].tolist()),
-        max_dual_residual=_nanmax(res_a[:, 1].tolist()),
-        max_duality_gap=_nanmax(res_a[:, 2].tolist()),
-        nonfinite_u=nonfinite,
-        median_iterations=float(np.median(iterations)) if iterations else math.nan,
+        optimal_rate=float(np.mean(found)) if found.size else math.nan,
+        success_rate=_success(found, res, config.tolerance),
+        success_rate_low=_success(found, res, TIERS["low"]),
+        success_rate_mid=_success(found, res, TIERS["mid"]),
+        success_rate_high=_success(found, res, TIERS["high"]),
+        median_solve_time_us=_median(answers.times_us),
+        p95_solve_time_us=float(np.percentile(times, 95)) if times.size else math.nan,
+        shgeom_time_us=shgeom(np.where(found, times, TIME_LIMIT_US)),
+        median_dist_to_exact_rad_s=_median(answers.dist),
+        max_dist_to_exact_rad_s=_nanmax(answers.dist),
+        max_equality_residual_m_s=_nanmax(answers.eq),
+        max_box_violation_rad_s=_nanmax(answers.box),
+        max_primal_residual=_nanmax(res[:, 0].tolist()),
+        max_dual_residual=_nanmax(res[:, 1].tolist()),
+        max_duality_gap=_nanmax(res[:, 2].tolist()),
+        nonfinite_u=answers.nonfinite,
+        median_iterations=_median(answers.iterations),
         wall_time_s=time.perf_counter() - wall,
     )
 
@@ -551,11 +569,6 @@ class RankRow:
     median_iterations: float
 
 
-def _float(row: dict[str, str], key: str) -> float:
-    text = row.get(key, "")
-    return float(text) if text not in ("", None) else math.nan
-
-
 def ranking(rows: Sequence[dict[str, str]], tier: str) -> tuple[list[RankRow], list[str]]:
     """Rows that succeed on every feasible QP at ``tier`` (run there or at defaults), by time.
 
@@ -564,8 +577,8 @@ def ranking(rows: Sequence[dict[str, str]], tier: str) -> tuple[list[RankRow], l
     key = f"success_rate_{tier}"
     candidates = [r for r in rows if r["status"] == "ok" and r["tier"] in (tier, "default")]
     ranked = sorted(
-        (r for r in candidates if _float(r, key) >= 1.0),
-        key=lambda r: _float(r, "shgeom_time_us"),
+        (r for r in candidates if to_float(r[key]) >= 1.0),
+        key=lambda r: to_float(r["shgeom_time_us"]),
     )
     out = [
         RankRow(
@@ -573,19 +586,19 @@ def ranking(rows: Sequence[dict[str, str]], tier: str) -> tuple[list[RankRow], l
             r["label"],
             r["tier"],
             "warm" if r["warm_start"] == "True" else "cold",
-            _float(r, "shgeom_time_us"),
-            _float(r, "median_solve_time_us"),
-            _float(r, "p95_solve_time_us"),
-            _float(r, "max_dist_to_exact_rad_s"),
-            _float(r, "median_iterations"),
+            to_float(r["shgeom_time_us"]),
+            to_float(r["median_solve_time_us"]),
+            to_float(r["p95_solve_time_us"]),
+            to_float(r["max_dist_to_exact_rad_s"]),
+            to_float(r["median_iterations"]),
         )
         for i, r in enumerate(ranked)
     ]
     failed = [
         f"{r['label']} ({r['tier']}, {'warm' if r['warm_start'] == 'True' else 'cold'}): "
-        f"{100 * _float(r, key):.1f} %"
+        f"{100 * to_float(r[key]):.1f} %"
         for r in candidates
-        if not _float(r, key) >= 1.0
+        if not to_float(r[key]) >= 1.0
     ]
     return out, failed
 
@@ -611,10 +624,10 @@ def write_summary(path: Path, rows: Sequence[dict[str, str]], header: Sequence[s
         lines += [
             "## The RNN in track use (the chapter's controller)",
             "",
-            f"Per control period: median {_float(r, 'median_solve_time_us'):.1f} µs, p95 "
-            f"{_float(r, 'p95_solve_time_us'):.1f} µs; lag behind u*: median "
-            f"{_float(r, 'median_dist_to_exact_rad_s'):.2e} rad/s, max "
-            f"{_float(r, 'max_dist_to_exact_rad_s'):.2e} rad/s (state carried through each "
+            f"Per control period: median {to_float(r['median_solve_time_us']):.1f} µs, p95 "
+            f"{to_float(r['p95_solve_time_us']):.1f} µs; lag behind u*: median "
+            f"{to_float(r['median_dist_to_exact_rad_s']):.2e} rad/s, max "
+            f"{to_float(r['max_dist_to_exact_rad_s']):.2e} rad/s (state carried through each "
             f"run, {r['periods_per_solve']} periods integrated per recorded QP).",
             "",
         ]
@@ -625,21 +638,17 @@ def write_summary(path: Path, rows: Sequence[dict[str, str]], header: Sequence[s
         lines.append("")
     lines += ["## Settings", "", "| run_key | settings |", "|---|---|"]
     lines += [f"| {r['run_key']} | {r['settings']} |" for r in rows]
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    return path
+    return write_text_atomic(path, "\n".join(lines) + "\n")
 
 
-def write_figure(path: Path, rows: Sequence[dict[str, str]]) -> Path | None:
+def write_figure(path: Path, rows: Sequence[dict[str, str]]) -> Path:
     """Median solve time against max ‖u − u*‖∞, one marker per configuration."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     markers = {"low": "o", "mid": "s", "high": "^", "default": "D"}
     fig, ax = plt.subplots(figsize=(9, 6))
     for r in rows:
-        x, y = _float(r, "median_solve_time_us"), _float(r, "max_dist_to_exact_rad_s")
+        x, y = to_float(r["median_solve_time_us"]), to_float(r["max_dist_to_exact_rad_s"])
         if r["status"] != "ok" or not (x > 0) or math.isnan(y):
             continue
         y = max(y, 1e-17)
@@ -649,7 +658,7 @@ def write_figure(path: Path, rows: Sequence[dict[str, str]]) -> Path | None:
             y,
             marker=markers.get(r["tier"], "x"),
             facecolors="C0" if warm else "none",
-            edgecolors="C0" if _float(r, "success_rate") >= 1.0 else "C3",
+            edgecolors="C0" if to_float(r["success_rate"]) >= 1.0 else "C3",
         )
         ax.annotate(r["label"].replace("qpsolvers:", "qs:"), (x, y), fontsize=6, alpha=0.7)
     ax.set_xscale("log")
@@ -669,83 +678,92 @@ def write_figure(path: Path, rows: Sequence[dict[str, str]]) -> Path | None:
 
 
 # ---------------------------------------------------------------------------------- main
-def _paths(out: Path) -> tuple[Path, Path]:
-    """``(folder, csv)``: ``--out`` is a folder, or a ``.csv`` path inside one."""
-    if out.suffix == ".csv":
-        return out.parent, out
-    return out, out / "solver_comparison.csv"
-
-
 def iter_solvers(requested: Sequence[str] | None) -> Iterator[str]:
-    """The requested solvers (validated), or every available one."""
-    names = list(requested) if requested else available_solvers()
-    for name in names:
-        solver_class(name)  # unknown names fail here, before anything runs
+    """The requested solvers (each checked: unknown or not installed fails), or every one."""
+    if not requested:
+        yield from available_solvers()
+        return
+    for name in dict.fromkeys(requested):
+        get_solver(name)  # unknown or not installed: fails here, before anything runs
         yield name
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser() -> runner.StudyParser:
     """The study's command line."""
-    parser = argparse.ArgumentParser(
+    parser = runner.StudyParser(
+        prog="solver_comparison",
         description="Record the control loop's QPs (chapter scenarios on the JACO2 and a Panda "
         "run), replay them for every solver cold and warm-started at qpbenchmark's tolerance "
-        "tiers, and rank the solvers. Writes OUT/solver_comparison.{csv,md,png} and OUT/qps/."
+        "tiers, and rank the solvers. Writes OUT/solver_comparison.{csv,md,png} and OUT/qps/.",
     )
-    add_study_arguments(parser, "results/solver_comparison")
+    runner.add_study_arguments(parser, "results/solver_comparison")
     parser.add_argument(
         "--solvers", nargs="+", help="solver names to compare (default: every available)"
     )
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the study; returns 0."""
-    args = build_parser().parse_args(argv)
-    start = time.perf_counter()
-    folder, csv_path = _paths(Path(args.out))
-    solvers = list(iter_solvers(args.solvers))
-    runs = scenarios(args.seed, args.quick)
+def prepare_qps(
+    folder: Path, runs: Sequence[Scenario], recipe: dict[str, Any], resume: bool
+) -> None:
+    """Record the QPs into ``folder/qps`` (``resume``: reuse them if their recipe matches)."""
     data = folder / "qps"
-    every = EVERY_QUICK if args.quick else EVERY
-    recipe = {"seed": args.seed, "quick": args.quick, "every": every}
     recipe_path = data / "recipe.json"
-    if args.resume and (data / "reference.npz").exists():
+    if resume and (data / "reference.npz").exists():
         found = json.loads(recipe_path.read_text()) if recipe_path.exists() else None
         if found != recipe:
-            raise InvalidInputError(
+            raise runner.UsageError(
                 f"cannot resume: {data} holds QPs recorded with {found}, this run asks for "
                 f"{recipe}; rerun without --resume or use another --out"
             )
     else:
-        record(data, runs, every)
-        recipe_path.write_text(json.dumps(recipe))
+        record(data, runs, int(recipe["every"]))
+        write_text_atomic(recipe_path, json.dumps(recipe))
     _LOADED.pop(str(data), None)
-    configs = configurations(solvers, data, every, runs[0].dt_s, runs[0].epsilon_s, args.quick)
-    sweep = Sweep(replay, configs, lambda c: c.key, ComparisonRow, error_row)
-    rows = run_sweep(
-        sweep,
-        csv_path,
-        workers=args.workers,
-        scheduler=args.scheduler,
-        resume=args.resume,
-        progress=not args.no_progress,
-    )
-    wall = time.perf_counter() - start
-    records = load_records(data / "recorded_qps.npz")
+
+
+def _summary_header(folder: Path, every: int, configs: int, args: Any, start: float) -> list[str]:
+    records = load_records(folder / "qps" / "recorded_qps.npz")
     counts: dict[str, int] = {}
     for r in records:
         counts[r.scenario] = counts.get(r.scenario, 0) + 1
-    header = [
+    return [
         f"{len(records)} QPs recorded every {every} control periods along "
         + ", ".join(f"{name} ({k})" for name, k in counts.items())
-        + f"{' (--quick)' if args.quick else ''}; {len(configs)} configurations; "
-        f"wall time {wall:.1f} s with {args.workers} worker(s). Columns: see the module "
-        "docstring of studies/solver_comparison.py.",
+        + f"{' (--quick)' if args.quick else ''}; {configs} configurations; "
+        f"wall time {time.perf_counter() - start:.1f} s with {args.workers} worker(s). Columns: "
+        "see the module docstring of studies/solver_comparison.py.",
     ]
-    write_summary(folder / "solver_comparison.md", rows, header)
-    write_figure(folder / "solver_comparison.png", rows)
-    print(f"solver_comparison: {len(rows)} rows in {csv_path} ({wall:.1f} s)")
-    return 0
+
+
+def _run(args: Any) -> int:
+    start = time.perf_counter()
+    with runner.usage_checks():
+        solvers = list(iter_solvers(args.solvers))
+    folder = Path(args.out)
+    runs = scenarios(args.seed, args.quick)
+    every = EVERY_QUICK if args.quick else EVERY
+    recipe = {"seed": args.seed, "quick": args.quick, "every": every}
+    data = folder / "qps"
+    configs = configurations(solvers, data, every, runs[0].dt_s, runs[0].epsilon_s, args.quick)
+    sweep = runner.Sweep(replay, configs, lambda c: c.key, ComparisonRow, error_row)
+
+    def report(results: Path, rows: list[dict[str, str]]) -> Path:
+        header = _summary_header(folder, every, len(configs), args, start)
+        return write_summary(results.with_suffix(".md"), rows, header)
+
+    return runner.run_study(
+        sweep,
+        args,
+        report,
+        lambda results, rows: write_figure(results.with_suffix(".png"), rows),
+        prepare=lambda out: prepare_qps(out, runs, recipe, args.resume),
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the study into ``--out`` (``--help`` lists the flags and the exit status)."""
+    return runner.study_main(build_parser(), argv, _run)
 
 
 if __name__ == "__main__":

@@ -1,36 +1,91 @@
-"""The main job in miniature: summary/claims CSVs, per-run CSVs, report, error rows."""
+"""The main job in miniature: summary/claims CSVs, per-run CSVs, a report true to its run."""
 
 from __future__ import annotations
 
 import csv
-import dataclasses
+from pathlib import Path
 
+import pytest
 from rr_toolkit.studies import reproduce_chapter as study
+from rr_toolkit.studies.chapter_report import EXPLANATIONS
+
+from rr_toolkit.sweep import Sweep
 
 
-def read(path):
+def read(path: Path) -> list[dict[str, str]]:
     with path.open() as handle:
         return list(csv.DictReader(handle))
 
 
-def test_reproduce_writes_every_table(tmp_path) -> None:
-    argv = ["--out", str(tmp_path), "--duration", "0.6", "--solvers", "exact", "rnn", "nope"]
-    assert study.main(argv) == 0
-    rows = read(tmp_path / "summary.csv")
-    assert list(rows[0]) == [f.name for f in dataclasses.fields(study.SummaryRow)]
-    assert len(rows) == 3 * 3  # scenarios × solvers, the failing one included
-    failed = [r for r in rows if r["solver"] == "nope"]
-    assert {r["status"] for r in failed} == {"error"}
-    assert all("unknown solver 'nope'" in r["message"] for r in failed)
+@pytest.fixture(scope="module")
+def short(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Two solvers, 0.3 s (not the chapter's 20 s), a noise level and seed of its own."""
+    out = tmp_path_factory.mktemp("reproduce")
+    argv = ["--out", str(out), "--duration", "0.3", "--solvers", "exact", "rnn", "--seed", "3"]
+    assert study.main([*argv, "--noise", "1e-4", "--csv-every", "7", "--no-progress"]) == 0
+    return out
+
+
+def test_reproduce_writes_every_table(short: Path) -> None:
+    rows = read(short / "summary.csv")
+    sweep = Sweep(study.run_one, [], study.run_key, study.SummaryRow, study.error_row)
+    assert list(rows[0]) == sweep.columns
+    assert len(rows) == 3 * 2  # scenarios × solvers
+    assert {r["status"] for r in rows} == {"ok"}
     exact = {r["scenario"]: r for r in rows if r["solver"] == "exact"}
     assert float(exact["regulation"]["max_box_violation_rad_s"]) == 0.0
     assert int(exact["regulation"]["fallback_count"]) > 0  # the start is infeasible
-    claims = read(tmp_path / "claims.csv")
+    claims = read(short / "claims.csv")
     assert {c["verdict"] for c in claims} <= {"agrees", "disagrees"}
-    assert any(c["claim"].startswith("square: corner") for c in claims)
+    assert {c["claim_id"] for c in claims} == set(EXPLANATIONS)  # every kind has its why
     for row in rows:
-        if row["status"] == "ok":
-            assert (tmp_path / row["csv"]).is_file()
-    report = (tmp_path / "report.md").read_text()
+        cycles = read(short / row["csv"])
+        assert len(cycles) == -(-int(row["cycles"]) // 7)  # --csv-every 7 honoured
+    report = (short / "report.md").read_text()
     assert "## Claims" in report and "![regulation]" in report
-    assert "nope" in report  # the failed runs are listed, not lost
+
+
+def test_report_setup_is_the_runs(short: Path) -> None:
+    report = (short / "report.md").read_text()
+    setup = report.split("\n\n")[1]
+    assert "duration 0.3 s" in setup and "20 s" not in setup
+    assert "solvers exact, rnn" in setup
+    assert "seed 3" in setup
+    assert "noise σ = 0.0001 m" in setup
+    assert "every 7th cycle" in setup
+    assert "rk4" in setup  # the RNN's integrator, read from its settings
+    for row in read(short / "summary.csv"):
+        assert float(row["duration_s"]) == 0.3 and row["seed"] == "3"
+
+
+def test_resume_adds_nothing_and_keeps_the_rows(short: Path) -> None:
+    before = (short / "summary.csv").read_bytes()
+    argv = ["--out", str(short), "--duration", "0.3", "--solvers", "exact", "rnn", "--seed", "3"]
+    assert study.main([*argv, "--noise", "1e-4", "--resume", "--no-figures"]) == 0
+    assert (short / "summary.csv").read_bytes() == before
+
+
+@pytest.mark.parametrize(
+    ("argv", "named"),
+    [
+        (["--solvers", "nosuch"], "unknown solver 'nosuch'"),
+        (["--workers", "0"], "--workers"),
+        (["--duration", "-1"], "--duration"),
+        (["--duration", "nan"], "--duration"),
+        (["--scenarios", "nosuch"], "unknown scenario 'nosuch'"),
+        (["--csv-every", "0"], "--csv-every"),
+        (["--seed", "-1"], "--seed"),
+        (["--resume", "--overwrite"], "exclude each other"),
+        (["--wor", "2"], "unrecognized arguments"),  # no abbreviated flags
+    ],
+)
+def test_usage_errors_exit_2_before_any_work(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], argv: list[str], named: str
+) -> None:
+    out = tmp_path / "never"
+    assert study.main(["--out", str(out), *argv]) == 2
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1 and named in lines[0], captured.err
+    assert captured.out == ""
+    assert not out.exists()

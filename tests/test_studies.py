@@ -23,8 +23,9 @@ Rows = list[dict[str, str]]
 
 
 def _run(module, tmp_path_factory: pytest.TempPathFactory, name: str, *extra: str) -> Rows:
-    out: Path = tmp_path_factory.mktemp(name) / f"{name}.csv"
-    assert module.main(["--quick", "--no-progress", "--out", str(out), *extra]) == 0
+    folder: Path = tmp_path_factory.mktemp(name)
+    assert module.main(["--quick", "--no-progress", "--out", str(folder), *extra]) == 0
+    out = folder / f"{name}.csv"
     assert out.with_suffix(".md").read_text(encoding="utf-8").startswith("# ")
     assert out.with_suffix(".png").stat().st_size > 1000
     return read_rows(out)

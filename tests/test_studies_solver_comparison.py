@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 from rr_toolkit.studies import solver_comparison as study
 
-from rr_toolkit.errors import InvalidInputError, UnknownNameError
 from rr_toolkit.recording import load_records
 from rr_toolkit.solver import available_solvers
 
@@ -140,22 +139,30 @@ def test_shgeom_is_qpbenchmarks_formula() -> None:
     assert study.shgeom(np.full(4, 7.0)) == pytest.approx(7.0, rel=1e-12)
 
 
-def test_resume_keeps_rows_and_recorded_qps(quick: Path) -> None:
+def test_resume_keeps_rows_and_recorded_qps(
+    quick: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     before = _rows(quick)
     recorded = quick / "qps" / "recorded_qps.npz"
     stamp = recorded.stat().st_mtime_ns
     assert study.main(["--quick", "--out", str(quick), "--resume", "--no-progress"]) == 0
     assert recorded.stat().st_mtime_ns == stamp
     assert _rows(quick) == before
-    with pytest.raises(InvalidInputError, match="cannot resume"):
-        study.main(["--quick", "--seed", "1", "--out", str(quick), "--resume", "--no-progress"])
+    argv = ["--quick", "--seed", "1", "--out", str(quick), "--resume", "--no-progress"]
+    assert study.main(argv) == 2  # the QPs were recorded with another seed: refused
+    assert "cannot resume" in capsys.readouterr().err
     assert _rows(quick) == before
+    assert recorded.stat().st_mtime_ns == stamp
 
 
-def test_solvers_option_restricts_and_validates(tmp_path: Path) -> None:
+def test_solvers_option_restricts_and_validates(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / "restricted"
     assert study.main(["--quick", "--out", str(out), "--solvers", "exact", "--no-progress"]) == 0
     assert {r["solver"] for r in _rows(out)} == {"exact"}
-    with pytest.raises(UnknownNameError, match="osq"):
-        study.main(["--quick", "--out", str(tmp_path / "bad"), "--solvers", "osq"])
+    capsys.readouterr()
+    assert study.main(["--quick", "--out", str(tmp_path / "bad"), "--solvers", "osq"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown solver 'osq'" in err and "osqp" in err  # names the choices
     assert not (tmp_path / "bad").exists()

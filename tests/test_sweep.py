@@ -4,13 +4,16 @@ from __future__ import annotations
 
 import csv
 import math
+import os
+import subprocess
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 
 from rr_toolkit.errors import InvalidInputError
-from rr_toolkit.sweep import Sweep, read_rows, run_sweep
+from rr_toolkit.sweep import Sweep, UsageError, output_lock, read_rows, run_sweep
 
 CONFIGS = list(range(8))
 FAILING = 3
@@ -109,20 +112,41 @@ def test_resume_cuts_a_partial_last_line(tmp_path: Path, serial_rows: list[dict[
     assert all(len(line) == len(lines[0]) for line in lines)
 
 
-def test_resume_with_a_different_header_is_refused(tmp_path: Path) -> None:
-    out = tmp_path / "other.csv"
-    out.write_text("run_key,status,message,something_else\nc0,ok,,1\n")
-    with pytest.raises(InvalidInputError, match="columns differ"):
-        run_sweep(sweep(), out, progress=False, resume=True)
-    assert out.read_text() == "run_key,status,message,something_else\nc0,ok,,1\n"
-
-
-def test_without_resume_an_existing_file_is_replaced(tmp_path: Path) -> None:
+def test_without_resume_an_existing_file_is_refused_unless_overwrite(tmp_path: Path) -> None:
     out = tmp_path / "replaced.csv"
     run_sweep(sweep([0, 1]), out, progress=False)
-    rows = run_sweep(sweep([5]), out, progress=False)
+    before = out.read_bytes()
+    with pytest.raises(UsageError, match="already holds results"):
+        run_sweep(sweep([5]), out, progress=False)
+    assert out.read_bytes() == before
+    rows = run_sweep(sweep([5]), out, progress=False, overwrite=True)
     assert {r["run_key"] for r in rows} == {"c5"}
     assert read_rows(out) == rows
+
+
+def test_a_second_run_on_the_same_folder_is_refused(tmp_path: Path) -> None:
+    with output_lock(tmp_path):
+        other = subprocess.run(
+            [sys.executable, "-c", LOCK_PROBE, str(tmp_path)], capture_output=True, text=True
+        )
+    assert other.returncode == 3, other.stderr
+    assert "in use by another run" in other.stdout
+    assert f"process {os.getpid()}" in other.stdout
+    with output_lock(tmp_path):  # released: this process takes it again
+        pass
+
+
+LOCK_PROBE = """
+import sys
+from pathlib import Path
+from rr_toolkit.sweep import UsageError, output_lock
+try:
+    with output_lock(Path(sys.argv[1])):
+        raise SystemExit(0)
+except UsageError as exc:
+    print(exc)
+    raise SystemExit(3)
+"""
 
 
 def test_duplicate_keys_are_rejected() -> None:
