@@ -1,8 +1,9 @@
 """The studies in ``--quick`` form: robustness, rnn_timescale, controllers_table.
 
-Each study's ``main(argv)`` runs once per module (a fixture) into a temporary folder; the tests
-check the CSV's columns against the row dataclass, the Markdown summary and figure next to it,
-and properties of the measurements that a wrong study (or a wrong toolkit) would break.
+Each study's ``main(argv)`` runs once per session (``study_runs.quick_run``) into a temporary
+folder; the tests check the CSV's columns against the row dataclass, the Markdown summary and
+figure next to it, and properties of the measurements that a wrong study (or a wrong toolkit)
+would break.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from pathlib import Path
 
 import pytest
 from rr_toolkit.studies import controllers_table, rnn_timescale, robustness
+from study_runs import quick_run
 
 from rr_toolkit.sweep import read_rows
 
@@ -22,9 +24,8 @@ pytest.importorskip("matplotlib", reason="the studies' figures need matplotlib")
 Rows = list[dict[str, str]]
 
 
-def _run(module, tmp_path_factory: pytest.TempPathFactory, name: str, *extra: str) -> Rows:
-    folder: Path = tmp_path_factory.mktemp(name)
-    assert module.main(["--quick", "--no-progress", "--out", str(folder), *extra]) == 0
+def _run(module, tmp_path_factory: pytest.TempPathFactory, name: str) -> Rows:
+    _, folder = quick_run(module, tmp_path_factory)  # shared with test_every_study
     out = folder / f"{name}.csv"
     assert out.with_suffix(".md").read_text(encoding="utf-8").startswith("# ")
     assert out.with_suffix(".png").stat().st_size > 1000
@@ -190,6 +191,7 @@ def test_every_study_records_a_failed_run_as_a_labelled_error_row() -> None:
     import dataclasses
 
     from rr_toolkit.studies import controllers_table, rnn_timescale, robustness
+from study_runs import quick_run
 
     configs = {
         robustness: robustness.configurations(["exact"], [0.0], 1, 0, 1.0, "regulation"),

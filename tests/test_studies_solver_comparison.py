@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from rr_toolkit.studies import solver_comparison as study
+from study_runs import quick_run
 
 from rr_toolkit.recording import load_records
 from rr_toolkit.solver import available_solvers
@@ -16,9 +17,7 @@ from rr_toolkit.solver import available_solvers
 
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("solver_comparison")
-    assert study.main(["--quick", "--out", str(out), "--no-progress"]) == 0
-    return out
+    return quick_run(study, tmp_path_factory)[1]  # shared with test_every_study
 
 
 def _rows(folder: Path) -> list[dict[str, str]]:

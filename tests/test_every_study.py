@@ -1,0 +1,107 @@
+"""Every study, one way: the same flags, every file inside --out, the results file guarded.
+
+Parametrized over the study modules (add a new study to ``STUDIES``); each runs once with
+``--quick`` (``study_runs.quick_run``, shared with the per-study tests).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from types import ModuleType
+
+import pytest
+from rr_toolkit.studies import (
+    controllers_table,
+    reproduce_chapter,
+    rnn_timescale,
+    robustness,
+    solver_comparison,
+)
+from study_runs import quick_run, results_file, study_name
+
+pytest.importorskip("matplotlib", reason="the studies' figures need matplotlib")
+
+STUDIES = [reproduce_chapter, solver_comparison, robustness, rnn_timescale, controllers_table]
+FLAGS = {"--out", "--workers", "--scheduler", "--resume", "--overwrite", "--quick", "--seed"}
+
+
+def _one_line_error(capsys: pytest.CaptureFixture[str], *words: str) -> None:
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1, captured.err
+    for word in words:
+        assert word in lines[0], lines[0]
+
+
+@pytest.mark.parametrize("module", STUDIES, ids=study_name)
+def test_the_shared_flags_and_exit_status_are_documented(module: ModuleType) -> None:
+    parser = module.build_parser()
+    assert FLAGS <= set(parser._option_string_actions)
+    text = " ".join(parser.format_help().split())
+    assert "exit status: 0" in text and "1 every configuration failed" in text
+    assert parser.allow_abbrev is False
+
+
+@pytest.mark.parametrize("module", STUDIES, ids=study_name)
+def test_every_file_lands_inside_out(
+    module: ModuleType, tmp_path_factory: pytest.TempPathFactory
+) -> None:
+    root, out = quick_run(module, tmp_path_factory)
+    written = [p for p in root.rglob("*") if p.is_file()]
+    assert written
+    assert [p for p in written if out not in p.parents] == []
+    rows = results_file(out).read_text().splitlines()
+    assert len(rows) > 1  # header and at least one run
+    assert any(p.suffix == ".md" for p in out.iterdir())
+
+
+@pytest.mark.parametrize("module", STUDIES, ids=study_name)
+def test_a_rerun_needs_resume_or_overwrite(
+    module: ModuleType, tmp_path_factory: pytest.TempPathFactory, capsys: pytest.CaptureFixture
+) -> None:
+    _, out = quick_run(module, tmp_path_factory)
+    results = results_file(out)
+    before = results.read_bytes()
+    capsys.readouterr()
+    assert module.main(["--quick", "--no-progress", "--out", str(out)]) == 2
+    _one_line_error(capsys, "--resume", "--overwrite")
+    assert results.read_bytes() == before
+    assert module.main(["--quick", "--no-progress", "--out", str(out), "--resume"]) == 0
+    assert results.read_bytes() == before  # every run was there: nothing added, nothing lost
+
+
+@pytest.mark.parametrize("module", STUDIES, ids=study_name)
+@pytest.mark.parametrize(
+    ("argv", "named"),
+    [
+        (["--workers", "0"], "--workers"),
+        (["--seed", "-1"], "--seed"),
+        (["--no-such-flag"], "--no-such-flag"),
+        (["--resume", "--overwrite"], "exclude each other"),
+    ],
+)
+def test_usage_errors_exit_2_before_any_work(
+    module: ModuleType,
+    argv: list[str],
+    named: str,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    out = tmp_path / "out"
+    assert module.main(["--quick", "--out", str(out), *argv]) == 2
+    _one_line_error(capsys, named)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("module", STUDIES, ids=study_name)
+def test_out_must_be_a_folder(
+    module: ModuleType, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    afile = tmp_path / "results.txt"
+    afile.write_text("keep me\n")
+    assert module.main(["--quick", "--out", str(afile)]) == 2
+    _one_line_error(capsys, "not a folder")
+    assert afile.read_text() == "keep me\n"
+    assert module.main(["--quick", "--out", str(tmp_path / "x.csv")]) == 2
+    _one_line_error(capsys, "is a folder")
+    assert not (tmp_path / "x.csv").exists()
