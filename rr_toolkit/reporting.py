@@ -82,7 +82,7 @@ def write_rows(path: Path, rows: Sequence[Any], row_type: type) -> Path:
     """Write dataclass rows as CSV (header = the dataclass fields), atomically."""
     names = [f.name for f in dataclasses.fields(row_type)]
     buffer = io.StringIO()
-    writer = csv.writer(buffer)
+    writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(names)
     for row in rows:
         writer.writerow([format_cell(getattr(row, n)) for n in names])

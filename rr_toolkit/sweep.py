@@ -363,12 +363,16 @@ def _check_rows(path: Path, text: str, sweep: Sweep) -> set[str]:
     wanted = {sweep.key(c) for c in sweep.configs}
     reader = csv.reader(io.StringIO(text, newline=""), strict=True)
     done: set[str] = set()
+    done_lines: list[int] = []  # one row per line: a quoted newline is not this study's
     current = None
     try:
         if next(reader, None) != columns:
             _refuse(path, "its header is not this study's", sweep)
         for record in reader:
             line = reader.line_num
+            if line != len(done_lines) + 2:
+                _refuse(path, f"a field spans lines {len(done_lines) + 2}-{line}", sweep)
+            done_lines.append(line)
             if len(record) != len(columns):
                 _refuse(path, f"line {line} has {len(record)} fields, not {len(columns)}", sweep)
             key = record[0]
@@ -384,9 +388,6 @@ def _check_rows(path: Path, text: str, sweep: Sweep) -> set[str]:
                     _refuse(path, f"line {line}: {name} = {cell[:40]!r} does not parse", sweep)
             done.add(key)
             current = key
-        lines = text.count("\n")
-        if reader.line_num != lines:
-            _refuse(path, "a field spans lines (this study writes one row per line)", sweep)
     except csv.Error as exc:
         _refuse(path, f"line {reader.line_num} is not valid CSV ({exc})", sweep)
     return done
@@ -487,7 +488,7 @@ def _safe_call(fn: Callable[[Any], Any], config: Any) -> tuple[list[Any] | None,
 
 def _line(cells: Sequence[str]) -> str:
     buffer = io.StringIO()
-    csv.writer(buffer).writerow(cells)
+    csv.writer(buffer, lineterminator="\n").writerow(cells)
     return buffer.getvalue()
 
 
