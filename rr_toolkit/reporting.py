@@ -26,6 +26,7 @@ __all__ = [
     "format_cell",
     "markdown_table",
     "row_from_csv",
+    "save_figure",
     "to_float",
     "write_markdown",
     "write_rows",
@@ -133,3 +134,13 @@ def row_from_csv(row_type: type, cells: Mapping[str, str]) -> Any:
         else:
             values[f.name] = text
     return row_type(**values)
+
+
+def save_figure(fig: Any, path: Path, dpi: int = 110) -> Path:
+    """Lay out a matplotlib figure, save it to ``path`` and close it."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path

@@ -46,6 +46,7 @@ import contextvars
 import csv
 import dataclasses
 import fcntl
+import importlib
 import io
 import math
 import os
@@ -70,6 +71,7 @@ __all__ = [
     "Sweep",
     "UsageError",
     "add_study_arguments",
+    "config_row",
     "empty_row",
     "non_negative_float",
     "non_negative_int",
@@ -78,10 +80,13 @@ __all__ = [
     "positive_float",
     "positive_int",
     "read_rows",
+    "run_as_script",
     "run_study",
     "run_sweep",
     "run_sweep_from_args",
+    "study_entry",
     "study_main",
+    "study_parser",
     "usage_checks",
 ]
 
@@ -159,6 +164,13 @@ def non_negative_float(text: str) -> float:
     return float(_number(float, text, lambda v: math.isfinite(v) and v >= 0, "a number >= 0"))
 
 
+def study_parser(prog: str, doc: str | None, default_out: str) -> StudyParser:
+    """A study's :class:`StudyParser` with the shared flags, described by ``doc``'s summary."""
+    parser = StudyParser(prog=prog, description=(doc or "").split("\n\n")[0])
+    add_study_arguments(parser, default_out)
+    return parser
+
+
 def add_study_arguments(parser: Any, default_out: str) -> None:
     """The flags every study takes (module docstring); ``default_out`` is a folder."""
     default = Path(default_out)
@@ -214,6 +226,29 @@ def study_main(
         return _usage_error(exc)
     finally:
         _PROG.reset(token)
+
+
+def study_entry(
+    build_parser: Callable[[], argparse.ArgumentParser], run: Callable[[Any], int]
+) -> Callable[..., int]:
+    """A study's ``main(argv=None) -> int``: :func:`study_main` of a new parser and ``run``."""
+
+    def main(argv: Sequence[str] | None = None) -> int:
+        """Run the study (``--help`` lists its flags and its exit status)."""
+        return study_main(build_parser(), argv, run)
+
+    main.__module__ = run.__module__
+    return main
+
+
+def run_as_script(path: str) -> int:
+    """``main()`` of ``rr_toolkit.studies.<stem of path>``: a study file run as a script.
+
+    The study runs from its installed module, not from ``__main__``, so that worker processes
+    and Dask workers can import the functions it maps.
+    """
+    module = importlib.import_module(f"rr_toolkit.studies.{Path(path).stem}")
+    return int(module.main())
 
 
 def _usage_error(exc: UsageError, prog: str = "study") -> int:
@@ -559,7 +594,7 @@ def run_sweep(
             if keep < 0:
                 handle.write(_line(sweep.columns))
                 handle.flush()
-            bar = _progress(len(todo), sweep.name, progress)
+            bar = _progress(len(todo), _PROG.get(sweep.name), progress)
             _run_into(handle, sweep, todo, workers, scheduler, bar)
         return read_rows(out)
 
@@ -609,19 +644,35 @@ def run_sweep_from_args(sweep: Sweep, args: Any) -> list[dict[str, str]]:
     )
 
 
+def config_row(row_type: type, config: Any, **values: Any) -> Any:
+    """A row of ``row_type`` for ``config``'s run, ``values`` set.
+
+    The fields the configuration (a dataclass) has under the same names are copied from it;
+    ``run_key`` (the sweep sets it) and ``message`` start empty.
+    """
+    names = {f.name for f in dataclasses.fields(row_type)}
+    row: dict[str, Any] = {"run_key": "", "message": ""}
+    if dataclasses.is_dataclass(config):
+        row.update(
+            (f.name, getattr(config, f.name))
+            for f in dataclasses.fields(config)
+            if f.name in names
+        )
+    row.update(values)
+    return row_type(**row)
+
+
 def empty_row(row_type: type, key: str, message: str, config: Any = None, **values: Any) -> Any:
     """The row of a configuration that raised: status ``error`` and the message.
 
     Every field starts as NaN; fields the configuration (a dataclass) has under the same name are
     copied from it, so the row still says which run failed; ``values`` set the rest.
     """
-    row: dict[str, Any] = {f.name: math.nan for f in dataclasses.fields(row_type)}
-    if config is not None and dataclasses.is_dataclass(config):
-        for f in dataclasses.fields(config):
-            if f.name in row:
-                row[f.name] = getattr(config, f.name)
-    row.update(run_key=key, status="error", message=message, **values)
-    return row_type(**row)
+    is_config = dataclasses.is_dataclass(config)
+    shared = {f.name for f in dataclasses.fields(config)} if is_config else set()
+    blank = {f.name: math.nan for f in dataclasses.fields(row_type) if f.name not in shared}
+    values.update(run_key=key, status="error", message=message)
+    return config_row(row_type, config, **{**blank, **values})
 
 
 def run_study(

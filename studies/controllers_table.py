@@ -74,7 +74,7 @@ import numpy as np
 from rr_toolkit import sweep as runner
 from rr_toolkit.errors import RRToolkitError
 from rr_toolkit.plotting import pyplot
-from rr_toolkit.reporting import failed_runs, markdown_table, to_float, write_markdown
+from rr_toolkit.reporting import failed_runs, markdown_table, save_figure, to_float, write_markdown
 from rr_toolkit.robot import Robot
 from rr_toolkit.scenarios import Scenario, load_scenario, run_scenario
 from rr_toolkit.solver import get_solver
@@ -262,15 +262,10 @@ def run_one(config: Config) -> Row:
         for tag, run in (("nominal", nominal), ("true", true))
         for name, unit in PER_RUN_COLUMNS
     }
-    return Row(
-        run_key="",
+    return runner.config_row(
+        Row,
+        config,
         status="diverged" if nominal["diverged"] or true["diverged"] else "ok",
-        message="",
-        controller=config.controller,
-        adapt=config.adapt,
-        task=config.task,
-        start=config.start,
-        duration_s=config.duration_s,
         threshold_m=threshold,
         theta0_rad=";".join(f"{v:.6f}" for v in theta0),
         e0_m=nominal["e0_m"],
@@ -421,17 +416,12 @@ def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
         ax.set_title(f"{task}, off-path start")
         ax.set_ylabel("RMS ‖e‖, last half [m]")
         ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = out.with_suffix(".png")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, out.with_suffix(".png"))
 
 
 def build_parser() -> runner.StudyParser:
     """The study's command line."""
-    parser = runner.StudyParser(prog="controllers_table", description=__doc__.split("\n\n")[0])
-    runner.add_study_arguments(parser, "results/controllers_table")
+    parser = runner.study_parser("controllers_table", __doc__, "results/controllers_table")
     parser.add_argument("--controllers", nargs="+", help=f"default: {' '.join(CONTROLLERS)}")
     parser.add_argument("--tasks", nargs="+", choices=TASKS, help="default: all three")
     parser.add_argument(
@@ -459,12 +449,8 @@ def _run(args: Any) -> int:
     return runner.run_study(sweep, args, partial(write_report, duration_s=duration), plot)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the study into ``--out`` (``--help`` lists the flags and the exit status)."""
-    return runner.study_main(build_parser(), argv, _run)
-
+#: ``main(argv=None) -> int``: run the study (``--help`` lists its flags and exit status).
+main = runner.study_entry(build_parser, _run)
 
 if __name__ == "__main__":
-    from rr_toolkit.studies.controllers_table import main as _main
-
-    raise SystemExit(_main())
+    raise SystemExit(runner.run_as_script(__file__))

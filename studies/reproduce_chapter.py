@@ -293,17 +293,11 @@ def summary_row(
             "wall_time_s",
         )
     )
-    return SummaryRow(
-        run_key="",
+    return runner.config_row(
+        SummaryRow,
+        config,
         status="diverged" if summary["diverged"] else "ok",
-        message="",
-        scenario=config.scenario,
-        solver=config.solver,
         settings=summary.get("solver_settings", ""),
-        duration_s=config.duration_s,
-        seed=config.seed,
-        noise_std_m=config.noise_std_m,
-        csv_every=config.csv_every,
         cycles=summary["cycles"],
         peak_e_x_m=peaks[0],
         peak_e_y_m=peaks[1],
@@ -520,12 +514,8 @@ def _run(args: Any) -> int:
     return runner.run_study(sweep, args, write, lambda results, rows: None)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the study (``--help`` lists the flags and the exit status)."""
-    return runner.study_main(build_parser(), argv, _run)
-
+#: ``main(argv=None) -> int``: run the study (``--help`` lists its flags and exit status).
+main = runner.study_entry(build_parser, _run)
 
 if __name__ == "__main__":
-    from rr_toolkit.studies.reproduce_chapter import main as _main
-
-    raise SystemExit(_main())
+    raise SystemExit(runner.run_as_script(__file__))

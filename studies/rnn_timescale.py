@@ -73,7 +73,7 @@ from rr_toolkit.solvers.rnn import INTEGRATORS, max_stable_step
 
 from rr_toolkit import sweep as runner
 from rr_toolkit.plotting import pyplot
-from rr_toolkit.reporting import failed_runs, markdown_table, to_float, write_markdown
+from rr_toolkit.reporting import failed_runs, markdown_table, save_figure, to_float, write_markdown
 from rr_toolkit.scenarios import Scenario, load_scenario, run_scenario
 from rr_toolkit.simulator import SimulationLog
 
@@ -219,21 +219,14 @@ def _exact_columns(config: Config) -> tuple[dict[str, Any], dict[str, Any]]:
     }
 
 
-def _row(config: Config, **values: Any) -> Row:
-    """A row of ``config``'s run with the measured ``values``."""
-    return Row(run_key="", message="", scenario=config.scenario, dt_s=config.dt_s, **values)
-
-
 def _exact_row(config: Config) -> Row:
     """The reference row: the exact-QP controller on the scenario at ``config.dt_s``."""
     ref, exact_cols = _exact_columns(config)
     diverged = bool(ref["diverged"])
-    return _row(
+    return runner.config_row(
+        Row,
         config,
         status="ok",
-        solver="exact",
-        integrator="",
-        epsilon_s=math.nan,
         steps_per_period=0,
         step_s=math.nan,
         h_over_eps=math.nan,
@@ -301,13 +294,10 @@ def run_one(config: Config) -> Row:
     lost_track = bool(norm.size > 0 and not measured["error_max_last_half_m"] < float(norm[0]))
     status = "diverged" if integration_diverged else "lost_track" if lost_track else "ok"
     ref_rms = exact_cols["exact_error_rms_last_half_m"]
-    return _row(
+    return runner.config_row(
+        Row,
         config,
         status=status,
-        solver="rnn",
-        integrator=config.integrator,
-        epsilon_s=config.epsilon_s,
-        steps_per_period=config.steps_per_period,
         step_s=step,
         h_over_eps=step / config.epsilon_s,
         bound_h_over_eps=bound,
@@ -528,17 +518,12 @@ def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
         axes[1, col].set_ylabel("median solver time per period [µs]")
         axes[1, col].set_xlabel("ε [s]")
         axes[0, col].legend(fontsize=8)
-    fig.tight_layout()
-    path = out.with_suffix(".png")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, out.with_suffix(".png"))
 
 
 def build_parser() -> runner.StudyParser:
     """The study's command line."""
-    parser = runner.StudyParser(prog="rnn_timescale", description=__doc__.split("\n\n")[0])
-    runner.add_study_arguments(parser, "results/rnn_timescale")
+    parser = runner.study_parser("rnn_timescale", __doc__, "results/rnn_timescale")
     parser.add_argument("--scenarios", nargs="+", help=f"default: {' '.join(SCENARIOS)}")
     parser.add_argument("--integrators", nargs="+", choices=INTEGRATORS)
     parser.add_argument("--epsilons", nargs="+", type=runner.positive_float, help="ε values [s]")
@@ -568,12 +553,8 @@ def _run(args: Any) -> int:
     return runner.run_study(sweep, args, partial(write_report, duration_s=duration), plot)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the study into ``--out`` (``--help`` lists the flags and the exit status)."""
-    return runner.study_main(build_parser(), argv, _run)
-
+#: ``main(argv=None) -> int``: run the study (``--help`` lists its flags and exit status).
+main = runner.study_entry(build_parser, _run)
 
 if __name__ == "__main__":
-    from rr_toolkit.studies.rnn_timescale import main as _main
-
-    raise SystemExit(_main())
+    raise SystemExit(runner.run_as_script(__file__))

@@ -82,7 +82,7 @@ import numpy as np
 
 from rr_toolkit import sweep as runner
 from rr_toolkit.plotting import pyplot
-from rr_toolkit.reporting import failed_runs, markdown_table, to_float, write_markdown
+from rr_toolkit.reporting import failed_runs, markdown_table, save_figure, to_float, write_markdown
 from rr_toolkit.robot import load_robot
 from rr_toolkit.scenarios import load_scenario, run_scenario
 from rr_toolkit.simulator import SimulationLog
@@ -222,17 +222,10 @@ def run_one(config: Config) -> Row:
     proj_t = float(np.linalg.norm(projector @ (a_final - a_true)))
     norm = log.error_norm()
     conv = summary["convergence_time_s"]
-    return Row(
-        run_key="",
+    return runner.config_row(
+        Row,
+        config,
         status="diverged" if summary["diverged"] else "ok",
-        message="",
-        case=config.case,
-        scenario=config.scenario,
-        solver=config.solver,
-        adapt=config.adapt,
-        sigma_m=config.sigma_m,
-        seed=config.seed,
-        duration_s=config.duration_s,
         a_err_initial_m=float(np.linalg.norm(a0 - a_true)),
         a_err_final_m=float(np.linalg.norm(a_final - a_true)),
         convergence_time_s=to_float(conv),
@@ -397,17 +390,12 @@ def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
     axes[2, 0].axhline(1.0, color="k", lw=0.8, ls="--")
     axes[2, 1].set_ylabel("median fallback cycles")
     axes[0, 0].legend(fontsize=8)
-    fig.tight_layout()
-    path = out.with_suffix(".png")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, out.with_suffix(".png"))
 
 
 def build_parser() -> runner.StudyParser:
     """The study's command line."""
-    parser = runner.StudyParser(prog="robustness", description=__doc__.split("\n\n")[0])
-    runner.add_study_arguments(parser, "results/robustness")
+    parser = runner.study_parser("robustness", __doc__, "results/robustness")
     parser.add_argument("--solvers", nargs="+", help=f"default: {' '.join(DEFAULT_SOLVERS)}")
     parser.add_argument(
         "--sigmas-mm",
@@ -440,12 +428,8 @@ def _run(args: Any) -> int:
     return runner.run_study(sweep, args, partial(write_report, duration_s=duration), plot)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the study into ``--out`` (``--help`` lists the flags and the exit status)."""
-    return runner.study_main(build_parser(), argv, _run)
-
+#: ``main(argv=None) -> int``: run the study (``--help`` lists its flags and exit status).
+main = runner.study_entry(build_parser, _run)
 
 if __name__ == "__main__":
-    from rr_toolkit.studies.robustness import main as _main
-
-    raise SystemExit(_main())
+    raise SystemExit(runner.run_as_script(__file__))

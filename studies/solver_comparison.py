@@ -110,7 +110,7 @@ from rr_toolkit import sweep as runner
 from rr_toolkit.errors import InvalidInputError
 from rr_toolkit.plotting import pyplot
 from rr_toolkit.recording import RecordedQP, load_records, record_qps, save_records
-from rr_toolkit.reporting import markdown_table, to_float, write_text_atomic
+from rr_toolkit.reporting import markdown_table, save_figure, to_float, write_text_atomic
 from rr_toolkit.result import Status
 from rr_toolkit.scenarios import Scenario, load_scenario
 from rr_toolkit.solver import available_solvers, get_solver, solver_class
@@ -671,10 +671,7 @@ def write_figure(path: Path, rows: Sequence[dict[str, str]]) -> Path:
         fontsize=8,
     )
     ax.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=120)
 
 
 # ---------------------------------------------------------------------------------- main
@@ -761,12 +758,8 @@ def _run(args: Any) -> int:
     )
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the study into ``--out`` (``--help`` lists the flags and the exit status)."""
-    return runner.study_main(build_parser(), argv, _run)
-
+#: ``main(argv=None) -> int``: run the study (``--help`` lists its flags and exit status).
+main = runner.study_entry(build_parser, _run)
 
 if __name__ == "__main__":
-    from rr_toolkit.studies import solver_comparison as _module  # picklable by module name
-
-    raise SystemExit(_module.main())
+    raise SystemExit(runner.run_as_script(__file__))

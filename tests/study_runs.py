@@ -8,6 +8,7 @@ landed inside ``--out``.
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 
@@ -43,3 +44,16 @@ def results_file(out: Path) -> Path:
     found = [p for p in sorted(out.glob("*.csv")) if p.read_text().startswith("run_key,")]
     assert len(found) == 1, found
     return found[0]
+
+
+@dataclass
+class ToyRow:
+    """The row of the toy sweeps in the runner's tests (one column of each kind)."""
+
+    run_key: str
+    status: str
+    message: str
+    x: int
+    y: float
+    flag: bool
+    label: str

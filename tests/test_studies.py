@@ -11,7 +11,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import pickle
-from pathlib import Path
 
 import pytest
 from rr_toolkit.studies import controllers_table, rnn_timescale, robustness
@@ -191,7 +190,6 @@ def test_every_study_records_a_failed_run_as_a_labelled_error_row() -> None:
     import dataclasses
 
     from rr_toolkit.studies import controllers_table, rnn_timescale, robustness
-from study_runs import quick_run
 
     configs = {
         robustness: robustness.configurations(["exact"], [0.0], 1, 0, 1.0, "regulation"),

@@ -13,11 +13,11 @@ import signal
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 from rr_toolkit.studies import rnn_timescale
+from study_runs import ToyRow
 
 from rr_toolkit.sweep import (
     EXIT_ALL_FAILED,
@@ -30,16 +30,7 @@ from rr_toolkit.sweep import (
     run_sweep,
 )
 
-
-@dataclass
-class Row:
-    run_key: str
-    status: str
-    message: str
-    x: int
-    y: float
-    flag: bool
-    label: str
+Row = ToyRow
 
 
 def compute(config: int) -> Row:

@@ -7,10 +7,10 @@ import math
 import os
 import subprocess
 import sys
-from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+from study_runs import ToyRow
 
 from rr_toolkit.errors import InvalidInputError
 from rr_toolkit.sweep import Sweep, UsageError, output_lock, read_rows, run_sweep
@@ -19,14 +19,7 @@ CONFIGS = list(range(8))
 FAILING = 3
 
 
-@dataclass
-class Row:
-    run_key: str
-    status: str
-    message: str
-    x: int
-    y: float
-    label: str
+Row = ToyRow
 
 
 def compute(config: int) -> list[Row]:
@@ -34,13 +27,13 @@ def compute(config: int) -> list[Row]:
     if config == FAILING:
         raise ValueError(f"config {config} is broken, by design")
     return [
-        Row("", "ok", "", config, float(config) ** 2, "a, with comma"),
-        Row("", "ok", "", config, -float(config), 'b "quoted"'),
+        Row("", "ok", "", config, float(config) ** 2, True, "a, with comma"),
+        Row("", "ok", "", config, -float(config), False, 'b "quoted"'),
     ]
 
 
 def error_row(config: int, key: str, message: str) -> Row:
-    return Row(key, "error", message, config, math.nan, "")
+    return Row(key, "error", message, config, math.nan, False, "")
 
 
 def key(config: int) -> str:
@@ -101,7 +94,7 @@ def test_resume_cuts_a_partial_last_line(tmp_path: Path, serial_rows: list[dict[
     out = tmp_path / "partial.csv"
     run_sweep(sweep(), out, progress=False, max_new_runs=5)
     with out.open("ab") as handle:  # a crash in the middle of writing c5's rows
-        handle.write(b"c5,ok,,5,25.0,a wi")
+        handle.write(b"c5,ok,,5,25.0,True,a wi")
     assert not out.read_bytes().endswith(b"\n")
     final = run_sweep(sweep(), out, progress=False, resume=True)
     assert _sorted(final) == _sorted(serial_rows)
