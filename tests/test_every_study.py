@@ -6,6 +6,7 @@ Parametrized over the study modules (add a new study to ``STUDIES``); each runs 
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from types import ModuleType
 
@@ -18,6 +19,8 @@ from rr_toolkit.studies import (
     solver_comparison,
 )
 from study_runs import quick_run, results_file, study_name
+
+from rr_toolkit.sweep import read_rows
 
 pytest.importorskip("matplotlib", reason="the studies' figures need matplotlib")
 
@@ -105,3 +108,25 @@ def test_out_must_be_a_folder(
     assert module.main(["--quick", "--out", str(tmp_path / "x.csv")]) == 2
     _one_line_error(capsys, "is a folder")
     assert not (tmp_path / "x.csv").exists()
+
+
+def test_the_example_of_docs_studies_md_is_a_working_study(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The study docs/studies.md shows, run as it is written, passes the shared checks."""
+    text = (Path(__file__).parents[1] / "docs" / "studies.md").read_text(encoding="utf-8")
+    source = text.split("```python\n", 1)[1].split("```", 1)[0]
+    module = ModuleType("damping")
+    monkeypatch.setitem(sys.modules, "damping", module)
+    exec(compile(source, "docs/studies.md", "exec"), module.__dict__)
+    test_the_shared_flags_and_exit_status_are_documented(module)
+    out = tmp_path / "out"
+    assert module.main(["--quick", "--no-progress", "--out", str(out)]) == 0
+    assert sorted(p.name for p in out.iterdir()) == [
+        ".lock",
+        "damping.csv",
+        "damping.md",
+        "damping.png",
+    ]
+    rows = read_rows(results_file(out))
+    assert [r["status"] for r in rows] == ["ok"] and float(rows[0]["error_rms_last_half_m"]) > 0
