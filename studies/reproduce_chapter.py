@@ -184,6 +184,11 @@ def solvers_to_run(requested: Sequence[str] | None = None, quick: bool = False) 
     return ["rnn", *[n for n in names if n != "rnn"]] if "rnn" in names else names
 
 
+def panel_solvers(solvers: Sequence[str]) -> list[str]:
+    """The solvers whose runs get the chapter's panels: the RNN and exact (else the first)."""
+    return [s for s in ("rnn", "exact") if s in solvers] or list(solvers[:1])
+
+
 def run_key(config: Config) -> str:
     """``SCENARIO/SOLVER/T=../noise=../seed=..``: the settings that make the run."""
     return (
@@ -202,14 +207,21 @@ def configurations(
     csv_every: int,
     figures: bool,
 ) -> list[Config]:
-    """Scenario × solver; the RNN's and exact's runs draw the chapter's panels."""
-    shown = [s for s in ("rnn", "exact") if s in solvers] or list(solvers[:1])
+    """Scenario × solver; the runs of :func:`panel_solvers` draw the chapter's panels."""
+    shown = panel_solvers(solvers)
     configs = []
     for name in scenarios:
         duration = duration_s or load_scenario(name).duration_s
         configs += [
             Config(
-                name, s, duration, noise_std_m, seed, csv_every, figures and s in shown, str(out)
+                name,
+                s,
+                duration,
+                noise_std_m,
+                seed,
+                csv_every,
+                figures and s in shown,
+                str(out.absolute()),  # workers elsewhere (Dask) need no working directory
             )
             for s in solvers
         ]
@@ -440,7 +452,8 @@ def _figures(folder: Path, rows: Sequence[SummaryRow]) -> dict[str, list[str]]:
         ran = [r for r in rows if r.scenario == scenario and r.status != "error"]
         if not ran:
             continue
-        stems = [f"{scenario}-{r.solver.replace(':', '_')}" for r in ran]
+        shown = panel_solvers([r.solver for r in rows if r.scenario == scenario])
+        stems = [f"{scenario}-{r.solver.replace(':', '_')}" for r in ran if r.solver in shown]
         panels = [f"figures/{s}.png" for s in stems if (folder / "figures" / f"{s}.png").exists()]
         logs = {r.solver: read_run(folder / r.csv) for r in ran if (folder / r.csv).is_file()}
         path = folder / "figures" / f"{scenario}-comparison.png"
