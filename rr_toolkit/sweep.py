@@ -349,7 +349,10 @@ def output_lock(folder: Path) -> Iterator[None]:
             _HELD[key][1] -= 1
         return
     path = key / LOCK_NAME
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+    except OSError as exc:
+        raise UsageError(f"cannot open the lock file {path}: {exc.strerror}") from exc
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
@@ -398,16 +401,16 @@ def _check_rows(path: Path, text: str, sweep: Sweep) -> set[str]:
     wanted = {sweep.key(c) for c in sweep.configs}
     reader = csv.reader(io.StringIO(text, newline=""), strict=True)
     done: set[str] = set()
-    done_lines: list[int] = []  # one row per line: a quoted newline is not this study's
+    expected_line = 2  # one row per line: a quoted newline is not this study's
     current = None
     try:
         if next(reader, None) != columns:
             _refuse(path, "its header is not this study's", sweep)
         for record in reader:
             line = reader.line_num
-            if line != len(done_lines) + 2:
-                _refuse(path, f"a field spans lines {len(done_lines) + 2}-{line}", sweep)
-            done_lines.append(line)
+            if line != expected_line:
+                _refuse(path, f"a field spans lines {expected_line}-{line}", sweep)
+            expected_line += 1
             if len(record) != len(columns):
                 _refuse(path, f"line {line} has {len(record)} fields, not {len(columns)}", sweep)
             key = record[0]
@@ -439,7 +442,10 @@ def _existing_runs(
         return set(), -1
     if not path.is_file():
         raise UsageError(f"{path} exists and is not a regular file")
-    data = path.read_bytes()
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise UsageError(f"cannot read {path}: {exc.strerror}") from exc
     if not data:
         return set(), -1
     if not resume:
