@@ -25,7 +25,6 @@ from rr_toolkit.sweep import read_rows
 pytest.importorskip("matplotlib", reason="the studies' figures need matplotlib")
 
 STUDIES = [reproduce_chapter, solver_comparison, robustness, rnn_timescale, controllers_table]
-FLAGS = {"--out", "--workers", "--scheduler", "--resume", "--overwrite", "--quick", "--seed"}
 
 
 def _one_line_error(capsys: pytest.CaptureFixture[str], *words: str) -> None:
@@ -39,7 +38,11 @@ def _one_line_error(capsys: pytest.CaptureFixture[str], *words: str) -> None:
 @pytest.mark.parametrize("module", STUDIES, ids=study_name)
 def test_the_shared_flags_and_exit_status_are_documented(module: ModuleType) -> None:
     parser = module.build_parser()
-    assert FLAGS <= set(parser._option_string_actions)
+    argv = ["--out", "d", "--workers", "2", "--scheduler", "tcp://h:1", "--seed", "3"]
+    args = parser.parse_args([*argv, "--resume", "--quick", "--no-progress"])
+    assert (args.out, args.workers, args.scheduler, args.seed) == (Path("d"), 2, "tcp://h:1", 3)
+    assert args.resume and args.quick and args.no_progress and not args.overwrite
+    assert parser.parse_args(["--overwrite"]).overwrite
     text = " ".join(parser.format_help().split())
     assert "exit status: 0" in text and "1 every configuration failed" in text
     assert parser.allow_abbrev is False
