@@ -56,8 +56,8 @@ def test_every_file_lands_inside_out(
     written = [p for p in root.rglob("*") if p.is_file()]
     assert written
     assert [p for p in written if out not in p.parents] == []
-    rows = results_file(out).read_text().splitlines()
-    assert len(rows) > 1  # header and at least one run
+    rows = read_rows(results_file(out))
+    assert rows and [r["run_key"] for r in rows if r["status"] == "error"] == []
     assert any(p.suffix == ".md" for p in out.iterdir())
 
 
@@ -72,6 +72,7 @@ def test_a_rerun_needs_resume_or_overwrite(
     assert module.main(["--quick", "--no-progress", "--out", str(out)]) == 2
     _one_line_error(capsys, "--resume", "--overwrite")
     assert results.read_bytes() == before
+    # --resume checks the whole file (header = the study's row dataclass, every row parses)
     assert module.main(["--quick", "--no-progress", "--out", str(out), "--resume"]) == 0
     assert results.read_bytes() == before  # every run was there: nothing added, nothing lost
 
