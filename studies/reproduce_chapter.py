@@ -180,7 +180,9 @@ def solvers_to_run(requested: Sequence[str] | None = None, quick: bool = False) 
         return list(dict.fromkeys(requested))
     names = available_solvers()
     if quick:
-        return [n for n in QUICK_SOLVERS if n in names]
+        names = [n for n in QUICK_SOLVERS if n in names]
+    if not names:
+        raise runner.UsageError("no solver is installed ('rr-toolkit solvers' lists them)")
     return ["rnn", *[n for n in names if n != "rnn"]] if "rnn" in names else names
 
 
@@ -506,6 +508,17 @@ def build_parser() -> runner.StudyParser:
     return parser
 
 
+def check_settings(scenario: Scenario) -> None:
+    """Raise (before any run) if a scenario's settings cannot make a run of one cycle or more."""
+    scenario.simulation_config()
+    scenario.controller_config()
+    if scenario.duration_s < scenario.dt_s:
+        raise runner.UsageError(
+            f"--duration {scenario.duration_s:g} s is shorter than one control period "
+            f"({scenario.dt_s:g} s)"
+        )
+
+
 def _run(args: Any) -> int:
     with runner.usage_checks():
         solvers = solvers_to_run(args.solvers, args.quick)
@@ -522,6 +535,8 @@ def _run(args: Any) -> int:
             args.csv_every,
             not args.no_figures,
         )
+        for config in configs[:: len(solvers)]:  # one per scenario: its settings checked now
+            check_settings(config.build())
     sweep = runner.Sweep(run_one, configs, run_key, SummaryRow, error_row, name="summary")
     write = partial(write_outputs, order=[run_key(c) for c in configs], figures=not args.no_figures)
     return runner.run_study(sweep, args, write, lambda results, rows: None)

@@ -73,6 +73,7 @@ def test_resume_adds_nothing_and_keeps_the_rows(short: Path) -> None:
         (["--duration", "-1"], "--duration"),
         (["--duration", "nan"], "--duration"),
         (["--scenarios", "nosuch"], "unknown scenario 'nosuch'"),
+        (["--duration", "0.0001"], "shorter than one control period"),
         (["--csv-every", "0"], "--csv-every"),
         (["--seed", "-1"], "--seed"),
         (["--resume", "--overwrite"], "exclude each other"),
