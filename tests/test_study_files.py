@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import os
 import signal
+import stat
 import subprocess
 import sys
 import time
@@ -19,6 +20,8 @@ import pytest
 from rr_toolkit.studies import rnn_timescale
 from study_runs import ToyRow
 
+from rr_toolkit.errors import InvalidInputError
+from rr_toolkit.reporting import write_rows, write_text_atomic
 from rr_toolkit.sweep import (
     EXIT_ALL_FAILED,
     LOCK_NAME,
@@ -205,3 +208,22 @@ def test_a_killed_study_resumes_and_two_studies_race_on_one_output(tmp_path: Pat
     assert winner.wait(timeout=300) == 0, winner.communicate()
     assert results.read_bytes().startswith(written)  # the rows before the kill kept as they were
     _every_row_once(out)
+
+
+@pytest.mark.parametrize("umask", [0o022, 0o077])
+def test_whole_files_respect_the_umask_and_follow_links(tmp_path: Path, umask: int) -> None:
+    previous = os.umask(umask)
+    try:
+        written = write_rows(tmp_path / "table.csv", [compute(1)], Row)
+        run_sweep(toy(), tmp_path / "toy.csv", progress=False)
+    finally:
+        os.umask(previous)
+    for path in (written, tmp_path / "toy.csv"):
+        assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~umask
+    target = tmp_path / "target.md"
+    target.write_text("old\n")
+    (tmp_path / "link.md").symlink_to(target)
+    write_text_atomic(tmp_path / "link.md", "new\n")
+    assert (tmp_path / "link.md").is_symlink() and target.read_text() == "new\n"
+    with pytest.raises(InvalidInputError, match="not a regular file"):
+        write_text_atomic(tmp_path, "a folder is not overwritten\n")
