@@ -251,8 +251,7 @@ def stability_bound(scenario: Scenario, log: SimulationLog, integrator: str) -> 
     k − 1's update; cycle 0 used â(0)).
     """
     robot = scenario.build_robot()
-    spec = scenario.a_hat0
-    a0 = robot.parameter_set(spec) if isinstance(spec, str) else np.array(spec)
+    a0 = scenario.parameter_values(robot, scenario.a_hat0, "a_hat0")
     bounds = [
         max_stable_step(
             robot.jacobian(log.theta[k], a0 if k == 0 else log.a_hat[k - 1]), 1.0, integrator

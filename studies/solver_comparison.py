@@ -28,7 +28,8 @@ how many of them the solver said were infeasible.
 
 * Tiers (qpbenchmark's): ``low`` 1e-3, ``mid`` 1e-6, ``high`` 1e-9, set through the solver's
   own tolerance settings as qpbenchmark's ``SolverSettings.set_eps_abs(tol)`` /
-  ``set_eps_rel(0)`` name them (:data:`TOLERANCE_SETTINGS`: OSQP ``eps_abs``/``eps_rel``;
+  ``set_eps_rel(0)`` name them (each adapter's ``tolerance_settings(tol)``: OSQP
+  ``eps_abs``/``eps_rel``;
   ProxSuite and ``qpsolvers:proxqp`` ``eps_abs``/``eps_rel`` and ``eps_duality_gap_abs``/
   ``_rel``; Clarabel ``tol_feas``/``tol_gap_abs``/``tol_gap_rel``; DAQP ``primal_tol``/
   ``dual_tol``; HiGHS ``primal_``/``dual_feasibility_tolerance``; PIQP ``eps_abs``/``eps_rel``/
@@ -99,7 +100,7 @@ import dataclasses
 import json
 import math
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -120,7 +121,6 @@ __all__ = [
     "Config",
     "PANDA_SCENARIO",
     "TIERS",
-    "TOLERANCE_SETTINGS",
     "configurations",
     "main",
     "replay",
@@ -161,41 +161,6 @@ PANDA_SCENARIO = Scenario(
     alpha=5.0,
     perturb_sigma_m=0.005,
 )
-
-
-def _eps_abs_rel(tol: float) -> dict[str, Any]:
-    return {"eps_abs": tol, "eps_rel": 0.0}
-
-
-def _eps_with_gap(tol: float) -> dict[str, Any]:
-    return {
-        "eps_abs": tol,
-        "eps_rel": 0.0,
-        "eps_duality_gap_abs": tol,
-        "eps_duality_gap_rel": 0.0,
-    }
-
-
-#: Per solver, its settings at a tolerance tier, named as qpbenchmark's ``SolverSettings``
-#: names them (``set_eps_abs(tol)``, ``set_eps_rel(0)``, ``check_duality_gap`` for PIQP/ProxQP).
-TOLERANCE_SETTINGS: dict[str, Callable[[float], dict[str, Any]]] = {
-    "osqp": _eps_abs_rel,
-    "proxsuite": _eps_with_gap,  # the adapter already checks the duality gap
-    "qpsolvers:clarabel": lambda t: {"tol_feas": t, "tol_gap_abs": t, "tol_gap_rel": 0.0},
-    "qpsolvers:cvxopt": lambda t: {"feastol": t},
-    "qpsolvers:daqp": lambda t: {"primal_tol": t, "dual_tol": t},
-    "qpsolvers:ecos": lambda t: {"feastol": t},
-    "qpsolvers:highs": lambda t: {
-        "primal_feasibility_tolerance": t,
-        "dual_feasibility_tolerance": t,
-    },
-    "qpsolvers:hpipm": lambda t: {"tol_dual_gap": t, "tol_eq": t, "tol_ineq": t, "tol_stat": t},
-    "qpsolvers:osqp": _eps_abs_rel,
-    "qpsolvers:piqp": lambda t: {**_eps_with_gap(t), "check_duality_gap": True},
-    "qpsolvers:proxqp": lambda t: {**_eps_with_gap(t), "check_duality_gap": True},
-    "qpsolvers:qpalm": _eps_abs_rel,
-    "qpsolvers:scs": _eps_abs_rel,
-}
 
 
 # ------------------------------------------------------------------------------------ rows
@@ -361,11 +326,10 @@ def configurations(
                 warm_options=(True,),
                 periods=every,
             )
-        elif solver in TOLERANCE_SETTINGS:
+        elif solver_class(solver).tolerance_settings(1e-6) is not None:
             for tier, tol in TIERS.items():
-                out += _variants(
-                    solver, solver, "qp", tier, tol, TOLERANCE_SETTINGS[solver](tol), data
-                )
+                settings = solver_class(solver).tolerance_settings(tol) or {}
+                out += _variants(solver, solver, "qp", tier, tol, settings, data)
         else:
             out += _variants(solver, solver, "qp", "default", DEFAULT_TOLERANCE, {}, data)
     return out
