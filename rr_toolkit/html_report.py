@@ -1,0 +1,117 @@
+"""A study's Markdown report as one self-contained HTML page (opens offline).
+
+``write_html_report(results / "report.md")`` writes ``results/report.html`` beside it: the same
+headings, tables and text (Python-Markdown with its ``tables`` extension, ``pip install
+'rr-toolkit[viz]'``), every local image embedded as a ``data:`` URI, and under each figure
+``figures/NAME.png`` a link to its 3-D animation ``figures/NAME.html`` when that file exists
+(see :func:`rr_toolkit.animation.write_animation`).  Links stay relative, so the page works from
+the results folder wherever it is copied.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import re
+from pathlib import Path
+from typing import Any
+
+from .errors import InvalidInputError, ModelFileError, RRToolkitError
+
+__all__ = ["animation_links", "markdown_to_html", "write_html_report"]
+
+_MIME = {".png": "image/png", ".jpg": "image/jpeg", ".jpeg": "image/jpeg", ".svg": "image/svg+xml"}
+# An image alone in its paragraph (how Markdown writes ``![alt](src)`` on its own line) becomes a
+# <figure>; the <p> around it goes, since a <figure> cannot sit inside a <p>.
+_IMG = re.compile(r'(?:<p>)?<img alt="(?P<alt>[^"]*)" src="(?P<src>[^"]+)"\s*/?>(?:</p>)?')
+
+_STYLE = """
+body { font: 15px/1.5 system-ui, sans-serif; max-width: 1200px; margin: 2em auto; padding: 0 1em;
+       color: #222; }
+h1, h2, h3 { line-height: 1.25; }
+table { border-collapse: collapse; margin: 1em 0; font-size: 13px; display: block;
+        overflow-x: auto; }
+th, td { border: 1px solid #ccc; padding: 3px 8px; text-align: left; vertical-align: top; }
+th { background: #f0f0f0; }
+tr:nth-child(even) td { background: #fafafa; }
+img { max-width: 100%; height: auto; border: 1px solid #eee; }
+figure { margin: 1em 0; }
+figcaption { font-size: 13px; color: #555; }
+code { background: #f4f4f4; padding: 0 3px; }
+"""
+
+
+def _markdown() -> Any:
+    try:
+        import markdown
+    except ImportError as exc:
+        raise RRToolkitError(
+            "HTML reports need Markdown; install it with: pip install 'rr-toolkit[viz]'"
+        ) from exc
+    return markdown
+
+
+def markdown_to_html(text: str, title: str = "") -> str:
+    """A whole HTML page from Markdown ``text`` (tables included); images are left as links."""
+    body = _markdown().markdown(text, extensions=["tables", "sane_lists"], output_format="html")
+    if not title:
+        heading = re.search(r"<h1>(.*?)</h1>", body)
+        title = re.sub(r"<[^>]+>", "", heading.group(1)) if heading else "rr-toolkit report"
+    return (
+        '<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
+        f"<title>{html.escape(title, quote=False)}</title>\n<style>{_STYLE}</style>\n"
+        f"</head>\n<body>\n{body}\n</body>\n</html>\n"
+    )
+
+
+def animation_links(image_src: str, folder: Path) -> str | None:
+    """The animation next to figure ``image_src`` (``figures/a.png`` -> ``figures/a.html``).
+
+    Returns the relative link when that file exists under ``folder``, else ``None``.
+    """
+    candidate = Path(image_src).with_suffix(".html")
+    return candidate.as_posix() if (folder / candidate).is_file() else None
+
+
+def _embed(match: re.Match[str], folder: Path) -> str:
+    alt, src = html.unescape(match["alt"]), html.unescape(match["src"])
+    if re.match(r"^[a-z]+:", src):  # data:, http: ... nothing local to embed
+        return match[0]
+    image = folder / src
+    mime = _MIME.get(image.suffix.lower())
+    if mime is None:
+        raise InvalidInputError(
+            f"report image {src!r} has an unsupported type; supported: {', '.join(_MIME)}"
+        )
+    if not image.is_file():
+        raise ModelFileError(f"report refers to image {src!r}, which is not in {folder}")
+    data = base64.b64encode(image.read_bytes()).decode("ascii")
+    tag = f'<img alt="{html.escape(alt)}" src="data:{mime};base64,{data}">'
+    link = animation_links(src, folder)
+    caption = html.escape(alt)
+    if link is not None:
+        href = html.escape(link)
+        caption += f' &middot; <a href="{href}">3-D animation ({href})</a>'
+    return f"<figure>{tag}<figcaption>{caption}</figcaption></figure>"
+
+
+def write_html_report(markdown_path: str | Path, html_path: str | Path | None = None) -> Path:
+    """Write the Markdown report at ``markdown_path`` as one self-contained HTML file.
+
+    Args:
+        markdown_path: e.g. ``results/report.md``; its images are read relative to its folder.
+        html_path: where to write (default: beside it, same stem, ``.html``).
+
+    Returns:
+        The path written.  A missing image is an error naming it (the page would be broken).
+    """
+    source = Path(markdown_path)
+    if not source.is_file():
+        raise ModelFileError(f"Markdown report not found: {source}")
+    target = source.with_suffix(".html") if html_path is None else Path(html_path)
+    page = markdown_to_html(source.read_text(encoding="utf-8"))
+    folder = source.parent
+    page = _IMG.sub(lambda match: _embed(match, folder), page)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    target.write_text(page, encoding="utf-8")
+    return target
