@@ -1,116 +1,403 @@
 """Figures mirroring the chapter's Figs 2.3–2.5, and cross-solver comparisons (matplotlib).
 
 matplotlib is an optional extra (``pip install rr-toolkit[plot]``); the functions import it
-lazily and raise a clear error without it.  Figures are written with the non-interactive Agg
-backend.
+lazily and raise a clear error without it.  :func:`plot_run`, :func:`plot_comparison` and
+:func:`plot_solver_comparison` build a :class:`matplotlib.figure.Figure` without pyplot (so
+nothing is left open and no backend is switched: in a notebook the returned figure shows
+itself) and also write it as a PNG when given a path.
+
+Every axis carries its unit, every line with a name is in a legend (θ1..θn, u1..un, the
+robot's parameter names for â), and the layout is fixed (no constrained layout, which costs
+more than the drawing).  Long runs are decimated before drawing: each panel keeps at most
+about :data:`MAX_POINTS` samples per line, taken as the first, smallest and largest value of
+equal time buckets, so saturation and corner spikes survive.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .errors import RRToolkitError
+from .errors import InvalidInputError, RRToolkitError
 from .robot import Robot
 from .simulator import SimulationLog
 
-__all__ = ["plot_comparison", "plot_run", "pyplot"]
+__all__ = [
+    "DISTANCE_FLOOR_RAD_S",
+    "MAX_POINTS",
+    "decimate",
+    "plot_comparison",
+    "plot_run",
+    "plot_solver_comparison",
+    "pyplot",
+]
+
+#: Samples per line kept for drawing: a panel is a few hundred pixels wide, so 1500 points
+#: (500 buckets x first/min/max) resolve every visible feature.
+MAX_POINTS = 1500
+_DPI = 90
+#: Entries a legend beside a panel can hold without running past it (panels are ~3 in tall).
+_LEGEND_ROWS = 9
+_LEGEND = {"fontsize": 7, "framealpha": 0.8, "handlelength": 1.5, "borderaxespad": 0.3}
 
 
-def pyplot() -> Any:
-    """matplotlib.pyplot on the non-interactive Agg backend (clear error without matplotlib)."""
+def _matplotlib() -> Any:
     try:
         import matplotlib
     except ImportError as exc:
         raise RRToolkitError(
             "figures need matplotlib; install it with: pip install 'rr-toolkit[plot]'"
         ) from exc
+    return matplotlib
+
+
+def pyplot() -> Any:
+    """matplotlib.pyplot on the non-interactive Agg backend (clear error without matplotlib)."""
+    matplotlib = _matplotlib()
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     return plt
 
 
-def plot_run(log: SimulationLog, robot: Robot, path: str | Path, title: str = "") -> Path:
-    """The chapter's panels for one run, as one PNG.
+def _figure(width_in: float, height_in: float) -> Any:
+    """A pyplot-free Figure with an Agg canvas (savefig works without a backend switch)."""
+    _matplotlib()
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    (a) end-effector path in 3-D with a few arm configurations; (b) error per axis vs time;
-    (c) joint angles; (d) joint velocities with the Ω bounds; (e–g) b₀ against Ĵu per axis;
-    (h) ‖u‖².
+    fig = Figure(figsize=(width_in, height_in))
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig: Any, path: str | Path | None) -> None:
+    if path is not None:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=_DPI)
+
+
+def decimate(values: np.ndarray, max_points: int = MAX_POINTS) -> np.ndarray:
+    """Sorted row indices of ``values`` (n,) or (n, k) to draw: at most ~``max_points`` per column.
+
+    The rows are cut into ``max_points // 3`` equal buckets; each keeps its first row and, for
+    every column, its smallest and largest one, so no peak disappears.  The last row is kept.
     """
-    plt = pyplot()
-    path = Path(path)
-    fig = plt.figure(figsize=(16, 10), constrained_layout=True)
-    grid = fig.add_gridspec(3, 4)
-    ax3d = fig.add_subplot(grid[0:2, 0], projection="3d")
-    ax3d.plot(*log.x.T, color="tab:red", lw=1.5, label="x(t)")
-    ax3d.plot(*log.x_d.T, color="tab:blue", lw=0.8, ls="--", label="x_d(t)")
+    if max_points < 3:
+        raise InvalidInputError(f"max_points must be >= 3, got {max_points}")
+    data = values.reshape(len(values), -1)
+    n = len(data)
+    if n <= max_points:
+        return np.arange(n)
+    buckets = max_points // 3
+    size = -(-n // buckets)  # ceil
+    padded = np.concatenate([data, np.repeat(data[-1:], buckets * size - n, axis=0)])
+    blocks = padded.reshape(buckets, size, -1)
+    starts = np.arange(buckets)[:, None] * size
+    picks = [starts[:, 0], (starts + blocks.argmin(axis=1)).ravel()]
+    picks.append((starts + blocks.argmax(axis=1)).ravel())
+    return np.unique(np.minimum(np.concatenate([*picks, [n - 1]]), n - 1))
+
+
+def _lines(ax: Any, t: np.ndarray, values: np.ndarray, names: Sequence[str], **style: Any) -> None:
+    """One decimated line per column of ``values``, labelled ``names``."""
+    rows = decimate(values)
+    for column, name in zip(np.atleast_2d(values.T), names, strict=True):
+        ax.plot(t[rows], column[rows], label=name, **style)
+
+
+def _panel(ax: Any, title: str, ylabel: str, xlabel: str = "t [s]") -> None:
+    """Title, unit-carrying axis labels, and few ticks (drawing ticks is most of the cost)."""
+    from matplotlib.ticker import LogLocator, MaxNLocator, NullLocator
+
+    ax.set_title(title, fontsize=9, loc="left")
+    ax.set_xlabel(xlabel, fontsize=8, labelpad=1)
+    ax.set_ylabel(ylabel, fontsize=8, labelpad=2)
+    for axis in (ax.xaxis, ax.yaxis):
+        log_scale = axis.get_scale() == "log"
+        axis.set_major_locator(LogLocator(numticks=5) if log_scale else MaxNLocator(5))
+        axis.set_minor_locator(NullLocator())
+    ax.tick_params(labelsize=7, pad=2)
+    ax.grid(True, alpha=0.25)
+
+
+def _legend_right(ax: Any, ncol: int = 1) -> None:
+    """The legend outside the panel's right edge (the layout leaves room for it)."""
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), ncol=ncol, **_LEGEND)
+
+
+def _arm_panel(fig: Any, grid: Any, log: SimulationLog, robot: Robot) -> None:
+    """(a): paths and a few arm configurations in 3-D."""
+    ax = fig.add_subplot(grid, projection="3d", label="path3d")
+    rows = decimate(log.x)
+    ax.plot(*log.x[rows].T, color="tab:red", lw=1.5, label="x(t)")
+    ax.plot(*log.x_d[rows].T, color="tab:blue", lw=0.8, ls="--", label="x_d(t)")
     for index in np.linspace(0, log.cycles - 1, 6).astype(int):
         pts = robot.true_model.joint_positions(log.theta[index])
-        ax3d.plot(*pts.T, color="0.4", lw=1.0, marker="o", ms=2, alpha=0.7)
-    ax3d.set(xlabel="x [m]", ylabel="y [m]", zlabel="z [m]", title="(a) path and arm")
-    ax3d.legend(loc="upper left", fontsize=7)
+        ax.plot(*pts.T, color="0.4", lw=1.0, marker="o", ms=2, alpha=0.7)
+    ax.set_title("(a) path and arm (6 poses)", fontsize=9, loc="left")
+    from matplotlib.ticker import MaxNLocator
+
+    for name, axis in (("x", ax.xaxis), ("y", ax.yaxis), ("z", ax.zaxis)):
+        axis.set_label_text(f"{name} [m]", fontsize=8)
+        axis.labelpad = 0
+        axis.set_major_locator(MaxNLocator(4))  # more would crowd the slanted axes
+    ax.tick_params(labelsize=6, pad=0)
+    ax.set_box_aspect(None, zoom=0.8)  # keeps the tick and z labels inside the panel
+    ax.legend(loc="upper left", **_LEGEND)
+
+
+def plot_run(
+    log: SimulationLog, robot: Robot, path: str | Path | None = None, title: str = ""
+) -> Any:
+    """The chapter's panels for one run; returns the Figure (and writes a PNG at ``path``).
+
+    (a) end-effector path in 3-D with a few arm configurations; (b) error per axis; (c) joint
+    angles θ1..θn; (d) joint velocities u1..un with the Ω bounds; (e–g) b₀ against Ĵu per axis;
+    (h) ‖u‖²; (i) ‖e‖ on a log scale; (j) â with the robot's parameter names; (k) the time of
+    each controller step.
+    """
+    if log.cycles == 0:
+        raise InvalidInputError("the log has no cycles: nothing to plot")
+    fig = _figure(17.0, 10.5)
+    grid = fig.add_gridspec(
+        3, 4, left=0.04, right=0.93, bottom=0.06, top=0.92, wspace=0.6, hspace=0.42
+    )
+    _arm_panel(fig, grid[0:2, 0], log, robot)
     t = log.t
-    panels: list[tuple[Any, str]] = []
-    ax = fig.add_subplot(grid[0, 1])
-    ax.plot(t, log.e)
-    ax.legend(["e_x", "e_y", "e_z"], fontsize=7)
-    panels.append((ax, "(b) error e [m]"))
-    ax = fig.add_subplot(grid[0, 2])
-    ax.plot(t, log.theta)
-    panels.append((ax, "(c) joint angles θ [rad]"))
-    ax = fig.add_subplot(grid[0, 3])
-    ax.plot(t, log.u, lw=0.9)
-    ax.plot(t, log.ub.max(axis=1), "k--", lw=0.8)
-    ax.plot(t, log.lb.min(axis=1), "k--", lw=0.8)
-    panels.append((ax, "(d) joint velocities u [rad/s], Ω dashed"))
-    for axis, name in enumerate("xyz"):
-        ax = fig.add_subplot(grid[1 + axis // 3, 1 + axis])
-        ax.plot(t, log.b0[:, axis], color="tab:blue", label="b₀")
-        ax.plot(t, log.J_hat_u[:, axis], color="tab:red", ls="--", label="Ĵu")
-        ax.legend(fontsize=7)
-        panels.append((ax, f"({'efg'[axis]}) b₀ and Ĵu, {name} [m/s]"))
-    ax = fig.add_subplot(grid[2, 0])
-    ax.plot(t, np.sum(log.u**2, axis=1))
-    panels.append((ax, "(h) ‖u‖² [rad²/s²]"))
-    ax = fig.add_subplot(grid[2, 1])
-    ax.semilogy(t, np.maximum(log.error_norm(), 1e-12))
-    ax.axhline(1e-3, color="k", ls=":", lw=0.8)
-    panels.append((ax, "‖e‖ [m], 1 mm dotted"))
-    ax = fig.add_subplot(grid[2, 2])
-    ax.plot(t, log.a_hat)
-    panels.append((ax, "â(t) [m]"))
-    ax = fig.add_subplot(grid[2, 3])
-    ax.semilogy(t, np.maximum(log.step_time_s * 1e6, 1e-3), lw=0.5)
-    panels.append((ax, "whole-step time [µs]"))
-    for ax, label in panels:
-        ax.set_title(label, fontsize=9)
-        ax.set_xlabel("t [s]", fontsize=8)
-        ax.tick_params(labelsize=7)
-    fig.suptitle(title)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    joints = [str(i + 1) for i in range(log.n)]
+    ncol = 1 if log.n < _LEGEND_ROWS else 2
+    ax = fig.add_subplot(grid[0, 1], label="error")
+    _lines(ax, t, log.e, ["e_x", "e_y", "e_z"][: log.m], lw=0.9)
+    _panel(ax, "(b) tracking error e = x_d − x", "e [m]")
+    _legend_right(ax)
+    ax = fig.add_subplot(grid[0, 2], label="theta")
+    _lines(ax, t, log.theta, [f"θ{j}" for j in joints], lw=0.9)
+    _panel(ax, "(c) joint angles", "θ [rad]")
+    _legend_right(ax, ncol)
+    ax = fig.add_subplot(grid[0, 3], label="u")
+    _lines(ax, t, log.u, [f"u{j}" for j in joints], lw=0.8)
+    bounds = np.column_stack([log.ub.max(axis=1), log.lb.min(axis=1)])
+    _lines(ax, t, bounds, ["Ω bounds", "_lower"], color="k", ls="--", lw=0.8)
+    _panel(ax, "(d) joint velocities", "u [rad/s]")
+    _legend_right(ax, ncol)
+    for axis, name in enumerate("xyz"[: log.m]):
+        ax = fig.add_subplot(grid[1 + axis // 3, 1 + axis], label=f"b0_{name}")
+        _lines(ax, t, log.b0[:, axis], ["b₀"], color="tab:blue", lw=1.0)
+        _lines(ax, t, log.J_hat_u[:, axis], ["Ĵu"], color="tab:red", ls="--", lw=1.0)
+        _panel(ax, f"({'efg'[axis]}) task velocity, {name}", f"{name} velocity [m/s]")
+        _legend_right(ax)
+    _lower_row(fig, grid, log, robot)
+    fig.suptitle(title, fontsize=12)
+    _save(fig, path)
+    return fig
 
 
-def plot_comparison(logs: Mapping[str, SimulationLog], path: str | Path, title: str = "") -> Path:
-    """‖e(t)‖ (log scale) and max |u| per solver for one scenario, side by side."""
-    plt = pyplot()
-    path = Path(path)
-    fig, (left, right) = plt.subplots(1, 2, figsize=(14, 5), constrained_layout=True)
-    for name, log in logs.items():
-        left.semilogy(log.t, np.maximum(log.error_norm(), 1e-12), lw=0.9, label=name)
-        right.plot(log.t, np.abs(log.u).max(axis=1), lw=0.7, label=name)
+def _lower_row(fig: Any, grid: Any, log: SimulationLog, robot: Robot) -> None:
+    """(h) ‖u‖², (i) ‖e‖, (j) â, (k) step time."""
+    t = log.t
+    ax = fig.add_subplot(grid[2, 0], label="u_norm")
+    _lines(ax, t, np.sum(log.u**2, axis=1), ["‖u‖²"], lw=0.9)
+    _panel(ax, "(h) squared joint speed ‖u‖²", "‖u‖² [rad²/s²]")
+    ax = fig.add_subplot(grid[2, 1], label="error_norm")
+    _lines(ax, t, np.maximum(log.error_norm(), 1e-12), ["‖e‖"], lw=0.9)
+    ax.set_yscale("log")
+    ax.axhline(1e-3, color="k", ls=":", lw=0.8, label="1 mm")
+    _panel(ax, "(i) error norm", "‖e‖ [m]")
+    _legend_right(ax)
+    ax = fig.add_subplot(grid[2, 2], label="a_hat")
+    named = _most_adapted(log.a_hat, _LEGEND_ROWS)
+    names = [robot.parameter_names[i] if i in named else "_" for i in range(log.l)]
+    _lines(ax, t, log.a_hat[:, sorted(named)], [names[i] for i in sorted(named)], lw=0.9)
+    others = [i for i in range(log.l) if i not in named]
+    if others:
+        _lines(ax, t, log.a_hat[:, others], ["_"] * len(others), color="0.7", lw=0.6)
+        ax.plot([], [], color="0.7", lw=0.6, label=f"{len(others)} others")
+    title = "(j) parameter estimate â" + (
+        f" ({len(named)} that moved most named)" if others else ""
+    )
+    _panel(ax, title, "â [m]")
+    _legend_right(ax)
+    ax = fig.add_subplot(grid[2, 3], label="step_time")
+    _lines(ax, t, np.maximum(log.step_time_s * 1e6, 1e-3), ["step"], lw=0.5)
+    ax.set_yscale("log")
+    _panel(ax, "(k) controller step time", "time [µs]")
+
+
+def _most_adapted(a_hat: np.ndarray, count: int) -> set[int]:
+    """Columns of â whose value moved most over the run (all of them when they are few)."""
+    moved = np.abs(a_hat[-1] - a_hat[0])
+    return set(np.argsort(-moved, kind="stable")[:count].tolist())
+
+
+def plot_comparison(
+    logs: Mapping[str, SimulationLog], path: str | Path | None = None, title: str = ""
+) -> Any:
+    """‖e(t)‖ (log scale) and max |u| per solver for one scenario; returns the Figure."""
+    fig = _figure(15.0, 5.5)
+    left, right = fig.subplots(
+        1, 2, gridspec_kw={"left": 0.06, "right": 0.86, "wspace": 0.25, "bottom": 0.12}
+    )
+    for index, (name, log) in enumerate(logs.items()):
+        style = {"color": f"C{index % 10}", "ls": ("-", "--", ":", "-.")[index // 10 % 4]}
+        _lines(left, log.t, np.maximum(log.error_norm(), 1e-12), [name], lw=0.9, **style)
+        _lines(right, log.t, np.abs(log.u).max(axis=1), [name], lw=0.7, **style)
+    left.set_yscale("log")
     left.axhline(1e-3, color="k", ls=":", lw=0.8)
-    left.set(xlabel="t [s]", ylabel="‖e‖ [m]", title="tracking error (1 mm dotted)")
-    right.set(xlabel="t [s]", ylabel="max_i |u_i| [rad/s]", title="largest joint speed")
-    left.legend(fontsize=7, ncol=2)
-    fig.suptitle(title)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    _panel(left, "tracking error (1 mm dotted)", "‖e‖ [m]")
+    _panel(right, "largest joint speed", "max_i |u_i| [rad/s]")
+    _legend_right(right, 1 if len(logs) <= 16 else 2)
+    fig.suptitle(title, fontsize=12)
+    _save(fig, path)
+    return fig
+
+
+#: Tolerance tiers in the order a solver's points are joined (qpbenchmark's low/mid/high).
+_TIERS = ("low", "mid", "high", "default")
+_TIER_MARKERS = {"low": "o", "mid": "s", "high": "^", "default": "D"}
+_SOLVER_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "<", ">", "h", "*", "p")
+#: Vertical offsets in a solver's row of panel (b): (low, mid, high, default) x (cold, warm).
+_SLOT_OFFSETS = (-0.33, -0.23, -0.11, -0.01, 0.11, 0.21, 0.05, 0.15)
+#: ‖u − u*‖∞ of exactly 0 (the ``exact`` reference itself) is drawn here on the log axis.
+DISTANCE_FLOOR_RAD_S = 1e-16
+
+
+def _number(row: Mapping[str, Any], key: str) -> float:
+    try:
+        return float(row[key])
+    except (KeyError, TypeError, ValueError):
+        return float("nan")
+
+
+def _is_warm(row: Mapping[str, Any]) -> bool:
+    return str(row.get("warm_start", "")).strip().lower() in ("true", "1", "yes")
+
+
+def _solver_styles(labels: Iterable[str]) -> dict[str, dict[str, Any]]:
+    """One colour (tab20) and one marker per solver label, stable in sorted order."""
+    return {
+        label: {"color": f"C{i}" if i < 10 else _tab20(i), "marker": _SOLVER_MARKERS[i % 12]}
+        for i, label in enumerate(sorted(labels))
+    }
+
+
+def _tab20(index: int) -> Any:
+    return _matplotlib().colormaps["tab20"]((2 * (index - 10) + 1) % 20)
+
+
+def plot_solver_comparison(
+    rows: Sequence[Mapping[str, Any]], path: str | Path | None = None, title: str = ""
+) -> Any:
+    """The solver comparison: time against accuracy, and success rate, one style per solver.
+
+    ``rows`` are the rows of ``solver_comparison.csv`` (dicts as :class:`csv.DictReader`
+    gives them, or with numbers): columns ``label``, ``tier``, ``warm_start``,
+    ``median_solve_time_us``, ``max_dist_to_exact_rad_s``, ``success_rate`` (``status`` other
+    than ``ok`` is skipped).  Left: median solve time [µs] against max ‖u − u*‖∞ [rad/s], a
+    solver's tiers joined low → mid → high; filled = warm-started.  Right: success rate per
+    solver, marker = tier.  Returns the Figure (and writes a PNG at ``path``).
+    """
+    usable = [
+        r
+        for r in rows
+        if str(r.get("status", "ok")) == "ok" and _number(r, "median_solve_time_us") > 0
+    ]
+    if not usable:
+        raise InvalidInputError("no row with status 'ok' and a solve time: nothing to plot")
+    styles = _solver_styles({str(r["label"]) for r in usable})
+    fig = _figure(15.0, 0.6 + max(5.0, 0.32 * len(styles)))
+    left, right = fig.subplots(
+        1, 2, gridspec_kw={"left": 0.06, "right": 0.91, "wspace": 0.55, "width_ratios": [3, 2]}
+    )
+    _time_accuracy_panel(left, usable, styles)
+    _success_panel(right, usable, styles)
+    fig.suptitle(title or "Solvers on the recorded control-loop QPs", fontsize=12)
+    _save(fig, path)
+    return fig
+
+
+def _time_accuracy_panel(
+    ax: Any, rows: Sequence[Mapping[str, Any]], styles: Mapping[str, dict[str, Any]]
+) -> None:
+    from matplotlib.lines import Line2D
+
+    for label, style in styles.items():
+        for warm in (False, True):
+            mine = [r for r in rows if r["label"] == label and _is_warm(r) == warm]
+            mine.sort(key=lambda r: _TIERS.index(r["tier"]) if r["tier"] in _TIERS else 9)
+            x = [_number(r, "median_solve_time_us") for r in mine]
+            y = [max(_number(r, "max_dist_to_exact_rad_s"), DISTANCE_FLOOR_RAD_S) for r in mine]
+            face = style["color"] if warm else "white"
+            ax.plot(x, y, color=style["color"], lw=0.8, alpha=0.6, ls="-" if warm else ":")
+            ax.scatter(
+                x,
+                y,
+                s=42,
+                marker=style["marker"],
+                edgecolors=style["color"],
+                facecolors=face,
+                linewidths=1.2,
+                zorder=3,
+            )
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    _panel(ax, "(a) time against accuracy", "max ‖u − u*‖∞ [rad/s]", "median solve time [µs]")
+    ax.text(
+        0.01,
+        0.01,
+        f"0 drawn at {DISTANCE_FLOOR_RAD_S:g}",
+        transform=ax.transAxes,
+        fontsize=7,
+        color="0.4",
+    )
+    handles = [
+        Line2D([], [], color=s["color"], marker=s["marker"], ls="", label=label)
+        for label, s in styles.items()
+    ]
+    handles += [
+        Line2D([], [], color="0.3", marker="o", ls="-", label="warm start (filled)"),
+        Line2D([], [], color="0.3", marker="o", mfc="white", ls=":", label="cold start"),
+    ]
+    ax.legend(
+        handles=handles,
+        title="solver",
+        title_fontsize=8,
+        loc="upper left",
+        bbox_to_anchor=(1.01, 1.0),
+        **_LEGEND,
+    )
+
+
+def _success_panel(
+    ax: Any, rows: Sequence[Mapping[str, Any]], styles: Mapping[str, dict[str, Any]]
+) -> None:
+    from matplotlib.lines import Line2D
+
+    labels = list(styles)
+    for r in rows:
+        label, tier = str(r["label"]), str(r["tier"])
+        slot = 2 * _TIERS.index(tier) + _is_warm(r) if tier in _TIERS else 7
+        y = labels.index(label) + _SLOT_OFFSETS[slot]  # side by side, not on top of each other
+        color = styles[label]["color"]
+        ax.scatter(
+            _number(r, "success_rate"),
+            y,
+            marker=_TIER_MARKERS.get(tier, "x"),
+            s=36,
+            edgecolors=color,
+            facecolors=color if _is_warm(r) else "white",
+            zorder=3,
+        )
+    _panel(ax, "(b) success rate at the row's tolerance", "solver", "success rate [fraction]")
+    ax.set_yticks(range(len(labels)), labels, fontsize=8)  # after _panel: it sets locators
+    ax.set_ylim(len(labels) - 0.5, -0.5)
+    ax.set_xlim(-0.05, 1.05)
+    handles = [
+        Line2D([], [], color="0.3", marker=m, ls="", label=f"tier {tier}")
+        for tier, m in _TIER_MARKERS.items()
+    ]
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), **_LEGEND)

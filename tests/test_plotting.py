@@ -1,0 +1,206 @@
+"""Figures people can read: legends name the lines, every axis has a unit, nothing overlaps."""
+
+from __future__ import annotations
+
+import csv
+import io
+import itertools
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+pytest.importorskip("matplotlib")
+
+from rr_toolkit.errors import InvalidInputError  # noqa: E402
+from rr_toolkit.plotting import (  # noqa: E402
+    MAX_POINTS,
+    decimate,
+    plot_comparison,
+    plot_run,
+    plot_solver_comparison,
+)
+from rr_toolkit.scenarios import load_scenario, run_scenario  # noqa: E402
+from rr_toolkit.simulator import SimulationLog  # noqa: E402
+
+# Two boxes "overlap" when they share more than this many pixels each way: text boxes carry
+# about a pixel of antialiasing margin, so touching edges are not an overlap.
+OVERLAP_PX = 1.0
+
+
+@pytest.fixture(scope="module", params=["jaco2", "panda"])
+def run(request: pytest.FixtureRequest) -> tuple[SimulationLog, Any]:
+    """A 1 s chapter circle (6 joints / 6 parameters on jaco2; 7 / 24 on panda)."""
+    scenario = load_scenario("circle").with_overrides(robot=request.param, duration_s=1.0)
+    log, _ = run_scenario(scenario, "exact")
+    return log, scenario.build_robot()
+
+
+@pytest.fixture(scope="module")
+def run_figure(run: tuple[SimulationLog, Any]) -> Any:
+    """The run's figure, drawn once for the read-only checks."""
+    log, robot = run
+    return plot_run(log, robot, title="circle - exact")
+
+
+def _texts(fig: Any) -> Iterator[tuple[int, str, Any]]:
+    """(axes index, text, window bbox) of every visible non-empty text and legend frame."""
+    renderer = fig.canvas.get_renderer()
+    for index, ax in enumerate(fig.axes):
+        if hasattr(ax, "zaxis"):  # a 3-D panel's tick labels report no usable extent of
+            yield index, "3-D panel", ax.get_tightbbox(renderer)  # their own: take it whole
+            continue
+        artists: list[Any] = [ax.title, ax._left_title, ax._right_title]
+        for axis in (ax.xaxis, ax.yaxis):
+            artists.append(axis.label)
+            scale = axis.get_transform()  # compare in scale space (log axes)
+            low, high = sorted(scale.transform(np.asarray(axis.get_view_interval())))
+            span = 1e-9 * (high - low)
+            locs = scale.transform(np.asarray(axis.get_majorticklocs()))
+            artists += [  # labels of ticks outside the view are not drawn
+                label
+                for loc, label in zip(locs, axis.get_ticklabels(), strict=True)
+                if low - span <= loc <= high + span
+            ]
+        legend = ax.get_legend()
+        if legend is not None:
+            yield index, "legend", legend.get_window_extent(renderer)
+        for text in artists:
+            if text.get_visible() and text.get_text().strip():
+                yield index, text.get_text(), text.get_window_extent(renderer)
+
+
+def _overlap(a: Any, b: Any) -> bool:
+    dx = min(a.x1, b.x1) - max(a.x0, b.x0)
+    dy = min(a.y1, b.y1) - max(a.y0, b.y0)
+    return dx > OVERLAP_PX and dy > OVERLAP_PX
+
+
+def _collisions(fig: Any) -> list[str]:
+    """Every pair of texts (or text and another panel) drawn on top of each other."""
+    fig.canvas.draw()
+    items = list(_texts(fig))
+    found = []
+    for (i, name_a, box_a), (j, name_b, box_b) in itertools.combinations(items, 2):
+        if i == j and {name_a, name_b} & {"legend", "3-D panel"}:
+            continue  # a legend frame holds its own texts; the 3-D panel box holds all its own
+        if _overlap(box_a, box_b):
+            found.append(f"{name_a!r} (axes {i}) overlaps {name_b!r} (axes {j})")
+    for i, name, box in items:
+        for j, ax in enumerate(fig.axes):
+            if j != i and not hasattr(ax, "zaxis") and _overlap(box, ax.bbox):
+                found.append(f"{name!r} (axes {i}) runs into panel {ax.get_label()!r}")
+    figure = fig.bbox
+    for i, name, box in items:
+        if box.x0 < figure.x0 - 1 or box.x1 > figure.x1 + 1 or box.y0 < -1 or box.y1 > figure.y1:
+            found.append(f"{name!r} (axes {i}) is cut by the figure's edge")
+    return found
+
+
+def _legend(fig: Any, label: str) -> list[str]:
+    (ax,) = [ax for ax in fig.axes if ax.get_label() == label]
+    return [t.get_text() for t in ax.get_legend().get_texts()]
+
+
+def test_run_figure_names_joints_and_parameters(
+    run: tuple[SimulationLog, Any], run_figure: Any
+) -> None:
+    _, robot = run
+    fig = run_figure
+    joints = [str(i + 1) for i in range(robot.n)]
+    assert _legend(fig, "theta") == [f"θ{j}" for j in joints]
+    assert _legend(fig, "u") == [f"u{j}" for j in joints] + ["Ω bounds"]
+    named = _legend(fig, "a_hat")
+    if robot.l <= 9:
+        assert named == list(robot.parameter_names)
+    else:  # the ones that moved most, then "N others" in grey
+        assert set(named[:-1]) <= set(robot.parameter_names)
+        assert named[-1] == f"{robot.l - len(named) + 1} others"
+
+
+def test_run_figure_has_units_and_no_overlap(run_figure: Any) -> None:
+    fig = run_figure
+    for ax in fig.axes:
+        labels = [ax.get_xlabel(), ax.get_ylabel()]
+        if hasattr(ax, "get_zlabel"):
+            labels.append(ax.get_zlabel())
+        for label in labels:
+            assert "[" in label and label.endswith("]"), (ax.get_label(), label)
+    assert _collisions(fig) == []
+
+
+def test_overlap_check_can_fail(run: tuple[SimulationLog, Any]) -> None:
+    log, robot = run
+    fig = plot_run(log, robot)
+    fig.axes[1].set_title("a title long enough to run over the next panel " * 3)
+    assert _collisions(fig)
+
+
+def test_plot_run_saves_when_given_a_path(run: tuple[SimulationLog, Any], tmp_path: Path) -> None:
+    log, robot = run
+    path = tmp_path / "sub" / "run.png"
+    fig = plot_run(log, robot, path)
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert fig.get_size_inches()[0] * 90 == pytest.approx(1530)
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png")  # the returned figure is still usable (notebooks)
+    assert buffer.getvalue()[:4] == b"\x89PNG"
+
+
+def test_decimate_keeps_peaks_and_ends() -> None:
+    rng = np.random.default_rng(0)
+    values = rng.normal(size=(20_000, 3))
+    values[12_345, 1] = 50.0  # a one-sample spike
+    values[777, 2] = -50.0
+    rows = decimate(values)
+    assert rows[0] == 0 and rows[-1] == len(values) - 1
+    assert np.all(np.diff(rows) > 0)
+    assert 12_345 in rows and 777 in rows
+    assert len(rows) <= 3 * MAX_POINTS
+    assert np.array_equal(decimate(values[:100]), np.arange(100))
+    with pytest.raises(InvalidInputError, match="max_points"):
+        decimate(values, max_points=2)
+
+
+def test_comparison_figure_has_a_legend_per_solver(run: tuple[SimulationLog, Any]) -> None:
+    log, _ = run
+    fig = plot_comparison({"exact": log, "osqp": log}, title="circle")
+    assert [t.get_text() for t in fig.axes[1].get_legend().get_texts()] == ["exact", "osqp"]
+    assert _collisions(fig) == []
+
+
+def _comparison_rows() -> list[dict[str, str]]:
+    """Rows shaped like solver_comparison.csv (strings, as csv.DictReader gives them)."""
+    header = (
+        "label,status,tier,warm_start,median_solve_time_us,max_dist_to_exact_rad_s,success_rate"
+    )
+    lines = [header, "exact,ok,default,False,7.4,0.0,1.0", "dls,ok,default,False,9.3,1.34,0.0"]
+    for k, label in enumerate(["osqp", "proxsuite", "qpsolvers:daqp", "qpsolvers:clarabel"]):
+        for tier, tol in (("low", 1e-3), ("mid", 1e-6), ("high", 1e-9)):
+            for warm in ("False", "True"):
+                lines.append(f"{label},ok,{tier},{warm},{10.0 * (k + 1) / tol**0.05},{tol},1.0")
+    lines.append("qpsolvers:highs,error,low,False,nan,nan,nan")
+    lines.append("rnn[converge],ok,low,False,7726.2,1.27,0.0625")
+    return list(csv.DictReader(io.StringIO("\n".join(lines))))
+
+
+def test_solver_comparison_one_style_per_solver(tmp_path: Path) -> None:
+    rows = _comparison_rows()
+    fig = plot_solver_comparison(rows, tmp_path / "cmp.png")
+    assert (tmp_path / "cmp.png").stat().st_size > 0
+    left, right = fig.axes
+    labels = sorted({r["label"] for r in rows if r["status"] == "ok"})
+    legend = [t.get_text() for t in left.get_legend().get_texts()]
+    assert legend[: len(labels)] == labels
+    handles = left.get_legend().legend_handles[: len(labels)]
+    styles = {(str(h.get_color()), h.get_marker()) for h in handles}
+    assert len(styles) == len(labels), "two solvers share a colour and marker"
+    assert [t.get_text() for t in right.get_yticklabels()] == labels
+    assert _collisions(fig) == []
+
+
+def test_solver_comparison_rejects_rows_without_results() -> None:
+    with pytest.raises(InvalidInputError, match="nothing to plot"):
+        plot_solver_comparison([{"label": "x", "status": "error", "median_solve_time_us": "nan"}])
