@@ -43,12 +43,12 @@ _LINK_RGB = 0x9A9A9A
 _JOINT_RGB = 0x404040
 _TRACE_SEGMENTS = 60  # the traced path appears in this many pieces as time goes on
 
+_DESIRED_ITEM = '<span style="color:#1f77b4">&#9632;</span> desired path x<sub>d</sub> &nbsp; '
 _PAGE_EXTRAS = """
 <div id="rr-legend" style="position:fixed;left:8px;bottom:8px;font:13px sans-serif;
   background:rgba(255,255,255,.85);padding:6px 8px;border-radius:4px">
   <b>{title}</b><br>
-  <span style="color:#1f77b4">&#9632;</span> desired path x<sub>d</sub> &nbsp;
-  <span style="color:#d62728">&#9632;</span> end-effector path x<br>
+  {desired}<span style="color:#d62728">&#9632;</span> end-effector path x<br>
   play / pause / time: the panel at the top right (Animations &rsaquo; default)
 </div>
 <div id="rr-errors" style="display:none;position:fixed;left:0;top:0;right:0;padding:8px;
@@ -215,9 +215,10 @@ def _urdf_of(robot: Robot, urdf: str | Path | None) -> tuple[Path | None, tuple[
     return definition.urdf(), definition.locked_joints
 
 
-def _build_arm(
-    robot: Robot, geometry: str, urdf: str | Path | None, theta0: np.ndarray, meshcat: Any, vis: Any
-) -> _LinkArm | _MeshArm:
+def _mesh_source(
+    robot: Robot, geometry: str, urdf: str | Path | None
+) -> tuple[Path, tuple[str, ...]] | None:
+    """The URDF (and locked joints) to draw meshes from, or ``None`` to draw links."""
     if geometry not in GEOMETRIES:
         raise UnknownNameError("geometry", geometry, GEOMETRIES)
     path, locked = _urdf_of(robot, urdf)
@@ -227,9 +228,9 @@ def _build_arm(
             f"geometry='meshes' but {robot.name} has no URDF with visual meshes "
             f"({path or 'no URDF known'}); use geometry='links' or pass urdf=PATH"
         )
-    if geometry != "links" and meshes and path is not None:
-        return _MeshArm(path, locked, vis)
-    return _LinkArm(robot, theta0, meshcat, vis)
+    if geometry == "links" or not meshes or path is None:
+        return None
+    return path, locked
 
 
 def _add_camera(vis: Any, points: np.ndarray) -> None:
@@ -276,14 +277,19 @@ def write_animation(
             f"{robot.name} needs n={robot.n} and at least one cycle"
         )
     frames = frame_indices(log.t, fps)
+    source = _mesh_source(robot, geometry, urdf)
     meshcat = _meshcat()
     title = title or " - ".join(
         str(v) for v in (robot.name, log.meta.get("scenario"), log.meta.get("solver")) if v
     )
     path = Path(path)
     with _meshcat_session() as vis:
-        arm = _build_arm(robot, geometry, urdf, log.theta[0], meshcat, vis)
-        _add_paths(meshcat, vis, log, frames, fps, desired)
+        arm: _LinkArm | _MeshArm = (
+            _LinkArm(robot, log.theta[0], meshcat, vis)
+            if source is None
+            else _MeshArm(*source, vis)
+        )
+        _add_paths(meshcat, vis, log, frames, desired)
         arm_points = np.vstack([robot.true_model.joint_positions(log.theta[i]) for i in frames])
         _add_camera(vis, np.vstack([arm_points, log.x, log.x_d if desired else log.x]))
         animation = meshcat.animation.Animation(default_framerate=fps)
@@ -295,11 +301,12 @@ def write_animation(
                     target["desired"].set_transform(
                         meshcat.transformations.translation_matrix(log.x_d[row])
                     )
-        _add_trace_reveal(animation, vis, log.t[frames], fps)
+        _add_trace_reveal(animation, vis, len(frames))
         vis.set_animation(animation, play=True, repetitions=1000)
         html = vis.static_html()
     html = html.replace("<title>MeshCat</title>", f"<title>{_escape(title)}</title>", 1)
-    html = html.replace("</body>", _PAGE_EXTRAS.format(title=_escape(title)) + "</body>", 1)
+    extras = _PAGE_EXTRAS.format(title=_escape(title), desired=_DESIRED_ITEM if desired else "")
+    html = html.replace("</body>", extras + "</body>", 1)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(html, encoding="utf-8")
     return path
@@ -312,7 +319,7 @@ def _trace_pieces(cycles: int) -> list[tuple[int, int]]:
 
 
 def _add_paths(
-    meshcat: Any, vis: Any, log: SimulationLog, frames: np.ndarray, fps: float, desired: bool
+    meshcat: Any, vis: Any, log: SimulationLog, frames: np.ndarray, desired: bool
 ) -> None:
     """The desired path (static), the traced path's pieces and the two point markers."""
     g = meshcat.geometry
@@ -325,9 +332,9 @@ def _add_paths(
     vis["ee"].set_object(g.Sphere(0.015), g.MeshLambertMaterial(color=_TRACED_RGB))
 
 
-def _add_trace_reveal(animation: Any, vis: Any, t_s: np.ndarray, fps: float) -> None:
+def _add_trace_reveal(animation: Any, vis: Any, frame_count: int) -> None:
     """Each piece of the traced path turns visible when the end effector reaches it."""
-    for k, (start, _) in enumerate(_trace_pieces(t_s.size)):
+    for k, (start, _) in enumerate(_trace_pieces(frame_count)):
         with animation.at_frame(vis, 0) as target:
             target[f"paths/traced/{k}"].set_property("visible", "boolean", start == 0)
         if start > 0:

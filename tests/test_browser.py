@@ -53,6 +53,10 @@ PIXEL_THRESHOLD = 30
 # antialiasing noise along edges.
 MIN_ARM_FRACTION = 0.002
 
+# Text and lines cover a few percent of a table's or a figure's box (about 4 % of the whole
+# first screen of the test's report); an empty box, or an image that failed to load, none.
+MIN_INK_FRACTION = 0.01
+
 
 class DevTools:
     """A Chromium process and one page, driven over the DevTools protocol on a pipe."""
@@ -263,11 +267,20 @@ def test_report_shows_tables_images_and_links(
           links: Array.from(document.querySelectorAll("figcaption a")).map(a => a.href),
         })"""
     )
+    boxes = browser.evaluate(
+        """["table", "img"].map(tag => {
+          const r = document.querySelector(tag).getBoundingClientRect();
+          return [r.left, r.top, r.right, Math.min(r.bottom, window.innerHeight)].map(Math.round);
+        })"""
+    )
     shot = browser.screenshot(tmp_path / "report.png")
     assert page["tables"] == 1
     assert page["cells"] == ["converges", "yes", "peak error", "3 mm"]
     assert page["images"] == [True], "the figure must load from its data: URI"
     assert page["links"] == [(run_files / "figures" / "circle-exact.html").as_uri()]
-    assert _changed(shot, np.full_like(shot, 255)) > 0.05, "the page looks blank"
+    for left, top, right, bottom in boxes:  # the table and the figure, as drawn on screen
+        region = shot[top:bottom, left:right]
+        assert region.size > 0, "the table or the figure is not on the first screen"
+        assert _changed(region, np.full_like(region, 255)) > MIN_INK_FRACTION
     assert browser.errors() == []
     assert all(u.startswith(("file:", "data:")) for u in browser.requested_urls())

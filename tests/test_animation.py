@@ -1,0 +1,116 @@
+"""The HTML animation holds the run: the viewer inline, the arm where the TRUE model puts it."""
+
+from __future__ import annotations
+
+import base64
+import re
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+pytest.importorskip("meshcat", reason="animations need meshcat (pip install 'rr-toolkit[viz]')")
+
+import umsgpack  # noqa: E402  (a meshcat dependency: its scene commands are msgpack)
+
+from rr_toolkit.animation import frame_indices, write_animation  # noqa: E402
+from rr_toolkit.errors import InvalidInputError, UnknownNameError  # noqa: E402
+from rr_toolkit.scenarios import load_scenario, run_scenario  # noqa: E402
+from rr_toolkit.simulator import SimulationLog  # noqa: E402
+
+# The scene stores positions as float64 from the same numbers the test recomputes; 1e-9 m
+# only allows for the quaternion/matrix round trip of meshcat's transform helpers.
+POSITION_TOL_M = 1e-9
+
+
+def _run(robot: str, duration_s: float) -> tuple[SimulationLog, Any]:
+    scenario = load_scenario("circle").with_overrides(robot=robot, duration_s=duration_s)
+    log, _ = run_scenario(scenario, "exact")
+    return log, scenario.build_robot()
+
+
+@pytest.fixture(scope="module")
+def jaco2_run() -> tuple[SimulationLog, Any]:
+    return _run("jaco2", 2.0)
+
+
+def _commands(path: Path) -> list[dict[str, Any]]:
+    """The meshcat commands embedded in the page, decoded."""
+    blobs = re.findall(r'base64,([A-Za-z0-9+/=]+)"', path.read_text(encoding="utf-8"))
+    return [umsgpack.unpackb(base64.b64decode(blob)) for blob in blobs]
+
+
+def _tracks(commands: list[dict[str, Any]]) -> dict[str, dict[str, list[Any]]]:
+    """{node path: {track name: [values per frame]}} of the page's animation."""
+    (animation,) = [c for c in commands if c["type"] == "set_animation"]
+    return {
+        a["path"]: {t["name"]: [k["value"] for k in t["keys"]] for t in a["clip"]["tracks"]}
+        for a in animation["animations"]
+    }
+
+
+def test_frame_indices_decimate_to_the_frame_rate() -> None:
+    t = np.arange(20_000) * 1e-3  # 20 s at 1 kHz
+    rows = frame_indices(t, 25.0)
+    assert rows[0] == 0 and rows[-1] == len(t) - 1
+    assert len(rows) == 501
+    assert np.allclose(np.diff(t[rows])[:-1], 0.04)
+    with pytest.raises(InvalidInputError, match="fps"):
+        frame_indices(t, 0.0)
+    with pytest.raises(InvalidInputError, match="no cycles"):
+        frame_indices(t[:0], 25.0)
+
+
+def test_links_follow_the_true_model(jaco2_run: tuple[SimulationLog, Any], tmp_path: Path) -> None:
+    log, robot = jaco2_run
+    path = write_animation(log, robot, tmp_path / "run.html", fps=10.0)
+    page = path.read_text(encoding="utf-8")
+    assert "MeshCat.Viewer" in page  # the viewer is inline ...
+    assert not re.search(r"<script[^>]+src=|<link[^>]+href=", page)  # ... nothing fetched
+    assert "<title>jaco2 - circle - exact</title>" in page
+    tracks = _tracks(_commands(path))
+    rows = frame_indices(log.t, 10.0)
+    assert np.allclose(tracks["/meshcat/ee"][".position"], log.x[rows], atol=POSITION_TOL_M)
+    assert np.allclose(tracks["/meshcat/desired"][".position"], log.x_d[rows])
+    # link i is the cylinder from joint origin i to i + 1: its centre is their midpoint
+    points = np.array([robot.true_model.joint_positions(log.theta[r]) for r in rows])
+    middle = 0.5 * (points[:, 2] + points[:, 3])
+    assert np.allclose(tracks["/meshcat/arm/link2"][".position"], middle, atol=POSITION_TOL_M)
+    # the traced path appears piece by piece: hidden at first, visible by the end
+    shown = [v for p, v in tracks.items() if p.startswith("/meshcat/paths/traced/")]
+    assert shown[0][".visible"] == [True]
+    assert all(v[".visible"] == [False, True] for v in shown[1:])
+
+
+def test_file_size_follows_the_frame_rate(
+    jaco2_run: tuple[SimulationLog, Any], tmp_path: Path
+) -> None:
+    log, robot = jaco2_run
+    slow = write_animation(log, robot, tmp_path / "slow.html", fps=5.0).stat().st_size
+    fast = write_animation(log, robot, tmp_path / "fast.html", fps=50.0).stat().st_size
+    assert slow < fast
+
+
+def test_meshes_come_from_the_urdf(tmp_path: Path) -> None:
+    log, robot = _run("panda", 0.2)
+    path = write_animation(log, robot, tmp_path / "panda.html", fps=10.0)
+    commands = _commands(path)
+    meshes = [c["path"] for c in commands if c["type"] == "set_object"]
+    assert any(p.startswith("/meshcat/arm/visuals/panda_link0") for p in meshes)
+    assert any(p.startswith("/meshcat/arm/visuals/panda_hand") for p in meshes)
+    tracks = _tracks(commands)
+    link7 = [p for p in tracks if p.startswith("/meshcat/arm/visuals/panda_link7")]
+    assert link7 and len(tracks[link7[0]][".position"]) == len(frame_indices(log.t, 10.0))
+
+
+def test_bad_arguments_are_named(jaco2_run: tuple[SimulationLog, Any], tmp_path: Path) -> None:
+    log, robot = jaco2_run
+    with pytest.raises(UnknownNameError, match="geometry 'mesh'.*auto, links, meshes"):
+        write_animation(log, robot, tmp_path / "a.html", geometry="mesh")
+    with pytest.raises(InvalidInputError, match="no URDF with visual meshes"):
+        write_animation(log, robot, tmp_path / "a.html", geometry="meshes")
+    _, panda = _run("panda", 0.01)
+    with pytest.raises(InvalidInputError, match="n=7"):
+        write_animation(log, panda, tmp_path / "a.html")
+    assert not (tmp_path / "a.html").exists()
