@@ -18,7 +18,7 @@ from typing import Any
 
 from .errors import InvalidInputError, ModelFileError, RRToolkitError
 
-__all__ = ["animation_links", "markdown_to_html", "write_html_report"]
+__all__ = ["animation_link", "markdown_to_html", "write_html_report"]
 
 _MIME = {".png": "image/png", ".jpg": "image/jpeg", ".jpeg": "image/jpeg", ".svg": "image/svg+xml"}
 # An image alone in its paragraph (how Markdown writes ``![alt](src)`` on its own line) becomes a
@@ -64,7 +64,7 @@ def markdown_to_html(text: str, title: str = "") -> str:
     )
 
 
-def animation_links(image_src: str, folder: Path) -> str | None:
+def animation_link(image_src: str, folder: Path) -> str | None:
     """The animation next to figure ``image_src`` (``figures/a.png`` -> ``figures/a.html``).
 
     Returns the relative link when that file exists under ``folder``, else ``None``.
@@ -87,7 +87,7 @@ def _embed(match: re.Match[str], folder: Path) -> str:
         raise ModelFileError(f"report refers to image {src!r}, which is not in {folder}")
     data = base64.b64encode(image.read_bytes()).decode("ascii")
     tag = f'<img alt="{html.escape(alt)}" src="data:{mime};base64,{data}">'
-    link = animation_links(src, folder)
+    link = animation_link(src, folder)
     caption = html.escape(alt)
     if link is not None:
         href = html.escape(link)
@@ -100,7 +100,8 @@ def write_html_report(markdown_path: str | Path, html_path: str | Path | None = 
 
     Args:
         markdown_path: e.g. ``results/report.md``; its images are read relative to its folder.
-        html_path: where to write (default: beside it, same stem, ``.html``).
+        html_path: where to write (default: beside it, same stem, ``.html``; the animation
+            links are relative to the Markdown's folder, so they work from there).
 
     Returns:
         The path written.  A missing image is an error naming it (the page would be broken).

@@ -186,6 +186,8 @@ def browser(tmp_path: Path) -> Iterator[DevTools]:
 @pytest.fixture(scope="module")
 def run_files(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A 4 s chapter circle: its animation, its figure and a report using both."""
+    pytest.importorskip("meshcat", reason="animations need meshcat (rr-toolkit[viz])")
+    pytest.importorskip("markdown", reason="HTML reports need markdown (rr-toolkit[viz])")
     from rr_toolkit.animation import write_animation
     from rr_toolkit.html_report import write_html_report
     from rr_toolkit.plotting import plot_run
