@@ -69,7 +69,7 @@ def _figure(width_in: float, height_in: float) -> Any:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(width_in, height_in))
+    fig = Figure(figsize=(width_in, height_in), dpi=_DPI)
     FigureCanvasAgg(fig)
     return fig
 
@@ -114,12 +114,13 @@ def _panel(ax: Any, title: str, ylabel: str, xlabel: str = "t [s]") -> None:
     """Title, unit-carrying axis labels, and few ticks (drawing ticks is most of the cost)."""
     from matplotlib.ticker import LogLocator, MaxNLocator, NullLocator
 
-    ax.set_title(title, fontsize=9, loc="left")
+    # A fixed title height spares matplotlib a search for top tick labels on every draw.
+    ax.set_title(title, fontsize=9, loc="left", y=1.0, pad=4)
     ax.set_xlabel(xlabel, fontsize=8, labelpad=1)
     ax.set_ylabel(ylabel, fontsize=8, labelpad=2)
     for axis in (ax.xaxis, ax.yaxis):
         log_scale = axis.get_scale() == "log"
-        axis.set_major_locator(LogLocator(numticks=5) if log_scale else MaxNLocator(5))
+        axis.set_major_locator(LogLocator(numticks=5) if log_scale else MaxNLocator(4))
         axis.set_minor_locator(NullLocator())
     ax.tick_params(labelsize=7, pad=2)
     ax.grid(True, alpha=0.25)
