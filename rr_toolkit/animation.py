@@ -99,6 +99,7 @@ def _meshcat_session() -> Iterator[Any]:
     try:
         yield vis
     finally:
+        vis.window.zmq_socket.close(linger=0)
         proc = vis.window.server_proc
         if proc is not None:
             proc.kill()

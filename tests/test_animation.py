@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import base64
+import os
 import re
 from pathlib import Path
 from typing import Any
@@ -90,6 +91,16 @@ def test_file_size_follows_the_frame_rate(
     slow = write_animation(log, robot, tmp_path / "slow.html", fps=5.0).stat().st_size
     fast = write_animation(log, robot, tmp_path / "fast.html", fps=50.0).stat().st_size
     assert slow < fast
+
+
+def test_no_server_is_left_running(jaco2_run: tuple[SimulationLog, Any], tmp_path: Path) -> None:
+    children = Path(f"/proc/self/task/{os.getpid()}/children")
+    if not children.exists():
+        pytest.skip("needs Linux's /proc to list child processes")
+    before = set(children.read_text().split())
+    log, robot = jaco2_run
+    write_animation(log, robot, tmp_path / "run.html", fps=2.0)
+    assert set(children.read_text().split()) <= before  # meshcat's server was stopped
 
 
 def test_meshes_come_from_the_urdf(tmp_path: Path) -> None:
