@@ -170,13 +170,18 @@ class _LinkArm:
 class _MeshArm:
     """The URDF's visual meshes, placed by Pinocchio's MeshcatVisualizer."""
 
-    def __init__(self, urdf: Path, locked_joints: tuple[str, ...], vis: Any) -> None:
+    def __init__(self, urdf: Path, locked_joints: tuple[str, ...], n: int, vis: Any) -> None:
         from pinocchio.visualize import MeshcatVisualizer
 
         model, _, visual = pin.buildModelsFromUrdf(str(urdf), package_dirs=_package_dirs(urdf))
         if locked_joints:
             ids = [model.getJointId(name) for name in locked_joints]
             model, (visual,) = pin.buildReducedModel(model, [visual], ids, pin.neutral(model))
+        if model.nv != n:
+            raise InvalidInputError(
+                f"{urdf} moves {model.nv} joints but the run has n={n} joint angles; pass the "
+                "URDF the robot was built from"
+            )
         for obj in visual.geometryObjects:
             # Without a file name MeshcatVisualizer sends the mesh Pinocchio loaded as binary
             # triangle arrays instead of the Collada text: panda's file is 4 MB instead of 15.
@@ -288,7 +293,7 @@ def write_animation(
         arm: _LinkArm | _MeshArm = (
             _LinkArm(robot, log.theta[0], meshcat, vis)
             if source is None
-            else _MeshArm(*source, vis)
+            else _MeshArm(*source, robot.n, vis)
         )
         _add_paths(meshcat, vis, log, frames, desired)
         arm_points = np.vstack([robot.true_model.joint_positions(log.theta[i]) for i in frames])

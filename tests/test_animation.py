@@ -14,6 +14,7 @@ import pytest
 pytest.importorskip("meshcat", reason="animations need meshcat (pip install 'rr-toolkit[viz]')")
 
 import umsgpack  # noqa: E402  (a meshcat dependency: its scene commands are msgpack)
+from rr_toolkit.robots import get_definition  # noqa: E402
 
 from rr_toolkit.animation import frame_indices, write_animation  # noqa: E402
 from rr_toolkit.errors import InvalidInputError, UnknownNameError  # noqa: E402
@@ -124,4 +125,6 @@ def test_bad_arguments_are_named(jaco2_run: tuple[SimulationLog, Any], tmp_path:
     _, panda = _run("panda", 0.01)
     with pytest.raises(InvalidInputError, match="n=7"):
         write_animation(log, panda, tmp_path / "a.html")
+    with pytest.raises(InvalidInputError, match="moves 9 joints but the run has n=6"):
+        write_animation(log, robot, tmp_path / "a.html", urdf=get_definition("panda").urdf())
     assert not (tmp_path / "a.html").exists()
