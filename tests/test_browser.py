@@ -14,6 +14,7 @@ import base64
 import io
 import json
 import os
+import select
 import shutil
 import subprocess
 from collections.abc import Iterator
@@ -84,6 +85,14 @@ class DevTools:
         self._next_id = 0
         self.events: list[dict[str, Any]] = []
         self._session: str | None = None
+        try:
+            self._attach()
+        except BaseException:
+            self.close()
+            raise
+
+    def _attach(self) -> None:
+        """Open one page and subscribe to its console, errors and network requests."""
         target = self.call("Target.createTarget", url="about:blank")["targetId"]
         self._session = self.call("Target.attachToTarget", targetId=target, flatten=True)[
             "sessionId"
@@ -99,8 +108,6 @@ class DevTools:
         )
 
     def _read_message(self) -> dict[str, Any]:
-        import select
-
         while b"\0" not in self._buffer:
             ready, _, _ = select.select([self._from_browser], [], [], TIMEOUT_S)
             assert ready, f"Chromium sent nothing for {TIMEOUT_S} s"
@@ -168,6 +175,7 @@ class DevTools:
         ]
 
     def close(self) -> None:
+        """Stop Chromium and close the pipes."""
         self._proc.kill()
         self._proc.wait()
         os.close(self._to_browser)
