@@ -24,8 +24,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import InvalidInputError, RRToolkitError, UnknownNameError
-from .robot import Robot, _AngleMap
-from .robots import get_definition
+from .robot import Robot, _AngleMap, robot_definition
 from .simulator import SimulationLog
 
 __all__ = ["DEFAULT_FPS", "GEOMETRIES", "frame_indices", "write_animation"]
@@ -215,7 +214,7 @@ def _urdf_of(robot: Robot, urdf: str | Path | None) -> tuple[Path | None, tuple[
     if urdf is not None:
         return Path(urdf), ()
     try:
-        definition = get_definition(robot.name)
+        definition = robot_definition(robot.name)
     except UnknownNameError:
         return None, ()
     return definition.urdf(), definition.locked_joints

@@ -315,6 +315,13 @@ def _simulate(sub: argparse._SubParsersAction) -> None:
         type=Path,
         help="write the chapter-style figure here (.png, .pdf, .svg: any matplotlib format)",
     )
+    p.add_argument(
+        "--animate",
+        type=Path,
+        metavar="PATH",
+        help="write a self-contained 3-D animation of the run here (.html, opens offline; "
+        "needs rr-toolkit[viz])",
+    )
     p.set_defaults(handler=_run_simulate)
 
 
@@ -384,7 +391,14 @@ def _run_simulate(args: argparse.Namespace) -> int:
 
     out = None if args.out is None else check_output_file(args.out, what="--out")
     plot = None if args.plot is None else _plot_target(args.plot)
-    _distinct_outputs({"--out": out, "--plot": plot, "--scenario": Path(args.scenario)})
+    animate = (
+        None
+        if args.animate is None
+        else check_output_file(args.animate, what="--animate", suffixes=(".html",))
+    )
+    _distinct_outputs(
+        {"--out": out, "--plot": plot, "--animate": animate, "--scenario": Path(args.scenario)}
+    )
     scenario = _scenario_from_args(args)
     settings = dict(parse_setting(text) for text in args.setting)
     cycles = max(1, round(scenario.duration_s / scenario.dt_s))
@@ -403,6 +417,13 @@ def _run_simulate(args: argparse.Namespace) -> int:
         with atomic_path(plot, what="--plot") as tmp:
             plot_run(log, scenario.build_robot(), tmp, f"{scenario.name} - {args.solver}")
         summary["plot"] = str(args.plot)
+    if animate is not None and log.cycles:
+        from .animation import write_animation
+
+        write_animation(
+            log, scenario.build_robot(), animate, title=f"{scenario.name} - {args.solver}"
+        )
+        summary["animation"] = str(args.animate)
     print(json.dumps(summary, indent=1))
     failure = _failure(summary)
     if failure:

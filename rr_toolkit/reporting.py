@@ -105,7 +105,7 @@ def _shown(value: Any) -> str:
     """A Markdown table cell (6 significant digits; NaN empty)."""
     if isinstance(value, (float, np.floating)) and not isinstance(value, bool):
         return "" if math.isnan(value) else f"{float(value):.6g}"
-    return str(value)
+    return str(value).replace("|", "\\|")  # a literal bar must not split the cell
 
 
 def markdown_table(rows: Sequence[Any], columns: Sequence[str]) -> str:

@@ -431,9 +431,7 @@ def _check_rows(path: Path, text: str, sweep: Sweep) -> set[str]:
     return done
 
 
-def _existing_runs(
-    path: Path, sweep: Sweep, resume: bool, overwrite: bool
-) -> tuple[set[str], int]:
+def _existing_runs(path: Path, sweep: Sweep, resume: bool, overwrite: bool) -> tuple[set[str], int]:
     """``(keys done, bytes to keep)`` of the results file; raises :class:`UsageError`.
 
     ``bytes to keep`` is -1 for "start a new file".
@@ -660,9 +658,7 @@ def config_row(row_type: type, config: Any, **values: Any) -> Any:
     row: dict[str, Any] = {"run_key": "", "message": ""}
     if dataclasses.is_dataclass(config):
         row.update(
-            (f.name, getattr(config, f.name))
-            for f in dataclasses.fields(config)
-            if f.name in names
+            (f.name, getattr(config, f.name)) for f in dataclasses.fields(config) if f.name in names
         )
     row.update(values)
     return row_type(**row)

@@ -29,6 +29,7 @@ Run: ``python studies/reproduce_chapter.py --out results`` (same as ``rr-toolkit
 from __future__ import annotations
 
 import csv
+import importlib.util
 import math
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -345,12 +346,22 @@ def run_one(config: Config) -> SummaryRow:
     if config.figure and log.cycles:
         from rr_toolkit.plotting import plot_run
 
+        robot = scenario.build_robot()
         plot_run(
             log,
-            scenario.build_robot(),
+            robot,
             out / "figures" / f"{stem}.png",
             f"{scenario.name}: {config.solver} (cf. the chapter's Figs 2.3-2.5)",
         )
+        if importlib.util.find_spec("meshcat") is not None:  # the viz extra
+            from rr_toolkit.animation import write_animation
+
+            write_animation(
+                log,
+                robot,
+                out / "figures" / f"{stem}.html",
+                title=f"{scenario.name}: {config.solver}",
+            )
     return summary_row(config, scenario, summary, log, str(path.relative_to(out)))
 
 
@@ -476,7 +487,12 @@ def write_outputs(
     claims = [c for row in rows for c in claim_rows(row)]
     write_rows(folder / "claims.csv", claims, ClaimRow)
     shown = _figures(folder, rows) if figures else {}
-    return write_reproduction_report(folder / "report.md", rows, claims, shown)
+    report = write_reproduction_report(folder / "report.md", rows, claims, shown)
+    if importlib.util.find_spec("markdown") is not None:  # the viz extra
+        from rr_toolkit.html_report import write_html_report
+
+        write_html_report(report)
+    return report
 
 
 # -------------------------------------------------------------------------------- the CLI

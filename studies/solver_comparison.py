@@ -109,9 +109,8 @@ import numpy as np
 
 from rr_toolkit import sweep as runner
 from rr_toolkit.errors import InvalidInputError
-from rr_toolkit.plotting import pyplot
 from rr_toolkit.recording import RecordedQP, load_records, record_qps, save_records
-from rr_toolkit.reporting import markdown_table, save_figure, to_float, write_text_atomic
+from rr_toolkit.reporting import markdown_table, to_float, write_text_atomic
 from rr_toolkit.result import Status
 from rr_toolkit.scenarios import Scenario, load_scenario
 from rr_toolkit.solver import available_solvers, get_solver, solver_class
@@ -605,37 +604,17 @@ def write_summary(path: Path, rows: Sequence[dict[str, str]], header: Sequence[s
     return write_text_atomic(path, "\n".join(lines) + "\n")
 
 
-def write_figure(path: Path, rows: Sequence[dict[str, str]]) -> Path:
-    """Median solve time against max ‖u − u*‖∞, one marker per configuration."""
-    plt = pyplot()
+def write_figure(path: Path, rows: Sequence[dict[str, str]]) -> Path | None:
+    """Solve time against accuracy and success rate, one colour and marker per solver.
 
-    markers = {"low": "o", "mid": "s", "high": "^", "default": "D"}
-    fig, ax = plt.subplots(figsize=(9, 6))
-    for r in rows:
-        x, y = to_float(r["median_solve_time_us"]), to_float(r["max_dist_to_exact_rad_s"])
-        if r["status"] != "ok" or not (x > 0) or math.isnan(y):
-            continue
-        y = max(y, 1e-17)
-        warm = r["warm_start"] == "True"
-        ax.scatter(
-            x,
-            y,
-            marker=markers.get(r["tier"], "x"),
-            facecolors="C0" if warm else "none",
-            edgecolors="C0" if to_float(r["success_rate"]) >= 1.0 else "C3",
-        )
-        ax.annotate(r["label"].replace("qpsolvers:", "qs:"), (x, y), fontsize=6, alpha=0.7)
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("median solve time [µs]")
-    ax.set_ylabel("max ‖u − u*‖∞ [rad/s] (floored at 1e-17)")
-    ax.set_title(
-        "Recorded control-loop QPs: marker = tier (o low, □ mid, △ high, ◇ default); "
-        "filled = warm; red edge = success rate < 1 at its tier",
-        fontsize=8,
-    )
-    ax.grid(True, which="both", alpha=0.3)
-    return save_figure(fig, path, dpi=120)
+    :func:`rr_toolkit.plotting.plot_solver_comparison`; ``None`` when no configuration ran.
+    """
+    from rr_toolkit.plotting import plot_solver_comparison
+
+    if not any(r["status"] == "ok" for r in rows):
+        return None
+    plot_solver_comparison(rows, path)
+    return path
 
 
 # ---------------------------------------------------------------------------------- main

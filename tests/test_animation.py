@@ -14,10 +14,10 @@ import pytest
 pytest.importorskip("meshcat", reason="animations need meshcat (pip install 'rr-toolkit[viz]')")
 
 import umsgpack  # noqa: E402  (a meshcat dependency: its scene commands are msgpack)
-from rr_toolkit.robots import get_definition  # noqa: E402
 
 from rr_toolkit.animation import frame_indices, write_animation  # noqa: E402
 from rr_toolkit.errors import InvalidInputError, UnknownNameError  # noqa: E402
+from rr_toolkit.robot import robot_definition  # noqa: E402
 from rr_toolkit.scenarios import load_scenario, run_scenario  # noqa: E402
 from rr_toolkit.simulator import SimulationLog  # noqa: E402
 
@@ -126,5 +126,5 @@ def test_bad_arguments_are_named(jaco2_run: tuple[SimulationLog, Any], tmp_path:
     with pytest.raises(InvalidInputError, match="n=7"):
         write_animation(log, panda, tmp_path / "a.html")
     with pytest.raises(InvalidInputError, match="moves 9 joints but the run has n=6"):
-        write_animation(log, robot, tmp_path / "a.html", urdf=get_definition("panda").urdf())
+        write_animation(log, robot, tmp_path / "a.html", urdf=robot_definition("panda").urdf())
     assert not (tmp_path / "a.html").exists()
