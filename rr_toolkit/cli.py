@@ -301,8 +301,40 @@ def _simulate(sub: argparse._SubParsersAction) -> None:
         help="fallback policy for unsolved cycles: least_squares (default), box_least_squares, "
         "task_scaling, zero",
     )
+    p.add_argument(
+        "--baselines-behind-fallback",
+        action="store_true",
+        help="put the JMPI/DLS baselines behind the fallback policy too (default: they apply "
+        "their own clipped answer every cycle, as published)",
+    )
+    p.add_argument(
+        "--outside-omega",
+        choices=("clip", "fallback"),
+        help="a usable answer outside Omega is clipped onto it and counted (clip, default) or "
+        "replaced by the fallback (fallback)",
+    )
     p.add_argument("--a-hat0", help="initial estimate: set name (nominal, true, ...) or values")
     p.add_argument("--plant-params", help="plant parameters: set name or values (default true)")
+    p.add_argument(
+        "--plant",
+        choices=("kinematic", "dynamic"),
+        help="kinematic (default, the chapter's theta <- theta + u dt) or dynamic (the true "
+        "arm's rigid-body dynamics at 10 kHz under a PI velocity loop per joint, URDF torque "
+        "limits; see rr_toolkit.plant)",
+    )
+    p.add_argument(
+        "--plant-setting",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="dynamic-plant setting, repeatable (inner_rate_hz, integrator=euler|rk4, "
+        "bandwidth_hz, gravity=estimated|true|none, torque_limits=urdf|none, ...)",
+    )
+    p.add_argument(
+        "--delay-periods",
+        type=int,
+        help="dynamic plant: u reaches the joints this many control periods late (default 0)",
+    )
     p.add_argument("--theta0", help="initial joint angles [rad], comma-separated")
     p.add_argument("--noise", type=float, help="measurement noise std on x [m] (default 0)")
     p.add_argument("--seed", type=int, help="seed of the measurement noise (default 0)")
@@ -359,8 +391,32 @@ def _scenario_from_args(args: argparse.Namespace) -> Any:
     )
     if args.speed_limit is not None:
         scenario = dataclasses.replace(scenario, speed_limit_rad_s=_speed_limit(args.speed_limit))
+    plant_settings = dict(scenario.plant_settings)
+    plant_settings.update(_plant_setting(text) for text in args.plant_setting)
+    if args.delay_periods is not None:
+        plant_settings["delay_periods"] = args.delay_periods
+    scenario = scenario.with_overrides(
+        plant=args.plant,
+        plant_settings=plant_settings or None,
+        fallback_for_baselines=True if args.baselines_behind_fallback else None,
+        outside_omega=args.outside_omega,
+    )
+    if scenario.plant_settings and scenario.plant == "kinematic":
+        raise InvalidInputError("--plant-setting and --delay-periods need --plant dynamic")
     scenario.check()
     return scenario
+
+
+#: Dynamic-plant settings whose values are names (kept as text: ``gravity=true`` names the model).
+_PLANT_CHOICE_SETTINGS = ("gravity", "integrator", "torque_limits")
+
+
+def _plant_setting(text: str) -> tuple[str, Any]:
+    """``--plant-setting KEY=VALUE``: numbers parsed, the choice settings kept as names."""
+    key, value = parse_setting(text)
+    if key in _PLANT_CHOICE_SETTINGS:
+        return key, text.partition("=")[2].strip()
+    return key, value
 
 
 def _distinct_outputs(paths: dict[str, Path | None]) -> None:

@@ -39,6 +39,7 @@ from .errors import InvalidInputError, RRToolkitError, UnknownNameError
 from .robot import DynamicModel, Robot
 
 __all__ = [
+    "DYNAMIC_PLANT_SETTINGS",
     "DEFAULT_BANDWIDTH_HZ",
     "DEFAULT_INNER_RATE_HZ",
     "GRAVITY_MODELS",
@@ -461,7 +462,7 @@ def make_plant(kind: str, robot: Robot, **settings: Any) -> KinematicPlant | Dyn
         UnknownNameError: unknown ``kind``, or a setting ``kind`` does not take.
     """
     _check_choice("plant", kind, PLANTS)
-    valid = () if kind == "kinematic" else _DYNAMIC_SETTINGS
+    valid = () if kind == "kinematic" else DYNAMIC_PLANT_SETTINGS
     unknown = sorted(set(settings) - set(valid))
     if unknown:
         raise UnknownNameError(f"setting of the {kind} plant", unknown[0], valid)
@@ -469,4 +470,4 @@ def make_plant(kind: str, robot: Robot, **settings: Any) -> KinematicPlant | Dyn
 
 
 #: Keyword settings :class:`DynamicPlant` accepts (what :func:`make_plant` checks against).
-_DYNAMIC_SETTINGS = tuple(inspect.signature(DynamicPlant).parameters)[1:]
+DYNAMIC_PLANT_SETTINGS = tuple(inspect.signature(DynamicPlant).parameters)[1:]

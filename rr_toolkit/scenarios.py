@@ -36,8 +36,9 @@ from typing import Any
 import numpy as np
 
 from ._validation import check_bool, check_int, check_number, check_numbers, check_str
-from .controller import FALLBACK_POLICIES, Controller, ControllerConfig
+from .controller import FALLBACK_POLICIES, OMEGA_POLICIES, Controller, ControllerConfig
 from .errors import InvalidInputError, RRToolkitError, UnknownNameError
+from .plant import DYNAMIC_PLANT_SETTINGS, PLANTS, Plant, make_plant
 from .robot import Robot, load_robot
 from .simulator import (
     THETA_LIMIT_RAD,
@@ -127,11 +128,15 @@ class Scenario:
     speed_limit_rad_s: float | None = _CONTROLLER.speed_limit_rad_s
     alpha: float | None = _CONTROLLER.alpha
     fallback: str = _CONTROLLER.fallback
+    fallback_for_baselines: bool = _CONTROLLER.fallback_for_baselines
+    outside_omega: str = _CONTROLLER.outside_omega
     dt_s: float = _CONTROLLER.dt_s
     epsilon_s: float = field(default_factory=_rnn_epsilon_s)
     duration_s: float = _SIMULATION.duration_s
     noise_std_m: float = _SIMULATION.noise_std_m
     seed: int = _SIMULATION.seed
+    plant: str = "kinematic"
+    plant_settings: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for name, (check, _) in SCENARIO_KEYS.items():
@@ -243,6 +248,23 @@ class Scenario:
         """The desired path from the ``trajectory`` table (:func:`build_trajectory`)."""
         return build_trajectory(self.trajectory, f"scenario {self.name!r}: trajectory")
 
+    def build_plant(self, robot: Robot) -> Plant:
+        """The plant of this scenario for ``robot`` (its TRUE parameters; SPEC §5 "Plants").
+
+        ``kinematic`` is the chapter's θ ← θ + u·dt; ``dynamic`` the arm with mass of
+        :class:`rr_toolkit.plant.DynamicPlant` with ``plant_settings``, its gravity model
+        starting from â(0).
+        """
+        if self.plant == "kinematic":
+            if self.plant_settings:
+                raise InvalidInputError(
+                    f"scenario {self.name!r}: plant_settings apply to the dynamic plant only"
+                )
+            return make_plant("kinematic", robot)
+        settings = dict(self.plant_settings)
+        settings.setdefault("estimate", self.initial_estimate(robot))
+        return make_plant("dynamic", robot, **settings)
+
     def controller_config(self) -> ControllerConfig:
         """The controller settings of this scenario."""
         return _shared(ControllerConfig, self)
@@ -321,6 +343,27 @@ def _fallback(value: Any, name: str) -> str:
     return value
 
 
+def _omega_policy(value: Any, name: str) -> str:
+    if not isinstance(value, str) or value not in OMEGA_POLICIES:
+        raise UnknownNameError(name, str(value), OMEGA_POLICIES)
+    return value
+
+
+def _plant(value: Any, name: str) -> str:
+    if not isinstance(value, str) or value not in PLANTS:
+        raise UnknownNameError(name, str(value), PLANTS)
+    return value
+
+
+def _plant_settings(value: Any, name: str) -> dict[str, Any]:
+    if not isinstance(value, dict):
+        raise InvalidInputError(f"{name} must be a table of settings, got {value!r}")
+    unknown = sorted(set(value) - set(DYNAMIC_PLANT_SETTINGS))
+    if unknown:
+        raise UnknownNameError(f"key of {name}", unknown[0], DYNAMIC_PLANT_SETTINGS)
+    return dict(value)
+
+
 def _table(value: Any, name: str) -> dict[str, Any]:
     if not isinstance(value, dict) or "kind" not in value:
         raise InvalidInputError(f"{name} must be a table with a 'kind' key, got {value!r}")
@@ -346,11 +389,24 @@ SCENARIO_KEYS: dict[str, tuple[Any, str]] = {
     "speed_limit_rad_s": (_speed_limit, "speed box +-value [rad/s] or 'urdf'"),
     "alpha": (_optional(_positive), "angle-limit gain [1/s] (absent: off)"),
     "fallback": (_fallback, f"fallback policy: {', '.join(FALLBACK_POLICIES)}"),
+    "fallback_for_baselines": (
+        check_bool,
+        "put the JMPI/DLS baselines behind the fallback policy too (default false)",
+    ),
+    "outside_omega": (
+        _omega_policy,
+        f"a usable answer outside Omega: {', '.join(OMEGA_POLICIES)} (default clip)",
+    ),
     "dt_s": (_period, f"control period [s], at most {MAX_DT_S:g}"),
     "epsilon_s": (_positive, "the RNN's time constant epsilon [s]"),
     "duration_s": (_positive, "simulated time [s], at least dt_s"),
     "noise_std_m": (_non_negative, "measurement noise std on x [m]"),
     "seed": (_seed, "seed of the measurement noise (integer >= 0)"),
+    "plant": (_plant, f"the plant: {', '.join(PLANTS)} (default kinematic, the chapter's)"),
+    "plant_settings": (
+        _plant_settings,
+        "settings of the dynamic plant (rr_toolkit.plant.DynamicPlant), e.g. delay_periods",
+    ),
 }
 
 
@@ -473,12 +529,15 @@ def run_scenario(
         scenario.initial_theta(robot),
         scenario.simulation_config(record_accuracy),
         progress,
+        plant=scenario.build_plant(robot),
     )
     log.meta.update(
         scenario=scenario.name,
         solver=solver,
         solver_settings=qp_solver.settings_label(),
         adapt=scenario.adapt,
+        perturb_sigma_m=scenario.perturb_sigma_m,
+        perturb_seed=scenario.perturb_seed,
     )
     summary = log.summary()
     summary["true_parameters_m"] = robot.true_parameters.tolist()

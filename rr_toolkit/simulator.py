@@ -21,8 +21,9 @@ import numpy as np
 
 from ._validation import check_int, check_number
 from .controller import Controller
-from .errors import InvalidInputError
+from .errors import InvalidInputError, RRToolkitError
 from .outputs import atomic_output
+from .plant import KinematicPlant, Plant
 from .result import Status
 from .trajectories import Trajectory
 
@@ -121,6 +122,8 @@ class SimulationLog:
         self.fallback = np.zeros(cycles, dtype=bool)
         #: How far the solver's answer was outside Ω before the controller clipped it [rad/s].
         self.clip = np.zeros(cycles)
+        #: ‖θ̇ − u‖ at the end of each period [rad/s] (0 for the kinematic plant).
+        self.velocity_error = np.zeros(cycles)
         self.box_violation = np.zeros(cycles)
         self.equality_residual = np.zeros(cycles)
         self.dist_to_exact = np.full(cycles, np.nan)
@@ -168,6 +171,7 @@ class SimulationLog:
                 np.column_stack([self.box_violation, self.equality_residual, self.dist_to_exact]),
                 ".3g",
             ),
+            (["velocity_error_rad_s"], self.velocity_error[:, None], ".3g"),
         ]
         return blocks
 
@@ -343,8 +347,13 @@ def simulate(
     theta0: np.ndarray,
     config: SimulationConfig | None = None,
     progress: Callable[[int], None] | None = None,
+    plant: Plant | None = None,
 ) -> SimulationLog:
     """Run the closed loop for ``config.duration_s`` and return the log.
+
+    The plant (default :class:`~rr_toolkit.plant.KinematicPlant`: θ ← θ + u·dt, u held, the
+    chapter's) is the TRUE robot; each period it receives u and the controller's â (for a
+    dynamic plant's gravity compensation) and returns θ at the next period.
 
     A run whose state leaves the sane range stops there with ``log.diverged = True`` and the
     reason in ``log.meta["diverged_reason"]``; the log holds the cycles before it.  The range:
@@ -358,6 +367,8 @@ def simulate(
         theta0: θ(0) [rad].
         config: run length and measurement model (default :class:`SimulationConfig`).
         progress: called now and then with the number of cycles done (a progress bar).
+        plant: the plant (:mod:`rr_toolkit.plant`); its statistics go into
+            ``log.meta["plant_statistics"]``.
 
     Raises:
         InvalidInputError: fewer than one cycle, or a log over ``config.max_log_bytes``
@@ -376,9 +387,13 @@ def simulate(
             f"{cfg.max_log_bytes / 1024**3:.3g} GiB: shorten duration_s or raise max_log_bytes"
         )
     log = SimulationLog(cycles, robot.n, robot.l, robot.m)
+    plant = KinematicPlant(robot) if plant is None else plant
+    plant.reset(theta)
     with np.errstate(over="ignore", invalid="ignore"):
-        _run(controller, trajectory, theta, cfg, log, progress)
+        _run(controller, trajectory, plant, cfg, log, progress)
     log.meta["dt_s"] = dt
+    log.meta["plant"] = "kinematic" if isinstance(plant, KinematicPlant) else "dynamic"
+    log.meta["plant_statistics"] = plant.statistics().to_dict()
     log.meta["solver_error_count"] = controller.solver_error_count
     log.meta["first_solver_error"] = controller.first_solver_error
     log.meta["fallback_policy"] = controller.config.fallback
@@ -398,14 +413,16 @@ def simulate(
 def _run(
     controller: Controller,
     trajectory: Trajectory,
-    theta: np.ndarray,
+    plant: Plant,
     cfg: SimulationConfig,
     log: SimulationLog,
     progress: Callable[[int], None] | None,
 ) -> None:
     """The cycles of :func:`simulate`, filling ``log`` in place."""
     robot, dt = controller.robot, controller.config.dt_s
-    plant = robot.true_model
+    true_model = robot.true_model
+    theta = plant.theta
+    dynamic = not isinstance(plant, KinematicPlant)
     rng = np.random.default_rng(cfg.seed)
     exact = None
     if cfg.record_accuracy:
@@ -418,7 +435,7 @@ def _run(
     for k in range(log.t.shape[0]):
         t = k * dt
         x_d, xd_dot = trajectory(t)
-        x_true = plant.position(theta)
+        x_true = true_model.position(theta)
         x = x_true + rng.normal(0.0, cfg.noise_std_m, 3) if cfg.noise_std_m else x_true
         try:
             out = controller.step(theta, x, x_d, xd_dot)
@@ -456,7 +473,15 @@ def _run(
             if star.ok:
                 log.dist_to_exact[k] = float(np.max(np.abs(u - star.u)))
         log.cycles = k + 1
-        theta = theta + u * dt
+        if dynamic:
+            plant.set_estimate(out.a_hat)
+        try:
+            theta = plant.step(u, dt)
+        except RRToolkitError as exc:  # the dynamic plant's own divergence check
+            log.diverged = True
+            log.meta["diverged_reason"] = f"cycle {k} (t = {t:g} s): the plant diverged: {exc}"
+            break
+        log.velocity_error[k] = float(np.linalg.norm(plant.velocity - u)) if dynamic else 0.0
         if progress is not None and k % 256 == 255:
             progress(k + 1)
     log.meta["wall_time_s"] = time.perf_counter() - wall
