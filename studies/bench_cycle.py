@@ -3,25 +3,40 @@
 Question: how much does one control period cost with each solver, and how much of that is the
 toolkit's own overhead rather than the libraries it calls?  A benchmark, not a test: every
 figure below is measured in this one process, in one run, many repetitions after a warm-up;
-ratios compare figures from the same run.  The QPs are the ones the chapter's circle scenario
-produces (recorded along a closed-loop run with the ``exact`` solver, after the first second).
+ratios compare figures from the same run, timed interleaved (same QP, same moment).  The QPs
+are the ones the chapter's circle scenario produces (recorded along a closed-loop run with the
+``exact`` solver, after the first second); the infeasible ones are the first ≈ 300 periods of
+``regulation`` (the chapter's θ(0)).
+
+**Raw backend call** (the reference of a solver's ratio), two figures per direct adapter:
+
+* ``raw`` — the library's own call(s) the adapter makes, on inputs already in the library's
+  format (prepared before timing), reading the answer the adapter reads (u, multipliers,
+  status): DAQP ``Model.update`` + ``Model.solve``; ``quadprog.solve_qp``; PIQP
+  ``DenseSolver.update`` + ``solve``; Clarabel ``DefaultSolver.update`` + ``solve``; HiGHS
+  row/bound replacement + ``setSolution`` + ``run`` + ``getSolution``; OSQP ``update`` +
+  ``solve``; ProxQP ``update`` + ``solve``.  Each on its own persistent backend object with the
+  adapter's settings.
+* ``raw+conv`` — the same calls plus the minimal conversion from the QP's arrays a direct user
+  would write inside the loop (``np.concatenate`` of the bounds, ``np.hstack`` of quadprog's
+  C, the CSC values of Clarabel's/OSQP's A).
+
+For ``qpsolvers:<backend>`` the reference is ``qpsolvers.solve_qp`` on prepared matrices.
 
 Rows (``--out``, default ``bench_cycle.csv``; printed as a table too):
 
-* ``robot`` — jaco2 or panda.
-* ``group`` — ``raw`` (a library called directly: Pinocchio, a backend's own API), ``piece``
-  (one toolkit piece), ``solver`` (a solver through the toolkit interface), ``step`` (the whole
-  controller step), ``rnn_track`` (the RNN's cost per 1 ms period in track use), ``scenario``
-  (a whole 20 s chapter scenario at 1 kHz).
-* ``name`` — what was timed.
-* ``median_us``, ``p95_us`` — per call [µs]; for ``scenario`` rows ``median_us`` is the mean wall
-  time per cycle of the whole loop (plant, trajectory and logging included) and ``p95_us`` the
-  95th percentile of the controller step alone.
-* ``calls`` — timed calls.
-* ``ratio`` and ``ratio_of`` — ``solver``: interface / raw backend call (paired, same QPs);
-  ``step``: whole step / sum of the raw calls it makes (Pinocchio Jacobian + Pinocchio
-  regressor + the solver's raw call); ``scenario``: simulated seconds per wall second.
-* ``note`` — settings or caveats.
+* ``group`` — ``raw`` (a library called directly), ``piece`` (a toolkit piece), ``solver`` (a
+  solver through the toolkit), ``step`` (the whole controller step, its own ``step_time_s``),
+  ``infeasible`` (a step on infeasible QPs against one on feasible QPs, same solver), ``pink``
+  (Pink's ``solve_ik`` on the same position task), ``kernel`` (compiled vs NumPy kernels, when
+  the solvers have a ``kernel`` setting), ``rnn_track``, ``scenario`` (a whole chapter scenario).
+* ``median_us``, ``p95_us`` — per call [µs] (``solver`` rows: ``solve_time_s``; ``scenario``:
+  wall time per cycle of the whole loop, p95 of the step alone).
+* ``backend_us`` — ``solver`` rows: median ``backend_time_s`` (``median_us − backend_us`` is
+  the interface cost).
+* ``ratio`` / ``ratio_of`` — what the ratio compares (``solver``: solve_time_s / raw; ``step``:
+  step / (raw Pinocchio Jacobian + regressor + the solver's raw call); ``infeasible``:
+  infeasible step / feasible step; ``pink``: Pink step / toolkit step).
 """
 
 from __future__ import annotations
@@ -43,8 +58,9 @@ import pinocchio as pin
 from rr_toolkit.controller import Controller
 from rr_toolkit.problem import VelocityQP
 from rr_toolkit.reporting import write_rows
+from rr_toolkit.robot import Robot
 from rr_toolkit.scenarios import Scenario, load_scenario, make_solver, run_scenario
-from rr_toolkit.solver import available_solvers, get_solver
+from rr_toolkit.solver import available_solvers, get_solver, solver_class
 
 #: A reachable circle for the Panda (its workspace is not the JACO2's): centre below the default
 #: tool position, radius 0.1 m, plane turned 45° about x, 0.5 rad/s.
@@ -56,6 +72,9 @@ PANDA_CIRCLE = {
     "tilt_rad": math.pi / 4,
 }
 
+#: The solvers with a direct adapter (and a raw row), then the persistent built-ins.
+DIRECT = ("daqp", "quadprog", "piqp", "clarabel", "highs", "osqp", "proxsuite")
+
 
 @dataclass
 class BenchRow:
@@ -66,13 +85,43 @@ class BenchRow:
     name: str
     median_us: float
     p95_us: float
+    backend_us: float
     calls: int
     ratio: float
     ratio_of: str
     note: str
 
 
-def _stats(samples_ns: Sequence[int]) -> tuple[float, float]:
+class Rows(list[BenchRow]):
+    """The rows of one robot, with a shorthand to add one from samples [ns]."""
+
+    def __init__(self, robot: str) -> None:
+        super().__init__()
+        self.robot = robot
+
+    def add(
+        self,
+        group: str,
+        name: str,
+        samples_ns: Sequence[float],
+        ratio: float = math.nan,
+        ratio_of: str = "",
+        note: str = "",
+        backend_ns: Sequence[float] = (),
+    ) -> float:
+        """Append a row; returns its median [µs]."""
+        med, p95 = stats_us(samples_ns)
+        backend = stats_us(backend_ns)[0] if len(backend_ns) else math.nan
+        self.append(
+            BenchRow(
+                self.robot, group, name, med, p95, backend, len(samples_ns), ratio, ratio_of, note
+            )
+        )
+        return med
+
+
+def stats_us(samples_ns: Sequence[float]) -> tuple[float, float]:
+    """``(median, p95)`` [µs] of samples in nanoseconds."""
     arr = np.asarray(samples_ns, dtype=float) / 1e3
     return float(np.median(arr)), float(np.percentile(arr, 95))
 
@@ -99,11 +148,13 @@ def time_calls(
     return samples
 
 
-def scenario_for(robot: str) -> Scenario:
-    """The chapter's circle for jaco2; a reachable circle for panda (same gains)."""
-    base = load_scenario("circle")
+def scenario_for(robot: str, name: str = "circle") -> Scenario:
+    """The chapter's scenario for jaco2; a reachable circle for panda (same gains)."""
+    base = load_scenario(name)
     if robot == "jaco2":
         return base
+    if name != "circle":
+        return base.with_overrides(robot=robot, speed_limit_rad_s=None)
     return base.with_overrides(
         name="panda-circle", robot=robot, trajectory=dict(PANDA_CIRCLE), speed_limit_rad_s=None
     )
@@ -111,164 +162,129 @@ def scenario_for(robot: str) -> Scenario:
 
 @dataclass
 class Recorded:
-    """States and QPs of one closed-loop run (inputs of the controller step)."""
+    """States, estimates and QPs of one closed-loop run (inputs of the controller step)."""
 
     theta: list[np.ndarray]
     x: list[np.ndarray]
     x_d: list[np.ndarray]
     xd_dot: list[np.ndarray]
+    a_hat: list[np.ndarray]
     qps: list[VelocityQP]
 
+    def __len__(self) -> int:
+        return len(self.qps)
 
-def record(scenario: Scenario, count: int) -> Recorded:
-    """Run the scenario with ``exact`` for 3 s; keep ``count`` feasible cycles after t = 1 s."""
-    log, _ = run_scenario(scenario.with_overrides(duration_s=3.0), "exact")
+
+def record(
+    scenario: Scenario, count: int, window_s: tuple[float, float], infeasible: bool
+) -> Recorded:
+    """Run ``scenario`` with ``exact``; keep ``count`` cycles of ``window_s`` [s].
+
+    The cycles kept are the infeasible ones (the controller fell back) or the feasible ones,
+    as ``infeasible`` asks.
+    """
+    log, _ = run_scenario(scenario.with_overrides(duration_s=window_s[1]), "exact")
     robot = scenario.build_robot()
     trajectory = scenario.build_trajectory()
     controller = Controller(robot, get_solver("exact"), scenario.controller_config())
-    index = np.flatnonzero((log.t >= 1.0) & ~log.fallback)
-    index = index[np.linspace(0, index.size - 1, count).astype(int)]
-    rec = Recorded([], [], [], [], [])
+    wanted = log.fallback if infeasible else ~log.fallback
+    index = np.flatnonzero((log.t >= window_s[0]) & (log.t < window_s[1]) & wanted)
+    index = index[index > 0]
+    if index.size == 0:
+        return Recorded([], [], [], [], [], [])
+    index = index[np.linspace(0, index.size - 1, min(count, index.size)).astype(int)]
+    rec = Recorded([], [], [], [], [], [])
     for k in index:
         theta = log.theta[k].copy()
-        controller.estimate.set_parameters(log.a_hat[k - 1] if k else robot.nominal_parameters)
+        a_hat = log.a_hat[k - 1].copy()  # the estimate the controller held at cycle k
+        controller.estimate.set_parameters(a_hat)
         x = robot.true_model.position(theta)
         x_d, xd_dot = trajectory(float(log.t[k]))
         rec.theta.append(theta)
         rec.x.append(x)
         rec.x_d.append(np.array(x_d))
         rec.xd_dot.append(np.array(xd_dot))
+        rec.a_hat.append(a_hat)
         rec.qps.append(controller.build_qp(theta, x_d - x, xd_dot).copy())
     return rec
 
 
-# ------------------------------------------------------------------------------ raw calls
-def _quadprog_raw(qps: Sequence[VelocityQP]) -> Callable[[int], Any]:
-    import quadprog
+def time_steps(controller: Controller, rec: Recorded, reps: int, warmup: int = 50) -> list[float]:
+    """``step_time_s`` [ns] of controller steps over the recorded states.
 
-    data = []
-    for qp in qps:
-        C = np.hstack([qp.J.T, np.eye(qp.n), -np.eye(qp.n)])
-        data.append((np.eye(qp.n), np.zeros(qp.n), C, np.concatenate([qp.b, qp.lb, -qp.ub]), qp.m))
-    return lambda i: quadprog.solve_qp(*data[i])
-
-
-def _daqp_raw(qps: Sequence[VelocityQP]) -> Callable[[int], Any]:
-    import ctypes
-
-    import daqp
-
-    data = []
-    for qp in qps:
-        sense = np.zeros(qp.n + qp.m, dtype=ctypes.c_int)
-        sense[qp.n :] = 5  # equality rows
-        upper = np.concatenate([qp.ub, qp.b])
-        lower = np.concatenate([qp.lb, qp.b])
-        data.append((np.eye(qp.n), np.zeros(qp.n), qp.J.copy(), upper, lower, sense))
-    return lambda i: daqp.solve(*data[i])
-
-
-def raw_backends(name: str, qps: Sequence[VelocityQP]) -> list[tuple[str, Callable[[int], Any]]]:
-    """The backend calls a solver's adapter makes, inputs prepared beforehand.
-
-    First entry: the call a user makes without the toolkit, the reference of the interface
-    ratio: for OSQP/ProxSuite exactly the adapter's backend call sequence on its persistent
-    object; for ``qpsolvers:<backend>`` ``qpsolvers.solve_qp`` (which builds the Problem the
-    adapter builds); for ``qpsolvers:daqp``/``qpsolvers:quadprog`` also the library's own
-    function, which shows what qpsolvers' conversion costs.
+    Before each step (outside the timed region) the estimate is set back to the one recorded
+    with the state, so repeated steps do not drift the adaptation away from the recorded run.
     """
-    out: list[tuple[str, Callable[[int], Any]]] = []
-    if name.startswith("qpsolvers:"):
-        import qpsolvers
+    samples: list[float] = []
+    for r in range(warmup + reps):
+        i = r % len(rec)
+        controller.a_hat[:] = rec.a_hat[i]
+        controller.estimate.set_parameters(rec.a_hat[i])
+        out = controller.step(rec.theta[i], rec.x[i], rec.x_d[i], rec.xd_dot[i])
+        if r >= warmup:
+            samples.append(out.step_time_s * 1e9)
+    return samples
 
-        backend = name.split(":", 1)[1]
-        sparse = backend in ("clarabel", "ecos", "highs", "osqp", "qpalm", "scs")
-        inputs = []
-        for qp in qps:
-            P, J = np.eye(qp.n), qp.J
-            if sparse:
-                import scipy.sparse as spa
 
-                P, J = spa.csc_matrix(P), spa.csc_matrix(J)
-            inputs.append((P, np.zeros(qp.n), J, qp.b, qp.lb, qp.ub))
+# ---------------------------------------------------------------------------------- rows
+def solver_rows(rows: Rows, solvers: Sequence[str], rec: Recorded, reps: int) -> dict[str, float]:
+    """``solver`` rows (solve_time_s, backend_time_s, ratio to the raw call); raw medians [µs]."""
+    raw_us: dict[str, float] = {}
+    for name in solvers:
+        if solver_class(name).continuous:
+            continue
+        solver = get_solver(name)
+        raws = raw_calls(name, rec.qps)
+        results: list[Any] = []
 
-        def solve_qp(i: int) -> Any:
-            P, q, J, b, lb, ub = inputs[i]
-            return qpsolvers.solve_qp(P, q, A=J, b=b, lb=lb, ub=ub, solver=backend)
+        def adapter(i: int, s: Any = solver, out: list[Any] = results) -> None:
+            out.append(s.solve(rec.qps[i]))
 
-        out.append(("qpsolvers.solve_qp", solve_qp))
-        if backend == "daqp":
-            out.append(("daqp.solve", _daqp_raw(qps)))
-        if backend == "quadprog":
-            out.append(("quadprog.solve_qp", _quadprog_raw(qps)))
-    elif name == "osqp":
-        from rr_toolkit.solvers.osqp_ import OSQPSolver
-
-        qp0 = qps[0]
-        osqp_solver = OSQPSolver()
-        osqp_solver.solve(qp0)
-        backend_obj = osqp_solver._slots[(qp0.m, qp0.n)].backend  # the adapter's own set-up
-        data = [
-            (
-                np.concatenate([qp.b, qp.lb]),
-                np.concatenate([qp.b, qp.ub]),
-                np.vstack([qp.J, np.ones((1, qp.n))]).T.ravel(),
+        calls = max(reps // 8, 100) if name.startswith("qpsolvers:") or "highs" in name else reps
+        samples = time_calls([adapter, *(fn for _, fn in raws)], len(rec), calls)
+        results = results[-calls:]
+        solve_ns = [r.solve_time_s * 1e9 for r in results]
+        backend_ns = [r.backend_time_s * 1e9 for r in results]
+        if not raws:
+            raw_us[name] = stats_us(solve_ns)[0]
+            rows.add(
+                "solver", name, solve_ns, note="the toolkit's own kernel", backend_ns=backend_ns
             )
-            for qp in qps
+            continue
+        medians = [
+            rows.add("raw", f"{name}: {label}", s)
+            for (label, _), s in zip(raws, samples[1:], strict=True)
         ]
-
-        def call(i: int) -> Any:
-            lo, hi, ax = data[i]
-            backend_obj.update(l=lo, u=hi, Ax=ax)
-            res = backend_obj.solve(raise_error=False)
-            return res.x, res.y, res.info.status_val  # reading the answer is part of the call
-
-        out.append(("OSQP update+solve", call))
-    elif name == "proxsuite":
-        from rr_toolkit.solvers.proxsuite_ import ProxSuiteSolver
-
-        qp0 = qps[0]
-        prox_solver = ProxSuiteSolver()
-        prox_solver.solve(qp0)
-        backend_obj = prox_solver._slots[(qp0.m, qp0.n)].backend  # the adapter's own settings
-        rho, mu_eq, mu_in = prox_solver._proximal
-
-        def call(i: int) -> Any:
-            qp = qps[i]
-            backend_obj.update(
-                None,
-                None,
-                qp.J,
-                qp.b,
-                None,
-                None,
-                None,
-                qp.lb,
-                qp.ub,
-                update_preconditioner=False,
-                rho=rho,
-                mu_eq=mu_eq,
-                mu_in=mu_in,
-            )
-            backend_obj.solve()
-            res = backend_obj.results
-            return res.x, res.y, res.info.status  # reading the answer is part of the call
-
-        out.append(("ProxQP update+solve", call))
-    return out
+        raw_us[name] = medians[0]
+        solve_med = stats_us(solve_ns)[0]
+        ratios = "; ".join(
+            f"{solve_med / m:.2f}x {label}" for (label, _), m in zip(raws, medians, strict=True)
+        )
+        rows.add(
+            "solver",
+            name,
+            solve_ns,
+            solve_med / medians[0],
+            f"solve_time_s / {raws[0][0]}",
+            note=ratios,
+            backend_ns=backend_ns,
+        )
+    return raw_us
 
 
-def pinocchio_raw(
-    robot_name: str, thetas: Sequence[np.ndarray], us: Sequence[np.ndarray]
-) -> tuple[Callable[[int], Any], Callable[[int], Any]]:
-    """Raw Pinocchio: position + frame Jacobian, and the regressor's one dJ call, on prepared q."""
-    scenario = scenario_for(robot_name)
-    robot = scenario.build_robot()
+def _pinocchio_raw(robot: Robot, rec: Recorded, us: Sequence[np.ndarray]) -> list[RawCall]:
+    """Raw Pinocchio calls of a step: position + frame Jacobian, and the regressor's dJ call.
+
+    TEMPORARY: reads private members of ``KinematicModel`` (``_model``, ``_data``,
+    ``_frame_id``, ``_angles``) and ``Robot._regressor`` (``_model``, ``_data``, ``_angles``,
+    ``_base_v``) until rr_toolkit/robot.py has public hooks for them (requested in the report:
+    ``KinematicModel.pinocchio_handles()`` and ``Robot.regressor_handles()``).
+    """
     est = robot.model(robot.nominal_parameters)
     model, data, fid = est._model, est._data, est._frame_id
-    qs = [est._angles(t).copy() for t in thetas]
+    qs = [est._angles(t).copy() for t in rec.theta]
     reg = robot._regressor
-    qa = [reg._angles(t).copy() for t in thetas]
+    qa = [reg._angles(t).copy() for t in rec.theta]
     vs = []
     for u in us:
         v = np.zeros(reg._model.nv)
@@ -283,189 +299,638 @@ def pinocchio_raw(
     def regressor(i: int) -> Any:
         return pin.computeJointJacobiansTimeVariation(reg._model, reg._data, qa[i], vs[i])
 
-    return jac, regressor
+    return [
+        ("pinocchio position+jacobian (raw)", jac),
+        ("pinocchio regressor dJ call (raw)", regressor),
+    ]
 
 
-# ---------------------------------------------------------------------------------- bench
-def _solve_item(solver: Any, qps: Sequence[VelocityQP], i: int) -> Any:
-    return solver.solve(qps[i])
-
-
-def bench_robot(
-    robot_name: str, solvers: Sequence[str], reps: int, count: int, scenario_s: float
-) -> list[BenchRow]:
-    """Every row for one robot."""
-    rows: list[BenchRow] = []
-    scenario = scenario_for(robot_name)
-    rec = record(scenario, count)
+def piece_rows(rows: Rows, scenario: Scenario, rec: Recorded, reps: int) -> float:
+    """Pinocchio and toolkit pieces of a step; returns the raw Pinocchio sum [µs]."""
     robot = scenario.build_robot()
     exact = get_solver("exact")
     us = [exact.solve(qp).u for qp in rec.qps]
-    n_items = len(rec.qps)
-
-    def add(
-        group: str,
-        name: str,
-        samples: Sequence[int],
-        ratio: float = math.nan,
-        ratio_of: str = "",
-        note: str = "",
-    ) -> None:
-        med, p95 = _stats(samples)
-        rows.append(
-            BenchRow(robot_name, group, name, med, p95, len(samples), ratio, ratio_of, note)
-        )
-
-    jac_raw, reg_raw = pinocchio_raw(robot_name, rec.theta, us)
     est = robot.model(robot.nominal_parameters)
     controller = Controller(robot, get_solver("exact"), scenario.controller_config())
     errors = [xd - x for xd, x in zip(rec.x_d, rec.x, strict=True)]
     a_hat = robot.nominal_parameters
-    pieces: dict[str, Callable[[int], Any]] = {
-        "pinocchio position+jacobian (raw)": jac_raw,
-        "pinocchio regressor dJ call (raw)": reg_raw,
-        "Robot.jacobian (checked)": lambda i: robot.jacobian(rec.theta[i]),
-        "KinematicModel.jacobian": lambda i: est.jacobian(rec.theta[i]),
-        "Robot.regressor (checked)": lambda i: robot.regressor(rec.theta[i], us[i]),
-        "Robot.regressor_transpose_times": lambda i: robot.regressor_transpose_times(
-            rec.theta[i], us[i], errors[i]
+    dt_gamma = controller.config.dt_s * controller.gamma
+    pieces: list[RawCall] = [
+        *_pinocchio_raw(robot, rec, us),
+        ("Robot.jacobian (checked)", lambda i: robot.jacobian(rec.theta[i])),
+        ("KinematicModel.jacobian", lambda i: est.jacobian(rec.theta[i])),
+        ("Robot.regressor (checked)", lambda i: robot.regressor(rec.theta[i], us[i])),
+        (
+            "Robot.regressor_transpose_times",
+            lambda i: robot.regressor_transpose_times(rec.theta[i], us[i], errors[i]),
         ),
-        "Controller.build_qp": lambda i: controller.build_qp(
-            rec.theta[i], errors[i], rec.xd_dot[i]
+        (
+            "Controller.build_qp",
+            lambda i: controller.build_qp(rec.theta[i], errors[i], rec.xd_dot[i]),
         ),
-        "adaptation update (Y^T e, a_hat, set_parameters)": lambda i: est.set_parameters(
-            a_hat
-            - controller._dt_gamma * robot.regressor_transpose_times(rec.theta[i], us[i], errors[i])
+        (
+            "adaptation update (Y^T e, a_hat, set_parameters)",
+            lambda i: est.set_parameters(
+                a_hat - dt_gamma * robot.regressor_transpose_times(rec.theta[i], us[i], errors[i])
+            ),
         ),
-    }
-    samples = time_calls(list(pieces.values()), n_items, reps)
-    for (name, _), s in zip(pieces.items(), samples, strict=True):
-        add("raw" if "(raw)" in name else "piece", name, s)
-    pin_raw_us = rows[0].median_us + rows[1].median_us
+    ]
+    samples = time_calls([fn for _, fn in pieces], len(rec), reps)
+    medians = [
+        rows.add("raw" if "(raw)" in name else "piece", name, s)
+        for (name, _), s in zip(pieces, samples, strict=True)
+    ]
+    return medians[0] + medians[1]
 
-    raw_us: dict[str, float] = {}
+
+def step_rows(
+    rows: Rows,
+    scenario: Scenario,
+    solvers: Sequence[str],
+    rec: Recorded,
+    reps: int,
+    raw_us: dict[str, float],
+    pin_raw_us: float,
+) -> dict[str, float]:
+    """Whole controller steps per solver; returns their medians [µs]."""
+    robot = scenario.build_robot()
+    out: dict[str, float] = {}
     for name in solvers:
-        if name == "rnn":
-            continue
-        solver = get_solver(name)
-        raws = raw_backends(name, rec.qps)
-        fns: list[Callable[[int], Any]] = [partial(_solve_item, solver, rec.qps)]
-        fns += [fn for _, fn in raws]
-        calls = max(reps // 4, 200) if name.startswith("qpsolvers:") else reps
-        out = time_calls(fns, n_items, calls)
-        if not raws:
-            raw_us[name] = _stats(out[0])[0]  # the toolkit's own solver: no library below it
-            add("solver", name, out[0], note="pure Python/NumPy: no library call below it")
-            continue
-        reference = _stats(out[1])[0]
-        raw_us[name] = reference
-        for (label, _), samples_raw in zip(raws, out[1:], strict=True):
-            add("raw", f"{name}: {label}", samples_raw)
-        add("solver", name, out[0], _stats(out[0])[0] / reference, f"interface / {raws[0][0]}")
-
-    for name in solvers:
-        qp_solver = make_solver(scenario, name)
-        ctrl = Controller(robot, qp_solver, scenario.controller_config())
-
-        def step(i: int, c: Controller = ctrl) -> Any:
-            return c.step(rec.theta[i], rec.x[i], rec.x_d[i], rec.xd_dot[i])
-
-        out = time_calls(
-            [step], n_items, max(reps // 4, 200) if name.startswith("qpsolvers:") else reps
+        solver = make_solver(scenario, name)
+        controller = Controller(robot, solver, scenario.controller_config())
+        calls = max(reps // 8, 100) if name.startswith("qpsolvers:") or "highs" in name else reps
+        samples = time_steps(controller, rec, calls)
+        reference = pin_raw_us + raw_us.get(name, 0.0)
+        what = "pinocchio jacobian + regressor" + (" + solver raw call" if name in raw_us else "")
+        out[name] = rows.add(
+            "step",
+            f"controller step: {name}",
+            samples,
+            stats_us(samples)[0] / reference,
+            f"whole step / ({what})",
+            note=solver.settings_label(),
         )
-        med = _stats(out[0])[0]
-        if name in raw_us:
-            add(
-                "step",
-                f"controller step: {name}",
-                out[0],
-                med / (pin_raw_us + raw_us[name]),
-                "whole step / (pinocchio jacobian + regressor + solver raw call)",
-            )
-        else:
-            add(
-                "step",
-                f"controller step: {name}",
-                out[0],
-                med / pin_raw_us,
-                "whole step / (pinocchio jacobian + regressor); solver: its own integration",
-                note=qp_solver.settings_label(),
-            )
+    return out
 
-    if "rnn" in solvers:
-        for integrator in ("euler", "heun", "rk4"):
-            for step_s in (1e-3, 5e-4, 2.5e-4):
-                rnn = get_solver("rnn", integrator=integrator, step_s=step_s, horizon_s=1e-3)
-                out = time_calls([partial(_solve_item, rnn, rec.qps)], n_items, reps)
-                add(
-                    "rnn_track",
-                    f"rnn {integrator} h={step_s:g} s",
-                    out[0],
-                    note=f"{round(1e-3 / step_s)} steps per 1 ms period, epsilon=0.008",
-                )
 
+def infeasible_rows(
+    rows: Rows, scenario: Scenario, solvers: Sequence[str], reps: int, count: int
+) -> None:
+    """A step on the infeasible QPs at the chapter's θ(0) vs one on feasible QPs, per solver.
+
+    Both sets come from ``regulation`` with ``exact``: the infeasible cycles of its first
+    0.3 s, and feasible cycles after it.  The same controller runs both, interleaved.
+    """
+    regulation = scenario_for(scenario.robot, "regulation")
+    bad = record(regulation, count, (0.0, 0.3), infeasible=True)
+    good = record(regulation, count, (0.3, 1.0), infeasible=False)
+    if not len(bad) or not len(good):
+        return
+    robot = regulation.build_robot()
     for name in solvers:
+        controller = Controller(
+            robot, make_solver(regulation, name), regulation.controller_config()
+        )
+        calls = max(reps // 8, 100) if name.startswith("qpsolvers:") or "highs" in name else reps
+        slow: list[float] = []
+        fast: list[float] = []
+        for _ in range(4):  # alternate blocks so load drift hits both sets alike
+            slow += time_steps(controller, bad, calls // 4, warmup=10)
+            fast += time_steps(controller, good, calls // 4, warmup=10)
+        ratio = stats_us(slow)[0] / stats_us(fast)[0]
+        rows.add(
+            "infeasible",
+            f"infeasible step: {name}",
+            slow,
+            ratio,
+            "infeasible step / feasible step (same solver)",
+            note=f"feasible step median {stats_us(fast)[0]:.1f} us",
+        )
+
+
+def _pink_inputs(scenario: Scenario, rec: Recorded) -> tuple[Any, list[np.ndarray], list[Any]]:
+    """Pink's pin.Model of the robot's URDF, each state's q, and each period's frame target.
+
+    The target is the current frame pose moved by ``dt·b₀`` (the toolkit's task velocity of
+    that period), so Pink's ``v = Δq/dt`` aims at ``J v = b₀``, the toolkit's (2.10a).
+    """
+    from pink import Configuration
+    from rr_toolkit.robots import get_definition
+
+    model = pin.buildModelFromUrdf(str(get_definition(scenario.robot).urdf()))
+    frame = scenario.build_robot().frame
+    qs = []
+    for theta in rec.theta:
+        q = pin.neutral(model)
+        for joint, angle in zip(model.joints[1:], theta, strict=True):
+            if joint.nq == 2:  # continuous joint: (cos, sin)
+                q[joint.idx_q : joint.idx_q + 2] = np.cos(angle), np.sin(angle)
+            else:
+                q[joint.idx_q] = angle
+        qs.append(q)
+    configuration = Configuration(model, model.createData(), qs[0])
+    targets = []
+    for q, qp in zip(qs, rec.qps, strict=True):
+        configuration.update(q)
+        target = configuration.get_transform_frame_to_world(frame).copy()
+        target.translation = target.translation + scenario.dt_s * qp.b
+        targets.append(target)
+    return model, qs, targets
+
+
+def pink_rows(
+    rows: Rows, scenario: Scenario, rec: Recorded, reps: int, steps_us: dict[str, float]
+) -> None:
+    """Pink's ``solve_ik`` on the same position task, beside the toolkit's controller step.
+
+    A ``FrameTask`` with position cost 1 and orientation cost 0, Pink's ``VelocityLimit`` at
+    the controller's speed box, backend DAQP (through qpsolvers, Pink's only path).  Timed per
+    period: ``Configuration.update(q)`` (Pinocchio kinematics), ``set_target``, ``solve_ik``.
+    The toolkit's step also adapts â; Pink has no adaptation.
+    """
+    if scenario.robot != "jaco2":
+        return
+    try:
+        from pink import Configuration, solve_ik
+        from pink.limits import VelocityLimit
+        from pink.tasks import FrameTask
+    except ImportError:
+        print("pin-pink not installed (pip install 'rr-toolkit[pink]'): no Pink row")
+        return
+    model, qs, targets = _pink_inputs(scenario, rec)
+    speed = scenario.controller_config().speed_limit_rad_s or 2.0
+    limit = VelocityLimit(model, np.full(model.nv, speed))
+    task = FrameTask(scenario.build_robot().frame, position_cost=1.0, orientation_cost=0.0)
+    configuration = Configuration(model, model.createData(), qs[0])
+    dt = scenario.dt_s
+
+    def pink_step(i: int) -> Any:
+        configuration.update(qs[i])
+        task.set_target(targets[i])
+        return solve_ik(configuration, [task], dt, solver="daqp", limits=[limit])
+
+    samples = time_calls([pink_step], len(rec), max(reps // 4, 100))[0]
+    pink_us = stats_us(samples)[0]
+    for name in ("daqp", "qpsolvers:daqp", "exact"):
+        if name in steps_us:
+            rows.add(
+                "pink",
+                f"pink solve_ik (daqp) / toolkit step {name}",
+                samples,
+                pink_us / steps_us[name],
+                f"pink step / controller step: {name}",
+                note=f"toolkit step {steps_us[name]:.1f} us (adaptation included)",
+            )
+
+
+def _solve_item(solver: Any, qps: Sequence[VelocityQP], i: int) -> Any:
+    return solver.solve(qps[i])
+
+
+def _kernel_pair(rows: Rows, label: str, pair: Sequence[Any], rec: Recorded, reps: int) -> None:
+    """Two solvers that differ only in ``kernel`` (compiled, numpy), timed interleaved."""
+    samples = time_calls([partial(_solve_item, s, rec.qps) for s in pair], len(rec), reps)
+    compiled_us = stats_us(samples[0])[0]
+    rows.add("kernel", f"{label}: compiled", samples[0])
+    rows.add(
+        "kernel",
+        f"{label}: numpy",
+        samples[1],
+        stats_us(samples[1])[0] / compiled_us,
+        "numpy / compiled",
+    )
+
+
+def kernel_rows(
+    rows: Rows,
+    scenario: Scenario,
+    rec: Recorded,
+    reps: int,
+    scenario_s: float,
+    pin_raw_us: float,
+) -> None:
+    """Compiled vs NumPy kernels of ``rnn`` and ``exact`` (once they have a ``kernel`` setting)."""
+    if "kernel" not in solver_class("rnn").defaults:
+        return
+    kernels = ("compiled", "numpy")
+    for integrator in ("euler", "heun", "rk4"):
+        pair = [
+            make_solver(scenario, "rnn", {"integrator": integrator, "kernel": k}) for k in kernels
+        ]
+        _kernel_pair(rows, f"rnn track {integrator}", pair, rec, reps)
+    pair = [get_solver("rnn", mode="converge", kernel=k) for k in kernels]
+    _kernel_pair(rows, "rnn converge", pair, rec, max(reps // 20, 20))
+    exact = [get_solver("exact", kernel=k) for k in kernels]
+    _kernel_pair(rows, "exact", exact, rec, reps)
+    daqp_solve = _raw_daqp(rec.qps)[2][1]
+    samples = time_calls([partial(_solve_item, exact[0], rec.qps), daqp_solve], len(rec), reps)
+    rows.add(
+        "kernel",
+        "exact (compiled) vs daqp.solve",
+        samples[0],
+        stats_us(samples[0])[0] / stats_us(samples[1])[0],
+        "exact / daqp.solve one-shot",
+    )
+    kernel_ns = [exact[0].solve(qp).backend_time_s * 1e9 for qp in rec.qps]
+    controller = Controller(scenario.build_robot(), exact[0], scenario.controller_config())
+    steps = time_steps(controller, rec, reps)
+    rows.add(
+        "kernel",
+        "controller step: exact (compiled)",
+        steps,
+        stats_us(steps)[0] / (pin_raw_us + stats_us(kernel_ns)[0]),
+        "whole step / (pinocchio jacobian + regressor + exact kernel)",
+    )
+    for k in kernels:
         run = scenario.with_overrides(duration_s=scenario_s)
+        log, summary = run_scenario(run, "exact", {"kernel": k})
+        wall = summary["wall_time_s"]
+        rows.add(
+            "kernel",
+            f"{run.name} {scenario_s:g} s at 1 kHz: exact ({k})",
+            [wall / log.cycles * 1e9],
+            scenario_s / wall,
+            "simulated s per wall s",
+            note=f"wall {wall:.2f} s",
+        )
+
+
+def rnn_rows(rows: Rows, rec: Recorded, reps: int) -> None:
+    """The RNN's cost per 1 ms period in track use, per integrator and step."""
+    for integrator in ("euler", "heun", "rk4"):
+        for step_s in (1e-3, 5e-4, 2.5e-4):
+            rnn = get_solver("rnn", integrator=integrator, step_s=step_s, horizon_s=1e-3)
+            out = time_calls([partial(_solve_item, rnn, rec.qps)], len(rec), reps)
+            rows.add(
+                "rnn_track",
+                f"rnn {integrator} h={step_s:g} s",
+                out[0],
+                note=f"{round(1e-3 / step_s)} steps per 1 ms period, epsilon=0.008",
+            )
+
+
+def scenario_rows(rows: Rows, scenario: Scenario, solvers: Sequence[str], seconds: float) -> None:
+    """A whole chapter scenario per solver: wall time per cycle, simulated s per wall s."""
+    run = scenario.with_overrides(duration_s=seconds)
+    for name in solvers:
         log, summary = run_scenario(run, name)
         wall = summary["wall_time_s"]
-        per_cycle = log.step_time_s * 1e6
         rows.append(
             BenchRow(
-                robot_name,
+                rows.robot,
                 "scenario",
-                f"{run.name} {scenario_s:g} s: {name}",
+                f"{run.name} {seconds:g} s: {name}",
                 wall / log.cycles * 1e6,
-                float(np.percentile(per_cycle, 95)),
+                float(np.percentile(log.step_time_s * 1e6, 95)),
+                math.nan,
                 log.cycles,
-                scenario_s / wall,
+                seconds / wall,
                 "simulated s per wall s",
                 f"wall {wall:.2f} s for {log.cycles} cycles (whole loop incl. plant+log)",
             )
         )
+
+
+def bench_robot(robot: str, solvers: Sequence[str], args: argparse.Namespace) -> list[BenchRow]:
+    """Every row for one robot."""
+    rows = Rows(robot)
+    scenario = scenario_for(robot)
+    rec = record(scenario, args.qps, (1.0, 3.0), infeasible=False)
+    pin_raw_us = piece_rows(rows, scenario, rec, args.reps)
+    raw_us = solver_rows(rows, solvers, rec, args.reps)
+    steps_us = step_rows(rows, scenario, solvers, rec, args.reps, raw_us, pin_raw_us)
+    infeasible_rows(
+        rows, scenario, [s for s in solvers if not solver_class(s).continuous], args.reps, args.qps
+    )
+    pink_rows(rows, scenario, rec, args.reps, steps_us)
+    kernel_rows(rows, scenario, rec, args.reps, args.scenario_s, pin_raw_us)
+    if "rnn" in solvers:
+        rnn_rows(rows, rec, args.reps)
+    scenario_rows(rows, scenario, solvers, args.scenario_s)
     return rows
 
 
 def print_table(rows: Sequence[BenchRow]) -> None:
     """The rows as an aligned text table."""
-    head = f"{'robot':6} {'group':9} {'name':58} {'median_us':>10} {'p95_us':>10} {'ratio':>8}"
-    print(head + "  ratio_of")
+    head = (
+        f"{'robot':6} {'group':10} {'name':56} {'median_us':>10} {'p95_us':>9} "
+        f"{'backend':>8} {'ratio':>7}"
+    )
+    print(head + "  ratio_of / note")
     for r in rows:
-        ratio = "" if math.isnan(r.ratio) else f"{r.ratio:8.2f}"
-        cells = f"{r.robot:6} {r.group:9} {r.name[:58]:58} {r.median_us:10.2f} {r.p95_us:10.2f}"
-        print(f"{cells} {ratio:>8}  {r.ratio_of}")
+        ratio = "" if math.isnan(r.ratio) else f"{r.ratio:7.2f}"
+        backend = "" if math.isnan(r.backend_us) else f"{r.backend_us:8.2f}"
+        cells = (
+            f"{r.robot:6} {r.group:10} {r.name[:56]:56} {r.median_us:10.2f} "
+            f"{r.p95_us:9.2f} {backend:>8} {ratio:>7}"
+        )
+        print(f"{cells}  {r.ratio_of}{' | ' + r.note if r.note else ''}")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Command line (``--help``)."""
     parser = argparse.ArgumentParser(prog="bench_cycle", description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=Path("bench_cycle.csv"), help="CSV output")
-    parser.add_argument("--robots", nargs="+", default=["jaco2", "panda"], help="robots")
+    parser.add_argument("--robots", nargs="+", help="robots (default: jaco2 panda; quick: jaco2)")
     parser.add_argument("--solvers", nargs="+", help="solvers (default: every available)")
-    parser.add_argument(
-        "--reps", type=int, default=4000, help="timed calls per item (default 4000)"
-    )
+    parser.add_argument("--reps", type=int, default=4000, help="timed calls per item (4000)")
     parser.add_argument("--qps", type=int, default=100, help="recorded QPs cycled through")
     parser.add_argument("--scenario-s", type=float, default=20.0, help="scenario length [s]")
-    parser.add_argument("--quick", action="store_true", help="few repetitions, 2 s scenarios")
     parser.add_argument(
-        "--seed", type=int, default=0, help="unused (the benchmark is deterministic)"
+        "--quick",
+        action="store_true",
+        help="jaco2, the direct adapters + exact, few repetitions, 0.2 s runs",
     )
+    parser.add_argument("--seed", type=int, default=0, help="unused (deterministic)")
     args = parser.parse_args(argv)
     if args.quick:
-        args.reps, args.qps, args.scenario_s = 300, 30, 2.0
-    solvers = args.solvers or available_solvers()
+        args.reps, args.qps, args.scenario_s = 60, 10, 0.2
+    robots = args.robots or (["jaco2"] if args.quick else ["jaco2", "panda"])
+    solvers = args.solvers or (
+        [s for s in (*DIRECT, "exact") if s in available_solvers()]
+        if args.quick
+        else available_solvers()
+    )
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} cores, "
         f"{platform.python_implementation()} {platform.python_version()}, "
         f"numpy {np.__version__}, pinocchio {pin.__version__}"
     )
     rows: list[BenchRow] = []
-    for robot in args.robots:
-        rows.extend(bench_robot(robot, solvers, args.reps, args.qps, args.scenario_s))
+    for robot in robots:
+        rows.extend(bench_robot(robot, solvers, args))
     print_table(rows)
     write_rows(args.out, rows, BenchRow)
     print(f"wrote {args.out}")
     return 0
+
+
+# ----------------------------------------------------------------------- raw backend calls
+RawCall = tuple[str, Callable[[int], Any]]
+
+
+def _raw_daqp(qps: Sequence[VelocityQP]) -> list[RawCall]:
+    import daqp
+
+    n, m = qps[0].n, qps[0].m
+    sense = np.zeros(n + m, dtype=np.intc)
+    sense[n:] = 5  # equality rows
+    upper = [np.concatenate([qp.ub, qp.b]) for qp in qps]
+    lower = [np.concatenate([qp.lb, qp.b]) for qp in qps]
+    model = daqp.Model()
+    model.setup(np.eye(n), np.zeros(n), qps[0].J, upper[0], lower[0], sense)
+    model.settings = {"time_limit": get_solver("daqp").settings["time_limit"]}
+    H, f = np.eye(n), np.zeros(n)
+
+    def native(i: int) -> Any:
+        model.update(A=qps[i].J, bupper=upper[i], blower=lower[i])
+        x, _, flag, info = model.solve()
+        return x, info["lam"], flag
+
+    def converted(i: int) -> Any:
+        qp = qps[i]
+        up, lo = np.concatenate([qp.ub, qp.b]), np.concatenate([qp.lb, qp.b])
+        model.update(A=qp.J, bupper=up, blower=lo)
+        x, _, flag, info = model.solve()
+        return x, info["lam"], flag
+
+    def one_shot(i: int) -> Any:
+        qp = qps[i]
+        up, lo = np.concatenate([qp.ub, qp.b]), np.concatenate([qp.lb, qp.b])
+        x, _, flag, info = daqp.solve(H, f, qp.J, up, lo, sense)
+        return x, info["lam"], flag
+
+    return [
+        ("Model.update+solve", native),
+        ("raw+conv", converted),
+        ("daqp.solve one-shot+conv", one_shot),
+    ]
+
+
+def _raw_quadprog(qps: Sequence[VelocityQP]) -> list[RawCall]:
+    import quadprog
+
+    n, m = qps[0].n, qps[0].m
+    G, a, eye = np.eye(n), np.zeros(n), np.eye(n)
+    C = [np.hstack([qp.J.T, -eye, eye]) for qp in qps]
+    rhs = [np.concatenate([qp.b, -qp.ub, qp.lb]) for qp in qps]
+
+    def native(i: int) -> Any:
+        x, _, _, _, lagrangian, _ = quadprog.solve_qp(G, a, C[i], rhs[i], m)
+        return x, lagrangian
+
+    def converted(i: int) -> Any:
+        qp = qps[i]
+        C_i = np.hstack([qp.J.T, -eye, eye])
+        x, _, _, _, lagrangian, _ = quadprog.solve_qp(
+            G, a, C_i, np.concatenate([qp.b, -qp.ub, qp.lb]), m
+        )
+        return x, lagrangian
+
+    return [("quadprog.solve_qp", native), ("raw+conv", converted)]
+
+
+def _raw_piqp(qps: Sequence[VelocityQP]) -> list[RawCall]:
+    import piqp
+
+    n = qps[0].n
+    J_f = [np.asfortranarray(qp.J) for qp in qps]
+    solver = piqp.DenseSolver()
+    qp0 = qps[0]
+    solver.setup(np.eye(n, order="F"), np.zeros(n), J_f[0], qp0.b, None, None, None, qp0.lb, qp0.ub)
+
+    def read() -> Any:
+        res = solver.result
+        return res.x, res.y, res.z_bu - res.z_bl, res.info.iter
+
+    def native(i: int) -> Any:
+        qp = qps[i]
+        solver.update(A=J_f[i], b=qp.b, x_l=qp.lb, x_u=qp.ub)
+        return solver.solve(), read()
+
+    def converted(i: int) -> Any:
+        qp = qps[i]
+        solver.update(A=qp.J, b=qp.b, x_l=qp.lb, x_u=qp.ub)  # PIQP converts C-ordered J
+        return solver.solve(), read()
+
+    return [("DenseSolver.update+solve", native), ("raw+conv", converted)]
+
+
+def _raw_clarabel(qps: Sequence[VelocityQP]) -> list[RawCall]:
+    import clarabel
+    import scipy.sparse as spa
+
+    n, m = qps[0].n, qps[0].m
+    ones = np.ones((1, n))
+
+    def values(qp: VelocityQP) -> np.ndarray:
+        return np.vstack([qp.J, ones, -ones]).T.ravel()
+
+    def rhs(qp: VelocityQP) -> np.ndarray:
+        return np.concatenate([qp.b, qp.ub, -qp.lb])
+
+    qp0 = qps[0]
+    indices = np.concatenate([np.r_[np.arange(m), m + j, m + n + j] for j in range(n)])
+    A = spa.csc_matrix(
+        (values(qp0), indices, np.arange(0, (m + 2) * n + 1, m + 2)), shape=(m + 2 * n, n)
+    )
+    settings = clarabel.DefaultSettings()
+    settings.verbose = settings.presolve_enable = settings.input_sparse_dropzeros = False
+    settings.time_limit = get_solver("clarabel").settings["time_limit"]
+    cones = [clarabel.ZeroConeT(m), clarabel.NonnegativeConeT(2 * n)]
+    solver = clarabel.DefaultSolver(
+        spa.csc_matrix(np.eye(n)), np.zeros(n), A, rhs(qp0), cones, settings
+    )
+    prepared = [(values(qp), rhs(qp)) for qp in qps]
+
+    def native(i: int) -> Any:
+        solver.update(A=prepared[i][0], b=prepared[i][1])
+        solution = solver.solve()
+        return solution.x, solution.z, solution.status
+
+    def converted(i: int) -> Any:
+        solver.update(A=values(qps[i]), b=rhs(qps[i]))
+        solution = solver.solve()
+        return solution.x, solution.z, solution.status
+
+    return [("DefaultSolver.update+solve", native), ("raw+conv", converted)]
+
+
+def _raw_highs(qps: Sequence[VelocityQP]) -> list[RawCall]:
+    from rr_toolkit.solvers import highs_
+
+    qp0 = qps[0]
+    backend = highs_.new_highs(highs_.HiGHSSolver().backend_settings())
+    backend.passModel(highs_.build_model(qp0))
+    backend.run()
+    slot = highs_.Slot(backend, qp0.m, qp0.n)
+    last: list[Any] = [backend.getSolution()]
+
+    def native(i: int) -> Any:
+        highs_.replace_and_run(backend, slot, qps[i], last[0])
+        solution = last[0] = backend.getSolution()
+        return backend.getModelStatus(), solution.col_value, solution.row_dual
+
+    return [("rows+bounds+setSolution+run", native)]
+
+
+def _osqp_matrices(qp: VelocityQP) -> tuple[Any, Any]:
+    """OSQP's P (upper triangle of I) and A = [J; I] as CSC with every entry of J stored."""
+    import scipy.sparse as spa
+
+    m, n = qp.m, qp.n
+    P = spa.csc_matrix(np.eye(n))
+    data = np.vstack([qp.J, np.ones((1, n))]).T.ravel()
+    indices = np.concatenate([np.r_[np.arange(m), m + j] for j in range(n)])
+    A = spa.csc_matrix((data, indices, np.arange(0, (m + 1) * n + 1, m + 1)), shape=(m + n, n))
+    return P, A
+
+
+def _raw_osqp(qps: Sequence[VelocityQP]) -> list[RawCall]:
+    import osqp
+
+    qp0 = qps[0]
+    n = qp0.n
+    P, A = _osqp_matrices(qp0)
+    solver = osqp.OSQP()
+    solver.setup(
+        P=P,
+        q=np.zeros(n),
+        A=A,
+        l=np.concatenate([qp0.b, qp0.lb]),
+        u=np.concatenate([qp0.b, qp0.ub]),
+        verbose=False,
+        time_limit=get_solver("osqp").settings["time_limit"],
+    )
+    ones = np.ones((1, n))
+    prepared = [
+        (
+            np.concatenate([qp.b, qp.lb]),
+            np.concatenate([qp.b, qp.ub]),
+            np.vstack([qp.J, ones]).T.ravel(),
+        )
+        for qp in qps
+    ]
+
+    def native(i: int) -> Any:
+        lo, hi, ax = prepared[i]
+        solver.update(l=lo, u=hi, Ax=ax)
+        res = solver.solve(raise_error=False)
+        return res.x, res.y, res.info.status_val
+
+    def converted(i: int) -> Any:
+        qp = qps[i]
+        solver.update(
+            l=np.concatenate([qp.b, qp.lb]),
+            u=np.concatenate([qp.b, qp.ub]),
+            Ax=np.vstack([qp.J, ones]).T.ravel(),
+        )
+        res = solver.solve(raise_error=False)
+        return res.x, res.y, res.info.status_val
+
+    return [("OSQP update+solve", native), ("raw+conv", converted)]
+
+
+def _raw_proxsuite(qps: Sequence[VelocityQP]) -> list[RawCall]:
+    from proxsuite import proxqp
+
+    qp0 = qps[0]
+    solver = proxqp.dense.QP(qp0.n, qp0.m, 0, True)
+    solver.settings.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+    solver.settings.check_duality_gap = True
+    solver.init(np.eye(qp0.n), None, qp0.J, qp0.b, None, None, None, qp0.lb, qp0.ub)
+    s = solver.settings
+    proximal = {"rho": s.default_rho, "mu_eq": s.default_mu_eq, "mu_in": s.default_mu_in}
+
+    def native(i: int) -> Any:
+        qp = qps[i]
+        box = {"l_box": qp.lb, "u_box": qp.ub}
+        solver.update(A=qp.J, b=qp.b, **box, update_preconditioner=False, **proximal)
+        solver.solve()
+        res = solver.results
+        return res.x, res.y, res.z, res.info.status
+
+    return [("ProxQP update+solve", native)]
+
+
+def _raw_qpsolvers(backend: str, qps: Sequence[VelocityQP]) -> list[RawCall]:
+    import qpsolvers
+    from rr_toolkit.solvers.qpsolvers_ import BACKENDS
+
+    sparse = BACKENDS[backend].sparse
+    inputs = []
+    for qp in qps:
+        P, J = np.eye(qp.n), qp.J
+        if sparse:
+            import scipy.sparse as spa
+
+            P, J = spa.csc_matrix(P), spa.csc_matrix(J)
+        inputs.append((P, np.zeros(qp.n), J, qp.b, qp.lb, qp.ub))
+
+    def solve_qp(i: int) -> Any:
+        P, q, J, b, lb, ub = inputs[i]
+        return qpsolvers.solve_qp(P, q, A=J, b=b, lb=lb, ub=ub, solver=backend)
+
+    return [("qpsolvers.solve_qp", solve_qp)]
+
+
+_RAW: dict[str, Callable[[Sequence[VelocityQP]], list[RawCall]]] = {
+    "daqp": _raw_daqp,
+    "quadprog": _raw_quadprog,
+    "piqp": _raw_piqp,
+    "clarabel": _raw_clarabel,
+    "highs": _raw_highs,
+    "osqp": _raw_osqp,
+    "proxsuite": _raw_proxsuite,
+}
+
+
+def raw_calls(name: str, qps: Sequence[VelocityQP]) -> list[RawCall]:
+    """The raw backend call(s) of solver ``name`` (see the module docstring); [] if none."""
+    if name.startswith("qpsolvers:"):
+        return _raw_qpsolvers(name.split(":", 1)[1], qps)
+    make = _RAW.get(name)
+    return [] if make is None else make(qps)
 
 
 if __name__ == "__main__":

@@ -53,6 +53,34 @@ TOLERANCES: dict[str, Tolerance] = {
         skip="cross-validated in tests/test_rnn.py",
     ),
     "qpsolvers:daqp": _DIRECT,
+    # Direct adapters (solvers/daqp_.py ...): measured on the family at their defaults,
+    # ‖u − u*‖∞ ≤ 1.6e-9 (daqp, quadprog, highs: active-set KKT solves, the largest on
+    # near_singular), 9.4e-7 (piqp), 5.9e-7 (clarabel); at tight settings 9.9e-9 / 5.9e-9.
+    "daqp": Tolerance(
+        1e-8,
+        1e-7,
+        "dual active set: exact KKT solve on the final working set, round-off times cond(J)",
+        tight={"primal_tol": 1e-9, "dual_tol": 1e-9},
+    ),
+    "quadprog": _DIRECT,
+    "highs": Tolerance(
+        1e-8,
+        1e-7,
+        "HiGHS QP active set: exact on the final active set (its duals: ≤ 2.6e-7 dual residual)",
+        tight={"primal_feasibility_tolerance": 1e-9, "dual_feasibility_tolerance": 1e-9},
+    ),
+    "piqp": Tolerance(
+        1e-5,
+        1e-5,
+        "proximal interior point at PIQP's default eps_abs = 1e-8, eps_rel = 1e-9 (9.4e-7 seen)",
+        tight={"eps_abs": 1e-10, "eps_rel": 0.0},
+    ),
+    "clarabel": Tolerance(
+        1e-5,
+        1e-5,
+        "interior point at Clarabel's default tol_feas = tol_gap = 1e-8 (5.9e-7 seen)",
+        tight={"tol_feas": 1e-10, "tol_gap_abs": 1e-10, "tol_gap_rel": 0.0},
+    ),
     "qpsolvers:quadprog": _DIRECT,
     "qpsolvers:highs": _DIRECT,
     "jmpi": Tolerance(

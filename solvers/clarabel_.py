@@ -1,0 +1,189 @@
+"""Clarabel through its own API: one ``DefaultSolver`` per size, its data updated in place.
+
+Clarabel's form is ``min ½ xᵀPx + qᵀx  s.t.  A x + s = b,  s ∈ K``; (2.10) is
+``A = [J; I; −I]``, ``b = [b; ub; −lb]``, ``K = {0}ᵐ × ℝ₊ⁿ × ℝ₊ⁿ`` (finite bounds only: a row
+per finite bound).  Clarabel allows data updates when its presolve is off and structural zeros
+are kept (``presolve_enable = False``, ``input_sparse_dropzeros = False``, set here): the solver
+object of a size is built once and every later call is ``update(A=values, b=rhs)`` then
+``solve()`` — no new solver object per call.  ``A`` keeps all m·n entries of J in its pattern,
+exact zeros included.  Clarabel (an interior-point method) takes no starting point: the update
+saves the set-up (equilibration structure, symbolic factorisation), not iterations.
+
+Multipliers: Clarabel's stationarity is ``P x + q + Aᵀz = 0``, so ``lam = z[:m]`` and
+``z_box = z_upper − z_lower`` (positive at an upper bound), the convention of
+:mod:`rr_toolkit.problem`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from rr_toolkit.problem import VelocityQP
+from rr_toolkit.result import SolveResult, Status
+
+from ._direct import (
+    DirectSolver,
+    apply_checked,
+    check_backend_settings,
+    result_of,
+    tier_settings,
+)
+from .osqp_ import TIME_LIMIT_S
+
+__all__ = ["ClarabelSolver"]
+
+#: Settings this adapter needs for in-place updates (a user value is overridden).
+_UPDATABLE = {"presolve_enable": False, "input_sparse_dropzeros": False}
+
+
+class _Slot:
+    """The persistent Clarabel solver of one (m, n) and its update buffers."""
+
+    __slots__ = ("backend", "values", "columns", "rhs", "identity")
+
+    def __init__(self, m: int, n: int) -> None:
+        self.backend: Any = None
+        # A's CSC values: row j of ``values`` is column j of [J; I; −I] (J[:, j], then +1, −1).
+        self.values = np.empty((n, m + 2))
+        self.values[:, m] = 1.0
+        self.values[:, m + 1] = -1.0
+        self.columns = self.values[:, :m]
+        self.rhs = np.empty(m + 2 * n)
+        self.identity = True
+
+
+def _matrices(
+    qp: VelocityQP, finite_upper: np.ndarray, finite_lower: np.ndarray
+) -> tuple[Any, Any]:
+    """``P`` (upper triangle, CSC) and ``A = [J; I_U; −I_L]`` (CSC, all of J's entries stored).
+
+    ``finite_upper``/``finite_lower`` select the bounds that get a row.
+    """
+    import scipy.sparse as spa
+
+    m, n = qp.m, qp.n
+    P = spa.csc_matrix(np.triu(qp.P))
+    upper_row = m + np.cumsum(finite_upper) - 1
+    lower_row = m + int(finite_upper.sum()) + np.cumsum(finite_lower) - 1
+    indices, data, indptr = [], [], [0]
+    for j in range(n):
+        col_rows = list(range(m))
+        col_data = list(qp.J[:, j])
+        if finite_upper[j]:
+            col_rows.append(int(upper_row[j]))
+            col_data.append(1.0)
+        if finite_lower[j]:
+            col_rows.append(int(lower_row[j]))
+            col_data.append(-1.0)
+        indices += col_rows
+        data += col_data
+        indptr.append(len(indices))
+    shape = (m + int(finite_upper.sum()) + int(finite_lower.sum()), n)
+    A = spa.csc_matrix((np.array(data), np.array(indices), np.array(indptr)), shape=shape)
+    return P, A
+
+
+class ClarabelSolver(DirectSolver):
+    """Clarabel (conic interior point), one persistent ``DefaultSolver`` per size, updated.
+
+    Settings: ``time_limit`` [s] is :data:`~rr_toolkit.solvers.osqp_.TIME_LIMIT_S` by default
+    (Clarabel's default is none); ``verbose`` is ``False`` (no output on stdout).  Every other
+    setting is Clarabel's own (``tol_feas``, ``tol_gap_abs``, ``max_iter``, ...), checked
+    against ``clarabel.DefaultSettings()`` when the solver is built.  ``presolve_enable`` and
+    ``input_sparse_dropzeros`` are always off (data updates need it).  No warm start exists: a
+    ``warm_start`` result passed to :meth:`solve` is ignored.
+
+    Timing: ``backend_time_s`` is the ``DefaultSolver`` construction (first call of a size) or
+    ``update`` + ``solve``.  Acceptance of an OPTIMAL answer: 10 × ``tol_feas`` ·
+    (1 + ‖b‖∞) (Clarabel's feasibility test is relative; ``tol_feas`` = 1e-8 by default).
+
+    Status: Solved → optimal, AlmostSolved → inaccurate, (Almost)PrimalInfeasible →
+    infeasible, MaxIterations / MaxTime → max_iter, anything else → error.
+    """
+
+    name = "clarabel"
+    description = "Clarabel interior point, persistent solver per size, data updated in place"
+    requires = ("clarabel",)
+    install = "pip install clarabel"
+    defaults = {"time_limit": TIME_LIMIT_S, "verbose": False}
+    own = ()
+
+    def validate(self) -> None:
+        """Every setting is a Clarabel setting of the right type (tried on a settings object)."""
+        import clarabel
+
+        super().validate()
+        self._clarabel = clarabel
+        reference = clarabel.DefaultSettings()
+        names = {k: getattr(reference, k) for k in dir(reference) if not k.startswith("_")}
+        names.pop("default", None)
+        self._backend = {**self.backend_settings(), **_UPDATABLE}
+        check_backend_settings("clarabel", self._backend, names)
+        apply_checked("clarabel", lambda k, v: setattr(reference, k, v), self._backend)
+        self._settings_object = reference
+        tol = float(self._backend.get("tol_feas", names["tol_feas"]))
+        self.check_tolerance = self.rel_tolerance = 10.0 * tol
+        S = clarabel.SolverStatus
+        self._status = {
+            str(S.Solved): Status.OPTIMAL,
+            str(S.AlmostSolved): Status.INACCURATE,
+            str(S.PrimalInfeasible): Status.INFEASIBLE,
+            str(S.AlmostPrimalInfeasible): Status.INFEASIBLE,
+            str(S.MaxIterations): Status.MAX_ITER,
+            str(S.MaxTime): Status.MAX_ITER,
+        }
+
+    @classmethod
+    def tolerance_settings(cls, tolerance: float) -> dict[str, Any] | None:
+        """The qpbenchmark Clarabel settings: ``tol_feas``, ``tol_gap_abs``, ``tol_gap_rel = 0``."""
+        return tier_settings("clarabel", tolerance)
+
+    def _build(self, qp: VelocityQP, finite_upper: np.ndarray, finite_lower: np.ndarray) -> Any:
+        """A new Clarabel solver for ``qp`` (rows for the selected finite bounds only)."""
+        clarabel = self._clarabel
+        P, A = _matrices(qp, finite_upper, finite_lower)
+        rhs = np.concatenate([qp.b, qp.ub[finite_upper], -qp.lb[finite_lower]])
+        cones = [clarabel.ZeroConeT(qp.m), clarabel.NonnegativeConeT(rhs.size - qp.m)]
+        return self.backend_call(
+            clarabel.DefaultSolver, P, np.zeros(qp.n), A, rhs, cones, self._settings_object
+        )
+
+    def _solve(self, qp: VelocityQP, warm_start: SolveResult | None) -> SolveResult:
+        """Update the solver of this size and solve (see the class docstring)."""
+        del warm_start  # Clarabel takes no starting point
+        m, n = qp.m, qp.n
+        finite_upper, finite_lower = np.isfinite(qp.ub), np.isfinite(qp.lb)
+        if not (finite_upper.all() and finite_lower.all()):
+            backend = self._build(qp, finite_upper, finite_lower)  # a one-off solver
+            return self._read(qp, self.backend_call(backend.solve), finite_upper, finite_lower)
+        slot = self.slots.get((m, n))
+        if slot is None or qp.W is not None or not slot.identity:
+            slot = self.slots[(m, n)] = _Slot(m, n)
+            slot.backend = self._build(qp, finite_upper, finite_lower)
+            slot.identity = qp.W is None
+        else:
+            slot.columns[...] = qp.J.T
+            rhs = slot.rhs
+            rhs[:m] = qp.b
+            rhs[m : m + n] = qp.ub
+            np.negative(qp.lb, out=rhs[m + n :])
+            self.backend_call(slot.backend.update, A=slot.values.ravel(), b=rhs)
+        return self._read(qp, self.backend_call(slot.backend.solve), finite_upper, finite_lower)
+
+    def _read(
+        self, qp: VelocityQP, solution: Any, finite_upper: np.ndarray, finite_lower: np.ndarray
+    ) -> SolveResult:
+        raw = str(solution.status)
+        status = self._status.get(raw, Status.ERROR)
+        z = np.array(solution.z)
+        m, n = qp.m, qp.n
+        if finite_upper.all() and finite_lower.all():
+            z_box = z[m : m + n] - z[m + n :]
+        else:
+            z_box = np.zeros(n)
+            k = m + int(finite_upper.sum())
+            z_box[finite_upper] = z[m:k]
+            z_box[finite_lower] -= z[k:]
+        return result_of(np.array(solution.x), z[:m], status, solution.iterations, z_box, raw)

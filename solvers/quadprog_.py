@@ -1,0 +1,94 @@
+"""quadprog (Goldfarb–Idnani) through ``quadprog.solve_qp``: no persistent state exists.
+
+quadprog solves ``min ½ xᵀGx − aᵀx  s.t.  Cᵀx ≥ b`` with the first ``meq`` rows equalities, so
+(2.10) is ``G = W``, ``a = 0``, ``C = [Jᵀ, −I, I]``, ``b = [b; −ub; lb]``, ``meq = m``.  The
+library keeps nothing between calls (no warm start exists); the adapter keeps one ``C`` and one
+``b`` buffer per size, whose identity blocks never change, and writes J and the bounds into them.
+
+Multipliers: quadprog's ``lagrangian`` is ≥ 0 on the inequalities and satisfies
+``G x − a = C lagrangian``; hence ``lam = −lagrangian[:m]`` and
+``z_box = lagrangian[m:m+n] − lagrangian[m+n:]`` (positive at an upper bound), the convention of
+:mod:`rr_toolkit.problem`.  An infinite bound gives a constraint quadprog never activates.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+
+from rr_toolkit.problem import VelocityQP
+from rr_toolkit.result import SolveResult, Status
+from rr_toolkit.solver import BackendFailure
+
+from ._direct import DirectSolver, result_of
+
+__all__ = ["QuadprogSolver"]
+
+#: quadprog's ValueError text for a QP without solution (anything else it raises is an error).
+_INCONSISTENT = "constraints are inconsistent"
+
+
+class _Slot:
+    """Reused quadprog inputs of one (m, n): ``C = [Jᵀ, −I, I]`` and ``b = [b; −ub; lb]``."""
+
+    __slots__ = ("C", "C_J", "rhs", "zeros", "eye")
+
+    def __init__(self, m: int, n: int) -> None:
+        self.C = np.hstack([np.zeros((n, m)), -np.eye(n), np.eye(n)])
+        self.C_J = self.C[:, :m]
+        self.rhs = np.empty(m + 2 * n)
+        self.zeros = np.zeros(n)
+        self.eye = np.eye(n)
+
+
+class QuadprogSolver(DirectSolver):
+    """quadprog's dual active-set method (Goldfarb–Idnani); stateless, no settings.
+
+    quadprog has no tolerance, iteration or time setting and no warm start; a ``warm_start``
+    result passed to :meth:`solve` is ignored.  Acceptance of an OPTIMAL answer: 1e-8 (round-off
+    of an exact KKT solve, absolute).
+
+    Timing: ``backend_time_s`` is the ``quadprog.solve_qp`` call.  Status: an answer →
+    optimal; quadprog's "constraints are inconsistent" → infeasible; any other exception
+    (e.g. a non-positive-definite W) → error.
+    """
+
+    name = "quadprog"
+    description = "quadprog (Goldfarb-Idnani dual active set), stateless"
+    requires = ("quadprog",)
+    install = "pip install quadprog"
+    defaults: ClassVar[dict[str, Any]] = {}
+    passthrough = False
+    check_tolerance = 1e-8
+
+    def validate(self) -> None:
+        """Import the backend once."""
+        import quadprog
+
+        super().validate()
+        self._solve_qp = quadprog.solve_qp
+
+    def _solve(self, qp: VelocityQP, warm_start: SolveResult | None) -> SolveResult:
+        """One ``quadprog.solve_qp`` call on the reused buffers of this size."""
+        del warm_start  # quadprog has no warm start
+        m, n = qp.m, qp.n
+        slot = self.slots.get((m, n))
+        if slot is None:
+            slot = self.slots[(m, n)] = _Slot(m, n)
+        slot.C_J[...] = qp.J.T
+        rhs = slot.rhs
+        rhs[:m] = qp.b
+        np.negative(qp.ub, out=rhs[m : m + n])
+        rhs[m + n :] = qp.lb
+        G = slot.eye if qp.W is None else qp.W
+        try:
+            x, _, _, iterations, lagrangian, _ = self.backend_call(
+                self._solve_qp, G, slot.zeros, slot.C, rhs, m
+            )
+        except BackendFailure as exc:
+            if _INCONSISTENT not in str(exc):
+                raise
+            return SolveResult.failed(n, Status.INFEASIBLE, raw_status=str(exc))
+        box = lagrangian[m : m + n] - lagrangian[m + n :]
+        return result_of(x, -lagrangian[:m], Status.OPTIMAL, int(iterations[0]), box, "solved")
