@@ -14,6 +14,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from rr_toolkit.compiled import compiled
 from rr_toolkit.errors import InvalidInputError, UnknownNameError
 from rr_toolkit.problem import VelocityQP
 from rr_toolkit.result import SolveResult, Status
@@ -23,11 +24,103 @@ __all__ = [
     "DirectSolver",
     "apply_checked",
     "check_backend_settings",
+    "columns_and_rhs",
     "inf_norm",
     "result_of",
     "seed_of",
+    "split_multipliers",
+    "stack_bounds",
     "tier_settings",
 ]
+
+
+# ------------------------------------------------------------------ compiled buffer kernels
+# One compiled call instead of three to six NumPy calls (0.3-1.3 µs each here) per solve:
+# the inputs of a backend written into an adapter's reused buffers.  Each has the NumPy
+# reference it equals (tests/test_direct_adapters.py).
+
+
+def _stack_loop(
+    first: np.ndarray, second: np.ndarray, out_a: np.ndarray, tail: np.ndarray, out_b: np.ndarray
+) -> bool:
+    """``out_a = [first; tail]``, ``out_b = [second; tail]``; True if every entry is finite."""
+    n = first.shape[0]
+    finite = True
+    for j in range(n):
+        out_a[j] = first[j]
+        out_b[j] = second[j]
+        if not (abs(first[j]) < np.inf and abs(second[j]) < np.inf):
+            finite = False
+    for i in range(tail.shape[0]):
+        out_a[n + i] = tail[i]
+        out_b[n + i] = tail[i]
+    return finite
+
+
+def stack_bounds(
+    ub: np.ndarray, lb: np.ndarray, upper: np.ndarray, b: np.ndarray, lower: np.ndarray
+) -> bool:
+    """``upper = [ub; b]``, ``lower = [lb; b]`` in place (compiled); True if the bounds are finite.
+
+    Reference: ``upper[:n] = ub; upper[n:] = b; lower[:n] = lb; lower[n:] = b``.
+    """
+    return bool(compiled("direct_stack_bounds", _stack_loop)(ub, lb, upper, b, lower))
+
+
+def _columns_rhs_loop(
+    J: np.ndarray,
+    b: np.ndarray,
+    ub: np.ndarray,
+    lb: np.ndarray,
+    columns: np.ndarray,
+    rhs: np.ndarray,
+    sign: float,
+) -> bool:
+    m, n = J.shape
+    finite = True
+    for j in range(n):
+        for i in range(m):
+            columns[j, i] = J[i, j]
+    for i in range(m):
+        rhs[i] = b[i]
+    for j in range(n):
+        rhs[m + j] = sign * ub[j]
+        rhs[m + n + j] = -sign * lb[j]
+        if not (abs(ub[j]) < np.inf and abs(lb[j]) < np.inf):
+            finite = False
+    return finite
+
+
+def columns_and_rhs(
+    qp: VelocityQP, columns: np.ndarray, rhs: np.ndarray, upper_sign: float
+) -> bool:
+    """``columns[:, :m] = Jᵀ`` and ``rhs = [b; s·ub; −s·lb]`` in place (compiled).
+
+    ``s = upper_sign`` (+1: Clarabel's ``[b; ub; −lb]``, −1: quadprog's ``[b; −ub; lb]``).
+    ``columns`` is an (n, ≥ m) view whose first m columns receive Jᵀ.  True if the bounds
+    are finite.  Reference: ``columns[...] = J.T; rhs[:m] = b; rhs[m:m+n] = s·ub;
+    rhs[m+n:] = −s·lb``.
+    """
+    kernel = compiled("direct_columns_rhs", _columns_rhs_loop)
+    return bool(kernel(qp.J, qp.b, qp.ub, qp.lb, columns, rhs, upper_sign))
+
+
+def _split_loop(z: np.ndarray, m: int, n: int, sign: float) -> tuple[np.ndarray, np.ndarray]:
+    lam = np.empty(m)
+    box = np.empty(n)
+    for i in range(m):
+        lam[i] = sign * z[i]
+    for j in range(n):
+        box[j] = z[m + j] - z[m + n + j]
+    return lam, box
+
+
+def split_multipliers(z: np.ndarray, m: int, n: int, sign: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(sign·z[:m], z[m:m+n] − z[m+n:m+2n])``: equality and box multipliers (compiled).
+
+    For backends whose constraint rows are ``[J; upper bounds; lower bounds]``.
+    """
+    return compiled("direct_split", _split_loop)(z, m, n, sign)
 
 
 def inf_norm(v: np.ndarray) -> float:

@@ -27,7 +27,9 @@ from ._direct import (
     DirectSolver,
     apply_checked,
     check_backend_settings,
+    columns_and_rhs,
     result_of,
+    split_multipliers,
     tier_settings,
 )
 from .osqp_ import TIME_LIMIT_S
@@ -127,12 +129,12 @@ class ClarabelSolver(DirectSolver):
         self.check_tolerance = self.rel_tolerance = 10.0 * tol
         S = clarabel.SolverStatus
         self._status = {
-            str(S.Solved): Status.OPTIMAL,
-            str(S.AlmostSolved): Status.INACCURATE,
-            str(S.PrimalInfeasible): Status.INFEASIBLE,
-            str(S.AlmostPrimalInfeasible): Status.INFEASIBLE,
-            str(S.MaxIterations): Status.MAX_ITER,
-            str(S.MaxTime): Status.MAX_ITER,
+            S.Solved: Status.OPTIMAL,
+            S.AlmostSolved: Status.INACCURATE,
+            S.PrimalInfeasible: Status.INFEASIBLE,
+            S.AlmostPrimalInfeasible: Status.INFEASIBLE,
+            S.MaxIterations: Status.MAX_ITER,
+            S.MaxTime: Status.MAX_ITER,
         }
 
     @classmethod
@@ -154,36 +156,47 @@ class ClarabelSolver(DirectSolver):
         """Update the solver of this size and solve (see the class docstring)."""
         del warm_start  # Clarabel takes no starting point
         m, n = qp.m, qp.n
-        finite_upper, finite_lower = np.isfinite(qp.ub), np.isfinite(qp.lb)
-        if not (finite_upper.all() and finite_lower.all()):
-            backend = self._build(qp, finite_upper, finite_lower)  # a one-off solver
-            return self._read(qp, self.backend_call(backend.solve), finite_upper, finite_lower)
         slot = self.slots.get((m, n))
-        if slot is None or qp.W is not None or not slot.identity:
+        if slot is None:
             slot = self.slots[(m, n)] = _Slot(m, n)
-            slot.backend = self._build(qp, finite_upper, finite_lower)
+        if not columns_and_rhs(qp, slot.columns, slot.rhs, 1.0):
+            return self._solve_one_off(qp)  # an infinite bound: a solver without its row
+        if slot.backend is None or qp.W is not None or not slot.identity:
+            slot.backend = self._build(qp, *_all_finite(n))
             slot.identity = qp.W is None
+            solution = self.backend_call(slot.backend.solve)
         else:
-            slot.columns[...] = qp.J.T
-            rhs = slot.rhs
-            rhs[:m] = qp.b
-            rhs[m : m + n] = qp.ub
-            np.negative(qp.lb, out=rhs[m + n :])
-            self.backend_call(slot.backend.update, A=slot.values.ravel(), b=rhs)
-        return self._read(qp, self.backend_call(slot.backend.solve), finite_upper, finite_lower)
+            values = slot.values.ravel()
+            solution = self.backend_call(_update_and_solve, slot.backend, values, slot.rhs)
+        lam, z_box = split_multipliers(np.array(solution.z), m, n, 1.0)
+        return self._result(solution, lam, z_box)
 
-    def _read(
-        self, qp: VelocityQP, solution: Any, finite_upper: np.ndarray, finite_lower: np.ndarray
-    ) -> SolveResult:
-        raw = str(solution.status)
+    def _result(self, solution: Any, lam: np.ndarray, z_box: np.ndarray) -> SolveResult:
+        raw = solution.status
         status = self._status.get(raw, Status.ERROR)
+        u = np.array(solution.x)
+        return result_of(u, lam, status, solution.iterations, z_box, str(raw))
+
+    def _solve_one_off(self, qp: VelocityQP) -> SolveResult:
+        """A QP with infinite bounds: a new solver whose rows are the finite bounds only."""
+        finite_upper, finite_lower = np.isfinite(qp.ub), np.isfinite(qp.lb)
+        backend = self._build(qp, finite_upper, finite_lower)
+        solution = self.backend_call(backend.solve)
         z = np.array(solution.z)
         m, n = qp.m, qp.n
-        if finite_upper.all() and finite_lower.all():
-            z_box = z[m : m + n] - z[m + n :]
-        else:
-            z_box = np.zeros(n)
-            k = m + int(finite_upper.sum())
-            z_box[finite_upper] = z[m:k]
-            z_box[finite_lower] -= z[k:]
-        return result_of(np.array(solution.x), z[:m], status, solution.iterations, z_box, raw)
+        z_box = np.zeros(n)
+        k = m + int(finite_upper.sum())
+        z_box[finite_upper] = z[m:k]
+        z_box[finite_lower] -= z[k:]
+        return self._result(solution, z[:m], z_box)
+
+
+def _all_finite(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Both bound masks all true: a row for every bound."""
+    return np.ones(n, dtype=bool), np.ones(n, dtype=bool)
+
+
+def _update_and_solve(backend: Any, values: np.ndarray, rhs: np.ndarray) -> Any:
+    """Clarabel's two calls of one period (timed together as the backend call)."""
+    backend.update(A=values, b=rhs)
+    return backend.solve()

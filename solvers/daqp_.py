@@ -21,7 +21,14 @@ from rr_toolkit.problem import VelocityQP
 from rr_toolkit.result import SolveResult, Status
 from rr_toolkit.solver import BackendFailure
 
-from ._direct import DirectSolver, check_backend_settings, result_of, seed_of, tier_settings
+from ._direct import (
+    DirectSolver,
+    check_backend_settings,
+    result_of,
+    seed_of,
+    stack_bounds,
+    tier_settings,
+)
 from .osqp_ import TIME_LIMIT_S
 
 __all__ = ["DAQPSolver"]
@@ -126,12 +133,7 @@ class DAQPSolver(DirectSolver):
 
     @staticmethod
     def _fill(slot: _Slot, qp: VelocityQP) -> None:
-        n = qp.n
-        upper, lower = slot.upper, slot.lower
-        upper[:n] = qp.ub
-        upper[n:] = qp.b
-        lower[:n] = qp.lb
-        lower[n:] = qp.b
+        stack_bounds(qp.ub, qp.lb, slot.upper, qp.b, slot.lower)
 
     def _solve(self, qp: VelocityQP, warm_start: SolveResult | None) -> SolveResult:
         """Update the model of this size and solve (see the class docstring)."""

@@ -21,7 +21,7 @@ from rr_toolkit.problem import VelocityQP
 from rr_toolkit.result import SolveResult, Status
 from rr_toolkit.solver import BackendFailure
 
-from ._direct import DirectSolver, result_of
+from ._direct import DirectSolver, columns_and_rhs, result_of, split_multipliers
 
 __all__ = ["QuadprogSolver"]
 
@@ -76,11 +76,8 @@ class QuadprogSolver(DirectSolver):
         slot = self.slots.get((m, n))
         if slot is None:
             slot = self.slots[(m, n)] = _Slot(m, n)
-        slot.C_J[...] = qp.J.T
         rhs = slot.rhs
-        rhs[:m] = qp.b
-        np.negative(qp.ub, out=rhs[m : m + n])
-        rhs[m + n :] = qp.lb
+        columns_and_rhs(qp, slot.C_J, rhs, -1.0)  # C = [Jᵀ, −I, I], rhs = [b; −ub; lb]
         G = slot.eye if qp.W is None else qp.W
         try:
             x, _, _, iterations, lagrangian, _ = self.backend_call(
@@ -90,5 +87,5 @@ class QuadprogSolver(DirectSolver):
             if _INCONSISTENT not in str(exc):
                 raise
             return SolveResult.failed(n, Status.INFEASIBLE, raw_status=str(exc))
-        box = lagrangian[m : m + n] - lagrangian[m + n :]
-        return result_of(x, -lagrangian[:m], Status.OPTIMAL, int(iterations[0]), box, "solved")
+        lam, box = split_multipliers(lagrangian, m, n, -1.0)
+        return result_of(x, lam, Status.OPTIMAL, int(iterations[0]), box, "solved")
