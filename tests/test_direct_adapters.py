@@ -214,3 +214,26 @@ def test_highs_prints_nothing_on_stdout(
     for item in family[:5]:
         solver.solve(item.qp)
     assert capfd.readouterr().out == ""
+
+
+def test_compiled_buffer_kernels_equal_their_numpy_references() -> None:
+    from rr_toolkit.solvers._direct import columns_and_rhs, split_multipliers, stack_bounds
+
+    rng = np.random.default_rng(2)
+    for finite in (True, False):
+        J = rng.normal(size=(3, 7))
+        lb, ub, b = -rng.uniform(0.5, 2, 7), rng.uniform(0.5, 2, 7), rng.normal(size=3)
+        if not finite:
+            lb[1], ub[5] = -np.inf, np.inf
+        qp = VelocityQP(J, b, lb, ub)
+        upper, lower = np.empty(10), np.empty(10)
+        assert stack_bounds(ub, lb, upper, b, lower) is finite
+        assert np.array_equal(upper, np.r_[ub, b]) and np.array_equal(lower, np.r_[lb, b])
+        for sign in (1.0, -1.0):
+            values, rhs = np.zeros((7, 5)), np.empty(3 + 14)
+            assert columns_and_rhs(qp, values[:, :3], rhs, sign) is finite
+            assert np.array_equal(values[:, :3], J.T) and not values[:, 3:].any()
+            assert np.array_equal(rhs, np.r_[b, sign * ub, -sign * lb])
+        z = rng.normal(size=17)
+        lam, box = split_multipliers(z, 3, 7, -1.0)
+        assert np.array_equal(lam, -z[:3]) and np.array_equal(box, z[3:10] - z[10:])
