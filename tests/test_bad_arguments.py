@@ -103,7 +103,7 @@ def test_number_lists_are_strict(text: str, fragment: str, capsys) -> None:
 @pytest.mark.parametrize(
     "argv",
     [
-        ["simulate", "--plant", "true"],
+        ["simulate", "--plant-par", "true"],
         ["simulate", "--dur", "1"],
         ["simulate", "--no-ad"],
         ["simulate", "--speed", "1"],

@@ -24,7 +24,8 @@ BAD_INVOCATIONS: list[tuple[list[str], str]] = [
     (["kinematics", "jaco2", "--theta", "0,0,0,0,0,0", "--params", "nan,1,1,1,1,1"], "--params"),
     (["kinematics", "jaco2", "--the", "0,0,0,0,0,0"], "required: --theta"),
     (["robots", "--jso"], "unrecognized arguments: --jso"),
-    (["simulate", "--plant", "x"], "unrecognized arguments: --plant"),
+    (["simulate", "--plant-p", "x"], "unrecognized arguments: --plant-p"),
+    (["simulate", "--plant", "x"], "invalid choice: 'x'"),
     (["simulate", "--seed", "-1"], "seed must be an integer >= 0"),
     (["simulate", "--seed", "1.5"], "--seed: invalid int value"),
     (["simulate", "--duration", "0.01", "--dt", "0.5"], "shorter than one control period"),
@@ -152,7 +153,8 @@ def test_no_parser_accepts_abbreviations() -> None:
     def parsers(parser):  # noqa: ANN001, ANN202
         yield parser
         for action in parser._actions:
-            for child in (getattr(action, "choices", None) or {}).values():
+            choices = getattr(action, "choices", None)
+            for child in choices.values() if isinstance(choices, dict) else ():
                 if hasattr(child, "_actions"):
                     yield from parsers(child)
 

@@ -1,4 +1,4 @@
-"""The plant option of the closed loop (SPEC §5 "Plants"): kinematic by default, dynamic on request."""
+"""The plant option of the closed loop (SPEC §5 "Plants"): kinematic by default, or dynamic."""
 
 from __future__ import annotations
 
