@@ -20,6 +20,7 @@ __all__ = ["EXPLANATIONS", "explain", "setup_paragraph", "write_reproduction_rep
 SUMMARY_COLUMNS = (
     "scenario",
     "solver",
+    "plant",
     "status",
     "convergence_time_s",
     "error_rms_last_half_m",
@@ -222,7 +223,9 @@ def write_reproduction_report(
         "",
         "## Claims",
         "",
-        markdown_table(claims, ["claim", "solver", "chapter_value", "measured_value", "verdict"]),
+        markdown_table(
+            claims, ["claim", "solver", "plant", "chapter_value", "measured_value", "verdict"]
+        ),
         "",
         "Rules: " + "; ".join(f"*{k}*: {rule}" for k, rule in sorted(rules.items())) + ".",
         "",

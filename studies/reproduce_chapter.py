@@ -29,6 +29,7 @@ Run: ``python studies/reproduce_chapter.py --out results`` (same as ``rr-toolkit
 from __future__ import annotations
 
 import csv
+import dataclasses
 import importlib.util
 import math
 from collections.abc import Iterator, Sequence
@@ -87,6 +88,7 @@ class Config:
         csv_every: keep every k-th cycle in runs/*.csv.
         figure: draw the chapter's panels of this run.
         out: the output folder.
+        plant: ``kinematic`` (the chapter's) or ``dynamic`` (rr_toolkit.plant.DynamicPlant).
     """
 
     scenario: str
@@ -97,11 +99,15 @@ class Config:
     csv_every: int
     figure: bool
     out: str
+    plant: str = "kinematic"
 
     def build(self) -> Scenario:
         """The scenario with this run's settings."""
         return load_scenario(self.scenario).with_overrides(
-            duration_s=self.duration_s, noise_std_m=self.noise_std_m, seed=self.seed
+            duration_s=self.duration_s,
+            noise_std_m=self.noise_std_m,
+            seed=self.seed,
+            plant=self.plant,
         )
 
 
@@ -153,6 +159,7 @@ class SummaryRow:
     median_solve_time_us: float
     wall_time_s: float
     csv: str
+    plant: str = "kinematic"
 
 
 @dataclass
@@ -167,6 +174,7 @@ class ClaimRow:
     measured_value: str
     verdict: str
     rule: str
+    plant: str = "kinematic"
 
 
 def solvers_to_run(requested: Sequence[str] | None = None, quick: bool = False) -> list[str]:
@@ -194,10 +202,11 @@ def panel_solvers(solvers: Sequence[str]) -> list[str]:
 
 def run_key(config: Config) -> str:
     """``SCENARIO/SOLVER/T=../noise=../seed=..``: the settings that make the run."""
-    return (
+    key = (
         f"{config.scenario}/{config.solver}/T={config.duration_s:g}/"
         f"noise={config.noise_std_m:g}/seed={config.seed}"
     )
+    return key if config.plant == "kinematic" else f"{key}/plant={config.plant}"
 
 
 def configurations(
@@ -209,25 +218,28 @@ def configurations(
     seed: int,
     csv_every: int,
     figures: bool,
+    plants: Sequence[str] = ("kinematic",),
 ) -> list[Config]:
-    """Scenario × solver; the runs of :func:`panel_solvers` draw the chapter's panels."""
+    """Plant × scenario × solver; the runs of :func:`panel_solvers` draw the chapter's panels."""
     shown = panel_solvers(solvers)
     configs = []
-    for name in scenarios:
-        duration = duration_s or load_scenario(name).duration_s
-        configs += [
-            Config(
-                name,
-                s,
-                duration,
-                noise_std_m,
-                seed,
-                csv_every,
-                figures and s in shown,
-                str(out.absolute()),  # workers elsewhere (Dask) need no working directory
-            )
-            for s in solvers
-        ]
+    for plant in plants:
+        for name in scenarios:
+            duration = duration_s or load_scenario(name).duration_s
+            configs += [
+                Config(
+                    name,
+                    s,
+                    duration,
+                    noise_std_m,
+                    seed,
+                    csv_every,
+                    figures and s in shown,
+                    str(out.absolute()),  # workers elsewhere (Dask) need no working directory
+                    plant,
+                )
+                for s in solvers
+            ]
     return configs
 
 
@@ -342,6 +354,8 @@ def run_one(config: Config) -> SummaryRow:
     log, summary = run_scenario(scenario, config.solver, record_accuracy=True)
     out = Path(config.out)
     stem = f"{scenario.name}-{config.solver.replace(':', '_')}"
+    if config.plant != "kinematic":
+        stem += f"-{config.plant}"
     path = log.write_csv(out / "runs" / f"{stem}.csv", every=config.csv_every)
     if config.figure and log.cycles:
         from rr_toolkit.plotting import plot_run
@@ -383,7 +397,21 @@ def error_row(config: Config, key: str, message: str) -> SummaryRow:
 
 # ------------------------------------------------------------------------------ the claims
 def claim_rows(row: SummaryRow) -> Iterator[ClaimRow]:
-    """The chapter's claims that concern this row's scenario, measured on this run."""
+    """The chapter's claims that concern this row's scenario, measured on this run.
+
+    Runs on the dynamic plant say so in the claim's text and ``plant`` column, so their
+    verdicts are grouped apart from the chapter's kinematic plant.
+    """
+    for claim in _claims(row):
+        if row.plant == "kinematic":
+            yield claim
+        else:
+            yield dataclasses.replace(
+                claim, claim=f"{claim.claim} [{row.plant} plant]", plant=row.plant
+            )
+
+
+def _claims(row: SummaryRow) -> Iterator[ClaimRow]:
     if row.status == "error":
         return
     lo, hi = CONVERGENCE_AGREE_S
@@ -516,6 +544,14 @@ def build_parser() -> runner.StudyParser:
     )
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     parser.add_argument(
+        "--plant",
+        nargs="+",
+        choices=("kinematic", "dynamic"),
+        default=["kinematic"],
+        help="plants to run every scenario on: kinematic (default, the chapter's) and/or "
+        "dynamic (a second set of rows, its claims marked '[dynamic plant]')",
+    )
+    parser.add_argument(
         "--csv-every",
         type=runner.positive_int,
         default=10,
@@ -550,6 +586,7 @@ def _run(args: Any) -> int:
             args.seed,
             args.csv_every,
             not args.no_figures,
+            list(dict.fromkeys(args.plant)),
         )
         for config in configs[:: len(solvers)]:  # one per scenario: its settings checked now
             check_settings(config.build())
