@@ -10,7 +10,8 @@ One :meth:`Controller.step` maps ``(θ, measured x, x_d, ẋ_d)`` to the joint-v
 4. if a discrete solver does not return a usable solution (infeasible, iteration cap, error, or
    non-finite u), the **fallback policy** replaces u — one policy for every discrete solver,
    configurable, counted (SPEC §1);
-5. adaptation (2.9): ``â ← â − dt Γ Y(θ, u)ᵀ e`` (explicit Euler over the period, u held).
+5. adaptation: the configured law of :mod:`rr_toolkit.adaptation`, by default (2.9)
+   ``â ← â − dt Γ Y(θ, u)ᵀ e`` (explicit Euler over the period, u held).
 """
 
 from __future__ import annotations
@@ -19,10 +20,12 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from ._validation import as_vector
+from .adaptation import check_adaptation, make_adaptation
 from .errors import InvalidInputError, UnknownNameError
 from .problem import VelocityQP, velocity_box
 from .result import SolveResult, Status
@@ -94,7 +97,10 @@ class ControllerConfig:
         k: position-loop gain [1/s] (2.6).
         rho: exponent of the finite-time variant ``k |e|^ρ sgn(e)``; 1 is (2.6).
         gamma: adaptation gain Γ (scalar or diagonal, length l) (2.9).
-        adapt: run the adaptation law; off keeps â at its initial value.
+        adapt: run the adaptation law; False is the law ``off`` whatever ``adaptation`` says.
+        adaptation: name in :data:`rr_toolkit.adaptation.ADAPTATION_LAWS` (``chapter``: (2.9),
+            ``feasible-only``, ``dead-zone``, ``sigma``, ``projection``, ``off``).
+        adaptation_settings: the law's settings (e.g. ``{"threshold_m": 1e-3}``), checked here.
         speed_limit_rad_s: symmetric speed box ±value; ``None`` uses the robot's URDF limits.
         alpha: angle-limit gain α [1/s] of (2.10c); ``None`` = speed box only (the chapter).
         fallback: name in :data:`FALLBACK_POLICIES`, applied to every discrete solver alike:
@@ -108,6 +114,8 @@ class ControllerConfig:
     rho: float = 1.0
     gamma: float | list[float] = 0.5
     adapt: bool = True
+    adaptation: str = "chapter"
+    adaptation_settings: dict[str, Any] = field(default_factory=dict)
     speed_limit_rad_s: float | None = 2.0
     alpha: float | None = None
     fallback: str = "least_squares"
@@ -122,10 +130,16 @@ class ControllerConfig:
                 )
         if self.fallback not in FALLBACK_POLICIES:
             raise UnknownNameError("fallback policy", self.fallback, FALLBACK_POLICIES)
+        check_adaptation(self.adaptation, self.adaptation_settings)
         if self.speed_limit_rad_s is not None and not self.speed_limit_rad_s > 0:
             raise InvalidInputError(f"speed_limit_rad_s must be > 0, got {self.speed_limit_rad_s}")
         if self.alpha is not None and not self.alpha > 0:
             raise InvalidInputError(f"alpha must be > 0 [1/s], got {self.alpha}")
+
+    @property
+    def adaptation_law(self) -> str:
+        """The law the controller runs: ``adaptation``, or ``off`` when ``adapt`` is False."""
+        return self.adaptation if self.adapt else "off"
 
 
 @dataclass
@@ -182,7 +196,9 @@ class Controller:
             ub.flags.writeable = False
             self._fixed_box = (lb, ub)
         self._fallback = FALLBACK_POLICIES[cfg.fallback]
-        self._dt_gamma = cfg.dt_s * self.gamma
+        self.adaptation = make_adaptation(
+            cfg.adaptation_law, self.gamma, a0, cfg.adaptation_settings
+        )
         self._is_rnn = getattr(solver, "continuous", False)
         self.fallback_count = 0
         self.cycles = 0
@@ -194,6 +210,7 @@ class Controller:
         )
         self.a_hat = a0.copy()
         self.estimate.set_parameters(a0)
+        self.adaptation.reset(a0)
         self.solver.reset()
         self.fallback_count = 0
         self.cycles = 0
@@ -226,10 +243,11 @@ class Controller:
             u = self._fallback(qp)
             fallback = True
             self.fallback_count += 1
-        if self.config.adapt:
+        if self.adaptation.adapts:
+            solved = not fallback and result.status is Status.OPTIMAL  # Ĵu = b₀ held
             yte = self.robot.regressor_transpose_times(theta, u, e)  # Y(θ, u)ᵀ e
-            self.a_hat -= self._dt_gamma * yte
-            self.estimate.set_parameters(self.a_hat)
+            if self.adaptation.update(self.a_hat, yte, e, self.config.dt_s, solved):
+                self.estimate.set_parameters(self.a_hat)
         self.cycles += 1
         elapsed = time.perf_counter() - start
         return StepOutput(
