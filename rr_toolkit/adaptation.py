@@ -3,7 +3,8 @@
 **Laws** (one per class, registered by name in :data:`ADAPTATION_LAWS`).  Each is the explicit
 Euler step over one control period (u held) of a continuous law; Γ is the positive diagonal gain
 (2.9), ``Yᵀe = Y(θ, u)ᵀ e`` (:meth:`rr_toolkit.Robot.regressor_transpose_times`), ``a⁰`` is the
-controller's initial estimate â(0) (the chapter's nominal a⁰ by default), and ``solved`` says
+controller's initial estimate â(0) (the chapter's nominal a⁰ by default; ``sigma`` and
+``projection`` take another as their setting ``center_m``), and ``solved`` says
 whether this cycle's QP (2.10) was solved (no fallback fired and the solver's status was
 ``optimal``, so Ĵu = b₀ to the solver's tolerance):
 
@@ -108,6 +109,14 @@ class _Setting:
     help: str
 
 
+#: The centre a⁰ of the laws that pull toward it (``sigma``, ``projection``).
+_CENTER = _Setting(
+    None,
+    lambda law, key, v: _numbers(law, key, v),
+    "centre a⁰ [m], one value per parameter (default: the controller's â(0))",
+)
+
+
 class AdaptationLaw(ABC):
     """One update rule for â per control period.
 
@@ -149,8 +158,11 @@ class AdaptationLaw(ABC):
         return out
 
     def reset(self, a0: np.ndarray) -> None:
-        """Start again from the centre ``a0`` [m] (the controller's new â(0))."""
-        self.a0 = as_vector(a0, self.l, "a0 (centre of the adaptation law)").copy()
+        """Start again from â(0) = ``a0`` [m]: the centre a⁰, unless ``center_m`` sets it."""
+        center = self.settings.get("center_m")
+        self.a0 = as_vector(
+            a0 if center is None else center, self.l, "a0 (centre of the adaptation law)"
+        ).copy()
 
     @abstractmethod
     def update(
@@ -230,7 +242,8 @@ class SigmaLaw(AdaptationLaw):
             lambda law, key, v: _number(law, key, v, 0.0, strict=False),
             "leakage rate σ [1/s per unit Γ]; >= 0 (default 0.1: time constant 1/(Γσ) = 20 s at "
             "Γ = 0.5)",
-        )
+        ),
+        "center_m": _CENTER,
     }
 
     #: The period the leakage factor ``exp(−dt Γ σ)`` was computed for [s].
@@ -265,6 +278,7 @@ class ProjectionLaw(ChapterLaw):
         "upper_m": _Setting(
             None, lambda law, key, v: _numbers(law, key, v), "absolute upper bounds [m]"
         ),
+        "center_m": _CENTER,
     }
 
     def reset(self, a0: np.ndarray) -> None:

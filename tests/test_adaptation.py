@@ -289,3 +289,14 @@ def test_excitation_rejects_bad_arguments(circle_run: tuple[SimulationLog, Robot
         excitation_from_log(log, robot, every=0)
     with pytest.raises(InvalidInputError, match="rtol"):
         Excitation.from_matrix(np.eye(2), ["a", "b"], rtol=0.0)
+
+
+def test_center_setting_moves_the_sigma_target() -> None:
+    center = A0 + 0.1
+    law = make_adaptation("sigma", GAMMA, A0, {"sigma": 4.0, "center_m": center.tolist()})
+    a_hat = A0.copy()  # â(0) = A0, but the leakage pulls toward ``center``
+    for _ in range(3000):
+        law.update(a_hat, np.zeros(L), np.zeros(3), DT, solved=True)
+    np.testing.assert_allclose(a_hat, center + np.exp(-6.0) * (A0 - center), rtol=1e-9)
+    with pytest.raises(InvalidInputError, match="6 entries"):
+        make_adaptation("projection", GAMMA, A0, {"center_m": [0.0, 0.1]})

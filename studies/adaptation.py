@@ -1,0 +1,598 @@
+"""Does the adaptation help?  Every adaptation law against no adaptation, over long runs.
+
+Question (issue 17): with the plant's kinematics different from the controller's model, does
+the chapter's law (2.9) track better than no adaptation at all, on which tasks, and which of the
+robust variants adaptive control uses (:mod:`rr_toolkit.adaptation`) should one run?
+
+**Grid** (one closed-loop run each): law × task × robot × plant × â(0).
+
+* Laws: every name of :data:`rr_toolkit.adaptation.ADAPTATION_LAWS` at its default settings
+  (``dead-zone`` 1 mm, ``sigma`` σ = 0.1, i.e. a leakage time constant 1/(Γσ) = 20 s), except
+  ``projection``, whose box must contain the truth to be a fair use of it: radius 0.25 m around
+  a⁰ in the ``chapter`` case (‖a − a⁰‖∞ = 0.21 m, a₂) and 4σ in the perturbed ones.  ``sigma``
+  and ``projection`` are centred on a⁰ whatever â(0) is (``center_m``).
+* Tasks: the chapter's ``regulation``, ``circle`` and ``square`` (SPEC §3) on the ``jaco2``
+  (chapter's set-up: Ω = [−2, 2]⁶ rad/s, no angle limits).  On ``panda`` and ``kinova`` the
+  same three shapes moved into their workspace (:data:`WORKSPACES`: a circle of radius 0.1 m at
+  0.5 rad/s about a reachable centre c — the Panda's is ``solver_comparison.PANDA_SCENARIO``'s —
+  a regulation target c + [0, 0.1, 0.1] m, and the chapter's square translated by
+  c − [0.3, 0.3, 0.3] m, each side in 3.14 s), with their URDF speed limits and the angle limits
+  in Ω (α = 5 1/s, (2.10c)).  k = 8, Γ = 0.5 I, dt = 1 ms everywhere.
+* Plants (``case``): ``chapter`` (jaco2 only) — the true JACO2 lengths, a⁰ = the chapter's
+  nominal [0.25, 0.2, 0, −0.2, −0.1, −0.2] m; ``perturbed`` — the plant's joint-placement
+  translations are the URDF's + N(0, σ²) per parameter (:meth:`rr_toolkit.Robot.perturbed`,
+  seeded), a⁰ = the URDF values; σ ∈ {5, 20} mm, 2 seeds each.
+* â(0) ∈ {a⁰, a}: the nominal model, or the truth (does the law keep a correct estimate, or
+  drive it away during the infeasible start?).
+* Solver ``exact`` (the QP's exact optimum; ``--solvers`` adds others), the ``least_squares``
+  fallback while (2.10) is infeasible.  **60 s per run** in the full form (``--quick``: 0.6 s,
+  windows of 0.2 s, jaco2 and panda, the circle only, σ = 5 mm, one seed).
+
+**Measurements** (one row per run): the RMS of ‖e‖ per ``window_s`` (10 s; regulation: 10 s
+runs, 2 s windows, as it settles within a second whatever the law) window
+(``error_rms_windows_m``, space-separated, first to last; the last window is the verdict: the
+circle's error keeps falling for minutes, issue 14), the fallback cycles and how long the
+infeasible start lasted (``infeasible_until_s``: end of the last fallback cycle), and the
+parameter error ‖â − a‖ in full and projected onto the subspace the run excited
+(:func:`rr_toolkit.adaptation.excitation_from_log`, Y sampled every 10th cycle, eigenvalues of
+∫YᵀY dt ≥ 1e-6 of the largest): (2.9) can move â only there, so that is where "â converged"
+is judged.
+
+Written into ``--out`` (a folder): ``adaptation.csv``, ``adaptation.md`` (the answers, tables
+of medians over plants) and ``adaptation.png`` (median window RMS against time per law).
+
+Run: ``python studies/adaptation.py --workers 2 --out results/adaptation``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import itertools
+import math
+import time
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+
+from rr_toolkit.adaptation import adaptation_names, excitation_from_log
+from rr_toolkit.controller import Controller
+from rr_toolkit.plotting import pyplot
+from rr_toolkit.reporting import failed_runs, markdown_table, write_markdown
+from rr_toolkit.robot import Robot, load_robot
+from rr_toolkit.scenarios import Scenario, load_scenario, make_solver
+from rr_toolkit.simulator import SimulationLog, simulate
+from rr_toolkit.sweep import Sweep, add_study_arguments, empty_row, run_study
+from rr_toolkit.trajectories import SQUARE_CORNERS
+
+__all__ = [
+    "WORKSPACES",
+    "Config",
+    "Row",
+    "configurations",
+    "main",
+    "run_one",
+    "task",
+    "window_rms",
+]
+
+ROBOTS = ("jaco2", "panda", "kinova")
+TASKS = ("regulation", "circle", "square")
+SIGMAS_MM = (5.0, 20.0)
+SEEDS = 2
+DURATION_S = 60.0
+WINDOW_S = 10.0
+#: The regulation settles within a second whatever the law: it runs at most 10 s, 2 s windows.
+REGULATION_DURATION_S = 10.0
+REGULATION_WINDOW_S = 2.0
+QUICK_ROBOTS = ("jaco2", "panda")
+QUICK_TASKS = ("circle",)
+QUICK_SIGMAS_MM = (5.0,)
+QUICK_DURATION_S = 0.6
+QUICK_WINDOW_S = 0.2
+#: Half-width of the projection box in the chapter case [m] (‖a − a⁰‖∞ = 0.21 m there).
+CHAPTER_PROJECTION_RADIUS_M = 0.25
+#: Projection half-width in units of σ for perturbed plants.
+PROJECTION_SIGMAS = 4.0
+CSV_NAME = "adaptation.csv"
+
+#: Circle centre, tilt of its plane about x [rad], and the limits of each robot's tasks.
+WORKSPACES: dict[str, dict[str, Any]] = {
+    "panda": {"center": (0.4, 0.0, 0.45), "tilt_rad": 0.0, "speed_limit_rad_s": None, "alpha": 5.0},
+    "kinova": {
+        "center": (-0.25, -0.25, 0.45),
+        "tilt_rad": math.pi / 4,
+        "speed_limit_rad_s": None,
+        "alpha": 5.0,
+    },
+}
+
+
+def task(robot: str, name: str) -> Scenario:
+    """The task ``name`` (regulation, circle, square) for ``robot``: see the module docstring."""
+    if robot not in WORKSPACES:
+        return load_scenario(name).with_overrides(robot=robot)
+    space = WORKSPACES[robot]
+    c = np.asarray(space["center"])
+    trajectories = {
+        "regulation": {"kind": "fixed", "point": (c + [0.0, 0.1, 0.1]).tolist()},
+        "circle": {
+            "kind": "circle",
+            "center": c.tolist(),
+            "radius_m": 0.1,
+            "omega_rad_s": 0.5,
+            "tilt_rad": space["tilt_rad"],
+        },
+        "square": {
+            "kind": "waypoints",
+            "points": (np.asarray(SQUARE_CORNERS) - 0.3 + c).tolist(),
+            "durations_s": [3.14] * 4,
+            "loop": True,
+        },
+    }
+    return Scenario(
+        name=f"{robot}-{name}",
+        robot=robot,
+        trajectory=trajectories[name],
+        speed_limit_rad_s=space["speed_limit_rad_s"],
+        alpha=space["alpha"],
+    )
+
+
+@dataclass(frozen=True)
+class Config:
+    """One run: the worker rebuilds everything from these fields."""
+
+    robot: str
+    scenario: str
+    case: str  # "chapter" | "perturbed"
+    sigma_m: float
+    seed: int
+    law: str
+    a_hat0: str  # "a0" | "a"
+    solver: str
+    settings: tuple[tuple[str, float], ...]
+    duration_s: float
+    window_s: float
+
+
+@dataclass
+class Row:
+    """One run's measurements (columns explained in the module docstring)."""
+
+    run_key: str
+    status: str
+    message: str
+    robot: str
+    scenario: str
+    case: str
+    sigma_m: float
+    seed: int
+    law: str
+    a_hat0: str
+    solver: str
+    duration_s: float
+    window_s: float
+    error_rms_windows_m: str
+    error_rms_first_window_m: float
+    error_rms_last_window_m: float
+    error_max_last_window_m: float
+    error_rms_last_half_m: float
+    convergence_time_s: float
+    fallback_count: int
+    fallback_time_s: float
+    infeasible_until_s: float
+    a_err_initial_m: float
+    a_err_final_m: float
+    a_err_excited_initial_m: float
+    a_err_excited_final_m: float
+    excitation_rank: int
+    smallest_excited_eigenvalue: float
+    unexcited_parameters: str
+    max_abs_u_rad_s: float
+    wall_time_s: float
+
+
+def run_key(config: Config) -> str:
+    """Unique key of a configuration (the CSV's first column)."""
+    sigma = "chapter" if config.case == "chapter" else f"sigma={config.sigma_m * 1e3:g}mm"
+    return (
+        f"{config.robot}/{config.scenario}/{sigma}/seed={config.seed}/{config.law}/"
+        f"a_hat0={config.a_hat0}/{config.solver}/T={config.duration_s:g}"
+    )
+
+
+def _law_settings(law: str, case: str, sigma_m: float) -> tuple[tuple[str, float], ...]:
+    if law != "projection":
+        return ()
+    radius = CHAPTER_PROJECTION_RADIUS_M if case == "chapter" else PROJECTION_SIGMAS * sigma_m
+    return (("radius_m", radius),)
+
+
+def configurations(
+    robots: Sequence[str],
+    tasks: Sequence[str],
+    laws: Sequence[str],
+    sigmas_m: Sequence[float],
+    seeds: int,
+    base_seed: int,
+    duration_s: float,
+    window_s: float,
+    solvers: Sequence[str] = ("exact",),
+) -> list[Config]:
+    """The grid: robots × plants × tasks × solvers × laws × â(0)."""
+    configs = []
+    for robot in robots:
+        plants = [("chapter", math.nan, base_seed)] if robot == "jaco2" else []
+        plants += [("perturbed", s, base_seed + i) for s in sigmas_m for i in range(seeds)]
+        for (case, sigma, seed), name, solver, law, a_hat0 in itertools.product(
+            plants, tasks, solvers, laws, ("a0", "a")
+        ):
+            settings = _law_settings(law, case, sigma)
+            times = (duration_s, window_s)
+            if name == "regulation":
+                times = (min(duration_s, REGULATION_DURATION_S), min(window_s, REGULATION_WINDOW_S))
+            configs.append(
+                Config(robot, name, case, sigma, seed, law, a_hat0, solver, settings, *times)
+            )
+    return configs
+
+
+def window_rms(log: SimulationLog, window_s: float) -> list[tuple[float, float]]:
+    """``(RMS, max)`` of ‖e‖ [m] over each whole ``window_s`` window from t = 0."""
+    norm = log.error_norm()
+    index = np.floor(log.t / window_s + 1e-9).astype(int)
+    dt = float(log.t[1] - log.t[0]) if log.cycles > 1 else 0.0
+    whole = int(np.floor((log.t[-1] + dt) / window_s + 1e-9)) if log.cycles else 0
+    out = []
+    for i in range(max(whole, 1)):
+        mine = norm[index == i]
+        if mine.size:
+            out.append((float(np.sqrt(np.mean(mine**2))), float(mine.max())))
+    return out
+
+
+def _plant(config: Config) -> tuple[Robot, np.ndarray]:
+    """The plant and a⁰ of the configuration's case."""
+    robot = load_robot(config.robot)
+    if config.case == "chapter":
+        return robot, robot.nominal_parameters
+    return robot.perturbed(config.sigma_m, config.seed), robot.urdf_parameters.copy()
+
+
+def simulate_config(config: Config) -> tuple[SimulationLog, Robot, np.ndarray, np.ndarray]:
+    """Run one configuration: the log, the plant, a⁰ and â(0)."""
+    plant, a0 = _plant(config)
+    a_start = a0 if config.a_hat0 == "a0" else plant.true_parameters
+    scenario = task(config.robot, config.scenario).with_overrides(duration_s=config.duration_s)
+    settings: dict[str, Any] = dict(config.settings)
+    if config.law in ("sigma", "projection"):
+        settings["center_m"] = a0.tolist()
+    controller_config = dataclasses.replace(
+        scenario.controller_config(), adaptation=config.law, adaptation_settings=settings
+    )
+    controller = Controller(plant, make_solver(scenario, config.solver), controller_config, a_start)
+    trajectory = scenario.build_trajectory()
+    log = simulate(controller, trajectory, plant.default_theta, scenario.simulation_config())
+    return log, plant, a0, a_start
+
+
+def _nan(value: Any) -> float:
+    return math.nan if value is None else float(value)
+
+
+def run_one(config: Config) -> Row:
+    """Run and measure one configuration (module-level: picklable for worker processes)."""
+    start = time.perf_counter()
+    log, plant, _, a_start = simulate_config(config)
+    wall = time.perf_counter() - start
+    a_true = plant.true_parameters
+    windows = window_rms(log, config.window_s)
+    excitation = excitation_from_log(log, plant)
+    full0, excited0 = excitation.parameter_errors(a_start, a_true)
+    a_final = log.a_hat[-1] if log.cycles else a_start
+    full_t, excited_t = excitation.parameter_errors(a_final, a_true)
+    summary = log.summary()
+    dt = float(log.meta["dt_s"])
+    fallback = np.flatnonzero(log.fallback)
+    return Row(
+        run_key="",
+        status="diverged" if log.diverged else "ok",
+        message="",
+        robot=config.robot,
+        scenario=config.scenario,
+        case=config.case,
+        sigma_m=config.sigma_m,
+        seed=config.seed,
+        law=config.law,
+        a_hat0=config.a_hat0,
+        solver=config.solver,
+        duration_s=config.duration_s,
+        window_s=config.window_s,
+        error_rms_windows_m=" ".join(f"{rms:.4g}" for rms, _ in windows),
+        error_rms_first_window_m=windows[0][0] if windows else math.nan,
+        error_rms_last_window_m=windows[-1][0] if windows else math.nan,
+        error_max_last_window_m=windows[-1][1] if windows else math.nan,
+        error_rms_last_half_m=_nan(summary["error_rms_last_half_m"]),
+        convergence_time_s=_nan(summary["convergence_time_s"]),
+        fallback_count=int(fallback.size),
+        fallback_time_s=fallback.size * dt,
+        infeasible_until_s=float(log.t[fallback[-1]] + dt) if fallback.size else 0.0,
+        a_err_initial_m=full0,
+        a_err_final_m=full_t,
+        a_err_excited_initial_m=excited0,
+        a_err_excited_final_m=excited_t,
+        excitation_rank=excitation.rank,
+        smallest_excited_eigenvalue=excitation.smallest_excited_eigenvalue,
+        unexcited_parameters=" ".join(excitation.unexcited_parameters),
+        max_abs_u_rad_s=_nan(summary["max_abs_u_rad_s"]),
+        wall_time_s=wall,
+    )
+
+
+def error_row(config: Config, key: str, message: str) -> Row:
+    """The row of a run that raised: status ``error``, the message, measurements empty."""
+    return empty_row(
+        Row,
+        key,
+        message,
+        config,
+        error_rms_windows_m="",
+        fallback_count=0,
+        excitation_rank=0,
+        unexcited_parameters="",
+    )
+
+
+# ------------------------------------------------------------------------------ the writer
+def _float(value: str) -> float:
+    return math.nan if value in ("", "None", "nan") else float(value)
+
+
+def _median(values: Iterable[float]) -> float:
+    finite = [v for v in values if not math.isnan(v)]
+    return float(np.median(finite)) if finite else math.nan
+
+
+def _plant_label(row: dict[str, str]) -> str:
+    return "chapter" if row["case"] == "chapter" else f"σ={_float(row['sigma_m']) * 1e3:g} mm"
+
+
+def _groups(
+    rows: Sequence[dict[str, str]], *fields: str
+) -> dict[tuple[str, ...], list[dict[str, str]]]:
+    out: dict[tuple[str, ...], list[dict[str, str]]] = {}
+    for row in rows:
+        if row["status"] == "error":
+            continue
+        key = tuple(_plant_label(row) if f == "plant" else row[f] for f in fields)
+        out.setdefault(key, []).append(row)
+    return out
+
+
+def law_table(
+    rows: Sequence[dict[str, str]], column: str, scale: float = 1e3
+) -> list[SimpleNamespace]:
+    """Median of ``column`` (× ``scale``) per robot × task × plant × â(0), a column per law."""
+    laws = list(dict.fromkeys(r["law"] for r in rows))
+    table = []
+    for (robot, name, plant, a_hat0), members in _groups(
+        rows, "robot", "scenario", "plant", "a_hat0"
+    ).items():
+        values = {
+            law: _median(scale * _float(r[column]) for r in members if r["law"] == law)
+            for law in laws
+        }
+        runs = len(members) // len(laws)
+        table.append(
+            SimpleNamespace(robot=robot, task=name, plant=plant, a_hat0=a_hat0, runs=runs, **values)
+        )
+    return table
+
+
+def _run_identity(r: dict[str, str]) -> tuple[str, ...]:
+    """Everything of a run but its law."""
+    keys = ("robot", "scenario", "case", "sigma_m", "seed", "a_hat0", "solver")
+    return tuple(r[k] for k in keys)
+
+
+def _score(r: dict[str, str]) -> float:
+    """What a run is judged by: the error RMS over its last window [m], or its time to 1 mm [s].
+
+    The regulation's error reaches rounding level within a second whatever the law, so window
+    RMS ratios there are noise: it is judged by its 1 mm convergence time.
+    """
+    if r["scenario"] == "regulation":
+        return _float(r["convergence_time_s"])
+    return _float(r["error_rms_last_window_m"])
+
+
+def _ratio_to_off(rows: Sequence[dict[str, str]]) -> dict[str, list[float]]:
+    """Per law: :func:`_score` of each run divided by that of the same run with ``off``."""
+    ok = [r for r in rows if r["status"] != "error"]
+    off = {_run_identity(r): _score(r) for r in ok if r["law"] == "off"}
+    ratios: dict[str, list[float]] = {}
+    for r in ok:
+        base = off.get(_run_identity(r), math.nan)
+        if base > 0:
+            ratios.setdefault(r["law"], []).append(_score(r) / base)
+    return ratios
+
+
+def verdict(rows: Sequence[dict[str, str]]) -> list[str]:
+    """The answers, computed: (2.9) against off per task, and the law to use."""
+    lines = [
+        "## Answers",
+        "",
+        "Each run is scored by its error RMS over the last window (circle, square) or its 1 mm "
+        "convergence time (regulation), and divided by the score of the same plant, task and "
+        "â(0) without adaptation (`off`): < 1 means the law helped.",
+        "",
+    ]
+    start = [r for r in rows if r["a_hat0"] == "a0"]
+    ratios = _ratio_to_off(start)
+    chapter = ratios.get("chapter", [])
+    if chapter:
+        lines.append(
+            f"- **Does (2.9) help?** With â(0) = a⁰, the chapter's law beats no adaptation in "
+            f"{sum(v < 1 for v in chapter)} of {len(chapter)} runs; median ratio "
+            f"{_median(chapter):.3g}. Per robot and task (median ratio, runs better):"
+        )
+    for (robot, name), members in _groups(start, "robot", "scenario").items():
+        per_task = _ratio_to_off(members).get("chapter", [])
+        if per_task:
+            lines.append(
+                f"  - {robot} {name}: {_median(per_task):.3g}, "
+                f"{sum(v < 1 for v in per_task)} of {len(per_task)}"
+            )
+    ranking = sorted(
+        ((law, _median(v), sum(x < 1 for x in v), len(v)) for law, v in ratios.items()),
+        key=lambda item: item[1],
+    )
+    lines += ["", "- **Which law?** Median ratio to `off` over every run with â(0) = a⁰:"]
+    lines += [f"  - `{law}`: {m:.3g} (better than off in {b} of {n})" for law, m, b, n in ranking]
+    for name in dict.fromkeys(r["scenario"] for r in start):
+        per = _ratio_to_off([r for r in start if r["scenario"] == name])
+        best = min(per.items(), key=lambda item: _median(item[1]), default=None)
+        if best is not None:
+            lines.append(f"  - best on the {name}: `{best[0]}` ({_median(best[1]):.3g})")
+    truth = _ratio_to_off([r for r in rows if r["a_hat0"] == "a"])
+    lines += ["", "- **Started at the truth** (â(0) = a), median ratio to `off` (> 1: it hurts):"]
+    lines += [f"  - `{law}`: {_median(v):.3g}" for law, v in truth.items()]
+    return lines
+
+
+def identifiability(rows: Sequence[dict[str, str]]) -> list[str]:
+    """Per robot: rank of ∫YᵀY dt, the parameters never excited, the smallest eigenvalue."""
+    lines = ["## What is identifiable", ""]
+    for (robot,), members in _groups(rows, "robot").items():
+        unexcited = dict.fromkeys(r["unexcited_parameters"] or "(none)" for r in members)
+        ranks = sorted({int(_float(r["excitation_rank"])) for r in members})
+        smallest = _median(_float(r["smallest_excited_eigenvalue"]) for r in members)
+        lines.append(
+            f"- {robot}: rank {'–'.join(str(k) for k in (ranks[0], ranks[-1]))} of "
+            f"l = {load_robot(robot).l} parameters over the runs; never excited: "
+            f"{'; '.join(unexcited)}; median smallest excited eigenvalue {smallest:.3g} 1/s."
+        )
+    lines += [
+        "",
+        "The parameter error table below is ‖P(â(T) − a)‖, P onto the excited subspace of that "
+        "run; the unexcited directions keep their initial error whatever the law.",
+    ]
+    return lines
+
+
+#: The Markdown tables of medians: title, CSV column, scale to the title's unit.
+TABLES = (
+    ("Error RMS over the last window [mm] (medians over plants)", "error_rms_last_window_m", 1e3),
+    (
+        "Convergence time: ‖e‖ < 1 mm from then to the end [s] (empty: never)",
+        "convergence_time_s",
+        1.0,
+    ),
+    (
+        "Parameter error in the excited subspace at the end, ‖P(â(T) − a)‖ [mm]",
+        "a_err_excited_final_m",
+        1e3,
+    ),
+    (
+        "How long (2.10) was infeasible: end of the last fallback cycle [s]",
+        "infeasible_until_s",
+        1.0,
+    ),
+)
+
+
+def write_report(out: Path, rows: Sequence[dict[str, str]]) -> Path:
+    """``adaptation.md`` next to the CSV: the answers and the tables of medians."""
+    laws = list(dict.fromkeys(r["law"] for r in rows))
+    columns = ["robot", "task", "plant", "a_hat0", "runs", *laws]
+    errors = [r for r in rows if r["status"] == "error"]
+    lines = [
+        "# Does the adaptation help?",
+        "",
+        f"{len(rows)} runs ({len(errors)} failed), "
+        f"{', '.join(sorted({r['duration_s'] for r in rows}))} s each, windows of "
+        f"{', '.join(sorted({r['window_s'] for r in rows}))} s; set-up in the study's docstring.",
+        "",
+        *verdict(rows),
+        "",
+        *identifiability(rows),
+    ]
+    for title, column, scale in TABLES:
+        lines += ["", f"## {title}", "", markdown_table(law_table(rows, column, scale), columns)]
+    lines += failed_runs(rows)
+    return write_markdown(out, lines, "adaptation")
+
+
+def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
+    """``adaptation.png``: median window RMS against time, per law, robot × task, â(0) = a⁰."""
+    plt = pyplot()
+    groups = _groups([r for r in rows if r["a_hat0"] == "a0"], "robot", "scenario")
+    robots = list(dict.fromkeys(k[0] for k in groups))
+    tasks = list(dict.fromkeys(k[1] for k in groups))
+    fig, axes = plt.subplots(
+        len(robots), len(tasks), figsize=(4 * len(tasks), 3 * len(robots)), squeeze=False
+    )
+    for (robot, name), members in groups.items():
+        ax = axes[robots.index(robot), tasks.index(name)]
+        for law in dict.fromkeys(r["law"] for r in members):
+            series = [
+                [_float(v) for v in r["error_rms_windows_m"].split()]
+                for r in members
+                if r["law"] == law
+            ]
+            length = min(len(s) for s in series)
+            median = np.median(np.array([s[:length] for s in series]), axis=0)
+            width = _float(members[0]["window_s"])
+            ax.semilogy(width * np.arange(1, length + 1), np.maximum(median, 1e-9), "o-", label=law)
+        ax.set_title(f"{robot} {name}")
+        ax.set_xlabel("end of window [s]")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("median error RMS [m]")
+    axes[0, 0].legend(fontsize=7)
+    fig.tight_layout()
+    path = out.with_suffix(".png")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """CLI: run the grid, then write the CSV, summary and figure into ``--out`` (a folder)."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    add_study_arguments(parser, "results/adaptation")
+    parser.add_argument("--robots", nargs="+", help=f"default: {' '.join(ROBOTS)}")
+    parser.add_argument("--tasks", nargs="+", help=f"default: {' '.join(TASKS)}")
+    parser.add_argument("--laws", nargs="+", help="default: every adaptation law")
+    parser.add_argument("--solvers", nargs="+", default=["exact"], help="default: exact")
+    parser.add_argument("--sigmas-mm", nargs="+", type=float, help="σ [mm] (default 5 20)")
+    parser.add_argument("--seeds", type=int, help=f"seeds per σ (default {SEEDS})")
+    parser.add_argument("--duration", type=float, help=f"run length [s] (default {DURATION_S})")
+    parser.add_argument("--window", type=float, help=f"RMS window [s] (default {WINDOW_S})")
+    args = parser.parse_args(argv)
+    quick = args.quick
+    configs = configurations(
+        args.robots or (QUICK_ROBOTS if quick else ROBOTS),
+        args.tasks or (QUICK_TASKS if quick else TASKS),
+        args.laws or adaptation_names(),
+        [s * 1e-3 for s in args.sigmas_mm or (QUICK_SIGMAS_MM if quick else SIGMAS_MM)],
+        args.seeds or (1 if quick else SEEDS),
+        args.seed,
+        args.duration or (QUICK_DURATION_S if quick else DURATION_S),
+        args.window or (QUICK_WINDOW_S if quick else WINDOW_S),
+        args.solvers,
+    )
+    sweep = Sweep(run_one, configs, run_key, Row, error_row)
+    args.out = Path(args.out) / CSV_NAME  # --out is the study's folder: CSV, .md, .png inside
+    return run_study(sweep, args, write_report, plot)
+
+
+if __name__ == "__main__":
+    from rr_toolkit.studies.adaptation import main as _main
+
+    raise SystemExit(_main())

@@ -1,0 +1,332 @@
+"""The chapter's circle over a long run: which Γ and k reach sub-millimetre tracking, how fast.
+
+Question (issue 14, item 2): on the chapter's circle (SPEC §3, jaco2, â(0) = a⁰, Ω = [−2, 2]⁶
+rad/s, ε = 0.008 s, dt = 1 ms) the error after the first 20 s is millimetres, not the
+sub-millimetre the chapter shows, and it keeps falling slowly.  This study measures how it
+falls: the RMS of ‖e‖ per 10 s window over **120 s** (``--quick``: 2 s, 0.5 s windows), for the
+``exact`` QP solver and the RNN (``rnn``, track use), for Γ = γ I with γ ∈ {0.5, 5, 50} (a decade
+apart; 0.5 is the chapter's) and without adaptation (``gamma = 0`` in the CSV: the law ``off``),
+and for k ∈ {4, 8, 16} 1/s (8 is the chapter's).
+
+Columns (one row per solver × k × γ):
+
+* ``run_key``, ``status`` (``ok``, ``diverged``: the state went non-finite, the log stops
+  there; ``error``), ``message``, ``solver``, ``k``, ``gamma`` (0 = no adaptation),
+  ``duration_s``, ``window_s``.
+* ``error_rms_windows_m``: RMS of ‖e‖ per window, space-separated; ``error_rms_last_window_m``,
+  ``error_max_last_window_m``.
+* ``sub_mm_window_end_s``: end of the first window whose RMS is below 1 mm (empty: none);
+  ``convergence_time_s``: first time after which ‖e‖ stays below 1 mm to the end of the run.
+* ``decay_time_s``: time constant of the windows' RMS, a least-squares fit of log RMS against
+  time over the windows after the first (empty when it does not fall); ``fallback_count``.
+* ``a_err_excited_initial_m``, ``a_err_excited_final_m``: ‖P(â − a)‖ in the subspace the run
+  excited (:func:`rr_toolkit.adaptation.excitation_from_log`), at the start and the end;
+  ``smallest_excited_eigenvalue``: of ∫YᵀY dt [1/s]; ``wall_time_s``.
+
+Written into ``--out`` (a folder): ``circle_convergence.csv``, ``.md`` (the answer and the table)
+and ``.png`` (window RMS against time, a panel per solver × k).
+
+Run: ``python studies/circle_convergence.py --out results/circle_convergence``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import itertools
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from rr_toolkit.studies.adaptation import window_rms
+
+from rr_toolkit.adaptation import excitation_from_log
+from rr_toolkit.plotting import pyplot
+from rr_toolkit.reporting import failed_runs, markdown_table, write_markdown
+from rr_toolkit.scenarios import load_scenario, run_scenario
+from rr_toolkit.sweep import Sweep, add_study_arguments, empty_row, run_study
+
+__all__ = ["Config", "Row", "configurations", "main", "run_one"]
+
+SOLVERS = ("exact", "rnn")
+GAMMAS = (0.0, 0.5, 5.0, 50.0)
+KS = (4.0, 8.0, 16.0)
+DURATION_S = 120.0
+WINDOW_S = 10.0
+QUICK_GAMMAS = (0.0, 5.0)
+QUICK_KS = (8.0,)
+QUICK_DURATION_S = 2.0
+QUICK_WINDOW_S = 0.5
+#: The chapter's tracking goal [m].
+SUB_MM_M = 1e-3
+CSV_NAME = "circle_convergence.csv"
+
+
+@dataclass(frozen=True)
+class Config:
+    """One run of the chapter's circle."""
+
+    solver: str
+    k: float
+    gamma: float  # 0: no adaptation
+    duration_s: float
+    window_s: float
+
+
+@dataclass
+class Row:
+    """One run's measurements (columns explained in the module docstring)."""
+
+    run_key: str
+    status: str
+    message: str
+    solver: str
+    k: float
+    gamma: float
+    duration_s: float
+    window_s: float
+    error_rms_windows_m: str
+    error_rms_last_window_m: float
+    error_max_last_window_m: float
+    sub_mm_window_end_s: float
+    convergence_time_s: float
+    decay_time_s: float
+    fallback_count: int
+    a_err_excited_initial_m: float
+    a_err_excited_final_m: float
+    smallest_excited_eigenvalue: float
+    wall_time_s: float
+
+
+def run_key(config: Config) -> str:
+    """Unique key of a configuration (the CSV's first column)."""
+    return f"{config.solver}/k={config.k:g}/gamma={config.gamma:g}/T={config.duration_s:g}"
+
+
+def configurations(
+    solvers: Sequence[str],
+    ks: Sequence[float],
+    gammas: Sequence[float],
+    duration_s: float,
+    window_s: float,
+) -> list[Config]:
+    """The grid: solvers × k × γ."""
+    return [
+        Config(solver, float(k), float(gamma), duration_s, window_s)
+        for solver, k, gamma in itertools.product(solvers, ks, gammas)
+    ]
+
+
+def decay_time(rms: Sequence[float], window_s: float) -> float:
+    """Time constant [s] of ``rms`` per window (log-linear fit after the first); NaN if flat."""
+    values = np.asarray(rms[1:], dtype=float)
+    if values.size < 2 or np.any(values <= 0):
+        return math.nan
+    t = window_s * np.arange(values.size)
+    slope = np.polyfit(t, np.log(values), 1)[0]
+    return float(-1.0 / slope) if slope < 0 else math.nan
+
+
+def run_one(config: Config) -> Row:
+    """Run and measure one configuration (module-level: picklable for worker processes)."""
+    scenario = load_scenario("circle").with_overrides(
+        k=config.k, duration_s=config.duration_s, adapt=config.gamma > 0
+    )
+    if config.gamma > 0:
+        scenario = scenario.with_overrides(gamma=config.gamma)
+    start = time.perf_counter()
+    log, summary = run_scenario(scenario, config.solver)
+    wall = time.perf_counter() - start
+    robot = scenario.build_robot()
+    windows = window_rms(log, config.window_s)
+    rms = [w[0] for w in windows]
+    below = [i for i, value in enumerate(rms) if value < SUB_MM_M]
+    excitation = excitation_from_log(log, robot)
+    a_true = robot.true_parameters
+    _, excited0 = excitation.parameter_errors(robot.nominal_parameters, a_true)
+    _, excited_t = excitation.parameter_errors(log.a_hat[-1], a_true)
+    conv = summary["convergence_time_s"]
+    return Row(
+        run_key="",
+        status="diverged" if log.diverged else "ok",
+        message="",
+        solver=config.solver,
+        k=config.k,
+        gamma=config.gamma,
+        duration_s=config.duration_s,
+        window_s=config.window_s,
+        error_rms_windows_m=" ".join(f"{v:.4g}" for v in rms),
+        error_rms_last_window_m=rms[-1] if rms else math.nan,
+        error_max_last_window_m=windows[-1][1] if windows else math.nan,
+        sub_mm_window_end_s=(below[0] + 1) * config.window_s if below else math.nan,
+        convergence_time_s=math.nan if conv is None else float(conv),
+        decay_time_s=decay_time(rms, config.window_s),
+        fallback_count=int(summary["fallback_count"]),
+        a_err_excited_initial_m=excited0,
+        a_err_excited_final_m=excited_t,
+        smallest_excited_eigenvalue=excitation.smallest_excited_eigenvalue,
+        wall_time_s=wall,
+    )
+
+
+def error_row(config: Config, key: str, message: str) -> Row:
+    """The row of a run that raised: status ``error``, the message, measurements empty."""
+    return empty_row(Row, key, message, config, error_rms_windows_m="", fallback_count=0)
+
+
+# ------------------------------------------------------------------------------ the writer
+def _float(value: str) -> float:
+    return math.nan if value in ("", "None", "nan") else float(value)
+
+
+@dataclass
+class TableRow:
+    """One run in the Markdown table (lengths in mm)."""
+
+    solver: str
+    k: float
+    gamma: str
+    status: str
+    first_window_mm: float
+    last_window_mm: float
+    last_window_max_mm: float
+    sub_mm_window_end_s: float
+    convergence_time_s: float
+    decay_time_s: float
+    a_err_excited_final_mm: float
+
+
+def table(rows: Sequence[dict[str, str]]) -> list[TableRow]:
+    """The runs as table rows, in grid order."""
+    out = []
+    for r in rows:
+        windows = [_float(v) for v in r["error_rms_windows_m"].split()]
+        out.append(
+            TableRow(
+                solver=r["solver"],
+                k=_float(r["k"]),
+                gamma="off" if _float(r["gamma"]) == 0 else r["gamma"],
+                status=r["status"],
+                first_window_mm=1e3 * windows[0] if windows else math.nan,
+                last_window_mm=1e3 * _float(r["error_rms_last_window_m"]),
+                last_window_max_mm=1e3 * _float(r["error_max_last_window_m"]),
+                sub_mm_window_end_s=_float(r["sub_mm_window_end_s"]),
+                convergence_time_s=_float(r["convergence_time_s"]),
+                decay_time_s=_float(r["decay_time_s"]),
+                a_err_excited_final_mm=1e3 * _float(r["a_err_excited_final_m"]),
+            )
+        )
+    return out
+
+
+def answer(rows: Sequence[TableRow]) -> list[str]:
+    """Which (solver, k, Γ) reach sub-millimetre tracking, and how fast."""
+    reached = [r for r in rows if r.status == "ok" and r.last_window_max_mm < SUB_MM_M * 1e3]
+    lines = ["## Answer", ""]
+    if not reached:
+        lines.append("No configuration keeps ‖e‖ below 1 mm over its last window.")
+    else:
+        lines.append("Below 1 mm over the whole last window (max of ‖e‖), fastest first:")
+        for r in sorted(reached, key=lambda r: _sort_time(r.convergence_time_s)):
+            lines.append(
+                f"- `{r.solver}`, k = {r.k:g}, Γ = {r.gamma}: ‖e‖ < 1 mm for good from "
+                f"t = {r.convergence_time_s:.3g} s; last-window RMS {r.last_window_mm:.3g} mm"
+            )
+    for solver in dict.fromkeys(r.solver for r in rows):
+        chapter = [r for r in rows if r.solver == solver and r.k == 8 and r.gamma == "0.5"]
+        for r in chapter:
+            lines.append(
+                f"- The chapter's set-up (`{solver}`, k = 8, Γ = 0.5 I): RMS "
+                f"{r.first_window_mm:.3g} mm in the first window, {r.last_window_mm:.3g} mm "
+                f"in the last; fitted decay time {r.decay_time_s:.3g} s."
+            )
+    diverged = [r for r in rows if r.status != "ok"]
+    if diverged:
+        lines.append(
+            "- Not ok: " + ", ".join(f"`{r.solver}` k={r.k:g} Γ={r.gamma}" for r in diverged)
+        )
+    return lines
+
+
+def _sort_time(value: float) -> float:
+    return math.inf if math.isnan(value) else value
+
+
+def write_report(out: Path, rows: Sequence[dict[str, str]]) -> Path:
+    """``circle_convergence.md`` next to the CSV: the answer and the table."""
+    runs = table(rows)
+    durations = ", ".join(sorted({r["duration_s"] for r in rows}))
+    lines = [
+        "# The chapter's circle over a long run",
+        "",
+        f"{len(rows)} runs of {durations} s (set-up in the study's docstring); RMS of ‖e‖ per "
+        f"{', '.join(sorted({r['window_s'] for r in rows}))} s window.",
+        "",
+        *answer(runs),
+        "",
+        markdown_table(runs, [f.name for f in dataclasses.fields(TableRow)]),
+    ]
+    lines += failed_runs(rows)
+    return write_markdown(out, lines, "circle convergence")
+
+
+def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
+    """``circle_convergence.png``: window RMS against time, a panel per solver × k."""
+    plt = pyplot()
+    solvers = list(dict.fromkeys(r["solver"] for r in rows))
+    ks = list(dict.fromkeys(r["k"] for r in rows))
+    fig, axes = plt.subplots(
+        len(solvers), len(ks), figsize=(4 * len(ks), 3.2 * len(solvers)), squeeze=False
+    )
+    for r in rows:
+        windows = [_float(v) for v in r["error_rms_windows_m"].split()]
+        if not windows:
+            continue
+        ax = axes[solvers.index(r["solver"]), ks.index(r["k"])]
+        t = _float(r["window_s"]) * np.arange(1, len(windows) + 1)
+        label = "off" if _float(r["gamma"]) == 0 else f"Γ = {r['gamma']}"
+        ax.semilogy(t, np.maximum(windows, 1e-9), "o-", ms=3, label=label)
+        ax.set_title(f"{r['solver']}, k = {_float(r['k']):g}")
+    for ax in axes.flat:
+        ax.axhline(SUB_MM_M, color="k", lw=0.8, ls="--")
+        ax.set_xlabel("end of window [s]")
+        ax.legend(fontsize=7)
+    for ax in axes[:, 0]:
+        ax.set_ylabel("error RMS per window [m]")
+    fig.tight_layout()
+    path = out.with_suffix(".png")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """CLI: run the grid, then write the CSV, summary and figure into ``--out`` (a folder)."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    add_study_arguments(parser, "results/circle_convergence")
+    parser.add_argument("--solvers", nargs="+", help=f"default: {' '.join(SOLVERS)}")
+    parser.add_argument("--gammas", nargs="+", type=float, help="γ values, 0 = off")
+    parser.add_argument("--ks", nargs="+", type=float, help="position gains k [1/s]")
+    parser.add_argument("--duration", type=float, help=f"run length [s] (default {DURATION_S})")
+    parser.add_argument("--window", type=float, help=f"RMS window [s] (default {WINDOW_S})")
+    args = parser.parse_args(argv)
+    quick = args.quick
+    configs = configurations(
+        args.solvers or SOLVERS,
+        args.ks or (QUICK_KS if quick else KS),
+        args.gammas or (QUICK_GAMMAS if quick else GAMMAS),
+        args.duration or (QUICK_DURATION_S if quick else DURATION_S),
+        args.window or (QUICK_WINDOW_S if quick else WINDOW_S),
+    )
+    sweep = Sweep(run_one, configs, run_key, Row, error_row)
+    args.out = Path(args.out) / CSV_NAME  # --out is the study's folder: CSV, .md, .png inside
+    return run_study(sweep, args, write_report, plot)
+
+
+if __name__ == "__main__":
+    from rr_toolkit.studies.circle_convergence import main as _main
+
+    raise SystemExit(_main())
