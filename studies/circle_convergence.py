@@ -196,6 +196,7 @@ class TableRow:
     sub_mm_window_end_s: float
     convergence_time_s: float
     decay_time_s: float
+    fallback_cycles: int
     a_err_excited_final_mm: float
 
 
@@ -216,6 +217,7 @@ def table(rows: Sequence[dict[str, str]]) -> list[TableRow]:
                 sub_mm_window_end_s=_float(r["sub_mm_window_end_s"]),
                 convergence_time_s=_float(r["convergence_time_s"]),
                 decay_time_s=_float(r["decay_time_s"]),
+                fallback_cycles=int(_float(r["fallback_count"])),
                 a_err_excited_final_mm=1e3 * _float(r["a_err_excited_final_m"]),
             )
         )
@@ -243,11 +245,21 @@ def answer(rows: Sequence[TableRow]) -> list[str]:
                 f"{r.first_window_mm:.3g} mm in the first window, {r.last_window_mm:.3g} mm "
                 f"in the last; fitted decay time {r.decay_time_s:.3g} s."
             )
-    diverged = [r for r in rows if r.status != "ok"]
-    if diverged:
-        lines.append(
-            "- Not ok: " + ", ".join(f"`{r.solver}` k={r.k:g} Γ={r.gamma}" for r in diverged)
-        )
+    groups = {
+        "Not ok (diverged or failed)": [r for r in rows if r.status != "ok"],
+        "Lost the path (last window's RMS above the first's)": [
+            r for r in rows if r.last_window_mm > r.first_window_mm
+        ],
+    }
+    for title, members in groups.items():
+        if members:
+            lines.append(
+                f"- {title}: "
+                + ", ".join(
+                    f"`{r.solver}` k={r.k:g} Γ={r.gamma} ({r.fallback_cycles} fallback cycles)"
+                    for r in members
+                )
+            )
     return lines
 
 
