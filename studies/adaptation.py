@@ -553,7 +553,7 @@ def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
         ax.set_title(f"{robot} {name}")
         ax.set_xlabel("end of window [s]")
     for ax in axes[:, 0]:
-        ax.set_ylabel("median error RMS [m]")
+        ax.set_ylabel("median error RMS [m] (floor 1e-9)")
     axes[0, 0].legend(fontsize=7)
     fig.tight_layout()
     path = out.with_suffix(".png")
