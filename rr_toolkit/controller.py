@@ -199,6 +199,7 @@ class Controller:
         self.adaptation = make_adaptation(
             cfg.adaptation_law, self.gamma, a0, cfg.adaptation_settings
         )
+        self._dt_gamma = cfg.dt_s * self.gamma  # dt Γ of (2.9), read by studies/bench_cycle.py
         self._is_rnn = getattr(solver, "continuous", False)
         self.fallback_count = 0
         self.cycles = 0
