@@ -12,7 +12,9 @@ whether this cycle's QP (2.10) was solved (no fallback fired and the solver's st
   V̇₃ = −k|e|²) needs Ĵu = b₀ on every cycle.
 * ``feasible-only`` — (2.9) on solved cycles only, ``â`` held otherwise: the update runs exactly
   where the chapter's proof holds (while (2.10) is infeasible, Ĵu ≠ b₀ and a large e can drive
-  â away from a).
+  â away from a).  The RNN in track use reports ``optimal`` only when its KKT residual is below
+  its ``tol`` (1e-9), which it does not reach within one period on the chapter's circle (every
+  cycle ``inaccurate``): with the RNN this law leaves â at â(0).
 * ``dead-zone`` — (2.9) only while ``‖e‖ > threshold_m``: the classical dead zone against noise
   and small unmodelled residuals (Peterson & Narendra, "Bounded error adaptive control", IEEE
   TAC 27(6), 1982; Ioannou & Sun, *Robust Adaptive Control*, 1996, §8.5.4).
