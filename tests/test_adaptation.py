@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import inspect
+
 import numpy as np
 import pytest
 
 from rr_toolkit import InvalidInputError, Robot, UnknownNameError, load_robot
+from rr_toolkit import adaptation as adaptation_module
 from rr_toolkit.adaptation import (
     ADAPTATION_LAWS,
     AdaptationLaw,
@@ -300,3 +303,10 @@ def test_center_setting_moves_the_sigma_target() -> None:
     np.testing.assert_allclose(a_hat, center + np.exp(-6.0) * (A0 - center), rtol=1e-9)
     with pytest.raises(InvalidInputError, match="6 entries"):
         make_adaptation("projection", GAMMA, A0, {"center_m": [0.0, 0.1]})
+
+
+def test_module_names_exist_and_are_documented() -> None:
+    for name in adaptation_module.__all__:
+        obj = getattr(adaptation_module, name)
+        if inspect.isclass(obj) or inspect.isfunction(obj):
+            assert inspect.getdoc(obj), name
