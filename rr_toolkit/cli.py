@@ -286,6 +286,19 @@ def _simulate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--dt", type=float, help="control period [s] (default 0.001)")
     p.add_argument("--duration", type=float, help="simulated time [s] (default 20)")
     p.add_argument("--no-adapt", action="store_true", help="switch the adaptation law (2.9) off")
+    p.add_argument(
+        "--adaptation",
+        metavar="NAME",
+        help="adaptation law: chapter ((2.9), default), feasible-only, dead-zone, sigma, "
+        "projection, off (equations: rr_toolkit.adaptation)",
+    )
+    p.add_argument(
+        "--adaptation-setting",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="adaptation-law setting, repeatable (e.g. --adaptation-setting threshold_m=0.002)",
+    )
     p.add_argument("--epsilon", type=float, help="RNN time constant epsilon [s] (default 0.008)")
     p.add_argument("--k", type=float, help="position-loop gain k [1/s] (default 8)")
     p.add_argument("--rho", type=float, help="finite-time exponent rho (default 1 = (2.6))")
@@ -399,6 +412,8 @@ def _scenario_from_args(args: argparse.Namespace) -> Any:
         plant=args.plant,
         plant_settings=plant_settings or None,
         fallback_for_baselines=True if args.baselines_behind_fallback else None,
+        adaptation=args.adaptation,
+        adaptation_settings=dict(parse_setting(t) for t in args.adaptation_setting) or None,
         outside_omega=args.outside_omega,
     )
     if scenario.plant_settings and scenario.plant == "kinematic":

@@ -125,6 +125,8 @@ class Scenario:
     rho: float = _CONTROLLER.rho
     gamma: float | list[float] = _CONTROLLER.gamma
     adapt: bool = _CONTROLLER.adapt
+    adaptation: str = _CONTROLLER.adaptation
+    adaptation_settings: dict[str, Any] = field(default_factory=dict)
     speed_limit_rad_s: float | None = _CONTROLLER.speed_limit_rad_s
     alpha: float | None = _CONTROLLER.alpha
     fallback: str = _CONTROLLER.fallback
@@ -355,6 +357,20 @@ def _plant(value: Any, name: str) -> str:
     return value
 
 
+def _adaptation_law(value: Any, name: str) -> str:
+    from .adaptation import adaptation_names
+
+    if not isinstance(value, str) or value not in adaptation_names():
+        raise UnknownNameError(name, str(value), adaptation_names())
+    return value
+
+
+def _settings_table(value: Any, name: str) -> dict[str, Any]:
+    if not isinstance(value, dict):
+        raise InvalidInputError(f"{name} must be a table of settings, got {value!r}")
+    return dict(value)
+
+
 def _plant_settings(value: Any, name: str) -> dict[str, Any]:
     if not isinstance(value, dict):
         raise InvalidInputError(f"{name} must be a table of settings, got {value!r}")
@@ -385,7 +401,13 @@ SCENARIO_KEYS: dict[str, tuple[Any, str]] = {
     "k": (_positive, "position-loop gain k [1/s]"),
     "rho": (_positive, "finite-time exponent rho (1 = (2.6))"),
     "gamma": (_gamma, "adaptation gain: one number > 0 or l of them"),
-    "adapt": (check_bool, "run the adaptation law (true/false)"),
+    "adapt": (check_bool, "run the adaptation law (true/false; false = adaptation 'off')"),
+    "adaptation": (
+        _adaptation_law,
+        "the adaptation law: chapter (2.9, default), feasible-only, dead-zone, sigma, "
+        "projection, off (rr_toolkit.adaptation)",
+    ),
+    "adaptation_settings": (_settings_table, "settings of the adaptation law (a table)"),
     "speed_limit_rad_s": (_speed_limit, "speed box +-value [rad/s] or 'urdf'"),
     "alpha": (_optional(_positive), "angle-limit gain [1/s] (absent: off)"),
     "fallback": (_fallback, f"fallback policy: {', '.join(FALLBACK_POLICIES)}"),
@@ -536,6 +558,7 @@ def run_scenario(
         solver=solver,
         solver_settings=qp_solver.settings_label(),
         adapt=scenario.adapt,
+        adaptation=controller.config.adaptation_law,
         perturb_sigma_m=scenario.perturb_sigma_m,
         perturb_seed=scenario.perturb_seed,
     )

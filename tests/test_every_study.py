@@ -12,6 +12,8 @@ from types import ModuleType
 
 import pytest
 from rr_toolkit.studies import (
+    adaptation,
+    circle_convergence,
     controllers_table,
     reproduce_chapter,
     rnn_timescale,
@@ -24,7 +26,15 @@ from rr_toolkit.sweep import read_rows
 
 pytest.importorskip("matplotlib", reason="the studies' figures need matplotlib")
 
-STUDIES = [reproduce_chapter, solver_comparison, robustness, rnn_timescale, controllers_table]
+STUDIES = [
+    reproduce_chapter,
+    solver_comparison,
+    robustness,
+    rnn_timescale,
+    controllers_table,
+    adaptation,
+    circle_convergence,
+]
 
 
 def _one_line_error(capsys: pytest.CaptureFixture[str], *words: str) -> None:
