@@ -10,11 +10,20 @@ plain Python (slower, same answers).  The tests hold every kernel equal to its r
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import Any, TypeVar, cast
 
 import numpy as np
 
-__all__ = ["compiled", "residuals", "residuals_reference"]
+__all__ = [
+    "adaptation_step",
+    "adaptation_step_reference",
+    "compiled",
+    "jit",
+    "residuals",
+    "residuals_reference",
+    "task_velocity",
+    "task_velocity_reference",
+]
 
 
 def residuals_reference(
@@ -48,20 +57,31 @@ def _residuals_loop(
     return eq, box
 
 
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def jit(fn: _F) -> _F:
+    """``fn`` compiled by numba (``njit(cache=True, nogil=True)``), or ``fn`` without numba.
+
+    Imports numba: call it (or import a module of ``@jit`` kernels) only when a compiled
+    kernel is about to run, so that importing the toolkit does not pay numba's import.
+    ``error_model="numpy"``: a division by zero gives inf/NaN as in NumPy, not an exception.
+    """
+    try:
+        import numba
+    except ImportError:  # pragma: no cover - numba is a dependency; plain Python otherwise
+        return fn
+    return cast(_F, numba.njit(cache=True, nogil=True, error_model="numpy")(fn))
+
+
 _CACHE: dict[str, Callable[..., Any]] = {}
 
 
 def compiled(name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
-    """``fn`` compiled by numba (``njit(cache=True)``), or ``fn`` itself without numba."""
+    """``fn`` compiled by :func:`jit` on first use (kept under ``name``)."""
     kernel = _CACHE.get(name)
     if kernel is None:
-        try:
-            import numba
-        except ImportError:  # pragma: no cover - numba is a dependency; plain Python otherwise
-            kernel = fn
-        else:
-            kernel = numba.njit(cache=True, nogil=True)(fn)
-        _CACHE[name] = kernel
+        kernel = _CACHE[name] = jit(fn)
     return kernel
 
 
@@ -71,3 +91,68 @@ def residuals(
     """:func:`residuals_reference`, compiled (float64 C- or F-ordered arrays)."""
     eq, box = compiled("residuals", _residuals_loop)(J, u, b, lb, ub)
     return float(eq), float(box)
+
+
+# ------------------------------------------------------------ the controller's arithmetic
+def task_velocity_reference(
+    x_d: np.ndarray, x: np.ndarray, xd_dot: np.ndarray, k: float, rho: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(e, b₀)``: ``e = x_d − x`` [m] and ``b₀ = ẋ_d + k|e|^ρ sgn(e)`` [m/s] (2.6)."""
+    e = x_d - x
+    if rho == 1.0:
+        return e, xd_dot + k * e
+    return e, xd_dot + k * np.abs(e) ** rho * np.sign(e)
+
+
+def _task_velocity_loop(
+    x_d: np.ndarray, x: np.ndarray, xd_dot: np.ndarray, k: float, rho: float
+) -> tuple[np.ndarray, np.ndarray]:
+    m = x.size
+    e = np.empty(m)
+    b0 = np.empty(m)
+    for i in range(m):
+        ei = x_d[i] - x[i]
+        e[i] = ei
+        if rho == 1.0:
+            b0[i] = xd_dot[i] + k * ei
+        else:
+            sign = 1.0 if ei > 0.0 else (-1.0 if ei < 0.0 else ei)  # np.sign: 0 → 0, NaN → NaN
+            b0[i] = xd_dot[i] + k * abs(ei) ** rho * sign
+    return e, b0
+
+
+def task_velocity(
+    x_d: np.ndarray, x: np.ndarray, xd_dot: np.ndarray, k: float, rho: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`task_velocity_reference` in one compiled call (two fresh arrays, float64)."""
+    return compiled("task_velocity", _task_velocity_loop)(x_d, x, xd_dot, float(k), float(rho))
+
+
+def adaptation_step_reference(
+    a_hat: np.ndarray, dt_gamma: np.ndarray, dJ: np.ndarray, columns: np.ndarray, e: np.ndarray
+) -> None:
+    """The adaptation law (2.9) over one period, in place: ``â ← â − dt Γ Y(θ, u)ᵀ e``.
+
+    ``dJ`` is the regressor model's Jacobian time variation (its first ``len(e)`` rows, the
+    positions, at velocity u), ``columns`` the indices of the parameters' columns in it, so
+    ``Y = dJ[:m, columns]``; ``dt_gamma`` is ``dt·diag(Γ)`` [s].
+    """
+    a_hat -= dt_gamma * (e @ dJ[: e.size])[columns]
+
+
+def _adaptation_step_loop(
+    a_hat: np.ndarray, dt_gamma: np.ndarray, dJ: np.ndarray, columns: np.ndarray, e: np.ndarray
+) -> None:
+    for c in range(a_hat.size):
+        col = columns[c]
+        s = 0.0
+        for i in range(e.size):
+            s += e[i] * dJ[i, col]
+        a_hat[c] -= dt_gamma[c] * s
+
+
+def adaptation_step(
+    a_hat: np.ndarray, dt_gamma: np.ndarray, dJ: np.ndarray, columns: np.ndarray, e: np.ndarray
+) -> None:
+    """:func:`adaptation_step_reference` compiled: ``a_hat`` updated in place, nothing built."""
+    compiled("adaptation_step", _adaptation_step_loop)(a_hat, dt_gamma, dJ, columns, e)

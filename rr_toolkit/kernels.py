@@ -12,6 +12,11 @@ one part of the toolkit needs, written once:
 * :func:`box_least_squares` — the lexicographic box least squares (minimal residual, then least
   norm), exact, slower; the reference fallback, and the optimum of (2.10) when it is feasible;
 * the globalised dual Newton and primal active-set methods these are built from.
+
+:func:`regularised_box_least_squares_compiled` and :func:`infeasibility_margin_compiled` are
+the same computations compiled with numba (:mod:`rr_toolkit._box_kernels`, imported on first
+use); the NumPy functions stay the readable reference, and tests/test_compiled.py holds them
+equal.
 """
 
 from __future__ import annotations
@@ -27,8 +32,10 @@ __all__ = [
     "infeasibility_certificate",
     "infeasibility_margin",
     "infeasibility_margin_arrays",
+    "infeasibility_margin_compiled",
     "primal_active_set",
     "regularised_box_least_squares",
+    "regularised_box_least_squares_compiled",
     "support",
 ]
 
@@ -56,6 +63,15 @@ def infeasibility_margin_arrays(
 ) -> float:
     """:func:`infeasibility_margin` on raw arrays."""
     return float(d @ b) - support(J, lb, ub, d)
+
+
+def infeasibility_margin_compiled(
+    J: np.ndarray, b: np.ndarray, lb: np.ndarray, ub: np.ndarray, d: np.ndarray
+) -> float:
+    """:func:`infeasibility_margin_arrays`, compiled (one pass, no temporaries)."""
+    from . import _box_kernels  # lazy: numba is imported on first use
+
+    return float(_box_kernels.margin(J, b, lb, ub, d))
 
 
 def dual_newton(
@@ -356,6 +372,32 @@ def regularised_box_least_squares(
     residual = float(np.max(np.abs(u - np.minimum(np.maximum(u - grad, lb), ub))))
     scale = 1e-10 * (1.0 + float(np.max(np.abs(g)))) * (1.0 + float(np.max(np.abs(H))))
     return u if residual <= scale else None
+
+
+def regularised_box_least_squares_compiled(
+    J: np.ndarray, b: np.ndarray, lb: np.ndarray, ub: np.ndarray, max_iter: int = 8
+) -> np.ndarray | None:
+    """:func:`regularised_box_least_squares` with its primal-dual active set compiled.
+
+    The same iteration and acceptance check, with Cholesky solves of the free blocks of
+    ``JᵀJ + δI`` (SPD) instead of LU; when it cycles, the same NumPy primal active set finishes
+    from the same clipped point, and a refused Cholesky pivot hands over to the reference.
+    """
+    from . import _box_kernels  # lazy: numba is imported on first use
+
+    m, n = J.shape
+    H = np.empty((n, n))
+    g = np.empty(n)
+    u = np.empty(n)
+    side = np.empty((2, n), dtype=np.int64)
+    work = (np.empty((n, n)), np.empty(n), np.empty(n))  # the free block, its rhs, solution
+    problem = (J, b, lb, ub, LS_REGULARISATION, max_iter)
+    outcome = _box_kernels.regularised_ls(*problem, H, g, *work, side[0], side[1], u)
+    if outcome < 0:
+        return regularised_box_least_squares(J, b, lb, ub, max_iter)
+    if outcome == 0:
+        u = _box_qp_active_set(H, g, lb, ub, u, max_iter=8 * n + 8)
+    return u if _box_kernels.projected_gradient_ok(H, g, lb, ub, u) else None
 
 
 def box_least_squares(qp: VelocityQP) -> np.ndarray:

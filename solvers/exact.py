@@ -12,8 +12,11 @@ On the correct pattern it terminates exactly: the next λ reproduces the pattern
 ``u = P_Ω(−Jᵀλ)`` holds by construction, stationarity is exact and the KKT residual is
 ``‖Ju − b‖∞``, which is checked before OPTIMAL is reported.  It starts from the previous call's
 pattern (``warm_start=True``), or from "all free" (the minimum-norm solution J⁺b).  For m = 3
-(position tasks) the kernel is plain Python on floats: for a 3×7 problem that is cheaper than
-the dozen NumPy calls per iteration a vectorised version needs.
+(position tasks) the reference kernel is plain Python on floats: for a 3×7 problem that is
+cheaper than the dozen NumPy calls per iteration a vectorised version needs.  Setting
+``kernel``: ``"compiled"`` (default) runs the same iteration, for any m, as one numba-compiled
+call (:func:`rr_toolkit._box_kernels.pdas`, with the infeasibility test's least squares and
+margin compiled too); ``"numpy"`` runs the readable reference (``_pdas3`` / ``_pdas_np``).
 
 **Robust path** (singular or ill-conditioned J_F J_Fᵀ, no convergence within ``max_iter``
 Newton steps, a full SPD W, or an infeasible problem): :func:`box_least_squares` gives a point
@@ -37,20 +40,25 @@ from typing import Any
 
 import numpy as np
 
-from rr_toolkit.errors import InvalidInputError
+from rr_toolkit.errors import InvalidInputError, UnknownNameError
 from rr_toolkit.kernels import (
     box_least_squares,
     dual_newton,
     infeasibility_margin,
     infeasibility_margin_arrays,
+    infeasibility_margin_compiled,
     primal_active_set,
     regularised_box_least_squares,
+    regularised_box_least_squares_compiled,
 )
 from rr_toolkit.problem import VelocityQP
 from rr_toolkit.result import SolveResult, Status
 from rr_toolkit.solver import BaseSolver
 
-__all__ = ["LEAST_SQUARES_POINT", "ExactSolver"]
+__all__ = ["KERNELS", "LEAST_SQUARES_POINT", "ExactSolver"]
+
+#: Implementations of the hot path: numba-compiled, or the NumPy / plain-Python reference.
+KERNELS = ("compiled", "numpy")
 
 _PIVOT_RTOL = 1e-12  # smallest Cholesky pivot (relative to its diagonal) the hot path accepts
 
@@ -191,17 +199,19 @@ class ExactSolver(BaseSolver):
         tol: acceptance threshold on ‖Ju − b‖∞ for the Newton hot path [default 1e-12, > 0];
             the reported KKT residual is always ≤ 1e-10 when the status is OPTIMAL.
         max_iter: Newton steps on the hot path before the robust path takes over [>= 1].
+        kernel: ``"compiled"`` (numba, default) or ``"numpy"`` (the reference); the same
+            iteration, the same statuses and answers (tests/test_compiled.py).
 
     ``backend_time_s`` is the numerical kernel: everything but building the result.
     """
 
     name = "exact"
     description = "structured exact solver: dual semismooth Newton on the box, KKT-verified"
-    defaults = {"warm_start": True, "tol": 1e-12, "max_iter": 20}
+    defaults = {"warm_start": True, "tol": 1e-12, "max_iter": 20, "kernel": "compiled"}
     check_tolerance = 1e-9
 
     def validate(self) -> None:
-        """``tol`` in (0, 1e-6], ``max_iter`` >= 1."""
+        """``tol`` in (0, 1e-6], ``max_iter`` >= 1, ``kernel`` one of :data:`KERNELS`."""
         tol, max_iter = self.settings["tol"], self.settings["max_iter"]
         if not 0.0 < tol <= 1e-6:
             raise InvalidInputError(
@@ -212,18 +222,24 @@ class ExactSolver(BaseSolver):
             raise InvalidInputError(
                 f"setting 'max_iter' of solver 'exact' must be >= 1, got {max_iter}"
             )
+        if self.settings["kernel"] not in KERNELS:
+            raise UnknownNameError("kernel", self.settings["kernel"], KERNELS)
+        self._compiled = self.settings["kernel"] == "compiled"
 
     def reset(self) -> None:
         """Forget the previous call's box pattern."""
-        self._pattern: list[int] | None = None
+        self._pattern: list[int] | np.ndarray | None = None
         self._shape: tuple[int, int] = (0, 0)
         self._last_infeasible = False
+        self._work: tuple[np.ndarray, np.ndarray] = (np.empty((0, 0)), np.empty(0))
 
     def __init__(self, **settings: Any) -> None:
         super().__init__(**settings)
         self.reset()
 
-    def _start_pattern(self, qp: VelocityQP, warm_start: SolveResult | None) -> list[int]:
+    def _start_pattern(
+        self, qp: VelocityQP, warm_start: SolveResult | None
+    ) -> list[int] | np.ndarray:
         m, n = qp.m, qp.n
         if warm_start is not None and warm_start.u.shape == (n,):
             u = warm_start.u
@@ -233,7 +249,7 @@ class ExactSolver(BaseSolver):
                     for x, lo, h in zip(u.tolist(), qp.lb.tolist(), qp.ub.tolist(), strict=True)
                 ]
         if self.settings["warm_start"] and self._pattern is not None and self._shape == (m, n):
-            return list(self._pattern)
+            return self._pattern.copy()
         return [0] * n
 
     def _solve(self, qp: VelocityQP, warm_start: SolveResult | None) -> SolveResult:
@@ -260,7 +276,11 @@ class ExactSolver(BaseSolver):
         s = self._start_pattern(qp, warm_start)
         tol, max_iter = self.settings["tol"], self.settings["max_iter"]
         found: tuple[Any, Any, int, float] | None
-        if m == 3:
+        if self._compiled:
+            s = np.asarray(s, dtype=np.int64)
+            found = self._newton_compiled(J, qp.b, lb, ub, s)
+        elif m == 3:
+            s = list(s)
             found = _pdas3(J.T.tolist(), qp.b.tolist(), lb.tolist(), ub.tolist(), s, max_iter, tol)
         else:
             s_arr = np.array(s)
@@ -268,13 +288,13 @@ class ExactSolver(BaseSolver):
             s = s_arr.tolist()
         if found is not None:
             u_list, lam_list, iterations, res = found
-            u = np.array(u_list)
+            u = np.asarray(u_list, dtype=float)
             if sqrt_w is not None:
                 u /= sqrt_w
             self._pattern, self._shape = s, (m, n)
             return SolveResult(
                 u,
-                np.array(lam_list),
+                np.asarray(lam_list, dtype=float),
                 Status.OPTIMAL,
                 iterations,
                 extras={"path": "newton", "equality_residual": res},
@@ -283,6 +303,22 @@ class ExactSolver(BaseSolver):
         if quick is not None:
             return quick
         return self._globalised(qp, J, lb, ub, sqrt_w)
+
+    def _newton_compiled(
+        self, J: np.ndarray, b: np.ndarray, lb: np.ndarray, ub: np.ndarray, s: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, int, float] | None:
+        """:func:`rr_toolkit._box_kernels.pdas` on work buffers kept per shape (s in place)."""
+        from rr_toolkit import _box_kernels  # lazy: numba is imported on first use
+
+        m, n = J.shape
+        H, r = self._work
+        if r.size != m:
+            H, r = self._work = np.empty((m, m)), np.empty(m)
+        u, lam = np.empty(n), np.empty(m)
+        iterations, res = _box_kernels.pdas(
+            J, b, lb, ub, s, self.settings["max_iter"], self.settings["tol"], H, r, u, lam
+        )
+        return (u, lam, iterations, res) if iterations > 0 else None
 
     def _quick_certificate(
         self, qp: VelocityQP, J: np.ndarray, lb: np.ndarray, ub: np.ndarray
@@ -296,13 +332,19 @@ class ExactSolver(BaseSolver):
         """
         if not (np.isfinite(lb).all() and np.isfinite(ub).all()):
             return None
-        u_ls = regularised_box_least_squares(J, qp.b, lb, ub)
+        if self._compiled:
+            u_ls = regularised_box_least_squares_compiled(J, qp.b, lb, ub)
+        else:
+            u_ls = regularised_box_least_squares(J, qp.b, lb, ub)
         if u_ls is None:
             return None
         d = qp.b - J @ u_ls
         if float(np.max(np.abs(d))) <= 1e-9 * (1.0 + float(np.max(np.abs(qp.b)))):
             return None
-        margin = infeasibility_margin_arrays(J, qp.b, lb, ub, d)
+        if self._compiled:
+            margin = infeasibility_margin_compiled(J, qp.b, lb, ub, d)
+        else:
+            margin = infeasibility_margin_arrays(J, qp.b, lb, ub, d)
         if not margin > 0.0:
             return None
         self._pattern = None

@@ -47,9 +47,13 @@ Euler and Heun (an SSP scheme: a convex combination of Euler steps) keep u in Ω
 h/ε ≤ 1, because each Euler step ``u + (h/ε)(P_Ω(·) − u)`` is a convex combination of two points
 of Ω; RK4 is not SSP and can leave Ω by an integration error of order (h/ε)²·‖P_Ω(·) − u‖∞.
 
-**Cost.**  The state is stacked, ``ξ = [u; λ]``, and each evaluation of the vector field is
-five NumPy calls on preallocated buffers (one matrix product with ``[[0, −k W⁻¹Jᵀ], [kJ, 0],
-[kI, 0]]``, k = h/ε, then the shift by b, the clip and the subtraction); an RK4 step is 31 calls.
+**Cost.**  The state is stacked, ``ξ = [u; λ]``.  Two implementations of the same arithmetic
+(setting ``kernel``): ``"numpy"``, the readable reference, evaluates the vector field in five
+NumPy calls on preallocated buffers (one matrix product with ``[[0, −k W⁻¹Jᵀ], [kJ, 0],
+[kI, 0]]``, k = h/ε, then the shift by b, the clip and the subtraction; an RK4 step is 31
+calls); ``"compiled"`` (default) runs the whole loop — the steps of a period, or converge use
+with its KKT checks — in one numba-compiled call (:mod:`rr_toolkit.solvers._rnn_kernels`),
+allocation-free, importing numba only when first used.
 """
 
 from __future__ import annotations
@@ -65,10 +69,13 @@ from rr_toolkit.problem import VelocityQP
 from rr_toolkit.result import SolveResult, Status
 from rr_toolkit.solver import BaseSolver
 
-__all__ = ["INTEGRATORS", "MODES", "RNNSolver", "max_stable_step", "rnn_vector_field"]
+__all__ = ["INTEGRATORS", "KERNELS", "MODES", "RNNSolver", "max_stable_step", "rnn_vector_field"]
 
 INTEGRATORS = ("euler", "heun", "rk4")
 MODES = ("track", "converge")
+#: Implementations of the integration loop: numba-compiled (:mod:`._rnn_kernels`) or the
+#: NumPy reference (``_Stepper``); the same arithmetic, held equal by tests/test_compiled.py.
+KERNELS = ("compiled", "numpy")
 
 _STABILITY_POLYNOMIALS = {
     "euler": (1.0, 1.0),
@@ -190,6 +197,12 @@ class _Stepper:
         self._M_ul = self.M[:n, n:N]
         self._M_lu = self.M[n:N, :n]
         self._c_b = self.c[n:N]
+        # the compiled kernel's buffers (see ._rnn_kernels): −kW⁻¹Jᵀ, kJ, [k lb; k ub; k b]
+        self.A = np.zeros((n, m))
+        self.B = np.zeros((m, n))
+        self.vec = np.zeros(2 * n + m)
+        self.work = np.zeros((5, N))
+        self.ones = np.ones(n)
 
     def load(self, qp: VelocityQP, w: np.ndarray | None, k: float) -> None:
         """Set the matrices for this problem and the step ratio k = h/ε."""
@@ -271,6 +284,7 @@ class RNNSolver(BaseSolver):
 
     Settings:
         epsilon: ε [s] of (2.12a,b) [default 0.008, the chapter's].
+        kernel: ``"compiled"`` (numba, default) or ``"numpy"`` (the reference); same answers.
         integrator: ``"euler"``, ``"heun"`` or ``"rk4"`` [default ``"rk4"``].
         step_s: integration step h [s] [default 1e-3]; in track use the horizon is split into
             ``ceil(horizon_s/step_s)`` equal steps.  See :func:`max_stable_step`.
@@ -288,6 +302,7 @@ class RNNSolver(BaseSolver):
     continuous = True
     defaults = {
         "epsilon": 0.008,
+        "kernel": "compiled",
         "integrator": "rk4",
         "step_s": 1e-3,
         "mode": "track",
@@ -319,6 +334,8 @@ class RNNSolver(BaseSolver):
             raise UnknownNameError("integrator", s["integrator"], INTEGRATORS)
         if s["mode"] not in MODES:
             raise UnknownNameError("mode", s["mode"], MODES)
+        if s["kernel"] not in KERNELS:
+            raise UnknownNameError("kernel", s["kernel"], KERNELS)
         for key in ("epsilon", "step_s", "horizon_s", "tol"):
             if not (isinstance(s[key], (int, float)) and s[key] > 0 and math.isfinite(s[key])):
                 raise InvalidInputError(
@@ -370,29 +387,16 @@ class RNNSolver(BaseSolver):
             x[n:] = lam if lam is not None and lam.shape == (m,) else 0.0
         elif not (s["warm_start"] and self._has_state):
             x[:] = 0.0
-        eps = float(s["epsilon"])
-        integrate = getattr(stepper, s["integrator"])
         start = time.perf_counter()
+        if s["kernel"] == "compiled":
+            steps, kkt = self._run_compiled(qp, w, stepper)
+        else:
+            steps, kkt = self._run_numpy(qp, w, stepper)
+        u, lam = x[:n].copy(), x[n:].copy()
         if s["mode"] == "track":
-            horizon = float(s["horizon_s"])
-            steps = max(1, math.ceil(horizon / s["step_s"] - 1e-9))
-            stepper.load(qp, w, horizon / steps / eps)
-            integrate(steps)
-            u, lam = x[:n].copy(), x[n:].copy()
-            kkt = stepper.kkt() if w is None else qp.kkt_residual(u, lam)
             status = Status.OPTIMAL if kkt <= s["tol"] else Status.INACCURATE
         else:
-            stepper.load(qp, w, float(s["step_s"]) / eps)
-            steps = 0
-            every, cap, tol = s["check_every"], s["max_steps"], s["tol"]
-            kkt = qp.kkt_residual(x[:n], x[n:])
-            while kkt > tol and steps < cap:
-                chunk = min(every, cap - steps)
-                integrate(chunk)
-                steps += chunk
-                kkt = qp.kkt_residual(x[:n], x[n:])
-            u, lam = x[:n].copy(), x[n:].copy()
-            status = Status.OPTIMAL if kkt <= tol else Status.MAX_ITER
+            status = Status.OPTIMAL if kkt <= s["tol"] else Status.MAX_ITER
         self._has_state = True
         self._backend_s = time.perf_counter() - start
         return SolveResult(
@@ -406,3 +410,58 @@ class RNNSolver(BaseSolver):
                 "box_violation": _box_violation(u, qp),
             },
         )
+
+    def _track_steps(self) -> tuple[int, float]:
+        """Track use: ``(steps, h [s])``, the horizon split into equal steps ≤ ``step_s``."""
+        horizon = float(self.settings["horizon_s"])
+        steps = max(1, math.ceil(horizon / self.settings["step_s"] - 1e-9))
+        return steps, horizon / steps
+
+    def _run_numpy(
+        self, qp: VelocityQP, w: np.ndarray | None, stepper: _Stepper
+    ) -> tuple[int, float]:
+        """The reference: integrate with ``_Stepper``; ``(steps, kkt_residual)``."""
+        s = self.settings
+        eps = float(s["epsilon"])
+        x, n = stepper.x, stepper.n
+        integrate = getattr(stepper, s["integrator"])
+        if s["mode"] == "track":
+            steps, h = self._track_steps()
+            stepper.load(qp, w, h / eps)
+            integrate(steps)
+            kkt = stepper.kkt() if w is None else qp.kkt_residual(x[:n], x[n:])
+            return steps, kkt
+        stepper.load(qp, w, float(s["step_s"]) / eps)
+        steps = 0
+        every, cap, tol = s["check_every"], s["max_steps"], s["tol"]
+        kkt = qp.kkt_residual(x[:n], x[n:])
+        while kkt > tol and steps < cap:
+            chunk = min(every, cap - steps)
+            integrate(chunk)
+            steps += chunk
+            kkt = qp.kkt_residual(x[:n], x[n:])
+        return steps, kkt
+
+    def _run_compiled(
+        self, qp: VelocityQP, w: np.ndarray | None, stepper: _Stepper
+    ) -> tuple[int, float]:
+        """The same loop in one numba-compiled call; ``(steps, kkt_residual)``."""
+        from . import _rnn_kernels as kernels  # lazy: numba is imported on first use
+
+        s = self.settings
+        eps = float(s["epsilon"])
+        code = INTEGRATORS.index(s["integrator"])
+        problem = (qp.J, qp.b, qp.lb, qp.ub, stepper.ones if w is None else w)
+        buffers = (stepper.A, stepper.B, stepper.vec)
+        track = s["mode"] == "track"
+        if track:
+            steps, h = self._track_steps()
+            k = h / eps
+        else:
+            steps, k = s["max_steps"], float(s["step_s"]) / eps
+        x, work, every, tol = stepper.x, stepper.work, s["check_every"], float(s["tol"])
+        steps, kkt = kernels.run(*problem, *buffers, k, x, work, code, not track, steps, every, tol)
+        if track and w is not None:  # the reference's residual for a diagonal W
+            n = stepper.n
+            kkt = qp.kkt_residual(stepper.x[:n], stepper.x[n:])
+        return int(steps), float(kkt)
