@@ -12,8 +12,9 @@ matrices as ``_Stepper.load`` does: ``A = −k W⁻¹Jᵀ`` (n×m), ``B = k J`` 
 * ``k f_u(ξ) = P_{kΩ}(A λ) − k u``   (2.12a)
 * ``k f_λ(ξ) = B u − kb``            (2.12b)
 
-on the stacked state ``ξ = [u; λ]``.  Nothing is allocated inside the loops: the stage
-buffers are the rows of ``work`` (shape (5, n + m): X, F0, F1, F2, F3), passed in.
+on the stacked state ``ξ = [u; λ]``.  Nothing is allocated: A, B, vec and the stage buffers
+(``work``, shape (5, n + m): X, F0, F1, F2, F3) are views of one flat buffer passed in (one
+argument to unbox instead of four: numba's call overhead is ≈ 0.1 µs per array argument).
 """
 
 from __future__ import annotations
@@ -147,31 +148,44 @@ def _kkt(
 
 
 @jit
+def _box_violation(u: np.ndarray, lb: np.ndarray, ub: np.ndarray, n: int) -> float:
+    """``max(0, max(lb − u), max(u − ub))`` over the first n entries of u."""
+    worst = 0.0
+    for i in range(n):
+        worst = max(worst, lb[i] - u[i], u[i] - ub[i])
+    return worst
+
+
+@jit
 def run(
     J: np.ndarray,
     b: np.ndarray,
     lb: np.ndarray,
     ub: np.ndarray,
     w: np.ndarray,
-    A: np.ndarray,
-    B: np.ndarray,
-    vec: np.ndarray,
-    k: float,
+    buf: np.ndarray,
     x: np.ndarray,
-    work: np.ndarray,
+    k: float,
     integrator: int,
     converge: bool,
     steps: int,
     check_every: int,
     tol: float,
-) -> tuple[int, float]:
-    """One call of the solver on ``x = [u; λ]`` (in place); returns ``(steps, kkt_residual)``.
+) -> tuple[int, float, float]:
+    """One call of the solver on ``x = [u; λ]`` (in place): ``(steps, kkt_residual, box)``.
 
-    Track use (``converge`` false): ``steps`` steps, then ``max|k f(x)|/k`` (the KKT residual
-    for W = I, as ``_Stepper.kkt``).  Converge use: integrate until
-    :meth:`VelocityQP.kkt_residual` ≤ ``tol``, checked every ``check_every`` steps, for at most
-    ``steps`` steps.
+    ``buf`` (length 2nm + 2n + m + 5(n + m)) holds A, B, vec and the five stage rows; ``box`` is
+    the box violation of the final u.  Track use (``converge`` false): ``steps`` steps, then
+    ``max|k f(x)|/k`` (the KKT residual for W = I, as ``_Stepper.kkt``).  Converge use:
+    integrate until :meth:`VelocityQP.kkt_residual` ≤ ``tol``, checked every ``check_every``
+    steps, for at most ``steps`` steps.
     """
+    m, n = J.shape
+    nm = n * m
+    A = buf[:nm].reshape((n, m))
+    B = buf[nm : 2 * nm].reshape((m, n))
+    vec = buf[2 * nm : 2 * nm + 2 * n + m]
+    work = buf[2 * nm + 2 * n + m :].reshape((5, n + m))
     _load(J, b, lb, ub, w, k, A, B, vec)
     if not converge:
         _integrate(A, B, vec, k, x, work, integrator, steps)
@@ -181,7 +195,7 @@ def run(
         for i in range(F.size):
             if not abs(F[i]) <= r:
                 r = abs(F[i])
-        return steps, r / k
+        return steps, r / k, _box_violation(x, lb, ub, n)
     done = 0
     kkt = _kkt(J, b, lb, ub, w, x)
     while kkt > tol and done < steps:
@@ -189,4 +203,4 @@ def run(
         _integrate(A, B, vec, k, x, work, integrator, chunk)
         done += chunk
         kkt = _kkt(J, b, lb, ub, w, x)
-    return done, kkt
+    return done, kkt, _box_violation(x, lb, ub, n)

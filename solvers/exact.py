@@ -34,8 +34,10 @@ itself.  ``extras`` then hold ``certificate`` (d) and ``certificate_margin``
 
 from __future__ import annotations
 
+import functools
 import math
 import time
+from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -182,6 +184,14 @@ def _pdas_np(
     return None
 
 
+@functools.cache
+def _compiled_kernels() -> ModuleType:
+    """:mod:`rr_toolkit._box_kernels`, imported on first use (it imports numba)."""
+    from rr_toolkit import _box_kernels
+
+    return _box_kernels
+
+
 # -------------------------------------------------------------------------------- solver
 #: ``extras`` key of an INFEASIBLE result holding the regularised box least-squares point the
 #: certificate was read from (W = I only): the controller's default fallback reuses it instead
@@ -209,6 +219,10 @@ class ExactSolver(BaseSolver):
     description = "structured exact solver: dual semismooth Newton on the box, KKT-verified"
     defaults = {"warm_start": True, "tol": 1e-12, "max_iter": 20, "kernel": "compiled"}
     check_tolerance = 1e-9
+
+    def acceptance_tolerance(self, qp: VelocityQP) -> float:
+        """``check_tolerance · (1 + ‖b‖∞)``, on Python floats (cheaper than NumPy for m ≤ 6)."""
+        return self.check_tolerance * (1.0 + max(map(abs, qp.b.tolist()), default=0.0))
 
     def validate(self) -> None:
         """``tol`` in (0, 1e-6], ``max_iter`` >= 1, ``kernel`` one of :data:`KERNELS`."""
@@ -288,7 +302,7 @@ class ExactSolver(BaseSolver):
             s = s_arr.tolist()
         if found is not None:
             u_list, lam_list, iterations, res = found
-            u = np.asarray(u_list, dtype=float)
+            u = np.asarray(u_list, dtype=float)  # a fresh array either way
             if sqrt_w is not None:
                 u /= sqrt_w
             self._pattern, self._shape = s, (m, n)
@@ -308,14 +322,12 @@ class ExactSolver(BaseSolver):
         self, J: np.ndarray, b: np.ndarray, lb: np.ndarray, ub: np.ndarray, s: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, int, float] | None:
         """:func:`rr_toolkit._box_kernels.pdas` on work buffers kept per shape (s in place)."""
-        from rr_toolkit import _box_kernels  # lazy: numba is imported on first use
-
         m, n = J.shape
         H, r = self._work
         if r.size != m:
             H, r = self._work = np.empty((m, m)), np.empty(m)
         u, lam = np.empty(n), np.empty(m)
-        iterations, res = _box_kernels.pdas(
+        iterations, res = _compiled_kernels().pdas(
             J, b, lb, ub, s, self.settings["max_iter"], self.settings["tol"], H, r, u, lam
         )
         return (u, lam, iterations, res) if iterations > 0 else None

@@ -58,8 +58,10 @@ allocation-free, importing numba only when first used.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
+from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -173,6 +175,14 @@ def max_stable_step(
     return tau_lo * epsilon
 
 
+@functools.cache
+def _compiled_kernels() -> ModuleType:
+    """:mod:`._rnn_kernels`, imported on first use (it imports numba)."""
+    from . import _rnn_kernels
+
+    return _rnn_kernels
+
+
 class _Stepper:
     """Preallocated buffers and the integrators for one problem size (n, m).
 
@@ -197,11 +207,9 @@ class _Stepper:
         self._M_ul = self.M[:n, n:N]
         self._M_lu = self.M[n:N, :n]
         self._c_b = self.c[n:N]
-        # the compiled kernel's buffers (see ._rnn_kernels): −kW⁻¹Jᵀ, kJ, [k lb; k ub; k b]
-        self.A = np.zeros((n, m))
-        self.B = np.zeros((m, n))
-        self.vec = np.zeros(2 * n + m)
-        self.work = np.zeros((5, N))
+        # the compiled kernel's flat buffer (layout: ._rnn_kernels.run): −kW⁻¹Jᵀ, kJ,
+        # [k lb; k ub; k b] and five stage vectors
+        self.buf = np.zeros(2 * n * m + 2 * n + m + 5 * N)
         self.ones = np.ones(n)
 
     def load(self, qp: VelocityQP, w: np.ndarray | None, k: float) -> None:
@@ -389,9 +397,10 @@ class RNNSolver(BaseSolver):
             x[:] = 0.0
         start = time.perf_counter()
         if s["kernel"] == "compiled":
-            steps, kkt = self._run_compiled(qp, w, stepper)
+            steps, kkt, box = self._run_compiled(qp, w, stepper)
         else:
             steps, kkt = self._run_numpy(qp, w, stepper)
+            box = _box_violation(x[:n], qp)
         u, lam = x[:n].copy(), x[n:].copy()
         if s["mode"] == "track":
             status = Status.OPTIMAL if kkt <= s["tol"] else Status.INACCURATE
@@ -407,7 +416,7 @@ class RNNSolver(BaseSolver):
             extras={
                 "kkt_residual": kkt,
                 "steps": steps,
-                "box_violation": _box_violation(u, qp),
+                "box_violation": box,
             },
         )
 
@@ -444,24 +453,22 @@ class RNNSolver(BaseSolver):
 
     def _run_compiled(
         self, qp: VelocityQP, w: np.ndarray | None, stepper: _Stepper
-    ) -> tuple[int, float]:
-        """The same loop in one numba-compiled call; ``(steps, kkt_residual)``."""
-        from . import _rnn_kernels as kernels  # lazy: numba is imported on first use
-
+    ) -> tuple[int, float, float]:
+        """The same loop in one numba-compiled call: ``(steps, kkt_residual, box violation)``."""
         s = self.settings
         eps = float(s["epsilon"])
         code = INTEGRATORS.index(s["integrator"])
-        problem = (qp.J, qp.b, qp.lb, qp.ub, stepper.ones if w is None else w)
-        buffers = (stepper.A, stepper.B, stepper.vec)
         track = s["mode"] == "track"
         if track:
             steps, h = self._track_steps()
             k = h / eps
         else:
             steps, k = s["max_steps"], float(s["step_s"]) / eps
-        x, work, every, tol = stepper.x, stepper.work, s["check_every"], float(s["tol"])
-        steps, kkt = kernels.run(*problem, *buffers, k, x, work, code, not track, steps, every, tol)
+        weights = stepper.ones if w is None else w
+        x, every, tol = stepper.x, s["check_every"], float(s["tol"])
+        steps, kkt, box = _compiled_kernels().run(
+            qp.J, qp.b, qp.lb, qp.ub, weights, stepper.buf, x, k, code, not track, steps, every, tol
+        )
         if track and w is not None:  # the reference's residual for a diagonal W
-            n = stepper.n
-            kkt = qp.kkt_residual(stepper.x[:n], stepper.x[n:])
-        return int(steps), float(kkt)
+            kkt = qp.kkt_residual(x[: stepper.n], x[stepper.n :])
+        return int(steps), float(kkt), float(box)
