@@ -8,8 +8,9 @@ reference by tests/test_compiled.py.
 
 * :func:`pdas` — the ``exact`` solver's semismooth Newton on the box pattern
   (``_pdas3`` / ``_pdas_np`` of solvers/exact.py), any m;
-* :func:`regularised_ls` — the primal-dual active set of
-  :func:`rr_toolkit.kernels.regularised_box_least_squares` (its first phase);
+* :func:`regularised_ls`, :func:`box_qp_active_set`, :func:`projected_gradient_ok` — the two
+  active-set phases and the acceptance check of
+  :func:`rr_toolkit.kernels.regularised_box_least_squares`;
 * :func:`margin` — :func:`rr_toolkit.kernels.infeasibility_margin_arrays`.
 """
 
@@ -21,7 +22,14 @@ import numpy as np
 
 from rr_toolkit.compiled import jit
 
-__all__ = ["PIVOT_RTOL", "margin", "pdas", "projected_gradient_ok", "regularised_ls"]
+__all__ = [
+    "PIVOT_RTOL",
+    "box_qp_active_set",
+    "margin",
+    "pdas",
+    "projected_gradient_ok",
+    "regularised_ls",
+]
 
 #: Smallest Cholesky pivot, relative to its diagonal entry, accepted (as in solvers/exact.py).
 PIVOT_RTOL = 1e-12
@@ -285,3 +293,70 @@ def projected_gradient_ok(
         if not abs(u[i] - v) <= residual:
             residual = abs(u[i] - v)
     return residual <= 1e-10 * (1.0 + gmax) * (1.0 + hmax)
+
+
+@jit
+def box_qp_active_set(
+    H: np.ndarray,
+    g: np.ndarray,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    u: np.ndarray,
+    max_iter: int,
+    side: np.ndarray,
+    K: np.ndarray,
+    rhs: np.ndarray,
+    sol: np.ndarray,
+    target: np.ndarray,
+) -> bool:
+    """``kernels._box_qp_active_set`` on buffers: ``min ½uᵀHu + gᵀu`` over the box, u in place.
+
+    From a feasible u: solve on the free set, step to the first blocking bound (first index on
+    ties, as ``np.argmin``) or, at the working-set optimum, release the bound with the most
+    wrongly signed multiplier (first index, as ``np.argmax``).  False if a Cholesky pivot was
+    refused (the caller falls back to the reference).
+    """
+    n = u.size
+    for i in range(n):
+        side[i] = 1 if u[i] >= ub[i] else (-1 if u[i] <= lb[i] else 0)
+    for _ in range(max_iter):
+        if not _free_solve(H, g, lb, ub, side, target, K, rhs, sol):
+            return False
+        big = 0.0
+        scale = 0.0
+        for i in range(n):
+            if side[i] != 0:
+                target[i] = u[i]  # held components stay where they are
+            big = max(big, abs(target[i] - u[i]))
+            scale = max(scale, abs(u[i]))
+        if big <= 1e-15 * (1.0 + scale):
+            worst, k = -math.inf, 0
+            for i in range(n):
+                z = -g[i]
+                for j in range(n):
+                    z -= H[i, j] * u[j]
+                wrong = -z if side[i] > 0 else (z if side[i] < 0 else 0.0)
+                if wrong > worst:
+                    worst, k = wrong, i
+            if worst <= 0.0:
+                return True
+            side[k] = 0
+            continue
+        alpha, k = math.inf, 0
+        for i in range(n):
+            step = target[i] - u[i]
+            ratio = math.inf
+            if side[i] == 0 and step > 0:
+                ratio = (ub[i] - u[i]) / step
+            elif side[i] == 0 and step < 0:
+                ratio = (lb[i] - u[i]) / step
+            if ratio < alpha:
+                alpha, k = ratio, i
+        alpha = min(1.0, alpha)
+        step_k = target[k] - u[k]
+        for i in range(n):
+            u[i] = u[i] + alpha * (target[i] - u[i])
+        if alpha < 1.0:
+            u[k] = ub[k] if step_k > 0 else lb[k]
+            side[k] = 1 if step_k > 0 else -1
+    return True

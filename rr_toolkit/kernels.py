@@ -379,9 +379,10 @@ def regularised_box_least_squares_compiled(
 ) -> np.ndarray | None:
     """:func:`regularised_box_least_squares` with its primal-dual active set compiled.
 
-    The same iteration and acceptance check, with Cholesky solves of the free blocks of
-    ``JᵀJ + δI`` (SPD) instead of LU; when it cycles, the same NumPy primal active set finishes
-    from the same clipped point, and a refused Cholesky pivot hands over to the reference.
+    The same iterations and acceptance check, with Cholesky solves of the free blocks of
+    ``JᵀJ + δI`` (SPD) instead of LU: the primal-dual active set, then, when it cycles, the
+    primal active set from the same clipped point (both compiled); a refused Cholesky pivot
+    hands over to the NumPy reference.
     """
     from . import _box_kernels  # lazy: numba is imported on first use
 
@@ -396,7 +397,9 @@ def regularised_box_least_squares_compiled(
     if outcome < 0:
         return regularised_box_least_squares(J, b, lb, ub, max_iter)
     if outcome == 0:
-        u = _box_qp_active_set(H, g, lb, ub, u, max_iter=8 * n + 8)
+        start, cap = u.copy(), 8 * n + 8
+        if not _box_kernels.box_qp_active_set(H, g, lb, ub, u, cap, side[0], *work, np.empty(n)):
+            u = _box_qp_active_set(H, g, lb, ub, start, max_iter=cap)
     return u if _box_kernels.projected_gradient_ok(H, g, lb, ub, u) else None
 
 

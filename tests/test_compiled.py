@@ -29,6 +29,7 @@ from rr_toolkit.compiled import (
 from rr_toolkit.errors import UnknownNameError
 from rr_toolkit.families import FamilyQP
 from rr_toolkit.kernels import (
+    _box_qp_active_set,
     infeasibility_margin_arrays,
     infeasibility_margin_compiled,
     regularised_box_least_squares,
@@ -244,6 +245,29 @@ def test_regularised_box_least_squares_equals_the_reference(family: list[FamilyQ
         tol = qp.n * kappa * EPS * _scale(b)
         np.testing.assert_allclose(a, b, rtol=0, atol=tol, err_msg=item.label)
         assert np.all(a >= qp.lb) and np.all(a <= qp.ub)
+
+
+def test_box_qp_active_set_equals_the_reference(family: list[FamilyQP]) -> None:
+    """The primal active set (the fallback phase when the primal-dual one cycles) from random
+    points of Ω, on ``H = JᵀJ + δI``: the same minimiser, to the LU/Cholesky bound above."""
+    rng = np.random.default_rng(8)
+    for item in family[::2]:
+        qp = item.qp
+        n = qp.n
+        H = qp.J.T @ qp.J + 1e-8 * float(np.sum(qp.J * qp.J)) / qp.m * np.eye(n)
+        g = -(qp.J.T @ qp.b)
+        start = rng.uniform(qp.lb, qp.ub)
+        start[rng.random(n) < 0.3] = qp.ub[0]  # some components start on a bound
+        start = np.minimum(np.maximum(start, qp.lb), qp.ub)
+        expected = _box_qp_active_set(H, g, qp.lb, qp.ub, start.copy(), 8 * n + 8)
+        u = start.copy()
+        work = (np.empty((n, n)), np.empty(n), np.empty(n))
+        side = np.empty(n, dtype=np.int64)
+        assert _box_kernels.box_qp_active_set(
+            H, g, qp.lb, qp.ub, u, 8 * n + 8, side, *work, np.empty(n)
+        )
+        tol = n * np.linalg.cond(H) * EPS * _scale(expected)
+        np.testing.assert_allclose(u, expected, rtol=0, atol=tol, err_msg=item.label)
 
 
 def test_infeasibility_margin_equals_the_reference(family: list[FamilyQP]) -> None:
