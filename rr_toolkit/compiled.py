@@ -23,6 +23,7 @@ __all__ = [
     "residuals_reference",
     "task_velocity",
     "task_velocity_reference",
+    "velocity_box",
 ]
 
 
@@ -156,3 +157,48 @@ def adaptation_step(
 ) -> None:
     """:func:`adaptation_step_reference` compiled: ``a_hat`` updated in place, nothing built."""
     compiled("adaptation_step", _adaptation_step_loop)(a_hat, dt_gamma, dJ, columns, e)
+
+
+def _velocity_box_loop(
+    theta: np.ndarray,
+    speed_lower: np.ndarray,
+    speed_upper: np.ndarray,
+    joint_lower: np.ndarray,
+    joint_upper: np.ndarray,
+    alpha: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    n = theta.size
+    lb = np.empty(n)
+    ub = np.empty(n)
+    for i in range(n):
+        lo, hi = speed_lower[i], speed_upper[i]
+        v = alpha * (joint_lower[i] - theta[i])
+        if v > lo or v != v:  # np.maximum: NaN propagates
+            lo = v
+        v = alpha * (joint_upper[i] - theta[i])
+        if v < hi or v != v:
+            hi = v
+        if lo > hi:  # empty: collapse onto the nearest feasible speed
+            mid = lo if lo > speed_upper[i] else hi
+            mid = min(max(mid, speed_lower[i]), speed_upper[i])
+            lo = hi = mid
+        lb[i] = lo
+        ub[i] = hi
+    return lb, ub
+
+
+def velocity_box(
+    theta: np.ndarray,
+    speed_lower: np.ndarray,
+    speed_upper: np.ndarray,
+    joint_lower: np.ndarray,
+    joint_upper: np.ndarray,
+    alpha: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Ω of (2.10c) with the angle limits, compiled: ``(lb, ub)`` [rad/s], two fresh arrays.
+
+    The reference is :func:`rr_toolkit.problem.velocity_box` (with ``joint_limits`` and
+    ``alpha`` given; ``alpha > 0`` is checked where the controller is configured).
+    """
+    kernel = compiled("velocity_box", _velocity_box_loop)
+    return kernel(theta, speed_lower, speed_upper, joint_lower, joint_upper, float(alpha))

@@ -333,7 +333,9 @@ class RNNSolver(BaseSolver):
 
     def acceptance_tolerance(self, qp: VelocityQP) -> float:
         """The ``tol`` of its KKT-residual rule (OPTIMAL means kkt_residual ≤ tol already)."""
-        return 10.0 * float(self.settings["tol"]) * (1.0 + float(np.abs(qp.b).max()))
+        # Python floats: cheaper than np.abs(b).max() for m ≤ 6 (checked every OPTIMAL call)
+        b_max = max(map(abs, qp.b.tolist()), default=0.0)
+        return 10.0 * float(self.settings["tol"]) * (1.0 + b_max)
 
     def validate(self) -> None:
         """Names of integrator and mode, positive step sizes, tolerance and caps."""

@@ -25,6 +25,7 @@ from rr_toolkit.compiled import (
     adaptation_step_reference,
     task_velocity,
     task_velocity_reference,
+    velocity_box,
 )
 from rr_toolkit.errors import UnknownNameError
 from rr_toolkit.families import FamilyQP
@@ -36,8 +37,9 @@ from rr_toolkit.kernels import (
     regularised_box_least_squares_compiled,
 )
 from rr_toolkit.problem import VelocityQP
+from rr_toolkit.problem import velocity_box as velocity_box_reference
 from rr_toolkit.result import SolveResult
-from rr_toolkit.robot import load_robot
+from rr_toolkit.robot import Limits, load_robot
 
 EPS = float(np.finfo(float).eps)
 
@@ -314,6 +316,31 @@ def test_adaptation_step_equals_the_reference_on_the_regressor(name: str) -> Non
         expected = robot.nominal_parameters - dt_gamma * (robot.regressor(theta, u).T @ e)
         np.testing.assert_allclose(a, expected, rtol=0, atol=SAME_OPS * _scale(b))
         assert np.max(np.abs(a - robot.nominal_parameters)) > 0.0
+
+
+@pytest.mark.parametrize("name", ["jaco2", "panda"])
+def test_velocity_box_equals_the_reference(name: str) -> None:
+    """Bit for bit (the same max/min/clip on the same numbers), with the robot's own angle
+    limits (the JACO2's are infinite) and with finite ones (±π where infinite) crossed by up
+    to 1 rad, so that empty boxes (collapsed onto one speed) occur."""
+    robot = load_robot(name)
+    speed, own = robot.speed_limits, robot.joint_limits
+    finite = Limits(
+        np.where(np.isfinite(own.lower), own.lower, -np.pi),
+        np.where(np.isfinite(own.upper), own.upper, np.pi),
+    )
+    rng = np.random.default_rng(9)
+    collapsed = 0
+    for joints in (own, finite):
+        for _ in range(100):
+            theta = rng.uniform(finite.lower - 1.0, finite.upper + 1.0)
+            alpha = float(rng.uniform(0.5, 20.0))
+            box = velocity_box(theta, speed.lower, speed.upper, joints.lower, joints.upper, alpha)
+            reference = velocity_box_reference(theta, speed, joints, alpha)
+            np.testing.assert_array_equal(box[0], reference[0])
+            np.testing.assert_array_equal(box[1], reference[1])
+            collapsed += int(np.sum(box[0] == box[1]))
+    assert collapsed > 0  # the empty-box branch was exercised
 
 
 # ------------------------------------------------------------------------- lazy import
