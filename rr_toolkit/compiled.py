@@ -161,26 +161,26 @@ def adaptation_step(
 
 def _velocity_box_loop(
     theta: np.ndarray,
-    speed_lower: np.ndarray,
-    speed_upper: np.ndarray,
-    joint_lower: np.ndarray,
-    joint_upper: np.ndarray,
-    alpha: float,
+    lo_s: np.ndarray,
+    hi_s: np.ndarray,
+    lo_j: np.ndarray,
+    hi_j: np.ndarray,
+    a: float,
 ) -> tuple[np.ndarray, np.ndarray]:
-    n = theta.size
+    n = theta.size  # speed limits [lo_s, hi_s], angle limits [lo_j, hi_j], gain a = α
     lb = np.empty(n)
     ub = np.empty(n)
     for i in range(n):
-        lo, hi = speed_lower[i], speed_upper[i]
-        v = alpha * (joint_lower[i] - theta[i])
+        lo, hi = lo_s[i], hi_s[i]
+        v = a * (lo_j[i] - theta[i])
         if v > lo or v != v:  # np.maximum: NaN propagates
             lo = v
-        v = alpha * (joint_upper[i] - theta[i])
+        v = a * (hi_j[i] - theta[i])
         if v < hi or v != v:
             hi = v
         if lo > hi:  # empty: collapse onto the nearest feasible speed
-            mid = lo if lo > speed_upper[i] else hi
-            mid = min(max(mid, speed_lower[i]), speed_upper[i])
+            mid = lo if lo > hi_s[i] else hi
+            mid = min(max(mid, lo_s[i]), hi_s[i])
             lo = hi = mid
         lb[i] = lo
         ub[i] = hi
