@@ -263,7 +263,9 @@ class ExactSolver(BaseSolver):
                     for x, lo, h in zip(u.tolist(), qp.lb.tolist(), qp.ub.tolist(), strict=True)
                 ]
         if self.settings["warm_start"] and self._pattern is not None and self._shape == (m, n):
-            return self._pattern.copy()
+            # the compiled Newton updates it in place; every path that fails afterwards stores
+            # its own pattern (or None), so no copy is needed there
+            return self._pattern if self._compiled else list(self._pattern)
         return [0] * n
 
     def _solve(self, qp: VelocityQP, warm_start: SolveResult | None) -> SolveResult:
@@ -278,11 +280,11 @@ class ExactSolver(BaseSolver):
         m, n = qp.m, qp.n
         J, lb, ub, W = qp.J, qp.lb, qp.ub, qp.W
         sqrt_w = None
-        if W is not None and np.count_nonzero(W - np.diag(np.diagonal(W))) == 0:
+        if W is not None:
+            if np.count_nonzero(W - np.diag(np.diagonal(W))):
+                return self._robust(qp)
             sqrt_w = np.sqrt(np.diagonal(W))  # w = W^½ u: J → J W^-½, box scaled
             J, lb, ub = J / sqrt_w, lb * sqrt_w, ub * sqrt_w
-        if W is not None and sqrt_w is None:
-            return self._robust(qp)
         if self._last_infeasible and self.settings["warm_start"] and warm_start is None:
             quick = self._quick_certificate(qp, J, lb, ub)
             if quick is not None:
@@ -291,7 +293,8 @@ class ExactSolver(BaseSolver):
         tol, max_iter = self.settings["tol"], self.settings["max_iter"]
         found: tuple[Any, Any, int, float] | None
         if self._compiled:
-            s = np.asarray(s, dtype=np.int64)
+            if not isinstance(s, np.ndarray):
+                s = np.array(s, dtype=np.int64)
             found = self._newton_compiled(J, qp.b, lb, ub, s)
         elif m == 3:
             s = list(s)
