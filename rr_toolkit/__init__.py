@@ -5,6 +5,7 @@ The public names are listed in ``__all__``; everything else is internal.
 
 from __future__ import annotations
 
+from .controller import Controller, ControllerConfig
 from .errors import (
     InvalidInputError,
     ModelFileError,
@@ -13,9 +14,23 @@ from .errors import (
     UnknownNameError,
 )
 from .families import CATEGORIES, FamilyQP, qp_family
+from .plant import PLANTS, DynamicPlant, KinematicPlant, Plant, PlantStatistics, make_plant
 from .problem import VelocityQP, build_velocity_qp, velocity_box
 from .result import SolveResult, Status
-from .robot import KinematicModel, Limits, Robot, load_robot, robot_names
+from .robot import (
+    ROBOT_ENTRY_POINT_GROUP,
+    DynamicModel,
+    KinematicModel,
+    Limits,
+    ParameterSpec,
+    Robot,
+    RobotDefinition,
+    load_robot,
+    robot_definition,
+    robot_names,
+)
+from .scenarios import Scenario, load_scenario, run_scenario, scenario_names
+from .simulator import SimulationConfig, SimulationLog, simulate
 from .solver import (
     CONTRACT,
     ENTRY_POINT_GROUP,
@@ -37,15 +52,29 @@ __all__ = [
     "CATEGORIES",
     "CONTRACT",
     "ENTRY_POINT_GROUP",
+    "PLANTS",
+    "ROBOT_ENTRY_POINT_GROUP",
     "BackendFailure",
     "BaseSolver",
+    "Controller",
+    "ControllerConfig",
+    "DynamicModel",
+    "DynamicPlant",
     "FamilyQP",
     "InvalidInputError",
     "KinematicModel",
+    "KinematicPlant",
     "Limits",
     "ModelFileError",
+    "ParameterSpec",
+    "Plant",
+    "PlantStatistics",
     "RRToolkitError",
     "Robot",
+    "RobotDefinition",
+    "Scenario",
+    "SimulationConfig",
+    "SimulationLog",
     "SolveResult",
     "Solver",
     "SolverInfo",
@@ -61,8 +90,14 @@ __all__ = [
     "get_solver",
     "known_solvers",
     "load_robot",
+    "load_scenario",
+    "make_plant",
     "qp_family",
+    "robot_definition",
     "robot_names",
+    "run_scenario",
+    "scenario_names",
+    "simulate",
     "solver_class",
     "velocity_box",
 ]

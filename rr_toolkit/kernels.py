@@ -12,17 +12,13 @@ one part of the toolkit needs, written once:
 * :func:`box_least_squares` — the lexicographic box least squares (minimal residual, then least
   norm), exact, slower; the reference fallback, and the optimum of (2.10) when it is feasible;
 * the globalised dual Newton and primal active-set methods these are built from.
-
-:func:`regularised_box_least_squares_compiled` and :func:`infeasibility_margin_compiled` are
-the same computations compiled with numba (:mod:`rr_toolkit._box_kernels`, imported on first
-use); the NumPy functions stay the readable reference, and tests/test_compiled.py holds them
-equal.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from .boxqp import box_qp
 from .problem import VelocityQP
 
 __all__ = [
@@ -35,7 +31,7 @@ __all__ = [
     "infeasibility_margin_compiled",
     "primal_active_set",
     "regularised_box_least_squares",
-    "regularised_box_least_squares_compiled",
+    "regularised_box_least_squares_reference",
     "support",
 ]
 
@@ -68,7 +64,7 @@ def infeasibility_margin_arrays(
 def infeasibility_margin_compiled(
     J: np.ndarray, b: np.ndarray, lb: np.ndarray, ub: np.ndarray, d: np.ndarray
 ) -> float:
-    """:func:`infeasibility_margin_arrays`, compiled (one pass, no temporaries)."""
+    """:func:`infeasibility_margin_arrays`, compiled (:mod:`rr_toolkit._box_kernels`, one pass)."""
     from . import _box_kernels  # lazy: numba is imported on first use
 
     return float(_box_kernels.margin(J, b, lb, ub, d))
@@ -336,13 +332,32 @@ def regularised_box_least_squares(
 ) -> np.ndarray | None:
     """``argmin_{u∈Ω} ½‖Ju − b‖² + ½δ‖u‖²`` with ``δ = 1e-8‖J‖²_F/m``, or ``None``.
 
-    A strictly convex box QP (Hessian ``JᵀJ + δI``).  First a primal-dual active set
-    (Hintermüller–Ito–Kunisch), one n×n solve per iteration, usually done in 1–5; if it cycles
-    (it can when the Hessian is not an M-matrix) a primal active set with finite termination
-    takes over from its clipped point.  The answer is returned only if its projected-gradient
-    residual is at round-off level (else ``None``: use :func:`box_least_squares`).  As δ → 0
-    this is box least squares with the least-norm tie-break; with δ = 1e-8‖J‖² the task
-    residual differs from the exact minimum by O(δ‖u‖²).
+    A strictly convex box QP (Hessian ``JᵀJ + δI``), solved by the compiled primal active set
+    of :func:`rr_toolkit.boxqp.box_qp` when every bound is finite (the control loop's case),
+    else by :func:`regularised_box_least_squares_reference`.  The answer is returned only if
+    its projected-gradient residual is at round-off level (else ``None``: use
+    :func:`box_least_squares`).  As δ → 0 this is box least squares with the least-norm
+    tie-break; with δ = 1e-8‖J‖² the task residual differs from the exact minimum by O(δ‖u‖²).
+    """
+    if not (np.isfinite(lb).all() and np.isfinite(ub).all()):
+        return regularised_box_least_squares_reference(J, b, lb, ub, max_iter)
+    m, n = J.shape
+    delta = LS_REGULARISATION * max(float(np.sum(J * J)) / m, 1e-300)
+    H = J.T @ J + delta * np.eye(n)
+    g = -(J.T @ b)
+    u, residual, _ = box_qp(H, g, lb, ub, max_iter=8 * n + 16)
+    scale = 1e-10 * (1.0 + float(np.max(np.abs(g)))) * (1.0 + float(np.max(np.abs(H))))
+    return u if residual <= scale else None
+
+
+def regularised_box_least_squares_reference(
+    J: np.ndarray, b: np.ndarray, lb: np.ndarray, ub: np.ndarray, max_iter: int = 8
+) -> np.ndarray | None:
+    """:func:`regularised_box_least_squares` in NumPy (the readable reference; any bounds).
+
+    First a primal-dual active set (Hintermüller–Ito–Kunisch), one n×n solve per iteration,
+    usually done in 1–5; if it cycles (it can when the Hessian is not an M-matrix) a primal
+    active set with finite termination takes over from its clipped point.
     """
     m, n = J.shape
     delta = LS_REGULARISATION * max(float(np.sum(J * J)) / m, 1e-300)
@@ -372,35 +387,6 @@ def regularised_box_least_squares(
     residual = float(np.max(np.abs(u - np.minimum(np.maximum(u - grad, lb), ub))))
     scale = 1e-10 * (1.0 + float(np.max(np.abs(g)))) * (1.0 + float(np.max(np.abs(H))))
     return u if residual <= scale else None
-
-
-def regularised_box_least_squares_compiled(
-    J: np.ndarray, b: np.ndarray, lb: np.ndarray, ub: np.ndarray, max_iter: int = 8
-) -> np.ndarray | None:
-    """:func:`regularised_box_least_squares` with its primal-dual active set compiled.
-
-    The same iterations and acceptance check, with Cholesky solves of the free blocks of
-    ``JᵀJ + δI`` (SPD) instead of LU: the primal-dual active set, then, when it cycles, the
-    primal active set from the same clipped point (both compiled); a refused Cholesky pivot
-    hands over to the NumPy reference.
-    """
-    from . import _box_kernels  # lazy: numba is imported on first use
-
-    m, n = J.shape
-    H = np.empty((n, n))
-    g = np.empty(n)
-    u = np.empty(n)
-    side = np.empty((2, n), dtype=np.int64)
-    work = (np.empty((n, n)), np.empty(n), np.empty(n))  # the free block, its rhs, solution
-    problem = (J, b, lb, ub, LS_REGULARISATION, max_iter)
-    outcome = _box_kernels.regularised_ls(*problem, H, g, *work, side[0], side[1], u)
-    if outcome < 0:
-        return regularised_box_least_squares(J, b, lb, ub, max_iter)
-    if outcome == 0:
-        start, cap = u.copy(), 8 * n + 8
-        if not _box_kernels.box_qp_active_set(H, g, lb, ub, u, cap, side[0], *work, np.empty(n)):
-            u = _box_qp_active_set(H, g, lb, ub, start, max_iter=cap)
-    return u if _box_kernels.projected_gradient_ok(H, g, lb, ub, u) else None
 
 
 def box_least_squares(qp: VelocityQP) -> np.ndarray:

@@ -15,8 +15,9 @@ pattern (``warm_start=True``), or from "all free" (the minimum-norm solution J�
 (position tasks) the reference kernel is plain Python on floats: for a 3×7 problem that is
 cheaper than the dozen NumPy calls per iteration a vectorised version needs.  Setting
 ``kernel``: ``"compiled"`` (default) runs the same iteration, for any m, as one numba-compiled
-call (:func:`rr_toolkit._box_kernels.pdas`, with the infeasibility test's least squares and
-margin compiled too); ``"numpy"`` runs the readable reference (``_pdas3`` / ``_pdas_np``).
+call (:func:`rr_toolkit._box_kernels.pdas`, with the infeasibility test's least squares
+(:mod:`rr_toolkit.boxqp`) and margin compiled too); ``"numpy"`` runs the readable reference
+(``_pdas3`` / ``_pdas_np``, the NumPy least squares and margin).
 
 **Robust path** (singular or ill-conditioned J_F J_Fᵀ, no convergence within ``max_iter``
 Newton steps, a full SPD W, or an infeasible problem): :func:`box_least_squares` gives a point
@@ -51,7 +52,7 @@ from rr_toolkit.kernels import (
     infeasibility_margin_compiled,
     primal_active_set,
     regularised_box_least_squares,
-    regularised_box_least_squares_compiled,
+    regularised_box_least_squares_reference,
 )
 from rr_toolkit.problem import VelocityQP
 from rr_toolkit.result import SolveResult, Status
@@ -347,10 +348,10 @@ class ExactSolver(BaseSolver):
         """
         if not (np.isfinite(lb).all() and np.isfinite(ub).all()):
             return None
-        if self._compiled:
-            u_ls = regularised_box_least_squares_compiled(J, qp.b, lb, ub)
-        else:
+        if self._compiled:  # rr_toolkit.boxqp's compiled active set
             u_ls = regularised_box_least_squares(J, qp.b, lb, ub)
+        else:
+            u_ls = regularised_box_least_squares_reference(J, qp.b, lb, ub)
         if u_ls is None:
             return None
         d = qp.b - J @ u_ls

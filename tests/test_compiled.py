@@ -4,8 +4,9 @@ Where the two do the same operations in the same order the answers agree to roun
 (1e-12, relative to the size of the numbers); where they cannot (a different summation order
 repeated over many steps, a Cholesky solve where the reference uses LU) the tolerance is
 derived next to the test.  Over the seeded QP family (conftest ``family``), both uses of the
-RNN and its three integrators, the exact solver's statuses and answers, the regularised box
-least squares, the infeasibility margin and the controller's arithmetic.
+RNN and its three integrators, the exact solver's statuses and answers, the infeasibility
+margin and the controller's arithmetic (the compiled box least squares of rr_toolkit/boxqp.py
+is held to its reference in tests/test_kernels.py).
 """
 
 from __future__ import annotations
@@ -29,13 +30,7 @@ from rr_toolkit.compiled import (
 )
 from rr_toolkit.errors import UnknownNameError
 from rr_toolkit.families import FamilyQP
-from rr_toolkit.kernels import (
-    _box_qp_active_set,
-    infeasibility_margin_arrays,
-    infeasibility_margin_compiled,
-    regularised_box_least_squares,
-    regularised_box_least_squares_compiled,
-)
+from rr_toolkit.kernels import infeasibility_margin_arrays, infeasibility_margin_compiled
 from rr_toolkit.problem import VelocityQP
 from rr_toolkit.problem import velocity_box as velocity_box_reference
 from rr_toolkit.result import SolveResult
@@ -226,52 +221,7 @@ def test_kernel_setting_is_checked_where_the_solver_is_built() -> None:
         RNNSolver(kernel="fortran")
 
 
-# ------------------------------------------------------------- box least squares, margin
-def test_regularised_box_least_squares_equals_the_reference(family: list[FamilyQP]) -> None:
-    """Same acceptance (a point or None); the same point up to the conditioning of the solve.
-
-    The reference solves the free blocks of ``H = JᵀJ + δI`` by LU, the compiled kernel by
-    Cholesky: two backward-stable solves of the same SPD system, whose answers differ by at
-    most ≈ κ(H)·ε·‖u‖ each (κ(H) ≤ (σ_max² + δ)/δ ≈ 1 + m·1e8 with δ = 1e-8‖J‖²_F/m), times
-    the dimension n for the accumulation: the bound is ``n·κ(H)·ε·max(1, ‖u‖∞)``.
-    """
-    for item in family:
-        qp = item.qp
-        a = regularised_box_least_squares_compiled(qp.J, qp.b, qp.lb, qp.ub)
-        b = regularised_box_least_squares(qp.J, qp.b, qp.lb, qp.ub)
-        assert (a is None) == (b is None), item.label
-        if a is None or b is None:
-            continue
-        delta = 1e-8 * float(np.sum(qp.J * qp.J)) / qp.m
-        kappa = np.linalg.cond(qp.J.T @ qp.J + delta * np.eye(qp.n))
-        tol = qp.n * kappa * EPS * _scale(b)
-        np.testing.assert_allclose(a, b, rtol=0, atol=tol, err_msg=item.label)
-        assert np.all(a >= qp.lb) and np.all(a <= qp.ub)
-
-
-def test_box_qp_active_set_equals_the_reference(family: list[FamilyQP]) -> None:
-    """The primal active set (the fallback phase when the primal-dual one cycles) from random
-    points of Ω, on ``H = JᵀJ + δI``: the same minimiser, to the LU/Cholesky bound above."""
-    rng = np.random.default_rng(8)
-    for item in family[::2]:
-        qp = item.qp
-        n = qp.n
-        H = qp.J.T @ qp.J + 1e-8 * float(np.sum(qp.J * qp.J)) / qp.m * np.eye(n)
-        g = -(qp.J.T @ qp.b)
-        start = rng.uniform(qp.lb, qp.ub)
-        start[rng.random(n) < 0.3] = qp.ub[0]  # some components start on a bound
-        start = np.minimum(np.maximum(start, qp.lb), qp.ub)
-        expected = _box_qp_active_set(H, g, qp.lb, qp.ub, start.copy(), 8 * n + 8)
-        u = start.copy()
-        work = (np.empty((n, n)), np.empty(n), np.empty(n))
-        side = np.empty(n, dtype=np.int64)
-        assert _box_kernels.box_qp_active_set(
-            H, g, qp.lb, qp.ub, u, 8 * n + 8, side, *work, np.empty(n)
-        )
-        tol = n * np.linalg.cond(H) * EPS * _scale(expected)
-        np.testing.assert_allclose(u, expected, rtol=0, atol=tol, err_msg=item.label)
-
-
+# ------------------------------------------------------------------------------ margin
 def test_infeasibility_margin_equals_the_reference(family: list[FamilyQP]) -> None:
     rng = np.random.default_rng(2)
     for item in family:
