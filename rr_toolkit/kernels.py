@@ -28,6 +28,7 @@ __all__ = [
     "infeasibility_certificate",
     "infeasibility_margin",
     "infeasibility_margin_arrays",
+    "infeasibility_margin_compiled",
     "primal_active_set",
     "regularised_box_least_squares",
     "regularised_box_least_squares_reference",
@@ -58,6 +59,15 @@ def infeasibility_margin_arrays(
 ) -> float:
     """:func:`infeasibility_margin` on raw arrays."""
     return float(d @ b) - support(J, lb, ub, d)
+
+
+def infeasibility_margin_compiled(
+    J: np.ndarray, b: np.ndarray, lb: np.ndarray, ub: np.ndarray, d: np.ndarray
+) -> float:
+    """:func:`infeasibility_margin_arrays`, compiled (:mod:`rr_toolkit._box_kernels`, one pass)."""
+    from . import _box_kernels  # lazy: numba is imported on first use
+
+    return float(_box_kernels.margin(J, b, lb, ub, d))
 
 
 def dual_newton(
