@@ -255,7 +255,7 @@ class BaseSolver:
 
     def acceptance_tolerance(self, qp: VelocityQP) -> float:
         """``check_tolerance · (1 + ‖b‖∞)``: the residual an OPTIMAL answer may have."""
-        return self.check_tolerance * (1.0 + float(np.abs(qp.b).max()))
+        return self.check_tolerance * (1.0 + max(map(abs, qp.b.tolist())))
 
     def settings_label(self) -> str:
         """Settings as a compact ``key=value;...`` string for CSV columns."""

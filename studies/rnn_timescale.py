@@ -78,7 +78,25 @@ from rr_toolkit.scenarios import Scenario, load_scenario, run_scenario
 from rr_toolkit.simulator import SimulationLog
 
 SCENARIOS = ("circle", "regulation")
-EPSILONS_S = (0.0003, 0.0004, 0.0005, 0.001, 0.002, 0.004, 0.008, 0.016, 0.032)
+EPSILONS_S = (
+    0.0003,
+    0.00035,
+    0.0004,
+    0.00045,
+    0.0005,
+    0.0007,
+    0.001,
+    0.0014,
+    0.002,
+    0.0028,
+    0.004,
+    0.0056,
+    0.008,
+    0.011,
+    0.016,
+    0.023,
+    0.032,
+)
 BASE_DT_S = 1e-3
 STEPS_PER_PERIOD = (1, 2, 4, 8)
 OTHER_DT_S = (0.5e-3, 2e-3, 4e-3)

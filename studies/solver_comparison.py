@@ -44,10 +44,10 @@ how many of them the solver said were infeasible.
   Solvers with nothing to carry (no ``warm_start`` setting, no primal guess) run cold only.
 * The RNN (2.12a,b) twice: ``rnn[converge]``, integrated (its defaults: RK4, 1 ms steps,
   h/ε = 0.125) until its KKT residual is ≤ the tier, with a step cap ``max_steps`` = 3000
-  steps = 3 s of network time = 375 ε (``--quick``: 200), on every 20th recorded QP
-  (``stride``; ``--quick``: every 4th) because a capped solve costs ~0.1 s (~30 µs per RK4
-  step) and many solves hit the cap: the network's slow modes decay like exp(−σ²t/ε) along the
-  small singular values σ of Ĵ; and
+  steps = 3 s of network time = 375 ε (``--quick``: 200), on every recorded QP (``stride`` 1:
+  with the compiled integration loop a capped solve costs ~1 ms, 0.1 s in NumPy); many solves
+  hit the cap: the network's slow modes decay like exp(−σ²t/ε) along the small singular
+  values σ of Ĵ; and
   ``rnn[track]``, the chapter's controller: warm only, state carried, each call integrating the
   ``EVERY`` control periods (``horizon_s = EVERY · dt``) that separate two recorded QPs with the
   recorded QP held over them — its ``dist`` columns are its lag ‖u − u*‖∞ behind the optimum
@@ -141,8 +141,8 @@ QUICK_DURATION_S = 0.6
 #: RNN converge use: step cap (full form, --quick) and the stride through the recorded QPs.
 RNN_MAX_STEPS = 3000
 RNN_MAX_STEPS_QUICK = 200
-RNN_STRIDE = 20
-RNN_STRIDE_QUICK = 4
+RNN_STRIDE = 1
+RNN_STRIDE_QUICK = 1
 JACO2_SCENARIOS = ("regulation", "circle", "square")
 
 #: The Panda run (values in the module docstring); ``perturb_seed`` is set from ``--seed``.
