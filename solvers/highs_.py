@@ -4,8 +4,8 @@ The QP (2.10) is HiGHS's ``min ½ xᵀQx + cᵀx  s.t.  L ≤ A x ≤ U,  l ≤ 
 ``c = 0``, ``A = J`` (rows with ``L = U = b``), ``l = lb``, ``u = ub``.  The model is passed once
 per (m, n); every later call replaces the rows (``deleteRows`` + ``addRows``: two calls instead
 of m·n ``changeCoeff``) and the column bounds, then ``run()``.  With ``warm_start`` the previous
-solution is handed back with ``setSolution`` (HiGHS's hot start); HiGHS also keeps its basis
-across model modifications.
+solution is handed back with ``setSolution`` (HiGHS's hot start; off by default, see the class
+docstring); the solver is cleared before every run (a stale basis gave wrong stops).
 
 Multipliers: HiGHS's duals satisfy ``Q x + c − Aᵀ row_dual − col_dual = 0``, so
 ``lam = −row_dual`` and ``z_box = −col_dual`` (positive at an upper bound), the convention of
@@ -118,9 +118,12 @@ def replace_and_run(backend: Any, slot: Slot, qp: VelocityQP, solution: Any) -> 
     backend.deleteRows(m, slot.rows)
     backend.addRows(m, qp.b, qp.b, m * n, slot.starts, slot.index, qp.J.ravel())
     backend.changeColsBounds(n, slot.cols, qp.lb, qp.ub)
-    if solution is None:
-        backend.clearSolver()  # forget the basis too: a cold start
-    else:
+    # The basis of the previous model is stale once its rows are replaced: kept, it made HiGHS
+    # stop at non-optimal points on 70 % of the recorded control-loop QPs (solver_comparison,
+    # warm rows).  So the solver is always cleared; a warm start hands back the previous
+    # primal solution only.
+    backend.clearSolver()
+    if solution is not None:
         backend.setSolution(solution)
     return backend.run()
 
@@ -129,11 +132,12 @@ class HiGHSSolver(DirectSolver):
     """HiGHS (its QP solver: a primal active-set method), one persistent ``Highs`` per (m, n).
 
     Settings:
-        warm_start: ``True`` (default): the previous optimal solution of the same size is
-            handed to HiGHS (``setSolution``) and its basis kept.  ``False``: ``clearSolver``
-            before every run (no basis, no solution carried).  Measured with HiGHS 1.16: its
-            QP solver takes the same iterations either way (7 on the test QPs, even re-running
-            an unchanged solved model), so the hot start changes neither answer nor cost.
+        warm_start: ``False`` (default): ``clearSolver`` before every run (no basis, no
+            solution carried).  ``True``: the previous optimal solution of the same size is
+            handed to HiGHS with ``setSolution``.  Measured with HiGHS 1.16 on the 8000
+            recorded control-loop QPs of ``studies/solver_comparison.py``: with it HiGHS stops
+            at non-optimal points (status not optimal) on 72–86 % of them, while it buys no
+            iterations (7 either way on the test QPs), so it is off by default.
         time_limit: HiGHS's time limit [s], :data:`~rr_toolkit.solvers.osqp_.TIME_LIMIT_S` by
             default; ``output_flag`` is ``False`` by default (no output on stdout).
         Any other setting is a HiGHS option (``primal_feasibility_tolerance``, ...), checked
@@ -154,7 +158,7 @@ class HiGHSSolver(DirectSolver):
     description = "HiGHS QP (active set), persistent Highs object per size, hot-started"
     requires = ("highspy",)
     install = "pip install highspy"
-    defaults = {"warm_start": True, "time_limit": TIME_LIMIT_S, "output_flag": False}
+    defaults = {"warm_start": False, "time_limit": TIME_LIMIT_S, "output_flag": False}
 
     def validate(self) -> None:
         """Every setting is a HiGHS option of the right type (tried on a ``Highs`` object)."""
