@@ -23,9 +23,17 @@ from . import __version__
 from ._validation import parse_float_list
 from .errors import InvalidInputError, RRToolkitError
 from .outputs import atomic_path, check_output_file
-from .robot import load_robot, robot_names
+from .robot import Robot, load_robot, load_robot_spec, robot_names
 
-__all__ = ["EXIT_CODES", "build_parser", "main", "parse_setting", "verb"]
+__all__ = [
+    "EXIT_CODES",
+    "add_robot_arguments",
+    "build_parser",
+    "main",
+    "parse_setting",
+    "robot_from_args",
+    "verb",
+]
 
 #: Exit code -> meaning (the same table is in ``rr-toolkit --help`` and the README).
 EXIT_CODES: dict[int, str] = {
@@ -85,6 +93,52 @@ def _listing(
     p.set_defaults(handler=handler)
 
 
+# ------------------------------------------------------------------------- robot arguments
+def add_robot_arguments(p: argparse.ArgumentParser, required: bool = False) -> None:
+    """Add ``--robot NAME|FILE.urdf`` (positional if ``required``), ``--frame``, ``--lock-joint``.
+
+    A registered robot by name, or any URDF by path with its end-effector frame.
+    """
+    robot_help = f"robot name ({', '.join(robot_names())}) or a URDF file (then --frame is needed)"
+    if required:
+        p.add_argument("robot", help=robot_help)
+    else:
+        p.add_argument("--robot", help=f"{robot_help}; default: the scenario's")
+    p.add_argument("--frame", help="end-effector frame of a URDF given by path")
+    p.add_argument(
+        "--lock-joint",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="hold this joint of a URDF given by path at its neutral value (repeatable)",
+    )
+
+
+def robot_from_args(args: argparse.Namespace) -> str | dict[str, Any] | None:
+    """The robot spec of ``--robot/--frame/--lock-joint``: a name, a URDF table, or ``None``.
+
+    A value ending in ``.urdf`` or naming an existing file is a URDF path (made absolute:
+    it is relative to the current folder); ``--frame`` is required with it and refused
+    without it.
+    """
+    text = args.robot
+    if text is None:
+        if args.frame is not None or args.lock_joint:
+            raise InvalidInputError("--frame and --lock-joint need --robot FILE.urdf")
+        return None
+    if text.lower().endswith(".urdf") or os.path.isfile(text):
+        if args.frame is None:
+            raise InvalidInputError(
+                f"--robot {text} is a URDF file: name its end-effector frame with --frame"
+            )
+        return {"urdf": os.path.abspath(text), "frame": args.frame, "lock_joints": args.lock_joint}
+    if args.frame is not None or args.lock_joint:
+        raise InvalidInputError(
+            f"--frame and --lock-joint apply to a URDF given by path, not to robot {text!r}"
+        )
+    return text
+
+
 # ------------------------------------------------------------------------------------ robots
 @verb
 def _robots(sub: argparse._SubParsersAction) -> None:
@@ -119,7 +173,7 @@ def _kinematics(sub: argparse._SubParsersAction) -> None:
         "[m], position Jacobian J [m/rad] in the base frame, and with --u the kinematic "
         "regressor Y(theta, u) (J(theta, a) u = Y(theta, u) a).",
     )
-    p.add_argument("robot", help=f"robot name: {', '.join(robot_names())}")
+    add_robot_arguments(p, required=True)
     p.add_argument("--theta", required=True, help="joint angles [rad], comma-separated")
     p.add_argument(
         "--params",
@@ -132,7 +186,8 @@ def _kinematics(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_kinematics(args: argparse.Namespace) -> int:
-    robot = load_robot(args.robot)
+    spec = robot_from_args(args)
+    robot: Robot = load_robot_spec(spec if spec is not None else args.robot)
     theta = robot.check_theta(parse_float_list(args.theta, "--theta"))
     if _is_set_name(args.params):
         params = robot.parameter_set(args.params)
@@ -250,6 +305,18 @@ def _speed_limit(text: str) -> float | None:
         ) from None
 
 
+def _alpha(text: str | None) -> float | str | None:
+    """``--alpha``: a number [1/s], ``off`` or ``auto`` (``None``: the scenario's)."""
+    if text is None or text.strip().lower() in ("off", "auto"):
+        return None if text is None else text.strip().lower()
+    try:
+        return float(text)  # a non-positive value: the Scenario's check says so
+    except ValueError:
+        raise InvalidInputError(
+            f"--alpha takes a number [1/s], 'off' or 'auto', got {text!r}"
+        ) from None
+
+
 @verb
 def _simulate(sub: argparse._SubParsersAction) -> None:
     from .scenarios import scenario_names
@@ -274,7 +341,21 @@ def _simulate(sub: argparse._SubParsersAction) -> None:
         default="regulation",
         help=f"built-in ({', '.join(scenario_names())}) or a TOML file; default regulation",
     )
-    p.add_argument("--robot", help="robot name (default: the scenario's, jaco2)")
+    add_robot_arguments(p)
+    p.add_argument(
+        "--task",
+        help="position (m = 3, default) or pose: position and orientation (m = 6, n >= 6)",
+    )
+    p.add_argument("--k-o", type=float, help="orientation gain k_o [1/s] of the pose task")
+    p.add_argument(
+        "--perturb",
+        type=float,
+        metavar="SIGMA",
+        help="std [m] of the seeded perturbation of the plant's joint placements (default "
+        "0.01 on robots whose true parameters equal the nominal ones, i.e. all but jaco2; "
+        "0 for none)",
+    )
+    p.add_argument("--perturb-seed", type=int, help="seed of that perturbation (default 0)")
     p.add_argument("--solver", default="rnn", help="solver name (rr-toolkit solvers); default rnn")
     p.add_argument(
         "--setting",
@@ -295,7 +376,11 @@ def _simulate(sub: argparse._SubParsersAction) -> None:
         help="speed box: +-VALUE [rad/s], or 'urdf' for the robot's URDF limits (default 2, "
         "the chapter's)",
     )
-    p.add_argument("--alpha", type=float, help="angle-limit gain alpha [1/s] (default: off)")
+    p.add_argument(
+        "--alpha",
+        help="angle-limit gain alpha [1/s] of (2.10c), 'off', or 'auto' (default: 10 on robots "
+        "whose URDF has angle limits, off on the others)",
+    )
     p.add_argument(
         "--fallback",
         help="fallback policy for unsolved cycles: least_squares (default), box_least_squares, "
@@ -339,14 +424,18 @@ def _scenario_from_args(args: argparse.Namespace) -> Any:
     from .scenarios import load_scenario
 
     scenario = load_scenario(args.scenario).with_overrides(
-        robot=args.robot,
+        robot=robot_from_args(args),
+        task=args.task,
+        k_o=args.k_o,
+        perturb_sigma_m=args.perturb,
+        perturb_seed=args.perturb_seed,
         dt_s=args.dt,
         duration_s=args.duration,
         epsilon_s=args.epsilon,
         k=args.k,
         rho=args.rho,
         gamma=args.gamma,
-        alpha=args.alpha,
+        alpha=_alpha(args.alpha),
         fallback=args.fallback,
         a_hat0=_parameter_spec(args.a_hat0, "--a-hat0"),
         plant_params=_parameter_spec(args.plant_params, "--plant-params"),

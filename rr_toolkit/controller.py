@@ -3,6 +3,8 @@
 One :meth:`Controller.step` maps ``(θ, measured x, x_d, ẋ_d)`` to the joint-velocity command u:
 
 1. position loop (2.6), or its finite-time variant: ``b₀ = ẋ_d + k |e|^ρ sgn(e)``, e = x_d − x;
+   for the ``pose`` task (m = 6, SPEC §5) also the orientation rows ``ω_d + k_o e_o`` with
+   ``e_o = log₃(R_d Rᵀ)`` and Ĵ the 6×n world-aligned frame Jacobian [J_v; J_ω];
 2. Ω of (2.10c) from the speed limits and, optionally, the angle limits with gain α;
 3. the QP (2.10) with ``Ĵ = J(θ, â)`` from the controller's own estimated Pinocchio model, solved
    by the solver (the RNN in *track* use integrates (2.12a,b) over the period from its carried
@@ -10,7 +12,9 @@ One :meth:`Controller.step` maps ``(θ, measured x, x_d, ẋ_d)`` to the joint-v
 4. if a discrete solver does not return a usable solution (infeasible, iteration cap, error, or
    non-finite u), the **fallback policy** replaces u — one policy for every discrete solver,
    configurable, counted (SPEC §1);
-5. adaptation (2.9): ``â ← â − dt Γ Y(θ, u)ᵀ e`` (explicit Euler over the period, u held).
+5. adaptation (2.9): ``â ← â − dt Γ Y(θ, u)ᵀ e`` (explicit Euler over the period, u held),
+   on the position error alone for both tasks: the angular rows of Y are zero (the uncertain
+   translations do not enter J_ω), so ``Y_vᵀ e_p`` is the whole of ``[Y_v; 0]ᵀ [e_p; e_o]``.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+import pinocchio as pin
 
 from ._validation import as_vector
 from .errors import InvalidInputError, UnknownNameError
@@ -35,10 +40,15 @@ __all__ = [
     "FALLBACK_POLICIES",
     "OMEGA_POLICIES",
     "USABLE",
+    "orientation_error",
     "Controller",
     "ControllerConfig",
     "StepOutput",
+    "TASK_DIMENSIONS",
 ]
+
+#: Task name -> its dimension m: ``position`` (the chapter's) and ``pose`` (SPEC §5).
+TASK_DIMENSIONS = {"position": 3, "pose": 6}
 
 #: Statuses whose u the controller applies (after the Ω policy).
 USABLE = (Status.OPTIMAL, Status.INACCURATE)
@@ -135,6 +145,8 @@ class ControllerConfig:
             ``clip`` (default: project it onto Ω and count the cycle and the amount) or
             ``fallback`` (treat it as unusable).  The plant never receives u outside Ω.
         dt_s: control period [s].
+        task: ``position`` (m = 3) or ``pose`` (m = 6: position and orientation, SPEC §5).
+        k_o: orientation-loop gain [1/s] of the pose task (``ω_d + k_o e_o``).
     """
 
     k: float = 8.0
@@ -147,9 +159,13 @@ class ControllerConfig:
     fallback_for_baselines: bool = False
     outside_omega: str = "clip"
     dt_s: float = 1e-3
+    task: str = "position"
+    k_o: float = 8.0
 
     def __post_init__(self) -> None:
-        for name in ("k", "rho", "dt_s"):
+        if self.task not in TASK_DIMENSIONS:
+            raise UnknownNameError("task", str(self.task), TASK_DIMENSIONS)
+        for name in ("k", "rho", "dt_s", "k_o"):
             value = getattr(self, name)
             number = isinstance(value, (int, float)) and not isinstance(value, bool)
             if not (number and math.isfinite(value) and value > 0):
@@ -168,6 +184,11 @@ class ControllerConfig:
             raise InvalidInputError(f"speed_limit_rad_s must be > 0, got {self.speed_limit_rad_s}")
         if self.alpha is not None and not self.alpha > 0:
             raise InvalidInputError(f"alpha must be > 0 [1/s], got {self.alpha}")
+
+
+def orientation_error(rotation: np.ndarray, rotation_d: np.ndarray) -> np.ndarray:
+    """``e_o = log₃(R_d Rᵀ)`` [rad]: the world rotation vector taking R to R_d (SPEC §5)."""
+    return np.asarray(pin.log3(rotation_d @ rotation.T))
 
 
 @dataclass
@@ -254,14 +275,36 @@ class Controller:
         self.solver.reset()
         self._reset_counts()
 
-    def build_qp(self, theta: np.ndarray, e: np.ndarray, xd_dot: np.ndarray) -> VelocityQP:
-        """The QP (2.10) of this period: b₀ from (2.6), Ĵ from the estimate, Ω from (2.10c)."""
+    @property
+    def m(self) -> int:
+        """Task dimension: 3 for ``position``, 6 for ``pose``."""
+        return TASK_DIMENSIONS[self.config.task]
+
+    def build_qp(
+        self,
+        theta: np.ndarray,
+        e: np.ndarray,
+        xd_dot: np.ndarray,
+        e_o: np.ndarray | None = None,
+        omega_d: np.ndarray | None = None,
+    ) -> VelocityQP:
+        """The QP (2.10) of this period: b₀ from (2.6), Ĵ from the estimate, Ω from (2.10c).
+
+        For the pose task ``e_o`` [rad] and ``omega_d`` [rad/s] give the orientation rows
+        ``ω_d + k_o e_o`` of b₀ and Ĵ is the (6, n) frame Jacobian.
+        """
         cfg = self.config
         if cfg.rho == 1.0:
             b0 = xd_dot + cfg.k * e
         else:
             b0 = xd_dot + cfg.k * np.abs(e) ** cfg.rho * np.sign(e)
-        J_hat = self.estimate.jacobian(theta)  # a fresh array from Pinocchio each call
+        if cfg.task == "pose":
+            if e_o is None or omega_d is None:
+                raise InvalidInputError("the pose task needs the orientation error and ω_d")
+            b0 = np.concatenate([b0, omega_d + cfg.k_o * e_o])
+            J_hat = self.estimate.pose_and_jacobian(theta)[2]  # fresh from Pinocchio each call
+        else:
+            J_hat = self.estimate.jacobian(theta)  # a fresh array from Pinocchio each call
         if self._fixed_box is not None:
             lb, ub = self._fixed_box
         else:
@@ -269,12 +312,25 @@ class Controller:
         return VelocityQP.trusted(J_hat, b0, lb, ub)
 
     def step(
-        self, theta: np.ndarray, x: np.ndarray, x_d: np.ndarray, xd_dot: np.ndarray
+        self,
+        theta: np.ndarray,
+        x: np.ndarray,
+        x_d: np.ndarray,
+        xd_dot: np.ndarray,
+        orientation: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     ) -> StepOutput:
-        """One control period; returns the command and what went into it."""
+        """One control period; returns the command and what went into it.
+
+        ``orientation = (R, R_d, ω_d)`` (measured and desired rotation, desired world angular
+        velocity [rad/s]) is needed by the pose task and ignored by the position task.
+        """
         start = time.perf_counter()
         e = x_d - x
-        qp = self.build_qp(theta, e, xd_dot)
+        e_o = omega_d = None
+        if orientation is not None and self.config.task == "pose":
+            rotation, rotation_d, omega_d = orientation
+            e_o = orientation_error(rotation, rotation_d)
+        qp = self.build_qp(theta, e, xd_dot, e_o, omega_d)
         result = self._solve(qp)
         u, fallback, clip = self._command(qp, result)
         if self.config.adapt:

@@ -253,7 +253,9 @@ def add_export_parser(sub: argparse._SubParsersAction) -> None:
         help=f"built-in scenario ({', '.join(scenario_names())}) or a TOML file; repeatable; "
         "default regulation",
     )
-    p.add_argument("--robot", help="robot name for every scenario (default: each scenario's)")
+    from .cli import add_robot_arguments
+
+    add_robot_arguments(p)
     p.add_argument(
         "--every",
         type=int,
@@ -268,6 +270,7 @@ def add_export_parser(sub: argparse._SubParsersAction) -> None:
 
 def run_export(args: argparse.Namespace) -> int:
     """The ``export-qps`` handler: every argument and the output folder checked before any run."""
+    from .cli import robot_from_args
     from .progress import terminal_progress
     from .scenarios import load_scenario
 
@@ -276,7 +279,9 @@ def run_export(args: argparse.Namespace) -> int:
     check_export_folder(args.out, what="--out")
     scenarios = []
     for spec in args.scenario or ["regulation"]:
-        scenario = load_scenario(spec).with_overrides(robot=args.robot, duration_s=args.duration)
+        scenario = load_scenario(spec).with_overrides(
+            robot=robot_from_args(args), duration_s=args.duration
+        )
         scenario.check()
         scenarios.append(scenario)
     records: list[RecordedQP] = []

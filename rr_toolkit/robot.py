@@ -28,6 +28,7 @@ import xml.etree.ElementTree as ElementTree
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import pinocchio as pin
@@ -44,8 +45,12 @@ __all__ = [
     "ParameterSpec",
     "Robot",
     "RobotDefinition",
+    "ROBOT_TABLE_KEYS",
+    "check_robot_spec",
     "load_robot",
+    "load_robot_spec",
     "robot_definition",
+    "robot_label",
     "robot_names",
 ]
 
@@ -132,6 +137,64 @@ def robot_definition(name: str) -> RobotDefinition:
 def load_robot(name: str) -> Robot:
     """Load robot ``name`` (see :func:`robot_names`) with its true parameters."""
     return Robot.from_definition(robot_definition(name))
+
+
+#: Keys of a robot given as a table (TOML ``robot = { urdf = "...", frame = "..." }``).
+ROBOT_TABLE_KEYS = {
+    "urdf": "path of the URDF file (in TOML: relative to the scenario file)",
+    "frame": "end-effector frame name",
+    "lock_joints": "joints held fixed at their neutral value (list of names; default none)",
+}
+
+
+def check_robot_spec(value: object, name: str = "robot") -> str | dict[str, object]:
+    """A robot given by name (a string) or as a table ``{urdf, frame, lock_joints}``, checked.
+
+    The table is checked for its keys and their types only; the file is read by
+    :func:`load_robot_spec`.  Returns the name, or a new dict with ``lock_joints`` a list.
+    """
+    if isinstance(value, str) and value:
+        return value
+    if not isinstance(value, Mapping):
+        raise InvalidInputError(
+            f"{name} must be a robot name or a table {{urdf = ..., frame = ...}}, got {value!r}"
+        )
+    for key in value:
+        if key not in ROBOT_TABLE_KEYS:
+            raise UnknownNameError(f"key of {name}", str(key), ROBOT_TABLE_KEYS)
+    for key in ("urdf", "frame"):
+        if not isinstance(value.get(key), str) or not value[key]:
+            raise InvalidInputError(
+                f"{name}.{key} must be a non-empty string, got {value.get(key)!r}"
+            )
+    locked = value.get("lock_joints", [])
+    if (
+        isinstance(locked, str)
+        or not isinstance(locked, (list, tuple))
+        or not all(isinstance(j, str) and j for j in locked)
+    ):
+        raise InvalidInputError(f"{name}.lock_joints must be a list of joint names, got {locked!r}")
+    return {"urdf": value["urdf"], "frame": value["frame"], "lock_joints": list(locked)}
+
+
+def load_robot_spec(spec: str | Mapping[str, object]) -> Robot:
+    """The robot a scenario's ``robot`` value names: a registered name or a URDF table.
+
+    A table ``{urdf, frame, lock_joints}`` is read by :meth:`Robot.from_urdf` (its
+    parameters: every joint-placement translation plus the frame's offset).
+    """
+    checked = check_robot_spec(spec)
+    if isinstance(checked, str):
+        return load_robot(checked)
+    locked = cast("list[str]", checked["lock_joints"])
+    return Robot.from_urdf(str(checked["urdf"]), str(checked["frame"]), locked_joints=tuple(locked))
+
+
+def robot_label(spec: str | Mapping[str, object]) -> str:
+    """A short name for a robot spec: the name, or the URDF file's stem for a table."""
+    if isinstance(spec, str):
+        return spec
+    return Path(str(spec.get("urdf", "robot"))).stem
 
 
 def _read_urdf(path: Path, locked_joints: tuple[str, ...]) -> pin.Model:
@@ -280,6 +343,24 @@ class KinematicModel:
         jac = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
         return x, jac
 
+    def pose_and_jacobian(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(x, R, J)``: position [m], rotation (3, 3) and (6, n) frame Jacobian, one pass.
+
+        J is Pinocchio's ``LOCAL_WORLD_ALIGNED`` frame Jacobian: rows 0-2 the linear velocity
+        of the frame's origin J_v [m/rad], rows 3-5 its angular velocity J_ω [rad/rad], both
+        in world axes.
+        """
+        model, data, fid = self._model, self._data, self._frame_id
+        pin.computeJointJacobians(model, data, self._angles(theta))
+        placement = pin.updateFramePlacement(model, data, fid)
+        jac = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+        return placement.translation.copy(), placement.rotation.copy(), jac
+
+    def rotation(self, theta: np.ndarray) -> np.ndarray:
+        """End-effector orientation R(θ) (3, 3) in the base frame (unchecked θ)."""
+        pin.forwardKinematics(self._model, self._data, self._angles(theta))
+        return pin.updateFramePlacement(self._model, self._data, self._frame_id).rotation.copy()
+
     def jacobian(self, theta: np.ndarray) -> np.ndarray:
         """(3, n) position Jacobian [m/rad] in the base frame (unchecked θ; a fresh array).
 
@@ -398,9 +479,9 @@ class _Regressor:
         )
         return self._data.dJ
 
-    def __call__(self, theta: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """Y(θ, u), shape (3, l) (a new array)."""
-        return self._dJ(theta, u)[:3, self._param_v]
+    def __call__(self, theta: np.ndarray, u: np.ndarray, rows: int = 3) -> np.ndarray:
+        """Y(θ, u), shape (rows, l) (a new array); ``rows = 6`` adds the angular rows."""
+        return self._dJ(theta, u)[:rows, self._param_v]
 
     def transpose_times(self, theta: np.ndarray, u: np.ndarray, e: np.ndarray) -> np.ndarray:
         """``Y(θ, u)ᵀ e``, shape (l,), without forming Y: what the adaptation law (2.9) needs."""
@@ -517,10 +598,20 @@ class Robot:
         """Build from any URDF; parameters: every joint-placement translation + frame offset."""
         path = Path(path)
         model = _read_urdf(path, locked_joints)
-        theta0 = pin.neutral(model)[: model.nv] if default_theta is None else default_theta
-        if default_theta is None and model.nq != model.nv:
-            theta0 = np.zeros(model.nv)
-        return cls(name or path.stem, model, frame, np.asarray(theta0, dtype=float))
+        frames = [f.name for f in model.frames]
+        if frame not in frames:
+            raise UnknownNameError("frame", frame, frames, hint=f"(in {path})")
+        if model.frames[model.getFrameId(frame)].parentJoint == 0:
+            raise InvalidInputError(
+                f"frame {frame!r} of {path} is fixed to the base: there is no joint between the "
+                "base and it to control (name a frame on the arm)"
+            )
+        if default_theta is None:  # zero, moved inside the angle limits where zero is outside
+            robot = cls(name or path.stem, model, frame, np.zeros(model.nv))
+            limits = robot.joint_limits
+            robot.default_theta = np.clip(np.zeros(robot.n), limits.lower, limits.upper)
+            return robot
+        return cls(name or path.stem, model, frame, np.asarray(default_theta, dtype=float))
 
     def _read_parameters(self, model: pin.Model) -> np.ndarray:
         values = []
@@ -619,6 +710,29 @@ class Robot:
     def regressor(self, theta: object, u: object) -> np.ndarray:
         """Kinematic regressor Y(θ, u), shape (3, l): ``J(θ, a) u == Y(θ, u) a`` for all a (2.3)."""
         return self._regressor(self.check_theta(theta), self.check_velocity(u))
+
+    def pose_regressor(self, theta: object, u: object) -> np.ndarray:
+        """The 6-row regressor [Y_v; Y_ω] of the pose task, shape (6, l).
+
+        ``[J_v; J_ω](θ, a) u`` is affine in the translation parameters a with these rows; the
+        angular rows are zero: a frame's angular velocity depends on the joint axes (the
+        placements' rotations) only, never on their translations (SPEC §5).
+        """
+        return self._regressor(self.check_theta(theta), self.check_velocity(u), rows=6)
+
+    def rotation(self, theta: object, params: np.ndarray | None = None) -> np.ndarray:
+        """End-effector orientation R(θ) (3, 3) in the base frame (default a: true values)."""
+        return self._with(params).rotation(self.check_theta(theta))
+
+    def frame_jacobian(self, theta: object, params: np.ndarray | None = None) -> np.ndarray:
+        """(6, n) frame Jacobian [J_v; J_ω] in world-aligned axes (default a: true values)."""
+        return self._with(params).pose_and_jacobian(self.check_theta(theta))[2].copy()
+
+    @property
+    def has_position_limits(self) -> bool:
+        """Whether the URDF gives a finite angle limit for at least one joint."""
+        limits = self.joint_limits
+        return bool(np.isfinite(limits.lower).any() or np.isfinite(limits.upper).any())
 
     def regressor_transpose_times(
         self, theta: np.ndarray, u: np.ndarray, e: np.ndarray

@@ -34,11 +34,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from ._validation import check_bool, check_int, check_number, check_numbers, check_str
 from .controller import FALLBACK_POLICIES, Controller, ControllerConfig
 from .errors import InvalidInputError, RRToolkitError, UnknownNameError
-from .robot import Robot, load_robot
+from .robot import Robot, check_robot_spec, load_robot_spec, robot_label
 from .simulator import (
     THETA_LIMIT_RAD,
     SimulationConfig,
@@ -48,7 +49,14 @@ from .simulator import (
     simulate,
 )
 from .solver import get_solver, solver_class
-from .trajectories import Trajectory, build_trajectory, check_trajectory_table, resolve_paths
+from .trajectories import (
+    OrientationPath,
+    PoseTrajectory,
+    Trajectory,
+    build_trajectory,
+    check_trajectory_table,
+    resolve_paths,
+)
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -57,7 +65,10 @@ else:  # pragma: no cover - Python 3.10
 
 __all__ = [
     "BUILTIN_SCENARIOS",
+    "DEFAULT_ALPHA_PER_S",
+    "DEFAULT_PERTURB_SIGMA_M",
     "MAX_DT_S",
+    "TASKS",
     "SCENARIO_KEYS",
     "Scenario",
     "load_scenario",
@@ -69,10 +80,22 @@ __all__ = [
 _CONTROLLER = ControllerConfig()
 _SIMULATION = SimulationConfig()
 
+#: σ [m] of the seeded perturbation of the plant's joint placements on robots whose true
+#: parameters equal their nominal ones (every robot but jaco2, whose chapter set differs from
+#: a⁰ already): without it such a robot would have no kinematic uncertainty at all.
+DEFAULT_PERTURB_SIGMA_M = 0.01
+
+#: Angle-limit gain α [1/s] of (2.10c) used by default on robots whose URDF has position
+#: limits: a joint approaches its limit no faster than α (θ_max − θ), time constant 0.1 s.
+DEFAULT_ALPHA_PER_S = 10.0
+
+#: The tasks a scenario can name: ``position`` (m = 3) and ``pose`` (m = 6).
+TASKS = ("position", "pose")
+
 
 def _shared(config_type: type, source: Any, **extra: Any) -> Any:
     """``config_type`` built from the fields ``source`` has under the same names."""
-    names = {f.name for f in dataclasses.fields(config_type)}
+    names = {f.name for f in dataclasses.fields(config_type)} - set(extra)
     values = {name: getattr(source, name) for name in names if hasattr(source, name)}
     return config_type(**values, **extra)
 
@@ -89,7 +112,13 @@ class Scenario:
 
     Attributes:
         name: label used in file names and tables.
-        robot: robot name (:func:`rr_toolkit.robot_names`).
+        robot: robot name (:func:`rr_toolkit.robot_names`) or a table ``{urdf, frame,
+            lock_joints}`` (:func:`rr_toolkit.robot.load_robot_spec`; in a TOML file the
+            path is relative to the file).
+        task: ``position`` (m = 3, the chapter's) or ``pose`` (m = 6: position and orientation,
+            SPEC §5); ``k_o`` is the orientation gain [1/s], ``orientation_rpy_rad`` the desired
+            orientation at t = 0 (``None``: the orientation at θ(0)), ``angular_velocity_rad_s``
+            a constant world angular velocity of the desired orientation (default: fixed).
         trajectory: ``{"kind": ..., key: value...}``: a kind registered in
             :mod:`rr_toolkit.trajectories` with its keys (``rr-toolkit trajectories`` lists
             them).
@@ -97,7 +126,11 @@ class Scenario:
         a_hat0: â(0): a parameter-set name (``nominal``, ``true``, ``firmware``...) or values [m].
         plant_params: the plant's true parameters: a set name or values [m].
         perturb_sigma_m, perturb_seed: if sigma > 0, the plant's parameters are drawn around the
-            URDF values (:meth:`Robot.perturbed`), overriding ``plant_params``.
+            URDF values (:meth:`Robot.perturbed`), overriding ``plant_params``.  ``None`` (the
+            default): :data:`DEFAULT_PERTURB_SIGMA_M` on robots whose true parameters equal
+            their nominal ones when ``plant_params`` is ``"true"``, else 0.
+        alpha: angle-limit gain [1/s] of (2.10c), ``"off"`` (speed box only), or ``"auto"``
+            (the default: :data:`DEFAULT_ALPHA_PER_S` on robots whose URDF has angle limits).
         k, rho, gamma, adapt, speed_limit_rad_s, alpha, fallback, dt_s: controller settings
             (:class:`~rr_toolkit.controller.ControllerConfig`).
         epsilon_s: the RNN's ε [s] (used by continuous solvers only); default: the RNN
@@ -109,14 +142,18 @@ class Scenario:
     """
 
     name: str = "custom"
-    robot: str = "jaco2"
+    robot: str | dict[str, Any] = "jaco2"
+    task: str = "position"
+    k_o: float = _CONTROLLER.k_o
+    orientation_rpy_rad: list[float] | None = None
+    angular_velocity_rad_s: list[float] | None = None
     trajectory: dict[str, Any] = field(
         default_factory=lambda: {"kind": "fixed", "point": [0.3, 0.4, 0.4]}
     )
     theta0_rad: list[float] | None = None
     a_hat0: str | list[float] = "nominal"
     plant_params: str | list[float] = "true"
-    perturb_sigma_m: float = 0.0
+    perturb_sigma_m: float | None = None
     perturb_seed: int = 0
     # Controller and simulation settings: their defaults are ControllerConfig's and
     # SimulationConfig's own, read from there so the two cannot drift apart.
@@ -125,7 +162,7 @@ class Scenario:
     gamma: float | list[float] = _CONTROLLER.gamma
     adapt: bool = _CONTROLLER.adapt
     speed_limit_rad_s: float | None = _CONTROLLER.speed_limit_rad_s
-    alpha: float | None = _CONTROLLER.alpha
+    alpha: float | str = "auto"
     fallback: str = _CONTROLLER.fallback
     dt_s: float = _CONTROLLER.dt_s
     epsilon_s: float = field(default_factory=_rnn_epsilon_s)
@@ -147,11 +184,35 @@ class Scenario:
                 raise UnknownNameError("scenario key", key, SCENARIO_KEYS)
         return dataclasses.replace(self, **{k: v for k, v in values.items() if v is not None})
 
+    @property
+    def robot_name(self) -> str:
+        """The robot's short name: its registered name, or the URDF file's stem."""
+        return robot_label(self.robot)
+
+    def perturbation_sigma_m(self, robot: Robot) -> float:
+        """σ [m] of the plant's perturbation for ``robot`` (:attr:`perturb_sigma_m` resolved)."""
+        if self.perturb_sigma_m is not None:
+            return self.perturb_sigma_m
+        no_uncertainty = np.array_equal(robot.true_parameters, robot.nominal_parameters)
+        return DEFAULT_PERTURB_SIGMA_M if no_uncertainty and self.plant_params == "true" else 0.0
+
+    def alpha_per_s(self, robot: Robot | None) -> float | None:
+        """α [1/s] for ``robot`` (:attr:`alpha` resolved); ``None`` = no angle-limit term.
+
+        ``robot`` is needed only when :attr:`alpha` is ``"auto"``.
+        """
+        if self.alpha == "auto":
+            if robot is None:
+                raise InvalidInputError("alpha = 'auto' needs the robot to resolve it")
+            return DEFAULT_ALPHA_PER_S if robot.has_position_limits else None
+        return None if self.alpha == "off" else float(self.alpha)
+
     def build_robot(self) -> Robot:
         """The plant robot (true parameters as configured)."""
-        robot = load_robot(self.robot)
-        if self.perturb_sigma_m > 0:
-            return robot.perturbed(self.perturb_sigma_m, self.perturb_seed)
+        robot = load_robot_spec(self.robot)
+        sigma = self.perturbation_sigma_m(robot)
+        if sigma > 0:
+            return robot.perturbed(sigma, self.perturb_seed)
         if self.plant_params != "true":
             return robot.with_true_parameters(
                 self.parameter_values(robot, self.plant_params, "plant_params")
@@ -237,15 +298,40 @@ class Scenario:
                 f"got {len(self.gamma)} values"
             )
         self.build_trajectory()
+        if self.task == "pose" and robot.n < 6:
+            raise InvalidInputError(
+                f"task 'pose' needs n >= 6 joints (m = 6); {robot.name} has n = {robot.n}"
+            )
         return robot
 
     def build_trajectory(self) -> Trajectory:
         """The desired path from the ``trajectory`` table (:func:`build_trajectory`)."""
         return build_trajectory(self.trajectory, f"scenario {self.name!r}: trajectory")
 
-    def controller_config(self) -> ControllerConfig:
-        """The controller settings of this scenario."""
-        return _shared(ControllerConfig, self)
+    def build_task_trajectory(self, robot: Robot, theta0: np.ndarray) -> Trajectory:
+        """The trajectory the task follows: the position path, plus for ``pose`` its rotation.
+
+        For ``pose`` the desired orientation starts at :attr:`orientation_rpy_rad` (default: the
+        plant's orientation at ``theta0``) and turns at :attr:`angular_velocity_rad_s`.
+        """
+        path = self.build_trajectory()
+        if self.task == "position":
+            return path
+        if self.orientation_rpy_rad is None:
+            start = robot.rotation(theta0)
+        else:
+            start = pin.rpy.rpyToMatrix(np.array(self.orientation_rpy_rad))
+        omega = np.zeros(3) if self.angular_velocity_rad_s is None else self.angular_velocity_rad_s
+        return PoseTrajectory(path, OrientationPath(start, np.asarray(omega, dtype=float)))
+
+    def controller_config(self, robot: Robot | None = None) -> ControllerConfig:
+        """The controller settings of this scenario (``alpha`` resolved for ``robot``).
+
+        ``robot`` defaults to :meth:`build_robot`'s (built only when ``alpha`` is ``auto``).
+        """
+        if robot is None and self.alpha == "auto":
+            robot = self.build_robot()
+        return _shared(ControllerConfig, self, alpha=self.alpha_per_s(robot))
 
     def simulation_config(self, record_accuracy: bool = False) -> SimulationConfig:
         """The simulation settings of this scenario."""
@@ -315,6 +401,28 @@ def _speed_limit(value: Any, name: str) -> float | None:
     return _positive(value, name)
 
 
+def _task(value: Any, name: str) -> str:
+    if not isinstance(value, str) or value not in TASKS:
+        raise UnknownNameError(name, str(value), TASKS)
+    return value
+
+
+def _vector3(value: Any, name: str) -> list[float]:
+    return check_numbers(value, name, 3)
+
+
+def _alpha(value: Any, name: str) -> float | str:
+    if value is None:
+        return "off"
+    if isinstance(value, str):
+        if value.lower() in ("auto", "off"):
+            return value.lower()
+        raise InvalidInputError(
+            f"{name} must be a number > 0 [1/s], 'off' or 'auto', got {value!r}"
+        )
+    return _positive(value, name)
+
+
 def _fallback(value: Any, name: str) -> str:
     if not isinstance(value, str) or value not in FALLBACK_POLICIES:
         raise UnknownNameError(name, str(value), FALLBACK_POLICIES)
@@ -332,19 +440,35 @@ def _table(value: Any, name: str) -> dict[str, Any]:
 #: naming the key (load_scenario adds the file).
 SCENARIO_KEYS: dict[str, tuple[Any, str]] = {
     "name": (check_str, "label used in file names and tables"),
-    "robot": (check_str, "robot name (rr-toolkit robots)"),
+    "robot": (
+        check_robot_spec,
+        "robot name (rr-toolkit robots) or a table {urdf, frame, lock_joints}",
+    ),
+    "task": (_task, "position (m = 3) or pose (m = 6)"),
+    "k_o": (_positive, "orientation gain k_o [1/s] of the pose task"),
+    "orientation_rpy_rad": (
+        _optional(_vector3),
+        "desired orientation at t = 0, roll-pitch-yaw [rad] (absent: the orientation at theta0)",
+    ),
+    "angular_velocity_rad_s": (
+        _optional(_vector3),
+        "constant world angular velocity of the desired orientation [rad/s] (absent: fixed)",
+    ),
     "trajectory": (_table, "the desired path: a table with 'kind' and the kind's keys"),
     "theta0_rad": (_optional(_numbers), "initial joint angles [rad], n values"),
     "a_hat0": (_parameter_spec, "initial estimate: a parameter-set name or l values [m]"),
     "plant_params": (_parameter_spec, "plant parameters: a set name or l values [m]"),
-    "perturb_sigma_m": (_non_negative, "draw the plant's parameters around the URDF's [m]"),
+    "perturb_sigma_m": (
+        _optional(_non_negative),
+        "draw the plant's parameters around the URDF's [m] (absent: 0.01 where true = nominal)",
+    ),
     "perturb_seed": (_seed, "seed of that draw (integer >= 0)"),
     "k": (_positive, "position-loop gain k [1/s]"),
     "rho": (_positive, "finite-time exponent rho (1 = (2.6))"),
     "gamma": (_gamma, "adaptation gain: one number > 0 or l of them"),
     "adapt": (check_bool, "run the adaptation law (true/false)"),
     "speed_limit_rad_s": (_speed_limit, "speed box +-value [rad/s] or 'urdf'"),
-    "alpha": (_optional(_positive), "angle-limit gain [1/s] (absent: off)"),
+    "alpha": (_alpha, "angle-limit gain [1/s], 'off', or 'auto' (10 where the URDF has limits)"),
     "fallback": (_fallback, f"fallback policy: {', '.join(FALLBACK_POLICIES)}"),
     "dt_s": (_period, f"control period [s], at most {MAX_DT_S:g}"),
     "epsilon_s": (_positive, "the RNN's time constant epsilon [s]"),
@@ -412,6 +536,9 @@ def _load(key: str, chain: tuple[Path, ...]) -> Scenario:
             base = str(_relative_to(path, base))
         if isinstance(data.get("trajectory"), dict):
             data["trajectory"] = resolve_paths(data["trajectory"], path.parent)
+        if isinstance(data.get("robot"), dict) and isinstance(data["robot"].get("urdf"), str):
+            urdf = _relative_to(path, data["robot"]["urdf"])
+            data["robot"] = {**data["robot"], "urdf": str(urdf)}
         data.setdefault("name", path.stem)
     except RRToolkitError as exc:
         raise _in_file(exc, path) from None
@@ -462,15 +589,15 @@ def run_scenario(
     ``progress`` is called now and then with the cycles done (see :func:`simulate`).
     """
     robot = scenario.check()
-    trajectory = scenario.build_trajectory()
+    theta0 = scenario.initial_theta(robot)
+    trajectory = scenario.build_task_trajectory(robot, theta0)
     qp_solver = make_solver(scenario, solver, settings)
-    controller = Controller(
-        robot, qp_solver, scenario.controller_config(), scenario.initial_estimate(robot)
-    )
+    config = scenario.controller_config(robot)
+    controller = Controller(robot, qp_solver, config, scenario.initial_estimate(robot))
     log = simulate(
         controller,
         trajectory,
-        scenario.initial_theta(robot),
+        theta0,
         scenario.simulation_config(record_accuracy),
         progress,
     )
@@ -479,6 +606,11 @@ def run_scenario(
         solver=solver,
         solver_settings=qp_solver.settings_label(),
         adapt=scenario.adapt,
+        robot=robot.name,
+        task=scenario.task,
+        perturb_sigma_m=scenario.perturbation_sigma_m(load_robot_spec(scenario.robot)),
+        perturb_seed=scenario.perturb_seed,
+        alpha_per_s=config.alpha,
     )
     summary = log.summary()
     summary["true_parameters_m"] = robot.true_parameters.tolist()

@@ -20,14 +20,16 @@ from typing import Any
 import numpy as np
 
 from ._validation import check_int, check_number
-from .controller import Controller
+from .controller import Controller, orientation_error
 from .errors import InvalidInputError
 from .outputs import atomic_output
 from .result import Status
+from .robot import Limits
 from .trajectories import Trajectory
 
 __all__ = [
     "A_HAT_DRIFT_FACTOR",
+    "JOINT_LIMIT_BAND_RAD",
     "MAX_LOG_BYTES",
     "STATUSES",
     "STATUS_CODES",
@@ -36,6 +38,7 @@ __all__ = [
     "SimulationConfig",
     "SimulationLog",
     "cycle_count",
+    "joint_limit_summary",
     "log_bytes",
     "parameter_limit_m",
     "simulate",
@@ -102,11 +105,16 @@ class SimulationLog:
     """Per-cycle arrays (one row per control period), the CSV writer and the summary."""
 
     def __init__(self, cycles: int, n: int, l: int, m: int = 3) -> None:
+        if m not in (3, 6):
+            raise InvalidInputError(f"m must be 3 (position) or 6 (pose), got {m!r}")
         self.n, self.l, self.m = n, l, m
         self.t = np.zeros(cycles)
-        self.x_d = np.zeros((cycles, m))
-        self.x = np.zeros((cycles, m))
-        self.e = np.zeros((cycles, m))
+        # Position rows: x_d, x, e; the pose task (m = 6) adds the orientation error e_o.
+        self.x_d = np.zeros((cycles, 3))
+        self.x = np.zeros((cycles, 3))
+        self.e = np.zeros((cycles, 3))
+        #: Orientation error log₃(R_d Rᵀ) per cycle [rad] (pose task; zero rows otherwise).
+        self.e_o = np.zeros((cycles, 3 if m == 6 else 0))
         self.theta = np.zeros((cycles, n))
         self.u = np.zeros((cycles, n))
         self.lb = np.zeros((cycles, n))
@@ -143,17 +151,21 @@ class SimulationLog:
 
     def _blocks(self) -> list[tuple[list[str], np.ndarray, str]]:
         """(column names, 2-D values, CSV format) of every column group, in CSV order."""
-        axes = "xyz"[: self.m]
+        axes = "xyz"
+        task_rows = [f"{a}_m_s" for a in axes]
+        if self.m == 6:
+            task_rows += [f"w{a}_rad_s" for a in axes]
         joints = range(1, self.n + 1)
         numeric = [
             (["t_s"], self.t[:, None]),
             ([f"xd_{a}_m" for a in axes], self.x_d),
             ([f"x_{a}_m" for a in axes], self.x),
             ([f"e_{a}_m" for a in axes], self.e),
+            ([f"e_o_{a}_rad" for a in axes][: self.e_o.shape[1]], self.e_o),
             ([f"theta_{i}_rad" for i in joints], self.theta),
             ([f"u_{i}_rad_s" for i in joints], self.u),
-            ([f"b0_{a}_m_s" for a in axes], self.b0),
-            ([f"Jhat_u_{a}_m_s" for a in axes], self.J_hat_u),
+            ([f"b0_{r}" for r in task_rows], self.b0),
+            ([f"Jhat_u_{r}" for r in task_rows], self.J_hat_u),
             ([f"a_hat_{i}_m" for i in range(1, self.l + 1)], self.a_hat),
         ]
         blocks = [(names, values, ".9g") for names, values in numeric]
@@ -254,6 +266,7 @@ class SimulationLog:
         """
         norm = self.error_norm()
         last_half = self.t >= self.t[-1] / 2 if self.cycles else np.zeros(0, dtype=bool)
+        orientation = self._orientation_summary(last_half)
         after = self.t >= transient_s
         dt = float(self.t[1] - self.t[0]) if self.cycles > 1 else 0.0
         step_us = self.step_time_s * 1e6
@@ -292,6 +305,20 @@ class SimulationLog:
             "median_solve_time_us": float(np.median(self.solve_time_s) * 1e6)
             if self.cycles
             else None,
+            **orientation,
+        }
+
+    def _orientation_summary(self, last_half: np.ndarray) -> dict[str, Any]:
+        """Orientation-error metrics of a pose run [rad] (empty for a position run)."""
+        if self.m != 6:
+            return {}
+        norm = np.linalg.norm(self.e_o, axis=1)
+        some = bool(last_half.any())
+        return {
+            "orientation_error_rms_last_half_rad": float(np.sqrt(np.mean(norm[last_half] ** 2)))
+            if some
+            else None,
+            "orientation_error_max_last_half_rad": float(norm[last_half].max()) if some else None,
         }
 
 
@@ -368,14 +395,19 @@ def simulate(
     dt = controller.config.dt_s
     theta = robot.check_theta(theta0).copy()
     cycles = cycle_count(cfg.duration_s, dt)
-    need = log_bytes(cycles, robot.n, robot.l, robot.m)
+    need = log_bytes(cycles, robot.n, robot.l, controller.m)
     if need > cfg.max_log_bytes:
         raise InvalidInputError(
             f"a run of {cycles:.3g} cycles ({cfg.duration_s:g} s at dt = {dt:g} s) needs about "
             f"{need / 1024**3:.3g} GiB for its log, over the limit of "
             f"{cfg.max_log_bytes / 1024**3:.3g} GiB: shorten duration_s or raise max_log_bytes"
         )
-    log = SimulationLog(cycles, robot.n, robot.l, robot.m)
+    if controller.m == 6 and not callable(getattr(trajectory, "rotation", None)):
+        raise InvalidInputError(
+            "the pose task needs a trajectory with a rotation(t) -> (R_d, omega_d) method "
+            "(rr_toolkit.trajectories.PoseTrajectory)"
+        )
+    log = SimulationLog(cycles, robot.n, robot.l, controller.m)
     with np.errstate(over="ignore", invalid="ignore"):
         _run(controller, trajectory, theta, cfg, log, progress)
     log.meta["dt_s"] = dt
@@ -392,7 +424,35 @@ def simulate(
         log.clip, np.maximum(log.lb - log.u, log.u - log.ub).max(axis=1, initial=0.0)
     )
     log.equality_residual = np.abs(log.J_hat_u - log.b0).max(axis=1, initial=0.0)
+    log.meta.update(joint_limit_summary(log.theta, robot.joint_limits, dt))
     return log
+
+
+#: A joint within this distance of an angle limit counts as "at the limit" [rad] (0.57°).
+JOINT_LIMIT_BAND_RAD = 0.01
+
+
+def joint_limit_summary(theta: np.ndarray, limits: Limits, dt_s: float) -> dict[str, Any]:
+    """Angle-limit metrics of a run: time at a limit [s], joints there, largest excursion [rad].
+
+    "At the limit" is within :data:`JOINT_LIMIT_BAND_RAD`; the excursion past a limit is 0
+    inside the limits.  Empty when the robot has no angle limits.
+    """
+    lower, upper = limits.lower, limits.upper
+    if not (np.isfinite(lower).any() or np.isfinite(upper).any()):
+        return {}
+    with np.errstate(invalid="ignore"):
+        distance = np.minimum(theta - lower, upper - theta)  # >= 0 inside, < 0 past a limit
+    if distance.size == 0:
+        return {"time_at_joint_limit_s": 0.0, "max_joint_limit_violation_rad": 0.0}
+    at_limit = (distance <= JOINT_LIMIT_BAND_RAD).any(axis=1)
+    return {
+        "time_at_joint_limit_s": float(np.sum(at_limit) * dt_s),
+        "joints_at_limit": [
+            int(j) + 1 for j in np.flatnonzero((distance <= JOINT_LIMIT_BAND_RAD).any(axis=0))
+        ],
+        "max_joint_limit_violation_rad": float(max(0.0, -float(np.min(distance)))),
+    }
 
 
 def _run(
@@ -414,14 +474,19 @@ def _run(
         exact = get_solver("exact")
     codes = STATUS_CODES
     sane = _SaneRange(controller)
+    pose = controller.m == 6
     wall = time.perf_counter()
     for k in range(log.t.shape[0]):
         t = k * dt
         x_d, xd_dot = trajectory(t)
         x_true = plant.position(theta)
         x = x_true + rng.normal(0.0, cfg.noise_std_m, 3) if cfg.noise_std_m else x_true
+        orientation = None
+        if pose:
+            rotation_d, omega_d = trajectory.rotation(t)  # type: ignore[attr-defined]
+            orientation = (plant.rotation(theta), rotation_d, omega_d)
         try:
-            out = controller.step(theta, x, x_d, xd_dot)
+            out = controller.step(theta, x, x_d, xd_dot, orientation)
         except OverflowError:  # a gain so large that a Python float overflows (Gamma = 1e300)
             log.diverged = True
             log.meta["diverged_reason"] = "overflow in the controller step"
@@ -438,6 +503,8 @@ def _run(
         log.x_d[k] = x_d
         log.x[k] = x_true
         log.e[k] = x_d - x_true
+        if orientation is not None:
+            log.e_o[k] = orientation_error(orientation[0], orientation[1])
         log.theta[k] = theta
         log.u[k] = u
         log.lb[k] = qp.lb

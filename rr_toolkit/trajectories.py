@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any, ClassVar, Protocol
 
 import numpy as np
+import pinocchio as pin
 
 from ._validation import as_vector, check_bool, check_number, check_numbers, check_str
 from .errors import InvalidInputError, UnknownNameError
@@ -48,6 +49,8 @@ __all__ = [
     "FixedPoint",
     "FunctionTrajectory",
     "Key",
+    "OrientationPath",
+    "PoseTrajectory",
     "Square",
     "Trajectory",
     "WaypointFile",
@@ -75,6 +78,55 @@ class Trajectory(Protocol):
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Desired position [m] and velocity [m/s] at ``t``."""
         ...
+
+
+@dataclass(frozen=True)
+class OrientationPath:
+    """Desired orientation R_d(t) = exp([ω] t) R₀ turning at a constant world rate ω.
+
+    ``rotation(t) -> (R_d, ω_d)``: the (3, 3) rotation and its world angular velocity ω_d
+    [rad/s] (Ṙ_d = [ω_d]× R_d).  ω = 0 (the default for the built-in paths) holds R₀.
+    """
+
+    start: np.ndarray
+    omega_rad_s: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def __post_init__(self) -> None:
+        start = np.asarray(self.start, dtype=float)
+        if start.shape != (3, 3) or not np.isfinite(start).all():
+            raise InvalidInputError(f"orientation must be a finite 3x3 matrix, got {start!r}")
+        if not np.allclose(start @ start.T, np.eye(3), atol=1e-9) or np.linalg.det(start) < 0:
+            raise InvalidInputError("orientation must be a rotation matrix (orthonormal, det +1)")
+        object.__setattr__(self, "start", start)
+        object.__setattr__(
+            self, "omega_rad_s", as_vector(self.omega_rad_s, 3, "angular velocity [rad/s]")
+        )
+
+    def rotation(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(R_d, ω_d)`` at ``t`` [s]."""
+        if not self.omega_rad_s.any():
+            return self.start, self.omega_rad_s
+        return pin.exp3(self.omega_rad_s * t) @ self.start, self.omega_rad_s
+
+
+@dataclass(frozen=True)
+class PoseTrajectory:
+    """A position path with an orientation path: the desired pose of a ``pose`` task (m = 6).
+
+    Called as a :class:`Trajectory` it gives the position part; :meth:`rotation` the
+    orientation part (:class:`OrientationPath`).
+    """
+
+    path: Trajectory
+    orientation: OrientationPath
+
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Desired position [m] and velocity [m/s] at ``t`` (see :class:`Trajectory`)."""
+        return self.path(t)
+
+    def rotation(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Desired rotation (3, 3) and world angular velocity [rad/s] at ``t``."""
+        return self.orientation.rotation(t)
 
 
 # ----------------------------------------------------------------------------- key types
