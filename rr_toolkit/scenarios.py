@@ -495,6 +495,34 @@ BUILTIN_SCENARIOS: dict[str, Scenario] = {
         },
     ),
     "square": _chapter("square", {"kind": "square", "period_s": 12.56}),
+    # Sect. 2.4.3's circle scaled to Panda's workspace (radius 0.15 m about a point 0.45 m above
+    # the table in front of the arm), tool orientation held at the one of theta(0): m = 6.
+    "panda-pose": Scenario(
+        name="panda-pose",
+        robot="panda",
+        task="pose",
+        trajectory={
+            "kind": "circle",
+            "center": [0.4, 0.0, 0.45],
+            "radius_m": 0.15,
+            "omega_rad_s": 0.5,
+            "tilt_rad": math.pi / 4,
+        },
+    ),
+    # A horizontal circle about Panda's base axis: joint 1 turns with it until it reaches its
+    # limit (2.8973 rad, at t ~ 12 s), where (2.10c) holds it (and joints 2 and 6) inside.
+    "panda-limits": Scenario(
+        name="panda-limits",
+        robot="panda",
+        trajectory={
+            "kind": "circle",
+            "center": [0.0, 0.0, 0.5],
+            "radius_m": 0.3,
+            "omega_rad_s": 0.5,
+            "tilt_rad": 0.0,
+        },
+        duration_s=16.0,
+    ),
 }
 
 
