@@ -3,8 +3,13 @@
 A :class:`Scenario` holds everything a closed-loop run needs except the solver.  The built-ins
 ``regulation``, ``circle`` and ``square`` are Sect. 2.4 of the chapter (SPEC §3): θ(0) =
 [0.5, 0, 1.5, 0, 0, 0] rad, u(0) = 0, λ(0) = 0, â(0) = a⁰, Ω = [−2, 2]⁶ rad/s, k = 8, Γ = 0.5 I,
-ε = 0.008 s, 20 s.  A TOML file gives the same keys at top level and the trajectory in a
-``[trajectory]`` table, e.g.::
+ε = 0.008 s, 20 s.  ``panda-pose`` is the circle scaled to Panda with a fixed tool orientation
+(a pose task, m = 6); ``panda-limits`` drives Panda's joint 1 to its angle limit.  The robot is
+a name or a URDF table, ``robot = { urdf = "arm.urdf", frame = "tool0" }``; on robots whose
+true parameters equal the nominal ones the plant is perturbed by default (σ = 0.01 m, seeded),
+and URDF angle limits enter Ω through (2.10c) by default (``alpha = "auto"``).
+
+A TOML file gives the same keys at top level and the trajectory in a ``[trajectory]`` table, e.g.::
 
     name = "my-circle"
     robot = "jaco2"
@@ -482,18 +487,20 @@ def _chapter(name: str, trajectory: dict[str, Any]) -> Scenario:
     return Scenario(name=name, trajectory=trajectory)
 
 
+def _circle(center: list[float], radius_m: float, tilt_rad: float) -> dict[str, Any]:
+    """A ``circle`` trajectory table at the chapter's 0.5 rad/s."""
+    return {
+        "kind": "circle",
+        "center": center,
+        "radius_m": radius_m,
+        "omega_rad_s": 0.5,
+        "tilt_rad": tilt_rad,
+    }
+
+
 BUILTIN_SCENARIOS: dict[str, Scenario] = {
     "regulation": _chapter("regulation", {"kind": "fixed", "point": [0.3, 0.4, 0.4]}),
-    "circle": _chapter(
-        "circle",
-        {
-            "kind": "circle",
-            "center": [0.3, 0.3, 0.3],
-            "radius_m": 0.1732,
-            "omega_rad_s": 0.5,
-            "tilt_rad": math.pi / 4,
-        },
-    ),
+    "circle": _chapter("circle", _circle([0.3, 0.3, 0.3], 0.1732, math.pi / 4)),
     "square": _chapter("square", {"kind": "square", "period_s": 12.56}),
     # Sect. 2.4.3's circle scaled to Panda's workspace (radius 0.15 m about a point 0.45 m above
     # the table in front of the arm), tool orientation held at the one of theta(0): m = 6.
@@ -501,26 +508,14 @@ BUILTIN_SCENARIOS: dict[str, Scenario] = {
         name="panda-pose",
         robot="panda",
         task="pose",
-        trajectory={
-            "kind": "circle",
-            "center": [0.4, 0.0, 0.45],
-            "radius_m": 0.15,
-            "omega_rad_s": 0.5,
-            "tilt_rad": math.pi / 4,
-        },
+        trajectory=_circle([0.4, 0.0, 0.45], 0.15, math.pi / 4),
     ),
     # A horizontal circle about Panda's base axis: joint 1 turns with it until it reaches its
     # limit (2.8973 rad, at t ~ 12 s), where (2.10c) holds it (and joints 2 and 6) inside.
     "panda-limits": Scenario(
         name="panda-limits",
         robot="panda",
-        trajectory={
-            "kind": "circle",
-            "center": [0.0, 0.0, 0.5],
-            "radius_m": 0.3,
-            "omega_rad_s": 0.5,
-            "tilt_rad": 0.0,
-        },
+        trajectory=_circle([0.0, 0.0, 0.5], 0.3, 0.0),
         duration_s=16.0,
     ),
 }
