@@ -504,10 +504,13 @@ BUILTIN_SCENARIOS: dict[str, Scenario] = {
     "square": _chapter("square", {"kind": "square", "period_s": 12.56}),
     # Sect. 2.4.3's circle scaled to Panda's workspace (radius 0.15 m about a point 0.45 m above
     # the table in front of the arm), tool orientation held at the one of theta(0): m = 6.
+    # theta(0) puts the hand on the circle's start [0.55, 0, 0.45] m with the orientation of
+    # Panda's default pose (found by a pose regulation from it, to 1e-11 m and 1e-11 rad).
     "panda-pose": Scenario(
         name="panda-pose",
         robot="panda",
         task="pose",
+        theta0_rad=[0.466, -0.046, -0.455, -1.803, -0.021, 1.761, 0.8],
         trajectory=_circle([0.4, 0.0, 0.45], 0.15, math.pi / 4),
     ),
     # A horizontal circle about Panda's base axis: joint 1 turns with it until it reaches its

@@ -203,11 +203,13 @@ def test_panda_pose_scenario_tracks_with_a_fixed_tool_orientation() -> None:
     scenario = load_scenario("panda-pose").with_overrides(duration_s=2.0)
     _, summary = run_scenario(scenario, "exact")
     assert summary["task"] == "pose"
-    # The orientation rows have no parameter error (J_ω is exact), so the tool orientation is
-    # held to round-off once the start transient is over; the position lags the circle by the
-    # estimate's error (SPEC §5), within 1 cm on 2 s.
+    # θ(0) is on the circle's start (to 3 decimals of a radian: a few mm off), k = 8 1/s.  The
+    # orientation rows have no parameter error (J_ω is exact), so the tool orientation is held
+    # to 1e-4 rad; the position lags the circle by the estimate's error (0.01 m on each of 24
+    # parameters): within 2 mm over t in [1, 2] s (0.36 mm measured).
     assert summary["orientation_error_max_last_half_rad"] < 1e-4
-    assert summary["error_max_last_half_m"] < 1e-2
+    assert summary["error_max_last_half_m"] < 2e-3
+    assert summary["fallback_count"] == 0
 
 
 def test_pose_needs_six_joints_and_a_rotation() -> None:
