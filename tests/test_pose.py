@@ -222,3 +222,35 @@ def test_pose_needs_six_joints_and_a_rotation() -> None:
         simulate(
             controller, FixedPoint(np.array([0.3, 0.0, 0.5])), load_robot("panda").default_theta
         )
+
+
+def test_a_rotating_orientation_is_tracked_from_a_toml_file(tmp_path) -> None:
+    path = tmp_path / "spin.toml"
+    path.write_text(
+        'base = "panda-pose"\nangular_velocity_rad_s = [0.0, 0.0, 0.3]\nduration_s = 2.0\n'
+        "perturb_sigma_m = 0.0\n",
+        encoding="utf-8",
+    )
+    scenario = load_scenario(path)
+    robot = scenario.check()
+    trajectory = scenario.build_task_trajectory(robot, scenario.initial_theta(robot))
+    R0, w0 = trajectory.rotation(0.0)  # type: ignore[attr-defined]
+    R1, _ = trajectory.rotation(1e-6)  # type: ignore[attr-defined]
+    # Ṙ_d = [ω_d]× R_d: the finite difference over 1 µs gives ω_d (exact for a constant ω).
+    assert np.allclose(pin.log3(R1 @ R0.T) / 1e-6, w0, atol=1e-9)
+    assert np.allclose(w0, [0.0, 0.0, 0.3])
+    _, summary = run_scenario(scenario, "exact")
+    # Exact kinematics (no perturbation), ω_d fed forward, k_o = 8 1/s: what is left is the
+    # discretisation of the turn over one 1 ms period, O(|ω|² dt / k_o) ≈ 1e-5 rad (1.2e-6
+    # measured); the position, on the circle from θ(0), within 0.1 mm (1.7e-6 m measured).
+    assert summary["orientation_error_max_last_half_rad"] < 1e-5
+    assert summary["error_max_last_half_m"] < 1e-4
+
+
+def test_the_pose_task_needs_six_joints() -> None:
+    from rr_toolkit.robots import example_robot_data_dir
+
+    ur5 = example_robot_data_dir() / "ur_description" / "urdf" / "ur5_robot.urdf"
+    five = {"urdf": str(ur5), "frame": "tool0", "lock_joints": ["wrist_3_joint"]}
+    with pytest.raises(InvalidInputError, match="needs n >= 6"):
+        Scenario(robot=five, task="pose").check()
