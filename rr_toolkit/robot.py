@@ -16,10 +16,15 @@ with arbitrary ``params``, and hands out separate *estimated* models to controll
 an estimate never touches the plant.  :class:`DynamicModel` is the same with rigid-body dynamics
 (ABA, RNEA, gravity) for a plant with mass (:mod:`rr_toolkit.plant`).
 
+For the pose task (m = 6) :meth:`Robot.frame_jacobian` gives ``[J_v; J_ω]`` in world-aligned
+axes and :meth:`Robot.pose_regressor` the 6-row ``[Y_v; Y_ω]``, whose angular rows are zero:
+a frame's angular velocity depends on the joint axes only, never on placement translations.
+
 Robots are found by name in one registry: entry points in the group ``rr_toolkit.robots`` whose
 value is a :class:`RobotDefinition` (the built-ins are listed in this project's
 ``pyproject.toml``, exactly as a third-party robot package lists its own).  An entry point that
-fails to import raises naming it; it never vanishes from :func:`robot_names`.
+fails to import raises naming it; it never vanishes from :func:`robot_names`.  Any other URDF is
+loaded by path: :func:`load_robot_spec` with a table ``{urdf, frame, lock_joints}``.
 """
 
 from __future__ import annotations
@@ -185,6 +190,11 @@ def load_robot_spec(spec: str | Mapping[str, object]) -> Robot:
     """
     checked = check_robot_spec(spec)
     if isinstance(checked, str):
+        if checked.lower().endswith(".urdf"):
+            raise InvalidInputError(
+                f"robot {checked!r} is a URDF file: give it as a table with its end-effector "
+                f'frame, robot = {{ urdf = "{checked}", frame = "..." }}'
+            )
         return load_robot(checked)
     locked = cast("list[str]", checked["lock_joints"])
     return Robot.from_urdf(str(checked["urdf"]), str(checked["frame"]), locked_joints=tuple(locked))
