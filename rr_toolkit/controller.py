@@ -39,12 +39,12 @@ __all__ = [
     "FALLBACK_POINT",
     "FALLBACK_POLICIES",
     "OMEGA_POLICIES",
+    "TASK_DIMENSIONS",
     "USABLE",
-    "orientation_error",
     "Controller",
     "ControllerConfig",
     "StepOutput",
-    "TASK_DIMENSIONS",
+    "orientation_error",
 ]
 
 #: Task name -> its dimension m: ``position`` (the chapter's) and ``pose`` (SPEC §5).

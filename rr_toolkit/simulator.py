@@ -161,7 +161,7 @@ class SimulationLog:
             ([f"xd_{a}_m" for a in axes], self.x_d),
             ([f"x_{a}_m" for a in axes], self.x),
             ([f"e_{a}_m" for a in axes], self.e),
-            ([f"e_o_{a}_rad" for a in axes][: self.e_o.shape[1]], self.e_o),
+            ([f"e_o_{a}_rad" for a in axes if self.m == 6], self.e_o),
             ([f"theta_{i}_rad" for i in joints], self.theta),
             ([f"u_{i}_rad_s" for i in joints], self.u),
             ([f"b0_{r}" for r in task_rows], self.b0),
@@ -443,15 +443,11 @@ def joint_limit_summary(theta: np.ndarray, limits: Limits, dt_s: float) -> dict[
         return {}
     with np.errstate(invalid="ignore"):
         distance = np.minimum(theta - lower, upper - theta)  # >= 0 inside, < 0 past a limit
-    if distance.size == 0:
-        return {"time_at_joint_limit_s": 0.0, "max_joint_limit_violation_rad": 0.0}
-    at_limit = (distance <= JOINT_LIMIT_BAND_RAD).any(axis=1)
+    near = distance <= JOINT_LIMIT_BAND_RAD
     return {
-        "time_at_joint_limit_s": float(np.sum(at_limit) * dt_s),
-        "joints_at_limit": [
-            int(j) + 1 for j in np.flatnonzero((distance <= JOINT_LIMIT_BAND_RAD).any(axis=0))
-        ],
-        "max_joint_limit_violation_rad": float(max(0.0, -float(np.min(distance)))),
+        "time_at_joint_limit_s": float(np.sum(near.any(axis=1)) * dt_s),
+        "joints_at_limit": [int(j) + 1 for j in np.flatnonzero(near.any(axis=0))],
+        "max_joint_limit_violation_rad": max(0.0, -float(np.min(distance, initial=0.0))),
     }
 
 
