@@ -168,10 +168,12 @@ def _run_robots(args: argparse.Namespace) -> int:
 def _kinematics(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "kinematics",
-        help="print x, J (and Y with --u) as JSON",
+        help="print x, J, R, the 6-row J_pose (and Y with --u) as JSON",
         description="Forward kinematics of ROBOT at joint angles THETA: end-effector position x "
-        "[m], position Jacobian J [m/rad] in the base frame, and with --u the kinematic "
-        "regressor Y(theta, u) (J(theta, a) u = Y(theta, u) a).",
+        "[m], position Jacobian J [m/rad] in the base frame, orientation R, the pose task's "
+        "6-row frame Jacobian J_pose = [J_v; J_omega] (world-aligned), and with --u the "
+        "kinematic regressor Y(theta, u) (J(theta, a) u = Y(theta, u) a). ROBOT is a name or "
+        "a URDF file (with --frame).",
     )
     add_robot_arguments(p, required=True)
     p.add_argument("--theta", required=True, help="joint angles [rad], comma-separated")
@@ -200,6 +202,8 @@ def _run_kinematics(args: argparse.Namespace) -> int:
         "params": dict(zip(robot.parameter_names, params.tolist(), strict=True)),
         "x": robot.position(theta, params).tolist(),
         "J": robot.jacobian(theta, params).tolist(),
+        "R": robot.rotation(theta, params).tolist(),
+        "J_pose": robot.frame_jacobian(theta, params).tolist(),
     }
     if args.u is not None:
         u = robot.check_velocity(parse_float_list(args.u, "--u"))

@@ -72,6 +72,8 @@ def test_kinematics_by_path_matches_the_python_model(ur5: Path) -> None:
     robot = Robot.from_urdf(ur5, "tool0")
     assert np.allclose(out["x"], robot.position(THETA0), atol=1e-12)
     assert np.allclose(out["J"], robot.jacobian(THETA0), atol=1e-12)
+    assert np.allclose(out["R"], robot.rotation(THETA0), atol=1e-12)
+    assert np.allclose(out["J_pose"], robot.frame_jacobian(THETA0), atol=1e-12)
     assert robot.l == 3 * robot.n + 3  # every joint-placement translation + the frame offset
 
 
