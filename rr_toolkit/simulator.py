@@ -4,7 +4,10 @@ The per-cycle :class:`SimulationLog` writes itself to CSV and summarises itself.
 
 Plant: ``θ̇ = u`` with u held over each control period (so ``θ ← θ + u dt`` is exact), x from the
 TRUE model f(θ, a), optionally plus seeded Gaussian measurement noise.  The controller only sees
-θ, the measured x, x_d and ẋ_d.
+θ, the measured x, x_d and ẋ_d; for the pose task (m = 6) also the plant's orientation R(θ) and
+the trajectory's R_d, ω_d (:class:`~rr_toolkit.trajectories.PoseTrajectory`), and the log gains
+the orientation error ``e_o`` and six-row ``b0``/``J_hat_u``.  A robot with angle limits adds
+the time spent at a limit and the largest excursion past one to the summary.
 """
 
 from __future__ import annotations
