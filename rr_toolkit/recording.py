@@ -126,20 +126,16 @@ def record_qps(
     ``progress`` is called now and then with the cycles done (see :func:`simulate`).
     """
     robot = scenario.check()
-    trajectory = scenario.build_trajectory()
+    theta0 = scenario.initial_theta(robot)
+    trajectory = scenario.build_task_trajectory(robot, theta0)
     recorder = RecordingSolver(make_solver(scenario, solver, settings), every)
     a0 = scenario.parameter_values(robot, scenario.a_hat0, "a_hat0")
-    controller = Controller(robot, recorder, scenario.controller_config(), a0)  # type: ignore[arg-type]
-    simulate(
-        controller,
-        trajectory,
-        scenario.initial_theta(robot),
-        scenario.simulation_config(),
-        progress,
-    )
+    config = scenario.controller_config(robot)
+    controller = Controller(robot, recorder, config, a0)  # type: ignore[arg-type]
+    simulate(controller, trajectory, theta0, scenario.simulation_config(), progress)
     dt = scenario.dt_s
     return [
-        RecordedQP(scenario.name, scenario.robot, cycle, cycle * dt, qp)
+        RecordedQP(scenario.name, scenario.robot_name, cycle, cycle * dt, qp)
         for cycle, qp in recorder.records
     ]
 

@@ -381,7 +381,7 @@ def infeasible_rows(
     Both sets come from ``regulation`` with ``exact``: the infeasible cycles of its first
     0.3 s, and feasible cycles after it.  The same controller runs both, interleaved.
     """
-    regulation = scenario_for(scenario.robot, "regulation")
+    regulation = scenario_for(scenario.robot_name, "regulation")
     bad = record(regulation, count, (0.0, 0.3), infeasible=True)
     good = record(regulation, count, (0.3, 1.0), infeasible=False)
     if not len(bad) or not len(good):
@@ -418,7 +418,7 @@ def _pink_inputs(scenario: Scenario, rec: Recorded) -> tuple[Any, list[np.ndarra
 
     from rr_toolkit.robot import robot_definition
 
-    model = pin.buildModelFromUrdf(str(robot_definition(scenario.robot).urdf()))
+    model = pin.buildModelFromUrdf(str(robot_definition(scenario.robot_name).urdf()))
     frame = scenario.build_robot().frame
     qs = []
     for theta in rec.theta:
@@ -449,7 +449,7 @@ def pink_rows(
     period: ``Configuration.update(q)`` (Pinocchio kinematics), ``set_target``, ``solve_ik``.
     The toolkit's step also adapts â; Pink has no adaptation.
     """
-    if scenario.robot != "jaco2":
+    if scenario.robot_name != "jaco2":
         return
     try:
         from pink import Configuration, solve_ik

@@ -285,7 +285,7 @@ def _settings_columns(scenario: Scenario) -> dict[str, Any]:
     theta0 = robot.default_theta if scenario.theta0_rad is None else scenario.theta0_rad
     a_hat0 = scenario.a_hat0
     return {
-        "robot": scenario.robot,
+        "robot": scenario.robot_name,
         "dt_s": scenario.dt_s,
         "k": scenario.k,
         "gamma": f"{gamma:g} I" if isinstance(gamma, (int, float)) else str(list(gamma)),

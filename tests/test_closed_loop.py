@@ -209,7 +209,9 @@ def test_bad_scenario_files(tmp_path, text: str, error: type, message: str) -> N
 
 
 def test_unknown_scenario_and_solver() -> None:
-    with pytest.raises(UnknownNameError, match="circle, regulation, square"):
+    with pytest.raises(
+        UnknownNameError, match="circle, panda-limits, panda-pose, regulation, square"
+    ):
         load_scenario("figure8")
     with pytest.raises(UnknownNameError, match="unknown solver 'osq'"):
         run_scenario(short("regulation"), "osq")
@@ -270,7 +272,18 @@ def test_angle_limits_shrink_omega_with_alpha() -> None:
 
 
 def test_simulate_cli_speed_limit_from_the_urdf(capsys) -> None:
-    argv = ["simulate", "--robot", "panda", "--solver", "exact", "--duration", "0.3"]
+    # --perturb 0: the URDF's Panda, whose 173 infeasible start cycles end within the 0.3 s.
+    argv = [
+        "simulate",
+        "--robot",
+        "panda",
+        "--solver",
+        "exact",
+        "--duration",
+        "0.3",
+        "--perturb",
+        "0",
+    ]
     assert main([*argv, "--speed-limit", "urdf"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["max_abs_u_rad_s"] > 2.0  # Panda's wrist joints may reach 2.61 rad/s

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from rr_toolkit.cli import build_parser
+from rr_toolkit.cli import parse_command_line
 
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text(encoding="utf-8")
@@ -78,7 +78,7 @@ def test_cli_command_lines_parse(line: str) -> None:
         module = importlib.import_module("rr_toolkit.studies.reproduce_chapter")
         module.build_parser().parse_args(args[1:])
         return
-    build_parser().parse_args(args)
+    parse_command_line(args)
 
 
 @pytest.mark.parametrize("line", [line for line in _command_lines() if _study_args(line)])
