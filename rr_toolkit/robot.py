@@ -381,6 +381,18 @@ class KinematicModel:
         pin.computeJointJacobians(model, data, self._angles(theta))
         return pin.getFrameJacobian(model, data, self._frame_id, pin.LOCAL_WORLD_ALIGNED)[:3]
 
+    def pinocchio(self) -> tuple[pin.Model, pin.Data, int]:
+        """``(model, data, frame_id)``: this model's Pinocchio objects (for raw-call benchmarks).
+
+        They are the live objects the methods above use: calling Pinocchio on them is exactly
+        what :meth:`jacobian` does, minus the angle map and the checks.
+        """
+        return self._model, self._data, self._frame_id
+
+    def configuration(self, theta: np.ndarray) -> np.ndarray:
+        """Pinocchio's configuration q for plain joint angles θ (a copy; cos/sin of continuous)."""
+        return self._angles(theta).copy()
+
     def joint_positions(self, theta: np.ndarray) -> np.ndarray:
         """World positions of the base, every joint and the end effector, shape (n + 2, 3) [m]."""
         x = self.position(theta)  # runs forward kinematics
@@ -743,6 +755,20 @@ class Robot:
         """Whether the URDF gives a finite angle limit for at least one joint."""
         limits = self.joint_limits
         return bool(np.isfinite(limits.lower).any() or np.isfinite(limits.upper).any())
+
+    def regressor_pinocchio(
+        self, theta: np.ndarray, u: np.ndarray
+    ) -> tuple[pin.Model, pin.Data, np.ndarray, np.ndarray]:
+        """``(model, data, q, v)`` of the regressor's one Pinocchio call for (θ, u).
+
+        ``pin.computeJointJacobiansTimeVariation(model, data, q, v)`` then leaves Y(θ, u) in
+        ``data.dJ`` (position rows, the parameter columns): what :meth:`regressor` does, for
+        benchmarks that time the raw call.  q and v are fresh arrays.
+        """
+        reg = self._regressor
+        v = np.zeros(reg._model.nv)
+        v[reg._base_v] = u
+        return reg._model, reg._data, reg._angles(theta).copy(), v
 
     def regressor_transpose_times(
         self, theta: np.ndarray, u: np.ndarray, e: np.ndarray

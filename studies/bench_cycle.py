@@ -275,21 +275,16 @@ def solver_rows(rows: Rows, solvers: Sequence[str], rec: Recorded, reps: int) ->
 def _pinocchio_raw(robot: Robot, rec: Recorded, us: Sequence[np.ndarray]) -> list[RawCall]:
     """Raw Pinocchio calls of a step: position + frame Jacobian, and the regressor's dJ call.
 
-    TEMPORARY: reads private members of ``KinematicModel`` (``_model``, ``_data``,
-    ``_frame_id``, ``_angles``) and ``Robot._regressor`` (``_model``, ``_data``, ``_angles``,
-    ``_base_v``) until rr_toolkit/robot.py has public hooks for them (requested in the report:
-    ``KinematicModel.pinocchio_handles()`` and ``Robot.regressor_handles()``).
+    Through the public hooks ``KinematicModel.pinocchio()``/``configuration()`` and
+    ``Robot.regressor_pinocchio()``, inputs prepared beforehand.
     """
     est = robot.model(robot.nominal_parameters)
-    model, data, fid = est._model, est._data, est._frame_id
-    qs = [est._angles(t).copy() for t in rec.theta]
-    reg = robot._regressor
-    qa = [reg._angles(t).copy() for t in rec.theta]
-    vs = []
-    for u in us:
-        v = np.zeros(reg._model.nv)
-        v[reg._base_v] = u
-        vs.append(v)
+    model, data, fid = est.pinocchio()
+    qs = [est.configuration(t) for t in rec.theta]
+    calls = [robot.regressor_pinocchio(t, u) for t, u in zip(rec.theta, us, strict=True)]
+    reg_model, reg_data = calls[0][0], calls[0][1]
+    qa = [c[2] for c in calls]
+    vs = [c[3] for c in calls]
 
     def jac(i: int) -> Any:
         pin.computeJointJacobians(model, data, qs[i])
@@ -297,7 +292,7 @@ def _pinocchio_raw(robot: Robot, rec: Recorded, us: Sequence[np.ndarray]) -> lis
         return pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
 
     def regressor(i: int) -> Any:
-        return pin.computeJointJacobiansTimeVariation(reg._model, reg._data, qa[i], vs[i])
+        return pin.computeJointJacobiansTimeVariation(reg_model, reg_data, qa[i], vs[i])
 
     return [
         ("pinocchio position+jacobian (raw)", jac),
