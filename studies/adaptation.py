@@ -574,20 +574,30 @@ def build_parser() -> runner.StudyParser:
         "--sigmas-mm", nargs="+", type=runner.non_negative_float, help="σ [mm] (default 5 20)"
     )
     parser.add_argument("--seeds", type=runner.positive_int, help=f"seeds per σ (default {SEEDS})")
-    parser.add_argument(
-        "--duration", type=runner.positive_float, help=f"run length [s] (default {DURATION_S})"
-    )
-    parser.add_argument(
-        "--window", type=runner.positive_float, help=f"RMS window [s] (default {WINDOW_S})"
-    )
+    add_run_length_arguments(parser, DURATION_S, WINDOW_S)
     return parser
+
+
+def add_run_length_arguments(parser: Any, duration_s: float, window_s: float) -> None:
+    """``--duration`` and ``--window`` [s] of the long-run studies (defaults shown in --help)."""
+    parser.add_argument(
+        "--duration", type=runner.positive_float, help=f"run length [s] (default {duration_s})"
+    )
+    parser.add_argument(
+        "--window", type=runner.positive_float, help=f"RMS window [s] (default {window_s})"
+    )
+
+
+def check_solvers(names: Sequence[str]) -> None:
+    """Every name an installed solver (else the usage error names the valid ones)."""
+    for name in names:
+        get_solver(name)  # unknown or not installed: fails here, before any run
 
 
 def _run(args: Any) -> int:
     quick = args.quick
     with runner.usage_checks():
-        for name in args.solvers:
-            get_solver(name)  # unknown or not installed: fails here, before any run
+        check_solvers(args.solvers)
         for law in args.laws or ():
             if law not in adaptation_names():
                 raise UnknownNameError("adaptation law", law, adaptation_names())

@@ -41,14 +41,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from rr_toolkit.studies.adaptation import window_rms
+from rr_toolkit.studies.adaptation import add_run_length_arguments, check_solvers, window_rms
 
 from rr_toolkit import sweep as runner
 from rr_toolkit.adaptation import excitation_from_log
 from rr_toolkit.plotting import pyplot
 from rr_toolkit.reporting import failed_runs, markdown_table, write_markdown
 from rr_toolkit.scenarios import load_scenario, run_scenario
-from rr_toolkit.solver import get_solver
 from rr_toolkit.sweep import empty_row
 
 __all__ = ["Config", "Row", "configurations", "main", "run_one"]
@@ -326,20 +325,14 @@ def build_parser() -> runner.StudyParser:
     parser.add_argument(
         "--ks", nargs="+", type=runner.positive_float, help="position gains k [1/s]"
     )
-    parser.add_argument(
-        "--duration", type=runner.positive_float, help=f"run length [s] (default {DURATION_S})"
-    )
-    parser.add_argument(
-        "--window", type=runner.positive_float, help=f"RMS window [s] (default {WINDOW_S})"
-    )
+    add_run_length_arguments(parser, DURATION_S, WINDOW_S)
     return parser
 
 
 def _run(args: Any) -> int:
     quick = args.quick
     with runner.usage_checks():
-        for name in args.solvers or SOLVERS:
-            get_solver(name)  # unknown or not installed: fails here, before any run
+        check_solvers(args.solvers or SOLVERS)
     configs = configurations(
         args.solvers or SOLVERS,
         args.ks or (QUICK_KS if quick else KS),
