@@ -11,9 +11,11 @@ own self-checks (:class:`rr_toolkit.VelocityQP`).
 started from the Panda's default pose (x(0) ≈ [0.307, 0, 0.487] m, 0.2 m off the path), the
 URDF speed limits (±2.175/±2.61 rad/s) and the angle limits in Ω with α = 5 1/s (2.10c), the
 plant's 24 joint-placement translations perturbed with σ = 5 mm (seed ``--seed``) while the
-controller starts from the nominal ones, k = 8, Γ = 0.5 I, 20 s.  Each run is closed by the
+controller starts from the nominal ones, k = 8, Γ = 0.5 I, 20 s; and the built-in
+``panda-pose`` scenario (the chapter's circle scaled to the Panda with the tool orientation
+held: m = 6, the 6×7 frame Jacobian, seeded 1 cm perturbation).  Each run is closed by the
 ``exact`` solver (the reference loop) and every ``EVERY``-th QP is kept (every 10th: one per
-10 ms, 2000 per run, 8000 in all; ``--quick``: 0.6 s runs, every 20th, 120 QPs).  They are
+10 ms, 2000 per run, 10000 in all; ``--quick``: 0.6 s runs, every 20th, 150 QPs).  They are
 written once per run to ``OUT/qps/recorded_qps.npz`` with their reference optima u*
 (``exact``, KKT residual ≤ 1e-12) in ``OUT/qps/reference.npz``; workers load these files,
 nothing is re-simulated per configuration (on a Dask cluster OUT must be on a file system the
@@ -119,6 +121,7 @@ __all__ = [
     "ComparisonRow",
     "Config",
     "PANDA_SCENARIO",
+    "POSE_SCENARIO",
     "TIERS",
     "configurations",
     "main",
@@ -144,6 +147,8 @@ RNN_MAX_STEPS_QUICK = 200
 RNN_STRIDE = 1
 RNN_STRIDE_QUICK = 1
 JACO2_SCENARIOS = ("regulation", "circle", "square")
+#: The built-in pose-tracking scenario (m = 6: position and orientation) recorded on the Panda.
+POSE_SCENARIO = "panda-pose"
 
 #: The Panda run (values in the module docstring); ``perturb_seed`` is set from ``--seed``.
 PANDA_SCENARIO = Scenario(
@@ -484,9 +489,10 @@ def replay(config: Config) -> ComparisonRow:
 
 # ----------------------------------------------------------------------------- recording
 def scenarios(seed: int, quick: bool) -> list[Scenario]:
-    """The recorded runs: the chapter's three on the JACO2 and :data:`PANDA_SCENARIO`."""
+    """The recorded runs: the chapter's three, :data:`PANDA_SCENARIO`, :data:`POSE_SCENARIO`."""
     runs = [load_scenario(name) for name in JACO2_SCENARIOS]
     runs.append(dataclasses.replace(PANDA_SCENARIO, perturb_seed=seed))
+    runs.append(load_scenario(POSE_SCENARIO).with_overrides(perturb_seed=seed))
     if quick:
         runs = [s.with_overrides(duration_s=QUICK_DURATION_S) for s in runs]
     return [s.with_overrides(seed=seed) for s in runs]
