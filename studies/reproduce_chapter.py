@@ -264,14 +264,15 @@ def _measurements(scenario: Scenario, log: SimulationLog) -> dict[str, float]:
     xdot = np.diff(log.x, axis=0) / scenario.dt_s
     half = log.t[:-1] >= log.t[-1] / 2
     early = log.t <= SATURATION_WINDOW_S
-    xd_dot = log.b0 - scenario.k * log.e  # ẋ_d (ρ = 1)
+    b0, j_hat_u = log.b0[:, :3], log.J_hat_u[:, :3]  # the position rows (a pose task has 6)
+    xd_dot = b0 - scenario.k * log.e  # ẋ_d (ρ = 1)
     sigma0, sigma_median = _sigma_min(scenario, log)
     return {
         "e0_m": float(np.linalg.norm(log.e[0])),
         "early_max_abs_u_rad_s": float(np.abs(log.u[early]).max()),
         "speed_limit_rad_s": float(np.min(log.ub[0])),
         "model_mismatch_m_s": float(
-            np.mean(np.linalg.norm(xdot[half] - log.J_hat_u[:-1][half], axis=1))
+            np.mean(np.linalg.norm(xdot[half] - j_hat_u[:-1][half], axis=1))
         ),
         "max_xd_jump_m_s": float(np.linalg.norm(np.diff(xd_dot, axis=0), axis=1).max()),
         "sigma_min_0": sigma0,

@@ -90,3 +90,14 @@ def test_usage_errors_exit_2_before_any_work(
     assert len(lines) == 1 and named in lines[0], captured.err
     assert captured.out == ""
     assert not out.exists()
+
+
+def test_reproduce_runs_the_pose_scenario(tmp_path: Path) -> None:
+    """``--scenarios panda-pose``: m = 6 runs, their one applicable claim (u inside Ω)."""
+
+    out = tmp_path / "pose"
+    argv = ["--quick", "--scenarios", "panda-pose", "--solvers", "exact", "--no-figures"]
+    assert study.main([*argv, "--no-progress", "--out", str(out)]) == 0
+    text = (out / "summary.csv").read_text()
+    assert "panda-pose/exact" in text and ",error," not in text
+    assert "panda-pose: u never leaves Omega" in (out / "claims.csv").read_text()
