@@ -216,6 +216,10 @@ class HiGHSSolver(DirectSolver):
         solution = self.backend_call(backend.getSolution)
         status = self._status.get(model_status, Status.ERROR)
         slot.solution = solution if status is Status.OPTIMAL else None
+        if status is not Status.OPTIMAL:
+            # After an infeasible or capped run the modified model kept failing (max_iter on
+            # feasible QPs, 98 % of a 20 s closed loop): the next call sets up a fresh one.
+            self.slots.pop((qp.m, qp.n), None)
         iterations = self.backend_call(backend.getInfo).qp_iteration_count
         return result_of(
             np.array(solution.col_value),

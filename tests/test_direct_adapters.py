@@ -237,3 +237,18 @@ def test_compiled_buffer_kernels_equal_their_numpy_references() -> None:
         z = rng.normal(size=17)
         lam, box = split_multipliers(z, 3, 7, -1.0)
         assert np.array_equal(lam, -z[:3]) and np.array_equal(box, z[3:10] - z[10:])
+
+
+def test_highs_keeps_solving_after_the_infeasible_start_of_a_closed_loop() -> None:
+    """The chapter's circle starts with ≈ 0.4 s of infeasible QPs; HiGHS must solve the rest.
+
+    A persistent model kept after those runs stopped at its iteration cap on feasible QPs
+    (98 % of a 20 s run fell back); now a failed run drops it and the next one starts fresh.
+    """
+    pytest.importorskip("highspy")
+    from rr_toolkit import load_scenario, run_scenario
+
+    _, summary = run_scenario(load_scenario("circle").with_overrides(duration_s=1.0), "highs")
+    counts = summary["status_counts"]
+    assert counts.get("optimal", 0) >= 550  # of the ≈ 600 feasible cycles
+    assert summary["fallback_count"] <= counts.get("infeasible", 0) + 10
