@@ -48,6 +48,9 @@ Columns (one row per case × σ × seed × solver × adaptation; ``_s`` seconds,
 
 * ``run_key``, ``status`` (``ok``, ``diverged`` — the state went non-finite — or ``error``),
   ``message`` (the exception of an ``error`` row).
+* ``plant``: ``kinematic`` (the chapter's θ ← θ + u·dt, the default), ``dynamic`` (the arm's
+  rigid-body dynamics under per-joint PI velocity loops, :mod:`rr_toolkit.plant`) or
+  ``dynamic-delay1`` (the same, the command one control period late): ``--plants``.
 * ``case``, ``scenario``, ``solver``, ``adapt`` (adaptation (2.9) on/off), ``sigma_m`` (σ of
   the perturbation; empty in the ``chapter`` case), ``seed`` (perturbation seed), ``duration_s``.
 * ``a_err_initial_m`` ‖â(0) − a‖, ``a_err_final_m`` ‖â(T) − a‖.
@@ -115,6 +118,16 @@ class Config:
     seed: int
     duration_s: float
     robot: str = "jaco2"
+    plant: str = "kinematic"  # one of PLANT_CHOICES
+
+
+#: The plant dimension: the chapter's kinematic plant, the dynamic one (rr_toolkit.plant), and
+#: the dynamic one with the command arriving one control period late.
+PLANT_CHOICES: dict[str, tuple[str, dict[str, int]]] = {
+    "kinematic": ("kinematic", {}),
+    "dynamic": ("dynamic", {}),
+    "dynamic-delay1": ("dynamic", {"delay_periods": 1}),
+}
 
 
 @dataclass
@@ -147,16 +160,18 @@ class Row:
     moved_toward_a: bool
     median_solve_time_us: float
     wall_time_s: float
+    plant: str = "kinematic"
 
 
 def run_key(config: Config) -> str:
     """Unique key of a configuration (the CSV's first column)."""
     sigma = "nan" if math.isnan(config.sigma_m) else f"{config.sigma_m * 1e3:g}mm"
     adapt = "adapt" if config.adapt else "fixed"
-    return (
+    key = (
         f"{config.case}/{config.scenario}/{config.robot}/sigma={sigma}/seed={config.seed}/"
         f"{config.solver}/{adapt}/T={config.duration_s:g}"
     )
+    return key if config.plant == "kinematic" else f"{key}/plant={config.plant}"
 
 
 def configurations(
@@ -167,8 +182,9 @@ def configurations(
     duration_s: float,
     scenario: str = "regulation",
     robot: str = "jaco2",
+    plant_choices: Sequence[str] = ("kinematic",),
 ) -> list[Config]:
-    """The grid: the chapter's case, then σ × seeds (σ = 0 once), × solvers × adaptation."""
+    """The grid: the chapter's case, then σ × seeds (σ = 0 once), × solvers × adaptation × plant."""
     plants: list[tuple[str, float, int]] = [("chapter", math.nan, base_seed)]
     for sigma in sigmas_m:
         if sigma == 0:
@@ -176,7 +192,8 @@ def configurations(
         else:
             plants += [("perturbed", float(sigma), base_seed + i) for i in range(seeds)]
     return [
-        Config(case, scenario, solver, adapt, sigma, seed, duration_s, robot)
+        Config(case, scenario, solver, adapt, sigma, seed, duration_s, robot, plant)
+        for plant in plant_choices
         for case, sigma, seed in plants
         for solver in solvers
         for adapt in (True, False)
@@ -197,8 +214,13 @@ def identifiable_projector(log: SimulationLog, regressor: Any) -> tuple[np.ndarr
 def run_one(config: Config) -> Row:
     """Run one configuration and measure it (module-level: picklable for worker processes)."""
     robot = load_robot(config.robot)
+    kind, plant_settings = PLANT_CHOICES[config.plant]
     scenario = load_scenario(config.scenario).with_overrides(
-        robot=config.robot, adapt=config.adapt, duration_s=config.duration_s
+        robot=config.robot,
+        adapt=config.adapt,
+        duration_s=config.duration_s,
+        plant=kind,
+        plant_settings=plant_settings or None,
     )
     if config.case == "chapter":
         scenario = scenario.with_overrides(a_hat0="nominal", plant_params="true")
@@ -265,6 +287,7 @@ class SummaryRow:
     sigma_mm: str
     solver: str
     adapt: bool
+    plant: str
     runs: int
     converged_fraction: float
     median_convergence_time_s: float
@@ -283,11 +306,12 @@ def _median(values: list[float]) -> float:
 
 def summarise(rows: Sequence[dict[str, str]]) -> Iterator[SummaryRow]:
     """Group the CSV rows by case × σ × solver × adaptation, in first-seen order."""
-    groups: dict[tuple[str, str, str, str], list[dict[str, str]]] = {}
+    groups: dict[tuple[str, str, str, str, str], list[dict[str, str]]] = {}
     for row in rows:
         sigma = "" if row["sigma_m"] in ("", "nan") else f"{float(row['sigma_m']) * 1e3:g}"
-        groups.setdefault((row["case"], sigma, row["solver"], row["adapt"]), []).append(row)
-    for (case, sigma, solver, adapt), members in groups.items():
+        key = (row["case"], sigma, row["solver"], row["adapt"], row.get("plant", "kinematic"))
+        groups.setdefault(key, []).append(row)
+    for (case, sigma, solver, adapt, plant), members in groups.items():
         ok = [r for r in members if r["status"] != "error"]
         ratios = [
             to_float(r["a_err_proj_final_m"]) / to_float(r["a_err_proj_initial_m"])
@@ -299,6 +323,7 @@ def summarise(rows: Sequence[dict[str, str]]) -> Iterator[SummaryRow]:
             sigma_mm=sigma,
             solver=solver,
             adapt=adapt == "True",
+            plant=plant,
             runs=len(members),
             converged_fraction=sum(r["converged"] == "True" for r in ok) / max(1, len(members)),
             median_convergence_time_s=_median([to_float(r["convergence_time_s"]) for r in ok]),
@@ -344,6 +369,7 @@ def write_report(out: Path, rows: Sequence[dict[str, str]], duration_s: float) -
                 "sigma_mm",
                 "solver",
                 "adapt",
+                "plant",
                 "runs",
                 "converged_fraction",
                 "median_convergence_time_s",
@@ -410,6 +436,13 @@ def build_parser() -> runner.StudyParser:
         "--duration", type=runner.positive_float, help=f"run length [s] (default {DURATION_S})"
     )
     parser.add_argument("--scenario", default="regulation", help="built-in scenario (regulation)")
+    parser.add_argument(
+        "--plants",
+        nargs="+",
+        choices=tuple(PLANT_CHOICES),
+        help="plants to run each configuration on (default: kinematic, the chapter's; "
+        "--quick: kinematic and dynamic-delay1)",
+    )
     return parser
 
 
@@ -423,7 +456,10 @@ def _run(args: Any) -> int:
     sigmas = [s * 1e-3 for s in (args.sigmas_mm or (QUICK_SIGMAS_MM if quick else SIGMAS_MM))]
     seeds = args.seeds or (1 if quick else SEEDS)
     duration = args.duration or (QUICK_DURATION_S if quick else DURATION_S)
-    configs = configurations(solvers, sigmas, seeds, args.seed, duration, args.scenario)
+    plants = args.plants or (("kinematic", "dynamic-delay1") if quick else ("kinematic",))
+    configs = configurations(
+        solvers, sigmas, seeds, args.seed, duration, args.scenario, plant_choices=plants
+    )
     sweep = runner.Sweep(run_one, configs, run_key, Row, error_row)
     return runner.run_study(sweep, args, partial(write_report, duration_s=duration), plot)
 
