@@ -58,13 +58,19 @@ def test_robustness_columns_and_grid(robustness_rows: Rows) -> None:
         "moved_toward_a",
     ):
         assert column in robustness_rows[0]
-    # quick grid: chapter case + σ = 0 + σ = 10 mm (one seed) × 3 solvers × adaptation on/off
-    assert len(robustness_rows) == 3 * len(robustness.QUICK_SOLVERS) * 2
+    # quick grid: (chapter case + σ = 0 + σ = 10 mm, one seed) × 3 solvers × adaptation on/off
+    # × plant (kinematic, dynamic with one period of delay)
+    assert len(robustness_rows) == 3 * len(robustness.QUICK_SOLVERS) * 2 * 2
     assert {r["case"] for r in robustness_rows} == {"chapter", "perturbed"}
+    assert {r["plant"] for r in robustness_rows} == {"kinematic", "dynamic-delay1"}
 
 
 def test_robustness_exact_with_true_parameters_converges(robustness_rows: Rows) -> None:
-    rows = [r for r in robustness_rows if r["solver"] == "exact" and r["sigma_m"] == "0.0"]
+    rows = [
+        r
+        for r in robustness_rows
+        if r["solver"] == "exact" and r["sigma_m"] == "0.0" and r["plant"] == "kinematic"
+    ]
     assert len(rows) == 2  # adaptation on and off
     for row in rows:
         assert _f(row["a_err_initial_m"]) == 0.0  # σ = 0: â(0) = URDF = the plant
