@@ -57,3 +57,15 @@ class ToyRow:
     y: float
     flag: bool
     label: str
+
+
+def docs_study(monkeypatch: pytest.MonkeyPatch) -> ModuleType:
+    """The example study of docs/studies.md, run as written, as the module ``damping``."""
+    import sys
+
+    text = (Path(__file__).parents[1] / "docs" / "studies.md").read_text(encoding="utf-8")
+    source = text.split("```python\n", 1)[1].split("```", 1)[0]
+    module = ModuleType("damping")
+    monkeypatch.setitem(sys.modules, "damping", module)
+    exec(compile(source, "docs/studies.md", "exec"), module.__dict__)  # noqa: S102
+    return module

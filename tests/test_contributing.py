@@ -10,11 +10,11 @@ from typing import Any, ClassVar
 import numpy as np
 import pytest
 from distributions import write_distribution
+from study_runs import docs_study
 from test_plugins import DEMO
-from test_robot_registry import TWO_LINK_MODULE, TWO_LINK_URDF
+from test_robot_registry import install_two_link
 
 from rr_toolkit import Scenario, available_solvers, robot_names, run_scenario
-from rr_toolkit.robot import ROBOT_ENTRY_POINT_GROUP
 from rr_toolkit.solver import ENTRY_POINT_GROUP
 from rr_toolkit.trajectories import TRAJECTORY_KINDS, Key, number, register_trajectory
 
@@ -22,14 +22,7 @@ from rr_toolkit.trajectories import TRAJECTORY_KINDS, Key, number, register_traj
 @pytest.fixture
 def plugins(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
     """A robot and a solver as installed distributions, a trajectory kind registered."""
-    (tmp_path / "twolink.urdf").write_text(TWO_LINK_URDF)
-    write_distribution(
-        tmp_path,
-        "rr_robot_twolink",
-        TWO_LINK_MODULE,
-        ROBOT_ENTRY_POINT_GROUP,
-        "twolink = rr_robot_twolink:TWOLINK",
-    )
+    install_two_link(tmp_path)
     write_distribution(
         tmp_path, "rr_plugin_kkt", DEMO, ENTRY_POINT_GROUP, "kkt = rr_plugin_kkt:DemoSolver"
     )
@@ -75,14 +68,7 @@ def test_a_new_study_runs_on_the_shared_runner(
     plugins: None, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """The study of docs/studies.md, run with the new solver: one file, the shared flags."""
-    import sys
-    from types import ModuleType
-
-    text = (Path(__file__).parents[1] / "docs" / "studies.md").read_text(encoding="utf-8")
-    source = text.split("```python\n", 1)[1].split("```", 1)[0]
-    module = ModuleType("damping")
-    monkeypatch.setitem(sys.modules, "damping", module)
-    exec(compile(source, "docs/studies.md", "exec"), module.__dict__)
+    module = docs_study(monkeypatch)
     out = tmp_path / "study"
     assert module.main(["--quick", "--no-progress", "--out", str(out)]) == 0
     assert (out / "damping.csv").read_text().startswith("run_key,")

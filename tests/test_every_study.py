@@ -6,7 +6,6 @@ Parametrized over the study modules (add a new study to ``STUDIES``); each runs 
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 from types import ModuleType
 
@@ -20,7 +19,7 @@ from rr_toolkit.studies import (
     robustness,
     solver_comparison,
 )
-from study_runs import quick_run, results_file, study_name
+from study_runs import docs_study, quick_run, results_file, study_name
 
 from rr_toolkit.sweep import read_rows
 
@@ -128,11 +127,7 @@ def test_the_example_of_docs_studies_md_is_a_working_study(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """The study docs/studies.md shows, run as it is written, passes the shared checks."""
-    text = (Path(__file__).parents[1] / "docs" / "studies.md").read_text(encoding="utf-8")
-    source = text.split("```python\n", 1)[1].split("```", 1)[0]
-    module = ModuleType("damping")
-    monkeypatch.setitem(sys.modules, "damping", module)
-    exec(compile(source, "docs/studies.md", "exec"), module.__dict__)
+    module = docs_study(monkeypatch)
     test_the_shared_flags_and_exit_status_are_documented(module)
     out = tmp_path / "out"
     assert module.main(["--quick", "--no-progress", "--out", str(out)]) == 0

@@ -57,14 +57,18 @@ NOT_A_ROBOT = 42
 '''
 
 
+def install_two_link(root: Path, entry_points: str = "twolink = rr_robot_twolink:TWOLINK") -> None:
+    """The two-link robot as an installed distribution in ``root`` (its URDF beside it)."""
+    (root / "twolink.urdf").write_text(TWO_LINK_URDF)
+    write_distribution(
+        root, "rr_robot_twolink", TWO_LINK_MODULE, ROBOT_ENTRY_POINT_GROUP, entry_points
+    )
+
+
 @pytest.fixture
 def two_link(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> str:
-    (tmp_path / "twolink.urdf").write_text(TWO_LINK_URDF)
-    write_distribution(
+    install_two_link(
         tmp_path,
-        "rr_robot_twolink",
-        TWO_LINK_MODULE,
-        ROBOT_ENTRY_POINT_GROUP,
         "twolink = rr_robot_twolink:TWOLINK\nnumber = rr_robot_twolink:NOT_A_ROBOT\n"
         "renamed = rr_robot_twolink:TWOLINK",
     )
