@@ -66,7 +66,6 @@ def _box_qp_loop(
     L = np.zeros((n, n))
     rhs = np.empty(n)
     y = np.empty(n)
-    grad = np.empty(n)
     # The unconstrained minimiser, clipped: a feasible start.
     for i in range(n):
         rhs[i] = -g[i]
@@ -113,44 +112,73 @@ def _box_qp_loop(
         for i in range(n):
             scale = max(scale, abs(x[i]))
         if step <= 1e-15 * (1.0 + scale):
-            # At the working-set minimiser: release the most wrongly signed bound, if any.
-            worst, release = 0.0, -1
-            for i in range(n):
-                if at[i] == 1 or at[i] == -1:
-                    s = g[i]
-                    for j in range(n):
-                        s += H[i, j] * x[j]
-                    wrong = s if at[i] > 0 else -s  # z = −grad must be ≥ 0 at ub, ≤ 0 at lb
-                    if wrong > worst:
-                        worst, release = wrong, i
+            release = _wrongly_held_bound(H, g, x, at)
             if release < 0:
                 break
             at[release] = 0
             continue
-        alpha, block, upper = 1.0, -1, False
-        for a in range(k):
-            i = free[a]
-            d = y[a] - x[i]
-            if d > 0.0 and (ub[i] - x[i]) < alpha * d:
-                alpha, block, upper = (ub[i] - x[i]) / d, i, True
-            elif d < 0.0 and (lb[i] - x[i]) > alpha * d:
-                alpha, block, upper = (lb[i] - x[i]) / d, i, False
-        alpha = max(alpha, 0.0)
-        for a in range(k):
-            i = free[a]
-            x[i] += alpha * (y[a] - x[i])
-        if block >= 0:
-            at[block] = 1 if upper else -1
-            x[block] = ub[block] if upper else lb[block]
+        _step_to_blocking_bound(x, y, free, k, lb, ub, at)
+    return x, _projected_gradient_residual(H, g, x, lb, ub), iterations
+
+
+def _wrongly_held_bound(H: np.ndarray, g: np.ndarray, x: np.ndarray, at: np.ndarray) -> int:
+    """At a working-set minimiser: the bound with the most wrongly signed multiplier, or -1.
+
+    The multiplier of a held bound is ``z = −(Hx + g)``: it must be ≥ 0 at ub and ≤ 0 at lb.
+    """
+    n = g.shape[0]
+    worst, release = 0.0, -1
+    for i in range(n):
+        if at[i] == 1 or at[i] == -1:
+            s = g[i]
+            for j in range(n):
+                s += H[i, j] * x[j]
+            wrong = s if at[i] > 0 else -s
+            if wrong > worst:
+                worst, release = wrong, i
+    return release
+
+
+def _step_to_blocking_bound(
+    x: np.ndarray,
+    y: np.ndarray,
+    free: np.ndarray,
+    k: int,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    at: np.ndarray,
+) -> None:
+    """Move the free variables toward ``y`` up to the first bound they meet (held from then)."""
+    alpha, block, upper = 1.0, -1, False
+    for a in range(k):
+        i = free[a]
+        d = y[a] - x[i]
+        if d > 0.0 and (ub[i] - x[i]) < alpha * d:
+            alpha, block, upper = (ub[i] - x[i]) / d, i, True
+        elif d < 0.0 and (lb[i] - x[i]) > alpha * d:
+            alpha, block, upper = (lb[i] - x[i]) / d, i, False
+    alpha = max(alpha, 0.0)
+    for a in range(k):
+        i = free[a]
+        x[i] += alpha * (y[a] - x[i])
+    if block >= 0:
+        at[block] = 1 if upper else -1
+        x[block] = ub[block] if upper else lb[block]
+
+
+def _projected_gradient_residual(
+    H: np.ndarray, g: np.ndarray, x: np.ndarray, lb: np.ndarray, ub: np.ndarray
+) -> float:
+    """``‖x − P_Ω(x − (Hx + g))‖∞``: zero exactly at the box QP's minimiser."""
+    n = g.shape[0]
     residual = 0.0
     for i in range(n):
         s = g[i]
         for j in range(n):
             s += H[i, j] * x[j]
-        grad[i] = s
         v = min(max(x[i] - s, lb[i]), ub[i])
         residual = max(residual, abs(x[i] - v))
-    return x, residual, iterations
+    return residual
 
 
 _KERNEL: list = []
@@ -159,8 +187,8 @@ _KERNEL: list = []
 def _kernel() -> object:
     """The compiled iteration (numba), or the plain-Python one without numba.
 
-    numba types a global function called from a compiled one at compile time, so the Cholesky
-    helper is compiled first and bound in this module's namespace before the loop is.
+    numba types a global function called from a compiled one at compile time, so the helpers
+    are compiled first and bound in this module's namespace before the loop is.
     """
     if not _KERNEL:
         try:
@@ -168,7 +196,14 @@ def _kernel() -> object:
         except ImportError:  # pragma: no cover - numba is a dependency
             _KERNEL.append(_box_qp_loop)
         else:
-            globals()["_cholesky_solve"] = numba.njit(cache=True)(_cholesky_reference)
+            names = globals()
+            names["_cholesky_solve"] = numba.njit(cache=True)(_cholesky_reference)
+            for helper in (
+                "_wrongly_held_bound",
+                "_step_to_blocking_bound",
+                "_projected_gradient_residual",
+            ):
+                names[helper] = numba.njit(cache=True)(names[helper])
             _KERNEL.append(numba.njit(cache=True)(_box_qp_loop))
     return _KERNEL[0]
 

@@ -363,6 +363,14 @@ def _simulate(sub: argparse._SubParsersAction) -> None:
         "0 for none)",
     )
     p.add_argument("--perturb-seed", type=int, help="seed of that perturbation (default 0)")
+    _simulate_controller_arguments(p)
+    _simulate_plant_arguments(p)
+    _simulate_run_arguments(p)
+    p.set_defaults(handler=_run_simulate)
+
+
+def _simulate_controller_arguments(p: argparse.ArgumentParser) -> None:
+    """``simulate``: the solver, the controller, the adaptation law."""
     p.add_argument("--solver", default="rnn", help="solver name (rr-toolkit solvers); default rnn")
     p.add_argument(
         "--setting",
@@ -418,6 +426,10 @@ def _simulate(sub: argparse._SubParsersAction) -> None:
         help="a usable answer outside Omega is clipped onto it and counted (clip, default) or "
         "replaced by the fallback (fallback)",
     )
+
+
+def _simulate_plant_arguments(p: argparse.ArgumentParser) -> None:
+    """``simulate``: â(0), the plant and its parameters."""
     p.add_argument("--a-hat0", help="initial estimate: set name (nominal, true, ...) or values")
     p.add_argument("--plant-params", help="plant parameters: set name or values (default true)")
     p.add_argument(
@@ -440,6 +452,10 @@ def _simulate(sub: argparse._SubParsersAction) -> None:
         type=int,
         help="dynamic plant: u reaches the joints this many control periods late (default 0)",
     )
+
+
+def _simulate_run_arguments(p: argparse.ArgumentParser) -> None:
+    """``simulate``: θ(0), measurement noise, outputs."""
     p.add_argument("--theta0", help="initial joint angles [rad], comma-separated")
     p.add_argument("--noise", type=float, help="measurement noise std on x [m] (default 0)")
     p.add_argument("--seed", type=int, help="seed of the measurement noise (default 0)")
@@ -459,7 +475,6 @@ def _simulate(sub: argparse._SubParsersAction) -> None:
         help="write a self-contained 3-D animation of the run here (.html, opens offline; "
         "needs rr-toolkit[viz])",
     )
-    p.set_defaults(handler=_run_simulate)
 
 
 def _plot_target(path: Path) -> Path:

@@ -469,6 +469,39 @@ def joint_limit_summary(theta: np.ndarray, limits: Limits, dt_s: float) -> dict[
     }
 
 
+def _record(
+    log: SimulationLog,
+    k: int,
+    t: float,
+    x_d: np.ndarray,
+    x_true: np.ndarray,
+    theta: np.ndarray,
+    out: Any,
+    orientation: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+) -> None:
+    """Write cycle k's row of the log (``out``: the controller's StepOutput)."""
+    qp, result = out.qp, out.result
+    log.t[k] = t
+    log.x_d[k] = x_d
+    log.x[k] = x_true
+    log.e[k] = x_d - x_true
+    if orientation is not None:
+        log.e_o[k] = orientation_error(orientation[0], orientation[1])
+    log.theta[k] = theta
+    log.u[k] = out.u
+    log.lb[k] = qp.lb
+    log.ub[k] = qp.ub
+    log.b0[k] = qp.b
+    log.J_hat_u[k] = out.J_hat_u
+    log.a_hat[k] = out.a_hat
+    log.status[k] = STATUS_CODES[result.status]
+    log.iterations[k] = result.iterations
+    log.solve_time_s[k] = result.solve_time_s
+    log.step_time_s[k] = out.step_time_s
+    log.fallback[k] = out.fallback_used
+    log.clip[k] = out.clip_rad_s
+
+
 def _run(
     controller: Controller,
     trajectory: Trajectory,
@@ -488,7 +521,6 @@ def _run(
         from .solver import get_solver
 
         exact = get_solver("exact")
-    codes = STATUS_CODES
     sane = _SaneRange(controller)
     pose = controller.m == 6
     wall = time.perf_counter()
@@ -515,25 +547,7 @@ def _run(
             log.diverged = True
             log.meta["diverged_reason"] = f"cycle {k} (t = {t:g} s): {reason}"
             break
-        log.t[k] = t
-        log.x_d[k] = x_d
-        log.x[k] = x_true
-        log.e[k] = x_d - x_true
-        if orientation is not None:
-            log.e_o[k] = orientation_error(orientation[0], orientation[1])
-        log.theta[k] = theta
-        log.u[k] = u
-        log.lb[k] = qp.lb
-        log.ub[k] = qp.ub
-        log.b0[k] = qp.b
-        log.J_hat_u[k] = out.J_hat_u
-        log.a_hat[k] = out.a_hat
-        log.status[k] = codes[result.status]
-        log.iterations[k] = result.iterations
-        log.solve_time_s[k] = result.solve_time_s
-        log.step_time_s[k] = out.step_time_s
-        log.fallback[k] = out.fallback_used
-        log.clip[k] = out.clip_rad_s
+        _record(log, k, t, x_d, x_true, theta, out, orientation)
         if exact is not None:
             star = exact.solve(qp)
             if star.ok:
