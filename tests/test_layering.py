@@ -46,3 +46,23 @@ def test_core_module_does_not_import_solvers_or_studies(path: Path) -> None:
         pytest.skip(EXCEPTIONS[path.name])
     bad = sorted({n for n in _imports(path) if n.startswith(ABOVE)})
     assert not bad, f"{path.name} imports {bad}: use the registry (get_solver) or the kernels"
+
+
+#: The longest function the package may hold [lines] (issue: "no function over about 80 lines").
+MAX_FUNCTION_LINES = 80
+PACKAGE = sorted(
+    p
+    for folder in ("rr_toolkit", "solvers", "robots", "studies")
+    for p in (ROOT / folder).glob("*.py")
+)
+
+
+def test_no_function_is_longer_than_the_limit() -> None:
+    long = []
+    for path in PACKAGE:
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                lines = (node.end_lineno or node.lineno) - node.lineno + 1
+                if lines > MAX_FUNCTION_LINES:
+                    long.append(f"{path.relative_to(ROOT)}:{node.lineno} {node.name} ({lines})")
+    assert not long, long
