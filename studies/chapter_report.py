@@ -117,19 +117,20 @@ def _explain_convergence(row: Any, rnn: bool) -> str:
         )
     parts.append(
         f"over the last half ‖ẋ − Ĵu‖ ≈ {row.model_mismatch_m_s:.1e} m/s remains (the "
-        f"estimate's error: Γ = {row.gamma} adapts â slowly), an error floor of about "
-        f"‖ẋ − Ĵu‖/k = {floor:.1e} m"
+        f"estimate's error, which Γ = {row.gamma} removes slowly), holding the error near "
+        f"‖ẋ − Ĵu‖/k = {floor:.1e} m while it lasts: not a floor, the error keeps falling "
+        "(studies/circle_convergence.py measures it over 120 s)"
     )
     return "; ".join(parts) + "."
 
 
 def _explain_corners(row: Any, rnn: bool) -> str:
-    """Corner peaks: the jump of ẋ_d against the model-error floor (and the RNN's lag)."""
+    """Corner peaks: the jump of ẋ_d against the model-error term (and the RNN's lag)."""
     dv = row.max_xd_jump_m_s
     floor = row.model_mismatch_m_s / row.k
     text = (
         f"ẋ_d jumps by up to Δv = {dv:.3f} m/s at the corners; a solver exact each period "
-        f"adds only about dt·Δv = {row.dt_s * dv:.1e} m there, while the model-error floor "
+        f"adds only about dt·Δv = {row.dt_s * dv:.1e} m there, while the model-error term "
         f"‖ẋ − Ĵu‖/k is {floor:.1e} m: the peaks measure the estimate's error (and how fast "
         f"Γ = {row.gamma} removes it) more than the corners"
     )
