@@ -20,6 +20,7 @@ from rr_toolkit.errors import InvalidInputError, UnknownNameError
 from rr_toolkit.problem import VelocityQP
 from rr_toolkit.result import SolveResult, Status
 from rr_toolkit.solver import BaseSolver, check_setting
+from solvers._persistent import reusable_slot, seed_multipliers, seed_u
 
 __all__ = ["TIME_LIMIT_S", "OSQPSolver"]
 
@@ -66,11 +67,6 @@ def _p_data(qp: VelocityQP) -> np.ndarray:
 def _a_data(qp: VelocityQP) -> np.ndarray:
     """``[J; I]`` data in CSC order: column j is ``J[:, j]`` then the 1 of the identity."""
     return np.vstack([qp.J, np.ones((1, qp.n))]).T.ravel()
-
-
-def _usable(result: SolveResult | None) -> bool:
-    """A previous result worth carrying: the backend said it solved (even if loosely)."""
-    return result is not None and result.status in (Status.OPTIMAL, Status.INACCURATE)
 
 
 class OSQPSolver(BaseSolver):
@@ -172,38 +168,21 @@ class OSQPSolver(BaseSolver):
         """``(x, y)`` for ``warm_start`` from a previous result, or ``None`` if it has none."""
         if source is None:
             return None
-        x = np.asarray(source.u, dtype=float)
-        if x.shape != (qp.n,):
-            raise InvalidInputError(
-                f"warm_start result has u of shape {x.shape}, the QP needs ({qp.n},)"
-            )
+        x = seed_u(qp, source)
         if not np.all(np.isfinite(x)):
             return np.zeros(qp.n), np.zeros(qp.m + qp.n)
-        lam = np.zeros(qp.m) if source.lam is None else np.asarray(source.lam, dtype=float)
-        if source.z_box is not None:
-            z = np.asarray(source.z_box, dtype=float)
-        elif source.lam is not None:
-            z = qp.box_multiplier(x, lam)
-        else:
-            z = np.zeros(qp.n)
-        y = np.concatenate([lam, z])
-        if not np.all(np.isfinite(y)):
-            y = np.zeros(qp.m + qp.n)
-        return x, y
+        return x, np.concatenate(seed_multipliers(qp, source, x))
 
     # ------------------------------------------------------------------------------- solve
     def _solve(self, qp: VelocityQP, warm_start: SolveResult | None) -> SolveResult:
         """Solve ``qp`` with the persistent object of its size (see the class docstring)."""
-        key = (qp.m, qp.n)
-        slot = self._slots.get(key) if self.settings["warm_start"] else None
-        if slot is not None and not _usable(slot.last):
-            slot = None  # a diverged iterate (e.g. after infeasibility) is no seed: start cold
+        slot = reusable_slot(self._slots, qp, self.settings["warm_start"])
         call = self.backend_call
         set_up = slot is None
         if slot is None:
             slot = _Slot(self._setup(qp), qp.W is None, qp.m, qp.n)
             if self.settings["warm_start"]:
-                self._slots[key] = slot
+                self._slots[(qp.m, qp.n)] = slot
             seed = self._seed(qp, warm_start)
         else:
             if qp.W is None and slot.identity_p:  # P = I already: update only what changed

@@ -18,6 +18,7 @@ from rr_toolkit.errors import InvalidInputError, UnknownNameError
 from rr_toolkit.problem import VelocityQP
 from rr_toolkit.result import SolveResult, Status
 from rr_toolkit.solver import BaseSolver, check_setting
+from solvers._persistent import reusable_slot, seed_multipliers, seed_u
 
 __all__ = ["ProxSuiteSolver"]
 
@@ -39,11 +40,6 @@ class _Slot:
         self.backend = backend
         self.last: SolveResult | None = None
         self.identity_h = identity_h  # H holds the identity (W = I)
-
-
-def _usable(result: SolveResult | None) -> bool:
-    """A previous result worth carrying: the backend said it solved (even if loosely)."""
-    return result is not None and result.status in (Status.OPTIMAL, Status.INACCURATE)
 
 
 class ProxSuiteSolver(BaseSolver):
@@ -175,16 +171,13 @@ class ProxSuiteSolver(BaseSolver):
 
     def _solve(self, qp: VelocityQP, warm_start: SolveResult | None) -> SolveResult:
         """Solve ``qp`` with the persistent object of its size (see the class docstring)."""
-        key = (qp.m, qp.n)
-        slot = self._slots.get(key) if self.settings["warm_start"] else None
-        if slot is not None and not _usable(slot.last):
-            slot = None  # a diverged iterate (e.g. after infeasibility) is no seed: start cold
+        slot = reusable_slot(self._slots, qp, self.settings["warm_start"])
         call = self.backend_call
         set_up = slot is None
         if slot is None:
             slot = _Slot(self._new(qp), qp.W is None)
             if self.settings["warm_start"]:
-                self._slots[key] = slot
+                self._slots[(qp.m, qp.n)] = slot
         else:
             rho, mu_eq, mu_in = self._proximal if self.settings["reset_proximal"] else (None,) * 3
             call(
@@ -239,22 +232,10 @@ class ProxSuiteSolver(BaseSolver):
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         if source is None:
             return None
-        x = np.asarray(source.u, dtype=float)
-        if x.shape != (qp.n,):
-            raise InvalidInputError(
-                f"warm_start result has u of shape {x.shape}, the QP needs ({qp.n},)"
-            )
+        x = seed_u(qp, source)
         if not np.all(np.isfinite(x)):
             return None
-        lam = np.zeros(qp.m) if source.lam is None else np.asarray(source.lam, dtype=float)
-        if source.z_box is not None:
-            z = np.asarray(source.z_box, dtype=float)
-        elif source.lam is not None:
-            z = qp.box_multiplier(x, lam)
-        else:
-            z = np.zeros(qp.n)
-        if not (np.all(np.isfinite(lam)) and np.all(np.isfinite(z))):
-            lam, z = np.zeros(qp.m), np.zeros(qp.n)
+        lam, z = seed_multipliers(qp, source, x)
         return x, lam, z
 
     def _status(self, value: Any) -> Status:
