@@ -10,7 +10,7 @@ of each adapter next to its raw backend call.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from typing import Any, ClassVar
+from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 
@@ -33,6 +33,7 @@ __all__ = [
     "tier_settings",
 ]
 
+_SlotT = TypeVar("_SlotT")
 
 # ------------------------------------------------------------------ compiled buffer kernels
 # One compiled call instead of three to six NumPy calls (0.3-1.3 µs each here) per solve:
@@ -211,6 +212,14 @@ class DirectSolver(BaseSolver):
     def validate(self) -> None:
         """Start with no backend object; adapters check their backend's settings here."""
         self.slots: dict[tuple[int, int], Any] = {}
+
+    def buffer_slot(self, qp: VelocityQP, make: Callable[[int, int], _SlotT]) -> _SlotT:
+        """The slot of ``qp``'s size (m, n), made by ``make(m, n)`` when first asked for."""
+        key = (qp.m, qp.n)
+        slot: _SlotT | None = self.slots.get(key)
+        if slot is None:
+            slot = self.slots[key] = make(qp.m, qp.n)
+        return slot
 
 
 def result_of(

@@ -156,9 +156,7 @@ class ClarabelSolver(DirectSolver):
         """Update the solver of this size and solve (see the class docstring)."""
         del warm_start  # Clarabel takes no starting point
         m, n = qp.m, qp.n
-        slot = self.slots.get((m, n))
-        if slot is None:
-            slot = self.slots[(m, n)] = _Slot(m, n)
+        slot = self.buffer_slot(qp, _Slot)
         if not columns_and_rhs(qp, slot.columns, slot.rhs, 1.0):
             return self._solve_one_off(qp)  # an infinite bound: a solver without its row
         if slot.backend is None or qp.W is not None or not slot.identity:

@@ -73,9 +73,7 @@ class QuadprogSolver(DirectSolver):
         """One ``quadprog.solve_qp`` call on the reused buffers of this size."""
         del warm_start  # quadprog has no warm start
         m, n = qp.m, qp.n
-        slot = self.slots.get((m, n))
-        if slot is None:
-            slot = self.slots[(m, n)] = _Slot(m, n)
+        slot = self.buffer_slot(qp, _Slot)
         rhs = slot.rhs
         columns_and_rhs(qp, slot.C_J, rhs, -1.0)  # C = [Jᵀ, −I, I], rhs = [b; −ub; lb]
         G = slot.eye if qp.W is None else qp.W
