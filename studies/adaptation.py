@@ -63,7 +63,7 @@ from rr_toolkit.adaptation import adaptation_names, excitation_from_log
 from rr_toolkit.controller import Controller
 from rr_toolkit.errors import UnknownNameError
 from rr_toolkit.plotting import pyplot
-from rr_toolkit.reporting import failed_runs, markdown_table, write_markdown
+from rr_toolkit.reporting import failed_runs, markdown_table, save_figure, write_markdown
 from rr_toolkit.robot import Robot, load_robot, robot_definition
 from rr_toolkit.scenarios import Scenario, load_scenario, make_solver
 from rr_toolkit.simulator import SimulationLog, simulate
@@ -556,11 +556,7 @@ def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
     for ax in axes[:, 0]:
         ax.set_ylabel("median error RMS [m] (floor 1e-9)")
     axes[0, 0].legend(fontsize=7)
-    fig.tight_layout()
-    path = out.with_suffix(".png")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, out.with_suffix(".png"))
 
 
 def build_parser() -> runner.StudyParser:

@@ -46,7 +46,7 @@ from rr_toolkit.studies.adaptation import add_run_length_arguments, check_solver
 from rr_toolkit import sweep as runner
 from rr_toolkit.adaptation import excitation_from_log
 from rr_toolkit.plotting import pyplot
-from rr_toolkit.reporting import failed_runs, markdown_table, write_markdown
+from rr_toolkit.reporting import failed_runs, markdown_table, save_figure, write_markdown
 from rr_toolkit.scenarios import load_scenario, run_scenario
 from rr_toolkit.sweep import empty_row
 
@@ -308,11 +308,7 @@ def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
         ax.legend(fontsize=7)
     for ax in axes[:, 0]:
         ax.set_ylabel("error RMS per window [m]")
-    fig.tight_layout()
-    path = out.with_suffix(".png")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, out.with_suffix(".png"))
 
 
 def build_parser() -> runner.StudyParser:
