@@ -1,8 +1,9 @@
 """What the adapters that keep one persistent backend object per problem size share.
 
-:mod:`solvers.osqp_` and :mod:`solvers.proxsuite_` keep a slot (the backend object and the last
-result it produced) per ``(m, n)`` and accept an explicit ``warm_start`` result: both look a slot
-up the same way and take the seed's ``u``, ``lam`` and ``z_box`` apart the same way.
+The OSQP and ProxSuite adapters (:mod:`rr_toolkit.solvers.osqp_`,
+:mod:`rr_toolkit.solvers.proxsuite_`) keep a slot (the backend object and the last result it
+produced) per ``(m, n)`` and accept an explicit ``warm_start`` result: both look a slot up the
+same way and take the seed's ``u``, ``lam`` and ``z_box`` apart the same way.
 """
 
 from __future__ import annotations

@@ -20,7 +20,8 @@ from rr_toolkit.errors import InvalidInputError, UnknownNameError
 from rr_toolkit.problem import VelocityQP
 from rr_toolkit.result import SolveResult, Status
 from rr_toolkit.solver import BaseSolver, check_setting
-from solvers._persistent import reusable_slot, seed_multipliers, seed_u
+
+from ._persistent import reusable_slot, seed_multipliers, seed_u
 
 __all__ = ["TIME_LIMIT_S", "OSQPSolver"]
 
