@@ -391,20 +391,21 @@ class Controller:
     def _command(self, qp: VelocityQP, result: SolveResult) -> tuple[np.ndarray, bool, float]:
         """``(u, fallback used, amount clipped [rad/s])``: the command the plant receives."""
         u = result.u
-        finite = bool(np.isfinite(u).all())
+        # The answer check's residuals when the solver made it, else one compiled pass; its
+        # box violation is finite exactly when u is.
+        violation = (result.residuals or qp.residuals(u))[1]
+        finite = math.isfinite(violation)
         if self._is_rnn and not finite:
             return u, False, 0.0  # the network itself diverged: the simulator reports it
         usable = finite and (self._own_answer or result.status in USABLE)
         clip = 0.0
-        if usable:
-            violation = qp.residuals(u)[1]
-            if violation > 1e-12:
-                if not self._clip:
-                    usable = False
-                else:
-                    u = qp.project(u)
-                    clip = violation
-                    self.clipped_count += 1
+        if usable and violation > 1e-12:
+            if not self._clip:
+                usable = False
+            else:
+                u = qp.project(u)
+                clip = violation
+                self.clipped_count += 1
         if not usable:
             u = self._fallback(qp, result.extras.get(FALLBACK_POINT))
             self.fallback_count += 1

@@ -56,6 +56,9 @@ class SolveResult:
         backend_time_s: the backend library's own calls within it [s] (see above).
         z_box: box multipliers if the backend gives them (positive at the upper bound).
         extras: backend-specific outputs (raw status string, fallback flags, ...).
+        residuals: ``(equality residual, box violation)`` of ``u`` [m/s, rad/s] when
+            :meth:`~rr_toolkit.BaseSolver.solve` checked an optimal answer (``None``
+            otherwise): computed once, reused by the controller.
     """
 
     u: np.ndarray
@@ -66,6 +69,7 @@ class SolveResult:
     z_box: np.ndarray | None = None
     extras: dict[str, Any] = field(default_factory=dict)
     backend_time_s: float = 0.0
+    residuals: tuple[float, float] | None = None
 
     @property
     def ok(self) -> bool:

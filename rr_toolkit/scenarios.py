@@ -452,30 +452,22 @@ def _alpha(value: Any, name: str) -> float | str:
     return _positive(value, name)
 
 
-def _fallback(value: Any, name: str) -> str:
-    if not isinstance(value, str) or value not in FALLBACK_POLICIES:
-        raise UnknownNameError(name, str(value), FALLBACK_POLICIES)
-    return value
+def _one_of(choices: Callable[[], Any]) -> Callable[[Any, str], str]:
+    """A key check: a string among ``choices()`` (read when checked: registries can grow)."""
+
+    def check(value: Any, name: str) -> str:
+        valid = choices()
+        if not isinstance(value, str) or value not in valid:
+            raise UnknownNameError(name, str(value), valid)
+        return value
+
+    return check
 
 
-def _omega_policy(value: Any, name: str) -> str:
-    if not isinstance(value, str) or value not in OMEGA_POLICIES:
-        raise UnknownNameError(name, str(value), OMEGA_POLICIES)
-    return value
-
-
-def _plant(value: Any, name: str) -> str:
-    if not isinstance(value, str) or value not in PLANTS:
-        raise UnknownNameError(name, str(value), PLANTS)
-    return value
-
-
-def _adaptation_law(value: Any, name: str) -> str:
+def _adaptation_names() -> list[str]:
     from .adaptation import adaptation_names
 
-    if not isinstance(value, str) or value not in adaptation_names():
-        raise UnknownNameError(name, str(value), adaptation_names())
-    return value
+    return adaptation_names()
 
 
 def _settings_table(value: Any, name: str) -> dict[str, Any]:
@@ -485,12 +477,11 @@ def _settings_table(value: Any, name: str) -> dict[str, Any]:
 
 
 def _plant_settings(value: Any, name: str) -> dict[str, Any]:
-    if not isinstance(value, dict):
-        raise InvalidInputError(f"{name} must be a table of settings, got {value!r}")
-    unknown = sorted(set(value) - set(DYNAMIC_PLANT_SETTINGS))
+    table = _settings_table(value, name)
+    unknown = sorted(set(table) - set(DYNAMIC_PLANT_SETTINGS))
     if unknown:
         raise UnknownNameError(f"key of {name}", unknown[0], DYNAMIC_PLANT_SETTINGS)
-    return dict(value)
+    return table
 
 
 def _table(value: Any, name: str) -> dict[str, Any]:
@@ -532,20 +523,23 @@ SCENARIO_KEYS: dict[str, tuple[Any, str]] = {
     "gamma": (_gamma, "adaptation gain: one number > 0 or l of them"),
     "adapt": (check_bool, "run the adaptation law (true/false; false = adaptation 'off')"),
     "adaptation": (
-        _adaptation_law,
+        _one_of(_adaptation_names),
         "the adaptation law: chapter (2.9, default), feasible-only, dead-zone, sigma, "
         "projection, off (rr_toolkit.adaptation)",
     ),
     "adaptation_settings": (_settings_table, "settings of the adaptation law (a table)"),
     "speed_limit_rad_s": (_speed_limit, "speed box +-value [rad/s] or 'urdf'"),
     "alpha": (_alpha, "angle-limit gain [1/s], 'off', or 'auto' (10 where the URDF has limits)"),
-    "fallback": (_fallback, f"fallback policy: {', '.join(FALLBACK_POLICIES)}"),
+    "fallback": (
+        _one_of(lambda: FALLBACK_POLICIES),
+        f"fallback policy: {', '.join(FALLBACK_POLICIES)}",
+    ),
     "fallback_for_baselines": (
         check_bool,
         "put the JMPI/DLS baselines behind the fallback policy too (default false)",
     ),
     "outside_omega": (
-        _omega_policy,
+        _one_of(lambda: OMEGA_POLICIES),
         f"a usable answer outside Omega: {', '.join(OMEGA_POLICIES)} (default clip)",
     ),
     "dt_s": (_period, f"control period [s], at most {MAX_DT_S:g}"),
@@ -553,7 +547,10 @@ SCENARIO_KEYS: dict[str, tuple[Any, str]] = {
     "duration_s": (_positive, "simulated time [s], at least dt_s"),
     "noise_std_m": (_non_negative, "measurement noise std on x [m]"),
     "seed": (_seed, "seed of the measurement noise (integer >= 0)"),
-    "plant": (_plant, f"the plant: {', '.join(PLANTS)} (default kinematic, the chapter's)"),
+    "plant": (
+        _one_of(lambda: PLANTS),
+        f"the plant: {', '.join(PLANTS)} (default kinematic, the chapter's)",
+    ),
     "plant_settings": (
         _plant_settings,
         "settings of the dynamic plant (rr_toolkit.plant.DynamicPlant), e.g. delay_periods",

@@ -292,7 +292,7 @@ class BaseSolver:
                 f"solver {self.name!r} returned {type(result).__name__}, not a SolveResult"
             )
         if result.status is Status.OPTIMAL:
-            failure = self._check(qp, result.u)
+            failure = self._check(qp, result)
             if failure is not None:
                 result.status = Status.ERROR
                 result.extras["check_failed"] = failure
@@ -301,11 +301,15 @@ class BaseSolver:
         result.solve_time_s = perf_counter() - start
         return result
 
-    def _check(self, qp: VelocityQP, u: np.ndarray) -> str | None:
-        """Why an OPTIMAL ``u`` fails the QP's checks, or ``None`` if it passes."""
+    def _check(self, qp: VelocityQP, result: SolveResult) -> str | None:
+        """Why an OPTIMAL answer fails the QP's checks, or ``None`` if it passes.
+
+        The residuals it computes are kept in ``result.residuals`` (the controller reuses them).
+        """
+        u = result.u
         if u.shape != (qp.n,):
             return f"u has shape {u.shape}, the QP has n = {qp.n}"
-        eq, box = qp.residuals(u)
+        eq, box = result.residuals = qp.residuals(u)
         if not (math.isfinite(eq) and math.isfinite(box)):
             return "u is not finite"
         tol = self.acceptance_tolerance(qp)

@@ -26,10 +26,10 @@ from rr_toolkit.result import SolveResult, Status
 from ._direct import DirectSolver, check_backend_settings, result_of, seed_of, tier_settings
 from .osqp_ import TIME_LIMIT_S
 
-__all__ = ["HiGHSSolver", "Slot", "build_model", "new_highs", "replace_and_run"]
+__all__ = ["HiGHSSolver", "Slot", "build_model", "new_highs", "quietly", "replace_and_run"]
 
 
-def _quietly(fn: Any) -> Any:
+def quietly(fn: Any) -> Any:
     """``fn()`` with file descriptor 1 sent to /dev/null.
 
     HiGHS prints a banner from C++ when the first ``Highs`` object of a process is built,
@@ -53,7 +53,7 @@ def new_highs(options: dict[str, Any]) -> Any:
     """
     import highspy
 
-    backend = _quietly(highspy.Highs)
+    backend = quietly(highspy.Highs)
     for key, value in options.items():
         backend.setOptionValue(key, value)
     return backend
@@ -166,7 +166,7 @@ class HiGHSSolver(DirectSolver):
 
         super().validate()
         self._highspy = highspy
-        probe = _quietly(highspy.Highs)
+        probe = quietly(highspy.Highs)
         probe.setOptionValue("output_flag", False)
         options = probe.getOptions()
         names = {k: getattr(options, k) for k in dir(options) if not k.startswith("_")}

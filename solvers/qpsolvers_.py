@@ -10,9 +10,7 @@ so the multiplier convention is qpsolvers' — the same as :mod:`rr_toolkit.prob
 
 from __future__ import annotations
 
-import os
 import re
-import sys
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -394,15 +392,9 @@ def silence_highs_banner() -> None:
         return
     import highspy
 
-    sys.stdout.flush()
-    saved = os.dup(1)
-    try:
-        with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), 1)
-            highspy.Highs()
-    finally:
-        os.dup2(saved, 1)
-        os.close(saved)
+    from .highs_ import quietly
+
+    quietly(highspy.Highs)
     _HIGHS_SILENCED.append(True)
 
 
