@@ -106,3 +106,29 @@ def test_the_test_command_runs_ruff_mypy_and_pytest() -> None:
     body = source[source.index('if verb == "test"') :]
     for tool in ('"ruff"', '"mypy"', '"pytest"'):
         assert tool in body, tool
+
+
+def _every_help_text() -> str:
+    """The --help of every CLI verb and of every study, joined."""
+    from rr_toolkit.cli import build_parser
+
+    parser = build_parser()
+    texts = [parser.format_help()]
+    for action in parser._actions:
+        choices = getattr(action, "choices", None)
+        if isinstance(choices, dict):
+            texts += [sub.format_help() for sub in choices.values()]
+    for path in sorted((ROOT / "studies").glob("*.py")):
+        module = importlib.import_module(f"rr_toolkit.studies.{path.stem}")
+        if hasattr(module, "build_parser"):
+            texts.append(module.build_parser().format_help())
+    return "\n".join(texts)
+
+
+def test_every_flag_the_readme_names_exists() -> None:
+    """A flag quoted anywhere in the README (prose included) is a flag of some verb or study."""
+    flags = set(re.findall(r"(?<![\w-])--[a-z][a-z0-9-]*", README))
+    helps = _every_help_text()
+    bench = {"--reps", "--qps", "--scenario-s", "--robots"}  # studies/bench_cycle.py's own
+    assert len(flags) > 30
+    assert sorted(f for f in flags if f not in helps and f not in bench) == []
