@@ -180,6 +180,16 @@ class AdaptationLaw(ABC):
             solved: this cycle's QP was solved (no fallback, status ``optimal``).
         """
 
+    def euler_gain(self, dt_s: float) -> np.ndarray | None:
+        """``G`` when every update of this law is exactly ``â ← â − G Y(θ, u)ᵀ e``, else None.
+
+        The controller then runs the update as one compiled pass over the regressor's
+        Pinocchio output (:func:`~rr_toolkit.compiled.adaptation_step`) instead of forming
+        Yᵀe and calling :meth:`update`: the same arithmetic, fewer calls per cycle.
+        """
+        del dt_s
+        return None
+
     def describe(self) -> dict[str, Any]:
         """Name and settings, JSON-ready."""
         return {"adaptation": self.name, "adaptation_settings": dict(self.settings)}
@@ -189,13 +199,25 @@ class ChapterLaw(AdaptationLaw):
     """(2.9)/(2.12c): ``â ← â − dt Γ Y(θ, u)ᵀ e`` every cycle."""
 
     name = "chapter"
+    #: The period ``_dt_gamma = dt Γ`` was computed for [s].
+    _dt_s = math.nan
+    _dt_gamma = np.ones(0)
 
     def update(
         self, a_hat: np.ndarray, yte: np.ndarray, e: np.ndarray, dt_s: float, solved: bool
     ) -> bool:
         """See :meth:`AdaptationLaw.update`."""
-        a_hat -= dt_s * self.gamma * yte
+        a_hat -= self._gain(dt_s) * yte
         return True
+
+    def euler_gain(self, dt_s: float) -> np.ndarray | None:
+        """``dt Γ`` for (2.9) itself; None for a subclass that changes :meth:`update`."""
+        return self._gain(dt_s) if type(self).update is ChapterLaw.update else None
+
+    def _gain(self, dt_s: float) -> np.ndarray:
+        if dt_s != self._dt_s:  # dt Γ, kept: the period rarely changes
+            self._dt_s, self._dt_gamma = dt_s, dt_s * self.gamma
+        return self._dt_gamma
 
 
 class FeasibleOnlyLaw(ChapterLaw):

@@ -9,16 +9,23 @@ plain Python (slower, same answers).  The tests hold every kernel equal to its r
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any, TypeVar, cast
 
 import numpy as np
 
 __all__ = [
+    "KERNELS",
     "adaptation_step",
     "adaptation_step_reference",
+    "columns_times",
+    "columns_times_reference",
     "compiled",
+    "cos_sin_reference",
+    "in_range_reference",
     "jit",
+    "kernel",
     "residuals",
     "residuals_reference",
     "task_velocity",
@@ -86,6 +93,15 @@ def compiled(name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
     return kernel
 
 
+def kernel(name: str) -> Callable[..., Any]:
+    """The compiled kernel ``name`` (a key of :data:`KERNELS`), for a hot loop to keep.
+
+    Calling the returned function skips this module's wrappers (their dictionary look-up and
+    float conversions): the caller passes float64 arrays and Python floats itself.
+    """
+    return compiled(name, KERNELS[name])
+
+
 def residuals(
     J: np.ndarray, u: np.ndarray, b: np.ndarray, lb: np.ndarray, ub: np.ndarray
 ) -> tuple[float, float]:
@@ -106,12 +122,15 @@ def task_velocity_reference(
 
 
 def _task_velocity_loop(
-    x_d: np.ndarray, x: np.ndarray, xd_dot: np.ndarray, k: float, rho: float
-) -> tuple[np.ndarray, np.ndarray]:
-    m = x.size
-    e = np.empty(m)
-    b0 = np.empty(m)
-    for i in range(m):
+    x_d: np.ndarray,
+    x: np.ndarray,
+    xd_dot: np.ndarray,
+    k: float,
+    rho: float,
+    e: np.ndarray,
+    b0: np.ndarray,
+) -> None:
+    for i in range(x.size):
         ei = x_d[i] - x[i]
         e[i] = ei
         if rho == 1.0:
@@ -119,14 +138,19 @@ def _task_velocity_loop(
         else:
             sign = 1.0 if ei > 0.0 else (-1.0 if ei < 0.0 else ei)  # np.sign: 0 → 0, NaN → NaN
             b0[i] = xd_dot[i] + k * abs(ei) ** rho * sign
-    return e, b0
 
 
 def task_velocity(
     x_d: np.ndarray, x: np.ndarray, xd_dot: np.ndarray, k: float, rho: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`task_velocity_reference` in one compiled call (two fresh arrays, float64)."""
-    return compiled("task_velocity", _task_velocity_loop)(x_d, x, xd_dot, float(k), float(rho))
+    """:func:`task_velocity_reference` in one compiled call (two fresh arrays, float64).
+
+    The kernel itself (``kernel("task_velocity")``) writes into ``e`` and ``b0`` passed as
+    its last two arguments: returning arrays from compiled code costs more than the loop.
+    """
+    e, b0 = np.empty(x.size), np.empty(x.size)
+    compiled("task_velocity", _task_velocity_loop)(x_d, x, xd_dot, float(k), float(rho), e, b0)
+    return e, b0
 
 
 def adaptation_step_reference(
@@ -157,6 +181,91 @@ def adaptation_step(
 ) -> None:
     """:func:`adaptation_step_reference` compiled: ``a_hat`` updated in place, nothing built."""
     compiled("adaptation_step", _adaptation_step_loop)(a_hat, dt_gamma, dJ, columns, e)
+
+
+def columns_times_reference(dJ: np.ndarray, columns: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """``Y(θ, u)ᵀ e = (eᵀ dJ[:m])[columns]``: the regressor's transpose times the error.
+
+    ``dJ`` is the regressor model's Jacobian time variation at velocity u, ``columns`` the
+    parameters' columns in it, ``e`` the position error (its first ``m = len(e)`` rows).
+    """
+    return (e @ dJ[: e.size])[columns]
+
+
+def _columns_times_loop(
+    dJ: np.ndarray, columns: np.ndarray, e: np.ndarray, out: np.ndarray
+) -> np.ndarray:
+    for c in range(columns.size):
+        col = columns[c]
+        s = 0.0
+        for i in range(e.size):
+            s += e[i] * dJ[i, col]
+        out[c] = s
+    return out
+
+
+def columns_times(dJ: np.ndarray, columns: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """:func:`columns_times_reference` in one compiled call (a fresh array).
+
+    The kernel (``kernel("columns_times")``) writes into its last argument and returns it.
+    """
+    out = np.empty(columns.size)
+    compiled("columns_times", _columns_times_loop)(dJ, columns, e, out)
+    return out
+
+
+def _cos_sin_loop(theta: np.ndarray, q: np.ndarray, start: int, stride: int) -> None:
+    for i in range(theta.size):
+        q[start + stride * i] = math.cos(theta[i])
+        q[start + stride * i + 1] = math.sin(theta[i])
+
+
+def cos_sin_reference(theta: np.ndarray, q: np.ndarray, start: int, stride: int) -> None:
+    """``q[start + stride·i] = cos θᵢ``, ``q[start + stride·i + 1] = sin θᵢ``, in place.
+
+    The angles of continuous joints in Pinocchio's ``(cos, sin)`` configuration layout.
+    """
+    stop = start + stride * theta.size
+    q[start:stop:stride] = np.cos(theta)
+    q[start + 1 : stop + 1 : stride] = np.sin(theta)
+
+
+def in_range_reference(
+    theta: np.ndarray,
+    u: np.ndarray,
+    a_hat: np.ndarray,
+    a0: np.ndarray,
+    a_limit: float,
+    theta_limit: float,
+    u_limit: float,
+) -> bool:
+    """``|â − a⁰|∞ ≤ a_limit``, ``|θ|∞ ≤ theta_limit`` and ``|u|∞ ≤ u_limit`` (NaN: False)."""
+    return bool(
+        np.abs(a_hat - a0).max() <= a_limit
+        and np.abs(theta).max() <= theta_limit
+        and np.abs(u).max() <= u_limit
+    )
+
+
+def _in_range_loop(
+    theta: np.ndarray,
+    u: np.ndarray,
+    a_hat: np.ndarray,
+    a0: np.ndarray,
+    a_limit: float,
+    theta_limit: float,
+    u_limit: float,
+) -> bool:
+    for i in range(a_hat.size):
+        if not abs(a_hat[i] - a0[i]) <= a_limit:  # NaN fails every comparison
+            return False
+    for i in range(theta.size):
+        if not abs(theta[i]) <= theta_limit:
+            return False
+    for i in range(u.size):
+        if not abs(u[i]) <= u_limit:
+            return False
+    return True
 
 
 def _velocity_box_loop(
@@ -202,3 +311,15 @@ def velocity_box(
     """
     kernel = compiled("velocity_box", _velocity_box_loop)
     return kernel(theta, speed_lower, speed_upper, joint_lower, joint_upper, float(alpha))
+
+
+#: Name -> the loop that :func:`kernel` compiles (each has a ``*_reference`` above).
+KERNELS: dict[str, Callable[..., Any]] = {
+    "residuals": _residuals_loop,
+    "task_velocity": _task_velocity_loop,
+    "adaptation_step": _adaptation_step_loop,
+    "columns_times": _columns_times_loop,
+    "cos_sin": _cos_sin_loop,
+    "in_range": _in_range_loop,
+    "velocity_box": _velocity_box_loop,
+}

@@ -31,6 +31,7 @@ import pinocchio as pin
 
 from ._validation import as_vector
 from .adaptation import check_adaptation, make_adaptation
+from .compiled import kernel
 from .errors import InvalidInputError, UnknownNameError
 from .kernels import box_least_squares, regularised_box_least_squares
 from .problem import VelocityQP, velocity_box
@@ -269,6 +270,8 @@ class Controller:
             bool(getattr(solver, "always_answers", False)) and not cfg.fallback_for_baselines
         )
         self._clip = cfg.outside_omega == "clip"
+        self._task_kernel: Callable[..., None] | None = None
+        self._adapt: Callable[..., None] | None = None
         self._reset_counts()
 
     def _reset_counts(self) -> None:
@@ -294,6 +297,14 @@ class Controller:
         self._reset_counts()
 
     @property
+    def fixed_box(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Ω as ``(lb, ub)`` [rad/s] when it is the same every period (no angle limits), or None.
+
+        Read-only arrays, held by every QP of this controller.
+        """
+        return self._fixed_box
+
+    @property
     def m(self) -> int:
         """Task dimension: 3 for ``position``, 6 for ``pose``."""
         return TASK_DIMENSIONS[self.config.task]
@@ -316,6 +327,17 @@ class Controller:
             b0 = xd_dot + cfg.k * e
         else:
             b0 = xd_dot + cfg.k * np.abs(e) ** cfg.rho * np.sign(e)
+        return self._assemble(theta, b0, e_o, omega_d)
+
+    def _assemble(
+        self,
+        theta: np.ndarray,
+        b0: np.ndarray,
+        e_o: np.ndarray | None = None,
+        omega_d: np.ndarray | None = None,
+    ) -> VelocityQP:
+        """The QP of this period from the position rows of b₀ (see :meth:`build_qp`)."""
+        cfg = self.config
         if cfg.task == "pose":
             if e_o is None or omega_d is None:
                 raise InvalidInputError("the pose task needs the orientation error and ω_d")
@@ -326,7 +348,11 @@ class Controller:
         if self._fixed_box is not None:
             lb, ub = self._fixed_box
         else:
-            lb, ub = velocity_box(theta, self.speed_limits, self.joint_limits, cfg.alpha)
+            assert self.joint_limits is not None and cfg.alpha is not None
+            lo, hi = self.speed_limits, self.joint_limits
+            lb, ub = kernel("velocity_box")(
+                theta, lo.lower, lo.upper, hi.lower, hi.upper, float(cfg.alpha)
+            )
         return VelocityQP.trusted(J_hat, b0, lb, ub)
 
     def step(
@@ -341,34 +367,57 @@ class Controller:
 
         ``orientation = (R, R_d, ω_d)`` (measured and desired rotation, desired world angular
         velocity [rad/s]) is needed by the pose task and ignored by the position task.
+        The arithmetic around the Pinocchio calls and the solver is compiled
+        (:mod:`rr_toolkit.compiled`: b₀ and e, Ω with angle limits, Yᵀe); its NumPy
+        references are :meth:`build_qp` and :func:`~rr_toolkit.compiled.columns_times_reference`.
         """
         start = time.perf_counter()
-        e = x_d - x
+        cfg = self.config
+        task_velocity = self._task_kernel or self._load_task_kernel()
+        e, b0 = np.empty(3), np.empty(3)
+        task_velocity(x_d, x, xd_dot, float(cfg.k), float(cfg.rho), e, b0)
         e_o = omega_d = None
-        if orientation is not None and self.config.task == "pose":
+        if orientation is not None and cfg.task == "pose":
             rotation, rotation_d, omega_d = orientation
             e_o = orientation_error(rotation, rotation_d)
-        qp = self.build_qp(theta, e, xd_dot, e_o, omega_d)
+        qp = self._assemble(theta, b0, e_o, omega_d)
         result = self._solve(qp)
         u, fallback, clip = self._command(qp, result)
-        if self.adaptation.adapts:
-            solved = not fallback and result.status is Status.OPTIMAL  # Ĵu = b₀ held
-            yte = self.robot.regressor_transpose_times(theta, u, e)  # Y(θ, u)ᵀ e
-            if self.adaptation.update(self.a_hat, yte, e, self.config.dt_s, solved):
-                self.estimate.set_parameters(self.a_hat)
+        a_hat = self.a_hat
+        law = self.adaptation
+        if law.adapts:
+            gain = law.euler_gain(cfg.dt_s)
+            if gain is not None:  # (2.9) in one compiled pass over Pinocchio's dJ
+                dJ, columns = self.robot.regressor_time_variation(theta, u)
+                (self._adapt or self._load_adapt())(a_hat, gain, dJ, columns, e)
+                self.estimate.set_parameters(a_hat)
+            else:
+                solved = not fallback and result.status is Status.OPTIMAL  # Ĵu = b₀ held
+                yte = self.robot.regressor_transpose_times(theta, u, e)  # Y(θ, u)ᵀ e
+                if law.update(a_hat, yte, e, cfg.dt_s, solved):
+                    self.estimate.set_parameters(a_hat)
         self.cycles += 1
-        elapsed = time.perf_counter() - start
         return StepOutput(
-            u=u.copy(),
-            a_hat=self.a_hat.copy(),
-            b0=qp.b,
-            J_hat_u=qp.J @ u,
-            result=result,
-            qp=qp,
-            fallback_used=fallback,
-            step_time_s=elapsed,
-            clip_rad_s=clip,
+            u.copy(),
+            a_hat.copy(),
+            qp.b,
+            qp.J @ u,
+            result,
+            qp,
+            fallback,
+            time.perf_counter() - start,
+            clip,
         )
+
+    def _load_task_kernel(self) -> Callable[..., None]:
+        """The compiled ``(e, b₀)`` of (2.6) (:func:`~rr_toolkit.compiled.task_velocity`)."""
+        self._task_kernel = kernel("task_velocity")
+        return self._task_kernel
+
+    def _load_adapt(self) -> Callable[..., None]:
+        """The compiled (2.9) (:func:`~rr_toolkit.compiled.adaptation_step`)."""
+        self._adapt = kernel("adaptation_step")
+        return self._adapt
 
     def _solve(self, qp: VelocityQP) -> SolveResult:
         """The solver's result; an exception or a malformed result becomes status ERROR."""

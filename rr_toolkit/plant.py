@@ -173,16 +173,21 @@ class KinematicPlant(_JointState):
         self._theta = self._robot.check_theta(theta0).copy()
         self._v = np.zeros(self._robot.n)
         self._periods = 0
+        self._dt_s = math.nan  # the last checked control period [s]
 
     def set_estimate(self, params: np.ndarray) -> None:
         """Nothing to do: the kinematic plant has no model-based joint controller."""
 
     def step(self, u: np.ndarray, dt_s: float) -> np.ndarray:
         """``θ ← θ + u·dt_s``; returns θ [rad] (a copy)."""
-        self._v = np.array(u, dtype=float)
-        self._theta = self._theta + self._v * _check_period(dt_s)
+        if dt_s != self._dt_s:  # checked once per period value, not every cycle
+            self._dt_s = _check_period(dt_s)
+        self._v = v = np.array(u, dtype=float)
+        theta = v * self._dt_s
+        theta += self._theta
+        self._theta = theta
         self._periods += 1
-        return self._theta.copy()
+        return theta.copy()
 
     def statistics(self) -> PlantStatistics:
         """One step per period, no tracking error, no torques."""

@@ -40,6 +40,7 @@ import pinocchio as pin
 
 from ._entry_points import entry_points, load_entry_point
 from ._validation import as_vector
+from .compiled import kernel
 from .errors import InvalidInputError, ModelFileError, RRToolkitError, UnknownNameError
 
 __all__ = [
@@ -260,21 +261,23 @@ class _AngleMap:
         self.sin_q = self.cos_q + 1
         self.cont_v = np.array(cont_t, dtype=int)
         self.q = pin.neutral(model)
-        self._cos_view = self._sin_view = None
+        #: ``(start, stride)`` of θ's (cos, sin) pairs in q when every joint of θ is continuous
+        #: and evenly spaced (jaco2): then one compiled call writes them all.
+        self.strided: tuple[int, int] | None = None
+        self._cos_sin: Callable[..., None] | None = None
         n = len(joints)
         if not plain_q and cont_t == list(range(n)) and n > 0:
             steps = np.diff(self.cos_q)
             if n == 1 or np.all(steps == steps[0]):
-                stride = int(steps[0]) if n > 1 else 2
-                start = int(self.cos_q[0])
-                self._cos_view = self.q[start : start + stride * n : stride]
-                self._sin_view = self.q[start + 1 : start + 1 + stride * n : stride]
+                self.strided = (int(self.cos_q[0]), int(steps[0]) if n > 1 else 2)
 
     def __call__(self, theta: np.ndarray) -> np.ndarray:
         q = self.q
-        if self._cos_view is not None:
-            np.cos(theta, out=self._cos_view)
-            np.sin(theta, out=self._sin_view)
+        if self.strided is not None:
+            cos_sin = self._cos_sin
+            if cos_sin is None:  # compiled on first use (reference: compiled.cos_sin_reference)
+                cos_sin = self._cos_sin = kernel("cos_sin")
+            cos_sin(theta, q, *self.strided)
             return q
         if self.plain_q.size:
             q[self.plain_q] = theta[self.plain_v]
@@ -338,7 +341,7 @@ class KinematicModel:
         """Write ``params`` [m] into the placements (unchecked: callers validate)."""
         for (translation, axis), value in zip(self._targets, params.tolist(), strict=True):
             translation[axis] = value
-        self._params[:] = params
+        self._params = params.astype(float)  # a copy
 
     def position(self, theta: np.ndarray) -> np.ndarray:
         """End-effector position x(θ, a) [m] (unchecked θ of length n)."""
@@ -449,6 +452,17 @@ class DynamicModel(KinematicModel):
         return pin.nonLinearEffects(self._model, self._data, self._angles(theta), v).copy()
 
 
+def _strided_view(values: np.ndarray, indices: np.ndarray) -> np.ndarray | None:
+    """``values[indices]`` as a view when the indices are evenly spaced and ascending, else None."""
+    if indices.size == 0:
+        return None
+    step = int(indices[1] - indices[0]) if indices.size > 1 else 1
+    if step <= 0 or np.any(np.diff(indices) != step):
+        return None
+    start = int(indices[0])
+    return values[start : start + step * (indices.size - 1) + 1 : step]
+
+
 class _Regressor:
     """Fast Y(θ, u): one Pinocchio call on a model with a prismatic joint per parameter.
 
@@ -493,21 +507,49 @@ class _Regressor:
         self._v = np.zeros(aug.nv)
         self._base_v = np.array([aug.joints[j].idx_v for j in base_joints], dtype=int)
         self._param_v = np.array([aug.joints[j].idx_v for j in param_joint], dtype=int)
+        # θ's velocities sit at evenly spaced v indices on every built-in robot: then writing
+        # u is one strided copy, not a fancy-index scatter.
+        self._v_base = _strided_view(self._v, self._base_v)
+        self._columns_times: Callable[..., np.ndarray] | None = None
+        self._dJ_view = self._live_view()
+
+    def _live_view(self) -> np.ndarray | None:
+        """``data.dJ`` kept once if it is a view of Pinocchio's live matrix, else None.
+
+        Each access of ``data.dJ`` builds a new array object; Pinocchio's binding returns a
+        view, and the test here keeps a binding that returned copies correct.
+        """
+        view = self._data.dJ
+        v = np.linspace(0.5, 1.5, self._model.nv)
+        pin.computeJointJacobiansTimeVariation(self._model, self._data, pin.neutral(self._model), v)
+        fresh = self._data.dJ
+        live = view.shape == fresh.shape and bool(np.array_equal(view, fresh)) and fresh.any()
+        return view if live else None
 
     def _dJ(self, theta: np.ndarray, u: np.ndarray) -> np.ndarray:
-        self._v[self._base_v] = u
+        if self._v_base is not None:
+            self._v_base[:] = u
+        else:
+            self._v[self._base_v] = u
         pin.computeJointJacobiansTimeVariation(
             self._model, self._data, self._angles(theta), self._v
         )
-        return self._data.dJ
+        return self._data.dJ if self._dJ_view is None else self._dJ_view
 
     def __call__(self, theta: np.ndarray, u: np.ndarray, rows: int = 3) -> np.ndarray:
         """Y(θ, u), shape (rows, l) (a new array); ``rows = 6`` adds the angular rows."""
         return self._dJ(theta, u)[:rows, self._param_v]
 
     def transpose_times(self, theta: np.ndarray, u: np.ndarray, e: np.ndarray) -> np.ndarray:
-        """``Y(θ, u)ᵀ e``, shape (l,), without forming Y: what the adaptation law (2.9) needs."""
-        return (e @ self._dJ(theta, u)[:3])[self._param_v]
+        """``Y(θ, u)ᵀ e``, shape (l,), without forming Y: what the adaptation law (2.9) needs.
+
+        One compiled pass over Pinocchio's ``dJ`` (:func:`~rr_toolkit.compiled.columns_times`;
+        its reference is ``(e @ dJ[:3])[columns]``).
+        """
+        times = self._columns_times
+        if times is None:  # compiled on first use, so building a robot does not import numba
+            times = self._columns_times = kernel("columns_times")
+        return times(self._dJ(theta, u), self._param_v, e, np.empty(self._param_v.size))
 
 
 def _resolve_slots(
@@ -769,6 +811,18 @@ class Robot:
         v = np.zeros(reg._model.nv)
         v[reg._base_v] = u
         return reg._model, reg._data, reg._angles(theta).copy(), v
+
+    def regressor_time_variation(
+        self, theta: np.ndarray, u: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(dJ, columns)`` (unchecked θ, u): the regressor's one Pinocchio output, unformed.
+
+        ``Y(θ, u) = dJ[:3, columns]`` (``dJ[:6, columns]`` for the pose rows).  ``dJ`` is
+        Pinocchio's own matrix: valid until the next regressor call on this robot (copy it to
+        keep it); :meth:`regressor` and :meth:`regressor_transpose_times` form Y and Yᵀe.
+        """
+        reg = self._regressor
+        return reg._dJ(theta, u), reg._param_v
 
     def regressor_transpose_times(
         self, theta: np.ndarray, u: np.ndarray, e: np.ndarray

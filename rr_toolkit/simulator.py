@@ -23,13 +23,14 @@ from typing import Any
 import numpy as np
 
 from ._validation import check_int, check_number
+from .compiled import kernel
 from .controller import Controller, orientation_error
 from .errors import InvalidInputError, RRToolkitError
 from .outputs import atomic_output
 from .plant import KinematicPlant, Plant
 from .result import Status
 from .robot import Limits
-from .trajectories import Trajectory
+from .trajectories import Trajectory, sample_path
 
 __all__ = [
     "A_HAT_DRIFT_FACTOR",
@@ -354,14 +355,17 @@ class _SaneRange:
         limits = controller.speed_limits
         box = max(float(np.max(np.abs(limits.lower))), float(np.max(np.abs(limits.upper))), 1.0)
         self.u_limit_rad_s = U_LIMIT_FACTOR * box
+        self._inside = kernel("in_range")  # compiled; reference: compiled.in_range_reference
 
     def violation(self, theta: np.ndarray, u: np.ndarray, a_hat: np.ndarray) -> str:
         """Why the state is outside the range, or ``""`` (NaN fails every comparison)."""
+        if self._inside(
+            theta, u, a_hat, self.a0, self.a_limit_m, THETA_LIMIT_RAD, self.u_limit_rad_s
+        ):
+            return ""
         drift = np.abs(a_hat - self.a0).max()
         big_theta = np.abs(theta).max()
         big_u = np.abs(u).max()
-        if drift <= self.a_limit_m and big_theta <= THETA_LIMIT_RAD and big_u <= self.u_limit_rad_s:
-            return ""
         if not (np.isfinite(drift) and np.isfinite(big_theta) and np.isfinite(big_u)):
             return "non-finite u, theta or a_hat"
         if drift > self.a_limit_m:
@@ -472,25 +476,23 @@ def joint_limit_summary(theta: np.ndarray, limits: Limits, dt_s: float) -> dict[
 def _record(
     log: SimulationLog,
     k: int,
-    t: float,
-    x_d: np.ndarray,
     x_true: np.ndarray,
     theta: np.ndarray,
     out: Any,
-    orientation: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+    fixed_lb: np.ndarray | None,
 ) -> None:
-    """Write cycle k's row of the log (``out``: the controller's StepOutput)."""
+    """Write cycle k's row of the log (``out``: the controller's StepOutput).
+
+    t, x_d and e are filled for the whole run outside the loop (:func:`_run`), and so is Ω
+    when it is the same every period.
+    """
     qp, result = out.qp, out.result
-    log.t[k] = t
-    log.x_d[k] = x_d
     log.x[k] = x_true
-    log.e[k] = x_d - x_true
-    if orientation is not None:
-        log.e_o[k] = orientation_error(orientation[0], orientation[1])
     log.theta[k] = theta
     log.u[k] = out.u
-    log.lb[k] = qp.lb
-    log.ub[k] = qp.ub
+    if qp.lb is not fixed_lb:
+        log.lb[k] = qp.lb
+        log.ub[k] = qp.ub
     log.b0[k] = qp.b
     log.J_hat_u[k] = out.J_hat_u
     log.a_hat[k] = out.a_hat
@@ -510,7 +512,11 @@ def _run(
     log: SimulationLog,
     progress: Callable[[int], None] | None,
 ) -> None:
-    """The cycles of :func:`simulate`, filling ``log`` in place."""
+    """The cycles of :func:`simulate`, filling ``log`` in place.
+
+    The desired path is sampled for the whole run first (:func:`sample_path`), and Ω
+    too when the controller's is fixed; the loop then measures, steps and records.
+    """
     robot, dt = controller.robot, controller.config.dt_s
     true_model = robot.true_model
     theta = plant.theta
@@ -523,16 +529,21 @@ def _run(
         exact = get_solver("exact")
     sane = _SaneRange(controller)
     pose = controller.m == 6
+    times = np.arange(log.t.shape[0]) * dt  # t_k = k dt, as the loop's k * dt
+    log.x_d[:], path_velocity = sample_path(trajectory, times)
+    log.t[:] = times
+    fixed = controller.fixed_box
+    fixed_lb = None if fixed is None else fixed[0]
     wall = time.perf_counter()
     for k in range(log.t.shape[0]):
-        t = k * dt
-        x_d, xd_dot = trajectory(t)
+        x_d, xd_dot = log.x_d[k], path_velocity[k]
         x_true = true_model.position(theta)
         x = x_true + rng.normal(0.0, cfg.noise_std_m, 3) if cfg.noise_std_m else x_true
         orientation = None
         if pose:
-            rotation_d, omega_d = trajectory.rotation(t)  # type: ignore[attr-defined]
+            rotation_d, omega_d = trajectory.rotation(k * dt)  # type: ignore[attr-defined]
             orientation = (true_model.rotation(theta), rotation_d, omega_d)
+            log.e_o[k] = orientation_error(orientation[0], rotation_d)
         try:
             out = controller.step(theta, x, x_d, xd_dot, orientation)
         except OverflowError:  # a gain so large that a Python float overflows (Gamma = 1e300)
@@ -545,9 +556,9 @@ def _run(
         reason = sane.violation(theta, u if out.fallback_used else result.u, out.a_hat)
         if reason:
             log.diverged = True
-            log.meta["diverged_reason"] = f"cycle {k} (t = {t:g} s): {reason}"
+            log.meta["diverged_reason"] = f"cycle {k} (t = {k * dt:g} s): {reason}"
             break
-        _record(log, k, t, x_d, x_true, theta, out, orientation)
+        _record(log, k, x_true, theta, out, fixed_lb)
         if exact is not None:
             star = exact.solve(qp)
             if star.ok:
@@ -559,11 +570,15 @@ def _run(
             theta = plant.step(u, dt)
         except RRToolkitError as exc:  # the dynamic plant's own divergence check
             log.diverged = True
-            log.meta["diverged_reason"] = f"cycle {k} (t = {t:g} s): the plant diverged: {exc}"
+            log.meta["diverged_reason"] = f"cycle {k} (t = {k * dt:g} s): the plant diverged: {exc}"
             break
-        log.velocity_error[k] = float(np.linalg.norm(plant.velocity - u)) if dynamic else 0.0
+        if dynamic:
+            log.velocity_error[k] = float(np.linalg.norm(plant.velocity - u))
         if progress is not None and k % 256 == 255:
             progress(k + 1)
     log.meta["wall_time_s"] = time.perf_counter() - wall
+    if fixed is not None:
+        log.lb[:], log.ub[:] = fixed
+    log.e[:] = log.x_d - log.x
     if progress is not None:
         progress(log.cycles)

@@ -65,6 +65,7 @@ __all__ = [
     "positive",
     "register_trajectory",
     "resolve_paths",
+    "sample_path",
     "text",
     "trajectory_kinds",
     "vector3",
@@ -78,6 +79,24 @@ class Trajectory(Protocol):
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Desired position [m] and velocity [m/s] at ``t``."""
         ...
+
+
+def sample_path(trajectory: Trajectory, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(x_d, ẋ_d)`` at every time of ``t`` [s], shapes (len(t), 3): a run's whole path at once.
+
+    A kind with a ``sample(t)`` method evaluates it on whole arrays (the simulator samples the
+    path before its loop, so a cycle does not pay a Python call for it); any other trajectory
+    is called once per time.  Both give the values of ``trajectory(t_k)`` (to round-off).
+    """
+    sampler = getattr(trajectory, "sample", None)
+    if callable(sampler):
+        x_d, xd_dot = sampler(np.asarray(t, dtype=float))
+        return np.asarray(x_d, dtype=float), np.asarray(xd_dot, dtype=float)
+    x_d = np.empty((len(t), 3))
+    xd_dot = np.empty((len(t), 3))
+    for k, time_s in enumerate(np.asarray(t, dtype=float).tolist()):
+        x_d[k], xd_dot[k] = trajectory(time_s)
+    return x_d, xd_dot
 
 
 @dataclass(frozen=True)
@@ -123,6 +142,10 @@ class PoseTrajectory:
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Desired position [m] and velocity [m/s] at ``t`` (see :class:`Trajectory`)."""
         return self.path(t)
+
+    def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The position part at every time of ``t`` [s] (see :func:`sample_path`)."""
+        return sample_path(self.path, t)
 
     def rotation(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Desired rotation (3, 3) and world angular velocity [rad/s] at ``t``."""
@@ -325,6 +348,10 @@ class FixedPoint:
         """See :class:`Trajectory`."""
         return self.point, np.zeros(3)
 
+    def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """See :func:`sample_path`."""
+        return np.tile(self.point, (len(t), 1)), np.zeros((len(t), 3))
+
 
 @register_trajectory
 @dataclass(frozen=True)
@@ -366,6 +393,14 @@ class Circle:
         c, s = math.cos(w * t), math.sin(w * t)
         rot = self._rot
         return self.center + rot @ (c, s), rot @ (-w * s, w * c)
+
+    def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """See :func:`sample_path` (the formulas of ``__call__`` on whole arrays)."""
+        w = self.omega_rad_s
+        c, s = np.cos(w * t), np.sin(w * t)
+        rot = self._rot
+        x_d = self.center + (np.outer(c, rot[:, 0]) + np.outer(s, rot[:, 1]))
+        return x_d, np.outer(-w * s, rot[:, 0]) + np.outer(w * c, rot[:, 1])
 
 
 @register_trajectory

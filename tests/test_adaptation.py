@@ -193,6 +193,38 @@ def test_every_law_closes_the_chapter_regulation(law: str) -> None:
     assert moved == (law != "off")
 
 
+def test_the_compiled_chapter_update_equals_the_law_update_in_the_loop() -> None:
+    """The controller runs (2.9) as one compiled pass over dJ when the law says it may
+    (``euler_gain``); a law with the same update but no such gain takes the generic path
+    (Yᵀe, then ``update``).  The same operations in the same order: bit for bit."""
+
+    class SameAsChapter(adaptation_module.ChapterLaw):
+        def update(
+            self, a_hat: np.ndarray, yte: np.ndarray, e: np.ndarray, dt_s: float, solved: bool
+        ) -> bool:
+            return super().update(a_hat, yte, e, dt_s, solved)
+
+    law = _law("chapter")
+    assert law.euler_gain(DT) is not None
+    np.testing.assert_array_equal(law.euler_gain(DT), DT * GAMMA)
+    for name in ("feasible-only", "dead-zone", "projection", "sigma", "off"):
+        assert _law(name).euler_gain(DT) is None, name
+    fused = _run("chapter")
+    robot = load_robot("jaco2")
+    controller = Controller(robot, get_solver("exact"), ControllerConfig())
+    controller.adaptation = SameAsChapter(controller.gamma, robot.nominal_parameters)
+    assert controller.adaptation.euler_gain(DT) is None
+    generic = simulate(
+        controller,
+        FixedPoint(np.array([0.3, 0.4, 0.4])),
+        robot.default_theta,
+        SimulationConfig(duration_s=0.5),
+    )
+    assert np.any(fused.a_hat != fused.a_hat[0])
+    np.testing.assert_array_equal(fused.a_hat, generic.a_hat)
+    np.testing.assert_array_equal(fused.theta, generic.theta)
+
+
 def test_feasible_only_holds_a_hat_on_fallback_cycles_in_the_loop() -> None:
     log = _run("feasible-only")
     change = np.any(log.a_hat != _a_hat_before(log), axis=1)

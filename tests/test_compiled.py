@@ -24,6 +24,11 @@ from rr_toolkit import _box_kernels
 from rr_toolkit.compiled import (
     adaptation_step,
     adaptation_step_reference,
+    columns_times,
+    columns_times_reference,
+    cos_sin_reference,
+    in_range_reference,
+    kernel,
     task_velocity,
     task_velocity_reference,
     velocity_box,
@@ -291,6 +296,69 @@ def test_velocity_box_equals_the_reference(name: str) -> None:
             np.testing.assert_array_equal(box[1], reference[1])
             collapsed += int(np.sum(box[0] == box[1]))
     assert collapsed > 0  # the empty-box branch was exercised
+
+
+@pytest.mark.parametrize("name", ["jaco2", "panda"])
+def test_columns_times_and_the_live_dJ_equal_the_regressor(name: str) -> None:
+    """Yᵀe from Pinocchio's dJ, compiled, equals its reference and ``Y(θ, u)ᵀ e`` formed from
+    a fresh regressor; the dJ the robot hands out is the live matrix of the latest call."""
+    robot = load_robot(name)
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        theta = rng.uniform(-2, 2, robot.n)
+        u, e = rng.uniform(-1, 1, robot.n), rng.normal(size=3) * 1e-2
+        dJ, columns = robot.regressor_time_variation(theta, u)
+        a = columns_times(dJ, columns, e)
+        b = columns_times_reference(dJ, columns, e)
+        np.testing.assert_allclose(a, b, rtol=0, atol=SAME_OPS * _scale(b))
+        formed = robot.regressor(theta, u)  # a second Pinocchio call: dJ now holds its values
+        np.testing.assert_allclose(dJ[:3, columns], formed, rtol=0, atol=0)
+        np.testing.assert_allclose(a, formed.T @ e, rtol=0, atol=SAME_OPS * _scale(b))
+        np.testing.assert_array_equal(robot.regressor_transpose_times(theta, u, e), a)
+
+
+def test_cos_sin_equals_the_reference_and_the_angle_map() -> None:
+    rng = np.random.default_rng(12)
+    cos_sin = kernel("cos_sin")
+    for start, stride, n in ((0, 2, 6), (1, 3, 4), (0, 2, 1)):
+        theta = rng.uniform(-7, 7, n)
+        a, b = np.zeros(start + stride * n + 1), np.zeros(start + stride * n + 1)
+        cos_sin(theta, a, start, stride)
+        cos_sin_reference(theta, b, start, stride)
+        np.testing.assert_allclose(a, b, rtol=0, atol=2 * EPS)  # libm vs NumPy's cos/sin
+    robot = load_robot("jaco2")  # every joint continuous: the compiled map
+    model = robot.model()
+    theta = rng.uniform(-3, 3, robot.n)
+    q = model.configuration(theta)
+    np.testing.assert_allclose(q[0::2], np.cos(theta), rtol=0, atol=2 * EPS)
+    np.testing.assert_allclose(q[1::2], np.sin(theta), rtol=0, atol=2 * EPS)
+
+
+def test_in_range_equals_the_reference_at_its_edges() -> None:
+    inside = kernel("in_range")
+    a0 = np.array([0.1, -0.2])
+    base = (np.zeros(3), np.zeros(3), a0.copy())
+    cases = [base]
+    for which, index, value in (
+        (0, 1, 5.0),  # θ at the limit: inside
+        (0, 1, 5.0 + 1e-9),
+        (1, 2, -2.0),  # u at the limit: inside
+        (1, 0, 2.0 + 1e-9),
+        (2, 0, 0.1 + 1.0),  # â drift at the limit: inside
+        (2, 1, -0.2 - 1.0 - 1e-9),
+        (0, 0, np.nan),
+        (1, 1, np.inf),
+        (2, 0, np.nan),
+    ):
+        case = [arr.copy() for arr in base]
+        case[which][index] = value
+        cases.append(tuple(case))
+    answers = []
+    for theta, u, a_hat in cases:
+        got = inside(theta, u, a_hat, a0, 1.0, 5.0, 2.0)
+        assert got == in_range_reference(theta, u, a_hat, a0, 1.0, 5.0, 2.0)
+        answers.append(got)
+    assert answers == [True, True, False, True, False, True, False, False, False, False]
 
 
 # ------------------------------------------------------------------------- lazy import
