@@ -231,39 +231,27 @@ def cos_sin_reference(theta: np.ndarray, q: np.ndarray, start: int, stride: int)
 
 
 def in_range_reference(
-    theta: np.ndarray,
-    u: np.ndarray,
-    a_hat: np.ndarray,
-    a0: np.ndarray,
-    a_limit: float,
-    theta_limit: float,
-    u_limit: float,
+    theta: np.ndarray, u: np.ndarray, a_hat: np.ndarray, a0: np.ndarray, limits: np.ndarray
 ) -> bool:
-    """``|â − a⁰|∞ ≤ a_limit``, ``|θ|∞ ≤ theta_limit`` and ``|u|∞ ≤ u_limit`` (NaN: False)."""
+    """``|â − a⁰|∞ ≤ limits[0]``, ``|θ|∞ ≤ limits[1]`` and ``|u|∞ ≤ limits[2]`` (NaN: False)."""
     return bool(
-        np.abs(a_hat - a0).max() <= a_limit
-        and np.abs(theta).max() <= theta_limit
-        and np.abs(u).max() <= u_limit
+        np.abs(a_hat - a0).max() <= limits[0]
+        and np.abs(theta).max() <= limits[1]
+        and np.abs(u).max() <= limits[2]
     )
 
 
 def _in_range_loop(
-    theta: np.ndarray,
-    u: np.ndarray,
-    a_hat: np.ndarray,
-    a0: np.ndarray,
-    a_limit: float,
-    theta_limit: float,
-    u_limit: float,
+    theta: np.ndarray, u: np.ndarray, a_hat: np.ndarray, a0: np.ndarray, limits: np.ndarray
 ) -> bool:
     for i in range(a_hat.size):
-        if not abs(a_hat[i] - a0[i]) <= a_limit:  # NaN fails every comparison
+        if not abs(a_hat[i] - a0[i]) <= limits[0]:  # NaN fails every comparison
             return False
     for i in range(theta.size):
-        if not abs(theta[i]) <= theta_limit:
+        if not abs(theta[i]) <= limits[1]:
             return False
     for i in range(u.size):
-        if not abs(u[i]) <= u_limit:
+        if not abs(u[i]) <= limits[2]:
             return False
     return True
 

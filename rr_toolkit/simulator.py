@@ -356,12 +356,11 @@ class _SaneRange:
         box = max(float(np.max(np.abs(limits.lower))), float(np.max(np.abs(limits.upper))), 1.0)
         self.u_limit_rad_s = U_LIMIT_FACTOR * box
         self._inside = kernel("in_range")  # compiled; reference: compiled.in_range_reference
+        self._limits = np.array([self.a_limit_m, THETA_LIMIT_RAD, self.u_limit_rad_s])
 
     def violation(self, theta: np.ndarray, u: np.ndarray, a_hat: np.ndarray) -> str:
         """Why the state is outside the range, or ``""`` (NaN fails every comparison)."""
-        if self._inside(
-            theta, u, a_hat, self.a0, self.a_limit_m, THETA_LIMIT_RAD, self.u_limit_rad_s
-        ):
+        if self._inside(theta, u, a_hat, self.a0, self._limits):
             return ""
         drift = np.abs(a_hat - self.a0).max()
         big_theta = np.abs(theta).max()

@@ -355,8 +355,9 @@ def test_in_range_equals_the_reference_at_its_edges() -> None:
         cases.append(tuple(case))
     answers = []
     for theta, u, a_hat in cases:
-        got = inside(theta, u, a_hat, a0, 1.0, 5.0, 2.0)
-        assert got == in_range_reference(theta, u, a_hat, a0, 1.0, 5.0, 2.0)
+        limits = np.array([1.0, 5.0, 2.0])  # |â − a⁰|, |θ|, |u|
+        got = inside(theta, u, a_hat, a0, limits)
+        assert got == in_range_reference(theta, u, a_hat, a0, limits)
         answers.append(got)
     assert answers == [True, True, False, True, False, True, False, False, False, False]
 
