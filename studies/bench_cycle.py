@@ -2,11 +2,34 @@
 
 Question: how much does one control period cost with each solver, and how much of that is the
 toolkit's own overhead rather than the libraries it calls?  A benchmark, not a test: every
-figure below is measured in this one process, in one run, many repetitions after a warm-up;
-ratios compare figures from the same run, timed interleaved (same QP, same moment).  The QPs
+figure is measured in one process, many repetitions after a warm-up; a ratio compares figures
+of one configuration, timed interleaved in the same process (same QP, same moment).  The QPs
 are the ones the chapter's circle scenario produces (recorded along a closed-loop run with the
 ``exact`` solver, after the first second); the infeasible ones are the first ≈ 300 periods of
 ``regulation`` (the chapter's θ(0)).
+
+**Configurations** (one ``run_key`` each, the unit ``--resume`` keeps or runs; every ratio is
+computed inside one configuration, so rows resumed from another run never meet in a ratio):
+
+* ``ROBOT/pieces`` — the raw Pinocchio calls and the toolkit's pieces of a step;
+* ``ROBOT/solver/NAME`` — one solver: its raw backend call(s) and the adapter timed
+  interleaved (``raw``, ``solver`` rows), its whole controller step with the raw Pinocchio
+  calls of the step's reference timed again in this configuration (``step``), its step on
+  infeasible against feasible QPs (``infeasible``) and a whole scenario (``scenario``);
+* ``jaco2/pink/NAMES`` — Pink's ``solve_ik`` and the toolkit steps it is compared with (when
+  pin-pink is installed and one of ``daqp``, ``qpsolvers:daqp``, ``exact`` is benched);
+* ``ROBOT/kernel`` — compiled against NumPy kernels (when the solvers have a ``kernel``
+  setting), with its own raw Pinocchio reference;
+* ``ROBOT/rnn_track`` — the RNN per integrator and step (when ``rnn`` is benched).
+
+The key also names ``--reps``, ``--qps`` and ``--scenario-s``: resuming with other values is
+refused.  ``--seed`` is accepted (every study takes it) and changes nothing: the bench is
+deterministic.
+
+**Workers.** ``--workers N > 1`` (or ``--scheduler``) is accepted with a one-line warning on
+stderr: N configurations are timed at once and compete for the machine's cores and caches, so
+the absolute figures are perturbed (the ratios, timed interleaved within one configuration,
+less so).  Run with ``--workers 1`` (the default) for figures to report.
 
 **Raw backend call** (the reference of a solver's ratio), two figures per direct adapter:
 
@@ -23,28 +46,38 @@ are the ones the chapter's circle scenario produces (recorded along a closed-loo
 
 For ``qpsolvers:<backend>`` the reference is ``qpsolvers.solve_qp`` on prepared matrices.
 
-Rows (``--out``, default ``bench_cycle.csv``; printed as a table too):
+Written into ``--out DIR``: ``bench_cycle.csv`` (the rows), ``bench_cycle.md`` (the table and
+the machine) and ``bench_cycle.png`` (per solver: raw call, adapter and whole step); the table
+is printed on stdout too.  Columns:
 
-* ``group`` — ``raw`` (a library called directly), ``piece`` (a toolkit piece), ``solver`` (a
-  solver through the toolkit), ``step`` (the whole controller step, its own ``step_time_s``),
-  ``infeasible`` (a step on infeasible QPs against one on feasible QPs, same solver), ``pink``
-  (Pink's ``solve_ik`` on the same position task), ``kernel`` (compiled vs NumPy kernels, when
-  the solvers have a ``kernel`` setting), ``rnn_track``, ``scenario`` (a whole chapter scenario).
+* ``run_key``, ``status`` (``ok`` / ``error``: the configuration raised, ``message`` says why).
+* ``robot``; ``group`` — ``raw`` (a library called directly), ``piece`` (a toolkit piece),
+  ``solver`` (a solver through the toolkit), ``step`` (the whole controller step, its own
+  ``step_time_s``), ``infeasible`` (a step on infeasible QPs against one on feasible QPs, same
+  solver), ``pink`` (Pink's ``solve_ik`` on the same position task), ``kernel`` (compiled vs
+  NumPy kernels), ``rnn_track``, ``scenario`` (a whole chapter scenario); ``name``.
 * ``median_us``, ``p95_us`` — per call [µs] (``solver`` rows: ``solve_time_s``; ``scenario``:
   wall time per cycle of the whole loop, p95 of the step alone).
 * ``backend_us`` — ``solver`` rows: median ``backend_time_s`` (``median_us − backend_us`` is
   the interface cost).
+* ``calls`` — timed calls.
 * ``ratio`` / ``ratio_of`` — what the ratio compares (``solver``: solve_time_s / raw; ``step``:
   step / (raw Pinocchio Jacobian + regressor + the solver's raw call); ``infeasible``:
-  infeasible step / feasible step; ``pink``: Pink step / toolkit step).
+  infeasible step / feasible step; ``pink``: Pink step / toolkit step); ``note``.
+* ``machine`` — where the configuration ran (CPU, cores, Python, NumPy, Pinocchio).
+
+Run: ``python studies/bench_cycle.py --out results/bench_cycle`` (``--quick``: jaco2, ``daqp``
+and ``exact``, few repetitions, 0.2 s scenarios).
 """
 
 from __future__ import annotations
 
-import argparse
+import functools
+import importlib.util
 import math
 import os
 import platform
+import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -55,9 +88,17 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from rr_toolkit import sweep as runner
 from rr_toolkit.controller import Controller
+from rr_toolkit.errors import UnknownNameError
 from rr_toolkit.problem import VelocityQP
-from rr_toolkit.reporting import write_rows
+from rr_toolkit.reporting import (
+    failed_runs,
+    markdown_table,
+    row_from_csv,
+    save_figure,
+    write_text_atomic,
+)
 from rr_toolkit.robot import Robot
 from rr_toolkit.scenarios import Scenario, load_scenario, make_solver, run_scenario
 from rr_toolkit.solver import available_solvers, get_solver, solver_class
@@ -74,12 +115,24 @@ PANDA_CIRCLE = {
 
 #: The solvers with a direct adapter (and a raw row), then the persistent built-ins.
 DIRECT = ("daqp", "quadprog", "piqp", "clarabel", "highs", "osqp", "proxsuite")
+#: The robots the bench has a scenario for (:func:`scenario_for`); the default list.
+ROBOTS = ("jaco2", "panda")
+#: Timed calls per item, recorded QPs cycled through, scenario length [s] (full run).
+REPS, QPS, SCENARIO_S = 4000, 100, 20.0
+#: The --quick form: one robot, two solvers, few repetitions, short scenarios.
+QUICK_ROBOTS, QUICK_SOLVERS = ("jaco2",), ("daqp", "exact")
+QUICK_REPS, QUICK_QPS, QUICK_SCENARIO_S = 60, 10, 0.2
+#: The toolkit steps Pink's ``solve_ik`` is compared with (those benched).
+PINK_PEERS = ("daqp", "qpsolvers:daqp", "exact")
 
 
 @dataclass
 class BenchRow:
     """One timed item (see the module docstring for the columns)."""
 
+    run_key: str
+    status: str
+    message: str
     robot: str
     group: str
     name: str
@@ -90,6 +143,16 @@ class BenchRow:
     ratio: float
     ratio_of: str
     note: str
+    machine: str
+
+
+@functools.cache
+def machine_label() -> str:
+    """Where this process runs: CPU, cores, Python, NumPy and Pinocchio versions."""
+    return (
+        f"{platform.machine()}, {os.cpu_count()} cores, {platform.python_implementation()} "
+        f"{platform.python_version()}, numpy {np.__version__}, pinocchio {pin.__version__}"
+    )
 
 
 class Rows(list[BenchRow]):
@@ -112,12 +175,24 @@ class Rows(list[BenchRow]):
         """Append a row; returns its median [µs]."""
         med, p95 = stats_us(samples_ns)
         backend = stats_us(backend_ns)[0] if len(backend_ns) else math.nan
-        self.append(
-            BenchRow(
-                self.robot, group, name, med, p95, backend, len(samples_ns), ratio, ratio_of, note
-            )
-        )
+        self.timed(group, name, med, p95, len(samples_ns), ratio, ratio_of, note, backend)
         return med
+
+    def timed(
+        self,
+        group: str,
+        name: str,
+        median_us: float,
+        p95_us: float,
+        calls: int,
+        ratio: float,
+        ratio_of: str,
+        note: str,
+        backend_us: float = math.nan,
+    ) -> None:
+        """Append a row of figures already in µs."""
+        values = (self.robot, group, name, median_us, p95_us, backend_us, calls, ratio, ratio_of)
+        self.append(BenchRow("", "ok", "", *values, note, machine_label()))
 
 
 def stats_us(samples_ns: Sequence[float]) -> tuple[float, float]:
@@ -132,9 +207,10 @@ def time_calls(
     """Time several callables side by side: each rep calls every fn on item i in turn.
 
     Interleaving pairs the measurements (same item, same moment), so a ratio between two
-    callables is not skewed by load drifting between blocks.
+    callables is not skewed by load drifting between blocks.  The warm-up is ``warmup`` calls
+    of each, or ``reps`` when fewer (a slow item timed a few times is not warmed 200 times).
     """
-    for k in range(warmup):
+    for k in range(min(warmup, reps)):
         for fn in fns:
             fn(k % items)
     samples: list[list[int]] = [[] for _ in fns]
@@ -209,6 +285,29 @@ def record(
     return rec
 
 
+@functools.lru_cache(maxsize=8)
+def recording(
+    robot: str, name: str, count: int, window_s: tuple[float, float], infeasible: bool
+) -> Recorded:
+    """:func:`record` of :func:`scenario_for` ``(robot, name)``, once per process.
+
+    The recording is deterministic (``exact``, no noise), so the configurations of a process
+    share it; the timed functions only read it.
+    """
+    return record(scenario_for(robot, name), count, window_s, infeasible)
+
+
+def calls_for(name: str, reps: int) -> int:
+    """Timed calls for solver ``name``: fewer for the slow ones (HiGHS, through qpsolvers)."""
+    return max(reps // 8, 100) if name.startswith("qpsolvers:") or "highs" in name else reps
+
+
+def exact_answers(rec: Recorded) -> list[np.ndarray]:
+    """The ``exact`` solver's u [rad/s] of each recorded QP (the regressor's input)."""
+    exact = get_solver("exact")
+    return [exact.solve(qp).u for qp in rec.qps]
+
+
 def time_steps(controller: Controller, rec: Recorded, reps: int, warmup: int = 50) -> list[float]:
     """``step_time_s`` [ns] of controller steps over the recorded states.
 
@@ -240,7 +339,7 @@ def solver_rows(rows: Rows, solvers: Sequence[str], rec: Recorded, reps: int) ->
         def adapter(i: int, s: Any = solver, out: list[Any] = results) -> None:
             out.append(s.solve(rec.qps[i]))
 
-        calls = max(reps // 8, 100) if name.startswith("qpsolvers:") or "highs" in name else reps
+        calls = calls_for(name, reps)
         samples = time_calls([adapter, *(fn for _, fn in raws)], len(rec), calls)
         results = results[-calls:]
         solve_ns = [r.solve_time_s * 1e9 for r in results]
@@ -303,8 +402,7 @@ def _pinocchio_raw(robot: Robot, rec: Recorded, us: Sequence[np.ndarray]) -> lis
 def piece_rows(rows: Rows, scenario: Scenario, rec: Recorded, reps: int) -> float:
     """Pinocchio and toolkit pieces of a step; returns the raw Pinocchio sum [µs]."""
     robot = scenario.build_robot()
-    exact = get_solver("exact")
-    us = [exact.solve(qp).u for qp in rec.qps]
+    us = exact_answers(rec)
     est = robot.model(robot.nominal_parameters)
     controller = Controller(robot, get_solver("exact"), scenario.controller_config())
     errors = [xd - x for xd, x in zip(rec.x_d, rec.x, strict=True)]
@@ -338,6 +436,17 @@ def piece_rows(rows: Rows, scenario: Scenario, rec: Recorded, reps: int) -> floa
     return medians[0] + medians[1]
 
 
+def pinocchio_raw_us(scenario: Scenario, rec: Recorded, reps: int) -> float:
+    """The raw Pinocchio calls of a step (as in :func:`piece_rows`), timed interleaved here.
+
+    Returns the sum of their medians [µs]: the Pinocchio part of a step's reference, measured
+    in the configuration whose step it is the reference of.
+    """
+    raws = _pinocchio_raw(scenario.build_robot(), rec, exact_answers(rec))
+    samples = time_calls([fn for _, fn in raws], len(rec), reps)
+    return sum(stats_us(s)[0] for s in samples)
+
+
 def step_rows(
     rows: Rows,
     scenario: Scenario,
@@ -353,8 +462,7 @@ def step_rows(
     for name in solvers:
         solver = make_solver(scenario, name)
         controller = Controller(robot, solver, scenario.controller_config())
-        calls = max(reps // 8, 100) if name.startswith("qpsolvers:") or "highs" in name else reps
-        samples = time_steps(controller, rec, calls)
+        samples = time_steps(controller, rec, calls_for(name, reps))
         reference = pin_raw_us + raw_us.get(name, 0.0)
         what = "pinocchio jacobian + regressor" + (" + solver raw call" if name in raw_us else "")
         out[name] = rows.add(
@@ -368,6 +476,18 @@ def step_rows(
     return out
 
 
+def step_medians(
+    scenario: Scenario, solvers: Sequence[str], rec: Recorded, reps: int
+) -> dict[str, float]:
+    """Median whole controller step [µs] per solver, without rows (another row's reference)."""
+    robot = scenario.build_robot()
+    out: dict[str, float] = {}
+    for name in solvers:
+        controller = Controller(robot, make_solver(scenario, name), scenario.controller_config())
+        out[name] = stats_us(time_steps(controller, rec, calls_for(name, reps)))[0]
+    return out
+
+
 def infeasible_rows(
     rows: Rows, scenario: Scenario, solvers: Sequence[str], reps: int, count: int
 ) -> None:
@@ -377,8 +497,8 @@ def infeasible_rows(
     0.3 s, and feasible cycles after it.  The same controller runs both, interleaved.
     """
     regulation = scenario_for(scenario.robot_name, "regulation")
-    bad = record(regulation, count, (0.0, 0.3), infeasible=True)
-    good = record(regulation, count, (0.3, 1.0), infeasible=False)
+    bad = recording(scenario.robot_name, "regulation", count, (0.0, 0.3), True)
+    good = recording(scenario.robot_name, "regulation", count, (0.3, 1.0), False)
     if not len(bad) or not len(good):
         return
     robot = regulation.build_robot()
@@ -386,12 +506,12 @@ def infeasible_rows(
         controller = Controller(
             robot, make_solver(regulation, name), regulation.controller_config()
         )
-        calls = max(reps // 8, 100) if name.startswith("qpsolvers:") or "highs" in name else reps
+        block = max(calls_for(name, reps) // 4, 1)
         slow: list[float] = []
         fast: list[float] = []
         for _ in range(4):  # alternate blocks so load drift hits both sets alike
-            slow += time_steps(controller, bad, calls // 4, warmup=10)
-            fast += time_steps(controller, good, calls // 4, warmup=10)
+            slow += time_steps(controller, bad, block, warmup=10)
+            fast += time_steps(controller, good, block, warmup=10)
         ratio = stats_us(slow)[0] / stats_us(fast)[0]
         rows.add(
             "infeasible",
@@ -442,17 +562,13 @@ def pink_rows(
     A ``FrameTask`` with position cost 1 and orientation cost 0, Pink's ``VelocityLimit`` at
     the controller's speed box, backend DAQP (through qpsolvers, Pink's only path).  Timed per
     period: ``Configuration.update(q)`` (Pinocchio kinematics), ``set_target``, ``solve_ik``.
-    The toolkit's step also adapts â; Pink has no adaptation.
+    The toolkit's step also adapts â; Pink has no adaptation.  ``steps_us``: the toolkit's
+    step medians [µs] by solver, timed in the same configuration (:func:`step_medians`).
     """
-    if scenario.robot_name != "jaco2":
-        return
-    try:
-        from pink import Configuration, solve_ik
-        from pink.limits import VelocityLimit
-        from pink.tasks import FrameTask
-    except ImportError:
-        print("pin-pink not installed (pip install 'rr-toolkit[pink]'): no Pink row")
-        return
+    from pink import Configuration, solve_ik
+    from pink.limits import VelocityLimit
+    from pink.tasks import FrameTask
+
     model, qs, targets = _pink_inputs(scenario, rec)
     speed = scenario.controller_config().speed_limit_rad_s or 2.0
     limit = VelocityLimit(model, np.full(model.nv, speed))
@@ -515,7 +631,7 @@ def kernel_rows(
         ]
         _kernel_pair(rows, f"rnn track {integrator}", pair, rec, reps)
     pair = [get_solver("rnn", mode="converge", kernel=k) for k in kernels]
-    _kernel_pair(rows, "rnn converge", pair, rec, max(reps // 20, 20))
+    _kernel_pair(rows, "rnn converge", pair, rec, max(reps // 20, 2))
     exact = [get_solver("exact", kernel=k) for k in kernels]
     _kernel_pair(rows, "exact", exact, rec, reps)
     daqp_solve = _raw_daqp(rec.qps)[2][1]
@@ -571,94 +687,16 @@ def scenario_rows(rows: Rows, scenario: Scenario, solvers: Sequence[str], second
     for name in solvers:
         log, summary = run_scenario(run, name)
         wall = summary["wall_time_s"]
-        rows.append(
-            BenchRow(
-                rows.robot,
-                "scenario",
-                f"{run.name} {seconds:g} s: {name}",
-                wall / log.cycles * 1e6,
-                float(np.percentile(log.step_time_s * 1e6, 95)),
-                math.nan,
-                log.cycles,
-                seconds / wall,
-                "simulated s per wall s",
-                f"wall {wall:.2f} s for {log.cycles} cycles (whole loop incl. plant+log)",
-            )
+        rows.timed(
+            "scenario",
+            f"{run.name} {seconds:g} s: {name}",
+            wall / log.cycles * 1e6,
+            float(np.percentile(log.step_time_s * 1e6, 95)),
+            log.cycles,
+            seconds / wall,
+            "simulated s per wall s",
+            f"wall {wall:.2f} s for {log.cycles} cycles (whole loop incl. plant+log)",
         )
-
-
-def bench_robot(robot: str, solvers: Sequence[str], args: argparse.Namespace) -> list[BenchRow]:
-    """Every row for one robot."""
-    rows = Rows(robot)
-    scenario = scenario_for(robot)
-    rec = record(scenario, args.qps, (1.0, 3.0), infeasible=False)
-    pin_raw_us = piece_rows(rows, scenario, rec, args.reps)
-    raw_us = solver_rows(rows, solvers, rec, args.reps)
-    steps_us = step_rows(rows, scenario, solvers, rec, args.reps, raw_us, pin_raw_us)
-    infeasible_rows(
-        rows, scenario, [s for s in solvers if not solver_class(s).continuous], args.reps, args.qps
-    )
-    pink_rows(rows, scenario, rec, args.reps, steps_us)
-    kernel_rows(rows, scenario, rec, args.reps, args.scenario_s, pin_raw_us)
-    if "rnn" in solvers:
-        rnn_rows(rows, rec, args.reps)
-    scenario_rows(rows, scenario, solvers, args.scenario_s)
-    return rows
-
-
-def print_table(rows: Sequence[BenchRow]) -> None:
-    """The rows as an aligned text table."""
-    head = (
-        f"{'robot':6} {'group':10} {'name':56} {'median_us':>10} {'p95_us':>9} "
-        f"{'backend':>8} {'ratio':>7}"
-    )
-    print(head + "  ratio_of / note")
-    for r in rows:
-        ratio = "" if math.isnan(r.ratio) else f"{r.ratio:7.2f}"
-        backend = "" if math.isnan(r.backend_us) else f"{r.backend_us:8.2f}"
-        cells = (
-            f"{r.robot:6} {r.group:10} {r.name[:56]:56} {r.median_us:10.2f} "
-            f"{r.p95_us:9.2f} {backend:>8} {ratio:>7}"
-        )
-        print(f"{cells}  {r.ratio_of}{' | ' + r.note if r.note else ''}")
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Command line (``--help``)."""
-    parser = argparse.ArgumentParser(prog="bench_cycle", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", type=Path, default=Path("bench_cycle.csv"), help="CSV output")
-    parser.add_argument("--robots", nargs="+", help="robots (default: jaco2 panda; quick: jaco2)")
-    parser.add_argument("--solvers", nargs="+", help="solvers (default: every available)")
-    parser.add_argument("--reps", type=int, default=4000, help="timed calls per item (4000)")
-    parser.add_argument("--qps", type=int, default=100, help="recorded QPs cycled through")
-    parser.add_argument("--scenario-s", type=float, default=20.0, help="scenario length [s]")
-    parser.add_argument(
-        "--quick",
-        action="store_true",
-        help="jaco2, the direct adapters + exact, few repetitions, 0.2 s runs",
-    )
-    parser.add_argument("--seed", type=int, default=0, help="unused (deterministic)")
-    args = parser.parse_args(argv)
-    if args.quick:
-        args.reps, args.qps, args.scenario_s = 60, 10, 0.2
-    robots = args.robots or (["jaco2"] if args.quick else ["jaco2", "panda"])
-    solvers = args.solvers or (
-        [s for s in (*DIRECT, "exact") if s in available_solvers()]
-        if args.quick
-        else available_solvers()
-    )
-    print(
-        f"machine: {platform.machine()}, {os.cpu_count()} cores, "
-        f"{platform.python_implementation()} {platform.python_version()}, "
-        f"numpy {np.__version__}, pinocchio {pin.__version__}"
-    )
-    rows: list[BenchRow] = []
-    for robot in robots:
-        rows.extend(bench_robot(robot, solvers, args))
-    print_table(rows)
-    write_rows(args.out, rows, BenchRow)
-    print(f"wrote {args.out}")
-    return 0
 
 
 # ----------------------------------------------------------------------- raw backend calls
@@ -929,5 +967,298 @@ def raw_calls(name: str, qps: Sequence[VelocityQP]) -> list[RawCall]:
     return [] if make is None else make(qps)
 
 
+# ------------------------------------------------------------------------ the study
+@dataclass(frozen=True)
+class Config:
+    """One configuration: a part of the bench for one robot (module docstring).
+
+    ``part`` is ``pieces``, ``solver``, ``pink``, ``kernel`` or ``rnn_track``; ``solvers`` the
+    solver(s) it times (``solver``: one; ``pink``: the toolkit steps compared; else empty).
+    """
+
+    robot: str
+    part: str
+    solvers: tuple[str, ...]
+    reps: int
+    qps: int
+    scenario_s: float
+
+
+def run_key(config: Config) -> str:
+    """``ROBOT/PART[/SOLVERS]/reps=R/qps=Q/T=S``: every setting the figures depend on."""
+    named = f"/{'+'.join(config.solvers)}" if config.solvers else ""
+    return (
+        f"{config.robot}/{config.part}{named}/reps={config.reps}/qps={config.qps}/"
+        f"T={config.scenario_s:g}"
+    )
+
+
+def _circle(config: Config) -> tuple[Scenario, Recorded]:
+    """The robot's circle scenario and its recorded feasible QPs (shared in a process)."""
+    rec = recording(config.robot, "circle", config.qps, (1.0, 3.0), False)
+    return scenario_for(config.robot), rec
+
+
+def _pieces(rows: Rows, config: Config) -> None:
+    scenario, rec = _circle(config)
+    piece_rows(rows, scenario, rec, config.reps)
+
+
+def _solver(rows: Rows, config: Config) -> None:
+    """A solver's raw calls, adapter, step, infeasible step and scenario, in one process."""
+    scenario, rec = _circle(config)
+    solvers = list(config.solvers)
+    pin_raw_us = pinocchio_raw_us(scenario, rec, config.reps)
+    raw_us = solver_rows(rows, solvers, rec, config.reps)
+    step_rows(rows, scenario, solvers, rec, config.reps, raw_us, pin_raw_us)
+    discrete = [s for s in solvers if not solver_class(s).continuous]
+    infeasible_rows(rows, scenario, discrete, config.reps, config.qps)
+    scenario_rows(rows, scenario, solvers, config.scenario_s)
+
+
+def _pink(rows: Rows, config: Config) -> None:
+    scenario, rec = _circle(config)
+    steps_us = step_medians(scenario, config.solvers, rec, config.reps)
+    pink_rows(rows, scenario, rec, config.reps, steps_us)
+
+
+def _kernel(rows: Rows, config: Config) -> None:
+    scenario, rec = _circle(config)
+    pin_raw_us = pinocchio_raw_us(scenario, rec, config.reps)
+    kernel_rows(rows, scenario, rec, config.reps, config.scenario_s, pin_raw_us)
+
+
+def _rnn_track(rows: Rows, config: Config) -> None:
+    rnn_rows(rows, _circle(config)[1], config.reps)
+
+
+#: What each part times (module docstring).
+PARTS: dict[str, Callable[[Rows, Config], None]] = {
+    "pieces": _pieces,
+    "solver": _solver,
+    "pink": _pink,
+    "kernel": _kernel,
+    "rnn_track": _rnn_track,
+}
+
+
+def run_one(config: Config) -> list[BenchRow]:
+    """The sweep's function: every row of one configuration."""
+    rows = Rows(config.robot)
+    PARTS[config.part](rows, config)
+    return list(rows)
+
+
+def error_row(config: Config, key: str, message: str) -> BenchRow:
+    """The row of a configuration that raised: its robot, part and solvers kept."""
+    return runner.empty_row(
+        BenchRow,
+        key,
+        message,
+        config,
+        group=config.part,
+        name="+".join(config.solvers) or config.part,
+        ratio_of="",
+        note="",
+        machine=machine_label(),
+    )
+
+
+def configurations(
+    robots: Sequence[str], solvers: Sequence[str], reps: int, qps: int, scenario_s: float
+) -> list[Config]:
+    """The grid: per robot its pieces, each solver, Pink, the kernels and the RNN."""
+    pink = importlib.util.find_spec("pink") is not None
+    kernels = "kernel" in solver_class("rnn").defaults
+    peers = tuple(s for s in PINK_PEERS if s in solvers)
+    configs: list[Config] = []
+    for robot in robots:
+
+        def part(name: str, named: tuple[str, ...] = (), robot: str = robot) -> Config:
+            return Config(robot, name, named, reps, qps, scenario_s)
+
+        configs += [part("pieces"), *(part("solver", (s,)) for s in solvers)]
+        if pink and peers and robot == "jaco2":
+            configs.append(part("pink", peers))
+        if kernels:
+            configs.append(part("kernel"))
+        if "rnn" in solvers:
+            configs.append(part("rnn_track"))
+    return configs
+
+
+# ----------------------------------------------------------------------- the report
+#: Table order: the pieces, then each group across solvers, as one robot's table reads.
+_SECTION = {"raw": 1, "solver": 1, "step": 2, "infeasible": 3, "pink": 4, "kernel": 5}
+_SECTION |= {"rnn_track": 6, "scenario": 7}
+
+
+def table_rows(rows: Sequence[dict[str, str]]) -> list[BenchRow]:
+    """The CSV rows as :class:`BenchRow`, in table order (robot, then section, then as run)."""
+    bench = [row_from_csv(BenchRow, r) for r in rows]
+    robots = list(dict.fromkeys(r.robot for r in bench))
+
+    def order(row: BenchRow) -> tuple[int, int]:
+        part = row.run_key.split("/")[1] if "/" in row.run_key else ""
+        section = 0 if part == "pieces" else _SECTION.get(row.group, 8)
+        return robots.index(row.robot), section
+
+    return sorted(bench, key=order)
+
+
+def print_table(rows: Sequence[BenchRow]) -> None:
+    """The rows as an aligned text table."""
+    head = (
+        f"{'robot':6} {'group':10} {'name':56} {'median_us':>10} {'p95_us':>9} "
+        f"{'backend':>8} {'ratio':>7}"
+    )
+    print(head + "  ratio_of / note")
+    for r in rows:
+        if r.status == "error":
+            print(f"{r.robot:6} {r.group:10} {r.name[:56]:56} ERROR: {r.message}")
+            continue
+        ratio = "" if math.isnan(r.ratio) else f"{r.ratio:7.2f}"
+        backend = "" if math.isnan(r.backend_us) else f"{r.backend_us:8.2f}"
+        cells = (
+            f"{r.robot:6} {r.group:10} {r.name[:56]:56} {r.median_us:10.2f} "
+            f"{r.p95_us:9.2f} {backend:>8} {ratio:>7}"
+        )
+        print(f"{cells}  {r.ratio_of}{' | ' + r.note if r.note else ''}")
+
+
+def write_report(results: Path, rows: list[dict[str, str]]) -> Path:
+    """Print the table; ``bench_cycle.md`` next to the results file (read from the rows)."""
+    table = table_rows(rows)
+    print_table(table)
+    machines = sorted({r.machine for r in table if r.machine})
+    columns = ["robot", "group", "name", "median_us", "p95_us", "backend_us", "ratio", "ratio_of"]
+    lines = [
+        "# Time per control cycle",
+        "",
+        "Medians and 95th percentiles per call [µs]; a ratio compares figures timed "
+        "interleaved in one configuration (`run_key`).",
+        "",
+        *(f"Measured on: {m}" for m in machines),
+        "",
+        markdown_table([r for r in table if r.status != "error"], [*columns, "note"]),
+        "",
+        *(["## Failed configurations", "", *failed_runs(rows)] if failed_runs(rows) else []),
+        "",
+        f"![raw call, adapter and whole step per solver]({results.with_suffix('.png').name})",
+        "",
+    ]
+    return write_text_atomic(results.with_suffix(".md"), "\n".join(lines))
+
+
+def plot(results: Path, rows: list[dict[str, str]]) -> Path:
+    """``bench_cycle.png``: per robot and solver, its raw call, adapter and whole step [µs]."""
+    from rr_toolkit.plotting import pyplot
+
+    table = [r for r in table_rows(rows) if r.status == "ok"]
+    robots = list(dict.fromkeys(r.robot for r in table)) or ["(no rows)"]
+    fig, axes = pyplot().subplots(1, len(robots), figsize=(6 * len(robots), 5), squeeze=False)
+    for ax, robot in zip(axes[0], robots, strict=True):
+        mine = [r for r in table if r.robot == robot]
+        names = [r.name for r in mine if r.group == "solver"]
+        raw = {r.name.split(": ")[0]: r.median_us for r in reversed(mine) if r.group == "raw"}
+        figures = {
+            "raw call": [raw.get(n, math.nan) for n in names],
+            "adapter solve_time_s": [r.median_us for r in mine if r.group == "solver"],
+            "whole step": [
+                next((r.median_us for r in mine if r.name == f"controller step: {n}"), math.nan)
+                for n in names
+            ],
+        }
+        y = np.arange(len(names))
+        for k, (label, values) in enumerate(figures.items()):
+            ax.barh(y + (k - 1) * 0.27, values, height=0.27, label=label)
+        ax.set_yticks(y, names)
+        ax.set_xscale("log")
+        ax.set_xlabel("median per call [µs]")
+        ax.set_title(robot)
+        ax.legend(fontsize="small")
+    return save_figure(fig, results.with_suffix(".png"))
+
+
+# ---------------------------------------------------------------------- command line
+def build_parser() -> runner.StudyParser:
+    """The study's command line: the shared flags and the bench's own."""
+    parser = runner.study_parser("bench_cycle", __doc__, "results/bench_cycle")
+    parser.description = (parser.description or "") + (
+        " --workers N > 1 (or --scheduler) is accepted with a warning: configurations timed "
+        "at once compete for the cores, so absolute figures are perturbed; use --workers 1 "
+        "for figures to report. --seed changes nothing (the bench is deterministic)."
+    )
+    parser.add_argument(
+        "--robots", nargs="+", help=f"robots, of {', '.join(ROBOTS)} (default: all; quick: jaco2)"
+    )
+    parser.add_argument(
+        "--solvers", nargs="+", help="solvers (default: every available; quick: daqp exact)"
+    )
+    parser.add_argument(
+        "--reps",
+        type=runner.positive_int,
+        help=f"timed calls per item ({REPS}; quick {QUICK_REPS})",
+    )
+    parser.add_argument(
+        "--qps",
+        type=runner.positive_int,
+        help=f"recorded QPs cycled through ({QPS}; quick {QUICK_QPS})",
+    )
+    parser.add_argument(
+        "--scenario-s",
+        type=runner.positive_float,
+        help=f"whole-scenario length [s] ({SCENARIO_S:g}; quick {QUICK_SCENARIO_S:g})",
+    )
+    return parser
+
+
+def _names(args: Any) -> tuple[list[str], list[str]]:
+    """The robots and solvers benched, every name checked (an unknown one: exit 2)."""
+    robots = list(dict.fromkeys(args.robots or (QUICK_ROBOTS if args.quick else ROBOTS)))
+    for robot in robots:
+        if robot not in ROBOTS:
+            hint = "the bench has a scenario for these only"
+            raise UnknownNameError("robot", robot, ROBOTS, hint)
+    if args.solvers:
+        solvers = list(dict.fromkeys(args.solvers))
+        for name in solvers:
+            get_solver(name)  # unknown or not installed: the error names the choices
+    elif args.quick:
+        solvers = [s for s in QUICK_SOLVERS if s in available_solvers()]
+    else:
+        solvers = available_solvers()
+    return robots, solvers
+
+
+def announce(workers: int, scheduler: Any, folder: Path) -> None:
+    """Under the lock, before the sweep: the machine on stdout; concurrent timing warned of."""
+    print(f"machine: {machine_label()}")
+    if workers > 1 or scheduler:
+        where = f"--scheduler {scheduler}" if scheduler else f"--workers {workers}"
+        print(
+            f"bench_cycle: warning: {where} times configurations at once; they compete for "
+            f"cores and caches ({os.cpu_count()} cores here), so absolute figures are "
+            "perturbed: use --workers 1 for figures to report",
+            file=sys.stderr,
+        )
+
+
+def _run(args: Any) -> int:
+    with runner.usage_checks():
+        robots, solvers = _names(args)
+    q = args.quick
+    reps = args.reps or (QUICK_REPS if q else REPS)
+    qps = args.qps or (QUICK_QPS if q else QPS)
+    scenario_s = args.scenario_s or (QUICK_SCENARIO_S if q else SCENARIO_S)
+    configs = configurations(robots, solvers, reps, qps, scenario_s)
+    sweep = runner.Sweep(run_one, configs, run_key, BenchRow, error_row)
+    prepare = partial(announce, args.workers, args.scheduler)
+    return runner.run_study(sweep, args, write_report, plot, prepare=prepare)
+
+
+#: ``main(argv=None) -> int``: run the bench (``--help`` lists its flags and exit status).
+main = runner.study_entry(build_parser, _run)
+
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(runner.run_as_script(__file__))

@@ -12,6 +12,7 @@ from types import ModuleType
 import pytest
 from rr_toolkit.studies import (
     adaptation,
+    bench_cycle,
     circle_convergence,
     controllers_table,
     reproduce_chapter,
@@ -33,6 +34,7 @@ STUDIES = [
     controllers_table,
     adaptation,
     circle_convergence,
+    bench_cycle,
 ]
 
 
