@@ -17,9 +17,10 @@ computed inside one configuration, so rows resumed from another run never meet i
   calls of the step's reference timed again in this configuration (``step``), its step on
   infeasible against feasible QPs (``infeasible``) and a whole scenario (``scenario``);
 * ``jaco2/pink/NAMES`` — Pink's ``solve_ik`` and the toolkit steps it is compared with (when
-  pin-pink is installed and one of ``daqp``, ``qpsolvers:daqp``, ``exact`` is benched);
-* ``ROBOT/kernel`` — compiled against NumPy kernels (when the solvers have a ``kernel``
-  setting), with its own raw Pinocchio reference;
+  pin-pink and DAQP are installed and one of ``daqp``, ``qpsolvers:daqp``, ``exact`` is
+  benched);
+* ``ROBOT/kernel`` — compiled against NumPy kernels of ``rnn`` and ``exact``, with its own raw
+  Pinocchio reference;
 * ``ROBOT/rnn_track`` — the RNN per integrator and step (when ``rnn`` is benched).
 
 The key also names ``--reps``, ``--qps`` and ``--scenario-s``: resuming with other values is
@@ -621,9 +622,10 @@ def kernel_rows(
     scenario_s: float,
     pin_raw_us: float,
 ) -> None:
-    """Compiled vs NumPy kernels of ``rnn`` and ``exact`` (once they have a ``kernel`` setting)."""
-    if "kernel" not in solver_class("rnn").defaults:
-        return
+    """Compiled vs NumPy kernels of ``rnn`` and ``exact`` (their ``kernel`` setting).
+
+    ``exact`` is also timed beside ``daqp.solve`` when DAQP is installed.
+    """
     kernels = ("compiled", "numpy")
     for integrator in ("euler", "heun", "rk4"):
         pair = [
@@ -634,15 +636,16 @@ def kernel_rows(
     _kernel_pair(rows, "rnn converge", pair, rec, max(reps // 20, 2))
     exact = [get_solver("exact", kernel=k) for k in kernels]
     _kernel_pair(rows, "exact", exact, rec, reps)
-    daqp_solve = _raw_daqp(rec.qps)[2][1]
-    samples = time_calls([partial(_solve_item, exact[0], rec.qps), daqp_solve], len(rec), reps)
-    rows.add(
-        "kernel",
-        "exact (compiled) vs daqp.solve",
-        samples[0],
-        stats_us(samples[0])[0] / stats_us(samples[1])[0],
-        "exact / daqp.solve one-shot",
-    )
+    if "daqp" in available_solvers():
+        daqp_solve = _raw_daqp(rec.qps)[2][1]
+        samples = time_calls([partial(_solve_item, exact[0], rec.qps), daqp_solve], len(rec), reps)
+        rows.add(
+            "kernel",
+            "exact (compiled) vs daqp.solve",
+            samples[0],
+            stats_us(samples[0])[0] / stats_us(samples[1])[0],
+            "exact / daqp.solve one-shot",
+        )
     kernel_ns = [exact[0].solve(qp).backend_time_s * 1e9 for qp in rec.qps]
     controller = Controller(scenario.build_robot(), exact[0], scenario.controller_config())
     steps = time_steps(controller, rec, reps)
@@ -1068,8 +1071,8 @@ def configurations(
     robots: Sequence[str], solvers: Sequence[str], reps: int, qps: int, scenario_s: float
 ) -> list[Config]:
     """The grid: per robot its pieces, each solver, Pink, the kernels and the RNN."""
-    pink = importlib.util.find_spec("pink") is not None
-    kernels = "kernel" in solver_class("rnn").defaults
+    # Pink's only path to a QP solver is qpsolvers; its backend here is DAQP.
+    pink = importlib.util.find_spec("pink") is not None and "daqp" in available_solvers()
     peers = tuple(s for s in PINK_PEERS if s in solvers)
     configs: list[Config] = []
     for robot in robots:
@@ -1080,8 +1083,7 @@ def configurations(
         configs += [part("pieces"), *(part("solver", (s,)) for s in solvers)]
         if pink and peers and robot == "jaco2":
             configs.append(part("pink", peers))
-        if kernels:
-            configs.append(part("kernel"))
+        configs.append(part("kernel"))
         if "rnn" in solvers:
             configs.append(part("rnn_track"))
     return configs
@@ -1232,7 +1234,10 @@ def _names(args: Any) -> tuple[list[str], list[str]]:
 
 
 def announce(workers: int, scheduler: Any, folder: Path) -> None:
-    """Under the lock, before the sweep: the machine on stdout; concurrent timing warned of."""
+    """Under the lock, before the sweep: the machine on stdout; concurrent timing warned of.
+
+    The runner's ``prepare`` hook (``folder``, the output folder, is not needed here).
+    """
     print(f"machine: {machine_label()}")
     if workers > 1 or scheduler:
         where = f"--scheduler {scheduler}" if scheduler else f"--workers {workers}"

@@ -67,7 +67,13 @@ def test_a_solver_its_raw_calls_and_its_step_share_one_configuration(
             f"controller step: {name}"
         ]
     assert len({row["run_key"] for row in rows}) == len(
-        bench_cycle.configurations(["jaco2"], ["daqp", "exact"], 60, 10, 0.2)
+        bench_cycle.configurations(
+            bench_cycle.QUICK_ROBOTS,
+            bench_cycle.QUICK_SOLVERS,
+            bench_cycle.QUICK_REPS,
+            bench_cycle.QUICK_QPS,
+            bench_cycle.QUICK_SCENARIO_S,
+        )
     )
 
 
