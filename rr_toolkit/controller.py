@@ -264,7 +264,6 @@ class Controller:
         self.adaptation = make_adaptation(
             cfg.adaptation_law, self.gamma, a0, cfg.adaptation_settings
         )
-        self._dt_gamma = cfg.dt_s * self.gamma  # dt Γ of (2.9), read by studies/bench_cycle.py
         self._is_rnn = bool(getattr(solver, "continuous", False))
         self._own_answer = self._is_rnn or (
             bool(getattr(solver, "always_answers", False)) and not cfg.fallback_for_baselines

@@ -129,6 +129,5 @@ def test_every_flag_the_readme_names_exists() -> None:
     """A flag quoted anywhere in the README (prose included) is a flag of some verb or study."""
     flags = set(re.findall(r"(?<![\w-])--[a-z][a-z0-9-]*", README))
     helps = _every_help_text()
-    bench = {"--reps", "--qps", "--scenario-s", "--robots"}  # studies/bench_cycle.py's own
     assert len(flags) > 30
-    assert sorted(f for f in flags if f not in helps and f not in bench) == []
+    assert sorted(f for f in flags if f not in helps) == []
