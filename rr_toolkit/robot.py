@@ -392,6 +392,15 @@ class KinematicModel:
         """
         return self._model, self._data, self._frame_id
 
+    @property
+    def strided_angles(self) -> tuple[int, int] | None:
+        """``(start, stride)`` of θ's (cos, sin) pairs in q, or None.
+
+        Set when every joint is continuous and evenly spaced in q (jaco2): then one compiled
+        call maps θ to q.
+        """
+        return self._angles.strided
+
     def configuration(self, theta: np.ndarray) -> np.ndarray:
         """Pinocchio's configuration q for plain joint angles θ (a copy; cos/sin of continuous)."""
         return self._angles(theta).copy()

@@ -90,6 +90,7 @@ import numpy as np
 import pinocchio as pin
 
 from rr_toolkit import sweep as runner
+from rr_toolkit.compiled import kernel
 from rr_toolkit.controller import Controller
 from rr_toolkit.errors import UnknownNameError
 from rr_toolkit.problem import VelocityQP
@@ -649,12 +650,23 @@ def kernel_rows(
     kernel_ns = [exact[0].solve(qp).backend_time_s * 1e9 for qp in rec.qps]
     controller = Controller(scenario.build_robot(), exact[0], scenario.controller_config())
     steps = time_steps(controller, rec, reps)
+    kernel_us = stats_us(kernel_ns)[0]
     rows.add(
         "kernel",
         "controller step: exact (compiled)",
         steps,
-        stats_us(steps)[0] / (pin_raw_us + stats_us(kernel_ns)[0]),
+        stats_us(steps)[0] / (pin_raw_us + kernel_us),
         "whole step / (pinocchio jacobian + regressor + exact kernel)",
+    )
+    glue = time_calls([fn for _, fn in _step_kernels(controller, rec)], len(rec), reps)
+    every_us = pin_raw_us + kernel_us + sum(stats_us(g)[0] for g in glue)
+    rows.add(
+        "kernel",
+        "controller step: exact / every raw call it makes",
+        steps,
+        stats_us(steps)[0] / every_us,
+        "whole step / (pinocchio calls + exact kernel + the step's other compiled kernels)",
+        note=f"raw calls {every_us:.2f} us; the rest is Python between them",
     )
     for k in kernels:
         run = scenario.with_overrides(duration_s=scenario_s)
@@ -668,6 +680,42 @@ def kernel_rows(
             "simulated s per wall s",
             note=f"wall {wall:.2f} s",
         )
+
+
+def _step_kernels(controller: Controller, rec: Recorded) -> list[RawCall]:
+    """The compiled kernels one controller step calls besides the solver's, on their inputs.
+
+    (e, b₀) of (2.6), the two (cos, sin) angle maps (estimate and regressor), the answer
+    check of the solver's result, and the (2.9) update over dJ; each called through
+    :func:`rr_toolkit.compiled.kernel` as the step calls it.
+    """
+    robot = controller.robot
+    est = robot.model(robot.nominal_parameters)
+    us = [controller.solver.solve(qp).u for qp in rec.qps]
+    errors = [xd - x for xd, x in zip(rec.x_d, rec.x, strict=True)]
+    dJs = [
+        robot.regressor_time_variation(t, u)[0].copy() for t, u in zip(rec.theta, us, strict=True)
+    ]
+    columns = robot.regressor_time_variation(rec.theta[0], us[0])[1]
+    gain, a_hat = controller.config.dt_s * controller.gamma, robot.nominal_parameters.copy()
+    q = est.configuration(rec.theta[0])
+    task, cos_sin = kernel("task_velocity"), kernel("cos_sin")
+    check, adapt = kernel("residuals"), kernel("adaptation_step")
+    strided = est.strided_angles
+    calls: list[RawCall] = [
+        (
+            "task velocity",
+            lambda i: task(rec.x_d[i], rec.x[i], rec.xd_dot[i], 8.0, 1.0, *np.empty((2, 3))),
+        ),
+        (
+            "answer check",
+            lambda i: check(rec.qps[i].J, us[i], rec.qps[i].b, rec.qps[i].lb, rec.qps[i].ub),
+        ),
+        ("adaptation", lambda i: adapt(a_hat, gain, dJs[i], columns, errors[i])),
+    ]
+    if strided is not None:  # all-continuous arms (jaco2): two compiled angle maps per step
+        calls += [("angles", lambda i: cos_sin(rec.theta[i], q, *strided))] * 2
+    return calls
 
 
 def rnn_rows(rows: Rows, rec: Recorded, reps: int) -> None:
