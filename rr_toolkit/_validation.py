@@ -22,14 +22,29 @@ __all__ = [
 ]
 
 
-def as_vector(value: Any, size: int | None, name: str, *, allow_inf: bool = False) -> np.ndarray:
-    """Return ``value`` as a 1-D float array of ``size`` entries, or raise a clear error."""
+#: ndim -> how the errors of :func:`_float_array` name such a value and its rank.
+_RANK_WORDS = {1: ("a vector", "a 1-D vector"), 2: ("a matrix", "2-D")}
+
+
+def _float_array(value: Any, ndim: int, name: str) -> np.ndarray:
+    """``value`` as a float array of ``ndim`` dimensions, or InvalidInputError naming ``name``.
+
+    A vector that is not numbers is shown in the error; a matrix is not (its repr is long).
+    """
+    kind, rank = _RANK_WORDS[ndim]
     try:
         array = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise InvalidInputError(f"{name} must be a vector of numbers, got {value!r}") from exc
-    if array.ndim != 1:
-        raise InvalidInputError(f"{name} must be a 1-D vector, got an array of shape {array.shape}")
+        shown = f", got {value!r}" if ndim == 1 else ""
+        raise InvalidInputError(f"{name} must be {kind} of numbers{shown}") from exc
+    if array.ndim != ndim:
+        raise InvalidInputError(f"{name} must be {rank}, got an array of shape {array.shape}")
+    return array
+
+
+def as_vector(value: Any, size: int | None, name: str, *, allow_inf: bool = False) -> np.ndarray:
+    """Return ``value`` as a 1-D float array of ``size`` entries, or raise a clear error."""
+    array = _float_array(value, 1, name)
     if size is not None and array.shape[0] != size:
         raise InvalidInputError(f"{name} must have {size} entries, got {array.shape[0]}")
     bad = np.isnan(array) if allow_inf else ~np.isfinite(array)
@@ -41,12 +56,7 @@ def as_vector(value: Any, size: int | None, name: str, *, allow_inf: bool = Fals
 
 def as_matrix(value: Any, shape: tuple[int | None, int | None], name: str) -> np.ndarray:
     """Return ``value`` as a finite 2-D float array of the given shape (None = any)."""
-    try:
-        array = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError(f"{name} must be a matrix of numbers") from exc
-    if array.ndim != 2:
-        raise InvalidInputError(f"{name} must be 2-D, got an array of shape {array.shape}")
+    array = _float_array(value, 2, name)
     for axis, want in enumerate(shape):
         if want is not None and array.shape[axis] != want:
             raise InvalidInputError(

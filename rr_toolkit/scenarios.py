@@ -33,7 +33,7 @@ import dataclasses
 import functools
 import math
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -464,6 +464,16 @@ def _one_of(choices: Callable[[], Any]) -> Callable[[Any, str], str]:
     return check
 
 
+def _choice_key(
+    meaning: str, choices: Collection[str], note: str = ""
+) -> tuple[Callable[[Any, str], str], str]:
+    """A :data:`SCENARIO_KEYS` entry naming one of the fixed ``choices``.
+
+    Its check is :func:`_one_of` and its meaning ``"MEANING: a, b, c NOTE"`` lists them.
+    """
+    return _one_of(lambda: choices), f"{meaning}: {', '.join(choices)}{note}"
+
+
 def _adaptation_names() -> list[str]:
     from .adaptation import adaptation_names
 
@@ -530,27 +540,20 @@ SCENARIO_KEYS: dict[str, tuple[Any, str]] = {
     "adaptation_settings": (_settings_table, "settings of the adaptation law (a table)"),
     "speed_limit_rad_s": (_speed_limit, "speed box +-value [rad/s] or 'urdf'"),
     "alpha": (_alpha, "angle-limit gain [1/s], 'off', or 'auto' (10 where the URDF has limits)"),
-    "fallback": (
-        _one_of(lambda: FALLBACK_POLICIES),
-        f"fallback policy: {', '.join(FALLBACK_POLICIES)}",
-    ),
+    "fallback": _choice_key("fallback policy", FALLBACK_POLICIES),
     "fallback_for_baselines": (
         check_bool,
         "put the JMPI/DLS baselines behind the fallback policy too (default false)",
     ),
-    "outside_omega": (
-        _one_of(lambda: OMEGA_POLICIES),
-        f"a usable answer outside Omega: {', '.join(OMEGA_POLICIES)} (default clip)",
+    "outside_omega": _choice_key(
+        "a usable answer outside Omega", OMEGA_POLICIES, " (default clip)"
     ),
     "dt_s": (_period, f"control period [s], at most {MAX_DT_S:g}"),
     "epsilon_s": (_positive, "the RNN's time constant epsilon [s]"),
     "duration_s": (_positive, "simulated time [s], at least dt_s"),
     "noise_std_m": (_non_negative, "measurement noise std on x [m]"),
     "seed": (_seed, "seed of the measurement noise (integer >= 0)"),
-    "plant": (
-        _one_of(lambda: PLANTS),
-        f"the plant: {', '.join(PLANTS)} (default kinematic, the chapter's)",
-    ),
+    "plant": _choice_key("the plant", PLANTS, " (default kinematic, the chapter's)"),
     "plant_settings": (
         _plant_settings,
         "settings of the dynamic plant (rr_toolkit.plant.DynamicPlant), e.g. delay_periods",

@@ -209,6 +209,14 @@ class Key:
     relative: Callable[[Any, Path], Any] | None = None
 
 
+def _file_key(doc: str, relative: Callable[[Any, Path], Any] = _relative_path) -> Key:
+    """A required :func:`text` key naming a file, read relative to the scenario file's folder.
+
+    ``relative`` finds the path in the value (the whole value by default).
+    """
+    return Key(text, doc, relative=relative)
+
+
 #: Trajectory kind -> its class (filled by :func:`register_trajectory`).
 TRAJECTORY_KINDS: dict[str, type] = {}
 
@@ -466,11 +474,7 @@ class WaypointFile(Waypoints):
 
     KIND: ClassVar[str] = "csv"
     KEYS: ClassVar[dict[str, Key]] = {
-        "path": Key(
-            text,
-            "CSV file x,y,z,duration_s (relative to the scenario file)",
-            relative=_relative_path,
-        ),
+        "path": _file_key("CSV file x,y,z,duration_s (relative to the scenario file)"),
         "loop": Key(boolean, "return to the first point and repeat", False),
     }
 
@@ -566,10 +570,9 @@ class FunctionTrajectory:
 
     KIND: ClassVar[str] = "python"
     KEYS: ClassVar[dict[str, Key]] = {
-        "function": Key(
-            text,
+        "function": _file_key(
             "'package.module:callable' or 'file.py:callable' returning (x_d, xd_dot) at t [s]",
-            relative=_relative_function,
+            _relative_function,
         )
     }
 

@@ -10,6 +10,7 @@ so the multiplier convention is qpsolvers' — the same as :mod:`rr_toolkit.prob
 
 from __future__ import annotations
 
+import functools
 import re
 import warnings
 from collections.abc import Callable
@@ -25,23 +26,8 @@ from rr_toolkit.solver import BackendFailure, BaseSolver
 
 from .osqp_ import TIME_LIMIT_S
 
-__all__ = [
-    "BACKENDS",
-    "CLARABEL",
-    "CVXOPT",
-    "DAQP",
-    "ECOS",
-    "HIGHS",
-    "HPIPM",
-    "OSQP",
-    "PIQP",
-    "PROXQP",
-    "QPALM",
-    "QUADPROG",
-    "SCS",
-    "QpsolversSolver",
-    "silence_highs_banner",
-]
+#: With the class of each :data:`BACKENDS` row (``CLARABEL``, ...), added after the table.
+__all__ = ["BACKENDS", "QpsolversSolver", "silence_highs_banner"]
 
 
 @dataclass(frozen=True)
@@ -214,6 +200,8 @@ BACKENDS: dict[str, Backend] = {
         Backend("scs", "scs", "pip install scs", True, True, "conic ADMM", _eps_abs_rel, 1e-3),
     )
 }
+
+__all__ += [solver.upper() for solver in BACKENDS]
 
 _HPIPM_STATUS = {0: "success", 1: "max iterations", 2: "minimum step length", 3: "nan"}
 
@@ -415,8 +403,9 @@ def _vector(value: Any, size: int) -> np.ndarray:
     return array if array.size == size else np.full(size, np.nan)
 
 
+@functools.cache
 def _adapter(solver: str) -> type[QpsolversSolver]:
-    """The ``qpsolvers:<solver>`` class for one row of :data:`BACKENDS`."""
+    """The ``qpsolvers:<solver>`` class for one row of :data:`BACKENDS` (made once)."""
     spec = BACKENDS[solver]
     return type(
         solver.upper(),
@@ -433,15 +422,11 @@ def _adapter(solver: str) -> type[QpsolversSolver]:
     )
 
 
-CLARABEL = _adapter("clarabel")
-CVXOPT = _adapter("cvxopt")
-DAQP = _adapter("daqp")
-ECOS = _adapter("ecos")
-HIGHS = _adapter("highs")
-HPIPM = _adapter("hpipm")
-OSQP = _adapter("osqp")
-PIQP = _adapter("piqp")
-PROXQP = _adapter("proxqp")
-QPALM = _adapter("qpalm")
-QUADPROG = _adapter("quadprog")
-SCS = _adapter("scs")
+def __getattr__(name: str) -> type[QpsolversSolver]:
+    """``CLARABEL``, ``DAQP``, ...: the class of the :data:`BACKENDS` row ``name.lower()``.
+
+    The entry points in ``pyproject.toml`` name these; a new row of the table is its class.
+    """
+    if name.isupper() and name.lower() in BACKENDS:
+        return _adapter(name.lower())
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

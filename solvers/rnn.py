@@ -247,6 +247,19 @@ class _Stepper:
         np.minimum(Fu, self.ubk, out=Fu)
         np.subtract(Fu, self.Ku[j], out=Fu)
 
+    def stage(self, F: np.ndarray, c: float, j: int) -> None:
+        """``F[j] = k·f(ξ + c·F)``: one Runge–Kutta stage, its point ``ξ + c·F`` in ``X``.
+
+        ``c·F + ξ`` in that order, as the compiled kernel (``_rnn_kernels._integrate``).
+        """
+        X = self.X
+        if c == 1.0:
+            np.add(F, self.x, out=X)
+        else:
+            np.multiply(F, c, out=X)
+            np.add(X, self.x, out=X)
+        self.evaluate(X, j)
+
     def euler(self, steps: int) -> None:
         """``steps`` explicit Euler steps."""
         x, F0 = self.x, self.F[0]
@@ -256,29 +269,23 @@ class _Stepper:
 
     def heun(self, steps: int) -> None:
         """``steps`` Heun (SSP-RK2) steps: ξ + ½(k f(ξ) + k f(ξ + k f(ξ)))."""
-        x, X, F0, F1 = self.x, self.X, self.F[0], self.F[1]
+        x, F0, F1 = self.x, self.F[0], self.F[1]
         for _ in range(steps):
             self.evaluate(x, 0)
-            np.add(x, F0, out=X)
-            self.evaluate(X, 1)
+            self.stage(F0, 1.0, 1)
             np.add(F0, F1, out=F0)
             np.multiply(F0, 0.5, out=F0)
             np.add(x, F0, out=x)
 
     def rk4(self, steps: int) -> None:
         """``steps`` classical RK4 steps."""
-        x, X = self.x, self.X
+        x = self.x
         F0, F1, F2, F3 = self.F
         for _ in range(steps):
             self.evaluate(x, 0)
-            np.multiply(F0, 0.5, out=X)
-            np.add(X, x, out=X)
-            self.evaluate(X, 1)
-            np.multiply(F1, 0.5, out=X)
-            np.add(X, x, out=X)
-            self.evaluate(X, 2)
-            np.add(F2, x, out=X)
-            self.evaluate(X, 3)
+            self.stage(F0, 0.5, 1)
+            self.stage(F1, 0.5, 2)
+            self.stage(F2, 1.0, 3)
             np.add(F1, F2, out=F1)
             np.multiply(F1, 2.0, out=F1)
             np.add(F1, F0, out=F1)
