@@ -16,13 +16,14 @@ Multipliers: Clarabel's stationarity is ``P x + q + Aᵀz = 0``, so ``lam = z[:m
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from rr_toolkit.problem import VelocityQP
 from rr_toolkit.result import SolveResult, Status
 
+from ._backend import StatusNames, StatusTable, settings_of
 from ._direct import (
     DirectSolver,
     apply_checked,
@@ -111,6 +112,13 @@ class ClarabelSolver(DirectSolver):
     install = "pip install clarabel"
     defaults = {"time_limit": TIME_LIMIT_S, "verbose": False}
     own = ()
+    #: Clarabel's ``SolverStatus`` members by the Status they mean (any other: error).
+    statuses: ClassVar[StatusNames] = {
+        Status.OPTIMAL: ("Solved",),
+        Status.INACCURATE: ("AlmostSolved",),
+        Status.INFEASIBLE: ("PrimalInfeasible", "AlmostPrimalInfeasible"),
+        Status.MAX_ITER: ("MaxIterations", "MaxTime"),
+    }
 
     def validate(self) -> None:
         """Every setting is a Clarabel setting of the right type (tried on a settings object)."""
@@ -119,7 +127,7 @@ class ClarabelSolver(DirectSolver):
         super().validate()
         self._clarabel = clarabel
         reference = clarabel.DefaultSettings()
-        names = {k: getattr(reference, k) for k in dir(reference) if not k.startswith("_")}
+        names = settings_of(reference)
         names.pop("default", None)
         self._backend = {**self.backend_settings(), **_UPDATABLE}
         check_backend_settings("clarabel", self._backend, names)
@@ -127,15 +135,7 @@ class ClarabelSolver(DirectSolver):
         self._settings_object = reference
         tol = float(self._backend.get("tol_feas", names["tol_feas"]))
         self.check_tolerance = self.rel_tolerance = 10.0 * tol
-        S = clarabel.SolverStatus
-        self._status = {
-            S.Solved: Status.OPTIMAL,
-            S.AlmostSolved: Status.INACCURATE,
-            S.PrimalInfeasible: Status.INFEASIBLE,
-            S.AlmostPrimalInfeasible: Status.INFEASIBLE,
-            S.MaxIterations: Status.MAX_ITER,
-            S.MaxTime: Status.MAX_ITER,
-        }
+        self._status = StatusTable(clarabel.SolverStatus, self.statuses)
 
     @classmethod
     def tolerance_settings(cls, tolerance: float) -> dict[str, Any] | None:
@@ -171,7 +171,7 @@ class ClarabelSolver(DirectSolver):
 
     def _result(self, solution: Any, lam: np.ndarray, z_box: np.ndarray) -> SolveResult:
         raw = solution.status
-        status = self._status.get(raw, Status.ERROR)
+        status = self._status[raw]
         u = np.array(solution.x)
         return result_of(u, lam, status, solution.iterations, z_box, str(raw))
 

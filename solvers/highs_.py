@@ -15,7 +15,7 @@ Multipliers: HiGHS's duals satisfy ``Q x + c − Aᵀ row_dual − col_dual = 0`
 from __future__ import annotations
 
 import os
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -23,6 +23,7 @@ from rr_toolkit.errors import InvalidInputError
 from rr_toolkit.problem import VelocityQP
 from rr_toolkit.result import SolveResult, Status
 
+from ._backend import StatusNames, StatusTable, settings_of
 from ._direct import DirectSolver, check_backend_settings, result_of, seed_of, tier_settings
 from .osqp_ import TIME_LIMIT_S
 
@@ -159,6 +160,12 @@ class HiGHSSolver(DirectSolver):
     requires = ("highspy",)
     install = "pip install highspy"
     defaults = {"warm_start": False, "time_limit": TIME_LIMIT_S, "output_flag": False}
+    #: HiGHS's ``HighsModelStatus`` members by the Status they mean (any other: error).
+    statuses: ClassVar[StatusNames] = {
+        Status.OPTIMAL: ("kOptimal",),
+        Status.INFEASIBLE: ("kInfeasible",),
+        Status.MAX_ITER: ("kIterationLimit", "kTimeLimit"),
+    }
 
     def validate(self) -> None:
         """Every setting is a HiGHS option of the right type (tried on a ``Highs`` object)."""
@@ -169,7 +176,7 @@ class HiGHSSolver(DirectSolver):
         probe = quietly(highspy.Highs)
         probe.setOptionValue("output_flag", False)
         options = probe.getOptions()
-        names = {k: getattr(options, k) for k in dir(options) if not k.startswith("_")}
+        names = settings_of(options)
         self._backend = self.backend_settings()
         check_backend_settings("highs", self._backend, names)
         ok = highspy.HighsStatus.kOk
@@ -181,13 +188,7 @@ class HiGHSSolver(DirectSolver):
         tol = float(self._backend.get("primal_feasibility_tolerance", 1e-7))
         self.check_tolerance = 10.0 * tol
         self._warm = bool(self.settings["warm_start"])
-        S = highspy.HighsModelStatus
-        self._status = {
-            S.kOptimal: Status.OPTIMAL,
-            S.kInfeasible: Status.INFEASIBLE,
-            S.kIterationLimit: Status.MAX_ITER,
-            S.kTimeLimit: Status.MAX_ITER,
-        }
+        self._status = StatusTable(highspy.HighsModelStatus, self.statuses)
 
     @classmethod
     def tolerance_settings(cls, tolerance: float) -> dict[str, Any] | None:
@@ -214,7 +215,7 @@ class HiGHSSolver(DirectSolver):
         backend = slot.backend
         model_status = self.backend_call(backend.getModelStatus)
         solution = self.backend_call(backend.getSolution)
-        status = self._status.get(model_status, Status.ERROR)
+        status = self._status[model_status]
         slot.solution = solution if status is Status.OPTIMAL else None
         if status is not Status.OPTIMAL:
             # After an infeasible or capped run the modified model kept failing (max_iter on

@@ -12,7 +12,7 @@ the convention of :mod:`rr_toolkit.problem`: ``lam = y[:m]``, ``z_box = y[m:]`` 
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -21,6 +21,7 @@ from rr_toolkit.problem import VelocityQP
 from rr_toolkit.result import SolveResult, Status
 from rr_toolkit.solver import BaseSolver, check_setting
 
+from ._backend import StatusNames, StatusTable, settings_of
 from ._persistent import reusable_slot, seed_multipliers, seed_u
 
 __all__ = ["TIME_LIMIT_S", "OSQPSolver"]
@@ -107,6 +108,13 @@ class OSQPSolver(BaseSolver):
     install = "pip install osqp"
     defaults = {"warm_start": True, "verbose": False, "time_limit": TIME_LIMIT_S}
     passthrough = True
+    #: OSQP's ``SolverStatus`` members by the Status they mean (any other: error).
+    statuses: ClassVar[StatusNames] = {
+        Status.OPTIMAL: ("OSQP_SOLVED",),
+        Status.INACCURATE: ("OSQP_SOLVED_INACCURATE",),
+        Status.INFEASIBLE: ("OSQP_PRIMAL_INFEASIBLE", "OSQP_PRIMAL_INFEASIBLE_INACCURATE"),
+        Status.MAX_ITER: ("OSQP_MAX_ITER_REACHED", "OSQP_TIME_LIMIT_REACHED"),
+    }
 
     def validate(self) -> None:
         """Every backend setting is an OSQP setting of the right type (ints/flags, floats)."""
@@ -115,7 +123,7 @@ class OSQPSolver(BaseSolver):
         self._osqp = osqp
         self._backend_settings = {k: v for k, v in self.settings.items() if k != "warm_start"}
         struct = osqp.OSQP().ext.OSQPSettings()
-        kinds = {k: type(getattr(struct, k)) for k in dir(struct) if not k.startswith("_")}
+        kinds = {k: type(v) for k, v in settings_of(struct).items()}
         aliases = {"solver_type", "cg_preconditioner", "polish"}  # names OSQP's setup() maps
         for key, value in self._backend_settings.items():
             if key not in kinds and key not in aliases:
@@ -130,7 +138,7 @@ class OSQPSolver(BaseSolver):
         self.check_tolerance = 10.0 * float(self.settings.get("eps_abs", 1e-3))
         self._eps_rel = 10.0 * float(self.settings.get("eps_rel", 1e-3))
         self._slots: dict[tuple[int, int], _Slot] = {}
-        self._status_table: dict[int, Status] | None = None
+        self._status = StatusTable(osqp.SolverStatus, self.statuses)
 
     @classmethod
     def tolerance_settings(cls, tolerance: float) -> dict[str, Any] | None:
@@ -213,7 +221,7 @@ class OSQPSolver(BaseSolver):
         info = res.info
         x = res.x.copy()  # the result arrays are views into OSQP's workspace
         y = res.y.copy()
-        status = self._status(info.status_val)
+        status = self._status[info.status_val]
         result = SolveResult(
             u=x,
             lam=y[: qp.m].copy(),
@@ -229,17 +237,3 @@ class OSQPSolver(BaseSolver):
         )
         slot.last = result
         return result
-
-    def _status(self, value: int) -> Status:
-        table = self._status_table
-        if table is None:
-            S = self._osqp.SolverStatus
-            table = self._status_table = {
-                S.OSQP_SOLVED: Status.OPTIMAL,
-                S.OSQP_SOLVED_INACCURATE: Status.INACCURATE,
-                S.OSQP_PRIMAL_INFEASIBLE: Status.INFEASIBLE,
-                S.OSQP_PRIMAL_INFEASIBLE_INACCURATE: Status.INFEASIBLE,
-                S.OSQP_MAX_ITER_REACHED: Status.MAX_ITER,
-                S.OSQP_TIME_LIMIT_REACHED: Status.MAX_ITER,
-            }
-        return table.get(value, Status.ERROR)

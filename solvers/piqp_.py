@@ -19,6 +19,7 @@ import numpy as np
 from rr_toolkit.problem import VelocityQP
 from rr_toolkit.result import SolveResult, Status
 
+from ._backend import StatusNames, StatusTable, settings_of
 from ._direct import (
     DirectSolver,
     apply_checked,
@@ -71,6 +72,12 @@ class PIQPSolver(DirectSolver):
     install = "pip install piqp"
     defaults: ClassVar[dict[str, Any]] = {}
     own = ()
+    #: PIQP's ``Status`` members by the Status they mean (any other: error).
+    statuses: ClassVar[StatusNames] = {
+        Status.OPTIMAL: ("PIQP_SOLVED",),
+        Status.MAX_ITER: ("PIQP_MAX_ITER_REACHED",),
+        Status.INFEASIBLE: ("PIQP_PRIMAL_INFEASIBLE",),
+    }
 
     def validate(self) -> None:
         """Every setting is a PIQP setting of the right type (tried on a solver object)."""
@@ -79,18 +86,13 @@ class PIQPSolver(DirectSolver):
         super().validate()
         self._piqp = piqp
         reference = piqp.DenseSolver().settings
-        names = {k: getattr(reference, k) for k in dir(reference) if not k.startswith("_")}
+        names = settings_of(reference)
         self._backend = self.backend_settings()
         check_backend_settings("piqp", self._backend, names)
         apply_checked("piqp", lambda k, v: setattr(reference, k, v), self._backend)
         self.check_tolerance = 10.0 * float(self._backend.get("eps_abs", reference.eps_abs))
         self.rel_tolerance = 10.0 * float(self._backend.get("eps_rel", reference.eps_rel))
-        S = piqp.Status
-        self._status = {
-            S.PIQP_SOLVED: Status.OPTIMAL,
-            S.PIQP_MAX_ITER_REACHED: Status.MAX_ITER,
-            S.PIQP_PRIMAL_INFEASIBLE: Status.INFEASIBLE,
-        }
+        self._status = StatusTable(piqp.Status, self.statuses)
 
     @classmethod
     def tolerance_settings(cls, tolerance: float) -> dict[str, Any] | None:
@@ -131,7 +133,7 @@ class PIQPSolver(DirectSolver):
                 slot.identity = qp.W is None
             raw = self.backend_call(_update_and_solve, slot.backend, slot.J, qp.b, qp.lb, qp.ub)
         res = slot.backend.result
-        status = self._status.get(raw, Status.ERROR)
+        status = self._status[raw]
         # x and y are views into PIQP's workspace (the next solve overwrites them): copied.
         x, y = res.x.copy(), res.y.copy()
         return result_of(x, y, status, res.info.iter, res.z_bu - res.z_bl, raw)

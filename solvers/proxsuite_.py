@@ -10,7 +10,7 @@ upper bound), the convention of :mod:`rr_toolkit.problem`: ``lam = results.y``,
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -19,6 +19,7 @@ from rr_toolkit.problem import VelocityQP
 from rr_toolkit.result import SolveResult, Status
 from rr_toolkit.solver import BaseSolver, check_setting
 
+from ._backend import StatusNames, StatusTable, settings_of
 from ._persistent import reusable_slot, seed_multipliers, seed_u
 
 __all__ = ["ProxSuiteSolver"]
@@ -103,6 +104,12 @@ class ProxSuiteSolver(BaseSolver):
         "check_duality_gap": True,
     }
     passthrough = True
+    #: ProxQP's ``QPSolverOutput`` members by the Status they mean (any other: error).
+    statuses: ClassVar[StatusNames] = {
+        Status.OPTIMAL: ("PROXQP_SOLVED",),
+        Status.MAX_ITER: ("PROXQP_MAX_ITER_REACHED",),
+        Status.INFEASIBLE: ("PROXQP_PRIMAL_INFEASIBLE", "PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE"),
+    }
 
     def validate(self) -> None:
         """Initial-guess mode, and every backend setting a ProxSuite setting of the right type."""
@@ -129,18 +136,17 @@ class ProxSuiteSolver(BaseSolver):
             for k, v in self.settings.items()
             if k not in self.defaults or k == "check_duality_gap"
         }
-        reference = proxqp.dense.QP(1, 0, 0).settings
-        valid = [k for k in dir(reference) if not k.startswith("_")]
+        reference = settings_of(proxqp.dense.QP(1, 0, 0).settings)
         for key, value in self._backend_settings.items():
-            if key not in valid:
-                raise UnknownNameError("ProxSuite setting", key, valid)
-            default = getattr(reference, key)
+            if key not in reference:
+                raise UnknownNameError("ProxSuite setting", key, list(reference))
+            default = reference[key]
             if isinstance(default, (bool, int, float)):
                 check_setting("proxsuite", key, value, default)
         self.check_tolerance = 10.0 * float(self.settings.get("eps_abs", 1e-5))
         self._eps_rel = 10.0 * float(self.settings.get("eps_rel", 0.0))
         self._slots: dict[tuple[int, int], _Slot] = {}
-        self._status_table: dict[Any, Status] | None = None
+        self._status = StatusTable(proxqp.QPSolverOutput, self.statuses)
 
     @classmethod
     def tolerance_settings(cls, tolerance: float) -> dict[str, Any] | None:
@@ -213,7 +219,7 @@ class ProxSuiteSolver(BaseSolver):
         result = SolveResult(
             u=res.x.copy(),  # views into ProxQP's workspace: the next solve overwrites them
             lam=res.y.copy(),
-            status=self._status(raw_status),
+            status=self._status[raw_status],
             iterations=int(info.iter),
             z_box=res.z[-qp.n :].copy(),
             extras={
@@ -238,15 +244,3 @@ class ProxSuiteSolver(BaseSolver):
             return None
         lam, z = seed_multipliers(qp, source, x)
         return x, lam, z
-
-    def _status(self, value: Any) -> Status:
-        table = self._status_table
-        if table is None:
-            out = self._proxqp.QPSolverOutput
-            table = self._status_table = {
-                out.PROXQP_SOLVED: Status.OPTIMAL,
-                out.PROXQP_MAX_ITER_REACHED: Status.MAX_ITER,
-                out.PROXQP_PRIMAL_INFEASIBLE: Status.INFEASIBLE,
-                out.PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE: Status.INFEASIBLE,
-            }
-        return table.get(value, Status.ERROR)
