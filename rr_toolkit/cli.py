@@ -28,6 +28,7 @@ from .robot import Robot, load_robot, load_robot_spec, robot_names
 __all__ = [
     "EXIT_CODES",
     "add_robot_arguments",
+    "add_scenario_arguments",
     "build_parser",
     "main",
     "parse_command_line",
@@ -85,13 +86,42 @@ def _is_set_name(text: str) -> bool:
     return False
 
 
+Rows = list[dict[str, Any]] | dict[str, dict[str, str]]
+
+
 def _listing(
-    sub: argparse._SubParsersAction, name: str, handler: Handler, help: str, description: str
+    name: str, rows: Callable[[], Rows], help: str, description: str
+) -> Callable[[Callable[[Any], None]], Callable[[Any], None]]:
+    """Register verb ``name``, which lists ``rows()``: JSON with ``--json``, else a table.
+
+    ``rows()`` is the JSON-ready data; the decorated function prints it as the table.
+    """
+
+    def decorate(table: Callable[[Any], None]) -> Callable[[Any], None]:
+        def handler(args: argparse.Namespace) -> int:
+            data = rows()
+            if args.json:
+                _print_json(data)
+            else:
+                table(data)
+            return 0
+
+        @verb
+        def register(sub: argparse._SubParsersAction) -> None:
+            p = sub.add_parser(name, help=help, description=description)
+            p.add_argument("--json", action="store_true", help="print as JSON")
+            p.set_defaults(handler=handler)
+
+        return table
+
+    return decorate
+
+
+def _repeatable(
+    p: argparse.ArgumentParser, flag: str, help: str, metavar: str = "KEY=VALUE"
 ) -> None:
-    """A verb that lists things: a table, or JSON with ``--json``."""
-    p = sub.add_parser(name, help=help, description=description)
-    p.add_argument("--json", action="store_true", help="print as JSON")
-    p.set_defaults(handler=handler)
+    """Add ``flag``, one value each time it is given, collected in a list (``[]`` if never)."""
+    p.add_argument(flag, action="append", default=[], metavar=metavar, help=help)
 
 
 # ------------------------------------------------------------------------- robot arguments
@@ -106,13 +136,37 @@ def add_robot_arguments(p: argparse.ArgumentParser, required: bool = False) -> N
     else:
         p.add_argument("--robot", help=f"{robot_help}; default: the scenario's")
     p.add_argument("--frame", help="end-effector frame of a URDF given by path")
-    p.add_argument(
+    _repeatable(
+        p,
         "--lock-joint",
-        action="append",
-        default=[],
+        "hold this joint of a URDF given by path at its neutral value (repeatable)",
         metavar="NAME",
-        help="hold this joint of a URDF given by path at its neutral value (repeatable)",
     )
+
+
+def add_scenario_arguments(p: argparse.ArgumentParser, repeatable: bool = False) -> None:
+    """Add ``--scenario NAME|FILE`` (given once, or ``repeatable``) and the robot arguments.
+
+    A built-in scenario by name or a TOML file, default ``regulation`` (when ``repeatable``,
+    the list is ``None`` if the flag is never given); then :func:`add_robot_arguments`.
+    """
+    from .scenarios import scenario_names
+
+    names = ", ".join(scenario_names())
+    if repeatable:
+        p.add_argument(
+            "--scenario",
+            action="append",
+            metavar="NAME|FILE",
+            help=f"built-in scenario ({names}) or a TOML file; repeatable; default regulation",
+        )
+    else:
+        p.add_argument(
+            "--scenario",
+            default="regulation",
+            help=f"built-in ({names}) or a TOML file; default regulation",
+        )
+    add_robot_arguments(p)
 
 
 def robot_from_args(args: argparse.Namespace) -> str | dict[str, Any] | None:
@@ -141,27 +195,21 @@ def robot_from_args(args: argparse.Namespace) -> str | dict[str, Any] | None:
 
 
 # ------------------------------------------------------------------------------------ robots
-@verb
-def _robots(sub: argparse._SubParsersAction) -> None:
-    _listing(
-        sub,
-        "robots",
-        _run_robots,
-        help="list the robots with n, m, l and end-effector frame",
-        description="List the robots load_robot() knows: joints n, task dimension m, "
-        "parameters l, end-effector frame. --json prints each robot's full description.",
-    )
+def _robot_rows() -> list[dict[str, Any]]:
+    return [load_robot(name).describe() for name in robot_names()]
 
 
-def _run_robots(args: argparse.Namespace) -> int:
-    robots = [load_robot(name) for name in robot_names()]
-    if args.json:
-        _print_json([r.describe() for r in robots])
-        return 0
+@_listing(
+    "robots",
+    _robot_rows,
+    help="list the robots with n, m, l and end-effector frame",
+    description="List the robots load_robot() knows: joints n, task dimension m, "
+    "parameters l, end-effector frame. --json prints each robot's full description.",
+)
+def _robot_table(robots: list[dict[str, Any]]) -> None:
     print(f"{'robot':8} {'n':>2} {'m':>2} {'l':>3}  frame")
     for r in robots:
-        print(f"{r.name:8} {r.n:>2} {r.m:>2} {r.l:>3}  {r.frame}")
-    return 0
+        print(f"{r['name']:8} {r['n']:>2} {r['m']:>2} {r['l']:>3}  {r['frame']}")
 
 
 # -------------------------------------------------------------------------------- kinematics
@@ -216,59 +264,47 @@ def _run_kinematics(args: argparse.Namespace) -> int:
 
 
 # ----------------------------------------------------------------------------------- solvers
-@verb
-def _solvers(sub: argparse._SubParsersAction) -> None:
-    _listing(
-        sub,
-        "solvers",
-        _run_solvers,
-        help="list every known solver: available or not, with the install command",
-        description="List the solvers registered in the entry-point group rr_toolkit.solvers "
-        "(built-ins and plugins alike): whether the backend is installed, and if not, the "
-        "pip command that installs it.",
-    )
-
-
-def _run_solvers(args: argparse.Namespace) -> int:
+def _solver_rows() -> list[dict[str, Any]]:
     from .solver import known_solvers
 
-    infos = known_solvers()
-    if args.json:
-        _print_json([info.__dict__ for info in infos])
-        return 0
-    width = max(len(info.name) for info in infos)
+    return [dataclasses.asdict(info) for info in known_solvers()]
+
+
+@_listing(
+    "solvers",
+    _solver_rows,
+    help="list every known solver: available or not, with the install command",
+    description="List the solvers registered in the entry-point group rr_toolkit.solvers "
+    "(built-ins and plugins alike): whether the backend is installed, and if not, the "
+    "pip command that installs it.",
+)
+def _solver_table(infos: list[dict[str, Any]]) -> None:
+    width = max(len(info["name"]) for info in infos)
     for info in infos:
-        state = "available" if info.available else f"unavailable ({info.install})"
-        print(f"{info.name:{width}}  {state:40}  {info.description}")
-    return 0
+        state = "available" if info["available"] else f"unavailable ({info['install']})"
+        print(f"{info['name']:{width}}  {state:40}  {info['description']}")
 
 
 # ------------------------------------------------------------------------------ trajectories
-@verb
-def _trajectories(sub: argparse._SubParsersAction) -> None:
-    _listing(
-        sub,
-        "trajectories",
-        _run_trajectories,
-        help="list the trajectory kinds a scenario's [trajectory] table can name, with keys",
-        description="List every registered trajectory kind (rr_toolkit.trajectories."
-        "register_trajectory) with the keys its [trajectory] table takes: type, meaning, unit "
-        'and default. A scenario file names one with kind = "...".',
-    )
-
-
-def _run_trajectories(args: argparse.Namespace) -> int:
+def _trajectory_rows() -> dict[str, dict[str, str]]:
     from .trajectories import trajectory_kinds
 
-    kinds = trajectory_kinds()
-    if args.json:
-        _print_json(kinds)
-        return 0
+    return trajectory_kinds()
+
+
+@_listing(
+    "trajectories",
+    _trajectory_rows,
+    help="list the trajectory kinds a scenario's [trajectory] table can name, with keys",
+    description="List every registered trajectory kind (rr_toolkit.trajectories."
+    "register_trajectory) with the keys its [trajectory] table takes: type, meaning, unit "
+    'and default. A scenario file names one with kind = "...".',
+)
+def _trajectory_table(kinds: dict[str, dict[str, str]]) -> None:
     for kind, keys in kinds.items():
         print(kind)
         for name, doc in keys.items():
             print(f"  {name:12} {doc}")
-    return 0
 
 
 # ---------------------------------------------------------------------------------- simulate
@@ -324,7 +360,6 @@ def _alpha(text: str | None) -> float | str | None:
 
 @verb
 def _simulate(sub: argparse._SubParsersAction) -> None:
-    from .scenarios import scenario_names
     from .simulator import A_HAT_DRIFT_FACTOR, THETA_LIMIT_RAD, U_LIMIT_FACTOR
 
     p = sub.add_parser(
@@ -343,12 +378,7 @@ def _simulate(sub: argparse._SubParsersAction) -> None:
         f"{THETA_LIMIT_RAD:g} rad, |u| > {U_LIMIT_FACTOR:g} x the speed limit; the summary says "
         "where) or if every cycle fell back; exit 2 on bad input, before the run.",
     )
-    p.add_argument(
-        "--scenario",
-        default="regulation",
-        help=f"built-in ({', '.join(scenario_names())}) or a TOML file; default regulation",
-    )
-    add_robot_arguments(p)
+    add_scenario_arguments(p)
     p.add_argument(
         "--task",
         help="position (m = 3, default) or pose: position and orientation (m = 6, n >= 6)",
@@ -372,13 +402,7 @@ def _simulate(sub: argparse._SubParsersAction) -> None:
 def _simulate_controller_arguments(p: argparse.ArgumentParser) -> None:
     """``simulate``: the solver, the controller, the adaptation law."""
     p.add_argument("--solver", default="rnn", help="solver name (rr-toolkit solvers); default rnn")
-    p.add_argument(
-        "--setting",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="solver setting, repeatable (e.g. --setting integrator=rk4)",
-    )
+    _repeatable(p, "--setting", "solver setting, repeatable (e.g. --setting integrator=rk4)")
     p.add_argument("--dt", type=float, help="control period [s] (default 0.001)")
     p.add_argument("--duration", type=float, help="simulated time [s] (default 20)")
     p.add_argument("--no-adapt", action="store_true", help="switch the adaptation law (2.9) off")
@@ -388,12 +412,10 @@ def _simulate_controller_arguments(p: argparse.ArgumentParser) -> None:
         help="adaptation law: chapter ((2.9), default), feasible-only, dead-zone, sigma, "
         "projection, off (equations: rr_toolkit.adaptation)",
     )
-    p.add_argument(
+    _repeatable(
+        p,
         "--adaptation-setting",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="adaptation-law setting, repeatable (e.g. --adaptation-setting threshold_m=0.002)",
+        "adaptation-law setting, repeatable (e.g. --adaptation-setting threshold_m=0.002)",
     )
     p.add_argument("--epsilon", type=float, help="RNN time constant epsilon [s] (default 0.008)")
     p.add_argument("--k", type=float, help="position-loop gain k [1/s] (default 8)")
@@ -439,12 +461,10 @@ def _simulate_plant_arguments(p: argparse.ArgumentParser) -> None:
         "arm's rigid-body dynamics at 10 kHz under a PI velocity loop per joint, URDF torque "
         "limits; see rr_toolkit.plant)",
     )
-    p.add_argument(
+    _repeatable(
+        p,
         "--plant-setting",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="dynamic-plant setting, repeatable (inner_rate_hz, integrator=euler|rk4, "
+        "dynamic-plant setting, repeatable (inner_rate_hz, integrator=euler|rk4, "
         "bandwidth_hz, gravity=estimated|true|none, torque_limits=urdf|none, ...)",
     )
     p.add_argument(

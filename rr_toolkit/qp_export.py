@@ -234,7 +234,7 @@ def load_exported(out: str | Path) -> list[tuple[str, VelocityQP]]:
 # ------------------------------------------------------------------------------------ CLI
 def add_export_parser(sub: argparse._SubParsersAction) -> None:
     """Register the ``export-qps`` verb on the CLI's sub-parsers."""
-    from .scenarios import scenario_names
+    from .cli import add_scenario_arguments
 
     p = sub.add_parser(
         "export-qps",
@@ -246,16 +246,7 @@ def add_export_parser(sub: argparse._SubParsersAction) -> None:
         f"{TEST_SET_CLASS} yielding the problems) and DIR/README.md. Then: pip install "
         f"qpbenchmark; qpbenchmark DIR/{TEST_SET_MODULE}.py run.",
     )
-    p.add_argument(
-        "--scenario",
-        action="append",
-        metavar="NAME|FILE",
-        help=f"built-in scenario ({', '.join(scenario_names())}) or a TOML file; repeatable; "
-        "default regulation",
-    )
-    from .cli import add_robot_arguments
-
-    add_robot_arguments(p)
+    add_scenario_arguments(p, repeatable=True)
     p.add_argument(
         "--every",
         type=int,
