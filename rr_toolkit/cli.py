@@ -86,6 +86,36 @@ def _is_set_name(text: str) -> bool:
     return False
 
 
+Arguments = Callable[[argparse.ArgumentParser], None]
+
+
+def _command(
+    name: str, arguments: Arguments, help: str, description: str | Callable[[], str]
+) -> Callable[[Handler], Handler]:
+    """Register the decorated handler as verb ``name``; ``arguments(p)`` adds its flags.
+
+    ``help`` is its line in ``rr-toolkit --help``, ``description`` the text of ``rr-toolkit
+    NAME --help``: a function for a text that quotes a module the CLI imports only when the
+    parser is built.
+    """
+
+    def decorate(handler: Handler) -> Handler:
+        @verb
+        def register(sub: argparse._SubParsersAction) -> None:
+            text = description if isinstance(description, str) else description()
+            p = sub.add_parser(name, help=help, description=text)
+            arguments(p)
+            p.set_defaults(handler=handler)
+
+        return handler
+
+    return decorate
+
+
+def _json_flag(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--json", action="store_true", help="print as JSON")
+
+
 Rows = list[dict[str, Any]] | dict[str, dict[str, str]]
 
 
@@ -98,6 +128,7 @@ def _listing(
     """
 
     def decorate(table: Callable[[Any], None]) -> Callable[[Any], None]:
+        @_command(name, _json_flag, help=help, description=description)
         def handler(args: argparse.Namespace) -> int:
             data = rows()
             if args.json:
@@ -105,12 +136,6 @@ def _listing(
             else:
                 table(data)
             return 0
-
-        @verb
-        def register(sub: argparse._SubParsersAction) -> None:
-            p = sub.add_parser(name, help=help, description=description)
-            p.add_argument("--json", action="store_true", help="print as JSON")
-            p.set_defaults(handler=handler)
 
         return table
 
@@ -213,17 +238,7 @@ def _robot_table(robots: list[dict[str, Any]]) -> None:
 
 
 # -------------------------------------------------------------------------------- kinematics
-@verb
-def _kinematics(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "kinematics",
-        help="print x, J, R, the 6-row J_pose (and Y with --u) as JSON",
-        description="Forward kinematics of ROBOT at joint angles THETA: end-effector position x "
-        "[m], position Jacobian J [m/rad] in the base frame, orientation R, the pose task's "
-        "6-row frame Jacobian J_pose = [J_v; J_omega] (world-aligned), and with --u the "
-        "kinematic regressor Y(theta, u) (J(theta, a) u = Y(theta, u) a). ROBOT is a name or "
-        "a URDF file (with --frame).",
-    )
+def _kinematics_arguments(p: argparse.ArgumentParser) -> None:
     add_robot_arguments(p, required=True)
     p.add_argument("--theta", required=True, help="joint angles [rad], comma-separated")
     p.add_argument(
@@ -233,9 +248,18 @@ def _kinematics(sub: argparse._SubParsersAction) -> None:
         "firmware) or comma-separated values [m]; default: true",
     )
     p.add_argument("--u", help="joint velocities [rad/s], comma-separated: also print Y")
-    p.set_defaults(handler=_run_kinematics)
 
 
+@_command(
+    "kinematics",
+    _kinematics_arguments,
+    help="print x, J, R, the 6-row J_pose (and Y with --u) as JSON",
+    description="Forward kinematics of ROBOT at joint angles THETA: end-effector position x "
+    "[m], position Jacobian J [m/rad] in the base frame, orientation R, the pose task's "
+    "6-row frame Jacobian J_pose = [J_v; J_omega] (world-aligned), and with --u the "
+    "kinematic regressor Y(theta, u) (J(theta, a) u = Y(theta, u) a). ROBOT is a name or "
+    "a URDF file (with --frame).",
+)
 def _run_kinematics(args: argparse.Namespace) -> int:
     spec = robot_from_args(args)
     robot: Robot = load_robot_spec(spec if spec is not None else args.robot)
@@ -358,14 +382,12 @@ def _alpha(text: str | None) -> float | str | None:
         ) from None
 
 
-@verb
-def _simulate(sub: argparse._SubParsersAction) -> None:
+def _simulate_description() -> str:
+    """``rr-toolkit simulate --help``'s text (it quotes the simulator's divergence limits)."""
     from .simulator import A_HAT_DRIFT_FACTOR, THETA_LIMIT_RAD, U_LIMIT_FACTOR
 
-    p = sub.add_parser(
-        "simulate",
-        help="run one closed-loop scenario with one solver: per-cycle CSV + JSON summary",
-        description="Closed loop of the chapter: position loop (2.6), redundancy resolution "
+    return (
+        "Closed loop of the chapter: position loop (2.6), redundancy resolution "
         "(2.10) by SOLVER, adaptation (2.9), the TRUE robot as plant. Writes the per-cycle CSV "
         "(--out) and prints a JSON summary: convergence_time_s (first time after which ||e|| "
         "stays below 1 mm), error RMS/max over the last half, per-axis peaks after the "
@@ -376,8 +398,12 @@ def _simulate(sub: argparse._SubParsersAction) -> None:
         "Exit 1 if the run diverged (u, theta or a_hat non-finite or beyond the sane range: "
         f"|a_hat - a_nominal| > {A_HAT_DRIFT_FACTOR:g} max(|a_nominal|, 0.1 m), |theta| > "
         f"{THETA_LIMIT_RAD:g} rad, |u| > {U_LIMIT_FACTOR:g} x the speed limit; the summary says "
-        "where) or if every cycle fell back; exit 2 on bad input, before the run.",
+        "where) or if every cycle fell back; exit 2 on bad input, before the run."
     )
+
+
+def _simulate_arguments(p: argparse.ArgumentParser) -> None:
+    """``simulate``'s flags: scenario, robot, task, perturbation; then the groups below."""
     add_scenario_arguments(p)
     p.add_argument(
         "--task",
@@ -396,7 +422,6 @@ def _simulate(sub: argparse._SubParsersAction) -> None:
     _simulate_controller_arguments(p)
     _simulate_plant_arguments(p)
     _simulate_run_arguments(p)
-    p.set_defaults(handler=_run_simulate)
 
 
 def _simulate_controller_arguments(p: argparse.ArgumentParser) -> None:
@@ -587,6 +612,12 @@ def _failure(summary: dict[str, Any]) -> str:
     return ""
 
 
+@_command(
+    "simulate",
+    _simulate_arguments,
+    help="run one closed-loop scenario with one solver: per-cycle CSV + JSON summary",
+    description=_simulate_description,
+)
 def _run_simulate(args: argparse.Namespace) -> int:
     from .progress import terminal_progress
     from .scenarios import run_scenario
