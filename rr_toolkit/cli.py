@@ -86,11 +86,11 @@ def _is_set_name(text: str) -> bool:
     return False
 
 
-Arguments = Callable[[argparse.ArgumentParser], None]
+_Arguments = Callable[[argparse.ArgumentParser], None]
 
 
 def _command(
-    name: str, arguments: Arguments, help: str, description: str | Callable[[], str]
+    name: str, arguments: _Arguments, help: str, description: str | Callable[[], str]
 ) -> Callable[[Handler], Handler]:
     """Register the decorated handler as verb ``name``; ``arguments(p)`` adds its flags.
 
@@ -116,11 +116,11 @@ def _json_flag(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print as JSON")
 
 
-Rows = list[dict[str, Any]] | dict[str, dict[str, str]]
+_Rows = list[dict[str, Any]] | dict[str, dict[str, str]]
 
 
 def _listing(
-    name: str, rows: Callable[[], Rows], help: str, description: str
+    name: str, rows: Callable[[], _Rows], help: str, description: str
 ) -> Callable[[Callable[[Any], None]], Callable[[Any], None]]:
     """Register verb ``name``, which lists ``rows()``: JSON with ``--json``, else a table.
 
