@@ -25,6 +25,7 @@ Both plants share one small interface (:class:`Plant`): ``reset(theta0)``,
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import math
 from collections import deque
@@ -97,15 +98,9 @@ class PlantStatistics:
     max_abs_torque_Nm: tuple[float, ...]
 
     def to_dict(self) -> dict[str, Any]:
-        """A JSON-ready dict of the fields."""
-        return {
-            "periods": self.periods,
-            "inner_steps": self.inner_steps,
-            "velocity_error_max_rad_s": self.velocity_error_max_rad_s,
-            "velocity_error_rms_rad_s": self.velocity_error_rms_rad_s,
-            "time_at_torque_limit_s": list(self.time_at_torque_limit_s),
-            "max_abs_torque_Nm": list(self.max_abs_torque_Nm),
-        }
+        """A JSON-ready dict of the fields (tuples as lists)."""
+        fields = dataclasses.asdict(self)
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in fields.items()}
 
 
 class Plant(Protocol):
