@@ -240,6 +240,8 @@ class ExactSolver(BaseSolver):
         if self.settings["kernel"] not in KERNELS:
             raise UnknownNameError("kernel", self.settings["kernel"], KERNELS)
         self._compiled = self.settings["kernel"] == "compiled"
+        self._max_iter, self._tol = int(max_iter), float(tol)
+        self._pdas: Any = None  # the compiled kernel, loaded on first use
 
     def reset(self) -> None:
         """Forget the previous call's box pattern."""
@@ -291,28 +293,21 @@ class ExactSolver(BaseSolver):
             if quick is not None:
                 return quick
         s = self._start_pattern(qp, warm_start)
-        tol, max_iter = self.settings["tol"], self.settings["max_iter"]
         found: tuple[Any, Any, int, float] | None
-        if self._compiled:
+        if self._compiled:  # the hot path: fresh float arrays u, λ from the kernel
             if not isinstance(s, np.ndarray):
                 s = np.array(s, dtype=np.int64)
             found = self._newton_compiled(J, qp.b, lb, ub, s)
-        elif m == 3:
-            s = list(s)
-            found = _pdas3(J.T.tolist(), qp.b.tolist(), lb.tolist(), ub.tolist(), s, max_iter, tol)
         else:
-            s_arr = np.array(s)
-            found = _pdas_np(J, qp.b, lb, ub, s_arr, max_iter, tol)
-            s = s_arr.tolist()
+            found, s = self._newton_reference(J, qp.b, lb, ub, s)
         if found is not None:
-            u_list, lam_list, iterations, res = found
-            u = np.asarray(u_list, dtype=float)  # a fresh array either way
+            u, lam, iterations, res = found
             if sqrt_w is not None:
                 u /= sqrt_w
             self._pattern, self._shape = s, (m, n)
             return SolveResult(
                 u,
-                np.asarray(lam_list, dtype=float),
+                lam,
                 Status.OPTIMAL,
                 iterations,
                 extras={"path": "newton", "equality_residual": res},
@@ -331,10 +326,29 @@ class ExactSolver(BaseSolver):
         if r.size != m:
             H, r = self._work = np.empty((m, m)), np.empty(m)
         u, lam = np.empty(n), np.empty(m)
-        iterations, res = _compiled_kernels().pdas(
-            J, b, lb, ub, s, self.settings["max_iter"], self.settings["tol"], H, r, u, lam
-        )
+        pdas = self._pdas
+        if pdas is None:
+            pdas = self._pdas = _compiled_kernels().pdas
+        iterations, res = pdas(J, b, lb, ub, s, self._max_iter, self._tol, H, r, u, lam)
         return (u, lam, iterations, res) if iterations > 0 else None
+
+    def _newton_reference(
+        self, J: np.ndarray, b: np.ndarray, lb: np.ndarray, ub: np.ndarray, s: Any
+    ) -> tuple[tuple[np.ndarray, np.ndarray, int, float] | None, list[int]]:
+        """The NumPy (or, for m = 3, plain Python) Newton; ``(found, pattern)``."""
+        max_iter, tol = self._max_iter, self._tol
+        found: tuple[Any, Any, int, float] | None
+        if J.shape[0] == 3:
+            s = list(s)
+            found = _pdas3(J.T.tolist(), b.tolist(), lb.tolist(), ub.tolist(), s, max_iter, tol)
+        else:
+            s_arr = np.array(s)
+            found = _pdas_np(J, b, lb, ub, s_arr, max_iter, tol)
+            s = s_arr.tolist()
+        if found is None:
+            return None, s
+        u, lam, iterations, res = found
+        return (np.asarray(u, dtype=float), np.asarray(lam, dtype=float), iterations, res), s
 
     def _quick_certificate(
         self, qp: VelocityQP, J: np.ndarray, lb: np.ndarray, ub: np.ndarray
