@@ -15,6 +15,7 @@ import math
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -22,6 +23,8 @@ import numpy as np
 from .errors import InvalidInputError
 
 __all__ = [
+    "NOT_A_COLUMN",
+    "column_fields",
     "failed_runs",
     "format_cell",
     "markdown_table",
@@ -32,6 +35,19 @@ __all__ = [
     "write_rows",
     "write_text_atomic",
 ]
+
+
+#: ``dataclasses.field(metadata=NOT_A_COLUMN)``: a field of a row type that is no CSV column
+#: (a setting a study's configuration carries, such as its output folder, that rows inherit).
+NOT_A_COLUMN: Mapping[str, bool] = MappingProxyType({"column": False})
+
+
+def column_fields(row_type: type) -> list[dataclasses.Field[Any]]:
+    """The fields of the dataclass ``row_type`` that are CSV columns, in order.
+
+    Every field is one but those declared with ``metadata=NOT_A_COLUMN``.
+    """
+    return [f for f in dataclasses.fields(row_type) if f.metadata.get("column", True)]
 
 
 def format_cell(value: Any) -> str:
@@ -80,8 +96,8 @@ def write_text_atomic(path: Path, text: str) -> Path:
 
 
 def write_rows(path: Path, rows: Sequence[Any], row_type: type) -> Path:
-    """Write dataclass rows as CSV (header = the dataclass fields), atomically."""
-    names = [f.name for f in dataclasses.fields(row_type)]
+    """Write dataclass rows as CSV (header = :func:`column_fields`), atomically."""
+    names = [f.name for f in column_fields(row_type)]
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(names)
@@ -95,9 +111,15 @@ def failed_runs(rows: Sequence[dict[str, str]], limit: int = 20) -> list[str]:
     return [f"- `{r['run_key']}`: {r['message']}" for r in rows if r["status"] == "error"][:limit]
 
 
-def write_markdown(out: Path, lines: Sequence[str], figure_alt: str) -> Path:
-    """``<out stem>.md`` next to a study's CSV: ``lines`` then the study's figure embedded."""
-    body = [*lines, "", f"![{figure_alt}]({out.with_suffix('.png').name})", ""]
+def write_markdown(
+    out: Path, lines: Sequence[str], figure_alt: str, rows: Sequence[dict[str, str]] = ()
+) -> Path:
+    """``<out stem>.md`` next to a study's CSV: ``lines``, the failed ``rows``, the figure.
+
+    ``rows`` (the study's CSV rows) add the list of its failed runs (:func:`failed_runs`).
+    """
+    failed = failed_runs(rows)
+    body = [*lines, *failed, "", f"![{figure_alt}]({out.with_suffix('.png').name})", ""]
     return write_text_atomic(out.with_suffix(".md"), "\n".join(body))
 
 
@@ -119,10 +141,11 @@ def markdown_table(rows: Sequence[Any], columns: Sequence[str]) -> str:
 def row_from_csv(row_type: type, cells: Mapping[str, str]) -> Any:
     """A dataclass row back from its CSV cells, by field type (the inverse of format_cell).
 
-    ``float`` and ``int`` fields read empty cells as NaN, ``bool`` fields read ``"True"``.
+    ``float`` and ``int`` fields read empty cells as NaN, ``bool`` fields read ``"True"``; a
+    field that is no column (:data:`NOT_A_COLUMN`) takes its default.
     """
     values: dict[str, Any] = {}
-    for f in dataclasses.fields(row_type):
+    for f in column_fields(row_type):
         kind = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", "")
         text = cells[f.name]
         if kind == "float":

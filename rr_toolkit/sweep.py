@@ -33,6 +33,14 @@ on.  The function mapped must be picklable (a module-level function) and return 
 list of rows (dataclass instances of ``row_type``, which must have ``run_key``, ``status`` and
 ``message`` fields).
 
+**Rows carry their configuration.**  A study writes its configuration's fields once, in its
+``Config``; its row type derives from that and from :class:`RunRow`
+(``class Row(Config, RunRow)``), so the configuration's fields are columns of its rows, after
+``run_key``, ``status``, ``message`` and before the measurements the row adds.  A setting of
+the run that is no column (an output folder, a seed that the key names) is declared with
+``dataclasses.field(metadata=NOT_A_COLUMN)``.  :func:`columns` is the header,
+:func:`config_row` and :func:`empty_row` build the rows.
+
 **Exit status** of a study's ``main`` (:data:`EXIT_STATUS_HELP`): 0 it ran, 1 every
 configuration failed, 2 a usage error found before any work.
 """
@@ -58,7 +66,8 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from .errors import InvalidInputError, RRToolkitError
-from .reporting import format_cell
+from .reporting import NOT_A_COLUMN, column_fields, format_cell
+from .solver import get_solver
 
 __all__ = [
     "EXIT_ALL_FAILED",
@@ -66,11 +75,18 @@ __all__ = [
     "EXIT_STATUS_HELP",
     "EXIT_USAGE",
     "LOCK_NAME",
+    "NOT_A_COLUMN",
+    "QuickDefault",
+    "RunRow",
     "StudyOutput",
     "StudyParser",
     "Sweep",
     "UsageError",
+    "add_duration_argument",
+    "add_grid_argument",
     "add_study_arguments",
+    "check_solvers",
+    "columns",
     "config_row",
     "empty_row",
     "non_negative_float",
@@ -132,6 +148,57 @@ class StudyParser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
         """Raise :class:`UsageError` (:func:`study_main` prints it on one line, exit 2)."""
         raise UsageError(f"{message} (see --help)")
+
+
+@dataclasses.dataclass(frozen=True)
+class QuickDefault:
+    """The default of an option that depends on --quick: ``full``, or ``quick`` with it.
+
+    :func:`study_main` puts the value in ``args`` after parsing, so a study reads ``args.DEST``
+    (:func:`add_grid_argument` declares such options).
+    """
+
+    full: Any
+    quick: Any
+
+
+def _listed(value: Any) -> str:
+    if isinstance(value, (list, tuple)):
+        return " ".join(_listed(v) for v in value)
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def add_grid_argument(
+    parser: Any,
+    flag: str,
+    full: Any,
+    quick: Any,
+    kind: Callable[[str], Any] = str,
+    what: str = "",
+    **options: Any,
+) -> None:
+    """An option of a study's grid: ``args.DEST`` is ``full`` without it, ``quick`` with --quick.
+
+    A tuple or list ``full`` makes it take one or more values of ``kind``; --help shows both
+    defaults after ``what``; ``options`` go to ``add_argument`` (e.g. ``choices``).
+    """
+    many = isinstance(full, (list, tuple))
+    parser.add_argument(
+        flag,
+        nargs="+" if many else None,
+        type=kind,
+        default=QuickDefault(full, quick),
+        help=f"{what}{' ' if what else ''}(default {_listed(full)}; with --quick {_listed(quick)})",
+        **options,
+    )
+
+
+def _fill_quick_defaults(args: argparse.Namespace) -> None:
+    """Replace every :class:`QuickDefault` left in ``args`` by its value for ``args.quick``."""
+    quick = bool(getattr(args, "quick", False))
+    for name, value in vars(args).items():
+        if isinstance(value, QuickDefault):
+            setattr(args, name, value.quick if quick else value.full)
 
 
 def _number(kind: Callable[[str], Any], text: str, ok: Callable[[Any], bool], rule: str) -> Any:
@@ -212,6 +279,27 @@ def add_study_arguments(parser: Any, default_out: str) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+def add_duration_argument(parser: Any, full_s: float | None, quick_s: float) -> None:
+    """``--duration`` [s], the length of every run: ``args.duration`` is ``full_s`` without it.
+
+    With ``--quick`` it is ``quick_s``; ``full_s = None`` leaves each run its scenario's length.
+    """
+    full = "each scenario's length" if full_s is None else full_s
+    add_grid_argument(parser, "--duration", full, quick_s, positive_float, "run length [s]")
+    if full_s is None:
+        parser.set_defaults(duration=QuickDefault(None, quick_s))
+
+
+def check_solvers(names: Sequence[str]) -> None:
+    """Every name an installed solver, checked before any work (else a :class:`UsageError`).
+
+    The error names the known solvers and how to install a missing one.
+    """
+    with usage_checks():
+        for name in names:
+            get_solver(name)
+
+
 def study_main(
     parser: argparse.ArgumentParser, argv: Sequence[str] | None, body: Callable[[Any], int]
 ) -> int:
@@ -221,6 +309,7 @@ def study_main(
         args = parser.parse_args(argv)
         if getattr(args, "resume", False) and getattr(args, "overwrite", False):
             raise UsageError("--resume and --overwrite exclude each other")
+        _fill_quick_defaults(args)
         return body(args)
     except UsageError as exc:
         return _usage_error(exc)
@@ -255,6 +344,36 @@ def _usage_error(exc: UsageError, prog: str = "study") -> int:
     """Print ``PROG: error: MESSAGE`` on one line to stderr; return :data:`EXIT_USAGE`."""
     print(f"{_PROG.get(prog)}: error: {' '.join(str(exc).split())}", file=sys.stderr)
     return EXIT_USAGE
+
+
+# ------------------------------------------------------------------------------ the rows
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class RunRow:
+    """The fields every row starts with; a study's row derives from its ``Config`` and this.
+
+    ``class Row(Config, RunRow)`` (``@dataclass(frozen=True, kw_only=True)``: the
+    configuration is frozen, and its fields with defaults come before the row's own) has the
+    configuration's fields as columns, then its own measurements (module docstring).
+
+    Attributes:
+        run_key: the configuration's key (:attr:`Sweep.key`; the runner sets it).
+        status: ``ok``, ``error`` (the run raised) or a study's own word (``diverged``).
+        message: why the run failed (empty when it did not).
+    """
+
+    run_key: str
+    status: str
+    message: str
+
+
+def columns(row_type: type) -> list[str]:
+    """The CSV header of ``row_type``: ``run_key``, then its other fields that are columns.
+
+    Every field is a column but those declared with ``metadata=NOT_A_COLUMN`` (settings of a
+    run that its configuration carries and its rows do not show).
+    """
+    names = [f.name for f in column_fields(row_type)]
+    return ["run_key", *[n for n in names if n != "run_key"]]
 
 
 # ------------------------------------------------------------------------------ the grid
@@ -294,9 +413,8 @@ class Sweep:
 
     @property
     def columns(self) -> list[str]:
-        """CSV header: ``run_key`` first, then the other fields in order."""
-        names = [f.name for f in dataclasses.fields(self.row_type)]
-        return ["run_key", *[n for n in names if n != "run_key"]]
+        """CSV header: :func:`columns` of :attr:`row_type`."""
+        return columns(self.row_type)
 
     def cell_checks(self) -> list[Callable[[str], object]]:
         """Per column (in :attr:`columns` order), a function that raises on a bad cell."""
@@ -651,7 +769,8 @@ def run_sweep_from_args(sweep: Sweep, args: Any) -> list[dict[str, str]]:
 def config_row(row_type: type, config: Any, **values: Any) -> Any:
     """A row of ``row_type`` for ``config``'s run, ``values`` set.
 
-    The fields the configuration (a dataclass) has under the same names are copied from it;
+    The fields the configuration (a dataclass) has under the same names are copied from it
+    (all of them when the row type derives from the configuration's: module docstring);
     ``run_key`` (the sweep sets it) and ``message`` start empty.
     """
     names = {f.name for f in dataclasses.fields(row_type)}

@@ -63,12 +63,10 @@ from rr_toolkit.adaptation import adaptation_names, excitation_from_log
 from rr_toolkit.controller import Controller
 from rr_toolkit.errors import UnknownNameError
 from rr_toolkit.plotting import pyplot
-from rr_toolkit.reporting import failed_runs, markdown_table, save_figure, write_markdown
+from rr_toolkit.reporting import markdown_table, save_figure, write_markdown
 from rr_toolkit.robot import Robot, load_robot, robot_definition
 from rr_toolkit.scenarios import Scenario, load_scenario, make_solver
 from rr_toolkit.simulator import SimulationLog, simulate
-from rr_toolkit.solver import get_solver
-from rr_toolkit.sweep import empty_row
 from rr_toolkit.trajectories import SQUARE_CORNERS
 
 __all__ = [
@@ -156,28 +154,16 @@ class Config:
     law: str
     a_hat0: str  # "a0" | "a"
     solver: str
-    settings: tuple[tuple[str, float], ...]
+    #: The law's settings (no column: ``law``, ``case`` and ``sigma_m`` make them).
+    settings: tuple[tuple[str, float], ...] = dataclasses.field(metadata=runner.NOT_A_COLUMN)
     duration_s: float
     window_s: float
 
 
-@dataclass
-class Row:
-    """One run's measurements (columns explained in the module docstring)."""
+@dataclass(frozen=True, kw_only=True)
+class Row(Config, runner.RunRow):
+    """One run: its configuration, then its measurements (columns: the module docstring)."""
 
-    run_key: str
-    status: str
-    message: str
-    robot: str
-    scenario: str
-    case: str
-    sigma_m: float
-    seed: int
-    law: str
-    a_hat0: str
-    solver: str
-    duration_s: float
-    window_s: float
     error_rms_windows_m: str
     error_rms_first_window_m: float
     error_rms_last_window_m: float
@@ -300,20 +286,10 @@ def run_one(config: Config) -> Row:
     summary = log.summary()
     dt = float(log.meta["dt_s"])
     fallback = np.flatnonzero(log.fallback)
-    return Row(
-        run_key="",
+    return runner.config_row(
+        Row,
+        config,
         status="diverged" if log.diverged else "ok",
-        message="",
-        robot=config.robot,
-        scenario=config.scenario,
-        case=config.case,
-        sigma_m=config.sigma_m,
-        seed=config.seed,
-        law=config.law,
-        a_hat0=config.a_hat0,
-        solver=config.solver,
-        duration_s=config.duration_s,
-        window_s=config.window_s,
         error_rms_windows_m=" ".join(f"{rms:.4g}" for rms, _ in windows),
         error_rms_first_window_m=windows[0][0] if windows else math.nan,
         error_rms_last_window_m=windows[-1][0] if windows else math.nan,
@@ -337,7 +313,7 @@ def run_one(config: Config) -> Row:
 
 def error_row(config: Config, key: str, message: str) -> Row:
     """The row of a run that raised: status ``error``, the message, measurements empty."""
-    return empty_row(
+    return runner.empty_row(
         Row,
         key,
         message,
@@ -526,8 +502,7 @@ def write_report(out: Path, rows: Sequence[dict[str, str]]) -> Path:
     ]
     for title, column, scale in TABLES:
         lines += ["", f"## {title}", "", markdown_table(law_table(rows, column, scale), columns)]
-    lines += failed_runs(rows)
-    return write_markdown(out, lines, "adaptation")
+    return write_markdown(out, lines, "adaptation", rows)
 
 
 def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
@@ -562,52 +537,42 @@ def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
 def build_parser() -> runner.StudyParser:
     """The study's command line (the shared study flags plus the grid's)."""
     parser = runner.study_parser("adaptation", __doc__, "results/adaptation")
-    parser.add_argument("--robots", nargs="+", help=f"default: {' '.join(ROBOTS)}")
-    parser.add_argument("--tasks", nargs="+", help=f"default: {' '.join(TASKS)}")
+    runner.add_grid_argument(parser, "--robots", ROBOTS, QUICK_ROBOTS)
+    runner.add_grid_argument(parser, "--tasks", TASKS, QUICK_TASKS)
     parser.add_argument("--laws", nargs="+", help="default: every adaptation law")
     parser.add_argument("--solvers", nargs="+", default=["exact"], help="default: exact")
-    parser.add_argument(
-        "--sigmas-mm", nargs="+", type=runner.non_negative_float, help="σ [mm] (default 5 20)"
-    )
-    parser.add_argument("--seeds", type=runner.positive_int, help=f"seeds per σ (default {SEEDS})")
-    add_run_length_arguments(parser, DURATION_S, WINDOW_S)
+    sigma = runner.non_negative_float
+    runner.add_grid_argument(parser, "--sigmas-mm", SIGMAS_MM, QUICK_SIGMAS_MM, sigma, "σ [mm]")
+    runner.add_grid_argument(parser, "--seeds", SEEDS, 1, runner.positive_int, "seeds per σ")
+    add_run_length_arguments(parser, (DURATION_S, QUICK_DURATION_S), (WINDOW_S, QUICK_WINDOW_S))
     return parser
 
 
-def add_run_length_arguments(parser: Any, duration_s: float, window_s: float) -> None:
-    """``--duration`` and ``--window`` [s] of the long-run studies (defaults shown in --help)."""
-    parser.add_argument(
-        "--duration", type=runner.positive_float, help=f"run length [s] (default {duration_s})"
-    )
-    parser.add_argument(
-        "--window", type=runner.positive_float, help=f"RMS window [s] (default {window_s})"
-    )
-
-
-def check_solvers(names: Sequence[str]) -> None:
-    """Every name an installed solver (else the usage error names the valid ones)."""
-    for name in names:
-        get_solver(name)  # unknown or not installed: fails here, before any run
+def add_run_length_arguments(
+    parser: Any, duration_s: tuple[float, float], window_s: tuple[float, float]
+) -> None:
+    """``--duration`` and ``--window`` [s] of the long-run studies: (full, --quick) defaults."""
+    runner.add_duration_argument(parser, *duration_s)
+    runner.add_grid_argument(parser, "--window", *window_s, runner.positive_float, "RMS window [s]")
 
 
 def _run(args: Any) -> int:
-    quick = args.quick
     with runner.usage_checks():
-        check_solvers(args.solvers)
+        runner.check_solvers(args.solvers)
         for law in args.laws or ():
             if law not in adaptation_names():
                 raise UnknownNameError("adaptation law", law, adaptation_names())
-        for robot in args.robots or ():
+        for robot in args.robots:
             robot_definition(robot)
     configs = configurations(
-        args.robots or (QUICK_ROBOTS if quick else ROBOTS),
-        args.tasks or (QUICK_TASKS if quick else TASKS),
+        args.robots,
+        args.tasks,
         args.laws or adaptation_names(),
-        [s * 1e-3 for s in args.sigmas_mm or (QUICK_SIGMAS_MM if quick else SIGMAS_MM)],
-        args.seeds or (1 if quick else SEEDS),
+        [s * 1e-3 for s in args.sigmas_mm],
+        args.seeds,
         args.seed,
-        args.duration or (QUICK_DURATION_S if quick else DURATION_S),
-        args.window or (QUICK_WINDOW_S if quick else WINDOW_S),
+        args.duration,
+        args.window,
         args.solvers,
     )
     sweep = runner.Sweep(run_one, configs, run_key, Row, error_row)

@@ -41,14 +41,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from rr_toolkit.studies.adaptation import add_run_length_arguments, check_solvers, window_rms
+from rr_toolkit.studies.adaptation import add_run_length_arguments, window_rms
 
 from rr_toolkit import sweep as runner
 from rr_toolkit.adaptation import excitation_from_log
 from rr_toolkit.plotting import pyplot
-from rr_toolkit.reporting import failed_runs, markdown_table, save_figure, write_markdown
+from rr_toolkit.reporting import markdown_table, save_figure, write_markdown
 from rr_toolkit.scenarios import load_scenario, run_scenario
-from rr_toolkit.sweep import empty_row
 
 __all__ = ["Config", "Row", "configurations", "main", "run_one"]
 
@@ -76,18 +75,10 @@ class Config:
     window_s: float
 
 
-@dataclass
-class Row:
-    """One run's measurements (columns explained in the module docstring)."""
+@dataclass(frozen=True, kw_only=True)
+class Row(Config, runner.RunRow):
+    """One run: its configuration, then its measurements (columns: the module docstring)."""
 
-    run_key: str
-    status: str
-    message: str
-    solver: str
-    k: float
-    gamma: float
-    duration_s: float
-    window_s: float
     error_rms_windows_m: str
     error_rms_last_window_m: float
     error_max_last_window_m: float
@@ -149,15 +140,10 @@ def run_one(config: Config) -> Row:
     _, excited0 = excitation.parameter_errors(robot.nominal_parameters, a_true)
     _, excited_t = excitation.parameter_errors(log.a_hat[-1], a_true)
     conv = summary["convergence_time_s"]
-    return Row(
-        run_key="",
+    return runner.config_row(
+        Row,
+        config,
         status="diverged" if log.diverged else "ok",
-        message="",
-        solver=config.solver,
-        k=config.k,
-        gamma=config.gamma,
-        duration_s=config.duration_s,
-        window_s=config.window_s,
         error_rms_windows_m=" ".join(f"{v:.4g}" for v in rms),
         error_rms_last_window_m=rms[-1] if rms else math.nan,
         error_max_last_window_m=windows[-1][1] if windows else math.nan,
@@ -174,7 +160,7 @@ def run_one(config: Config) -> Row:
 
 def error_row(config: Config, key: str, message: str) -> Row:
     """The row of a run that raised: status ``error``, the message, measurements empty."""
-    return empty_row(Row, key, message, config, error_rms_windows_m="", fallback_count=0)
+    return runner.empty_row(Row, key, message, config, error_rms_windows_m="", fallback_count=0)
 
 
 # ------------------------------------------------------------------------------ the writer
@@ -281,8 +267,7 @@ def write_report(out: Path, rows: Sequence[dict[str, str]]) -> Path:
         "",
         markdown_table(runs, [f.name for f in dataclasses.fields(TableRow)]),
     ]
-    lines += failed_runs(rows)
-    return write_markdown(out, lines, "circle convergence")
+    return write_markdown(out, lines, "circle convergence", rows)
 
 
 def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
@@ -314,28 +299,17 @@ def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
 def build_parser() -> runner.StudyParser:
     """The study's command line (the shared study flags plus the grid's)."""
     parser = runner.study_parser("circle_convergence", __doc__, "results/circle_convergence")
-    parser.add_argument("--solvers", nargs="+", help=f"default: {' '.join(SOLVERS)}")
-    parser.add_argument(
-        "--gammas", nargs="+", type=runner.non_negative_float, help="γ values, 0 = off"
-    )
-    parser.add_argument(
-        "--ks", nargs="+", type=runner.positive_float, help="position gains k [1/s]"
-    )
-    add_run_length_arguments(parser, DURATION_S, WINDOW_S)
+    runner.add_grid_argument(parser, "--solvers", SOLVERS, SOLVERS)
+    gamma, k = runner.non_negative_float, runner.positive_float
+    runner.add_grid_argument(parser, "--gammas", GAMMAS, QUICK_GAMMAS, gamma, "γ values, 0 = off")
+    runner.add_grid_argument(parser, "--ks", KS, QUICK_KS, k, "position gains k [1/s]")
+    add_run_length_arguments(parser, (DURATION_S, QUICK_DURATION_S), (WINDOW_S, QUICK_WINDOW_S))
     return parser
 
 
 def _run(args: Any) -> int:
-    quick = args.quick
-    with runner.usage_checks():
-        check_solvers(args.solvers or SOLVERS)
-    configs = configurations(
-        args.solvers or SOLVERS,
-        args.ks or (QUICK_KS if quick else KS),
-        args.gammas or (QUICK_GAMMAS if quick else GAMMAS),
-        args.duration or (QUICK_DURATION_S if quick else DURATION_S),
-        args.window or (QUICK_WINDOW_S if quick else WINDOW_S),
-    )
+    runner.check_solvers(args.solvers)
+    configs = configurations(args.solvers, args.ks, args.gammas, args.duration, args.window)
     sweep = runner.Sweep(run_one, configs, run_key, Row, error_row)
     return runner.run_study(sweep, args, write_report, plot)
 

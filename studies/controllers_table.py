@@ -65,7 +65,6 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -74,10 +73,9 @@ import numpy as np
 from rr_toolkit import sweep as runner
 from rr_toolkit.errors import RRToolkitError
 from rr_toolkit.plotting import pyplot
-from rr_toolkit.reporting import failed_runs, markdown_table, save_figure, to_float, write_markdown
+from rr_toolkit.reporting import markdown_table, save_figure, to_float, write_markdown
 from rr_toolkit.robot import Robot
 from rr_toolkit.scenarios import Scenario, load_scenario, run_scenario
-from rr_toolkit.solver import get_solver
 
 CONTROLLERS = ("jmpi", "dls", "rnn", "exact", "osqp", "proxsuite", "qpsolvers:daqp")
 QUICK_CONTROLLERS = ("jmpi", "rnn", "exact")
@@ -133,21 +131,13 @@ class Config:
     task: str
     start: str
     duration_s: float
-    seed: int = 0
+    seed: int = dataclasses.field(default=0, metadata=runner.NOT_A_COLUMN)
 
 
-@dataclass
-class Row:
+@dataclass(frozen=True, kw_only=True)
+class Row(Config, runner.RunRow):
     """Both runs of one configuration (see the module docstring for every column)."""
 
-    run_key: str
-    status: str
-    message: str
-    controller: str
-    adapt: bool
-    task: str
-    start: str
-    duration_s: float
     threshold_m: float
     theta0_rad: str
     e0_m: float
@@ -371,14 +361,15 @@ def chapter_table(rows: Sequence[dict[str, str]]) -> list[TableRow]:
     return table
 
 
-def write_report(out: Path, rows: Sequence[dict[str, str]], duration_s: float) -> Path:
+def write_report(out: Path, rows: Sequence[dict[str, str]]) -> Path:
     """``<stem>.md``: the chapter-style table, the on-path starts, failures."""
     errors = [r for r in rows if r["status"] == "error"]
     starts = {r["task"]: r["theta0_rad"] for r in rows if r["start"] == "on" and r["theta0_rad"]}
     lines = [
         "# The chapter's Table 2.2, measured",
         "",
-        f"{duration_s:g} s per run, the chapter's set-up (see the study's docstring). Cells: "
+        f"{', '.join(sorted({r['duration_s'] for r in rows}))} s per run, the chapter's set-up "
+        "(see the study's docstring). Cells: "
         "off-path start / on-path start, â(0) = a⁰. `pseudo_inverse` is a property of the "
         "method; every other column is measured. Convergence: ‖e‖ stays below "
         + ", ".join(f"{1e3 * v:g} mm ({k})" for k, v in THRESHOLD_M.items())
@@ -390,8 +381,8 @@ def write_report(out: Path, rows: Sequence[dict[str, str]], duration_s: float) -
         "",
     ]
     lines += [f"- {task}: [{theta.replace(';', ', ')}]" for task, theta in starts.items()]
-    lines += ["", f"{len(rows)} rows, {len(errors)} failed.", *failed_runs(rows)]
-    return write_markdown(out, lines, "controllers")
+    lines += ["", f"{len(rows)} rows, {len(errors)} failed."]
+    return write_markdown(out, lines, "controllers", rows)
 
 
 def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
@@ -422,31 +413,18 @@ def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
 def build_parser() -> runner.StudyParser:
     """The study's command line."""
     parser = runner.study_parser("controllers_table", __doc__, "results/controllers_table")
-    parser.add_argument("--controllers", nargs="+", help=f"default: {' '.join(CONTROLLERS)}")
-    parser.add_argument("--tasks", nargs="+", choices=TASKS, help="default: all three")
-    parser.add_argument(
-        "--duration", type=runner.positive_float, help=f"run length [s] (default {DURATION_S})"
-    )
+    runner.add_grid_argument(parser, "--controllers", CONTROLLERS, QUICK_CONTROLLERS)
+    runner.add_grid_argument(parser, "--tasks", TASKS, QUICK_TASKS, choices=TASKS)
+    runner.add_duration_argument(parser, DURATION_S, QUICK_DURATION_S)
     return parser
 
 
 def _run(args: Any) -> int:
-    q = args.quick
-    controllers = args.controllers or (QUICK_CONTROLLERS if q else CONTROLLERS)
-    with runner.usage_checks():
-        for name in controllers:
-            get_solver(name)  # unknown or not installed: fails here, before any run
-    duration = args.duration or (QUICK_DURATION_S if q else DURATION_S)
-    configs = configurations(
-        controllers,
-        args.tasks or (QUICK_TASKS if q else TASKS),
-        STARTS,
-        duration,
-        (True,) if q else (True, False),
-        args.seed,
-    )
+    runner.check_solvers(args.controllers)
+    adapts = (True,) if args.quick else (True, False)
+    configs = configurations(args.controllers, args.tasks, STARTS, args.duration, adapts, args.seed)
     sweep = runner.Sweep(run_one, configs, run_key, Row, error_row)
-    return runner.run_study(sweep, args, partial(write_report, duration_s=duration), plot)
+    return runner.run_study(sweep, args, write_report, plot)
 
 
 #: ``main(argv=None) -> int``: run the study (``--help`` lists its flags and exit status).

@@ -535,11 +535,7 @@ def build_parser() -> runner.StudyParser:
     runner.add_study_arguments(parser, "results")
     parser.add_argument("--solvers", nargs="+", help="solver names (default: rnn + all available)")
     parser.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), help="scenarios")
-    parser.add_argument(
-        "--duration",
-        type=runner.positive_float,
-        help="run length [s] (default: the scenario's, 20 s)",
-    )
+    runner.add_duration_argument(parser, None, QUICK_DURATION_S)
     parser.add_argument(
         "--noise", type=runner.non_negative_float, default=0.0, help="measurement noise std [m] (0)"
     )
@@ -577,12 +573,11 @@ def _run(args: Any) -> int:
         solvers = solvers_to_run(args.solvers, args.quick)
         for name in args.scenarios:
             load_scenario(name)  # unknown names fail here, before any run
-        duration = args.duration or (QUICK_DURATION_S if args.quick else None)
         configs = configurations(
             Path(args.out),
             solvers,
             list(dict.fromkeys(args.scenarios)),
-            duration,
+            args.duration,
             args.noise,
             args.seed,
             args.csv_every,

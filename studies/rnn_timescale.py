@@ -73,7 +73,7 @@ from rr_toolkit.solvers.rnn import INTEGRATORS, max_stable_step
 
 from rr_toolkit import sweep as runner
 from rr_toolkit.plotting import pyplot
-from rr_toolkit.reporting import failed_runs, markdown_table, save_figure, to_float, write_markdown
+from rr_toolkit.reporting import markdown_table, row_from_csv, save_figure, to_float, write_markdown
 from rr_toolkit.scenarios import Scenario, load_scenario, run_scenario
 from rr_toolkit.simulator import SimulationLog
 
@@ -126,23 +126,15 @@ class Config:
     epsilon_s: float
     dt_s: float
     steps_per_period: int
-    duration_s: float
-    seed: int = 0
+    #: The run length and seed are the study's (the report states them): no columns.
+    duration_s: float = dataclasses.field(metadata=runner.NOT_A_COLUMN)
+    seed: int = dataclasses.field(default=0, metadata=runner.NOT_A_COLUMN)
 
 
-@dataclass
-class Row:
-    """One run's measurements (see the module docstring for every column)."""
+@dataclass(frozen=True, kw_only=True)
+class Row(Config, runner.RunRow):
+    """One run: its configuration, then its measurements (see the module docstring)."""
 
-    run_key: str
-    status: str
-    message: str
-    scenario: str
-    solver: str
-    integrator: str
-    epsilon_s: float
-    dt_s: float
-    steps_per_period: int
     step_s: float
     h_over_eps: float
     bound_h_over_eps: float
@@ -397,21 +389,9 @@ def best_table(rows: Sequence[dict[str, str]]) -> list[BestRow]:
     for row in rows:
         if row["solver"] != "rnn" or row["status"] != "ok":
             continue
-        rms = to_float(row["error_rms_last_half_m"])
-        ref = to_float(row["exact_error_rms_last_half_m"])
-        if not rms <= 2.0 * max(ref, 1e-6):
+        cand = row_from_csv(BestRow, row)
+        if not cand.error_rms_last_half_m <= 2.0 * max(cand.exact_error_rms_last_half_m, 1e-6):
             continue
-        cand = BestRow(
-            row["scenario"],
-            row["integrator"],
-            to_float(row["epsilon_s"]),
-            to_float(row["dt_s"]),
-            int(row["steps_per_period"]),
-            to_float(row["h_over_eps"]),
-            rms,
-            ref,
-            to_float(row["median_solve_time_us"]),
-        )
         key = (cand.scenario, cand.integrator)
         if key not in best or cand.median_solve_time_us < best[key].median_solve_time_us:
             best[key] = cand
@@ -423,6 +403,8 @@ def write_report(out: Path, rows: Sequence[dict[str, str]], duration_s: float) -
 
     @dataclass
     class Line:
+        """One RNN run in the report's table (the settings as the CSV writes them)."""
+
         scenario: str
         integrator: str
         epsilon_s: str
@@ -437,22 +419,7 @@ def write_report(out: Path, rows: Sequence[dict[str, str]], duration_s: float) -
         median_solve_time_us: float
 
     lines_rnn = [
-        Line(
-            r["scenario"],
-            r["integrator"],
-            r["epsilon_s"],
-            r["dt_s"],
-            r["steps_per_period"],
-            to_float(r["h_over_eps"]),
-            r["predicted"],
-            r["status"],
-            to_float(r["convergence_time_s"]),
-            to_float(r["error_rms_last_half_m"]),
-            to_float(r["exact_error_rms_last_half_m"]),
-            to_float(r["median_solve_time_us"]),
-        )
-        for r in rows
-        if r["solver"] == "rnn" and r["status"] != "error"
+        row_from_csv(Line, r) for r in rows if r["solver"] == "rnn" and r["status"] != "error"
     ]
     errors = [r for r in rows if r["status"] == "error"]
     disagreements = [
@@ -489,8 +456,7 @@ def write_report(out: Path, rows: Sequence[dict[str, str]], duration_s: float) -
         "",
         f"{len(rows)} rows, {len(errors)} failed.",
     ]
-    text += failed_runs(rows)
-    return write_markdown(out, text, "rnn timescale")
+    return write_markdown(out, text, "rnn timescale", rows)
 
 
 def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
@@ -541,33 +507,31 @@ def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
 def build_parser() -> runner.StudyParser:
     """The study's command line."""
     parser = runner.study_parser("rnn_timescale", __doc__, "results/rnn_timescale")
-    parser.add_argument("--scenarios", nargs="+", help=f"default: {' '.join(SCENARIOS)}")
-    parser.add_argument("--integrators", nargs="+", choices=INTEGRATORS)
-    parser.add_argument("--epsilons", nargs="+", type=runner.positive_float, help="ε values [s]")
-    parser.add_argument(
-        "--duration", type=runner.positive_float, help=f"run length [s] (default {DURATION_S})"
-    )
+    runner.add_grid_argument(parser, "--scenarios", SCENARIOS, QUICK_SCENARIOS)
+    integrators = (INTEGRATORS, QUICK_INTEGRATORS)
+    runner.add_grid_argument(parser, "--integrators", *integrators, choices=INTEGRATORS)
+    eps = (EPSILONS_S, QUICK_EPSILONS_S)
+    runner.add_grid_argument(parser, "--epsilons", *eps, runner.positive_float, "ε values [s]")
+    runner.add_duration_argument(parser, DURATION_S, QUICK_DURATION_S)
     return parser
 
 
 def _run(args: Any) -> int:
-    q = args.quick
-    scenarios = args.scenarios or (QUICK_SCENARIOS if q else SCENARIOS)
     with runner.usage_checks():
-        for name in scenarios:
+        for name in args.scenarios:
             load_scenario(name)  # unknown names fail here, before any run
-    duration = args.duration or (QUICK_DURATION_S if q else DURATION_S)
+    q = args.quick
     configs = configurations(
-        scenarios,
-        args.integrators or (QUICK_INTEGRATORS if q else INTEGRATORS),
-        args.epsilons or (QUICK_EPSILONS_S if q else EPSILONS_S),
+        args.scenarios,
+        args.integrators,
+        args.epsilons,
         QUICK_STEPS_PER_PERIOD if q else STEPS_PER_PERIOD,
         QUICK_OTHER_DT_S if q else OTHER_DT_S,
-        duration,
+        args.duration,
         args.seed,
     )
     sweep = runner.Sweep(run_one, configs, run_key, Row, error_row)
-    return runner.run_study(sweep, args, partial(write_report, duration_s=duration), plot)
+    return runner.run_study(sweep, args, partial(write_report, duration_s=args.duration), plot)
 
 
 #: ``main(argv=None) -> int``: run the study (``--help`` lists its flags and exit status).

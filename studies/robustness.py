@@ -73,11 +73,11 @@ Run: ``python studies/robustness.py --workers 2 --out results/robustness``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
-from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -85,11 +85,10 @@ import numpy as np
 
 from rr_toolkit import sweep as runner
 from rr_toolkit.plotting import pyplot
-from rr_toolkit.reporting import failed_runs, markdown_table, save_figure, to_float, write_markdown
+from rr_toolkit.reporting import markdown_table, save_figure, to_float, write_markdown
 from rr_toolkit.robot import load_robot
 from rr_toolkit.scenarios import load_scenario, run_scenario
 from rr_toolkit.simulator import SimulationLog
-from rr_toolkit.solver import get_solver
 
 DEFAULT_SOLVERS = ("exact", "rnn", "osqp", "proxsuite", "qpsolvers:daqp", "jmpi", "dls")
 QUICK_SOLVERS = ("exact", "rnn", "jmpi")
@@ -117,7 +116,8 @@ class Config:
     sigma_m: float
     seed: int
     duration_s: float
-    robot: str = "jaco2"
+    #: The robot (always the chapter's JACO2 from the command line; named in the key): no column.
+    robot: str = dataclasses.field(default="jaco2", metadata=runner.NOT_A_COLUMN)
     plant: str = "kinematic"  # one of PLANT_CHOICES
 
 
@@ -130,20 +130,10 @@ PLANT_CHOICES: dict[str, tuple[str, dict[str, int]]] = {
 }
 
 
-@dataclass
-class Row:
-    """One run's measurements (see the module docstring for every column)."""
+@dataclass(frozen=True, kw_only=True)
+class Row(Config, runner.RunRow):
+    """One run: its configuration, then its measurements (see the module docstring)."""
 
-    run_key: str
-    status: str
-    message: str
-    case: str
-    scenario: str
-    solver: str
-    adapt: bool
-    sigma_m: float
-    seed: int
-    duration_s: float
     a_err_initial_m: float
     a_err_final_m: float
     convergence_time_s: float
@@ -160,7 +150,6 @@ class Row:
     moved_toward_a: bool
     median_solve_time_us: float
     wall_time_s: float
-    plant: str = "kinematic"
 
 
 def run_key(config: Config) -> str:
@@ -341,7 +330,7 @@ def summarise(rows: Sequence[dict[str, str]]) -> Iterator[SummaryRow]:
         )
 
 
-def write_report(out: Path, rows: Sequence[dict[str, str]], duration_s: float) -> Path:
+def write_report(out: Path, rows: Sequence[dict[str, str]]) -> Path:
     """``<stem>.md`` next to the CSV: the medians table, errors, the figure."""
     table = list(summarise(rows))
     errors = [r for r in rows if r["status"] == "error"]
@@ -355,7 +344,8 @@ def write_report(out: Path, rows: Sequence[dict[str, str]], duration_s: float) -
     lines = [
         "# Robustness: each controller as the model gets worse",
         "",
-        f"Scenario {', '.join(sorted({r['scenario'] for r in rows}))}, {duration_s:g} s per "
+        f"Scenario {', '.join(sorted({r['scenario'] for r in rows}))}, "
+        f"{', '.join(sorted({r['duration_s'] for r in rows}))} s per "
         "run (see the study's docstring for the set-up). `case = chapter`: â(0) = a⁰ against "
         "the true JACO2; `perturbed`: "
         "plant = URDF + N(0, σ²) per parameter, â(0) = URDF. Medians over seeds; "
@@ -387,8 +377,7 @@ def write_report(out: Path, rows: Sequence[dict[str, str]], duration_s: float) -
         f"initial error in the identifiable part whose â moved toward a there: "
         f"{sum(r['moved_toward_a'] == 'True' for r in adaptive)} of {len(adaptive)}.",
     ]
-    lines += failed_runs(rows)
-    return write_markdown(out, lines, "robustness")
+    return write_markdown(out, lines, "robustness", rows)
 
 
 def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
@@ -422,46 +411,34 @@ def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
 def build_parser() -> runner.StudyParser:
     """The study's command line."""
     parser = runner.study_parser("robustness", __doc__, "results/robustness")
-    parser.add_argument("--solvers", nargs="+", help=f"default: {' '.join(DEFAULT_SOLVERS)}")
-    parser.add_argument(
-        "--sigmas-mm",
-        nargs="+",
-        type=runner.non_negative_float,
-        help="σ values [mm] (default 0 2 5 10 20)",
-    )
-    parser.add_argument(
-        "--seeds", type=runner.positive_int, help=f"seeds per σ > 0 (default {SEEDS})"
-    )
-    parser.add_argument(
-        "--duration", type=runner.positive_float, help=f"run length [s] (default {DURATION_S})"
-    )
+    runner.add_grid_argument(parser, "--solvers", DEFAULT_SOLVERS, QUICK_SOLVERS)
+    sigma = runner.non_negative_float
+    runner.add_grid_argument(parser, "--sigmas-mm", SIGMAS_MM, QUICK_SIGMAS_MM, sigma, "σ [mm]")
+    runner.add_grid_argument(parser, "--seeds", SEEDS, 1, runner.positive_int, "seeds per σ > 0")
+    runner.add_duration_argument(parser, DURATION_S, QUICK_DURATION_S)
     parser.add_argument("--scenario", default="regulation", help="built-in scenario (regulation)")
-    parser.add_argument(
-        "--plants",
-        nargs="+",
-        choices=tuple(PLANT_CHOICES),
-        help="plants to run each configuration on (default: kinematic, the chapter's; "
-        "--quick: kinematic and dynamic-delay1)",
-    )
+    plants = (("kinematic",), ("kinematic", "dynamic-delay1"))
+    what = "plants to run each configuration on"
+    runner.add_grid_argument(parser, "--plants", *plants, what=what, choices=tuple(PLANT_CHOICES))
     return parser
 
 
 def _run(args: Any) -> int:
-    quick = args.quick
+    runner.check_solvers(args.solvers)
     with runner.usage_checks():
-        solvers = args.solvers or (QUICK_SOLVERS if quick else DEFAULT_SOLVERS)
-        for name in solvers:
-            get_solver(name)  # unknown or not installed: fails here, before any run
         load_scenario(args.scenario)
-    sigmas = [s * 1e-3 for s in (args.sigmas_mm or (QUICK_SIGMAS_MM if quick else SIGMAS_MM))]
-    seeds = args.seeds or (1 if quick else SEEDS)
-    duration = args.duration or (QUICK_DURATION_S if quick else DURATION_S)
-    plants = args.plants or (("kinematic", "dynamic-delay1") if quick else ("kinematic",))
+    sigmas = [s * 1e-3 for s in args.sigmas_mm]
     configs = configurations(
-        solvers, sigmas, seeds, args.seed, duration, args.scenario, plant_choices=plants
+        args.solvers,
+        sigmas,
+        args.seeds,
+        args.seed,
+        args.duration,
+        args.scenario,
+        plant_choices=args.plants,
     )
     sweep = runner.Sweep(run_one, configs, run_key, Row, error_row)
-    return runner.run_study(sweep, args, partial(write_report, duration_s=duration), plot)
+    return runner.run_study(sweep, args, write_report, plot)
 
 
 #: ``main(argv=None) -> int``: run the study (``--help`` lists its flags and exit status).
