@@ -63,15 +63,6 @@ BAD_FILES: list[tuple[Callable[[Path], Path], str]] = [
 ]
 
 
-@pytest.mark.parametrize(("make", "fragment"), BAD_FILES)
-def test_check_output_file_refuses_what_is_not_a_file(
-    make: Callable[[Path], Path], fragment: str, tmp_path: Path
-) -> None:
-    path = make(tmp_path)
-    with pytest.raises(InvalidInputError, match=fragment):
-        check_output_file(path, what="--out")
-
-
 def _log() -> SimulationLog:
     log = SimulationLog(4, 6, 6)
     log.cycles = 4
@@ -171,23 +162,38 @@ def test_new_parent_folders_are_allowed_and_created(tmp_path: Path) -> None:
     assert path.read_text().startswith("t_s,")
 
 
+# (how to make the bad output folder, a fragment of the error)
+BAD_FOLDERS: list[tuple[Callable[[Path], Path], str]] = [
+    (lambda tmp: Path("/dev/null"), "is a device"),
+    (lambda tmp: _file_as_folder(tmp).parent, "is a regular file"),
+    (lambda tmp: Path("/proc/rr-toolkit-qps"), "cannot write in /proc"),
+    (_fifo, "is a FIFO"),
+]
+
+
+def _check_file(path: Path) -> None:
+    check_output_file(path, what="--out")
+
+
+def _check_folder(path: Path) -> None:
+    check_output_dir(path, what="--out")
+
+
+def _export(path: Path) -> None:
+    export_qps([_record()], path)
+
+
 @pytest.mark.parametrize(
-    ("make", "fragment"),
-    [
-        (lambda tmp: Path("/dev/null"), "is a device"),
-        (lambda tmp: _file_as_folder(tmp).parent, "is a regular file"),
-        (lambda tmp: Path("/proc/rr-toolkit-qps"), "cannot write in /proc"),
-        (_fifo, "is a FIFO"),
-    ],
+    ("check", "make", "fragment"),
+    [(_check_file, make, fragment) for make, fragment in BAD_FILES]
+    + [(check, *bad) for check in (_check_folder, _export) for bad in BAD_FOLDERS],
 )
-def test_export_folder_is_checked(
-    make: Callable[[Path], Path], fragment: str, tmp_path: Path
+def test_a_bad_output_path_is_refused(
+    check: Callable[[Path], None], make: Callable[[Path], Path], fragment: str, tmp_path: Path
 ) -> None:
-    path = make(tmp_path)
+    """A file path (``check_output_file``) or a folder (``check_output_dir``, the export)."""
     with pytest.raises(InvalidInputError, match=fragment):
-        check_output_dir(path, what="--out")
-    with pytest.raises(InvalidInputError, match=fragment):
-        export_qps([_record()], path)
+        check(make(tmp_path))
 
 
 @pytest.mark.parametrize(

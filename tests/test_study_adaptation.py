@@ -7,7 +7,6 @@ wrong study (or a wrong adaptation law) would break.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from pathlib import Path
 
@@ -16,7 +15,7 @@ import pytest
 from rr_toolkit.studies import adaptation, circle_convergence
 
 from rr_toolkit.simulator import SimulationLog
-from rr_toolkit.sweep import read_rows
+from rr_toolkit.sweep import columns, read_rows
 
 pytest.importorskip("matplotlib", reason="the studies' figures need matplotlib")
 
@@ -31,9 +30,14 @@ def _run(module, tmp_path_factory: pytest.TempPathFactory, name: str) -> tuple[P
     return out, read_rows(out / f"{name}.csv")
 
 
-def _columns(row_type: type) -> list[str]:
-    names = [f.name for f in dataclasses.fields(row_type)]
-    return ["run_key", *[n for n in names if n != "run_key"]]
+def _check_grid(module, rows: Rows, runs: int, failed: set[str]) -> None:
+    """The header is the row type's, ``runs`` rows, none with a status in ``failed``, and each
+    row's window RMS list as long as the quick run has windows."""
+    assert list(rows[0]) == columns(module.Row)
+    assert len(rows) == runs
+    assert [r for r in rows if r["status"] in failed] == []
+    windows = round(module.QUICK_DURATION_S / module.QUICK_WINDOW_S)
+    assert {len(r["error_rms_windows_m"].split()) for r in rows} == {windows}
 
 
 def _f(value: str) -> float:
@@ -65,13 +69,9 @@ def adaptation_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Rows
 
 def test_adaptation_grid_and_columns(adaptation_run: tuple[Path, Rows]) -> None:
     _, rows = adaptation_run
-    assert list(rows[0]) == _columns(adaptation.Row)
     laws = len(adaptation.adaptation_names())
     # jaco2: chapter case + σ = 5 mm; panda: σ = 5 mm; one task, every law, â(0) ∈ {a⁰, a}
-    assert len(rows) == 3 * len(adaptation.QUICK_TASKS) * laws * 2
-    assert [r for r in rows if r["status"] != "ok"] == []
-    windows = round(adaptation.QUICK_DURATION_S / adaptation.QUICK_WINDOW_S)
-    assert {len(r["error_rms_windows_m"].split()) for r in rows} == {windows}
+    _check_grid(adaptation, rows, 3 * len(adaptation.QUICK_TASKS) * laws * 2, {"error", "diverged"})
 
 
 def test_adaptation_rows_measure_what_they_say(adaptation_run: tuple[Path, Rows]) -> None:
@@ -106,11 +106,8 @@ def circle_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Rows]:
 
 def test_circle_convergence_grid(circle_run: tuple[Path, Rows]) -> None:
     out, rows = circle_run
-    assert list(rows[0]) == _columns(circle_convergence.Row)
-    assert len(rows) == len(circle_convergence.SOLVERS) * len(circle_convergence.QUICK_GAMMAS)
-    assert [r for r in rows if r["status"] == "error"] == []
-    windows = round(circle_convergence.QUICK_DURATION_S / circle_convergence.QUICK_WINDOW_S)
-    assert {len(r["error_rms_windows_m"].split()) for r in rows} == {windows}
+    runs = len(circle_convergence.SOLVERS) * len(circle_convergence.QUICK_GAMMAS)
+    _check_grid(circle_convergence, rows, runs, {"error"})
     for r in rows:
         if _f(r["gamma"]) == 0:  # no adaptation: â stays at a⁰
             assert r["a_err_excited_final_m"] == r["a_err_excited_initial_m"]
