@@ -3,17 +3,37 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
 import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 from study_runs import ToyRow
 
 from rr_toolkit.errors import InvalidInputError
-from rr_toolkit.sweep import Sweep, UsageError, output_lock, read_rows, run_sweep
+from rr_toolkit.reporting import row_from_csv
+from rr_toolkit.sweep import (
+    NOT_A_COLUMN,
+    RunRow,
+    Sweep,
+    UsageError,
+    add_duration_argument,
+    add_grid_argument,
+    check_solvers,
+    columns,
+    config_row,
+    empty_row,
+    output_lock,
+    positive_float,
+    read_rows,
+    run_sweep,
+    study_main,
+    study_parser,
+)
 
 CONFIGS = list(range(8))
 FAILING = 3
@@ -168,3 +188,85 @@ def test_dask_local_cluster_gives_the_same_rows(
     ):
         rows = run_sweep(sweep(), tmp_path / "dask.csv", scheduler=client, progress=False)
     assert _sorted(rows) == _sorted(serial_rows)
+
+
+# ------------------------------------------------------------- rows that carry their Config
+@dataclasses.dataclass(frozen=True)
+class _Config:
+    gain: float
+    out: str = dataclasses.field(default="here", metadata=NOT_A_COLUMN)
+    seed: int = 0
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class _Row(_Config, RunRow):
+    error_m: float
+
+
+def test_a_row_derived_from_its_config_has_the_config_columns_and_not_the_hidden_ones() -> None:
+    assert columns(_Row) == ["run_key", "status", "message", "gain", "seed", "error_m"]
+    config = _Config(2.0, "/somewhere", 7)
+    row = config_row(_Row, config, status="ok", error_m=0.5)
+    assert (row.gain, row.out, row.seed, row.error_m, row.message) == (
+        2.0,
+        "/somewhere",
+        7,
+        0.5,
+        "",
+    )
+    failed = empty_row(_Row, "k", "boom", config)
+    assert (failed.status, failed.gain, failed.seed) == ("error", 2.0, 7)
+    assert math.isnan(failed.error_m)
+    # read back from its CSV cells: the hidden field takes its default
+    cells = {"run_key": "k", "status": "ok", "message": "", "gain": "2.0", "seed": "7"}
+    back = row_from_csv(_Row, {**cells, "error_m": ""})
+    assert (back.gain, back.seed, back.out) == (2.0, 7, "here") and math.isnan(back.error_m)
+
+
+def test_the_hidden_column_is_not_written(tmp_path: Path) -> None:
+    configs = [_Config(1.0, "/a"), _Config(3.0, "/b")]
+    study = Sweep(
+        _gain_run,
+        configs,
+        lambda c: f"g={c.gain:g}",
+        _Row,
+        lambda c, k, m: empty_row(_Row, k, m, c),
+    )
+    rows = run_sweep(study, tmp_path / "r.csv", progress=False)
+    assert list(rows[0]) == columns(_Row)
+    assert [r["error_m"] for r in rows] == ["2.0", "6.0"]
+
+
+def _gain_run(config: _Config) -> _Row:
+    return config_row(_Row, config, status="ok", error_m=2 * config.gain)
+
+
+def test_quick_defaults_resolve_after_parsing() -> None:
+    parser = study_parser("toy", "A toy study.", "results/toy")
+    add_grid_argument(parser, "--gains", (1.0, 2.0), (1.0,), positive_float, "gains")
+    add_duration_argument(parser, 6.0, 0.5)
+    add_grid_argument(parser, "--tasks", ("a", "b"), ("a",), choices=("a", "b"))
+    seen: list[Any] = []
+
+    def body(args: Any) -> int:
+        seen.append((args.gains, args.duration, args.tasks))
+        return 0
+
+    assert study_main(parser, [], body) == 0
+    assert study_main(parser, ["--quick"], body) == 0
+    assert study_main(parser, ["--quick", "--gains", "3", "--duration", "2"], body) == 0
+    assert seen == [
+        ((1.0, 2.0), 6.0, ("a", "b")),
+        ((1.0,), 0.5, ("a",)),
+        ([3.0], 2.0, ("a",)),
+    ]
+    text = " ".join(parser.format_help().split())
+    assert "gains (default 1 2; with --quick 1)" in text
+    assert "run length [s] (default 6; with --quick 0.5)" in text
+    assert study_main(parser, ["--tasks", "c"], body) == 2  # choices still checked
+
+
+def test_check_solvers_is_a_usage_error_naming_the_solver() -> None:
+    check_solvers(["exact"])
+    with pytest.raises(UsageError, match="no-such-solver"):
+        check_solvers(["exact", "no-such-solver"])
