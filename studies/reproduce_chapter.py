@@ -86,8 +86,8 @@ class Config:
         scenario, solver: built-in scenario and registry name.
         duration_s, noise_std_m, seed: the simulation settings of the run.
         csv_every: keep every k-th cycle in runs/*.csv.
-        figure: draw the chapter's panels of this run.
-        out: the output folder.
+        figure: draw the chapter's panels of this run (no column).
+        out: the output folder (no column: the rows name files relative to it).
         plant: ``kinematic`` (the chapter's) or ``dynamic`` (rr_toolkit.plant.DynamicPlant).
     """
 
@@ -97,8 +97,8 @@ class Config:
     noise_std_m: float
     seed: int
     csv_every: int
-    figure: bool
-    out: str
+    figure: bool = dataclasses.field(default=False, metadata=runner.NOT_A_COLUMN)
+    out: str = dataclasses.field(default=".", metadata=runner.NOT_A_COLUMN)
     plant: str = "kinematic"
 
     def build(self) -> Scenario:
@@ -111,29 +111,24 @@ class Config:
         )
 
 
-@dataclass
-class SummaryRow:
-    """One scenario × solver run: its settings and its measurements (all cycles)."""
+@dataclass(frozen=True, kw_only=True)
+class SummaryRow(Config, runner.RunRow):
+    """One scenario × solver run: its configuration, the settings it ran with, its measurements.
 
-    run_key: str
-    status: str
-    message: str
-    scenario: str
-    solver: str
+    (All cycles; a row read back from ``summary.csv`` has ``figure`` and ``out`` at their
+    defaults: they are no columns.)
+    """
+
     settings: str
     adapt: bool
     robot: str
-    duration_s: float
     dt_s: float
     k: float
     gamma: str
     epsilon_s: float
-    seed: int
-    noise_std_m: float
     speed_limit_rad_s: float
     theta0_rad: str
     a_hat0: str
-    csv_every: int
     cycles: int
     convergence_time_s: float
     error_rms_last_half_m: float
@@ -159,7 +154,6 @@ class SummaryRow:
     median_solve_time_us: float
     wall_time_s: float
     csv: str
-    plant: str = "kinematic"
 
 
 @dataclass
