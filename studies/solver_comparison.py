@@ -176,12 +176,13 @@ class Config:
         solver: registry name; label: name in the tables; use: qp | converge | track.
         tier, tolerance: the tolerance tier and its value (default: 1.0, no setting changed).
         warm_start: sequence in order with state carried, or reset before every QP.
-        settings: solver settings as ``(key, value)`` pairs.
+        solver_settings: solver settings as ``(key, value)`` pairs (no column: the rows'
+            ``settings`` is the solver's own label of them).
         explicit_warm: pass the previous result to ``solve`` (solvers that do not carry
-            state themselves).
+            state themselves; no column).
         periods_per_solve: control periods one call covers (track use: EVERY).
+        data: folder with ``recorded_qps.npz`` and ``reference.npz`` (no column).
         stride: replay every stride-th recorded QP (RNN converge use), in order.
-        data: folder with ``recorded_qps.npz`` and ``reference.npz``.
     """
 
     solver: str
@@ -190,10 +191,10 @@ class Config:
     tier: str
     tolerance: float
     warm_start: bool
-    settings: tuple[tuple[str, Any], ...]
-    explicit_warm: bool
+    solver_settings: tuple[tuple[str, Any], ...] = dataclasses.field(metadata=runner.NOT_A_COLUMN)
+    explicit_warm: bool = dataclasses.field(metadata=runner.NOT_A_COLUMN)
     periods_per_solve: int
-    data: str
+    data: str = dataclasses.field(metadata=runner.NOT_A_COLUMN)
     stride: int = 1
 
     @property
@@ -202,25 +203,14 @@ class Config:
         return f"{self.label}|{self.tier}|{'warm' if self.warm_start else 'cold'}"
 
 
-@dataclass
-class ComparisonRow:
-    """One configuration's statistics over the recorded QPs (columns: module docstring)."""
+@dataclass(frozen=True, kw_only=True)
+class ComparisonRow(Config, runner.RunRow):
+    """One configuration and its statistics over the recorded QPs (columns: module docstring)."""
 
-    run_key: str
-    status: str
-    message: str
-    solver: str
-    label: str
-    use: str
     settings: str
-    tier: str
-    tolerance: float
-    warm_start: bool
     problems: int
     infeasible_problems: int
     infeasible_reported: int
-    stride: int
-    periods_per_solve: int
     optimal_rate: float
     success_rate: float
     success_rate_low: float
@@ -244,7 +234,7 @@ class ComparisonRow:
 def error_row(config: Config, key: str, message: str) -> ComparisonRow:
     """The row of a configuration that raised: its labels, the message, NaN statistics."""
     values = {
-        "settings": ";".join(f"{k}={v}" for k, v in config.settings),
+        "settings": ";".join(f"{k}={v}" for k, v in config.solver_settings),
         "problems": 0,
         "infeasible_problems": 0,
         "infeasible_reported": 0,
@@ -293,7 +283,7 @@ def _variants(
                 tier=tier,
                 tolerance=tol,
                 warm_start=warm,
-                settings=tuple(sorted(values.items())),
+                solver_settings=tuple(sorted(values.items())),
                 explicit_warm=explicit and warm,
                 periods_per_solve=periods,
                 data=str(data),
@@ -445,27 +435,19 @@ def _median(values: list[float]) -> float:
 def replay(config: Config) -> ComparisonRow:
     """Solve every recorded QP with one configuration and summarise (the sweep's function)."""
     wall = time.perf_counter()
-    solver = get_solver(config.solver, **dict(config.settings))
+    solver = get_solver(config.solver, **dict(config.solver_settings))
     answers = _solve_all(config, solver)
     found = np.array(answers.found, dtype=bool)
     res = np.array(answers.residuals, dtype=float).reshape(-1, 3)
     times = np.array(answers.times_us, dtype=float)
-    return ComparisonRow(
-        run_key=config.key,
+    return runner.config_row(
+        ComparisonRow,
+        config,
         status="ok",
-        message="",
-        solver=config.solver,
-        label=config.label,
-        use=config.use,
         settings=solver.settings_label(),
-        tier=config.tier,
-        tolerance=config.tolerance,
-        warm_start=config.warm_start,
         problems=len(found),
         infeasible_problems=answers.infeasible,
         infeasible_reported=answers.reported,
-        stride=config.stride,
-        periods_per_solve=config.periods_per_solve,
         optimal_rate=float(np.mean(found)) if found.size else math.nan,
         success_rate=_success(found, res, config.tolerance),
         success_rate_low=_success(found, res, TIERS["low"]),

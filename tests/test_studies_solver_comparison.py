@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import csv
-import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +12,7 @@ from study_runs import quick_run
 
 from rr_toolkit.recording import load_records
 from rr_toolkit.solver import available_solvers
+from rr_toolkit.sweep import columns
 
 
 @pytest.fixture(scope="module")
@@ -32,8 +32,8 @@ def _f(row: dict[str, str], key: str) -> float:
 def test_columns_are_the_row_dataclass(quick: Path) -> None:
     with (quick / "solver_comparison.csv").open(newline="") as handle:
         header = next(csv.reader(handle))
-    names = [f.name for f in dataclasses.fields(study.ComparisonRow)]
-    assert header == ["run_key", *[n for n in names if n != "run_key"]]
+    assert header == columns(study.ComparisonRow)
+    assert "solver_settings" not in header and "data" not in header  # no columns
     for column in (
         "solver",
         "settings",
