@@ -37,9 +37,10 @@ list of rows (dataclass instances of ``row_type``, which must have ``run_key``, 
 ``Config``; its row type derives from that and from :class:`RunRow`
 (``class Row(Config, RunRow)``), so the configuration's fields are columns of its rows, after
 ``run_key``, ``status``, ``message`` and before the measurements the row adds.  A setting of
-the run that is no column (an output folder, a seed that the key names) is declared with
-``dataclasses.field(metadata=NOT_A_COLUMN)``.  :func:`columns` is the header,
-:func:`config_row` and :func:`empty_row` build the rows.
+the run that is no column (an output folder, a setting every run of the study shares) is
+declared with ``dataclasses.field(metadata=NOT_A_COLUMN)``.  :func:`columns` is the header,
+:func:`config_row` and :func:`empty_row` build the rows; options whose default depends on
+``--quick`` are :func:`add_grid_argument` and :func:`add_duration_argument`.
 
 **Exit status** of a study's ``main`` (:data:`EXIT_STATUS_HELP`): 0 it ran, 1 every
 configuration failed, 2 a usage error found before any work.
@@ -284,10 +285,13 @@ def add_duration_argument(parser: Any, full_s: float | None, quick_s: float) -> 
 
     With ``--quick`` it is ``quick_s``; ``full_s = None`` leaves each run its scenario's length.
     """
-    full = "each scenario's length" if full_s is None else full_s
-    add_grid_argument(parser, "--duration", full, quick_s, positive_float, "run length [s]")
-    if full_s is None:
-        parser.set_defaults(duration=QuickDefault(None, quick_s))
+    full = "each scenario's" if full_s is None else f"{full_s:g}"
+    parser.add_argument(
+        "--duration",
+        type=positive_float,
+        default=QuickDefault(full_s, quick_s),
+        help=f"run length [s] (default {full}; with --quick {quick_s:g})",
+    )
 
 
 def check_solvers(names: Sequence[str]) -> None:
@@ -351,9 +355,10 @@ def _usage_error(exc: UsageError, prog: str = "study") -> int:
 class RunRow:
     """The fields every row starts with; a study's row derives from its ``Config`` and this.
 
-    ``class Row(Config, RunRow)`` (``@dataclass(frozen=True, kw_only=True)``: the
-    configuration is frozen, and its fields with defaults come before the row's own) has the
-    configuration's fields as columns, then its own measurements (module docstring).
+    ``class Row(Config, RunRow)``, declared ``@dataclass(frozen=True, kw_only=True)`` (a
+    configuration is frozen; ``kw_only`` lets the row's own fields follow configuration fields
+    that have defaults), has the configuration's fields as columns, then its own measurements
+    (module docstring).
 
     Attributes:
         run_key: the configuration's key (:attr:`Sweep.key`; the runner sets it).

@@ -126,7 +126,7 @@ class Config:
     epsilon_s: float
     dt_s: float
     steps_per_period: int
-    #: The run length and seed are the study's (the report states them): no columns.
+    #: The run length (the report states it) and the seed: the same in every run, no columns.
     duration_s: float = dataclasses.field(metadata=runner.NOT_A_COLUMN)
     seed: int = dataclasses.field(default=0, metadata=runner.NOT_A_COLUMN)
 
