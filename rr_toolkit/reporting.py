@@ -13,7 +13,7 @@ import dataclasses
 import io
 import math
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any
@@ -28,6 +28,7 @@ __all__ = [
     "failed_runs",
     "format_cell",
     "markdown_table",
+    "nan_median",
     "row_from_csv",
     "save_figure",
     "to_float",
@@ -70,6 +71,12 @@ def to_float(value: Any) -> float:
     if value is None or value in ("", "None"):
         return math.nan
     return float(value)
+
+
+def nan_median(values: Iterable[float]) -> float:
+    """The median of the values that are not NaN (NaN when there are none)."""
+    finite = [v for v in values if not math.isnan(v)]
+    return float(np.median(finite)) if finite else math.nan
 
 
 def write_text_atomic(path: Path, text: str) -> Path:

@@ -50,7 +50,7 @@ import dataclasses
 import itertools
 import math
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
@@ -63,7 +63,7 @@ from rr_toolkit.adaptation import adaptation_names, excitation_from_log
 from rr_toolkit.controller import Controller
 from rr_toolkit.errors import UnknownNameError
 from rr_toolkit.plotting import pyplot
-from rr_toolkit.reporting import markdown_table, save_figure, write_markdown
+from rr_toolkit.reporting import markdown_table, nan_median, save_figure, to_float, write_markdown
 from rr_toolkit.robot import Robot, load_robot, robot_definition
 from rr_toolkit.scenarios import Scenario, load_scenario, make_solver
 from rr_toolkit.simulator import SimulationLog, simulate
@@ -268,10 +268,6 @@ def simulate_config(config: Config) -> tuple[SimulationLog, Robot, np.ndarray, n
     return log, plant, a0, a_start
 
 
-def _nan(value: Any) -> float:
-    return math.nan if value is None else float(value)
-
-
 def run_one(config: Config) -> Row:
     """Run and measure one configuration (module-level: picklable for worker processes)."""
     start = time.perf_counter()
@@ -294,8 +290,8 @@ def run_one(config: Config) -> Row:
         error_rms_first_window_m=windows[0][0] if windows else math.nan,
         error_rms_last_window_m=windows[-1][0] if windows else math.nan,
         error_max_last_window_m=windows[-1][1] if windows else math.nan,
-        error_rms_last_half_m=_nan(summary["error_rms_last_half_m"]),
-        convergence_time_s=_nan(summary["convergence_time_s"]),
+        error_rms_last_half_m=to_float(summary["error_rms_last_half_m"]),
+        convergence_time_s=to_float(summary["convergence_time_s"]),
         fallback_count=int(fallback.size),
         fallback_time_s=fallback.size * dt,
         infeasible_until_s=float(log.t[fallback[-1]] + dt) if fallback.size else 0.0,
@@ -306,7 +302,7 @@ def run_one(config: Config) -> Row:
         excitation_rank=excitation.rank,
         smallest_excited_eigenvalue=excitation.smallest_excited_eigenvalue,
         unexcited_parameters=" ".join(excitation.unexcited_parameters),
-        max_abs_u_rad_s=_nan(summary["max_abs_u_rad_s"]),
+        max_abs_u_rad_s=to_float(summary["max_abs_u_rad_s"]),
         wall_time_s=wall,
     )
 
@@ -326,17 +322,8 @@ def error_row(config: Config, key: str, message: str) -> Row:
 
 
 # ------------------------------------------------------------------------------ the writer
-def _float(value: str) -> float:
-    return math.nan if value in ("", "None", "nan") else float(value)
-
-
-def _median(values: Iterable[float]) -> float:
-    finite = [v for v in values if not math.isnan(v)]
-    return float(np.median(finite)) if finite else math.nan
-
-
 def _plant_label(row: dict[str, str]) -> str:
-    return "chapter" if row["case"] == "chapter" else f"σ={_float(row['sigma_m']) * 1e3:g} mm"
+    return "chapter" if row["case"] == "chapter" else f"σ={to_float(row['sigma_m']) * 1e3:g} mm"
 
 
 def _groups(
@@ -361,7 +348,7 @@ def law_table(
         rows, "robot", "scenario", "plant", "a_hat0"
     ).items():
         values = {
-            law: _median(scale * _float(r[column]) for r in members if r["law"] == law)
+            law: nan_median(scale * to_float(r[column]) for r in members if r["law"] == law)
             for law in laws
         }
         runs = len(members) // len(laws)
@@ -384,8 +371,8 @@ def _score(r: dict[str, str]) -> float:
     RMS ratios there are noise: it is judged by its 1 mm convergence time.
     """
     if r["scenario"] == "regulation":
-        return _float(r["convergence_time_s"])
-    return _float(r["error_rms_last_window_m"])
+        return to_float(r["convergence_time_s"])
+    return to_float(r["error_rms_last_window_m"])
 
 
 def _ratio_to_off(rows: Sequence[dict[str, str]]) -> dict[str, list[float]]:
@@ -417,29 +404,29 @@ def verdict(rows: Sequence[dict[str, str]]) -> list[str]:
         lines.append(
             f"- **Does (2.9) help?** With â(0) = a⁰, the chapter's law beats no adaptation in "
             f"{sum(v < 1 for v in chapter)} of {len(chapter)} runs; median ratio "
-            f"{_median(chapter):.3g}. Per robot and task (median ratio, runs better):"
+            f"{nan_median(chapter):.3g}. Per robot and task (median ratio, runs better):"
         )
     for (robot, name), members in _groups(start, "robot", "scenario").items():
         per_task = _ratio_to_off(members).get("chapter", [])
         if per_task:
             lines.append(
-                f"  - {robot} {name}: {_median(per_task):.3g}, "
+                f"  - {robot} {name}: {nan_median(per_task):.3g}, "
                 f"{sum(v < 1 for v in per_task)} of {len(per_task)}"
             )
     ranking = sorted(
-        ((law, _median(v), sum(x < 1 for x in v), len(v)) for law, v in ratios.items()),
+        ((law, nan_median(v), sum(x < 1 for x in v), len(v)) for law, v in ratios.items()),
         key=lambda item: item[1],
     )
     lines += ["", "- **Which law?** Median ratio to `off` over every run with â(0) = a⁰:"]
     lines += [f"  - `{law}`: {m:.3g} (better than off in {b} of {n})" for law, m, b, n in ranking]
     for name in dict.fromkeys(r["scenario"] for r in start):
         per = _ratio_to_off([r for r in start if r["scenario"] == name])
-        best = min(per.items(), key=lambda item: _median(item[1]), default=None)
+        best = min(per.items(), key=lambda item: nan_median(item[1]), default=None)
         if best is not None:
-            lines.append(f"  - best on the {name}: `{best[0]}` ({_median(best[1]):.3g})")
+            lines.append(f"  - best on the {name}: `{best[0]}` ({nan_median(best[1]):.3g})")
     truth = _ratio_to_off([r for r in rows if r["a_hat0"] == "a"])
     lines += ["", "- **Started at the truth** (â(0) = a), median ratio to `off` (> 1: it hurts):"]
-    lines += [f"  - `{law}`: {_median(v):.3g}" for law, v in truth.items()]
+    lines += [f"  - `{law}`: {nan_median(v):.3g}" for law, v in truth.items()]
     return lines
 
 
@@ -448,8 +435,8 @@ def identifiability(rows: Sequence[dict[str, str]]) -> list[str]:
     lines = ["## What is identifiable", ""]
     for (robot,), members in _groups(rows, "robot").items():
         unexcited = dict.fromkeys(r["unexcited_parameters"] or "(none)" for r in members)
-        ranks = sorted({int(_float(r["excitation_rank"])) for r in members})
-        smallest = _median(_float(r["smallest_excited_eigenvalue"]) for r in members)
+        ranks = sorted({int(to_float(r["excitation_rank"])) for r in members})
+        smallest = nan_median(to_float(r["smallest_excited_eigenvalue"]) for r in members)
         lines.append(
             f"- {robot}: rank {'–'.join(str(k) for k in (ranks[0], ranks[-1]))} of "
             f"l = {load_robot(robot).l} parameters over the runs; never excited: "
@@ -518,13 +505,13 @@ def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
         ax = axes[robots.index(robot), tasks.index(name)]
         for law in dict.fromkeys(r["law"] for r in members):
             series = [
-                [_float(v) for v in r["error_rms_windows_m"].split()]
+                [to_float(v) for v in r["error_rms_windows_m"].split()]
                 for r in members
                 if r["law"] == law
             ]
             length = min(len(s) for s in series)
             median = np.median(np.array([s[:length] for s in series]), axis=0)
-            width = _float(members[0]["window_s"])
+            width = to_float(members[0]["window_s"])
             ax.semilogy(width * np.arange(1, length + 1), np.maximum(median, 1e-9), "o-", label=law)
         ax.set_title(f"{robot} {name}")
         ax.set_xlabel("end of window [s]")

@@ -46,7 +46,7 @@ from rr_toolkit.studies.adaptation import add_run_length_arguments, window_rms
 from rr_toolkit import sweep as runner
 from rr_toolkit.adaptation import excitation_from_log
 from rr_toolkit.plotting import pyplot
-from rr_toolkit.reporting import markdown_table, save_figure, write_markdown
+from rr_toolkit.reporting import markdown_table, save_figure, to_float, write_markdown
 from rr_toolkit.scenarios import load_scenario, run_scenario
 
 __all__ = ["Config", "Row", "configurations", "main", "run_one"]
@@ -164,10 +164,6 @@ def error_row(config: Config, key: str, message: str) -> Row:
 
 
 # ------------------------------------------------------------------------------ the writer
-def _float(value: str) -> float:
-    return math.nan if value in ("", "None", "nan") else float(value)
-
-
 @dataclass
 class TableRow:
     """One run in the Markdown table (lengths in mm)."""
@@ -190,21 +186,21 @@ def table(rows: Sequence[dict[str, str]]) -> list[TableRow]:
     """The runs as table rows, in grid order."""
     out = []
     for r in rows:
-        windows = [_float(v) for v in r["error_rms_windows_m"].split()]
+        windows = [to_float(v) for v in r["error_rms_windows_m"].split()]
         out.append(
             TableRow(
                 solver=r["solver"],
-                k=_float(r["k"]),
-                gamma="off" if _float(r["gamma"]) == 0 else r["gamma"],
+                k=to_float(r["k"]),
+                gamma="off" if to_float(r["gamma"]) == 0 else r["gamma"],
                 status=r["status"],
                 first_window_mm=1e3 * windows[0] if windows else math.nan,
-                last_window_mm=1e3 * _float(r["error_rms_last_window_m"]),
-                last_window_max_mm=1e3 * _float(r["error_max_last_window_m"]),
-                sub_mm_window_end_s=_float(r["sub_mm_window_end_s"]),
-                convergence_time_s=_float(r["convergence_time_s"]),
-                decay_time_s=_float(r["decay_time_s"]),
-                fallback_cycles=int(_float(r["fallback_count"])),
-                a_err_excited_final_mm=1e3 * _float(r["a_err_excited_final_m"]),
+                last_window_mm=1e3 * to_float(r["error_rms_last_window_m"]),
+                last_window_max_mm=1e3 * to_float(r["error_max_last_window_m"]),
+                sub_mm_window_end_s=to_float(r["sub_mm_window_end_s"]),
+                convergence_time_s=to_float(r["convergence_time_s"]),
+                decay_time_s=to_float(r["decay_time_s"]),
+                fallback_cycles=int(to_float(r["fallback_count"])),
+                a_err_excited_final_mm=1e3 * to_float(r["a_err_excited_final_m"]),
             )
         )
     return out
@@ -279,14 +275,14 @@ def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
         len(solvers), len(ks), figsize=(4 * len(ks), 3.2 * len(solvers)), squeeze=False
     )
     for r in rows:
-        windows = [_float(v) for v in r["error_rms_windows_m"].split()]
+        windows = [to_float(v) for v in r["error_rms_windows_m"].split()]
         if not windows:
             continue
         ax = axes[solvers.index(r["solver"]), ks.index(r["k"])]
-        t = _float(r["window_s"]) * np.arange(1, len(windows) + 1)
-        label = "off" if _float(r["gamma"]) == 0 else f"Γ = {r['gamma']}"
+        t = to_float(r["window_s"]) * np.arange(1, len(windows) + 1)
+        label = "off" if to_float(r["gamma"]) == 0 else f"Γ = {r['gamma']}"
         ax.semilogy(t, np.maximum(windows, 1e-9), "o-", ms=3, label=label)
-        ax.set_title(f"{r['solver']}, k = {_float(r['k']):g}")
+        ax.set_title(f"{r['solver']}, k = {to_float(r['k']):g}")
     for ax in axes.flat:
         ax.axhline(SUB_MM_M, color="k", lw=0.8, ls="--")
         ax.set_xlabel("end of window [s]")

@@ -85,7 +85,7 @@ import numpy as np
 
 from rr_toolkit import sweep as runner
 from rr_toolkit.plotting import pyplot
-from rr_toolkit.reporting import markdown_table, save_figure, to_float, write_markdown
+from rr_toolkit.reporting import markdown_table, nan_median, save_figure, to_float, write_markdown
 from rr_toolkit.robot import load_robot
 from rr_toolkit.scenarios import load_scenario, run_scenario
 from rr_toolkit.simulator import SimulationLog
@@ -288,11 +288,6 @@ class SummaryRow:
     median_proj_ratio: float
 
 
-def _median(values: list[float]) -> float:
-    finite = [v for v in values if not math.isnan(v)]
-    return float(np.median(finite)) if finite else math.nan
-
-
 def summarise(rows: Sequence[dict[str, str]]) -> Iterator[SummaryRow]:
     """Group the CSV rows by case × σ × solver × adaptation, in first-seen order."""
     groups: dict[tuple[str, str, str, str, str], list[dict[str, str]]] = {}
@@ -315,18 +310,18 @@ def summarise(rows: Sequence[dict[str, str]]) -> Iterator[SummaryRow]:
             plant=plant,
             runs=len(members),
             converged_fraction=sum(r["converged"] == "True" for r in ok) / max(1, len(members)),
-            median_convergence_time_s=_median([to_float(r["convergence_time_s"]) for r in ok]),
-            median_final_error_m=_median([to_float(r["final_error_m"]) for r in ok]),
-            median_error_rms_last_half_m=_median(
+            median_convergence_time_s=nan_median([to_float(r["convergence_time_s"]) for r in ok]),
+            median_final_error_m=nan_median([to_float(r["final_error_m"]) for r in ok]),
+            median_error_rms_last_half_m=nan_median(
                 [to_float(r["error_rms_last_half_m"]) for r in ok]
             ),
-            median_fallback_count=_median([to_float(r["fallback_count"]) for r in ok]),
+            median_fallback_count=nan_median([to_float(r["fallback_count"]) for r in ok]),
             max_box_violation_rad_s=max(
                 (to_float(r["max_box_violation_rad_s"]) for r in ok), default=math.nan
             ),
             moved_toward_a_fraction=sum(r["moved_toward_a"] == "True" for r in ok)
             / max(1, len(ok)),
-            median_proj_ratio=_median(ratios),
+            median_proj_ratio=nan_median(ratios),
         )
 
 
