@@ -12,7 +12,6 @@ import csv
 import dataclasses
 import io
 import math
-import os
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from types import MappingProxyType
@@ -20,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import InvalidInputError
+from .outputs import atomic_write_text
 
 __all__ = [
     "NOT_A_COLUMN",
@@ -80,25 +79,14 @@ def nan_median(values: Iterable[float]) -> float:
 
 
 def write_text_atomic(path: Path, text: str) -> Path:
-    """Give ``path`` the content ``text`` in one step (a temporary file, then a rename).
+    """Give ``path`` the content ``text`` in one step: :func:`rr_toolkit.outputs.atomic_write_text`.
 
     A symbolic link is followed (its target gets the content; the link stays); a path that
-    exists and is not a regular file (a folder, a device, a FIFO) is refused; a new file gets
-    the mode the umask gives.
+    exists and is not a regular file (a folder, a device, a FIFO) is refused with an
+    :class:`~rr_toolkit.errors.InvalidInputError`; a new file gets the mode the umask gives.
+    Returns ``path`` as given.
     """
-    target = Path(os.path.realpath(path))
-    if target.exists() and not target.is_file():
-        raise InvalidInputError(f"cannot write {path}: it exists and is not a regular file")
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)  # the umask applies
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as handle:
-            handle.write(text)
-        os.replace(tmp, target)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    atomic_write_text(path, text)
     return Path(path)
 
 

@@ -225,5 +225,5 @@ def test_whole_files_respect_the_umask_and_follow_links(tmp_path: Path, umask: i
     (tmp_path / "link.md").symlink_to(target)
     write_text_atomic(tmp_path / "link.md", "new\n")
     assert (tmp_path / "link.md").is_symlink() and target.read_text() == "new\n"
-    with pytest.raises(InvalidInputError, match="not a regular file"):
+    with pytest.raises(InvalidInputError, match="is a directory; give a regular file"):
         write_text_atomic(tmp_path, "a folder is not overwritten\n")
