@@ -12,19 +12,22 @@ import csv
 import dataclasses
 import io
 import math
-import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 
-from .errors import InvalidInputError
+from .outputs import atomic_write_text
 
 __all__ = [
+    "NOT_A_COLUMN",
+    "column_fields",
     "failed_runs",
     "format_cell",
     "markdown_table",
+    "nan_median",
     "row_from_csv",
     "save_figure",
     "to_float",
@@ -32,6 +35,19 @@ __all__ = [
     "write_rows",
     "write_text_atomic",
 ]
+
+
+#: ``dataclasses.field(metadata=NOT_A_COLUMN)``: a field of a row type that is no CSV column
+#: (a setting a study's configuration carries, such as its output folder, that rows inherit).
+NOT_A_COLUMN: Mapping[str, bool] = MappingProxyType({"column": False})
+
+
+def column_fields(row_type: type) -> list[dataclasses.Field[Any]]:
+    """The fields of the dataclass ``row_type`` that are CSV columns, in order.
+
+    Every field is one but those declared with ``metadata=NOT_A_COLUMN``.
+    """
+    return [f for f in dataclasses.fields(row_type) if f.metadata.get("column", True)]
 
 
 def format_cell(value: Any) -> str:
@@ -56,32 +72,27 @@ def to_float(value: Any) -> float:
     return float(value)
 
 
+def nan_median(values: Iterable[float]) -> float:
+    """The median of the values that are not NaN (NaN when there are none)."""
+    finite = [v for v in values if not math.isnan(v)]
+    return float(np.median(finite)) if finite else math.nan
+
+
 def write_text_atomic(path: Path, text: str) -> Path:
-    """Give ``path`` the content ``text`` in one step (a temporary file, then a rename).
+    """Give ``path`` the content ``text`` in one step: :func:`rr_toolkit.outputs.atomic_write_text`.
 
     A symbolic link is followed (its target gets the content; the link stays); a path that
-    exists and is not a regular file (a folder, a device, a FIFO) is refused; a new file gets
-    the mode the umask gives.
+    exists and is not a regular file (a folder, a device, a FIFO) is refused with an
+    :class:`~rr_toolkit.errors.InvalidInputError`; a new file gets the mode the umask gives.
+    Returns ``path`` as given.
     """
-    target = Path(os.path.realpath(path))
-    if target.exists() and not target.is_file():
-        raise InvalidInputError(f"cannot write {path}: it exists and is not a regular file")
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)  # the umask applies
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as handle:
-            handle.write(text)
-        os.replace(tmp, target)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    atomic_write_text(path, text)
     return Path(path)
 
 
 def write_rows(path: Path, rows: Sequence[Any], row_type: type) -> Path:
-    """Write dataclass rows as CSV (header = the dataclass fields), atomically."""
-    names = [f.name for f in dataclasses.fields(row_type)]
+    """Write dataclass rows as CSV (header = :func:`column_fields`), atomically."""
+    names = [f.name for f in column_fields(row_type)]
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(names)
@@ -95,9 +106,15 @@ def failed_runs(rows: Sequence[dict[str, str]], limit: int = 20) -> list[str]:
     return [f"- `{r['run_key']}`: {r['message']}" for r in rows if r["status"] == "error"][:limit]
 
 
-def write_markdown(out: Path, lines: Sequence[str], figure_alt: str) -> Path:
-    """``<out stem>.md`` next to a study's CSV: ``lines`` then the study's figure embedded."""
-    body = [*lines, "", f"![{figure_alt}]({out.with_suffix('.png').name})", ""]
+def write_markdown(
+    out: Path, lines: Sequence[str], figure_alt: str, rows: Sequence[dict[str, str]] = ()
+) -> Path:
+    """``<out stem>.md`` next to a study's CSV: ``lines``, the failed ``rows``, the figure.
+
+    ``rows`` (the study's CSV rows) add the list of its failed runs (:func:`failed_runs`).
+    """
+    failed = failed_runs(rows)
+    body = [*lines, *failed, "", f"![{figure_alt}]({out.with_suffix('.png').name})", ""]
     return write_text_atomic(out.with_suffix(".md"), "\n".join(body))
 
 
@@ -119,10 +136,11 @@ def markdown_table(rows: Sequence[Any], columns: Sequence[str]) -> str:
 def row_from_csv(row_type: type, cells: Mapping[str, str]) -> Any:
     """A dataclass row back from its CSV cells, by field type (the inverse of format_cell).
 
-    ``float`` and ``int`` fields read empty cells as NaN, ``bool`` fields read ``"True"``.
+    ``float`` and ``int`` fields read empty cells as NaN, ``bool`` fields read ``"True"``; a
+    field that is no column (:data:`NOT_A_COLUMN`) takes its default.
     """
     values: dict[str, Any] = {}
-    for f in dataclasses.fields(row_type):
+    for f in column_fields(row_type):
         kind = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", "")
         text = cells[f.name]
         if kind == "float":

@@ -41,14 +41,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from rr_toolkit.studies.adaptation import add_run_length_arguments, check_solvers, window_rms
+from rr_toolkit.studies.adaptation import add_run_length_arguments, window_rms
 
 from rr_toolkit import sweep as runner
 from rr_toolkit.adaptation import excitation_from_log
 from rr_toolkit.plotting import pyplot
-from rr_toolkit.reporting import failed_runs, markdown_table, save_figure, write_markdown
+from rr_toolkit.reporting import markdown_table, save_figure, to_float, write_markdown
 from rr_toolkit.scenarios import load_scenario, run_scenario
-from rr_toolkit.sweep import empty_row
 
 __all__ = ["Config", "Row", "configurations", "main", "run_one"]
 
@@ -76,18 +75,10 @@ class Config:
     window_s: float
 
 
-@dataclass
-class Row:
-    """One run's measurements (columns explained in the module docstring)."""
+@dataclass(frozen=True, kw_only=True)
+class Row(Config, runner.RunRow):
+    """One run: its configuration, then its measurements (columns: the module docstring)."""
 
-    run_key: str
-    status: str
-    message: str
-    solver: str
-    k: float
-    gamma: float
-    duration_s: float
-    window_s: float
     error_rms_windows_m: str
     error_rms_last_window_m: float
     error_max_last_window_m: float
@@ -149,15 +140,10 @@ def run_one(config: Config) -> Row:
     _, excited0 = excitation.parameter_errors(robot.nominal_parameters, a_true)
     _, excited_t = excitation.parameter_errors(log.a_hat[-1], a_true)
     conv = summary["convergence_time_s"]
-    return Row(
-        run_key="",
+    return runner.config_row(
+        Row,
+        config,
         status="diverged" if log.diverged else "ok",
-        message="",
-        solver=config.solver,
-        k=config.k,
-        gamma=config.gamma,
-        duration_s=config.duration_s,
-        window_s=config.window_s,
         error_rms_windows_m=" ".join(f"{v:.4g}" for v in rms),
         error_rms_last_window_m=rms[-1] if rms else math.nan,
         error_max_last_window_m=windows[-1][1] if windows else math.nan,
@@ -174,14 +160,10 @@ def run_one(config: Config) -> Row:
 
 def error_row(config: Config, key: str, message: str) -> Row:
     """The row of a run that raised: status ``error``, the message, measurements empty."""
-    return empty_row(Row, key, message, config, error_rms_windows_m="", fallback_count=0)
+    return runner.empty_row(Row, key, message, config, error_rms_windows_m="", fallback_count=0)
 
 
 # ------------------------------------------------------------------------------ the writer
-def _float(value: str) -> float:
-    return math.nan if value in ("", "None", "nan") else float(value)
-
-
 @dataclass
 class TableRow:
     """One run in the Markdown table (lengths in mm)."""
@@ -204,21 +186,21 @@ def table(rows: Sequence[dict[str, str]]) -> list[TableRow]:
     """The runs as table rows, in grid order."""
     out = []
     for r in rows:
-        windows = [_float(v) for v in r["error_rms_windows_m"].split()]
+        windows = [to_float(v) for v in r["error_rms_windows_m"].split()]
         out.append(
             TableRow(
                 solver=r["solver"],
-                k=_float(r["k"]),
-                gamma="off" if _float(r["gamma"]) == 0 else r["gamma"],
+                k=to_float(r["k"]),
+                gamma="off" if to_float(r["gamma"]) == 0 else r["gamma"],
                 status=r["status"],
                 first_window_mm=1e3 * windows[0] if windows else math.nan,
-                last_window_mm=1e3 * _float(r["error_rms_last_window_m"]),
-                last_window_max_mm=1e3 * _float(r["error_max_last_window_m"]),
-                sub_mm_window_end_s=_float(r["sub_mm_window_end_s"]),
-                convergence_time_s=_float(r["convergence_time_s"]),
-                decay_time_s=_float(r["decay_time_s"]),
-                fallback_cycles=int(_float(r["fallback_count"])),
-                a_err_excited_final_mm=1e3 * _float(r["a_err_excited_final_m"]),
+                last_window_mm=1e3 * to_float(r["error_rms_last_window_m"]),
+                last_window_max_mm=1e3 * to_float(r["error_max_last_window_m"]),
+                sub_mm_window_end_s=to_float(r["sub_mm_window_end_s"]),
+                convergence_time_s=to_float(r["convergence_time_s"]),
+                decay_time_s=to_float(r["decay_time_s"]),
+                fallback_cycles=int(to_float(r["fallback_count"])),
+                a_err_excited_final_mm=1e3 * to_float(r["a_err_excited_final_m"]),
             )
         )
     return out
@@ -281,8 +263,7 @@ def write_report(out: Path, rows: Sequence[dict[str, str]]) -> Path:
         "",
         markdown_table(runs, [f.name for f in dataclasses.fields(TableRow)]),
     ]
-    lines += failed_runs(rows)
-    return write_markdown(out, lines, "circle convergence")
+    return write_markdown(out, lines, "circle convergence", rows)
 
 
 def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
@@ -294,14 +275,14 @@ def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
         len(solvers), len(ks), figsize=(4 * len(ks), 3.2 * len(solvers)), squeeze=False
     )
     for r in rows:
-        windows = [_float(v) for v in r["error_rms_windows_m"].split()]
+        windows = [to_float(v) for v in r["error_rms_windows_m"].split()]
         if not windows:
             continue
         ax = axes[solvers.index(r["solver"]), ks.index(r["k"])]
-        t = _float(r["window_s"]) * np.arange(1, len(windows) + 1)
-        label = "off" if _float(r["gamma"]) == 0 else f"Γ = {r['gamma']}"
+        t = to_float(r["window_s"]) * np.arange(1, len(windows) + 1)
+        label = "off" if to_float(r["gamma"]) == 0 else f"Γ = {r['gamma']}"
         ax.semilogy(t, np.maximum(windows, 1e-9), "o-", ms=3, label=label)
-        ax.set_title(f"{r['solver']}, k = {_float(r['k']):g}")
+        ax.set_title(f"{r['solver']}, k = {to_float(r['k']):g}")
     for ax in axes.flat:
         ax.axhline(SUB_MM_M, color="k", lw=0.8, ls="--")
         ax.set_xlabel("end of window [s]")
@@ -314,28 +295,17 @@ def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
 def build_parser() -> runner.StudyParser:
     """The study's command line (the shared study flags plus the grid's)."""
     parser = runner.study_parser("circle_convergence", __doc__, "results/circle_convergence")
-    parser.add_argument("--solvers", nargs="+", help=f"default: {' '.join(SOLVERS)}")
-    parser.add_argument(
-        "--gammas", nargs="+", type=runner.non_negative_float, help="γ values, 0 = off"
-    )
-    parser.add_argument(
-        "--ks", nargs="+", type=runner.positive_float, help="position gains k [1/s]"
-    )
-    add_run_length_arguments(parser, DURATION_S, WINDOW_S)
+    runner.add_grid_argument(parser, "--solvers", SOLVERS, SOLVERS)
+    gamma, k = runner.non_negative_float, runner.positive_float
+    runner.add_grid_argument(parser, "--gammas", GAMMAS, QUICK_GAMMAS, gamma, "γ values, 0 = off")
+    runner.add_grid_argument(parser, "--ks", KS, QUICK_KS, k, "position gains k [1/s]")
+    add_run_length_arguments(parser, (DURATION_S, QUICK_DURATION_S), (WINDOW_S, QUICK_WINDOW_S))
     return parser
 
 
 def _run(args: Any) -> int:
-    quick = args.quick
-    with runner.usage_checks():
-        check_solvers(args.solvers or SOLVERS)
-    configs = configurations(
-        args.solvers or SOLVERS,
-        args.ks or (QUICK_KS if quick else KS),
-        args.gammas or (QUICK_GAMMAS if quick else GAMMAS),
-        args.duration or (QUICK_DURATION_S if quick else DURATION_S),
-        args.window or (QUICK_WINDOW_S if quick else WINDOW_S),
-    )
+    runner.check_solvers(args.solvers)
+    configs = configurations(args.solvers, args.ks, args.gammas, args.duration, args.window)
     sweep = runner.Sweep(run_one, configs, run_key, Row, error_row)
     return runner.run_study(sweep, args, write_report, plot)
 
