@@ -71,6 +71,7 @@ else:  # pragma: no cover - Python 3.10
 
 __all__ = [
     "BUILTIN_SCENARIOS",
+    "CHAPTER_SCENARIOS",
     "DEFAULT_ALPHA_PER_S",
     "DEFAULT_PERTURB_SIGMA_M",
     "MAX_DT_S",
@@ -97,6 +98,8 @@ DEFAULT_ALPHA_PER_S = 10.0
 
 #: The tasks a scenario can name: ``position`` (m = 3) and ``pose`` (m = 6).
 TASKS = ("position", "pose")
+#: The chapter's three JACO2 scenarios (Sect. 2.4.1-2.4.3), the set the studies run by default.
+CHAPTER_SCENARIOS = ("regulation", "circle", "square")
 
 
 def _shared(config_type: type, source: Any, **extra: Any) -> Any:

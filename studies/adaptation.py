@@ -65,7 +65,7 @@ from rr_toolkit.errors import UnknownNameError
 from rr_toolkit.plotting import pyplot
 from rr_toolkit.reporting import markdown_table, nan_median, save_figure, to_float, write_markdown
 from rr_toolkit.robot import Robot, load_robot, robot_definition
-from rr_toolkit.scenarios import Scenario, load_scenario, make_solver
+from rr_toolkit.scenarios import CHAPTER_SCENARIOS, Scenario, load_scenario, make_solver
 from rr_toolkit.simulator import SimulationLog, simulate
 from rr_toolkit.trajectories import SQUARE_CORNERS
 
@@ -81,7 +81,7 @@ __all__ = [
 ]
 
 ROBOTS = ("jaco2", "panda", "kinova")
-TASKS = ("regulation", "circle", "square")
+TASKS = CHAPTER_SCENARIOS
 SIGMAS_MM = (5.0, 20.0)
 SEEDS = 2
 DURATION_S = 60.0

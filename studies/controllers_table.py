@@ -75,11 +75,11 @@ from rr_toolkit.errors import RRToolkitError
 from rr_toolkit.plotting import pyplot
 from rr_toolkit.reporting import markdown_table, save_figure, to_float, write_markdown
 from rr_toolkit.robot import Robot
-from rr_toolkit.scenarios import Scenario, load_scenario, run_scenario
+from rr_toolkit.scenarios import CHAPTER_SCENARIOS, Scenario, load_scenario, run_scenario
 
 CONTROLLERS = ("jmpi", "dls", "rnn", "exact", "osqp", "proxsuite", "qpsolvers:daqp")
 QUICK_CONTROLLERS = ("jmpi", "rnn", "exact")
-TASKS = ("regulation", "circle", "square")
+TASKS = CHAPTER_SCENARIOS
 QUICK_TASKS = ("regulation", "circle")
 STARTS = ("off", "on")
 DURATION_S = 20.0

@@ -43,7 +43,7 @@ from rr_toolkit.studies.chapter_report import write_reproduction_report
 
 from rr_toolkit import sweep as runner
 from rr_toolkit.reporting import row_from_csv, to_float, write_rows
-from rr_toolkit.scenarios import Scenario, load_scenario, run_scenario
+from rr_toolkit.scenarios import CHAPTER_SCENARIOS, Scenario, load_scenario, run_scenario
 from rr_toolkit.simulator import SimulationLog
 from rr_toolkit.solver import available_solvers, get_solver
 
@@ -60,7 +60,7 @@ __all__ = [
     "solvers_to_run",
 ]
 
-SCENARIOS = ("regulation", "circle", "square")
+SCENARIOS = CHAPTER_SCENARIOS
 #: ``--quick``: these solvers (those installed), runs of this length [s].
 QUICK_SOLVERS = ("rnn", "exact", "jmpi")
 QUICK_DURATION_S = 0.5

@@ -114,7 +114,7 @@ from rr_toolkit.errors import InvalidInputError
 from rr_toolkit.recording import RecordedQP, load_records, record_qps, save_records
 from rr_toolkit.reporting import markdown_table, to_float, write_text_atomic
 from rr_toolkit.result import Status
-from rr_toolkit.scenarios import Scenario, load_scenario
+from rr_toolkit.scenarios import CHAPTER_SCENARIOS, Scenario, load_scenario
 from rr_toolkit.solver import available_solvers, get_solver, solver_class
 
 __all__ = [
@@ -146,7 +146,7 @@ RNN_MAX_STEPS = 3000
 RNN_MAX_STEPS_QUICK = 200
 RNN_STRIDE = 1
 RNN_STRIDE_QUICK = 1
-JACO2_SCENARIOS = ("regulation", "circle", "square")
+JACO2_SCENARIOS = CHAPTER_SCENARIOS
 #: The built-in pose-tracking scenario (m = 6: position and orientation) recorded on the Panda.
 POSE_SCENARIO = "panda-pose"
 
