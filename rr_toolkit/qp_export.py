@@ -42,6 +42,7 @@ from .errors import InvalidInputError
 from .outputs import atomic_output, atomic_write_text, check_output_dir, check_output_file
 from .problem import VelocityQP
 from .recording import RecordedQP, record_qps
+from .reporting import format_cell
 
 __all__ = [
     "TEST_SET_CLASS",
@@ -192,7 +193,8 @@ def export_qps(records: Sequence[RecordedQP], out: str | Path, every: int | None
         writer = csv.writer(handle)
         writer.writerow(["name", "scenario", "robot", "cycle", "t_s", "m", "n"])
         for r in records:
-            writer.writerow([r.name, r.scenario, r.robot, r.cycle, repr(r.t_s), r.qp.m, r.qp.n])
+            cells = (r.name, r.scenario, r.robot, r.cycle, r.t_s, r.qp.m, r.qp.n)
+            writer.writerow([format_cell(c) for c in cells])
     counts: dict[str, int] = {}
     for r in records:
         key = f"{r.scenario} on {r.robot}"
