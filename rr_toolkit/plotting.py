@@ -75,10 +75,15 @@ def _figure(width_in: float, height_in: float) -> Any:
 
 
 def _save(fig: Any, path: str | Path | None) -> None:
+    """Write ``fig`` at ``path``, its format chosen by the suffix.
+
+    A PNG is compressed at zlib level 1, not 6: about 10 % larger, encoded in half the time.
+    """
     if path is not None:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=_DPI)
+        png = path.suffix.lower() == ".png"
+        fig.savefig(path, dpi=_DPI, pil_kwargs={"compress_level": 1} if png else None)
 
 
 def decimate(values: np.ndarray, max_points: int = MAX_POINTS) -> np.ndarray:
@@ -112,7 +117,7 @@ def _lines(ax: Any, t: np.ndarray, values: np.ndarray, names: Sequence[str], **s
 
 def _panel(ax: Any, title: str, ylabel: str, xlabel: str = "t [s]") -> None:
     """Title, unit-carrying axis labels, and few ticks (drawing ticks is most of the cost)."""
-    from matplotlib.ticker import LogLocator, MaxNLocator, NullLocator
+    from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullLocator
 
     # A fixed title height spares matplotlib a search for top tick labels on every draw.
     ax.set_title(title, fontsize=9, loc="left", y=1.0, pad=4)
@@ -120,10 +125,45 @@ def _panel(ax: Any, title: str, ylabel: str, xlabel: str = "t [s]") -> None:
     ax.set_ylabel(ylabel, fontsize=8, labelpad=2)
     for axis in (ax.xaxis, ax.yaxis):
         log_scale = axis.get_scale() == "log"
-        axis.set_major_locator(LogLocator(numticks=5) if log_scale else MaxNLocator(4))
+        axis.set_major_locator(_in_view(LogLocator(numticks=5) if log_scale else MaxNLocator(4)))
         axis.set_minor_locator(NullLocator())
+        if log_scale:  # the default log labels are mathtext: parsing them costs 0.1 s
+            axis.set_major_formatter(FuncFormatter(_power_of_ten))
     ax.tick_params(labelsize=7, pad=2)
     ax.grid(True, alpha=0.25)
+
+
+def _in_view(locator: Any) -> Any:
+    """``locator`` keeping only the ticks inside the view.
+
+    matplotlib builds a tick (five artists) for every location a locator returns, drawn or
+    not: a third of them fell outside the view.
+    """
+    from matplotlib.ticker import Locator
+
+    class InView(Locator):
+        def set_axis(self, axis: Any) -> None:
+            super().set_axis(axis)
+            locator.set_axis(axis)
+
+        def __call__(self) -> Any:
+            low, high = sorted(self.axis.get_view_interval())  # type: ignore[union-attr]
+            locs = np.asarray(locator())
+            slack = 1e-9 * (high - low)
+            return locs[(locs >= low - slack) & (locs <= high + slack)]
+
+    return InView()
+
+
+_SUPERSCRIPTS = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+
+
+def _power_of_ten(value: float, _position: int | None = None) -> str:
+    """A log axis's tick label as plain text: ``10⁻³`` for a power of ten, else ``%g``."""
+    exponent = round(float(np.log10(value))) if value > 0 else 0
+    if value > 0 and np.isclose(value, 10.0**exponent):
+        return "10" + str(exponent).translate(_SUPERSCRIPTS)
+    return f"{value:g}"
 
 
 def _legend_right(ax: Any, ncol: int = 1) -> None:
@@ -146,7 +186,7 @@ def _arm_panel(fig: Any, grid: Any, log: SimulationLog, robot: Robot) -> None:
     for name, axis in (("x", ax.xaxis), ("y", ax.yaxis), ("z", ax.zaxis)):
         axis.set_label_text(f"{name} [m]", fontsize=8)
         axis.labelpad = 0
-        axis.set_major_locator(MaxNLocator(4))  # more would crowd the slanted axes
+        axis.set_major_locator(_in_view(MaxNLocator(4)))  # more would crowd the slanted axes
     ax.tick_params(labelsize=6, pad=0)
     ax.set_box_aspect(None, zoom=0.8)  # keeps the tick and z labels inside the panel
     ax.legend(loc="upper left", **_LEGEND)

@@ -17,6 +17,7 @@ pytest.importorskip("matplotlib")
 from rr_toolkit.errors import InvalidInputError  # noqa: E402
 from rr_toolkit.plotting import (  # noqa: E402
     MAX_POINTS,
+    _power_of_ten,
     decimate,
     plot_comparison,
     plot_run,
@@ -129,6 +130,29 @@ def test_run_figure_has_units_and_no_overlap(run_figure: Any) -> None:
         for label in labels:
             assert "[" in label and label.endswith("]"), (ax.get_label(), label)
     assert _collisions(fig) == []
+
+
+def test_run_figure_builds_only_ticks_it_draws(run_figure: Any) -> None:
+    """Every tick location is inside the view (matplotlib builds a tick object per location)
+    and log axes are labelled in plain text (mathtext labels cost a parser per run)."""
+    fig = run_figure
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis, *([ax.zaxis] if hasattr(ax, "zaxis") else [])):
+            low, high = sorted(axis.get_view_interval())
+            locs = axis.get_majorticklocs()
+            assert len(locs) >= 2, (ax.get_label(), axis.axis_name)
+            slack = 1e-6 * (high - low)
+            assert np.all((locs >= low - slack) & (locs <= high + slack)), ax.get_label()
+    (ax,) = [ax for ax in fig.axes if ax.get_label() == "error_norm"]
+    labels = [t.get_text() for t in ax.yaxis.get_ticklabels()]
+    assert labels and all(label.startswith("10") and "$" not in label for label in labels)
+
+
+def test_power_of_ten_labels() -> None:
+    assert _power_of_ten(1e-3) == "10⁻³"
+    assert _power_of_ten(100.0) == "10²"
+    assert _power_of_ten(1.0) == "10⁰"
+    assert _power_of_ten(2e-3) == "0.002"
 
 
 def test_overlap_check_can_fail(run: tuple[SimulationLog, Any]) -> None:
