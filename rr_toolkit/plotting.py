@@ -15,9 +15,11 @@ equal time buckets, so saturation and corner spikes survive.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
+import functools
+import gc
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar, cast
 
 import numpy as np
 
@@ -42,6 +44,30 @@ _DPI = 90
 #: Entries a legend beside a panel can hold without running past it (panels are ~3 in tall).
 _LEGEND_ROWS = 9
 _LEGEND = {"fontsize": 7, "framealpha": 0.8, "handlelength": 1.5, "borderaxespad": 0.3}
+
+
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def _gc_paused(fn: _F) -> _F:
+    """``fn`` with Python's cyclic garbage collector paused while it runs.
+
+    A figure is tens of thousands of small objects (matplotlib's import as many again): each
+    batch of them started a collection walking the whole heap, the run's log and everything
+    imported, about an eighth of the time of a run figure.  Collection resumes afterwards.
+    """
+
+    @functools.wraps(fn)
+    def paused(*args: Any, **kwargs: Any) -> Any:
+        enabled = gc.isenabled()
+        gc.disable()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            if enabled:
+                gc.enable()
+
+    return cast(_F, paused)
 
 
 def _matplotlib() -> Any:
@@ -125,7 +151,7 @@ def _panel(ax: Any, title: str, ylabel: str, xlabel: str = "t [s]") -> None:
     ax.set_ylabel(ylabel, fontsize=8, labelpad=2)
     for axis in (ax.xaxis, ax.yaxis):
         log_scale = axis.get_scale() == "log"
-        axis.set_major_locator(_in_view(LogLocator(numticks=5) if log_scale else MaxNLocator(4)))
+        axis.set_major_locator(_in_view(LogLocator(numticks=5) if log_scale else MaxNLocator(3)))
         axis.set_minor_locator(NullLocator())
         if log_scale:  # the default log labels are mathtext: parsing them costs 0.1 s
             axis.set_major_formatter(FuncFormatter(_power_of_ten))
@@ -192,6 +218,7 @@ def _arm_panel(fig: Any, grid: Any, log: SimulationLog, robot: Robot) -> None:
     ax.legend(loc="upper left", **_LEGEND)
 
 
+@_gc_paused
 def plot_run(
     log: SimulationLog, robot: Robot, path: str | Path | None = None, title: str = ""
 ) -> Any:
@@ -275,6 +302,7 @@ def _most_adapted(a_hat: np.ndarray, count: int) -> set[int]:
     return set(np.argsort(-moved, kind="stable")[:count].tolist())
 
 
+@_gc_paused
 def plot_comparison(
     logs: Mapping[str, SimulationLog], path: str | Path | None = None, title: str = ""
 ) -> Any:
@@ -330,6 +358,7 @@ def _tab20(index: int) -> Any:
     return _matplotlib().colormaps["tab20"]((2 * (index - 10) + 1) % 20)
 
 
+@_gc_paused
 def plot_solver_comparison(
     rows: Sequence[Mapping[str, Any]], path: str | Path | None = None, title: str = ""
 ) -> Any:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import gc
 import io
 import itertools
 from collections.abc import Iterator
@@ -17,6 +18,7 @@ pytest.importorskip("matplotlib")
 from rr_toolkit.errors import InvalidInputError  # noqa: E402
 from rr_toolkit.plotting import (  # noqa: E402
     MAX_POINTS,
+    _gc_paused,
     _power_of_ten,
     decimate,
     plot_comparison,
@@ -146,6 +148,27 @@ def test_run_figure_builds_only_ticks_it_draws(run_figure: Any) -> None:
     (ax,) = [ax for ax in fig.axes if ax.get_label() == "error_norm"]
     labels = [t.get_text() for t in ax.yaxis.get_ticklabels()]
     assert labels and all(label.startswith("10") and "$" not in label for label in labels)
+
+
+def test_figures_pause_the_garbage_collector_and_restore_it() -> None:
+    seen: list[bool] = []
+
+    def record(fail: bool) -> float:
+        seen.append(gc.isenabled())
+        return 1 / 0 if fail else 1.0
+
+    watched = _gc_paused(record)
+    assert gc.isenabled()
+    assert watched(False) == 1
+    with pytest.raises(ZeroDivisionError):
+        watched(True)
+    assert seen == [False, False] and gc.isenabled()
+    gc.disable()
+    try:
+        watched(False)
+        assert not gc.isenabled()  # left as the caller had it
+    finally:
+        gc.enable()
 
 
 def test_power_of_ten_labels() -> None:
