@@ -6,11 +6,12 @@ benchmark, not a test: for each duration, every round runs ``python -m rr_toolki
 as its own process, so matplotlib's import is counted as a user pays it; the two alternate
 round after round (after one warm-up of each), so a machine whose load drifts slows both alike,
 and each round's pair gives one ratio.  Figures are medians over the rounds.  The scenario is
-the chapter's circle (``--scenario circle``); the figure is checked to be written.
+the chapter's circle unless ``--scenario`` names another; the figure is checked to be written.
 
 Rows (``--out``, default ``bench_plot.csv``; printed as a table too), one per duration:
 
-* ``duration_s`` — simulated time [s]; ``solver`` — the ``--solver``; ``reps`` — rounds timed.
+* ``scenario``, ``duration_s`` — what was simulated, for how long [s]; ``solver`` — the
+  ``--solver``; ``reps`` — rounds timed.
 * ``simulate_wall_s``, ``plot_wall_s`` — median wall time of the process without and with
   ``--plot`` [s].
 * ``simulate_cpu_s``, ``plot_cpu_s`` — median CPU time (user + system) of the same processes
@@ -46,6 +47,7 @@ QUICK_DURATIONS_S = (0.2,)
 class PlotCostRow:
     """One duration's figures (see the module docstring for the columns)."""
 
+    scenario: str
     duration_s: float
     solver: str
     reps: int
@@ -87,6 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
         nargs="+",
         help="simulated durations [s] (default: 5 20)",
     )
+    parser.add_argument("--scenario", default="circle", help="simulate's --scenario (circle)")
     parser.add_argument("--solver", default="rnn", help="simulate's --solver (default rnn)")
     parser.add_argument(
         "--reps", type=_positive(int), default=7, help="timed rounds per duration (7)"
@@ -111,11 +114,13 @@ def _run(argv: Sequence[str]) -> tuple[float, float]:
     return wall, cpu
 
 
-def measure(duration_s: float, solver: str, reps: int, warmup: int = 1) -> PlotCostRow:
+def measure(
+    scenario: str, duration_s: float, solver: str, reps: int, warmup: int = 1
+) -> PlotCostRow:
     """Time ``simulate`` with and without ``--plot``, interleaved, ``reps`` rounds."""
     with tempfile.TemporaryDirectory(prefix="bench_plot.") as folder:
         csv_path, png = Path(folder) / "run.csv", Path(folder) / "run.png"
-        base = [sys.executable, "-m", "rr_toolkit", "simulate", "--scenario", "circle"]
+        base = [sys.executable, "-m", "rr_toolkit", "simulate", "--scenario", scenario]
         base += ["--duration", f"{duration_s:g}", "--solver", solver, "--out", str(csv_path)]
         plotted = [*base, "--plot", str(png)]
         for _ in range(warmup):
@@ -131,6 +136,7 @@ def measure(duration_s: float, solver: str, reps: int, warmup: int = 1) -> PlotC
     med = statistics.median
     added = [(b[0] - a[0], b[1] - a[1]) for a, b in zip(without, with_plot, strict=True)]
     return PlotCostRow(
+        scenario=scenario,
         duration_s=duration_s,
         solver=solver,
         reps=reps,
@@ -148,12 +154,12 @@ def measure(duration_s: float, solver: str, reps: int, warmup: int = 1) -> PlotC
 def print_table(rows: Sequence[PlotCostRow]) -> None:
     """The rows as a fixed-width table on stdout."""
     print(
-        f"{'duration':>9} {'simulate':>9} {'+plot':>9} {'added':>8} {'ratio':>6}"
+        f"{'scenario':>12} {'duration':>9} {'simulate':>9} {'+plot':>9} {'added':>8} {'ratio':>6}"
         f" | {'sim cpu':>8} {'+plot cpu':>9} {'added':>8} {'ratio':>6}   (s; medians)"
     )
     for r in rows:
         print(
-            f"{r.duration_s:>8g}s {r.simulate_wall_s:>9.3f} {r.plot_wall_s:>9.3f}"
+            f"{r.scenario:>12} {r.duration_s:>8g}s {r.simulate_wall_s:>9.3f} {r.plot_wall_s:>9.3f}"
             f" {r.added_wall_s:>8.3f} {r.added_ratio_wall:>6.2f}"
             f" | {r.simulate_cpu_s:>8.3f} {r.plot_cpu_s:>9.3f} {r.added_cpu_s:>8.3f}"
             f" {r.added_ratio_cpu:>6.2f}"
@@ -171,7 +177,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"{reps} rounds of simulate / simulate --plot, interleaved"
     )
     try:
-        rows = [measure(d, args.solver, reps, warmup) for d in durations]
+        rows = [measure(args.scenario, d, args.solver, reps, warmup) for d in durations]
     except RRToolkitError as exc:
         print(f"bench_plot: error: {exc}", file=sys.stderr)
         return 1

@@ -24,7 +24,9 @@ def test_quick_run_times_both_commands(tmp_path: Path) -> None:
         reader = csv.DictReader(handle)
         rows = list(reader)
     assert reader.fieldnames == [f.name for f in dataclasses.fields(bench_plot.PlotCostRow)]
-    assert [(float(r["duration_s"]), r["solver"], r["reps"]) for r in rows] == [(0.2, "rnn", "1")]
+    assert [(r["scenario"], float(r["duration_s"]), r["solver"], r["reps"]) for r in rows] == [
+        ("circle", 0.2, "rnn", "1")
+    ]
     row = rows[0]
     for name in ("simulate_wall_s", "plot_wall_s", "simulate_cpu_s", "plot_cpu_s"):
         assert float(row[name]) > 0, name
