@@ -466,6 +466,7 @@ def _success_panel(
     ax.set_yticks(range(len(labels)), labels, fontsize=8)  # after _panel: it sets locators
     ax.set_ylim(len(labels) - 0.5, -0.5)
     ax.set_xlim(-0.05, 1.05)
+    ax.set_xticks([0.0, 0.5, 1.0])  # a fraction: its ends labelled
     handles = [
         Line2D([], [], color="0.3", marker=m, ls="", label=f"tier {tier}")
         for tier, m in _TIER_MARKERS.items()
