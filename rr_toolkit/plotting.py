@@ -11,6 +11,14 @@ robot's parameter names for â), and the layout is fixed (no constrained layout,
 more than the drawing).  Long runs are decimated before drawing: each panel keeps at most
 about :data:`MAX_POINTS` samples per line, taken as the first, smallest and largest value of
 equal time buckets, so saturation and corner spikes survive.
+
+What a run figure costs, and what keeps it down (``studies/bench_plot.py`` measures it as
+``simulate --plot`` against ``simulate``): importing matplotlib is about 0.3 s and cannot be
+cut; building and drawing the 11 panels is about 0.35 s, most of it per-artist Python work in
+matplotlib (a tick, five artists, is about 1 ms), not pixels.  So a locator builds only the
+ticks inside the view with 3 intervals per axis, log axes are labelled in plain text (``10⁻³``:
+mathtext labels would build a parser), the garbage collector is paused while a figure is built,
+and a PNG is written at zlib level 1.
 """
 
 from __future__ import annotations
