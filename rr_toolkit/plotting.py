@@ -158,33 +158,44 @@ def _panel(ax: Any, title: str, ylabel: str, xlabel: str = "t [s]") -> None:
     ax.set_xlabel(xlabel, fontsize=8, labelpad=1)
     ax.set_ylabel(ylabel, fontsize=8, labelpad=2)
     for axis in (ax.xaxis, ax.yaxis):
-        log_scale = axis.get_scale() == "log"
-        axis.set_major_locator(_in_view(LogLocator(numticks=5) if log_scale else MaxNLocator(3)))
         axis.set_minor_locator(NullLocator())
-        if log_scale:  # the default log labels are mathtext: parsing them costs 0.1 s
-            axis.set_major_formatter(FuncFormatter(_power_of_ten))
+        if axis.get_scale() != "log":
+            axis.set_major_locator(_in_view(MaxNLocator(3)))
+            continue
+        # Decades, or 1-2-5 steps when fewer than two powers of ten are in view; labelled in
+        # plain text (the default labels are mathtext: parsing them costs 0.1 s).
+        axis.set_major_locator(
+            _in_view(LogLocator(numticks=5), LogLocator(subs=(1, 2, 5), numticks=5))
+        )
+        axis.set_major_formatter(FuncFormatter(_power_of_ten))
     ax.tick_params(labelsize=7, pad=2)
     ax.grid(True, alpha=0.25)
 
 
-def _in_view(locator: Any) -> Any:
-    """``locator`` keeping only the ticks inside the view.
+def _in_view(*locators: Any) -> Any:
+    """The ticks inside the view of the first of ``locators`` giving two or more there.
 
     matplotlib builds a tick (five artists) for every location a locator returns, drawn or
-    not: a third of them fell outside the view.
+    not: a third of them fell outside the view.  A later locator is the fallback for a view
+    the first leaves with fewer than two labelled ticks (a log axis within one decade).
     """
     from matplotlib.ticker import Locator
 
     class InView(Locator):
         def set_axis(self, axis: Any) -> None:
             super().set_axis(axis)
-            locator.set_axis(axis)
+            for locator in locators:
+                locator.set_axis(axis)
 
         def __call__(self) -> Any:
             low, high = sorted(self.axis.get_view_interval())  # type: ignore[union-attr]
-            locs = np.asarray(locator())
             slack = 1e-9 * (high - low)
-            return locs[(locs >= low - slack) & (locs <= high + slack)]
+            for locator in locators:
+                locs = np.asarray(locator())
+                locs = locs[(locs >= low - slack) & (locs <= high + slack)]
+                if len(locs) >= 2:
+                    break
+            return locs
 
     return InView()
 

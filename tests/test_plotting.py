@@ -171,6 +171,23 @@ def test_figures_pause_the_garbage_collector_and_restore_it() -> None:
         gc.enable()
 
 
+def test_a_log_panel_within_one_decade_keeps_two_labels() -> None:
+    fig = plot_comparison({"flat": _flat_log(20e-3, 80e-3)})
+    left = fig.axes[0]
+    labels = [t.get_text() for t in left.yaxis.get_ticklabels()]
+    assert len(labels) >= 2 and all(labels), labels  # 1-2-5 steps: 0.02, 0.05
+    assert _collisions(fig) == []
+
+
+def _flat_log(low_m: float, high_m: float) -> SimulationLog:
+    """A log whose error norm goes from ``high_m`` down to ``low_m`` [m] (one decade)."""
+    scenario = load_scenario("circle").with_overrides(duration_s=0.05)
+    log, _ = run_scenario(scenario, "exact")
+    scale = np.linspace(high_m, low_m, log.cycles) / np.maximum(log.error_norm(), 1e-12)
+    log.e *= scale[:, None]
+    return log
+
+
 def test_power_of_ten_labels() -> None:
     assert _power_of_ten(1e-3) == "10⁻³"
     assert _power_of_ten(100.0) == "10²"
