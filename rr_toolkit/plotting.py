@@ -11,13 +11,23 @@ robot's parameter names for â), and the layout is fixed (no constrained layout,
 more than the drawing).  Long runs are decimated before drawing: each panel keeps at most
 about :data:`MAX_POINTS` samples per line, taken as the first, smallest and largest value of
 equal time buckets, so saturation and corner spikes survive.
+
+What a run figure costs, and what keeps it down (``studies/bench_plot.py`` measures it as
+``simulate --plot`` against ``simulate``): importing matplotlib is about 0.3 s and cannot be
+cut; building and drawing the 11 panels is about 0.35 s, most of it per-artist Python work in
+matplotlib (a tick, five artists, is about 1 ms), not pixels.  So a locator builds only the
+ticks inside the view with 3 intervals per axis, log axes are labelled in plain text (``10⁻³``:
+mathtext labels would build a parser), the garbage collector is paused while a figure is built,
+and a PNG is written at zlib level 1.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
+import functools
+import gc
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar, cast
 
 import numpy as np
 
@@ -42,6 +52,30 @@ _DPI = 90
 #: Entries a legend beside a panel can hold without running past it (panels are ~3 in tall).
 _LEGEND_ROWS = 9
 _LEGEND = {"fontsize": 7, "framealpha": 0.8, "handlelength": 1.5, "borderaxespad": 0.3}
+
+
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def _gc_paused(fn: _F) -> _F:
+    """``fn`` with Python's cyclic garbage collector paused while it runs.
+
+    A figure is tens of thousands of small objects (matplotlib's import as many again): each
+    batch of them started a collection walking the whole heap, the run's log and everything
+    imported, about an eighth of the time of a run figure.  Collection resumes afterwards.
+    """
+
+    @functools.wraps(fn)
+    def paused(*args: Any, **kwargs: Any) -> Any:
+        enabled = gc.isenabled()
+        gc.disable()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            if enabled:
+                gc.enable()
+
+    return cast(_F, paused)
 
 
 def _matplotlib() -> Any:
@@ -75,10 +109,15 @@ def _figure(width_in: float, height_in: float) -> Any:
 
 
 def _save(fig: Any, path: str | Path | None) -> None:
+    """Write ``fig`` at ``path``, its format chosen by the suffix.
+
+    A PNG is compressed at zlib level 1, not 6: about 10 % larger, encoded in half the time.
+    """
     if path is not None:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=_DPI)
+        png = path.suffix.lower() == ".png"
+        fig.savefig(path, dpi=_DPI, pil_kwargs={"compress_level": 1} if png else None)
 
 
 def decimate(values: np.ndarray, max_points: int = MAX_POINTS) -> np.ndarray:
@@ -112,18 +151,64 @@ def _lines(ax: Any, t: np.ndarray, values: np.ndarray, names: Sequence[str], **s
 
 def _panel(ax: Any, title: str, ylabel: str, xlabel: str = "t [s]") -> None:
     """Title, unit-carrying axis labels, and few ticks (drawing ticks is most of the cost)."""
-    from matplotlib.ticker import LogLocator, MaxNLocator, NullLocator
+    from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullLocator
 
     # A fixed title height spares matplotlib a search for top tick labels on every draw.
     ax.set_title(title, fontsize=9, loc="left", y=1.0, pad=4)
     ax.set_xlabel(xlabel, fontsize=8, labelpad=1)
     ax.set_ylabel(ylabel, fontsize=8, labelpad=2)
     for axis in (ax.xaxis, ax.yaxis):
-        log_scale = axis.get_scale() == "log"
-        axis.set_major_locator(LogLocator(numticks=5) if log_scale else MaxNLocator(4))
         axis.set_minor_locator(NullLocator())
+        if axis.get_scale() != "log":
+            axis.set_major_locator(_in_view(MaxNLocator(3)))
+            continue
+        # Decades, or 1-2-5 steps when fewer than two powers of ten are in view; labelled in
+        # plain text (the default labels are mathtext: parsing them costs 0.1 s).
+        axis.set_major_locator(
+            _in_view(LogLocator(numticks=5), LogLocator(subs=(1, 2, 5), numticks=5))
+        )
+        axis.set_major_formatter(FuncFormatter(_power_of_ten))
     ax.tick_params(labelsize=7, pad=2)
     ax.grid(True, alpha=0.25)
+
+
+def _in_view(*locators: Any) -> Any:
+    """The ticks inside the view of the first of ``locators`` giving two or more there.
+
+    matplotlib builds a tick (five artists) for every location a locator returns, drawn or
+    not: a third of them fell outside the view.  A later locator is the fallback for a view
+    the first leaves with fewer than two labelled ticks (a log axis within one decade).
+    """
+    from matplotlib.ticker import Locator
+
+    class InView(Locator):
+        def set_axis(self, axis: Any) -> None:
+            super().set_axis(axis)
+            for locator in locators:
+                locator.set_axis(axis)
+
+        def __call__(self) -> Any:
+            low, high = sorted(self.axis.get_view_interval())  # type: ignore[union-attr]
+            slack = 1e-9 * (high - low)
+            for locator in locators:
+                locs = np.asarray(locator())
+                locs = locs[(locs >= low - slack) & (locs <= high + slack)]
+                if len(locs) >= 2:
+                    break
+            return locs
+
+    return InView()
+
+
+_SUPERSCRIPTS = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+
+
+def _power_of_ten(value: float, _position: int | None = None) -> str:
+    """A log axis's tick label as plain text: ``10⁻³`` for a power of ten, else ``%g``."""
+    exponent = round(float(np.log10(value))) if value > 0 else 0
+    if value > 0 and np.isclose(value, 10.0**exponent):
+        return "10" + str(exponent).translate(_SUPERSCRIPTS)
+    return f"{value:g}"
 
 
 def _legend_right(ax: Any, ncol: int = 1) -> None:
@@ -146,12 +231,13 @@ def _arm_panel(fig: Any, grid: Any, log: SimulationLog, robot: Robot) -> None:
     for name, axis in (("x", ax.xaxis), ("y", ax.yaxis), ("z", ax.zaxis)):
         axis.set_label_text(f"{name} [m]", fontsize=8)
         axis.labelpad = 0
-        axis.set_major_locator(MaxNLocator(4))  # more would crowd the slanted axes
+        axis.set_major_locator(_in_view(MaxNLocator(4)))  # more would crowd the slanted axes
     ax.tick_params(labelsize=6, pad=0)
     ax.set_box_aspect(None, zoom=0.8)  # keeps the tick and z labels inside the panel
     ax.legend(loc="upper left", **_LEGEND)
 
 
+@_gc_paused
 def plot_run(
     log: SimulationLog, robot: Robot, path: str | Path | None = None, title: str = ""
 ) -> Any:
@@ -235,6 +321,7 @@ def _most_adapted(a_hat: np.ndarray, count: int) -> set[int]:
     return set(np.argsort(-moved, kind="stable")[:count].tolist())
 
 
+@_gc_paused
 def plot_comparison(
     logs: Mapping[str, SimulationLog], path: str | Path | None = None, title: str = ""
 ) -> Any:
@@ -290,6 +377,7 @@ def _tab20(index: int) -> Any:
     return _matplotlib().colormaps["tab20"]((2 * (index - 10) + 1) % 20)
 
 
+@_gc_paused
 def plot_solver_comparison(
     rows: Sequence[Mapping[str, Any]], path: str | Path | None = None, title: str = ""
 ) -> Any:
@@ -397,6 +485,7 @@ def _success_panel(
     ax.set_yticks(range(len(labels)), labels, fontsize=8)  # after _panel: it sets locators
     ax.set_ylim(len(labels) - 0.5, -0.5)
     ax.set_xlim(-0.05, 1.05)
+    ax.set_xticks([0.0, 0.5, 1.0])  # a fraction: its ends labelled
     handles = [
         Line2D([], [], color="0.3", marker=m, ls="", label=f"tier {tier}")
         for tier, m in _TIER_MARKERS.items()

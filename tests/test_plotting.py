@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import gc
 import io
 import itertools
 from collections.abc import Iterator
@@ -17,6 +18,8 @@ pytest.importorskip("matplotlib")
 from rr_toolkit.errors import InvalidInputError  # noqa: E402
 from rr_toolkit.plotting import (  # noqa: E402
     MAX_POINTS,
+    _gc_paused,
+    _power_of_ten,
     decimate,
     plot_comparison,
     plot_run,
@@ -129,6 +132,67 @@ def test_run_figure_has_units_and_no_overlap(run_figure: Any) -> None:
         for label in labels:
             assert "[" in label and label.endswith("]"), (ax.get_label(), label)
     assert _collisions(fig) == []
+
+
+def test_run_figure_builds_only_ticks_it_draws(run_figure: Any) -> None:
+    """Every tick location is inside the view (matplotlib builds a tick object per location)
+    and log axes are labelled in plain text (mathtext labels cost a parser per run)."""
+    fig = run_figure
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis, *([ax.zaxis] if hasattr(ax, "zaxis") else [])):
+            low, high = sorted(axis.get_view_interval())
+            locs = axis.get_majorticklocs()
+            assert len(locs) >= 2, (ax.get_label(), axis.axis_name)
+            slack = 1e-6 * (high - low)
+            assert np.all((locs >= low - slack) & (locs <= high + slack)), ax.get_label()
+    (ax,) = [ax for ax in fig.axes if ax.get_label() == "error_norm"]
+    labels = [t.get_text() for t in ax.yaxis.get_ticklabels()]
+    assert labels and all(label.startswith("10") and "$" not in label for label in labels)
+
+
+def test_figures_pause_the_garbage_collector_and_restore_it() -> None:
+    seen: list[bool] = []
+
+    def record(fail: bool) -> float:
+        seen.append(gc.isenabled())
+        return 1 / 0 if fail else 1.0
+
+    watched = _gc_paused(record)
+    assert gc.isenabled()
+    assert watched(False) == 1
+    with pytest.raises(ZeroDivisionError):
+        watched(True)
+    assert seen == [False, False] and gc.isenabled()
+    gc.disable()
+    try:
+        watched(False)
+        assert not gc.isenabled()  # left as the caller had it
+    finally:
+        gc.enable()
+
+
+def test_a_log_panel_within_one_decade_keeps_two_labels() -> None:
+    fig = plot_comparison({"flat": _flat_log(20e-3, 80e-3)})
+    left = fig.axes[0]
+    labels = [t.get_text() for t in left.yaxis.get_ticklabels()]
+    assert len(labels) >= 2 and all(labels), labels  # 1-2-5 steps: 0.02, 0.05
+    assert _collisions(fig) == []
+
+
+def _flat_log(low_m: float, high_m: float) -> SimulationLog:
+    """A log whose error norm goes from ``high_m`` down to ``low_m`` [m] (one decade)."""
+    scenario = load_scenario("circle").with_overrides(duration_s=0.05)
+    log, _ = run_scenario(scenario, "exact")
+    scale = np.linspace(high_m, low_m, log.cycles) / np.maximum(log.error_norm(), 1e-12)
+    log.e *= scale[:, None]
+    return log
+
+
+def test_power_of_ten_labels() -> None:
+    assert _power_of_ten(1e-3) == "10⁻³"
+    assert _power_of_ten(100.0) == "10²"
+    assert _power_of_ten(1.0) == "10⁰"
+    assert _power_of_ten(2e-3) == "0.002"
 
 
 def test_overlap_check_can_fail(run: tuple[SimulationLog, Any]) -> None:
