@@ -55,10 +55,12 @@ import contextvars
 import csv
 import dataclasses
 import fcntl
+import functools
 import importlib
 import io
 import math
 import os
+import platform
 import sys
 import time
 import traceback
@@ -79,6 +81,7 @@ __all__ = [
     "NOT_A_COLUMN",
     "QuickDefault",
     "RunRow",
+    "TIMING_NOTE",
     "StudyOutput",
     "StudyParser",
     "Sweep",
@@ -86,10 +89,12 @@ __all__ = [
     "add_duration_argument",
     "add_grid_argument",
     "add_study_arguments",
+    "announce_timing",
     "check_solvers",
     "columns",
     "config_row",
     "empty_row",
+    "machine_label",
     "non_negative_float",
     "non_negative_int",
     "open_output",
@@ -808,13 +813,18 @@ def run_study(
     plot: Callable[[Path, list[dict[str, str]]], Any],
     *,
     prepare: Callable[[Path], Any] | None = None,
+    timing: bool = False,
 ) -> int:
     """A study's ``main`` after parsing; returns the exit status (module docstring).
 
     Opens ``args.out`` (lock, results-file check), runs ``prepare(folder)`` if given (work
     the sweep's configurations share, under the lock), the sweep into ``NAME.csv``, then
-    ``write_report(csv, rows)`` and ``plot(csv, rows)``.
+    ``write_report(csv, rows)`` and ``plot(csv, rows)``.  ``timing``: a study that times
+    (its parser's help ends with :data:`TIMING_NOTE`); the machine is printed first and
+    configurations run at once are warned of (:func:`announce_timing`).
     """
+    if timing:
+        prepare = announce_timing(sweep.name, args) if prepare is None else prepare
     start = time.perf_counter()
     try:
         output = open_output(args.out, sweep, args.resume, getattr(args, "overwrite", False))
@@ -836,3 +846,47 @@ def run_study(
         print(f"{prog}: every configuration failed (see {report})", file=sys.stderr)
         return EXIT_ALL_FAILED
     return EXIT_OK
+
+
+# ------------------------------------------------------------------------ studies that time
+#: The help text of a study that times (its parser's description ends with it).
+TIMING_NOTE = (
+    " --workers N > 1 (or --scheduler) is accepted with a warning: configurations timed at "
+    "once compete for the cores, so absolute figures are perturbed; use --workers 1 for "
+    "figures to report."
+)
+
+
+@functools.cache
+def machine_label() -> str:
+    """Where this process runs: CPU, cores, Python, NumPy and Pinocchio versions."""
+    import numpy as np
+    import pinocchio as pin
+
+    return (
+        f"{platform.machine()}, {os.cpu_count()} cores, {platform.python_implementation()} "
+        f"{platform.python_version()}, numpy {np.__version__}, pinocchio {pin.__version__}"
+    )
+
+
+def announce_timing(prog: str, args: Any) -> Callable[[Path], None]:
+    """A ``prepare`` hook for a study that times (:func:`run_study`).
+
+    Under the lock, before the sweep: the machine on stdout, and a one-line warning on stderr
+    when ``args`` runs configurations at once (``--workers`` > 1 or ``--scheduler``).
+    """
+
+    def prepare(folder: Path) -> None:
+        del folder  # the hook's argument (the output folder) is not needed
+        print(f"machine: {machine_label()}")
+        workers, scheduler = getattr(args, "workers", 1), getattr(args, "scheduler", None)
+        if workers > 1 or scheduler:
+            where = f"--scheduler {scheduler}" if scheduler else f"--workers {workers}"
+            print(
+                f"{prog}: warning: {where} times configurations at once; they compete for "
+                f"cores and caches ({os.cpu_count()} cores here), so absolute figures are "
+                "perturbed: use --workers 1 for figures to report",
+                file=sys.stderr,
+            )
+
+    return prepare

@@ -76,9 +76,6 @@ from __future__ import annotations
 import functools
 import importlib.util
 import math
-import os
-import platform
-import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -148,15 +145,6 @@ class BenchRow:
     machine: str
 
 
-@functools.cache
-def machine_label() -> str:
-    """Where this process runs: CPU, cores, Python, NumPy and Pinocchio versions."""
-    return (
-        f"{platform.machine()}, {os.cpu_count()} cores, {platform.python_implementation()} "
-        f"{platform.python_version()}, numpy {np.__version__}, pinocchio {pin.__version__}"
-    )
-
-
 class Rows(list[BenchRow]):
     """The rows of one robot, with a shorthand to add one from samples [ns]."""
 
@@ -194,7 +182,7 @@ class Rows(list[BenchRow]):
     ) -> None:
         """Append a row of figures already in µs."""
         values = (self.robot, group, name, median_us, p95_us, backend_us, calls, ratio, ratio_of)
-        self.append(BenchRow("", "ok", "", *values, note, machine_label()))
+        self.append(BenchRow("", "ok", "", *values, note, runner.machine_label()))
 
 
 def stats_us(samples_ns: Sequence[float]) -> tuple[float, float]:
@@ -1111,7 +1099,7 @@ def error_row(config: Config, key: str, message: str) -> BenchRow:
         name="+".join(config.solvers) or config.part,
         ratio_of="",
         note="",
-        machine=machine_label(),
+        machine=runner.machine_label(),
     )
 
 
@@ -1235,9 +1223,7 @@ def build_parser() -> runner.StudyParser:
     """The study's command line: the shared flags and the bench's own."""
     parser = runner.study_parser("bench_cycle", __doc__, "results/bench_cycle")
     parser.description = (parser.description or "") + (
-        " --workers N > 1 (or --scheduler) is accepted with a warning: configurations timed "
-        "at once compete for the cores, so absolute figures are perturbed; use --workers 1 "
-        "for figures to report. --seed changes nothing (the bench is deterministic)."
+        runner.TIMING_NOTE + " --seed changes nothing (the bench is deterministic)."
     )
     parser.add_argument(
         "--robots", nargs="+", help=f"robots, of {', '.join(ROBOTS)} (default: all; quick: jaco2)"
@@ -1281,22 +1267,6 @@ def _names(args: Any) -> tuple[list[str], list[str]]:
     return robots, solvers
 
 
-def announce(workers: int, scheduler: Any, folder: Path) -> None:
-    """Under the lock, before the sweep: the machine on stdout; concurrent timing warned of.
-
-    The runner's ``prepare`` hook (``folder``, the output folder, is not needed here).
-    """
-    print(f"machine: {machine_label()}")
-    if workers > 1 or scheduler:
-        where = f"--scheduler {scheduler}" if scheduler else f"--workers {workers}"
-        print(
-            f"bench_cycle: warning: {where} times configurations at once; they compete for "
-            f"cores and caches ({os.cpu_count()} cores here), so absolute figures are "
-            "perturbed: use --workers 1 for figures to report",
-            file=sys.stderr,
-        )
-
-
 def _run(args: Any) -> int:
     with runner.usage_checks():
         robots, solvers = _names(args)
@@ -1306,8 +1276,7 @@ def _run(args: Any) -> int:
     scenario_s = args.scenario_s or (QUICK_SCENARIO_S if q else SCENARIO_S)
     configs = configurations(robots, solvers, reps, qps, scenario_s)
     sweep = runner.Sweep(run_one, configs, run_key, BenchRow, error_row)
-    prepare = partial(announce, args.workers, args.scheduler)
-    return runner.run_study(sweep, args, write_report, plot, prepare=prepare)
+    return runner.run_study(sweep, args, write_report, plot, timing=True)
 
 
 #: ``main(argv=None) -> int``: run the bench (``--help`` lists its flags and exit status).

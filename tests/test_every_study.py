@@ -13,6 +13,7 @@ import pytest
 from rr_toolkit.studies import (
     adaptation,
     bench_cycle,
+    bench_plot,
     circle_convergence,
     controllers_table,
     reproduce_chapter,
@@ -35,6 +36,7 @@ STUDIES = [
     adaptation,
     circle_convergence,
     bench_cycle,
+    bench_plot,
 ]
 
 
