@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["box_qp"]
+__all__ = ["box_qp", "regularised_least_squares"]
 
 
 def _cholesky_reference(
@@ -181,7 +181,44 @@ def _projected_gradient_residual(
     return residual
 
 
+def _least_squares_loop(
+    J: np.ndarray, b: np.ndarray, lb: np.ndarray, ub: np.ndarray, max_iter: int, reg: float
+) -> tuple[np.ndarray, float, float]:
+    """``(u, residual, scale)`` of ``argmin_{u∈Ω} ½‖Ju − b‖² + ½δ‖u‖²``, ``δ = reg·‖J‖²_F/m``.
+
+    Forms ``H = JᵀJ + δI`` and ``g = −Jᵀb`` in loops, runs the active set on them and returns
+    the round-off scale ``1e-10 (1 + ‖g‖∞)(1 + ‖H‖∞)`` its residual is to be held to.
+    """
+    m, n = J.shape
+    frobenius = 0.0
+    for i in range(m):
+        for j in range(n):
+            frobenius += J[i, j] * J[i, j]
+    delta = reg * max(frobenius / m, 1e-300)
+    H = np.empty((n, n))
+    g = np.empty(n)
+    g_max = h_max = 0.0
+    for p in range(n):
+        s = 0.0
+        for i in range(m):
+            s += J[i, p] * b[i]
+        g[p] = -s
+        g_max = max(g_max, abs(s))
+        for q in range(p, n):
+            s = 0.0
+            for i in range(m):
+                s += J[i, p] * J[i, q]
+            if p == q:
+                s += delta
+            H[p, q] = H[q, p] = s
+            h_max = max(h_max, abs(s))
+    x, residual, _ = _box_qp_compiled(H, g, lb, ub, max_iter)
+    return x, residual, 1e-10 * (1.0 + g_max) * (1.0 + h_max)
+
+
+_box_qp_compiled = _box_qp_loop
 _KERNEL: list = []
+_LEAST_SQUARES: list = []
 
 
 def _kernel() -> object:
@@ -206,6 +243,35 @@ def _kernel() -> object:
                 names[helper] = numba.njit(cache=True)(names[helper])
             _KERNEL.append(numba.njit(cache=True)(_box_qp_loop))
     return _KERNEL[0]
+
+
+def _least_squares_kernel() -> object:
+    """:func:`_least_squares_loop` compiled (numba), calling the compiled active set."""
+    if not _LEAST_SQUARES:
+        loop = _kernel()
+        try:
+            import numba
+        except ImportError:  # pragma: no cover - numba is a dependency
+            _LEAST_SQUARES.append(_least_squares_loop)
+        else:
+            globals()["_box_qp_compiled"] = loop
+            _LEAST_SQUARES.append(numba.njit(cache=True)(_least_squares_loop))
+    return _LEAST_SQUARES[0]
+
+
+def regularised_least_squares(
+    J: np.ndarray, b: np.ndarray, lb: np.ndarray, ub: np.ndarray, reg: float
+) -> tuple[np.ndarray, float, float]:
+    """``argmin_{u∈Ω} ½‖Ju − b‖² + ½δ‖u‖²`` (``δ = reg·‖J‖²_F/m``, finite bounds), compiled.
+
+    One call: H, g, the active set and the acceptance scale; ``(u, residual, scale)``.  The
+    caller accepts ``u`` when ``residual <= scale``
+    (:func:`rr_toolkit.kernels.regularised_box_least_squares`).
+    """
+    kernel = _least_squares_kernel()
+    n = J.shape[1]
+    u, residual, scale = kernel(J, b, lb, ub, 8 * n + 16, float(reg))  # type: ignore[operator]
+    return u, float(residual), float(scale)
 
 
 def box_qp(

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .boxqp import box_qp
+from .boxqp import regularised_least_squares
 from .problem import VelocityQP
 
 __all__ = [
@@ -333,7 +333,8 @@ def regularised_box_least_squares(
     """``argmin_{u∈Ω} ½‖Ju − b‖² + ½δ‖u‖²`` with ``δ = 1e-8‖J‖²_F/m``, or ``None``.
 
     A strictly convex box QP (Hessian ``JᵀJ + δI``), solved by the compiled primal active set
-    of :func:`rr_toolkit.boxqp.box_qp` when every bound is finite (the control loop's case),
+    of :func:`rr_toolkit.boxqp.box_qp` (H, g and the check formed in the same compiled call:
+    :func:`rr_toolkit.boxqp.regularised_least_squares`) when every bound is finite,
     else by :func:`regularised_box_least_squares_reference`.  The answer is returned only if
     its projected-gradient residual is at round-off level (else ``None``: use
     :func:`box_least_squares`).  As δ → 0 this is box least squares with the least-norm
@@ -341,12 +342,7 @@ def regularised_box_least_squares(
     """
     if not (np.isfinite(lb).all() and np.isfinite(ub).all()):
         return regularised_box_least_squares_reference(J, b, lb, ub, max_iter)
-    m, n = J.shape
-    delta = LS_REGULARISATION * max(float(np.sum(J * J)) / m, 1e-300)
-    H = J.T @ J + delta * np.eye(n)
-    g = -(J.T @ b)
-    u, residual, _ = box_qp(H, g, lb, ub, max_iter=8 * n + 16)
-    scale = 1e-10 * (1.0 + float(np.max(np.abs(g)))) * (1.0 + float(np.max(np.abs(H))))
+    u, residual, scale = regularised_least_squares(J, b, lb, ub, LS_REGULARISATION)
     return u if residual <= scale else None
 
 
