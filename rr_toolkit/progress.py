@@ -5,31 +5,51 @@ from __future__ import annotations
 import contextlib
 import sys
 from collections.abc import Callable, Iterator
+from typing import Any
 
-__all__ = ["PROGRESS_DELAY_S", "terminal_progress"]
+__all__ = ["PROGRESS_DELAY_S", "progress_bar", "terminal_progress"]
 
 #: A bar appears only once a run has lasted this long [s] (short runs stay quiet).
 PROGRESS_DELAY_S = 3.0
 
 
-@contextlib.contextmanager
-def terminal_progress(total: int, desc: str) -> Iterator[Callable[[int], None] | None]:
-    """Yield ``update(done)`` driving a tqdm bar of ``total`` steps, or ``None``.
+def progress_bar(
+    total: int, desc: str, unit: str, *, terminal_only: bool = True, delay_s: float = 0.0
+) -> Any:
+    """A tqdm bar of ``total`` ``unit``s on stderr, or ``None``.
 
-    ``None`` (no bar) when stderr is not a terminal or tqdm is not installed
-    (``pip install 'rr-toolkit[plot]'``); stdout is never written.
+    ``None`` when tqdm is not installed (``pip install 'rr-toolkit[plot]'``) or, with
+    ``terminal_only``, when stderr is not a terminal; it appears after ``delay_s`` seconds
+    and is cleared at the end when terminal-only (a study's stays as its last line).
     """
-    if not sys.stderr.isatty():
-        yield None
-        return
+    if terminal_only and not sys.stderr.isatty():
+        return None
     try:
         from tqdm import tqdm
     except ImportError:
+        return None
+    return tqdm(
+        total=total,
+        desc=desc,
+        unit=unit,
+        delay=delay_s,
+        file=sys.stderr,
+        leave=not terminal_only,
+        dynamic_ncols=True,
+    )
+
+
+@contextlib.contextmanager
+def terminal_progress(total: int, desc: str) -> Iterator[Callable[[int], None] | None]:
+    """Yield ``update(done)`` driving a bar of ``total`` cycles, or ``None``.
+
+    Only on a terminal, after :data:`PROGRESS_DELAY_S` (:func:`progress_bar`); stdout is never
+    written.
+    """
+    bar = progress_bar(total, desc, "cycle", delay_s=PROGRESS_DELAY_S)
+    if bar is None:
         yield None
         return
-    bar = tqdm(
-        total=total, desc=desc, unit="cycle", delay=PROGRESS_DELAY_S, file=sys.stderr, leave=False
-    )
 
     def update(done: int) -> None:
         bar.update(done - bar.n)

@@ -69,6 +69,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from .errors import InvalidInputError, RRToolkitError
+from .progress import progress_bar
 from .reporting import NOT_A_COLUMN, column_fields, format_cell
 from .solver import get_solver
 
@@ -685,14 +686,8 @@ def _executor(workers: int, scheduler: Any) -> tuple[cf.Executor | None, Callabl
 
 
 def _progress(total: int, desc: str, enabled: bool) -> Any:
-    """A tqdm bar on stderr (``None`` when disabled or without tqdm)."""
-    if not enabled:
-        return None
-    try:
-        from tqdm import tqdm
-    except ImportError:
-        return None
-    return tqdm(total=total, desc=desc, unit="run", dynamic_ncols=True)
+    """A bar of runs on stderr (``None`` when disabled or without tqdm), terminal or not."""
+    return progress_bar(total, desc, "run", terminal_only=False) if enabled else None
 
 
 def run_sweep(
