@@ -634,8 +634,16 @@ class FunctionTrajectory:
         return trajectory
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """See :class:`Trajectory`."""
-        out = self._fn(t)
+        """See :class:`Trajectory`; the callable's own exception becomes one clear error."""
+        try:
+            out = self._fn(t)
+        except InvalidInputError:
+            raise
+        except Exception as exc:  # the user's callable: its failure names the time
+            name = getattr(self._fn, "__qualname__", repr(self._fn))
+            raise InvalidInputError(
+                f"trajectory function {name} failed at t = {t:g} s: {type(exc).__name__}: {exc}"
+            ) from exc
         try:
             x_d, xd_dot = out
         except (TypeError, ValueError) as exc:

@@ -202,7 +202,7 @@ def test_a_waypoint_file_with_a_byte_order_mark_is_read(tmp_path: Path) -> None:
         ("def f(t):\n    return [0, 0], [0, 0, 0]\n", "user.py:f", "x_d at t=0"),
         ("", "user.py:f", "has no attribute 'f'"),
         ("", "missing.py:f", "Python file not found"),
-        ("", "time:time", "failed at t = 0: TypeError"),
+        ("", "time:time", "failed at t = 0 s: TypeError"),
     ],
 )
 def test_python_trajectories_that_fail_are_one_clear_error(

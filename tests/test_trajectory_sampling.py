@@ -47,3 +47,17 @@ def test_samples_are_the_values_of_the_calls(trajectory: object) -> None:
     np.testing.assert_array_equal(x_d, expected_x)
     np.testing.assert_array_equal(xd_dot, expected_v)
     assert np.ptp(x_d, axis=0).max() > 0 or isinstance(trajectory, FixedPoint)
+
+
+def test_a_path_that_fails_later_is_one_clear_error_naming_the_time() -> None:
+    """Sampled before the loop, a user path that raises at t = 0.5 s stops the run before it
+    starts, as a bad input (not a traceback from the middle of the run)."""
+    from rr_toolkit.errors import InvalidInputError
+
+    def path(t: float) -> tuple[np.ndarray, np.ndarray]:
+        if t > 0.5:
+            raise ValueError("no path after 0.5 s")
+        return np.array([0.3, 0.3, 0.3]), np.zeros(3)
+
+    with pytest.raises(InvalidInputError, match=r"path failed at t = 0\.501 s: ValueError"):
+        sample_path(FunctionTrajectory(path), TIMES)
