@@ -271,6 +271,10 @@ class _AngleMap:
             if n == 1 or np.all(steps == steps[0]):
                 self.strided = (int(self.cos_q[0]), int(steps[0]) if n > 1 else 2)
 
+    def __getstate__(self) -> dict[str, object]:
+        """Pickle/copy without the compiled kernel's handle (reloaded on first use)."""
+        return {**self.__dict__, "_cos_sin": None}
+
     def __call__(self, theta: np.ndarray) -> np.ndarray:
         q = self.q
         if self.strided is not None:
@@ -313,19 +317,38 @@ class KinematicModel:
         self._frame_id = frame_id
         self._slots = slots
         self._angles = _AngleMap(model)
-        # Views into the placements' translation vectors (Pinocchio returns references), so
-        # writing a parameter is one scalar store, not two binding look-ups.
-        self._targets = [
+        self._targets = self._placement_views()
+        self._params = np.empty(len(slots))
+        self.set_parameters(params)
+
+    def _placement_views(self) -> list[tuple[np.ndarray, int]]:
+        """Views into the placements' translation vectors (Pinocchio returns references).
+
+        Writing a parameter is then one scalar store, not two binding look-ups.
+        """
+        model = self._model
+        return [
             (
                 model.frames[slot.index].placement.translation
                 if slot.is_frame
                 else model.jointPlacements[slot.index].translation,
                 slot.axis,
             )
-            for slot in slots
+            for slot in self._slots
         ]
-        self._params = np.empty(len(slots))
-        self.set_parameters(params)
+
+    def __getstate__(self) -> dict[str, object]:
+        """Pickle/copy the model; its data and the views into it are rebuilt on load.
+
+        (A copied view would no longer write into the copied model.)
+        """
+        return {k: v for k, v in self.__dict__.items() if k not in ("_targets", "_data")}
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        """Restore a pickled or copied model: new data, views into the restored placements."""
+        self.__dict__.update(state)
+        self._data = self._model.createData()
+        self._targets = self._placement_views()
 
     @property
     def n(self) -> int:
@@ -520,6 +543,20 @@ class _Regressor:
         # u is one strided copy, not a fancy-index scatter.
         self._v_base = _strided_view(self._v, self._base_v)
         self._columns_times: Callable[..., np.ndarray] | None = None
+        self._dJ_view = self._live_view()
+
+    _DERIVED = ("_data", "_v_base", "_columns_times", "_dJ_view")
+
+    def __getstate__(self) -> dict[str, object]:
+        """Pickle/copy without the views into ``_v`` and Pinocchio's data (rebuilt on load)."""
+        return {k: v for k, v in self.__dict__.items() if k not in self._DERIVED}
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        """Restore: new data, the strided view into the restored ``_v``, a fresh live dJ."""
+        self.__dict__.update(state)
+        self._data = self._model.createData()
+        self._v_base = _strided_view(self._v, self._base_v)
+        self._columns_times = None
         self._dJ_view = self._live_view()
 
     def _live_view(self) -> np.ndarray | None:
