@@ -27,6 +27,7 @@ __all__ = [
     "jit",
     "kernel",
     "residuals",
+    "residuals_and_scale",
     "residuals_reference",
     "task_velocity",
     "task_velocity_reference",
@@ -45,15 +46,17 @@ def residuals_reference(
 
 def _residuals_loop(
     J: np.ndarray, u: np.ndarray, b: np.ndarray, lb: np.ndarray, ub: np.ndarray
-) -> tuple[float, float]:
+) -> tuple[float, float, float]:
     m, n = J.shape
-    eq = 0.0
+    eq = b_inf = 0.0
     for i in range(m):
         s = -b[i]
         for j in range(n):
             s += J[i, j] * u[j]
         if not abs(s) <= eq:  # NaN propagates as NaN
             eq = abs(s)
+        if not abs(b[i]) <= b_inf:
+            b_inf = abs(b[i])
     box = 0.0
     for j in range(n):
         below = lb[j] - u[j]
@@ -62,7 +65,7 @@ def _residuals_loop(
             box = below
         if not above <= box:
             box = above
-    return eq, box
+    return eq, box, b_inf
 
 
 _F = TypeVar("_F", bound=Callable[..., Any])
@@ -106,8 +109,16 @@ def residuals(
     J: np.ndarray, u: np.ndarray, b: np.ndarray, lb: np.ndarray, ub: np.ndarray
 ) -> tuple[float, float]:
     """:func:`residuals_reference`, compiled (float64 C- or F-ordered arrays)."""
-    eq, box = compiled("residuals", _residuals_loop)(J, u, b, lb, ub)
+    eq, box, _ = compiled("residuals", _residuals_loop)(J, u, b, lb, ub)
     return float(eq), float(box)
+
+
+def residuals_and_scale(
+    J: np.ndarray, u: np.ndarray, b: np.ndarray, lb: np.ndarray, ub: np.ndarray
+) -> tuple[float, float, float]:
+    """:func:`residuals` and ``‖b‖∞`` (the scale of the acceptance tolerance), one pass."""
+    eq, box, b_inf = compiled("residuals", _residuals_loop)(J, u, b, lb, ub)
+    return float(eq), float(box), float(b_inf)
 
 
 # ------------------------------------------------------------ the controller's arithmetic

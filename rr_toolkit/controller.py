@@ -370,6 +370,24 @@ class Controller:
         (:mod:`rr_toolkit.compiled`: b₀ and e, Ω with angle limits, Yᵀe); its NumPy
         references are :meth:`build_qp` and :func:`~rr_toolkit.compiled.columns_times_reference`.
         """
+        u, qp, result, fallback, clip, elapsed = self._advance(theta, x, x_d, xd_dot, orientation)
+        return StepOutput(
+            u.copy(), self.a_hat.copy(), qp.b, qp.J @ u, result, qp, fallback, elapsed, clip
+        )
+
+    def _advance(
+        self,
+        theta: np.ndarray,
+        x: np.ndarray,
+        x_d: np.ndarray,
+        xd_dot: np.ndarray,
+        orientation: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+    ) -> tuple[np.ndarray, VelocityQP, SolveResult, bool, float, float]:
+        """:meth:`step` without its copies: ``(u, qp, result, fallback used, clip, time [s])``.
+
+        ``u`` may be the solver's own array and â is :attr:`a_hat` itself (the simulator
+        copies both into its log at once).
+        """
         start = time.perf_counter()
         cfg = self.config
         task_velocity = self._task_kernel or self._load_task_kernel()
@@ -396,17 +414,7 @@ class Controller:
                 if law.update(a_hat, yte, e, cfg.dt_s, solved):
                     self.estimate.set_parameters(a_hat)
         self.cycles += 1
-        return StepOutput(
-            u.copy(),
-            a_hat.copy(),
-            qp.b,
-            qp.J @ u,
-            result,
-            qp,
-            fallback,
-            time.perf_counter() - start,
-            clip,
-        )
+        return u, qp, result, fallback, clip, time.perf_counter() - start
 
     def _load_task_kernel(self) -> Callable[..., None]:
         """The compiled ``(e, b₀)`` of (2.6) (:func:`~rr_toolkit.compiled.task_velocity`)."""

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._validation import as_matrix, as_vector
-from .compiled import residuals
+from .compiled import residuals, residuals_and_scale
 from .errors import InvalidInputError
 from .robot import KinematicModel, Limits, Robot
 
@@ -130,6 +130,10 @@ class VelocityQP:
         NaN in u gives NaN.  Used by every solver's answer check.
         """
         return residuals(self.J, u, self.b, self.lb, self.ub)
+
+    def residuals_and_scale(self, u: np.ndarray) -> tuple[float, float, float]:
+        """:meth:`residuals` and ``‖b‖∞`` [m/s] in the same compiled pass (the answer check)."""
+        return residuals_and_scale(self.J, u, self.b, self.lb, self.ub)
 
     def bound_scale(self) -> float:
         """``max |finite bound|`` [rad/s] (0 if none): the scale of box-violation tolerances."""

@@ -477,30 +477,31 @@ def _record(
     k: int,
     x_true: np.ndarray,
     theta: np.ndarray,
-    out: Any,
+    step: tuple[np.ndarray, Any, Any, bool, float, float],
+    a_hat: np.ndarray,
     fixed_lb: np.ndarray | None,
 ) -> None:
-    """Write cycle k's row of the log (``out``: the controller's StepOutput).
+    """Write cycle k's row of the log (``step``: :meth:`Controller._advance`'s tuple).
 
     t, x_d and e are filled for the whole run outside the loop (:func:`_run`), and so is Ω
     when it is the same every period.
     """
-    qp, result = out.qp, out.result
+    u, qp, result, fallback, clip, elapsed = step
     log.x[k] = x_true
     log.theta[k] = theta
-    log.u[k] = out.u
+    log.u[k] = u
     if qp.lb is not fixed_lb:
         log.lb[k] = qp.lb
         log.ub[k] = qp.ub
     log.b0[k] = qp.b
-    log.J_hat_u[k] = out.J_hat_u
-    log.a_hat[k] = out.a_hat
+    np.dot(qp.J, u, out=log.J_hat_u[k])
+    log.a_hat[k] = a_hat
     log.status[k] = STATUS_CODES[result.status]
     log.iterations[k] = result.iterations
     log.solve_time_s[k] = result.solve_time_s
-    log.step_time_s[k] = out.step_time_s
-    log.fallback[k] = out.fallback_used
-    log.clip[k] = out.clip_rad_s
+    log.step_time_s[k] = elapsed
+    log.fallback[k] = fallback
+    log.clip[k] = clip
 
 
 def _run(
@@ -544,27 +545,27 @@ def _run(
             orientation = (true_model.rotation(theta), rotation_d, omega_d)
             log.e_o[k] = orientation_error(orientation[0], rotation_d)
         try:
-            out = controller.step(theta, x, x_d, xd_dot, orientation)
+            step = controller._advance(theta, x, x_d, xd_dot, orientation)
         except OverflowError:  # a gain so large that a Python float overflows (Gamma = 1e300)
             log.diverged = True
             log.meta["diverged_reason"] = "overflow in the controller step"
             break
-        u, qp, result = out.u, out.qp, out.result
+        u, qp, result, fallback = step[:4]
         # The range applies to the solver's own answer (before the controller's Ω policy
         # clipped it): a network that answers 1e6 rad/s has diverged, clipped or not.
-        reason = sane.violation(theta, u if out.fallback_used else result.u, out.a_hat)
+        reason = sane.violation(theta, u if fallback else result.u, controller.a_hat)
         if reason:
             log.diverged = True
             log.meta["diverged_reason"] = f"cycle {k} (t = {k * dt:g} s): {reason}"
             break
-        _record(log, k, x_true, theta, out, fixed_lb)
+        _record(log, k, x_true, theta, step, controller.a_hat, fixed_lb)
         if exact is not None:
             star = exact.solve(qp)
             if star.ok:
                 log.dist_to_exact[k] = float(np.max(np.abs(u - star.u)))
         log.cycles = k + 1
         if dynamic:
-            plant.set_estimate(out.a_hat)
+            plant.set_estimate(controller.a_hat.copy())
         try:
             theta = plant.step(u, dt)
         except RRToolkitError as exc:  # the dynamic plant's own divergence check

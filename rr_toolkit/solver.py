@@ -220,6 +220,14 @@ class BaseSolver:
     #: unless ``ControllerConfig.fallback_for_baselines`` puts it behind the fallback policy.
     always_answers: bool = False
 
+    #: Whether :meth:`acceptance_tolerance` is this base class's (then the answer check reads
+    #: ‖b‖∞ from its own compiled pass instead of calling it); set for each subclass.
+    _relative_tolerance: ClassVar[bool] = True
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        cls._relative_tolerance = cls.acceptance_tolerance is BaseSolver.acceptance_tolerance
+
     def __init__(self, **settings: Any) -> None:
         label = self.name or type(self).__name__
         unknown = set(settings) - set(self.defaults)
@@ -309,10 +317,15 @@ class BaseSolver:
         u = result.u
         if u.shape != (qp.n,):
             return f"u has shape {u.shape}, the QP has n = {qp.n}"
-        eq, box = result.residuals = qp.residuals(u)
+        eq, box, b_inf = qp.residuals_and_scale(u)
+        result.residuals = (eq, box)
         if not (math.isfinite(eq) and math.isfinite(box)):
             return "u is not finite"
-        tol = self.acceptance_tolerance(qp)
+        if self._relative_tolerance and "acceptance_tolerance" not in self.__dict__:
+            # acceptance_tolerance is the base formula: ‖b‖∞ from the same pass, no second one
+            tol = self.check_tolerance * (1.0 + b_inf)
+        else:
+            tol = self.acceptance_tolerance(qp)
         if eq > tol:
             return f"equality residual {eq:.3g} > acceptance tolerance {tol:.3g}"
         if box > tol and box > tol * (1.0 + qp.bound_scale()):

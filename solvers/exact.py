@@ -221,10 +221,6 @@ class ExactSolver(BaseSolver):
     defaults = {"warm_start": True, "tol": 1e-12, "max_iter": 20, "kernel": "compiled"}
     check_tolerance = 1e-9
 
-    def acceptance_tolerance(self, qp: VelocityQP) -> float:
-        """``check_tolerance · (1 + ‖b‖∞)``, on Python floats (cheaper than NumPy for m ≤ 6)."""
-        return self.check_tolerance * (1.0 + max(map(abs, qp.b.tolist()), default=0.0))
-
     def validate(self) -> None:
         """``tol`` in (0, 1e-6], ``max_iter`` >= 1, ``kernel`` one of :data:`KERNELS`."""
         tol, max_iter = self.settings["tol"], self.settings["max_iter"]

@@ -186,3 +186,26 @@ def test_a_backend_exception_is_status_error(make_solver: MakeSolver) -> None:
     result = make_solver("osqp").solve(BADLY_SCALED)
     assert result.status is Status.ERROR
     assert "exception" in result.extras
+
+
+def test_the_answer_check_uses_an_overridden_acceptance_tolerance() -> None:
+    """The check reads ‖b‖∞ from its own compiled pass only while the tolerance is the base
+    formula; a subclass's or an instance's own ``acceptance_tolerance`` is always called."""
+    from rr_toolkit.solvers.exact import ExactSolver
+
+    class Strict(ExactSolver):
+        def acceptance_tolerance(self, qp: VelocityQP) -> float:
+            return -1.0  # no answer can pass
+
+    qp = VelocityQP(np.eye(3, 6), [0.1, 0.2, 0.3], -np.ones(6), np.ones(6))
+    assert ExactSolver().solve(qp).status is Status.OPTIMAL
+    assert ExactSolver._relative_tolerance and not Strict._relative_tolerance
+    strict = Strict().solve(qp)
+    assert strict.status is Status.ERROR and "acceptance tolerance" in strict.extras["check_failed"]
+    instance = ExactSolver()
+    instance.acceptance_tolerance = lambda qp: -1.0
+    assert instance.solve(qp).status is Status.ERROR
+    base = ExactSolver()
+    result = base.solve(qp)
+    tol = base.check_tolerance * (1.0 + 0.3)
+    assert result.residuals is not None and result.residuals[0] <= tol

@@ -37,7 +37,8 @@ def test_a_copied_robot_computes_what_the_original_does(name: str, how: str) -> 
         np.testing.assert_array_equal(twin.jacobian(theta), robot.jacobian(theta))
         np.testing.assert_array_equal(twin.regressor(theta, u), robot.regressor(theta, u))
         np.testing.assert_array_equal(
-            twin.regressor_transpose_times(theta, u, e), robot.regressor_transpose_times(theta, u, e)
+            twin.regressor_transpose_times(theta, u, e),
+            robot.regressor_transpose_times(theta, u, e),
         )
 
 
