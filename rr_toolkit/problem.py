@@ -14,6 +14,8 @@ and every residual is defined once, here, for tests, studies and solvers' stoppi
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from ._validation import as_matrix, as_vector
@@ -101,6 +103,26 @@ class VelocityQP:
     def P(self) -> np.ndarray:
         """The Hessian W as a dense (n, n) matrix."""
         return np.eye(self.n) if self.W is None else self.W
+
+    def qpsolvers_problem(self, P: Any = None, J: Any = None) -> Any:
+        """The QP as a ``qpsolvers.Problem``: ``P = W``, ``q = 0``, ``A = J``, ``b``, bounds.
+
+        ``P`` and ``J`` replace the dense Hessian and Jacobian when given (a cached identity, a
+        sparse matrix for a sparse backend: the qpsolvers adapter's per-cycle form).
+        """
+        import qpsolvers
+
+        hessian = self.P.copy() if P is None else P
+        return qpsolvers.Problem(
+            hessian,
+            np.zeros(self.n),
+            None,
+            None,
+            self.J if J is None else J,
+            self.b,
+            self.lb,
+            self.ub,
+        )
 
     def weighted(self, u: np.ndarray) -> np.ndarray:
         """``W u``."""

@@ -160,10 +160,8 @@ def check_export_folder(out: str | Path, what: str = "export folder") -> Path:
 
 
 def to_qpsolvers(qp: VelocityQP) -> object:
-    """The QP as a ``qpsolvers.Problem``: ``P = W``, ``q = 0``, ``A = J``, ``b``, ``lb``, ``ub``."""
-    import qpsolvers
-
-    return qpsolvers.Problem(qp.P.copy(), np.zeros(qp.n), None, None, qp.J, qp.b, qp.lb, qp.ub)
+    """The QP as a ``qpsolvers.Problem`` (:meth:`VelocityQP.qpsolvers_problem`)."""
+    return qp.qpsolvers_problem()
 
 
 def export_qps(records: Sequence[RecordedQP], out: str | Path, every: int | None = None) -> Path:

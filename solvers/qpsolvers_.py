@@ -296,7 +296,7 @@ class QpsolversSolver(BaseSolver):
                 f"{', '.join(qpsolvers.available_solvers)}"
             )
         self._qpsolvers = qpsolvers
-        self._constant: dict[int, tuple[Any, np.ndarray]] = {}
+        self._constant: dict[int, Any] = {}  # n -> the identity P (dense or sparse)
         self._call_settings = dict(self.settings)
         if self.backend.time_limit:
             self._call_settings.setdefault(self.backend.time_limit, TIME_LIMIT_S)
@@ -313,25 +313,25 @@ class QpsolversSolver(BaseSolver):
     def _solve(self, qp: VelocityQP, warm_start: SolveResult | None) -> SolveResult:
         """One ``qpsolvers.solve_problem`` call (see the class docstring)."""
         J: Any = qp.J
-        if qp.W is None:  # P = I and q = 0 are the same every call: built once per size
-            cached = self._constant.get(qp.n)
-            if cached is None:
-                eye: Any = np.eye(qp.n)
+        P: Any
+        if qp.W is None:  # P = I is the same every call: built once per size
+            P = self._constant.get(qp.n)
+            if P is None:
+                P = np.eye(qp.n)
                 if self.backend.sparse:
                     import scipy.sparse as spa
 
-                    eye = spa.csc_matrix(eye)
-                cached = self._constant[qp.n] = (eye, np.zeros(qp.n))
-            P, q = cached
+                    P = spa.csc_matrix(P)
+                self._constant[qp.n] = P
         else:
-            P, q = qp.P, np.zeros(qp.n)
+            P = qp.P
         if self.backend.sparse:
             import scipy.sparse as spa
 
             J = spa.csc_matrix(J)
             if qp.W is not None:
                 P = spa.csc_matrix(P)
-        problem = self._qpsolvers.Problem(P, q, None, None, J, qp.b, qp.lb, qp.ub)
+        problem = qp.qpsolvers_problem(P, J)
         initvals = None
         if warm_start is not None and self.backend.initvals:
             seed = np.asarray(warm_start.u, dtype=float)
