@@ -21,6 +21,23 @@ class InvalidInputError(RRToolkitError, ValueError):
     """An argument has the wrong shape, a non-finite value, or is out of its valid range."""
 
 
+def _plural(kind: str) -> str:
+    """English plural of a kind of name: its head noun, before any ``of ...`` qualifier.
+
+    ``"solver"`` → ``"solvers"``, ``"fallback policy"`` → ``"fallback policies"``,
+    ``"key of robot"`` → ``"keys of robot"``, ``"setting of the dynamic plant"`` →
+    ``"settings of the dynamic plant"``.
+    """
+    head, of, rest = kind.partition(" of ")
+    if head.endswith("y") and head[-2:-1] not in ("a", "e", "i", "o", "u"):
+        head = head[:-1] + "ies"
+    elif head.endswith(("s", "x", "ch", "sh")):
+        head += "es"
+    else:
+        head += "s"
+    return head + of + rest
+
+
 class UnknownNameError(InvalidInputError, LookupError):
     """A robot, frame, solver, scenario or setting name that does not exist.
 
@@ -32,7 +49,7 @@ class UnknownNameError(InvalidInputError, LookupError):
         self.name = name
         self.choices = sorted(choices)
         listed = ", ".join(self.choices) if self.choices else "(none)"
-        message = f"unknown {kind} {name!r}; valid {kind}s are: {listed}"
+        message = f"unknown {kind} {name!r}; valid {_plural(kind)} are: {listed}"
         if hint:
             message += f". {hint}"
         super().__init__(message)

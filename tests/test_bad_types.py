@@ -309,3 +309,24 @@ def test_recording_period_is_a_positive_integer(every: object) -> None:
 
     with pytest.raises(InvalidInputError, match="every must be an integer >= 1"):
         RecordingSolver(object(), every)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    ("kind", "plural"),
+    [
+        ("solver", "solvers"),
+        ("fallback policy", "fallback policies"),
+        ("outside-Omega policy", "outside-Omega policies"),
+        ("key of robot", "keys of robot"),
+        ("setting of the dynamic plant", "settings of the dynamic plant"),
+        ("trajectory kind", "trajectory kinds"),
+        ("OSQP setting", "OSQP settings"),
+        ("key of trajectory kind 'circle'", "keys of trajectory kind 'circle'"),
+    ],
+)
+def test_an_unknown_name_lists_the_valid_ones_in_plain_english(kind: str, plural: str) -> None:
+    """The plural is of the head noun, before any "of ..." qualifier (not "key of robots")."""
+    from rr_toolkit.errors import UnknownNameError
+
+    message = str(UnknownNameError(kind, "nope", ["b", "a"]))
+    assert message == f"unknown {kind} 'nope'; valid {plural} are: a, b"

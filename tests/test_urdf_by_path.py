@@ -116,7 +116,7 @@ def test_bad_urdfs_are_clear_errors(ur5: Path, tmp_path: Path) -> None:
         load_robot_spec({"urdf": str(ur5), "frame": "base_link"})
     with pytest.raises(InvalidInputError, match="give it as a table with its end-effector frame"):
         load_robot_spec(str(ur5))
-    with pytest.raises(UnknownNameError, match="valid key of robots are"):
+    with pytest.raises(UnknownNameError, match="valid keys of robot are"):
         Scenario(robot={"urdf": str(ur5), "frame": "tool0", "colour": "red"})
 
 
