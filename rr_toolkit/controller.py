@@ -271,6 +271,8 @@ class Controller:
         self._clip = cfg.outside_omega == "clip"
         self._task_kernel: Callable[..., None] | None = None
         self._adapt: Callable[..., None] | None = None
+        self._gain: np.ndarray | None = None  # euler_gain(dt) of the (law, dt) in _gain_for
+        self._gain_for: tuple[Any, float] | None = None
         self._reset_counts()
 
     def _reset_counts(self) -> None:
@@ -403,7 +405,10 @@ class Controller:
         a_hat = self.a_hat
         law = self.adaptation
         if law.adapts:
-            gain = law.euler_gain(cfg.dt_s)
+            if self._gain_for == (law, cfg.dt_s):
+                gain = self._gain
+            else:
+                gain = self._load_gain(law, cfg.dt_s)
             if gain is not None:  # (2.9) in one compiled pass over Pinocchio's dJ
                 dJ, columns = self.robot.regressor_time_variation(theta, u)
                 (self._adapt or self._load_adapt())(a_hat, gain, dJ, columns, e)
@@ -420,6 +425,11 @@ class Controller:
         """The compiled ``(e, b₀)`` of (2.6) (:func:`~rr_toolkit.compiled.task_velocity`)."""
         self._task_kernel = kernel("task_velocity")
         return self._task_kernel
+
+    def _load_gain(self, law: Any, dt_s: float) -> np.ndarray | None:
+        """``law``'s :meth:`~rr_toolkit.adaptation.AdaptationLaw.euler_gain` for ``dt_s``, kept."""
+        self._gain, self._gain_for = law.euler_gain(dt_s), (law, dt_s)
+        return self._gain
 
     def _load_adapt(self) -> Callable[..., None]:
         """The compiled (2.9) (:func:`~rr_toolkit.compiled.adaptation_step`)."""

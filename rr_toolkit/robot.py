@@ -270,6 +270,7 @@ class _AngleMap:
             steps = np.diff(self.cos_q)
             if n == 1 or np.all(steps == steps[0]):
                 self.strided = (int(self.cos_q[0]), int(steps[0]) if n > 1 else 2)
+                self._start, self._stride = self.strided
 
     def __getstate__(self) -> dict[str, object]:
         """Pickle/copy without the compiled kernel's handle (reloaded on first use)."""
@@ -281,7 +282,7 @@ class _AngleMap:
             cos_sin = self._cos_sin
             if cos_sin is None:  # compiled on first use (reference: compiled.cos_sin_reference)
                 cos_sin = self._cos_sin = kernel("cos_sin")
-            cos_sin(theta, q, *self.strided)
+            cos_sin(theta, q, self._start, self._stride)
             return q
         if self.plain_q.size:
             q[self.plain_q] = theta[self.plain_v]

@@ -472,8 +472,16 @@ def joint_limit_summary(theta: np.ndarray, limits: Limits, dt_s: float) -> dict[
     }
 
 
+def _row_arrays(log: SimulationLog) -> tuple[np.ndarray, ...]:
+    """The per-cycle arrays :func:`_record` writes, in its order (looked up once per run)."""
+    return (
+        *(log.x, log.theta, log.u, log.lb, log.ub, log.b0, log.J_hat_u, log.a_hat),
+        *(log.status, log.iterations, log.solve_time_s, log.step_time_s, log.fallback, log.clip),
+    )
+
+
 def _record(
-    log: SimulationLog,
+    rows: tuple[np.ndarray, ...],
     k: int,
     x_true: np.ndarray,
     theta: np.ndarray,
@@ -481,27 +489,28 @@ def _record(
     a_hat: np.ndarray,
     fixed_lb: np.ndarray | None,
 ) -> None:
-    """Write cycle k's row of the log (``step``: :meth:`Controller._advance`'s tuple).
+    """Write cycle k's row of the log into ``rows`` (:func:`_row_arrays`).
 
-    t, x_d and e are filled for the whole run outside the loop (:func:`_run`), and so is Ω
-    when it is the same every period.
+    ``step`` is the tuple of :meth:`Controller._advance`.  t, x_d and e are filled for the
+    whole run outside the loop (:func:`_run`), and so is Ω when it is the same every period.
     """
-    u, qp, result, fallback, clip, elapsed = step
-    log.x[k] = x_true
-    log.theta[k] = theta
-    log.u[k] = u
+    x, th, uu, lb, ub, b0, ju, ah, status, iterations, solve_s, step_s, fb, clip = rows
+    u, qp, result, fallback, clipped, elapsed = step
+    x[k] = x_true
+    th[k] = theta
+    uu[k] = u
     if qp.lb is not fixed_lb:
-        log.lb[k] = qp.lb
-        log.ub[k] = qp.ub
-    log.b0[k] = qp.b
-    np.dot(qp.J, u, out=log.J_hat_u[k])
-    log.a_hat[k] = a_hat
-    log.status[k] = STATUS_CODES[result.status]
-    log.iterations[k] = result.iterations
-    log.solve_time_s[k] = result.solve_time_s
-    log.step_time_s[k] = elapsed
-    log.fallback[k] = fallback
-    log.clip[k] = clip
+        lb[k] = qp.lb
+        ub[k] = qp.ub
+    b0[k] = qp.b
+    np.dot(qp.J, u, out=ju[k])
+    ah[k] = a_hat
+    status[k] = STATUS_CODES[result.status]
+    iterations[k] = result.iterations
+    solve_s[k] = result.solve_time_s
+    step_s[k] = elapsed
+    fb[k] = fallback
+    clip[k] = clipped
 
 
 def _run(
@@ -534,6 +543,7 @@ def _run(
     log.t[:] = times
     fixed = controller.fixed_box
     fixed_lb = None if fixed is None else fixed[0]
+    rows = _row_arrays(log)
     wall = time.perf_counter()
     for k in range(log.t.shape[0]):
         x_d, xd_dot = log.x_d[k], path_velocity[k]
@@ -558,7 +568,7 @@ def _run(
             log.diverged = True
             log.meta["diverged_reason"] = f"cycle {k} (t = {k * dt:g} s): {reason}"
             break
-        _record(log, k, x_true, theta, step, controller.a_hat, fixed_lb)
+        _record(rows, k, x_true, theta, step, controller.a_hat, fixed_lb)
         if exact is not None:
             star = exact.solve(qp)
             if star.ok:
