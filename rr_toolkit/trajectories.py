@@ -88,14 +88,39 @@ def sample_path(trajectory: Trajectory, t: np.ndarray) -> tuple[np.ndarray, np.n
     path before its loop, so a cycle does not pay a Python call for it); any other trajectory
     is called once per time.  Both give the values of ``trajectory(t_k)`` (to round-off).
     """
+    times = np.asarray(t, dtype=float)
     sampler = getattr(trajectory, "sample", None)
     if callable(sampler):
-        x_d, xd_dot = sampler(np.asarray(t, dtype=float))
-        return np.asarray(x_d, dtype=float), np.asarray(xd_dot, dtype=float)
-    x_d = np.empty((len(t), 3))
-    xd_dot = np.empty((len(t), 3))
-    for k, time_s in enumerate(np.asarray(t, dtype=float).tolist()):
-        x_d[k], xd_dot[k] = trajectory(time_s)
+        x_d, xd_dot = (np.asarray(a, dtype=float) for a in sampler(times))
+    else:
+        x_d, xd_dot = np.empty((times.size, 3)), np.empty((times.size, 3))
+        for k, time_s in enumerate(times.tolist()):
+            pair = trajectory(time_s)
+            try:
+                x_k, v_k = pair
+            except (TypeError, ValueError):
+                raise InvalidInputError(
+                    f"a trajectory returns (x_d, xd_dot); at t = {time_s:g} s it returned {pair!r}"
+                ) from None
+            for name, out, value in (("x_d", x_d, x_k), ("xd_dot", xd_dot, v_k)):
+                value = np.asarray(value, dtype=float)
+                if value.shape != (3,):
+                    raise InvalidInputError(
+                        f"trajectory {name} at t = {time_s:g} s must have 3 entries, got "
+                        f"shape {value.shape}"
+                    )
+                out[k] = value
+    for name, values in (("x_d", x_d), ("xd_dot", xd_dot)):
+        if values.shape != (times.size, 3):
+            raise InvalidInputError(
+                f"trajectory sample() must give {name} of shape ({times.size}, 3), got "
+                f"{values.shape}"
+            )
+        bad = np.flatnonzero(~np.isfinite(values).all(axis=1))
+        if bad.size:
+            raise InvalidInputError(
+                f"trajectory {name} is not finite at t = {times[bad[0]]:g} s: {values[bad[0]]}"
+            )
     return x_d, xd_dot
 
 

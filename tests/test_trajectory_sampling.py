@@ -61,3 +61,47 @@ def test_a_path_that_fails_later_is_one_clear_error_naming_the_time() -> None:
 
     with pytest.raises(InvalidInputError, match=r"path failed at t = 0\.501 s: ValueError"):
         sample_path(FunctionTrajectory(path), TIMES)
+
+
+class _Returns:
+    """A plain trajectory object (no checks of its own) returning ``value`` at t > 0.1 s."""
+
+    def __init__(self, value: object) -> None:
+        self.value = value
+
+    def __call__(self, t: float) -> object:
+        return self.value if t > 0.1 else (np.zeros(3), np.zeros(3))
+
+
+class _Samples:
+    """A trajectory whose vectorised ``sample`` gives ``shape``-shaped arrays, NaN at row 5."""
+
+    def __init__(self, shape: tuple[int, ...]) -> None:
+        self.shape = shape
+
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        return np.zeros(3), np.zeros(3)
+
+    def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        x = np.zeros(self.shape)
+        if x.shape == (t.size, 3):
+            x[5, 1] = np.nan
+        return x, np.zeros((t.size, 3))
+
+
+@pytest.mark.parametrize(
+    ("trajectory", "message"),
+    [
+        (_Returns((np.zeros(2), np.zeros(3))), r"x_d at t = 0\.101 s must have 3 entries"),
+        (_Returns((np.zeros(3), np.zeros((3, 1)))), r"xd_dot at t = 0\.101 s must have 3"),
+        (_Returns(np.zeros(3)), r"returns \(x_d, xd_dot\); at t = 0\.101 s it returned"),
+        (_Samples((10, 3)), r"sample\(\) must give x_d of shape \(2300, 3\)"),
+        (_Samples((2300, 3)), r"x_d is not finite at t = 0\.005 s"),
+    ],
+    ids=["short-x", "matrix-v", "not-a-pair", "sample-shape", "sample-nan"],
+)
+def test_a_bad_path_is_one_clear_error_before_the_run(trajectory: object, message: str) -> None:
+    from rr_toolkit.errors import InvalidInputError
+
+    with pytest.raises(InvalidInputError, match=message):
+        sample_path(trajectory, TIMES)  # type: ignore[arg-type]
