@@ -217,21 +217,21 @@ def _least_squares_loop(
 
 
 _box_qp_compiled = _box_qp_loop
-_KERNEL: list = []
-_LEAST_SQUARES: list = []
+#: The compiled (active set, regularised least squares), built once by :func:`_kernels`.
+_KERNELS: list[tuple[object, object]] = []
 
 
-def _kernel() -> object:
-    """The compiled iteration (numba), or the plain-Python one without numba.
+def _kernels() -> tuple[object, object]:
+    """The compiled active set and least-squares loops (numba), or plain Python without numba.
 
     numba types a global function called from a compiled one at compile time, so the helpers
-    are compiled first and bound in this module's namespace before the loop is.
+    are compiled first and bound in this module's namespace before the loops that call them.
     """
-    if not _KERNEL:
+    if not _KERNELS:
         try:
             import numba
         except ImportError:  # pragma: no cover - numba is a dependency
-            _KERNEL.append(_box_qp_loop)
+            _KERNELS.append((_box_qp_loop, _least_squares_loop))
         else:
             names = globals()
             names["_cholesky_solve"] = numba.njit(cache=True)(_cholesky_reference)
@@ -241,22 +241,10 @@ def _kernel() -> object:
                 "_projected_gradient_residual",
             ):
                 names[helper] = numba.njit(cache=True)(names[helper])
-            _KERNEL.append(numba.njit(cache=True)(_box_qp_loop))
-    return _KERNEL[0]
-
-
-def _least_squares_kernel() -> object:
-    """:func:`_least_squares_loop` compiled (numba), calling the compiled active set."""
-    if not _LEAST_SQUARES:
-        loop = _kernel()
-        try:
-            import numba
-        except ImportError:  # pragma: no cover - numba is a dependency
-            _LEAST_SQUARES.append(_least_squares_loop)
-        else:
-            globals()["_box_qp_compiled"] = loop
-            _LEAST_SQUARES.append(numba.njit(cache=True)(_least_squares_loop))
-    return _LEAST_SQUARES[0]
+            names["_box_qp_compiled"] = numba.njit(cache=True)(_box_qp_loop)
+            least_squares = numba.njit(cache=True)(_least_squares_loop)
+            _KERNELS.append((names["_box_qp_compiled"], least_squares))
+    return _KERNELS[0]
 
 
 def regularised_least_squares(
@@ -268,7 +256,7 @@ def regularised_least_squares(
     caller accepts ``u`` when ``residual <= scale``
     (:func:`rr_toolkit.kernels.regularised_box_least_squares`).
     """
-    kernel = _least_squares_kernel()
+    kernel = _kernels()[1]
     n = J.shape[1]
     u, residual, scale = kernel(J, b, lb, ub, 8 * n + 16, float(reg))  # type: ignore[operator]
     return u, float(residual), float(scale)
@@ -282,7 +270,7 @@ def box_qp(
     Returns ``(x, projected-gradient residual, iterations)``; x is NaN (residual inf) when H is
     not numerically positive definite.  The caller decides whether the residual is small enough.
     """
-    kernel = _kernel()
+    kernel = _kernels()[0]
     x, residual, iterations = kernel(  # type: ignore[operator]
         np.ascontiguousarray(H, dtype=np.float64),
         np.ascontiguousarray(g, dtype=np.float64),

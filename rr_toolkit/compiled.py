@@ -17,6 +17,7 @@ import numpy as np
 
 __all__ = [
     "KERNELS",
+    "LazyKernel",
     "adaptation_step",
     "adaptation_step_reference",
     "columns_times",
@@ -103,6 +104,31 @@ def kernel(name: str) -> Callable[..., Any]:
     float conversions): the caller passes float64 arrays and Python floats itself.
     """
     return compiled(name, KERNELS[name])
+
+
+class LazyKernel:
+    """A class attribute holding :func:`kernel` ``name``, compiled on first access.
+
+    ``_cos_sin = LazyKernel("cos_sin")`` in a class body: the first access through the class
+    or an instance compiles the kernel (importing numba then, not when the class is used for
+    anything else) and puts it on the class as a plain static attribute, so every later call is
+    the kernel's own dispatch, with no wrapper; nothing of it is in an instance's state (pickles
+    and copies carry none).
+    """
+
+    def __init__(self, name: str) -> None:
+        if name not in KERNELS:  # a wrong name fails where the class is defined
+            raise KeyError(f"no compiled kernel {name!r}; the kernels are {sorted(KERNELS)}")
+        self.name = name
+        self.attribute = ""
+
+    def __set_name__(self, owner: type, attribute: str) -> None:
+        self.attribute = attribute
+
+    def __get__(self, instance: object, owner: type) -> Callable[..., Any]:
+        fn = kernel(self.name)
+        setattr(owner, self.attribute, staticmethod(fn))
+        return fn
 
 
 def residuals(

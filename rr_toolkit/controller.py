@@ -31,7 +31,7 @@ import pinocchio as pin
 
 from ._validation import as_vector
 from .adaptation import check_adaptation, make_adaptation
-from .compiled import kernel
+from .compiled import LazyKernel
 from .errors import InvalidInputError, UnknownNameError
 from .kernels import box_least_squares, regularised_box_least_squares
 from .problem import VelocityQP, velocity_box
@@ -269,10 +269,6 @@ class Controller:
             bool(getattr(solver, "always_answers", False)) and not cfg.fallback_for_baselines
         )
         self._clip = cfg.outside_omega == "clip"
-        self._task_kernel: Callable[..., None] | None = None
-        self._adapt: Callable[..., None] | None = None
-        self._gain: np.ndarray | None = None  # euler_gain(dt) of the (law, dt) in _gain_for
-        self._gain_for: tuple[Any, float] | None = None
         self._reset_counts()
 
     def _reset_counts(self) -> None:
@@ -351,7 +347,7 @@ class Controller:
         else:
             assert self.joint_limits is not None and cfg.alpha is not None
             lo, hi = self.speed_limits, self.joint_limits
-            lb, ub = kernel("velocity_box")(
+            lb, ub = self._velocity_box(
                 theta, lo.lower, lo.upper, hi.lower, hi.upper, float(cfg.alpha)
             )
         return VelocityQP.trusted(J_hat, b0, lb, ub)
@@ -392,9 +388,8 @@ class Controller:
         """
         start = time.perf_counter()
         cfg = self.config
-        task_velocity = self._task_kernel or self._load_task_kernel()
         e, b0 = np.empty(3), np.empty(3)
-        task_velocity(x_d, x, xd_dot, float(cfg.k), float(cfg.rho), e, b0)
+        self._task_velocity(x_d, x, xd_dot, float(cfg.k), float(cfg.rho), e, b0)
         e_o = omega_d = None
         if orientation is not None and cfg.task == "pose":
             rotation, rotation_d, omega_d = orientation
@@ -405,13 +400,10 @@ class Controller:
         a_hat = self.a_hat
         law = self.adaptation
         if law.adapts:
-            if self._gain_for == (law, cfg.dt_s):
-                gain = self._gain
-            else:
-                gain = self._load_gain(law, cfg.dt_s)
+            gain = law.euler_gain(cfg.dt_s)
             if gain is not None:  # (2.9) in one compiled pass over Pinocchio's dJ
                 dJ, columns = self.robot.regressor_time_variation(theta, u)
-                (self._adapt or self._load_adapt())(a_hat, gain, dJ, columns, e)
+                self._adaptation_step(a_hat, gain, dJ, columns, e)
                 self.estimate.set_parameters(a_hat)
             else:
                 solved = not fallback and result.status is Status.OPTIMAL  # Ĵu = b₀ held
@@ -421,20 +413,11 @@ class Controller:
         self.cycles += 1
         return u, qp, result, fallback, clip, time.perf_counter() - start
 
-    def _load_task_kernel(self) -> Callable[..., None]:
-        """The compiled ``(e, b₀)`` of (2.6) (:func:`~rr_toolkit.compiled.task_velocity`)."""
-        self._task_kernel = kernel("task_velocity")
-        return self._task_kernel
-
-    def _load_gain(self, law: Any, dt_s: float) -> np.ndarray | None:
-        """``law``'s :meth:`~rr_toolkit.adaptation.AdaptationLaw.euler_gain` for ``dt_s``, kept."""
-        self._gain, self._gain_for = law.euler_gain(dt_s), (law, dt_s)
-        return self._gain
-
-    def _load_adapt(self) -> Callable[..., None]:
-        """The compiled (2.9) (:func:`~rr_toolkit.compiled.adaptation_step`)."""
-        self._adapt = kernel("adaptation_step")
-        return self._adapt
+    #: The compiled ``(e, b₀)`` of (2.6), (2.9) over ``dJ`` and Ω with angle limits
+    #: (:mod:`rr_toolkit.compiled`).
+    _task_velocity = LazyKernel("task_velocity")
+    _adaptation_step = LazyKernel("adaptation_step")
+    _velocity_box = LazyKernel("velocity_box")
 
     def _solve(self, qp: VelocityQP) -> SolveResult:
         """The solver's result; an exception or a malformed result becomes status ERROR."""

@@ -40,7 +40,7 @@ import pinocchio as pin
 
 from ._entry_points import entry_points, load_entry_point
 from ._validation import as_vector
-from .compiled import kernel
+from .compiled import LazyKernel
 from .errors import InvalidInputError, ModelFileError, RRToolkitError, UnknownNameError
 
 __all__ = [
@@ -264,25 +264,20 @@ class _AngleMap:
         #: ``(start, stride)`` of θ's (cos, sin) pairs in q when every joint of θ is continuous
         #: and evenly spaced (jaco2): then one compiled call writes them all.
         self.strided: tuple[int, int] | None = None
-        self._cos_sin: Callable[..., None] | None = None
         n = len(joints)
         if not plain_q and cont_t == list(range(n)) and n > 0:
             steps = np.diff(self.cos_q)
             if n == 1 or np.all(steps == steps[0]):
                 self.strided = (int(self.cos_q[0]), int(steps[0]) if n > 1 else 2)
-                self._start, self._stride = self.strided
 
-    def __getstate__(self) -> dict[str, object]:
-        """Pickle/copy without the compiled kernel's handle (reloaded on first use)."""
-        return {**self.__dict__, "_cos_sin": None}
+    #: The compiled (cos, sin) map (reference: :func:`rr_toolkit.compiled.cos_sin_reference`).
+    _cos_sin = LazyKernel("cos_sin")
 
     def __call__(self, theta: np.ndarray) -> np.ndarray:
         q = self.q
-        if self.strided is not None:
-            cos_sin = self._cos_sin
-            if cos_sin is None:  # compiled on first use (reference: compiled.cos_sin_reference)
-                cos_sin = self._cos_sin = kernel("cos_sin")
-            cos_sin(theta, q, self._start, self._stride)
+        strided = self.strided
+        if strided is not None:
+            self._cos_sin(theta, q, *strided)
             return q
         if self.plain_q.size:
             q[self.plain_q] = theta[self.plain_v]
@@ -543,10 +538,11 @@ class _Regressor:
         # θ's velocities sit at evenly spaced v indices on every built-in robot: then writing
         # u is one strided copy, not a fancy-index scatter.
         self._v_base = _strided_view(self._v, self._base_v)
-        self._columns_times: Callable[..., np.ndarray] | None = None
         self._dJ_view = self._live_view()
 
-    _DERIVED = ("_data", "_v_base", "_columns_times", "_dJ_view")
+    #: Yᵀe from ``dJ`` (reference: :func:`rr_toolkit.compiled.columns_times_reference`).
+    _columns_times = LazyKernel("columns_times")
+    _DERIVED = ("_data", "_v_base", "_dJ_view")
 
     def __getstate__(self) -> dict[str, object]:
         """Pickle/copy without the views into ``_v`` and Pinocchio's data (rebuilt on load)."""
@@ -557,7 +553,6 @@ class _Regressor:
         self.__dict__.update(state)
         self._data = self._model.createData()
         self._v_base = _strided_view(self._v, self._base_v)
-        self._columns_times = None
         self._dJ_view = self._live_view()
 
     def _live_view(self) -> np.ndarray | None:
@@ -593,10 +588,9 @@ class _Regressor:
         One compiled pass over Pinocchio's ``dJ`` (:func:`~rr_toolkit.compiled.columns_times`;
         its reference is ``(e @ dJ[:3])[columns]``).
         """
-        times = self._columns_times
-        if times is None:  # compiled on first use, so building a robot does not import numba
-            times = self._columns_times = kernel("columns_times")
-        return times(self._dJ(theta, u), self._param_v, e, np.empty(self._param_v.size))
+        return self._columns_times(
+            self._dJ(theta, u), self._param_v, e, np.empty(self._param_v.size)
+        )
 
 
 def _resolve_slots(
