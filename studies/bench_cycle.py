@@ -1231,20 +1231,19 @@ def build_parser() -> runner.StudyParser:
     parser.add_argument(
         "--solvers", nargs="+", help="solvers (default: every available; quick: daqp exact)"
     )
-    parser.add_argument(
-        "--reps",
-        type=runner.positive_int,
-        help=f"timed calls per item ({REPS}; quick {QUICK_REPS})",
+    runner.add_grid_argument(
+        parser, "--reps", REPS, QUICK_REPS, runner.positive_int, "timed calls per item"
     )
-    parser.add_argument(
-        "--qps",
-        type=runner.positive_int,
-        help=f"recorded QPs cycled through ({QPS}; quick {QUICK_QPS})",
+    runner.add_grid_argument(
+        parser, "--qps", QPS, QUICK_QPS, runner.positive_int, "recorded QPs cycled through"
     )
-    parser.add_argument(
+    runner.add_grid_argument(
+        parser,
         "--scenario-s",
-        type=runner.positive_float,
-        help=f"whole-scenario length [s] ({SCENARIO_S:g}; quick {QUICK_SCENARIO_S:g})",
+        SCENARIO_S,
+        QUICK_SCENARIO_S,
+        runner.positive_float,
+        "whole-scenario length [s]",
     )
     return parser
 
@@ -1270,11 +1269,7 @@ def _names(args: Any) -> tuple[list[str], list[str]]:
 def _run(args: Any) -> int:
     with runner.usage_checks():
         robots, solvers = _names(args)
-    q = args.quick
-    reps = args.reps or (QUICK_REPS if q else REPS)
-    qps = args.qps or (QUICK_QPS if q else QPS)
-    scenario_s = args.scenario_s or (QUICK_SCENARIO_S if q else SCENARIO_S)
-    configs = configurations(robots, solvers, reps, qps, scenario_s)
+    configs = configurations(robots, solvers, args.reps, args.qps, args.scenario_s)
     sweep = runner.Sweep(run_one, configs, run_key, BenchRow, error_row)
     return runner.run_study(sweep, args, write_report, plot, timing=True)
 
