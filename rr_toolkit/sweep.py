@@ -90,7 +90,6 @@ __all__ = [
     "add_duration_argument",
     "add_grid_argument",
     "add_study_arguments",
-    "announce_timing",
     "check_solvers",
     "columns",
     "config_row",
@@ -816,16 +815,16 @@ def run_study(
     the sweep's configurations share, under the lock), the sweep into ``NAME.csv``, then
     ``write_report(csv, rows)`` and ``plot(csv, rows)``.  ``timing``: a study that times
     (its parser's help ends with :data:`TIMING_NOTE`); the machine is printed first and
-    configurations run at once are warned of (:func:`announce_timing`).
+    configurations run at once are warned of (:func:`_announce_timing`).
     """
-    if timing:
-        prepare = announce_timing(sweep.name, args) if prepare is None else prepare
     start = time.perf_counter()
     try:
         output = open_output(args.out, sweep, args.resume, getattr(args, "overwrite", False))
     except UsageError as exc:
         return _usage_error(exc, sweep.name)
     with output:
+        if timing:
+            _announce_timing(sweep.name, args)
         if prepare is not None:
             prepare(output.folder)
         rows = run_sweep_from_args(sweep, args)
@@ -864,24 +863,19 @@ def machine_label() -> str:
     )
 
 
-def announce_timing(prog: str, args: Any) -> Callable[[Path], None]:
-    """A ``prepare`` hook for a study that times (:func:`run_study`).
+def _announce_timing(prog: str, args: Any) -> None:
+    """What a study that times prints under the lock, before the sweep (:func:`run_study`).
 
-    Under the lock, before the sweep: the machine on stdout, and a one-line warning on stderr
-    when ``args`` runs configurations at once (``--workers`` > 1 or ``--scheduler``).
+    The machine on stdout, and a one-line warning on stderr when ``args`` runs configurations
+    at once (``--workers`` > 1 or ``--scheduler``).
     """
-
-    def prepare(folder: Path) -> None:
-        del folder  # the hook's argument (the output folder) is not needed
-        print(f"machine: {machine_label()}")
-        workers, scheduler = getattr(args, "workers", 1), getattr(args, "scheduler", None)
-        if workers > 1 or scheduler:
-            where = f"--scheduler {scheduler}" if scheduler else f"--workers {workers}"
-            print(
-                f"{prog}: warning: {where} times configurations at once; they compete for "
-                f"cores and caches ({os.cpu_count()} cores here), so absolute figures are "
-                "perturbed: use --workers 1 for figures to report",
-                file=sys.stderr,
-            )
-
-    return prepare
+    print(f"machine: {machine_label()}")
+    workers, scheduler = getattr(args, "workers", 1), getattr(args, "scheduler", None)
+    if workers > 1 or scheduler:
+        where = f"--scheduler {scheduler}" if scheduler else f"--workers {workers}"
+        print(
+            f"{prog}: warning: {where} times configurations at once; they compete for "
+            f"cores and caches ({os.cpu_count()} cores here), so absolute figures are "
+            "perturbed: use --workers 1 for figures to report",
+            file=sys.stderr,
+        )
