@@ -9,7 +9,9 @@ stdout carries only the verb's documented output (JSON, tables); messages go to 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
+import importlib.util
 import json
 import os
 import re
@@ -523,13 +525,54 @@ def _simulate_run_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _plot_target(path: Path) -> Path:
-    """``--plot``: checked before the run (matplotlib installed, a known extension)."""
-    try:
+    """``--plot``: checked before the run (matplotlib installed, a known extension).
+
+    The formats every supported matplotlib writes are known without importing it (0.3 s,
+    which the figure process pays beside the run); another suffix asks the installed one.
+    """
+    from .plotting import FIGURE_SUFFIXES
+
+    if importlib.util.find_spec("matplotlib") is None:
+        raise InvalidInputError("--plot needs matplotlib: pip install 'rr-toolkit[plot]'")
+    suffixes: Sequence[str] = FIGURE_SUFFIXES
+    if path.suffix.lower() not in FIGURE_SUFFIXES:
         from matplotlib.backend_bases import FigureCanvasBase
-    except ImportError:
-        raise InvalidInputError("--plot needs matplotlib: pip install 'rr-toolkit[plot]'") from None
-    suffixes = [f".{ext}" for ext in FigureCanvasBase.get_supported_filetypes()]
+
+        suffixes = [f".{ext}" for ext in FigureCanvasBase.get_supported_filetypes()]
     return check_output_file(path, what="--plot", suffixes=suffixes)
+
+
+def _simulate_outputs(
+    args: argparse.Namespace,
+    scenario: Any,
+    run: tuple[Any, dict[str, Any]],
+    out: Path | None,
+    plot: Path | None,
+    figure: Any,
+) -> None:
+    """``--out`` and ``--plot``: the figure process (if any) draws while the CSV is written."""
+    log, summary = run
+    if plot is None or log.cycles == 0:
+        if out is not None:
+            log.write_csv(out)
+            summary["csv"] = str(args.out)
+        if plot is not None:
+            print("rr-toolkit simulate: no cycle to plot; --plot not written", file=sys.stderr)
+        return
+    robot, title = scenario.build_robot(), f"{scenario.name} - {args.solver}"
+    with atomic_path(plot, what="--plot") as tmp:
+        if figure is not None:
+            figure.submit(log, robot, tmp, title)
+        if out is not None:
+            log.write_csv(out)
+            summary["csv"] = str(args.out)
+        if figure is not None:
+            figure.wait()
+        else:
+            from .plotting import plot_run
+
+            plot_run(log, robot, tmp, title)
+    summary["plot"] = str(args.plot)
 
 
 def _scenario_from_args(args: argparse.Namespace) -> Any:
@@ -635,21 +678,17 @@ def _run_simulate(args: argparse.Namespace) -> int:
     scenario = _scenario_from_args(args)
     settings = dict(parse_setting(text) for text in args.setting)
     cycles = max(1, round(scenario.duration_s / scenario.dt_s))
-    with terminal_progress(cycles, f"{scenario.name} / {args.solver}") as progress:
-        log, summary = run_scenario(
-            scenario, args.solver, settings, record_accuracy=args.accuracy, progress=progress
-        )
-    if out is not None:
-        log.write_csv(out)
-        summary["csv"] = str(args.out)
-    if plot is not None and log.cycles == 0:
-        print("rr-toolkit simulate: no cycle to plot; --plot not written", file=sys.stderr)
-    elif plot is not None:
-        from .plotting import plot_run
+    figure = None
+    if plot is not None:  # started now: it imports matplotlib while the run goes on
+        from .figure_process import RunFigureProcess
 
-        with atomic_path(plot, what="--plot") as tmp:
-            plot_run(log, scenario.build_robot(), tmp, f"{scenario.name} - {args.solver}")
-        summary["plot"] = str(args.plot)
+        figure = RunFigureProcess.start()
+    with figure or contextlib.nullcontext():
+        with terminal_progress(cycles, f"{scenario.name} / {args.solver}") as progress:
+            log, summary = run_scenario(
+                scenario, args.solver, settings, record_accuracy=args.accuracy, progress=progress
+            )
+        _simulate_outputs(args, scenario, (log, summary), out, plot, figure)
     if animate is not None and log.cycles:
         from .animation import write_animation
 

@@ -13,12 +13,14 @@ about :data:`MAX_POINTS` samples per line, taken as the first, smallest and larg
 equal time buckets, so saturation and corner spikes survive.
 
 What a run figure costs, and what keeps it down (``studies/bench_plot.py`` measures it as
-``simulate --plot`` against ``simulate``): importing matplotlib is about 0.3 s and cannot be
-cut; building and drawing the 11 panels is about 0.35 s, most of it per-artist Python work in
-matplotlib (a tick, five artists, is about 1 ms), not pixels.  So a locator builds only the
-ticks inside the view with 3 intervals per axis, log axes are labelled in plain text (``10⁻³``:
-mathtext labels would build a parser), the garbage collector is paused while a figure is built,
-and a PNG is written at zlib level 1.
+``simulate --plot`` against ``simulate``): importing matplotlib is about 0.3 s; building the
+11 panels (:func:`run_axes`) about 0.05 s; drawing and writing them about 0.3 s, most of it
+per-artist Python work in matplotlib (a tick, five artists, is about 1 ms), not pixels.  So a
+locator builds only the ticks inside the view with 3 intervals per axis, log axes are labelled
+in plain text (``10⁻³``: mathtext labels would build a parser), the garbage collector is paused
+while a figure is built, and a PNG is written at zlib level 1.  ``simulate --plot`` moves the
+import and the panels off the run's path: :mod:`rr_toolkit.figure_process` does them in a
+second process while the run goes on, and draws there while the run's CSV is written.
 """
 
 from __future__ import annotations
@@ -37,14 +39,22 @@ from .simulator import SimulationLog
 
 __all__ = [
     "DISTANCE_FLOOR_RAD_S",
+    "FIGURE_SUFFIXES",
     "MAX_POINTS",
     "decimate",
     "plot_comparison",
     "plot_run",
     "plot_solver_comparison",
     "pyplot",
+    "run_axes",
 ]
 
+#: Suffixes every supported matplotlib (>= 3.7) writes with ``savefig``: ``--plot`` accepts
+#: them without importing matplotlib (a test holds them among the installed one's formats).
+FIGURE_SUFFIXES = (
+    *(".eps", ".jpeg", ".jpg", ".pdf", ".pgf", ".png", ".ps", ".raw", ".rgba", ".svg"),
+    *(".svgz", ".tif", ".tiff", ".webp"),
+)
 #: Samples per line kept for drawing: a panel is a few hundred pixels wide, so 1500 points
 #: (500 buckets x first/min/max) resolve every visible feature.
 MAX_POINTS = 1500
@@ -153,8 +163,7 @@ def _panel(ax: Any, title: str, ylabel: str, xlabel: str = "t [s]") -> None:
     """Title, unit-carrying axis labels, and few ticks (drawing ticks is most of the cost)."""
     from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullLocator
 
-    # A fixed title height spares matplotlib a search for top tick labels on every draw.
-    ax.set_title(title, fontsize=9, loc="left", y=1.0, pad=4)
+    _title(ax, title)
     ax.set_xlabel(xlabel, fontsize=8, labelpad=1)
     ax.set_ylabel(ylabel, fontsize=8, labelpad=2)
     for axis in (ax.xaxis, ax.yaxis):
@@ -170,6 +179,12 @@ def _panel(ax: Any, title: str, ylabel: str, xlabel: str = "t [s]") -> None:
         axis.set_major_formatter(FuncFormatter(_power_of_ten))
     ax.tick_params(labelsize=7, pad=2)
     ax.grid(True, alpha=0.25)
+
+
+def _title(ax: Any, title: str) -> None:
+    """A panel's title, at its left."""
+    # A fixed title height spares matplotlib a search for top tick labels on every draw.
+    ax.set_title(title, fontsize=9, loc="left", y=1.0, pad=4)
 
 
 def _in_view(*locators: Any) -> Any:
@@ -216,28 +231,67 @@ def _legend_right(ax: Any, ncol: int = 1) -> None:
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), ncol=ncol, **_LEGEND)
 
 
-def _arm_panel(fig: Any, grid: Any, log: SimulationLog, robot: Robot) -> None:
-    """(a): paths and a few arm configurations in 3-D."""
-    ax = fig.add_subplot(grid, projection="3d", label="path3d")
-    rows = decimate(log.x)
-    ax.plot(*log.x[rows].T, color="tab:red", lw=1.5, label="x(t)")
-    ax.plot(*log.x_d[rows].T, color="tab:blue", lw=0.8, ls="--", label="x_d(t)")
-    for index in np.linspace(0, log.cycles - 1, 6).astype(int):
-        pts = robot.true_model.joint_positions(log.theta[index])
-        ax.plot(*pts.T, color="0.4", lw=1.0, marker="o", ms=2, alpha=0.7)
-    ax.set_title("(a) path and arm (6 poses)", fontsize=9, loc="left")
+#: Arm configurations drawn in panel (a), evenly spaced over the run.
+_ARM_POSES = 6
+
+
+def _robot_inputs(log: SimulationLog, robot: Robot) -> tuple[list[np.ndarray], list[str]]:
+    """What :func:`plot_run` needs of the robot: the drawn poses' joint positions, the names."""
+    poses = np.linspace(0, log.cycles - 1, _ARM_POSES).astype(int)
+    arm = [robot.true_model.joint_positions(log.theta[index]) for index in poses]
+    return arm, list(robot.parameter_names)
+
+
+def _arm_axes(fig: Any, grid: Any) -> Any:
+    """(a)'s 3-D axes without data: title, unit labels, few ticks."""
     from matplotlib.ticker import MaxNLocator
 
+    ax = fig.add_subplot(grid, projection="3d", label="path3d")
+    ax.set_title("(a) path and arm (6 poses)", fontsize=9, loc="left")
     for name, axis in (("x", ax.xaxis), ("y", ax.yaxis), ("z", ax.zaxis)):
         axis.set_label_text(f"{name} [m]", fontsize=8)
         axis.labelpad = 0
         axis.set_major_locator(_in_view(MaxNLocator(4)))  # more would crowd the slanted axes
     ax.tick_params(labelsize=6, pad=0)
     ax.set_box_aspect(None, zoom=0.8)  # keeps the tick and z labels inside the panel
-    ax.legend(loc="upper left", **_LEGEND)
+    return ax
+
+
+#: The run figure's 2-D panels: (key, grid cell, title, y label, log scale).
+_RUN_PANELS = (
+    ("error", (0, 1), "(b) tracking error e = x_d − x", "e [m]", False),
+    ("theta", (0, 2), "(c) joint angles", "θ [rad]", False),
+    ("u", (0, 3), "(d) joint velocities", "u [rad/s]", False),
+    ("b0_x", (1, 1), "(e) task velocity, x", "x velocity [m/s]", False),
+    ("b0_y", (1, 2), "(f) task velocity, y", "y velocity [m/s]", False),
+    ("b0_z", (1, 3), "(g) task velocity, z", "z velocity [m/s]", False),
+    ("u_norm", (2, 0), "(h) squared joint speed ‖u‖²", "‖u‖² [rad²/s²]", False),
+    ("error_norm", (2, 1), "(i) error norm", "‖e‖ [m]", True),
+    ("a_hat", (2, 2), "(j) parameter estimate â", "â [m]", False),
+    ("step_time", (2, 3), "(k) controller step time", "time [µs]", True),
+)
 
 
 @_gc_paused
+def run_axes() -> tuple[Any, dict[str, Any]]:
+    """The run figure of :func:`plot_run` before its data: ``(figure, {panel key: axes})``.
+
+    Its 11 panels are placed, titled, labelled and scaled; nothing here depends on the run,
+    so the figure process (:mod:`rr_toolkit.figure_process`) builds it while the run goes on.
+    """
+    fig = _figure(17.0, 10.5)
+    grid = fig.add_gridspec(
+        3, 4, left=0.04, right=0.93, bottom=0.06, top=0.92, wspace=0.6, hspace=0.42
+    )
+    axes = {"path3d": _arm_axes(fig, grid[0:2, 0])}
+    for key, (row, column), title, ylabel, log_scale in _RUN_PANELS:
+        ax = axes[key] = fig.add_subplot(grid[row, column], label=key)
+        if log_scale:
+            ax.set_yscale("log")
+        _panel(ax, title, ylabel)
+    return fig, axes
+
+
 def plot_run(
     log: SimulationLog, robot: Robot, path: str | Path | None = None, title: str = ""
 ) -> Any:
@@ -250,69 +304,72 @@ def plot_run(
     """
     if log.cycles == 0:
         raise InvalidInputError("the log has no cycles: nothing to plot")
-    fig = _figure(17.0, 10.5)
-    grid = fig.add_gridspec(
-        3, 4, left=0.04, right=0.93, bottom=0.06, top=0.92, wspace=0.6, hspace=0.42
-    )
-    _arm_panel(fig, grid[0:2, 0], log, robot)
+    return _draw_run(log, *_robot_inputs(log, robot), path, title)
+
+
+@_gc_paused
+def _draw_run(
+    log: SimulationLog,
+    arm: Sequence[np.ndarray],
+    parameter_names: Sequence[str],
+    path: str | Path | None,
+    title: str,
+    built: tuple[Any, dict[str, Any]] | None = None,
+) -> Any:
+    """:func:`plot_run` from the robot's part already taken (:func:`_robot_inputs`).
+
+    ``built`` is a :func:`run_axes` figure made beforehand (default: made here).
+    """
+    fig, axes = built or run_axes()
+    ax = axes["path3d"]
+    rows = decimate(log.x)
+    ax.plot(*log.x[rows].T, color="tab:red", lw=1.5, label="x(t)")
+    ax.plot(*log.x_d[rows].T, color="tab:blue", lw=0.8, ls="--", label="x_d(t)")
+    for pts in arm:
+        ax.plot(*pts.T, color="0.4", lw=1.0, marker="o", ms=2, alpha=0.7)
+    ax.legend(loc="upper left", **_LEGEND)
     t = log.t
     joints = [str(i + 1) for i in range(log.n)]
     ncol = 1 if log.n < _LEGEND_ROWS else 2
-    ax = fig.add_subplot(grid[0, 1], label="error")
-    _lines(ax, t, log.e, ["e_x", "e_y", "e_z"][: log.m], lw=0.9)
-    _panel(ax, "(b) tracking error e = x_d − x", "e [m]")
-    _legend_right(ax)
-    ax = fig.add_subplot(grid[0, 2], label="theta")
-    _lines(ax, t, log.theta, [f"θ{j}" for j in joints], lw=0.9)
-    _panel(ax, "(c) joint angles", "θ [rad]")
-    _legend_right(ax, ncol)
-    ax = fig.add_subplot(grid[0, 3], label="u")
+    _lines(axes["error"], t, log.e, ["e_x", "e_y", "e_z"][: log.m], lw=0.9)
+    _legend_right(axes["error"])
+    _lines(axes["theta"], t, log.theta, [f"θ{j}" for j in joints], lw=0.9)
+    _legend_right(axes["theta"], ncol)
+    ax = axes["u"]
     _lines(ax, t, log.u, [f"u{j}" for j in joints], lw=0.8)
     bounds = np.column_stack([log.ub.max(axis=1), log.lb.min(axis=1)])
     _lines(ax, t, bounds, ["Ω bounds", "_lower"], color="k", ls="--", lw=0.8)
-    _panel(ax, "(d) joint velocities", "u [rad/s]")
     _legend_right(ax, ncol)
     for axis, name in enumerate("xyz"[: log.m]):
-        ax = fig.add_subplot(grid[1 + axis // 3, 1 + axis], label=f"b0_{name}")
+        ax = axes[f"b0_{name}"]
         _lines(ax, t, log.b0[:, axis], ["b₀"], color="tab:blue", lw=1.0)
         _lines(ax, t, log.J_hat_u[:, axis], ["Ĵu"], color="tab:red", ls="--", lw=1.0)
-        _panel(ax, f"({'efg'[axis]}) task velocity, {name}", f"{name} velocity [m/s]")
         _legend_right(ax)
-    _lower_row(fig, grid, log, robot)
+    _lower_row(axes, log, parameter_names)
     fig.suptitle(title, fontsize=12)
     _save(fig, path)
     return fig
 
 
-def _lower_row(fig: Any, grid: Any, log: SimulationLog, robot: Robot) -> None:
+def _lower_row(axes: Mapping[str, Any], log: SimulationLog, parameter_names: Sequence[str]) -> None:
     """(h) ‖u‖², (i) ‖e‖, (j) â, (k) step time."""
     t = log.t
-    ax = fig.add_subplot(grid[2, 0], label="u_norm")
-    _lines(ax, t, np.sum(log.u**2, axis=1), ["‖u‖²"], lw=0.9)
-    _panel(ax, "(h) squared joint speed ‖u‖²", "‖u‖² [rad²/s²]")
-    ax = fig.add_subplot(grid[2, 1], label="error_norm")
+    _lines(axes["u_norm"], t, np.sum(log.u**2, axis=1), ["‖u‖²"], lw=0.9)
+    ax = axes["error_norm"]
     _lines(ax, t, np.maximum(log.error_norm(), 1e-12), ["‖e‖"], lw=0.9)
-    ax.set_yscale("log")
     ax.axhline(1e-3, color="k", ls=":", lw=0.8, label="1 mm")
-    _panel(ax, "(i) error norm", "‖e‖ [m]")
     _legend_right(ax)
-    ax = fig.add_subplot(grid[2, 2], label="a_hat")
+    ax = axes["a_hat"]
     named = _most_adapted(log.a_hat, _LEGEND_ROWS)
-    names = [robot.parameter_names[i] if i in named else "_" for i in range(log.l)]
+    names = [parameter_names[i] if i in named else "_" for i in range(log.l)]
     _lines(ax, t, log.a_hat[:, sorted(named)], [names[i] for i in sorted(named)], lw=0.9)
     others = [i for i in range(log.l) if i not in named]
     if others:
         _lines(ax, t, log.a_hat[:, others], ["_"] * len(others), color="0.7", lw=0.6)
         ax.plot([], [], color="0.7", lw=0.6, label=f"{len(others)} others")
-    title = "(j) parameter estimate â" + (
-        f" ({len(named)} that moved most named)" if others else ""
-    )
-    _panel(ax, title, "â [m]")
+        _title(ax, f"{ax.get_title(loc='left')} ({len(named)} that moved most named)")
     _legend_right(ax)
-    ax = fig.add_subplot(grid[2, 3], label="step_time")
-    _lines(ax, t, np.maximum(log.step_time_s * 1e6, 1e-3), ["step"], lw=0.5)
-    ax.set_yscale("log")
-    _panel(ax, "(k) controller step time", "time [µs]")
+    _lines(axes["step_time"], t, np.maximum(log.step_time_s * 1e6, 1e-3), ["step"], lw=0.5)
 
 
 def _most_adapted(a_hat: np.ndarray, count: int) -> set[int]:

@@ -1,0 +1,224 @@
+"""A run's figure drawn by a second process, started before the run (``simulate --plot``).
+
+A run figure's cost is mostly fixed: importing matplotlib (about 0.3 s) and building and
+drawing its 11 panels (about 0.35 s), whatever the run's length.  :class:`RunFigureProcess`
+starts a second Python process when the run starts; it imports matplotlib and draws a small
+figure (fonts loaded) while the parent simulates, then draws the run's figure from the log the
+parent hands it, while the parent writes its CSV.  On two free cores the wait this leaves is
+the drawing minus the CSV's writing; ``studies/bench_plot.py`` measures it, wall and CPU time.
+
+On a machine that gives this process one core, the second process could only compete with the
+run: :meth:`RunFigureProcess.start` returns ``None`` there (and when
+``RR_TOOLKIT_PLOT_PROCESS=0`` is set), and the caller draws in its own process with
+:func:`rr_toolkit.plotting.plot_run`.  Both ways write the same file, byte for byte.
+
+The protocol: the parent pickles ``(log, arm poses, parameter names, path, title)`` into a
+temporary file and writes that file's name as one line to the process's standard input; the
+process answers one line on its standard output, ``ok`` or ``error: <reason>``.  A process that
+finds its input closed without a line (the parent gave up) exits at once.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+from types import TracebackType
+from typing import IO, Any
+
+from .errors import RRToolkitError
+
+__all__ = ["PROCESS_SWITCH", "RunFigureProcess", "main"]
+
+#: Environment variable that turns the second process off when set to ``0``.
+PROCESS_SWITCH = "RR_TOOLKIT_PLOT_PROCESS"
+_OK = "ok"
+
+
+def _cores() -> int:
+    """CPU cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+class RunFigureProcess:
+    """A second process drawing one run's figure (:func:`~rr_toolkit.plotting.plot_run`).
+
+    Use::
+
+        figure = RunFigureProcess.start()      # before the run: it imports meanwhile
+        ...                                    # the run
+        if figure is None:
+            plot_run(log, robot, path, title)
+        else:
+            with figure:                       # the process is ended on the way out
+                figure.submit(log, robot, path, title)
+                ...                            # other output, drawn beside it
+                figure.wait()                  # the file is written when this returns
+    """
+
+    def __init__(self, process: subprocess.Popen[str]) -> None:
+        self._process = process
+        self._folder: str | None = None
+        self._submitted: tuple[Any, ...] | None = None
+
+    @classmethod
+    def start(cls) -> RunFigureProcess | None:
+        """:meth:`launch` where it pays, else ``None``.
+
+        ``None`` on one core, when switched off (:data:`PROCESS_SWITCH`), or when no process
+        can be started: the caller then draws in its own process.
+        """
+        if os.environ.get(PROCESS_SWITCH, "").strip() == "0" or _cores() < 2:
+            return None
+        try:
+            return cls.launch()
+        except OSError:
+            return None
+
+    @classmethod
+    def launch(cls) -> RunFigureProcess:
+        """Start the process whatever the machine (:meth:`start` decides whether to)."""
+        package_root = str(Path(__file__).resolve().parents[1])
+        path = os.environ.get("PYTHONPATH")
+        env = dict(os.environ, PYTHONPATH=package_root + (os.pathsep + path if path else ""))
+        process = subprocess.Popen(
+            [sys.executable, "-m", "rr_toolkit.figure_process"],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+            env=env,
+        )
+        return cls(process)
+
+    def submit(self, log: Any, robot: Any, path: str | Path, title: str = "") -> None:
+        """Hand the process the run: it draws ``plot_run(log, robot, path, title)``."""
+        from .plotting import _robot_inputs
+
+        if self._submitted is not None:
+            raise RRToolkitError("this figure process has already been given its run")
+        if log.cycles == 0:
+            from .errors import InvalidInputError
+
+            raise InvalidInputError("the log has no cycles: nothing to plot")
+        arm, names = _robot_inputs(log, robot)
+        self._submitted = (log, arm, names, str(path), title)
+        self._folder = tempfile.mkdtemp(prefix="rr-toolkit-figure-")
+        data = Path(self._folder) / "run.pickle"
+        with data.open("wb") as handle:
+            pickle.dump(self._submitted, handle, protocol=pickle.HIGHEST_PROTOCOL)
+        try:
+            stdin = self._process.stdin
+            assert stdin is not None
+            stdin.write(f"{data}\n")
+            stdin.close()
+        except OSError:  # the process has died: wait() draws here instead
+            pass
+
+    def wait(self) -> None:
+        """Wait for the file; raise :class:`RRToolkitError` with the reason if it failed.
+
+        A process that died without an answer (killed, out of memory) is not an answer about
+        the figure: the figure is then drawn in this process.
+        """
+        if self._submitted is None:
+            raise RRToolkitError("wait() before submit(): the figure process has no run")
+        try:
+            answer = self._finish()
+        finally:
+            self._remove_folder()
+        answer = answer.strip().splitlines()[-1] if answer.strip() else ""
+        if answer == _OK:
+            return
+        if answer.startswith("error: "):
+            raise RRToolkitError(f"the figure could not be drawn: {answer[len('error: ') :]}")
+        from .plotting import _draw_run
+
+        _draw_run(*self._submitted)
+
+    def close(self) -> None:
+        """End the process if it still runs (nothing submitted, or an error on the way)."""
+        if self._process.poll() is None:
+            self._process.kill()
+        self._finish()
+        self._remove_folder()
+
+    def _finish(self) -> str:
+        """The process's answer, once it has exited (its pipes closed)."""
+        process = self._process
+        if process.stdin is not None and not process.stdin.closed:
+            try:
+                process.stdin.close()
+            except OSError:
+                pass
+        answer = ""
+        if process.stdout is not None and not process.stdout.closed:
+            answer = process.stdout.read()
+            process.stdout.close()
+        process.wait()
+        return answer
+
+    def _remove_folder(self) -> None:
+        if self._folder is not None:
+            shutil.rmtree(self._folder, ignore_errors=True)
+            self._folder = None
+
+    def __enter__(self) -> RunFigureProcess:
+        return self
+
+    def __exit__(
+        self,
+        kind: type[BaseException] | None,
+        value: BaseException | None,
+        traceback: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
+def _warm_up() -> None:
+    """Import what a run figure needs and draw a small one: fonts and 3-D axes loaded."""
+    from .plotting import _figure, _panel
+
+    fig = _figure(2.0, 2.0)
+    ax = fig.add_subplot(1, 2, 1)
+    ax.plot([0.0, 1.0], [0.0, 1.0], label="θ1")
+    _panel(ax, "(b) warm-up", "e [m]")
+    ax.legend(fontsize=7)
+    fig.add_subplot(1, 2, 2, projection="3d").plot([0.0], [0.0], [0.0])
+    fig.canvas.draw()
+
+
+def main(stdin: IO[str] | None = None, stdout: IO[str] | None = None) -> int:
+    """The process's side: warm up and build the panels, read the run's file, draw, answer."""
+    stdin = sys.stdin if stdin is None else stdin
+    stdout = sys.stdout if stdout is None else stdout
+    from .plotting import _draw_run, run_axes
+
+    _warm_up()
+    built = run_axes()  # the panels without data, ready before the run ends
+    name = stdin.readline().strip()
+    if not name:
+        return 0  # the parent closed the pipe without a run
+    try:
+        with open(name, "rb") as handle:
+            log, arm, names, path, title = pickle.load(handle)
+        _draw_run(log, arm, names, path, title, built)
+    except Exception as exc:  # noqa: BLE001 - the reason goes back to the parent
+        print(f"error: {type(exc).__name__}: {exc}".replace("\n", " "), file=stdout, flush=True)
+        return 1
+    print(_OK, file=stdout, flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    code = main()
+    sys.stdout.flush()
+    # The answer is out and the file written: skip the interpreter's teardown (freeing
+    # matplotlib's objects one by one is about 0.1 s the parent would otherwise wait for).
+    os._exit(code)

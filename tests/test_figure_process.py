@@ -1,0 +1,168 @@
+"""The run figure drawn by a second process (``simulate --plot``) is the in-process figure.
+
+The process path must write the same file, byte for byte, as :func:`plot_run` in the
+caller's process; report a drawing error as an error naming it; fall back to drawing in the
+caller when the process died; and leave no process or temporary file behind.
+"""
+
+from __future__ import annotations
+
+import io
+import pickle
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+pytest.importorskip("matplotlib")
+
+from rr_toolkit import figure_process  # noqa: E402
+from rr_toolkit.errors import InvalidInputError, RRToolkitError  # noqa: E402
+from rr_toolkit.figure_process import PROCESS_SWITCH, RunFigureProcess  # noqa: E402
+from rr_toolkit.plotting import FIGURE_SUFFIXES, _robot_inputs, plot_run  # noqa: E402
+from rr_toolkit.scenarios import load_scenario, run_scenario  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def run() -> tuple[Any, Any]:
+    """A 0.5 s chapter circle with ``exact`` and its robot."""
+    scenario = load_scenario("circle").with_overrides(duration_s=0.5)
+    log, _ = run_scenario(scenario, "exact")
+    return log, scenario.build_robot()
+
+
+@pytest.fixture(scope="module")
+def in_process(run: tuple[Any, Any], tmp_path_factory: pytest.TempPathFactory) -> bytes:
+    """The figure :func:`plot_run` writes in this process."""
+    path = tmp_path_factory.mktemp("figure") / "here.png"
+    plot_run(*run, path, "circle - exact")
+    return path.read_bytes()
+
+
+def test_the_process_writes_the_in_process_figure(
+    run: tuple[Any, Any], in_process: bytes, tmp_path: Path
+) -> None:
+    path = tmp_path / "there.png"
+    with RunFigureProcess.launch() as figure:
+        figure.submit(*run, path, "circle - exact")
+        figure.wait()
+        folder = figure._folder
+    assert path.read_bytes() == in_process
+    assert folder is None  # the run's temporary pickle is gone once the figure is written
+
+
+def test_a_process_that_died_leaves_the_drawing_to_the_caller(
+    run: tuple[Any, Any], in_process: bytes, tmp_path: Path
+) -> None:
+    path = tmp_path / "fallback.png"
+    with RunFigureProcess.launch() as figure:
+        figure._process.kill()
+        figure._process.wait()
+        figure.submit(*run, path, "circle - exact")
+        figure.wait()
+    assert path.read_bytes() == in_process
+
+
+def test_a_drawing_error_is_reported_with_its_reason(run: tuple[Any, Any], tmp_path: Path) -> None:
+    with RunFigureProcess.launch() as figure:
+        figure.submit(*run, tmp_path / "figure.nosuchformat", "")
+        with pytest.raises(RRToolkitError, match="figure could not be drawn.*nosuchformat"):
+            figure.wait()
+    assert not (tmp_path / "figure.nosuchformat").exists()
+
+
+def test_close_ends_a_process_that_was_given_nothing() -> None:
+    figure = RunFigureProcess.launch()
+    with figure:
+        pass
+    assert figure._process.poll() is not None
+
+
+def test_out_of_order_calls_and_an_empty_log_are_refused(
+    run: tuple[Any, Any], tmp_path: Path
+) -> None:
+    log, robot = run
+    with RunFigureProcess.launch() as figure:
+        with pytest.raises(RRToolkitError, match="before submit"):
+            figure.wait()
+        with pytest.raises(InvalidInputError, match="no cycles"):
+            figure.submit(_empty(log), robot, tmp_path / "a.png")
+        figure.submit(log, robot, tmp_path / "a.png")
+        with pytest.raises(RRToolkitError, match="already been given"):
+            figure.submit(log, robot, tmp_path / "b.png")
+        figure.wait()
+
+
+def _empty(log: Any) -> Any:
+    """``log`` with no cycle (a run stopped before its first)."""
+    empty = pickle.loads(pickle.dumps(log))
+    empty.cycles = 0
+    return empty.trimmed()
+
+
+def test_start_draws_in_process_on_one_core_or_when_switched_off(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr(figure_process, "_cores", lambda: 1)
+    assert RunFigureProcess.start() is None
+    monkeypatch.setattr(figure_process, "_cores", lambda: 2)
+    monkeypatch.setenv(PROCESS_SWITCH, "0")
+    assert RunFigureProcess.start() is None
+    monkeypatch.delenv(PROCESS_SWITCH)
+    figure = RunFigureProcess.start()
+    assert figure is not None
+    figure.close()
+
+
+def test_the_process_side_answers_one_line(
+    run: tuple[Any, Any], in_process: bytes, tmp_path: Path
+) -> None:
+    """:func:`figure_process.main` in this process: ``ok`` and the file; nothing read: exit."""
+    log, robot = run
+    data = tmp_path / "run.pickle"
+    path = tmp_path / "main.png"
+    data.write_bytes(pickle.dumps((log, *_robot_inputs(log, robot), str(path), "circle - exact")))
+    out = io.StringIO()
+    assert figure_process.main(io.StringIO(f"{data}\n"), out) == 0
+    assert out.getvalue() == "ok\n"
+    assert path.read_bytes() == in_process
+    out = io.StringIO()
+    assert figure_process.main(io.StringIO(""), out) == 0
+    assert out.getvalue() == ""
+
+
+def test_the_suffixes_known_without_matplotlib_are_matplotlib_formats() -> None:
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    formats = {f".{ext}" for ext in FigureCanvasBase.get_supported_filetypes()}
+    assert set(FIGURE_SUFFIXES) <= formats
+
+
+@pytest.mark.parametrize("switch", ["1", "0"], ids=["figure process", "in process"])
+def test_simulate_plot_writes_the_figure_either_way(
+    switch: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from rr_toolkit.cli import main
+
+    monkeypatch.setenv(PROCESS_SWITCH, switch)
+    figure, table = tmp_path / "run.png", tmp_path / "run.csv"
+    argv = ["simulate", "--duration", "0.05", "--out", str(table), "--plot", str(figure)]
+    assert main(argv) == 0
+    assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert table.read_text().count("\n") == 51  # the header and 50 cycles
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.csv", "run.png"]
+
+
+def test_a_format_beyond_the_known_suffixes_asks_the_installed_matplotlib(tmp_path: Path) -> None:
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    from rr_toolkit.cli import main
+
+    extra = sorted(
+        set(FigureCanvasBase.get_supported_filetypes()) - {s[1:] for s in FIGURE_SUFFIXES}
+    )
+    if not extra:
+        pytest.skip("this matplotlib writes only the known formats")
+    figure = tmp_path / f"run.{extra[0]}"
+    assert main(["simulate", "--duration", "0.05", "--plot", str(figure)]) == 0
+    assert figure.stat().st_size > 0
