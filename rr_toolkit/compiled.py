@@ -10,7 +10,7 @@ plain Python (slower, same answers).  The tests hold every kernel equal to its r
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, TypeVar, cast
 
 import numpy as np
@@ -24,12 +24,14 @@ __all__ = [
     "columns_times_reference",
     "compiled",
     "cos_sin_reference",
+    "euler_step_reference",
     "in_range_reference",
     "jit",
     "kernel",
     "residuals",
     "residuals_and_scale",
     "residuals_reference",
+    "scatter_reference",
     "task_velocity",
     "task_velocity_reference",
     "velocity_box",
@@ -251,6 +253,55 @@ def columns_times(dJ: np.ndarray, columns: np.ndarray, e: np.ndarray) -> np.ndar
     return out
 
 
+def scatter_reference(
+    values: np.ndarray, blocks: Sequence[tuple[np.ndarray, np.ndarray]], copy: np.ndarray
+) -> None:
+    """``block[at[0]] = values[at[1]]`` for each ``(block, at)``, then ``copy[:] = values``.
+
+    ``at`` is a (2, k) integer array: row 0 the places written, row 1 the values written
+    there.  A parameter vector written into the blocks of Pinocchio's placements it lives in
+    (:class:`rr_toolkit.robot.KinematicModel`), and kept.  The kernel (``kernel("scatter")``)
+    takes two blocks, spelled out: ``(values, first, first_at, second, second_at, copy)``.
+    """
+    for block, at in blocks:
+        block[at[0]] = values[at[1]]
+    copy[:] = values
+
+
+def _scatter_loop(
+    values: np.ndarray,
+    first: np.ndarray,
+    first_at: np.ndarray,
+    second: np.ndarray,
+    second_at: np.ndarray,
+    copy: np.ndarray,
+) -> None:
+    for k in range(first_at.shape[1]):
+        first[first_at[0, k]] = values[first_at[1, k]]
+    for k in range(second_at.shape[1]):
+        second[second_at[0, k]] = values[second_at[1, k]]
+    for k in range(values.size):
+        copy[k] = values[k]
+
+
+def euler_step_reference(
+    theta: np.ndarray, u: np.ndarray, dt_s: float, velocity: np.ndarray
+) -> np.ndarray:
+    """The kinematic plant's period: ``θ + u·dt_s`` (a fresh array); ``velocity[:] = u``."""
+    velocity[:] = u
+    return theta + u * dt_s
+
+
+def _euler_step_loop(
+    theta: np.ndarray, u: np.ndarray, dt_s: float, velocity: np.ndarray
+) -> np.ndarray:
+    out = np.empty(theta.size)
+    for i in range(theta.size):
+        velocity[i] = u[i]
+        out[i] = theta[i] + u[i] * dt_s
+    return out
+
+
 def _cos_sin_loop(theta: np.ndarray, q: np.ndarray, start: int, stride: int) -> None:
     for i in range(theta.size):
         q[start + stride * i] = math.cos(theta[i])
@@ -345,6 +396,8 @@ KERNELS: dict[str, Callable[..., Any]] = {
     "adaptation_step": _adaptation_step_loop,
     "columns_times": _columns_times_loop,
     "cos_sin": _cos_sin_loop,
+    "euler_step": _euler_step_loop,
+    "scatter": _scatter_loop,
     "in_range": _in_range_loop,
     "velocity_box": _velocity_box_loop,
 }

@@ -36,6 +36,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from ._validation import as_vector
+from .compiled import LazyKernel
 from .errors import InvalidInputError, RRToolkitError, UnknownNameError
 from .robot import DynamicModel, Robot
 
@@ -174,15 +175,24 @@ class KinematicPlant(_JointState):
         """Nothing to do: the kinematic plant has no model-based joint controller."""
 
     def step(self, u: np.ndarray, dt_s: float) -> np.ndarray:
-        """``θ ← θ + u·dt_s``; returns θ [rad] (a copy)."""
+        """``θ ← θ + u·dt_s``; returns θ [rad] (a copy).
+
+        One compiled call (:func:`~rr_toolkit.compiled.euler_step_reference`) for a float64
+        u of length n, the simulator's; anything else is converted first.
+        """
         if dt_s != self._dt_s:  # checked once per period value, not every cycle
             self._dt_s = _check_period(dt_s)
-        self._v = v = np.array(u, dtype=float)
-        theta = v * self._dt_s
-        theta += self._theta
-        self._theta = theta
+        if not (type(u) is np.ndarray and u.dtype == np.float64 and u.shape == self._v.shape):
+            u = np.array(u, dtype=float)
+            if u.shape != self._v.shape:
+                raise InvalidInputError(
+                    f"u must have shape {self._v.shape} (one speed per joint), got {u.shape}"
+                )
+        theta = self._theta = self._euler_step(self._theta, u, self._dt_s, self._v)
         self._periods += 1
         return theta.copy()
+
+    _euler_step = LazyKernel("euler_step")
 
     def statistics(self) -> PlantStatistics:
         """One step per period, no tracking error, no torques."""

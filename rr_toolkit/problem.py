@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from ._validation import as_matrix, as_vector
-from .compiled import residuals, residuals_and_scale
+from .compiled import LazyKernel, residuals
 from .errors import InvalidInputError
 from .robot import KinematicModel, Limits, Robot
 
@@ -155,7 +155,10 @@ class VelocityQP:
 
     def residuals_and_scale(self, u: np.ndarray) -> tuple[float, float, float]:
         """:meth:`residuals` and ``‖b‖∞`` [m/s] in the same compiled pass (the answer check)."""
-        return residuals_and_scale(self.J, u, self.b, self.lb, self.ub)
+        return self._residuals(self.J, u, self.b, self.lb, self.ub)  # Python floats
+
+    #: :func:`~rr_toolkit.compiled.residuals_and_scale`'s kernel, without its wrapper.
+    _residuals = LazyKernel("residuals")
 
     def bound_scale(self) -> float:
         """``max |finite bound|`` [rad/s] (0 if none): the scale of box-violation tolerances."""

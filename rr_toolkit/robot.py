@@ -288,6 +288,41 @@ class _AngleMap:
         return q
 
 
+def _placement_blocks(
+    targets: list[tuple[np.ndarray, int]], slots: tuple[_Slot, ...]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    """``(joints, joints_at, frames, frames_at)`` for the compiled parameter write, or ``None``.
+
+    ``targets`` are views into Pinocchio's placements (joint placements live in one array of
+    SE3, frames in one array of Frame).  Each group becomes one flat float64 view spanning
+    its targets, from the first to the last, inside that one array, with the (2, k) array of
+    (element offset, parameter index) pairs; ``None`` if a target's address is not a whole
+    number of float64 from its group's first (then the plain stores are used).
+    """
+    groups: dict[bool, list[tuple[int, int, np.ndarray]]] = {False: [], True: []}
+    for c, ((translation, axis), slot) in enumerate(zip(targets, slots, strict=True)):
+        if translation.dtype != np.float64 or translation.strides != (8,):
+            return None
+        address = translation.__array_interface__["data"][0] + 8 * axis
+        groups[slot.is_frame].append((address, c, translation))
+    blocks: list[np.ndarray] = []
+    for members in groups.values():
+        if not members:
+            blocks += [np.empty(0), np.empty((2, 0), dtype=np.int64)]
+            continue
+        low = min(members, key=lambda m: m[0])
+        offsets = [address - low[0] for address, _, _ in members]
+        if any(offset % 8 for offset in offsets):
+            return None
+        base = low[2]
+        first = (low[0] - base.__array_interface__["data"][0]) // 8  # the axis of the lowest
+        span = max(offsets) // 8 + 1
+        block = np.lib.stride_tricks.as_strided(base[first:], shape=(span,), strides=(8,))
+        at = np.array([[o // 8 for o in offsets], [c for _, c, _ in members]], dtype=np.int64)
+        blocks += [block, at]
+    return blocks[0], blocks[1], blocks[2], blocks[3]
+
+
 @dataclass(frozen=True)
 class _Slot:
     """Where parameter ``c`` lives in a Pinocchio model."""
@@ -314,6 +349,7 @@ class KinematicModel:
         self._slots = slots
         self._angles = _AngleMap(model)
         self._targets = self._placement_views()
+        self._blocks = _placement_blocks(self._targets, slots)
         self._params = np.empty(len(slots))
         self.set_parameters(params)
 
@@ -338,13 +374,15 @@ class KinematicModel:
 
         (A copied view would no longer write into the copied model.)
         """
-        return {k: v for k, v in self.__dict__.items() if k not in ("_targets", "_data")}
+        views = ("_targets", "_blocks", "_data")
+        return {k: v for k, v in self.__dict__.items() if k not in views}
 
     def __setstate__(self, state: dict[str, object]) -> None:
         """Restore a pickled or copied model: new data, views into the restored placements."""
         self.__dict__.update(state)
         self._data = self._model.createData()
         self._targets = self._placement_views()
+        self._blocks = _placement_blocks(self._targets, self._slots)
 
     @property
     def n(self) -> int:
@@ -357,10 +395,20 @@ class KinematicModel:
         return self._params.copy()
 
     def set_parameters(self, params: np.ndarray) -> None:
-        """Write ``params`` [m] into the placements (unchecked: callers validate)."""
+        """Write ``params`` [m] into the placements (unchecked: callers validate).
+
+        One compiled call (:func:`~rr_toolkit.compiled.scatter_reference`) when the
+        placements the parameters live in form at most two evenly laid out blocks (the joints'
+        and the frames': :func:`_placement_blocks`), else one store per parameter.
+        """
+        if self._blocks is not None:
+            self._scatter(params, *self._blocks, self._params)
+            return
         for (translation, axis), value in zip(self._targets, params.tolist(), strict=True):
             translation[axis] = value
         self._params = params.astype(float)  # a copy
+
+    _scatter = LazyKernel("scatter")
 
     def position(self, theta: np.ndarray) -> np.ndarray:
         """End-effector position x(θ, a) [m] (unchecked θ of length n)."""

@@ -674,8 +674,9 @@ def _step_kernels(controller: Controller, rec: Recorded) -> list[RawCall]:
     """The compiled kernels one controller step calls besides the solver's, on their inputs.
 
     (e, b₀) of (2.6), the two (cos, sin) angle maps (estimate and regressor), the answer
-    check of the solver's result, and the (2.9) update over dJ; each called through
-    :func:`rr_toolkit.compiled.kernel` as the step calls it.
+    check of the solver's result, the (2.9) update over dJ and the write of â into the
+    estimate's placements; each called through :func:`rr_toolkit.compiled.kernel` as the
+    step calls it.
     """
     robot = controller.robot
     est = robot.model(robot.nominal_parameters)
@@ -703,6 +704,10 @@ def _step_kernels(controller: Controller, rec: Recorded) -> list[RawCall]:
     ]
     if strided is not None:  # all-continuous arms (jaco2): two compiled angle maps per step
         calls += [("angles", lambda i: cos_sin(rec.theta[i], q, *strided))] * 2
+    blocks = est._blocks
+    if blocks is not None:  # â written into the estimate's placements in one call
+        scatter, kept = kernel("scatter"), np.empty(robot.l)
+        calls.append(("parameter write", lambda i: scatter(rec.a_hat[i], *blocks, kept)))
     return calls
 
 

@@ -27,8 +27,10 @@ from rr_toolkit.compiled import (
     columns_times,
     columns_times_reference,
     cos_sin_reference,
+    euler_step_reference,
     in_range_reference,
     kernel,
+    scatter_reference,
     task_velocity,
     task_velocity_reference,
     velocity_box,
@@ -332,6 +334,68 @@ def test_cos_sin_equals_the_reference_and_the_angle_map() -> None:
     q = model.configuration(theta)
     np.testing.assert_allclose(q[0::2], np.cos(theta), rtol=0, atol=2 * EPS)
     np.testing.assert_allclose(q[1::2], np.sin(theta), rtol=0, atol=2 * EPS)
+
+
+def test_scatter_equals_the_reference() -> None:
+    rng = np.random.default_rng(13)
+    scatter = kernel("scatter")
+    values = rng.normal(size=7)
+    first_at = np.array([[0, 12, 25, 38], [3, 0, 6, 1]], dtype=np.int64)
+    second_at = np.array([[2, 0, 1], [2, 5, 4]], dtype=np.int64)
+    out = [np.zeros(40), np.zeros(3), np.zeros(7)]
+    ref = [np.zeros(40), np.zeros(3), np.zeros(7)]
+    scatter(values, out[0], first_at, out[1], second_at, out[2])
+    scatter_reference(values, [(ref[0], first_at), (ref[1], second_at)], ref[2])
+    for a, b in zip(out, ref, strict=True):
+        np.testing.assert_array_equal(a, b)  # stores only: bit for bit
+    assert np.count_nonzero(out[0]) == 4 and np.array_equal(out[2], values)
+
+
+@pytest.mark.parametrize("name", ["jaco2", "kinova", "panda"])
+def test_the_compiled_parameter_write_equals_one_store_per_parameter(name: str) -> None:
+    """The placements' blocks hold every parameter where Pinocchio's own accessors read it."""
+    robot = load_robot(name)
+    compiled_model, plain = robot.model(), robot.model()
+    assert compiled_model._blocks is not None  # every shipped robot takes the compiled write
+    plain._blocks = None  # the plain stores: one per parameter
+    rng = np.random.default_rng(14)
+    for _ in range(5):
+        params = robot.nominal_parameters + rng.normal(0, 0.02, robot.l)
+        compiled_model.set_parameters(params)
+        plain.set_parameters(params)
+        np.testing.assert_array_equal(compiled_model.parameters, params)
+        model = compiled_model._model
+        for c, slot in enumerate(compiled_model._slots):
+            placement = (
+                model.frames[slot.index].placement
+                if slot.is_frame
+                else model.jointPlacements[slot.index]
+            )
+            assert placement.translation[slot.axis] == params[c]
+        theta = rng.uniform(-2, 2, robot.n)
+        np.testing.assert_array_equal(compiled_model.jacobian(theta), plain.jacobian(theta))
+        np.testing.assert_array_equal(compiled_model.position(theta), plain.position(theta))
+
+
+def test_euler_step_equals_the_reference_and_the_plant() -> None:
+    from rr_toolkit.plant import KinematicPlant
+
+    rng = np.random.default_rng(15)
+    step = kernel("euler_step")
+    theta, u = rng.normal(size=6), rng.normal(size=6)
+    v_a, v_b = np.zeros(6), np.zeros(6)
+    np.testing.assert_array_equal(
+        step(theta, u, 1e-3, v_a), euler_step_reference(theta, u, 1e-3, v_b)
+    )
+    np.testing.assert_array_equal(v_a, v_b)
+    robot = load_robot("jaco2")
+    plant = KinematicPlant(robot)
+    plant.reset(theta)
+    strided = np.repeat(u, 2)[::2]  # float64, not contiguous: the kernel takes it as it is
+    for command in (u, strided, u.astype(np.float32)):  # float32 is converted first
+        expected = plant.theta + np.asarray(command, dtype=float) * 1e-3
+        np.testing.assert_array_equal(plant.step(command, 1e-3), expected)
+        np.testing.assert_array_equal(plant.velocity, np.asarray(command, dtype=float))
 
 
 def test_in_range_equals_the_reference_at_its_edges() -> None:
