@@ -286,20 +286,16 @@ def _scatter_loop(
 
 def euler_step_reference(
     theta: np.ndarray, u: np.ndarray, dt_s: float, velocity: np.ndarray
-) -> np.ndarray:
-    """The kinematic plant's period: ``θ + u·dt_s`` (a fresh array); ``velocity[:] = u``."""
+) -> None:
+    """The kinematic plant's period, in place: ``θ ← θ + u·dt_s``, ``velocity[:] = u``."""
     velocity[:] = u
-    return theta + u * dt_s
+    theta += u * dt_s
 
 
-def _euler_step_loop(
-    theta: np.ndarray, u: np.ndarray, dt_s: float, velocity: np.ndarray
-) -> np.ndarray:
-    out = np.empty(theta.size)
+def _euler_step_loop(theta: np.ndarray, u: np.ndarray, dt_s: float, velocity: np.ndarray) -> None:
     for i in range(theta.size):
         velocity[i] = u[i]
-        out[i] = theta[i] + u[i] * dt_s
-    return out
+        theta[i] += u[i] * dt_s
 
 
 def _cos_sin_loop(theta: np.ndarray, q: np.ndarray, start: int, stride: int) -> None:

@@ -157,6 +157,9 @@ class _JointState:
         return self._v.copy()
 
 
+_FLOAT = np.dtype(np.float64)
+
+
 class KinematicPlant(_JointState):
     """The chapter's plant: ``θ ← θ + u·dt``, u held over the period (θ̇ = u exactly)."""
 
@@ -182,15 +185,15 @@ class KinematicPlant(_JointState):
         """
         if dt_s != self._dt_s:  # checked once per period value, not every cycle
             self._dt_s = _check_period(dt_s)
-        if not (type(u) is np.ndarray and u.dtype == np.float64 and u.shape == self._v.shape):
+        if not (type(u) is np.ndarray and u.dtype is _FLOAT and u.shape == self._v.shape):
             u = np.array(u, dtype=float)
             if u.shape != self._v.shape:
                 raise InvalidInputError(
                     f"u must have shape {self._v.shape} (one speed per joint), got {u.shape}"
                 )
-        theta = self._theta = self._euler_step(self._theta, u, self._dt_s, self._v)
+        self._euler_step(self._theta, u, self._dt_s, self._v)  # both updated in place
         self._periods += 1
-        return theta.copy()
+        return self._theta.copy()
 
     _euler_step = LazyKernel("euler_step")
 

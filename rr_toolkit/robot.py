@@ -350,6 +350,7 @@ class KinematicModel:
         self._angles = _AngleMap(model)
         self._targets = self._placement_views()
         self._blocks = _placement_blocks(self._targets, slots)
+        self._translation = self._data.oMf[frame_id].translation  # live: updated in place
         self._params = np.empty(len(slots))
         self.set_parameters(params)
 
@@ -374,7 +375,7 @@ class KinematicModel:
 
         (A copied view would no longer write into the copied model.)
         """
-        views = ("_targets", "_blocks", "_data")
+        views = ("_targets", "_blocks", "_data", "_translation")
         return {k: v for k, v in self.__dict__.items() if k not in views}
 
     def __setstate__(self, state: dict[str, object]) -> None:
@@ -383,6 +384,7 @@ class KinematicModel:
         self._data = self._model.createData()
         self._targets = self._placement_views()
         self._blocks = _placement_blocks(self._targets, self._slots)
+        self._translation = self._data.oMf[self._frame_id].translation
 
     @property
     def n(self) -> int:
@@ -413,7 +415,8 @@ class KinematicModel:
     def position(self, theta: np.ndarray) -> np.ndarray:
         """End-effector position x(θ, a) [m] (unchecked θ of length n)."""
         pin.forwardKinematics(self._model, self._data, self._angles(theta))
-        return pin.updateFramePlacement(self._model, self._data, self._frame_id).translation.copy()
+        pin.updateFramePlacement(self._model, self._data, self._frame_id)
+        return self._translation.copy()  # the view into data.oMf it has just updated
 
     def position_and_jacobian(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(x, J)``: position [m] and (3, n) position Jacobian [m/rad], one kinematics pass."""

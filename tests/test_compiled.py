@@ -383,10 +383,10 @@ def test_euler_step_equals_the_reference_and_the_plant() -> None:
     rng = np.random.default_rng(15)
     step = kernel("euler_step")
     theta, u = rng.normal(size=6), rng.normal(size=6)
-    v_a, v_b = np.zeros(6), np.zeros(6)
-    np.testing.assert_array_equal(
-        step(theta, u, 1e-3, v_a), euler_step_reference(theta, u, 1e-3, v_b)
-    )
+    v_a, v_b, theta_a, theta_b = np.zeros(6), np.zeros(6), theta.copy(), theta.copy()
+    step(theta_a, u, 1e-3, v_a)
+    euler_step_reference(theta_b, u, 1e-3, v_b)
+    np.testing.assert_array_equal(theta_a, theta_b)
     np.testing.assert_array_equal(v_a, v_b)
     robot = load_robot("jaco2")
     plant = KinematicPlant(robot)
@@ -396,6 +396,9 @@ def test_euler_step_equals_the_reference_and_the_plant() -> None:
         expected = plant.theta + np.asarray(command, dtype=float) * 1e-3
         np.testing.assert_array_equal(plant.step(command, 1e-3), expected)
         np.testing.assert_array_equal(plant.velocity, np.asarray(command, dtype=float))
+    returned = plant.step(u, 1e-3)
+    returned += 1.0  # the state is updated in place: what step returns must be a copy
+    np.testing.assert_array_equal(plant.theta, returned - 1.0)
 
 
 def test_in_range_equals_the_reference_at_its_edges() -> None:
