@@ -397,8 +397,9 @@ def test_euler_step_equals_the_reference_and_the_plant() -> None:
         np.testing.assert_array_equal(plant.step(command, 1e-3), expected)
         np.testing.assert_array_equal(plant.velocity, np.asarray(command, dtype=float))
     returned = plant.step(u, 1e-3)
+    held = returned.copy()
     returned += 1.0  # the state is updated in place: what step returns must be a copy
-    np.testing.assert_array_equal(plant.theta, returned - 1.0)
+    np.testing.assert_array_equal(plant.theta, held)
 
 
 def test_in_range_equals_the_reference_at_its_edges() -> None:
