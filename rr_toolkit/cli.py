@@ -675,15 +675,15 @@ def _run_simulate(args: argparse.Namespace) -> int:
     _distinct_outputs(
         {"--out": out, "--plot": plot, "--animate": animate, "--scenario": Path(args.scenario)}
     )
-    scenario = _scenario_from_args(args)
-    settings = dict(parse_setting(text) for text in args.setting)
-    cycles = max(1, round(scenario.duration_s / scenario.dt_s))
     figure = None
-    if plot is not None:  # started now: it imports matplotlib while the run goes on
+    if plot is not None:  # started before the run is set up: it imports matplotlib meanwhile
         from .figure_process import RunFigureProcess
 
         figure = RunFigureProcess.start()
     with figure or contextlib.nullcontext():
+        scenario = _scenario_from_args(args)
+        settings = dict(parse_setting(text) for text in args.setting)
+        cycles = max(1, round(scenario.duration_s / scenario.dt_s))
         with terminal_progress(cycles, f"{scenario.name} / {args.solver}") as progress:
             log, summary = run_scenario(
                 scenario, args.solver, settings, record_accuracy=args.accuracy, progress=progress

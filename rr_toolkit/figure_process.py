@@ -12,10 +12,12 @@ run: :meth:`RunFigureProcess.start` returns ``None`` there (and when
 ``RR_TOOLKIT_PLOT_PROCESS=0`` is set), and the caller draws in its own process with
 :func:`rr_toolkit.plotting.plot_run`.  Both ways write the same file, byte for byte.
 
-The protocol: the parent pickles ``(log, arm poses, parameter names, path, title)`` into a
-temporary file and writes that file's name as one line to the process's standard input; the
-process answers one line on its standard output, ``ok`` or ``error: <reason>``.  A process that
-finds its input closed without a line (the parent gave up) exits at once.
+The protocol: the parent pickles ``(the log's arrays, arm poses, parameter names, path,
+title)`` into a temporary file and writes that file's name as one line to the process's
+standard input; the process answers one line on its standard output, ``ok`` or
+``error: <reason>``.  A process that finds its input closed without a line (the parent gave
+up) exits at once.  The process imports the plotting module only, not the package's
+``__init__`` (Pinocchio, the solvers), so that it is ready to draw sooner.
 """
 
 from __future__ import annotations
@@ -37,6 +39,19 @@ __all__ = ["PROCESS_SWITCH", "RunFigureProcess", "main"]
 #: Environment variable that turns the second process off when set to ``0``.
 PROCESS_SWITCH = "RR_TOOLKIT_PLOT_PROCESS"
 _OK = "ok"
+#: The process's start: the package as a bare module over this folder, so that importing
+#: the plotting module runs neither the package's ``__init__`` nor what it imports (Pinocchio,
+#: the solvers: 0.3 s the process would add before it can draw); then :func:`main`.
+_BOOT = """\
+import os, sys, types
+package = types.ModuleType("rr_toolkit")
+package.__path__ = [{folder!r}]
+sys.modules["rr_toolkit"] = package
+from rr_toolkit.figure_process import main
+code = main()
+sys.stdout.flush()
+os._exit(code)  # the answer is out: skip the teardown of matplotlib's objects (0.1 s)
+"""
 
 
 def _cores() -> int:
@@ -85,21 +100,15 @@ class RunFigureProcess:
     @classmethod
     def launch(cls) -> RunFigureProcess:
         """Start the process whatever the machine (:meth:`start` decides whether to)."""
-        package_root = str(Path(__file__).resolve().parents[1])
-        path = os.environ.get("PYTHONPATH")
-        env = dict(os.environ, PYTHONPATH=package_root + (os.pathsep + path if path else ""))
+        boot = _BOOT.format(folder=str(Path(__file__).resolve().parent))
         process = subprocess.Popen(
-            [sys.executable, "-m", "rr_toolkit.figure_process"],
-            stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE,
-            text=True,
-            env=env,
+            [sys.executable, "-c", boot], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
         )
         return cls(process)
 
     def submit(self, log: Any, robot: Any, path: str | Path, title: str = "") -> None:
         """Hand the process the run: it draws ``plot_run(log, robot, path, title)``."""
-        from .plotting import _robot_inputs
+        from .plotting import _robot_inputs, _run_data
 
         if self._submitted is not None:
             raise RRToolkitError("this figure process has already been given its run")
@@ -108,7 +117,7 @@ class RunFigureProcess:
 
             raise InvalidInputError("the log has no cycles: nothing to plot")
         arm, names = _robot_inputs(log, robot)
-        self._submitted = (log, arm, names, str(path), title)
+        self._submitted = (_run_data(log), arm, names, str(path), title)
         self._folder = tempfile.mkdtemp(prefix="rr-toolkit-figure-")
         data = Path(self._folder) / "run.pickle"
         with data.open("wb") as handle:
@@ -214,11 +223,3 @@ def main(stdin: IO[str] | None = None, stdout: IO[str] | None = None) -> int:
         return 1
     print(_OK, file=stdout, flush=True)
     return 0
-
-
-if __name__ == "__main__":
-    code = main()
-    sys.stdout.flush()
-    # The answer is out and the file written: skip the interpreter's teardown (freeing
-    # matplotlib's objects one by one is about 0.1 s the parent would otherwise wait for).
-    os._exit(code)

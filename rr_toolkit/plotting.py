@@ -29,13 +29,16 @@ import functools
 import gc
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Any, TypeVar, cast
+from types import SimpleNamespace
+from typing import TYPE_CHECKING, Any, TypeVar, cast
 
 import numpy as np
 
 from .errors import InvalidInputError, RRToolkitError
-from .robot import Robot
-from .simulator import SimulationLog
+
+if TYPE_CHECKING:  # annotations only: the figure process draws without importing them
+    from .robot import Robot
+    from .simulator import SimulationLog
 
 __all__ = [
     "DISTANCE_FLOOR_RAD_S",
@@ -235,6 +238,21 @@ def _legend_right(ax: Any, ncol: int = 1) -> None:
 _ARM_POSES = 6
 
 
+#: What of a :class:`~rr_toolkit.simulator.SimulationLog` the run figure draws.
+_RUN_FIELDS = (
+    *("t", "x", "x_d", "e", "theta", "u", "lb", "ub", "b0", "J_hat_u", "a_hat", "step_time_s"),
+    *("n", "m", "l", "cycles"),
+)
+
+
+def _run_data(log: SimulationLog) -> SimpleNamespace:
+    """The part of ``log`` the run figure draws, as plain arrays and numbers.
+
+    What the figure process is sent: unpickling it imports nothing of the toolkit.
+    """
+    return SimpleNamespace(**{name: getattr(log, name) for name in _RUN_FIELDS})
+
+
 def _robot_inputs(log: SimulationLog, robot: Robot) -> tuple[list[np.ndarray], list[str]]:
     """What :func:`plot_run` needs of the robot: the drawn poses' joint positions, the names."""
     poses = np.linspace(0, log.cycles - 1, _ARM_POSES).astype(int)
@@ -272,6 +290,11 @@ _RUN_PANELS = (
 )
 
 
+#: Ticks built per 2-D axis with the panels (a tick is five artists, about 1 ms to build): at
+#: least as many as the locators ask for; those a draw does not need are not drawn.
+_TICKS_BUILT = 5
+
+
 @_gc_paused
 def run_axes() -> tuple[Any, dict[str, Any]]:
     """The run figure of :func:`plot_run` before its data: ``(figure, {panel key: axes})``.
@@ -289,6 +312,8 @@ def run_axes() -> tuple[Any, dict[str, Any]]:
         if log_scale:
             ax.set_yscale("log")
         _panel(ax, title, ylabel)
+        for axis in (ax.xaxis, ax.yaxis):
+            axis.get_major_ticks(_TICKS_BUILT)  # built now, reused by the draw
     return fig, axes
 
 
@@ -356,7 +381,8 @@ def _lower_row(axes: Mapping[str, Any], log: SimulationLog, parameter_names: Seq
     t = log.t
     _lines(axes["u_norm"], t, np.sum(log.u**2, axis=1), ["‖u‖²"], lw=0.9)
     ax = axes["error_norm"]
-    _lines(ax, t, np.maximum(log.error_norm(), 1e-12), ["‖e‖"], lw=0.9)
+    error_norm = np.linalg.norm(log.e, axis=1)  # SimulationLog.error_norm, from the fields
+    _lines(ax, t, np.maximum(error_norm, 1e-12), ["‖e‖"], lw=0.9)
     ax.axhline(1e-3, color="k", ls=":", lw=0.8, label="1 mm")
     _legend_right(ax)
     ax = axes["a_hat"]

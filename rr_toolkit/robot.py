@@ -352,7 +352,7 @@ class KinematicModel:
         self._blocks = _placement_blocks(self._targets, slots)
         self._translation = self._data.oMf[frame_id].translation  # live: updated in place
         self._params = np.empty(len(slots))
-        self.set_parameters(params)
+        self._store_parameters(params)  # numba is not imported to build a model
 
     def _placement_views(self) -> list[tuple[np.ndarray, int]]:
         """Views into the placements' translation vectors (Pinocchio returns references).
@@ -405,7 +405,11 @@ class KinematicModel:
         """
         if self._blocks is not None:
             self._scatter(params, *self._blocks, self._params)
-            return
+        else:
+            self._store_parameters(params)
+
+    def _store_parameters(self, params: np.ndarray) -> None:
+        """:meth:`set_parameters` by one store per parameter (no compiled kernel)."""
         for (translation, axis), value in zip(self._targets, params.tolist(), strict=True):
             translation[axis] = value
         self._params = params.astype(float)  # a copy

@@ -437,6 +437,8 @@ def test_numba_is_not_imported_until_a_compiled_kernel_runs() -> None:
         "import rr_toolkit.cli\n"
         "from rr_toolkit.solver import get_solver, known_solvers\n"
         "known_solvers(); get_solver('rnn'); get_solver('exact')\n"
+        "from rr_toolkit.scenarios import load_scenario\n"
+        "robot = load_scenario('circle').build_robot(); robot.model(robot.nominal_parameters)\n"
         "assert 'numba' not in sys.modules, 'numba imported at start-up'\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)

@@ -19,7 +19,7 @@ pytest.importorskip("matplotlib")
 from rr_toolkit import figure_process  # noqa: E402
 from rr_toolkit.errors import InvalidInputError, RRToolkitError  # noqa: E402
 from rr_toolkit.figure_process import PROCESS_SWITCH, RunFigureProcess  # noqa: E402
-from rr_toolkit.plotting import FIGURE_SUFFIXES, _robot_inputs, plot_run  # noqa: E402
+from rr_toolkit.plotting import FIGURE_SUFFIXES, _robot_inputs, _run_data, plot_run  # noqa: E402
 from rr_toolkit.scenarios import load_scenario, run_scenario  # noqa: E402
 
 
@@ -121,7 +121,9 @@ def test_the_process_side_answers_one_line(
     log, robot = run
     data = tmp_path / "run.pickle"
     path = tmp_path / "main.png"
-    data.write_bytes(pickle.dumps((log, *_robot_inputs(log, robot), str(path), "circle - exact")))
+    data.write_bytes(
+        pickle.dumps((_run_data(log), *_robot_inputs(log, robot), str(path), "circle - exact"))
+    )
     out = io.StringIO()
     assert figure_process.main(io.StringIO(f"{data}\n"), out) == 0
     assert out.getvalue() == "ok\n"
