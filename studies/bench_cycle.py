@@ -603,6 +603,32 @@ def _kernel_pair(rows: Rows, label: str, pair: Sequence[Any], rec: Recorded, rep
     )
 
 
+def _integration_step_pair(rows: Rows, integrator: str, rec: Recorded, solves: int) -> None:
+    """One step of the RNN's integration, compiled against NumPy, ``solves`` converge solves.
+
+    The step's time is a converge solve's kernel time over its steps (``backend_time_s /
+    iterations``), the two kernels interleaved on the same QPs.  A converge solve takes
+    thousands of steps, so the call's fixed cost is spread thin: this is the loop's own
+    speed-up (issue 16's "RNN step ≥ 20×"), where a track call's ratio keeps the few µs of
+    Python around its 1 ms of integration.
+    """
+    pair = [
+        get_solver("rnn", mode="converge", integrator=integrator, kernel=k)
+        for k in ("compiled", "numpy")
+    ]
+    for solver in pair:
+        solver.solve(rec.qps[0])  # compiled or loaded before timing
+    samples: list[list[float]] = [[], []]
+    for r in range(solves):
+        for solver, out in zip(pair, samples, strict=True):
+            result = solver.solve(rec.qps[r % len(rec)])
+            out.append(result.backend_time_s * 1e9 / max(result.iterations, 1))
+    label = f"rnn integration step {integrator}"
+    rows.add("kernel", f"{label}: compiled", samples[0])
+    ratio = stats_us(samples[1])[0] / stats_us(samples[0])[0]
+    rows.add("kernel", f"{label}: numpy", samples[1], ratio, "numpy / compiled, per step")
+
+
 def kernel_rows(
     rows: Rows,
     scenario: Scenario,
@@ -623,6 +649,8 @@ def kernel_rows(
         _kernel_pair(rows, f"rnn track {integrator}", pair, rec, reps)
     pair = [get_solver("rnn", mode="converge", kernel=k) for k in kernels]
     _kernel_pair(rows, "rnn converge", pair, rec, max(reps // 20, 2))
+    for integrator in ("euler", "heun", "rk4"):
+        _integration_step_pair(rows, integrator, rec, max(reps // 400, 3))
     exact = [get_solver("exact", kernel=k) for k in kernels]
     _kernel_pair(rows, "exact", exact, rec, reps)
     if "daqp" in available_solvers():

@@ -41,6 +41,16 @@ def test_quick_run_writes_every_group(tmp_path_factory: pytest.TempPathFactory) 
     assert 0 < float(daqp["backend_us"]) <= float(daqp["median_us"])
     assert "daqp: Model.update+solve" in by_name and "daqp: raw+conv" in by_name
     assert math.isfinite(float(by_name["infeasible step: exact"]["ratio"]))
+    targets = [  # issue 16: each target's ratio is printed
+        *(f"rnn track {i}: numpy" for i in ("euler", "heun", "rk4")),
+        *(f"rnn integration step {i}: numpy" for i in ("euler", "heun", "rk4")),
+        "rnn converge: numpy",
+        "exact (compiled) vs daqp.solve",
+        "controller step: exact (compiled)",
+        "controller step: exact / every raw call it makes",
+    ]
+    for name in targets:
+        assert float(by_name[name]["ratio"]) > 0, name
     assert all(row["machine"] for row in rows)
     pink = [row for row in rows if row["group"] == "pink"]
     if importlib.util.find_spec("pink") is None:
