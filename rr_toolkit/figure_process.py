@@ -43,7 +43,8 @@ _OK = "ok"
 #: the plotting module runs neither the package's ``__init__`` nor what it imports (Pinocchio,
 #: the solvers: 0.3 s the process would add before it can draw); then :func:`main`.
 _BOOT = """\
-import os, sys, types
+import os, signal, sys, types
+signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle: it ends us
 package = types.ModuleType("rr_toolkit")
 package.__path__ = [{folder!r}]
 sys.modules["rr_toolkit"] = package

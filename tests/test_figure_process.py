@@ -71,6 +71,20 @@ def test_a_drawing_error_is_reported_with_its_reason(run: tuple[Any, Any], tmp_p
     assert not (tmp_path / "figure.nosuchformat").exists()
 
 
+def test_ctrl_c_is_left_to_the_parent() -> None:
+    """A terminal's SIGINT reaches the whole process group: the figure process ignores it
+    (no traceback of its own) and is ended by the parent's way out."""
+    import signal
+    import time
+
+    with RunFigureProcess.launch() as figure:
+        time.sleep(0.5)  # past the boot's first lines
+        figure._process.send_signal(signal.SIGINT)
+        time.sleep(0.3)
+        assert figure._process.poll() is None
+    assert figure._process.poll() is not None
+
+
 def test_close_ends_a_process_that_was_given_nothing() -> None:
     figure = RunFigureProcess.launch()
     with figure:
