@@ -19,8 +19,9 @@ computed inside one configuration, so rows resumed from another run never meet i
 * ``jaco2/pink/NAMES`` — Pink's ``solve_ik`` and the toolkit steps it is compared with (when
   pin-pink and DAQP are installed and one of ``daqp``, ``qpsolvers:daqp``, ``exact`` is
   benched);
-* ``ROBOT/kernel`` — compiled against NumPy kernels of ``rnn`` and ``exact``, with its own raw
-  Pinocchio reference;
+* ``ROBOT/kernel`` — compiled against NumPy kernels of ``rnn`` (per track call, per converge
+  solve and per integration step) and ``exact``, the whole ``exact`` step against its raw
+  calls, and the 20 s circle, with its own raw Pinocchio reference;
 * ``ROBOT/rnn_track`` — the RNN per integrator and step (when ``rnn`` is benched).
 
 The key also names ``--reps``, ``--qps`` and ``--scenario-s``: resuming with other values is
