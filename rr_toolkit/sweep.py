@@ -572,8 +572,10 @@ def _existing_runs(path: Path, sweep: Sweep, resume: bool, overwrite: bool) -> t
         data = path.read_bytes()
     except OSError as exc:
         raise UsageError(f"cannot read {path}: {exc.strerror}") from exc
-    if not data:
-        return set(), -1
+    header = (",".join(sweep.columns)).encode()
+    partial = b"\n" not in data and header.startswith(data)  # killed while writing the header
+    if not data or partial or data.rstrip(b"\r\n") == header:
+        return set(), -1  # empty, or this sweep's header alone: a run killed before its first row
     if not resume:
         if overwrite:
             return set(), -1
@@ -582,9 +584,6 @@ def _existing_runs(path: Path, sweep: Sweep, resume: bool, overwrite: bool) -> t
         )
     keep = data.rfind(b"\n") + 1  # a partial last line (a killed run) is cut, after the check
     if keep == 0:
-        header = (",".join(sweep.columns)).encode()
-        if header.startswith(data):
-            return set(), -1
         _refuse(path, "it holds no complete line", sweep)
     try:
         text = data[:keep].decode("utf-8")

@@ -99,6 +99,24 @@ def test_without_resume_an_existing_file_is_left_alone(tmp_path: Path, content: 
     assert out.read_bytes() == content
 
 
+@pytest.mark.parametrize("content", [HEADER, HEADER[:-1], HEADER[:10]])
+@pytest.mark.parametrize("resume", [False, True], ids=["plain rerun", "--resume"])
+def test_a_file_holding_only_our_header_holds_no_results(
+    tmp_path: Path, content: bytes, resume: bool
+) -> None:
+    """A study killed before its first row left its header (or part of it): nothing to lose,
+    so a plain rerun starts afresh instead of refusing a file that "already holds results"."""
+    out = tmp_path / "toy.csv"
+    out.write_bytes(content)
+    rows = run_sweep(toy(), out, progress=False, resume=resume)
+    assert [r["run_key"] for r in rows] == ["c0", "c1", "c2", "c3"]
+    assert out.read_bytes().startswith(HEADER + GOOD)
+    other = tmp_path / "other.csv"
+    other.write_bytes(b"run_key,status,message,x,y\n")  # a shorter header line: not ours
+    with pytest.raises(UsageError, match="--overwrite replaces them"):
+        run_sweep(toy(), other, progress=False)
+
+
 def test_a_partial_last_line_is_repaired_only_after_the_rest_checks(tmp_path: Path) -> None:
     out = tmp_path / "toy.csv"
     out.write_bytes(HEADER + GOOD + b"c1,ok,,1,0.")  # a run killed while writing c1
