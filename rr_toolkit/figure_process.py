@@ -119,17 +119,17 @@ class RunFigureProcess:
             raise InvalidInputError("the log has no cycles: nothing to plot")
         arm, names = _robot_inputs(log, robot)
         self._submitted = (_run_data(log), arm, names, str(path), title)
-        self._folder = tempfile.mkdtemp(prefix="rr-toolkit-figure-")
-        data = Path(self._folder) / "run.pickle"
-        with data.open("wb") as handle:
-            pickle.dump(self._submitted, handle, protocol=pickle.HIGHEST_PROTOCOL)
         try:
+            self._folder = tempfile.mkdtemp(prefix="rr-toolkit-figure-")
+            data = Path(self._folder) / "run.pickle"
+            with data.open("wb") as handle:
+                pickle.dump(self._submitted, handle, protocol=pickle.HIGHEST_PROTOCOL)
             stdin = self._process.stdin
             assert stdin is not None
             stdin.write(f"{data}\n")
             stdin.close()
-        except OSError:  # the process has died: wait() draws here instead
-            pass
+        except OSError:  # no temporary file, or the process has died: wait() draws here
+            self._process.kill()
 
     def wait(self) -> None:
         """Wait for the file; raise :class:`RRToolkitError` with the reason if it failed.
@@ -205,17 +205,30 @@ def _warm_up() -> None:
 
 
 def main(stdin: IO[str] | None = None, stdout: IO[str] | None = None) -> int:
-    """The process's side: warm up and build the panels, read the run's file, draw, answer."""
+    """The process's side: warm up and build the panels, read the run's file, draw, answer.
+
+    Any failure, the warm-up's included (a broken matplotlib), is answered as one ``error:``
+    line once the run's file name is read, never as a traceback of this process's own.
+    """
     stdin = sys.stdin if stdin is None else stdin
     stdout = sys.stdout if stdout is None else stdout
-    from .plotting import _draw_run, run_axes
+    built: Any = None
+    failure: Exception | None = None
+    try:
+        from .plotting import run_axes
 
-    _warm_up()
-    built = run_axes()  # the panels without data, ready before the run ends
+        _warm_up()
+        built = run_axes()  # the panels without data, ready before the run ends
+    except Exception as exc:  # noqa: BLE001 - reported when the parent asks for its figure
+        failure = exc
     name = stdin.readline().strip()
     if not name:
         return 0  # the parent closed the pipe without a run
     try:
+        if failure is not None:
+            raise failure
+        from .plotting import _draw_run
+
         with open(name, "rb") as handle:
             log, arm, names, path, title = pickle.load(handle)
         _draw_run(log, arm, names, path, title, built)

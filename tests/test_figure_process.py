@@ -63,6 +63,20 @@ def test_a_process_that_died_leaves_the_drawing_to_the_caller(
     assert path.read_bytes() == in_process
 
 
+def test_no_temporary_folder_leaves_the_drawing_to_the_caller(
+    run: tuple[Any, Any], in_process: bytes, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def refuse(**_: Any) -> str:
+        raise PermissionError(13, "Permission denied", "/tmp")
+
+    path = tmp_path / "fallback.png"
+    with RunFigureProcess.launch() as figure:
+        monkeypatch.setattr(figure_process.tempfile, "mkdtemp", refuse)
+        figure.submit(*run, path, "circle - exact")
+        figure.wait()
+    assert path.read_bytes() == in_process
+
+
 def test_a_drawing_error_is_reported_with_its_reason(run: tuple[Any, Any], tmp_path: Path) -> None:
     with RunFigureProcess.launch() as figure:
         figure.submit(*run, tmp_path / "figure.nosuchformat", "")
@@ -144,6 +158,21 @@ def test_the_process_side_answers_one_line(
     assert path.read_bytes() == in_process
     out = io.StringIO()
     assert figure_process.main(io.StringIO(""), out) == 0
+    assert out.getvalue() == ""
+
+
+def test_a_failed_warm_up_is_answered_as_an_error_line(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def broken() -> None:
+        raise ImportError("matplotlib is broken here")
+
+    monkeypatch.setattr(figure_process, "_warm_up", broken)
+    out = io.StringIO()
+    assert figure_process.main(io.StringIO(f"{tmp_path / 'run.pickle'}\n"), out) == 1
+    assert out.getvalue() == "error: ImportError: matplotlib is broken here\n"
+    out = io.StringIO()
+    assert figure_process.main(io.StringIO(""), out) == 0  # not asked: nothing to say
     assert out.getvalue() == ""
 
 
