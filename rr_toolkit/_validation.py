@@ -42,11 +42,19 @@ def _float_array(value: Any, ndim: int, name: str) -> np.ndarray:
     return array
 
 
-def as_vector(value: Any, size: int | None, name: str, *, allow_inf: bool = False) -> np.ndarray:
-    """Return ``value`` as a 1-D float array of ``size`` entries, or raise a clear error."""
+def as_vector(
+    value: Any, size: int | None, name: str, *, allow_inf: bool = False, finite: bool = True
+) -> np.ndarray:
+    """Return ``value`` as a 1-D float array of ``size`` entries, or raise a clear error.
+
+    Non-finite entries are an error unless ``allow_inf`` (±inf allowed) or ``finite=False``
+    (NaN and ±inf allowed: the caller handles them, a controller step's measurement).
+    """
     array = _float_array(value, 1, name)
     if size is not None and array.shape[0] != size:
         raise InvalidInputError(f"{name} must have {size} entries, got {array.shape[0]}")
+    if not finite:
+        return array
     bad = np.isnan(array) if allow_inf else ~np.isfinite(array)
     if bad.any():
         where = np.flatnonzero(bad).tolist()

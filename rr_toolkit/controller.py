@@ -368,6 +368,11 @@ class Controller:
         (:mod:`rr_toolkit.compiled`: b₀ and e, Ω with angle limits, Yᵀe); its NumPy
         references are :meth:`build_qp` and :func:`~rr_toolkit.compiled.columns_times_reference`.
         """
+        theta = as_vector(theta, self.robot.n, "theta", finite=False)
+        x, x_d, xd_dot = (  # the compiled arithmetic indexes them by their lengths: checked
+            as_vector(value, 3, name, finite=False)
+            for value, name in ((x, "x"), (x_d, "x_d"), (xd_dot, "xd_dot"))
+        )
         u, qp, result, fallback, clip, elapsed = self._advance(theta, x, x_d, xd_dot, orientation)
         return StepOutput(
             u.copy(), self.a_hat.copy(), qp.b, qp.J @ u, result, qp, fallback, elapsed, clip

@@ -265,6 +265,7 @@ class _AngleMap:
         #: and evenly spaced (jaco2): then one compiled call writes them all.
         self.strided: tuple[int, int] | None = None
         n = len(joints)
+        self.shape = (n,)  # θ's
         if not plain_q and cont_t == list(range(n)) and n > 0:
             steps = np.diff(self.cos_q)
             if n == 1 or np.all(steps == steps[0]):
@@ -274,6 +275,16 @@ class _AngleMap:
     _cos_sin = LazyKernel("cos_sin")
 
     def __call__(self, theta: np.ndarray) -> np.ndarray:
+        try:
+            fits = theta.shape == self.shape  # the compiled map writes by θ's length
+        except AttributeError:  # not an array
+            fits = False
+        if not fits:
+            theta = np.asarray(theta, dtype=float)
+            if theta.shape != self.shape:
+                raise InvalidInputError(
+                    f"theta must have shape {self.shape} (one angle per joint), got {theta.shape}"
+                )
         q = self.q
         strided = self.strided
         if strided is not None:
@@ -286,6 +297,9 @@ class _AngleMap:
             q[self.cos_q] = np.cos(angles)
             q[self.sin_q] = np.sin(angles)
         return q
+
+
+_FLOAT = np.dtype(np.float64)
 
 
 def _placement_blocks(
@@ -403,13 +417,20 @@ class KinematicModel:
         placements the parameters live in form at most two evenly laid out blocks (the joints'
         and the frames': :func:`_placement_blocks`), else one store per parameter.
         """
-        if self._blocks is not None:
-            self._scatter(params, *self._blocks, self._params)
+        fits = type(params) is np.ndarray and params.shape == self._params.shape
+        if self._blocks is not None and fits and params.dtype is _FLOAT:
+            self._scatter(params, *self._blocks, self._params)  # indexes by the lengths: checked
         else:
             self._store_parameters(params)
 
     def _store_parameters(self, params: np.ndarray) -> None:
         """:meth:`set_parameters` by one store per parameter (no compiled kernel)."""
+        params = np.asarray(params, dtype=float)
+        if params.shape != self._params.shape:
+            raise InvalidInputError(
+                f"params must have shape {self._params.shape} (one per uncertain parameter), "
+                f"got {params.shape}"
+            )
         for (translation, axis), value in zip(self._targets, params.tolist(), strict=True):
             translation[axis] = value
         self._params = params.astype(float)  # a copy

@@ -5,6 +5,7 @@ them, cycles in ``base`` detected; every error names the key and the file."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -330,3 +331,52 @@ def test_an_unknown_name_lists_the_valid_ones_in_plain_english(kind: str, plural
 
     message = str(UnknownNameError(kind, "nope", ["b", "a"]))
     assert message == f"unknown {kind} 'nope'; valid {plural} are: a, b"
+
+
+# The compiled kernels index their arrays by the arrays' own lengths, without bounds checks: a
+# public entry point handed a wrong length must raise, never read or write past an array.
+BAD_STEP_ARGUMENTS = [
+    ({"x": np.zeros(10)}, "x must have 3 entries, got 10"),
+    ({"x_d": np.zeros(2)}, "x_d must have 3 entries, got 2"),
+    ({"xd_dot": np.zeros((3, 1))}, "xd_dot must be a 1-D vector"),
+    ({"xd_dot": "fast"}, "xd_dot must be a vector of numbers"),
+    ({"theta": np.zeros(7)}, "theta must have 6 entries, got 7"),
+]
+
+
+@pytest.mark.parametrize(("bad", "fragment"), BAD_STEP_ARGUMENTS)
+def test_a_controller_step_checks_its_arguments(bad: dict, fragment: str) -> None:
+    from rr_toolkit.controller import Controller
+    from rr_toolkit.scenarios import make_solver
+
+    scenario = load_scenario("circle")
+    robot = scenario.build_robot()
+    controller = Controller(robot, make_solver(scenario, "exact"), scenario.controller_config())
+    x = robot.position(robot.default_theta)
+    args = {"theta": robot.default_theta, "x": x, "x_d": x + 0.01, "xd_dot": np.zeros(3)}
+    with pytest.raises(InvalidInputError, match=fragment):
+        controller.step(**{**args, **bad})
+    lists: list[Any] = [list(v) for v in args.values()]
+    out = controller.step(*lists)  # lists are taken as vectors
+    assert out.u.shape == (robot.n,) and controller.cycles == 1
+
+
+@pytest.mark.parametrize("robot_name", ["jaco2", "panda"])
+def test_a_kinematic_model_checks_lengths_before_its_compiled_calls(robot_name: str) -> None:
+    from rr_toolkit.robot import load_robot
+
+    robot = load_robot(robot_name)
+    model = robot.model(robot.nominal_parameters)
+    for theta in (np.zeros(robot.n + 4), np.zeros(2), np.zeros((robot.n, 1))):
+        with pytest.raises(InvalidInputError, match="theta must have shape"):
+            model.position(theta)
+        with pytest.raises(InvalidInputError, match="theta must have shape"):
+            model.jacobian(theta)
+    for params in (np.zeros(robot.l + 5), np.zeros(1)):
+        with pytest.raises(InvalidInputError, match="params must have shape"):
+            model.set_parameters(params)
+    scaled: Any = list(robot.nominal_parameters * 1.01)
+    model.set_parameters(scaled)  # converted, then written
+    np.testing.assert_array_equal(model.parameters, robot.nominal_parameters * 1.01)
+    angles: Any = list(robot.default_theta)
+    np.testing.assert_array_equal(model.position(angles), model.position(robot.default_theta))
