@@ -5,6 +5,10 @@ NumPy call costs 0.3–1.3 µs whatever the size: a compiled loop does the whole
 the time of one NumPy call.  numba compiles each kernel on first use (``cache=True``: once per
 install, the machine code is kept in ``__pycache__``); without numba the same kernels run as
 plain Python (slower, same answers).  The tests hold every kernel equal to its reference.
+
+The kernels index their arrays by the arrays' lengths without bounds checks: the toolkit's
+public entry points (the controller's step, a model's kinematics, a QP's residuals, a plant's
+step) check lengths before calling them, and a direct caller must pass matching lengths.
 """
 
 from __future__ import annotations

@@ -151,11 +151,20 @@ class VelocityQP:
         The same numbers as the two methods (``tests/test_problem.py`` holds them equal);
         NaN in u gives NaN.  Used by every solver's answer check.
         """
-        return residuals(self.J, u, self.b, self.lb, self.ub)
+        return residuals(self.J, self._checked_u(u), self.b, self.lb, self.ub)
 
     def residuals_and_scale(self, u: np.ndarray) -> tuple[float, float, float]:
         """:meth:`residuals` and ``‖b‖∞`` [m/s] in the same compiled pass (the answer check)."""
+        u = self._checked_u(u)
         return self._residuals(self.J, u, self.b, self.lb, self.ub)  # Python floats
+
+    def _checked_u(self, u: np.ndarray) -> np.ndarray:
+        """``u`` as a float vector of length n (the compiled pass indexes it by n unchecked)."""
+        if type(u) is not np.ndarray or u.shape != self.lb.shape:
+            u = np.asarray(u, dtype=float)
+            if u.shape != self.lb.shape:
+                raise InvalidInputError(f"u must have shape {self.lb.shape}, got {u.shape}")
+        return u
 
     #: :func:`~rr_toolkit.compiled.residuals_and_scale`'s kernel, without its wrapper.
     _residuals = LazyKernel("residuals")

@@ -664,6 +664,10 @@ class _Regressor:
         One compiled pass over Pinocchio's ``dJ`` (:func:`~rr_toolkit.compiled.columns_times`;
         its reference is ``(e @ dJ[:3])[columns]``).
         """
+        if getattr(e, "shape", None) not in ((3,), (6,)):  # the pass reads dJ's rows by e's
+            raise InvalidInputError(
+                f"e must be a position (3,) or pose (6,) error, got shape {np.shape(e)}"
+            )
         return self._columns_times(
             self._dJ(theta, u), self._param_v, e, np.empty(self._param_v.size)
         )

@@ -380,3 +380,26 @@ def test_a_kinematic_model_checks_lengths_before_its_compiled_calls(robot_name: 
     np.testing.assert_array_equal(model.parameters, robot.nominal_parameters * 1.01)
     angles: Any = list(robot.default_theta)
     np.testing.assert_array_equal(model.position(angles), model.position(robot.default_theta))
+
+
+def test_a_qp_residual_and_the_regressor_pass_check_their_lengths() -> None:
+    from rr_toolkit.problem import VelocityQP
+    from rr_toolkit.robot import load_robot
+
+    qp = VelocityQP(np.eye(3, 6), np.ones(3), -np.ones(6), np.ones(6))
+    for u in (np.zeros(2), np.zeros(9)):
+        with pytest.raises(InvalidInputError, match=r"u must have shape \(6,\)"):
+            qp.residuals(u)
+        with pytest.raises(InvalidInputError, match=r"u must have shape \(6,\)"):
+            qp.residuals_and_scale(u)
+    as_list: Any = [0.0] * 6
+    assert qp.residuals(as_list) == qp.residuals(np.zeros(6)) == (1.0, 0.0)
+    robot = load_robot("jaco2")
+    theta, u = robot.default_theta, np.full(robot.n, 0.1)
+    for e in (np.zeros(10), np.zeros(2), np.zeros((3, 1))):
+        with pytest.raises(InvalidInputError, match="e must be a position"):
+            robot.regressor_transpose_times(theta, u, e)
+    e = np.array([0.01, -0.02, 0.03])
+    np.testing.assert_allclose(
+        robot.regressor_transpose_times(theta, u, e), robot.regressor(theta, u).T @ e, atol=1e-15
+    )
