@@ -317,7 +317,7 @@ class BaseSolver:
         u = result.u
         if u.shape != (qp.n,):
             return f"u has shape {u.shape}, the QP has n = {qp.n}"
-        eq, box, b_inf = qp.residuals_and_scale(u)
+        eq, box, b_inf = qp._residuals(qp.J, u, qp.b, qp.lb, qp.ub)  # u's shape checked above
         result.residuals = (eq, box)
         if not (math.isfinite(eq) and math.isfinite(box)):
             return "u is not finite"
