@@ -17,7 +17,9 @@ its rounds timed in one process.  Columns, one row per duration (printed as a ta
 * ``simulate_wall_s``, ``plot_wall_s`` — median wall time of the process without and with
   ``--plot`` [s].
 * ``simulate_cpu_s``, ``plot_cpu_s`` — median CPU time (user + system) of the same processes
-  [s]: steadier than wall time on a shared machine.
+  [s], the figure process that ``simulate --plot`` waits for included
+  (:mod:`rr_toolkit.figure_process`): steadier than wall time on a shared machine.  That
+  process takes the drawing off the run's path (wall time), not off the CPU.
 * ``added_wall_s``, ``added_cpu_s`` — median over rounds of (with ``--plot`` − without) [s].
 * ``added_ratio_wall``, ``added_ratio_cpu`` — median over rounds of that difference over the
   round's time without ``--plot`` (issue 13's target: ≤ 0.25).
