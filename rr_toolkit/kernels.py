@@ -12,6 +12,10 @@ one part of the toolkit needs, written once:
 * :func:`box_least_squares` — the lexicographic box least squares (minimal residual, then least
   norm), exact, slower; the reference fallback, and the optimum of (2.10) when it is feasible;
 * the globalised dual Newton and primal active-set methods these are built from.
+
+The functions on raw arrays take them as a :class:`~rr_toolkit.VelocityQP` holds them (J of
+shape (m, n), b and d of m entries, lb and ub of n) and do not check their shapes: the compiled
+ones index by them.  Build a :class:`~rr_toolkit.VelocityQP` (which checks) to be safe.
 """
 
 from __future__ import annotations
