@@ -42,6 +42,26 @@ def _float_array(value: Any, ndim: int, name: str) -> np.ndarray:
     return array
 
 
+#: float64, compared with ``is`` on the hot paths (an array's dtype is this very object).
+FLOAT64 = np.dtype(np.float64)
+
+
+def as_shaped(value: Any, shape: tuple[int, ...], name: str, what: str = "") -> np.ndarray:
+    """``value`` as a float array of ``shape`` (NaN and inf allowed), or InvalidInputError.
+
+    The slow side of the hot paths' length checks: a caller first tests its own fast case
+    (already a float array of the right shape) and calls this only when that fails, before a
+    compiled kernel that indexes by the length.  ``what`` follows the shape in the message.
+    """
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"{name} must be an array of numbers, got {value!r}") from exc
+    if array.shape != shape:
+        raise InvalidInputError(f"{name} must have shape {shape}{what}, got {array.shape}")
+    return array
+
+
 def as_vector(
     value: Any, size: int | None, name: str, *, allow_inf: bool = False, finite: bool = True
 ) -> np.ndarray:

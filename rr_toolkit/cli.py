@@ -552,27 +552,26 @@ def _simulate_outputs(
 ) -> None:
     """``--out`` and ``--plot``: the figure process (if any) draws while the CSV is written."""
     log, summary = run
-    if plot is None or log.cycles == 0:
+    drawn = plot if plot is not None and log.cycles > 0 else None
+    with contextlib.ExitStack() as stack:
+        if drawn is not None:
+            tmp = stack.enter_context(atomic_path(drawn, what="--plot"))
+            robot, title = scenario.build_robot(), f"{scenario.name} - {args.solver}"
+            if figure is not None:
+                figure.submit(log, robot, tmp, title)
         if out is not None:
             log.write_csv(out)
             summary["csv"] = str(args.out)
-        if plot is not None:
-            print("rr-toolkit simulate: no cycle to plot; --plot not written", file=sys.stderr)
-        return
-    robot, title = scenario.build_robot(), f"{scenario.name} - {args.solver}"
-    with atomic_path(plot, what="--plot") as tmp:
-        if figure is not None:
-            figure.submit(log, robot, tmp, title)
-        if out is not None:
-            log.write_csv(out)
-            summary["csv"] = str(args.out)
-        if figure is not None:
+        if drawn is not None and figure is not None:
             figure.wait()
-        else:
+        elif drawn is not None:
             from .plotting import plot_run
 
             plot_run(log, robot, tmp, title)
-    summary["plot"] = str(args.plot)
+    if drawn is not None:
+        summary["plot"] = str(args.plot)
+    elif plot is not None:
+        print("rr-toolkit simulate: no cycle to plot; --plot not written", file=sys.stderr)
 
 
 def _scenario_from_args(args: argparse.Namespace) -> Any:

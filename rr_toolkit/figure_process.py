@@ -113,10 +113,6 @@ class RunFigureProcess:
 
         if self._submitted is not None:
             raise RRToolkitError("this figure process has already been given its run")
-        if log.cycles == 0:
-            from .errors import InvalidInputError
-
-            raise InvalidInputError("the log has no cycles: nothing to plot")
         arm, names = _robot_inputs(log, robot)
         self._submitted = (_run_data(log), arm, names, str(path), title)
         try:

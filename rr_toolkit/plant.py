@@ -35,7 +35,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from ._validation import as_vector
+from ._validation import FLOAT64, as_shaped, as_vector
 from .compiled import LazyKernel
 from .errors import InvalidInputError, RRToolkitError, UnknownNameError
 from .robot import DynamicModel, Robot
@@ -157,9 +157,6 @@ class _JointState:
         return self._v.copy()
 
 
-_FLOAT = np.dtype(np.float64)
-
-
 class KinematicPlant(_JointState):
     """The chapter's plant: ``θ ← θ + u·dt``, u held over the period (θ̇ = u exactly)."""
 
@@ -185,12 +182,8 @@ class KinematicPlant(_JointState):
         """
         if dt_s != self._dt_s:  # checked once per period value, not every cycle
             self._dt_s = _check_period(dt_s)
-        if not (type(u) is np.ndarray and u.dtype is _FLOAT and u.shape == self._v.shape):
-            u = np.array(u, dtype=float)
-            if u.shape != self._v.shape:
-                raise InvalidInputError(
-                    f"u must have shape {self._v.shape} (one speed per joint), got {u.shape}"
-                )
+        if not (type(u) is np.ndarray and u.dtype is FLOAT64 and u.shape == self._v.shape):
+            u = as_shaped(u, self._v.shape, "u", " (one speed per joint)")
         self._euler_step(self._theta, u, self._dt_s, self._v)  # both updated in place
         self._periods += 1
         return self._theta.copy()

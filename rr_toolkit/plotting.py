@@ -254,7 +254,13 @@ def _run_data(log: SimulationLog) -> SimpleNamespace:
 
 
 def _robot_inputs(log: SimulationLog, robot: Robot) -> tuple[list[np.ndarray], list[str]]:
-    """What :func:`plot_run` needs of the robot: the drawn poses' joint positions, the names."""
+    """What :func:`plot_run` needs of the robot: the drawn poses' joint positions, the names.
+
+    Raises:
+        InvalidInputError: the log has no cycles (nothing to plot).
+    """
+    if log.cycles == 0:
+        raise InvalidInputError("the log has no cycles: nothing to plot")
     poses = np.linspace(0, log.cycles - 1, _ARM_POSES).astype(int)
     arm = [robot.true_model.joint_positions(log.theta[index]) for index in poses]
     return arm, list(robot.parameter_names)
@@ -327,8 +333,6 @@ def plot_run(
     (h) ‖u‖²; (i) ‖e‖ on a log scale; (j) â with the robot's parameter names; (k) the time of
     each controller step.
     """
-    if log.cycles == 0:
-        raise InvalidInputError("the log has no cycles: nothing to plot")
     return _draw_run(log, *_robot_inputs(log, robot), path, title)
 
 

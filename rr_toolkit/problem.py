@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from ._validation import as_matrix, as_vector
+from ._validation import as_matrix, as_shaped, as_vector
 from .compiled import LazyKernel, residuals
 from .errors import InvalidInputError
 from .robot import KinematicModel, Limits, Robot
@@ -161,9 +161,7 @@ class VelocityQP:
     def _checked_u(self, u: np.ndarray) -> np.ndarray:
         """``u`` as a float vector of length n (the compiled pass indexes it by n unchecked)."""
         if type(u) is not np.ndarray or u.shape != self.lb.shape:
-            u = np.asarray(u, dtype=float)
-            if u.shape != self.lb.shape:
-                raise InvalidInputError(f"u must have shape {self.lb.shape}, got {u.shape}")
+            u = as_shaped(u, self.lb.shape, "u")
         return u
 
     #: :func:`~rr_toolkit.compiled.residuals_and_scale`'s kernel, without its wrapper.

@@ -39,7 +39,7 @@ import numpy as np
 import pinocchio as pin
 
 from ._entry_points import entry_points, load_entry_point
-from ._validation import as_vector
+from ._validation import FLOAT64, as_shaped, as_vector
 from .compiled import LazyKernel
 from .errors import InvalidInputError, ModelFileError, RRToolkitError, UnknownNameError
 
@@ -275,16 +275,8 @@ class _AngleMap:
     _cos_sin = LazyKernel("cos_sin")
 
     def __call__(self, theta: np.ndarray) -> np.ndarray:
-        try:
-            fits = theta.shape == self.shape  # the compiled map writes by θ's length
-        except AttributeError:  # not an array
-            fits = False
-        if not fits:
-            theta = np.asarray(theta, dtype=float)
-            if theta.shape != self.shape:
-                raise InvalidInputError(
-                    f"theta must have shape {self.shape} (one angle per joint), got {theta.shape}"
-                )
+        if not (type(theta) is np.ndarray and theta.shape == self.shape):  # written by length
+            theta = as_shaped(theta, self.shape, "theta", " (one angle per joint)")
         q = self.q
         strided = self.strided
         if strided is not None:
@@ -297,9 +289,6 @@ class _AngleMap:
             q[self.cos_q] = np.cos(angles)
             q[self.sin_q] = np.sin(angles)
         return q
-
-
-_FLOAT = np.dtype(np.float64)
 
 
 def _placement_blocks(
@@ -362,11 +351,15 @@ class KinematicModel:
         self._frame_id = frame_id
         self._slots = slots
         self._angles = _AngleMap(model)
-        self._targets = self._placement_views()
-        self._blocks = _placement_blocks(self._targets, slots)
-        self._translation = self._data.oMf[frame_id].translation  # live: updated in place
+        self._views()
         self._params = np.empty(len(slots))
         self._store_parameters(params)  # numba is not imported to build a model
+
+    def _views(self) -> None:
+        """The views into the model and data the hot path writes and reads (rebuilt on load)."""
+        self._targets = self._placement_views()
+        self._blocks = _placement_blocks(self._targets, self._slots)
+        self._translation = self._data.oMf[self._frame_id].translation  # live: updated in place
 
     def _placement_views(self) -> list[tuple[np.ndarray, int]]:
         """Views into the placements' translation vectors (Pinocchio returns references).
@@ -396,9 +389,7 @@ class KinematicModel:
         """Restore a pickled or copied model: new data, views into the restored placements."""
         self.__dict__.update(state)
         self._data = self._model.createData()
-        self._targets = self._placement_views()
-        self._blocks = _placement_blocks(self._targets, self._slots)
-        self._translation = self._data.oMf[self._frame_id].translation
+        self._views()
 
     @property
     def n(self) -> int:
@@ -418,19 +409,14 @@ class KinematicModel:
         and the frames': :func:`_placement_blocks`), else one store per parameter.
         """
         fits = type(params) is np.ndarray and params.shape == self._params.shape
-        if self._blocks is not None and fits and params.dtype is _FLOAT:
+        if self._blocks is not None and fits and params.dtype is FLOAT64:
             self._scatter(params, *self._blocks, self._params)  # indexes by the lengths: checked
         else:
             self._store_parameters(params)
 
     def _store_parameters(self, params: np.ndarray) -> None:
         """:meth:`set_parameters` by one store per parameter (no compiled kernel)."""
-        params = np.asarray(params, dtype=float)
-        if params.shape != self._params.shape:
-            raise InvalidInputError(
-                f"params must have shape {self._params.shape} (one per uncertain parameter), "
-                f"got {params.shape}"
-            )
+        params = as_shaped(params, self._params.shape, "params", " (one per uncertain parameter)")
         for (translation, axis), value in zip(self._targets, params.tolist(), strict=True):
             translation[axis] = value
         self._params = params.astype(float)  # a copy
