@@ -1,54 +1,61 @@
 """rr-toolkit: velocity-level redundancy resolution under uncertain kinematics, compared.
 
-The public names are listed in ``__all__``; everything else is internal.
+The public names are listed in ``__all__``; everything else is internal.  They are imported
+when first used (PEP 562), not with the package: ``import rr_toolkit`` costs no Pinocchio,
+numba or solver import, so the command line starts its figure process (and answers
+``--version``) before paying for them.  ``from rr_toolkit import Robot`` works as usual.
 """
 
 from __future__ import annotations
 
-from .controller import Controller, ControllerConfig
-from .errors import (
-    InvalidInputError,
-    ModelFileError,
-    RRToolkitError,
-    SolverUnavailableError,
-    UnknownNameError,
-)
-from .families import CATEGORIES, FamilyQP, qp_family
-from .plant import PLANTS, DynamicPlant, KinematicPlant, Plant, PlantStatistics, make_plant
-from .problem import VelocityQP, build_velocity_qp, velocity_box
-from .result import SolveResult, Status
-from .robot import (
-    ROBOT_ENTRY_POINT_GROUP,
-    ROBOT_TABLE_KEYS,
-    DynamicModel,
-    KinematicModel,
-    Limits,
-    ParameterSpec,
-    Robot,
-    RobotDefinition,
-    check_robot_spec,
-    load_robot,
-    load_robot_spec,
-    robot_definition,
-    robot_label,
-    robot_names,
-)
-from .scenarios import Scenario, load_scenario, run_scenario, scenario_names
-from .simulator import SimulationConfig, SimulationLog, simulate
-from .solver import (
-    CONTRACT,
-    ENTRY_POINT_GROUP,
-    BackendFailure,
-    BaseSolver,
-    Solver,
-    SolverInfo,
-    available_solvers,
-    check_numeric_name,
-    check_setting,
-    get_solver,
-    known_solvers,
-    solver_class,
-)
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from .controller import Controller, ControllerConfig
+    from .errors import (
+        InvalidInputError,
+        ModelFileError,
+        RRToolkitError,
+        SolverUnavailableError,
+        UnknownNameError,
+    )
+    from .families import CATEGORIES, FamilyQP, qp_family
+    from .plant import PLANTS, DynamicPlant, KinematicPlant, Plant, PlantStatistics, make_plant
+    from .problem import VelocityQP, build_velocity_qp, velocity_box
+    from .result import SolveResult, Status
+    from .robot import (
+        ROBOT_ENTRY_POINT_GROUP,
+        ROBOT_TABLE_KEYS,
+        DynamicModel,
+        KinematicModel,
+        Limits,
+        ParameterSpec,
+        Robot,
+        RobotDefinition,
+        check_robot_spec,
+        load_robot,
+        load_robot_spec,
+        robot_definition,
+        robot_label,
+        robot_names,
+    )
+    from .scenarios import Scenario, load_scenario, run_scenario, scenario_names
+    from .simulator import SimulationConfig, SimulationLog, simulate
+    from .solver import (
+        CONTRACT,
+        ENTRY_POINT_GROUP,
+        BackendFailure,
+        BaseSolver,
+        Solver,
+        SolverInfo,
+        available_solvers,
+        check_numeric_name,
+        check_setting,
+        get_solver,
+        known_solvers,
+        solver_class,
+    )
 
 __version__ = "0.1.0"
 
@@ -109,3 +116,85 @@ __all__ = [
     "solver_class",
     "velocity_box",
 ]
+
+#: The module each public name is defined in.
+_HOME = {
+    **dict.fromkeys(("Controller", "ControllerConfig"), "controller"),
+    **dict.fromkeys(
+        (
+            "InvalidInputError",
+            "ModelFileError",
+            "RRToolkitError",
+            "SolverUnavailableError",
+            "UnknownNameError",
+        ),
+        "errors",
+    ),
+    **dict.fromkeys(("CATEGORIES", "FamilyQP", "qp_family"), "families"),
+    **dict.fromkeys(
+        ("PLANTS", "DynamicPlant", "KinematicPlant", "Plant", "PlantStatistics", "make_plant"),
+        "plant",
+    ),
+    **dict.fromkeys(("VelocityQP", "build_velocity_qp", "velocity_box"), "problem"),
+    **dict.fromkeys(("SolveResult", "Status"), "result"),
+    **dict.fromkeys(
+        (
+            "ROBOT_ENTRY_POINT_GROUP",
+            "ROBOT_TABLE_KEYS",
+            "DynamicModel",
+            "KinematicModel",
+            "Limits",
+            "ParameterSpec",
+            "Robot",
+            "RobotDefinition",
+            "check_robot_spec",
+            "load_robot",
+            "load_robot_spec",
+            "robot_definition",
+            "robot_label",
+            "robot_names",
+        ),
+        "robot",
+    ),
+    **dict.fromkeys(("Scenario", "load_scenario", "run_scenario", "scenario_names"), "scenarios"),
+    **dict.fromkeys(("SimulationConfig", "SimulationLog", "simulate"), "simulator"),
+    **dict.fromkeys(
+        (
+            "CONTRACT",
+            "ENTRY_POINT_GROUP",
+            "BackendFailure",
+            "BaseSolver",
+            "Solver",
+            "SolverInfo",
+            "available_solvers",
+            "check_numeric_name",
+            "check_setting",
+            "get_solver",
+            "known_solvers",
+            "solver_class",
+        ),
+        "solver",
+    ),
+}
+
+
+def __getattr__(name: str) -> Any:
+    """A public name, imported from its module on first use; or a submodule by name."""
+    home = _HOME.get(name)
+    if home is None:
+        if name.startswith("__"):
+            raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+        try:
+            return importlib.import_module(f"{__name__}.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name != f"{__name__}.{name}":
+                raise  # the submodule exists and failed to import something itself
+            raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
+    value = getattr(importlib.import_module(f"{__name__}.{home}"), name)
+    globals()[name] = value  # later look-ups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    """The public names with what is already here (``dir(rr_toolkit)`` lists them unused)."""
+    return sorted(set(globals()) | set(__all__))

@@ -22,10 +22,8 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from . import __version__
-from ._validation import parse_float_list
 from .errors import InvalidInputError, RRToolkitError
 from .outputs import atomic_path, check_output_file
-from .robot import Robot, load_robot, load_robot_spec, robot_names
 
 __all__ = [
     "EXIT_CODES",
@@ -157,6 +155,8 @@ def add_robot_arguments(p: argparse.ArgumentParser, required: bool = False) -> N
 
     A registered robot by name, or any URDF by path with its end-effector frame.
     """
+    from .robot import robot_names
+
     robot_help = f"robot name ({', '.join(robot_names())}) or a URDF file (then --frame is needed)"
     if required:
         p.add_argument("robot", help=robot_help)
@@ -223,6 +223,8 @@ def robot_from_args(args: argparse.Namespace) -> str | dict[str, Any] | None:
 
 # ------------------------------------------------------------------------------------ robots
 def _robot_rows() -> list[dict[str, Any]]:
+    from .robot import load_robot, robot_names
+
     return [load_robot(name).describe() for name in robot_names()]
 
 
@@ -263,8 +265,11 @@ def _kinematics_arguments(p: argparse.ArgumentParser) -> None:
     "a URDF file (with --frame).",
 )
 def _run_kinematics(args: argparse.Namespace) -> int:
+    from ._validation import parse_float_list
+    from .robot import load_robot_spec
+
     spec = robot_from_args(args)
-    robot: Robot = load_robot_spec(spec if spec is not None else args.robot)
+    robot = load_robot_spec(spec if spec is not None else args.robot)
     theta = robot.check_theta(parse_float_list(args.theta, "--theta"))
     if _is_set_name(args.params):
         params = robot.parameter_set(args.params)
@@ -357,6 +362,8 @@ def _parameter_spec(text: str | None, flag: str) -> str | list[float] | None:
         return None
     if _is_set_name(text):
         return text
+    from ._validation import parse_float_list
+
     return parse_float_list(text, flag).tolist()
 
 
@@ -575,6 +582,7 @@ def _simulate_outputs(
 
 
 def _scenario_from_args(args: argparse.Namespace) -> Any:
+    from ._validation import parse_float_list
     from .scenarios import load_scenario
 
     scenario = load_scenario(args.scenario).with_overrides(
@@ -661,9 +669,6 @@ def _failure(summary: dict[str, Any]) -> str:
     description=_simulate_description,
 )
 def _run_simulate(args: argparse.Namespace) -> int:
-    from .progress import terminal_progress
-    from .scenarios import run_scenario
-
     out = None if args.out is None else check_output_file(args.out, what="--out")
     plot = None if args.plot is None else _plot_target(args.plot)
     animate = (
@@ -674,8 +679,11 @@ def _run_simulate(args: argparse.Namespace) -> int:
     _distinct_outputs(
         {"--out": out, "--plot": plot, "--animate": animate, "--scenario": Path(args.scenario)}
     )
+    from .progress import terminal_progress
+    from .scenarios import run_scenario
+
     figure = None
-    if plot is not None:  # started before the run is set up: it imports matplotlib meanwhile
+    if plot is not None:  # started (or taken from main) before the run: it imports meanwhile
         from .figure_process import RunFigureProcess
 
         figure = RunFigureProcess.start()
@@ -798,11 +806,41 @@ def _dispatch(argv: list[str]) -> int:
         return 2
 
 
+#: OpenBLAS's thread-count variable: the command line sets it to 1 unless it is set already.
+BLAS_THREADS = "OPENBLAS_NUM_THREADS"
+
+
+def _one_blas_thread() -> None:
+    """Run OpenBLAS on this thread only, unless :data:`BLAS_THREADS` says otherwise.
+
+    The toolkit's matrices are a few dozen entries: OpenBLAS's worker threads (one per extra
+    core, in numpy's and in scipy's copy of the library) never share the work, but wait for
+    it spinning, 0.2 s of CPU in a 1 s ``simulate``, taken from the figure process's core.
+    """
+    os.environ.setdefault(BLAS_THREADS, "1")
+
+
+def _draws_a_run(argv: Sequence[str]) -> bool:
+    """Whether ``argv`` looks like ``simulate ... --plot FILE`` (a guess, made before parsing)."""
+    return argv[:1] == ["simulate"] and any(
+        token == "--plot" or token.startswith("--plot=") for token in argv
+    )
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``rr-toolkit`` console script; returns the exit code (EXIT_CODES)."""
+    """Entry point of the ``rr-toolkit`` console script; returns the exit code (EXIT_CODES).
+
+    ``simulate --plot`` starts its figure process first of all, before the parser's imports
+    (:func:`rr_toolkit.figure_process.started_ahead`); it is ended if the guess was wrong.
+    """
+    from .figure_process import started_ahead
+
+    if argv is None:  # this process's own command line, before numpy is imported
+        _one_blas_thread()
     args = list(sys.argv[1:] if argv is None else argv)
     try:
-        code = _dispatch(args)
+        with started_ahead(_draws_a_run(args)):
+            code = _dispatch(args)
         if sys.stdout is not None:  # None when started with stdout closed
             sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
         return code

@@ -6,6 +6,8 @@ starts a second Python process when the run starts; it imports matplotlib and dr
 figure (fonts loaded) while the parent simulates, then draws the run's figure from the log the
 parent hands it, while the parent writes its CSV.  On two free cores the wait this leaves is
 the drawing minus the CSV's writing; ``studies/bench_plot.py`` measures it, wall and CPU time.
+The command line starts the process before it even parses its arguments
+(:func:`started_ahead`), so that matplotlib's import overlaps with the parent's own imports.
 
 On a machine that gives this process one core, the second process could only compete with the
 run: :meth:`RunFigureProcess.start` returns ``None`` there (and when
@@ -16,32 +18,34 @@ The protocol: the parent pickles ``(the log's arrays, arm poses, parameter names
 title)`` into a temporary file and writes that file's name as one line to the process's
 standard input; the process answers one line on its standard output, ``ok`` or
 ``error: <reason>``.  A process that finds its input closed without a line (the parent gave
-up) exits at once.  The process imports the plotting module only, not the package's
-``__init__`` (Pinocchio, the solvers), so that it is ready to draw sooner.
+up) exits at once.  The process imports the plotting module of the parent's copy of the
+toolkit (the folder this module is in), whatever its own ``sys.path`` holds.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import pickle
 import shutil
 import subprocess
 import sys
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 from types import TracebackType
 from typing import IO, Any
 
 from .errors import RRToolkitError
 
-__all__ = ["PROCESS_SWITCH", "RunFigureProcess", "main"]
+__all__ = ["PROCESS_SWITCH", "RunFigureProcess", "main", "started_ahead"]
 
 #: Environment variable that turns the second process off when set to ``0``.
 PROCESS_SWITCH = "RR_TOOLKIT_PLOT_PROCESS"
 _OK = "ok"
-#: The process's start: the package as a bare module over this folder, so that importing
-#: the plotting module runs neither the package's ``__init__`` nor what it imports (Pinocchio,
-#: the solvers: 0.3 s the process would add before it can draw); then :func:`main`.
+#: The process's start: the package as a bare module over this folder, so that the process
+#: imports the parent's copy of the plotting module and nothing else of the toolkit; then
+#: :func:`main`.
 _BOOT = """\
 import os, signal, sys, types
 signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle: it ends us
@@ -53,6 +57,35 @@ code = main()
 sys.stdout.flush()
 os._exit(code)  # the answer is out: skip the teardown of matplotlib's objects (0.1 s)
 """
+
+
+#: The process :func:`started_ahead` started, until :meth:`RunFigureProcess.start` takes it.
+_ahead: list[RunFigureProcess] = []
+
+
+@contextlib.contextmanager
+def started_ahead(wanted: bool = True) -> Iterator[None]:
+    """Start the figure process now (if ``wanted``) for the first ``start()`` inside to take.
+
+    The command line calls this before it builds its parser, when ``--plot`` is on the command
+    line: the parser's imports (Pinocchio, numba, the solvers, 0.2 s) then overlap with the
+    process's import of matplotlib.  A process no ``start()`` took (the arguments were refused,
+    the run failed before its figure) is ended on the way out, as is one taken and left.
+    """
+    if not wanted or _ahead:
+        yield
+        return
+    figure = RunFigureProcess.start()
+    if figure is None:
+        yield
+        return
+    _ahead.append(figure)
+    try:
+        yield
+    finally:
+        if figure in _ahead:
+            _ahead.remove(figure)
+        figure.close()
 
 
 def _cores() -> int:
@@ -89,8 +122,11 @@ class RunFigureProcess:
         """:meth:`launch` where it pays, else ``None``.
 
         ``None`` on one core, when switched off (:data:`PROCESS_SWITCH`), or when no process
-        can be started: the caller then draws in its own process.
+        can be started: the caller then draws in its own process.  Inside
+        :func:`started_ahead`, the process started there (once).
         """
+        if _ahead:
+            return _ahead.pop()
         if os.environ.get(PROCESS_SWITCH, "").strip() == "0" or _cores() < 2:
             return None
         try:

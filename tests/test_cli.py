@@ -64,3 +64,28 @@ def test_cli_errors_are_one_clear_line(
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err
+
+
+def test_the_command_line_runs_openblas_on_one_thread_unless_told(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Its own command line (``main()``) sets OPENBLAS_NUM_THREADS=1 when unset, keeps a
+    value the user set, and a call with arguments (a program's) leaves the environment."""
+    import os
+    import sys
+
+    from rr_toolkit.cli import BLAS_THREADS
+
+    monkeypatch.setattr(sys, "argv", ["rr-toolkit", "--version"])
+    for preset, expected in ((None, "1"), ("3", "3")):
+        if preset is None:
+            monkeypatch.delenv(BLAS_THREADS, raising=False)
+        else:
+            monkeypatch.setenv(BLAS_THREADS, preset)
+        with pytest.raises(SystemExit):
+            main()
+        assert os.environ[BLAS_THREADS] == expected
+    monkeypatch.delenv(BLAS_THREADS)
+    with pytest.raises(SystemExit):
+        main(["--version"])
+    assert BLAS_THREADS not in os.environ

@@ -211,3 +211,66 @@ def test_a_format_beyond_the_known_suffixes_asks_the_installed_matplotlib(tmp_pa
     figure = tmp_path / f"run.{extra[0]}"
     assert main(["simulate", "--duration", "0.05", "--plot", str(figure)]) == 0
     assert figure.stat().st_size > 0
+
+
+# ------------------------------------------------------------- started ahead of the parser
+@pytest.fixture
+def launched(monkeypatch: pytest.MonkeyPatch) -> list[RunFigureProcess]:
+    """Every figure process launched during the test, in order (switch on, two cores)."""
+    monkeypatch.delenv(PROCESS_SWITCH, raising=False)
+    monkeypatch.setattr(figure_process, "_cores", lambda: 2)
+    made: list[RunFigureProcess] = []
+    launch = RunFigureProcess.launch.__func__  # type: ignore[attr-defined]
+
+    def recording(cls: type[RunFigureProcess]) -> RunFigureProcess:
+        made.append(launch(cls))
+        return made[-1]
+
+    monkeypatch.setattr(RunFigureProcess, "launch", classmethod(recording))
+    return made
+
+
+def test_a_process_started_ahead_is_taken_once_and_ended_after(
+    launched: list[RunFigureProcess],
+) -> None:
+    with figure_process.started_ahead():
+        assert len(launched) == 1
+        taken = RunFigureProcess.start()
+        assert taken is launched[0]
+        again = RunFigureProcess.start()  # a second start() starts its own
+        assert again is not None and again is not taken
+        again.close()
+    assert taken._process.poll() is not None
+    assert figure_process._ahead == []
+
+
+def test_a_process_started_ahead_and_never_taken_is_ended(
+    launched: list[RunFigureProcess],
+) -> None:
+    with figure_process.started_ahead():
+        pass
+    with figure_process.started_ahead(wanted=False):
+        pass
+    assert len(launched) == 1
+    assert launched[0]._process.poll() is not None
+    assert figure_process._ahead == []
+
+
+def test_the_command_line_starts_the_figure_process_before_parsing(
+    launched: list[RunFigureProcess], tmp_path: Path
+) -> None:
+    """``simulate --plot`` uses the process started before its parser ran; refused arguments
+    end it; a command line without ``--plot`` starts none."""
+    from rr_toolkit.cli import main
+
+    figure = tmp_path / "run.png"
+    assert main(["simulate", "--duration", "0.05", f"--plot={figure}"]) == 0
+    assert len(launched) == 1 and figure.read_bytes()[:4] == b"\x89PNG"
+    with pytest.raises(SystemExit) as refused:
+        main(["simulate", "--no-such-flag", "--plot", str(tmp_path / "b.png")])
+    assert refused.value.code == 2
+    assert main(["simulate", "--duration", "-3", "--plot", str(tmp_path / "c.png")]) == 2
+    assert len(launched) == 3
+    assert all(figure._process.poll() is not None for figure in launched)
+    assert main(["simulate", "--duration", "0.05"]) == 0
+    assert len(launched) == 3
