@@ -549,33 +549,53 @@ def _plot_target(path: Path) -> Path:
     return check_output_file(path, what="--plot", suffixes=suffixes)
 
 
+def _figure_inputs(
+    args: argparse.Namespace, scenario: Any, cycles: int, figure: Any
+) -> tuple[Any, str]:
+    """``--plot``'s robot and title, before the run; the figure process is told its frame."""
+    robot, title = scenario.build_robot(), f"{scenario.name} - {args.solver}"
+    if figure is not None:
+        from .controller import TASK_DIMENSIONS
+        from .plotting import _planned_frame
+
+        m = TASK_DIMENSIONS[scenario.task]
+        frame = _planned_frame(robot, m, cycles, scenario.dt_s, title)
+        if frame is not None:
+            figure.prepare(frame)
+    return robot, title
+
+
 def _simulate_outputs(
     args: argparse.Namespace,
-    scenario: Any,
     run: tuple[Any, dict[str, Any]],
     out: Path | None,
-    plot: Path | None,
+    drawn: tuple[Path | None, tuple[Any, str] | None],
     figure: Any,
 ) -> None:
-    """``--out`` and ``--plot``: the figure process (if any) draws while the CSV is written."""
+    """``--out`` and ``--plot``: the figure process (if any) draws while the CSV is written.
+
+    ``drawn`` is ``--plot``'s path and :func:`_figure_inputs` (both ``None`` without it).
+    """
     log, summary = run
-    drawn = plot if plot is not None and log.cycles > 0 else None
+    plot, inputs = drawn
+    target = plot if plot is not None and log.cycles > 0 else None
     with contextlib.ExitStack() as stack:
-        if drawn is not None:
-            tmp = stack.enter_context(atomic_path(drawn, what="--plot"))
-            robot, title = scenario.build_robot(), f"{scenario.name} - {args.solver}"
+        if target is not None:
+            assert inputs is not None
+            tmp = stack.enter_context(atomic_path(target, what="--plot"))
+            robot, title = inputs
             if figure is not None:
                 figure.submit(log, robot, tmp, title)
         if out is not None:
             log.write_csv(out)
             summary["csv"] = str(args.out)
-        if drawn is not None and figure is not None:
+        if target is not None and figure is not None:
             figure.wait()
-        elif drawn is not None:
+        elif target is not None:
             from .plotting import plot_run
 
             plot_run(log, robot, tmp, title)
-    if drawn is not None:
+    if target is not None:
         summary["plot"] = str(args.plot)
     elif plot is not None:
         print("rr-toolkit simulate: no cycle to plot; --plot not written", file=sys.stderr)
@@ -691,11 +711,12 @@ def _run_simulate(args: argparse.Namespace) -> int:
         scenario = _scenario_from_args(args)
         settings = dict(parse_setting(text) for text in args.setting)
         cycles = max(1, round(scenario.duration_s / scenario.dt_s))
+        drawing = _figure_inputs(args, scenario, cycles, figure) if plot is not None else None
         with terminal_progress(cycles, f"{scenario.name} / {args.solver}") as progress:
             log, summary = run_scenario(
                 scenario, args.solver, settings, record_accuracy=args.accuracy, progress=progress
             )
-        _simulate_outputs(args, scenario, (log, summary), out, plot, figure)
+        _simulate_outputs(args, (log, summary), out, (plot, drawing), figure)
     if animate is not None and log.cycles:
         from .animation import write_animation
 

@@ -14,17 +14,21 @@ run: :meth:`RunFigureProcess.start` returns ``None`` there (and when
 ``RR_TOOLKIT_PLOT_PROCESS=0`` is set), and the caller draws in its own process with
 :func:`rr_toolkit.plotting.plot_run`.  Both ways write the same file, byte for byte.
 
-The protocol: the parent pickles ``(the log's arrays, arm poses, parameter names, path,
-title)`` into a temporary file and writes that file's name as one line to the process's
-standard input; the process answers one line on its standard output, ``ok`` or
-``error: <reason>``.  A process that finds its input closed without a line (the parent gave
-up) exits at once.  The process imports the plotting module of the parent's copy of the
-toolkit (the folder this module is in), whatever its own ``sys.path`` holds.
+The protocol: the parent may first send the run's frame, known before the run (its time axis,
+legends, titles: :func:`rr_toolkit.plotting._planned_frame`), as a line ``frame <JSON>``; the
+process draws it while the run goes on.  Then the parent pickles ``(the log's arrays, arm
+poses, parameter names, path, title)`` into a temporary file and writes that file's name as
+one line to the process's standard input; the process answers one line on its standard
+output, ``ok`` or ``error: <reason>``.  A process that finds its input closed without a line
+(the parent gave up) exits at once.  The process imports the plotting module of the
+parent's copy of the toolkit (the folder this module is in), whatever its ``sys.path`` holds.
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
+import json
 import os
 import pickle
 import shutil
@@ -43,6 +47,8 @@ __all__ = ["PROCESS_SWITCH", "RunFigureProcess", "main", "started_ahead"]
 #: Environment variable that turns the second process off when set to ``0``.
 PROCESS_SWITCH = "RR_TOOLKIT_PLOT_PROCESS"
 _OK = "ok"
+#: How the line that gives the run's frame (:meth:`RunFigureProcess.prepare`) starts.
+_FRAME = "frame "
 #: The process's start: the package as a bare module over this folder, so that the process
 #: imports the parent's copy of the plotting module and nothing else of the toolkit; then
 #: :func:`main`.
@@ -143,6 +149,24 @@ class RunFigureProcess:
         )
         return cls(process)
 
+    def prepare(self, frame: Any) -> None:
+        """Tell the process the run's frame: it draws the time axes, legends and titles.
+
+        The frame is known before the run (:func:`rr_toolkit.plotting._planned_frame`), and
+        the process draws it while the run goes on.  Optional, once, before :meth:`submit`.
+        A frame that turns out not to be the run's (a run that stopped early) costs the
+        process a second start, not a wrong figure.
+        """
+        if self._submitted is not None:
+            raise RRToolkitError("prepare() after submit(): the process is drawing already")
+        try:
+            stdin = self._process.stdin
+            assert stdin is not None
+            stdin.write(f"{_FRAME}{json.dumps(dataclasses.asdict(frame))}\n")
+            stdin.flush()
+        except OSError:  # the process has died: submit() and wait() draw here
+            self._process.kill()
+
     def submit(self, log: Any, robot: Any, path: str | Path, title: str = "") -> None:
         """Hand the process the run: it draws ``plot_run(log, robot, path, title)``."""
         from .plotting import _robot_inputs, _run_data
@@ -236,6 +260,17 @@ def _warm_up() -> None:
     fig.canvas.draw()
 
 
+def _prepared(built: Any, text: str) -> Any:
+    """The built panels with the frame that ``text`` (JSON) gives drawn."""
+    from .plotting import _prepare, _RunFrame
+
+    fields: dict[str, Any] = {
+        key: tuple(value) if isinstance(value, list) else value
+        for key, value in json.loads(text).items()
+    }
+    return _prepare(built, _RunFrame(**fields))
+
+
 def main(stdin: IO[str] | None = None, stdout: IO[str] | None = None) -> int:
     """The process's side: warm up and build the panels, read the run's file, draw, answer.
 
@@ -244,16 +279,24 @@ def main(stdin: IO[str] | None = None, stdout: IO[str] | None = None) -> int:
     """
     stdin = sys.stdin if stdin is None else stdin
     stdout = sys.stdout if stdout is None else stdout
-    built: Any = None
+    ready: Any = None
     failure: Exception | None = None
     try:
         from .plotting import run_axes
 
         _warm_up()
-        built = run_axes()  # the panels without data, ready before the run ends
+        ready = run_axes()  # the panels without data, ready before the run ends
     except Exception as exc:  # noqa: BLE001 - reported when the parent asks for its figure
         failure = exc
-    name = stdin.readline().strip()
+    name = stdin.readline()
+    if name.startswith(_FRAME):
+        if failure is None:
+            try:
+                ready = _prepared(ready, name[len(_FRAME) :])
+            except Exception as exc:  # noqa: BLE001 - as above
+                failure = exc
+        name = stdin.readline()
+    name = name.strip()
     if not name:
         return 0  # the parent closed the pipe without a run
     try:
@@ -263,7 +306,7 @@ def main(stdin: IO[str] | None = None, stdout: IO[str] | None = None) -> int:
 
         with open(name, "rb") as handle:
             log, arm, names, path, title = pickle.load(handle)
-        _draw_run(log, arm, names, path, title, built)
+        _draw_run(log, arm, names, path, title, ready)
     except Exception as exc:  # noqa: BLE001 - the reason goes back to the parent
         print(f"error: {type(exc).__name__}: {exc}".replace("\n", " "), file=stdout, flush=True)
         return 1

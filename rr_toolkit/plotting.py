@@ -14,13 +14,21 @@ equal time buckets, so saturation and corner spikes survive.
 
 What a run figure costs, and what keeps it down (``studies/bench_plot.py`` measures it as
 ``simulate --plot`` against ``simulate``): importing matplotlib is about 0.3 s; building the
-11 panels (:func:`run_axes`) about 0.05 s; drawing and writing them about 0.3 s, most of it
+11 panels (:func:`run_axes`) about 0.08 s; drawing and writing them about 0.28 s, most of it
 per-artist Python work in matplotlib (a tick, five artists, is about 1 ms), not pixels.  So a
 locator builds only the ticks inside the view with 3 intervals per axis, log axes are labelled
 in plain text (``10⁻³``: mathtext labels would build a parser), the garbage collector is paused
-while a figure is built, and a PNG is written at zlib level 1.  ``simulate --plot`` moves the
-import and the panels off the run's path: :mod:`rr_toolkit.figure_process` does them in a
-second process while the run goes on, and draws there while the run's CSV is written.
+while a figure is built, and a PNG is written at zlib level 1.
+
+A run figure is drawn in two parts.  Its frame (:class:`_RunFrame`: the time axes, legends
+and titles) does not depend on the run's values; it is drawn first, with the lines empty and
+the value axes hidden, and the canvas is kept.  The values then set the lines' data and the
+value axes' limits, and only those (value axes, lines, spines, panel (a)) are drawn over the
+kept canvas, which is written as the PNG.  The pixels are those of a whole draw of the same
+figure (a test holds them equal).  ``simulate --plot`` moves the import, the panels and the
+frame off the run's path: :mod:`rr_toolkit.figure_process` does them in a second process
+while the run goes on (the frame is known before the run: :func:`_planned_frame`), and draws
+the values there while the run's CSV is written (about 0.15 s of the 0.28 s).
 """
 
 from __future__ import annotations
@@ -28,6 +36,7 @@ from __future__ import annotations
 import functools
 import gc
 from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
 from typing import TYPE_CHECKING, Any, TypeVar, cast
@@ -121,16 +130,25 @@ def _figure(width_in: float, height_in: float) -> Any:
     return fig
 
 
-def _save(fig: Any, path: str | Path | None) -> None:
+def _save(fig: Any, path: str | Path | None, drawn: bool = False) -> None:
     """Write ``fig`` at ``path``, its format chosen by the suffix.
 
     A PNG is compressed at zlib level 1, not 6: about 10 % larger, encoded in half the time.
+    ``drawn``: the canvas holds the figure as it is; a PNG is then written from its pixels,
+    as ``savefig`` writes them after drawing it again (other formats draw it again).
     """
     if path is not None:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         png = path.suffix.lower() == ".png"
-        fig.savefig(path, dpi=_DPI, pil_kwargs={"compress_level": 1} if png else None)
+        pil_kwargs = {"compress_level": 1} if png else None
+        if png and drawn:
+            from matplotlib.image import imsave
+
+            pixels = fig.canvas.buffer_rgba()
+            imsave(path, pixels, format="png", origin="upper", dpi=fig.dpi, pil_kwargs=pil_kwargs)
+        else:
+            fig.savefig(path, dpi=_DPI, pil_kwargs=pil_kwargs)
 
 
 def decimate(values: np.ndarray, max_points: int = MAX_POINTS) -> np.ndarray:
@@ -336,20 +354,148 @@ def plot_run(
     return _draw_run(log, *_robot_inputs(log, robot), path, title)
 
 
-@_gc_paused
-def _draw_run(
-    log: SimulationLog,
-    arm: Sequence[np.ndarray],
-    parameter_names: Sequence[str],
-    path: str | Path | None,
-    title: str,
-    built: tuple[Any, dict[str, Any]] | None = None,
-) -> Any:
-    """:func:`plot_run` from the robot's part already taken (:func:`_robot_inputs`).
+@dataclass(frozen=True)
+class _RunFrame:
+    """What a run figure shows that does not depend on the run's values.
 
-    ``built`` is a :func:`run_axes` figure made beforehand (default: made here).
+    Its time axis, legends and titles, drawn before the values are known (:func:`_prepare`).
     """
-    fig, axes = built or run_axes()
+
+    t_last: float  # the last cycle's time [s]; the first is at 0
+    n: int
+    m: int
+    parameter_names: tuple[str, ...]
+    named: tuple[int, ...]  # the columns of â named in (j)'s legend, ascending
+    title: str
+
+
+def _frame_of(log: SimulationLog, parameter_names: Sequence[str], title: str) -> _RunFrame:
+    """The frame of ``log``'s figure."""
+    named = tuple(sorted(_most_adapted(log.a_hat, _LEGEND_ROWS)))
+    return _RunFrame(float(log.t[-1]), log.n, log.m, tuple(parameter_names), named, title)
+
+
+def _planned_frame(robot: Robot, m: int, cycles: int, dt_s: float, title: str) -> _RunFrame | None:
+    """The frame of a run of ``cycles`` periods, known before it runs; ``None`` when it is not.
+
+    With more parameters than (j)'s legend holds, the named ones are those that moved most
+    in the run.  A run that ends early has another frame: :func:`_draw_run` then starts over.
+    """
+    if robot.l > _LEGEND_ROWS:
+        return None
+    names = tuple(robot.parameter_names)
+    return _RunFrame((cycles - 1) * dt_s, robot.n, m, names, tuple(range(robot.l)), title)
+
+
+#: One group of a panel's lines: (panel key, line labels, style, the values from the log).
+_Series = tuple[str, list[str], dict[str, Any], Callable[[Any], np.ndarray]]
+
+
+def _run_series(frame: _RunFrame) -> list[_Series]:
+    """The 2-D panels' lines, in the order they are made (colours follow it)."""
+    joints = [str(i + 1) for i in range(frame.n)]
+    named, others = list(frame.named), [i for i in range(len(frame.parameter_names))]
+    others = [i for i in others if i not in frame.named]
+    series: list[_Series] = [
+        ("error", ["e_x", "e_y", "e_z"][: frame.m], {"lw": 0.9}, lambda log: log.e),
+        ("theta", [f"θ{j}" for j in joints], {"lw": 0.9}, lambda log: log.theta),
+        ("u", [f"u{j}" for j in joints], {"lw": 0.8}, lambda log: log.u),
+        (
+            "u",
+            ["Ω bounds", "_lower"],
+            {"color": "k", "ls": "--", "lw": 0.8},
+            lambda log: np.column_stack([log.ub.max(axis=1), log.lb.min(axis=1)]),
+        ),
+    ]
+    for axis, name in enumerate("xyz"[: frame.m]):
+        b0, ju = (lambda log, a=axis: log.b0[:, a]), (lambda log, a=axis: log.J_hat_u[:, a])
+        series.append((f"b0_{name}", ["b₀"], {"color": "tab:blue", "lw": 1.0}, b0))
+        series.append((f"b0_{name}", ["Ĵu"], {"color": "tab:red", "ls": "--", "lw": 1.0}, ju))
+    series += [
+        ("u_norm", ["‖u‖²"], {"lw": 0.9}, lambda log: np.sum(log.u**2, axis=1)),
+        # SimulationLog.error_norm, from the fields; a floor for the log scale
+        ("error_norm", ["‖e‖"], {"lw": 0.9}, lambda log: _floor(np.linalg.norm(log.e, axis=1))),
+        (
+            "a_hat",
+            [frame.parameter_names[i] for i in named],
+            {"lw": 0.9},
+            lambda log: log.a_hat[:, named],
+        ),
+    ]
+    if others:
+        grey = {"color": "0.7", "lw": 0.6}
+        series.append(("a_hat", ["_"] * len(others), grey, lambda log: log.a_hat[:, others]))
+    step = ("step_time", ["step"], {"lw": 0.5}, lambda log: _floor(log.step_time_s * 1e6, 1e-3))
+    return [*series, step]
+
+
+def _floor(values: np.ndarray, floor: float = 1e-12) -> np.ndarray:
+    return np.maximum(values, floor)
+
+
+#: The panels whose legend sits at their right, and whether it takes two columns for many
+#: joints.
+_LEGENDS = {"error": False, "theta": True, "u": True, "error_norm": False, "a_hat": False}
+
+
+@dataclass
+class _Prepared:
+    """A run figure with its frame drawn (:func:`_prepare`), waiting for the run's values."""
+
+    fig: Any
+    axes: dict[str, Any]
+    frame: _RunFrame
+    lines: list[tuple[_Series, list[Any]]]
+    background: Any
+
+
+@_gc_paused
+def _prepare(built: tuple[Any, dict[str, Any]], frame: _RunFrame) -> _Prepared:
+    """Draw the part of the figure ``frame`` decides: the time axes, legends and titles.
+
+    The lines exist, labelled and styled but empty; they, the value axes and panel (a) are
+    hidden while the canvas is drawn and kept (``copy_from_bbox``), for :func:`_fill`.
+    """
+    fig, axes = built
+    span = frame.t_last
+    limits = (-0.05 * span, 1.05 * span) if span > 0 else (-0.5, 0.5)  # autoscale's margins
+    lines = []
+    for series in _run_series(frame):
+        key, names, style, _ = series
+        ax = axes[key]
+        lines.append((series, [ax.plot([], [], label=name, **style)[0] for name in names]))
+    ncol = 1 if frame.n < _LEGEND_ROWS else 2
+    named, total = len(frame.named), len(frame.parameter_names)
+    if named < total:
+        axes["a_hat"].plot([], [], color="0.7", lw=0.6, label=f"{total - named} others")
+        title = axes["a_hat"].get_title(loc="left")
+        _title(axes["a_hat"], f"{title} ({named} that moved most named)")
+    axes["error_norm"].axhline(1e-3, color="k", ls=":", lw=0.8, label="1 mm")
+    for key, ax in axes.items():
+        if key == "path3d":
+            ax.set_visible(False)
+            continue
+        ax.set_xlim(*limits)
+        if key in _LEGENDS or key.startswith("b0_"):
+            _legend_right(ax, ncol if _LEGENDS.get(key) else 1)
+        ax.yaxis.set_visible(False)
+        for line in ax.lines:
+            line.set_visible(False)
+    fig.suptitle(frame.title, fontsize=12)
+    fig.canvas.draw()
+    return _Prepared(fig, axes, frame, lines, fig.canvas.copy_from_bbox(fig.bbox))
+
+
+@_gc_paused
+def _fill(prepared: _Prepared, log: SimulationLog, arm: Sequence[np.ndarray]) -> Any:
+    """Give the prepared figure the run's values and draw what they decide over its frame."""
+    fig, axes = prepared.fig, prepared.axes
+    t = log.t
+    for (_, _, _, values_of), lines in prepared.lines:
+        values = values_of(log)
+        rows = decimate(values)
+        for line, column in zip(lines, np.atleast_2d(values.T), strict=True):
+            line.set_data(t[rows], column[rows])
     ax = axes["path3d"]
     rows = decimate(log.x)
     ax.plot(*log.x[rows].T, color="tab:red", lw=1.5, label="x(t)")
@@ -357,49 +503,47 @@ def _draw_run(
     for pts in arm:
         ax.plot(*pts.T, color="0.4", lw=1.0, marker="o", ms=2, alpha=0.7)
     ax.legend(loc="upper left", **_LEGEND)
-    t = log.t
-    joints = [str(i + 1) for i in range(log.n)]
-    ncol = 1 if log.n < _LEGEND_ROWS else 2
-    _lines(axes["error"], t, log.e, ["e_x", "e_y", "e_z"][: log.m], lw=0.9)
-    _legend_right(axes["error"])
-    _lines(axes["theta"], t, log.theta, [f"θ{j}" for j in joints], lw=0.9)
-    _legend_right(axes["theta"], ncol)
-    ax = axes["u"]
-    _lines(ax, t, log.u, [f"u{j}" for j in joints], lw=0.8)
-    bounds = np.column_stack([log.ub.max(axis=1), log.lb.min(axis=1)])
-    _lines(ax, t, bounds, ["Ω bounds", "_lower"], color="k", ls="--", lw=0.8)
-    _legend_right(ax, ncol)
-    for axis, name in enumerate("xyz"[: log.m]):
-        ax = axes[f"b0_{name}"]
-        _lines(ax, t, log.b0[:, axis], ["b₀"], color="tab:blue", lw=1.0)
-        _lines(ax, t, log.J_hat_u[:, axis], ["Ĵu"], color="tab:red", ls="--", lw=1.0)
-        _legend_right(ax)
-    _lower_row(axes, log, parameter_names)
-    fig.suptitle(title, fontsize=12)
-    _save(fig, path)
+    ax.set_visible(True)
+    canvas = fig.canvas
+    canvas.restore_region(prepared.background)
+    renderer = canvas.get_renderer()
+    for key, ax in axes.items():
+        if key == "path3d":
+            continue
+        ax.relim()
+        ax.autoscale_view(scalex=False)
+        ax.yaxis.set_visible(True)
+        ax.yaxis.draw(renderer)  # its grid under the lines, as in a whole draw
+        for line in ax.lines:
+            line.set_visible(True)
+            line.draw(renderer)
+        for spine in ax.spines.values():  # over the lines' ends, as in a whole draw
+            spine.draw(renderer)
+    axes["path3d"].draw(renderer)
     return fig
 
 
-def _lower_row(axes: Mapping[str, Any], log: SimulationLog, parameter_names: Sequence[str]) -> None:
-    """(h) ‖u‖², (i) ‖e‖, (j) â, (k) step time."""
-    t = log.t
-    _lines(axes["u_norm"], t, np.sum(log.u**2, axis=1), ["‖u‖²"], lw=0.9)
-    ax = axes["error_norm"]
-    error_norm = np.linalg.norm(log.e, axis=1)  # SimulationLog.error_norm, from the fields
-    _lines(ax, t, np.maximum(error_norm, 1e-12), ["‖e‖"], lw=0.9)
-    ax.axhline(1e-3, color="k", ls=":", lw=0.8, label="1 mm")
-    _legend_right(ax)
-    ax = axes["a_hat"]
-    named = _most_adapted(log.a_hat, _LEGEND_ROWS)
-    names = [parameter_names[i] if i in named else "_" for i in range(log.l)]
-    _lines(ax, t, log.a_hat[:, sorted(named)], [names[i] for i in sorted(named)], lw=0.9)
-    others = [i for i in range(log.l) if i not in named]
-    if others:
-        _lines(ax, t, log.a_hat[:, others], ["_"] * len(others), color="0.7", lw=0.6)
-        ax.plot([], [], color="0.7", lw=0.6, label=f"{len(others)} others")
-        _title(ax, f"{ax.get_title(loc='left')} ({len(named)} that moved most named)")
-    _legend_right(ax)
-    _lines(axes["step_time"], t, np.maximum(log.step_time_s * 1e6, 1e-3), ["step"], lw=0.5)
+@_gc_paused
+def _draw_run(
+    log: SimulationLog,
+    arm: Sequence[np.ndarray],
+    parameter_names: Sequence[str],
+    path: str | Path | None,
+    title: str,
+    ready: tuple[Any, dict[str, Any]] | _Prepared | None = None,
+) -> Any:
+    """:func:`plot_run` from the robot's part already taken (:func:`_robot_inputs`).
+
+    ``ready`` is made beforehand: a :func:`run_axes` figure, or one prepared with its frame
+    (:func:`_prepare`), used when that frame is this run's.  Default: made here.
+    """
+    frame = _frame_of(log, parameter_names, title)
+    if not isinstance(ready, _Prepared) or ready.frame != frame:
+        built = ready if isinstance(ready, tuple) else run_axes()
+        ready = _prepare(built, frame)
+    fig = _fill(ready, log, arm)
+    _save(fig, path, drawn=True)
+    return fig
 
 
 def _most_adapted(a_hat: np.ndarray, count: int) -> set[int]:

@@ -19,7 +19,14 @@ pytest.importorskip("matplotlib")
 from rr_toolkit import figure_process  # noqa: E402
 from rr_toolkit.errors import InvalidInputError, RRToolkitError  # noqa: E402
 from rr_toolkit.figure_process import PROCESS_SWITCH, RunFigureProcess  # noqa: E402
-from rr_toolkit.plotting import FIGURE_SUFFIXES, _robot_inputs, _run_data, plot_run  # noqa: E402
+from rr_toolkit.plotting import (  # noqa: E402
+    FIGURE_SUFFIXES,
+    _frame_of,
+    _planned_frame,
+    _robot_inputs,
+    _run_data,
+    plot_run,
+)
 from rr_toolkit.scenarios import load_scenario, run_scenario  # noqa: E402
 
 
@@ -49,6 +56,25 @@ def test_the_process_writes_the_in_process_figure(
         folder = figure._folder
     assert path.read_bytes() == in_process
     assert folder is None  # the run's temporary pickle is gone once the figure is written
+
+
+@pytest.mark.parametrize("cycles", [500, 900], ids=["the run's frame", "a longer run's"])
+def test_a_process_told_the_frame_writes_the_in_process_figure(
+    cycles: int, run: tuple[Any, Any], in_process: bytes, tmp_path: Path
+) -> None:
+    """Told the planned frame before the run, the process draws it ahead, and the file is the
+    same; told a frame that is not the run's (it stopped early), it starts over, same file."""
+    log, robot = run
+    frame = _planned_frame(robot, log.m, cycles, 1e-3, "circle - exact")
+    assert (frame == _frame_of(log, robot.parameter_names, "circle - exact")) == (cycles == 500)
+    path = tmp_path / "told.png"
+    with RunFigureProcess.launch() as figure:
+        figure.prepare(frame)
+        figure.submit(*run, path, "circle - exact")
+        with pytest.raises(RRToolkitError, match="after submit"):
+            figure.prepare(frame)
+        figure.wait()
+    assert path.read_bytes() == in_process
 
 
 def test_a_process_that_died_leaves_the_drawing_to_the_caller(
@@ -159,6 +185,9 @@ def test_the_process_side_answers_one_line(
     out = io.StringIO()
     assert figure_process.main(io.StringIO(""), out) == 0
     assert out.getvalue() == ""
+    out = io.StringIO()  # a frame line it cannot read: the error is the answer
+    assert figure_process.main(io.StringIO(f"frame {{not json\n{data}\n"), out) == 1
+    assert out.getvalue().startswith("error: JSONDecodeError")
 
 
 def test_a_failed_warm_up_is_answered_as_an_error_line(

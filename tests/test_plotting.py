@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import gc
 import io
 import itertools
@@ -15,10 +16,13 @@ import pytest
 
 pytest.importorskip("matplotlib")
 
+from rr_toolkit.controller import TASK_DIMENSIONS  # noqa: E402
 from rr_toolkit.errors import InvalidInputError  # noqa: E402
 from rr_toolkit.plotting import (  # noqa: E402
     MAX_POINTS,
+    _frame_of,
     _gc_paused,
+    _planned_frame,
     _power_of_ten,
     decimate,
     plot_comparison,
@@ -202,6 +206,45 @@ def test_overlap_check_can_fail(run: tuple[SimulationLog, Any]) -> None:
     assert _collisions(fig)
 
 
+def test_the_figure_drawn_in_two_parts_is_the_figure_drawn_whole(
+    run: tuple[SimulationLog, Any], tmp_path: Path
+) -> None:
+    """plot_run draws the frame (time axes, legends, titles), then the values over it, and
+    writes the canvas: the pixels equal matplotlib's own drawing of the finished figure."""
+    from PIL import Image
+
+    log, robot = run
+    fig = plot_run(log, robot, tmp_path / "parts.png", "circle - exact")
+    fig.savefig(tmp_path / "whole.png", dpi=fig.dpi)  # draws every artist afresh
+    parts, whole = (
+        np.asarray(Image.open(tmp_path / f"{name}.png").convert("RGBA"))
+        for name in ("parts", "whole")
+    )
+    assert parts.shape == whole.shape
+    assert np.count_nonzero(np.any(parts != whole, axis=2)) == 0
+    assert len({tuple(p) for p in parts.reshape(-1, 4)[::97]}) > 20  # a figure, not a blank
+
+
+def test_the_frame_planned_before_a_run_is_the_runs_frame(
+    run: tuple[SimulationLog, Any],
+) -> None:
+    """What the command line tells the figure process before the run is what the run's log
+    gives (else the process draws the frame twice); none for more parameters than (j)'s
+    legend names; a run that stopped early has another frame."""
+    import pickle
+
+    log, robot = run
+    names, dt = robot.parameter_names, load_scenario("circle").dt_s
+    planned = _planned_frame(robot, TASK_DIMENSIONS["position"], log.cycles, dt, "t")
+    if robot.l > 9:
+        assert planned is None
+        return
+    assert planned == _frame_of(log, names, "t")
+    stopped = pickle.loads(pickle.dumps(log))
+    stopped.cycles = log.cycles // 2
+    assert planned != _frame_of(stopped.trimmed(), names, "t")
+
+
 def test_plot_run_saves_when_given_a_path(run: tuple[SimulationLog, Any], tmp_path: Path) -> None:
     log, robot = run
     path = tmp_path / "sub" / "run.png"
@@ -268,3 +311,29 @@ def test_solver_comparison_one_style_per_solver(tmp_path: Path) -> None:
 def test_solver_comparison_rejects_rows_without_results() -> None:
     with pytest.raises(InvalidInputError, match="nothing to plot"):
         plot_solver_comparison([{"label": "x", "status": "error", "median_solve_time_us": "nan"}])
+
+
+def test_a_figure_prepared_with_the_runs_frame_is_drawn_on_as_it_is(
+    run: tuple[SimulationLog, Any], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The figure process's saving: a prepared frame that is the run's is not drawn again;
+    another frame is, on a new figure."""
+    from rr_toolkit import plotting
+
+    log, robot = run
+    arm, names = plotting._robot_inputs(log, robot)
+    frame = _frame_of(log, names, "t")
+    prepared = plotting._prepare(plotting.run_axes(), frame)
+    other = plotting._prepare(plotting.run_axes(), dataclasses.replace(frame, t_last=9.0))
+    calls: list[Any] = []
+    prepare = plotting._prepare
+
+    def counted(*args: Any) -> Any:
+        calls.append(args)
+        return prepare(*args)
+
+    monkeypatch.setattr(plotting, "_prepare", counted)
+    assert plotting._draw_run(log, arm, names, None, "t", prepared) is prepared.fig
+    assert calls == []
+    assert plotting._draw_run(log, arm, names, None, "t", other) is not other.fig
+    assert len(calls) == 1 and calls[0][1] == frame
