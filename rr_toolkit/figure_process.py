@@ -2,10 +2,11 @@
 
 A run figure's cost is mostly fixed: importing matplotlib (about 0.3 s) and building and
 drawing its 11 panels (about 0.35 s), whatever the run's length.  :class:`RunFigureProcess`
-starts a second Python process when the run starts; it imports matplotlib and draws a small
-figure (fonts loaded) while the parent simulates, then draws the run's figure from the log the
-parent hands it, while the parent writes its CSV.  On two free cores the wait this leaves is
-the drawing minus the CSV's writing; ``studies/bench_plot.py`` measures it, wall and CPU time.
+starts a second Python process when the run starts; it imports matplotlib, builds the panels
+and draws the figure's frame while the parent simulates, then draws the run's values from the
+log the parent hands it, while the parent writes its CSV.  On two free cores the wait this
+leaves is the values' drawing (about 0.15 s) minus the CSV's writing;
+``studies/bench_plot.py`` measures it, wall and CPU time.
 The command line starts the process before it even parses its arguments
 (:func:`started_ahead`), so that matplotlib's import overlaps with the parent's own imports.
 
@@ -248,16 +249,17 @@ class RunFigureProcess:
 
 
 def _warm_up() -> None:
-    """Import what a run figure needs and draw a small one: fonts and 3-D axes loaded."""
-    from .plotting import _figure, _panel
+    """Import what a run figure needs: matplotlib, its Agg canvas and the 3-D axes.
 
-    fig = _figure(2.0, 2.0)
-    ax = fig.add_subplot(1, 2, 1)
-    ax.plot([0.0, 1.0], [0.0, 1.0], label="θ1")
-    _panel(ax, "(b) warm-up", "e [m]")
-    ax.legend(fontsize=7)
-    fig.add_subplot(1, 2, 2, projection="3d").plot([0.0], [0.0], [0.0])
-    fig.canvas.draw()
+    (The frame's drawing, :func:`_prepared`, then loads the fonts: a small figure drawn here
+    to load them beforehand only added its own 0.04 s.)
+    """
+    from .plotting import _matplotlib
+
+    _matplotlib()
+    import matplotlib.backends.backend_agg  # noqa: F401
+    import matplotlib.figure  # noqa: F401
+    import mpl_toolkits.mplot3d  # noqa: F401
 
 
 def _prepared(built: Any, text: str) -> Any:
