@@ -15,6 +15,7 @@ import importlib.util
 import json
 import os
 import re
+import shutil
 import signal
 import sys
 from collections.abc import Callable, Sequence
@@ -546,7 +547,17 @@ def _plot_target(path: Path) -> Path:
         from matplotlib.backend_bases import FigureCanvasBase
 
         suffixes = [f".{ext}" for ext in FigureCanvasBase.get_supported_filetypes()]
-    return check_output_file(path, what="--plot", suffixes=suffixes)
+    checked = check_output_file(path, what="--plot", suffixes=suffixes)
+    if path.suffix.lower() == ".pgf" and not any(shutil.which(tex) for tex in TEX_SYSTEMS):
+        raise InvalidInputError(
+            f"--plot {path}: matplotlib writes .pgf through LaTeX, and none of "
+            f"{', '.join(TEX_SYSTEMS)} is on PATH; write .pdf or .svg instead"
+        )
+    return checked
+
+
+#: The LaTeX programs matplotlib's PGF backend can measure text with (``pgf.texsystem``).
+TEX_SYSTEMS = ("xelatex", "lualatex", "pdflatex")
 
 
 def _figure_inputs(

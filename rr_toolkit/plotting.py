@@ -140,9 +140,11 @@ def _save(fig: Any, path: str | Path | None, drawn: bool = False) -> None:
     if path is not None:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        png = path.suffix.lower() == ".png"
-        pil_kwargs = {"compress_level": 1} if png else None
-        if png and drawn:
+        if path.suffix.lower() != ".png":
+            fig.savefig(path, dpi=_DPI)  # only PIL's formats take pil_kwargs: not SVG, PDF, ...
+            return
+        pil_kwargs = {"compress_level": 1}
+        if drawn:
             from matplotlib.image import imsave
 
             pixels = fig.canvas.buffer_rgba()
@@ -200,6 +202,14 @@ def _panel(ax: Any, title: str, ylabel: str, xlabel: str = "t [s]") -> None:
         axis.set_major_formatter(FuncFormatter(_power_of_ten))
     ax.tick_params(labelsize=7, pad=2)
     ax.grid(True, alpha=0.25)
+    # Values that hardly change got an offset over the value axis ("1e−7+1e−1", as long as a
+    # title), which ran into the title: their labels carry the digits instead.  A power of
+    # ten alone ("1e−5") is still drawn, at the right, away from the left-aligned title.
+    if ax.get_yscale() == "linear":
+        ax.ticklabel_format(axis="y", useOffset=False)
+    offset = ax.yaxis.get_offset_text()
+    offset.set_x(1.0)
+    offset.set_horizontalalignment("right")
 
 
 def _title(ax: Any, title: str) -> None:

@@ -303,3 +303,15 @@ def test_the_command_line_starts_the_figure_process_before_parsing(
     assert all(figure._process.poll() is not None for figure in launched)
     assert main(["simulate", "--duration", "0.05"]) == 0
     assert len(launched) == 3
+
+
+def test_pgf_without_latex_is_refused_before_the_run(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from rr_toolkit import cli
+
+    monkeypatch.setattr(cli.shutil, "which", lambda name: None)
+    assert cli.main(["simulate", "--duration", "0.05", "--plot", str(tmp_path / "a.pgf")]) == 2
+    err = capsys.readouterr().err
+    assert "through LaTeX" in err and "xelatex, lualatex, pdflatex" in err
+    assert list(tmp_path.iterdir()) == []

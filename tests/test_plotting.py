@@ -7,6 +7,7 @@ import dataclasses
 import gc
 import io
 import itertools
+import shutil
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -16,9 +17,11 @@ import pytest
 
 pytest.importorskip("matplotlib")
 
+from rr_toolkit.cli import TEX_SYSTEMS  # noqa: E402
 from rr_toolkit.controller import TASK_DIMENSIONS  # noqa: E402
 from rr_toolkit.errors import InvalidInputError  # noqa: E402
 from rr_toolkit.plotting import (  # noqa: E402
+    FIGURE_SUFFIXES,
     MAX_POINTS,
     _frame_of,
     _gc_paused,
@@ -61,7 +64,7 @@ def _texts(fig: Any) -> Iterator[tuple[int, str, Any]]:
             continue
         artists: list[Any] = [ax.title, ax._left_title, ax._right_title]
         for axis in (ax.xaxis, ax.yaxis):
-            artists.append(axis.label)
+            artists += [axis.label, axis.get_offset_text()]  # "1e-5", "+5e-1" over an axis
             scale = axis.get_transform()  # compare in scale space (log axes)
             low, high = sorted(scale.transform(np.asarray(axis.get_view_interval())))
             span = 1e-9 * (high - low)
@@ -136,6 +139,25 @@ def test_run_figure_has_units_and_no_overlap(run_figure: Any) -> None:
         for label in labels:
             assert "[" in label and label.endswith("]"), (ax.get_label(), label)
     assert _collisions(fig) == []
+
+
+def test_a_run_that_barely_moves_has_no_overlap(short_run: tuple[SimulationLog, Any]) -> None:
+    """Values that hardly change get an offset or a power of ten over their axis ("1e-5",
+    "+5e-1"); it must not run into the panel's title (it once did)."""
+    import pickle
+
+    log, robot = short_run
+    still = pickle.loads(pickle.dumps(log))
+    drift = 1e-9 * np.arange(still.cycles)[:, None]
+    still.theta[:] = 0.5 + drift
+    still.u[:] = 2e-3 + drift
+    still.a_hat[:] = 0.2 + drift
+    still.e[:] = 0.1 + drift
+    fig = plot_run(still, robot, title="at rest")
+    assert _collisions(fig) == []
+    (ax,) = [ax for ax in fig.axes if ax.get_label() == "theta"]
+    labels = [text.get_text() for text in ax.yaxis.get_ticklabels() if text.get_visible()]
+    assert any(label.startswith("0.5000") for label in labels), labels  # the digits, no offset
 
 
 def test_run_figure_builds_only_ticks_it_draws(run_figure: Any) -> None:
@@ -337,3 +359,25 @@ def test_a_figure_prepared_with_the_runs_frame_is_drawn_on_as_it_is(
     assert calls == []
     assert plotting._draw_run(log, arm, names, None, "t", other) is not other.fig
     assert len(calls) == 1 and calls[0][1] == frame
+
+
+@pytest.fixture(scope="module")
+def short_run() -> tuple[SimulationLog, Any]:
+    """A 0.2 s chapter circle on jaco2."""
+    scenario = load_scenario("circle").with_overrides(duration_s=0.2)
+    log, _ = run_scenario(scenario, "exact")
+    return log, scenario.build_robot()
+
+
+@pytest.mark.parametrize("suffix", FIGURE_SUFFIXES)
+def test_every_suffix_the_command_line_accepts_is_written(
+    suffix: str, short_run: tuple[SimulationLog, Any], tmp_path: Path
+) -> None:
+    """``--plot`` accepts these without asking matplotlib: each must be written (SVG, PDF and
+    the other vector formats once failed on the PNG-only options)."""
+    log, robot = short_run
+    if suffix == ".pgf" and not any(shutil.which(tex) for tex in TEX_SYSTEMS):
+        pytest.skip("PGF is written through LaTeX; the command line refuses it without one")
+    path = tmp_path / f"run{suffix}"
+    plot_run(log, robot, path, "formats")
+    assert path.stat().st_size > 1000
