@@ -1,9 +1,9 @@
 """rr-toolkit: velocity-level redundancy resolution under uncertain kinematics, compared.
 
 The public names are listed in ``__all__``; everything else is internal.  They are imported
-when first used (PEP 562), not with the package: ``import rr_toolkit`` costs no Pinocchio,
-numba or solver import, so the command line starts its figure process (and answers
-``--version``) before paying for them.  ``from rr_toolkit import Robot`` works as usual.
+when first used (PEP 562), not with the package: ``import rr_toolkit`` costs no numpy,
+Pinocchio, numba or solver import, so the command line can start its figure process before
+paying for them.  ``from rr_toolkit import Robot`` works as usual.
 """
 
 from __future__ import annotations

@@ -75,7 +75,7 @@ def started_ahead(wanted: bool = True) -> Iterator[None]:
     """Start the figure process now (if ``wanted``) for the first ``start()`` inside to take.
 
     The command line calls this before it builds its parser, when ``--plot`` is on the command
-    line: the parser's imports (Pinocchio, numba, the solvers, 0.2 s) then overlap with the
+    line: the parser's imports (Pinocchio, the scenarios, the solvers: 0.2 s) overlap with the
     process's import of matplotlib.  A process no ``start()`` took (the arguments were refused,
     the run failed before its figure) is ended on the way out, as is one taken and left.
     """
