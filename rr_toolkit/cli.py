@@ -27,7 +27,9 @@ from .errors import InvalidInputError, RRToolkitError
 from .outputs import atomic_path, check_output_file
 
 __all__ = [
+    "BLAS_THREADS",
     "EXIT_CODES",
+    "TEX_SYSTEMS",
     "add_robot_arguments",
     "add_scenario_arguments",
     "build_parser",
@@ -532,6 +534,10 @@ def _simulate_run_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
+#: The LaTeX programs matplotlib's PGF backend can measure text with (``pgf.texsystem``).
+TEX_SYSTEMS = ("xelatex", "lualatex", "pdflatex")
+
+
 def _plot_target(path: Path) -> Path:
     """``--plot``: checked before the run (matplotlib installed, a known extension).
 
@@ -556,10 +562,6 @@ def _plot_target(path: Path) -> Path:
     return checked
 
 
-#: The LaTeX programs matplotlib's PGF backend can measure text with (``pgf.texsystem``).
-TEX_SYSTEMS = ("xelatex", "lualatex", "pdflatex")
-
-
 def _figure_inputs(
     args: argparse.Namespace, scenario: Any, cycles: int, figure: Any
 ) -> tuple[Any, str]:
@@ -580,21 +582,20 @@ def _simulate_outputs(
     args: argparse.Namespace,
     run: tuple[Any, dict[str, Any]],
     out: Path | None,
-    drawn: tuple[Path | None, tuple[Any, str] | None],
+    plot: Path | None,
+    drawing: tuple[Any, str],
     figure: Any,
 ) -> None:
     """``--out`` and ``--plot``: the figure process (if any) draws while the CSV is written.
 
-    ``drawn`` is ``--plot``'s path and :func:`_figure_inputs` (both ``None`` without it).
+    ``drawing`` is :func:`_figure_inputs`'s robot and title (unused without ``--plot``).
     """
     log, summary = run
-    plot, inputs = drawn
     target = plot if plot is not None and log.cycles > 0 else None
     with contextlib.ExitStack() as stack:
         if target is not None:
-            assert inputs is not None
             tmp = stack.enter_context(atomic_path(target, what="--plot"))
-            robot, title = inputs
+            robot, title = drawing
             if figure is not None:
                 figure.submit(log, robot, tmp, title)
         if out is not None:
@@ -722,12 +723,12 @@ def _run_simulate(args: argparse.Namespace) -> int:
         scenario = _scenario_from_args(args)
         settings = dict(parse_setting(text) for text in args.setting)
         cycles = max(1, round(scenario.duration_s / scenario.dt_s))
-        drawing = _figure_inputs(args, scenario, cycles, figure) if plot is not None else None
+        drawing = _figure_inputs(args, scenario, cycles, figure) if plot is not None else (None, "")
         with terminal_progress(cycles, f"{scenario.name} / {args.solver}") as progress:
             log, summary = run_scenario(
                 scenario, args.solver, settings, record_accuracy=args.accuracy, progress=progress
             )
-        _simulate_outputs(args, (log, summary), out, (plot, drawing), figure)
+        _simulate_outputs(args, (log, summary), out, plot, drawing, figure)
     if animate is not None and log.cycles:
         from .animation import write_animation
 

@@ -175,11 +175,16 @@ def decimate(values: np.ndarray, max_points: int = MAX_POINTS) -> np.ndarray:
     return np.unique(np.minimum(np.concatenate([*picks, [n - 1]]), n - 1))
 
 
+def _decimated(t: np.ndarray, values: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``(t, column)`` of each column of ``values`` (n,) or (n, k), at the rows to draw."""
+    rows = decimate(values)
+    return [(t[rows], column[rows]) for column in np.atleast_2d(values.T)]
+
+
 def _lines(ax: Any, t: np.ndarray, values: np.ndarray, names: Sequence[str], **style: Any) -> None:
     """One decimated line per column of ``values``, labelled ``names``."""
-    rows = decimate(values)
-    for column, name in zip(np.atleast_2d(values.T), names, strict=True):
-        ax.plot(t[rows], column[rows], label=name, **style)
+    for (x, y), name in zip(_decimated(t, values), names, strict=True):
+        ax.plot(x, y, label=name, **style)
 
 
 def _panel(ax: Any, title: str, ylabel: str, xlabel: str = "t [s]") -> None:
@@ -404,8 +409,8 @@ _Series = tuple[str, list[str], dict[str, Any], Callable[[Any], np.ndarray]]
 def _run_series(frame: _RunFrame) -> list[_Series]:
     """The 2-D panels' lines, in the order they are made (colours follow it)."""
     joints = [str(i + 1) for i in range(frame.n)]
-    named, others = list(frame.named), [i for i in range(len(frame.parameter_names))]
-    others = [i for i in others if i not in frame.named]
+    named = list(frame.named)
+    others = [i for i in range(len(frame.parameter_names)) if i not in frame.named]
     series: list[_Series] = [
         ("error", ["e_x", "e_y", "e_z"][: frame.m], {"lw": 0.9}, lambda log: log.e),
         ("theta", [f"θ{j}" for j in joints], {"lw": 0.9}, lambda log: log.theta),
@@ -500,12 +505,9 @@ def _prepare(built: tuple[Any, dict[str, Any]], frame: _RunFrame) -> _Prepared:
 def _fill(prepared: _Prepared, log: SimulationLog, arm: Sequence[np.ndarray]) -> Any:
     """Give the prepared figure the run's values and draw what they decide over its frame."""
     fig, axes = prepared.fig, prepared.axes
-    t = log.t
     for (_, _, _, values_of), lines in prepared.lines:
-        values = values_of(log)
-        rows = decimate(values)
-        for line, column in zip(lines, np.atleast_2d(values.T), strict=True):
-            line.set_data(t[rows], column[rows])
+        for line, (x, y) in zip(lines, _decimated(log.t, values_of(log)), strict=True):
+            line.set_data(x, y)
     ax = axes["path3d"]
     rows = decimate(log.x)
     ax.plot(*log.x[rows].T, color="tab:red", lw=1.5, label="x(t)")
