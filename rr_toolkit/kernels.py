@@ -174,6 +174,19 @@ def _independent_free_set(J: np.ndarray, side: np.ndarray) -> None:
         side[candidates[int(np.argmax(np.linalg.norm(resid, axis=0)))]] = 0
 
 
+def _onto_near_bounds(u: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> np.ndarray:
+    """u with every entry within round-off of a bound (``1e-12·max(1, |bound|)``) on it.
+
+    A variable kept free only so that the free columns span J's rows can end a few ulp off
+    the bound it sits on (its value comes from a linear solve).  The answer of an active-set
+    method puts active variables exactly on their bounds; moving them by ≤ 1e-12 changes
+    ``J u`` by at most ``1e-12·‖J‖``, inside the method's own stopping tolerance.
+    """
+    near_ub = ub - u <= 1e-12 * np.maximum(1.0, np.abs(ub))
+    near_lb = u - lb <= 1e-12 * np.maximum(1.0, np.abs(lb))
+    return np.where(near_ub, ub, np.where(near_lb, lb, u))
+
+
 def primal_active_set(
     W: np.ndarray | None,
     J: np.ndarray,
@@ -217,7 +230,7 @@ def primal_active_set(
             z = -(g + Jr.T @ lam_r)
             bad = np.flatnonzero((side != 0) & (side * z < -1e-12 * (1.0 + np.abs(z).max())))
             if bad.size == 0:
-                return u, Ur @ lam_r, it, True
+                return _onto_near_bounds(u, lb, ub), Ur @ lam_r, it, True
             side[bad[0]] = 0
             continue
         alpha = 1.0

@@ -185,6 +185,25 @@ def test_box_least_squares_on_infeasible_problems(family: list[FamilyQP]) -> Non
         assert value <= float(np.sum((qp.J @ ref - qp.b) ** 2)) * (1 + 1e-9) + 1e-14, item.label
 
 
+def test_box_least_squares_puts_active_variables_exactly_on_their_bounds(
+    family: list[FamilyQP],
+) -> None:
+    """An active-set answer has no entry a few ulp off a bound: it is on it or clearly off it.
+
+    Checked on every QP of the family (infeasible and feasible): no entry lies strictly
+    between a bound and 1e-12·max(1, |bound|) from it (the method's round-off band).  Before
+    the answer was put onto its bounds, three infeasible QPs ended 4e-16 to 6e-15 off lb
+    with the gradient saying the bound was active (the result of the free columns' solve).
+    """
+    for item in family:
+        qp = item.qp
+        u = box_least_squares(qp)
+        for bound in (qp.lb, qp.ub):
+            gap = np.abs(u - bound)
+            band = 1e-12 * np.maximum(1.0, np.abs(bound))
+            assert not np.any((gap > 0.0) & (gap <= band)), (item.label, gap[gap <= band])
+
+
 def test_box_least_squares_is_the_optimum_when_feasible(family: list[FamilyQP]) -> None:
     solver = ExactSolver()
     for item in [f for f in family if f.feasible][::5]:
