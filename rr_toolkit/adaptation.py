@@ -72,6 +72,7 @@ __all__ = [
     "adaptation_names",
     "check_adaptation",
     "excitation_from_log",
+    "excitation_summary",
     "make_adaptation",
 ]
 
@@ -523,3 +524,38 @@ def excitation_from_log(
     for k in range(start, log.cycles, every):
         acc.add(robot.regressor(log.theta[k], log.u[k]), every * dt)
     return acc.result(rtol)
+
+
+def excitation_summary(
+    log: SimulationLog, robot: Robot, every: int = EXCITATION_EVERY
+) -> dict[str, Any]:
+    """What a run identified, for its JSON summary (all values strict JSON: no NaN).
+
+    ``excitation_rank`` (excited directions of ``∫YᵀY dt``, :data:`RANK_RTOL`),
+    ``smallest_excited_eigenvalue_per_s`` (``None`` when nothing was excited),
+    ``unexcited_parameters`` (names whose own column of Y stayed relatively zero),
+    ``parameter_error_m`` and ``excited_parameter_error_m`` (``‖â − a‖`` in full and projected
+    on the excited subspace, at the last cycle; a is the TRUE robot's parameters) and
+    ``excitation_sample_every`` (Y is evaluated on every ``every``-th cycle).  An empty log has
+    rank 0 and no errors.
+    """
+    if log.cycles == 0:
+        return {
+            "excitation_rank": 0,
+            "smallest_excited_eigenvalue_per_s": None,
+            "unexcited_parameters": list(robot.parameter_names),
+            "parameter_error_m": None,
+            "excited_parameter_error_m": None,
+            "excitation_sample_every": every,
+        }
+    excitation = excitation_from_log(log, robot, every)
+    full, excited = excitation.parameter_errors(log.a_hat[-1], robot.true_parameters)
+    smallest = excitation.smallest_excited_eigenvalue
+    return {
+        "excitation_rank": excitation.rank,
+        "smallest_excited_eigenvalue_per_s": None if math.isnan(smallest) else smallest,
+        "unexcited_parameters": excitation.unexcited_parameters,
+        "parameter_error_m": full,
+        "excited_parameter_error_m": excited,
+        "excitation_sample_every": every,
+    }

@@ -349,3 +349,25 @@ def test_module_names_exist_and_are_documented() -> None:
         obj = getattr(adaptation_module, name)
         if inspect.isclass(obj) or inspect.isfunction(obj):
             assert inspect.getdoc(obj), name
+
+
+def test_simulate_summary_reports_what_the_run_identified() -> None:
+    """run_scenario's summary: rank, smallest excited eigenvalue, d1 unexcited, strict JSON.
+
+    The excited-subspace error is the full error projected, so never larger than it; with
+    adaptation off â stays at a⁰, so both errors are ‖a⁰ − a‖ projected (not zero).
+    """
+    import json
+
+    from rr_toolkit.scenarios import load_scenario, run_scenario
+
+    scenario = load_scenario("circle").with_overrides(duration_s=0.5)
+    log, summary = run_scenario(scenario, "exact")
+    block = summary["excitation"]
+    json.dumps(block, allow_nan=False)
+    assert block["excitation_rank"] == 5 and block["unexcited_parameters"] == ["d1"]
+    assert block["smallest_excited_eigenvalue_per_s"] > 0.0
+    assert 0.0 < block["excited_parameter_error_m"] <= block["parameter_error_m"]
+    off_log, off = run_scenario(scenario.with_overrides(adapt=False), "exact")
+    a0_error = float(np.linalg.norm(off_log.a_hat[-1] - np.array(summary["true_parameters_m"])))
+    assert off["excitation"]["parameter_error_m"] == pytest.approx(a0_error, rel=1e-12)
