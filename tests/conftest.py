@@ -10,7 +10,7 @@ import pytest
 
 from rr_toolkit.families import FamilyQP, qp_family
 from rr_toolkit.result import Status
-from rr_toolkit.solver import BaseSolver, get_solver, known_solvers
+from rr_toolkit.solver import BaseSolver, get_solver, known_solvers, solver_class
 
 
 @pytest.fixture(scope="session")
@@ -33,10 +33,19 @@ def u_star(family: list[FamilyQP]) -> dict[str, np.ndarray]:
     return out
 
 
+#: The time limit [s] the correctness tests give every solver that has one.  The adapters'
+#: default (200 ms) bounds a control cycle; a correctness test asks for the answer, and on a
+#: loaded shared machine HiGHS has hit 200 ms on a well-conditioned 3x6 QP.  The tests of the
+#: limit itself pass ``time_limit`` explicitly.
+CORRECTNESS_TIME_LIMIT_S = 30.0
+
+
 def _solver_or_skip(name: str, **settings: Any) -> BaseSolver:
     info = {i.name: i for i in known_solvers()}[name]
     if not info.available:
         pytest.skip(f"{name}: Python module {info.missing!r} not installed ({info.install})")
+    if "time_limit" in getattr(solver_class(name), "defaults", {}):
+        settings.setdefault("time_limit", CORRECTNESS_TIME_LIMIT_S)
     return get_solver(name, **settings)
 
 
