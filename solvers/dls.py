@@ -4,6 +4,10 @@ The damping μ trades the equality ``J u = b`` for a bounded ``‖u‖`` near si
 is clipped to Ω.  With μ > 0 the answer is never exactly the optimum of (2.10) (``J u ≠ b``
 unless b = 0), so it is reported INACCURATE — or INFEASIBLE when a certificate proves that no
 u ∈ Ω reaches b (see :func:`.jmpi.baseline_result`).
+
+**Cost.**  ``(JJᵀ + μ²I) v = b`` is an m×m system solved by Cholesky and one refinement step in
+one compiled call (:func:`.jmpi.answer`); only where its pivots are not trusted (μ = 0 and
+J near rank loss) does ``numpy.linalg.solve`` run, as before.
 """
 
 from __future__ import annotations
@@ -17,7 +21,7 @@ from rr_toolkit.problem import VelocityQP
 from rr_toolkit.result import SolveResult, Status
 from rr_toolkit.solver import BaseSolver
 
-from .jmpi import EXACT_TOL, baseline_result
+from .jmpi import EXACT_TOL, answer, result_of
 
 __all__ = ["DLSSolver"]
 
@@ -31,7 +35,9 @@ class DLSSolver(BaseSolver):
             undamped right pseudo-inverse (JMPI when J has full row rank; then it can be
             reported optimal, and a singular JJᵀ gives status error).
 
-    No multiplier, no iterations; ``backend_time_s`` is the linear solve (its kernel).
+    The m×m system by :func:`.jmpi.answer` (``numpy.linalg.solve`` where its Cholesky
+    pivots are too small, possible only with μ = 0).  No multiplier, no iterations;
+    ``backend_time_s`` is the linear solve (its kernel).
     W is ignored.  It always answers (``always_answers``), like JMPI.
     """
 
@@ -53,14 +59,16 @@ class DLSSolver(BaseSolver):
     def _solve(self, qp: VelocityQP, warm_start: SolveResult | None) -> SolveResult:
         """``clip(Jᵀ(JJᵀ + μ²I)⁻¹ b)``; ``warm_start`` is ignored (nothing to seed)."""
         t0 = time.perf_counter()
-        gram = qp.J @ qp.J.T + self._mu2 * np.eye(qp.m)
-        try:
-            v = np.linalg.solve(gram, qp.b)
-        except np.linalg.LinAlgError as exc:  # only possible with damping = 0
-            self._backend_s = time.perf_counter() - t0
-            return SolveResult.failed(qp.n, Status.ERROR, reason=f"JJᵀ is singular: {exc}")
-        u_raw = qp.J.T @ v
+        u_raw, u, d = np.empty(qp.n), np.empty(qp.n), np.empty(qp.m)
+        exact = self._mu2 == 0.0
+        checks = answer(qp, self._mu2, exact, u_raw, u, d)
+        if not checks[0]:  # only possible with damping ≈ 0 (J near rank loss)
+            gram = qp.J @ qp.J.T + self._mu2 * np.eye(qp.m)
+            try:
+                u_raw = qp.J.T @ np.linalg.solve(gram, qp.b)
+            except np.linalg.LinAlgError as exc:
+                self._backend_s = time.perf_counter() - t0
+                return SolveResult.failed(qp.n, Status.ERROR, reason=f"JJᵀ is singular: {exc}")
+            checks = answer(qp, self._mu2, exact, u_raw, u, d, solve=False)
         self._backend_s = time.perf_counter() - t0
-        return baseline_result(
-            qp, u_raw, can_be_exact=self._mu2 == 0.0, damping=self.settings["damping"]
-        )
+        return result_of(checks, u, d, {"damping": self.settings["damping"]})
