@@ -24,6 +24,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import InvalidInputError, RRToolkitError, UnknownNameError
+from .outputs import atomic_output
 from .robot import Robot, _AngleMap, robot_definition
 from .simulator import SimulationLog
 
@@ -268,7 +269,8 @@ def write_animation(
     Args:
         log: the closed-loop run (θ, x, x_d per cycle; ``log.t`` [s]).
         robot: the plant robot the run was simulated on (its TRUE model places the links).
-        path: the ``.html`` file to write (folders are created).
+        path: the ``.html`` file to write (folders are created; written atomically by
+            :func:`rr_toolkit.outputs.atomic_output`: a failed write leaves the old file).
         fps: frames per second [1/s] kept from the log (it is decimated to this rate).
         desired: also draw the desired path x_d and a marker on the desired point.
         geometry: one of :data:`GEOMETRIES`.
@@ -312,8 +314,8 @@ def write_animation(
     html = html.replace("<title>MeshCat</title>", f"<title>{_escape(title)}</title>", 1)
     extras = _PAGE_EXTRAS.format(title=_escape(title), desired=_DESIRED_ITEM if desired else "")
     html = html.replace("</body>", extras + "</body>", 1)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(html, encoding="utf-8")
+    with atomic_output(path, what="animation file", suffixes=(".html",)) as handle:
+        handle.write(html)
     return path
 
 

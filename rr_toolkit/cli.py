@@ -2,8 +2,11 @@
 
 Exit codes (:data:`EXIT_CODES`): 0 done; 1 the run finished but failed (it diverged, or the
 solver solved no cycle and every cycle fell back); 2 usage error or bad input (a one-line
-message on stderr, before any work); 130 interrupted; 141 stdout closed early (``| head``).
-stdout carries only the verb's documented output (JSON, tables); messages go to stderr.
+message on stderr, before any work); 74 an output could not be written (a full disk, a folder
+removed during the run, stdout full or closed: one line on stderr, the previous file intact);
+130 interrupted; 141 stdout closed early (``| head``).
+stdout carries only the verb's documented output (JSON, tables), written once the verb is done;
+messages go to stderr.  JSON is strict: a non-finite number is written as ``null``.
 """
 
 from __future__ import annotations
@@ -12,7 +15,9 @@ import argparse
 import contextlib
 import dataclasses
 import importlib.util
+import io
 import json
+import math
 import os
 import re
 import shutil
@@ -23,16 +28,26 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from . import __version__
-from .errors import InvalidInputError, RRToolkitError
-from .outputs import atomic_path, check_output_file
+from .errors import InvalidInputError, RRToolkitError, UnknownNameError
+from .outputs import (
+    OutputWriteError,
+    atomic_path,
+    check_output_file,
+    existing_folders,
+    refuse_collisions,
+    refuse_vanished,
+)
 
 __all__ = [
     "BLAS_THREADS",
     "EXIT_CODES",
+    "EXIT_OUTPUT_FAILED",
     "TEX_SYSTEMS",
     "add_robot_arguments",
     "add_scenario_arguments",
     "build_parser",
+    "json_text",
+    "looks_like_path",
     "main",
     "parse_command_line",
     "parse_setting",
@@ -45,9 +60,14 @@ EXIT_CODES: dict[int, str] = {
     0: "done",
     1: "the run finished but failed: it diverged, or every cycle fell back",
     2: "usage error or bad input (one line on stderr, before any work)",
+    74: "an output could not be written: a full disk, a folder removed during the run, stdout "
+    "full or closed (one line on stderr; the previous file is intact)",
     130: "interrupted (Ctrl-C)",
     141: "stdout was closed early (a pipe such as '| head')",
 }
+
+#: The exit code of an output that could not be written (``EX_IOERR`` of sysexits.h).
+EXIT_OUTPUT_FAILED = 74
 
 Handler = Callable[[argparse.Namespace], int]
 _VERBS: list[Callable[[argparse._SubParsersAction], None]] = []
@@ -59,8 +79,24 @@ def verb(register: Callable[[argparse._SubParsersAction], None]) -> Callable:
     return register
 
 
-def _print_json(payload: object) -> None:
-    print(json.dumps(payload, indent=2, allow_nan=True))
+def _finite_or_null(value: object) -> object:
+    """``value`` with every non-finite float (NaN, ±inf) replaced by ``None``, recursively."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {key: _finite_or_null(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite_or_null(item) for item in value]
+    return value
+
+
+def json_text(payload: object, indent: int = 2) -> str:
+    """Strict JSON of ``payload`` (RFC 8259: no NaN/Infinity tokens; those become ``null``)."""
+    return json.dumps(_finite_or_null(payload), indent=indent, allow_nan=False)
+
+
+def _print_json(payload: object, indent: int = 2) -> None:
+    print(json_text(payload, indent))
 
 
 class _Parser(argparse.ArgumentParser):
@@ -199,24 +235,57 @@ def add_scenario_arguments(p: argparse.ArgumentParser, repeatable: bool = False)
     add_robot_arguments(p)
 
 
+def looks_like_path(text: str) -> bool:
+    """Whether a ``--robot`` value is a URDF path: it holds a folder separator or ends in .urdf.
+
+    A registered robot's name always wins: a stray file ``./jaco2`` in the current folder does
+    not turn ``--robot jaco2`` into a path; write ``./jaco2`` to mean the file.
+    """
+    separators = {os.sep} | ({os.altsep} if os.altsep else set())
+    return text.lower().endswith(".urdf") or any(sep in text for sep in separators)
+
+
+def _lock_joints(names: list[str]) -> list[str]:
+    """``--lock-joint`` values, each given once."""
+    seen: set[str] = set()
+    for name in names:
+        if name in seen:
+            raise InvalidInputError(f"--lock-joint {name} is given twice; name each joint once")
+        seen.add(name)
+    return list(names)
+
+
 def robot_from_args(args: argparse.Namespace) -> str | dict[str, Any] | None:
     """The robot spec of ``--robot/--frame/--lock-joint``: a name, a URDF table, or ``None``.
 
-    A value ending in ``.urdf`` or naming an existing file is a URDF path (made absolute:
-    it is relative to the current folder); ``--frame`` is required with it and refused
-    without it.
+    A registered robot's name is that robot; any other value must look like a path
+    (:func:`looks_like_path`: a ``/`` in it or a ``.urdf`` ending) and is a URDF file (made
+    absolute: it is relative to the current folder); ``--frame`` is required with it and
+    refused without it.  A joint given twice to ``--lock-joint`` is refused.
     """
+    from .robot import robot_names
+
     text = args.robot
     if text is None:
         if args.frame is not None or args.lock_joint:
             raise InvalidInputError("--frame and --lock-joint need --robot FILE.urdf")
         return None
-    if text.lower().endswith(".urdf") or os.path.isfile(text):
+    names = robot_names()
+    if text not in names and not looks_like_path(text):
+        raise UnknownNameError(
+            "robot",
+            text,
+            names,
+            hint="A URDF file is given by a path with a '/' in it or ending in .urdf "
+            f"(e.g. ./{text})",
+        )
+    if text not in names:
         if args.frame is None:
             raise InvalidInputError(
                 f"--robot {text} is a URDF file: name its end-effector frame with --frame"
             )
-        return {"urdf": os.path.abspath(text), "frame": args.frame, "lock_joints": args.lock_joint}
+        locked = _lock_joints(args.lock_joint)
+        return {"urdf": os.path.abspath(text), "frame": args.frame, "lock_joints": locked}
     if args.frame is not None or args.lock_joint:
         raise InvalidInputError(
             f"--frame and --lock-joint apply to a URDF given by path, not to robot {text!r}"
@@ -268,6 +337,8 @@ def _kinematics_arguments(p: argparse.ArgumentParser) -> None:
     "a URDF file (with --frame).",
 )
 def _run_kinematics(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from ._validation import parse_float_list
     from .robot import load_robot_spec
 
@@ -292,9 +363,23 @@ def _run_kinematics(args: argparse.Namespace) -> int:
         u = robot.check_velocity(parse_float_list(args.u, "--u"))
         out["u"] = u.tolist()
         out["Y"] = robot.regressor(theta, u).tolist()
-        out["Y_a"] = (robot.regressor(theta, u) @ params).tolist()
+        with np.errstate(over="ignore", invalid="ignore"):  # an overflow is refused below
+            out["Y_a"] = (robot.regressor(theta, u) @ params).tolist()
+    _refuse_non_finite(out, ("x", "J", "R", "J_pose", "Y", "Y_a"))
     _print_json(out)
     return 0
+
+
+def _refuse_non_finite(out: dict[str, object], keys: Sequence[str]) -> None:
+    """Refuse a result that overflowed (``--params 1e308,...``): name the entries affected."""
+    import numpy as np
+
+    bad = [key for key in keys if key in out and not np.isfinite(np.asarray(out[key])).all()]
+    if bad:
+        raise InvalidInputError(
+            f"the kinematics overflow for these --theta/--params/--u: {', '.join(bad)} not "
+            "finite; give values of a physical size (lengths in metres)"
+        )
 
 
 # ----------------------------------------------------------------------------------- solvers
@@ -493,10 +578,10 @@ def _simulate_plant_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plant-params", help="plant parameters: set name or values (default true)")
     p.add_argument(
         "--plant",
-        choices=("kinematic", "dynamic"),
-        help="kinematic (default, the chapter's theta <- theta + u dt) or dynamic (the true "
-        "arm's rigid-body dynamics at 10 kHz under a PI velocity loop per joint, URDF torque "
-        "limits; see rr_toolkit.plant)",
+        choices=("kinematic", "dynamic", "mujoco"),
+        help="kinematic (default, the chapter's theta <- theta + u dt), dynamic (the true "
+        "arm's rigid-body dynamics at 10 kHz under a computed-torque joint servo, URDF torque "
+        "limits) or mujoco (the same arm simulated by MuJoCo); see rr_toolkit.plant",
     )
     _repeatable(
         p,
@@ -672,18 +757,6 @@ def _plant_setting(text: str) -> tuple[str, Any]:
     return key, value
 
 
-def _distinct_outputs(paths: dict[str, Path | None]) -> None:
-    """Two options naming the same file (``--out`` over the ``--scenario`` read) is an error."""
-    seen: dict[Path, str] = {}
-    for flag, path in paths.items():
-        if path is None or not (path.exists() or flag != "--scenario"):
-            continue
-        target = path.resolve()
-        if target in seen:
-            raise InvalidInputError(f"{seen[target]} and {flag} name the same file {path}")
-        seen[target] = flag
-
-
 def _failure(summary: dict[str, Any]) -> str:
     """Why a finished run counts as failed (exit 1), or ``""``."""
     if summary.get("diverged"):
@@ -708,10 +781,11 @@ def _run_simulate(args: argparse.Namespace) -> int:
         if args.animate is None
         else check_output_file(args.animate, what="--animate", suffixes=(".html",))
     )
-    _distinct_outputs(
-        {"--out": out, "--plot": plot, "--animate": animate, "--scenario": Path(args.scenario)}
-    )
+    outputs = [("--out", out), ("--plot", plot), ("--animate", animate)]
+    refuse_collisions([], outputs)
+    folders = existing_folders(outputs)
     from .progress import terminal_progress
+    from .run_inputs import scenario_inputs
     from .scenarios import run_scenario
 
     figure = None
@@ -721,6 +795,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
         figure = RunFigureProcess.start()
     with figure or contextlib.nullcontext():
         scenario = _scenario_from_args(args)
+        refuse_collisions(scenario_inputs(scenario, args.scenario), outputs)
         settings = dict(parse_setting(text) for text in args.setting)
         cycles = max(1, round(scenario.duration_s / scenario.dt_s))
         drawing = _figure_inputs(args, scenario, cycles, figure) if plot is not None else (None, "")
@@ -728,6 +803,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
             log, summary = run_scenario(
                 scenario, args.solver, settings, record_accuracy=args.accuracy, progress=progress
             )
+        refuse_vanished(folders)
         _simulate_outputs(args, (log, summary), out, plot, drawing, figure)
     if animate is not None and log.cycles:
         from .animation import write_animation
@@ -736,7 +812,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
             log, scenario.build_robot(), animate, title=f"{scenario.name} - {args.solver}"
         )
         summary["animation"] = str(args.animate)
-    print(json.dumps(summary, indent=1))
+    _print_json(summary, indent=1)
     failure = _failure(summary)
     if failure:
         print(f"rr-toolkit simulate: {failure} (exit 1)", file=sys.stderr)
@@ -827,16 +903,50 @@ def parse_command_line(argv: Sequence[str]) -> argparse.Namespace:
     return parser.parse_args(_join_negative_values(parser, list(argv)))
 
 
+class _StdoutError(Exception):
+    """stdout could not take the verb's output (a full device, an I/O error)."""
+
+
+def _emit(text: str) -> None:
+    """Write the verb's output to stdout in one go; a failure is :class:`_StdoutError`.
+
+    A reader that left (``BrokenPipeError``) is not a failure: :func:`main` exits 141.
+    """
+    try:
+        sys.stdout.write(text)
+        sys.stdout.flush()
+    except BrokenPipeError:
+        raise
+    except OSError as exc:
+        raise _StdoutError(exc.strerror or str(exc)) from None
+
+
 def _dispatch(argv: list[str]) -> int:
+    """Run the verb: its stdout is held until it is done (nothing printed on an error).
+
+    Errors: bad input exits 2 (:class:`RRToolkitError`), an output that could not be written
+    (:class:`OutputWriteError`, another :class:`OSError`) exits :data:`EXIT_OUTPUT_FAILED`.
+    """
     if argv[:1] == ["reproduce"]:
         return _run_reproduce(argv[1:])
     args = parse_command_line(argv)
     handler: Handler = args.handler
+    held = io.StringIO()
     try:
-        return handler(args)
+        with contextlib.redirect_stdout(held):
+            code = handler(args)
+    except OutputWriteError as exc:
+        print(f"rr-toolkit {args.verb}: error: {exc}", file=sys.stderr)
+        return EXIT_OUTPUT_FAILED
     except RRToolkitError as exc:
         print(f"rr-toolkit {args.verb}: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # found while working (a folder removed, a device failing...)
+        where = f": {exc.filename}" if exc.filename else ""
+        print(f"rr-toolkit {args.verb}: error: {exc.strerror or exc}{where}", file=sys.stderr)
+        return EXIT_OUTPUT_FAILED
+    _emit(held.getvalue())
+    return code
 
 
 #: OpenBLAS's thread-count variable: the command line sets it to 1 unless it is set already.
@@ -871,21 +981,52 @@ def main(argv: Sequence[str] | None = None) -> int:
     if argv is None:  # this process's own command line, before numpy is imported
         _one_blas_thread()
     args = list(sys.argv[1:] if argv is None else argv)
+    refusal = _environment_refusal()
+    if refusal:
+        print(f"rr-toolkit: error: {refusal}", file=sys.stderr)
+        return EXIT_OUTPUT_FAILED if "stdout" in refusal else 2
     try:
         with started_ahead(_draws_a_run(args)):
             code = _dispatch(args)
-        if sys.stdout is not None:  # None when started with stdout closed
-            sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
+        sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
         return code
     except KeyboardInterrupt:
         print("rr-toolkit: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:
         # The reader left (``| head``): send the rest of stdout nowhere, as a killed process.
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-        os.close(devnull)
+        _stdout_to_devnull()
         return 128 + signal.SIGPIPE  # 141, what a process killed by SIGPIPE reports
+    except _StdoutError as exc:
+        _stdout_to_devnull()
+        print(f"rr-toolkit: error: cannot write to stdout ({exc})", file=sys.stderr)
+        return EXIT_OUTPUT_FAILED
+
+
+def _environment_refusal() -> str:
+    """Why the command cannot start here (stdout closed, the current folder removed), or ``""``.
+
+    With stdout closed (``>&-``) the output would be lost, and the next file opened would take
+    descriptor 1 and receive it: refused before any work.
+    """
+    if sys.stdout is None:
+        return "stdout is closed (>&-): the output would be lost; redirect it to a file instead"
+    try:
+        os.getcwd()
+    except FileNotFoundError:
+        return "the current folder was removed; cd to an existing folder and run again"
+    return ""
+
+
+def _stdout_to_devnull() -> None:
+    """Point stdout at /dev/null: what is still buffered goes nowhere at interpreter exit."""
+    try:
+        fileno = sys.stdout.fileno()
+    except (OSError, ValueError, AttributeError):
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, fileno)
+    os.close(devnull)
 
 
 if __name__ == "__main__":

@@ -204,7 +204,12 @@ class RunFigureProcess:
         if answer == _OK:
             return
         if answer.startswith("error: "):
-            raise RRToolkitError(f"the figure could not be drawn: {answer[len('error: ') :]}")
+            reason = answer[len("error: ") :]
+            if reason.split(":", 1)[0] in _WRITE_ERRORS:  # a full disk...: the file is at fault
+                from .outputs import OutputWriteError
+
+                raise OutputWriteError(f"the figure could not be written: {reason}")
+            raise RRToolkitError(f"the figure could not be drawn: {reason}")
         from .plotting import _draw_run
 
         _draw_run(*self._submitted)
@@ -271,6 +276,12 @@ def _prepared(built: Any, text: str) -> Any:
         for key, value in json.loads(text).items()
     }
     return _prepare(built, _RunFrame(**fields))
+
+
+#: The figure process's answers (``error: TYPE: ...``) that say the file could not be written.
+_WRITE_ERRORS = frozenset(
+    cls.__name__ for cls in (OSError, PermissionError, FileNotFoundError, IsADirectoryError)
+)
 
 
 def main(stdin: IO[str] | None = None, stdout: IO[str] | None = None) -> int:

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import InvalidInputError, ModelFileError, RRToolkitError
+from .outputs import atomic_write_text, refuse_collisions
 
 __all__ = ["animation_link", "markdown_to_html", "write_html_report"]
 
@@ -104,15 +105,17 @@ def write_html_report(markdown_path: str | Path, html_path: str | Path | None = 
             links are relative to the Markdown's folder, so they work from there).
 
     Returns:
-        The path written.  A missing image is an error naming it (the page would be broken).
+        The path written (atomically: :func:`rr_toolkit.outputs.atomic_write_text`).  A missing
+        image is an error naming it (the page would be broken); an ``html_path`` that is the
+        Markdown file itself is refused.
     """
     source = Path(markdown_path)
     if not source.is_file():
         raise ModelFileError(f"Markdown report not found: {source}")
     target = source.with_suffix(".html") if html_path is None else Path(html_path)
+    refuse_collisions([("the Markdown report", source)], [("HTML report", target)])
     page = markdown_to_html(source.read_text(encoding="utf-8"))
     folder = source.parent
     page = _IMG.sub(lambda match: _embed(match, folder), page)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    target.write_text(page, encoding="utf-8")
+    atomic_write_text(target, page, what="HTML report")
     return target

@@ -15,6 +15,14 @@ recorded QPs, study results):
   and rename it over the target only once the content is complete.
 * **The umask is respected**: a new file gets mode ``0o666 & ~umask``; a replaced file keeps
   its mode.
+* **An existing file must be writable**: a read-only or immutable target is refused before the
+  run (it is opened for appending, which changes nothing, to find out).
+* **A failed write is one error**: an :class:`OSError` while writing (a full disk, a folder
+  removed during the run...) becomes :class:`OutputWriteError` naming the file; the temporary
+  file is removed and the previous file is left as it was.  Temporary names are cut to fit the
+  folder's ``NAME_MAX``.
+* **No output over an input**: :func:`refuse_collisions` refuses an output that is an input of
+  the same run, or another output, by path or by file identity (links, hard links).
 
 Example::
 
@@ -32,20 +40,38 @@ import contextlib
 import os
 import stat
 import tempfile
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import IO, Any
 
-from .errors import InvalidInputError
+from .errors import InvalidInputError, RRToolkitError
 
 __all__ = [
+    "OutputWriteError",
     "atomic_output",
     "atomic_path",
     "atomic_write_text",
     "check_output_dir",
     "check_output_file",
+    "existing_folders",
     "new_file_mode",
+    "refuse_collisions",
+    "refuse_vanished",
+    "same_file",
 ]
+
+
+class OutputWriteError(RRToolkitError):
+    """An output could not be written once the work was done (the previous file is intact).
+
+    A full disk, a read-only or vanished folder, a name the file system refuses: found while
+    writing, not before the run.  The command line exits with its own code (74) for it.
+    """
+
+
+def _write_error(what: str, target: Path, exc: OSError) -> OutputWriteError:
+    reason = exc.strerror or str(exc) or type(exc).__name__
+    return OutputWriteError(f"{what} {target}: cannot be written ({reason}); nothing was changed")
 
 
 def new_file_mode() -> int:
@@ -137,7 +163,28 @@ def check_output_file(
             f"{what} {given} is {_kind(mode)}; give a regular file or a new path"
         )
     _probe_writable(_nearest_existing_dir(target, what), what, given)
+    if mode is not None:
+        _probe_replaceable(target, what, given)
     return target
+
+
+def _probe_replaceable(target: Path, what: str, given: Path) -> None:
+    """Refuse an existing file that cannot be written (read-only, immutable, append-only).
+
+    Opening it for appending writes nothing; the access check catches a read-only file for
+    root too, whom ``open`` would let write.
+    """
+    if not os.access(target, os.W_OK) or not stat.S_IMODE(os.stat(target).st_mode) & 0o222:
+        raise InvalidInputError(
+            f"{what} {given} is read-only; make it writable or give another path"
+        )
+    try:
+        fd = os.open(target, os.O_WRONLY | os.O_APPEND | getattr(os, "O_NOFOLLOW", 0))
+    except OSError as exc:
+        raise InvalidInputError(
+            f"{what} {given} cannot be replaced ({exc.strerror or exc})"
+        ) from None
+    os.close(fd)
 
 
 def check_output_dir(path: str | os.PathLike[str], *, what: str = "output folder") -> Path:
@@ -166,11 +213,35 @@ def _prepare(
 ) -> tuple[Path, int]:
     """The checked target (parents created) and the mode its new content gets."""
     target = check_output_file(path, what=what, suffixes=suffixes)
-    target.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise _write_error(what, target, exc) from None
     try:
         return target, stat.S_IMODE(os.stat(target).st_mode)
     except FileNotFoundError:
         return target, new_file_mode()
+
+
+def _name_max(folder: Path) -> int:
+    """The longest file name ``folder``'s file system takes (``NAME_MAX``; 255 if unknown)."""
+    try:
+        return int(os.pathconf(folder, "PC_NAME_MAX"))
+    except (OSError, ValueError):
+        return 255
+
+
+#: Characters :func:`tempfile.mkstemp` adds between the prefix and the suffix.
+_RANDOM_CHARS = 8
+
+
+def _temporary(target: Path, suffix: str) -> tuple[int, str]:
+    """``mkstemp`` next to ``target``: ``.NAME.XXXXXXXX<suffix>``, NAME cut to fit NAME_MAX."""
+    room = _name_max(target.parent) - _RANDOM_CHARS - len(suffix) - 2
+    if room < 1:  # an extension longer than a whole name leaves no room: drop it
+        suffix, room = ".tmp", _name_max(target.parent) - _RANDOM_CHARS - 6
+    prefix = f".{target.name[: max(1, room)]}."
+    return tempfile.mkstemp(dir=target.parent, prefix=prefix, suffix=suffix)
 
 
 @contextlib.contextmanager
@@ -186,9 +257,15 @@ def atomic_output(
     The destination is checked again (:func:`check_output_file`); missing parent folders are
     created; on an exception the temporary file is removed and the target is untouched.  Text
     handles are UTF-8 with ``newline=""`` (what :mod:`csv` expects).
+
+    Raises:
+        OutputWriteError: an :class:`OSError` while writing (in the ``with`` body too).
     """
     target, mode = _prepare(path, what, suffixes)
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+    try:
+        fd, tmp = _temporary(target, ".tmp")
+    except OSError as exc:
+        raise _write_error(what, target, exc) from None
     try:
         os.fchmod(fd, mode)
         if binary:
@@ -200,6 +277,9 @@ def atomic_output(
             handle.flush()
             os.fsync(handle.fileno())
         os.replace(tmp, target)
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        raise _write_error(what, target, exc) from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
@@ -219,14 +299,18 @@ def atomic_path(
     chooses the same one; it must write exactly that path.  Same rules as :func:`atomic_output`.
     """
     target, mode = _prepare(path, what, suffixes)
-    fd, tmp = tempfile.mkstemp(
-        dir=target.parent, prefix=f".{target.name}.", suffix=f".tmp{target.suffix}"
-    )
+    try:
+        fd, tmp = _temporary(target, f".tmp{target.suffix}")
+    except OSError as exc:
+        raise _write_error(what, target, exc) from None
     os.close(fd)
     try:
         yield Path(tmp)
         os.chmod(tmp, mode)
         os.replace(tmp, target)
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        raise _write_error(what, target, exc) from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
@@ -239,3 +323,73 @@ def atomic_write_text(
     with atomic_output(path, what=what) as handle:
         handle.write(text)
     return Path(os.path.realpath(path))
+
+
+def same_file(a: str | os.PathLike[str], b: str | os.PathLike[str]) -> bool:
+    """Whether ``a`` and ``b`` name one file: the same resolved path or the same inode.
+
+    Symbolic links are followed; hard links share ``(st_dev, st_ino)``; a path that does not
+    exist yet equals only the same resolved path.
+    """
+    if os.path.realpath(a) == os.path.realpath(b):
+        return True
+    try:
+        first, second = os.stat(a), os.stat(b)
+    except OSError:
+        return False
+    return (first.st_dev, first.st_ino) == (second.st_dev, second.st_ino)
+
+
+def refuse_collisions(
+    inputs: Iterable[tuple[str, str | os.PathLike[str]]],
+    outputs: Iterable[tuple[str, str | os.PathLike[str] | None]],
+) -> None:
+    """Refuse an output that is one of the run's inputs, or another of its outputs.
+
+    Args:
+        inputs: ``(what, path)`` of every file the run reads (``"the URDF (--robot)"``...).
+        outputs: ``(option, path)`` of every file it writes; ``None`` paths are skipped.
+
+    Raises:
+        InvalidInputError: one line naming the option, the path and the input it would
+            overwrite (:func:`same_file`: by resolved path, symbolic or hard link).
+    """
+    given = [(flag, Path(path)) for flag, path in outputs if path is not None]
+    read = [(what, Path(path)) for what, path in inputs]
+    for i, (flag, path) in enumerate(given):
+        for what, source in read:
+            if same_file(path, source):
+                raise InvalidInputError(
+                    f"{flag} {path} would overwrite {what} ({source}), an input of this run; "
+                    "give another path"
+                )
+        for other_flag, other in given[:i]:
+            if same_file(path, other):
+                raise InvalidInputError(
+                    f"{other_flag} and {flag} name the same file {path}; give each its own path"
+                )
+
+
+def existing_folders(
+    outputs: Iterable[tuple[str, str | os.PathLike[str] | None]],
+) -> dict[Path, str]:
+    """``{folder: option}`` of the outputs' folders that exist now (before a run)."""
+    folders: dict[Path, str] = {}
+    for flag, path in outputs:
+        if path is not None:
+            folder = Path(os.path.realpath(path)).parent
+            if folder.is_dir():
+                folders.setdefault(folder, flag)
+    return folders
+
+
+def refuse_vanished(folders: dict[Path, str]) -> None:
+    """Raise :class:`OutputWriteError` if a folder :func:`existing_folders` saw is gone.
+
+    A folder removed during the run is not silently made again: the user removed it.
+    """
+    for folder, flag in folders.items():
+        if not folder.is_dir():
+            raise OutputWriteError(
+                f"{flag}: the folder {folder} was removed during the run; nothing was written"
+            )

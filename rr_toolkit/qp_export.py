@@ -15,7 +15,15 @@ line finds it.  :func:`export_qps` writes, into DIR:
 * ``rr_toolkit_qps.py`` — the test set (it needs qpbenchmark, not rr-toolkit): problems in
   name order, dense, qpbenchmark's default tolerance tiers.
 * ``results/`` — empty, where qpbenchmark will write its results and report.
-* ``README.md`` — how to run qpbenchmark on it::
+* ``README.md`` — how to run qpbenchmark on it (below).
+
+It writes only these files, and never through a symbolic link inside DIR (DIR itself may be
+one): a ``problems``/``results`` folder or one of the files that is a link is refused, and so
+is a file it would replace, unless ``--overwrite`` (``overwrite=True``) is given.  Other files
+in DIR and in ``problems/`` are never touched, and the test set reads the problems
+``index.csv`` lists, not whatever ``problems/`` holds.  With ``--overwrite``, the problems the
+previous export listed in its ``index.csv`` and not exported again are removed.  Running
+qpbenchmark::
 
       pip install qpbenchmark
       python DIR/rr_toolkit_qps.py run --author NAME     # results: DIR/results/*.csv, *.md
@@ -32,14 +40,23 @@ from __future__ import annotations
 
 import argparse
 import csv
+import os
+import stat
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from .errors import InvalidInputError
-from .outputs import atomic_output, atomic_write_text, check_output_dir, check_output_file
+from .outputs import (
+    atomic_output,
+    atomic_path,
+    atomic_write_text,
+    check_output_dir,
+    check_output_file,
+)
 from .problem import VelocityQP
 from .recording import RecordedQP, record_qps
 from .reporting import format_cell
@@ -69,6 +86,7 @@ Each problem is ``problems/NAME.npz`` in qpsolvers' format: P = W, q = 0, A = J_
 lb, ub (joint-velocity box [rad/s]); see index.csv for where each QP was recorded.
 """
 
+import csv
 import os
 from typing import Iterator
 
@@ -102,10 +120,12 @@ class {cls}(TestSet):
         self.data_dir = os.path.join(os.path.dirname(os.path.abspath(__file__)), "problems")
 
     def __iter__(self) -> Iterator[Problem]:
-        """Yield the problems in name order."""
-        for fname in sorted(os.listdir(self.data_dir)):
-            if fname.endswith(".npz"):
-                yield Problem.load(os.path.join(self.data_dir, fname))
+        """Yield the problems index.csv lists, in name order (other files are not ours)."""
+        index = os.path.join(os.path.dirname(self.data_dir), "index.csv")
+        with open(index, newline="", encoding="utf-8") as handle:
+            names = sorted(row["name"] for row in csv.DictReader(handle))
+        for name in names:
+            yield Problem.load(os.path.join(self.data_dir, name + ".npz"))
 
 
 if __name__ == "__main__":
@@ -149,14 +169,96 @@ _EXPORT_FILES = ("index.csv", f"{TEST_SET_MODULE}.py", "README.md")
 _EXPORT_FOLDERS = ("problems", "results")
 
 
-def check_export_folder(out: str | Path, what: str = "export folder") -> Path:
-    """Check ``out`` and what :func:`export_qps` writes in it (before any run); return it."""
+#: The header of the index.csv export_qps writes (how it knows an index is its own).
+_INDEX_HEADER = ["name", "scenario", "robot", "cycle", "t_s", "m", "n"]
+
+
+def _refuse_link(path: Path, what: str) -> bool:
+    """Refuse a symbolic link at ``path`` (never written through); whether ``path`` exists."""
+    try:
+        mode = os.lstat(path).st_mode
+    except FileNotFoundError:
+        return False
+    if stat.S_ISLNK(mode):
+        raise InvalidInputError(
+            f"{what} {path} is a symbolic link; export-qps writes only its own files inside "
+            "its folder, never through a link: remove the link or give another folder"
+        )
+    return True
+
+
+def check_export_folder(
+    out: str | Path,
+    what: str = "export folder",
+    overwrite: bool = False,
+    problems: Sequence[str] = (),
+) -> Path:
+    """Check ``out`` and what :func:`export_qps` writes in it (before any run); return it.
+
+    Args:
+        out: the folder (a link to a folder is followed; links inside it are refused).
+        what: how errors name it (``"--out"``).
+        overwrite: whether existing files of an earlier export may be replaced.
+        problems: names of the problems to be written (``problems/NAME.npz`` checked too).
+
+    Raises:
+        InvalidInputError: a bad folder, a link inside it, or (without ``overwrite``) a file
+            it would replace.
+    """
     folder = check_output_dir(out, what=what)
     for name in _EXPORT_FOLDERS:
+        _refuse_link(folder / name, f"{what}: the folder")
         check_output_dir(folder / name, what=f"{what}: the folder")
-    for name in _EXPORT_FILES:
-        check_output_file(folder / name, what=f"{what}: the file")
+    files = [folder / name for name in _EXPORT_FILES]
+    files += [folder / "problems" / f"{name}.npz" for name in problems]
+    existing = []
+    for path in files:
+        if _refuse_link(path, f"{what}: the file"):
+            check_output_file(path, what=f"{what}: the file")
+            existing.append(path)
+    if existing and not overwrite:
+        listed = ", ".join(str(p.relative_to(folder)) for p in existing[:3])
+        more = f" and {len(existing) - 3} more" if len(existing) > 3 else ""
+        raise InvalidInputError(
+            f"{what} {out} already holds {listed}{more}; give --overwrite to replace them "
+            "(export-qps's own files only) or a new folder"
+        )
     return folder
+
+
+def _previous_problems(folder: Path) -> list[str]:
+    """The problem names an earlier export listed in ``folder/index.csv`` (``[]`` if not ours)."""
+    index = folder / "index.csv"
+    try:
+        with index.open(newline="", encoding="utf-8") as handle:
+            rows = list(csv.reader(handle))
+    except (OSError, UnicodeDecodeError, csv.Error):
+        return []
+    if not rows or rows[0] != _INDEX_HEADER:
+        return []
+    return [row[0] for row in rows[1:] if row and _safe_name(row[0])]
+
+
+def _safe_name(name: str) -> bool:
+    """A problem name export_qps could have written: one plain file name, no folder."""
+    return bool(name) and name not in (".", "..") and "/" not in name and "\\" not in name
+
+
+def _remove_stale(folder: Path, previous: list[str], kept: set[str]) -> None:
+    """Remove ``problems/NAME.npz`` of an earlier export that this one does not write again.
+
+    Only regular files (never a link) named in that export's own index.
+    """
+    for name in previous:
+        if name in kept:
+            continue
+        path = folder / "problems" / f"{name}.npz"
+        try:
+            mode = os.lstat(path).st_mode
+        except FileNotFoundError:
+            continue
+        if stat.S_ISREG(mode):
+            path.unlink()
 
 
 def to_qpsolvers(qp: VelocityQP) -> object:
@@ -164,12 +266,18 @@ def to_qpsolvers(qp: VelocityQP) -> object:
     return qp.qpsolvers_problem()
 
 
-def export_qps(records: Sequence[RecordedQP], out: str | Path, every: int | None = None) -> Path:
+def export_qps(
+    records: Sequence[RecordedQP],
+    out: str | Path,
+    every: int | None = None,
+    overwrite: bool = False,
+) -> Path:
     """Write ``records`` as a qpbenchmark test set into ``out`` (layout: module docstring).
 
-    Existing ``problems/*.npz`` in ``out`` are removed first, so the folder holds exactly these
-    problems.  ``out`` must be a folder or a new path (:func:`rr_toolkit.outputs.check_output_dir`);
-    the text files are written atomically.  Returns the path of the generated test-set module.
+    ``out`` must be a folder or a new path (:func:`check_export_folder`: no link inside it; an
+    existing file of the export refused unless ``overwrite``).  Every file is written
+    atomically; with ``overwrite`` the problems an earlier export listed and this one does not
+    write are removed, and no other file.  Returns the path of the generated test-set module.
     """
     if not records:
         raise InvalidInputError("no QPs to export (the run recorded nothing)")
@@ -179,17 +287,18 @@ def export_qps(records: Sequence[RecordedQP], out: str | Path, every: int | None
         raise InvalidInputError(
             f"two recorded QPs share the name {duplicate!r}: give each scenario its own name"
         )
-    out = check_export_folder(out)
+    out = check_export_folder(out, overwrite=overwrite, problems=names)
+    previous = _previous_problems(out) if overwrite else []
     problems = out / "problems"
     problems.mkdir(parents=True, exist_ok=True)
     (out / "results").mkdir(exist_ok=True)
-    for old in problems.glob("*.npz"):
-        old.unlink()
     for record in records:
-        to_qpsolvers(record.qp).save(str(problems / f"{record.name}.npz"))  # type: ignore[attr-defined]
+        with atomic_path(problems / f"{record.name}.npz", what="problem file") as tmp:
+            to_qpsolvers(record.qp).save(str(tmp))  # type: ignore[attr-defined]
+    _remove_stale(out, previous, set(names))
     with atomic_output(out / "index.csv", what="index file") as handle:
         writer = csv.writer(handle)
-        writer.writerow(["name", "scenario", "robot", "cycle", "t_s", "m", "n"])
+        writer.writerow(_INDEX_HEADER)
         for r in records:
             cells = (r.name, r.scenario, r.robot, r.cycle, r.t_s, r.qp.m, r.qp.n)
             writer.writerow([format_cell(c) for c in cells])
@@ -212,14 +321,23 @@ def export_qps(records: Sequence[RecordedQP], out: str | Path, every: int | None
 
 
 def load_exported(out: str | Path) -> list[tuple[str, VelocityQP]]:
-    """``(name, QP)`` of every exported problem, in name order (read with qpsolvers' loader)."""
+    """``(name, QP)`` of every exported problem, in name order (read with qpsolvers' loader).
+
+    The problems ``index.csv`` lists (every ``problems/*.npz`` if there is no index).
+    """
     import qpsolvers
 
     folder = Path(out) / "problems"
     if not folder.is_dir():
         raise InvalidInputError(f"no exported problems in {out} (expected {folder})")
+    listed = _previous_problems(Path(out))
+    paths = (
+        [folder / f"{name}.npz" for name in sorted(listed)]
+        if listed
+        else sorted(folder.glob("*.npz"))
+    )
     loaded = []
-    for path in sorted(folder.glob("*.npz")):
+    for path in paths:
         problem = qpsolvers.Problem.load(str(path))
         if problem.G is not None or problem.h is not None:
             raise InvalidInputError(f"{path}: G/h present, not an exported velocity QP")
@@ -256,7 +374,41 @@ def add_export_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--duration", type=float, help="override each run's length [s]")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace the files of an earlier export in DIR (index.csv, README.md, the test "
+        "set, problems/NAME.npz) and remove the problems its index listed; other files are "
+        "never touched. Without it an existing file export-qps would write is refused",
+    )
     p.set_defaults(handler=run_export)
+
+
+def _planned_names(scenarios: Sequence[Any], every: int) -> list[str]:
+    """The names of the problems the runs will record (every ``every``-th cycle of each)."""
+    names = []
+    for scenario in scenarios:
+        cycles = max(1, round(scenario.duration_s / scenario.dt_s))
+        for cycle in range(0, cycles, every):
+            label = RecordedQP(scenario.name, scenario.robot_name, cycle, 0.0, None)  # type: ignore[arg-type]
+            names.append(label.name)
+    return names
+
+
+def _refuse_inputs_inside(
+    folder: Path, scenarios: Sequence[Any], specs: Sequence[str | None]
+) -> None:
+    """Refuse an export whose files would replace one of its runs' inputs (``--overwrite``)."""
+    from .outputs import refuse_collisions
+    from .run_inputs import scenario_inputs
+
+    inputs = [
+        item
+        for scenario, spec in zip(scenarios, specs, strict=True)
+        for item in scenario_inputs(scenario, spec)
+    ]
+    written = [(f"--out: the file {name}", folder / name) for name in _EXPORT_FILES]
+    refuse_collisions(inputs, written)
 
 
 def run_export(args: argparse.Namespace) -> int:
@@ -267,14 +419,19 @@ def run_export(args: argparse.Namespace) -> int:
 
     if args.every < 1:
         raise InvalidInputError(f"--every must be >= 1, got {args.every}")
-    check_export_folder(args.out, what="--out")
+    check_export_folder(args.out, what="--out", overwrite=args.overwrite)
     scenarios = []
-    for spec in args.scenario or ["regulation"]:
-        scenario = load_scenario(spec).with_overrides(
+    specs: list[str | None] = list(args.scenario or [None])
+    for spec in specs:
+        scenario = load_scenario(spec or "regulation").with_overrides(
             robot=robot_from_args(args), duration_s=args.duration
         )
         scenario.check()
         scenarios.append(scenario)
+    folder = check_export_folder(
+        args.out, "--out", args.overwrite, _planned_names(scenarios, args.every)
+    )
+    _refuse_inputs_inside(folder, scenarios, specs)
     records: list[RecordedQP] = []
     for scenario in scenarios:
         cycles = max(1, round(scenario.duration_s / scenario.dt_s))
@@ -283,6 +440,6 @@ def run_export(args: argparse.Namespace) -> int:
     if not records:
         print("rr-toolkit export-qps: the runs recorded no QP (exit 1)", file=sys.stderr)
         return 1
-    module = export_qps(records, args.out, args.every)
+    module = export_qps(records, folder, args.every, overwrite=args.overwrite)
     print(f"wrote {len(records)} QPs to {args.out / 'problems'}; test set: {module}")
     return 0

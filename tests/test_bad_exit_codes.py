@@ -39,7 +39,7 @@ BAD_INVOCATIONS: list[tuple[list[str], str]] = [
     (["simulate", "--out", "/proc/rr-toolkit-x.csv"], "cannot write in /proc"),
     (["simulate", "--plot", "{tmp}/x.xyz"], "unknown extension '.xyz'"),
     (["simulate", "--out", "{tmp}/x.png", "--plot", "{tmp}/x.png"], "name the same file"),
-    (["simulate", "--scenario", "{tmp}/ok.toml", "--out", "{tmp}/ok.toml"], "name the same file"),
+    (["simulate", "--scenario", "{tmp}/ok.toml", "--out", "{tmp}/ok.toml"], "an input of this run"),
     (["simulate", "--scenario", "{tmp}/self.toml"], "cycle through 'base'"),
     (["simulate", "--scenario", "{tmp}/adapt.toml"], "adapt must be true or false"),
     (["export-qps", "--out", "/dev/null"], "is a device"),

@@ -90,5 +90,7 @@ def test_a_closed_stdout_is_no_traceback(argv: list[str], tmp_path: Path) -> Non
         timeout=120,
         check=False,
     )
-    assert "Traceback" not in done.stderr and done.stderr == ""
-    assert done.returncode == 0  # with fd 1 closed, Python sets sys.stdout to None
+    # With fd 1 closed (sys.stdout is None) the output would be lost: refused, one line, 74.
+    assert "Traceback" not in done.stderr and len(done.stderr.splitlines()) == 1
+    assert "stdout is closed" in done.stderr
+    assert done.returncode == 74
