@@ -19,31 +19,67 @@ __all__ = [
     "check_numbers",
     "check_str",
     "parse_float_list",
+    "real_array",
 ]
 
+
+#: float64, compared with ``is`` on the hot paths (an array's dtype is this very object).
+FLOAT64 = np.dtype(np.float64)
 
 #: ndim -> how the errors of :func:`_float_array` name such a value and its rank.
 _RANK_WORDS = {1: ("a vector", "a 1-D vector"), 2: ("a matrix", "2-D")}
 
 
+#: dtype kinds a numeric input may have: signed/unsigned integers and floats (no bools, no
+#: complex numbers, no strings, no objects such as None).
+_REAL_KINDS = frozenset("iuf")
+
+
+def _what(array: np.ndarray) -> str:
+    """How an error names an array's element type that is not a real number."""
+    kind = array.dtype.kind
+    return {
+        "c": "complex numbers",
+        "b": "booleans",
+        "U": "strings",
+        "S": "bytes",
+        "O": "Python objects",
+    }.get(kind, f"values of type {array.dtype}")
+
+
+def real_array(value: Any, name: str, kind: str = "an array") -> np.ndarray:
+    """``value`` as a float64 array if it holds real numbers only; else InvalidInputError.
+
+    Integers and floats are taken; complex numbers (NumPy would drop their imaginary part
+    with only a warning), booleans, strings (NumPy would parse ``"1.5"``), ``None`` and other
+    objects are refused, naming ``name`` and what it held.  A float64 array is returned as it
+    is (no copy).
+    """
+    if type(value) is np.ndarray and value.dtype is FLOAT64:
+        return value
+    try:
+        array = np.asarray(value)
+    except (TypeError, ValueError) as exc:  # a ragged nested list
+        raise InvalidInputError(f"{name} must be {kind} of numbers, got {value!r}") from exc
+    if array.dtype.kind not in _REAL_KINDS:
+        shown = f" {value!r}" if array.size <= 8 else ""
+        raise InvalidInputError(
+            f"{name} must be {kind} of numbers (real: integers or floats), got "
+            f"{_what(array)}{shown}"
+        )
+    return array.astype(FLOAT64, copy=False)
+
+
 def _float_array(value: Any, ndim: int, name: str) -> np.ndarray:
     """``value`` as a float array of ``ndim`` dimensions, or InvalidInputError naming ``name``.
 
-    A vector that is not numbers is shown in the error; a matrix is not (its repr is long).
+    Only real numbers are taken (:func:`real_array`).
     """
     kind, rank = _RANK_WORDS[ndim]
-    try:
-        array = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        shown = f", got {value!r}" if ndim == 1 else ""
-        raise InvalidInputError(f"{name} must be {kind} of numbers{shown}") from exc
+    array = real_array(value, name, kind)
     if array.ndim != ndim:
         raise InvalidInputError(f"{name} must be {rank}, got an array of shape {array.shape}")
     return array
-
-
-#: float64, compared with ``is`` on the hot paths (an array's dtype is this very object).
-FLOAT64 = np.dtype(np.float64)
 
 
 def as_shaped(value: Any, shape: tuple[int, ...], name: str, what: str = "") -> np.ndarray:
@@ -53,10 +89,7 @@ def as_shaped(value: Any, shape: tuple[int, ...], name: str, what: str = "") -> 
     (already a float array of the right shape) and calls this only when that fails, before a
     compiled kernel that indexes by the length.  ``what`` follows the shape in the message.
     """
-    try:
-        array = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError(f"{name} must be an array of numbers, got {value!r}") from exc
+    array = real_array(value, name)
     if array.shape != shape:
         raise InvalidInputError(f"{name} must have shape {shape}{what}, got {array.shape}")
     return array

@@ -21,6 +21,7 @@ One :meth:`Controller.step` maps ``(θ, measured x, x_d, ẋ_d)`` to the joint-v
 from __future__ import annotations
 
 import math
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -29,15 +30,15 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from ._validation import as_vector
+from ._validation import as_shaped, as_vector
 from .adaptation import check_adaptation, make_adaptation
 from .compiled import LazyKernel
 from .errors import InvalidInputError, UnknownNameError
 from .kernels import box_least_squares, regularised_box_least_squares
 from .problem import VelocityQP, velocity_box
-from .result import SolveResult, Status
+from .result import SolveResult, Status, malformed
 from .robot import Limits, Robot
-from .solver import BaseSolver
+from .solver import SOLVER_ERROR, BaseSolver, _SigintWatch
 
 __all__ = [
     "FALLBACK_POINT",
@@ -46,6 +47,7 @@ __all__ = [
     "TASK_DIMENSIONS",
     "USABLE",
     "Controller",
+    "check_solver",
     "ControllerConfig",
     "StepOutput",
     "orientation_error",
@@ -206,6 +208,56 @@ def orientation_error(rotation: np.ndarray, rotation_d: np.ndarray) -> np.ndarra
     return np.asarray(pin.log3(rotation_d @ rotation.T))
 
 
+#: The members the controller calls on its solver (any other member is optional for it).
+SOLVER_MEMBERS = ("solve", "reset")
+
+
+def check_solver(solver: Any) -> Any:
+    """``solver`` if it is a solver instance: a BaseSolver, or an object with ``solve``/``reset``.
+
+    ``None``, a name (use :func:`~rr_toolkit.get_solver` first), a class (not an instance) or
+    an object without callable ``solve`` and ``reset`` is an InvalidInputError saying so.
+    """
+    hint = "pass a solver instance, e.g. rr_toolkit.get_solver('exact')"
+    if isinstance(solver, BaseSolver):
+        return solver
+    if solver is None or isinstance(solver, (str, bytes)):
+        raise InvalidInputError(f"solver must be a solver instance, got {solver!r}; {hint}")
+    if isinstance(solver, type):
+        raise InvalidInputError(
+            f"solver must be a solver instance, got the class {solver.__name__}; {hint} "
+            f"or {solver.__name__}()"
+        )
+    missing = [name for name in SOLVER_MEMBERS if not callable(getattr(solver, name, None))]
+    if missing:
+        raise InvalidInputError(
+            f"solver must be a solver instance (a BaseSolver, or an object with solve(qp) and "
+            f"reset()); {type(solver).__name__} lacks {', '.join(missing)}; {hint}"
+        )
+    return solver
+
+
+def checked_orientation(
+    orientation: Any,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(R, R_d, ω_d)`` as real float arrays of shapes (3, 3), (3, 3), (3,); else a clear error."""
+    if not isinstance(orientation, (tuple, list)) or len(orientation) != 3:
+        raise InvalidInputError(
+            "orientation must be a tuple (R, R_d, omega_d): measured and desired 3x3 rotations "
+            f"and the desired angular velocity [rad/s], got {type(orientation).__name__}"
+        )
+    rotation, rotation_d, omega_d = (
+        as_shaped(value, shape, name)
+        for value, shape, name in zip(
+            orientation,
+            ((3, 3), (3, 3), (3,)),
+            ("orientation R", "orientation R_d", "omega_d"),
+            strict=True,
+        )
+    )
+    return rotation, rotation_d, omega_d
+
+
 @dataclass
 class StepOutput:
     """What one control period produced (arrays are fresh copies)."""
@@ -237,7 +289,13 @@ class Controller:
         a_hat0: np.ndarray | None = None,
     ) -> None:
         self.robot = robot
-        self.solver = solver
+        self.solver = check_solver(solver)
+        #: Whether the solver's own ``solve`` is BaseSolver's (it checks its results itself).
+        self._checked = isinstance(solver, BaseSolver) and type(solver).solve is BaseSolver.solve
+        if config is not None and not isinstance(config, ControllerConfig):
+            raise InvalidInputError(
+                f"config must be a ControllerConfig or None, got {type(config).__name__}"
+            )
         self.config = config or ControllerConfig()
         cfg = self.config
         a0 = robot.nominal_parameters if a_hat0 is None else robot.check_parameters(a_hat0)
@@ -373,6 +431,8 @@ class Controller:
             as_vector(value, 3, name, finite=False)
             for value, name in ((x, "x"), (x_d, "x_d"), (xd_dot, "xd_dot"))
         )
+        if orientation is not None and self.config.task == "pose":
+            orientation = checked_orientation(orientation)
         u, qp, result, fallback, clip, elapsed = self._advance(theta, x, x_d, xd_dot, orientation)
         return StepOutput(
             u.copy(), self.a_hat.copy(), qp.b, qp.J @ u, result, qp, fallback, elapsed, clip
@@ -425,22 +485,49 @@ class Controller:
     _velocity_box = LazyKernel("velocity_box")
 
     def _solve(self, qp: VelocityQP) -> SolveResult:
-        """The solver's result; an exception or a malformed result becomes status ERROR."""
+        """The solver's result; an exception or a malformed result becomes status ERROR.
+
+        Counted in :attr:`solver_error_count` (first message kept): an exception out of
+        ``solve`` (``SystemExit`` included; a ``KeyboardInterrupt`` only when it is not the
+        user's Ctrl-C, see :class:`~rr_toolkit.solver.BaseSolver`), a result that is not a
+        well-formed :class:`SolveResult` (:func:`~rr_toolkit.result.malformed`), and a result
+        :meth:`BaseSolver.solve` itself marked so (``extras["solver_error"]``).
+        """
+        sigints = _SigintWatch.count
         try:
-            result = self.solver.solve(qp)
-            if not isinstance(result, SolveResult):
-                raise TypeError(f"solve() returned {type(result).__name__}, not a SolveResult")
-            u = np.asarray(result.u, dtype=float)
-            if u.shape != (qp.n,):
-                raise ValueError(f"solve() returned u of shape {u.shape}, expected ({qp.n},)")
-            result.u = u
-        except Exception as exc:  # noqa: BLE001 - a misbehaving solver is counted, not fatal
-            self.solver_error_count += 1
-            if not self.first_solver_error:
-                name = getattr(self.solver, "name", type(self.solver).__name__)
-                self.first_solver_error = f"solver {name!r}: {type(exc).__name__}: {exc}"
-            return SolveResult.failed(qp.n, Status.ERROR, exception=str(exc))
-        return result
+            result: Any = self._call_solver(qp)
+        except KeyboardInterrupt:
+            if _SigintWatch.count != sigints or not _SigintWatch.watching():
+                raise  # the user's Ctrl-C: the run stops
+            return self._solver_error(qp, "KeyboardInterrupt raised inside solve() without Ctrl-C")
+        except (Exception, SystemExit) as exc:  # noqa: BLE001 - a misbehaving solver is counted
+            return self._solver_error(qp, f"{type(exc).__name__}: {exc}")
+        if self._checked:
+            reason = result.extras.get(SOLVER_ERROR)
+            if reason is not None:
+                self._solver_error(qp, reason)
+            return result  # BaseSolver.solve checked it
+        defect = malformed(result, qp.n, qp.m)
+        return result if defect is None else self._solver_error(qp, defect)
+
+    def _call_solver(self, qp: VelocityQP) -> Any:
+        """``solver.solve(qp)``; a duck-typed solver's print() goes to stderr, not stdout."""
+        if self._checked:
+            return self.solver.solve(qp)  # BaseSolver.solve redirects print() itself
+        stdout = sys.stdout
+        sys.stdout = sys.stderr
+        try:
+            return self.solver.solve(qp)
+        finally:
+            sys.stdout = stdout
+
+    def _solver_error(self, qp: VelocityQP, reason: str) -> SolveResult:
+        """Count a misbehaving solve (first reason kept); a status-ERROR result carrying it."""
+        self.solver_error_count += 1
+        if not self.first_solver_error:
+            name = getattr(self.solver, "name", type(self.solver).__name__)
+            self.first_solver_error = f"solver {name!r}: {reason}"
+        return SolveResult.failed(qp.n, Status.ERROR, exception=reason)
 
     def _command(self, qp: VelocityQP, result: SolveResult) -> tuple[np.ndarray, bool, float]:
         """``(u, fallback used, amount clipped [rad/s])``: the command the plant receives."""

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from ._validation import as_matrix, as_shaped, as_vector
+from ._validation import as_matrix, as_shaped, as_vector, real_array
 from .compiled import LazyKernel, residuals
 from .errors import InvalidInputError
 from .robot import KinematicModel, Limits, Robot
@@ -28,6 +28,11 @@ __all__ = ["VelocityQP", "build_velocity_qp", "velocity_box"]
 
 class VelocityQP:
     """``min ½ uᵀWu  s.t.  J u = b, lb ≤ u ≤ ub``; inputs validated at construction.
+
+    The QP holds its own copies of the arrays, read-only (``J``, ``b``, ``lb``, ``ub``, ``W``):
+    a caller's later ``J[0, 0] = nan`` is not seen, and ``qp.ub[:] = 1e9`` raises
+    ``ValueError`` (assignment destination is read-only).  Only real numbers are taken:
+    complex, boolean or string entries are an :class:`~rr_toolkit.errors.InvalidInputError`.
 
     Args:
         J: (m, n) task Jacobian [m/rad].
@@ -61,7 +66,7 @@ class VelocityQP:
             raise InvalidInputError("lb cannot be +inf and ub cannot be -inf")
         W = None
         if weights is not None:
-            w = np.asarray(weights, dtype=float)
+            w = real_array(weights, "weights")
             if w.ndim == 1:
                 w = as_vector(w, n, "weights (diagonal)")
                 if np.any(w <= 0):
@@ -71,11 +76,23 @@ class VelocityQP:
                 W = as_matrix(w, (n, n), "weights")
                 if not np.allclose(W, W.T) or np.linalg.eigvalsh(W).min() <= 0:
                     raise InvalidInputError("weights must be symmetric positive definite")
-        self._set(J, b, lb, ub, W)
+                W = W.copy()
+        # The QP's own copies: a caller's later change to its arrays is not seen here.
+        self._set(J.copy(), b.copy(), lb.copy(), ub.copy(), W)
 
     def _set(
-        self, J: np.ndarray, b: np.ndarray, lb: np.ndarray, ub: np.ndarray, W: np.ndarray | None
+        self,
+        J: np.ndarray,
+        b: np.ndarray,
+        lb: np.ndarray,
+        ub: np.ndarray,
+        W: np.ndarray | None,
+        freeze: bool = True,
     ) -> None:
+        """Hold the arrays; ``freeze``: read-only, so ``qp.ub[:] = 1e9`` cannot widen Ω."""
+        if freeze:
+            for array in (J, b, lb, ub) if W is None else (J, b, lb, ub, W):
+                array.setflags(write=False)
         self.J, self.b, self.lb, self.ub, self.W = J, b, lb, ub, W
         self.m, self.n = J.shape
 
@@ -88,15 +105,21 @@ class VelocityQP:
         ub: np.ndarray,
         W: np.ndarray | None = None,
     ) -> VelocityQP:
-        """Build without validation, for per-cycle use where the inputs are known to be sane."""
+        """Build without validation, copies or freezing: the per-cycle form of the controller.
+
+        For arrays the caller made for this QP alone and never writes again (the controller's
+        fresh Ĵ and b₀ of each period, its read-only Ω); no check, no copy, no flag is paid.
+        """
         qp = cls.__new__(cls)
-        qp._set(J, b, lb, ub, W)
+        qp._set(J, b, lb, ub, W, freeze=False)
         return qp
 
     def copy(self) -> VelocityQP:
-        """A deep copy (recorded problems must not alias the controller's buffers)."""
+        """A deep copy, read-only (recorded problems must not alias the controller's buffers)."""
         W = None if self.W is None else self.W.copy()
-        return VelocityQP.trusted(self.J.copy(), self.b.copy(), self.lb.copy(), self.ub.copy(), W)
+        qp = VelocityQP.__new__(VelocityQP)
+        qp._set(self.J.copy(), self.b.copy(), self.lb.copy(), self.ub.copy(), W)
+        return qp
 
     # ------------------------------------------------------------------------------ pieces
     @property

@@ -8,7 +8,10 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["SolveResult", "Status"]
+from ._validation import FLOAT64
+from .errors import InvalidInputError
+
+__all__ = ["SolveResult", "Status", "malformed"]
 
 
 class Status(str, enum.Enum):
@@ -59,6 +62,15 @@ class SolveResult:
         residuals: ``(equality residual, box violation)`` of ``u`` [m/s, rad/s] when
             :meth:`~rr_toolkit.BaseSolver.solve` checked an optimal answer (``None``
             otherwise): computed once, reused by the controller.
+
+    **Strict types**: ``status`` must be a :class:`Status` member (not the int 1, not the
+    string ``"optimal"``, which compares equal to ``Status.OPTIMAL``) and ``u`` a NumPy array
+    of real numbers (integer or float arrays are converted to float64; complex, boolean,
+    string or object arrays, lists and ``None`` are refused): anything else is an
+    :class:`~rr_toolkit.errors.InvalidInputError` at construction.  Fields assigned later are
+    checked where a result crosses a boundary (:func:`malformed`, called by
+    :meth:`~rr_toolkit.BaseSolver.solve` and the controller): a malformed result becomes
+    status ``ERROR`` with the reason, its answer is never applied.
     """
 
     u: np.ndarray
@@ -70,6 +82,15 @@ class SolveResult:
     extras: dict[str, Any] = field(default_factory=dict)
     backend_time_s: float = 0.0
     residuals: tuple[float, float] | None = None
+
+    def __post_init__(self) -> None:
+        if type(self.status) is not Status:
+            raise InvalidInputError(_status_defect(self.status))
+        u = self.u
+        if type(u) is not np.ndarray or u.dtype is not FLOAT64:
+            if not (isinstance(u, np.ndarray) and u.dtype.kind in "iuf"):
+                raise InvalidInputError(_vector_defect("u", u))
+            self.u = np.asarray(u, dtype=FLOAT64)
 
     @property
     def ok(self) -> bool:
@@ -90,3 +111,43 @@ class SolveResult:
     def failed(cls, n: int, status: Status, **extras: Any) -> SolveResult:
         """A result with no solution (NaN u, shape (n,)) and the given status."""
         return cls(np.full(n, np.nan), None, status, extras=dict(extras))
+
+
+def _status_defect(status: Any) -> str:
+    valid = ", ".join(f"Status.{member.name}" for member in Status)
+    return f"status must be a Status member ({valid}), got {status!r}"
+
+
+def _vector_defect(name: str, value: Any) -> str:
+    if isinstance(value, np.ndarray):
+        what = f"an array of dtype {value.dtype}"
+    else:
+        what = f"{type(value).__name__} {value!r}"[:120]
+    return f"{name} must be a NumPy array of real floats, got {what}"
+
+
+def malformed(result: Any, n: int, m: int | None = None) -> str | None:
+    """Why ``result`` is not a well-formed answer to a QP with n variables (m rows), or None.
+
+    Well formed: a :class:`SolveResult` whose ``status`` is a :class:`Status` member, whose
+    ``u`` is a float64 vector of shape (n,), and whose ``lam`` / ``z_box`` are ``None`` or
+    real float vectors (of shape (m,) / (n,)).  Cheap (type and shape tests only): called on
+    every result at the solver boundary.
+    """
+    if not isinstance(result, SolveResult):
+        return f"solve() returned {type(result).__name__}, not a SolveResult"
+    if type(result.status) is not Status:
+        return _status_defect(result.status)
+    u = result.u
+    if type(u) is not np.ndarray or u.dtype is not FLOAT64:
+        return _vector_defect("u", u)
+    if u.shape != (n,):
+        return f"u has shape {u.shape}, the QP has n = {n}"
+    for name, value, size in (("lam", result.lam, m), ("z_box", result.z_box, n)):
+        if value is None:
+            continue
+        if not (isinstance(value, np.ndarray) and value.dtype.kind == "f"):
+            return _vector_defect(name, value)
+        if value.ndim != 1 or (size is not None and value.shape[0] != size):
+            return f"{name} has shape {value.shape}, expected ({size},)"
+    return None

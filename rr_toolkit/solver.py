@@ -13,6 +13,9 @@ from __future__ import annotations
 import importlib.metadata
 import importlib.util
 import math
+import signal
+import sys
+import threading
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from time import perf_counter
@@ -23,10 +26,11 @@ import numpy as np
 from ._entry_points import entry_points, load_entry_point
 from .errors import InvalidInputError, RRToolkitError, SolverUnavailableError, UnknownNameError
 from .problem import VelocityQP
-from .result import SolveResult, Status
+from .result import SolveResult, Status, malformed
 
 __all__ = [
     "CONTRACT",
+    "SOLVER_ERROR",
     "ENTRY_POINT_GROUP",
     "BackendFailure",
     "BaseSolver",
@@ -119,6 +123,45 @@ CONTRACT = (
     "solve",
     "reset",
 )
+
+
+#: ``extras`` key of a result whose solver misbehaved (a malformed result, ``SystemExit`` or a
+#: ``KeyboardInterrupt`` without Ctrl-C raised inside it): the reason; status ``ERROR``.  The
+#: controller counts such cycles in ``solver_error_count``.
+SOLVER_ERROR = "solver_error"
+
+
+class _SigintWatch:
+    """Counts SIGINTs delivered to the process, chaining to Python's own handler.
+
+    Installed once (from the main thread, only while SIGINT has Python's default handler) by
+    the first solver built.  A ``KeyboardInterrupt`` raised inside a solve while the count did
+    not move was raised by the solver's code, not by the user's Ctrl-C: it becomes status
+    ``ERROR``.  Without the watch (another handler installed, or built off the main thread) a
+    ``KeyboardInterrupt`` is always taken as the user's and stops the run.
+    """
+
+    count = 0
+    installed = False
+
+    @classmethod
+    def install(cls) -> None:
+        if cls.installed or threading.current_thread() is not threading.main_thread():
+            return
+        if signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+            return
+        signal.signal(signal.SIGINT, cls._handle)
+        cls.installed = True
+
+    @classmethod
+    def _handle(cls, signum: int, frame: Any) -> None:
+        cls.count += 1
+        signal.default_int_handler(signum, frame)
+
+    @classmethod
+    def watching(cls) -> bool:
+        """Whether SIGINTs are being counted right now (the watch is the active handler)."""
+        return cls.installed and signal.getsignal(signal.SIGINT) == cls._handle
 
 
 class BackendFailure(RRToolkitError):
@@ -242,7 +285,16 @@ class BaseSolver:
                 check_numeric_name(label, key, value)
         self.settings: dict[str, Any] = {**self.defaults, **settings}
         self._backend_s = 0.0
-        self.validate()
+        _SigintWatch.install()
+        try:
+            self.validate()
+        except RRToolkitError:
+            raise
+        except (Exception, SystemExit) as exc:  # noqa: BLE001 - a plugin's bug, one clear line
+            raise RRToolkitError(
+                f"solver {label!r} could not be built: its validate() raised "
+                f"{type(exc).__name__}: {exc}"
+            ) from exc
 
     def validate(self) -> None:
         """Adapter-specific checks of ``self.settings`` (raise :class:`InvalidInputError`)."""
@@ -290,16 +342,26 @@ class BaseSolver:
         """Solve ``qp``: :meth:`_solve`, timed and checked (see the class docstring)."""
         start = perf_counter()
         self._backend_s = 0.0
+        sigints = _SigintWatch.count
+        stdout = sys.stdout
+        sys.stdout = sys.stderr  # a solver's print() never reaches stdout (the run's summary)
         try:
-            result = self._solve(qp, warm_start)
+            result: Any = self._solve(qp, warm_start)
         except BackendFailure as exc:
             result = SolveResult.failed(qp.n, Status.ERROR, exception=str(exc))
             self.reset()  # a backend that raised may hold a broken state: start afresh
-        if not isinstance(result, SolveResult):
-            raise RRToolkitError(
-                f"solver {self.name!r} returned {type(result).__name__}, not a SolveResult"
-            )
-        if result.status is Status.OPTIMAL:
+        except SystemExit as exc:
+            result = self._aborted(qp, f"SystemExit({exc.code!r}) raised inside solve()")
+        except KeyboardInterrupt:
+            if _SigintWatch.count != sigints or not _SigintWatch.watching():
+                raise  # the user's Ctrl-C (or it cannot be told apart): the run stops
+            result = self._aborted(qp, "KeyboardInterrupt raised inside solve() without Ctrl-C")
+        finally:
+            sys.stdout = stdout
+        defect = malformed(result, qp.n, qp.m)
+        if defect is not None:
+            result = SolveResult.failed(qp.n, Status.ERROR, **{SOLVER_ERROR: defect})
+        elif result.status is Status.OPTIMAL:
             failure = self._check(qp, result)
             if failure is not None:
                 result.status = Status.ERROR
@@ -308,6 +370,11 @@ class BaseSolver:
             result.backend_time_s = self._backend_s
         result.solve_time_s = perf_counter() - start
         return result
+
+    def _aborted(self, qp: VelocityQP, reason: str) -> SolveResult:
+        """Status ERROR for a solve that raised SystemExit / KeyboardInterrupt; state dropped."""
+        self.reset()
+        return SolveResult.failed(qp.n, Status.ERROR, **{SOLVER_ERROR: reason})
 
     def _check(self, qp: VelocityQP, result: SolveResult) -> str | None:
         """Why an OPTIMAL answer fails the QP's checks, or ``None`` if it passes.

@@ -31,6 +31,7 @@ __all__ = [
     "split_multipliers",
     "stack_bounds",
     "tier_settings",
+    "writable",
 ]
 
 _SlotT = TypeVar("_SlotT")
@@ -122,6 +123,13 @@ def split_multipliers(z: np.ndarray, m: int, n: int, sign: float) -> tuple[np.nd
     For backends whose constraint rows are ``[J; upper bounds; lower bounds]``.
     """
     return compiled("direct_split", _split_loop)(z, m, n, sign)
+
+
+def writable(array: np.ndarray) -> np.ndarray:
+    """``array`` itself if writable, else a copy: for Cython backends (DAQP, quadprog) whose
+    typed memoryviews refuse read-only buffers (a VelocityQP's arrays are frozen; the
+    controller's per-cycle J is not, so its hot path pays one flag test, no copy)."""
+    return array if array.flags.writeable else array.copy()
 
 
 def inf_norm(v: np.ndarray) -> float:

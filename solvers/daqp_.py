@@ -28,6 +28,7 @@ from ._direct import (
     seed_of,
     stack_bounds,
     tier_settings,
+    writable,
 )
 from .osqp_ import TIME_LIMIT_S
 
@@ -123,7 +124,13 @@ class DAQPSolver(DirectSolver):
         self._fill(slot, qp)
         self.backend_call(setattr, model, "settings", self._backend)
         flag, _ = self.backend_call(
-            model.setup, qp.P, np.zeros(qp.n), qp.J, slot.upper, slot.lower, slot.cold
+            model.setup,
+            writable(qp.P),
+            np.zeros(qp.n),
+            writable(qp.J),
+            slot.upper,
+            slot.lower,
+            slot.cold,
         )
         if flag < 0:
             raise BackendFailure(f"daqp.Model.setup returned exit flag {flag}")
@@ -147,14 +154,14 @@ class DAQPSolver(DirectSolver):
         else:
             self._fill(slot, qp)
             if qp.W is not None or not slot.identity:
-                self.backend_call(slot.model.update, H=qp.P)
+                self.backend_call(slot.model.update, H=writable(qp.P))
                 slot.identity = qp.W is None
             if warm_start is not None:
                 sense = self._sense(qp, warm_start, slot)
             else:
                 sense = None if slot.carry else slot.cold
             x, _, flag, info = self.backend_call(
-                _update_and_solve, slot.model, qp.J, slot.upper, slot.lower, sense
+                _update_and_solve, slot.model, writable(qp.J), slot.upper, slot.lower, sense
             )
         status = _STATUS.get(flag, Status.ERROR)
         slot.carry = self._warm and status is Status.OPTIMAL

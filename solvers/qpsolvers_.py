@@ -24,6 +24,7 @@ from rr_toolkit.problem import VelocityQP
 from rr_toolkit.result import SolveResult, Status
 from rr_toolkit.solver import BackendFailure, BaseSolver
 
+from ._direct import writable
 from .osqp_ import TIME_LIMIT_S
 
 #: With the class of each :data:`BACKENDS` row (``CLARABEL``, ...), added after the table.
@@ -325,6 +326,9 @@ class QpsolversSolver(BaseSolver):
                 self._constant[qp.n] = P
         else:
             P = qp.P
+        if not self.backend.sparse:
+            J = writable(J)  # DAQP's Cython interface refuses a read-only A (a VelocityQP's J)
+            P = writable(P)
         if self.backend.sparse:
             import scipy.sparse as spa
 

@@ -21,7 +21,7 @@ from rr_toolkit.problem import VelocityQP
 from rr_toolkit.result import SolveResult, Status
 from rr_toolkit.solver import BackendFailure
 
-from ._direct import DirectSolver, columns_and_rhs, result_of, split_multipliers
+from ._direct import DirectSolver, columns_and_rhs, result_of, split_multipliers, writable
 
 __all__ = ["QuadprogSolver"]
 
@@ -76,7 +76,7 @@ class QuadprogSolver(DirectSolver):
         slot = self.buffer_slot(qp, _Slot)
         rhs = slot.rhs
         columns_and_rhs(qp, slot.C_J, rhs, -1.0)  # C = [Jᵀ, −I, I], rhs = [b; −ub; lb]
-        G = slot.eye if qp.W is None else qp.W
+        G = slot.eye if qp.W is None else writable(qp.W)
         try:
             x, _, _, iterations, lagrangian, _ = self.backend_call(
                 self._solve_qp, G, slot.zeros, slot.C, rhs, m
