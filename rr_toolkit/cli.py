@@ -976,16 +976,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     ``simulate --plot`` starts its figure process first of all, before the parser's imports
     (:func:`rr_toolkit.figure_process.started_ahead`); it is ended if the guess was wrong.
     """
-    from .figure_process import started_ahead
-
     if argv is None:  # this process's own command line, before numpy is imported
         _one_blas_thread()
     args = list(sys.argv[1:] if argv is None else argv)
-    refusal = _environment_refusal()
+    code, refusal = _environment_refusal()
     if refusal:
         print(f"rr-toolkit: error: {refusal}", file=sys.stderr)
-        return EXIT_OUTPUT_FAILED if "stdout" in refusal else 2
+        return code
     try:
+        from .figure_process import started_ahead
+
         with started_ahead(_draws_a_run(args)):
             code = _dispatch(args)
         sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
@@ -1003,19 +1003,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_OUTPUT_FAILED
 
 
-def _environment_refusal() -> str:
-    """Why the command cannot start here (stdout closed, the current folder removed), or ``""``.
+def _environment_refusal() -> tuple[int, str]:
+    """Why the command cannot start here, with its exit code, or ``(0, "")``.
 
     With stdout closed (``>&-``) the output would be lost, and the next file opened would take
-    descriptor 1 and receive it: refused before any work.
+    descriptor 1 and receive it: refused before any work (74).  A current folder that was
+    removed makes every relative path meaningless (2).
     """
     if sys.stdout is None:
-        return "stdout is closed (>&-): the output would be lost; redirect it to a file instead"
+        message = "stdout is closed (>&-): the output would be lost; redirect it to a file instead"
+        return EXIT_OUTPUT_FAILED, message
     try:
         os.getcwd()
     except FileNotFoundError:
-        return "the current folder was removed; cd to an existing folder and run again"
-    return ""
+        return 2, "the current folder was removed; cd to an existing folder and run again"
+    return 0, ""
 
 
 def _stdout_to_devnull() -> None:

@@ -176,7 +176,8 @@ def _probe_replaceable(target: Path, what: str, given: Path) -> None:
     """
     if not os.access(target, os.W_OK) or not stat.S_IMODE(os.stat(target).st_mode) & 0o222:
         raise InvalidInputError(
-            f"{what} {given} is read-only; make it writable or give another path"
+            f"{what} {given} is not writable (read-only or immutable); make it writable "
+            "or give another path"
         )
     try:
         fd = os.open(target, os.O_WRONLY | os.O_APPEND | getattr(os, "O_NOFOLLOW", 0))
