@@ -1,9 +1,9 @@
 """Solver comparison on the control loop's own QPs.
 
 Question: which solver should my control loop use?  The QPs (2.10) a control loop actually
-poses are recorded once along closed-loop runs, then replayed for every available solver, cold
-and warm-started, at qpbenchmark's tolerance tiers, and every answer is checked with the QP's
-own self-checks (:class:`rr_toolkit.VelocityQP`).
+poses are recorded once along closed-loop runs, then replayed for every available solver in
+every mode a control loop can run it in (cold, hot, warm), at qpbenchmark's tolerance tiers,
+and every answer is checked with the QP's own self-checks (:class:`rr_toolkit.VelocityQP`).
 
 **Recorded QPs.**  The chapter's three scenarios on the JACO2 (``regulation``, ``circle``,
 ``square``: SPEC §3, 20 s at 1 kHz) and one Panda run, :data:`PANDA_SCENARIO`
@@ -26,7 +26,7 @@ loop too) but is left out of every accuracy and time statistic; ``infeasible_rep
 how many of them the solver said were infeasible.
 
 **Configurations** (one sweep run each; :func:`rr_toolkit.sweep.run_sweep`, so ``--workers``,
-``--scheduler`` and ``--resume`` work): every available solver × tier × warm start.
+``--scheduler`` and ``--resume`` work): every available solver × tier × mode.
 
 * Tiers (qpbenchmark's): ``low`` 1e-3, ``mid`` 1e-6, ``high`` 1e-9, set through the solver's
   own tolerance settings as qpbenchmark's ``SolverSettings.set_eps_abs(tol)`` /
@@ -39,11 +39,26 @@ how many of them the solver said were infeasible.
   KKT-residual stopping rule).  A solver without a tolerance setting (``exact``, quadprog, the
   JMPI/DLS baselines, the RNN in track use, plugins) runs once at its defaults, tier
   ``default``, and is judged at every tier from that one run (``success_rate_low/mid/high``).
-* ``warm_start = False`` (cold): ``reset()`` before every QP and the solver's ``warm_start``
-  setting off where it has one.  ``warm_start = True``: each run's QPs in recorded order, state
-  carried (persistent solvers through their own ``warm_start`` setting, qpsolvers backends whose
-  interface takes a primal guess through the previous result), ``reset()`` between runs.
-  Solvers with nothing to carry (no ``warm_start`` setting, no primal guess) run cold only.
+* Modes (:data:`MODES`, :func:`mode_settings`), named the same way everywhere:
+
+  - ``cold`` — a fresh backend object per QP: ``reset()`` before every QP (the adapters drop
+    their backend objects and carried results) and ``warm_start = False`` where the solver
+    has that setting;
+  - ``hot`` — one object reused through each run, no starting point: ``reset()`` only between
+    runs, ``warm_start = False`` (DAQP, HiGHS, ``exact``: the object stays, nothing seeds
+    it), or for OSQP and ProxSuite, whose adapters set up afresh when ``warm_start`` is off,
+    :data:`HOT_SETTINGS` (OSQP's own ``warm_starting = False``; ProxSuite's
+    ``initial_guess = equality_constrained_initial_guess``).  This is how the controller runs
+    a solver without warm start (quadprog, PIQP, Clarabel): one instance, no ``reset()``;
+  - ``warm`` — reused and warm-started where the backend can: state carried through each
+    run (persistent solvers through their own ``warm_start`` setting, qpsolvers backends whose
+    interface takes a primal guess through the previous result), ``reset()`` between runs.
+
+  A mode that does not apply is not run: a solver that carries nothing between calls (its
+  ``reset()`` is the base class's no-op: JMPI, DLS, the qpsolvers backends, which rebuild
+  their backend inside every call) runs cold only, as reusing it changes nothing; the RNN
+  has no backend object (its state is its starting point: cold or warm); a solver with
+  nothing to seed runs no warm mode.
 * The RNN (2.12a,b) twice: ``rnn[converge]``, integrated (its defaults: RK4, 1 ms steps,
   h/ε = 0.125) until its KKT residual is ≤ the tier, with a step cap ``max_steps`` = 3000
   steps = 3 s of network time = 375 ε (``--quick``: 200), on every recorded QP (``stride`` 1:
@@ -57,16 +72,20 @@ how many of them the solver said were infeasible.
 
 **Success** at a tolerance (qpbenchmark's rule): status ``optimal`` and qpbenchmark's primal
 residual, dual residual and duality gap (as :class:`~rr_toolkit.VelocityQP` defines them, with
-the solver's own box multipliers where it returns them) all ≤ the tolerance.  A solver that
-returns no multipliers (JMPI, DLS) cannot be checked and never succeeds.
+the solver's own box multipliers where it returns them) all ≤ the tolerance.  An answer with no
+multiplier (``lam = None``: JMPI, DLS, a plugin without one) has no dual residual or gap: it
+is judged by status ``optimal``, the primal residual and the distance ``‖u − u*‖∞`` to the
+reference optimum, all ≤ the tolerance (u* is the optimum, so this is the stricter test), and
+the row's dual columns read ``n/a`` when no answer had a multiplier.
 
 **Columns** of ``OUT/solver_comparison.csv`` (one row per configuration, :class:`ComparisonRow`):
 
-* ``run_key`` — ``LABEL|TIER|warm|cold``; ``status`` — ``ok`` or ``error`` (then ``message``);
+* ``run_key`` — ``LABEL|TIER|MODE``; ``status`` — ``ok`` or ``error`` (then ``message``);
 * ``solver`` (registry name), ``label`` (``rnn[converge]``/``rnn[track]`` for the two RNN uses,
   the solver name otherwise), ``use`` (``qp``, ``converge``, ``track``), ``settings`` (every
   setting of the solver instance, ``key=value;...``), ``tier`` (low/mid/high/default),
-  ``tolerance`` (the tier's, default 1.0 as qpbenchmark's default tier), ``warm_start``;
+  ``tolerance`` (the tier's, default 1.0 as qpbenchmark's default tier), ``mode`` (cold, hot,
+  warm);
 * ``problems`` — feasible QPs replayed; ``infeasible_problems``; ``infeasible_reported``;
   ``stride`` — every stride-th recorded QP was replayed (1 but for the RNN's converge use);
   ``periods_per_solve`` — control periods one call covers (``EVERY`` for track use, else 1);
@@ -84,14 +103,18 @@ returns no multipliers (JMPI, DLS) cannot be checked and never succeeds.
 * ``max_equality_residual_m_s`` [m/s] — ‖Ĵu − b₀‖∞; ``max_box_violation_rad_s`` [rad/s];
 * ``max_primal_residual`` (max of the two above, mixed units as qpbenchmark), ``max_dual_residual``
   [rad/s] — ‖u + Ĵᵀλ + z‖∞, ``max_duality_gap`` [rad²/s²] — |uᵀu + b₀ᵀλ + lbᵀz⁻ + ubᵀz⁺|;
-  maxima over the feasible QPs whose u is finite; ``nonfinite_u`` counts the others;
+  maxima over the feasible QPs whose u is finite (``n/a``: no answer had a multiplier);
+  ``no_multiplier`` counts the answers with ``lam = None``; ``nonfinite_u`` those whose u is
+  not finite;
 * ``median_iterations`` — the backend's iteration count (RNN: integration steps; 0 where the
   backend reports none);
 * ``wall_time_s`` [s] — the whole configuration, metrics included.
 
-Also written: ``OUT/solver_comparison.md`` (per tier, the solvers with success rate 1 ranked by
-``shgeom_time_us``; the RNN's track use; the settings) and ``OUT/solver_comparison.png`` (median
-solve time against max ‖u − u*‖∞, one point per configuration).
+Also written: ``OUT/solver_comparison.md`` (per tier, each solver in its fastest mode with
+success rate 1 — the mode a control loop would run it in, named in the ``mode`` column, with
+its cold time beside it — ranked by ``shgeom_time_us``; the RNN's track use; the settings) and
+``OUT/solver_comparison.png`` (median solve time against max ‖u − u*‖∞, one point per
+configuration of the modes a loop runs: hot and warm, cold only where it is the only one).
 
 Run: ``python studies/solver_comparison.py --out results/solver_comparison --workers 2``.
 """
@@ -115,9 +138,12 @@ from rr_toolkit.recording import RecordedQP, load_records, record_qps, save_reco
 from rr_toolkit.reporting import markdown_table, to_float, write_text_atomic
 from rr_toolkit.result import Status
 from rr_toolkit.scenarios import CHAPTER_SCENARIOS, Scenario, load_scenario
-from rr_toolkit.solver import available_solvers, get_solver, solver_class
+from rr_toolkit.solver import BaseSolver, available_solvers, get_solver, solver_class
 
 __all__ = [
+    "HOT_SETTINGS",
+    "MODES",
+    "NOT_APPLICABLE",
     "ComparisonRow",
     "Config",
     "PANDA_SCENARIO",
@@ -125,11 +151,24 @@ __all__ = [
     "TIERS",
     "configurations",
     "main",
+    "mode_settings",
     "replay",
 ]
 
 #: qpbenchmark's tolerance tiers (its low/mid/high_accuracy settings).
 TIERS: dict[str, float] = {"low": 1e-3, "mid": 1e-6, "high": 1e-9}
+#: The modes a solver can be run in by a control loop (module docstring, "Modes").
+MODES = ("cold", "hot", "warm")
+#: Settings that give ``hot`` (object reused, no starting point) where ``warm_start = False``
+#: would not: OSQP's and ProxSuite's adapters set up a fresh object when it is off.
+HOT_SETTINGS: dict[str, dict[str, Any]] = {
+    "osqp": {"warm_start": True, "warm_starting": False},
+    "proxsuite": {"warm_start": True, "initial_guess": "equality_constrained_initial_guess"},
+}
+#: Solvers without a ``hot`` mode: the RNN has no backend object, its state is its start.
+NO_HOT = ("rnn",)
+#: The dual columns of a row whose solver returned no multiplier on any feasible QP.
+NOT_APPLICABLE = "n/a"
 #: qpbenchmark's "default" tier validates at 1.0 (primal, dual and gap).
 DEFAULT_TOLERANCE = 1.0
 #: Time charged to a QP not solved, in the shifted geometric mean: one control period [µs].
@@ -175,7 +214,8 @@ class Config:
     Attributes:
         solver: registry name; label: name in the tables; use: qp | converge | track.
         tier, tolerance: the tolerance tier and its value (default: 1.0, no setting changed).
-        warm_start: sequence in order with state carried, or reset before every QP.
+        mode: ``cold`` (reset before every QP: a fresh backend object), ``hot`` (one object
+            reused through each run, no starting point) or ``warm`` (reused and warm-started).
         solver_settings: solver settings as ``(key, value)`` pairs (no column: the rows'
             ``settings`` is the solver's own label of them).
         explicit_warm: pass the previous result to ``solve`` (solvers that do not carry
@@ -190,7 +230,7 @@ class Config:
     use: str
     tier: str
     tolerance: float
-    warm_start: bool
+    mode: str
     solver_settings: tuple[tuple[str, Any], ...] = dataclasses.field(metadata=runner.NOT_A_COLUMN)
     explicit_warm: bool = dataclasses.field(metadata=runner.NOT_A_COLUMN)
     periods_per_solve: int
@@ -199,8 +239,8 @@ class Config:
 
     @property
     def key(self) -> str:
-        """``LABEL|TIER|warm`` or ``...|cold``."""
-        return f"{self.label}|{self.tier}|{'warm' if self.warm_start else 'cold'}"
+        """``LABEL|TIER|MODE``."""
+        return f"{self.label}|{self.tier}|{self.mode}"
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -224,8 +264,9 @@ class ComparisonRow(Config, runner.RunRow):
     max_equality_residual_m_s: float
     max_box_violation_rad_s: float
     max_primal_residual: float
-    max_dual_residual: float
-    max_duality_gap: float
+    max_dual_residual: float | str
+    max_duality_gap: float | str
+    no_multiplier: int
     nonfinite_u: int
     median_iterations: float
     wall_time_s: float
@@ -238,6 +279,7 @@ def error_row(config: Config, key: str, message: str) -> ComparisonRow:
         "problems": 0,
         "infeasible_problems": 0,
         "infeasible_reported": 0,
+        "no_multiplier": 0,
         "nonfinite_u": 0,
     }
     return runner.empty_row(ComparisonRow, key, message, config, **values)
@@ -255,6 +297,30 @@ def _can_warm_start(solver: str) -> tuple[bool, bool]:
     return False, False
 
 
+def mode_settings(solver: str, mode: str) -> tuple[dict[str, Any], bool] | None:
+    """``(settings, pass the previous result)`` that run ``solver`` in ``mode``, or ``None``.
+
+    ``cold``: ``warm_start = False`` where the solver has that setting (the study resets it
+    before every QP).  ``hot``: :data:`HOT_SETTINGS`, else ``warm_start = False``; none for a
+    solver that carries nothing (its ``reset`` is the base class's no-op: reusing it is cold)
+    or is in :data:`NO_HOT`.  ``warm``: ``warm_start = True``, or the previous result passed in
+    for a qpsolvers backend that takes a primal guess; none for a solver with neither.
+    """
+    cls = solver_class(solver)
+    has_setting = "warm_start" in cls.defaults
+    off = {"warm_start": False} if has_setting else {}
+    if mode == "cold":
+        return off, False
+    if mode == "hot":
+        if cls.reset is BaseSolver.reset or solver in NO_HOT:
+            return None
+        return dict(HOT_SETTINGS.get(solver, off)), False
+    can_warm, explicit = _can_warm_start(solver)
+    if not can_warm:
+        return None
+    return ({"warm_start": True} if has_setting else {}), explicit
+
+
 def _variants(
     solver: str,
     label: str,
@@ -263,18 +329,17 @@ def _variants(
     tol: float,
     settings: dict[str, Any],
     data: Path,
-    warm_options: tuple[bool, ...] | None = None,
+    modes: tuple[str, ...] = MODES,
     periods: int = 1,
     stride: int = 1,
 ) -> list[Config]:
-    """The cold (and, where the solver can carry state, warm) configurations of one setting."""
-    can_warm, explicit = _can_warm_start(solver)
-    if warm_options is None:
-        warm_options = (False, True) if can_warm else (False,)
-    has_setting = "warm_start" in solver_class(solver).defaults
+    """The configurations of one setting in every mode of ``modes`` that applies."""
     out = []
-    for warm in warm_options:
-        values = {**settings, "warm_start": warm} if has_setting else dict(settings)
+    for mode in modes:
+        applies = mode_settings(solver, mode)
+        if applies is None:
+            continue
+        values = {**settings, **applies[0]}
         out.append(
             Config(
                 solver=solver,
@@ -282,9 +347,9 @@ def _variants(
                 use=use,
                 tier=tier,
                 tolerance=tol,
-                warm_start=warm,
+                mode=mode,
                 solver_settings=tuple(sorted(values.items())),
-                explicit_warm=explicit and warm,
+                explicit_warm=applies[1],
                 periods_per_solve=periods,
                 data=str(data),
                 stride=stride,
@@ -296,7 +361,7 @@ def _variants(
 def configurations(
     solvers: Sequence[str], data: Path, every: int, dt_s: float, epsilon_s: float, quick: bool
 ) -> list[Config]:
-    """Every solver × tier × warm start (see the module docstring)."""
+    """Every solver × tier × mode (see the module docstring)."""
     out: list[Config] = []
     cap = RNN_MAX_STEPS_QUICK if quick else RNN_MAX_STEPS
     stride = RNN_STRIDE_QUICK if quick else RNN_STRIDE
@@ -317,7 +382,7 @@ def configurations(
                 DEFAULT_TOLERANCE,
                 track,
                 data,
-                warm_options=(True,),
+                modes=("warm",),
                 periods=every,
             )
         elif solver_class(solver).tolerance_settings(1e-6) is not None:
@@ -358,11 +423,11 @@ def shgeom(values: np.ndarray, shift: float = SHIFT) -> float:
     return float(np.exp(np.mean(np.log(values + shift))) - shift)
 
 
-def _success(found: np.ndarray, residuals: np.ndarray, tol: float) -> float:
-    """Fraction with ``found`` and every residual ≤ tol (NaN residuals fail)."""
+def _success(found: np.ndarray, judged: np.ndarray, tol: float) -> float:
+    """Fraction with ``found`` and every judged quantity ≤ tol (NaN fails)."""
     if found.size == 0:
         return math.nan
-    ok = found & np.all(np.nan_to_num(residuals, nan=np.inf) <= tol, axis=1)
+    ok = found & np.all(np.nan_to_num(judged, nan=np.inf) <= tol, axis=1)
     return float(np.mean(ok))
 
 
@@ -382,12 +447,18 @@ class Answers:
     eq: list[float] = dataclasses.field(default_factory=list)
     box: list[float] = dataclasses.field(default_factory=list)
     residuals: list[tuple[float, float, float]] = dataclasses.field(default_factory=list)
+    judged: list[tuple[float, float, float]] = dataclasses.field(default_factory=list)
     infeasible: int = 0
     reported: int = 0
     nonfinite: int = 0
+    no_multiplier: int = 0
 
     def add(self, config: Config, qp: Any, result: Any, star: np.ndarray | None) -> None:
-        """Check one answer against u* and the QP's own residuals (module docstring)."""
+        """Check one answer against u* and the QP's own residuals (module docstring).
+
+        ``judged`` holds what success is decided on: (primal, dual, gap), or with no
+        multiplier (primal, ‖u − u*‖∞, ‖u − u*‖∞).
+        """
         if star is None:
             self.infeasible += 1
             self.reported += result.status is Status.INFEASIBLE
@@ -396,29 +467,43 @@ class Answers:
         self.times_us.append(result.solve_time_us / config.periods_per_solve)
         self.iterations.append(float(result.iterations))
         u = result.u
+        self.no_multiplier += result.lam is None
         if not np.all(np.isfinite(u)):
             self.nonfinite += 1
             self.residuals.append((math.nan, math.nan, math.nan))
+            self.judged.append((math.nan, math.nan, math.nan))
             return
-        self.dist.append(float(np.max(np.abs(u - star))))
+        dist = float(np.max(np.abs(u - star)))
+        self.dist.append(dist)
         self.eq.append(qp.equality_residual(u))
         self.box.append(qp.box_violation(u))
-        if result.lam is not None and np.all(np.isfinite(result.lam)):
+        primal = qp.primal_residual(u)
+        if result.lam is None:  # no multiplier: judged by the primal residual and u*
+            self.residuals.append((primal, math.nan, math.nan))
+            self.judged.append((primal, dist, dist))
+            return
+        if np.all(np.isfinite(result.lam)):
             dual = qp.dual_residual(u, result.lam, result.z_box)
             gap = qp.duality_gap(u, result.lam, result.z_box)
         else:
             dual = gap = math.nan
-        self.residuals.append((qp.primal_residual(u), dual, gap))
+        self.residuals.append((primal, dual, gap))
+        self.judged.append((primal, dual, gap))
 
 
 def _solve_all(config: Config, solver: Any) -> Answers:
-    """Every ``stride``-th recorded QP through ``solver``, cold or warm as configured."""
+    """Every ``stride``-th recorded QP through ``solver`` in the configuration's mode.
+
+    ``cold``: ``reset()`` before every QP (the adapters drop their backend objects);
+    ``hot`` and ``warm``: ``reset()`` only between runs; ``warm`` with ``explicit_warm`` also
+    passes the previous result.
+    """
     records, stars = _load(config.data)
     answers = Answers()
     previous = None
     sequence = None
     for record, star in list(zip(records, stars, strict=True))[:: config.stride]:
-        if not config.warm_start or (record.scenario, record.robot) != sequence:
+        if config.mode == "cold" or (record.scenario, record.robot) != sequence:
             solver.reset()
             previous = None
         sequence = (record.scenario, record.robot)
@@ -439,7 +524,9 @@ def replay(config: Config) -> ComparisonRow:
     answers = _solve_all(config, solver)
     found = np.array(answers.found, dtype=bool)
     res = np.array(answers.residuals, dtype=float).reshape(-1, 3)
+    judged = np.array(answers.judged, dtype=float).reshape(-1, 3)
     times = np.array(answers.times_us, dtype=float)
+    dual_na = answers.no_multiplier == len(found) and len(found) > 0
     return runner.config_row(
         ComparisonRow,
         config,
@@ -449,10 +536,10 @@ def replay(config: Config) -> ComparisonRow:
         infeasible_problems=answers.infeasible,
         infeasible_reported=answers.reported,
         optimal_rate=float(np.mean(found)) if found.size else math.nan,
-        success_rate=_success(found, res, config.tolerance),
-        success_rate_low=_success(found, res, TIERS["low"]),
-        success_rate_mid=_success(found, res, TIERS["mid"]),
-        success_rate_high=_success(found, res, TIERS["high"]),
+        success_rate=_success(found, judged, config.tolerance),
+        success_rate_low=_success(found, judged, TIERS["low"]),
+        success_rate_mid=_success(found, judged, TIERS["mid"]),
+        success_rate_high=_success(found, judged, TIERS["high"]),
         median_solve_time_us=_median(answers.times_us),
         p95_solve_time_us=float(np.percentile(times, 95)) if times.size else math.nan,
         shgeom_time_us=shgeom(np.where(found, times, TIME_LIMIT_US)),
@@ -461,8 +548,9 @@ def replay(config: Config) -> ComparisonRow:
         max_equality_residual_m_s=_nanmax(answers.eq),
         max_box_violation_rad_s=_nanmax(answers.box),
         max_primal_residual=_nanmax(res[:, 0].tolist()),
-        max_dual_residual=_nanmax(res[:, 1].tolist()),
-        max_duality_gap=_nanmax(res[:, 2].tolist()),
+        max_dual_residual=NOT_APPLICABLE if dual_na else _nanmax(res[:, 1].tolist()),
+        max_duality_gap=NOT_APPLICABLE if dual_na else _nanmax(res[:, 2].tolist()),
+        no_multiplier=answers.no_multiplier,
         nonfinite_u=answers.nonfinite,
         median_iterations=_median(answers.iterations),
         wall_time_s=time.perf_counter() - wall,
@@ -507,47 +595,54 @@ def record(folder: Path, runs: Sequence[Scenario], every: int) -> int:
 # ------------------------------------------------------------------------------- reports
 @dataclass
 class RankRow:
-    """One line of a tier's ranking in the Markdown summary."""
+    """One line of a tier's ranking in the Markdown summary (the label's fastest mode)."""
 
     rank: int
     label: str
+    mode: str
     run_at: str
-    warm_start: str
     shgeom_time_us: float
     median_solve_time_us: float
     p95_solve_time_us: float
     max_dist_to_exact_rad_s: float
     median_iterations: float
+    cold_shgeom_time_us: float
+    modes_succeeding: str
 
 
 def ranking(rows: Sequence[dict[str, str]], tier: str) -> tuple[list[RankRow], list[str]]:
-    """Rows that succeed on every feasible QP at ``tier`` (run there or at defaults), by time.
+    """Per label, its fastest mode succeeding on every feasible QP at ``tier``, ranked by time.
 
-    Returns the ranking and one line per candidate that did not make it.
+    Rows run at ``tier`` or at defaults are candidates.  A label is ranked by the fastest of
+    its modes (by ``shgeom_time_us``) with success rate 1: the mode a control loop would run
+    it in; the line also gives the cold time and every mode that succeeded.  Returns the
+    ranking and one line per candidate row that did not succeed.
     """
     key = f"success_rate_{tier}"
     candidates = [r for r in rows if r["status"] == "ok" and r["tier"] in (tier, "default")]
-    ranked = sorted(
-        (r for r in candidates if to_float(r[key]) >= 1.0),
-        key=lambda r: to_float(r["shgeom_time_us"]),
-    )
+    passed = [r for r in candidates if to_float(r[key]) >= 1.0]
+    best: dict[str, dict[str, str]] = {}
+    for r in sorted(passed, key=lambda r: to_float(r["shgeom_time_us"])):
+        best.setdefault(r["label"], r)
+    cold = {r["label"]: to_float(r["shgeom_time_us"]) for r in candidates if r["mode"] == "cold"}
     out = [
         RankRow(
             i + 1,
             r["label"],
+            r["mode"],
             r["tier"],
-            "warm" if r["warm_start"] == "True" else "cold",
             to_float(r["shgeom_time_us"]),
             to_float(r["median_solve_time_us"]),
             to_float(r["p95_solve_time_us"]),
             to_float(r["max_dist_to_exact_rad_s"]),
             to_float(r["median_iterations"]),
+            cold.get(r["label"], math.nan),
+            ",".join(p["mode"] for p in passed if p["label"] == r["label"]),
         )
-        for i, r in enumerate(ranked)
+        for i, r in enumerate(best.values())
     ]
     failed = [
-        f"{r['label']} ({r['tier']}, {'warm' if r['warm_start'] == 'True' else 'cold'}): "
-        f"{100 * to_float(r[key]):.1f} %"
+        f"{r['label']} ({r['tier']}, {r['mode']}): {100 * to_float(r[key]):.1f} %"
         for r in candidates
         if not to_float(r[key]) >= 1.0
     ]
@@ -561,6 +656,10 @@ def write_summary(path: Path, rows: Sequence[dict[str, str]], header: Sequence[s
         ranked, failed = ranking(rows, tier)
         lines += [
             f"## Tier {tier} ({tol:g}): success rate 1, ranked by shifted geometric mean time",
+            "",
+            "Each solver in its fastest mode that succeeds (`mode`: `hot` = one backend object "
+            "reused, no starting point; `warm` = reused and warm-started; `cold` = a fresh "
+            "object per QP); `cold_shgeom_time_us` is its cold time for comparison.",
             "",
             markdown_table(ranked, [f.name for f in dataclasses.fields(RankRow)])
             if ranked
@@ -595,13 +694,21 @@ def write_summary(path: Path, rows: Sequence[dict[str, str]], header: Sequence[s
 def write_figure(path: Path, rows: Sequence[dict[str, str]]) -> Path | None:
     """Solve time against accuracy and success rate, one colour and marker per solver.
 
-    :func:`rr_toolkit.plotting.plot_solver_comparison`; ``None`` when no configuration ran.
+    :func:`rr_toolkit.plotting.plot_solver_comparison` of the modes a control loop runs
+    (``hot`` unfilled, ``warm`` filled; ``cold`` only for a solver with no other mode);
+    ``None`` when no configuration ran.
     """
     from rr_toolkit.plotting import plot_solver_comparison
 
     if not any(r["status"] == "ok" for r in rows):
         return None
-    plot_solver_comparison(rows, path)
+    looped = {r["label"] for r in rows if r["status"] == "ok" and r["mode"] != "cold"}
+    shown = [
+        {**r, "warm_start": str(r["mode"] == "warm")}
+        for r in rows
+        if r["mode"] != "cold" or r["label"] not in looped
+    ]
+    plot_solver_comparison(shown, path)
     return path
 
 
@@ -621,8 +728,9 @@ def build_parser() -> runner.StudyParser:
     parser = runner.StudyParser(
         prog="solver_comparison",
         description="Record the control loop's QPs (chapter scenarios on the JACO2 and a Panda "
-        "run), replay them for every solver cold and warm-started at qpbenchmark's tolerance "
-        "tiers, and rank the solvers. Writes OUT/solver_comparison.{csv,md,png} and OUT/qps/.",
+        "run), replay them for every solver in every mode (cold, hot, warm) at qpbenchmark's "
+        "tolerance tiers, and rank the solvers. Writes OUT/solver_comparison.{csv,md,png} and "
+        "OUT/qps/.",
     )
     runner.add_study_arguments(parser, "results/solver_comparison")
     parser.add_argument(

@@ -38,7 +38,7 @@ def test_columns_are_the_row_dataclass(quick: Path) -> None:
         "solver",
         "settings",
         "tier",
-        "warm_start",
+        "mode",
         "problems",
         "success_rate",
         "median_solve_time_us",
@@ -51,6 +51,7 @@ def test_columns_are_the_row_dataclass(quick: Path) -> None:
         "max_primal_residual",
         "max_dual_residual",
         "max_duality_gap",
+        "no_multiplier",
         "median_iterations",
     ):
         assert column in header
@@ -87,7 +88,7 @@ def test_problem_counts_match_the_recorded_qps(quick: Path) -> None:
 
 def test_exact_is_its_own_reference(quick: Path) -> None:
     rows = [r for r in _rows(quick) if r["solver"] == "exact"]
-    assert {r["warm_start"] for r in rows} == {"True", "False"}
+    assert {r["mode"] for r in rows} == {"cold", "hot", "warm"}
     for r in rows:
         assert _f(r, "max_dist_to_exact_rad_s") <= 1e-12
         assert _f(r, "success_rate_high") == 1.0
@@ -109,9 +110,15 @@ def test_active_set_solvers_succeed_at_low_tolerance(quick: Path, solver: str, t
 
 def test_success_is_never_claimed_above_the_residuals(quick: Path) -> None:
     for r in _rows(quick):
-        worst = max(
-            _f(r, "max_primal_residual"), _f(r, "max_dual_residual"), _f(r, "max_duality_gap")
-        )
+        no_lam = r["max_dual_residual"] == study.NOT_APPLICABLE
+        assert no_lam == (r["max_duality_gap"] == study.NOT_APPLICABLE)
+        assert no_lam == (int(r["no_multiplier"]) == int(r["problems"]) > 0), r["run_key"]
+        if no_lam:  # judged by the primal residual and the distance to u* (module docstring)
+            worst = max(_f(r, "max_primal_residual"), _f(r, "max_dist_to_exact_rad_s"))
+        else:
+            worst = max(
+                _f(r, "max_primal_residual"), _f(r, "max_dual_residual"), _f(r, "max_duality_gap")
+            )
         for tier, tol in study.TIERS.items():
             rate = _f(r, f"success_rate_{tier}")
             assert 0.0 <= rate <= _f(r, "optimal_rate"), r["run_key"]
@@ -119,8 +126,32 @@ def test_success_is_never_claimed_above_the_residuals(quick: Path) -> None:
                 assert worst <= tol, (r["run_key"], tier, worst)
             if r["tier"] == tier:
                 assert _f(r, "success_rate") == rate
-        if r["solver"] in ("jmpi", "dls"):  # no multipliers: nothing to check, no success
-            assert _f(r, "success_rate_low") == 0.0
+        if r["solver"] in ("jmpi", "dls"):
+            assert no_lam, r["run_key"]
+
+
+def test_baselines_without_multipliers_are_judged_not_failed(quick: Path) -> None:
+    """JMPI is optimal (u = J⁺b = u*) wherever the box is inactive: it succeeds there."""
+    rows = {r["solver"]: r for r in _rows(quick) if r["solver"] in ("jmpi", "dls")}
+    assert _f(rows["jmpi"], "optimal_rate") > 0.5  # the recorded QPs are mostly box-inactive
+    assert _f(rows["jmpi"], "success_rate_high") == _f(rows["jmpi"], "optimal_rate")
+    assert _f(rows["dls"], "optimal_rate") == 0.0  # damped: never the optimum, never success
+    assert _f(rows["dls"], "success_rate_low") == 0.0
+
+
+@pytest.mark.parametrize("solver", ["quadprog", "piqp", "clarabel", "highs", "daqp", "osqp"])
+def test_reused_object_mode_is_reported(quick: Path, solver: str) -> None:
+    if solver not in available_solvers():
+        pytest.skip(f"{solver} not installed")
+    modes = {r["mode"] for r in _rows(quick) if r["solver"] == solver}
+    assert {"cold", "hot"} <= modes
+    assert ("warm" in modes) == (solver not in ("quadprog", "piqp", "clarabel"))
+
+
+def test_stateless_solvers_run_one_mode(quick: Path) -> None:
+    for r in _rows(quick):
+        if r["solver"] in ("jmpi", "dls") or r["solver"].startswith("qpsolvers:"):
+            assert r["mode"] in ("cold", "warm"), r["run_key"]  # hot = cold: nothing reused
 
 
 def test_summary_and_figure(quick: Path) -> None:
@@ -128,6 +159,7 @@ def test_summary_and_figure(quick: Path) -> None:
     for tier, tol in study.TIERS.items():
         assert f"## Tier {tier} ({tol:g})" in text
     assert "| 1 | " in text  # at least one ranked solver
+    assert "| rank | label | mode | run_at |" in text
     assert (quick / "solver_comparison.png").stat().st_size > 0
 
 
