@@ -13,16 +13,33 @@ __all__ = ["PROGRESS_DELAY_S", "progress_bar", "terminal_progress"]
 PROGRESS_DELAY_S = 3.0
 
 
+def _on_a_terminal() -> bool:
+    """Whether stderr is a terminal (a closed or replaced stderr is not one)."""
+    stream = sys.stderr
+    try:
+        return stream is not None and bool(stream.isatty())
+    except (AttributeError, OSError, ValueError):
+        return False
+
+
 def progress_bar(
-    total: int, desc: str, unit: str, *, terminal_only: bool = True, delay_s: float = 0.0
+    total: int,
+    desc: str,
+    unit: str,
+    *,
+    terminal_only: bool = True,
+    delay_s: float = 0.0,
+    leave: bool | None = None,
 ) -> Any:
     """A tqdm bar of ``total`` ``unit``s on stderr, or ``None``.
 
     ``None`` when tqdm is not installed (``pip install 'rr-toolkit[plot]'``) or, with
-    ``terminal_only``, when stderr is not a terminal; it appears after ``delay_s`` seconds
-    and is cleared at the end when terminal-only (a study's stays as its last line).
+    ``terminal_only`` (every command and study uses it), when stderr is not a terminal: a log
+    file or a pipe never gets a bar's carriage returns.  It appears after ``delay_s`` seconds;
+    ``leave`` keeps it as the last line at the end (default: only when not terminal-only; a
+    study's bar stays).
     """
-    if terminal_only and not sys.stderr.isatty():
+    if terminal_only and not _on_a_terminal():
         return None
     try:
         from tqdm import tqdm
@@ -34,7 +51,7 @@ def progress_bar(
         unit=unit,
         delay=delay_s,
         file=sys.stderr,
-        leave=not terminal_only,
+        leave=not terminal_only if leave is None else leave,
         dynamic_ncols=True,
     )
 

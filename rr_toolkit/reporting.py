@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from .outputs import atomic_write_text
+from .outputs import atomic_path, atomic_write_text
 
 __all__ = [
     "NOT_A_COLUMN",
@@ -155,10 +155,18 @@ def row_from_csv(row_type: type, cells: Mapping[str, str]) -> Any:
 
 
 def save_figure(fig: Any, path: Path, dpi: int = 110) -> Path:
-    """Lay out a matplotlib figure, save it to ``path`` and close it."""
+    """Lay out a matplotlib figure, save it to ``path`` in one step and close it.
+
+    The figure is drawn into a temporary file next to ``path`` and renamed over it
+    (:func:`rr_toolkit.outputs.atomic_path`): never a half-written figure, and a destination
+    that is a folder or a device is refused, not written into.
+    """
     import matplotlib.pyplot as plt
 
-    fig.tight_layout()
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
+    try:
+        fig.tight_layout()
+        with atomic_path(path, what="figure") as tmp:
+            fig.savefig(tmp, dpi=dpi)
+    finally:
+        plt.close(fig)
     return path

@@ -3,10 +3,14 @@
 **Executors.**
 
 * ``workers = 1``: runs in this process (deterministic, easiest to debug).
-* ``workers = N > 1``: a :class:`concurrent.futures.ProcessPoolExecutor` on this machine.
+* ``workers = N > 1``: a :class:`concurrent.futures.ProcessPoolExecutor` on this machine,
+  capped at the cores this process may use (a one-line warning) and at the configurations to
+  run.  Its workers die with the study (:mod:`rr_toolkit.study_stop`: SIGKILL of the study
+  included) and ignore SIGINT; the study ends them when it is stopped.
 * ``scheduler = "tcp://HOST:PORT"`` (or a ``distributed.Client``): a Dask distributed cluster,
   through the ``concurrent.futures`` executor Dask's Client provides (``pip install
-  'rr-toolkit[dask]'``).
+  'rr-toolkit[dask]'``).  An address that is none, or a scheduler that does not answer within
+  :data:`SCHEDULER_TIMEOUT_S`, is a usage error before the results file is touched.
 
 **Flags** (:func:`add_study_arguments`, every study): ``--out DIR``, ``--workers N``,
 ``--scheduler ADDRESS``, ``--resume``, ``--overwrite``, ``--quick``, ``--seed``,
@@ -17,14 +21,23 @@ study holds an exclusive lock (``fcntl.flock`` on ``DIR/.lock``, which stays beh
 for the holder's process id): a second run on the same folder stops at once with an error
 naming the holder.  The results file ``DIR/NAME.csv`` (``NAME``: the study, :attr:`Sweep.name`)
 gets one row per configuration result; every configuration has a key (``run_key``, the first
-column) and all rows of one configuration are written with a single ``write`` and a flush.
+column) and all rows of one configuration are written with a single ``write`` (SIGINT and
+SIGTERM held back meanwhile).  A write that fails (a full disk) cuts the file back to the rows
+before it and ends the study with one line (exit 74).
+
+The results file, the lock and every other destination of the study (:func:`run_study`'s
+``outputs``: ``NAME.md``, ``NAME.png`` by default) are checked before the first configuration
+runs (:mod:`rr_toolkit.study_files`): none may be a symbolic link, a hard link, a folder or a
+device, and a file the study did not write is replaced only with ``--overwrite``.
 
 * Without ``--resume`` an existing non-empty results file is refused unless ``--overwrite``.
 * With ``--resume`` the whole existing file is checked before anything is written: the header
   must be this study's, every line one row with the right number of fields, a ``run_key`` of
-  one of this run's configurations (no key in two places), and every number, flag and count
-  parseable.  Anything else is refused with an error and the file is left byte for byte as it
-  was.  Then, and only then, a partial last line a killed run left behind is cut off and the
+  one of this run's configurations (no key in two places, no line a copy of another), columns
+  that describe the configuration of that key (the configuration's fields read back from the
+  row give the same key), and every number, flag and count parseable.  Anything else is
+  refused with an error naming the line, and the file is left byte for byte as it was.  Then,
+  and only then, a partial last line a killed run left behind is cut off and the
   configurations already present are skipped: a killed study loses at most the runs in flight
   and never duplicates a row.
 
@@ -43,7 +56,8 @@ declared with ``dataclasses.field(metadata=NOT_A_COLUMN)``.  :func:`columns` is 
 ``--quick`` are :func:`add_grid_argument` and :func:`add_duration_argument`.
 
 **Exit status** of a study's ``main`` (:data:`EXIT_STATUS_HELP`): 0 it ran, 1 every
-configuration failed, 2 a usage error found before any work.
+configuration failed, 2 a usage error found before any work, 74 a file could not be written,
+130 / 143 stopped by SIGINT / SIGTERM (one line each; the rows written stay resumable).
 """
 
 from __future__ import annotations
@@ -54,6 +68,7 @@ import contextlib
 import contextvars
 import csv
 import dataclasses
+import errno
 import fcntl
 import functools
 import importlib
@@ -61,6 +76,7 @@ import io
 import math
 import os
 import platform
+import stat
 import sys
 import time
 import traceback
@@ -68,6 +84,7 @@ from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
+from . import study_files, study_stop
 from .errors import InvalidInputError, RRToolkitError
 from .progress import progress_bar
 from .reporting import NOT_A_COLUMN, column_fields, format_cell
@@ -76,8 +93,11 @@ from .solver import get_solver
 __all__ = [
     "EXIT_ALL_FAILED",
     "EXIT_OK",
+    "SCHEDULER_TIMEOUT_S",
     "EXIT_STATUS_HELP",
+    "EXIT_STOPPED_HELP",
     "EXIT_USAGE",
+    "EXIT_WRITE_FAILED",
     "LOCK_NAME",
     "NOT_A_COLUMN",
     "QuickDefault",
@@ -85,6 +105,7 @@ __all__ = [
     "TIMING_NOTE",
     "StudyOutput",
     "StudyParser",
+    "StudyWriteError",
     "Sweep",
     "UsageError",
     "add_duration_argument",
@@ -102,6 +123,7 @@ __all__ = [
     "positive_float",
     "positive_int",
     "read_rows",
+    "report_destinations",
     "run_as_script",
     "run_study",
     "run_sweep",
@@ -120,11 +142,24 @@ LOCK_NAME = ".lock"
 EXIT_OK = 0
 EXIT_ALL_FAILED = 1
 EXIT_USAGE = 2
+#: A file of the study could not be written (``EX_IOERR``, as ``rr-toolkit`` gives).
+EXIT_WRITE_FAILED = 74
 EXIT_STATUS_HELP = (
     "exit status: 0 the study ran (a configuration that failed is a row with status 'error', "
     "listed in the report); 1 every configuration failed; 2 usage error (a bad option or name, "
-    "an output folder in use or holding files the study must not touch): nothing was run"
+    "an output folder in use or holding files the study must not touch, a scheduler that does "
+    "not answer): nothing was run; 74 a file of the study could not be written (a full disk): "
+    "the rows written before stay; 130 / 143 stopped by SIGINT (Ctrl-C) / SIGTERM: the rows "
+    "written stay, --resume continues"
 )
+#: What the exit statuses 130 and 143 mean (part of :data:`EXIT_STATUS_HELP`).
+EXIT_STOPPED_HELP = "130 / 143 stopped by SIGINT (Ctrl-C) / SIGTERM"
+#: How long ``--scheduler ADDRESS`` may take to answer before it is refused [s].
+SCHEDULER_TIMEOUT_S = 5.0
+
+
+class StudyWriteError(RRToolkitError):
+    """A file of the study could not be written (a full disk...): one line, exit status 74."""
 
 
 class UsageError(InvalidInputError):
@@ -312,18 +347,48 @@ def check_solvers(names: Sequence[str]) -> None:
 def study_main(
     parser: argparse.ArgumentParser, argv: Sequence[str] | None, body: Callable[[Any], int]
 ) -> int:
-    """Parse ``argv`` and run ``body(args)``; a :class:`UsageError` is one line, exit 2."""
+    """Parse ``argv`` and run ``body(args)``; returns the exit status (:data:`EXIT_STATUS_HELP`).
+
+    Every way it ends is one line on stderr at most: a :class:`UsageError` (exit 2), a file
+    that could not be written (:class:`StudyWriteError` or an ``OSError``, exit 74), SIGINT or
+    SIGTERM (exit 130 / 143: the rows written stay; the workers are stopped).
+    """
     token = _PROG.set(parser.prog)
     try:
-        args = parser.parse_args(argv)
-        if getattr(args, "resume", False) and getattr(args, "overwrite", False):
-            raise UsageError("--resume and --overwrite exclude each other")
-        _fill_quick_defaults(args)
-        return body(args)
+        with study_stop.stop_signals():
+            args = parser.parse_args(argv)
+            if getattr(args, "resume", False) and getattr(args, "overwrite", False):
+                raise UsageError("--resume and --overwrite exclude each other")
+            _fill_quick_defaults(args)
+            return body(args)
     except UsageError as exc:
         return _usage_error(exc)
+    except (StudyWriteError, OSError) as exc:
+        return _failure(exc)
+    except (KeyboardInterrupt, study_stop.Stopped) as exc:
+        return _stopped(exc)
     finally:
         _PROG.reset(token)
+
+
+def _failure(exc: BaseException) -> int:
+    """A study that could not write a file: one line on stderr, :data:`EXIT_WRITE_FAILED`."""
+    text = _os_text(exc) if isinstance(exc, OSError) else str(exc)
+    with contextlib.suppress(OSError, ValueError):
+        print(f"{_PROG.get('study')}: error: {' '.join(text.split())}", file=sys.stderr)
+    return EXIT_WRITE_FAILED
+
+
+def _stopped(exc: BaseException) -> int:
+    """A study stopped by SIGINT or SIGTERM: one line on stderr, 128 + the signal's number."""
+    name = "SIGINT" if isinstance(exc, KeyboardInterrupt) else "SIGTERM"
+    with contextlib.suppress(OSError, ValueError):
+        print(
+            f"{_PROG.get('study')}: stopped by {name}; the rows already written are kept "
+            "(--resume continues the run)",
+            file=sys.stderr,
+        )
+    return study_stop.exit_status(exc)
 
 
 def study_entry(
@@ -345,8 +410,12 @@ def run_as_script(path: str) -> int:
     The study runs from its installed module, not from ``__main__``, so that worker processes
     and Dask workers can import the functions it maps.
     """
-    module = importlib.import_module(f"rr_toolkit.studies.{Path(path).stem}")
-    return int(module.main())
+    try:
+        with study_stop.stop_signals():
+            module = importlib.import_module(f"rr_toolkit.studies.{Path(path).stem}")
+            return int(module.main())
+    except (KeyboardInterrupt, study_stop.Stopped) as exc:  # before the study's own main ran
+        return _stopped(exc)
 
 
 def _usage_error(exc: UsageError, prog: str = "study") -> int:
@@ -467,7 +536,11 @@ def _close_inherited_locks() -> None:
 
 @contextlib.contextmanager
 def output_lock(folder: Path) -> Iterator[None]:
-    """Hold the exclusive lock of an output folder (re-entrant within this process)."""
+    """Hold the exclusive lock of an output folder (re-entrant within this process).
+
+    The lock file is opened without following links and refused when it is not the toolkit's
+    (:func:`rr_toolkit.study_files.open_lock`): a user's file is never rewritten.
+    """
     key = Path(folder).resolve()
     if key in _HELD:
         _HELD[key][1] += 1
@@ -477,10 +550,8 @@ def output_lock(folder: Path) -> Iterator[None]:
             _HELD[key][1] -= 1
         return
     path = key / LOCK_NAME
-    try:
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
-    except OSError as exc:
-        raise UsageError(f"cannot open the lock file {path}: {exc.strerror}") from exc
+    with usage_checks():
+        fd = study_files.open_lock(path)
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
@@ -523,12 +594,86 @@ def _refuse(path: Path, why: str, sweep: Sweep) -> NoReturn:
     )
 
 
+_UNREAD = object()  # a cell that cannot be read back as its configuration field's value
+
+
+def _read_like(value: Any, cell: str) -> Any:
+    """``cell`` read back as a value of ``value``'s type (:func:`format_cell`'s inverse)."""
+    try:
+        if value is None:
+            return None if cell == "" else _UNREAD
+        if isinstance(value, bool):
+            return {"True": True, "False": False}.get(cell, _UNREAD)
+        if isinstance(value, int):
+            return int(cell)
+        if isinstance(value, float):
+            return math.nan if cell == "" else float(cell)
+        if isinstance(value, str):
+            return cell
+    except ValueError:
+        pass
+    return _UNREAD
+
+
+def _key_of_row(sweep: Sweep, config: Any, record: list[str]) -> str | None:
+    """The run key of the configuration ``record``'s columns describe (``None``: none does).
+
+    ``config`` is the configuration of the row's ``run_key``; the columns named as its fields
+    replace them (a row may show a setting its run does not use, such as 0 for a step count
+    that does not apply, as long as the key stays the same).
+    """
+    if not dataclasses.is_dataclass(config) or isinstance(config, type):
+        return str(record[0])
+    index = {name: i for i, name in enumerate(sweep.columns)}
+    changes: dict[str, Any] = {}
+    for f in dataclasses.fields(config):
+        if f.name not in index or f.name in REQUIRED_FIELDS or not f.init:
+            continue
+        value, cell = getattr(config, f.name), record[index[f.name]]
+        if format_cell(value) != cell:
+            changes[f.name] = _read_like(value, cell)
+    if not changes:
+        return str(record[0])
+    if _UNREAD in changes.values():
+        return None
+    try:
+        return str(sweep.key(dataclasses.replace(config, **changes)))
+    except Exception:  # noqa: BLE001 - a configuration that cannot be built is none of the grid's
+        return None
+
+
+def _check_record(
+    path: Path,
+    line: int,
+    record: list[str],
+    sweep: Sweep,
+    checks: Sequence[Callable[[str], object]],
+    config: Any,
+) -> None:
+    """The cells of one row parse and describe the configuration of its run key."""
+    for name, cell, check in zip(sweep.columns, record, checks, strict=True):
+        try:
+            check(cell)
+        except ValueError:
+            _refuse(path, f"line {line}: {name} = {cell[:40]!r} does not parse", sweep)
+    described = _key_of_row(sweep, config, record)
+    if described != record[0]:
+        shown = f"the run {described!r}" if described else "no configuration of this run"
+        _refuse(
+            path,
+            f"line {line}: its columns describe {shown}, which contradicts its run_key "
+            f"{record[0]!r}",
+            sweep,
+        )
+
+
 def _check_rows(path: Path, text: str, sweep: Sweep) -> set[str]:
     """Every line of ``text`` one row of ``sweep`` (module docstring); returns the keys."""
     columns, checks = sweep.columns, sweep.cell_checks()
-    wanted = {sweep.key(c) for c in sweep.configs}
+    configs = {sweep.key(c): c for c in sweep.configs}
     reader = csv.reader(io.StringIO(text, newline=""), strict=True)
     done: set[str] = set()
+    seen: dict[tuple[str, ...], int] = {}  # row -> the line it was first on
     expected_line = 2  # one row per line: a quoted newline is not this study's
     current = None
     try:
@@ -542,16 +687,15 @@ def _check_rows(path: Path, text: str, sweep: Sweep) -> set[str]:
             if len(record) != len(columns):
                 _refuse(path, f"line {line} has {len(record)} fields, not {len(columns)}", sweep)
             key = record[0]
-            if key not in wanted:
+            if key not in configs:
                 why = "has no run_key" if not key else f"has run_key {key!r}"
                 _refuse(path, f"line {line} {why}, not one of this run's configurations", sweep)
             if key != current and key in done:
                 _refuse(path, f"line {line} repeats the run {key!r} written before", sweep)
-            for name, cell, check in zip(columns, record, checks, strict=True):
-                try:
-                    check(cell)
-                except ValueError:
-                    _refuse(path, f"line {line}: {name} = {cell[:40]!r} does not parse", sweep)
+            first = seen.setdefault(tuple(record), line)
+            if first != line:
+                _refuse(path, f"line {line} is a copy of line {first}", sweep)
+            _check_record(path, line, record, sweep, checks, configs[key])
             done.add(key)
             current = key
     except csv.Error as exc:
@@ -564,10 +708,9 @@ def _existing_runs(path: Path, sweep: Sweep, resume: bool, overwrite: bool) -> t
 
     ``bytes to keep`` is -1 for "start a new file".
     """
-    if not path.exists():
-        return set(), -1
-    if not path.is_file():
-        raise UsageError(f"{path} exists and is not a regular file")
+    with usage_checks():
+        if study_files.check_private_file(path, "the results file") is None:
+            return set(), -1
     try:
         data = path.read_bytes()
     except OSError as exc:
@@ -620,12 +763,24 @@ class StudyOutput:
         self._lock.close()
 
 
-def open_output(
-    folder: Path, sweep: Sweep, resume: bool = False, overwrite: bool = False
-) -> StudyOutput:
-    """Create ``folder``, take its lock and check its results file (module docstring).
+def report_destinations(sweep: Sweep) -> tuple[str, ...]:
+    """The files a study writes besides its results file, by default: ``NAME.md``, ``NAME.png``."""
+    return (f"{sweep.name}.md", f"{sweep.name}.png")
 
-    Raises :class:`UsageError` (and holds no lock) when the folder or the file is refused.
+
+def open_output(
+    folder: Path,
+    sweep: Sweep,
+    resume: bool = False,
+    overwrite: bool = False,
+    outputs: Sequence[str] = (),
+) -> StudyOutput:
+    """Create ``folder``, take its lock, check its results file and its other ``outputs``.
+
+    ``outputs`` are the other files (and folders: names ending in ``/``) the study writes in
+    ``folder``; each is checked (:func:`rr_toolkit.study_files.check_destinations`: never a
+    link, never a file the study did not write unless ``overwrite``) and the folders are
+    created.  Raises :class:`UsageError` (and holds no lock) when anything is refused.
     """
     folder = _check_folder(folder)
     stack = contextlib.ExitStack()
@@ -633,6 +788,9 @@ def open_output(
     try:
         results = folder / f"{sweep.name}.csv"
         done, keep = _existing_runs(results, sweep, resume, overwrite)
+        with usage_checks():
+            study_files.check_destinations(folder, sweep.name, outputs, overwrite=overwrite)
+            study_files.create_folders(folder, sweep.name, outputs)
     except BaseException:
         stack.close()
         raise
@@ -665,27 +823,129 @@ def read_rows(path: Path) -> list[dict[str, str]]:
     return list(csv.DictReader(io.StringIO(text, newline="")))
 
 
-def _executor(workers: int, scheduler: Any) -> tuple[cf.Executor | None, Callable[[], None]]:
+def _cores() -> int:
+    """The cores this process may run on (its CPU affinity where the system tells it)."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return max(1, os.cpu_count() or 1)
+
+
+def _worker_count(workers: int, configs: int) -> int:
+    """``workers`` capped at the cores (with a one-line warning) and at the configurations."""
+    cores = _cores()
+    if workers > cores:
+        print(
+            f"{_PROG.get('study')}: warning: --workers {workers} capped at {cores}, the cores "
+            "this process may use (more workers than cores only compete for them)",
+            file=sys.stderr,
+        )
+    return max(1, min(workers, cores, configs))
+
+
+def _client(scheduler: Any) -> Any:
+    """A Dask ``Client`` of ``scheduler`` (an address or a client), checked to answer.
+
+    Raises :class:`UsageError` for an address that is not one, or a scheduler that does not
+    answer within :data:`SCHEDULER_TIMEOUT_S`.
+    """
+    try:
+        from distributed import Client
+        from distributed.comm import registry
+        from distributed.comm.addressing import parse_address
+    except ImportError as exc:
+        raise UsageError(
+            "--scheduler needs Dask distributed; install it with: pip install 'rr-toolkit[dask]'"
+        ) from exc
+    if isinstance(scheduler, Client):
+        return scheduler
+    text = str(scheduler)
+    try:
+        scheme, _ = parse_address(text, strict=True)
+    except ValueError:
+        scheme = ""
+    schemes = sorted(registry.backends)
+    if scheme not in schemes:
+        raise UsageError(
+            f"--scheduler {text!r} is not a scheduler address; give SCHEME://HOST:PORT with "
+            f"SCHEME one of: {', '.join(schemes)} (e.g. tcp://10.0.0.5:8786)"
+        )
+    try:
+        return Client(text, timeout=SCHEDULER_TIMEOUT_S)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise UsageError(
+            f"--scheduler {text}: no Dask scheduler answered within {SCHEDULER_TIMEOUT_S:g} s "
+            f"({' '.join(str(exc).split())[:120]})"
+        ) from None
+
+
+def _executor(workers: int, scheduler: Any) -> tuple[cf.Executor | None, Callable[[bool], None]]:
+    """The executor of a sweep and ``close(stopped)``, which ends its workers when stopped."""
     if scheduler is not None:
-        try:
-            from distributed import Client
-        except ImportError as exc:
-            raise UsageError(
-                "--scheduler needs Dask distributed; install it with: pip install "
-                "'rr-toolkit[dask]'"
-            ) from exc
-        client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
-        close = (lambda: None) if client is scheduler else client.close
-        return client.get_executor(), close
+        client = _client(scheduler)
+        own = client is not scheduler
+        return client.get_executor(), lambda stopped: client.close() if own else None
     if workers > 1:
-        pool = cf.ProcessPoolExecutor(max_workers=workers, initializer=_close_inherited_locks)
-        return pool, lambda: pool.shutdown(cancel_futures=True)
-    return None, lambda: None
+        pool = cf.ProcessPoolExecutor(
+            max_workers=workers,
+            initializer=study_stop.start_worker,
+            initargs=(os.getpid(), _close_inherited_locks),
+        )
+
+        def close(stopped: bool) -> None:
+            if stopped:
+                study_stop.stop_workers(pool)
+            else:
+                pool.shutdown(cancel_futures=True)
+
+        return pool, close
+    return None, lambda stopped: None
 
 
 def _progress(total: int, desc: str, enabled: bool) -> Any:
-    """A bar of runs on stderr (``None`` when disabled or without tqdm), terminal or not."""
-    return progress_bar(total, desc, "run", terminal_only=False) if enabled else None
+    """A bar of runs on stderr, only on a terminal (``None`` otherwise, or without tqdm)."""
+    return progress_bar(total, desc, "run", leave=True) if enabled else None
+
+
+class _Results:
+    """The results file, open for appending rows: whole rows only, the previous rows kept.
+
+    Opened without following links (the file was checked to be a regular file of one link);
+    a row that cannot be written (a full disk) is cut off again and becomes a
+    :class:`StudyWriteError` naming the file and how many rows it holds.
+    """
+
+    def __init__(self, path: Path, keep: int) -> None:
+        self.path = path
+        flags = os.O_WRONLY | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC
+        self.fd = os.open(path, flags, 0o666)
+        info = os.fstat(self.fd)
+        if not stat.S_ISREG(info.st_mode) or info.st_nlink > 1:
+            os.close(self.fd)
+            raise UsageError(f"the results file {path} changed into a link or a special file")
+        os.ftruncate(self.fd, max(keep, 0))
+        self.size = os.lseek(self.fd, 0, os.SEEK_END)
+
+    def write(self, text: str) -> None:
+        """Append ``text`` (whole lines) in full, or leave the file as it was."""
+        data = text.encode("utf-8")
+        try:
+            with study_stop.deferred_signals():
+                done = 0
+                while done < len(data):
+                    done += os.write(self.fd, data[done:])
+        except OSError as exc:
+            with contextlib.suppress(OSError):
+                os.ftruncate(self.fd, self.size)
+            what = errno.errorcode.get(exc.errno or 0, "error")
+            raise StudyWriteError(
+                f"cannot write a row to {self.path}: {exc.strerror or what}; the rows written "
+                "before stay as they were (--resume continues once there is room)"
+            ) from None
+        self.size += len(data)
+
+    def close(self) -> None:
+        """Close the file."""
+        os.close(self.fd)
 
 
 def run_sweep(
@@ -702,7 +962,9 @@ def run_sweep(
     """Run the configurations not yet in the results file ``out``; return all its rows.
 
     ``out`` is the CSV; its folder is locked and the file checked as the module docstring
-    says.  ``max_new_runs`` stops after that many configurations (how tests simulate a kill).
+    says.  ``workers`` is capped at the cores (a warning) and at the configurations to run; a
+    ``scheduler`` is checked to answer, all before the file is touched.  ``max_new_runs``
+    stops after that many configurations (how tests simulate a kill).
     """
     if workers < 1:
         raise UsageError(f"workers must be >= 1, got {workers}")
@@ -713,21 +975,28 @@ def run_sweep(
         todo = [c for c in sweep.configs if sweep.key(c) not in done]
         if max_new_runs is not None:
             todo = todo[:max_new_runs]
-        if keep >= 0:
-            os.truncate(out, keep)
-        with out.open("a" if keep >= 0 else "w", encoding="utf-8", newline="") as handle:
-            if keep < 0:
-                handle.write(_line(sweep.columns))
-                handle.flush()
-            bar = _progress(len(todo), _PROG.get(sweep.name), progress)
-            _run_into(handle, sweep, todo, workers, scheduler, bar)
+        workers = _worker_count(workers, len(todo)) if scheduler is None else workers
+        executor, close = _executor(workers, scheduler)
+        stopped = True
+        try:
+            results = _Results(out, keep)
+            try:
+                if keep < 0:
+                    results.write(_line(sweep.columns))
+                bar = _progress(len(todo), _PROG.get(sweep.name), progress)
+                _run_into(results, sweep, todo, executor, bar)
+            finally:
+                results.close()
+            stopped = False
+        finally:
+            close(stopped)
         return read_rows(out)
 
 
 def _run_into(
-    handle: Any, sweep: Sweep, todo: Sequence[Any], workers: int, scheduler: Any, bar: Any
+    results: _Results, sweep: Sweep, todo: Sequence[Any], executor: cf.Executor | None, bar: Any
 ) -> None:
-    """Map ``sweep.fn`` over ``todo``, each configuration's rows in one write and a flush."""
+    """Map ``sweep.fn`` over ``todo``, each configuration's rows in one write."""
     columns = sweep.columns
 
     def write(config: Any, rows: list[Any] | None, error: str | None) -> None:
@@ -736,12 +1005,10 @@ def _run_into(
             rows = [sweep.error_row(config, key, error)]
         rows = [dataclasses.replace(row, run_key=key) for row in rows or []]
         lines = [_line([format_cell(getattr(row, n)) for n in columns]) for row in rows]
-        handle.write("".join(lines))  # one write per configuration: whole rows only
-        handle.flush()
+        results.write("".join(lines))  # one write per configuration: whole rows
         if bar is not None:
             bar.update(1)
 
-    executor, close = _executor(workers, scheduler)
     try:
         if executor is None:
             for config in todo:
@@ -751,7 +1018,6 @@ def _run_into(
             for future in cf.as_completed(futures):
                 write(futures[future], *future.result())
     finally:
-        close()
         if bar is not None:
             bar.close()
 
@@ -807,18 +1073,23 @@ def run_study(
     *,
     prepare: Callable[[Path], Any] | None = None,
     timing: bool = False,
+    outputs: Sequence[str] | None = None,
 ) -> int:
     """A study's ``main`` after parsing; returns the exit status (module docstring).
 
-    Opens ``args.out`` (lock, results-file check), runs ``prepare(folder)`` if given (work
-    the sweep's configurations share, under the lock), the sweep into ``NAME.csv``, then
-    ``write_report(csv, rows)`` and ``plot(csv, rows)``.  ``timing``: a study that times
-    (its parser's help ends with :data:`TIMING_NOTE`); the machine is printed first and
+    Opens ``args.out`` (lock, results-file check, every destination in ``outputs`` checked:
+    default :func:`report_destinations`), runs ``prepare(folder)`` if given (work the sweep's
+    configurations share, under the lock), the sweep into ``NAME.csv``, then
+    ``write_report(csv, rows)`` and ``plot(csv, rows)`` (the destinations checked again
+    first, and recorded as the study's once written).  ``timing``: a study that times (its
+    parser's help ends with :data:`TIMING_NOTE`); the machine is printed first and
     configurations run at once are warned of (:func:`_announce_timing`).
     """
     start = time.perf_counter()
+    names = tuple(report_destinations(sweep) if outputs is None else outputs)
+    overwrite = bool(getattr(args, "overwrite", False))
     try:
-        output = open_output(args.out, sweep, args.resume, getattr(args, "overwrite", False))
+        output = open_output(args.out, sweep, args.resume, overwrite, names)
     except UsageError as exc:
         return _usage_error(exc, sweep.name)
     with output:
@@ -827,8 +1098,9 @@ def run_study(
         if prepare is not None:
             prepare(output.folder)
         rows = run_sweep_from_args(sweep, args)
-        report = write_report(output.results, rows)
-        plot(output.results, rows)
+        write = _recorded(output.folder, sweep.name, names, overwrite)
+        report = write(lambda: write_report(output.results, rows))
+        write(lambda: plot(output.results, rows))
     failed = sum(r["status"] == "error" for r in rows)
     print(
         f"{len(rows)} rows ({failed} failed) in {time.perf_counter() - start:.1f} s -> "
@@ -839,6 +1111,35 @@ def run_study(
         print(f"{prog}: every configuration failed (see {report})", file=sys.stderr)
         return EXIT_ALL_FAILED
     return EXIT_OK
+
+
+def _recorded(
+    folder: Path, study: str, names: Sequence[str], overwrite: bool
+) -> Callable[[Callable[[], Any]], Any]:
+    """``write(writer)``: check the destinations again, run ``writer()``, record its files.
+
+    A refusal or an ``OSError`` becomes a :class:`StudyWriteError` (the rows are kept).
+    """
+
+    def write(writer: Callable[[], Any]) -> Any:
+        try:
+            study_files.check_destinations(folder, study, names, overwrite=overwrite)
+            value = writer()
+            study_files.record_written(folder, study, names)
+        except (InvalidInputError, OSError) as exc:
+            text = str(exc) if isinstance(exc, InvalidInputError) else _os_text(exc)
+            raise StudyWriteError(
+                f"{text}; the rows are kept in {folder / (study + '.csv')}: fix it and rerun "
+                "with --resume to write the report"
+            ) from None
+        return value
+
+    return write
+
+
+def _os_text(exc: OSError) -> str:
+    where = f" {exc.filename}" if exc.filename else ""
+    return f"cannot write{where}: {exc.strerror or exc}"
 
 
 # ------------------------------------------------------------------------ studies that time

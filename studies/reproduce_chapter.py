@@ -50,6 +50,7 @@ from rr_toolkit.solver import available_solvers, get_solver
 __all__ = [
     "ClaimRow",
     "Config",
+    "OUTPUTS",
     "SummaryRow",
     "build_parser",
     "claim_rows",
@@ -518,6 +519,10 @@ def write_outputs(
     return report
 
 
+#: Every file and folder the study writes in --out besides summary.csv (checked before it runs).
+OUTPUTS = ("claims.csv", "report.md", "report.html", "runs/", "figures/")
+
+
 # -------------------------------------------------------------------------------- the CLI
 def build_parser() -> runner.StudyParser:
     """The study's command line (also ``rr-toolkit reproduce``)."""
@@ -582,7 +587,7 @@ def _run(args: Any) -> int:
             check_settings(config.build())
     sweep = runner.Sweep(run_one, configs, run_key, SummaryRow, error_row, name="summary")
     write = partial(write_outputs, order=[run_key(c) for c in configs], figures=not args.no_figures)
-    return runner.run_study(sweep, args, write, lambda results, rows: None)
+    return runner.run_study(sweep, args, write, lambda results, rows: None, outputs=OUTPUTS)
 
 
 #: ``main(argv=None) -> int``: run the study (``--help`` lists its flags and exit status).

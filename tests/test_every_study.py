@@ -137,6 +137,7 @@ def test_the_example_of_docs_studies_md_is_a_working_study(
     assert module.main(["--quick", "--no-progress", "--out", str(out)]) == 0
     assert sorted(p.name for p in out.iterdir()) == [
         ".lock",
+        ".study-files.json",
         "damping.csv",
         "damping.md",
         "damping.png",

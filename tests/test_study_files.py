@@ -125,14 +125,22 @@ def test_a_partial_last_line_is_repaired_only_after_the_rest_checks(tmp_path: Pa
     assert out.read_bytes().startswith(HEADER + GOOD + b"c1,ok,,1,0.5,False,label 1\n")
 
 
-def test_a_symbolic_link_is_followed_and_kept(tmp_path: Path) -> None:
+@pytest.mark.parametrize("resume", [False, True], ids=["plain run", "--resume"])
+def test_a_results_file_that_is_a_link_is_refused_and_its_target_untouched(
+    tmp_path: Path, resume: bool
+) -> None:
+    """A study never writes through a symbolic or a hard link (issue 23, kind 2)."""
     target = tmp_path / "elsewhere.csv"
     target.write_bytes(HEADER + GOOD)
     link = tmp_path / "toy.csv"
     link.symlink_to(target)
-    run_sweep(toy(), link, progress=False, resume=True)
-    assert link.is_symlink()
-    assert [r["run_key"] for r in read_rows(target)] == ["c0", "c1", "c2", "c3"]
+    with pytest.raises(UsageError, match="is a symbolic link"):
+        run_sweep(toy(), link, progress=False, resume=resume, overwrite=not resume)
+    link.unlink()
+    os.link(target, link)
+    with pytest.raises(UsageError, match="is a hard link"):
+        run_sweep(toy(), link, progress=False, resume=resume, overwrite=not resume)
+    assert target.read_bytes() == HEADER + GOOD
 
 
 def test_a_results_path_that_is_a_folder_is_refused(tmp_path: Path) -> None:
