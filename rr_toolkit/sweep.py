@@ -373,7 +373,10 @@ def study_main(
 
 def _failure(exc: BaseException) -> int:
     """A study that could not write a file: one line on stderr, :data:`EXIT_WRITE_FAILED`."""
-    text = _os_text(exc) if isinstance(exc, OSError) else str(exc)
+    if isinstance(exc, OSError):
+        text = f"{exc.strerror or exc}" + (f": {exc.filename}" if exc.filename else "")
+    else:
+        text = str(exc)
     with contextlib.suppress(OSError, ValueError):
         print(f"{_PROG.get('study')}: error: {' '.join(text.split())}", file=sys.stderr)
     return EXIT_WRITE_FAILED

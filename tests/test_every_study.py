@@ -144,3 +144,28 @@ def test_the_example_of_docs_studies_md_is_a_working_study(
     ]
     rows = read_rows(results_file(out))
     assert [r["status"] for r in rows] == ["ok"] and float(rows[0]["error_rms_last_half_m"]) > 0
+
+
+def _report_name(module: ModuleType) -> str:
+    return "report.md" if module is reproduce_chapter else f"{study_name(module)}.md"
+
+
+@pytest.mark.parametrize("module", STUDIES, ids=study_name)
+@pytest.mark.parametrize("kind", ["folder", "device", "symlink"])
+def test_a_report_destination_that_is_no_file_is_refused_before_any_run(
+    module: ModuleType, kind: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Issue 23: found before the first configuration, not after the rows were computed."""
+    out = tmp_path / "out"
+    out.mkdir()
+    report = out / _report_name(module)
+    user = tmp_path / "mine.md"
+    user.write_text("mine\n")
+    if kind == "folder":
+        report.mkdir()
+    else:
+        report.symlink_to("/dev/null" if kind == "device" else user)
+    assert module.main(["--quick", "--no-progress", "--out", str(out)]) == 2
+    _one_line_error(capsys, str(report))
+    assert [p.name for p in out.glob("*.csv")] == []  # no configuration ran, no row written
+    assert user.read_text() == "mine\n"

@@ -148,3 +148,39 @@ def test_sigkill_of_the_study_leaves_no_orphan_and_a_resume_finishes(tmp_path: P
     assert after.startswith(before[: before.rfind(b"\n") + 1])
     keys = [r["run_key"] for r in read_rows(out / "rnn_timescale.csv")]
     assert sorted(keys) == sorted(_sweep().key(c) for c in _sweep().configs)
+
+
+def _file_size_limit(limit: int) -> None:
+    """In the child: files may not grow past ``limit`` bytes (a full disk, for one file)."""
+    import resource
+
+    resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # the write fails with EFBIG instead
+
+
+def test_a_results_file_that_cannot_grow_keeps_its_whole_rows_and_resumes(tmp_path: Path) -> None:
+    """The kernel refuses the write part-way (RLIMIT_FSIZE): one line, exit 74, whole rows."""
+    out = tmp_path / "out"
+    argv = [sys.executable, "-m", "rr_toolkit.studies.rnn_timescale", "--quick", "--no-progress"]
+    argv += ["--out", str(out), "--duration", "0.2"]
+    limit = 1500  # the header and a few rows; the next row is cut by the kernel
+    done = subprocess.run(
+        argv,
+        capture_output=True,
+        text=True,
+        timeout=10 * PATIENCE_S,
+        check=False,
+        preexec_fn=lambda: _file_size_limit(limit),
+    )
+    assert done.returncode == 74, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in done.stderr, done.stderr
+    assert "cannot write a row" in lines[0] and "File too large" in lines[0]
+    data = (out / "rnn_timescale.csv").read_bytes()
+    assert 0 < len(data) <= limit and data.endswith(b"\n")  # the partial row was cut back
+    assert not (out / "rnn_timescale.md").exists()  # no report from a study that failed
+    again = subprocess.run(
+        [*argv, "--resume"], capture_output=True, text=True, timeout=10 * PATIENCE_S, check=False
+    )
+    assert again.returncode == 0, again.stderr
+    assert (out / "rnn_timescale.csv").read_bytes().startswith(data)
