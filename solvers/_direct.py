@@ -18,7 +18,7 @@ from rr_toolkit.compiled import compiled
 from rr_toolkit.errors import InvalidInputError, UnknownNameError
 from rr_toolkit.problem import VelocityQP
 from rr_toolkit.result import SolveResult, Status
-from rr_toolkit.solver import BaseSolver, check_setting
+from rr_toolkit.solver import INT32_MAX, BaseSolver, check_numeric_name, check_setting
 
 __all__ = [
     "DirectSolver",
@@ -126,9 +126,11 @@ def split_multipliers(z: np.ndarray, m: int, n: int, sign: float) -> tuple[np.nd
 
 
 def writable(array: np.ndarray) -> np.ndarray:
-    """``array`` itself if writable, else a copy: for Cython backends (DAQP, quadprog) whose
-    typed memoryviews refuse read-only buffers (a VelocityQP's arrays are frozen; the
-    controller's per-cycle J is not, so its hot path pays one flag test, no copy)."""
+    """``array`` itself if writable, else a copy (for DAQP's and quadprog's Cython calls).
+
+    Their typed memoryviews refuse read-only buffers; a VelocityQP's arrays are frozen, the
+    controller's per-cycle J is not (its hot path pays one flag test, no copy).
+    """
     return array if array.flags.writeable else array.copy()
 
 
@@ -138,19 +140,27 @@ def inf_norm(v: np.ndarray) -> float:
 
 
 def check_backend_settings(
-    solver: str, settings: Mapping[str, Any], reference: Mapping[str, Any]
+    solver: str,
+    settings: Mapping[str, Any],
+    reference: Mapping[str, Any],
+    *,
+    int_max: int = INT32_MAX,
 ) -> None:
     """Every key is a backend setting; numbers/flags/strings have the type of its default.
 
     ``reference`` maps the backend's setting names to their default values (read from the
-    library itself, so the list cannot drift from the installed version).
+    library itself, so the list cannot drift from the installed version).  Ranges are the
+    shared rules of :func:`~rr_toolkit.solver.check_numeric_name`; integers up to ``int_max``
+    (a C ``int`` by default).
     """
     for key, value in settings.items():
         if key not in reference:
             raise UnknownNameError(f"{solver} setting", key, sorted(reference))
         default = reference[key]
         if isinstance(default, (bool, int, float, str)):
-            check_setting(solver, key, value, default)
+            check_setting(solver, key, value, default, int_max=int_max)
+        else:
+            check_numeric_name(solver, key, value, int_max=int_max)
 
 
 def apply_checked(
@@ -160,7 +170,7 @@ def apply_checked(
     for key, value in settings.items():
         try:
             apply(key, value)
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:
             raise InvalidInputError(
                 f"setting {key!r} of solver {solver!r}: the backend refuses {value!r} ({exc})"
             ) from exc

@@ -181,7 +181,13 @@ class HiGHSSolver(DirectSolver):
         check_backend_settings("highs", self._backend, names)
         ok = highspy.HighsStatus.kOk
         for key, value in self._backend.items():
-            if probe.setOptionValue(key, value) != ok:
+            try:
+                refused = probe.setOptionValue(key, value) != ok
+            except (TypeError, ValueError, OverflowError) as exc:  # a type pybind11 cannot pass
+                raise InvalidInputError(
+                    f"setting {key!r} of solver 'highs': HiGHS refuses {value!r} ({exc})"
+                ) from exc
+            if refused:
                 raise InvalidInputError(
                     f"setting {key!r} of solver 'highs': HiGHS refuses {value!r}"
                 )

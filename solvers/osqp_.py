@@ -19,7 +19,7 @@ import numpy as np
 from rr_toolkit.errors import InvalidInputError, UnknownNameError
 from rr_toolkit.problem import VelocityQP
 from rr_toolkit.result import SolveResult, Status
-from rr_toolkit.solver import BaseSolver, check_setting
+from rr_toolkit.solver import INT32_MAX, BaseSolver, check_setting
 
 from ._backend import StatusNames, StatusTable, settings_of
 from ._persistent import reusable_slot, seed_multipliers, seed_u
@@ -131,10 +131,13 @@ class OSQPSolver(BaseSolver):
             kind = kinds.get(key)
             if kind is float:
                 check_setting("osqp", key, value, 0.0)
-            elif kind is int and not isinstance(value, (bool, int)):
-                raise InvalidInputError(
-                    f"setting {key!r} of solver 'osqp' must be an integer or a bool, got {value!r}"
-                )
+            elif kind is int and not isinstance(value, bool):
+                if not isinstance(value, (int, np.integer)):
+                    raise InvalidInputError(
+                        f"setting {key!r} of solver 'osqp' must be an integer or a bool, "
+                        f"got {value!r}"
+                    )
+                check_setting("osqp", key, value, 0, int_max=INT32_MAX)  # OSQPInt: a C int
         self.check_tolerance = 10.0 * float(self.settings.get("eps_abs", 1e-3))
         self._eps_rel = 10.0 * float(self.settings.get("eps_rel", 1e-3))
         self._slots: dict[tuple[int, int], _Slot] = {}

@@ -22,7 +22,7 @@ import numpy as np
 from rr_toolkit.errors import SolverUnavailableError
 from rr_toolkit.problem import VelocityQP
 from rr_toolkit.result import SolveResult, Status
-from rr_toolkit.solver import BackendFailure, BaseSolver
+from rr_toolkit.solver import INT32_MAX, BackendFailure, BaseSolver, check_numeric_name
 
 from ._direct import writable
 from .osqp_ import TIME_LIMIT_S
@@ -296,6 +296,8 @@ class QpsolversSolver(BaseSolver):
                 f"available although {self.backend.module!r} imports; qpsolvers found: "
                 f"{', '.join(qpsolvers.available_solvers)}"
             )
+        for key, value in self.settings.items():  # the backends' C interfaces take 32-bit ints
+            check_numeric_name(self.name or type(self).__name__, key, value, int_max=INT32_MAX)
         self._qpsolvers = qpsolvers
         self._constant: dict[int, Any] = {}  # n -> the identity P (dense or sparse)
         self._call_settings = dict(self.settings)
