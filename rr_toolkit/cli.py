@@ -49,6 +49,7 @@ __all__ = [
     "json_text",
     "looks_like_path",
     "main",
+    "output_file",
     "parse_command_line",
     "parse_setting",
     "robot_from_args",
@@ -604,19 +605,29 @@ def _simulate_run_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--accuracy", action="store_true", help="also log ||u - u*|| against the exact solver"
     )
-    p.add_argument("--out", type=Path, help="write the per-cycle CSV here")
+    p.add_argument("--out", type=output_file, help="write the per-cycle CSV here")
     p.add_argument(
         "--plot",
-        type=Path,
+        type=output_file,
         help="write the chapter-style figure here (.png, .pdf, .svg: any matplotlib format)",
     )
     p.add_argument(
         "--animate",
-        type=Path,
+        type=output_file,
         metavar="PATH",
         help="write a self-contained 3-D animation of the run here (.html, opens offline; "
         "needs rr-toolkit[viz])",
     )
+
+
+def output_file(text: str) -> Path:
+    """An output file option's value: a path not ending in ``/`` (``Path`` would drop it).
+
+    ``--out results/`` names a folder; taking it as the file ``results`` would surprise.
+    """
+    if text.endswith(("/", os.sep)):
+        raise argparse.ArgumentTypeError(f"{text!r} ends with '/', a folder; give a file name")
+    return Path(text)
 
 
 #: The LaTeX programs matplotlib's PGF backend can measure text with (``pgf.texsystem``).

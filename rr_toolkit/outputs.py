@@ -39,6 +39,7 @@ from __future__ import annotations
 import contextlib
 import os
 import stat
+import sys
 import tempfile
 from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
@@ -146,6 +147,10 @@ def check_output_file(
     given = Path(path)
     if str(path) == "" or given.name in ("", ".", ".."):
         raise InvalidInputError(f"{what} needs a file name, got {str(path)!r}")
+    if os.fspath(path).endswith(("/", os.sep)):  # Path("dir/") would drop the slash
+        raise InvalidInputError(
+            f"{what} {os.fspath(path)!r} ends with '/', a folder; give a file name"
+        )
     target = Path(os.path.realpath(given))
     if suffixes is not None and target.suffix.lower() not in {s.lower() for s in suffixes}:
         raise InvalidInputError(
@@ -185,7 +190,35 @@ def _probe_replaceable(target: Path, what: str, given: Path) -> None:
         raise InvalidInputError(
             f"{what} {given} cannot be replaced ({exc.strerror or exc})"
         ) from None
-    os.close(fd)
+    try:
+        locked = _inode_flags(fd) & (_FS_IMMUTABLE_FL | _FS_APPEND_FL)
+    finally:
+        os.close(fd)
+    if locked:
+        kind = "immutable" if locked & _FS_IMMUTABLE_FL else "append-only"
+        raise InvalidInputError(
+            f"{what} {given} is {kind} (chattr); it cannot be replaced: give another path"
+        )
+
+
+#: Linux inode flags (``linux/fs.h``) that forbid replacing a file, and the ioctl reading them.
+_FS_IMMUTABLE_FL = 0x10
+_FS_APPEND_FL = 0x20
+_FS_IOC_GETFLAGS = 0x80086601
+
+
+def _inode_flags(fd: int) -> int:
+    """The file's inode flags (``lsattr``), or 0 where the system or file system has none."""
+    if not sys.platform.startswith("linux"):
+        return 0
+    import fcntl
+
+    buffer = bytearray(8)
+    try:
+        fcntl.ioctl(fd, _FS_IOC_GETFLAGS, buffer)
+    except OSError:
+        return 0
+    return int.from_bytes(buffer[:4], sys.byteorder)
 
 
 def check_output_dir(path: str | os.PathLike[str], *, what: str = "output folder") -> Path:

@@ -274,6 +274,18 @@ def test_a_full_disk_after_the_run_exits_74_with_one_line(
     assert path.read_bytes() == PRECIOUS and [p.name for p in tmp_path.iterdir()] == ["run.csv"]
 
 
+def test_a_trailing_slash_is_a_folder_not_a_file_name(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(InvalidInputError, match="ends with '/'"):
+        check_output_file(f"{tmp_path}/results/")
+    with pytest.raises(SystemExit) as exc:  # a usage error: argparse's exit 2
+        main(["simulate", *SHORT, "--out", f"{tmp_path}/results/"])
+    assert exc.value.code == 2
+    assert "ends with '/'" in _one_line(capsys.readouterr().err)
+    assert list(tmp_path.iterdir()) == []
+
+
 @pytest.mark.parametrize("length", [245, 250, 255])
 def test_a_long_name_gets_a_temporary_name_within_name_max(length: int, tmp_path: Path) -> None:
     target = tmp_path / ("r" * (length - 4) + ".csv")
@@ -299,19 +311,26 @@ def test_a_read_only_target_is_refused_before_the_run(
     assert path.read_bytes() == PRECIOUS
 
 
-def test_an_immutable_target_is_refused(tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    ("flag", "fragment"), [("i", "not writable .*immutable"), ("a", "is append-only")]
+)
+def test_an_immutable_or_append_only_target_is_refused(
+    flag: str, fragment: str, tmp_path: Path
+) -> None:
     path = tmp_path / "frozen.csv"
     path.write_bytes(PRECIOUS)
     if shutil.which("chattr") is None:
         pytest.skip("chattr is not installed")
-    done = subprocess.run(["chattr", "+i", str(path)], capture_output=True, check=False)
+    done = subprocess.run(["chattr", f"+{flag}", str(path)], capture_output=True, check=False)
     if done.returncode != 0:
-        pytest.skip(f"chattr +i not permitted here: {done.stderr.decode().strip()}")
+        pytest.skip(f"chattr +{flag} not permitted here: {done.stderr.decode().strip()}")
     try:
-        with pytest.raises(InvalidInputError, match="not writable .*immutable"):
+        with pytest.raises(InvalidInputError, match=fragment):
             check_output_file(path, what="--out")
+        with pytest.raises(InvalidInputError, match=fragment):
+            atomic_write_text(path, "new\n")
     finally:
-        subprocess.run(["chattr", "-i", str(path)], check=True)
+        subprocess.run(["chattr", f"-{flag}", str(path)], check=True)
     assert path.read_bytes() == PRECIOUS
 
 
