@@ -29,6 +29,7 @@ loaded by path: :func:`load_robot_spec` with a table ``{urdf, frame, lock_joints
 
 from __future__ import annotations
 
+import math
 import xml.etree.ElementTree as ElementTree
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -42,6 +43,7 @@ from ._entry_points import entry_points, load_entry_point
 from ._validation import FLOAT64, as_shaped, as_vector
 from .compiled import LazyKernel
 from .errors import InvalidInputError, ModelFileError, RRToolkitError, UnknownNameError
+from .limits import MAX_JOINTS, MAX_URDF_BYTES
 
 __all__ = [
     "ROBOT_ENTRY_POINT_GROUP",
@@ -209,16 +211,27 @@ def robot_label(spec: str | Mapping[str, object]) -> str:
 
 
 def _read_urdf(path: Path, locked_joints: tuple[str, ...]) -> pin.Model:
+    """The Pinocchio model of a URDF file, checked first (:func:`_check_urdf_joints`)."""
     if not path.is_file():
         raise ModelFileError(f"URDF file not found: {path}")
+    size = path.stat().st_size
+    if size > MAX_URDF_BYTES:
+        raise InvalidInputError(
+            f"URDF file {path} has {size} bytes, over the limit of {MAX_URDF_BYTES} "
+            "(rr_toolkit.limits.MAX_URDF_BYTES)"
+        )
     try:
-        ElementTree.parse(path)
+        tree = ElementTree.parse(path)
     except ElementTree.ParseError as exc:
         raise ModelFileError(f"URDF file {path} is not well-formed XML: {exc}") from exc
+    _check_urdf_joints(tree.getroot(), path, locked_joints)
     try:
         model = pin.buildModelFromUrdf(str(path))
     except (ValueError, RuntimeError) as exc:
         raise ModelFileError(f"Pinocchio cannot read URDF {path}: {exc}") from exc
+    if len(set(locked_joints)) != len(locked_joints):
+        twice = next(j for j in locked_joints if locked_joints.count(j) > 1)
+        raise InvalidInputError(f"joint {twice!r} is locked twice (lock_joints of {path})")
     if locked_joints:
         names = list(model.names)
         missing = [j for j in locked_joints if j not in names]
@@ -227,6 +240,67 @@ def _read_urdf(path: Path, locked_joints: tuple[str, ...]) -> pin.Model:
         ids = [model.getJointId(j) for j in locked_joints]
         model = pin.buildReducedModel(model, ids, pin.neutral(model))
     return model
+
+
+#: URDF joint types that move (``fixed`` joints do not count as joints of the model).
+_MOVABLE = ("revolute", "continuous", "prismatic", "floating", "planar")
+
+
+def _urdf_numbers(text: str | None, count: int, what: str) -> list[float]:
+    """``count`` finite numbers from a URDF attribute, or InvalidInputError naming ``what``."""
+    try:
+        values = [float(v) for v in (text or "").split()]
+    except ValueError:
+        values = []
+    if len(values) != count or not all(math.isfinite(v) for v in values):
+        raise InvalidInputError(f"{what} must be {count} finite numbers, got {text!r}")
+    return values
+
+
+def _check_urdf_joints(root: ElementTree.Element, path: Path, locked: tuple[str, ...]) -> None:
+    """Refuse what Pinocchio would read silently wrong, and a model over the joint cap.
+
+    A joint axis of length zero (Pinocchio keeps it: the joint would not move), limits with
+    ``lower > upper``, a ``<mimic>`` joint (Pinocchio would make it an independent joint:
+    its coupling is not honoured, so it must be locked, with the joint it copies), and more
+    movable joints than :data:`~rr_toolkit.limits.MAX_JOINTS` once the locked ones are held.
+    """
+    movable = 0
+    for joint in root.iter("joint"):
+        name = joint.get("name", "?")
+        kind = joint.get("type", "")
+        if kind not in _MOVABLE:
+            continue
+        movable += 1
+        where = f"joint {name!r} of {path}"
+        axis = joint.find("axis")
+        if kind in ("revolute", "continuous", "prismatic") and axis is not None:
+            xyz = _urdf_numbers(axis.get("xyz", "1 0 0"), 3, f"the axis of {where}")
+            if math.hypot(*xyz) == 0.0:
+                raise InvalidInputError(f"the axis of {where} is 0 0 0: a joint needs a direction")
+        limit = joint.find("limit")
+        if kind in ("revolute", "prismatic") and limit is not None:
+            lower = _urdf_numbers(limit.get("lower", "0"), 1, f"the lower limit of {where}")[0]
+            upper = _urdf_numbers(limit.get("upper", "0"), 1, f"the upper limit of {where}")[0]
+            if lower > upper:
+                raise InvalidInputError(
+                    f"{where} has lower limit {lower:g} > upper limit {upper:g}"
+                )
+        mimic = joint.find("mimic")
+        if mimic is not None:
+            master = mimic.get("joint", "?")
+            if name not in locked or master not in locked:
+                raise InvalidInputError(
+                    f"{where} mimics joint {master!r}: rr-toolkit does not model the coupling; "
+                    f"lock both (lock_joints = [{name!r}, {master!r}], --lock-joint on the "
+                    "command line)"
+                )
+    joints = movable - len(set(locked))
+    if joints > MAX_JOINTS:
+        raise InvalidInputError(
+            f"URDF {path} has {joints} movable joints (after lock_joints), over the limit of "
+            f"{MAX_JOINTS} (rr_toolkit.limits.MAX_JOINTS)"
+        )
 
 
 class _AngleMap:
@@ -659,6 +733,66 @@ class _Regressor:
         )
 
 
+class _BodyRegressor(_Regressor):
+    """Y(θ, u) from the base model's bodies: memory linear in the joints, for large models.
+
+    :class:`_Regressor`'s augmented model has ``nv = n + l`` (about 4n on a URDF given by
+    path), and every Pinocchio ``Data`` holds four ``nv³`` tensors, so its memory grows as
+    (4n)³: 4.3 GB at 100 joints.  This one keeps a copy of the base model (``nv = n``) and
+    forms column ``c`` (axis ``j`` of body ``p``) as ``R_p (ω_p × e_j)``, ``ω_p`` the body's
+    angular velocity in its own axes, from one ``forwardKinematics`` call and one pass over
+    the bodies that carry parameters.  Its ``dJ`` is ``[Y; 0]`` (6, l), its columns all of l.
+    """
+
+    def __init__(self, base: pin.Model, slots: tuple[_Slot, ...]) -> None:
+        self._model = pin.Model(base)
+        self._data = self._model.createData()
+        self._angles = _AngleMap(self._model)
+        self._v = np.zeros(self._model.nv)
+        self._base_v = np.arange(self._model.nv)
+        self._param_v = np.arange(len(slots))
+        parents = [slot.parent_joint for slot in slots]
+        self._bodies = sorted(set(parents))
+        where = {body: i for i, body in enumerate(self._bodies)}
+        self._body_of = np.array([where[p] for p in parents], dtype=int)
+        self._axis_of = np.array([slot.axis for slot in slots], dtype=int)
+        self._out = np.zeros((6, len(slots)))
+        self._v_base = self._v
+        self._dJ_view = None
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        """Restore: new data (nothing else is derived)."""
+        self.__dict__.update(state)
+        self._data = self._model.createData()
+        self._v_base = self._v
+        self._dJ_view = None
+
+    def _dJ(self, theta: np.ndarray, u: np.ndarray) -> np.ndarray:
+        self._v[:] = u
+        data = self._data
+        pin.forwardKinematics(self._model, data, self._angles(theta), self._v)
+        rotations = np.array([data.oMi[b].rotation for b in self._bodies])  # (B, 3, 3)
+        w = np.array([data.v[b].angular for b in self._bodies])  # (B, 3), body axes
+        skew = np.zeros((len(self._bodies), 3, 3))  # skew[:, :, j] = w × e_j
+        skew[:, 0, 1], skew[:, 0, 2], skew[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
+        skew[:, 1, 0], skew[:, 2, 0], skew[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
+        columns = rotations @ skew  # columns[b, :, j] = R_b (w_b × e_j)
+        self._out[:3] = columns[self._body_of, :, self._axis_of].T
+        return self._out
+
+
+#: Largest ``n + l`` for which the one-call augmented :class:`_Regressor` is used (its Pinocchio
+#: ``Data`` is 32·(n + l)³ bytes: 8 MB here); larger models use :class:`_BodyRegressor`.
+AUGMENTED_REGRESSOR_MAX_NV = 64
+
+
+def _make_regressor(base: pin.Model, slots: tuple[_Slot, ...]) -> _Regressor:
+    """The fast augmented regressor for small models, the linear-memory one for large ones."""
+    if base.nv + len(slots) <= AUGMENTED_REGRESSOR_MAX_NV:
+        return _Regressor(base, slots)
+    return _BodyRegressor(base, slots)
+
+
 def _resolve_slots(
     model: pin.Model, frame_id: int, specs: tuple[ParameterSpec, ...] | None
 ) -> tuple[tuple[_Slot, ...], tuple[str, ...]]:
@@ -737,7 +871,12 @@ class Robot:
         self.default_theta = as_vector(default_theta, self.n, f"default_theta of {name}")
         self.true_model = self.model(self.true_parameters)
         self._query = self.model(self.true_parameters)
-        self._regressor = _Regressor(model, self._slots)
+        self._regressor = _make_regressor(model, self._slots)
+
+    @property
+    def joint_names(self) -> list[str]:
+        """Names of the n joints, in θ's order (the URDF's joint names)."""
+        return [str(name) for name in list(self._model.names)[1:]]
 
     def __repr__(self) -> str:
         return f"Robot({self.name!r}, n={self.n}, m={self.m}, l={self.l}, frame={self.frame!r})"
@@ -915,6 +1054,11 @@ class Robot:
         benchmarks that time the raw call.  q and v are fresh arrays.
         """
         reg = self._regressor
+        if isinstance(reg, _BodyRegressor):
+            raise RRToolkitError(
+                f"{self.name} (n + l = {self.n + self.l} > {AUGMENTED_REGRESSOR_MAX_NV}) forms its "
+                "regressor body by body, not in one Pinocchio call: there is no raw call to time"
+            )
         v = np.zeros(reg._model.nv)
         v[reg._base_v] = u
         return reg._model, reg._data, reg._angles(theta).copy(), v

@@ -42,8 +42,17 @@ import numpy as np
 import pinocchio as pin
 
 from ._validation import check_bool, check_int, check_number, check_numbers, check_str
+from .adaptation import excitation_summary
 from .controller import FALLBACK_POLICIES, OMEGA_POLICIES, Controller, ControllerConfig
 from .errors import InvalidInputError, RRToolkitError, UnknownNameError
+from .limits import (
+    MAX_BASE_DEPTH,
+    MAX_CONTROL_CYCLES,
+    MAX_SCENARIO_FILE_BYTES,
+    MAX_TOML_DEPTH,
+    nesting_depth,
+    toml_nesting_bound,
+)
 from .plant import DYNAMIC_PLANT_SETTINGS, PLANTS, Plant, make_plant
 from .robot import Robot, check_robot_spec, load_robot_spec, robot_label
 from .simulator import (
@@ -188,8 +197,28 @@ class Scenario:
     def __post_init__(self) -> None:
         for name, (check, _) in SCENARIO_KEYS.items():
             setattr(self, name, check(getattr(self, name), name))
+        self._check_cycles()
+
+    def _check_cycles(self) -> None:
+        """At least one control period and at most :data:`~rr_toolkit.limits.MAX_CONTROL_CYCLES`.
+
+        ``duration_s / dt_s`` is compared as a float (it may be ``inf``: 1e308 / 1e-308), never
+        converted to an integer before it is known to be in range.
+        """
         if self.duration_s < self.dt_s:
-            cycle_count(self.duration_s, self.dt_s)  # raises: fewer than one cycle
+            raise InvalidInputError(
+                f"duration_s = {self.duration_s:g} s is shorter than one control period "
+                f"dt_s = {self.dt_s:g} s: the run would have no full cycle (give duration_s >= "
+                "dt_s)"
+            )
+        cycles = self.duration_s / self.dt_s
+        if not cycles <= MAX_CONTROL_CYCLES:
+            raise InvalidInputError(
+                f"duration_s / dt_s = {self.duration_s:g} s / {self.dt_s:g} s = {cycles:.3g} "
+                f"control cycles, over the limit of {MAX_CONTROL_CYCLES:.3g} (rr_toolkit.limits."
+                "MAX_CONTROL_CYCLES): shorten duration_s or lengthen dt_s"
+            )
+        cycle_count(self.duration_s, self.dt_s)  # the simulator's own count: now in range
 
     # ----------------------------------------------------------------------------- building
     def with_overrides(self, **values: Any) -> Scenario:
@@ -313,11 +342,30 @@ class Scenario:
                 f"got {len(self.gamma)} values"
             )
         self.build_trajectory()
+        self._check_urdf_speed_limits(robot)
+        _check_adaptation(self.adaptation, self.adaptation_settings)  # keys, types, ranges
         if self.task == "pose" and robot.n < 6:
             raise InvalidInputError(
                 f"task 'pose' needs n >= 6 joints (m = 6); {robot.name} has n = {robot.n}"
             )
         return robot
+
+    def _check_urdf_speed_limits(self, robot: Robot) -> None:
+        """``speed_limit_rad_s = "urdf"`` needs a finite URDF speed limit on every joint.
+
+        A URDF ``velocity="0"`` (or none) means "no limit" to URDF and Pinocchio; taken as the
+        box it would leave Ω unbounded on that joint, so it is refused here, not run.
+        """
+        if self.speed_limit_rad_s is not None:
+            return
+        unlimited = ~np.isfinite(robot.speed_limits.upper)
+        if unlimited.any():
+            names = [robot.joint_names[i] for i in np.flatnonzero(unlimited)]
+            raise InvalidInputError(
+                f"speed_limit_rad_s = 'urdf', but the URDF of {robot.name} gives no speed limit "
+                f"(velocity 0 or absent, which URDF reads as unlimited) for joints {names}: give "
+                "a number instead (--speed-limit 2.0, speed_limit_rad_s = 2.0) [rad/s]"
+            )
 
     def build_trajectory(self) -> Trajectory:
         """The desired path from the ``trajectory`` table (:func:`build_trajectory`)."""
@@ -338,7 +386,7 @@ class Scenario:
             return make_plant("kinematic", robot)
         settings = dict(self.plant_settings)
         settings.setdefault("estimate", self.initial_estimate(robot))
-        return make_plant("dynamic", robot, **settings)
+        return make_plant(self.plant, robot, **settings)
 
     def build_task_trajectory(self, robot: Robot, theta0: np.ndarray) -> Trajectory:
         """The trajectory the task follows: the position path, plus for ``pose`` its rotation.
@@ -481,6 +529,13 @@ def _adaptation_names() -> list[str]:
     from .adaptation import adaptation_names
 
     return adaptation_names()
+
+
+def _check_adaptation(name: str, settings: dict[str, Any]) -> None:
+    """The law's settings checked by the law (:func:`rr_toolkit.adaptation.check_adaptation`)."""
+    from .adaptation import check_adaptation as check
+
+    check(name, settings)
 
 
 def _settings_table(value: Any, name: str) -> dict[str, Any]:
@@ -631,10 +686,12 @@ def _load(key: str, chain: tuple[Path, ...]) -> Scenario:
     if resolved in chain:
         cycle = " -> ".join(str(p) for p in (*chain, resolved))
         raise InvalidInputError(f"scenario files form a cycle through 'base': {cycle}")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InvalidInputError(f"scenario file {path} is not valid TOML: {exc}") from None
+    if len(chain) >= MAX_BASE_DEPTH:
+        raise InvalidInputError(
+            f"scenario file {chain[0]} starts a chain of more than {MAX_BASE_DEPTH} 'base' files "
+            f"(reached {path}): the limit is rr_toolkit.limits.MAX_BASE_DEPTH"
+        )
+    data = _read_toml(path)
     try:
         base = data.pop("base", None)
         if base is not None and not isinstance(base, str):
@@ -656,6 +713,40 @@ def _load(key: str, chain: tuple[Path, ...]) -> Scenario:
     except RRToolkitError as exc:
         raise _in_file(exc, path) from None
     return scenario
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    """The table of a scenario file, its size and nesting checked against :mod:`~rr_toolkit.limits`.
+
+    The size is checked before the file is read, the nesting before it is parsed
+    (:func:`~rr_toolkit.limits.toml_nesting_bound`: the parser recurses on brackets and is
+    quadratic in a dotted key's length) and again, exactly and iteratively, after.
+    """
+    size = path.stat().st_size
+    if size > MAX_SCENARIO_FILE_BYTES:
+        raise InvalidInputError(
+            f"scenario file {path} has {size} bytes, over the limit of "
+            f"{MAX_SCENARIO_FILE_BYTES} (rr_toolkit.limits.MAX_SCENARIO_FILE_BYTES)"
+        )
+    deep = (
+        f"scenario file {path} nests tables or arrays deeper than {MAX_TOML_DEPTH} levels "
+        "(rr_toolkit.limits.MAX_TOML_DEPTH)"
+    )
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise InvalidInputError(f"scenario file {path} is not valid TOML: {exc}") from None
+    if toml_nesting_bound(text, MAX_TOML_DEPTH) > MAX_TOML_DEPTH:
+        raise InvalidInputError(deep)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InvalidInputError(f"scenario file {path} is not valid TOML: {exc}") from None
+    except RecursionError:  # the parser recurses on nested inline arrays and tables
+        raise InvalidInputError(deep) from None
+    if nesting_depth(data, MAX_TOML_DEPTH + 1) > MAX_TOML_DEPTH:
+        raise InvalidInputError(deep)
+    return data
 
 
 def _relative_to(path: Path, name: str) -> Path:
@@ -723,4 +814,5 @@ def run_scenario(
     )
     summary = log.summary()
     summary["true_parameters_m"] = robot.true_parameters.tolist()
+    summary["excitation"] = excitation_summary(log, robot)
     return log, summary

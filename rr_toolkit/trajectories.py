@@ -28,6 +28,7 @@ from __future__ import annotations
 import csv
 import importlib
 import importlib.util
+import itertools
 import json
 import math
 from collections.abc import Callable, Mapping
@@ -40,6 +41,7 @@ import pinocchio as pin
 
 from ._validation import as_vector, check_bool, check_number, check_numbers, check_str
 from .errors import InvalidInputError, UnknownNameError
+from .limits import MAX_WAYPOINTS
 
 __all__ = [
     "REQUIRED",
@@ -197,14 +199,30 @@ def points3(value: Any, name: str) -> np.ndarray:
     """At least two rows of exactly 3 finite numbers [m] (a row with more or fewer is an error)."""
     if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple, np.ndarray)):
         raise InvalidInputError(f"{name} must be a list of [x, y, z] rows, got {value!r}")
+    _at_most_waypoints(len(value), name)
     rows = [vector3(row, f"{name}[{i}]") for i, row in enumerate(list(value))]
     if len(rows) < 2:
         raise InvalidInputError(f"{name} needs at least 2 points, got {len(rows)}")
     return np.array(rows)
 
 
+def _at_most_waypoints(count: int, name: str, read_to_limit: bool = False) -> None:
+    """A path of more than :data:`~rr_toolkit.limits.MAX_WAYPOINTS` points is refused.
+
+    ``read_to_limit``: ``count`` was read only up to one past the limit (a file's rows).
+    """
+    if count > MAX_WAYPOINTS:
+        shown = f"more than {MAX_WAYPOINTS}" if read_to_limit else str(count)
+        raise InvalidInputError(
+            f"{name} has {shown} points, over the limit of {MAX_WAYPOINTS} "
+            "(rr_toolkit.limits.MAX_WAYPOINTS)"
+        )
+
+
 def durations(value: Any, name: str) -> np.ndarray:
-    """A list of finite numbers > 0 [s]."""
+    """A list of finite numbers > 0 [s] (at most one per waypoint)."""
+    if isinstance(value, (list, tuple, np.ndarray)):
+        _at_most_waypoints(len(value), name)
     items = check_numbers(value, name)
     for i, v in enumerate(items):
         positive(v, f"{name}[{i}]")
@@ -458,6 +476,8 @@ class Waypoints:
     loop: bool = True
 
     def __post_init__(self) -> None:
+        if hasattr(self.points, "__len__"):
+            _at_most_waypoints(len(self.points), "waypoints")
         points = np.asarray(self.points, dtype=float)
         if points.ndim != 2 or points.shape[1] != 3 or points.shape[0] < 2:
             raise InvalidInputError(f"waypoints must be a (k >= 2, 3) array, got {points.shape}")
@@ -555,13 +575,14 @@ def _read_waypoint_csv(path: Path, loop: bool) -> tuple[np.ndarray, np.ndarray]:
         with path.open(newline="", encoding="utf-8-sig") as handle:
             reader = csv.DictReader(handle)
             header = reader.fieldnames
-            rows = list(reader)
+            rows = list(itertools.islice(reader, MAX_WAYPOINTS + 1))
     except (UnicodeDecodeError, csv.Error) as exc:
         raise InvalidInputError(f"{path}: not a readable CSV text file ({exc})") from None
     if header is None or sorted(header) != sorted(_CSV_COLUMNS):
         raise InvalidInputError(
             f"{path}: waypoint CSV needs exactly the header {','.join(_CSV_COLUMNS)}; got {header}"
         )
+    _at_most_waypoints(len(rows), f"waypoint file {path}", read_to_limit=True)
     for line, row in enumerate(rows, start=2):
         if None in row:
             raise InvalidInputError(f"{path}, line {line}: more than 4 values in the row")
