@@ -1,0 +1,160 @@
+"""The documentation site builds and what it shows is true.
+
+This test IS the site's build in the test command (``python3 dev.py test`` runs it):
+
+* ``mkdocs build --strict`` of ``mkdocs.yml`` succeeds (a broken link or anchor, a page left
+  out of the navigation, an API reference that names no object or a docstring mkdocstrings
+  warns about fails it), and a page with a broken link does fail it;
+* every ```python block of every page runs (a page's blocks in order, in one namespace, as
+  the README's do: ``doc_snippets``), and output it shows is the output it prints;
+* every ```bash command line that runs ``rr-toolkit`` or a study parses with its own parser;
+* every ``--flag`` a page names exists in some verb's or study's ``--help``;
+* every page the README links to exists and is in the site's navigation.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import doc_snippets
+import pytest
+import yaml
+from distributions import write_distribution
+
+ROOT = doc_snippets.ROOT
+DOCS = ROOT / "docs"
+PAGES = sorted(path.relative_to(DOCS).as_posix() for path in DOCS.rglob("*.md"))
+
+
+def _text(page: str) -> str:
+    return (DOCS / page).read_text(encoding="utf-8")
+
+
+def _mkdocs(config: Path, site: Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "mkdocs", "build", "--strict", "-d", str(site), "-f", str(config)],
+        capture_output=True,
+        text=True,
+        check=False,
+        env={**os.environ, "NO_MKDOCS_2_WARNING": "1"},
+    )
+
+
+def test_the_site_builds_strictly(tmp_path: Path) -> None:
+    done = _mkdocs(ROOT / "mkdocs.yml", tmp_path / "site")
+    assert done.returncode == 0, done.stderr
+    assert "WARNING" not in done.stderr, done.stderr
+    built = {p.relative_to(tmp_path / "site").as_posix() for p in (tmp_path / "site").rglob("*")}
+    for page in PAGES:
+        stem = page.removesuffix(".md").removesuffix("index")  # "api/index" -> "api/"
+        html = f"{stem}index.html" if not stem or stem.endswith("/") else f"{stem}/index.html"
+        assert html in built, page
+    assert {"animation.png", "report.png"} <= built
+    api = (tmp_path / "site" / "api" / "solvers" / "index.html").read_text(encoding="utf-8")
+    assert "get_solver" in api and "ExactSolver" in api  # generated from the docstrings
+    changelog = (tmp_path / "site" / "changelog" / "index.html").read_text(encoding="utf-8")
+    assert "Unreleased" in changelog  # CHANGELOG.md included, not copied
+
+
+def test_a_broken_link_fails_the_build(tmp_path: Path) -> None:
+    """The configuration's strictness, on a page with a link to a page that does not exist."""
+    docs = tmp_path / "docs"
+    docs.mkdir()
+    (docs / "index.md").write_text("# Home\n\nSee [the missing page](missing.md).\n")
+    config = (ROOT / "mkdocs.yml").read_text(encoding="utf-8")
+    config = re.sub(r"(?ms)^nav:.*?\n\n", "", config).replace("docs_dir: docs", f"docs_dir: {docs}")
+    (tmp_path / "CHANGELOG.md").write_text("# Changelog\n")
+    (tmp_path / "mkdocs.yml").write_text(config)
+    done = _mkdocs(tmp_path / "mkdocs.yml", tmp_path / "site")
+    assert done.returncode != 0
+    assert "missing.md" in done.stderr
+
+
+def test_every_page_is_in_the_navigation() -> None:
+    config = (ROOT / "mkdocs.yml").read_text(encoding="utf-8")
+    section = config.split("\nnav:\n", 1)[1].split("\n\n", 1)[0]  # the rest has !relative tags
+    nav = yaml.safe_load("nav:\n" + section)
+
+    def leaves(item: object) -> list[str]:
+        if isinstance(item, str):
+            return [item]
+        if isinstance(item, dict):
+            return [leaf for value in item.values() for leaf in leaves(value)]
+        assert isinstance(item, list)
+        return [leaf for value in item for leaf in leaves(value)]
+
+    assert sorted(leaves(nav["nav"])) == PAGES
+
+
+@pytest.fixture
+def kkt_plugin(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """docs/plugins.md's solver, installed as its page says (module + entry point ``kkt``)."""
+    source = doc_snippets.blocks(_text("plugins.md"), "python")[0].code
+    write_distribution(
+        tmp_path, "my_rr_solver", source, "rr_toolkit.solvers", "kkt = my_rr_solver:KKTSolver"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+
+
+PYTHON_PAGES = [page for page in PAGES if doc_snippets.blocks(_text(page), "python")]
+
+
+@pytest.mark.parametrize("page", PYTHON_PAGES)
+def test_python_blocks_run(
+    page: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, request: pytest.FixtureRequest
+) -> None:
+    if page == "plugins.md":
+        request.getfixturevalue("kkt_plugin")
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    assert doc_snippets.run_python_blocks(_text(page), f"docs/{page}", monkeypatch) >= 1
+
+
+def test_the_shown_output_is_compared() -> None:
+    """Getting started shows what its first closed loop prints; that block is checked."""
+    text = _text("getting-started.md")
+    first = doc_snippets.blocks(text, "python")[0]
+    assert doc_snippets.expected_output(text, first) == (
+        "2000 cycles, diverged: False\nfallback cycles: 307\nbelow 1 mm after 0.591 s\n"
+    )
+
+
+COMMANDS = [
+    (page, line)
+    for page in PAGES
+    for line in doc_snippets.command_lines(_text(page))
+    if doc_snippets.runs_the_toolkit(line)
+]
+
+
+def test_the_pages_show_commands() -> None:
+    pages = {page for page, _ in COMMANDS}
+    assert {"getting-started.md", "guide/closed-loop.md", "guide/studies.md"} <= pages
+
+
+@pytest.mark.parametrize(("page", "line"), COMMANDS)
+def test_command_lines_parse(page: str, line: str) -> None:
+    doc_snippets.check_command_line(line)
+
+
+def test_every_flag_the_docs_name_exists(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A flag a page quotes is a flag of some verb or study (docs/studies.md's example too)."""
+    from study_runs import docs_study
+
+    example = docs_study(monkeypatch).build_parser().format_help()
+    helps = doc_snippets.every_help_text([example])
+    named = {flag: page for page in PAGES for flag in doc_snippets.flags(_text(page))}
+    assert len(named) > 40
+    assert sorted(f"{flag} ({page})" for flag, page in named.items() if flag not in helps) == []
+
+
+def test_every_docs_link_of_the_readme_is_a_page_of_the_site() -> None:
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    links = re.findall(r"\]\(docs/([^)#]+\.md)(?:#[^)]*)?\)", readme)
+    assert len(links) >= 8
+    assert sorted(set(links) - set(PAGES)) == []
