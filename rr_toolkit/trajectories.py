@@ -494,7 +494,13 @@ class Waypoints:
         ends = np.roll(points, -1, axis=0)[:segments]
         object.__setattr__(self, "_starts", points[:segments])
         object.__setattr__(self, "_velocities", (ends - points[:segments]) / durations[:, None])
-        object.__setattr__(self, "_times", np.concatenate(([0.0], np.cumsum(durations))))
+        with np.errstate(over="ignore"):  # an overflow is refused just below
+            times = np.concatenate(([0.0], np.cumsum(durations)))
+        if not np.isfinite(times[-1]):
+            raise InvalidInputError(
+                f"waypoint durations add up to {times[-1]} s: the path needs a finite duration"
+            )
+        object.__setattr__(self, "_times", times)
 
     @classmethod
     def from_keys(cls, points: np.ndarray, durations_s: np.ndarray, loop: bool) -> Waypoints:

@@ -340,3 +340,10 @@ def test_a_robot_of_the_largest_allowed_size_fits_in_a_few_hundred_megabytes(
     grown_mb = int(done.stdout)
     # Measured: 143 MB (three Pinocchio Data of 32 MB each, the rest linear); it was 4.3 GB.
     assert grown_mb < 500, grown_mb
+
+
+def test_waypoint_durations_that_add_up_to_infinity_are_refused() -> None:
+    # Each is finite (1e308 s), their sum is not: the path's period would be inf.
+    table = {"kind": "waypoints", "points": [[0, 0, 0], [1, 1, 1]], "durations_s": [1e308] * 2}
+    with pytest.raises(InvalidInputError, match="add up to inf s"):
+        build_trajectory(table)
