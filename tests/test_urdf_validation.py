@@ -9,6 +9,7 @@ limit") are refused naming the joint, exit 2 from the command line.  Robots with
 
 from __future__ import annotations
 
+import pickle
 from pathlib import Path
 
 import numpy as np
@@ -203,3 +204,18 @@ def test_a_large_robot_runs_a_closed_loop_with_adaptation(tmp_path: Path) -> Non
     # The estimate moved (adaptation ran through the body regressor) and stayed finite.
     assert np.isfinite(log.a_hat).all()
     assert np.abs(log.a_hat[-1] - log.a_hat[0]).max() > 0.0
+
+
+def test_a_large_robot_survives_pickling_with_its_body_regressor(tmp_path: Path) -> None:
+    robot = _chain_robot(tmp_path, 20)
+    twin = pickle.loads(pickle.dumps(robot))
+    assert isinstance(twin._regressor, _BodyRegressor)
+    theta, u, e = np.full(20, 0.3), np.linspace(-1, 1, 20), np.array([0.1, -0.2, 0.3])
+    expected = robot.regressor(theta, u).copy()
+    np.testing.assert_array_equal(twin.regressor(theta, u), expected)
+    # The twin has its own Pinocchio data: a call on it leaves the original's answer alone.
+    twin.regressor(theta + 1.0, u)
+    # Yᵀe: sums of three O(1) products, so equal to round-off (the kernel's order, not BLAS's).
+    np.testing.assert_allclose(
+        robot.regressor_transpose_times(theta, u, e), expected.T @ e, rtol=0, atol=1e-14
+    )
