@@ -25,6 +25,8 @@ import pytest
 import yaml
 from distributions import write_distribution
 
+from rr_toolkit.errors import RRToolkitError
+
 ROOT = doc_snippets.ROOT
 DOCS = ROOT / "docs"
 PAGES = sorted(path.relative_to(DOCS).as_posix() for path in DOCS.rglob("*.md"))
@@ -158,3 +160,43 @@ def test_every_docs_link_of_the_readme_is_a_page_of_the_site() -> None:
     links = re.findall(r"\]\(docs/([^)#]+\.md)(?:#[^)]*)?\)", readme)
     assert len(links) >= 8
     assert sorted(set(links) - set(PAGES)) == []
+
+
+def _benchmark_sections() -> dict[str, str]:
+    parts = re.split(r"(?m)^## (.+)$", _text("benchmarks.md"))
+    return dict(zip(parts[1::2], parts[2::2], strict=True))
+
+
+def test_every_benchmark_has_its_date_machine_and_command() -> None:
+    """Each measured section names when, where and by which command (which must parse)."""
+    sections = _benchmark_sections()
+    assert len(sections) >= 4
+    for title, text in sections.items():
+        assert re.search(r"\b2026-\d\d-\d\d\b", text), f"{title}: no date"
+        assert re.search(r"this machine|the project's machine", text), f"{title}: no machine"
+        spans = re.findall(r"(?<!`)`(python3 dev\.py [^`\n]+)`(?!`)", text)
+        assert spans, f"{title}: no command"
+        for command in spans:
+            doc_snippets.check_command_line(command)
+
+
+@pytest.mark.parametrize(
+    "line",
+    [
+        ".venv/bin/rr-toolkit simulate --no-such-flag",
+        "python3 dev.py reproduce --no-such-flag",
+        "python3 dev.py run python studies/adaptation.py --no-such-flag",
+        "python3 dev.py run python -m rr_toolkit.studies.bench_plot --no-such-flag",
+    ],
+)
+def test_a_command_line_with_an_unknown_flag_fails(line: str) -> None:
+    assert doc_snippets.runs_the_toolkit(line)
+    with pytest.raises((SystemExit, RRToolkitError)):  # the CLI's parser exits, a study's raises
+        doc_snippets.check_command_line(line)
+
+
+def test_a_wrong_shown_output_fails(monkeypatch: pytest.MonkeyPatch) -> None:
+    page = "```python\nprint(1 + 1)\n```\n\nprints\n\n```text\n3\n```\n"
+    with pytest.raises(AssertionError, match="the output it shows"):
+        doc_snippets.run_python_blocks(page, "a-page", monkeypatch)
+    assert doc_snippets.run_python_blocks(page.replace("3\n", "2\n"), "a-page", monkeypatch) == 1
