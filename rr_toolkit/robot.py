@@ -836,6 +836,11 @@ class Robot:
         parameter_sets: dict[str, np.ndarray] | None = None,
         true_parameters: np.ndarray | None = None,
     ) -> None:
+        if model.nv > MAX_JOINTS:  # each Pinocchio Data would hold 32·nv³ bytes
+            raise InvalidInputError(
+                f"robot {name!r} has {model.nv} joints, over the limit of {MAX_JOINTS} "
+                "(rr_toolkit.limits.MAX_JOINTS)"
+            )
         frames = [f.name for f in model.frames]
         if frame not in frames or model.frames[model.getFrameId(frame)].name != frame:
             raise UnknownNameError("frame", frame, frames)

@@ -19,6 +19,7 @@ else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from rr_toolkit.cli import main
@@ -347,3 +348,13 @@ def test_waypoint_durations_that_add_up_to_infinity_are_refused() -> None:
     table = {"kind": "waypoints", "points": [[0, 0, 0], [1, 1, 1]], "durations_s": [1e308] * 2}
     with pytest.raises(InvalidInputError, match="add up to inf s"):
         build_trajectory(table)
+
+
+def test_a_model_built_in_python_over_the_joint_limit_is_refused() -> None:
+    model = pin.Model()
+    parent = 0
+    for i in range(MAX_JOINTS + 1):
+        parent = model.addJoint(parent, pin.JointModelRZ(), pin.SE3.Identity(), f"j{i}")
+    model.addFrame(pin.Frame("ee", parent, 0, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
+    with pytest.raises(InvalidInputError, match=f"has {MAX_JOINTS + 1} joints.*MAX_JOINTS"):
+        Robot("big", model, "ee", np.zeros(model.nv))
