@@ -86,6 +86,7 @@ from typing import Any, NoReturn
 
 from . import study_files, study_stop
 from .errors import InvalidInputError, RRToolkitError
+from .outputs import OutputWriteError
 from .progress import progress_bar
 from .reporting import NOT_A_COLUMN, column_fields, format_cell
 from .solver import get_solver
@@ -363,7 +364,7 @@ def study_main(
             return body(args)
     except UsageError as exc:
         return _usage_error(exc)
-    except (StudyWriteError, OSError) as exc:
+    except (StudyWriteError, OutputWriteError, OSError) as exc:
         return _failure(exc)
     except (KeyboardInterrupt, study_stop.Stopped) as exc:
         return _stopped(exc)
@@ -1129,8 +1130,8 @@ def _recorded(
             study_files.check_destinations(folder, study, names, overwrite=overwrite)
             value = writer()
             study_files.record_written(folder, study, names)
-        except (InvalidInputError, OSError) as exc:
-            text = str(exc) if isinstance(exc, InvalidInputError) else _os_text(exc)
+        except (RRToolkitError, OSError) as exc:  # a refusal, OutputWriteError, a full disk
+            text = _os_text(exc) if isinstance(exc, OSError) else str(exc)
             raise StudyWriteError(
                 f"{text}; the rows are kept in {folder / (study + '.csv')}: fix it and rerun "
                 "with --resume to write the report"

@@ -22,6 +22,7 @@ from typing import Any
 import pytest
 
 from rr_toolkit import sweep as runner
+from rr_toolkit.outputs import OutputWriteError
 from rr_toolkit.study_files import RECORD_NAME
 from rr_toolkit.sweep import (
     EXIT_OK,
@@ -351,11 +352,15 @@ def test_a_full_disk_while_writing_a_row_is_one_line_and_the_rows_before_stay(
     assert results.read_bytes().count(b"\n") == len(lines)
 
 
+@pytest.mark.parametrize("raised", ["OSError", "OutputWriteError"])
 def test_a_full_disk_while_writing_the_report_keeps_the_rows(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], raised: str
 ) -> None:
     def full(results: Path, rows: list[dict[str, str]]) -> Path:
-        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(results.with_suffix(".md")))
+        report = results.with_suffix(".md")
+        if raised == "OutputWriteError":  # what rr_toolkit.outputs' atomic writers raise
+            raise OutputWriteError(f"{report}: cannot be written (No space left on device)")
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(report))
 
     parser = study_parser("toy", "", str(tmp_path))
     body = lambda args: run_study(toy(), args, full, plot)  # noqa: E731
