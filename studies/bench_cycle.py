@@ -13,12 +13,21 @@ computed inside one configuration, so rows resumed from another run never meet i
 
 * ``ROBOT/pieces`` — the raw Pinocchio calls and the toolkit's pieces of a step;
 * ``ROBOT/solver/NAME`` — one solver: its raw backend call(s) and the adapter timed
-  interleaved (``raw``, ``solver`` rows), its whole controller step with the raw Pinocchio
-  calls of the step's reference timed again in this configuration (``step``), its step on
-  infeasible against feasible QPs (``infeasible``) and a whole scenario (``scenario``);
-* ``jaco2/pink/NAMES`` — Pink's ``solve_ik`` and the toolkit steps it is compared with (when
-  pin-pink and DAQP are installed and one of ``daqp``, ``qpsolvers:daqp``, ``exact`` is
-  benched);
+  interleaved (``raw``, ``solver`` rows), the distribution over the recorded QPs of
+  ``solve_time_s − raw call`` (``overhead``: per QP the median over its reps, then median,
+  p10, p90 and p95 over the QPs, and the per-QP adapter/raw ratio), its whole controller step
+  with the raw Pinocchio calls of the step's reference timed again in this configuration
+  (``step``), its step on infeasible against feasible QPs (``infeasible``) and a whole
+  scenario (``scenario``);
+* ``jaco2/peers/NAMES`` — Pink's and mink's whole ``solve_ik`` period (``studies/_peers.py``:
+  same URDF, for mink through MuJoCo; same position task and speed box; DAQP) beside the
+  toolkit's whole ``Controller.step`` call and, separately, its ``step_time_s``, all timed
+  interleaved, with the peers' distance from the optimum of (2.10) and task residual (when
+  pin-pink or mink and DAQP are installed and one of ``daqp``, ``qpsolvers:daqp``, ``exact``
+  is benched);
+* ``ROBOT/baselines/jmpi+dls+exact`` — the JMPI and DLS baselines' ``solve_time_s`` against
+  ``exact``'s on the same QPs, timed interleaved, on the circle's feasible QPs and on the
+  infeasible QPs of ``regulation``'s start (``baseline`` rows, always run);
 * ``ROBOT/kernel`` — compiled against NumPy kernels of ``rnn`` (per track call, per converge
   solve and per integration step) and ``exact``, the whole ``exact`` step against its raw
   calls, and the 20 s circle, with its own raw Pinocchio reference;
@@ -56,8 +65,10 @@ is printed on stdout too.  Columns:
 * ``robot``; ``group`` — ``raw`` (a library called directly), ``piece`` (a toolkit piece),
   ``solver`` (a solver through the toolkit), ``step`` (the whole controller step, its own
   ``step_time_s``), ``infeasible`` (a step on infeasible QPs against one on feasible QPs, same
-  solver), ``pink`` (Pink's ``solve_ik`` on the same position task), ``kernel`` (compiled vs
-  NumPy kernels), ``rnn_track``, ``scenario`` (a whole chapter scenario); ``name``.
+  solver), ``overhead`` (``solve_time_s − raw call`` over the QPs), ``peers`` (Pink's and
+  mink's ``solve_ik`` and the toolkit step's whole call on the same position task),
+  ``baseline`` (JMPI/DLS against ``exact``), ``kernel`` (compiled vs NumPy kernels),
+  ``rnn_track``, ``scenario`` (a whole chapter scenario); ``name``.
 * ``median_us``, ``p95_us`` — per call [µs] (``solver`` rows: ``solve_time_s``; ``scenario``:
   wall time per cycle of the whole loop, p95 of the step alone).
 * ``backend_us`` — ``solver`` rows: median ``backend_time_s`` (``median_us − backend_us`` is
@@ -65,7 +76,9 @@ is printed on stdout too.  Columns:
 * ``calls`` — timed calls.
 * ``ratio`` / ``ratio_of`` — what the ratio compares (``solver``: solve_time_s / raw; ``step``:
   step / (raw Pinocchio Jacobian + regressor + the solver's raw call); ``infeasible``:
-  infeasible step / feasible step; ``pink``: Pink step / toolkit step); ``note``.
+  infeasible step / feasible step; ``overhead``: adapter/raw per QP, median over the QPs;
+  ``peers``: a peer's whole call / the toolkit step's whole call, or the step's whole call /
+  its ``step_time_s``; ``baseline``: baseline / exact ``solve_time_s``); ``note``.
 * ``machine`` — where the configuration ran (CPU, cores, Python, NumPy, Pinocchio).
 
 Run: ``python studies/bench_cycle.py --out results/bench_cycle`` (``--quick``: jaco2, ``daqp``
@@ -86,6 +99,7 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
+from rr_toolkit.studies import _peers
 
 from rr_toolkit import sweep as runner
 from rr_toolkit.compiled import kernel
@@ -122,8 +136,10 @@ REPS, QPS, SCENARIO_S = 4000, 100, 20.0
 #: The --quick form: one robot, two solvers, few repetitions, short scenarios.
 QUICK_ROBOTS, QUICK_SOLVERS = ("jaco2",), ("daqp", "exact")
 QUICK_REPS, QUICK_QPS, QUICK_SCENARIO_S = 60, 10, 0.2
-#: The toolkit steps Pink's ``solve_ik`` is compared with (those benched).
-PINK_PEERS = ("daqp", "qpsolvers:daqp", "exact")
+#: The toolkit steps Pink's and mink's ``solve_ik`` are compared with (those benched).
+PEER_STEPS = ("daqp", "qpsolvers:daqp", "exact")
+#: The baselines timed against ``exact`` on the same QPs (``ROBOT/baselines``).
+BASELINES = ("jmpi", "dls")
 
 
 @dataclass
@@ -359,6 +375,7 @@ def solver_rows(rows: Rows, solvers: Sequence[str], rec: Recorded, reps: int) ->
             note=ratios,
             backend_ns=backend_ns,
         )
+        overhead_rows(rows, name, solve_ns, samples[1], len(rec))
     return raw_us
 
 
@@ -467,18 +484,6 @@ def step_rows(
     return out
 
 
-def step_medians(
-    scenario: Scenario, solvers: Sequence[str], rec: Recorded, reps: int
-) -> dict[str, float]:
-    """Median whole controller step [µs] per solver, without rows (another row's reference)."""
-    robot = scenario.build_robot()
-    out: dict[str, float] = {}
-    for name in solvers:
-        controller = Controller(robot, make_solver(scenario, name), scenario.controller_config())
-        out[name] = stats_us(time_steps(controller, rec, calls_for(name, reps)))[0]
-    return out
-
-
 def infeasible_rows(
     rows: Rows, scenario: Scenario, solvers: Sequence[str], reps: int, count: int
 ) -> None:
@@ -514,76 +519,153 @@ def infeasible_rows(
         )
 
 
-def _pink_inputs(scenario: Scenario, rec: Recorded) -> tuple[Any, list[np.ndarray], list[Any]]:
-    """Pink's pin.Model of the robot's URDF, each state's q, and each period's frame target.
+def _peer_calls(scenario: Scenario, rec: Recorded) -> dict[str, _peers.PeerCall]:
+    """Pink's and mink's period calls (:mod:`._peers`), those installed."""
+    makers = {"pink": _peers.pink_call, "mink": _peers.mink_call}
+    return {
+        name: make(scenario, rec.theta, rec.qps)
+        for name, make in makers.items()
+        if importlib.util.find_spec(name) is not None
+    }
 
-    The target is the current frame pose moved by ``dt·b₀`` (the toolkit's task velocity of
-    that period), so Pink's ``v = Δq/dt`` aims at ``J v = b₀``, the toolkit's (2.10a).
+
+def _time_peers(
+    controllers: dict[str, Controller],
+    peers: dict[str, _peers.PeerCall],
+    rec: Recorded,
+    reps: int,
+    warmup: int = 50,
+) -> tuple[dict[str, list[float]], dict[str, list[float]]]:
+    """Whole calls [ns] of each toolkit step and peer call, interleaved; and each step_time_s.
+
+    A toolkit step is timed around the whole ``Controller.step`` call; its estimate is set
+    back to the recorded one before it, outside the timed region (as :func:`time_steps`).
     """
-    from pink import Configuration
-
-    from rr_toolkit.robot import robot_definition
-
-    model = pin.buildModelFromUrdf(str(robot_definition(scenario.robot_name).urdf()))
-    frame = scenario.build_robot().frame
-    qs = []
-    for theta in rec.theta:
-        q = pin.neutral(model)
-        for joint, angle in zip(model.joints[1:], theta, strict=True):
-            if joint.nq == 2:  # continuous joint: (cos, sin)
-                q[joint.idx_q : joint.idx_q + 2] = np.cos(angle), np.sin(angle)
-            else:
-                q[joint.idx_q] = angle
-        qs.append(q)
-    configuration = Configuration(model, model.createData(), qs[0])
-    targets = []
-    for q, qp in zip(qs, rec.qps, strict=True):
-        configuration.update(q)
-        target = configuration.get_transform_frame_to_world(frame).copy()
-        target.translation = target.translation + scenario.dt_s * qp.b
-        targets.append(target)
-    return model, qs, targets
+    whole: dict[str, list[float]] = {name: [] for name in [*controllers, *peers]}
+    own: dict[str, list[float]] = {name: [] for name in controllers}
+    clock = time.perf_counter_ns
+    for r in range(warmup + reps):
+        i = r % len(rec)
+        for name, controller in controllers.items():
+            controller.a_hat[:] = rec.a_hat[i]
+            controller.estimate.set_parameters(rec.a_hat[i])
+            t0 = clock()
+            out = controller.step(rec.theta[i], rec.x[i], rec.x_d[i], rec.xd_dot[i])
+            t1 = clock()
+            if r >= warmup:
+                whole[name].append(t1 - t0)
+                own[name].append(out.step_time_s * 1e9)
+        for name, call in peers.items():
+            t0 = clock()
+            call(i)
+            t1 = clock()
+            if r >= warmup:
+                whole[name].append(t1 - t0)
+    return whole, own
 
 
-def pink_rows(
-    rows: Rows, scenario: Scenario, rec: Recorded, reps: int, steps_us: dict[str, float]
+def peer_rows(
+    rows: Rows, scenario: Scenario, rec: Recorded, reps: int, solvers: Sequence[str]
 ) -> None:
-    """Pink's ``solve_ik`` on the same position task, beside the toolkit's controller step.
+    """Pink and mink beside the toolkit's whole ``Controller.step`` call, on equal boundaries.
 
-    A ``FrameTask`` with position cost 1 and orientation cost 0, Pink's ``VelocityLimit`` at
-    the controller's speed box, backend DAQP (through qpsolvers, Pink's only path).  Timed per
-    period: ``Configuration.update(q)`` (Pinocchio kinematics), ``set_target``, ``solve_ik``.
-    The toolkit's step also adapts â; Pink has no adaptation.  ``steps_us``: the toolkit's
-    step medians [µs] by solver, timed in the same configuration (:func:`step_medians`).
+    Per toolkit solver: its whole step call and its ``step_time_s`` (the step's own timer,
+    which leaves out the step's input checks and output copies).  Per peer: its whole period
+    call (:mod:`._peers`), the ratio to each toolkit step (whole call and ``step_time_s``) and
+    its answers' distance from the optimum of (2.10) and task residual.
     """
-    from pink import Configuration, solve_ik
-    from pink.limits import VelocityLimit
-    from pink.tasks import FrameTask
-
-    model, qs, targets = _pink_inputs(scenario, rec)
-    speed = scenario.controller_config().speed_limit_rad_s or 2.0
-    limit = VelocityLimit(model, np.full(model.nv, speed))
-    task = FrameTask(scenario.build_robot().frame, position_cost=1.0, orientation_cost=0.0)
-    configuration = Configuration(model, model.createData(), qs[0])
-    dt = scenario.dt_s
-
-    def pink_step(i: int) -> Any:
-        configuration.update(qs[i])
-        task.set_target(targets[i])
-        return solve_ik(configuration, [task], dt, solver="daqp", limits=[limit])
-
-    samples = time_calls([pink_step], len(rec), max(reps // 4, 100))[0]
-    pink_us = stats_us(samples)[0]
-    for name in ("daqp", "qpsolvers:daqp", "exact"):
-        if name in steps_us:
+    robot = scenario.build_robot()
+    controllers = {
+        name: Controller(robot, make_solver(scenario, name), scenario.controller_config())
+        for name in solvers
+    }
+    peers = _peer_calls(scenario, rec)
+    whole, own = _time_peers(controllers, peers, rec, max(reps // 4, 100))
+    medians = {name: stats_us(samples)[0] for name, samples in whole.items()}
+    for name in controllers:
+        own_us = stats_us(own[name])[0]
+        rows.add(
+            "peers",
+            f"Controller.step whole call: {name}",
+            whole[name],
+            medians[name] / own_us,
+            "whole call / step_time_s",
+            note=f"step_time_s median {own_us:.1f} us",
+        )
+        rows.add("peers", f"Controller.step step_time_s: {name}", own[name])
+    references = _peers.reference_qps(scenario, rec.theta, rec.qps)
+    for peer, call in peers.items():
+        quality = _peers.answer_quality(call, references).note()
+        rows.add("peers", f"{peer} solve_ik whole call (daqp)", whole[peer], note=quality)
+        for name in controllers:
+            own_us = stats_us(own[name])[0]
             rows.add(
-                "pink",
-                f"pink solve_ik (daqp) / toolkit step {name}",
-                samples,
-                pink_us / steps_us[name],
-                f"pink step / controller step: {name}",
-                note=f"toolkit step {steps_us[name]:.1f} us (adaptation included)",
+                "peers",
+                f"{peer} / Controller.step {name}",
+                whole[peer],
+                medians[peer] / medians[name],
+                f"{peer} whole call / whole Controller.step: {name}",
+                note=f"{medians[peer] / own_us:.2f}x its step_time_s",
             )
+
+
+def baseline_rows(rows: Rows, feasible: Recorded, infeasible: Recorded, reps: int) -> None:
+    """JMPI and DLS against ``exact`` on the same QPs: ``solve_time_s``, timed interleaved.
+
+    Two sets: the circle's feasible QPs and the infeasible QPs of ``regulation``'s start (where
+    the baselines' certificate search runs).  The ratio is the baseline's median over exact's.
+    """
+    solvers = {name: get_solver(name) for name in (*BASELINES, "exact")}
+    for label, rec in (("feasible", feasible), ("infeasible", infeasible)):
+        if not len(rec):
+            continue
+        results: dict[str, list[Any]] = {name: [] for name in solvers}
+        fns = [
+            partial(_solve_into, solver, rec.qps, results[name]) for name, solver in solvers.items()
+        ]
+        time_calls(fns, len(rec), reps)
+        times = {n: [r.solve_time_s * 1e9 for r in out[-reps:]] for n, out in results.items()}
+        exact_us = stats_us(times["exact"])[0]
+        for name in BASELINES:
+            rows.add(
+                "baseline",
+                f"{name} / exact ({label} QPs)",
+                times[name],
+                stats_us(times[name])[0] / exact_us,
+                f"{name} solve_time_s / exact solve_time_s (medians)",
+                note=f"exact median {exact_us:.2f} us on the same {len(rec)} QPs",
+            )
+
+
+def overhead_rows(
+    rows: Rows, name: str, solve_ns: Sequence[float], raw_ns: Sequence[float], items: int
+) -> None:
+    """The distribution over the recorded QPs of ``solve_time_s − raw call`` [µs].
+
+    ``solve_ns[r]`` and ``raw_ns[r]`` are timed in the same rep r, on item ``r % items``; per
+    QP the median over its reps, then over the QPs: median (``median_us``), p95 (``p95_us``),
+    p10 and p90 (note), and the per-QP adapter/raw ratio (median as ``ratio``, max in note).
+    """
+    diff = np.asarray(solve_ns, dtype=float) - np.asarray(raw_ns, dtype=float)
+    ratio = np.asarray(solve_ns, dtype=float) / np.asarray(raw_ns, dtype=float)
+    per_qp = [np.median(diff[i::items]) / 1e3 for i in range(min(items, diff.size))]
+    per_ratio = [float(np.median(ratio[i::items])) for i in range(len(per_qp))]
+    p10, med, p90, p95 = np.percentile(per_qp, [10, 50, 90, 95])
+    rows.timed(
+        "overhead",
+        f"{name}: solve_time_s - raw call",
+        float(med),
+        float(p95),
+        diff.size,
+        float(np.median(per_ratio)),
+        "solve_time_s / raw call, median over the QPs",
+        f"over {len(per_qp)} QPs: p10 {p10:.2f} us, p90 {p90:.2f} us; "
+        f"adapter/raw per QP max {max(per_ratio):.2f}",
+    )
+
+
+def _solve_into(solver: Any, qps: Sequence[VelocityQP], out: list[Any], i: int) -> None:
+    out.append(solver.solve(qps[i]))
 
 
 def _solve_item(solver: Any, qps: Sequence[VelocityQP], i: int) -> Any:
@@ -784,27 +866,30 @@ def _raw_daqp(qps: Sequence[VelocityQP]) -> list[RawCall]:
     sense[n:] = 5  # equality rows
     upper = [np.concatenate([qp.ub, qp.b]) for qp in qps]
     lower = [np.concatenate([qp.lb, qp.b]) for qp in qps]
+    # DAQP's Cython interface refuses read-only buffers, and a VelocityQP's are read-only: a
+    # direct user's J is their own writable array, so writable copies are prepared here.
+    jacobians = [np.array(qp.J) for qp in qps]
     model = daqp.Model()
-    model.setup(np.eye(n), np.zeros(n), qps[0].J, upper[0], lower[0], sense)
+    model.setup(np.eye(n), np.zeros(n), jacobians[0], upper[0], lower[0], sense)
     model.settings = {"time_limit": get_solver("daqp").settings["time_limit"]}
     H, f = np.eye(n), np.zeros(n)
 
     def native(i: int) -> Any:
-        model.update(A=qps[i].J, bupper=upper[i], blower=lower[i])
+        model.update(A=jacobians[i], bupper=upper[i], blower=lower[i])
         x, _, flag, info = model.solve()
         return x, info["lam"], flag
 
     def converted(i: int) -> Any:
         qp = qps[i]
         up, lo = np.concatenate([qp.ub, qp.b]), np.concatenate([qp.lb, qp.b])
-        model.update(A=qp.J, bupper=up, blower=lo)
+        model.update(A=jacobians[i], bupper=up, blower=lo)
         x, _, flag, info = model.solve()
         return x, info["lam"], flag
 
     def one_shot(i: int) -> Any:
         qp = qps[i]
         up, lo = np.concatenate([qp.ub, qp.b]), np.concatenate([qp.lb, qp.b])
-        x, _, flag, info = daqp.solve(H, f, qp.J, up, lo, sense)
+        x, _, flag, info = daqp.solve(H, f, jacobians[i], up, lo, sense)
         return x, info["lam"], flag
 
     return [
@@ -1045,8 +1130,9 @@ def raw_calls(name: str, qps: Sequence[VelocityQP]) -> list[RawCall]:
 class Config:
     """One configuration: a part of the bench for one robot (module docstring).
 
-    ``part`` is ``pieces``, ``solver``, ``pink``, ``kernel`` or ``rnn_track``; ``solvers`` the
-    solver(s) it times (``solver``: one; ``pink``: the toolkit steps compared; else empty).
+    ``part`` is a key of :data:`PARTS`; ``solvers`` the solver(s) it times (``solver``: one;
+    ``peers``: the toolkit steps compared; ``baselines``: the baselines and ``exact``; else
+    empty).
     """
 
     robot: str
@@ -1089,10 +1175,15 @@ def _solver(rows: Rows, config: Config) -> None:
     scenario_rows(rows, scenario, solvers, config.scenario_s)
 
 
-def _pink(rows: Rows, config: Config) -> None:
+def _peers_part(rows: Rows, config: Config) -> None:
     scenario, rec = _circle(config)
-    steps_us = step_medians(scenario, config.solvers, rec, config.reps)
-    pink_rows(rows, scenario, rec, config.reps, steps_us)
+    peer_rows(rows, scenario, rec, config.reps, config.solvers)
+
+
+def _baselines(rows: Rows, config: Config) -> None:
+    scenario, rec = _circle(config)
+    bad = recording(config.robot, "regulation", config.qps, (0.0, 0.3), True)
+    baseline_rows(rows, rec, bad, config.reps)
 
 
 def _kernel(rows: Rows, config: Config) -> None:
@@ -1109,7 +1200,8 @@ def _rnn_track(rows: Rows, config: Config) -> None:
 PARTS: dict[str, Callable[[Rows, Config], None]] = {
     "pieces": _pieces,
     "solver": _solver,
-    "pink": _pink,
+    "peers": _peers_part,
+    "baselines": _baselines,
     "kernel": _kernel,
     "rnn_track": _rnn_track,
 }
@@ -1140,10 +1232,11 @@ def error_row(config: Config, key: str, message: str) -> BenchRow:
 def configurations(
     robots: Sequence[str], solvers: Sequence[str], reps: int, qps: int, scenario_s: float
 ) -> list[Config]:
-    """The grid: per robot its pieces, each solver, Pink, the kernels and the RNN."""
-    # Pink's only path to a QP solver is qpsolvers; its backend here is DAQP.
-    pink = importlib.util.find_spec("pink") is not None and "daqp" in available_solvers()
-    peers = tuple(s for s in PINK_PEERS if s in solvers)
+    """The grid: per robot its pieces, each solver, the peers, the baselines, kernels, RNN."""
+    # Pink's and mink's only path to a QP solver is qpsolvers; their backend here is DAQP.
+    installed = any(importlib.util.find_spec(p) is not None for p in ("pink", "mink"))
+    peer_lib = installed and "daqp" in available_solvers()
+    peers = tuple(s for s in PEER_STEPS if s in solvers)
     configs: list[Config] = []
     for robot in robots:
 
@@ -1151,8 +1244,9 @@ def configurations(
             return Config(robot, name, named, reps, qps, scenario_s)
 
         configs += [part("pieces"), *(part("solver", (s,)) for s in solvers)]
-        if pink and peers and robot == "jaco2":
-            configs.append(part("pink", peers))
+        if peer_lib and peers and robot == "jaco2":
+            configs.append(part("peers", peers))
+        configs.append(part("baselines", (*BASELINES, "exact")))
         configs.append(part("kernel"))
         if "rnn" in solvers:
             configs.append(part("rnn_track"))
@@ -1161,8 +1255,8 @@ def configurations(
 
 # ----------------------------------------------------------------------- the report
 #: Table order: the pieces, then each group across solvers, as one robot's table reads.
-_SECTION = {"raw": 1, "solver": 1, "step": 2, "infeasible": 3, "pink": 4, "kernel": 5}
-_SECTION |= {"rnn_track": 6, "scenario": 7}
+_SECTION = {"raw": 1, "solver": 1, "overhead": 1, "step": 2, "infeasible": 3, "peers": 4}
+_SECTION |= {"baseline": 5, "kernel": 6, "rnn_track": 7, "scenario": 8}
 
 
 def table_rows(rows: Sequence[dict[str, str]]) -> list[BenchRow]:
@@ -1172,7 +1266,7 @@ def table_rows(rows: Sequence[dict[str, str]]) -> list[BenchRow]:
 
     def order(row: BenchRow) -> tuple[int, int]:
         part = row.run_key.split("/")[1] if "/" in row.run_key else ""
-        section = 0 if part == "pieces" else _SECTION.get(row.group, 8)
+        section = 0 if part == "pieces" else _SECTION.get(row.group, 9)
         return robots.index(row.robot), section
 
     return sorted(bench, key=order)

@@ -35,6 +35,7 @@ def test_quick_run_writes_every_group(tmp_path_factory: pytest.TempPathFactory) 
     assert {row["status"] for row in rows} == {"ok"}
     groups = {row["group"] for row in rows}
     assert {"raw", "piece", "solver", "step", "infeasible", "kernel", "scenario"} <= groups
+    assert {"overhead", "baseline"} <= groups
     by_name = {row["name"]: row for row in rows}
     daqp = by_name["daqp"]
     assert math.isfinite(float(daqp["ratio"])) and float(daqp["ratio"]) > 0
@@ -52,11 +53,55 @@ def test_quick_run_writes_every_group(tmp_path_factory: pytest.TempPathFactory) 
     for name in targets:
         assert float(by_name[name]["ratio"]) > 0, name
     assert all(row["machine"] for row in rows)
-    pink = [row for row in rows if row["group"] == "pink"]
-    if importlib.util.find_spec("pink") is None:
-        assert not pink
-    else:
-        assert pink and all(float(row["ratio"]) > 0 for row in pink)
+
+
+@pytest.mark.parametrize("peer", ["pink", "mink"])
+def test_peers_are_timed_on_equal_boundaries(
+    tmp_path_factory: pytest.TempPathFactory, peer: str
+) -> None:
+    """Each peer: its whole call, its ratio to each toolkit step's whole call, its answers."""
+    if importlib.util.find_spec(peer) is None:
+        pytest.skip(f"{peer} not installed (pip install 'rr-toolkit[peers]')")
+    rows = [r for r in _quick_rows(tmp_path_factory) if r["group"] == "peers"]
+    by_name = {r["name"]: r for r in rows}
+    assert len({r["run_key"] for r in rows}) == 1  # every ratio within one configuration
+    for step in ("daqp", "exact"):
+        whole = by_name[f"Controller.step whole call: {step}"]
+        own = by_name[f"Controller.step step_time_s: {step}"]
+        assert float(whole["ratio"]) == pytest.approx(
+            float(whole["median_us"]) / float(own["median_us"]), rel=1e-9
+        )
+        ratio = by_name[f"{peer} / Controller.step {step}"]
+        assert float(ratio["ratio"]) == pytest.approx(
+            float(ratio["median_us"]) / float(whole["median_us"]), rel=1e-9
+        )
+    note = by_name[f"{peer} solve_ik whole call (daqp)"]["note"]
+    assert "|v-u*|inf median" in note and "|Jv-b0|inf max" in note
+
+
+def test_overhead_and_baseline_rows(tmp_path_factory: pytest.TempPathFactory) -> None:
+    rows = _quick_rows(tmp_path_factory)
+    by_name = {r["name"]: r for r in rows}
+    overhead = by_name["daqp: solve_time_s - raw call"]
+    assert overhead["run_key"] == by_name["daqp"]["run_key"]  # timed with its raw call
+    assert "p10" in overhead["note"] and "p90" in overhead["note"]
+    assert float(overhead["ratio"]) > 0
+    for baseline in ("jmpi", "dls"):
+        for qps in ("feasible", "infeasible"):
+            row = by_name[f"{baseline} / exact ({qps} QPs)"]
+            assert float(row["ratio"]) > 0 and "exact median" in row["note"]
+
+
+def test_overhead_distribution_is_over_the_qps() -> None:
+    """Per QP the median over its reps, then percentiles over the QPs (µs from ns)."""
+    rows = bench_cycle.Rows("jaco2")
+    solve = [3000.0, 5000.0, 3000.0, 5000.0, 3000.0, 5000.0]  # items 0, 1, 0, 1, 0, 1
+    raw = [1000.0, 1000.0, 1000.0, 1000.0, 1000.0, 1000.0]
+    bench_cycle.overhead_rows(rows, "x", solve, raw, 2)
+    (row,) = rows
+    assert row.median_us == pytest.approx(3.0)  # QP 0: 2 µs, QP 1: 4 µs
+    assert row.ratio == pytest.approx(4.0)  # per-QP ratios 3 and 5
+    assert "max 5.00" in row.note
 
 
 def test_a_solver_its_raw_calls_and_its_step_share_one_configuration(
@@ -95,6 +140,8 @@ def test_workers_above_one_warn_on_stderr_and_still_run(
     _, out = quick_run(bench_cycle, tmp_path_factory)
     mine = tmp_path / "out"
     shutil.copytree(out, mine)
+    for report in ("bench_cycle.md", "bench_cycle.png"):  # a copy is not the study's own file
+        (mine / report).unlink()
     results = results_file(mine)
     lines = results.read_text().splitlines(keepends=True)
     missing = next(r["run_key"] for r in rows if r["run_key"].startswith("jaco2/solver/exact/"))
