@@ -15,7 +15,8 @@ MAX_CONTROL_CYCLES       10⁹          ``duration_s / dt_s`` of a scenario (11.
                                       refuses most long runs first: about 5 million
                                       cycles of a 6-joint arm
 MAX_WAYPOINTS            10 000       points of a ``waypoints`` table or a ``csv`` file
-MAX_SCENARIO_FILE_BYTES  4 MiB        size of a scenario TOML file (read before parsing)
+MAX_SCENARIO_FILE_BYTES  1 MiB        size of a scenario TOML file (read before parsing;
+                                      10 000 inline waypoints take about 180 KB)
 MAX_TOML_DEPTH           16           nesting of tables and arrays in a scenario file (the
                                       file itself is depth 1; the built-in keys need 4)
 MAX_BASE_DEPTH           32           length of a chain of ``base`` scenario files
@@ -51,7 +52,7 @@ MAX_CONTROL_CYCLES = 10**9
 #: Most points of a waypoint path (inline ``points`` or rows of a waypoint CSV).
 MAX_WAYPOINTS = 10_000
 #: Largest scenario TOML file [bytes] (checked before it is parsed).
-MAX_SCENARIO_FILE_BYTES = 4 * 1024**2
+MAX_SCENARIO_FILE_BYTES = 1024**2
 #: Deepest nesting of tables and arrays in a scenario file (the top-level table is 1).
 MAX_TOML_DEPTH = 16
 #: Longest chain of ``base`` scenario files (a file naming a base that names a base ...).
@@ -85,9 +86,11 @@ def nesting_depth(value: object, stop: int) -> int:
     return deepest
 
 
-#: What :func:`toml_nesting_bound` looks at: string and comment openers, brackets, dots and
-#: the characters that end a dotted key (newline, comma, equals sign).
-_TOML_TOKEN = re.compile(r"\"\"\"|'''|[\"'#\[\]{}.\n,=]")
+#: What :func:`toml_nesting_bound` looks at in a key: string and comment openers, brackets,
+#: dots and the characters that end a dotted key (newline, comma, equals sign) ...
+_TOML_KEY_TOKEN = re.compile(r"\"\"\"|'''|[\"'#\[\]{}.\n,=]")
+#: ... and in a value, where a dot (``1.5``) is no key part.
+_TOML_VALUE_TOKEN = re.compile(r"\"\"\"|'''|[\"'#\[\]{}\n,=]")
 #: The rest of a one-line basic string after its opening quote (escapes skipped).
 _BASIC_STRING_REST = re.compile(r'(?:[^"\\\n]|\\.)*"?')
 
@@ -107,7 +110,7 @@ def toml_nesting_bound(text: str, stop: int) -> int:
     key = True  # at a key (line start, after "{" or a "," in an inline table), not a value
     position = 0
     while deepest <= stop:
-        match = _TOML_TOKEN.search(text, position)
+        match = (_TOML_KEY_TOKEN if key else _TOML_VALUE_TOKEN).search(text, position)
         if match is None:
             break
         token, position = match.group(), match.end()

@@ -358,3 +358,16 @@ def test_a_model_built_in_python_over_the_joint_limit_is_refused() -> None:
     model.addFrame(pin.Frame("ee", parent, 0, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
     with pytest.raises(InvalidInputError, match=f"has {MAX_JOINTS + 1} joints.*MAX_JOINTS"):
         Robot("big", model, "ee", np.zeros(model.nv))
+
+
+def test_a_scenario_file_with_the_most_waypoints_fits_under_the_size_limit(tmp_path: Path) -> None:
+    points = ", ".join(f"[0.3, 0.4, {0.4 - 1e-5 * i:.5f}]" for i in range(MAX_WAYPOINTS))
+    durations = ", ".join(["0.002"] * MAX_WAYPOINTS)
+    path = tmp_path / "many.toml"
+    path.write_text(
+        f"[trajectory]\nkind = 'waypoints'\npoints = [{points}]\ndurations_s = [{durations}]\n",
+        encoding="utf-8",
+    )
+    assert path.stat().st_size < MAX_SCENARIO_FILE_BYTES / 2
+    trajectory = load_scenario(path).build_trajectory()
+    assert isinstance(trajectory, Waypoints) and trajectory.points.shape == (MAX_WAYPOINTS, 3)
