@@ -940,9 +940,14 @@ def _dispatch(argv: list[str]) -> int:
     """
     if argv[:1] == ["reproduce"]:
         return _run_reproduce(argv[1:])
-    args = parse_command_line(argv)
-    handler: Handler = args.handler
     held = io.StringIO()
+    try:  # --help and --version too: argparse itself ignores a failed write to stdout
+        with contextlib.redirect_stdout(held):
+            args = parse_command_line(argv)
+    except SystemExit:
+        _emit(held.getvalue())
+        raise
+    handler: Handler = args.handler
     try:
         with contextlib.redirect_stdout(held):
             code = handler(args)

@@ -380,7 +380,11 @@ def test_a_removed_working_folder_is_one_line(tmp_path: Path) -> None:
     assert "current folder was removed" in _one_line(done.stderr.decode())
 
 
-@pytest.mark.parametrize("argv", [["robots", "--json"], ["simulate", *SHORT]], ids=" ".join)
+@pytest.mark.parametrize(
+    "argv",
+    [["robots", "--json"], ["simulate", *SHORT], ["--version"], ["export-qps", "--help"]],
+    ids=" ".join,
+)
 def test_stdout_on_dev_full_is_one_line_and_exit_74(argv: list[str], tmp_path: Path) -> None:
     with open("/dev/full", "wb") as full:
         done = _cli_to(argv, full, tmp_path)
