@@ -14,7 +14,14 @@ from typing import Any
 
 from rr_toolkit.result import Status
 
-__all__ = ["StatusNames", "StatusTable", "settings_of"]
+__all__ = [
+    "ITERATION_BOUND_S",
+    "StatusNames",
+    "StatusTable",
+    "iteration_budget",
+    "proxqp_caps",
+    "settings_of",
+]
 
 #: Status -> the names of the backend's status-enum members that mean it.
 StatusNames = Mapping[Status, tuple[str, ...]]
@@ -43,3 +50,35 @@ class StatusTable(dict[Any, Status]):
 def settings_of(reference: Any) -> dict[str, Any]:
     """The public attributes of a backend's settings object: setting name -> default value."""
     return {k: getattr(reference, k) for k in dir(reference) if not k.startswith("_")}
+
+
+#: A generous bound on one iteration of an iterative backend on the small dense QPs here
+#: (n + m <= 9) [s]: ProxQP's inner iterations measured 4-9 µs on a 2-core x86-64 (ProxSuite
+#: 0.7, infeasible lb = ub QPs), 20 µs leaves room for a loaded machine.  It grows with the
+#: square of n + m (the dense KKT solves of one iteration).
+ITERATION_BOUND_S = 20e-6
+
+
+def iteration_budget(time_limit_s: float, n: int, m: int) -> int:
+    """Iterations that fit in ``time_limit_s`` at :data:`ITERATION_BOUND_S` each (>= 1).
+
+    For a backend without a time limit of its own: its iteration caps are derived from this
+    budget so that a solve that never converges (an infeasible or degenerate QP) still ends
+    within the time limit.
+    """
+    per_iteration = ITERATION_BOUND_S * max(1.0, ((n + m) / 9.0) ** 2)
+    return max(1, int(time_limit_s / per_iteration))
+
+
+def proxqp_caps(time_limit_s: float, n: int, m: int) -> tuple[int, int]:
+    """ProxQP's ``(max_iter, max_iter_in)`` for ``time_limit_s``: at most ProxQP's defaults.
+
+    ProxQP nests up to ``max_iter_in`` inner iterations in each of ``max_iter`` outer ones, so
+    a solve that never converges costs up to ``max_iter·(max_iter_in + 1)`` iterations; with
+    its defaults (10 000, 1 500) an infeasible lb = ub QP took 7.1 M iterations (20 s).  Both
+    caps are cut so that the product fits :func:`iteration_budget`: 0.2 s at n + m = 9 gives
+    (99, 100); the QP family's solves take at most 22 iterations.
+    """
+    budget = iteration_budget(time_limit_s, n, m)
+    inner = min(1500, max(10, budget // 100))
+    return min(10_000, max(1, budget // (inner + 1))), inner

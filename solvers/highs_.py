@@ -152,7 +152,9 @@ class HiGHSSolver(DirectSolver):
     default).
 
     Status: Optimal → optimal, Infeasible → infeasible, iteration or time limit → max_iter,
-    anything else → error.
+    anything else → error.  A solution without n values (HiGHS's ``kModelEmpty`` when J's
+    entries exceed its infinity, 1e15: J scaled by 1e150) is status error, u NaN, with the
+    reason in ``extras["reason"]``.
     """
 
     name = "highs"
@@ -228,6 +230,17 @@ class HiGHSSolver(DirectSolver):
             # feasible QPs, 98 % of a 20 s closed loop): the next call sets up a fresh one.
             self.slots.pop((qp.m, qp.n), None)
         iterations = self.backend_call(backend.getInfo).qp_iteration_count
+        if len(solution.col_value) != qp.n:
+            # HiGHS drops coefficients it deems infinite (|a| >= 1e15): with J scaled by 1e150
+            # the model is "empty" and the solution has no column at all.
+            self.slots.pop((qp.m, qp.n), None)
+            return SolveResult.failed(
+                qp.n,
+                Status.ERROR if status is Status.OPTIMAL else status,
+                raw_status=str(model_status),
+                reason=f"HiGHS returned {len(solution.col_value)} values for n = {qp.n} "
+                f"(model status {model_status})",
+            )
         return result_of(
             np.array(solution.col_value),
             -np.array(solution.row_dual),

@@ -19,8 +19,9 @@ from rr_toolkit.problem import VelocityQP
 from rr_toolkit.result import SolveResult, Status
 from rr_toolkit.solver import BaseSolver, check_setting
 
-from ._backend import StatusNames, StatusTable, settings_of
+from ._backend import StatusNames, StatusTable, proxqp_caps, settings_of
 from ._persistent import reusable_slot, seed_multipliers, seed_u
+from .osqp_ import TIME_LIMIT_S
 
 __all__ = ["ProxSuiteSolver"]
 
@@ -79,10 +80,17 @@ class ProxSuiteSolver(BaseSolver):
     (ProxSuite's ``solve(x, y, z)``; its box multipliers are written to ``results.z`` first,
     because ProxSuite 0.8 sizes the z argument by ``n_in`` only).
 
+        time_limit: [s], :data:`~rr_toolkit.solvers.osqp_.TIME_LIMIT_S` by default.  ProxSuite
+            has no time limit of its own: ProxQP's ``max_iter`` and ``max_iter_in`` are derived
+            from it per problem size (:func:`~rr_toolkit.solvers._backend.proxqp_caps`: 99 and
+            100 at 0.2 s for n + m = 9, instead of ProxQP's 10 000 and 1 500, with which an
+            infeasible lb = ub QP ran 7.1 M iterations, 20 s), so that a solve that never
+            converges ends within it (status max_iter).  An explicit ``max_iter`` or
+            ``max_iter_in`` replaces the derived one (and the bound is then yours to keep).
+
     Timing (the contract of :class:`~rr_toolkit.SolveResult`): ``solve_time_s`` is the whole
-    call; ``backend_time_s`` ProxSuite's ``init``/``update``/``solve`` calls.  ProxSuite has no
-    time limit setting; its ``max_iter`` (default 10 000) bounds a solve.  An exception raised
-    by ProxSuite becomes status error.
+    call; ``backend_time_s`` ProxSuite's ``init``/``update``/``solve`` calls.  An exception
+    raised by ProxSuite becomes status error.
 
     Acceptance of an OPTIMAL answer: 10 × (``eps_abs`` + ``eps_rel``·scale).
 
@@ -102,6 +110,7 @@ class ProxSuiteSolver(BaseSolver):
         "update_preconditioner": False,
         "reset_proximal": True,
         "check_duality_gap": True,
+        "time_limit": TIME_LIMIT_S,
     }
     passthrough = True
     #: ProxQP's ``QPSolverOutput`` members by the Status they mean (any other: error).
@@ -166,8 +175,17 @@ class ProxSuiteSolver(BaseSolver):
         """Drop every persistent ProxQP object and the results carried for warm starts."""
         self._slots.clear()
 
+    def caps(self, n: int, m: int) -> tuple[int, int]:
+        """ProxQP's ``(max_iter, max_iter_in)`` for a QP of size (m, n): see ``time_limit``."""
+        derived = proxqp_caps(float(self.settings["time_limit"]), n, m)
+        return (
+            int(self.settings.get("max_iter", derived[0])),
+            int(self.settings.get("max_iter_in", derived[1])),
+        )
+
     def _new(self, qp: VelocityQP) -> Any:
         backend = self._proxqp.dense.QP(qp.n, qp.m, 0, True)
+        backend.settings.max_iter, backend.settings.max_iter_in = self.caps(qp.n, qp.m)
         for key, value in self._backend_settings.items():
             setattr(backend.settings, key, value)
         backend.settings.initial_guess = self._guess

@@ -24,6 +24,7 @@ from rr_toolkit.problem import VelocityQP
 from rr_toolkit.result import SolveResult, Status
 from rr_toolkit.solver import INT32_MAX, BackendFailure, BaseSolver, check_numeric_name
 
+from ._backend import iteration_budget
 from ._direct import writable
 from .osqp_ import TIME_LIMIT_S
 
@@ -54,6 +55,9 @@ class Backend:
     default_tol: float
     #: Name of the setting through which the backend takes a time limit [s], or "".
     time_limit: str = ""
+    #: For a backend without a time limit: its iteration caps for a time limit [s] and a QP
+    #: size (n, m), so that a solve that never converges still ends within the limit.
+    caps: Callable[[float, int, int], dict[str, Any]] | None = None
 
 
 def _eps_abs_rel(tol: float) -> dict[str, Any]:
@@ -88,6 +92,17 @@ def _tol_feastol(tol: float) -> dict[str, Any]:
     return {"feastol": tol}
 
 
+def _caps_proxqp(time_limit_s: float, n: int, m: int) -> dict[str, Any]:
+    """ProxQP's ``max_iter`` for a time limit: qpsolvers passes no ``max_iter_in`` (1 500).
+
+    A solve that never converges costs up to ``max_iter·1501`` inner iterations; the cap is
+    the :func:`~rr_toolkit.solvers._backend.iteration_budget` over that, but at least 20 (the
+    QP family needs up to 19; with 10 its statuses changed on 16 of 240 QPs).  Measured on
+    an infeasible lb = ub QP: ProxQP's default 10 000 ran 7.1 M iterations (20 s), 20 ran 38.
+    """
+    return {"max_iter": max(20, iteration_budget(time_limit_s, n, m) // 1501)}
+
+
 #: The one table of qpsolvers backends (``solver`` is qpsolvers' name for it).
 BACKENDS: dict[str, Backend] = {
     b.solver: b
@@ -114,7 +129,15 @@ BACKENDS: dict[str, Backend] = {
             1e-5,
         ),
         Backend(
-            "daqp", "daqp", "pip install daqp", True, False, "dual active set", _tol_daqp, 1e-5
+            "daqp",
+            "daqp",
+            "pip install daqp",
+            True,
+            False,
+            "dual active set",
+            _tol_daqp,
+            1e-5,
+            "time_limit",
         ),
         Backend(
             "ecos",
@@ -177,6 +200,7 @@ BACKENDS: dict[str, Backend] = {
             "ProxQP, one-shot",
             _tol_gap_checked,
             1e-4,
+            caps=_caps_proxqp,
         ),
         Backend(
             "qpalm",
@@ -187,6 +211,7 @@ BACKENDS: dict[str, Backend] = {
             "proximal augmented Lagrangian",
             _eps_abs_rel,
             1e-3,
+            "time_limit",
         ),
         Backend(
             "quadprog",
@@ -198,7 +223,17 @@ BACKENDS: dict[str, Backend] = {
             None,
             1e-8,
         ),
-        Backend("scs", "scs", "pip install scs", True, True, "conic ADMM", _eps_abs_rel, 1e-3),
+        Backend(
+            "scs",
+            "scs",
+            "pip install scs",
+            True,
+            True,
+            "conic ADMM",
+            _eps_abs_rel,
+            1e-3,
+            "time_limit_secs",
+        ),
     )
 }
 
@@ -268,7 +303,11 @@ class QpsolversSolver(BaseSolver):
     included; ``backend_time_s`` is the backend's own call as qpsolvers times it
     (``Solution.solve_time``, ``time.perf_counter`` around the backend function), so
     ``solve_time_s − backend_time_s`` is what the generic interface costs.  Backends that take
-    a time limit get :data:`~rr_toolkit.solvers.osqp_.TIME_LIMIT_S` unless it is set.
+    a time limit get :data:`~rr_toolkit.solvers.osqp_.TIME_LIMIT_S` unless it is set
+    (Clarabel, DAQP, HiGHS, OSQP, QPALM; SCS's ``time_limit_secs``); ProxQP, which has none,
+    takes ``time_limit`` here and gets the iteration cap derived from it (``Backend.caps``);
+    PIQP (``max_iter`` 250), quadprog (a finite active-set method) and the others run under
+    their own iteration caps.
 
     Status: ``Solution.found`` → optimal; otherwise the backend's status as qpsolvers kept it
     (``extras["raw_status"]``) decides: infeasible, max_iter or inaccurate when it says so,
@@ -301,8 +340,11 @@ class QpsolversSolver(BaseSolver):
         self._qpsolvers = qpsolvers
         self._constant: dict[int, Any] = {}  # n -> the identity P (dense or sparse)
         self._call_settings = dict(self.settings)
+        self._caps: dict[tuple[int, int], dict[str, Any]] = {}  # (n, m) -> derived caps
         if self.backend.time_limit:
             self._call_settings.setdefault(self.backend.time_limit, TIME_LIMIT_S)
+        elif self.backend.caps is not None:
+            self._time_limit = float(self._call_settings.pop("time_limit", TIME_LIMIT_S))
         if self.backend.solver == "highs":
             self._call_settings.setdefault("output_flag", False)
             silence_highs_banner()
@@ -343,9 +385,12 @@ class QpsolversSolver(BaseSolver):
             seed = np.asarray(warm_start.u, dtype=float)
             if seed.shape == (qp.n,) and np.all(np.isfinite(seed)):
                 initvals = seed
+        settings = self._call_settings
+        if self.backend.caps is not None:
+            settings = self._caps.get((qp.n, qp.m)) or self._capped(qp.n, qp.m)
         try:
             solution = self._qpsolvers.solve_problem(
-                problem, solver=self.backend.solver, initvals=initvals, **self._call_settings
+                problem, solver=self.backend.solver, initvals=initvals, **settings
             )
         except Exception as exc:  # noqa: BLE001 - a backend failure is an outcome (status error)
             raise BackendFailure(f"{type(exc).__name__}: {exc}") from exc
@@ -370,6 +415,13 @@ class QpsolversSolver(BaseSolver):
             else None,
             extras=extras,
         )
+
+    def _capped(self, n: int, m: int) -> dict[str, Any]:
+        """The call settings with the caps the time limit implies (explicit settings win)."""
+        assert self.backend.caps is not None
+        caps = self.backend.caps(self._time_limit, n, m)
+        settings = self._caps[(n, m)] = {**caps, **self._call_settings}
+        return settings
 
 
 _HIGHS_SILENCED: list[bool] = []

@@ -71,6 +71,12 @@ from rr_toolkit.problem import VelocityQP
 from rr_toolkit.result import SolveResult, Status
 from rr_toolkit.solver import BaseSolver
 
+from .osqp_ import TIME_LIMIT_S
+
+#: Converge use: integration steps per compiled call between two reads of the clock (about
+#: 2 ms at n = 6; a call's own KKT check at its start is the only extra work per chunk).
+_CHUNK_STEPS = 2000
+
 __all__ = ["INTEGRATORS", "KERNELS", "MODES", "RNNSolver", "max_stable_step", "rnn_vector_field"]
 
 INTEGRATORS = ("euler", "heun", "rk4")
@@ -310,6 +316,11 @@ class RNNSolver(BaseSolver):
         check_every: converge use checks the KKT residual every this many steps [default 10].
         warm_start: carry (u, λ) from the previous call [default True]; otherwise every call
             starts from u = 0, λ = 0 (the chapter's initial state).
+        time_limit: converge use stops after this wall time [s] (status max_iter,
+            ``extras["time_limit_reached"]``) even before ``max_steps`` [default
+            :data:`~rr_toolkit.solvers.osqp_.TIME_LIMIT_S`; 200 000 steps took 0.15-0.6 s];
+            the compiled integration runs in chunks of about 2 000 steps between the clock
+            reads.  Track use integrates one horizon, bounded by ``horizon_s/step_s`` steps.
     """
 
     name = "rnn"
@@ -326,6 +337,7 @@ class RNNSolver(BaseSolver):
         "max_steps": 200_000,
         "check_every": 10,
         "warm_start": True,
+        "time_limit": TIME_LIMIT_S,
     }
 
     def __init__(self, **settings: Any) -> None:
@@ -417,17 +429,10 @@ class RNNSolver(BaseSolver):
             status = Status.OPTIMAL if kkt <= s["tol"] else Status.MAX_ITER
         self._has_state = True
         self._backend_s = time.perf_counter() - start
-        return SolveResult(
-            u,
-            lam,
-            status,
-            steps,
-            extras={
-                "kkt_residual": kkt,
-                "steps": steps,
-                "box_violation": box,
-            },
-        )
+        extras: dict[str, Any] = {"kkt_residual": kkt, "steps": steps, "box_violation": box}
+        if s["mode"] == "converge" and status is Status.MAX_ITER and steps < s["max_steps"]:
+            extras["time_limit_reached"] = True
+        return SolveResult(u, lam, status, steps, extras=extras)
 
     def _track_steps(self) -> tuple[int, float]:
         """Track use: ``(steps, h [s])``, the horizon split into equal steps ≤ ``step_s``."""
@@ -453,7 +458,8 @@ class RNNSolver(BaseSolver):
         steps = 0
         every, cap, tol = s["check_every"], s["max_steps"], s["tol"]
         kkt = qp.kkt_residual(x[:n], x[n:])
-        while kkt > tol and steps < cap:
+        deadline = time.perf_counter() + float(s["time_limit"])
+        while kkt > tol and steps < cap and time.perf_counter() < deadline:
             chunk = min(every, cap - steps)
             integrate(chunk)
             steps += chunk
@@ -475,9 +481,28 @@ class RNNSolver(BaseSolver):
             steps, k = s["max_steps"], float(s["step_s"]) / eps
         weights = stepper.ones if w is None else w
         x, every, tol = stepper.x, s["check_every"], float(s["tol"])
-        steps, kkt, box = _compiled_kernels().run(
-            qp.J, qp.b, qp.lb, qp.ub, weights, stepper.buf, x, k, code, not track, steps, every, tol
-        )
-        if track and w is not None:  # the reference's residual for a diagonal W
-            kkt = qp.kkt_residual(x[: stepper.n], x[stepper.n :])
-        return int(steps), float(kkt), float(box)
+        run = _compiled_kernels().run
+        if track:
+            steps, kkt, box = run(
+                qp.J, qp.b, qp.lb, qp.ub, weights, stepper.buf, x, k, code, False, steps, every, tol
+            )
+            if w is not None:  # the reference's residual for a diagonal W
+                kkt = qp.kkt_residual(x[: stepper.n], x[stepper.n :])
+            return int(steps), float(kkt), float(box)
+        # Converge use: chunks of whole check periods (the same checks as one call), the
+        # clock read between them.  The clock starts after a first check period, which on a
+        # process's first call also holds numba's compilation of the kernel.
+        chunk = every * max(1, _CHUNK_STEPS // every)
+        done, cap, size, deadline = 0, int(steps), min(every, int(steps)), math.inf
+        while True:
+            ran, kkt, box = run(
+                qp.J, qp.b, qp.lb, qp.ub, weights, stepper.buf, x, k, code, True,
+                size, every, tol,
+            )  # fmt: skip
+            done += int(ran)
+            now = time.perf_counter()
+            if kkt <= tol or done >= cap or now >= deadline:
+                return done, float(kkt), float(box)
+            if deadline == math.inf:
+                deadline = now + float(s["time_limit"])
+            size = min(chunk, cap - done)
