@@ -38,6 +38,7 @@ nav:
       - Solvers: api/solvers.md
       - The closed loop: api/loop.md
       - Errors: api/errors.md
+      - Extending: api/extending.md
   - Changelog: changelog.md
 
 validation:
