@@ -9,7 +9,8 @@ This test IS the site's build in the test command (``python3 dev.py test`` runs 
   the README's do: ``doc_snippets``), and output it shows is the output it prints;
 * every ```bash command line that runs ``rr-toolkit`` or a study parses with its own parser;
 * every ``--flag`` a page names exists in some verb's or study's ``--help``;
-* every page the README links to exists and is in the site's navigation.
+* every page the README links to exists and is in the site's navigation, and so does every
+  file it links to; LICENSE, CITATION.cff and CHANGELOG.md agree with pyproject.toml.
 """
 
 from __future__ import annotations
@@ -26,6 +27,11 @@ import yaml
 from distributions import write_distribution
 
 from rr_toolkit.errors import RRToolkitError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
 
 ROOT = doc_snippets.ROOT
 DOCS = ROOT / "docs"
@@ -200,3 +206,24 @@ def test_a_wrong_shown_output_fails(monkeypatch: pytest.MonkeyPatch) -> None:
     with pytest.raises(AssertionError, match="the output it shows"):
         doc_snippets.run_python_blocks(page, "a-page", monkeypatch)
     assert doc_snippets.run_python_blocks(page.replace("3\n", "2\n"), "a-page", monkeypatch) == 1
+
+
+def test_every_relative_link_of_the_readme_exists() -> None:
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    targets = re.findall(r"\]\((?!https?://)([^)#\s]+)(?:#[^)]*)?\)", readme)
+    assert {"LICENSE", "CHANGELOG.md", "CITATION.cff", "docs/animation.png"} <= set(targets)
+    assert sorted(t for t in targets if not (ROOT / t).exists()) == []
+
+
+def test_license_citation_and_changelog_agree_with_pyproject() -> None:
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["project"]
+    citation = yaml.safe_load((ROOT / "CITATION.cff").read_text(encoding="utf-8"))
+    assert citation["cff-version"] == "1.2.0"
+    assert citation["version"] == project["version"]
+    assert citation["license"] == project["license"] == "BSD-3-Clause"
+    assert citation["authors"] == [{"name": "rr-toolkit authors"}]
+    license_text = (ROOT / "LICENSE").read_text(encoding="utf-8")
+    assert license_text.startswith("BSD 3-Clause License")
+    assert "Copyright (c) 2026, the rr-toolkit authors" in license_text
+    changelog = (ROOT / "CHANGELOG.md").read_text(encoding="utf-8")
+    assert "## [Unreleased]" in changelog and f"## [{project['version']}]" in changelog
