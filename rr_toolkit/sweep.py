@@ -56,7 +56,8 @@ declared with ``dataclasses.field(metadata=NOT_A_COLUMN)``.  :func:`columns` is 
 ``--quick`` are :func:`add_grid_argument` and :func:`add_duration_argument`.
 
 **Exit status** of a study's ``main`` (:data:`EXIT_STATUS_HELP`): 0 it ran, 1 every
-configuration failed, 2 a usage error found before any work, 74 a file could not be written,
+configuration failed (or a worker process died), 2 a usage error found before any work, 74 a
+file could not be written,
 130 / 143 stopped by SIGINT / SIGTERM (one line each; the rows written stay resumable).
 """
 
@@ -81,6 +82,7 @@ import sys
 import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -107,6 +109,7 @@ __all__ = [
     "StudyOutput",
     "StudyParser",
     "StudyWriteError",
+    "WorkerDiedError",
     "Sweep",
     "UsageError",
     "add_duration_argument",
@@ -147,7 +150,8 @@ EXIT_USAGE = 2
 EXIT_WRITE_FAILED = 74
 EXIT_STATUS_HELP = (
     "exit status: 0 the study ran (a configuration that failed is a row with status 'error', "
-    "listed in the report); 1 every configuration failed; 2 usage error (a bad option or name, "
+    "listed in the report); 1 every configuration failed, or a worker process died (the rows "
+    "written stay); 2 usage error (a bad option or name, "
     "an output folder in use or holding files the study must not touch, a scheduler that does "
     "not answer): nothing was run; 74 a file of the study could not be written (a full disk): "
     "the rows written before stay; 130 / 143 stopped by SIGINT (Ctrl-C) / SIGTERM: the rows "
@@ -157,6 +161,10 @@ EXIT_STATUS_HELP = (
 EXIT_STOPPED_HELP = "130 / 143 stopped by SIGINT (Ctrl-C) / SIGTERM"
 #: How long ``--scheduler ADDRESS`` may take to answer before it is refused [s].
 SCHEDULER_TIMEOUT_S = 5.0
+
+
+class WorkerDiedError(RRToolkitError):
+    """A worker process died under a configuration (killed, out of memory): exit status 1."""
 
 
 class StudyWriteError(RRToolkitError):
@@ -366,21 +374,23 @@ def study_main(
         return _usage_error(exc)
     except (StudyWriteError, OutputWriteError, OSError) as exc:
         return _failure(exc)
+    except WorkerDiedError as exc:
+        return _failure(exc, EXIT_ALL_FAILED)
     except (KeyboardInterrupt, study_stop.Stopped) as exc:
         return _stopped(exc)
     finally:
         _PROG.reset(token)
 
 
-def _failure(exc: BaseException) -> int:
-    """A study that could not write a file: one line on stderr, :data:`EXIT_WRITE_FAILED`."""
+def _failure(exc: BaseException, status: int = EXIT_WRITE_FAILED) -> int:
+    """A study that could not go on (a file it could not write): one line on stderr."""
     if isinstance(exc, OSError):
         text = f"{exc.strerror or exc}" + (f": {exc.filename}" if exc.filename else "")
     else:
         text = str(exc)
     with contextlib.suppress(OSError, ValueError):
         print(f"{_PROG.get('study')}: error: {' '.join(text.split())}", file=sys.stderr)
-    return EXIT_WRITE_FAILED
+    return status
 
 
 def _stopped(exc: BaseException) -> int:
@@ -989,6 +999,11 @@ def run_sweep(
                     results.write(_line(sweep.columns))
                 bar = _progress(len(todo), _PROG.get(sweep.name), progress)
                 _run_into(results, sweep, todo, executor, bar)
+            except BrokenProcessPool:
+                raise WorkerDiedError(
+                    f"a worker process died under a configuration (killed from outside or out "
+                    f"of memory); the rows written stay in {out} (--resume runs the rest)"
+                ) from None
             finally:
                 results.close()
             stopped = False

@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import errno
 import os
+import signal
 import stat
 import types
 from pathlib import Path
@@ -25,6 +26,7 @@ from rr_toolkit import sweep as runner
 from rr_toolkit.outputs import OutputWriteError
 from rr_toolkit.study_files import RECORD_NAME
 from rr_toolkit.sweep import (
+    EXIT_ALL_FAILED,
     EXIT_OK,
     EXIT_USAGE,
     EXIT_WRITE_FAILED,
@@ -404,6 +406,33 @@ def test_a_bad_or_unreachable_scheduler_is_refused_before_the_results_file(
     assert study_main(parser, argv, body) == EXIT_USAGE
     _one_line(capsys, named, "--scheduler")
     assert not (tmp_path / "toy.csv").exists() and RAN == []
+
+
+def compute_or_die(config: Config) -> Row:
+    """The worker running configuration 2 is killed (as the kernel's OOM killer would)."""
+    if config.x == 2:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return compute(config)
+
+
+@pytest.mark.skipif(
+    len(os.sched_getaffinity(0)) < 2, reason="one core: --workers 2 runs in this process"
+)
+def test_a_worker_killed_under_a_configuration_is_one_line_and_the_rows_stay(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    sweep = Sweep(compute_or_die, CONFIGS, run_key, Row, error_row, name="toy")
+    parser = study_parser("toy", "", str(tmp_path))
+    argv = ["--out", str(tmp_path), "--no-progress", "--workers", "2"]
+    body = lambda args: run_study(sweep, args, write_report, plot)  # noqa: E731
+    assert study_main(parser, argv, body) == EXIT_ALL_FAILED
+    err = capsys.readouterr().err.strip().splitlines()
+    assert [line for line in err if "capped" not in line] == [err[-1]]  # one error line
+    assert "a worker process died" in err[-1] and "--resume" in err[-1]
+    rows = runner.read_rows(tmp_path / "toy.csv")
+    assert "x=2/l2" not in {r["run_key"] for r in rows}
+    with runner.open_output(tmp_path, toy(), resume=True) as output:
+        assert output.done == {r["run_key"] for r in rows}  # what was written resumes
 
 
 # ------------------------------------------------------------------------------ resume
