@@ -22,6 +22,8 @@ MAX_TOML_DEPTH           16           nesting of tables and arrays in a scenario
 MAX_BASE_DEPTH           32           length of a chain of ``base`` scenario files
 MAX_JOINTS               100          movable joints of a robot (after ``lock_joints``)
 MAX_URDF_BYTES           16 MiB       size of a URDF file (read before parsing)
+MAX_PLACEMENT_M          1000 m       a joint's offset from its parent in a URDF (each
+                                      coordinate; the sane range of â scales with it)
 ======================== ============ =====================================================
 
 Why the joint cap: Pinocchio's ``Data`` for a model of ``nv`` joints holds four
@@ -39,6 +41,7 @@ __all__ = [
     "MAX_BASE_DEPTH",
     "MAX_CONTROL_CYCLES",
     "MAX_JOINTS",
+    "MAX_PLACEMENT_M",
     "MAX_SCENARIO_FILE_BYTES",
     "MAX_TOML_DEPTH",
     "MAX_URDF_BYTES",
@@ -61,6 +64,9 @@ MAX_BASE_DEPTH = 32
 MAX_JOINTS = 100
 #: Largest URDF file [bytes] (checked before it is parsed).
 MAX_URDF_BYTES = 16 * 1024**2
+#: Largest coordinate of a URDF joint's offset from its parent [m] (a 1e308 m link would make
+#: the run's sane range of the parameters infinite).
+MAX_PLACEMENT_M = 1000.0
 
 
 def nesting_depth(value: object, stop: int) -> int:

@@ -43,7 +43,7 @@ from ._entry_points import entry_points, load_entry_point
 from ._validation import FLOAT64, as_shaped, as_vector
 from .compiled import LazyKernel
 from .errors import InvalidInputError, ModelFileError, RRToolkitError, UnknownNameError
-from .limits import MAX_JOINTS, MAX_URDF_BYTES
+from .limits import MAX_JOINTS, MAX_PLACEMENT_M, MAX_URDF_BYTES
 
 __all__ = [
     "ROBOT_ENTRY_POINT_GROUP",
@@ -224,6 +224,13 @@ def _read_urdf(path: Path, locked_joints: tuple[str, ...]) -> pin.Model:
         tree = ElementTree.parse(path)
     except ElementTree.ParseError as exc:
         raise ModelFileError(f"URDF file {path} is not well-formed XML: {exc}") from exc
+    root = tree.getroot()
+    if root.tag != "robot" or not root.get("name"):  # else urdfdom prints lines of its own
+        raise ModelFileError(
+            f'{path} is not a URDF: its root element must be <robot name="...">, got '
+            f"<{root.tag}{' name=...' if root.get('name') else ''}>"
+        )
+    _check_urdf_numbers(tree.getroot(), path)
     _check_urdf_joints(tree.getroot(), path, locked_joints)
     try:
         model = pin.buildModelFromUrdf(str(path))
@@ -253,8 +260,45 @@ def _urdf_numbers(text: str | None, count: int, what: str) -> list[float]:
     except ValueError:
         values = []
     if len(values) != count or not all(math.isfinite(v) for v in values):
-        raise InvalidInputError(f"{what} must be {count} finite numbers, got {text!r}")
+        wanted = "a finite number" if count == 1 else f"{count} finite numbers"
+        raise InvalidInputError(f"{what} must be {wanted}, got {text!r}")
     return values
+
+
+#: URDF element -> its numeric attributes and how many numbers each holds (urdfdom would print
+#: several lines of its own on a malformed one before Pinocchio raises).
+_URDF_NUMBERS = {
+    "origin": {"xyz": 3, "rpy": 3},
+    "axis": {"xyz": 3},
+    "mass": {"value": 1},
+    "inertia": {k: 1 for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")},
+    "limit": {k: 1 for k in ("lower", "upper", "velocity", "effort")},
+    "dynamics": {"damping": 1, "friction": 1},
+    "mimic": {"multiplier": 1, "offset": 1},
+}
+
+
+def _check_urdf_numbers(root: ElementTree.Element, path: Path) -> None:
+    """Refuse a numeric URDF attribute that is not finite numbers, and a far-off joint.
+
+    The attributes are those of :data:`_URDF_NUMBERS` (what kinematics and dynamics read); no
+    joint may sit farther than :data:`~rr_toolkit.limits.MAX_PLACEMENT_M` from its parent.
+    """
+    for tag, attributes in _URDF_NUMBERS.items():
+        for element in root.iter(tag):
+            for attribute, count in attributes.items():
+                text = element.get(attribute)
+                if text is not None:
+                    _urdf_numbers(text, count, f"<{tag} {attribute}> in {path}")
+    for joint in root.iter("joint"):
+        origin = joint.find("origin")
+        if joint.get("type") and origin is not None:
+            xyz = _urdf_numbers(origin.get("xyz", "0 0 0"), 3, f"<origin xyz> in {path}")
+            if max(abs(v) for v in xyz) > MAX_PLACEMENT_M:
+                raise InvalidInputError(
+                    f"joint {joint.get('name', '?')!r} of {path} sits {origin.get('xyz')} m from "
+                    f"its parent, beyond {MAX_PLACEMENT_M:g} m (rr_toolkit.limits.MAX_PLACEMENT_M)"
+                )
 
 
 def _check_urdf_joints(root: ElementTree.Element, path: Path, locked: tuple[str, ...]) -> None:

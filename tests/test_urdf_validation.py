@@ -17,7 +17,8 @@ import pytest
 from test_resource_limits import chain_urdf
 
 from rr_toolkit.cli import main
-from rr_toolkit.errors import InvalidInputError, RRToolkitError
+from rr_toolkit.errors import InvalidInputError, ModelFileError, RRToolkitError
+from rr_toolkit.limits import MAX_URDF_BYTES
 from rr_toolkit.robot import (
     AUGMENTED_REGRESSOR_MAX_NV,
     Robot,
@@ -49,7 +50,27 @@ BAD_URDFS = {
     ),
     "axis not numbers": (
         CHAIN.replace('<axis xyz="0 1 0"/>', '<axis xyz="0 one 0"/>', 1),
-        "the axis of joint 'j1' .* must be 3 finite numbers",
+        "<axis xyz> in .* must be 3 finite numbers, got '0 one 0'",
+    ),
+    "origin not finite": (
+        CHAIN.replace(
+            '<origin xyz="0 0 0.1"/><axis xyz="0 1 0"/>',
+            '<origin xyz="nan 0 0.1"/><axis xyz="0 1 0"/>',
+            1,
+        ),
+        "<origin xyz> in .* must be 3 finite numbers, got 'nan 0 0.1'",
+    ),
+    "origin far away": (
+        CHAIN.replace(
+            '<origin xyz="0 0 0.1"/><axis xyz="0 1 0"/>',
+            '<origin xyz="1e308 0 0.1"/><axis xyz="0 1 0"/>',
+            1,
+        ),
+        "joint 'j1' of .* sits 1e308 0 0.1 m from its parent, beyond 1000 m",
+    ),
+    "mass not a number": (
+        CHAIN.replace('<mass value="1"/>', '<mass value="heavy"/>', 1),
+        "<mass value> in .* must be a finite number, got 'heavy'",
     ),
     "lower > upper": (
         CHAIN.replace('lower="-3" upper="3"', 'lower="1" upper="-1"', 2),
@@ -219,3 +240,31 @@ def test_a_large_robot_survives_pickling_with_its_body_regressor(tmp_path: Path)
     np.testing.assert_allclose(
         robot.regressor_transpose_times(theta, u, e), expected.T @ e, rtol=0, atol=1e-14
     )
+
+
+@pytest.mark.parametrize(
+    ("text", "fragment"),
+    [
+        ('<?xml version="1.0"?>\n<robot><link name="a"/></robot>\n', "got <robot>"),
+        ('<?xml version="1.0"?>\n<html/>\n', "got <html>"),
+    ],
+)
+def test_a_file_that_is_not_a_urdf_is_refused_before_pinocchio_reads_it(
+    text: str, fragment: str, tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    path = _write(tmp_path, text)
+    with pytest.raises(
+        ModelFileError, match="is not a URDF: its root element must be <robot"
+    ) as info:
+        Robot.from_urdf(path, "ee")
+    assert fragment in str(info.value)
+    # urdfdom, had it read the file, would have printed lines of its own on stderr.
+    assert capfd.readouterr().err == ""
+
+
+def test_a_urdf_over_the_size_limit_is_refused_before_it_is_read(tmp_path: Path) -> None:
+    path = tmp_path / "huge.urdf"
+    with path.open("wb") as handle:
+        handle.truncate(MAX_URDF_BYTES + 1)  # sparse: nothing is written, nothing read
+    with pytest.raises(InvalidInputError, match="MAX_URDF_BYTES"):
+        Robot.from_urdf(path, "ee")
