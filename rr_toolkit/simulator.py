@@ -426,11 +426,12 @@ def simulate(
         )
     log = SimulationLog(cycles, robot.n, robot.l, controller.m)
     plant = KinematicPlant(robot) if plant is None else plant
+    plant.check_run(dt, cycles)  # an inner rate or run length the plant refuses: before the run
     plant.reset(theta)
     with np.errstate(over="ignore", invalid="ignore"):
         _run(controller, trajectory, plant, cfg, log, progress)
     log.meta["dt_s"] = dt
-    log.meta["plant"] = "kinematic" if isinstance(plant, KinematicPlant) else "dynamic"
+    log.meta["plant"] = getattr(plant, "name", type(plant).__name__)
     log.meta["plant_statistics"] = plant.statistics().to_dict()
     log.meta["solver_error_count"] = controller.solver_error_count
     log.meta["first_solver_error"] = controller.first_solver_error

@@ -1,4 +1,5 @@
-"""The plants: the dynamic plant against the kinematic one, gravity, ABA vs RNEA, torque limits."""
+"""The plants: the dynamic plant against the kinematic one, gravity, ABA vs RNEA, torque limits,
+and the settings refused before a run."""
 
 from __future__ import annotations
 
@@ -9,9 +10,18 @@ import pytest
 import scipy.linalg
 
 import rr_toolkit
+from rr_toolkit.cli import main
 from rr_toolkit.errors import InvalidInputError, RRToolkitError, UnknownNameError
-from rr_toolkit.plant import DynamicPlant, KinematicPlant, Plant, make_plant
+from rr_toolkit.plant import (
+    MAX_DELAY_PERIODS,
+    MAX_INNER_STEPS_PER_RUN,
+    DynamicPlant,
+    KinematicPlant,
+    Plant,
+    make_plant,
+)
 from rr_toolkit.robot import Robot, load_robot
+from rr_toolkit.servo import SERVO_LAWS
 
 ROBOTS = rr_toolkit.robot_names()
 DT_S = 1e-3  # the controller's default period
@@ -47,8 +57,9 @@ def _impulse_l1(mu: float, omega: float) -> float:
 
 
 @pytest.mark.parametrize("integrator", ["euler", "rk4"])
-def test_stiff_velocity_loop_follows_the_kinematic_plant(robot: Robot, integrator: str) -> None:
-    """θ_dyn − θ_kin is bounded by the linearised velocity loop's response to the needed torque.
+def test_stiff_legacy_loop_follows_the_kinematic_plant(robot: Robot, integrator: str) -> None:
+    """``pi-diagonal-legacy``: θ_dyn − θ_kin is bounded by the linearised velocity loop's response
+    to the needed torque.
 
     Derivation.  The integral state of the PI loops is exactly ∫u − (θ − θ₀) = θ_kin − θ_dyn =: e
     (both plants start together and the kinematic plant integrates the held u exactly).  With
@@ -64,6 +75,7 @@ def test_stiff_velocity_loop_follows_the_kinematic_plant(robot: Robot, integrato
     bandwidth_hz = 200.0  # the stiffest default-design loop the 10 kHz inner rate accepts
     plant = DynamicPlant(
         robot,
+        servo="pi-diagonal-legacy",
         bandwidth_hz=bandwidth_hz,
         gravity="true",
         torque_limits="none",
@@ -137,9 +149,10 @@ def test_aba_agrees_with_rnea(robot: Robot) -> None:
         )
 
 
-def test_torque_limits_are_never_exceeded(robot: Robot) -> None:
+@pytest.mark.parametrize("servo", SERVO_LAWS)
+def test_torque_limits_are_never_exceeded(robot: Robot, servo: str) -> None:
     """The torque the arm actually received, recovered by RNEA, stays within the URDF limits."""
-    plant = DynamicPlant(robot, gravity="estimated", friction_Nms_per_rad=0.05)
+    plant = DynamicPlant(robot, servo=servo, gravity="estimated", friction_Nms_per_rad=0.05)
     model = robot.dynamics_model(robot.true_parameters)
     limits = plant.torque_limits_Nm
     h = 1.0 / plant.inner_rate_hz  # one inner step per call: the step's θ̈ is (v' − v) / h
@@ -203,9 +216,26 @@ def test_statistics_count_steps_and_tracking_error() -> None:
         ({"delay_periods": 0.5}, InvalidInputError, "delay_periods"),
         ({"inner_rate_hz": 0.0}, InvalidInputError, "inner_rate_hz"),
         ({"bandwidth_hz": float("nan")}, InvalidInputError, "bandwidth_hz"),
-        ({"kp_Nms_per_rad": [1.0, 2.0]}, InvalidInputError, "kp_Nms_per_rad must have 6"),
+        (
+            {"kp_Nms_per_rad": [1.0, 2.0], "servo": "pi-diagonal-legacy"},
+            InvalidInputError,
+            "kp_Nms_per_rad must have 6",
+        ),
         ({"friction_Nms_per_rad": -0.1}, InvalidInputError, "friction_Nms_per_rad must be >= 0"),
-        ({"bandwidth_hz": 2000.0}, InvalidInputError, "too stiff.*inner_rate_hz >="),
+        (
+            {"bandwidth_hz": 2000.0, "servo": "pi-diagonal-legacy"},
+            InvalidInputError,
+            "too stiff.*inner_rate_hz >=",
+        ),
+        ({"bandwidth_hz": True}, InvalidInputError, "bandwidth_hz must be a number.*bool"),
+        ({"inner_rate_hz": "fast"}, InvalidInputError, "inner_rate_hz must be a number.*str"),
+        ({"damping_ratio": 0.0}, InvalidInputError, "damping_ratio must be a finite value > 0"),
+        ({"delay_periods": 10**9}, InvalidInputError, f"in \\[0, {MAX_DELAY_PERIODS}\\]"),
+        ({"delay_periods": True}, InvalidInputError, "delay_periods"),
+        ({"servo": "pid"}, UnknownNameError, "computed-torque, pi-diagonal-legacy"),
+        ({"kp_Nms_per_rad": 1.0}, InvalidInputError, "gains of servo='pi-diagonal-legacy'"),
+        ({"armature_kg_m2": -1.0}, InvalidInputError, "armature_kg_m2 must be >= 0"),
+        ({"friction_Nms_per_rad": True}, InvalidInputError, "friction_Nms_per_rad.*bool"),
     ],
 )
 def test_settings_are_checked_where_the_plant_is_built(
@@ -218,7 +248,7 @@ def test_settings_are_checked_where_the_plant_is_built(
 def test_a_diverging_plant_raises_instead_of_returning_nan() -> None:
     robot = load_robot("panda")
     # K_i h² / m ≫ 4: the discrete PI loop is unstable (the construction check covers K_p only).
-    plant = DynamicPlant(robot, ki_Nm_per_rad=1e9, torque_limits="none")
+    plant = DynamicPlant(robot, servo="pi-diagonal-legacy", ki_Nm_per_rad=1e9, torque_limits="none")
     with pytest.raises(RRToolkitError, match="diverged after .* periods"):
         for _ in range(1000):
             plant.step(np.full(robot.n, 0.1), DT_S)
@@ -230,7 +260,7 @@ def test_make_plant_names_the_valid_choices() -> None:
     assert isinstance(plants[0], KinematicPlant) and isinstance(plants[1], DynamicPlant)
     dynamic = make_plant("dynamic", robot, delay_periods=1)
     assert isinstance(dynamic, DynamicPlant) and dynamic.delay_periods == 1
-    with pytest.raises(UnknownNameError, match="valid plants are: dynamic, kinematic"):
+    with pytest.raises(UnknownNameError, match="valid plants are: dynamic, kinematic, mujoco"):
         make_plant("rigid", robot)
     with pytest.raises(UnknownNameError, match="'delay'.*delay_periods"):
         make_plant("dynamic", robot, delay=1)
@@ -238,3 +268,65 @@ def test_make_plant_names_the_valid_choices() -> None:
         make_plant("kinematic", robot, delay_periods=1)
     with pytest.raises(InvalidInputError, match="dt_s"):
         make_plant("dynamic", robot).step(np.zeros(6), 0.0)
+
+
+def test_a_run_the_plant_cannot_do_is_refused_before_it_starts() -> None:
+    plant = DynamicPlant(load_robot("jaco2"), inner_rate_hz=500.0)
+    with pytest.raises(InvalidInputError, match="below the control rate 1000 Hz"):
+        plant.check_run(1e-3, 100)
+    DynamicPlant(load_robot("jaco2"), inner_rate_hz=1000.0).check_run(1e-3, 100)  # once a period
+    fast = DynamicPlant(load_robot("jaco2"), inner_rate_hz=1e9)
+    # 20 s at 1 kHz, 1e6 inner steps per period: 2e10 steps, about 83 h at 15 µs.
+    with pytest.raises(InvalidInputError, match=r"2e\+10 inner steps \(about 83.3 h.*1e\+08"):
+        fast.check_run(1e-3, 20_000)
+    DynamicPlant(load_robot("jaco2")).check_run(1e-3, MAX_INNER_STEPS_PER_RUN // 10)  # at the cap
+
+
+_MASSLESS_URDF = """<robot name="two">
+  <link name="base"/>
+  <link name="l1"><inertial><mass value="1"/><origin xyz="0 0 0.1"/>
+    <inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="l2"/>
+  <link name="tip"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+    <axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="10" velocity="2"/></joint>
+  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/>
+    <origin xyz="0 0 0.2"/><axis xyz="0 1 0"/>
+    <limit lower="-3" upper="3" effort="10" velocity="2"/></joint>
+  <joint name="tip_joint" type="fixed"><parent link="l2"/><child link="tip"/>
+    <origin xyz="0.2 0 0"/></joint>
+</robot>
+"""
+
+
+def test_a_massless_link_is_refused_by_the_dynamic_plant(tmp_path: object) -> None:
+    from pathlib import Path
+
+    urdf = Path(str(tmp_path)) / "two.urdf"
+    urdf.write_text(_MASSLESS_URDF)
+    robot = Robot.from_urdf(urdf, "tip")
+    with pytest.raises(InvalidInputError, match="mass on every moving link.*joint\\(s\\) j2"):
+        DynamicPlant(robot)
+    KinematicPlant(robot)  # the kinematic plant needs no mass
+
+
+@pytest.mark.parametrize(
+    ("arguments", "message"),
+    [
+        (["--plant-setting", "bandwidth_hz=true"], "bandwidth_hz must be a number"),
+        (["--plant-setting", "inner_rate_hz=500"], "below the control rate"),
+        (["--plant-setting", "inner_rate_hz=1e9"], "inner steps .* over the cap"),
+        (["--delay-periods", "1000000000"], "delay_periods must be an integer in"),
+        (["--plant-setting", "servo=pid"], "unknown servo law 'pid'"),
+    ],
+)
+def test_bad_plant_settings_exit_2_before_the_run(
+    arguments: list[str], message: str, capsys: pytest.CaptureFixture[str], tmp_path: object
+) -> None:
+    # The default 20 s run: the inner-step cap counts the whole run's steps.
+    code = main(["simulate", "--plant", "dynamic", "--out", f"{tmp_path}/run.csv", *arguments])
+    captured = capsys.readouterr()
+    assert code == 2
+    assert captured.out == ""
+    assert len(captured.err.strip().splitlines()) == 1
+    assert message.split(" .* ")[0] in captured.err
