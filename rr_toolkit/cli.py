@@ -197,7 +197,10 @@ def add_robot_arguments(p: argparse.ArgumentParser, required: bool = False) -> N
     """
     from .robot import robot_names
 
-    robot_help = f"robot name ({', '.join(robot_names())}) or a URDF file (then --frame is needed)"
+    robot_help = (
+        f"robot name ({', '.join(robot_names())}) or a URDF file, given as a path: with a '/' "
+        "or ending in .urdf (a registered name always wins; then --frame is needed)"
+    )
     if required:
         p.add_argument("robot", help=robot_help)
     else:
@@ -206,7 +209,8 @@ def add_robot_arguments(p: argparse.ArgumentParser, required: bool = False) -> N
     _repeatable(
         p,
         "--lock-joint",
-        "hold this joint of a URDF given by path at its neutral value (repeatable)",
+        "hold this joint of a URDF given by path at its neutral value (repeatable, each "
+        "joint once)",
         metavar="NAME",
     )
 

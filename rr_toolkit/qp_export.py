@@ -56,6 +56,8 @@ from .outputs import (
     atomic_write_text,
     check_output_dir,
     check_output_file,
+    existing_folders,
+    refuse_vanished,
 )
 from .problem import VelocityQP
 from .recording import RecordedQP, record_qps
@@ -432,6 +434,7 @@ def run_export(args: argparse.Namespace) -> int:
         args.out, "--out", args.overwrite, _planned_names(scenarios, args.every)
     )
     _refuse_inputs_inside(folder, scenarios, specs)
+    folders = existing_folders([("--out", folder / "index.csv")])
     records: list[RecordedQP] = []
     for scenario in scenarios:
         cycles = max(1, round(scenario.duration_s / scenario.dt_s))
@@ -440,6 +443,7 @@ def run_export(args: argparse.Namespace) -> int:
     if not records:
         print("rr-toolkit export-qps: the runs recorded no QP (exit 1)", file=sys.stderr)
         return 1
+    refuse_vanished(folders)  # a folder removed during the runs is not made again
     module = export_qps(records, folder, args.every, overwrite=args.overwrite)
     print(f"wrote {len(records)} QPs to {args.out / 'problems'}; test set: {module}")
     return 0
