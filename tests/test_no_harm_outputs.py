@@ -353,6 +353,26 @@ def test_a_folder_removed_during_the_run_is_not_made_again(
     assert not folder.exists()
 
 
+def test_an_export_folder_removed_during_the_runs_is_not_made_again(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import rr_toolkit.qp_export as qp_export
+
+    out = tmp_path / "qps"
+    out.mkdir()
+    real = qp_export.record_qps
+
+    def record_then_remove(*args: object, **kwargs: object) -> list[RecordedQP]:
+        out.rmdir()
+        return real(*args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(qp_export, "record_qps", record_then_remove)
+    argv = ["export-qps", "--duration", "0.01", "--out", str(out)]
+    assert main(argv) == EXIT_OUTPUT_FAILED
+    assert "was removed during the run" in _one_line(capsys.readouterr().err)
+    assert list(tmp_path.iterdir()) == []
+
+
 def _cli_to(args: list[str], stdout: IO[bytes], cwd: Path) -> subprocess.CompletedProcess[bytes]:
     """The CLI in a fresh interpreter, its stdout on ``stdout``, its stderr captured."""
     return subprocess.run(
