@@ -15,8 +15,8 @@ recorded QPs, study results):
   and rename it over the target only once the content is complete.
 * **The umask is respected**: a new file gets mode ``0o666 & ~umask``; a replaced file keeps
   its mode.
-* **An existing file must be writable**: a read-only or immutable target is refused before the
-  run (it is opened for appending, which changes nothing, to find out).
+* **An existing file must be replaceable**: a read-only, immutable or append-only target is
+  refused before the run (access check, mode bits, inode flags; nothing is written).
 * **A failed write is one error**: an :class:`OSError` while writing (a full disk, a folder
   removed during the run...) becomes :class:`OutputWriteError` naming the file; the temporary
   file is removed and the previous file is left as it was.  Temporary names are cut to fit the
@@ -174,22 +174,20 @@ def check_output_file(
 
 
 def _probe_replaceable(target: Path, what: str, given: Path) -> None:
-    """Refuse an existing file that cannot be written (read-only, immutable, append-only).
+    """Refuse an existing file that cannot be replaced (read-only, immutable, append-only).
 
-    Opening it for appending writes nothing; the access check catches a read-only file for
-    root too, whom ``open`` would let write.
+    The access check and the mode bits catch a read-only file (for root too, whom the access
+    check lets write); the inode flags (``lsattr``) an immutable or append-only one.
     """
     if not os.access(target, os.W_OK) or not stat.S_IMODE(os.stat(target).st_mode) & 0o222:
         raise InvalidInputError(
             f"{what} {given} is not writable (read-only or immutable); make it writable "
             "or give another path"
         )
-    try:
-        fd = os.open(target, os.O_WRONLY | os.O_APPEND | getattr(os, "O_NOFOLLOW", 0))
-    except OSError as exc:
-        raise InvalidInputError(
-            f"{what} {given} cannot be replaced ({exc.strerror or exc})"
-        ) from None
+    try:  # read-only: opening it for writing would tell file watchers it was written
+        fd = os.open(target, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
+    except OSError:  # a write-only file: the access check above is all there is to know
+        return
     try:
         locked = _inode_flags(fd) & (_FS_IMMUTABLE_FL | _FS_APPEND_FL)
     finally:
