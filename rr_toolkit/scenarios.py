@@ -687,7 +687,7 @@ def _load(key: str, chain: tuple[Path, ...]) -> Scenario:
         cycle = " -> ".join(str(p) for p in (*chain, resolved))
         raise InvalidInputError(f"scenario files form a cycle through 'base': {cycle}")
     if len(chain) >= MAX_BASE_DEPTH:
-        raise InvalidInputError(
+        raise _BaseChainTooLong(
             f"scenario file {chain[0]} starts a chain of more than {MAX_BASE_DEPTH} 'base' files "
             f"(reached {path}): the limit is rr_toolkit.limits.MAX_BASE_DEPTH"
         )
@@ -755,8 +755,17 @@ def _relative_to(path: Path, name: str) -> Path:
     return other if other.is_absolute() else path.parent / other
 
 
+class _BaseChainTooLong(InvalidInputError):
+    """A ``base`` chain over the limit: its message names the first and last file already."""
+
+
 def _in_file(exc: RRToolkitError, path: Path) -> RRToolkitError:
-    """The same error with the file name in front of its message."""
+    """The same error with the file name in front of its message.
+
+    (Not a too long ``base`` chain's: every file of it would be prefixed in turn.)
+    """
+    if isinstance(exc, _BaseChainTooLong):
+        return exc
     located: RRToolkitError
     if isinstance(exc, UnknownNameError):
         located = UnknownNameError(exc.kind, exc.name, exc.choices)

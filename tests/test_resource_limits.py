@@ -250,7 +250,10 @@ def test_a_base_chain_of_1500_files_is_refused_without_a_recursion_error(
     with pytest.raises(InvalidInputError, match="MAX_BASE_DEPTH"):
         load_scenario(first)
     assert main(["simulate", "--scenario", str(first)]) == 2
-    assert "more than 32 'base' files" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "more than 32 'base' files" in err and len(err.splitlines()) == 1
+    # The first and the last file are named, not every file of the chain in turn.
+    assert err.count("b0.toml") == 1 and "b1.toml" not in err and "b32.toml" in err
 
 
 def test_a_base_chain_at_the_limit_loads(tmp_path: Path) -> None:
