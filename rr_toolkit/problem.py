@@ -14,6 +14,7 @@ and every residual is defined once, here, for tests, studies and solvers' stoppi
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -59,10 +60,11 @@ class VelocityQP:
         b = as_vector(b, m, f"b (one entry per row of J, m={m})")
         lb = as_vector(lb, n, f"lb (one entry per column of J, n={n})", allow_inf=True)
         ub = as_vector(ub, n, f"ub (one entry per column of J, n={n})", allow_inf=True)
-        if np.any(lb > ub):
+        low, high = lb.tolist(), ub.tolist()  # n Python floats: cheaper than 6 NumPy calls
+        if any(lo > hi for lo, hi in zip(low, high, strict=True)):
             bad = np.flatnonzero(lb > ub).tolist()
             raise InvalidInputError(f"lb must be <= ub; violated at indices {bad}: {lb} > {ub}")
-        if np.any(lb == np.inf) or np.any(ub == -np.inf):
+        if math.inf in low or -math.inf in high:
             raise InvalidInputError("lb cannot be +inf and ub cannot be -inf")
         W = None
         if weights is not None:

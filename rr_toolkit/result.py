@@ -136,6 +136,22 @@ def malformed(result: Any, n: int, m: int | None = None) -> str | None:
     """
     if not isinstance(result, SolveResult):
         return f"solve() returned {type(result).__name__}, not a SolveResult"
+    u, lam, z_box = result.u, result.lam, result.z_box
+    if (  # the common case in one expression: a few type tests, no allocation but a tuple
+        type(result.status) is Status
+        and type(u) is np.ndarray
+        and u.dtype is FLOAT64
+        and u.shape == (n,)
+        and (lam is None or (type(lam) is np.ndarray and lam.dtype.kind == "f" and lam.ndim == 1))
+        and (z_box is None or (type(z_box) is np.ndarray and z_box.shape == (n,)))
+        and (m is None or lam is None or lam.shape[0] == m)
+    ):
+        return None
+    return _defect(result, n, m)
+
+
+def _defect(result: SolveResult, n: int, m: int | None) -> str:
+    """The reason :func:`malformed` found (its slow side, for a result that fails)."""
     if type(result.status) is not Status:
         return _status_defect(result.status)
     u = result.u
@@ -150,4 +166,4 @@ def malformed(result: Any, n: int, m: int | None = None) -> str | None:
             return _vector_defect(name, value)
         if value.ndim != 1 or (size is not None and value.shape[0] != size):
             return f"{name} has shape {value.shape}, expected ({size},)"
-    return None
+    return "lam or z_box is not a real float vector"
