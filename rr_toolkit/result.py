@@ -11,7 +11,8 @@ import numpy as np
 from ._validation import FLOAT64
 from .errors import InvalidInputError
 
-__all__ = ["SolveResult", "Status", "malformed"]
+#: ``malformed`` is used by the solver boundary and the controller (not re-exported).
+__all__ = ["SolveResult", "Status"]
 
 
 class Status(str, enum.Enum):

@@ -30,10 +30,6 @@ from .result import SolveResult, Status, malformed
 
 __all__ = [
     "CONTRACT",
-    "INT32_MAX",
-    "INT64_MAX",
-    "MAX_TIME_LIMIT_S",
-    "SOLVER_ERROR",
     "ENTRY_POINT_GROUP",
     "BackendFailure",
     "BaseSolver",
@@ -44,7 +40,6 @@ __all__ = [
     "check_setting",
     "get_solver",
     "known_solvers",
-    "setting_kind",
     "solver_class",
 ]
 
