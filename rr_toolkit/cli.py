@@ -53,6 +53,7 @@ __all__ = [
     "parse_command_line",
     "parse_setting",
     "robot_from_args",
+    "say",
     "verb",
 ]
 
@@ -96,8 +97,24 @@ def json_text(payload: object, indent: int = 2) -> str:
     return json.dumps(_finite_or_null(payload), indent=indent, allow_nan=False)
 
 
+#: The running verb's documented output, held until it is done (:func:`say`, :func:`_dispatch`).
+_HELD: list[io.StringIO] = []
+
+
+def say(text: str = "") -> None:
+    """Print one line of the verb's documented output.
+
+    Inside :func:`main` it is held and written to stdout once the verb is done, while anything
+    else printed meanwhile (a plugin, a library) goes to stderr and cannot corrupt it.
+    """
+    if _HELD:
+        _HELD[-1].write(text + "\n")
+    else:
+        print(text)
+
+
 def _print_json(payload: object, indent: int = 2) -> None:
-    print(json_text(payload, indent))
+    say(json_text(payload, indent))
 
 
 class _Parser(argparse.ArgumentParser):
@@ -313,9 +330,9 @@ def _robot_rows() -> list[dict[str, Any]]:
     "parameters l, end-effector frame. --json prints each robot's full description.",
 )
 def _robot_table(robots: list[dict[str, Any]]) -> None:
-    print(f"{'robot':8} {'n':>2} {'m':>2} {'l':>3}  frame")
+    say(f"{'robot':8} {'n':>2} {'m':>2} {'l':>3}  frame")
     for r in robots:
-        print(f"{r['name']:8} {r['n']:>2} {r['m']:>2} {r['l']:>3}  {r['frame']}")
+        say(f"{r['name']:8} {r['n']:>2} {r['m']:>2} {r['l']:>3}  {r['frame']}")
 
 
 # -------------------------------------------------------------------------------- kinematics
@@ -406,7 +423,7 @@ def _solver_table(infos: list[dict[str, Any]]) -> None:
     width = max(len(info["name"]) for info in infos)
     for info in infos:
         state = "available" if info["available"] else f"unavailable ({info['install']})"
-        print(f"{info['name']:{width}}  {state:40}  {info['description']}")
+        say(f"{info['name']:{width}}  {state:40}  {info['description']}")
 
 
 # ------------------------------------------------------------------------------ trajectories
@@ -426,9 +443,9 @@ def _trajectory_rows() -> dict[str, dict[str, str]]:
 )
 def _trajectory_table(kinds: dict[str, dict[str, str]]) -> None:
     for kind, keys in kinds.items():
-        print(kind)
+        say(kind)
         for name, doc in keys.items():
-            print(f"  {name:12} {doc}")
+            say(f"  {name:12} {doc}")
 
 
 # ---------------------------------------------------------------------------------- simulate
@@ -952,8 +969,10 @@ def _dispatch(argv: list[str]) -> int:
         _emit(held.getvalue())
         raise
     handler: Handler = args.handler
-    try:
-        with contextlib.redirect_stdout(held):
+    output = io.StringIO()
+    _HELD.append(output)
+    try:  # stray prints (a plugin's, a library's) go to stderr: stdout is the verb's alone
+        with contextlib.redirect_stdout(sys.stderr):
             code = handler(args)
     except OutputWriteError as exc:
         print(f"rr-toolkit {args.verb}: error: {exc}", file=sys.stderr)
@@ -965,7 +984,9 @@ def _dispatch(argv: list[str]) -> int:
         where = f": {exc.filename}" if exc.filename else ""
         print(f"rr-toolkit {args.verb}: error: {exc.strerror or exc}{where}", file=sys.stderr)
         return EXIT_OUTPUT_FAILED
-    _emit(held.getvalue())
+    finally:
+        _HELD.remove(output)
+    _emit(output.getvalue())
     return code
 
 

@@ -415,7 +415,7 @@ def _refuse_inputs_inside(
 
 def run_export(args: argparse.Namespace) -> int:
     """The ``export-qps`` handler: every argument and the output folder checked before any run."""
-    from .cli import robot_from_args
+    from .cli import robot_from_args, say
     from .progress import terminal_progress
     from .scenarios import load_scenario
 
@@ -445,5 +445,5 @@ def run_export(args: argparse.Namespace) -> int:
         return 1
     refuse_vanished(folders)  # a folder removed during the runs is not made again
     module = export_qps(records, folder, args.every, overwrite=args.overwrite)
-    print(f"wrote {len(records)} QPs to {args.out / 'problems'}; test set: {module}")
+    say(f"wrote {len(records)} QPs to {args.out / 'problems'}; test set: {module}")
     return 0

@@ -479,6 +479,24 @@ def test_the_simulate_summary_is_strict_json(capsys: pytest.CaptureFixture[str])
     assert isinstance(summary, dict) and summary["cycles"] == 5
 
 
+def test_a_stray_print_during_the_run_goes_to_stderr_not_into_the_json(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import rr_toolkit.scenarios as scenarios
+
+    real = scenarios.run_scenario
+
+    def chatty(*args: object, **kwargs: object) -> object:
+        print("a plugin says hello")  # what a third-party solver might do
+        return real(*args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(scenarios, "run_scenario", chatty)
+    assert main(["simulate", *SHORT]) == 0
+    captured = capsys.readouterr()
+    assert isinstance(_strict_json(captured.out), dict)
+    assert captured.err == "a plugin says hello\n"
+
+
 def test_ctrl_c_during_the_run_is_130_one_line_and_the_old_file_intact(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
