@@ -103,7 +103,10 @@ def as_vector(
     Non-finite entries are an error unless ``allow_inf`` (±inf allowed) or ``finite=False``
     (NaN and ±inf allowed: the caller handles them, a controller step's measurement).
     """
-    array = _float_array(value, 1, name)
+    if type(value) is np.ndarray and value.dtype is FLOAT64 and value.ndim == 1:
+        array = value  # the hot path's case (a controller step's measurements): no call
+    else:
+        array = _float_array(value, 1, name)
     if size is not None and array.shape[0] != size:
         raise InvalidInputError(f"{name} must have {size} entries, got {array.shape[0]}")
     if not finite:

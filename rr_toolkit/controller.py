@@ -495,25 +495,25 @@ class Controller:
         """
         sigints = _SigintWatch.count
         try:
-            result: Any = self._call_solver(qp)
+            result: Any = self.solver.solve(qp) if self._checked else self._call_solver(qp)
         except KeyboardInterrupt:
             if _SigintWatch.count != sigints or not _SigintWatch.watching():
                 raise  # the user's Ctrl-C: the run stops
             return self._solver_error(qp, "KeyboardInterrupt raised inside solve() without Ctrl-C")
         except (Exception, SystemExit) as exc:  # noqa: BLE001 - a misbehaving solver is counted
             return self._solver_error(qp, f"{type(exc).__name__}: {exc}")
-        if self._checked:
-            reason = result.extras.get(SOLVER_ERROR)
-            if reason is not None:
-                self._solver_error(qp, reason)
-            return result  # BaseSolver.solve checked it
+        if self._checked:  # BaseSolver.solve checked it (and said why in extras if it failed)
+            if result.status is Status.ERROR and SOLVER_ERROR in result.extras:
+                self._solver_error(qp, result.extras[SOLVER_ERROR])
+            return result
         defect = malformed(result, qp.n, qp.m)
         return result if defect is None else self._solver_error(qp, defect)
 
     def _call_solver(self, qp: VelocityQP) -> Any:
-        """``solver.solve(qp)``; a duck-typed solver's print() goes to stderr, not stdout."""
-        if self._checked:
-            return self.solver.solve(qp)  # BaseSolver.solve redirects print() itself
+        """A duck-typed solver's ``solve(qp)``, its print() sent to stderr, not stdout.
+
+        (:meth:`BaseSolver.solve` redirects print() itself.)
+        """
         stdout = sys.stdout
         sys.stdout = sys.stderr
         try:
