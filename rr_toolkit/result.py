@@ -15,6 +15,14 @@ from .errors import InvalidInputError
 __all__ = ["SolveResult", "Status"]
 
 
+class MalformedResultError(InvalidInputError):
+    """A :class:`SolveResult` built with a status or a u of the wrong type.
+
+    The status is not a :class:`Status` member, or u is not an array of real numbers; raised
+    inside a solve, :meth:`~rr_toolkit.BaseSolver.solve` turns it into status ``ERROR``.
+    """
+
+
 class Status(str, enum.Enum):
     """Outcome of one solve, as the backend reported it (mapped to a common vocabulary)."""
 
@@ -67,11 +75,12 @@ class SolveResult:
     **Strict types**: ``status`` must be a :class:`Status` member (not the int 1, not the
     string ``"optimal"``, which compares equal to ``Status.OPTIMAL``) and ``u`` a NumPy array
     of real numbers (integer or float arrays are converted to float64; complex, boolean,
-    string or object arrays, lists and ``None`` are refused): anything else is an
-    :class:`~rr_toolkit.errors.InvalidInputError` at construction.  Fields assigned later are
-    checked where a result crosses a boundary (:func:`malformed`, called by
-    :meth:`~rr_toolkit.BaseSolver.solve` and the controller): a malformed result becomes
-    status ``ERROR`` with the reason, its answer is never applied.
+    string or object arrays, lists and ``None`` are refused): anything else is a
+    :class:`MalformedResultError` (an :class:`~rr_toolkit.errors.InvalidInputError`) at
+    construction, which :meth:`~rr_toolkit.BaseSolver.solve` turns into status ``ERROR``.
+    Fields assigned later are checked where a result crosses a boundary (:func:`malformed`,
+    called by :meth:`~rr_toolkit.BaseSolver.solve` and the controller): a malformed result
+    becomes status ``ERROR`` with the reason, its answer is never applied.
     """
 
     u: np.ndarray
@@ -86,11 +95,11 @@ class SolveResult:
 
     def __post_init__(self) -> None:
         if type(self.status) is not Status:
-            raise InvalidInputError(_status_defect(self.status))
+            raise MalformedResultError(_status_defect(self.status))
         u = self.u
         if type(u) is not np.ndarray or u.dtype is not FLOAT64:
             if not (isinstance(u, np.ndarray) and u.dtype.kind in "iuf"):
-                raise InvalidInputError(_vector_defect("u", u))
+                raise MalformedResultError(_vector_defect("u", u))
             self.u = np.asarray(u, dtype=FLOAT64)
 
     @property

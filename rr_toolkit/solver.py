@@ -26,7 +26,7 @@ import numpy as np
 from ._entry_points import entry_points, load_entry_point
 from .errors import InvalidInputError, RRToolkitError, SolverUnavailableError, UnknownNameError
 from .problem import VelocityQP
-from .result import SolveResult, Status, malformed
+from .result import MalformedResultError, SolveResult, Status, malformed
 
 __all__ = [
     "CONTRACT",
@@ -399,6 +399,8 @@ class BaseSolver:
         except BackendFailure as exc:
             result = SolveResult.failed(qp.n, Status.ERROR, exception=str(exc))
             self.reset()  # a backend that raised may hold a broken state: start afresh
+        except MalformedResultError as exc:  # the adapter built a SolveResult it cannot be
+            result = self._aborted(qp, str(exc))
         except SystemExit as exc:
             result = self._aborted(qp, f"SystemExit({exc.code!r}) raised inside solve()")
         except KeyboardInterrupt:

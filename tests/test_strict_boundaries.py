@@ -241,6 +241,10 @@ class _Plugin(BaseSolver):
             print("plugin says hello")
         elif how == "returns-dict":
             return {"u": result.u}
+        elif how == "builds-status-string":
+            return SolveResult(result.u, result.lam, "optimal")  # type: ignore[arg-type]
+        elif how == "builds-u-complex":
+            return SolveResult(result.u + 0j, result.lam, Status.OPTIMAL)
         return result
 
 
@@ -272,6 +276,8 @@ MISBEHAVIOURS = {
     "system-exit": "SystemExit(0)",
     "keyboard-interrupt": "KeyboardInterrupt raised inside solve() without Ctrl-C",
     "returns-dict": "not a SolveResult",
+    "builds-status-string": "Status member",  # refused by SolveResult itself, inside _solve
+    "builds-u-complex": "complex128",
 }
 
 
