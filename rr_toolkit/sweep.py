@@ -887,8 +887,8 @@ def _client(scheduler: Any) -> Any:
         return Client(text, timeout=SCHEDULER_TIMEOUT_S)
     except (OSError, TimeoutError, ValueError) as exc:
         raise UsageError(
-            f"--scheduler {text}: no Dask scheduler answered within {SCHEDULER_TIMEOUT_S:g} s "
-            f"({' '.join(str(exc).split())[:120]})"
+            f"--scheduler {text}: no Dask scheduler could be reached (the wait is at most "
+            f"{SCHEDULER_TIMEOUT_S:g} s): {' '.join(str(exc).split())[:120]}"
         ) from None
 
 

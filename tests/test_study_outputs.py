@@ -393,7 +393,8 @@ def test_workers_are_capped_at_the_cores_and_the_configurations(
         ("not a url", "is not a scheduler address"),
         ("127.0.0.1:8786", "is not a scheduler address"),
         ("nosuch://h:1", "is not a scheduler address"),
-        ("tcp://127.0.0.1:9", "no Dask scheduler answered within"),
+        ("tcp://127.0.0.1:9", "no Dask scheduler could be reached"),
+        ("inproc://nowhere", "no Dask scheduler could be reached"),
     ],
 )
 def test_a_bad_or_unreachable_scheduler_is_refused_before_the_results_file(
