@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from ._validation import as_shaped, as_vector
+from ._validation import as_shaped, as_vector, real_array
 from .adaptation import check_adaptation, make_adaptation
 from .compiled import LazyKernel
 from .errors import InvalidInputError, UnknownNameError
@@ -301,7 +301,13 @@ class Controller:
         a0 = robot.nominal_parameters if a_hat0 is None else robot.check_parameters(a_hat0)
         self.a_hat = a0.copy()
         self.estimate = robot.model(a0)
-        gamma = np.broadcast_to(np.asarray(cfg.gamma, dtype=float), (robot.l,)).copy()
+        gamma = real_array(cfg.gamma, "gamma (diagonal of Γ)")
+        if gamma.ndim > 1 or gamma.size not in (1, robot.l):
+            raise InvalidInputError(
+                f"gamma (diagonal of Γ) must be a number or {robot.l} numbers, got shape "
+                f"{gamma.shape}"
+            )
+        gamma = np.broadcast_to(gamma, (robot.l,)).copy()
         self.gamma = as_vector(gamma, robot.l, "gamma (diagonal of Γ)")
         if np.any(self.gamma <= 0):
             raise InvalidInputError(f"gamma must be > 0, got {self.gamma}")

@@ -380,3 +380,12 @@ def test_a_plugin_validate_raising_is_one_clear_error() -> None:
         Broken()
     with pytest.raises(RRToolkitError, match="'exits' could not be built.*SystemExit"):
         Exits()
+
+
+@pytest.mark.parametrize(
+    ("gamma", "says"),
+    [(0.5 + 1j, "complex"), ("0.5", "strings"), ([1.0, 2.0], "a number or 6 numbers")],
+)
+def test_the_adaptation_gain_is_real_and_sized(robot: Any, gamma: Any, says: str) -> None:
+    with pytest.raises(InvalidInputError, match=says):
+        Controller(robot, get_solver("exact"), ControllerConfig(gamma=gamma))
