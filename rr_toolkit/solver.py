@@ -282,7 +282,17 @@ class BaseSolver:
       ``extras["exception"]``);
     * an ``OPTIMAL`` answer must pass the QP's own checks (finite u, equality residual and box
       violation ≤ :meth:`acceptance_tolerance`); otherwise the status becomes ``ERROR`` with
-      the reason in ``extras["check_failed"]``.
+      the reason in ``extras["check_failed"]``;
+    * a result that is not well formed (:func:`~rr_toolkit.result.malformed`: a status that is
+      not a :class:`Status` member, u not a float64 vector of shape (n,), ...), a
+      ``MalformedResultError`` raised while building one, ``SystemExit``, or a
+      ``KeyboardInterrupt`` raised by the solver's own code (not the user's Ctrl-C, see
+      :class:`_SigintWatch`) becomes status ``ERROR`` with the reason in
+      ``extras["solver_error"]`` (:data:`SOLVER_ERROR`; the controller counts it);
+    * ``print()`` inside :meth:`_solve` writes to stderr: stdout carries a run's summary.
+
+    A plugin's :meth:`validate` raising anything but an rr-toolkit error is one
+    :class:`RRToolkitError` naming the solver.
 
     Class attributes: ``defaults`` (every accepted setting and its default; values are checked
     against the default's type by :func:`check_setting`, and :meth:`validate` adds an
