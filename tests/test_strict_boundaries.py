@@ -266,6 +266,17 @@ def _run(solver: Any) -> tuple[Controller, Any]:
     return controller, log
 
 
+@pytest.fixture
+def sigint_watch() -> Any:
+    """Python's default SIGINT handler with the solvers' watch on it, whatever ran before."""
+    previous = signal.getsignal(signal.SIGINT)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    _SigintWatch.installed = False
+    _SigintWatch.install()
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
 MISBEHAVIOURS = {
     "status-string": "Status member",
     "status-int": "Status member",
@@ -281,6 +292,7 @@ MISBEHAVIOURS = {
 }
 
 
+@pytest.mark.usefixtures("sigint_watch")
 @pytest.mark.parametrize("how", sorted(MISBEHAVIOURS))
 def test_a_misbehaving_plugin_is_an_error_and_the_fallback(how: str) -> None:
     direct = _plugin(how).solve(VelocityQP(**_arrays()))
@@ -338,6 +350,7 @@ def test_a_plugin_printing_never_reaches_stdout(capsys: pytest.CaptureFixture[st
     assert capsys.readouterr().out == "after the solve\n"
 
 
+@pytest.mark.usefixtures("sigint_watch")
 def test_a_real_ctrl_c_inside_a_solve_still_stops_the_run() -> None:
     """SIGINT delivered while a plugin solves: the KeyboardInterrupt propagates (not an error)."""
 
@@ -351,7 +364,7 @@ def test_a_real_ctrl_c_inside_a_solve_still_stops_the_run() -> None:
             raise AssertionError("SIGINT was not delivered")
 
     solver = Slow()
-    assert _SigintWatch.watching(), "the SIGINT watch is installed once a solver is built"
+    assert _SigintWatch.watching()
     with pytest.raises(KeyboardInterrupt):
         solver.solve(VelocityQP(**_arrays()))
     robot = load_robot("jaco2")
