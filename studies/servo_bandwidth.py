@@ -175,7 +175,8 @@ def lowest_bandwidths(rows: Sequence[dict[str, str]]) -> list[Lowest]:
     """The lowest bandwidth per scenario × servo × plant × delay at which the claim holds.
 
     The smallest bandwidth whose ``exact`` run holds the claim and every higher bandwidth's
-    too (``none`` if no bandwidth does).
+    too (``none`` if no bandwidth does).  ``error`` rows (a bandwidth the legacy servo's
+    explicit step refuses) measured nothing and are left out; a diverged run fails the claim.
     """
     groups: dict[tuple[str, str, str, str], list[dict[str, str]]] = {}
     for row in rows:
@@ -185,7 +186,8 @@ def lowest_bandwidths(rows: Sequence[dict[str, str]]) -> list[Lowest]:
     table = []
     for (scenario, servo, plant, delay), members in groups.items():
         what, holds = CLAIMS[scenario]
-        ordered = sorted(members, key=lambda r: float(r["bandwidth_hz"]))
+        measured = [r for r in members if r["status"] != "error"]
+        ordered = sorted(measured, key=lambda r: float(r["bandwidth_hz"]))
         lowest = "none"
         for i, row in enumerate(ordered):
             if all(r["status"] == "ok" and holds(r) for r in ordered[i:]):

@@ -36,8 +36,11 @@ def test_the_lowest_bandwidth_needs_every_higher_one_to_hold() -> None:
         cells.update(plant="dynamic", delay_periods="0", status="ok", error_rms_last_half_m="0")
         return {**cells, "bandwidth_hz": str(bw), "convergence_time_s": conv}
 
-    rows = [row(5, "0.9"), row(10, "0.65"), row(20, ""), row(30, "0.6")]
+    rows = [row(5, "0.9"), row(10, "0.65"), row(20, ""), row(30, "0.6"), row(500, "")]
+    rows[-1]["status"] = "error"  # refused (legacy at 500 Hz): measured nothing, left out
     (lowest,) = servo_bandwidth.lowest_bandwidths(rows)
     assert lowest.lowest_bandwidth_hz == "30"  # 10 Hz holds, but 20 Hz never converged
     rows[2]["convergence_time_s"] = "0.61"
     assert servo_bandwidth.lowest_bandwidths(rows)[0].lowest_bandwidth_hz == "10"
+    rows[3]["status"] = "diverged"
+    assert servo_bandwidth.lowest_bandwidths(rows)[0].lowest_bandwidth_hz == "none"
