@@ -96,11 +96,12 @@ def _caps_proxqp(time_limit_s: float, n: int, m: int) -> dict[str, Any]:
     """ProxQP's ``max_iter`` for a time limit: qpsolvers passes no ``max_iter_in`` (1 500).
 
     A solve that never converges costs up to ``max_iter·1501`` inner iterations; the cap is
-    the :func:`~rr_toolkit.solvers._backend.iteration_budget` over that, but at least 20 (the
-    QP family needs up to 19; with 10 its statuses changed on 16 of 240 QPs).  Measured on
-    an infeasible lb = ub QP: ProxQP's default 10 000 ran 7.1 M iterations (20 s), 20 ran 38.
+    the :func:`~rr_toolkit.solvers._backend.iteration_budget` over that, but at least 50 (the
+    QP family needs up to 19 at ProxQP's tolerances, 26 at the 1e-9 tier; with 20 two of its
+    240 statuses changed at 1e-6 and 1e-9).  Measured on an infeasible lb = ub QP: ProxQP's
+    default 10 000 ran 7.1 M iterations (20 s), 50 ran 112 (1 ms).
     """
-    return {"max_iter": max(20, iteration_budget(time_limit_s, n, m) // 1501)}
+    return {"max_iter": max(50, iteration_budget(time_limit_s, n, m) // 1501)}
 
 
 #: The one table of qpsolvers backends (``solver`` is qpsolvers' name for it).
