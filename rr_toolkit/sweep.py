@@ -947,9 +947,13 @@ class _Results:
                 done = 0
                 while done < len(data):
                     done += os.write(self.fd, data[done:])
-        except OSError as exc:
+        except BaseException as exc:
+            # A stop signal another thread took can still land between two partial writes:
+            # cut the file back to its whole rows either way.
             with contextlib.suppress(OSError):
                 os.ftruncate(self.fd, self.size)
+            if not isinstance(exc, OSError):
+                raise
             what = errno.errorcode.get(exc.errno or 0, "error")
             raise StudyWriteError(
                 f"cannot write a row to {self.path}: {exc.strerror or what}; the rows written "

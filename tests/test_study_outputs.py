@@ -354,6 +354,32 @@ def test_a_full_disk_while_writing_a_row_is_one_line_and_the_rows_before_stay(
     assert results.read_bytes().count(b"\n") == len(lines)
 
 
+class _InterruptedWrite(_FullDisk):
+    """``os.write`` writes part of a row, then a Ctrl-C lands before the rest."""
+
+    def write(self, fd: int, data: bytes) -> int:
+        if len(data) > self.budget:
+            os.write(fd, data[: max(1, len(data) // 2)])
+            raise KeyboardInterrupt
+        return super().write(fd, data)
+
+
+def test_a_stop_signal_between_two_partial_writes_leaves_whole_rows(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    assert study(tmp_path) == EXIT_OK
+    results = tmp_path / "toy.csv"
+    lines = results.read_bytes().splitlines(keepends=True)
+    results.write_bytes(b"".join(lines[:2]))
+    capsys.readouterr()
+    monkeypatch.setattr(runner, "os", _InterruptedWrite(len(lines[2])))  # one more row, then
+    parser = study_parser("toy", "", str(tmp_path))
+    argv = ["--out", str(tmp_path), "--no-progress", "--resume"]
+    assert study_main(parser, argv, lambda args: study(tmp_path, resume=True)) == 130
+    _one_line(capsys, "stopped by SIGINT", "--resume")
+    assert results.read_bytes() == b"".join(lines[:3])  # the half row was cut back
+
+
 @pytest.mark.parametrize("raised", ["OSError", "OutputWriteError"])
 def test_a_full_disk_while_writing_the_report_keeps_the_rows(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], raised: str
