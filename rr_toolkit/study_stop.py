@@ -4,8 +4,9 @@
   Python's :class:`KeyboardInterrupt`); both derive from :class:`BaseException`, so a
   configuration's ``except Exception`` cannot swallow them.  :func:`exit_status` is the exit
   status of either: 128 + the signal's number (130 SIGINT, 143 SIGTERM).
-* :func:`deferred_signals` holds both signals back while a row is written: a signal never
-  splits a row (it is handled right after the write).
+* :func:`deferred_signals` holds both signals back in the main thread while a row is written
+  (handled right after the write); a signal another thread takes can still land between two
+  partial writes, so the results writer cuts a row it did not finish back off.
 * A worker process starts with :func:`start_worker`: SIGINT ignored (a Ctrl-C at the terminal
   reaches the whole process group; the study stops its workers itself), SIGTERM at its default
   (die), and it dies with the study: on Linux ``prctl(PR_SET_PDEATHSIG, SIGKILL)``, everywhere a
