@@ -175,7 +175,7 @@ def _independent_free_set(J: np.ndarray, side: np.ndarray) -> None:
 
 
 def _onto_near_bounds(u: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> np.ndarray:
-    """u with every entry within round-off of a bound (``1e-12·max(1, |bound|)``) on it.
+    """The answer ``u`` with every entry within round-off of a bound put onto it.
 
     A variable kept free only so that the free columns span J's rows can end a few ulp off
     the bound it sits on (its value comes from a linear solve).  The answer of an active-set
