@@ -283,31 +283,7 @@ def _check_masses(model: DynamicModel, robot: Robot, plant: str) -> None:
 class _ServoPlant(_JointState):
     """The TRUE arm under a joint servo (module doc); subclasses integrate the dynamics.
 
-    Args:
-        robot: the robot; its TRUE parameters are the plant's placements.
-        servo: ``"computed-torque"`` (default) or ``"pi-diagonal-legacy"``
-            (:mod:`~rr_toolkit.servo`).
-        bandwidth_hz: servo bandwidth ω/2π [Hz].
-        damping_ratio: ζ of ``computed-torque`` (default 1).
-        inner_rate_hz: rate of the integration and of the servo [Hz].
-        integrator: of the inner step (:data:`INTEGRATORS`; the MuJoCo plant's own list).
-        kp_Nms_per_rad, ki_Nm_per_rad: explicit gains of ``pi-diagonal-legacy`` (scalar or per
-            joint) instead of :func:`~rr_toolkit.servo.legacy_gains`.
-        gravity: the servo's model, ``"estimated"`` (placements ``estimate``, default the
-            nominal parameters; see :meth:`set_estimate`), ``"true"`` or ``"none"``.
-        estimate: parameters â [m] of the servo's model.
-        friction_Nms_per_rad: viscous friction f_v (scalar or per joint); default the URDF's
-            ``<dynamics damping>`` (0 on jaco2 and kinova, 0.003 on panda).
-        armature_kg_m2: reflected rotor inertia added to M's diagonal (scalar or per joint;
-            default 0: these URDFs give none), in the true arm and the servo's model alike.
-        torque_limits: ``"urdf"`` (the URDF effort limits) or ``"none"``.
-        delay_periods: u reaches the joints this many control periods late (0 before), at
-            most :data:`MAX_DELAY_PERIODS`.
-
-    Raises:
-        InvalidInputError: a value out of range or of the wrong type, a massless moving link,
-            or (legacy servo) gains too stiff for the explicit inner step at the start pose.
-        UnknownNameError: an unknown servo, integrator, gravity model or torque-limit choice.
+    Its settings are documented on :class:`DynamicPlant`.
     """
 
     name = "dynamic"
@@ -581,11 +557,37 @@ class _ServoPlant(_JointState):
 class DynamicPlant(_ServoPlant):
     """The TRUE arm's dynamics by Pinocchio's ABA under a joint servo (module doc).
 
-    Settings: those of the shared base (:data:`DYNAMIC_PLANT_SETTINGS`, documented on
-    ``_ServoPlant``); ``integrator`` is ``"euler"`` (semi-implicit: θ̇ first, then θ with the
-    new θ̇; default) or ``"rk4"``, τ held over an inner step either way, as a digital servo
-    holds it.  A run that diverges raises :class:`~rr_toolkit.errors.RRToolkitError` instead
-    of returning NaN.
+    A run that diverges raises :class:`~rr_toolkit.errors.RRToolkitError` instead of
+    returning NaN.
+
+    Args:
+        robot: the robot; its TRUE parameters are the plant's placements.
+        servo: ``"computed-torque"`` (default) or ``"pi-diagonal-legacy"``
+            (:mod:`~rr_toolkit.servo`).
+        bandwidth_hz: servo bandwidth ω/2π [Hz].
+        damping_ratio: ζ of ``computed-torque`` (default 1).
+        inner_rate_hz: rate of the integration and of the servo [Hz].
+        integrator: of the inner step: ``"euler"`` (semi-implicit: θ̇ first, then θ with the new
+            θ̇; the default) or ``"rk4"``, τ held over an inner step either way, as a digital
+            servo holds it (the MuJoCo plant has its own list).
+        kp_Nms_per_rad: explicit K_p of ``pi-diagonal-legacy`` (scalar or per joint) instead of
+            :func:`~rr_toolkit.servo.legacy_gains`'s.
+        ki_Nm_per_rad: explicit K_i of ``pi-diagonal-legacy``, likewise.
+        gravity: the servo's model, ``"estimated"`` (placements ``estimate``, default the
+            nominal parameters; see :meth:`set_estimate`), ``"true"`` or ``"none"``.
+        estimate: parameters â [m] of the servo's model.
+        friction_Nms_per_rad: viscous friction f_v (scalar or per joint); default the URDF's
+            ``<dynamics damping>`` (0 on jaco2 and kinova, 0.003 on panda).
+        armature_kg_m2: reflected rotor inertia added to M's diagonal (scalar or per joint;
+            default 0: these URDFs give none), in the true arm and the servo's model alike.
+        torque_limits: ``"urdf"`` (the URDF effort limits) or ``"none"``.
+        delay_periods: u reaches the joints this many control periods late (0 before), at
+            most :data:`MAX_DELAY_PERIODS`.
+
+    Raises:
+        InvalidInputError: a value out of range or of the wrong type, a massless moving link,
+            or (legacy servo) gains too stiff for the explicit inner step at the start pose.
+        UnknownNameError: an unknown servo, integrator, gravity model or torque-limit choice.
     """
 
     def _acceleration(self, theta: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
