@@ -57,7 +57,7 @@ __all__ = [
     "verb",
 ]
 
-#: Exit code -> meaning (the same table is in ``rr-toolkit --help`` and the README).
+#: Exit code -> meaning (the same table is in ``rr-toolkit --help`` and docs/guide/errors.md).
 EXIT_CODES: dict[int, str] = {
     0: "done",
     1: "the run finished but failed: it diverged, or every cycle fell back",
@@ -516,7 +516,8 @@ def _simulate_description() -> str:
         "(with --frame). Every scenario value can be overridden here or in a TOML file. "
         "Exit 1 if the run diverged (u, theta or a_hat non-finite or beyond the sane range: "
         f"|a_hat - a_nominal| > {A_HAT_DRIFT_FACTOR:g} max(|a_nominal|, 0.1 m), |theta| > "
-        f"{THETA_LIMIT_RAD:g} rad, |u| > {U_LIMIT_FACTOR:g} x the speed limit; the summary says "
+        f"{THETA_LIMIT_RAD:g} rad, |u| > {U_LIMIT_FACTOR:g} x max(largest speed bound, 1 rad/s); "
+        "the summary says "
         "where) or if every cycle fell back; exit 2 on bad input, before the run."
     )
 
