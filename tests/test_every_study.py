@@ -19,6 +19,7 @@ from rr_toolkit.studies import (
     reproduce_chapter,
     rnn_timescale,
     robustness,
+    servo_bandwidth,
     solver_comparison,
 )
 from study_runs import docs_study, quick_run, results_file, study_name
@@ -37,6 +38,7 @@ STUDIES = [
     circle_convergence,
     bench_cycle,
     bench_plot,
+    servo_bandwidth,
 ]
 
 
