@@ -227,3 +227,15 @@ def test_license_citation_and_changelog_agree_with_pyproject() -> None:
     assert "Copyright (c) 2026, the rr-toolkit authors" in license_text
     changelog = (ROOT / "CHANGELOG.md").read_text(encoding="utf-8")
     assert "## [Unreleased]" in changelog and f"## [{project['version']}]" in changelog
+
+
+def test_the_errors_page_lists_every_exit_code_of_the_command_line_and_the_studies() -> None:
+    """The exit-code table holds every code ``rr-toolkit`` and the studies return."""
+    import re
+
+    from rr_toolkit.cli import EXIT_CODES
+
+    page = (DOCS / "guide" / "errors.md").read_text(encoding="utf-8")
+    listed = {int(code) for code in re.findall(r"^\|\s*(\d+)\s*\|", page, flags=re.MULTILINE)}
+    assert set(EXIT_CODES) <= listed, sorted(set(EXIT_CODES) - listed)
+    assert {130, 143} <= listed  # a study stopped by SIGINT / SIGTERM
