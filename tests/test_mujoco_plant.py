@@ -91,6 +91,10 @@ def test_mujocos_own_urdf_import_agrees_with_the_plants_model(robot: Robot) -> N
         pytest.skip(f"{path} not installed")
     from_urdf = mujoco.MjModel.from_xml_string(_urdf_without_geometry(path, fixed))
     assert from_urdf.nv == robot.n
+    # The same joints in the same order (θ's): MuJoCo's dof i is θ_i.
+    names = [from_urdf.joint(i).name for i in range(from_urdf.njnt)]
+    pinocchio_names = list(robot.dynamics_model(robot.true_parameters).model.names)[1:]
+    assert names == pinocchio_names
     plant = MujocoPlant(robot.with_true_parameters(robot.urdf_parameters))
     data = mujoco.MjData(from_urdf)
     rng = np.random.default_rng(4)
