@@ -4,8 +4,10 @@
 headings, tables and text (Python-Markdown with its ``tables`` extension, ``pip install
 'rr-toolkit[viz]'``), every local image embedded as a ``data:`` URI, and under each figure
 ``figures/NAME.png`` a link to its 3-D animation ``figures/NAME.html`` when that file exists
-(see :func:`rr_toolkit.animation.write_animation`).  Links stay relative, so the page works from
-the results folder wherever it is copied.
+(see :func:`rr_toolkit.animation.write_animation`).  Every table sits in a box that scrolls
+sideways (the page never does); a cell opening with ✓ or ✗ carries its row, column and value in
+a ``title`` (shown on hover); a link to ``X.md`` goes to ``X.html`` when that page exists.
+Links stay relative, so the page works from the results folder wherever it is copied.
 """
 
 from __future__ import annotations
@@ -30,8 +32,8 @@ _STYLE = """
 body { font: 15px/1.5 system-ui, sans-serif; max-width: 1200px; margin: 2em auto; padding: 0 1em;
        color: #222; }
 h1, h2, h3 { line-height: 1.25; }
-table { border-collapse: collapse; margin: 1em 0; font-size: 13px; display: block;
-        overflow-x: auto; }
+.table-box { overflow-x: auto; max-width: 100%; margin: 1em 0; }
+table { border-collapse: collapse; font-size: 13px; }
 th, td { border: 1px solid #ccc; padding: 3px 8px; text-align: left; vertical-align: top; }
 th { background: #f0f0f0; }
 tr:nth-child(even) td { background: #fafafa; }
@@ -96,6 +98,43 @@ def _embed(match: re.Match[str], folder: Path) -> str:
     return f"<figure>{tag}<figcaption>{caption}</figcaption></figure>"
 
 
+_TABLE = re.compile(r"<table>.*?</table>", re.S)
+_ROW = re.compile(r"<tr>(.*?)</tr>", re.S)
+_CELL = re.compile(r"<(t[hd])([^>]*)>(.*?)</t[hd]>", re.S)
+_LINK = re.compile(r'<a href="(?P<href>[^":]+)\.md">')
+#: A cell opening with one of these is a verdict; its title (shown on hover) names it in full.
+VERDICT_MARKS = ("✓", "✗")
+
+
+def _text(cell: str) -> str:
+    return html.unescape(re.sub(r"<[^>]+>", "", cell)).strip()
+
+
+def _boxed(table: str) -> str:
+    """``table`` in a box that scrolls sideways, verdict cells titled "row × column: value"."""
+    rows = [_CELL.findall(row) for row in _ROW.findall(table)]
+    heads = [_text(cell) for _, _, cell in rows[0]] if rows else []
+
+    def titled(row: re.Match[str]) -> str:
+        cells = _CELL.findall(row[1])
+        out = []
+        for index, (tag, attrs, cell) in enumerate(cells):
+            text = _text(cell)
+            if tag == "td" and text.startswith(VERDICT_MARKS) and index < len(heads):
+                name = f"{_text(cells[0][2])} × {heads[index]}: {text}"
+                attrs += f' title="{html.escape(name)}"'
+            out.append(f"<{tag}{attrs}>{cell}</{tag}>")
+        return "<tr>" + "".join(out) + "</tr>"
+
+    return '<div class="table-box">' + _ROW.sub(titled, table) + "</div>"
+
+
+def _html_link(match: re.Match[str], folder: Path) -> str:
+    """A link to ``X.md`` goes to ``X.html`` where that page exists beside it."""
+    target = match["href"] + ".html"
+    return f'<a href="{target}">' if (folder / html.unescape(target)).is_file() else match[0]
+
+
 def write_html_report(markdown_path: str | Path, html_path: str | Path | None = None) -> Path:
     """Write the Markdown report at ``markdown_path`` as one self-contained HTML file.
 
@@ -117,5 +156,7 @@ def write_html_report(markdown_path: str | Path, html_path: str | Path | None = 
     page = markdown_to_html(source.read_text(encoding="utf-8"))
     folder = source.parent
     page = _IMG.sub(lambda match: _embed(match, folder), page)
+    page = _LINK.sub(lambda match: _html_link(match, folder), page)
+    page = _TABLE.sub(lambda match: _boxed(match[0]), page)
     atomic_write_text(target, page, what="HTML report")
     return target

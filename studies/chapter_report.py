@@ -13,26 +13,55 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from rr_toolkit.reporting import markdown_table, write_text_atomic
+from rr_toolkit.report_tables import (
+    IDENTICAL_TOL,
+    Column,
+    group_identical,
+    group_label,
+    readable,
+    table,
+)
+from rr_toolkit.reporting import write_text_atomic
 
-__all__ = ["EXPLANATIONS", "explain", "setup_paragraph", "write_reproduction_report"]
+__all__ = [
+    "EXPLANATIONS",
+    "answer_section",
+    "explain",
+    "setup_paragraph",
+    "write_reproduction_report",
+]
 
-SUMMARY_COLUMNS = (
-    "scenario",
-    "solver",
-    "plant",
+#: The chapter's convergence time [s] (below it, a disagreement is converging sooner).
+CHAPTER_CONVERGENCE_S = 0.5
+
+#: The results table, per scenario: what a run measured (its timing is in the ranking).
+RESULT_COLUMNS = (
+    Column("status", lambda r: r.status),
+    Column("converged after", lambda r: r.convergence_time_s, "s"),
+    Column("RMS error, last half", lambda r: r.error_rms_last_half_m, "m"),
+    Column("peak error x", lambda r: r.peak_e_x_m, "m"),
+    Column("peak error y", lambda r: r.peak_e_y_m, "m"),
+    Column("peak error z", lambda r: r.peak_e_z_m, "m"),
+    Column("largest |u|", lambda r: r.max_abs_u_rad_s, unit="rad/s"),
+    Column("largest excess over Ω", lambda r: r.max_box_violation_rad_s, unit="rad/s"),
+    Column("fallback", lambda r: r.fallback_count, unit="cycles"),
+    Column("largest ‖u − u*‖∞", lambda r: r.max_dist_to_exact_rad_s, unit="rad/s"),
+)
+#: The values two runs of one scenario must share to be one row ("identical to 1e-9").
+IDENTITY = (
     "status",
     "convergence_time_s",
     "error_rms_last_half_m",
+    "error_max_last_half_m",
     "peak_e_x_m",
     "peak_e_y_m",
     "peak_e_z_m",
     "max_abs_u_rad_s",
     "max_box_violation_rad_s",
     "fallback_count",
-    "max_dist_to_exact_rad_s",
-    "median_step_time_us",
 )
+#: Where the full solver comparison may have been run, relative to the report's folder.
+SOLVER_COMPARISON = ("solver_comparison.md", "../solver_comparison/solver_comparison.md")
 
 
 def _one(values: Sequence[Any], show: Callable[[Any], str] = str) -> str:
@@ -95,6 +124,13 @@ def _explain_convergence(row: Any, rnn: bool) -> str:
     e0, k = row.e0_m, row.k
     t_k = math.log(max(e0, 1e-3) / 1e-3) / k
     floor = row.model_mismatch_m_s / k
+    if row.convergence_time_s < CHAPTER_CONVERGENCE_S:
+        return (
+            f"it converged in {row.convergence_time_s:.3g} s, sooner than the chapter's 0.5 s: "
+            f"from ‖e(0)‖ = {e0:.3f} m a pure exponential ė = −k e needs "
+            f"ln(‖e(0)‖/1 mm)/k = {t_k:.2f} s with k = {k:g}, and u on the speed bounds "
+            "closes the distance faster than that."
+        )
     parts = [
         f"from ‖e(0)‖ = {e0:.3f} m a pure exponential ė = −k e would need ln(‖e(0)‖/1 mm)/k = "
         f"{t_k:.2f} s to reach 1 mm with k = {k:g} (a solver that is exact each period gets "
@@ -115,13 +151,27 @@ def _explain_convergence(row: Any, rnn: bool) -> str:
             f"with ε = {eps:g} s, so the network lags the QP optimum by far more than the "
             "position loop's 1/k"
         )
-    parts.append(
-        f"over the last half ‖ẋ − Ĵu‖ ≈ {row.model_mismatch_m_s:.1e} m/s remains (the "
-        f"estimate's error, which Γ = {row.gamma} removes slowly), holding the error near "
-        f"‖ẋ − Ĵu‖/k = {floor:.1e} m while it lasts: not a floor, the error keeps falling "
-        "(studies/circle_convergence.py measures it over 120 s)"
-    )
+    if _floor_holds(row):
+        parts.append(
+            f"over the last half ‖ẋ − Ĵu‖ ≈ {row.model_mismatch_m_s:.1e} m/s remains (the "
+            f"estimate's error, which Γ = {row.gamma} removes slowly), holding the error near "
+            f"‖ẋ − Ĵu‖/k = {floor:.1e} m while it lasts: not a floor, the error keeps falling "
+            "(studies/circle_convergence.py measures it over 120 s)"
+        )
     return "; ".join(parts) + "."
+
+
+#: The model-error term explains a remaining error only where the error is at least this [m]
+#: (a micrometre: far above round-off, e.g. JMPI's 3e-15 m on regulation) ...
+FLOOR_MIN_ERROR_M = 1e-6
+#: ... and the term ‖ẋ − Ĵu‖/k is at least this fraction of the RMS error of the last half.
+FLOOR_MIN_SHARE = 0.1
+
+
+def _floor_holds(row: Any) -> bool:
+    """Whether ‖ẋ − Ĵu‖/k accounts for the error of the last half (so saying so is true)."""
+    error, floor = row.error_rms_last_half_m, row.model_mismatch_m_s / row.k
+    return bool(error >= FLOOR_MIN_ERROR_M and floor >= FLOOR_MIN_SHARE * error)
 
 
 def _explain_corners(row: Any, rnn: bool) -> str:
@@ -194,7 +244,11 @@ def _disagreements(claims: Sequence[Any], rows: Sequence[Any]) -> list[str]:
         others = [c for c in items if c.solver != "rnn"]
         if others:
             rep = next((c for c in others if c.solver == "exact"), others[0])
-            measured = "; ".join(f"{c.solver}: {c.measured_value}" for c in others)
+            values: dict[str, list[str]] = {}
+            for c in others:
+                value = claim_value(c, by_key[(c.scenario, c.solver)])
+                values.setdefault(value, []).append(c.solver)
+            measured = "; ".join(f"{', '.join(names)}: {v}" for v, names in values.items())
             why = explain(rep, by_key[(rep.scenario, rep.solver)])
             lines.append(
                 f"- {len(others)} discrete solver(s) measured {measured}. Why (from the "
@@ -203,32 +257,245 @@ def _disagreements(claims: Sequence[Any], rows: Sequence[Any]) -> list[str]:
         for c in items:
             if c.solver == "rnn":
                 why = explain(c, by_key[(c.scenario, c.solver)])
-                lines.append(f"- rnn measured {c.measured_value}. Why: {why}")
+                value = claim_value(c, by_key[(c.scenario, c.solver)])
+                lines.append(f"- rnn measured {value}. Why: {why}")
         lines.append("")
     return lines
 
 
+# ------------------------------------------------------------------------- the answer
+def _scenario_label(row: Any) -> str:
+    return row.scenario if row.plant == "kinematic" else f"{row.scenario} [{row.plant} plant]"
+
+
+def _mm(values: Sequence[float]) -> str:
+    return "[" + ", ".join(readable(1e3 * v) for v in values) + "] mm"
+
+
+def claim_value(claim: Any, row: Any) -> str:
+    """What the run measured for ``claim``, short and in a readable unit (a matrix cell)."""
+    if claim.claim_id == "convergence":
+        t = row.convergence_time_s
+        return "never < 1 mm" if math.isnan(t) else f"{readable(t)} s"
+    if claim.claim_id == "corner_peaks":
+        return _mm((row.peak_e_x_m, row.peak_e_y_m, row.peak_e_z_m))
+    if claim.claim_id == "inside_omega":
+        excess = row.max_box_violation_rad_s
+        return "0" if excess == 0 else f"{readable(excess)} rad/s out"
+    if claim.claim_id == "saturation":
+        return f"{readable(row.early_max_abs_u_rad_s)} rad/s"
+    return str(claim.measured_value)
+
+
+def _controller_groups(rows: Sequence[Any]) -> list[list[str]]:
+    """Controllers whose runs agree to 1e-9 in every scenario (one column, one row of them)."""
+    solvers = list(dict.fromkeys(r.solver for r in rows))
+    by_key = {(r.scenario, r.plant, r.solver): r for r in rows}
+    keys = list(dict.fromkeys((r.scenario, r.plant) for r in rows))
+
+    def values(solver: str) -> list[Any]:
+        found = [by_key.get((*key, solver)) for key in keys]
+        return [getattr(r, f) if r else "missing" for r in found for f in IDENTITY]
+
+    return group_identical(solvers, values)
+
+
+def _matrix(claims: Sequence[Any], rows: Sequence[Any], groups: Sequence[Sequence[str]]) -> str:
+    """Claim × controller: ✓ or ✗ and the measured value (controllers agreeing share a column)."""
+    by_key = {(r.scenario, r.plant, r.solver): r for r in rows}
+    cells: dict[tuple[str, str], str] = {}
+    order: dict[str, None] = {}
+    for c in claims:
+        order.setdefault(c.claim)
+        mark = "✓" if c.verdict == "agrees" else "✗"
+        cells[(c.claim, c.solver)] = (
+            f"{mark} {claim_value(c, by_key[(c.scenario, c.plant, c.solver)])}"
+        )
+    heads = ["chapter's claim", *[group_label(g, IDENTICAL_TOL) for g in groups]]
+    lines = ["| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
+    for claim in order:
+        row = [cells.get((claim, g[0]), "– (run failed)") for g in groups]
+        lines.append("| " + " | ".join(c.replace("|", "\\|") for c in [claim, *row]) + " |")
+    return "\n".join(lines)
+
+
+def _ranking(
+    rows: Sequence[Any], claims: Sequence[Any], first_call_us: Mapping[tuple[str, str], float]
+) -> list[dict[str, Any]]:
+    """Per controller: claims met, worst RMS error, time per cycle; best first.
+
+    Sorted by claims met, then accuracy (errors equal to 1e-9 tie), then median time.
+    """
+    ranked = []
+    for solver in dict.fromkeys(r.solver for r in rows):
+        mine = [r for r in rows if r.solver == solver and r.status != "error"]
+        met = [c for c in claims if c.solver == solver]
+        errors = [r.error_rms_last_half_m for r in mine if not math.isnan(r.error_rms_last_half_m)]
+        times = [r.median_step_time_us for r in mine if not math.isnan(r.median_step_time_us)]
+        firsts = [v for (s, _), v in first_call_us.items() if s == solver]
+        ranked.append(
+            {
+                "solver": solver,
+                "met": sum(c.verdict == "agrees" for c in met),
+                "claims": len(met),
+                "error_m": max(errors) if errors else math.nan,
+                "time_s": 1e-6 * float(sorted(times)[len(times) // 2]) if times else math.nan,
+                "first_s": 1e-6 * max(firsts) if firsts else math.nan,
+            }
+        )
+    levels = sorted({r["error_m"] for r in ranked if not math.isnan(r["error_m"])})
+
+    def level(error: float) -> int:
+        if math.isnan(error):
+            return len(levels)
+        return next(i for i, v in enumerate(levels) if math.isclose(error, v, rel_tol=1e-9))
+
+    ranked.sort(key=lambda r: (-r["met"], level(r["error_m"]), r["time_s"]))
+    return ranked
+
+
+def _ranking_table(ranked: Sequence[dict[str, Any]]) -> str:
+    columns = (
+        Column("claims met", lambda r: f"{r['met']} of {r['claims']}"),
+        Column("RMS error, last half, worst scenario", lambda r: r["error_m"], "m"),
+        Column("median time per cycle", lambda r: r["time_s"], "s"),
+        Column("first call (apart)", lambda r: r["first_s"], "s"),
+    )
+    numbered = [dict(r, rank=i + 1) for i, r in enumerate(ranked)]
+    first = Column("rank: controller", lambda r: f"{r['rank']}. {r['solver']}")
+    return table(numbered, columns, first)
+
+
+def _recommendation(ranked: Sequence[dict[str, Any]]) -> str:
+    best = ranked[0]
+    tied = [
+        r["solver"]
+        for r in ranked[1:]
+        if r["met"] == best["met"] and math.isclose(r["error_m"], best["error_m"], rel_tol=1e-9)
+    ]
+    text = (
+        f"**Recommendation: {best['solver']}.** It meets {best['met']} of {best['claims']} "
+        f"claims, its RMS error over the last half is {readable(1e3 * best['error_m'])} mm in "
+        f"its worst scenario, and a cycle takes it {readable(1e6 * best['time_s'])} µs (median)"
+    )
+    if tied:
+        text += f"; {', '.join(tied)} are as accurate (to 1e-9) and slower"
+    fastest = min(ranked, key=lambda r: r["time_s"])
+    if fastest is not best and not math.isnan(fastest["time_s"]):
+        text += (
+            f". {fastest['solver']} is faster ({readable(1e6 * fastest['time_s'])} µs) but "
+            f"meets {fastest['met']} of {fastest['claims']} with an error of "
+            f"{readable(1e3 * fastest['error_m'])} mm"
+        )
+    return text + "."
+
+
+def _comparison_link(folder: Path | None) -> str:
+    if folder is not None:
+        for candidate in SOLVER_COMPARISON:
+            if (folder / candidate).is_file():
+                return (
+                    "Every solver at three tolerances on the recorded QPs, timed alike: the full "
+                    f"solver comparison, [{candidate}]({candidate})."
+                )
+    return (
+        "No solver comparison was run into this folder (or a sibling `solver_comparison/`): "
+        "`python studies/solver_comparison.py --out DIR` compares every solver on the recorded "
+        "QPs at three tolerances."
+    )
+
+
+def answer_section(
+    rows: Sequence[Any],
+    claims: Sequence[Any],
+    folder: Path | None = None,
+    first_call_us: Mapping[tuple[str, str], float] | None = None,
+) -> list[str]:
+    """The report's opening: what the run found, the claim × controller matrix, the ranking.
+
+    ``first_call_us`` maps ``(solver, scenario)`` to the first cycle's time [µs], reported
+    apart from the median (it holds the imports and set-up); ``folder`` is searched for the
+    solver comparison (:data:`SOLVER_COMPARISON`) to link to.
+    """
+    ran = [r for r in rows if r.status != "error"]
+    groups = _controller_groups(rows)
+    ranked = _ranking(rows, claims, first_call_us or {})
+    everyone = [
+        c
+        for c in dict.fromkeys(c.claim for c in claims)
+        if all(x.verdict == "agrees" for x in claims if x.claim == c)
+    ]
+    durations = sorted({r.duration_s for r in ran})
+    found = [
+        f"- {len(rows)} runs ({len(dict.fromkeys(map(_scenario_label, rows)))} scenarios × "
+        f"{len(dict.fromkeys(r.solver for r in rows))} controllers, "
+        f"{', '.join(f'{d:g}' for d in durations)} s each): {len(ran)} ran, "
+        f"{len(rows) - len(ran)} failed.",
+        f"- {len(everyone)} of {len(dict.fromkeys(c.claim for c in claims))} claims hold for "
+        "every controller; ✗ below marks where a measurement disagrees (explained further down).",
+    ]
+    merged = [g for g in groups if len(g) > 1]
+    if merged:
+        found.append(
+            "- Identical results (to 1e-9) in every scenario: "
+            + "; ".join(", ".join(g) for g in merged)
+            + " (one column and one row each)."
+        )
+    return [
+        "## The answer",
+        "",
+        *found,
+        "",
+        _matrix(claims, rows, groups) if claims else "No claim was measured (every run failed).",
+        "",
+        _ranking_table(ranked) if ranked else "",
+        "",
+        _recommendation(ranked) if ranked and not math.isnan(ranked[0]["time_s"]) else "",
+        "",
+        _comparison_link(folder),
+        "",
+    ]
+
+
+def _results_tables(rows: Sequence[Any]) -> list[str]:
+    """Per scenario, one row per group of controllers with identical results."""
+    lines: list[str] = []
+    for label in dict.fromkeys(map(_scenario_label, rows)):
+        mine = [r for r in rows if _scenario_label(r) == label]
+        groups = group_identical(mine, lambda r: [getattr(r, f) for f in IDENTITY])
+        first = Column("controllers", lambda r: r.solver)
+        lines += [f"### {label}", "", table(mine, RESULT_COLUMNS, first, groups), ""]
+    return lines
+
+
 def write_reproduction_report(
-    path: Path, rows: Sequence[Any], claims: Sequence[Any], figures: Mapping[str, Sequence[str]]
+    path: Path,
+    rows: Sequence[Any],
+    claims: Sequence[Any],
+    figures: Mapping[str, Sequence[str]],
+    first_call_us: Mapping[tuple[str, str], float] | None = None,
 ) -> Path:
-    """``report.md``: set-up (from the runs), tables, explained disagreements, figures."""
+    """``report.md``: the answer first, then set-up, results, explained disagreements, figures."""
     rules = {c.claim_id: c.rule for c in claims}
     lines = [
         "# rr-toolkit: the chapter's Sect. 2.4 reproduced",
         "",
+        *answer_section(rows, claims, Path(path).parent, first_call_us),
+        "## Set-up",
+        "",
         setup_paragraph(rows),
         "",
-        "## Summary (one row per scenario × solver)",
+        "## Results per scenario",
         "",
-        markdown_table(rows, SUMMARY_COLUMNS),
+        "Controllers with identical results (to 1e-9) share a row; their time per cycle "
+        "differs, and is in the ranking above. Every value in summary.csv, at full precision.",
         "",
-        "## Claims",
+        *_results_tables(rows),
+        "## Claims: the rules",
         "",
-        markdown_table(
-            claims, ["claim", "solver", "plant", "chapter_value", "measured_value", "verdict"]
-        ),
+        "Per claim and controller, with the chapter's value and the measured one: claims.csv.",
         "",
-        "Rules: " + "; ".join(f"*{k}*: {rule}" for k, rule in sorted(rules.items())) + ".",
+        *[f"- *{k}*: {rule}." for k, rule in sorted(rules.items())],
         "",
         "## Where the measurement disagrees with the chapter",
         "",

@@ -499,6 +499,27 @@ def _figures(folder: Path, rows: Sequence[SummaryRow]) -> dict[str, list[str]]:
     return figures
 
 
+def first_call_times(folder: Path, rows: Sequence[SummaryRow]) -> dict[tuple[str, str], float]:
+    """``(solver, scenario)`` -> the first cycle's controller step time [µs] (runs/*.csv).
+
+    The first call holds imports and set-up (up to a second): reported apart from the median.
+    """
+    times = {}
+    for row in rows:
+        path = folder / row.csv
+        if row.status == "error" or not row.csv or not path.is_file():
+            continue
+        with path.open(newline="") as handle:
+            first = next(csv.DictReader(handle), None)
+        if first is not None and first.get("step_time_us"):
+            times[(row.solver, _label(row))] = float(first["step_time_us"])
+    return times
+
+
+def _label(row: SummaryRow) -> str:
+    return row.scenario if row.plant == "kinematic" else f"{row.scenario}-{row.plant}"
+
+
 def write_outputs(
     results: Path, table: list[dict[str, str]], order: Sequence[str], figures: bool
 ) -> Path:
@@ -511,7 +532,8 @@ def write_outputs(
     claims = [c for row in rows for c in claim_rows(row)]
     write_rows(folder / "claims.csv", claims, ClaimRow)
     shown = _figures(folder, rows) if figures else {}
-    report = write_reproduction_report(folder / "report.md", rows, claims, shown)
+    firsts = first_call_times(folder, rows)
+    report = write_reproduction_report(folder / "report.md", rows, claims, shown, firsts)
     if importlib.util.find_spec("markdown") is not None:  # the viz extra
         from rr_toolkit.html_report import write_html_report
 

@@ -47,7 +47,7 @@ def test_reproduce_writes_every_table(short: Path) -> None:
 
 def test_report_setup_is_the_runs(short: Path) -> None:
     report = (short / "report.md").read_text()
-    setup = report.split("\n\n")[1]
+    setup = next(p for p in report.split("\n\n") if p.startswith("Every number below"))
     assert "duration 0.3 s" in setup and "20 s" not in setup
     assert "solvers exact, rnn" in setup
     assert "seed 3" in setup
