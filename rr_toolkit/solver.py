@@ -187,17 +187,22 @@ INT32_MAX = 2**31 - 1
 MAX_TIME_LIMIT_S = 3600.0
 
 
+#: Fragments of a setting name that make it an iteration or step cap (:func:`setting_kind`).
+_ITERATION_WORDS = ("max_iter", "maxiter", "iter_limit", "iteration_limit", "max_steps")
+
+
 def setting_kind(key: str) -> str:
     """What a setting's name says it is: ``"tolerance"``, ``"iterations"``, ``"time"`` or ``""``.
 
     ``tol``/``eps`` in the name: a tolerance (>= 0); an iteration or step cap (``max_iter``,
-    ``iter_limit``, ``iteration_limit``, ``max_steps``, ``max_iters``): >= 1; a time limit
-    (``time_limit``, ``max_time``, ``time_limit_secs``): > 0 [s].
+    ``iter_limit``, ``iteration_limit``, ``max_steps``, ``max_iters``, CVXOPT's
+    ``maxiters``): >= 1; a time limit (``time_limit``, ``max_time``, ``time_limit_secs``):
+    > 0 [s].
     """
     lowered = key.lower()
     if "time_limit" in lowered or "max_time" in lowered:
         return "time"
-    if any(word in lowered for word in ("max_iter", "iter_limit", "iteration_limit", "max_steps")):
+    if any(word in lowered for word in _ITERATION_WORDS):
         return "iterations"
     if "tol" in lowered or "eps" in lowered:
         return "tolerance"

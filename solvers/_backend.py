@@ -59,14 +59,17 @@ def settings_of(reference: Any) -> dict[str, Any]:
 ITERATION_BOUND_S = 20e-6
 
 
-def iteration_budget(time_limit_s: float, n: int, m: int) -> int:
-    """Iterations that fit in ``time_limit_s`` at :data:`ITERATION_BOUND_S` each (>= 1).
+def iteration_budget(
+    time_limit_s: float, n: int, m: int, per_iteration_s: float = ITERATION_BOUND_S
+) -> int:
+    """Iterations that fit in ``time_limit_s`` at ``per_iteration_s`` each (>= 1).
 
     For a backend without a time limit of its own: its iteration caps are derived from this
     budget so that a solve that never converges (an infeasible or degenerate QP) still ends
-    within the time limit.
+    within the time limit.  ``per_iteration_s`` bounds one iteration at n + m <= 9
+    (:data:`ITERATION_BOUND_S` by default; a backend whose iterations cost more passes its own).
     """
-    per_iteration = ITERATION_BOUND_S * max(1.0, ((n + m) / 9.0) ** 2)
+    per_iteration = per_iteration_s * max(1.0, ((n + m) / 9.0) ** 2)
     return max(1, int(time_limit_s / per_iteration))
 
 

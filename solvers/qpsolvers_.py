@@ -15,6 +15,7 @@ import re
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
+from time import perf_counter
 from typing import Any
 
 import numpy as np
@@ -58,6 +59,13 @@ class Backend:
     #: For a backend without a time limit: its iteration caps for a time limit [s] and a QP
     #: size (n, m), so that a solve that never converges still ends within the limit.
     caps: Callable[[float, int, int], dict[str, Any]] | None = None
+    #: Name of the backend's iteration-cap setting when ``caps`` sets it: a failure after
+    #: exactly that many iterations is :attr:`Status.MAX_ITER` (CVXOPT says only "unknown").
+    max_iter: str = ""
+    #: The backend crashes the process (a segmentation fault, after a RuntimeError "Internal
+    #: problem occurred in ECOS while setting up the problem") on an equality matrix with no
+    #: stored entry (embotech/ecos#167, #199): a J of zeros is passed with its zeros stored.
+    no_empty_matrix: bool = False
 
 
 def _eps_abs_rel(tol: float) -> dict[str, Any]:
@@ -104,6 +112,38 @@ def _caps_proxqp(time_limit_s: float, n: int, m: int) -> dict[str, Any]:
     return {"max_iter": max(50, iteration_budget(time_limit_s, n, m) // 1501)}
 
 
+#: Bounds on one iteration [s] at n + m <= 9 for the caps of CVXOPT and ECOS, which take no
+#: time limit.  Measured on the QP family (backend time / iterations, 2-core x86-64 under
+#: load): CVXOPT's iterations are Python code around its C kernels, 113 µs median and 1.1 ms
+#: at the 99th percentile; ECOS's are C, 12 µs median, 0.5 ms at the 99th percentile (its
+#: set-up included).  About twice the worst seen.
+CVXOPT_ITERATION_S = 2e-3
+ECOS_ITERATION_S = 1e-3
+#: Fewest iterations a derived cap allows: the feasible QP family needs at most 8 (CVXOPT) and
+#: 17 (ECOS) at the defaults and at the 1e-3/1e-6/1e-9 tiers.
+_MIN_INTERIOR_POINT_ITER = 30
+
+
+def _caps_cvxopt(time_limit_s: float, n: int, m: int) -> dict[str, Any]:
+    """CVXOPT's ``maxiters`` for a time limit: its default 100 or what fits in the limit.
+
+    At the default 0.2 s limit 100 iterations fit (100 at the 2 ms bound); shorter limits cut
+    it, to no fewer than 30.  On the infeasible family CVXOPT stops after 5-80 iterations.
+    """
+    budget = iteration_budget(time_limit_s, n, m, CVXOPT_ITERATION_S)
+    return {"maxiters": min(100, max(_MIN_INTERIOR_POINT_ITER, budget))}
+
+
+def _caps_ecos(time_limit_s: float, n: int, m: int) -> dict[str, Any]:
+    """ECOS's ``max_iters`` for a time limit: its default 100 or what fits in the limit.
+
+    At the default 0.2 s limit 100 iterations fit (200 at the 1 ms bound); shorter limits cut
+    it, to no fewer than 30.  On the infeasible family ECOS proves infeasibility in <= 8.
+    """
+    budget = iteration_budget(time_limit_s, n, m, ECOS_ITERATION_S)
+    return {"max_iters": min(100, max(_MIN_INTERIOR_POINT_ITER, budget))}
+
+
 #: The one table of qpsolvers backends (``solver`` is qpsolvers' name for it).
 BACKENDS: dict[str, Backend] = {
     b.solver: b
@@ -128,6 +168,8 @@ BACKENDS: dict[str, Backend] = {
             "interior point",
             _tol_feastol,
             1e-5,
+            caps=_caps_cvxopt,
+            max_iter="maxiters",
         ),
         Backend(
             "daqp",
@@ -149,6 +191,9 @@ BACKENDS: dict[str, Backend] = {
             "conic interior point",
             _tol_feastol,
             1e-6,
+            caps=_caps_ecos,
+            max_iter="max_iters",
+            no_empty_matrix=True,
         ),
         Backend(
             "highs",
@@ -266,15 +311,16 @@ def _status_when_not_found(raw: str) -> Status:
     """Map a backend status text of a not-found solution to a :class:`Status`.
 
     Only what the backend says: primal infeasibility → infeasible, an iteration cap →
-    max_iter, "inaccurate"/"almost solved" → inaccurate, anything else (including nothing) →
-    error.
+    max_iter (ECOS: "Maximum number of iterations reached"), "inaccurate"/"almost solved"/
+    ECOS's "Close to optimal solution found" → inaccurate, anything else (including nothing)
+    → error.
     """
     key = re.sub("[^a-z]", "", raw.lower())
     if "primalinfeasib" in key or key == "infeasible":
         return Status.INFEASIBLE
-    if "maxiter" in key or "maximumiteration" in key:
+    if "maxiter" in key or "maximumiteration" in key or "maximumnumberofiteration" in key:
         return Status.MAX_ITER
-    if "inaccurate" in key or "almostsolved" in key:
+    if "inaccurate" in key or "almostsolved" in key or "closetooptimal" in key:
         return Status.INACCURATE
     return Status.ERROR
 
@@ -303,12 +349,15 @@ class QpsolversSolver(BaseSolver):
     call, the ``Problem`` built here and qpsolvers' conversion into the backend's format
     included; ``backend_time_s`` is the backend's own call as qpsolvers times it
     (``Solution.solve_time``, ``time.perf_counter`` around the backend function), so
-    ``solve_time_s − backend_time_s`` is what the generic interface costs.  Backends that take
-    a time limit get :data:`~rr_toolkit.solvers.osqp_.TIME_LIMIT_S` unless it is set
-    (Clarabel, DAQP, HiGHS, OSQP, QPALM; SCS's ``time_limit_secs``); ProxQP, which has none,
-    takes ``time_limit`` here and gets the iteration cap derived from it (``Backend.caps``);
-    PIQP (``max_iter`` 250), quadprog (a finite active-set method) and the others run under
-    their own iteration caps.
+    ``solve_time_s − backend_time_s`` is what the generic interface costs.  When the backend
+    raises (CVXOPT's ``ArithmeticError`` on a QP it cannot factor), qpsolvers reports no time:
+    ``backend_time_s`` is then the whole ``solve_problem`` call, which did run the backend.
+
+    Backends that take a time limit get :data:`~rr_toolkit.solvers.osqp_.TIME_LIMIT_S` unless
+    it is set (Clarabel, DAQP, HiGHS, OSQP, QPALM; SCS's ``time_limit_secs``); ProxQP, CVXOPT
+    and ECOS, which have none, take ``time_limit`` here and get the iteration cap derived from
+    it (``Backend.caps``; an explicit cap wins); PIQP (``max_iter`` 250), quadprog (a finite
+    active-set method) and the others run under their own iteration caps.
 
     Status: ``Solution.found`` → optimal; otherwise the backend's status as qpsolvers kept it
     (``extras["raw_status"]``) decides: infeasible, max_iter or inaccurate when it says so,
@@ -351,7 +400,9 @@ class QpsolversSolver(BaseSolver):
             silence_highs_banner()
         # qpsolvers repeats the backend's failure status as a UserWarning; the status says it.
         warnings.filterwarnings(
-            "ignore", message=r".*(terminated|exited) with status", module=r"qpsolvers\."
+            "ignore",
+            message=r".*((terminated|exited) with status|returned exit flag)",
+            module=r"qpsolvers\.",
         )
         tols = [float(v) for k, v in self.settings.items() if _is_tolerance(k) and _real(v)]
         self.check_tolerance = 10.0 * max(tols) if tols else self.backend.default_tol
@@ -378,6 +429,8 @@ class QpsolversSolver(BaseSolver):
             import scipy.sparse as spa
 
             J = spa.csc_matrix(J)
+            if J.nnz == 0 and self.backend.no_empty_matrix:
+                J = _stored_zeros(qp.m, qp.n)
             if qp.W is not None:
                 P = spa.csc_matrix(P)
         problem = qp.qpsolvers_problem(P, J)
@@ -389,16 +442,23 @@ class QpsolversSolver(BaseSolver):
         settings = self._call_settings
         if self.backend.caps is not None:
             settings = self._caps.get((qp.n, qp.m)) or self._capped(qp.n, qp.m)
+        start = perf_counter()
         try:
             solution = self._qpsolvers.solve_problem(
                 problem, solver=self.backend.solver, initvals=initvals, **settings
             )
         except Exception as exc:  # noqa: BLE001 - a backend failure is an outcome (status error)
+            # The backend ran, but qpsolvers times nothing when it raises: the whole call it is.
+            self._backend_s = perf_counter() - start
             raise BackendFailure(f"{type(exc).__name__}: {exc}") from exc
-        self._backend_s = solution.solve_time or 0.0
+        self._backend_s = solution.solve_time or perf_counter() - start
         extras_in = solution.extras if isinstance(solution.extras, dict) else {}
         raw = "solved" if solution.found else _raw_status(self.backend.solver, extras_in)
         status = Status.OPTIMAL if solution.found else _status_when_not_found(raw)
+        iterations = _iterations(extras_in)
+        cap = settings.get(self.backend.max_iter) if self.backend.max_iter else None
+        if status is Status.ERROR and isinstance(cap, int) and 0 < cap <= iterations:
+            status = Status.MAX_ITER  # CVXOPT's "unknown" after exactly maxiters iterations
         u = _vector(solution.x, qp.n)
         extras = {
             "raw_status": raw,
@@ -410,7 +470,7 @@ class QpsolversSolver(BaseSolver):
             u=u,
             lam=_vector(solution.y, qp.m) if has_duals and solution.y is not None else None,
             status=status,
-            iterations=_iterations(extras_in),
+            iterations=iterations,
             z_box=_vector(solution.z_box, qp.n)
             if has_duals and solution.z_box is not None
             else None,
@@ -443,6 +503,14 @@ def silence_highs_banner() -> None:
 
     quietly(highspy.Highs)
     _HIGHS_SILENCED.append(True)
+
+
+def _stored_zeros(m: int, n: int) -> Any:
+    """An m×n CSC matrix of zeros with every entry stored (no empty matrix for ECOS)."""
+    import scipy.sparse as spa
+
+    rows = np.tile(np.arange(m), n)
+    return spa.csc_matrix((np.zeros(m * n), rows, np.arange(0, m * n + 1, m)), shape=(m, n))
 
 
 def _is_tolerance(key: str) -> bool:

@@ -129,10 +129,29 @@ TOLERANCES: dict[str, Tolerance] = {
         optimal_on=("box_inactive", "box_active"),
         tight={"eps_abs": 1e-9, "eps_rel": 0.0, "polishing": True},
     ),
+    # Interior point methods stop on the duality gap, so their distance to u* is bounded by
+    # it, not by their feasibility tolerance: ½‖u − u*‖² <= f(u) − f(u*) <= gap (f = ½uᵀu is
+    # 1-strongly convex and u* is optimal), and each stops once gap <= abstol or gap <=
+    # reltol·f, with f* <= 14.3 on the family (13.3 on test_pose's m = 6 family).
+    "qpsolvers:cvxopt": Tolerance(
+        6e-3,
+        6e-3,
+        "CVXOPT's defaults abstol 1e-7, reltol 1e-6: √(2·1e-6·14.3) = 5.3e-3 guaranteed;"
+        " measured 1.6e-4 (box_active, where its gap is 4e-6), 1.0e-5 at m = 6, 1.6e-9"
+        " (near_singular), 6e-15 (box_inactive)",
+        tight={"abstol": 1e-10, "reltol": 1e-10, "feastol": 1e-10},  # 1.6e-8 measured
+    ),
+    "qpsolvers:ecos": Tolerance(
+        1e-3,
+        1e-3,
+        "ECOS's defaults abstol = reltol = feastol = 1e-8 on qpsolvers' SOCP form (t >= ½uᵀu):"
+        " √(2·1e-8·14.3) = 5.3e-4, and f(u) − f(u*) measured up to 1.45 x ECOS's gap (the cone"
+        " not tight, equality residual 3e-10): 6.4e-4; measured 2.7e-4 (box_active), 2.7e-5"
+        " (box_inactive), 1.5e-5 (near_singular), 7.3e-6 at m = 6.  No tight entry: at 1e-10"
+        " it still ends 2.5e-5 from u* on box_active",
+    ),
     # Backends not installed on the development machine: bounds from their documented
     # default tolerances, not measured here (they show as skipped when absent).
-    "qpsolvers:cvxopt": Tolerance(1e-5, 1e-4, "interior point, default abstol 1e-7 (not measured)"),
-    "qpsolvers:ecos": Tolerance(1e-5, 1e-4, "interior point, default feastol 1e-8 (not measured)"),
     "qpsolvers:hpipm": Tolerance(1e-5, 1e-4, "interior point, default tol 1e-8 (not measured)"),
     "qpsolvers:qpalm": Tolerance(
         0.1,
