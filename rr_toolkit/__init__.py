@@ -23,7 +23,7 @@ if TYPE_CHECKING:
     from .families import CATEGORIES, FamilyQP, qp_family
     from .plant import PLANTS, DynamicPlant, KinematicPlant, Plant, PlantStatistics, make_plant
     from .problem import VelocityQP, build_velocity_qp, velocity_box
-    from .result import SolveResult, Status
+    from .result import MalformedResultError, SolveResult, Status, malformed
     from .robot import (
         ROBOT_ENTRY_POINT_GROUP,
         ROBOT_TABLE_KEYS,
@@ -45,6 +45,10 @@ if TYPE_CHECKING:
     from .solver import (
         CONTRACT,
         ENTRY_POINT_GROUP,
+        INT32_MAX,
+        INT64_MAX,
+        MAX_TIME_LIMIT_S,
+        SOLVER_ERROR,
         BackendFailure,
         BaseSolver,
         Solver,
@@ -54,6 +58,7 @@ if TYPE_CHECKING:
         check_setting,
         get_solver,
         known_solvers,
+        setting_kind,
         solver_class,
     )
 
@@ -63,9 +68,13 @@ __all__ = [
     "CATEGORIES",
     "CONTRACT",
     "ENTRY_POINT_GROUP",
+    "INT32_MAX",
+    "INT64_MAX",
+    "MAX_TIME_LIMIT_S",
     "PLANTS",
     "ROBOT_ENTRY_POINT_GROUP",
     "ROBOT_TABLE_KEYS",
+    "SOLVER_ERROR",
     "BackendFailure",
     "BaseSolver",
     "Controller",
@@ -77,6 +86,7 @@ __all__ = [
     "KinematicModel",
     "KinematicPlant",
     "Limits",
+    "MalformedResultError",
     "ModelFileError",
     "ParameterSpec",
     "Plant",
@@ -106,12 +116,14 @@ __all__ = [
     "load_robot_spec",
     "load_scenario",
     "make_plant",
+    "malformed",
     "qp_family",
     "robot_definition",
     "robot_label",
     "robot_names",
     "run_scenario",
     "scenario_names",
+    "setting_kind",
     "simulate",
     "solver_class",
     "velocity_box",
@@ -136,7 +148,7 @@ _HOME = {
         "plant",
     ),
     **dict.fromkeys(("VelocityQP", "build_velocity_qp", "velocity_box"), "problem"),
-    **dict.fromkeys(("SolveResult", "Status"), "result"),
+    **dict.fromkeys(("MalformedResultError", "SolveResult", "Status", "malformed"), "result"),
     **dict.fromkeys(
         (
             "ROBOT_ENTRY_POINT_GROUP",
@@ -162,6 +174,10 @@ _HOME = {
         (
             "CONTRACT",
             "ENTRY_POINT_GROUP",
+            "INT32_MAX",
+            "INT64_MAX",
+            "MAX_TIME_LIMIT_S",
+            "SOLVER_ERROR",
             "BackendFailure",
             "BaseSolver",
             "Solver",
@@ -171,6 +187,7 @@ _HOME = {
             "check_setting",
             "get_solver",
             "known_solvers",
+            "setting_kind",
             "solver_class",
         ),
         "solver",

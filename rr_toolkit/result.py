@@ -11,8 +11,7 @@ import numpy as np
 from ._validation import FLOAT64
 from .errors import InvalidInputError
 
-#: ``malformed`` is used by the solver boundary and the controller (not re-exported).
-__all__ = ["SolveResult", "Status"]
+__all__ = ["MalformedResultError", "SolveResult", "Status", "malformed"]
 
 
 class MalformedResultError(InvalidInputError):

@@ -31,6 +31,10 @@ from .result import MalformedResultError, SolveResult, Status, malformed
 __all__ = [
     "CONTRACT",
     "ENTRY_POINT_GROUP",
+    "INT32_MAX",
+    "INT64_MAX",
+    "MAX_TIME_LIMIT_S",
+    "SOLVER_ERROR",
     "BackendFailure",
     "BaseSolver",
     "Solver",
@@ -40,6 +44,7 @@ __all__ = [
     "check_setting",
     "get_solver",
     "known_solvers",
+    "setting_kind",
     "solver_class",
 ]
 
