@@ -5,8 +5,10 @@ project's ``pyproject.toml`` (the same table a third-party robot package uses), 
 :func:`rr_toolkit.load_robot` finds them there.  A definition says where the URDF is, which
 frame is the end effector, which joint-placement translation components are the uncertain
 kinematic parameters, and the named parameter sets.  ``jaco2`` is generated from the chapter's
-DH table (committed URDF + ``generate_jaco2_urdf.py``); ``kinova`` and ``panda`` are
-example-robot-data's URDFs, found where the installed wheel puts them (never copied).
+DH table (committed URDF + ``generate_jaco2_urdf.py``) and carries the chapter's Sect. 2.4
+paths as its own built-in scenarios; ``kinova`` and ``panda`` are example-robot-data's URDFs,
+found where the installed wheel puts them (never copied), whose built-in scenarios are derived
+from their θ(0) and reach (:func:`rr_toolkit.scenarios.robot_trajectory`).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from pathlib import Path
 
 from ..errors import ModelFileError
 from ..robot import ParameterSpec, RobotDefinition
+from ..trajectories import CHAPTER_TRAJECTORIES
 from . import jaco2
 
 __all__ = ["JACO2", "KINOVA", "PANDA", "example_robot_data_dir"]
@@ -61,6 +64,8 @@ JACO2 = RobotDefinition(
         )
     ),
     parameter_sets={"nominal": jaco2.NOMINAL_LENGTHS, "firmware": jaco2.FIRMWARE_LENGTHS},
+    # The chapter's Sect. 2.4 numbers are the JACO2's own built-in scenarios (SPEC §3).
+    scenario_trajectories=CHAPTER_TRAJECTORIES,
 )
 
 #: example-robot-data's kinova.urdf (a JACO2 j2s6s200 with the spherical wrist).

@@ -103,13 +103,18 @@ class RobotDefinition:
     description: str
     urdf: Callable[[], Path]
     frame: str
-    default_theta: tuple[float, ...]
+    #: θ(0) [rad]; ``None``: the home pose of :mod:`rr_toolkit.home_pose` (SRDF or search).
+    default_theta: tuple[float, ...] | None
     #: Explicit parameter list, or ``None`` for "every joint-placement translation component plus
     #: the end-effector frame offset" (the scheme of ``kinova`` and ``panda``).
     parameters: tuple[ParameterSpec, ...] | None = None
     #: Named parameter sets besides ``true``; ``nominal`` defaults to the URDF values.
     parameter_sets: Mapping[str, tuple[float, ...]] = field(default_factory=dict)
     locked_joints: tuple[str, ...] = ()
+    #: The robot's own trajectory table for a built-in scenario (``{"circle": {...}}``): what a
+    #: scenario whose trajectory is ``{kind = "robot"}`` runs on it instead of the derived one
+    #: (:func:`rr_toolkit.scenarios.robot_trajectory`); the JACO2 carries the chapter's.
+    scenario_trajectories: Mapping[str, Mapping[str, object]] = field(default_factory=dict)
 
 
 def robot_names() -> list[str]:
@@ -813,6 +818,11 @@ class Robot:
         #: Joint-speed limits [rad/s] from the URDF.
         self.speed_limits = Limits(-vmax, vmax)
         self.default_theta = as_vector(default_theta, self.n, f"default_theta of {name}")
+        #: How :attr:`default_theta` was chosen: ``registered``, ``srdf:<state>``,
+        #: ``manipulability search`` (:mod:`rr_toolkit.home_pose`) or ``given``.
+        self.default_theta_source = "given"
+        #: The robot's own built-in-scenario trajectories (:class:`RobotDefinition`'s).
+        self.scenario_trajectories: dict[str, dict[str, object]] = {}
         self.true_model = self.model(self.true_parameters)
         self._query = self.model(self.true_parameters)
         self._regressor = _make_regressor(model, self._slots)
@@ -822,6 +832,22 @@ class Robot:
         """Names of the n joints, in θ's order (the URDF's joint names)."""
         return [str(name) for name in list(self._model.names)[1:]]
 
+    @property
+    def pinocchio_model(self) -> pin.Model:
+        """The nominal Pinocchio model the robot was read into (do not modify it)."""
+        return self._model
+
+    @property
+    def frame_id(self) -> int:
+        """Pinocchio index of the end-effector frame."""
+        return int(self._frame_id)
+
+    def _keep_extras(self, source: Robot) -> Robot:
+        """Copy the home pose's origin and the scenario trajectories from ``source``."""
+        self.default_theta_source = source.default_theta_source
+        self.scenario_trajectories = {k: dict(v) for k, v in source.scenario_trajectories.items()}
+        return self
+
     def __repr__(self) -> str:
         return f"Robot({self.name!r}, n={self.n}, m={self.m}, l={self.l}, frame={self.frame!r})"
 
@@ -829,15 +855,33 @@ class Robot:
     @classmethod
     def from_definition(cls, definition: RobotDefinition) -> Robot:
         """Build from a :class:`RobotDefinition` (what :func:`load_robot` does)."""
-        model = _read_urdf(definition.urdf(), definition.locked_joints)
-        return cls(
+        urdf = definition.urdf()
+        model = _read_urdf(urdf, definition.locked_joints)
+        given = definition.default_theta
+        robot = cls(
             definition.name,
             model,
             definition.frame,
-            np.asarray(definition.default_theta, dtype=float),
+            np.zeros(model.nv) if given is None else np.asarray(given, dtype=float),
             definition.parameters,
             {k: np.asarray(v, dtype=float) for k, v in definition.parameter_sets.items()},
         )
+        robot.scenario_trajectories = {
+            k: dict(v) for k, v in definition.scenario_trajectories.items()
+        }
+        if given is None:
+            robot._set_home_pose(urdf, definition.locked_joints)
+        else:
+            robot.default_theta_source = "registered"
+        return robot
+
+    def _set_home_pose(self, urdf: Path, locked_joints: tuple[str, ...]) -> None:
+        """θ(0) := the home pose of :mod:`rr_toolkit.home_pose` (SRDF state or search)."""
+        from .home_pose import home_pose
+
+        pose = home_pose(self, urdf, locked_joints)
+        self.default_theta = np.array(pose.theta, dtype=float)
+        self.default_theta_source = pose.source
 
     @classmethod
     def from_urdf(
@@ -849,7 +893,11 @@ class Robot:
         default_theta: np.ndarray | None = None,
         locked_joints: tuple[str, ...] = (),
     ) -> Robot:
-        """Build from any URDF; parameters: every joint-placement translation + frame offset."""
+        """Build from any URDF; parameters: every joint-placement translation + frame offset.
+
+        θ(0) is ``default_theta`` if given, else the home pose of :mod:`rr_toolkit.home_pose`
+        (an SRDF state shipped with the URDF, or the cached manipulability search).
+        """
         path = Path(path)
         model = _read_urdf(path, locked_joints)
         frames = [f.name for f in model.frames]
@@ -860,10 +908,9 @@ class Robot:
                 f"frame {frame!r} of {path} is fixed to the base: there is no joint between the "
                 "base and it to control (name a frame on the arm)"
             )
-        if default_theta is None:  # zero, moved inside the angle limits where zero is outside
+        if default_theta is None:  # the home pose: an SRDF state or the manipulability search
             robot = cls(name or path.stem, model, frame, np.zeros(model.nv))
-            limits = robot.joint_limits
-            robot.default_theta = np.clip(np.zeros(robot.n), limits.lower, limits.upper)
+            robot._set_home_pose(path, locked_joints)
             return robot
         return cls(name or path.stem, model, frame, np.asarray(default_theta, dtype=float))
 
@@ -914,7 +961,7 @@ class Robot:
             self.name, self._model, self.frame, self.default_theta, self._specs, sets, params
         )
         robot.parameter_sets["nominal"] = self.nominal_parameters
-        return robot
+        return robot._keep_extras(self)
 
     # ----------------------------------------------------------------------------- parameters
     @property
@@ -1061,4 +1108,5 @@ class Robot:
                 self.speed_limits.upper.tolist(),
             ],
             "default_theta_rad": self.default_theta.tolist(),
+            "default_theta_source": self.default_theta_source,
         }

@@ -29,6 +29,7 @@ to the file that names it, and a cycle of ``base`` files is an error naming the 
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import functools
 import math
@@ -65,6 +66,8 @@ from .simulator import (
 )
 from .solver import get_solver, solver_class
 from .trajectories import (
+    CHAPTER_TRAJECTORIES,
+    SQUARE_CORNERS,
     OrientationPath,
     PoseTrajectory,
     Trajectory,
@@ -81,6 +84,7 @@ else:  # pragma: no cover - Python 3.10
 __all__ = [
     "BUILTIN_SCENARIOS",
     "CHAPTER_SCENARIOS",
+    "CHAPTER_TRAJECTORIES",
     "DEFAULT_ALPHA_PER_S",
     "DEFAULT_PERTURB_SIGMA_M",
     "MAX_DT_S",
@@ -89,6 +93,7 @@ __all__ = [
     "Scenario",
     "load_scenario",
     "make_solver",
+    "robot_trajectory",
     "run_scenario",
     "scenario_names",
 ]
@@ -341,7 +346,7 @@ class Scenario:
                 f"gamma must be one number or {robot.l} (l of {robot.name}), "
                 f"got {len(self.gamma)} values"
             )
-        self.build_trajectory()
+        self.build_trajectory(robot)
         self._check_urdf_speed_limits(robot)
         _check_adaptation(self.adaptation, self.adaptation_settings)  # keys, types, ranges
         if self.task == "pose" and robot.n < 6:
@@ -367,9 +372,26 @@ class Scenario:
                 "a number instead (--speed-limit 2.0, speed_limit_rad_s = 2.0) [rad/s]"
             )
 
-    def build_trajectory(self) -> Trajectory:
-        """The desired path from the ``trajectory`` table (:func:`build_trajectory`)."""
-        return build_trajectory(self.trajectory, f"scenario {self.name!r}: trajectory")
+    def resolved_trajectory(
+        self, robot: Robot | None = None, theta0: np.ndarray | None = None
+    ) -> dict[str, Any]:
+        """The absolute trajectory table: a ``kind = "robot"`` one resolved for ``robot``.
+
+        ``robot`` defaults to :meth:`build_robot`'s, ``theta0`` to :meth:`initial_theta`'s
+        (both needed only for a robot-relative table, :func:`robot_trajectory`).
+        """
+        if self.trajectory.get("kind") != "robot":
+            return dict(self.trajectory)
+        robot = self.build_robot() if robot is None else robot
+        theta0 = self.initial_theta(robot) if theta0 is None else theta0
+        return robot_trajectory(robot, theta0, str(self.trajectory.get("scenario")))
+
+    def build_trajectory(
+        self, robot: Robot | None = None, theta0: np.ndarray | None = None
+    ) -> Trajectory:
+        """The desired path from the ``trajectory`` table (:meth:`resolved_trajectory`)."""
+        table = self.resolved_trajectory(robot, theta0)
+        return build_trajectory(table, f"scenario {self.name!r}: trajectory")
 
     def build_plant(self, robot: Robot) -> Plant:
         """The plant of this scenario for ``robot`` (its TRUE parameters; SPEC §5 "Plants").
@@ -394,7 +416,7 @@ class Scenario:
         For ``pose`` the desired orientation starts at :attr:`orientation_rpy_rad` (default: the
         plant's orientation at ``theta0``) and turns at :attr:`angular_velocity_rad_s`.
         """
-        path = self.build_trajectory()
+        path = self.build_trajectory(robot, theta0)
         if self.task == "position":
             return path
         if self.orientation_rpy_rad is None:
@@ -634,10 +656,65 @@ def _circle(center: list[float], radius_m: float, tilt_rad: float) -> dict[str, 
     }
 
 
+#: Sizes of the derived (robot-relative) paths, as fractions of the arm's reach L
+#: (:func:`rr_toolkit.home_pose.reach_m`): the regulation target's distance from x(θ(0)), the
+#: circle's radius, and the square's scale (the chapter's corners relative to its first one,
+#: times ``SQUARE_SCALE_PER_REACH · L`` per metre).
+REGULATION_OFFSET_PER_REACH = 0.1
+CIRCLE_RADIUS_PER_REACH = 0.1
+SQUARE_SCALE_PER_REACH = 0.4
+
+
+def robot_trajectory(robot: Robot, theta0: np.ndarray, scenario: str) -> dict[str, Any]:
+    """The absolute trajectory table of built-in ``scenario`` on ``robot`` started at ``theta0``.
+
+    The robot's own table if it carries one (:attr:`Robot.scenario_trajectories`: the JACO2's are
+    :data:`CHAPTER_TRAJECTORIES`), else derived from x0 = x(θ(0)) (nominal parameters, base
+    frame) and the reach L:
+
+    * ``regulation``: the fixed point x0 + 0.1 L (1, 1, 1)/√3;
+    * ``circle``: radius r = 0.1 L, 0.5 rad/s, plane turned π/4 about x, centred at
+      x0 − r e_x so that it starts at x0;
+    * ``square``: the chapter's corners moved to start at x0 and scaled by 0.4 L per metre, each
+      side in a quarter of the chapter's 12.56 s lap.
+
+    Raises:
+        UnknownNameError: ``scenario`` is not regulation, circle or square.
+    """
+    own = robot.scenario_trajectories.get(scenario)
+    if own is not None:
+        return copy.deepcopy(dict(own))
+    if scenario not in CHAPTER_TRAJECTORIES:
+        raise UnknownNameError(
+            "robot-relative scenario", scenario, CHAPTER_TRAJECTORIES, hint="(trajectory.scenario)"
+        )
+    from .home_pose import reach_m
+
+    x0 = robot.position(theta0, robot.nominal_parameters)
+    length = reach_m(robot)
+    if scenario == "regulation":
+        offset = REGULATION_OFFSET_PER_REACH * length * np.ones(3) / math.sqrt(3.0)
+        return {"kind": "fixed", "point": (x0 + offset).tolist()}
+    if scenario == "circle":
+        radius = CIRCLE_RADIUS_PER_REACH * length
+        return _circle((x0 - [radius, 0.0, 0.0]).tolist(), radius, math.pi / 4)
+    corners = np.array(SQUARE_CORNERS)
+    points = x0 + SQUARE_SCALE_PER_REACH * length * (corners - corners[0])
+    quarter = CHAPTER_TRAJECTORIES["square"]["period_s"] / 4
+    return {
+        "kind": "waypoints",
+        "points": points.tolist(),
+        "durations_s": [quarter] * 4,
+        "loop": True,
+    }
+
+
 BUILTIN_SCENARIOS: dict[str, Scenario] = {
-    "regulation": _chapter("regulation", {"kind": "fixed", "point": [0.3, 0.4, 0.4]}),
-    "circle": _chapter("circle", _circle([0.3, 0.3, 0.3], 0.1732, math.pi / 4)),
-    "square": _chapter("square", {"kind": "square", "period_s": 12.56}),
+    # Relative to the robot (robot_trajectory): the JACO2's own tables are the chapter's
+    # Sect. 2.4 numbers (CHAPTER_TRAJECTORIES), every other arm's are derived from x(θ(0)).
+    "regulation": _chapter("regulation", {"kind": "robot", "scenario": "regulation"}),
+    "circle": _chapter("circle", {"kind": "robot", "scenario": "circle"}),
+    "square": _chapter("square", {"kind": "robot", "scenario": "square"}),
     # Sect. 2.4.3's circle scaled to Panda's workspace (radius 0.15 m about a point 0.45 m above
     # the table in front of the arm), tool orientation held at the one of theta(0): m = 6.
     # theta(0) puts the hand on the circle's start [0.55, 0, 0.45] m with the orientation of
@@ -811,6 +888,10 @@ def run_scenario(
     )
     log.meta.update(
         scenario=scenario.name,
+        frame=robot.frame,
+        theta0_rad=np.asarray(theta0).tolist(),
+        theta0_source="given" if scenario.theta0_rad is not None else robot.default_theta_source,
+        trajectory=scenario.resolved_trajectory(robot, theta0),
         solver=solver,
         solver_settings=qp_solver.settings_label(),
         adapt=scenario.adapt,

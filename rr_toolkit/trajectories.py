@@ -44,6 +44,7 @@ from .errors import InvalidInputError, UnknownNameError
 from .limits import MAX_WAYPOINTS
 
 __all__ = [
+    "CHAPTER_TRAJECTORIES",
     "REQUIRED",
     "SQUARE_CORNERS",
     "TRAJECTORY_KINDS",
@@ -53,6 +54,7 @@ __all__ = [
     "Key",
     "OrientationPath",
     "PoseTrajectory",
+    "RobotScenarioPath",
     "Square",
     "Trajectory",
     "WaypointFile",
@@ -527,6 +529,21 @@ class Waypoints:
 #: Corners of the chapter's square (Sect. 2.4.4) [m].
 SQUARE_CORNERS = ((0.3, 0.4, 0.4), (0.4, 0.3, 0.4), (0.3, 0.2, 0.2), (0.2, 0.3, 0.3))
 
+#: The chapter's Sect. 2.4 paths on the JACO2, as trajectory tables [m, rad/s, s]: the
+#: registered ``jaco2`` carries them as its own ``scenario_trajectories`` (robots/__init__.py),
+#: so the built-in ``regulation``, ``circle`` and ``square`` run exactly these on it.
+CHAPTER_TRAJECTORIES: dict[str, dict[str, Any]] = {
+    "regulation": {"kind": "fixed", "point": [0.3, 0.4, 0.4]},
+    "circle": {
+        "kind": "circle",
+        "center": [0.3, 0.3, 0.3],
+        "radius_m": 0.1732,
+        "omega_rad_s": 0.5,
+        "tilt_rad": math.pi / 4,
+    },
+    "square": {"kind": "square", "period_s": 12.56},
+}
+
 
 @register_trajectory
 @dataclass(frozen=True)
@@ -644,6 +661,37 @@ def _import_callable(spec: str, name: str) -> Callable[..., Any]:
             raise InvalidInputError(f"{name}: {module_name!r} has no attribute {attr!r}")
         target = getattr(target, part)
     return target
+
+
+@register_trajectory
+@dataclass(frozen=True)
+class RobotScenarioPath:
+    """``kind = "robot"``: a built-in scenario's path for the robot that runs it.
+
+    Placeholder resolved by :meth:`rr_toolkit.scenarios.Scenario.resolved_trajectory` into an
+    absolute table (the robot's own, e.g. the JACO2's chapter numbers, or one derived from
+    x(θ(0)) and the arm's reach: :func:`rr_toolkit.scenarios.robot_trajectory`); built without
+    a robot it is an error.
+    """
+
+    KIND: ClassVar[str] = "robot"
+    KEYS: ClassVar[dict[str, Key]] = {
+        "scenario": Key(text, "built-in scenario whose path it is: regulation, circle, square"),
+    }
+
+    scenario: str
+
+    @classmethod
+    def from_keys(cls, scenario: str) -> RobotScenarioPath:
+        """From the checked keys of a ``kind = "robot"`` table (checked, not buildable)."""
+        raise InvalidInputError(
+            f"trajectory kind 'robot' (scenario {scenario!r}) is relative to the robot: build "
+            "it with Scenario.build_trajectory(robot, theta0)"
+        )
+
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
+        """Never built (see :meth:`from_keys`)."""
+        raise InvalidInputError("trajectory kind 'robot' needs the robot")
 
 
 @register_trajectory

@@ -271,10 +271,16 @@ def test_angle_limits_shrink_omega_with_alpha() -> None:
         ControllerConfig(alpha=-1.0)
 
 
-def test_simulate_cli_speed_limit_from_the_urdf(capsys) -> None:
+def test_simulate_cli_speed_limit_from_the_urdf(capsys, tmp_path) -> None:
     # --perturb 0: the URDF's Panda, whose 173 infeasible start cycles end within the 0.3 s.
+    # The target is the chapter's JACO2 point [0.3, 0.4, 0.4] m, far from Panda's home (the
+    # built-in regulation is relative to the robot now), so that u saturates.
+    far = tmp_path / "far.toml"
+    far.write_text('[trajectory]\nkind = "fixed"\npoint = [0.3, 0.4, 0.4]\n', encoding="utf-8")
     argv = [
         "simulate",
+        "--scenario",
+        str(far),
         "--robot",
         "panda",
         "--solver",
