@@ -401,7 +401,7 @@ class QpsolversSolver(BaseSolver):
         # qpsolvers repeats the backend's failure status as a UserWarning; the status says it.
         warnings.filterwarnings(
             "ignore",
-            message=r".*((terminated|exited) with status|returned exit flag)",
+            message=r".*((terminated|exited) with status|returned exit flag|SCS returned)",
             module=r"qpsolvers\.",
         )
         tols = [float(v) for k, v in self.settings.items() if _is_tolerance(k) and _real(v)]

@@ -150,21 +150,25 @@ TOLERANCES: dict[str, Tolerance] = {
         " (box_inactive), 1.5e-5 (near_singular), 7.3e-6 at m = 6.  No tight entry: at 1e-10"
         " it still ends 2.5e-5 from u* on box_active",
     ),
-    # Backends not installed on the development machine: bounds from their documented
-    # default tolerances, not measured here (they show as skipped when absent).
-    "qpsolvers:hpipm": Tolerance(1e-5, 1e-4, "interior point, default tol 1e-8 (not measured)"),
     "qpsolvers:qpalm": Tolerance(
         0.1,
         1.0,
-        "augmented Lagrangian, default eps 1e-4 (not measured)",
+        "augmented Lagrangian at QPALM's default eps_abs = eps_rel = 1e-4: ~1e-4 / σ_min;"
+        " measured 9.9e-3 (box_active), 1.4e-3 (box_inactive), 1.5e-3 at m = 6, 0.62"
+        " (near_singular); 5.3e-7 at the tight settings",
         tight={"eps_abs": 1e-9, "eps_rel": 0.0},
     ),
     "qpsolvers:scs": Tolerance(
         0.1,
         1.0,
-        "conic ADMM, default eps 1e-4 (not measured)",
+        "conic ADMM at SCS's default eps_abs = eps_rel = 1e-4: ~1e-4 / σ_min; measured"
+        " 7.3e-4 (box_active), 5e-9 (box_inactive), 5.2e-4 at m = 6, 0.21 (near_singular);"
+        " 2.1e-9 at the tight settings",
         tight={"eps_abs": 1e-9, "eps_rel": 0.0},
     ),
+    # Not installable from PyPI, so not measured here (it shows as skipped): a bound from its
+    # documented default tolerance.
+    "qpsolvers:hpipm": Tolerance(1e-5, 1e-4, "interior point, default tol 1e-8 (not measured)"),
 }
 
 #: For a solver without an entry (a plugin): the direct-solver bound, i.e. "be exact".
