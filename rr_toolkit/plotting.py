@@ -53,11 +53,13 @@ __all__ = [
     "DISTANCE_FLOOR_RAD_S",
     "FIGURE_SUFFIXES",
     "MAX_POINTS",
+    "SAME_TRAJECTORY_M",
     "decimate",
     "plot_comparison",
     "plot_run",
     "plot_solver_comparison",
     "pyplot",
+    "same_trajectories",
     "run_axes",
 ]
 
@@ -75,6 +77,9 @@ _DPI = 90
 _LEGEND_ROWS = 9
 _LEGEND = {"fontsize": 7, "framealpha": 0.8, "handlelength": 1.5, "borderaxespad": 0.3}
 
+
+#: The multiples a linear axis's ticks may step by (times a power of ten).
+_TICK_STEPS = (1, 2, 2.5, 5, 10)
 
 _F = TypeVar("_F", bound=Callable[..., Any])
 
@@ -130,18 +135,21 @@ def _figure(width_in: float, height_in: float) -> Any:
     return fig
 
 
-def _save(fig: Any, path: str | Path | None, drawn: bool = False) -> None:
+def _save(fig: Any, path: str | Path | None, drawn: bool = False, tight: bool = False) -> None:
     """Write ``fig`` at ``path``, its format chosen by the suffix.
 
     A PNG is compressed at zlib level 1, not 6: about 10 % larger, encoded in half the time.
     ``drawn``: the canvas holds the figure as it is; a PNG is then written from its pixels,
     as ``savefig`` writes them after drawing it again (other formats draw it again).
+    ``tight``: cropped to what is drawn (``bbox_inches="tight"``): a legend outside the panels
+    is never cut.
     """
     if path is not None:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
+        crop = {"bbox_inches": "tight", "pad_inches": 0.15} if tight else {}
         if path.suffix.lower() != ".png":
-            fig.savefig(path, dpi=_DPI)  # only PIL's formats take pil_kwargs: not SVG, PDF, ...
+            fig.savefig(path, dpi=_DPI, **crop)  # only PIL's formats take pil_kwargs
             return
         pil_kwargs = {"compress_level": 1}
         if drawn:
@@ -150,7 +158,7 @@ def _save(fig: Any, path: str | Path | None, drawn: bool = False) -> None:
             pixels = fig.canvas.buffer_rgba()
             imsave(path, pixels, format="png", origin="upper", dpi=fig.dpi, pil_kwargs=pil_kwargs)
         else:
-            fig.savefig(path, dpi=_DPI, pil_kwargs=pil_kwargs)
+            fig.savefig(path, dpi=_DPI, pil_kwargs=pil_kwargs, **crop)
 
 
 def decimate(values: np.ndarray, max_points: int = MAX_POINTS) -> np.ndarray:
@@ -197,7 +205,10 @@ def _panel(ax: Any, title: str, ylabel: str, xlabel: str = "t [s]") -> None:
     for axis in (ax.xaxis, ax.yaxis):
         axis.set_minor_locator(NullLocator())
         if axis.get_scale() != "log":
-            axis.set_major_locator(_in_view(MaxNLocator(3)))
+            # Round steps only (a 20 s run: 0, 5, 10, 15, 20; matplotlib's default allows
+            # multiples of 8 and 6: 0, 8, 16); the time axis takes one tick more.
+            bins = 5 if axis is ax.xaxis else 3
+            axis.set_major_locator(_in_view(MaxNLocator(bins, steps=_TICK_STEPS)))
             continue
         # Decades, or 1-2-5 steps when fewer than two powers of ten are in view; labelled in
         # plain text (the default labels are mathtext: parsing them costs 0.1 s).
@@ -343,7 +354,7 @@ def run_axes() -> tuple[Any, dict[str, Any]]:
     """
     fig = _figure(17.0, 10.5)
     grid = fig.add_gridspec(
-        3, 4, left=0.04, right=0.93, bottom=0.06, top=0.92, wspace=0.6, hspace=0.42
+        3, 4, left=0.04, right=0.93, bottom=0.06, top=0.92, wspace=0.75, hspace=0.42
     )
     axes = {"path3d": _arm_axes(fig, grid[0:2, 0])}
     for key, (row, column), title, ylabel, log_scale in _RUN_PANELS:
@@ -440,8 +451,15 @@ def _run_series(frame: _RunFrame) -> list[_Series]:
     if others:
         grey = {"color": "0.7", "lw": 0.6}
         series.append(("a_hat", ["_"] * len(others), grey, lambda log: log.a_hat[:, others]))
-    step = ("step_time", ["step"], {"lw": 0.5}, lambda log: _floor(log.step_time_s * 1e6, 1e-3))
+    step = ("step_time", ["step"], {"lw": 0.5}, _later_steps_us)
     return [*series, step]
+
+
+def _later_steps_us(log: Any) -> np.ndarray:
+    """Step times [µs] with the first call left out (NaN): it is written apart, not drawn."""
+    times = _floor(np.asarray(log.step_time_s, dtype=float) * 1e6, 1e-3)
+    times[:1] = np.nan  # imports and set-up: up to a second, which would set the axis
+    return times
 
 
 def _floor(values: np.ndarray, floor: float = 1e-12) -> np.ndarray:
@@ -510,10 +528,12 @@ def _fill(prepared: _Prepared, log: SimulationLog, arm: Sequence[np.ndarray]) ->
             line.set_data(x, y)
     ax = axes["path3d"]
     rows = decimate(log.x)
-    ax.plot(*log.x[rows].T, color="tab:red", lw=1.5, label="x(t)")
-    ax.plot(*log.x_d[rows].T, color="tab:blue", lw=0.8, ls="--", label="x_d(t)")
+    ax.computed_zorder = False  # draw in zorder: the desired path over the actual one
     for pts in arm:
-        ax.plot(*pts.T, color="0.4", lw=1.0, marker="o", ms=2, alpha=0.7)
+        ax.plot(*pts.T, color="0.4", lw=1.0, marker="o", ms=2, alpha=0.7, zorder=1)
+    ax.plot(*log.x[rows].T, color="tab:red", lw=2.2, alpha=0.8, label="x(t)", zorder=2)
+    ax.plot(*log.x_d[rows].T, color="tab:blue", lw=1.2, ls=(0, (4, 2)), label="x_d(t)", zorder=3)
+    first = _first_call_text(axes["step_time"], log)
     ax.legend(loc="upper left", **_LEGEND)
     ax.set_visible(True)
     canvas = fig.canvas
@@ -531,8 +551,25 @@ def _fill(prepared: _Prepared, log: SimulationLog, arm: Sequence[np.ndarray]) ->
             line.draw(renderer)
         for spine in ax.spines.values():  # over the lines' ends, as in a whole draw
             spine.draw(renderer)
+    first.draw(renderer)
     axes["path3d"].draw(renderer)
     return fig
+
+
+def _first_call_text(ax: Any, log: Any) -> Any:
+    """Panel (k)'s note of the first call's time, which its line leaves out."""
+    first_us = float(log.step_time_s[0]) * 1e6 if len(log.step_time_s) else float("nan")
+    shown = _first_call(first_us)
+    return ax.text(
+        0.98,
+        0.95,
+        f"first call {shown} (not drawn)",
+        transform=ax.transAxes,
+        ha="right",
+        va="top",
+        fontsize=7,
+        color="0.3",
+    )
 
 
 @_gc_paused
@@ -564,27 +601,156 @@ def _most_adapted(a_hat: np.ndarray, count: int) -> set[int]:
     return set(np.argsort(-moved, kind="stable")[:count].tolist())
 
 
+#: Two runs' error trajectories are one line when every sample agrees to this [m].
+SAME_TRAJECTORY_M = 1e-9
+
+
+def same_trajectories(logs: Mapping[str, SimulationLog]) -> list[list[str]]:
+    """The names of ``logs`` grouped where e(t) agrees to :data:`SAME_TRAJECTORY_M` (in order)."""
+    groups: list[list[str]] = []
+    for name, log in logs.items():
+        for group in groups:
+            other = logs[group[0]]
+            if other.e.shape == log.e.shape and np.allclose(
+                other.e, log.e, rtol=0.0, atol=SAME_TRAJECTORY_M
+            ):
+                group.append(name)
+                break
+        else:
+            groups.append([name])
+    return groups
+
+
+def _group_name(names: Sequence[str]) -> str:
+    """A legend entry for runs drawn once: the names, wrapped two to a line."""
+    rows = [", ".join(names[i : i + 2]) for i in range(0, len(names), 2)]
+    return ",\n".join(rows) + (" (identical)" if len(names) > 1 else "")
+
+
+def _step_times_us(log: SimulationLog) -> tuple[np.ndarray, float]:
+    """The controller step times [µs] after the first call, and the first call's [µs]."""
+    times = np.asarray(log.step_time_s, dtype=float) * 1e6
+    if times.size == 0:
+        return times, float("nan")
+    rest = times[1:]
+    return rest[np.isfinite(rest) & (rest > 0)], float(times[0])
+
+
 @_gc_paused
 def plot_comparison(
     logs: Mapping[str, SimulationLog], path: str | Path | None = None, title: str = ""
 ) -> Any:
-    """‖e(t)‖ (log scale) and max |u| per solver for one scenario; returns the Figure."""
-    fig = _figure(15.0, 5.5)
-    left, right = fig.subplots(
-        1, 2, gridspec_kw={"left": 0.06, "right": 0.86, "wspace": 0.25, "bottom": 0.12}
-    )
-    for index, (name, log) in enumerate(logs.items()):
-        style = {"color": f"C{index % 10}", "ls": ("-", "--", ":", "-.")[index // 10 % 4]}
-        _lines(left, log.t, np.maximum(log.error_norm(), 1e-12), [name], lw=0.9, **style)
-        _lines(right, log.t, np.abs(log.u).max(axis=1), [name], lw=0.7, **style)
+    """One scenario, every controller: what differs between them, side by side.
+
+    (a) ‖e(t)‖ (log scale) and (b) max |u| over time, runs with identical trajectories
+    (:func:`same_trajectories`) drawn once and named together; (c) the time per cycle of each
+    controller as a box plot (log axis; the first call, which holds imports and set-up, is left
+    out and written under its name); (d) accuracy against time: each controller one point, its
+    median step time against its RMS ‖e‖ over the last half, bars from the 25th to the 75th
+    percentile of each.  Legends sit outside the panels, inside the figure.  Returns the Figure
+    (and writes it at ``path``).
+    """
+    groups = same_trajectories(logs)
+    timed = {name: _step_times_us(log) for name, log in logs.items()}
+    timed = {name: value for name, value in timed.items() if value[0].size}
+    fig = _figure(15.0, 10.0 if timed else 5.5)
+    top = 0.45 if timed else 0.12
+    grid = fig.add_gridspec(1, 2, left=0.06, right=0.8, bottom=top + 0.08, top=0.9, wspace=0.3)
+    left, right = fig.add_subplot(grid[0, 0]), fig.add_subplot(grid[0, 1])
+    colours = {n: f"C{i % 10}" for i, names in enumerate(groups) for n in names}
+    for index, names in enumerate(groups):
+        log = logs[names[0]]
+        style = {"color": colours[names[0]], "ls": ("-", "--", ":", "-.")[index // 10 % 4]}
+        label = _group_name(names)
+        _lines(left, log.t, np.maximum(log.error_norm(), 1e-12), [label], lw=0.9, **style)
+        _lines(right, log.t, np.abs(log.u).max(axis=1), [label], lw=0.7, **style)
     left.set_yscale("log")
     left.axhline(1e-3, color="k", ls=":", lw=0.8)
-    _panel(left, "tracking error (1 mm dotted)", "‖e‖ [m]")
-    _panel(right, "largest joint speed", "max_i |u_i| [rad/s]")
-    _legend_right(right, 1 if len(logs) <= 16 else 2)
+    _panel(left, "(a) tracking error (1 mm dotted)", "‖e‖ [m]")
+    _panel(right, "(b) largest joint speed", "max_i |u_i| [rad/s]")
+    _legend_right(right, 1 if len(groups) <= 12 else 2)
+    if timed:
+        low = fig.add_gridspec(1, 2, left=0.16, right=0.8, bottom=0.06, top=top, wspace=0.3)
+        _timing_panel(fig.add_subplot(low[0, 0]), timed, colours)
+        _accuracy_time_panel(fig.add_subplot(low[0, 1]), logs, timed, colours)
     fig.suptitle(title, fontsize=12)
-    _save(fig, path)
+    _save(fig, path, tight=True)
     return fig
+
+
+def _timing_panel(
+    ax: Any, timed: Mapping[str, tuple[np.ndarray, float]], colours: Mapping[str, str]
+) -> None:
+    """(c): a box per controller, the first call apart in its tick label."""
+    import inspect
+
+    names = list(timed)
+    sideways = (  # matplotlib >= 3.10 names it orientation; vert is deprecated there
+        {"orientation": "horizontal"}
+        if "orientation" in inspect.signature(ax.boxplot).parameters
+        else {"vert": False}
+    )
+    ax.set_xscale("log")
+    _panel(ax, "(c) time per cycle (whiskers 5-95 %)", "", "controller step time [µs]")
+    boxes = ax.boxplot(
+        [timed[n][0] for n in names],
+        **sideways,
+        whis=(5, 95),
+        showfliers=False,
+        medianprops={"color": "k"},
+        patch_artist=True,
+    )
+    for box, name in zip(boxes["boxes"], names, strict=True):
+        box.set(facecolor=colours[name], alpha=0.6)
+    labels = [f"{n}\n(first call {_first_call(timed[n][1])})" for n in names]
+    ax.set_yticks(range(1, len(names) + 1), labels, fontsize=7)
+    ax.set_ylim(len(names) + 0.5, 0.5)
+
+
+def _first_call(us: float) -> str:
+    """A time given in µs, with 3 significant digits in µs, ms or s."""
+    if not np.isfinite(us):
+        return "–"
+    for unit, size in (("s", 1e6), ("ms", 1e3)):
+        if us >= size:
+            return f"{us / size:.3g} {unit}"
+    return f"{us:.3g} µs"
+
+
+def _accuracy_time_panel(
+    ax: Any,
+    logs: Mapping[str, SimulationLog],
+    timed: Mapping[str, tuple[np.ndarray, float]],
+    colours: Mapping[str, str],
+) -> None:
+    """(d): per controller, median step time against RMS ‖e‖ over the last half, with spreads."""
+    for index, (name, (times, _)) in enumerate(timed.items()):
+        style = {"color": colours[name], "marker": _SOLVER_MARKERS[index % 12]}
+        log = logs[name]
+        norm = log.error_norm()[log.t >= log.t[-1] / 2]
+        rms = max(float(np.sqrt(np.mean(norm**2))), 1e-12)
+        t25, t50, t75 = np.percentile(times, (25, 50, 75))
+        e25, e75 = np.maximum(np.percentile(norm, (25, 75)), 1e-12)
+        ax.errorbar(
+            [t50],
+            [rms],
+            xerr=[[t50 - t25], [t75 - t50]],
+            yerr=[[max(rms - e25, 0.0)], [max(e75 - rms, 0.0)]],
+            ls="",
+            capsize=3,
+            ms=6,
+            label=name,
+            **style,
+        )
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    _panel(
+        ax,
+        "(d) accuracy against time (bars: 25-75 %)",
+        "RMS ‖e‖, last half [m]",
+        "median step time [µs]",
+    )
+    _legend_right(ax, 1 if len(timed) <= 12 else 2)
 
 
 #: Tolerance tiers in the order a solver's points are joined (qpbenchmark's low/mid/high).

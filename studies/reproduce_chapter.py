@@ -16,10 +16,13 @@ Writes into ``--out``:
 * ``claims.csv`` — claim, chapter value, measured value per solver, verdict (:class:`ClaimRow`).
 * ``runs/SCENARIO-SOLVER.csv`` — the per-cycle logs (columns: ``SimulationLog.columns``).
 * ``figures/`` — per scenario, the chapter-style panels for the RNN and ``exact`` (Figs
-  2.3–2.5, drawn by the worker from the full log) and a comparison of ‖e(t)‖ and max |u|
-  across solvers (drawn from runs/*.csv).
-* ``report.md`` — the set-up as the runs recorded it, the tables, the figures, and a sentence
-  for every disagreement saying what the measurement shows and which setting explains it.
+  2.3–2.5, drawn by the worker from the full log) and ``SCENARIO-comparison.png`` across
+  controllers (from runs/*.csv): ‖e(t)‖ and max |u| (identical trajectories drawn once), the
+  time per cycle as box plots (first call apart) and accuracy against time.
+* ``report.md`` — the answer first (claim × controller matrix, ranking, recommendation, link
+  to a solver comparison in the folder), then the set-up as the runs recorded it, the results
+  per scenario, the figures, and a sentence for every disagreement saying what the
+  measurement shows and which setting explains it (:mod:`chapter_report`).
 
 ``--quick``: :data:`QUICK_SOLVERS`, :data:`QUICK_DURATION_S` s runs.
 
@@ -466,7 +469,7 @@ def _claims(row: SummaryRow) -> Iterator[ClaimRow]:
 
 # ------------------------------------------------------------------------------ the writer
 def read_run(path: Path) -> SimulationLog:
-    """t, e and u of a per-run CSV (runs/*.csv) as a log, for the comparison figure."""
+    """t, e, u and step times of a per-run CSV (runs/*.csv) as a log, for the comparison."""
     with path.open(newline="") as handle:
         table = list(csv.DictReader(handle))
     columns = list(table[0]) if table else []
@@ -476,6 +479,8 @@ def read_run(path: Path) -> SimulationLog:
     log.t = np.array([float(r["t_s"]) for r in table])
     log.e = np.array([[float(r[c]) for c in e_cols] for r in table]).reshape(-1, len(e_cols))
     log.u = np.array([[float(r[c]) for c in u_cols] for r in table]).reshape(-1, len(u_cols))
+    if "step_time_us" in columns:
+        log.step_time_s = np.array([float(r["step_time_us"] or "nan") * 1e-6 for r in table])
     log.cycles = len(table)
     return log
 

@@ -293,11 +293,80 @@ def test_decimate_keeps_peaks_and_ends() -> None:
         decimate(values, max_points=2)
 
 
-def test_comparison_figure_has_a_legend_per_solver(run: tuple[SimulationLog, Any]) -> None:
+def _with_times(log: SimulationLog, first_s: float, later_s: float) -> SimulationLog:
+    """A copy of ``log`` whose first step took ``first_s`` and the others about ``later_s``."""
+    import copy
+
+    timed = copy.deepcopy(log)
+    rng = np.random.default_rng(1)
+    timed.step_time_s = later_s * (1.0 + 0.1 * rng.random(log.cycles))
+    timed.step_time_s[0] = first_s
+    return timed
+
+
+def test_comparison_draws_identical_trajectories_once_and_compares_time(
+    run: tuple[SimulationLog, Any],
+) -> None:
+    """Five controllers, three with one trajectory: (a)/(b) draw three lines, named together;
+    (c) boxes leave the 1 s first call out (written in the label); (d) one point each."""
+    import copy
+
     log, _ = run
-    fig = plot_comparison({"exact": log, "osqp": log}, title="circle")
+    other = copy.deepcopy(log)
+    other.e = 2.0 * log.e
+    logs = {
+        "exact": _with_times(log, 1.0, 60e-6),
+        "qpsolvers:clarabel": _with_times(log, 0.2, 300e-6),
+        "qpsolvers:daqp": _with_times(log, 0.1, 40e-6),
+        "jmpi": _with_times(other, 0.05, 30e-6),
+        "rnn": _with_times(other, 0.02, 35e-6),  # rnn and jmpi: one trajectory, too
+    }
+    logs["jmpi"].e = logs["jmpi"].e + 1e-12  # below SAME_TRAJECTORY_M: still the same line
+    fig = plot_comparison(logs, title="circle")
+    error, speed, timing, accuracy = fig.axes
+    legend = [t.get_text() for t in speed.get_legend().get_texts()]
+    assert legend == [
+        "exact, qpsolvers:clarabel,\nqpsolvers:daqp (identical)",
+        "jmpi, rnn (identical)",
+    ]
+    assert len(error.lines) == 3  # two groups and the 1 mm line
+    assert timing.get_xscale() == "log"
+    assert timing.get_xlim()[1] < 1e4, "the first call (1e6 µs) must not set the time axis"
+    labels = [t.get_text() for t in timing.get_yticklabels()]
+    assert labels[0] == "exact\n(first call 1 s)"
+    assert labels[2] == "qpsolvers:daqp\n(first call 100 ms)"
+    assert [t.get_text() for t in accuracy.get_legend().get_texts()] == list(logs)
+    assert _collisions(fig) == []
+
+
+def test_comparison_separates_trajectories_that_differ(run: tuple[SimulationLog, Any]) -> None:
+    import copy
+
+    log, _ = run
+    moved = copy.deepcopy(log)
+    moved.e = log.e + 1e-6  # a micrometre: visible on a log axis of the error
+    fig = plot_comparison({"exact": log, "osqp": moved}, title="circle")
     assert [t.get_text() for t in fig.axes[1].get_legend().get_texts()] == ["exact", "osqp"]
     assert _collisions(fig) == []
+
+
+def test_run_figure_leaves_the_first_call_out_and_the_desired_path_on_top(
+    run: tuple[SimulationLog, Any],
+) -> None:
+    log, robot = run
+    spiked = _with_times(log, 1.0, 50e-6)
+    spiked.t = log.t * 20.0 / log.t[-1]  # as long as the chapter's 20 s runs
+    fig = plot_run(spiked, robot, title="circle - exact")
+    (step,) = [ax for ax in fig.axes if ax.get_label() == "step_time"]
+    assert step.get_ylim()[1] < 1e3, "the 1 s first call must not set the step-time axis"
+    assert [t.get_text() for t in step.texts] == ["first call 1 s (not drawn)"]
+    ticks = [t for t in step.get_xticks() if 0 <= t <= 20]
+    assert ticks == [0, 5, 10, 15, 20]  # round steps, not 0, 8, 16
+    (path3d,) = [ax for ax in fig.axes if ax.get_label() == "path3d"]
+    lines = {line.get_label(): line for line in path3d.lines}
+    assert not path3d.computed_zorder
+    assert lines["x_d(t)"].get_zorder() > lines["x(t)"].get_zorder()
+    assert lines["x_d(t)"].get_linestyle() == "--"
 
 
 def _comparison_rows() -> list[dict[str, str]]:
