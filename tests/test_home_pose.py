@@ -1,0 +1,178 @@
+"""Home poses and robot-relative scenarios (issue 27.1, 27.2), with the JACO2 held bit for bit.
+
+The digests were taken from the per-cycle CSVs of ``rr-toolkit simulate --scenario S --solver
+X --duration 3`` written by the code before the robot-relative scenarios (commit b1193ba):
+their first 501 rows (0.5 s) without the two timing columns.  A 0.5 s run now must give the
+same bytes: the same θ(0), the same path, the same results.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rr_toolkit.robots import example_robot_data_dir
+
+from rr_toolkit import home_pose as hp
+from rr_toolkit.cli import main
+from rr_toolkit.errors import UnknownNameError
+from rr_toolkit.robot import Robot, load_robot
+from rr_toolkit.scenarios import (
+    CIRCLE_RADIUS_PER_REACH,
+    REGULATION_OFFSET_PER_REACH,
+    load_scenario,
+    robot_trajectory,
+    run_scenario,
+)
+from rr_toolkit.solver import available_solvers
+from rr_toolkit.trajectories import CHAPTER_TRAJECTORIES
+
+#: sha256 (first 16 hex digits) of the first 0.5 s of today's JACO2 chapter runs (see above).
+JACO2_DIGESTS = {
+    ("regulation", "exact"): "ef439f96b240d575",
+    ("regulation", "daqp"): "5c05ab25659a830c",
+    ("regulation", "rnn"): "5087441ef02aedd8",
+    ("circle", "exact"): "95ba00a2361da7ad",
+    ("circle", "daqp"): "62abc5163227d07b",
+    ("circle", "rnn"): "050238361a17386e",
+    ("square", "exact"): "5cc4b2b36a6a0634",
+    ("square", "daqp"): "181f1dc57ec833b5",
+    ("square", "rnn"): "7f942995018b1a69",
+}
+TIMING_COLUMNS = ("solve_time_us", "step_time_us")
+
+
+def _digest(path: Path, rows: int = 501) -> str:
+    with path.open(encoding="utf-8", newline="") as handle:
+        table = list(csv.reader(handle))[:rows]
+    drop = {table[0].index(c) for c in TIMING_COLUMNS}
+    text = "\n".join(",".join(v for i, v in enumerate(r) if i not in drop) for r in table)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+@pytest.mark.parametrize(("scenario", "solver"), list(JACO2_DIGESTS))
+def test_the_jaco2_chapter_runs_are_unchanged_bit_for_bit(
+    scenario: str, solver: str, tmp_path: Path
+) -> None:
+    if solver not in available_solvers():
+        pytest.skip(f"{solver} is not installed")
+    log, summary = run_scenario(load_scenario(scenario).with_overrides(duration_s=0.5), solver)
+    out = log.write_csv(tmp_path / "run.csv")
+    assert _digest(out) == JACO2_DIGESTS[scenario, solver]
+    assert summary["theta0_rad"] == [0.5, 0.0, 1.5, 0.0, 0.0, 0.0]
+    assert summary["theta0_source"] == "registered"
+    assert summary["frame"] == "end_effector"
+    assert summary["trajectory"] == CHAPTER_TRAJECTORIES[scenario]
+
+
+def test_the_jaco2_carries_the_chapters_numbers_as_its_own() -> None:
+    robot = load_robot("jaco2")
+    theta0 = load_scenario("regulation").initial_theta(robot)
+    assert theta0.tolist() == [0.5, 0.0, 1.5, 0.0, 0.0, 0.0]
+    assert robot_trajectory(robot, theta0, "regulation") == {
+        "kind": "fixed",
+        "point": [0.3, 0.4, 0.4],
+    }
+    circle = robot_trajectory(robot, theta0, "circle")
+    assert (circle["center"], circle["radius_m"], circle["omega_rad_s"]) == ([0.3] * 3, 0.1732, 0.5)
+    assert circle["tilt_rad"] == math.pi / 4
+    assert robot_trajectory(robot, theta0, "square") == {"kind": "square", "period_s": 12.56}
+    robot_trajectory(robot, theta0, "circle")["center"][0] = 9.0  # a copy: the robot's stays
+    assert robot_trajectory(robot, theta0, "circle")["center"] == [0.3, 0.3, 0.3]
+
+
+def test_other_robots_get_the_paths_derived_from_their_home_and_reach() -> None:
+    robot = load_robot("kinova")
+    theta0 = robot.default_theta
+    x0 = robot.position(theta0, robot.nominal_parameters)
+    reach = hp.reach_m(robot)
+    assert 0.5 < reach < 2.0
+    point = np.array(robot_trajectory(robot, theta0, "regulation")["point"])
+    assert np.linalg.norm(point - x0) == pytest.approx(REGULATION_OFFSET_PER_REACH * reach)
+    for name in ("circle", "square"):
+        path = load_scenario(name).with_overrides(robot="kinova").build_trajectory(robot, theta0)
+        np.testing.assert_allclose(path(0.0)[0], x0, atol=1e-12)  # both start at x(θ(0))
+    circle = robot_trajectory(robot, theta0, "circle")
+    assert circle["radius_m"] == pytest.approx(CIRCLE_RADIUS_PER_REACH * reach)
+    with pytest.raises(UnknownNameError, match="unknown robot-relative scenario 'spiral'"):
+        robot_trajectory(robot, theta0, "spiral")
+
+
+@pytest.fixture
+def cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.setattr(hp, "_MEMO", {})
+    return tmp_path / "rr-toolkit" / "home_pose"
+
+
+def _erd(relative: str) -> Path:
+    path = example_robot_data_dir() / relative
+    if not path.is_file():
+        pytest.skip(f"example-robot-data has no {relative}")
+    return path
+
+
+def test_a_singular_srdf_state_is_skipped_and_the_search_is_cached(cache: Path) -> None:
+    xarm = _erd("xarm_description/urdf/xarm7.urdf")
+    names = [name for name, _ in hp.srdf_states(xarm)]
+    assert names == ["home", "hold-up"]  # home is all zero: straight up, singular
+    robot = Robot.from_urdf(xarm, "link_eef")
+    assert robot.default_theta_source == "manipulability search"
+    theta = robot.default_theta
+    lower, upper = robot.joint_limits.lower, robot.joint_limits.upper
+    margin = hp.LIMIT_MARGIN * (upper - lower) - 1e-4  # rounded to 1e-4 rad
+    assert np.all(theta >= lower + margin) and np.all(theta <= upper - margin)
+    sigma = np.linalg.svd(hp.scaled_jacobian(robot, theta), compute_uv=False)
+    assert sigma[-1] > 3 * hp.SRDF_MIN_SIGMA  # far from a singularity (measured 0.1998)
+    zero = np.linalg.svd(hp.scaled_jacobian(robot, np.zeros(7)), compute_uv=False)
+    assert zero[-1] < 1e-9  # what the old default θ(0) = 0 was
+    entries = list(cache.glob("*.json"))
+    assert len(entries) == 1
+    assert json.loads(entries[0].read_text())["theta_rad"] == theta.tolist()
+    # Deterministic: the search again, from nothing, gives the same angles.
+    entries[0].unlink()
+    hp._MEMO.clear()
+    assert Robot.from_urdf(xarm, "link_eef").default_theta.tolist() == theta.tolist()
+    # The cache is read: a valid entry is used as it stands, a corrupt one is ignored.
+    hp._MEMO.clear()
+    entries[0].write_text(json.dumps({"theta_rad": [0.1] * 7}))
+    assert Robot.from_urdf(xarm, "link_eef").default_theta.tolist() == [0.1] * 7
+    hp._MEMO.clear()
+    entries[0].write_text("{not json")
+    assert Robot.from_urdf(xarm, "link_eef").default_theta.tolist() == theta.tolist()
+    assert json.loads(entries[0].read_text())["theta_rad"] == theta.tolist()  # rewritten
+
+
+def test_an_srdf_state_far_from_singularities_is_taken(cache: Path) -> None:
+    panda = _erd("panda_description/urdf/panda.urdf")
+    robot = Robot.from_urdf(
+        panda, "panda_hand_tcp", locked_joints=("panda_finger_joint1", "panda_finger_joint2")
+    )
+    assert robot.default_theta_source == "srdf:default"
+    np.testing.assert_array_equal(
+        robot.default_theta, [0.0, -0.785398, 0.0, -2.35619, 0.0, 1.5707, 0.785398]
+    )
+    assert not list(cache.glob("*.json"))  # nothing searched, nothing cached
+    assert robot.perturbed(0.01, 0).default_theta_source == "srdf:default"
+
+
+def test_the_summary_says_where_theta0_came_from(cache: Path, capsys) -> None:
+    ur5 = _erd("ur_description/urdf/ur5_robot.urdf")
+    argv = ["simulate", "--robot", str(ur5), "--frame", "tool0", "--solver", "exact"]
+    assert main([*argv, "--duration", "0.7"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["theta0_source"] == "manipulability search"
+    assert summary["frame"] == "tool0"
+    robot = Robot.from_urdf(ur5, "tool0")
+    assert summary["theta0_rad"] == robot.default_theta.tolist()
+    assert summary["trajectory"]["kind"] == "fixed"
+    assert summary["convergence_time_s"] is not None  # the default regulation, from home
+    given = ["--duration", "0.01", "--k", "0.5", "--theta0", "0,-1,1,-1.5,-1.5,0"]
+    assert main([*argv, *given]) == 0  # k = 0.5 1/s: b0 within reach from the first cycle
+    summary = json.loads(capsys.readouterr().out)
+    assert (summary["theta0_source"], summary["theta0_rad"]) == ("given", [0, -1, 1, -1.5, -1.5, 0])
