@@ -389,7 +389,8 @@ class QpsolversSolver(BaseSolver):
             check_numeric_name(self.name or type(self).__name__, key, value, int_max=INT32_MAX)
         self._qpsolvers = qpsolvers
         self._constant: dict[int, Any] = {}  # n -> the identity P (dense or sparse)
-        self._call_settings = dict(self.settings)
+        # NumPy scalars as Python numbers: CVXOPT refuses maxiters=np.int64(3) on every solve.
+        self._call_settings = {k: _plain(v) for k, v in self.settings.items()}
         self._caps: dict[tuple[int, int], dict[str, Any]] = {}  # (n, m) -> derived caps
         if self.backend.time_limit:
             self._call_settings.setdefault(self.backend.time_limit, TIME_LIMIT_S)
@@ -457,7 +458,7 @@ class QpsolversSolver(BaseSolver):
         status = Status.OPTIMAL if solution.found else _status_when_not_found(raw)
         iterations = _iterations(extras_in)
         cap = settings.get(self.backend.max_iter) if self.backend.max_iter else None
-        if status is Status.ERROR and isinstance(cap, int) and 0 < cap <= iterations:
+        if status is Status.ERROR and isinstance(cap, (int, np.integer)) and 0 < cap <= iterations:
             status = Status.MAX_ITER  # CVXOPT's "unknown" after exactly maxiters iterations
         u = _vector(solution.x, qp.n)
         extras = {
@@ -511,6 +512,13 @@ def _stored_zeros(m: int, n: int) -> Any:
 
     rows = np.tile(np.arange(m), n)
     return spa.csc_matrix((np.zeros(m * n), rows, np.arange(0, m * n + 1, m)), shape=(m, n))
+
+
+def _plain(value: Any) -> Any:
+    """A NumPy integer or float as the Python number it holds; anything else unchanged."""
+    if isinstance(value, (np.integer, np.floating)):
+        return value.item()
+    return value
 
 
 def _is_tolerance(key: str) -> bool:

@@ -123,6 +123,18 @@ def test_ecos_on_a_zero_jacobian_answers_and_keeps_the_process_alive() -> None:
     assert done.returncode == 0 and done.stdout.strip() == "alive", done.stderr[-2000:]
 
 
+@pytest.mark.parametrize(
+    ("name", "key"), [("qpsolvers:cvxopt", "maxiters"), ("qpsolvers:ecos", "max_iters")]
+)
+def test_a_numpy_integer_cap_is_taken_as_the_integer(
+    name: str, key: str, make_solver: MakeSolver, family: list[FamilyQP]
+) -> None:
+    """CVXOPT itself refused ``maxiters=np.int64(3)`` ("must be a positive integer")."""
+    item = next(item for item in family if item.feasible)
+    result = make_solver(name, **{key: np.int64(3)}).solve(item.qp)
+    assert result.status is Status.MAX_ITER and result.iterations == 3, result.extras
+
+
 def test_cvxopt_maxiters_is_an_iteration_cap(make_solver: MakeSolver) -> None:
     assert setting_kind("maxiters") == "iterations"
     for bad in (0, -5, 2.5):
