@@ -28,7 +28,17 @@ from .outputs import atomic_output
 from .robot import Robot, _AngleMap, robot_definition
 from .simulator import SimulationLog
 
-__all__ = ["DEFAULT_FPS", "GEOMETRIES", "frame_indices", "write_animation"]
+__all__ = [
+    "CAMERA_FOV_DEG",
+    "CAMERA_TILT_RAD",
+    "DEFAULT_FPS",
+    "GEOMETRIES",
+    "camera_view",
+    "frame_indices",
+    "mesh_files",
+    "mesh_source",
+    "write_animation",
+]
 
 #: Frames per second of the animation: smooth enough to follow the arm, and it keeps the 20 s
 #: chapter circle under 2 MB (most of which is meshcat's viewer itself, ~0.85 MB).
@@ -205,15 +215,56 @@ def _package_dirs(urdf: Path) -> list[str]:
     return [str(parent) for parent in urdf.resolve().parents]
 
 
+def mesh_files(urdf: Path) -> list[Path | None]:
+    """Each visual mesh of ``urdf`` as a file: ``None`` where no such file exists.
+
+    ``package://PKG/REST`` is looked up as ``DIR/PKG/REST`` for every folder DIR above the
+    URDF (:func:`_package_dirs`: the folder holding the package is one of them), ``file://``
+    and absolute paths as they are, relative paths against the URDF's folder.
+    """
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.parse(urdf).getroot()
+    except ET.ParseError:
+        return []
+    found: list[Path | None] = []
+    for mesh in root.iterfind("link/visual/geometry/mesh"):
+        name = mesh.get("filename", "")
+        if name.startswith("package://"):
+            rest = name[len("package://") :]
+            candidates = [Path(d) / rest for d in _package_dirs(urdf)]
+        elif name.startswith("file://"):
+            candidates = [Path(name[len("file://") :])]
+        else:
+            candidates = [urdf.resolve().parent / name]
+        found.append(next((c for c in candidates if c.is_file()), None))
+    return found
+
+
 def _has_meshes(urdf: Path) -> bool:
-    text = urdf.read_text(encoding="utf-8", errors="replace")
-    return "<visual" in text and "<mesh" in text
+    """Whether ``urdf`` has visual meshes and every one of them is a file that exists."""
+    files = mesh_files(urdf)
+    return bool(files) and all(f is not None for f in files)
 
 
-def _urdf_of(robot: Robot, urdf: str | Path | None) -> tuple[Path | None, tuple[str, ...]]:
+def mesh_source(spec: Any) -> dict[str, Any]:
+    """:func:`write_animation`'s ``urdf`` and ``lock_joints`` for a scenario's robot ``spec``.
+
+    A robot given by path (``{urdf, frame, lock_joints}``) is drawn with that URDF's meshes;
+    a registered robot by name needs nothing (``{}``: its registration knows its URDF).
+    """
+    if isinstance(spec, dict) and spec.get("urdf"):
+        return {"urdf": Path(str(spec["urdf"])), "lock_joints": tuple(spec.get("lock_joints", ()))}
+    return {}
+
+
+def _urdf_of(
+    robot: Robot, urdf: str | Path | None, lock_joints: tuple[str, ...] = ()
+) -> tuple[Path | None, tuple[str, ...]]:
     """The URDF and locked joints to take meshes from (``None``: the robot's, if registered)."""
     if urdf is not None:
-        return Path(urdf), ()
+        return Path(urdf), tuple(lock_joints)
     try:
         definition = robot_definition(robot.name)
     except UnknownNameError:
@@ -222,16 +273,16 @@ def _urdf_of(robot: Robot, urdf: str | Path | None) -> tuple[Path | None, tuple[
 
 
 def _mesh_source(
-    robot: Robot, geometry: str, urdf: str | Path | None
+    robot: Robot, geometry: str, urdf: str | Path | None, lock_joints: tuple[str, ...] = ()
 ) -> tuple[Path, tuple[str, ...]] | None:
     """The URDF (and locked joints) to draw meshes from, or ``None`` to draw links."""
     if geometry not in GEOMETRIES:
         raise UnknownNameError("geometry", geometry, GEOMETRIES)
-    path, locked = _urdf_of(robot, urdf)
+    path, locked = _urdf_of(robot, urdf, lock_joints)
     meshes = path is not None and path.is_file() and _has_meshes(path)
     if geometry == "meshes" and not meshes:
         raise InvalidInputError(
-            f"geometry='meshes' but {robot.name} has no URDF with visual meshes "
+            f"geometry='meshes' but {robot.name} has no URDF whose visual meshes all exist "
             f"({path or 'no URDF known'}); use geometry='links' or pass urdf=PATH"
         )
     if geometry == "links" or not meshes or path is None:
@@ -239,18 +290,79 @@ def _mesh_source(
     return path, locked
 
 
-def _add_camera(vis: Any, points: np.ndarray) -> None:
-    """Orbit around the middle of everything drawn, from a distance that shows it all."""
-    tf = _meshcat().transformations
+#: meshcat's camera: vertical field of view [deg] (three.js PerspectiveCamera(75, ...)).
+CAMERA_FOV_DEG = 75.0
+#: How far the view turns away from the path's normal, toward its horizontal tangent [rad]:
+#: enough to see depth (the arm reaching in), little enough to keep a circle round (cos 0.3 =
+#: 0.96 of its width).
+CAMERA_TILT_RAD = 0.3
+#: A path spanning less than this [m] has no plane to face; the view is then from the front
+#: right, a little above.
+_FLAT_PATH_M = 0.01
+_DEFAULT_VIEW = np.array([0.75, 0.6, 0.4])
+#: meshcat's grid is 20 m wide in 0.5 m cells; it is scaled to this many scene sizes.
+_GRID_SCENES = 4.0
+
+
+def _path_normal(path: np.ndarray) -> np.ndarray | None:
+    """The normal of the plane ``path`` (k, 3) lies in, or ``None`` for a point or a line."""
+    spread = path - path.mean(axis=0)
+    _, sizes, axes = np.linalg.svd(spread, full_matrices=False)
+    extent = sizes / np.sqrt(max(len(path), 1))
+    if len(sizes) < 3 or extent[0] < _FLAT_PATH_M or extent[1] < 0.1 * extent[0]:
+        return None
+    return np.asarray(axes[2], dtype=float)
+
+
+def camera_view(
+    path: np.ndarray, points: np.ndarray, base: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Where the camera looks and where it stands [m, world]: ``(target, position)``.
+
+    The target is the middle of the bounding box of ``points`` (the path and the arm).  The
+    camera faces the plane of ``path`` (its least-spread direction), from the side away from
+    the robot's ``base`` (so the path is in front of the arm) or, when that is a tie, from
+    above, turned by :data:`CAMERA_TILT_RAD` about the vertical; a path without a plane (a
+    point, a line) is seen from the front right, a little above.  The distance fits the whole
+    bounding sphere in the vertical field of view (:data:`CAMERA_FOV_DEG`).
+    """
     low, high = points.min(axis=0), points.max(axis=0)
-    centre = 0.5 * (low + high)
-    size = max(float(np.linalg.norm(high - low)), 0.3)
-    offset = size * np.array([0.75, 0.6, 0.4])  # from the front right, a little above
-    vis["/Cameras/default"].set_transform(tf.translation_matrix(centre))
+    target = 0.5 * (low + high)
+    radius = max(0.5 * float(np.linalg.norm(high - low)), 0.15)
+    normal = _path_normal(path)
+    if normal is None:
+        direction = _DEFAULT_VIEW / np.linalg.norm(_DEFAULT_VIEW)
+    else:
+        away = float(np.dot(normal, path.mean(axis=0) - base))
+        if abs(away) < 1e-6:
+            away = float(normal[2]) or 1.0
+        normal = normal * np.sign(away)
+        side = np.cross([0.0, 0.0, 1.0], normal)
+        if np.linalg.norm(side) < 1e-6:  # a horizontal path, seen from straight above
+            side = np.array([1.0, 0.0, 0.0])
+        side /= np.linalg.norm(side)
+        direction = math.cos(CAMERA_TILT_RAD) * normal + math.sin(CAMERA_TILT_RAD) * side
+        if direction[2] < 0.2:  # never from below the floor: lift the view a little
+            direction = direction + np.array([0.0, 0.0, 0.2 - direction[2]])
+        direction /= np.linalg.norm(direction)
+    distance = 1.1 * radius / math.sin(math.radians(CAMERA_FOV_DEG) / 2)
+    return target, target + distance * direction
+
+
+def _add_camera(vis: Any, path: np.ndarray, points: np.ndarray, base: np.ndarray) -> None:
+    """The camera of :func:`camera_view`, and the floor grid at the robot's base."""
+    tf = _meshcat().transformations
+    target, position = camera_view(path, points, base)
+    offset = position - target
+    vis["/Cameras/default"].set_transform(tf.translation_matrix(target))
     # meshcat's camera node is y-up: world (x, y, z) is (x, z, -y) there.
     vis["/Cameras/default/rotated/<object>"].set_property(
         "position", [float(offset[0]), float(offset[2]), float(-offset[1])]
     )
+    size = float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
+    scale = max(_GRID_SCENES * size / 20.0, 0.05)
+    grid = tf.translation_matrix([float(base[0]), float(base[1]), float(base[2])])
+    vis["/Grid"].set_transform(grid @ np.diag([scale, scale, scale, 1.0]))
 
 
 def write_animation(
@@ -262,6 +374,7 @@ def write_animation(
     *,
     geometry: str = "auto",
     urdf: str | Path | None = None,
+    lock_joints: tuple[str, ...] = (),
     title: str = "",
 ) -> Path:
     """Write the run in ``log`` as one self-contained HTML animation at ``path``; returns it.
@@ -275,7 +388,10 @@ def write_animation(
         desired: also draw the desired path x_d and a marker on the desired point.
         geometry: one of :data:`GEOMETRIES`.
         urdf: URDF to take the meshes from (default: the registered robot's; a robot built
-            with :meth:`Robot.from_urdf` needs it to show meshes).
+            with :meth:`Robot.from_urdf` needs it to show meshes: :func:`mesh_source` gives
+            it from a scenario's robot table).  ``package://`` and relative mesh paths resolve
+            against the URDF's folders; a URDF whose meshes are missing is drawn as links.
+        lock_joints: the joints the robot was built with locked (with ``urdf``).
         title: shown in the page's legend and title (default: robot and scenario names).
     """
     if log.cycles == 0 or log.theta.shape[1] != robot.n:
@@ -284,7 +400,7 @@ def write_animation(
             f"{robot.name} needs n={robot.n} and at least one cycle"
         )
     frames = frame_indices(log.t, fps)
-    source = _mesh_source(robot, geometry, urdf)
+    source = _mesh_source(robot, geometry, urdf, tuple(lock_joints))
     meshcat = _meshcat()
     title = title or " - ".join(
         str(v) for v in (robot.name, log.meta.get("scenario"), log.meta.get("solver")) if v
@@ -298,7 +414,8 @@ def write_animation(
         )
         _add_paths(meshcat, vis, log, frames, desired)
         arm_points = np.vstack([robot.true_model.joint_positions(log.theta[i]) for i in frames])
-        _add_camera(vis, np.vstack([arm_points, log.x, log.x_d if desired else log.x]))
+        path_points = log.x_d if desired and np.ptp(log.x_d, axis=0).max() > 0 else log.x
+        _add_camera(vis, path_points, np.vstack([arm_points, log.x, path_points]), np.zeros(3))
         animation = meshcat.animation.Animation(default_framerate=fps)
         for frame, row in enumerate(frames):
             with animation.at_frame(vis, frame) as target:

@@ -839,10 +839,14 @@ def _run_simulate(args: argparse.Namespace) -> int:
         refuse_vanished(folders)
         _simulate_outputs(args, (log, summary), out, plot, drawing, figure)
     if animate is not None and log.cycles:
-        from .animation import write_animation
+        from .animation import mesh_source, write_animation
 
         write_animation(
-            log, scenario.build_robot(), animate, title=f"{scenario.name} - {args.solver}"
+            log,
+            scenario.build_robot(),
+            animate,
+            title=f"{scenario.name} - {args.solver}",
+            **mesh_source(scenario.robot),  # a robot by path: its URDF's meshes
         )
         summary["animation"] = str(args.animate)
     _print_json(summary, indent=1)

@@ -367,13 +367,14 @@ def run_one(config: Config) -> SummaryRow:
             f"{scenario.name}: {config.solver} (cf. the chapter's Figs 2.3-2.5)",
         )
         if importlib.util.find_spec("meshcat") is not None:  # the viz extra
-            from rr_toolkit.animation import write_animation
+            from rr_toolkit.animation import mesh_source, write_animation
 
             write_animation(
                 log,
                 robot,
                 out / "figures" / f"{stem}.html",
                 title=f"{scenario.name}: {config.solver}",
+                **mesh_source(scenario.robot),  # a robot by path: its URDF's meshes
             )
     return summary_row(config, scenario, summary, log, str(path.relative_to(out)))
 
