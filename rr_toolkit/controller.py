@@ -49,6 +49,8 @@ __all__ = [
     "Controller",
     "check_solver",
     "ControllerConfig",
+    "damped_box_least_squares",
+    "fallback_damping",
     "StepOutput",
     "orientation_error",
 ]
@@ -85,6 +87,39 @@ def _fallback_least_squares(qp: VelocityQP, hint: np.ndarray | None = None) -> n
         return hint
     u = regularised_box_least_squares(qp.J, qp.b, qp.lb, qp.ub)
     return box_least_squares(qp) if u is None else u
+
+
+def fallback_damping(J: np.ndarray, sigma_min_m: float, damping_max: float) -> float:
+    """λ² of the damped fallback: ``λ_max² (1 − (σ_min/ε)²)`` if σ_min(Ĵ) < ε, else 0.
+
+    The classic rule (Nakamura & Hanafusa; Chiaverini): damping grows smoothly from 0 at
+    σ_min = ε to λ_max² at a singularity; a well-conditioned Ĵ (σ_min ≥ ε) is left
+    undamped, so the fallback there is exactly :func:`_fallback_least_squares`.  ε and λ_max
+    are in Ĵ's units (m/rad for the position rows).
+    """
+    if damping_max <= 0.0 or sigma_min_m <= 0.0:
+        return 0.0
+    sigma = float(np.linalg.svd(J, compute_uv=False)[-1])
+    if sigma >= sigma_min_m:
+        return 0.0
+    return damping_max**2 * (1.0 - (sigma / sigma_min_m) ** 2)
+
+
+def damped_box_least_squares(qp: VelocityQP, damping: float) -> np.ndarray | None:
+    """``argmin_{u∈Ω} ‖Ĵu − b₀‖² + λ²‖u‖²`` (λ² = ``damping`` > 0), or ``None`` if not solved.
+
+    A strictly convex box QP (Hessian ĴᵀĴ + λ²I) by the compiled active set of
+    :func:`rr_toolkit.boxqp.box_qp`; finite bounds only (else ``None``).
+    """
+    from .boxqp import box_qp
+
+    if not (np.isfinite(qp.lb).all() and np.isfinite(qp.ub).all()):
+        return None
+    H = qp.J.T @ qp.J + damping * np.eye(qp.n)
+    u, residual, _ = box_qp(H, -(qp.J.T @ qp.b), qp.lb, qp.ub)
+    if not math.isfinite(residual) or residual > 1e-9 * (1.0 + float(np.max(np.abs(H)))):
+        return None
+    return np.minimum(np.maximum(u, qp.lb), qp.ub)
 
 
 def _fallback_task_scaling(qp: VelocityQP, hint: np.ndarray | None = None) -> np.ndarray:
@@ -144,6 +179,9 @@ class ControllerConfig:
             ``least_squares`` (default: box least squares on the task, regularised by
             1e-8‖Ĵ‖²‖u‖²), ``box_least_squares`` (lexicographic, exact but slower),
             ``task_scaling`` (largest feasible fraction of b₀, bisection), ``zero`` (stop).
+            ``least_squares`` is damped near singularities: ``+ λ²‖u‖²`` with
+            λ² = λ_max²(1 − (σ_min(Ĵ)/ε)²) while σ_min(Ĵ) < ε (:func:`fallback_damping`;
+            ε = ``fallback_damping_sigma``, λ_max = ``fallback_damping_max``, 0 = off).
             It replaces u when the solver returns no usable answer: a status other than
             optimal/inaccurate, a non-finite or malformed u, or an exception (counted, the
             first message kept).
@@ -153,6 +191,11 @@ class ControllerConfig:
         outside_omega: what to do with a usable answer outside Ω (by more than 1e-12 rad/s):
             ``clip`` (default: project it onto Ω and count the cycle and the amount) or
             ``fallback`` (treat it as unusable).  The plant never receives u outside Ω.
+        fallback_damping_sigma: ε [Ĵ's units, m/rad] below which σ_min(Ĵ) damps the
+            ``least_squares`` fallback; default 0 (undamped, as before).  Scenarios resolve it
+            per robot (:meth:`rr_toolkit.scenarios.Scenario.controller_config`: 0.2 m/rad on
+            every robot but the chapter's JACO2).
+        fallback_damping_max: λ_max [m/rad], the damping at a singularity (default 0.05).
         dt_s: control period [s].
         task: ``position`` (m = 3) or ``pose`` (m = 6: position and orientation, SPEC §5).
         k_o: orientation-loop gain [1/s] of the pose task (``ω_d + k_o e_o``).
@@ -169,6 +212,8 @@ class ControllerConfig:
     fallback: str = "least_squares"
     fallback_for_baselines: bool = False
     outside_omega: str = "clip"
+    fallback_damping_sigma: float = 0.0
+    fallback_damping_max: float = 0.05
     dt_s: float = 1e-3
     task: str = "position"
     k_o: float = 8.0
@@ -182,6 +227,13 @@ class ControllerConfig:
             if not (number and math.isfinite(value) and value > 0):
                 raise InvalidInputError(
                     f"controller {name} must be a finite number > 0, got {value!r}"
+                )
+        for name in ("fallback_damping_sigma", "fallback_damping_max"):
+            value = getattr(self, name)
+            number = isinstance(value, (int, float)) and not isinstance(value, bool)
+            if not (number and math.isfinite(value) and value >= 0):
+                raise InvalidInputError(
+                    f"controller {name} must be a finite number >= 0, got {value!r}"
                 )
         if self.fallback not in FALLBACK_POLICIES:
             raise UnknownNameError("fallback policy", self.fallback, FALLBACK_POLICIES)
@@ -338,6 +390,8 @@ class Controller:
     def _reset_counts(self) -> None:
         #: Cycles whose u the fallback policy replaced.
         self.fallback_count = 0
+        #: Of those, the cycles the ``least_squares`` fallback damped (σ_min(Ĵ) < ε).
+        self.damped_fallback_count = 0
         #: Cycles whose usable answer was outside Ω and clipped onto it.
         self.clipped_count = 0
         #: Solver calls that raised or returned a malformed result (then: status error).
@@ -527,6 +581,17 @@ class Controller:
         finally:
             sys.stdout = stdout
 
+    def _damped_fallback(self, qp: VelocityQP) -> np.ndarray | None:
+        """The ``least_squares`` fallback damped near a singularity, or ``None`` (undamped)."""
+        cfg = self.config
+        if cfg.fallback != "least_squares":
+            return None
+        damping = fallback_damping(qp.J, cfg.fallback_damping_sigma, cfg.fallback_damping_max)
+        if damping <= 0.0:
+            return None
+        self.damped_fallback_count += 1
+        return damped_box_least_squares(qp, damping)
+
     def _solver_error(self, qp: VelocityQP, reason: str) -> SolveResult:
         """Count a misbehaving solve (first reason kept); a status-ERROR result carrying it."""
         self.solver_error_count += 1
@@ -554,7 +619,10 @@ class Controller:
                 clip = violation
                 self.clipped_count += 1
         if not usable:
-            u = self._fallback(qp, result.extras.get(FALLBACK_POINT))
+            damped = self._damped_fallback(qp)
+            if damped is None:
+                damped = self._fallback(qp, result.extras.get(FALLBACK_POINT))
+            u = damped
             self.fallback_count += 1
             return u, True, 0.0
         return u, False, clip

@@ -115,6 +115,9 @@ class RobotDefinition:
     #: scenario whose trajectory is ``{kind = "robot"}`` runs on it instead of the derived one
     #: (:func:`rr_toolkit.scenarios.robot_trajectory`); the JACO2 carries the chapter's.
     scenario_trajectories: Mapping[str, Mapping[str, object]] = field(default_factory=dict)
+    #: ε [m/rad] of the damped least-squares fallback on this robot
+    #: (:class:`rr_toolkit.controller.ControllerConfig`); ``None``: the scenarios' default.
+    fallback_damping_sigma: float | None = None
 
 
 def robot_names() -> list[str]:
@@ -823,6 +826,8 @@ class Robot:
         self.default_theta_source = "given"
         #: The robot's own built-in-scenario trajectories (:class:`RobotDefinition`'s).
         self.scenario_trajectories: dict[str, dict[str, object]] = {}
+        #: The robot's own ε of the damped fallback, or ``None`` (:class:`RobotDefinition`'s).
+        self.fallback_damping_sigma: float | None = None
         self.true_model = self.model(self.true_parameters)
         self._query = self.model(self.true_parameters)
         self._regressor = _make_regressor(model, self._slots)
@@ -845,6 +850,7 @@ class Robot:
     def _keep_extras(self, source: Robot) -> Robot:
         """Copy the home pose's origin and the scenario trajectories from ``source``."""
         self.default_theta_source = source.default_theta_source
+        self.fallback_damping_sigma = source.fallback_damping_sigma
         self.scenario_trajectories = {k: dict(v) for k, v in source.scenario_trajectories.items()}
         return self
 
@@ -869,6 +875,7 @@ class Robot:
         robot.scenario_trajectories = {
             k: dict(v) for k, v in definition.scenario_trajectories.items()
         }
+        robot.fallback_damping_sigma = definition.fallback_damping_sigma
         if given is None:
             robot._set_home_pose(urdf, definition.locked_joints)
         else:

@@ -86,6 +86,7 @@ __all__ = [
     "CHAPTER_SCENARIOS",
     "CHAPTER_TRAJECTORIES",
     "DEFAULT_ALPHA_PER_S",
+    "DEFAULT_FALLBACK_DAMPING_SIGMA",
     "DEFAULT_PERTURB_SIGMA_M",
     "MAX_DT_S",
     "TASKS",
@@ -109,6 +110,12 @@ DEFAULT_PERTURB_SIGMA_M = 0.01
 #: Angle-limit gain α [1/s] of (2.10c) used by default on robots whose URDF has position
 #: limits: a joint approaches its limit no faster than α (θ_max − θ), time constant 0.1 s.
 DEFAULT_ALPHA_PER_S = 10.0
+
+#: ε [m/rad] of the damped least-squares fallback (:func:`rr_toolkit.controller.fallback_damping`)
+#: on robots that carry none: above the smallest singular values of Ĵ met on the fallback cycles
+#: of a UR5 started straight (1.6e-2 to 1.3e-1 m/rad), where the undamped fallback flipped the
+#: wrist ±2 rad/s; damped (λ_max = 0.05 m/rad) the mean |Δu| there is 0.004 rad/s per cycle.
+DEFAULT_FALLBACK_DAMPING_SIGMA = 0.2
 
 #: The tasks a scenario can name: ``position`` (m = 3) and ``pose`` (m = 6).
 TASKS = ("position", "pose")
@@ -154,7 +161,8 @@ class Scenario:
             their nominal ones when ``plant_params`` is ``"true"``, else 0.
         alpha: angle-limit gain [1/s] of (2.10c), ``"off"`` (speed box only), or ``"auto"``
             (the default: :data:`DEFAULT_ALPHA_PER_S` on robots whose URDF has angle limits).
-        k, rho, gamma, adapt, speed_limit_rad_s, alpha, fallback, dt_s: controller settings
+        k, rho, gamma, adapt, speed_limit_rad_s, alpha, fallback, fallback_damping_sigma,
+            fallback_damping_max, dt_s: controller settings
             (:class:`~rr_toolkit.controller.ControllerConfig`).
         epsilon_s: the RNN's ε [s] (used by continuous solvers only); default: the RNN
             solver's own default (``solver_class("rnn").defaults["epsilon"]``).
@@ -191,6 +199,8 @@ class Scenario:
     fallback: str = _CONTROLLER.fallback
     fallback_for_baselines: bool = _CONTROLLER.fallback_for_baselines
     outside_omega: str = _CONTROLLER.outside_omega
+    fallback_damping_sigma: float | None = None
+    fallback_damping_max: float = _CONTROLLER.fallback_damping_max
     dt_s: float = _CONTROLLER.dt_s
     epsilon_s: float = field(default_factory=_rnn_epsilon_s)
     duration_s: float = _SIMULATION.duration_s
@@ -427,13 +437,32 @@ class Scenario:
         return PoseTrajectory(path, OrientationPath(start, np.asarray(omega, dtype=float)))
 
     def controller_config(self, robot: Robot | None = None) -> ControllerConfig:
-        """The controller settings of this scenario (``alpha`` resolved for ``robot``).
+        """The controller settings of this scenario (``alpha``, the damping resolved for ``robot``).
 
-        ``robot`` defaults to :meth:`build_robot`'s (built only when ``alpha`` is ``auto``).
+        ``robot`` defaults to :meth:`build_robot`'s (built only when ``alpha`` is ``auto`` or
+        ``fallback_damping_sigma`` is ``None``).
         """
         if robot is None and self.alpha == "auto":
             robot = self.build_robot()
-        return _shared(ControllerConfig, self, alpha=self.alpha_per_s(robot))
+        if robot is None and self.fallback_damping_sigma is None:
+            robot = self.build_robot()
+        return _shared(
+            ControllerConfig,
+            self,
+            alpha=self.alpha_per_s(robot),
+            fallback_damping_sigma=self.damping_sigma_m(robot),
+        )
+
+    def damping_sigma_m(self, robot: Robot | None) -> float:
+        """ε [m/rad] of the damped fallback for ``robot`` (:attr:`fallback_damping_sigma`).
+
+        ``None`` resolves to the robot's own value (the JACO2's is 0: the chapter's undamped
+        fallback) or :data:`DEFAULT_FALLBACK_DAMPING_SIGMA`.
+        """
+        if self.fallback_damping_sigma is not None:
+            return self.fallback_damping_sigma
+        own = None if robot is None else robot.fallback_damping_sigma
+        return DEFAULT_FALLBACK_DAMPING_SIGMA if own is None else own
 
     def simulation_config(self, record_accuracy: bool = False) -> SimulationConfig:
         """The simulation settings of this scenario."""
@@ -627,6 +656,16 @@ SCENARIO_KEYS: dict[str, tuple[Any, str]] = {
     ),
     "outside_omega": _choice_key(
         "a usable answer outside Omega", OMEGA_POLICIES, " (default clip)"
+    ),
+    "fallback_damping_sigma": (
+        _optional(_non_negative),
+        "epsilon [m/rad]: the least_squares fallback is damped while sigma_min(J_hat) < epsilon "
+        "(0 = never; absent: the robot's own, else 0.2)",
+    ),
+    "fallback_damping_max": (
+        _non_negative,
+        "lambda_max [m/rad]: the fallback's damping at a singularity, lambda^2 = "
+        "lambda_max^2 (1 - (sigma_min/epsilon)^2)",
     ),
     "dt_s": (_period, f"control period [s], at most {MAX_DT_S:g}"),
     "epsilon_s": (_positive, "the RNN's time constant epsilon [s]"),
