@@ -278,7 +278,10 @@ def claim_value(claim: Any, row: Any) -> str:
         t = row.convergence_time_s
         return "never < 1 mm" if math.isnan(t) else f"{readable(t)} s"
     if claim.claim_id == "corner_peaks":
-        return _mm((row.peak_e_x_m, row.peak_e_y_m, row.peak_e_z_m))
+        peaks = (row.peak_e_x_m, row.peak_e_y_m, row.peak_e_z_m)
+        if all(math.isnan(p) for p in peaks):
+            return "none measured (run ends before the transient does)"
+        return _mm(peaks)
     if claim.claim_id == "inside_omega":
         excess = row.max_box_violation_rad_s
         return "0" if excess == 0 else f"{readable(excess)} rad/s out"
@@ -359,7 +362,7 @@ def _ranking_table(ranked: Sequence[dict[str, Any]]) -> str:
         Column("claims met", lambda r: f"{r['met']} of {r['claims']}"),
         Column("RMS error, last half, worst scenario", lambda r: r["error_m"], "m"),
         Column("median time per cycle", lambda r: r["time_s"], "s"),
-        Column("first call (apart)", lambda r: r["first_s"], "s"),
+        Column("first call (not in the median)", lambda r: r["first_s"], "s"),
     )
     numbered = [dict(r, rank=i + 1) for i, r in enumerate(ranked)]
     first = Column("rank: controller", lambda r: f"{r['rank']}. {r['solver']}")
