@@ -5,7 +5,10 @@ JSON messages ending in NUL on file descriptors 3 and 4), with the standard libr
 test skips when Chromium is not installed (``.ci/run`` installs Debian's ``chromium``).
 Screenshots are kept in the test's ``tmp_path``: ``arm-t0.png`` and ``arm-tmid.png`` (the arm
 at the start and half way), ``no-arm.png`` (the same view with the arm hidden: the background
-it is compared with) and ``report.png`` (the report's first screen).
+it is compared with) and ``report.png`` (the report's first screen).  The main job's report
+(``reproduce --quick``) is opened at 1400 x 1000: its first screen holds the claim × controller
+matrix and the ranking, no table is wider than the page outside a box that scrolls, no number
+there shows more than four significant digits, and the console stays clean.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ import base64
 import io
 import json
 import os
+import re
 import select
 import shutil
 import subprocess
@@ -294,3 +298,104 @@ def test_report_shows_tables_images_and_links(
         assert _changed(region, np.full_like(region, 255)) > MIN_INK_FRACTION
     assert browser.errors() == []
     assert all(u.startswith(("file:", "data:")) for u in browser.requested_urls())
+
+
+# ------------------------------------------------------------------- the main job's report
+#: The first screen a reader sees of the report (issue 28: 1400 x 1000 CSS pixels).
+REPORT_WIDTH, REPORT_HEIGHT = 1400, 1000
+#: Significant digits a number on the first screen may show (three, or four as in "1230").
+MAX_DIGITS = 4
+
+
+@pytest.fixture(scope="module")
+def reproduced(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """``reproduce --quick`` (0.5 s runs of rnn, exact, jmpi), as the test suite runs it."""
+    pytest.importorskip("markdown", reason="HTML reports need markdown (rr-toolkit[viz])")
+    from rr_toolkit.studies import reproduce_chapter
+
+    out = tmp_path_factory.mktemp("reproduce")
+    assert reproduce_chapter.main(["--quick", "--no-progress", "--out", str(out)]) == 0
+    return out
+
+
+def _resize(browser: DevTools, width: int, height: int) -> None:
+    browser.call(
+        "Emulation.setDeviceMetricsOverride",
+        width=width,
+        height=height,
+        deviceScaleFactor=1,
+        mobile=False,
+    )
+
+
+#: Every table: on screen, inside a box that scrolls sideways, or wider than the page.
+_TABLES = """Array.from(document.querySelectorAll("table")).map(t => {
+  const box = t.parentElement, page = document.documentElement.clientWidth;
+  const r = t.getBoundingClientRect(), b = box.getBoundingClientRect();
+  const scrolls = ["auto", "scroll"].includes(getComputedStyle(box).overflowX);
+  return {top: r.top, bottom: r.bottom, fits: r.right <= page + 1,
+          boxed: scrolls && b.right <= page + 1, wide: t.scrollWidth > box.clientWidth,
+          head: t.rows[0].cells[0].textContent};
+})"""
+
+#: The text of every text node whose box starts on the first screen.
+_FIRST_SCREEN_TEXT = """(() => {
+  const walk = document.createTreeWalker(document.body, NodeFilter.SHOW_TEXT);
+  const seen = [];
+  for (let n = walk.nextNode(); n; n = walk.nextNode()) {
+    const range = document.createRange();
+    range.selectNodeContents(n);
+    const r = range.getBoundingClientRect();
+    if (r.height > 0 && r.top < window.innerHeight && r.bottom > 0) seen.push(n.textContent);
+  }
+  return seen.join(" ");
+})()"""
+
+
+def _significant(number: str) -> int:
+    return len(number.split("e")[0].replace(".", "").lstrip("0"))
+
+
+def test_the_reports_first_screen_is_the_answer(
+    browser: DevTools, reproduced: Path, tmp_path: Path
+) -> None:
+    _resize(browser, REPORT_WIDTH, REPORT_HEIGHT)
+    browser.open((reproduced / "report.html").as_uri())
+    tables = browser.evaluate(_TABLES)
+    shot = browser.screenshot(tmp_path / "report-first-screen.png")
+    assert shot.shape == (REPORT_HEIGHT, REPORT_WIDTH, 3)
+    matrix, ranking = tables[0], tables[1]
+    assert matrix["head"] == "chapter's claim" and ranking["head"] == "rank: controller"
+    for table in (matrix, ranking):  # both whole on the first screen
+        assert 0 <= table["top"] and table["bottom"] <= REPORT_HEIGHT, table
+    for table in tables:
+        assert table["fits"] or table["boxed"], table  # never wider than the page unboxed
+    assert browser.evaluate("document.documentElement.scrollWidth") <= REPORT_WIDTH
+    titled = browser.evaluate(
+        "Array.from(document.querySelectorAll('td[title]')).map(td => td.title)"
+    )
+    # "claim × controller: ✓ value" on every verdict cell
+    assert titled and all(t.rsplit(" × ", 1)[1].split(": ", 1)[1][0] in "✓✗" for t in titled)
+    text = browser.evaluate(_FIRST_SCREEN_TEXT)
+    assert "Recommendation:" in text
+    numbers = re.findall(r"\d+(?:\.\d+)?(?:e[+-]?\d+)?", text)
+    assert numbers, "no number on the first screen"
+    long = [n for n in numbers if _significant(n) > MAX_DIGITS]
+    assert long == [], f"numbers with more than {MAX_DIGITS} significant digits: {long}"
+    assert browser.errors() == []
+
+
+def test_a_wide_table_scrolls_in_its_own_box(browser: DevTools, tmp_path: Path) -> None:
+    """Thirty columns: the table's box scrolls sideways, the page does not."""
+    pytest.importorskip("markdown", reason="HTML reports need markdown (rr-toolkit[viz])")
+    from rr_toolkit.html_report import write_html_report
+
+    heads = [f"a rather long column header {i}" for i in range(30)]
+    lines = ["| " + " | ".join(heads) + " |", "|" + "---|" * 30, "| " + " | ".join("1" * 30) + " |"]
+    (tmp_path / "wide.md").write_text("# Wide\n\n" + "\n".join(lines) + "\n", encoding="utf-8")
+    _resize(browser, REPORT_WIDTH, REPORT_HEIGHT)
+    browser.open(write_html_report(tmp_path / "wide.md").as_uri())
+    (table,) = browser.evaluate(_TABLES)
+    assert table["wide"] and table["boxed"] and not table["fits"]
+    assert browser.evaluate("document.documentElement.scrollWidth") <= REPORT_WIDTH
+    assert browser.errors() == []
