@@ -9,13 +9,15 @@ Any study's report builds its Markdown tables here (``studies/chapter_report.py`
 * :func:`group_identical` puts rows whose values agree to :data:`IDENTICAL_TOL` into one group,
   so eighteen solvers with one result are one row ("exact, daqp, quadprog — identical to 1e-9");
 * :func:`table` writes the Markdown, headers in words with their unit ("RMS error, last half
-  [mm]").
+  [mm]");
+* :func:`matrix` writes a verdict matrix (claims × controllers, say): ✓ or ✗ and the measured
+  value in each cell, columns of identical members merged (the HTML report titles such cells).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -27,6 +29,7 @@ __all__ = [
     "choose_unit",
     "group_identical",
     "group_label",
+    "matrix",
     "readable",
     "table",
 ]
@@ -182,4 +185,28 @@ def table(
                 value = value / scale
             cells.append(readable(value))
         lines.append("| " + " | ".join(_cell(c) for c in cells) + " |")
+    return "\n".join(lines)
+
+
+def matrix(
+    corner: str,
+    rows: Sequence[str],
+    columns: Sequence[Sequence[str]],
+    cells: Mapping[tuple[str, str], tuple[bool, str]],
+    missing: str = "–",
+) -> str:
+    """A Markdown verdict matrix: one row per ``rows`` label, one column per group of ``columns``.
+
+    ``cells[(row, member)]`` is ``(holds, value)``, printed ``✓ value`` or ``✗ value`` from the
+    group's first member (a group's members agree: :func:`group_identical`); a cell not given
+    prints ``missing``.  ``corner`` heads the row labels.
+    """
+    heads = [corner, *[group_label(list(g)) for g in columns]]
+    lines = ["| " + " | ".join(_cell(h) for h in heads) + " |", "|" + "---|" * len(heads)]
+    for label in rows:
+        shown = [label]
+        for group in columns:
+            found = cells.get((label, group[0]))
+            shown.append(missing if found is None else f"{'✓' if found[0] else '✗'} {found[1]}")
+        lines.append("| " + " | ".join(_cell(c) for c in shown) + " |")
     return "\n".join(lines)

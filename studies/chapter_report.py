@@ -14,10 +14,9 @@ from pathlib import Path
 from typing import Any
 
 from rr_toolkit.report_tables import (
-    IDENTICAL_TOL,
     Column,
     group_identical,
-    group_label,
+    matrix,
     readable,
     table,
 )
@@ -306,20 +305,15 @@ def _controller_groups(rows: Sequence[Any]) -> list[list[str]]:
 def _matrix(claims: Sequence[Any], rows: Sequence[Any], groups: Sequence[Sequence[str]]) -> str:
     """Claim × controller: ✓ or ✗ and the measured value (controllers agreeing share a column)."""
     by_key = {(r.scenario, r.plant, r.solver): r for r in rows}
-    cells: dict[tuple[str, str], str] = {}
-    order: dict[str, None] = {}
-    for c in claims:
-        order.setdefault(c.claim)
-        mark = "✓" if c.verdict == "agrees" else "✗"
-        cells[(c.claim, c.solver)] = (
-            f"{mark} {claim_value(c, by_key[(c.scenario, c.plant, c.solver)])}"
+    cells = {
+        (c.claim, c.solver): (
+            c.verdict == "agrees",
+            claim_value(c, by_key[(c.scenario, c.plant, c.solver)]),
         )
-    heads = ["chapter's claim", *[group_label(g, IDENTICAL_TOL) for g in groups]]
-    lines = ["| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
-    for claim in order:
-        row = [cells.get((claim, g[0]), "– (run failed)") for g in groups]
-        lines.append("| " + " | ".join(c.replace("|", "\\|") for c in [claim, *row]) + " |")
-    return "\n".join(lines)
+        for c in claims
+    }
+    labels = list(dict.fromkeys(c.claim for c in claims))
+    return matrix("chapter's claim", labels, groups, cells, "– (run failed)")
 
 
 def _ranking(

@@ -191,3 +191,21 @@ def test_the_report_opens_with_the_answer_and_prints_no_raw_floats(tmp_path: Pat
     assert "| exact, daqp, quadprog — identical to 1e-9 | ok |" in results
     assert "RMS error, last half [µm]" in results
     assert "snake" not in results and "error_rms" not in results
+
+
+def test_a_verdict_matrix_for_any_study() -> None:
+    """report_tables.matrix: the group's first member fills the cell; a missing cell says so."""
+    from rr_toolkit.report_tables import matrix
+
+    cells = {
+        ("fast", "a"): (True, "3 µs"),
+        ("exact", "a"): (False, "1e-3"),
+        ("fast", "c"): (False, "9 ms"),
+    }
+    text = matrix("claim", ["fast", "exact"], [["a", "b"], ["c"]], cells, "– (failed)")
+    assert text.splitlines() == [
+        "| claim | a, b — identical to 1e-9 | c |",
+        "|---|---|---|",
+        "| fast | ✓ 3 µs | ✗ 9 ms |",
+        "| exact | ✗ 1e-3 | – (failed) |",
+    ]
