@@ -796,7 +796,8 @@ def _failure(summary: dict[str, Any]) -> str:
         return f"the run diverged ({summary.get('diverged_reason', 'non-finite state')})"
     cycles = summary.get("cycles", 0)
     if cycles and summary.get("fallback_count", 0) >= cycles:
-        return f"the solver solved none of the {cycles} cycles: every cycle fell back"
+        hint = summary.get("failure_hint", "")  # the likely cause and what to try
+        return f"the solver solved none of the {cycles} cycles: every cycle fell back{hint}"
     return ""
 
 

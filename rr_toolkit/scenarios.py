@@ -87,6 +87,7 @@ __all__ = [
     "CHAPTER_TRAJECTORIES",
     "DEFAULT_ALPHA_PER_S",
     "DEFAULT_FALLBACK_DAMPING_SIGMA",
+    "failure_hint",
     "DEFAULT_PERTURB_SIGMA_M",
     "MAX_DT_S",
     "TASKS",
@@ -941,7 +942,58 @@ def run_scenario(
         perturb_seed=scenario.perturb_seed,
         alpha_per_s=config.alpha,
     )
+    log.meta.update(
+        fallback_damping_sigma=config.fallback_damping_sigma,
+        fallback_damping_max=config.fallback_damping_max,
+        damped_fallback_count=controller.damped_fallback_count,
+    )
     summary = log.summary()
     summary["true_parameters_m"] = robot.true_parameters.tolist()
     summary["excitation"] = excitation_summary(log, robot)
+    if log.cycles and summary.get("fallback_count", 0) >= log.cycles:
+        last = log.cycles - 1
+        summary["failure_hint"] = failure_hint(
+            robot, theta0, (log.theta[last], log.a_hat[last]), trajectory(0.0)[0][:3]
+        )
     return log, summary
+
+
+def failure_hint(
+    robot: Robot,
+    theta0: np.ndarray,
+    end: tuple[np.ndarray, np.ndarray],
+    x_d0: np.ndarray,
+) -> str:
+    """Why every cycle may have fallen back, and what to try (one sentence, for the CLI).
+
+    Looks at θ(0) (the smallest singular value of the nominal position Jacobian, against 1 %
+    of the reach per radian), at the last ``(θ, â)`` (the same for Ĵ = J(θ, â)), and at x_d(0)
+    (its distance from the first joint against the reach).
+    """
+    from .home_pose import reach_m
+
+    length = reach_m(robot)
+
+    def sigma_min(theta: np.ndarray, params: np.ndarray) -> float:
+        return float(np.linalg.svd(robot.jacobian(theta, params), compute_uv=False)[-1])
+
+    start, last = sigma_min(theta0, robot.nominal_parameters), sigma_min(*end)
+    first_joint = robot.true_model.joint_positions(theta0)[1]
+    distance = float(np.linalg.norm(np.asarray(x_d0) - first_joint))
+    causes = []
+    if start < 0.01 * length:
+        causes.append(f"theta(0) is (near) singular: sigma_min(J) = {start:.2g} m/rad")
+    elif last < 0.01 * length:
+        causes.append(
+            f"J_hat = J(theta, a_hat) ended (near) singular, sigma_min = {last:.2g} m/rad, the "
+            "estimate adapted while no cycle was solved (--adaptation feasible-only holds it)"
+        )
+    if distance > length:
+        causes.append(
+            f"the target is {distance:.3g} m from the first joint, beyond the reach {length:.3g} m"
+        )
+    cause = "; ".join(causes) or "the target asks for more than Omega allows from theta(0)"
+    return (
+        f" (likely cause: {cause}; try another --theta0 or none for the robot's home pose, "
+        "--solver dls, --fallback task_scaling, a nearer target or a smaller --k)"
+    )

@@ -71,3 +71,35 @@ def _mean_du_on_fallback(urdf: str, frame: str, n: int, sigma: float | None) -> 
 def test_the_damped_fallback_does_not_flip_the_command(urdf: str, frame: str, n: int) -> None:
     assert _mean_du_on_fallback(urdf, frame, n, None) < CALM_RAD_S
     assert _mean_du_on_fallback(urdf, frame, n, 0.0) > 10 * CALM_RAD_S  # undamped: it flips
+
+
+def test_a_run_that_solved_no_cycle_names_the_likely_cause(tmp_path, capsys) -> None:
+    from rr_toolkit.cli import main
+
+    far = tmp_path / "far.toml"
+    far.write_text('[trajectory]\nkind = "fixed"\npoint = [3.0, 4.0, 4.0]\n', encoding="utf-8")
+    argv = ["simulate", "--scenario", str(far), "--robot", "kinova", "--solver", "exact"]
+    assert main([*argv, "--duration", "0.05"]) == 1
+    err = capsys.readouterr().err
+    assert "every cycle fell back" in err
+    assert "m from the first joint, beyond the reach 1.1 m" in err  # 6.3 m away
+    assert "--solver dls" in err and "a nearer target" in err
+
+
+def test_the_hint_sees_an_estimate_that_made_j_hat_singular() -> None:
+    """xArm7 from θ = 0 toward the far point: every cycle falls back and the chapter's law
+    adapts â until Ĵ = J(θ, â) is singular (σ_min 3.7e-6 m/rad at 1 s, 0.18 with a⁰)."""
+    path = example_robot_data_dir() / "xarm_description/urdf/xarm7.urdf"
+    if not path.is_file():
+        pytest.skip("example-robot-data has no xArm7")
+    scenario = Scenario(
+        robot={"urdf": str(path), "frame": "link_eef"},
+        theta0_rad=[0.0] * 7,
+        trajectory=FAR,
+        duration_s=1.0,
+    )
+    _, summary = run_scenario(scenario, "exact")
+    assert "ended (near) singular" in summary["failure_hint"]
+    assert "--adaptation feasible-only" in summary["failure_hint"]
+    _, held = run_scenario(scenario.with_overrides(adaptation="feasible-only"), "exact")
+    assert held["fallback_count"] < held["cycles"] and "failure_hint" not in held
