@@ -162,9 +162,12 @@ class Scenario:
             their nominal ones when ``plant_params`` is ``"true"``, else 0.
         alpha: angle-limit gain [1/s] of (2.10c), ``"off"`` (speed box only), or ``"auto"``
             (the default: :data:`DEFAULT_ALPHA_PER_S` on robots whose URDF has angle limits).
-        k, rho, gamma, adapt, speed_limit_rad_s, alpha, fallback, fallback_damping_sigma,
-            fallback_damping_max, dt_s: controller settings
+        k, rho, gamma, adapt, speed_limit_rad_s, alpha, fallback, dt_s: controller settings
             (:class:`~rr_toolkit.controller.ControllerConfig`).
+        fallback_damping_sigma: ε [m/rad] of the damped least-squares fallback; ``None`` (the
+            default): the robot's own (the JACO2's is 0, undamped), else
+            :data:`DEFAULT_FALLBACK_DAMPING_SIGMA`.
+        fallback_damping_max: λ_max [m/rad], that fallback's damping at a singularity.
         epsilon_s: the RNN's ε [s] (used by continuous solvers only); default: the RNN
             solver's own default (``solver_class("rnn").defaults["epsilon"]``).
         duration_s, noise_std_m, seed: simulation settings (seed an integer >= 0).
