@@ -350,19 +350,25 @@ def camera_view(
 
 
 def _add_camera(vis: Any, path: np.ndarray, points: np.ndarray, base: np.ndarray) -> None:
-    """The camera of :func:`camera_view`, and the floor grid at the robot's base."""
+    """The camera of :func:`camera_view`, and the floor grid and axes at the robot's base.
+
+    meshcat's orbit controls look at the origin of the world, whatever the camera node's
+    transform: so the scene (``/meshcat``), the grid and the axes are shifted by −target, and
+    the camera stands at ``position − target``.  Positions inside the scene are unchanged.
+    """
     tf = _meshcat().transformations
     target, position = camera_view(path, points, base)
     offset = position - target
-    vis["/Cameras/default"].set_transform(tf.translation_matrix(target))
+    vis.set_transform(tf.translation_matrix(-target))
     # meshcat's camera node is y-up: world (x, y, z) is (x, z, -y) there.
     vis["/Cameras/default/rotated/<object>"].set_property(
         "position", [float(offset[0]), float(offset[2]), float(-offset[1])]
     )
     size = float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
     scale = max(_GRID_SCENES * size / 20.0, 0.05)
-    grid = tf.translation_matrix([float(base[0]), float(base[1]), float(base[2])])
-    vis["/Grid"].set_transform(grid @ np.diag([scale, scale, scale, 1.0]))
+    at_base = tf.translation_matrix(base - target)
+    vis["/Grid"].set_transform(at_base @ np.diag([scale, scale, scale, 1.0]))
+    vis["/Axes"].set_transform(at_base)
 
 
 def write_animation(

@@ -186,8 +186,13 @@ def test_the_grid_sits_at_the_base(jaco2_run: tuple[SimulationLog, Any], tmp_pat
     log, robot = jaco2_run
     path = write_animation(log, robot, tmp_path / "run.html", fps=2.0)
     (grid,) = [c for c in _commands(path) if c["type"] == "set_transform" and c["path"] == "/Grid"]
+    (scene,) = [
+        c for c in _commands(path) if c["type"] == "set_transform" and c["path"] == "/meshcat"
+    ]
     matrix = np.array(grid["matrix"]).reshape(4, 4).T  # column-major, as three.js stores it
-    assert np.allclose(matrix[:3, 3], 0.0)  # the robot's base is the world origin
+    shift = np.array(scene["matrix"]).reshape(4, 4).T[:3, 3]  # the scene, moved by -target
+    assert np.allclose(matrix[:3, 3], shift)  # the grid moved with it: at the base (0, 0, 0)
+    assert np.linalg.norm(shift) > 0.1  # the target is the path and arm, not the base
     assert 0.05 <= matrix[0, 0] < 1.0  # 0.5 m cells scaled to the scene (not 20 m to the horizon)
 
 
