@@ -173,16 +173,34 @@ def _floor_holds(row: Any) -> bool:
     return bool(error >= FLOOR_MIN_ERROR_M and floor >= FLOOR_MIN_SHARE * error)
 
 
+#: A jump of ẋ_d below this [m/s] is no corner (the run ended before the first one).
+NO_CORNER_M_S = 1e-9
+
+
 def _explain_corners(row: Any, rnn: bool) -> str:
     """Corner peaks: the jump of ẋ_d against the model-error term (and the RNN's lag)."""
     dv = row.max_xd_jump_m_s
     floor = row.model_mismatch_m_s / row.k
+    if math.isnan(row.peak_e_x_m):
+        return "the run ended before the transient did (t = 1 s): no peak was measured."
+    if not dv >= NO_CORNER_M_S:
+        return (
+            f"the run ended at {row.duration_s:g} s, before the first corner, so the peaks are "
+            f"the tail of the transient and the model-error term ‖ẋ − Ĵu‖/k = {floor:.1e} m, "
+            "not corner spikes."
+        )
     text = (
         f"ẋ_d jumps by up to Δv = {dv:.3f} m/s at the corners; a solver exact each period "
         f"adds only about dt·Δv = {row.dt_s * dv:.1e} m there, while the model-error term "
-        f"‖ẋ − Ĵu‖/k is {floor:.1e} m: the peaks measure the estimate's error (and how fast "
-        f"Γ = {row.gamma} removes it) more than the corners"
+        f"‖ẋ − Ĵu‖/k is {floor:.1e} m"
     )
+    if floor >= row.dt_s * dv:
+        text += (
+            f": the peaks measure the estimate's error (and how fast Γ = {row.gamma} removes "
+            "it) more than the corners"
+        )
+    else:
+        text += ": the corners' own jump, not the estimate's error, sets the peaks"
     if rnn:
         text += (
             f"; the RNN adds its own lag, ε·Δv = {row.epsilon_s * dv:.1e} m at best and far "
@@ -441,15 +459,14 @@ def answer_section(
     return [
         "## The answer",
         "",
+        _recommendation(ranked) if ranked and not math.isnan(ranked[0]["time_s"]) else "",
+        "",
         *found,
+        f"- {_comparison_link(folder)}",
         "",
         _matrix(claims, rows, groups) if claims else "No claim was measured (every run failed).",
         "",
         _ranking_table(ranked) if ranked else "",
-        "",
-        _recommendation(ranked) if ranked and not math.isnan(ranked[0]["time_s"]) else "",
-        "",
-        _comparison_link(folder),
         "",
     ]
 

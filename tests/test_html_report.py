@@ -75,3 +75,21 @@ def test_missing_files_are_named(results: Path, tmp_path: Path) -> None:
 def test_html_path_can_be_chosen(results: Path) -> None:
     target = write_html_report(results / "report.md", results / "out" / "index.html")
     assert target == results / "out" / "index.html" and target.is_file()
+
+
+def test_tables_scroll_in_boxes_and_verdicts_carry_titles(tmp_path: Path) -> None:
+    text = (
+        "# R\n\n| chapter's claim | exact | rnn |\n|---|---|---|\n"
+        "| converges | ✓ 0.591 s | ✗ never < 1 mm |\n\n"
+        "[solver_comparison.md](solver_comparison.md) and [notes.md](notes.md)\n"
+    )
+    (tmp_path / "report.md").write_text(text, encoding="utf-8")
+    (tmp_path / "solver_comparison.html").write_text("<html></html>", encoding="utf-8")
+    page = write_html_report(tmp_path / "report.md").read_text(encoding="utf-8")
+    assert page.count('<div class="table-box"><table>') == 1 and "</table></div>" in page
+    assert ".table-box { overflow-x: auto;" in page
+    titles = re.findall(r'<td title="([^"]+)">', page)
+    assert titles == ["converges × exact: ✓ 0.591 s", "converges × rnn: ✗ never &lt; 1 mm"]
+    assert "<td>converges</td>" in page  # a cell that is no verdict has no title
+    links = re.findall(r'<a href="([^"]+)">', page)
+    assert links == ["solver_comparison.html", "notes.md"]  # .html only where it exists

@@ -209,3 +209,24 @@ def test_a_verdict_matrix_for_any_study() -> None:
         "| fast | ✓ 3 µs | ✗ 9 ms |",
         "| exact | ✗ 1e-3 | – (failed) |",
     ]
+
+
+def _corner_claim(row: study.SummaryRow) -> study.ClaimRow:
+    (claim,) = [c for c in study.claim_rows(row) if c.claim_id == "corner_peaks"]
+    return claim
+
+
+def test_corner_explanations_follow_what_the_run_measured() -> None:
+    """A run that ends before the first corner is not told about corners; a model-error
+    term below dt·Δv is not said to set the peaks."""
+    peaks = {"peak_e_x_m": 1.5e-3, "peak_e_y_m": 1.5e-3, "peak_e_z_m": 1.4e-4}
+    short = run("exact", "square", duration_s=3.0, max_xd_jump_m_s=1.4e-17, **peaks)
+    text = explain(_corner_claim(short), short)
+    assert "before the first corner" in text and "more than the corners" not in text
+    modelled = run("exact", "square", max_xd_jump_m_s=0.05, model_mismatch_m_s=0.016, **peaks)
+    assert "more than the corners" in explain(_corner_claim(modelled), modelled)
+    exact_model = run("exact", "square", max_xd_jump_m_s=0.05, model_mismatch_m_s=1e-7, **peaks)
+    text = explain(_corner_claim(exact_model), exact_model)
+    assert "more than the corners" not in text and "corners' own jump" in text
+    none = run("exact", "square", duration_s=0.5, max_xd_jump_m_s=1e-17)
+    assert "no peak was measured" in explain(_corner_claim(none), none)
