@@ -49,7 +49,7 @@ Columns (one row per case × σ × seed × solver × adaptation; ``_s`` seconds,
 * ``run_key``, ``status`` (``ok``, ``diverged`` — the state went non-finite — or ``error``),
   ``message`` (the exception of an ``error`` row).
 * ``plant``: ``kinematic`` (the chapter's θ ← θ + u·dt, the default), ``dynamic`` (the arm's
-  rigid-body dynamics under per-joint PI velocity loops, :mod:`rr_toolkit.plant`) or
+  rigid-body dynamics under the computed-torque joint servo, :mod:`rr_toolkit.servo`) or
   ``dynamic-delay1`` (the same, the command one control period late): ``--plants``.
 * ``case``, ``scenario``, ``solver``, ``adapt`` (adaptation (2.9) on/off), ``sigma_m`` (σ of
   the perturbation; empty in the ``chapter`` case), ``seed`` (perturbation seed), ``duration_s``.
