@@ -176,3 +176,18 @@ def test_the_summary_says_where_theta0_came_from(cache: Path, capsys) -> None:
     assert main([*argv, *given]) == 0  # k = 0.5 1/s: b0 within reach from the first cycle
     summary = json.loads(capsys.readouterr().out)
     assert (summary["theta0_source"], summary["theta0_rad"]) == ("given", [0, -1, 1, -1.5, -1.5, 0])
+
+
+def test_a_registered_robot_without_default_theta_gets_the_home_pose(cache: Path) -> None:
+    from rr_toolkit.robot import RobotDefinition
+
+    ur5 = _erd("ur_description/urdf/ur5_robot.urdf")
+    definition = RobotDefinition(
+        name="ur5", description="UR5 (test)", urdf=lambda: ur5, frame="tool0", default_theta=None
+    )
+    robot = Robot.from_definition(definition)
+    assert robot.default_theta_source == "manipulability search"
+    assert robot.default_theta.tolist() == Robot.from_urdf(ur5, "tool0").default_theta.tolist()
+    assert robot.describe()["default_theta_source"] == "manipulability search"
+    assert load_robot("panda").default_theta_source == "registered"
+    assert load_robot("jaco2").describe()["default_theta_source"] == "registered"
