@@ -55,6 +55,7 @@ __all__ = [
     "check_output_dir",
     "check_output_file",
     "existing_folders",
+    "file_kind",
     "new_file_mode",
     "refuse_collisions",
     "refuse_vanished",
@@ -89,11 +90,18 @@ def new_file_mode() -> int:
     return 0o666 & ~mask
 
 
-def _kind(mode: int) -> str:
+def file_kind(mode: int, folder: str = "a directory") -> str:
+    """What a file of this ``st_mode`` is, in words ("a device", "a FIFO", ...).
+
+    ``folder`` names a directory (the studies say "a folder").  A symbolic link shows only in
+    an ``lstat`` mode.
+    """
+    if stat.S_ISLNK(mode):
+        return "a symbolic link"
     if stat.S_ISREG(mode):
         return "a regular file"
     if stat.S_ISDIR(mode):
-        return "a directory"
+        return folder
     if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
         return "a device"
     if stat.S_ISFIFO(mode):
@@ -165,7 +173,7 @@ def check_output_file(
         raise InvalidInputError(f"{what} {given}: cannot be used ({exc.strerror or exc})") from None
     if mode is not None and not stat.S_ISREG(mode):
         raise InvalidInputError(
-            f"{what} {given} is {_kind(mode)}; give a regular file or a new path"
+            f"{what} {given} is {file_kind(mode)}; give a regular file or a new path"
         )
     _probe_writable(_nearest_existing_dir(target, what), what, given)
     if mode is not None:
@@ -232,7 +240,7 @@ def check_output_dir(path: str | os.PathLike[str], *, what: str = "output folder
     if target.exists():
         if not target.is_dir():
             raise InvalidInputError(
-                f"{what} {given} is {_kind(os.stat(target).st_mode)}, not a directory"
+                f"{what} {given} is {file_kind(os.stat(target).st_mode)}, not a directory"
             )
         _probe_writable(target, what, given)
     else:

@@ -35,7 +35,7 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from .errors import InvalidInputError
-from .outputs import new_file_mode
+from .outputs import file_kind, new_file_mode
 
 __all__ = [
     "RECORD_NAME",
@@ -56,17 +56,7 @@ _MOVE_ASIDE = "move it away or choose another --out"
 
 
 def _kind(mode: int) -> str:
-    if stat.S_ISLNK(mode):
-        return "a symbolic link"
-    if stat.S_ISDIR(mode):
-        return "a folder"
-    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
-        return "a device"
-    if stat.S_ISFIFO(mode):
-        return "a FIFO"
-    if stat.S_ISSOCK(mode):
-        return "a socket"
-    return "a regular file" if stat.S_ISREG(mode) else "not a regular file"
+    return file_kind(mode, folder="a folder")
 
 
 def _lstat(path: Path) -> os.stat_result | None:
