@@ -196,14 +196,21 @@ def _cache_key(urdf: Path, frame: str, locked_joints: tuple[str, ...]) -> str:
     return digest.hexdigest()
 
 
-def _read_cache(path: Path, n: int) -> tuple[float, ...] | None:
-    """A cached θ of n finite angles, or ``None`` (missing, unreadable or malformed)."""
+def _read_cache(path: Path, robot: Robot) -> tuple[float, ...] | None:
+    """A cached θ (n finite angles inside the joint limits), else ``None``.
+
+    ``None`` for a missing, unreadable, malformed or out-of-range entry.
+    """
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
         theta = tuple(float(v) for v in data["theta_rad"])
     except (OSError, ValueError, KeyError, TypeError):
         return None
-    return theta if len(theta) == n and all(math.isfinite(v) for v in theta) else None
+    if len(theta) != robot.n or not all(math.isfinite(v) for v in theta):
+        return None
+    limits = robot.joint_limits
+    inside = np.all(np.asarray(theta) >= limits.lower) and np.all(np.asarray(theta) <= limits.upper)
+    return theta if inside else None
 
 
 def _write_cache(path: Path, theta: tuple[float, ...], urdf: Path) -> None:
@@ -211,11 +218,14 @@ def _write_cache(path: Path, theta: tuple[float, ...], urdf: Path) -> None:
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".json")
+    except OSError:
+        return
+    try:
         with os.fdopen(fd, "w", encoding="utf-8") as handle:
             json.dump({"theta_rad": list(theta), "urdf": str(urdf)}, handle)
         os.replace(tmp, path)
     except OSError:
-        return
+        Path(tmp).unlink(missing_ok=True)
 
 
 _MEMO: dict[str, tuple[float, ...]] = {}
@@ -231,7 +241,7 @@ def home_pose(robot: Robot, urdf: Path, locked_joints: tuple[str, ...] = ()) -> 
     theta = _MEMO.get(key)
     if theta is None:
         path = home_pose_cache_dir() / f"{key}.json"
-        theta = _read_cache(path, robot.n)
+        theta = _read_cache(path, robot)
         if theta is None:
             theta = _search(robot, length)
             _write_cache(path, theta, urdf)

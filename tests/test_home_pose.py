@@ -143,6 +143,9 @@ def test_a_singular_srdf_state_is_skipped_and_the_search_is_cached(cache: Path) 
     entries[0].write_text(json.dumps({"theta_rad": [0.1] * 7}))
     assert Robot.from_urdf(xarm, "link_eef").default_theta.tolist() == [0.1] * 7
     hp._MEMO.clear()
+    entries[0].write_text(json.dumps({"theta_rad": [9.0] * 7}))  # beyond the limits: ignored
+    assert Robot.from_urdf(xarm, "link_eef").default_theta.tolist() == theta.tolist()
+    hp._MEMO.clear()
     entries[0].write_text("{not json")
     assert Robot.from_urdf(xarm, "link_eef").default_theta.tolist() == theta.tolist()
     assert json.loads(entries[0].read_text())["theta_rad"] == theta.tolist()  # rewritten
