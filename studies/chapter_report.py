@@ -110,11 +110,19 @@ def setup_paragraph(rows: Sequence[Any]) -> str:
         f"θ(0) = {_one([r.theta0_rad for r in ran], lambda v: f'[{v}] rad')}; "
         f"â(0) = {_one([r.a_hat0 for r in ran])}; "
         f"Ω = ±{_one([r.speed_limit_rad_s for r in ran], lambda v: f'{v:g}')} rad/s; "
-        f"plant = the true {_one([r.robot for r in ran])} kinematics. Discrete solvers run at "
+        f"plant = {_one([_plant_words(r.robot, r.plant) for r in ran])}. Discrete solvers run at "
         "their backends' default settings (the `settings` column of summary.csv). Per-run CSVs "
         f"in runs/ hold every {_one([r.csv_every for r in ran])}th cycle; every number here "
         "comes from all cycles."
     )
+
+
+def _plant_words(robot: str, plant: str) -> str:
+    """What the plant of a run is, in words, for the set-up paragraph."""
+    if plant == "kinematic":
+        return f"the true {robot} kinematics (θ ← θ + u·dt)"
+    engine = "MuJoCo" if plant == "mujoco" else "Pinocchio"
+    return f"the true {robot} dynamics ({engine}) under the computed-torque joint servo"
 
 
 # ------------------------------------------------------------------------- explanations

@@ -45,6 +45,7 @@ import numpy as np
 from rr_toolkit.studies.chapter_report import write_reproduction_report
 
 from rr_toolkit import sweep as runner
+from rr_toolkit.plant import PLANTS
 from rr_toolkit.reporting import row_from_csv, to_float, write_rows
 from rr_toolkit.scenarios import CHAPTER_SCENARIOS, Scenario, load_scenario, run_scenario
 from rr_toolkit.simulator import SimulationLog
@@ -92,7 +93,8 @@ class Config:
         csv_every: keep every k-th cycle in runs/*.csv.
         figure: draw the chapter's panels of this run (no column).
         out: the output folder (no column: the rows name files relative to it).
-        plant: ``kinematic`` (the chapter's) or ``dynamic`` (rr_toolkit.plant.DynamicPlant).
+        plant: ``kinematic`` (the chapter's), ``dynamic`` (rr_toolkit.plant.DynamicPlant) or
+            ``mujoco`` (rr_toolkit.mujoco_plant.MujocoPlant).
     """
 
     scenario: str
@@ -570,10 +572,12 @@ def build_parser() -> runner.StudyParser:
     parser.add_argument(
         "--plant",
         nargs="+",
-        choices=("kinematic", "dynamic"),
+        choices=PLANTS,
         default=["kinematic"],
         help="plants to run every scenario on: kinematic (default, the chapter's) and/or "
-        "dynamic (a second set of rows, its claims marked '[dynamic plant]')",
+        "dynamic (Pinocchio) or mujoco (MuJoCo), the true arm's dynamics under the "
+        "computed-torque joint servo (a set of rows per plant, its claims marked "
+        "'[dynamic plant]' / '[mujoco plant]')",
     )
     parser.add_argument(
         "--csv-every",
