@@ -13,6 +13,7 @@ the time spent at a limit and the largest excursion past one to the summary.
 from __future__ import annotations
 
 import csv
+import math
 import os
 import time
 from collections.abc import Callable
@@ -26,6 +27,7 @@ from ._validation import check_int, check_number
 from .compiled import kernel
 from .controller import Controller, orientation_error
 from .errors import InvalidInputError, RRToolkitError
+from .limits import MAX_CONTROL_CYCLES
 from .outputs import atomic_output
 from .plant import KinematicPlant, Plant
 from .result import Status
@@ -331,14 +333,24 @@ class SimulationLog:
 
 
 def cycle_count(duration_s: float, dt_s: float) -> int:
-    """Control cycles in ``duration_s`` at period ``dt_s``; fewer than one is an error."""
-    cycles = int(round(duration_s / dt_s))
-    if cycles < 1:
+    """Control cycles in ``duration_s`` at period ``dt_s``.
+
+    A duration shorter than one period, or a ratio that is not finite or exceeds
+    :data:`~rr_toolkit.limits.MAX_CONTROL_CYCLES`, is an error naming the estimate (the same
+    rule :class:`~rr_toolkit.scenarios.Scenario` applies to its values).
+    """
+    ratio = duration_s / dt_s if dt_s > 0 else math.inf
+    if not ratio <= MAX_CONTROL_CYCLES:
+        raise InvalidInputError(
+            f"duration_s / dt_s = {duration_s:g} s / {dt_s:g} s = {ratio:g} control cycles, "
+            f"over the limit of {MAX_CONTROL_CYCLES:g} (rr_toolkit.limits.MAX_CONTROL_CYCLES)"
+        )
+    if duration_s < dt_s:
         raise InvalidInputError(
             f"duration_s = {duration_s:g} s is shorter than one control period "
             f"dt_s = {dt_s:g} s: the run would have no cycle"
         )
-    return cycles
+    return int(round(ratio))
 
 
 def parameter_limit_m(nominal: np.ndarray) -> float:

@@ -374,3 +374,18 @@ def test_a_scenario_file_with_the_most_waypoints_fits_under_the_size_limit(tmp_p
     assert path.stat().st_size < MAX_SCENARIO_FILE_BYTES / 2
     trajectory = load_scenario(path).build_trajectory()
     assert isinstance(trajectory, Waypoints) and trajectory.points.shape == (MAX_WAYPOINTS, 3)
+
+
+def test_the_python_api_refuses_cycle_counts_the_scenarios_refuse() -> None:
+    """simulator.cycle_count (SimulationConfig's path) holds the same rule as Scenario."""
+    from rr_toolkit.errors import InvalidInputError
+    from rr_toolkit.simulator import cycle_count
+
+    assert cycle_count(1.0, 1e-3) == 1000
+    for duration_s, dt_s, match in (
+        (1e308, 1e-308, "over the limit"),
+        (float("nan"), 1e-3, "over the limit"),
+        (6e-4, 1e-3, "shorter than one control period"),
+    ):
+        with pytest.raises(InvalidInputError, match=match):
+            cycle_count(duration_s, dt_s)
