@@ -8,10 +8,13 @@ Any study's report builds its Markdown tables here (``studies/chapter_report.py`
   the column's typical value lies between 1 and 1000;
 * :func:`group_identical` puts rows whose values agree to :data:`IDENTICAL_TOL` into one group,
   so eighteen solvers with one result are one row ("exact, daqp, quadprog — identical to 1e-9");
+* :func:`quantity` prints one value in its own unit (``1.79 µm``);
 * :func:`table` writes the Markdown, headers in words with their unit ("RMS error, last half
   [mm]");
 * :func:`matrix` writes a verdict matrix (claims × controllers, say): ✓ or ✗ and the measured
-  value in each cell, columns of identical members merged (the HTML report titles such cells).
+  value in each cell, columns of identical members merged (the HTML report titles such cells);
+* :func:`study_report` lays out a study's whole report: the answer, one table, the figure, the
+  details (``solver_comparison``, ``robustness``, ``adaptation``, ``servo_bandwidth``).
 """
 
 from __future__ import annotations
@@ -30,7 +33,9 @@ __all__ = [
     "group_identical",
     "group_label",
     "matrix",
+    "quantity",
     "readable",
+    "study_report",
     "table",
 ]
 
@@ -91,6 +96,17 @@ def choose_unit(values: Sequence[float], family: str) -> tuple[str, float]:
         if typical >= unit[1]:
             return unit
     return units[-1]
+
+
+def quantity(value: float, family: str) -> str:
+    """``value`` (in the SI unit of ``family``) in its own readable unit: ``"1.79 µm"``.
+
+    NaN prints ``–`` (no unit).
+    """
+    if isinstance(value, float) and math.isnan(value):
+        return readable(value)
+    unit, scale = choose_unit([value], family)
+    return f"{readable(value / scale)} {unit}"
 
 
 @dataclass(frozen=True)
@@ -210,3 +226,22 @@ def matrix(
             shown.append(missing if found is None else f"{'✓' if found[0] else '✗'} {found[1]}")
         lines.append("| " + " | ".join(_cell(c) for c in shown) + " |")
     return "\n".join(lines)
+
+
+def study_report(
+    title: str,
+    answer: Sequence[str],
+    main_table: str,
+    details: Sequence[str],
+    figure: str | None = None,
+) -> list[str]:
+    """The lines of a study's report, one shape for every study that writes one.
+
+    ``# title``, then ``## The answer`` (``answer``: what the study found and the
+    recommendation it supports, a few lines), ``main_table`` (one compact :func:`table`), the
+    ``figure`` (a relative path, when there is one), then ``## Details`` and ``details``.
+    """
+    lines = [f"# {title}", "", "## The answer", "", *answer, "", main_table, ""]
+    if figure is not None:
+        lines += [f"![{title}]({figure})", ""]
+    return [*lines, "## Details", "", *details]

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from .outputs import atomic_path, atomic_write_text
+from .report_tables import study_report
 
 __all__ = [
     "NOT_A_COLUMN",
@@ -33,6 +34,7 @@ __all__ = [
     "to_float",
     "write_markdown",
     "write_rows",
+    "write_study_report",
     "write_text_atomic",
 ]
 
@@ -116,6 +118,28 @@ def write_markdown(
     failed = failed_runs(rows)
     body = [*lines, *failed, "", f"![{figure_alt}]({out.with_suffix('.png').name})", ""]
     return write_text_atomic(out.with_suffix(".md"), "\n".join(body))
+
+
+def write_study_report(
+    out: Path,
+    title: str,
+    answer: Sequence[str],
+    main_table: str,
+    details: Sequence[str],
+    rows: Sequence[dict[str, str]] = (),
+    figure: bool = True,
+) -> Path:
+    """``<out stem>.md``: :func:`rr_toolkit.report_tables.study_report`, then the failed runs.
+
+    The answer, the main table and ``<out stem>.png`` (when ``figure``) come first, the
+    ``details`` after them; ``rows`` (the study's CSV rows) add the list of its failed runs.
+    """
+    shown = out.with_suffix(".png").name if figure else None
+    lines = study_report(title, answer, main_table, details, shown)
+    failed = failed_runs(rows)
+    if failed:
+        lines += ["", "## Failed runs", "", *failed]
+    return write_text_atomic(out.with_suffix(".md"), "\n".join([*lines, ""]))
 
 
 def _shown(value: Any) -> str:

@@ -38,8 +38,9 @@ parameter error ‖â − a‖ in full and projected onto the subspace the run e
 ∫YᵀY dt ≥ 1e-6 of the largest): (2.9) can move â only there, so that is where "â converged"
 is judged.
 
-Written into ``--out`` (a folder): ``adaptation.csv``, ``adaptation.md`` (the answers, tables
-of medians over plants) and ``adaptation.png`` (median window RMS against time per law).
+Written into ``--out`` (a folder): ``adaptation.csv``, ``adaptation.md`` (the answer and one row
+per law first, then the answers per task and tables of medians over plants) and
+``adaptation.png`` (median window RMS against time per law).
 
 Run: ``python studies/adaptation.py --workers 2 --out results/adaptation``.
 """
@@ -63,7 +64,14 @@ from rr_toolkit.adaptation import adaptation_names, excitation_from_log
 from rr_toolkit.controller import Controller
 from rr_toolkit.errors import UnknownNameError
 from rr_toolkit.plotting import pyplot
-from rr_toolkit.reporting import markdown_table, nan_median, save_figure, to_float, write_markdown
+from rr_toolkit.report_tables import Column, group_identical, readable, table
+from rr_toolkit.reporting import (
+    markdown_table,
+    nan_median,
+    save_figure,
+    to_float,
+    write_study_report,
+)
 from rr_toolkit.robot import Robot, load_robot, robot_definition
 from rr_toolkit.scenarios import CHAPTER_SCENARIOS, Scenario, load_scenario, make_solver
 from rr_toolkit.simulator import SimulationLog, simulate
@@ -390,7 +398,7 @@ def _ratio_to_off(rows: Sequence[dict[str, str]]) -> dict[str, list[float]]:
 def verdict(rows: Sequence[dict[str, str]]) -> list[str]:
     """The answers, computed: (2.9) against off per task, and the law to use."""
     lines = [
-        "## Answers",
+        "### Answers per law and task",
         "",
         "Each run is scored by its error RMS over the last window (circle, square) or its 1 mm "
         "convergence time (regulation), and divided by the score of the same plant, task and "
@@ -432,7 +440,7 @@ def verdict(rows: Sequence[dict[str, str]]) -> list[str]:
 
 def identifiability(rows: Sequence[dict[str, str]]) -> list[str]:
     """Per robot: rank of ∫YᵀY dt, the parameters never excited, the smallest eigenvalue."""
-    lines = ["## What is identifiable", ""]
+    lines = ["### What is identifiable", ""]
     for (robot,), members in _groups(rows, "robot").items():
         unexcited = dict.fromkeys(r["unexcited_parameters"] or "(none)" for r in members)
         ranks = sorted({int(to_float(r["excitation_rank"])) for r in members})
@@ -471,25 +479,106 @@ TABLES = (
 )
 
 
-def write_report(out: Path, rows: Sequence[dict[str, str]]) -> Path:
-    """``adaptation.md`` next to the CSV: the answers and the tables of medians."""
-    laws = list(dict.fromkeys(r["law"] for r in rows))
-    columns = ["robot", "task", "plant", "a_hat0", "runs", *laws]
+@dataclass
+class LawRow:
+    """One law against no adaptation: the ratios of its scores to ``off`` (:func:`_score`)."""
+
+    law: str
+    median_ratio: float
+    better: int
+    runs: int
+    median_ratio_at_truth: float
+
+
+def law_ranking(rows: Sequence[dict[str, str]]) -> list[LawRow]:
+    """Per law, from â(0) = a⁰ and from â(0) = a; best (smallest median ratio) first."""
+    start = _ratio_to_off([r for r in rows if r["a_hat0"] == "a0"])
+    truth = _ratio_to_off([r for r in rows if r["a_hat0"] == "a"])
+    laws = list(dict.fromkeys([*start, *truth]))
+    table = [
+        LawRow(
+            law,
+            nan_median(start.get(law, [])),
+            sum(v < 1 for v in start.get(law, [])),
+            len(start.get(law, [])),
+            nan_median(truth.get(law, [])),
+        )
+        for law in laws
+    ]
+    return sorted(table, key=lambda r: math.inf if math.isnan(r.median_ratio) else r.median_ratio)
+
+
+#: The main table's columns: ratios to ``off`` (< 1: the law helped), no unit.
+LAW_COLUMNS = (
+    Column("median ratio to off, â(0) = a⁰", lambda r: r.median_ratio),
+    Column("better than off, â(0) = a⁰", lambda r: f"{r.better} of {r.runs}"),
+    Column("median ratio to off, â(0) = a (> 1: it hurts)", lambda r: r.median_ratio_at_truth),
+)
+
+
+def answer(rows: Sequence[dict[str, str]], ranked: Sequence[LawRow]) -> list[str]:
+    """What the study found: does (2.9) help, and the law to run."""
     errors = [r for r in rows if r["status"] == "error"]
     lines = [
-        "# Does the adaptation help?",
-        "",
         f"{len(rows)} runs ({len(errors)} failed), "
-        f"{', '.join(sorted({r['duration_s'] for r in rows}))} s each, windows of "
-        f"{', '.join(sorted({r['window_s'] for r in rows}))} s; set-up in the study's docstring.",
+        f"{', '.join(sorted({r['duration_s'] for r in rows}))} s each; every run's score (error "
+        "RMS over its last window, or the regulation's 1 mm convergence time) divided by that "
+        "of the same run without adaptation (`off`): < 1 means the law helped.",
+        "",
+    ]
+    chapter = next((r for r in ranked if r.law == "chapter"), None)
+    if chapter is not None and chapter.runs:
+        lines += [
+            f"The chapter's law (2.9) beats no adaptation in {chapter.better} of {chapter.runs} "
+            f"runs from â(0) = a⁰ (median ratio {readable(chapter.median_ratio)}).",
+            "",
+        ]
+    best = next((r for r in ranked if r.law != "off" and r.runs), None)
+    if best is None:
+        return lines
+    if not best.median_ratio < 1:
+        return [*lines, "**Recommendation: no adaptation** (no law's median ratio is below 1)."]
+    tied = [
+        f"`{r.law}`"
+        for r in ranked
+        if r is not best and math.isclose(r.median_ratio, best.median_ratio, rel_tol=1e-9)
+    ]
+    lines.append(
+        f"**Recommendation: `{best.law}`** (median ratio {readable(best.median_ratio)}, "
+        f"better than off in {best.better} of {best.runs} runs; started at the truth: "
+        f"{readable(best.median_ratio_at_truth)})"
+        + (f"; {', '.join(tied)} as good (to 1e-9)." if tied else ".")
+    )
+    return lines
+
+
+def write_report(out: Path, rows: Sequence[dict[str, str]]) -> Path:
+    """``adaptation.md`` next to the CSV: the answer, one row per law, then the details."""
+    laws = list(dict.fromkeys(r["law"] for r in rows))
+    columns = ["robot", "task", "plant", "a_hat0", "runs", *laws]
+    ranked = law_ranking(rows)
+    details = [
+        f"Windows of {', '.join(sorted({r['window_s'] for r in rows}))} s; set-up in the "
+        "study's docstring.",
         "",
         *verdict(rows),
         "",
         *identifiability(rows),
     ]
     for title, column, scale in TABLES:
-        lines += ["", f"## {title}", "", markdown_table(law_table(rows, column, scale), columns)]
-    return write_markdown(out, lines, "adaptation", rows)
+        details += ["", f"### {title}", "", markdown_table(law_table(rows, column, scale), columns)]
+    first = Column("law", lambda r: r.law)
+    groups = group_identical(ranked, lambda r: [c.value(r) for c in LAW_COLUMNS])
+    return write_study_report(
+        out,
+        "Does the adaptation help?",
+        answer(rows, ranked),
+        table(ranked, LAW_COLUMNS, first, groups)
+        if ranked
+        else "No run had a run without adaptation.",
+        details,
+        rows,
+    )
 
 
 def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:

@@ -64,9 +64,9 @@ Columns (one row per case × σ × seed × solver × adaptation; ``_s`` seconds,
   see above.
 * ``median_solve_time_us``: median solver time per control period; ``wall_time_s`` of the run.
 
-Written into ``--out``: ``robustness.csv`` (the rows), ``robustness.md`` (medians per solver ×
-adaptation × σ) and ``robustness.png`` (final error, convergence time, the identifiable-part
-ratio and the fallback count against σ).
+Written into ``--out``: ``robustness.csv`` (the rows), ``robustness.md`` (the answer, one row
+per solver × adaptation, then the medians per solver × adaptation × σ) and ``robustness.png``
+(final error, convergence time, the identifiable-part ratio and the fallback count against σ).
 
 Run: ``python studies/robustness.py --workers 2 --out results/robustness``.
 """
@@ -85,7 +85,14 @@ import numpy as np
 
 from rr_toolkit import sweep as runner
 from rr_toolkit.plotting import pyplot
-from rr_toolkit.reporting import markdown_table, nan_median, save_figure, to_float, write_markdown
+from rr_toolkit.report_tables import Column, quantity, table
+from rr_toolkit.reporting import (
+    markdown_table,
+    nan_median,
+    save_figure,
+    to_float,
+    write_study_report,
+)
 from rr_toolkit.robot import load_robot
 from rr_toolkit.scenarios import load_scenario, run_scenario
 from rr_toolkit.simulator import SimulationLog
@@ -325,10 +332,99 @@ def summarise(rows: Sequence[dict[str, str]]) -> Iterator[SummaryRow]:
         )
 
 
-def write_report(out: Path, rows: Sequence[dict[str, str]]) -> Path:
-    """``<stem>.md`` next to the CSV: the medians table, errors, the figure."""
-    table = list(summarise(rows))
+@dataclass
+class ControllerRow:
+    """One controller with and without adaptation, over every case, σ, seed and plant."""
+
+    solver: str
+    adapt: bool
+    runs: int
+    converged: int
+    median_convergence_time_s: float
+    median_final_error_m: float
+    median_fallback_count: float
+    max_box_violation_rad_s: float
+
+
+def by_controller(rows: Sequence[dict[str, str]]) -> list[ControllerRow]:
+    """The main table: per solver × adaptation, medians over the runs that did not fail.
+
+    Ranked by runs converged (most first), then median convergence time.
+    """
+    groups: dict[tuple[str, str], list[dict[str, str]]] = {}
+    for row in rows:
+        groups.setdefault((row["solver"], row["adapt"]), []).append(row)
+    table = []
+    for (solver, adapt), members in groups.items():
+        ok = [r for r in members if r["status"] != "error"]
+        table.append(
+            ControllerRow(
+                solver=solver,
+                adapt=adapt == "True",
+                runs=len(members),
+                converged=sum(r["converged"] == "True" for r in ok),
+                median_convergence_time_s=nan_median(
+                    [to_float(r["convergence_time_s"]) for r in ok]
+                ),
+                median_final_error_m=nan_median([to_float(r["final_error_m"]) for r in ok]),
+                median_fallback_count=nan_median([to_float(r["fallback_count"]) for r in ok]),
+                max_box_violation_rad_s=max(
+                    (to_float(r["max_box_violation_rad_s"]) for r in ok), default=math.nan
+                ),
+            )
+        )
+
+    def order(r: ControllerRow) -> tuple[float, float]:
+        return (-r.converged / max(1, r.runs), _or_inf(r.median_convergence_time_s))
+
+    return sorted(table, key=order)
+
+
+#: The main table's columns (units chosen per column).
+CONTROLLER_COLUMNS = (
+    Column("adaptation (2.9)", lambda r: "on" if r.adapt else "off"),
+    Column("converged (< 1 mm to the end)", lambda r: f"{r.converged} of {r.runs}"),
+    Column("median convergence time", lambda r: r.median_convergence_time_s, "s"),
+    Column("median final error", lambda r: r.median_final_error_m, "m"),
+    Column("median fallback", lambda r: r.median_fallback_count, unit="cycles"),
+    Column("largest excess over Ω", lambda r: r.max_box_violation_rad_s, unit="rad/s"),
+)
+
+
+def answer(rows: Sequence[dict[str, str]], ranked: Sequence[ControllerRow]) -> list[str]:
+    """What the study found: the controller that holds up best, Ω, the adaptation's effect."""
     errors = [r for r in rows if r["status"] == "error"]
+    lines = [
+        f"{len(rows)} runs ({len(errors)} failed): scenario "
+        f"{', '.join(sorted({r['scenario'] for r in rows}))}, "
+        f"{', '.join(sorted({r['duration_s'] for r in rows}))} s each, plants "
+        f"{', '.join(dict.fromkeys(r.get('plant', 'kinematic') for r in rows))}, "
+        f"σ = {', '.join(dict.fromkeys(_sigma_mm(r) for r in rows if r['case'] == 'perturbed'))}"
+        " mm and the chapter's â(0) = a⁰.",
+        "",
+    ]
+    if ranked and ranked[0].converged:
+        best = ranked[0]
+        lines.append(
+            f"**Recommendation: {best.solver} with adaptation {'on' if best.adapt else 'off'}.** "
+            f"It converged below 1 mm in {best.converged} of {best.runs} runs, after "
+            f"{quantity(best.median_convergence_time_s, 's')} (median), to a final error of "
+            f"{quantity(best.median_final_error_m, 'm')} (median)."
+        )
+    elif ranked:
+        best = min(ranked, key=lambda r: _or_inf(r.median_final_error_m))
+        lines.append(
+            "**No controller converged below 1 mm within the run.** The smallest median final "
+            f"error: {best.solver} with adaptation {'on' if best.adapt else 'off'}, "
+            f"{quantity(best.median_final_error_m, 'm')}."
+        )
+    outside = [r for r in ranked if r.max_box_violation_rad_s > 0]
+    lines += [
+        "",
+        "Every controller kept u inside Ω."
+        if not outside
+        else "u left Ω with: " + ", ".join(sorted({r.solver for r in outside})) + ".",
+    ]
     adaptive = [
         r
         for r in rows
@@ -336,19 +432,35 @@ def write_report(out: Path, rows: Sequence[dict[str, str]]) -> Path:
         and r["status"] != "error"
         and to_float(r["a_err_proj_initial_m"]) > 0
     ]
-    lines = [
-        "# Robustness: each controller as the model gets worse",
+    lines += [
         "",
-        f"Scenario {', '.join(sorted({r['scenario'] for r in rows}))}, "
-        f"{', '.join(sorted({r['duration_s'] for r in rows}))} s per "
-        "run (see the study's docstring for the set-up). `case = chapter`: â(0) = a⁰ against "
-        "the true JACO2; `perturbed`: "
-        "plant = URDF + N(0, σ²) per parameter, â(0) = URDF. Medians over seeds; "
-        "`median_proj_ratio` = median of ‖P(â(T) − a)‖ / ‖P(â(0) − a)‖ in the identifiable "
-        "subspace (< 1: the adaptation moved â toward a there).",
+        f"The adaptation moved â toward a in the identifiable part in "
+        f"{sum(r['moved_toward_a'] == 'True' for r in adaptive)} of {len(adaptive)} adaptive "
+        "runs that started with an error there.",
+    ]
+    return lines
+
+
+def _or_inf(value: float) -> float:
+    return math.inf if math.isnan(value) else value
+
+
+def _sigma_mm(row: dict[str, str]) -> str:
+    return "" if row["sigma_m"] in ("", "nan") else f"{float(row['sigma_m']) * 1e3:g}"
+
+
+def write_report(out: Path, rows: Sequence[dict[str, str]]) -> Path:
+    """``<stem>.md`` next to the CSV: the answer, one row per controller, then the medians."""
+    ranked = by_controller(rows)
+    first = Column("controller", lambda r: r.solver)
+    details = [
+        "`case = chapter`: â(0) = a⁰ against the true JACO2; `perturbed`: plant = URDF + "
+        "N(0, σ²) per parameter, â(0) = URDF (see the study's docstring for the set-up). "
+        "Medians over seeds; `median_proj_ratio` = median of ‖P(â(T) − a)‖ / ‖P(â(0) − a)‖ in "
+        "the identifiable subspace (< 1: the adaptation moved â toward a there).",
         "",
         markdown_table(
-            table,
+            list(summarise(rows)),
             [
                 "case",
                 "sigma_mm",
@@ -367,12 +479,16 @@ def write_report(out: Path, rows: Sequence[dict[str, str]]) -> Path:
             ],
         ),
         "",
-        f"{len(rows)} runs, {len(errors)} failed. Converged within the run: "
-        f"{sum(r['converged'] == 'True' for r in rows)} of {len(rows)}. Adaptive runs with an "
-        f"initial error in the identifiable part whose â moved toward a there: "
-        f"{sum(r['moved_toward_a'] == 'True' for r in adaptive)} of {len(adaptive)}.",
+        f"Converged within the run: {sum(r['converged'] == 'True' for r in rows)} of {len(rows)}.",
     ]
-    return write_markdown(out, lines, "robustness", rows)
+    return write_study_report(
+        out,
+        "Robustness: each controller as the model gets worse",
+        answer(rows, ranked),
+        table(ranked, CONTROLLER_COLUMNS, first) if ranked else "",
+        details,
+        rows,
+    )
 
 
 def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:

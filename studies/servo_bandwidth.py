@@ -26,11 +26,11 @@ Columns (``_s`` seconds, ``_m`` metres, ``_rad_s`` rad/s):
 * ``velocity_error_rms_rad_s``: ‖θ̇ − u‖ RMS over the inner steps (the servo's tracking);
 * ``time_at_torque_limit_s``: how long the largest joint sat at its effort limit.
 
-Written into ``--out``: ``servo_bandwidth.csv`` (the rows), ``servo_bandwidth.md`` (the rows
-as a table, and per scenario × servo × plant × delay the lowest bandwidth whose exact-solver
-run meets the claim) and ``servo_bandwidth.png`` (convergence time and final RMS against the
-bandwidth).  ``--quick`` (two bandwidths, exact, regulation, both plants, 0.8 s) takes well
-under a minute.
+Written into ``--out``: ``servo_bandwidth.csv`` (the rows), ``servo_bandwidth.md`` (the answer
+first: per scenario × servo × plant × delay the lowest bandwidth whose exact-solver run meets
+the claim, then every run as a table) and ``servo_bandwidth.png`` (convergence time and
+final RMS against the bandwidth).  ``--quick`` (two bandwidths, exact, regulation, both
+plants, 0.8 s) takes well under a minute.
 
 Run: ``python studies/servo_bandwidth.py --workers 2 --out results/servo_bandwidth``.
 """
@@ -46,7 +46,8 @@ from typing import Any
 
 from rr_toolkit import sweep as runner
 from rr_toolkit.plotting import pyplot
-from rr_toolkit.reporting import markdown_table, save_figure, to_float, write_markdown
+from rr_toolkit.report_tables import Column, table
+from rr_toolkit.reporting import save_figure, to_float, write_study_report
 from rr_toolkit.scenarios import load_scenario, run_scenario
 from rr_toolkit.servo import SERVO_LAWS
 
@@ -197,48 +198,86 @@ def lowest_bandwidths(rows: Sequence[dict[str, str]]) -> list[Lowest]:
     return table
 
 
+#: The main table: per scenario × servo × plant × delay, the lowest bandwidth meeting the claim.
+LOWEST_COLUMNS = (
+    Column("scenario", lambda r: r.scenario),
+    Column("claim", lambda r: r.claim),
+    Column("servo", lambda r: r.servo),
+    Column("plant", lambda r: r.plant),
+    Column("delay", lambda r: r.delay_periods, unit="periods"),
+    Column("lowest bandwidth", lambda r: r.lowest_bandwidth_hz, unit="Hz"),
+)
+#: Every run, readable (the CSV holds every value at full precision).
+RUN_COLUMNS = (
+    Column("scenario", lambda r: r["scenario"]),
+    Column("plant", lambda r: r["plant"]),
+    Column("servo", lambda r: r["servo"]),
+    Column("bandwidth", lambda r: to_float(r["bandwidth_hz"]), unit="Hz"),
+    Column("delay", lambda r: r["delay_periods"], unit="periods"),
+    Column("solver", lambda r: r["solver"]),
+    Column("status", lambda r: r["status"]),
+    Column("converged after", lambda r: to_float(r["convergence_time_s"]), "s"),
+    Column("RMS error, last half", lambda r: to_float(r["error_rms_last_half_m"]), "m"),
+    Column("infeasible cycles", lambda r: 100 * to_float(r["infeasible_fraction"]), unit="%"),
+    Column(
+        "joint velocity error RMS", lambda r: to_float(r["velocity_error_rms_rad_s"]), unit="rad/s"
+    ),
+    Column("at the torque limit", lambda r: to_float(r["time_at_torque_limit_s"]), "s"),
+)
+
+
+def answer(lowest: Sequence[Lowest]) -> list[str]:
+    """What the study found: from which bandwidth on each claim holds, where it never does."""
+    if not lowest:
+        return ["No exact-solver run measured a claim (every run failed, or no exact solver)."]
+    held = [r for r in lowest if r.lowest_bandwidth_hz != "none"]
+    never = [r for r in lowest if r.lowest_bandwidth_hz == "none"]
+    lines: list[str] = []
+    if held:
+        need = max(held, key=lambda r: float(r.lowest_bandwidth_hz))
+        lines.append(
+            f"**A servo of {need.lowest_bandwidth_hz} Hz or faster meets every claim that holds "
+            f"at all here** ({len(held)} of {len(lowest)} scenario × servo × plant × delay "
+            f"settings; the most demanding: {need.scenario} with {need.servo} on "
+            f"{need.plant}, delay {need.delay_periods}, claim: {need.claim})."
+        )
+    if never:
+        lines.append("")
+        lines.append(
+            "No bandwidth of the grid meets the claim for: "
+            + "; ".join(
+                f"{r.scenario} with {r.servo} on {r.plant}, delay {r.delay_periods}" for r in never
+            )
+            + "."
+        )
+    lines += [
+        "",
+        "The lowest bandwidth is the smallest whose exact-solver run holds the claim and every "
+        "higher bandwidth's run too.",
+    ]
+    return lines
+
+
 def write_report(out: Path, rows: Sequence[dict[str, str]]) -> Path:
-    """``<stem>.md`` next to the CSV: the lowest bandwidths, then every row."""
-    columns = [
-        "scenario",
-        "plant",
-        "servo",
-        "bandwidth_hz",
-        "delay_periods",
-        "solver",
-        "status",
-        "convergence_time_s",
-        "error_rms_last_half_m",
-        "infeasible_fraction",
-        "velocity_error_rms_rad_s",
-        "time_at_torque_limit_s",
-    ]
-    lines = [
-        "# Servo bandwidth: the chapter's claims on an arm with mass",
-        "",
+    """``<stem>.md`` next to the CSV: the answer, the lowest bandwidths, then every run."""
+    lowest = lowest_bandwidths(rows)
+    details = [
         f"jaco2, {', '.join(sorted({r['duration_s'] for r in rows}))} s per run, the chapter's "
-        "set-up otherwise (see the study's docstring).",
+        "set-up otherwise (see the study's docstring). Every value at full precision: "
+        f"{out.with_suffix('.csv').name}.",
         "",
-        "## Lowest bandwidth at which each claim holds (exact solver)",
+        "### Every run",
         "",
-        markdown_table(
-            lowest_bandwidths(rows),
-            ["scenario", "claim", "servo", "plant", "delay_periods", "lowest_bandwidth_hz"],
-        ),
-        "",
-        "## Every run",
-        "",
-        markdown_table([_Shown(r, columns) for r in rows], columns),
+        table(rows, RUN_COLUMNS),
     ]
-    return write_markdown(out, lines, "servo_bandwidth", rows)
-
-
-class _Shown:
-    """A CSV row read as attributes (for :func:`markdown_table`)."""
-
-    def __init__(self, row: dict[str, str], columns: Sequence[str]) -> None:
-        for name in columns:
-            setattr(self, name, row[name])
+    return write_study_report(
+        out,
+        "Servo bandwidth: the chapter's claims on an arm with mass",
+        answer(lowest),
+        table(lowest, LOWEST_COLUMNS) if lowest else "",
+        details,
+        rows,
+    )
 
 
 def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
