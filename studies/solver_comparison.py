@@ -110,9 +110,10 @@ the row's dual columns read ``n/a`` when no answer had a multiplier.
   backend reports none);
 * ``wall_time_s`` [s] — the whole configuration, metrics included.
 
-Also written: ``OUT/solver_comparison.md`` (per tier, each solver in its fastest mode with
-success rate 1 — the mode a control loop would run it in, named in the ``mode`` column, with
-its cold time beside it — ranked by ``shgeom_time_us``; the RNN's track use; the settings) and
+Also written: ``OUT/solver_comparison.md`` (the answer and the ranking at 1e-6 first, then
+per tier, each solver in its fastest mode with success rate 1 — the mode a control loop
+would run it in, named in the ``mode`` column, with its cold time beside it — ranked by
+``shgeom_time_us``; the RNN's track use; the settings) and
 ``OUT/solver_comparison.png`` (median solve time against max ‖u − u*‖∞, one point per
 configuration of the modes a loop runs: hot and warm, cold only where it is the only one).
 
@@ -135,6 +136,7 @@ import numpy as np
 from rr_toolkit import sweep as runner
 from rr_toolkit.errors import InvalidInputError
 from rr_toolkit.recording import RecordedQP, load_records, record_qps, save_records
+from rr_toolkit.report_tables import Column, quantity, readable, study_report, table
 from rr_toolkit.reporting import markdown_table, to_float, write_text_atomic
 from rr_toolkit.result import Status
 from rr_toolkit.scenarios import CHAPTER_SCENARIOS, Scenario, load_scenario
@@ -649,13 +651,73 @@ def ranking(rows: Sequence[dict[str, str]], tier: str) -> tuple[list[RankRow], l
     return out, failed
 
 
+#: The tier the answer and the main table rank at (a control loop's accuracy: 1e-6).
+ANSWER_TIER = "mid"
+#: The main table's columns (units chosen per column).
+RANK_COLUMNS = (
+    Column("mode", lambda r: r.mode),
+    Column("time per QP, shifted geometric mean", lambda r: 1e-6 * r.shgeom_time_us, "s"),
+    Column("median", lambda r: 1e-6 * r.median_solve_time_us, "s"),
+    Column("95th percentile", lambda r: 1e-6 * r.p95_solve_time_us, "s"),
+    Column("cold (a fresh object per QP)", lambda r: 1e-6 * r.cold_shgeom_time_us, "s"),
+    Column("largest ‖u − u*‖∞", lambda r: r.max_dist_to_exact_rad_s, unit="rad/s"),
+)
+
+
+def answer(rows: Sequence[dict[str, str]]) -> list[str]:
+    """What the comparison found: the fastest solver succeeding at each tier, the recommendation."""
+    fastest = {tier: ranking(rows, tier)[0] for tier in TIERS}
+    tolerance = readable(TIERS[ANSWER_TIER], 1)
+    lines: list[str] = []
+    ranked = fastest[ANSWER_TIER]
+    if ranked:
+        best = ranked[0]
+        text = (
+            f"**Recommendation: {best.label} ({best.mode} mode)** for a control loop that needs "
+            f"{tolerance}: it solves every feasible recorded QP to that tolerance in "
+            f"{quantity(1e-6 * best.shgeom_time_us, 's')} (shifted geometric mean; "
+            f"{quantity(1e-6 * best.median_solve_time_us, 's')} median), "
+            f"{len(ranked)} solvers succeed there"
+        )
+        if len(ranked) > 1:
+            second = ranked[1]
+            text += (
+                f"; next: {second.label} ({second.mode}, "
+                f"{quantity(1e-6 * second.shgeom_time_us, 's')})"
+            )
+        lines.append(text + ".")
+    else:
+        lines.append(f"**No solver succeeded on every feasible QP at {tolerance}.**")
+    others = [
+        f"at {readable(tol, 1)}, {top[0].label} ({quantity(1e-6 * top[0].shgeom_time_us, 's')})"
+        if top
+        else f"at {readable(tol, 1)}, none succeeds"
+        for (tier, tol), top in zip(TIERS.items(), fastest.values(), strict=True)
+        if tier != ANSWER_TIER
+    ]
+    lines += ["", "Fastest at the other tiers: " + "; ".join(others) + "."]
+    lines += [
+        "",
+        "The table ranks every solver that succeeds at "
+        f"{tolerance}, each in its fastest mode (`hot` = one backend object reused, "
+        "`warm` = reused and warm-started, `cold` = a fresh object per QP).",
+    ]
+    return lines
+
+
 def write_summary(path: Path, rows: Sequence[dict[str, str]], header: Sequence[str]) -> Path:
-    """The Markdown summary: per-tier rankings, the RNN's track use, settings, errors."""
-    lines = ["# Which solver should my control loop use?", "", *header, ""]
+    """The Markdown summary: the answer and the ranking at 1e-6, then the details.
+
+    Details: per-tier rankings, the RNN's track use, failed configurations, settings.
+    """
+    ranked, _ = ranking(rows, ANSWER_TIER)
+    first = Column("rank: solver", lambda r: f"{r.rank}. {r.label}")
+    main = table(ranked, RANK_COLUMNS, first) if ranked else ""
+    lines = [*header, ""]
     for tier, tol in TIERS.items():
         ranked, failed = ranking(rows, tier)
         lines += [
-            f"## Tier {tier} ({tol:g}): success rate 1, ranked by shifted geometric mean time",
+            f"### Tier {tier} ({tol:g}): success rate 1, ranked by shifted geometric mean time",
             "",
             "Each solver in its fastest mode that succeeds (`mode`: `hot` = one backend object "
             "reused, no starting point; `warm` = reused and warm-started; `cold` = a fresh "
@@ -672,7 +734,7 @@ def write_summary(path: Path, rows: Sequence[dict[str, str]], header: Sequence[s
     if track:
         r = track[0]
         lines += [
-            "## The RNN in track use (the chapter's controller)",
+            "### The RNN in track use (the chapter's controller)",
             "",
             f"Per control period: median {to_float(r['median_solve_time_us']):.1f} µs, p95 "
             f"{to_float(r['p95_solve_time_us']):.1f} µs; lag behind u*: median "
@@ -683,12 +745,16 @@ def write_summary(path: Path, rows: Sequence[dict[str, str]], header: Sequence[s
         ]
     errors = [r for r in rows if r["status"] == "error"]
     if errors:
-        lines += ["## Failed configurations", ""]
+        lines += ["### Failed configurations", ""]
         lines += [f"- {r['run_key']}: {r['message']}" for r in errors]
         lines.append("")
-    lines += ["## Settings", "", "| run_key | settings |", "|---|---|"]
+    lines += ["### Settings", "", "| run_key | settings |", "|---|---|"]
     lines += [f"| {r['run_key']} | {r['settings']} |" for r in rows]
-    return write_text_atomic(path, "\n".join(lines) + "\n")
+    figure = path.with_suffix(".png").name if any(r["status"] == "ok" for r in rows) else None
+    page = study_report(
+        "Which solver should my control loop use?", answer(rows), main, lines, figure
+    )
+    return write_text_atomic(path, "\n".join(page) + "\n")
 
 
 def write_figure(path: Path, rows: Sequence[dict[str, str]]) -> Path | None:
