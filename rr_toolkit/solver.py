@@ -24,6 +24,8 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 import numpy as np
 
 from ._entry_points import entry_points, load_entry_point
+from ._validation import FLOAT64
+from .compiled import compiled
 from .errors import InvalidInputError, RRToolkitError, SolverUnavailableError, UnknownNameError
 from .problem import VelocityQP
 from .result import MalformedResultError, SolveResult, Status, malformed
@@ -280,6 +282,63 @@ def check_numeric_name(solver: str, key: str, value: Any, *, int_max: int = INT6
         )
 
 
+#: Module prefix of the toolkit's own adapters (the only ones ``trusted_results`` applies to).
+_BUILT_IN_ADAPTERS = "rr_toolkit.solvers."
+
+
+def _shaped_u(result: Any, n: int) -> bool:
+    """``result`` is a SolveResult whose u is a float64 vector of shape (n,) (nothing else)."""
+    if type(result) is not SolveResult:
+        return False
+    u = result.u
+    return type(u) is np.ndarray and u.dtype is FLOAT64 and u.shape == (n,)
+
+
+def _answer_check_loop(
+    J: np.ndarray,
+    u: np.ndarray,
+    b: np.ndarray,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    a: float,
+    r: float,
+    floor: float,
+) -> tuple[float, float, float]:
+    """``(‖J u − b‖∞, box violation, a + r · max(floor, ‖b‖∞))`` in one pass (NaN propagates).
+
+    The residuals of :func:`~rr_toolkit.compiled.residuals_reference` and the acceptance
+    tolerance of :meth:`BaseSolver.acceptance_terms`.
+    """
+    m, n = J.shape
+    eq = b_inf = 0.0
+    for i in range(m):
+        s = -b[i]
+        for j in range(n):
+            s += J[i, j] * u[j]
+        if not abs(s) <= eq:
+            eq = abs(s)
+        if not abs(b[i]) <= b_inf:
+            b_inf = abs(b[i])
+    box = 0.0
+    for j in range(n):
+        below = lb[j] - u[j]
+        above = u[j] - ub[j]
+        if not below <= box:
+            box = below
+        if not above <= box:
+            box = above
+    return eq, box, a + r * max(floor, b_inf)
+
+
+class _LazyAnswerCheck:
+    """The compiled :func:`_answer_check_loop`, put on the class at first access."""
+
+    def __get__(self, instance: object, owner: type) -> Callable[..., Any]:
+        fn = compiled("solver_answer_check", _answer_check_loop)
+        BaseSolver._answer_check = staticmethod(fn)  # type: ignore[assignment]
+        return fn
+
+
 class BaseSolver:
     """The base class of every solver: the contract of :class:`Solver`, timed and checked.
 
@@ -332,13 +391,24 @@ class BaseSolver:
     #: unless ``ControllerConfig.fallback_for_baselines`` puts it behind the fallback policy.
     always_answers: bool = False
 
-    #: Whether :meth:`acceptance_tolerance` is this base class's (then the answer check reads
-    #: ‖b‖∞ from its own compiled pass instead of calling it); set for each subclass.
+    #: Declared ``True`` by the toolkit's own adapters (modules under ``rr_toolkit.solvers``),
+    #: whose results are built well formed by their code: :meth:`solve` then checks only the
+    #: answer's u (a float64 vector of shape (n,)), not the whole of :func:`malformed`.  Not
+    #: inherited, and ignored outside the toolkit: a plugin's results are always checked.
+    trusted_results: ClassVar[bool] = False
+
+    #: Whether :meth:`acceptance_tolerance` is this base class's (then the answer check takes
+    #: :meth:`acceptance_terms` into its one compiled pass instead of calling it); per subclass.
     _relative_tolerance: ClassVar[bool] = True
+    #: ``trusted_results`` as it applies to this very class (declared here, a built-in).
+    _trusted: ClassVar[bool] = False
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
         cls._relative_tolerance = cls.acceptance_tolerance is BaseSolver.acceptance_tolerance
+        cls._trusted = cls.__dict__.get("trusted_results") is True and cls.__module__.startswith(
+            _BUILT_IN_ADAPTERS
+        )
 
     def __init__(self, **settings: Any) -> None:
         label = self.name or type(self).__name__
@@ -382,9 +452,22 @@ class BaseSolver:
         del tolerance
         return None
 
+    def acceptance_terms(self) -> tuple[float, float, float]:
+        """``(a, r, floor)``: :meth:`acceptance_tolerance` is ``a + r · max(floor, ‖b‖∞)``.
+
+        By default ``(check_tolerance, check_tolerance, 0)``: ``check_tolerance · (1 + ‖b‖∞)``.
+        An adapter whose tolerance has this form overrides this method (not
+        :meth:`acceptance_tolerance`), so the answer check computes it in its compiled pass.
+        """
+        return self.check_tolerance, self.check_tolerance, 0.0
+
     def acceptance_tolerance(self, qp: VelocityQP) -> float:
-        """``check_tolerance · (1 + ‖b‖∞)``: the residual an OPTIMAL answer may have."""
-        return self.check_tolerance * (1.0 + max(map(abs, qp.b.tolist())))
+        """The residual an OPTIMAL answer may have: ``a + r · max(floor, ‖b‖∞)`` (acceptance_terms).
+
+        The default is ``check_tolerance · (1 + ‖b‖∞)``.
+        """
+        a, r, floor = self.acceptance_terms()
+        return a + r * max(floor, max(map(abs, qp.b.tolist())))
 
     def settings_label(self) -> str:
         """Settings as a compact ``key=value;...`` string for CSV columns."""
@@ -429,7 +512,10 @@ class BaseSolver:
             result = self._aborted(qp, "KeyboardInterrupt raised inside solve() without Ctrl-C")
         finally:
             sys.stdout = stdout
-        defect = malformed(result, qp.n, qp.m)
+        if self._trusted and _shaped_u(result, qp.n):
+            defect = None  # a built-in adapter's result: only its u needed checking
+        else:
+            defect = malformed(result, qp.n, qp.m)
         if defect is not None:
             result = SolveResult.failed(qp.n, Status.ERROR, **{SOLVER_ERROR: defect})
         elif result.status is Status.OPTIMAL:
@@ -455,20 +541,26 @@ class BaseSolver:
         u = result.u
         if u.shape != (qp.n,):
             return f"u has shape {u.shape}, the QP has n = {qp.n}"
-        eq, box, b_inf = qp._residuals(qp.J, u, qp.b, qp.lb, qp.ub)  # u's shape checked above
+        if self._relative_tolerance and "acceptance_tolerance" not in self.__dict__:
+            # the base formula: the tolerance from ‖b‖∞ in the same compiled pass
+            a, r, floor = self.acceptance_terms()
+            eq, box, tol = self._answer_check(qp.J, u, qp.b, qp.lb, qp.ub, a, r, floor)
+        else:
+            eq, box, _ = qp._residuals(qp.J, u, qp.b, qp.lb, qp.ub)  # u's shape checked above
+            tol = self.acceptance_tolerance(qp)
         result.residuals = (eq, box)
+        if eq <= tol and box <= tol:  # the common case (False for NaN too)
+            return None
         if not (math.isfinite(eq) and math.isfinite(box)):
             return "u is not finite"
-        if self._relative_tolerance and "acceptance_tolerance" not in self.__dict__:
-            # acceptance_tolerance is the base formula: ‖b‖∞ from the same pass, no second one
-            tol = self.check_tolerance * (1.0 + b_inf)
-        else:
-            tol = self.acceptance_tolerance(qp)
         if eq > tol:
             return f"equality residual {eq:.3g} > acceptance tolerance {tol:.3g}"
         if box > tol and box > tol * (1.0 + qp.bound_scale()):
             return f"box violation {box:.3g} > acceptance tolerance {tol:.3g}"
         return None
+
+    #: :func:`_answer_check_loop`, compiled on first use (then a plain static attribute).
+    _answer_check = _LazyAnswerCheck()
 
     def _solve(self, qp: VelocityQP, warm_start: SolveResult | None) -> SolveResult:
         """The adapter's solve (every subclass implements it)."""

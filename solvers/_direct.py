@@ -25,6 +25,7 @@ __all__ = [
     "apply_checked",
     "check_backend_settings",
     "columns_and_rhs",
+    "copy_and_stack",
     "inf_norm",
     "result_of",
     "seed_of",
@@ -67,6 +68,51 @@ def stack_bounds(
     Reference: ``upper[:n] = ub; upper[n:] = b; lower[:n] = lb; lower[n:] = b``.
     """
     return bool(compiled("direct_stack_bounds", _stack_loop)(ub, lb, upper, b, lower))
+
+
+def _copy_stack_loop(
+    J: np.ndarray,
+    J_out: np.ndarray,
+    first: np.ndarray,
+    second: np.ndarray,
+    out_a: np.ndarray,
+    tail: np.ndarray,
+    out_b: np.ndarray,
+) -> bool:
+    m, n = J.shape
+    for i in range(m):
+        for j in range(n):
+            J_out[i, j] = J[i, j]
+    n = first.shape[0]
+    finite = True
+    for j in range(n):
+        out_a[j] = first[j]
+        out_b[j] = second[j]
+        if not (abs(first[j]) < np.inf and abs(second[j]) < np.inf):
+            finite = False
+    for i in range(tail.shape[0]):
+        out_a[n + i] = tail[i]
+        out_b[n + i] = tail[i]
+    return finite
+
+
+def copy_and_stack(
+    J: np.ndarray,
+    J_out: np.ndarray,
+    ub: np.ndarray,
+    lb: np.ndarray,
+    upper: np.ndarray,
+    b: np.ndarray,
+    lower: np.ndarray,
+) -> bool:
+    """``J_out[...] = J`` and :func:`stack_bounds` in one compiled call; True if bounds finite.
+
+    For DAQP, whose Cython interface refuses a read-only J (a VelocityQP's): one writable
+    buffer per size instead of a copy per call.  Reference: ``J_out[...] = J`` then
+    :func:`stack_bounds`.
+    """
+    kernel = compiled("direct_copy_stack", _copy_stack_loop)
+    return bool(kernel(J, J_out, ub, lb, upper, b, lower))
 
 
 def _columns_rhs_loop(
@@ -217,11 +263,9 @@ class DirectSolver(BaseSolver):
         """The settings handed to the backend (every setting not in ``own``)."""
         return {k: v for k, v in self.settings.items() if k not in self.own}
 
-    def acceptance_tolerance(self, qp: VelocityQP) -> float:
+    def acceptance_terms(self) -> tuple[float, float, float]:
         """``check_tolerance + rel_tolerance · max(1, ‖b‖∞)`` (see the class docstring)."""
-        if self.rel_tolerance == 0.0:
-            return self.check_tolerance
-        return self.check_tolerance + self.rel_tolerance * max(1.0, inf_norm(qp.b))
+        return self.check_tolerance, self.rel_tolerance, 1.0
 
     def reset(self) -> None:
         """Drop every persistent backend object (and the state carried for warm starts)."""

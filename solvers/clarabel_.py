@@ -110,6 +110,7 @@ class ClarabelSolver(DirectSolver):
     description = "Clarabel interior point, persistent solver per size, data updated in place"
     requires = ("clarabel",)
     install = "pip install clarabel"
+    trusted_results = True  # results built well formed here (BaseSolver.solve)
     defaults = {"time_limit": TIME_LIMIT_S, "verbose": False}
     own = ()
     #: Clarabel's ``SolverStatus`` members by the Status they mean (any other: error).

@@ -24,9 +24,9 @@ from rr_toolkit.solver import BackendFailure
 from ._direct import (
     DirectSolver,
     check_backend_settings,
+    copy_and_stack,
     result_of,
     seed_of,
-    stack_bounds,
     tier_settings,
     writable,
 )
@@ -49,10 +49,11 @@ _STATUS = {
 class _Slot:
     """The persistent DAQP model of one (m, n) and its reused update buffers."""
 
-    __slots__ = ("model", "upper", "lower", "cold", "carry", "identity")
+    __slots__ = ("model", "J", "upper", "lower", "cold", "carry", "identity")
 
     def __init__(self, model: Any, m: int, n: int) -> None:
         self.model = model
+        self.J = np.empty((m, n))  # writable: DAQP's Cython call refuses a VelocityQP's J
         self.upper = np.empty(n + m)
         self.lower = np.empty(n + m)
         self.cold = np.zeros(n + m, dtype=np.intc)  # no active bound: a cold start
@@ -98,6 +99,7 @@ class DAQPSolver(DirectSolver):
     description = "DAQP dual active set, persistent daqp.Model per size, warm-started"
     requires = ("daqp",)
     install = "pip install daqp"
+    trusted_results = True  # results built well formed here (BaseSolver.solve)
     defaults = {"warm_start": True, "time_limit": TIME_LIMIT_S}
 
     def validate(self) -> None:
@@ -127,7 +129,7 @@ class DAQPSolver(DirectSolver):
             model.setup,
             writable(qp.P),
             np.zeros(qp.n),
-            writable(qp.J),
+            slot.J,
             slot.upper,
             slot.lower,
             slot.cold,
@@ -140,7 +142,7 @@ class DAQPSolver(DirectSolver):
 
     @staticmethod
     def _fill(slot: _Slot, qp: VelocityQP) -> None:
-        stack_bounds(qp.ub, qp.lb, slot.upper, qp.b, slot.lower)
+        copy_and_stack(qp.J, slot.J, qp.ub, qp.lb, slot.upper, qp.b, slot.lower)
 
     def _solve(self, qp: VelocityQP, warm_start: SolveResult | None) -> SolveResult:
         """Update the model of this size and solve (see the class docstring)."""
@@ -161,7 +163,7 @@ class DAQPSolver(DirectSolver):
             else:
                 sense = None if slot.carry else slot.cold
             x, _, flag, info = self.backend_call(
-                _update_and_solve, slot.model, writable(qp.J), slot.upper, slot.lower, sense
+                _update_and_solve, slot.model, slot.J, slot.upper, slot.lower, sense
             )
         status = _STATUS.get(flag, Status.ERROR)
         slot.carry = self._warm and status is Status.OPTIMAL

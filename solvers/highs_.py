@@ -161,6 +161,7 @@ class HiGHSSolver(DirectSolver):
     description = "HiGHS QP (active set), persistent Highs object per size, hot-started"
     requires = ("highspy",)
     install = "pip install highspy"
+    trusted_results = True  # results built well formed here (BaseSolver.solve)
     defaults = {"warm_start": False, "time_limit": TIME_LIMIT_S, "output_flag": False}
     #: HiGHS's ``HighsModelStatus`` members by the Status they mean (any other: error).
     statuses: ClassVar[StatusNames] = {

@@ -106,6 +106,7 @@ class OSQPSolver(BaseSolver):
     description = "OSQP 1.x, persistent object per size, update + warm start (ADMM)"
     requires = ("osqp",)
     install = "pip install osqp"
+    trusted_results = True  # results built well formed here (BaseSolver.solve)
     defaults = {"warm_start": True, "verbose": False, "time_limit": TIME_LIMIT_S}
     passthrough = True
     #: OSQP's ``SolverStatus`` members by the Status they mean (any other: error).
@@ -148,10 +149,9 @@ class OSQPSolver(BaseSolver):
         """``eps_abs``, ``eps_rel``: qpbenchmark's ``set_eps_abs(tol)``, ``set_eps_rel(0)``."""
         return {"eps_abs": tolerance, "eps_rel": 0.0}
 
-    def acceptance_tolerance(self, qp: VelocityQP) -> float:
-        """10 × OSQP's criterion ``eps_abs + eps_rel·max(‖b‖∞, ‖bounds‖∞)``."""
-        scale = max(float(np.abs(qp.b).max()), 1.0)
-        return self.check_tolerance + self._eps_rel * scale
+    def acceptance_terms(self) -> tuple[float, float, float]:
+        """10 × OSQP's criterion ``eps_abs + eps_rel·max(1, ‖b‖∞)``."""
+        return self.check_tolerance, self._eps_rel, 1.0
 
     def reset(self) -> None:
         """Drop every persistent OSQP object and the results carried for warm starts."""

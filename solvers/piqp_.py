@@ -70,6 +70,7 @@ class PIQPSolver(DirectSolver):
     description = "PIQP proximal interior point, persistent DenseSolver per size (update)"
     requires = ("piqp",)
     install = "pip install piqp"
+    trusted_results = True  # results built well formed here (BaseSolver.solve)
     defaults: ClassVar[dict[str, Any]] = {}
     own = ()
     #: PIQP's ``Status`` members by the Status they mean (any other: error).

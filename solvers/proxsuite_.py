@@ -104,6 +104,7 @@ class ProxSuiteSolver(BaseSolver):
     description = "ProxSuite ProxQP dense with box constraints, persistent, warm-started"
     requires = ("proxsuite",)
     install = "pip install proxsuite"
+    trusted_results = True  # results built well formed here (BaseSolver.solve)
     defaults = {
         "warm_start": True,
         "initial_guess": None,
@@ -167,9 +168,9 @@ class ProxSuiteSolver(BaseSolver):
             "eps_duality_gap_rel": 0.0,
         }
 
-    def acceptance_tolerance(self, qp: VelocityQP) -> float:
-        """10 × ProxQP's primal criterion ``eps_abs + eps_rel·‖b‖∞``."""
-        return self.check_tolerance + self._eps_rel * max(float(np.abs(qp.b).max()), 1.0)
+    def acceptance_terms(self) -> tuple[float, float, float]:
+        """10 × ProxQP's primal criterion ``eps_abs + eps_rel·max(1, ‖b‖∞)``."""
+        return self.check_tolerance, self._eps_rel, 1.0
 
     def reset(self) -> None:
         """Drop every persistent ProxQP object and the results carried for warm starts."""

@@ -58,6 +58,7 @@ class QuadprogSolver(DirectSolver):
     description = "quadprog (Goldfarb-Idnani dual active set), stateless"
     requires = ("quadprog",)
     install = "pip install quadprog"
+    trusted_results = True  # results built well formed here (BaseSolver.solve)
     defaults: ClassVar[dict[str, Any]] = {}
     passthrough = False
     check_tolerance = 1e-8
