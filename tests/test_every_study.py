@@ -6,6 +6,7 @@ Parametrized over the study modules (add a new study to ``STUDIES``); each runs 
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from types import ModuleType
 
@@ -171,3 +172,37 @@ def test_a_report_destination_that_is_no_file_is_refused_before_any_run(
     _one_line_error(capsys, str(report))
     assert [p.name for p in out.glob("*.csv")] == []  # no configuration ran, no row written
     assert user.read_text() == "mine\n"
+
+
+#: The studies whose report has the shared shape (rr_toolkit.report_tables.study_report).
+REPORTED = [solver_comparison, robustness, adaptation, servo_bandwidth]
+#: A number as a report prints it; its significant digits count from the first non-zero one.
+_NUMBER = re.compile(r"\d+(?:\.\d+)?(?:e[+-]?\d+)?")
+
+
+def _significant(number: str) -> int:
+    return len(number.split("e")[0].replace(".", "").lstrip("0"))
+
+
+@pytest.mark.parametrize("module", REPORTED, ids=study_name)
+def test_the_report_opens_with_the_answer_and_one_readable_table(
+    module: ModuleType, tmp_path_factory: pytest.TempPathFactory
+) -> None:
+    """Issue 28.5: title, the answer (a recommendation in bold), one table, the figure."""
+    _, out = quick_run(module, tmp_path_factory)
+    name = study_name(module)
+    lines = (out / f"{name}.md").read_text(encoding="utf-8").splitlines()
+    assert lines[0].startswith("# ") and lines[2] == "## The answer"
+    details = lines.index("## Details")
+    opening = lines[3:details]
+    first_table = next(i for i, line in enumerate(opening) if line.startswith("|"))
+    answer = [line for line in opening[:first_table] if line]
+    assert answer and all(line.endswith(".") for line in answer), answer
+    assert any(line.startswith("**") for line in answer), answer  # the recommendation
+    rows = [line for line in opening[first_table:] if line.startswith("|")]
+    assert len(rows) >= 3 and rows[1].startswith("|---")  # header, rule, at least one row
+    assert all(line.startswith(("|", "![")) or not line for line in opening[first_table:])
+    numbers = _NUMBER.findall(" ".join([*answer, *rows[2:]]))
+    assert numbers and [n for n in numbers if _significant(n) > 4] == []
+    assert f"![{lines[0][2:]}]({name}.png)" in opening  # the figure, next to the table
+    assert (out / f"{name}.png").stat().st_size > 0
