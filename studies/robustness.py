@@ -432,12 +432,13 @@ def answer(rows: Sequence[dict[str, str]], ranked: Sequence[ControllerRow]) -> l
         and r["status"] != "error"
         and to_float(r["a_err_proj_initial_m"]) > 0
     ]
-    lines += [
-        "",
-        f"The adaptation moved â toward a in the identifiable part in "
-        f"{sum(r['moved_toward_a'] == 'True' for r in adaptive)} of {len(adaptive)} adaptive "
-        "runs that started with an error there.",
-    ]
+    if adaptive:
+        lines += [
+            "",
+            f"The adaptation moved â toward a in the identifiable part in "
+            f"{sum(r['moved_toward_a'] == 'True' for r in adaptive)} of {len(adaptive)} "
+            "adaptive runs that started with an error there.",
+        ]
     return lines
 
 

@@ -117,6 +117,13 @@ def test_robustness_answer_ranks_by_runs_converged_then_time() -> None:
     assert [r.solver for r in ranked] == ["sure", "fast"]  # 2 of 2 beats 1 of 2
     text = " ".join(robustness.answer(rows, ranked))
     assert "**Recommendation: sure with adaptation on.**" in text and "850 ms" in text
+    assert "moved â toward a" not in text  # no adaptive run started with an error there
+    rows[0]["a_err_proj_initial_m"] = "0.01"
+    assert "in 0 of 1 adaptive runs" in " ".join(robustness.answer(rows, ranked))
+    assert "Every controller kept u inside Ω." in text
+    rows[1]["max_box_violation_rad_s"] = "0.1"
+    text = " ".join(robustness.answer(rows, robustness.by_controller(rows)))
+    assert "u left Ω with: fast." in text and "inside Ω" not in text
     never = [_robust("a", False, "", "0.2"), _robust("b", False, "", "0.1")]
     text = " ".join(robustness.answer(never, robustness.by_controller(never)))
     assert "**No controller converged below 1 mm" in text and "b with adaptation on, 100 mm" in text
