@@ -16,6 +16,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from rr_toolkit.compiled import compiled
 from rr_toolkit.errors import InvalidInputError, UnknownNameError
 from rr_toolkit.problem import VelocityQP
 from rr_toolkit.result import SolveResult, Status
@@ -34,7 +35,7 @@ TIME_LIMIT_S = 0.2
 class _Slot:
     """The persistent OSQP object of one problem size and the last result it produced."""
 
-    __slots__ = ("backend", "last", "identity_p", "lower", "upper", "a_data")
+    __slots__ = ("backend", "last", "identity_p", "lower", "upper", "a_data", "a_flat")
 
     def __init__(self, backend: Any, identity_p: bool, m: int, n: int) -> None:
         self.backend = backend
@@ -45,6 +46,37 @@ class _Slot:
         self.lower = np.empty(m + n)
         self.upper = np.empty(m + n)
         self.a_data = np.ones((n, m + 1))
+        self.a_flat = self.a_data.reshape(-1)  # the same memory, as OSQP's Ax vector
+
+
+def _fill_loop(
+    J: np.ndarray,
+    b: np.ndarray,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    a_data: np.ndarray,
+) -> None:
+    m, n = J.shape
+    for i in range(m):
+        lower[i] = b[i]
+        upper[i] = b[i]
+    for j in range(n):
+        lower[m + j] = lb[j]
+        upper[m + j] = ub[j]
+        for i in range(m):
+            a_data[j, i] = J[i, j]
+
+
+def _fill_update(qp: VelocityQP, slot: _Slot) -> None:
+    """``l = [b; lb]``, ``u = [b; ub]`` and ``a_data[:, :m] = Jᵀ`` in the slot (compiled).
+
+    Reference: ``lower[:m] = b; lower[m:] = lb; upper[:m] = b; upper[m:] = ub;
+    a_data[:, :m] = J.T``.
+    """
+    kernel = compiled("osqp_fill", _fill_loop)
+    kernel(qp.J, qp.b, qp.lb, qp.ub, slot.lower, slot.upper, slot.a_data)
 
 
 def _pattern(m: int, n: int) -> tuple[Any, Any]:
@@ -143,6 +175,7 @@ class OSQPSolver(BaseSolver):
         self._eps_rel = 10.0 * float(self.settings.get("eps_rel", 1e-3))
         self._slots: dict[tuple[int, int], _Slot] = {}
         self._status = StatusTable(osqp.SolverStatus, self.statuses)
+        self._warm = bool(self.settings["warm_start"])
 
     @classmethod
     def tolerance_settings(cls, tolerance: float) -> dict[str, Any] | None:
@@ -188,24 +221,18 @@ class OSQPSolver(BaseSolver):
     # ------------------------------------------------------------------------------- solve
     def _solve(self, qp: VelocityQP, warm_start: SolveResult | None) -> SolveResult:
         """Solve ``qp`` with the persistent object of its size (see the class docstring)."""
-        slot = reusable_slot(self._slots, qp, self.settings["warm_start"])
+        slot = reusable_slot(self._slots, qp, self._warm)
         call = self.backend_call
         set_up = slot is None
         if slot is None:
             slot = _Slot(self._setup(qp), qp.W is None, qp.m, qp.n)
-            if self.settings["warm_start"]:
+            if self._warm:
                 self._slots[(qp.m, qp.n)] = slot
             seed = self._seed(qp, warm_start)
         else:
             if qp.W is None and slot.identity_p:  # P = I already: update only what changed
-                m = qp.m
-                lower, upper, a_data = slot.lower, slot.upper, slot.a_data
-                lower[:m] = qp.b
-                lower[m:] = qp.lb
-                upper[:m] = qp.b
-                upper[m:] = qp.ub
-                a_data[:, :m] = qp.J.T
-                call(slot.backend.update, l=lower, u=upper, Ax=a_data.ravel())
+                _fill_update(qp, slot)
+                call(slot.backend.update, l=slot.lower, u=slot.upper, Ax=slot.a_flat)
             else:
                 call(
                     slot.backend.update,
@@ -222,13 +249,11 @@ class OSQPSolver(BaseSolver):
             call(slot.backend.warm_start, x=seed[0], y=seed[1])
         res = call(slot.backend.solve, raise_error=False)
         info = res.info
-        x = res.x.copy()  # the result arrays are views into OSQP's workspace
-        y = res.y.copy()
-        status = self._status[info.status_val]
+        y = res.y  # the result arrays are views into OSQP's workspace: copied
         result = SolveResult(
-            u=x,
+            u=res.x.copy(),
             lam=y[: qp.m].copy(),
-            status=status,
+            status=self._status[info.status_val],
             iterations=int(info.iter),
             z_box=y[qp.m :].copy(),
             extras={

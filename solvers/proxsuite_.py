@@ -45,6 +45,19 @@ class _Slot:
         self.identity_h = identity_h  # H holds the identity (W = I)
 
 
+def _update(backend: Any, H: np.ndarray | None, qp: VelocityQP, options: dict[str, Any]) -> None:
+    """ProxQP's ``update(H, g, A, b, C, l, u, l_box, u_box, **options)`` with (2.10)'s data."""
+    backend.update(H, None, qp.J, qp.b, None, None, None, qp.lb, qp.ub, **options)
+
+
+def _update_and_solve(
+    backend: Any, H: np.ndarray | None, qp: VelocityQP, options: dict[str, Any]
+) -> None:
+    """ProxQP's two calls of one period (timed together as the backend call)."""
+    backend.update(H, None, qp.J, qp.b, None, None, None, qp.lb, qp.ub, **options)
+    backend.solve()
+
+
 class ProxSuiteSolver(BaseSolver):
     """ProxQP (proximal augmented Lagrangian), dense, box constraints native, warm-started.
 
@@ -140,7 +153,8 @@ class ProxSuiteSolver(BaseSolver):
                 "contradicts warm_start=False; use warm_start=True or another initial_guess"
             )
         self._guess = getattr(proxqp.InitialGuess, guess.upper())
-        self.settings["initial_guess"] = guess
+        self.settings["initial_guess"] = self._guess_name = guess
+        self._warm = bool(warm)
         self._backend_settings = {
             k: v
             for k, v in self.settings.items()
@@ -192,44 +206,39 @@ class ProxSuiteSolver(BaseSolver):
         backend.settings.initial_guess = self._guess
         self.backend_call(backend.init, qp.P, None, qp.J, qp.b, None, None, None, qp.lb, qp.ub)
         s = backend.settings
-        self._proximal = (s.default_rho, s.default_mu_eq, s.default_mu_in)
+        reset = self.settings["reset_proximal"]
+        self._update_options = {
+            "update_preconditioner": self.settings["update_preconditioner"],
+            "rho": s.default_rho if reset else None,
+            "mu_eq": s.default_mu_eq if reset else None,
+            "mu_in": s.default_mu_in if reset else None,
+        }
         return backend
 
     def _solve(self, qp: VelocityQP, warm_start: SolveResult | None) -> SolveResult:
         """Solve ``qp`` with the persistent object of its size (see the class docstring)."""
-        slot = reusable_slot(self._slots, qp, self.settings["warm_start"])
+        slot = reusable_slot(self._slots, qp, self._warm)
         call = self.backend_call
         set_up = slot is None
+        seed = self._seed(qp, warm_start)
         if slot is None:
             slot = _Slot(self._new(qp), qp.W is None)
-            if self.settings["warm_start"]:
+            if self._warm:
                 self._slots[(qp.m, qp.n)] = slot
+        elif seed is None:  # the common case: update and solve in one timed backend call
+            H = None if qp.W is None and slot.identity_h else qp.P  # H = I stays as it is
+            call(_update_and_solve, slot.backend, H, qp, self._update_options)
+            slot.identity_h = qp.W is None
         else:
-            rho, mu_eq, mu_in = self._proximal if self.settings["reset_proximal"] else (None,) * 3
-            call(
-                slot.backend.update,
-                None if qp.W is None and slot.identity_h else qp.P,  # H = I stays as it is
-                None,
-                qp.J,
-                qp.b,
-                None,
-                None,
-                None,
-                qp.lb,
-                qp.ub,
-                update_preconditioner=self.settings["update_preconditioner"],
-                rho=rho,
-                mu_eq=mu_eq,
-                mu_in=mu_in,
-            )
+            H = None if qp.W is None and slot.identity_h else qp.P
+            call(_update, slot.backend, H, qp, self._update_options)
             slot.identity_h = qp.W is None
         backend = slot.backend
-        seed = self._seed(qp, warm_start)
         if seed is not None:
             backend.results.z = seed[2]
             call(backend.solve, seed[0], seed[1], None)
             backend.settings.initial_guess = self._guess  # solve(x, y, z) switched it
-        else:
+        elif set_up:
             call(backend.solve)
 
         res = backend.results
@@ -243,9 +252,7 @@ class ProxSuiteSolver(BaseSolver):
             z_box=res.z[-qp.n :].copy(),
             extras={
                 "raw_status": raw_status,
-                "initial_guess": "explicit warm_start"
-                if seed is not None
-                else self.settings["initial_guess"],
+                "initial_guess": "explicit warm_start" if seed is not None else self._guess_name,
                 "set_up": set_up,
             },
         )

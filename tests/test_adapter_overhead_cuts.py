@@ -154,3 +154,37 @@ def test_daqp_on_its_writable_buffer_matches_exact() -> None:
         got, want = daqp.solve(qp), exact.solve(qp)
         assert got.status is Status.OPTIMAL and want.status is Status.OPTIMAL, k
         np.testing.assert_allclose(got.u, want.u, atol=1e-6)
+
+
+def test_osqp_fill_equals_its_reference() -> None:
+    _installed("osqp")
+    from rr_toolkit.solvers.osqp_ import _fill_update, _Slot
+
+    slot = _Slot(None, True, QP.m, QP.n)
+    _fill_update(QP, slot)
+    assert np.array_equal(slot.lower, np.concatenate([QP.b, QP.lb]))
+    assert np.array_equal(slot.upper, np.concatenate([QP.b, QP.ub]))
+    assert np.array_equal(slot.a_data[:, : QP.m], QP.J.T)
+    assert np.array_equal(slot.a_data[:, QP.m], np.ones(QP.n))  # the identity's entries kept
+    assert np.shares_memory(slot.a_flat, slot.a_data) and slot.a_flat.shape == (QP.n * 4,)
+
+
+@pytest.mark.parametrize("name", ["osqp", "proxsuite"])
+def test_persistent_adapters_still_match_exact_with_and_without_a_seed(name: str) -> None:
+    """Successive QPs on one object, then one with an explicit warm_start result.
+
+    Tolerance: 10 × the adapters' eps_abs at the 1e-6 tier (OSQP/ProxQP stop there).
+    """
+    _installed(name)
+    solver = get_solver(name, **(solver_class(name).tolerance_settings(1e-6) or {}))
+    exact = get_solver("exact")
+    previous = None
+    for k in range(4):
+        qp = VelocityQP(
+            RNG.uniform(-1.0, 1.0, (3, 7)), RNG.uniform(-0.3, 0.3, 3), -np.ones(7), np.ones(7)
+        )
+        want = exact.solve(qp)
+        got = solver.solve(qp, warm_start=previous if k == 3 else None)
+        assert got.status is Status.OPTIMAL, (k, got.extras)
+        np.testing.assert_allclose(got.u, want.u, atol=1e-5)
+        previous = want
