@@ -496,11 +496,22 @@ def write_reproduction_report(
     claims: Sequence[Any],
     figures: Mapping[str, Sequence[str]],
     first_call_us: Mapping[tuple[str, str], float] | None = None,
+    robot: str | None = None,
 ) -> Path:
-    """``report.md``: the answer first, then set-up, results, explained disagreements, figures."""
+    """``report.md``: the answer first, then set-up, results, explained disagreements, figures.
+
+    ``robot``: the robot and task ``--robot`` chose (``ur5_robot (tool0), position task``),
+    named in the title; ``None``: the chapter's own (the JACO2).
+    """
     rules = {c.claim_id: c.rule for c in claims}
+    scenarios = ", ".join(dict.fromkeys(r.scenario for r in rows))
+    title = (
+        "rr-toolkit: the chapter's Sect. 2.4 reproduced"
+        if robot is None
+        else f"rr-toolkit: the chapter's scenarios ({scenarios}) on {robot}"
+    )
     lines = [
-        "# rr-toolkit: the chapter's Sect. 2.4 reproduced",
+        f"# {title}",
         "",
         *answer_section(rows, claims, Path(path).parent, first_call_us),
         "## Set-up",

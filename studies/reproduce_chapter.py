@@ -95,6 +95,8 @@ class Config:
         out: the output folder (no column: the rows name files relative to it).
         plant: ``kinematic`` (the chapter's), ``dynamic`` (rr_toolkit.plant.DynamicPlant) or
             ``mujoco`` (rr_toolkit.mujoco_plant.MujocoPlant).
+        choice: the robot and task of ``--robot/--frame/--lock-joint/--task`` (no column:
+            the ``robot`` column names the robot; in the run key when given).
     """
 
     scenario: str
@@ -106,10 +108,14 @@ class Config:
     figure: bool = dataclasses.field(default=False, metadata=runner.NOT_A_COLUMN)
     out: str = dataclasses.field(default=".", metadata=runner.NOT_A_COLUMN)
     plant: str = "kinematic"
+    choice: runner.RobotChoice = dataclasses.field(
+        default=runner.OWN_ROBOTS, metadata=runner.NOT_A_COLUMN
+    )
 
     def build(self) -> Scenario:
-        """The scenario with this run's settings."""
+        """The scenario with this run's settings (and the robot and task of ``--robot``)."""
         return load_scenario(self.scenario).with_overrides(
+            **self.choice.overrides(),
             duration_s=self.duration_s,
             noise_std_m=self.noise_std_m,
             seed=self.seed,
@@ -206,7 +212,8 @@ def run_key(config: Config) -> str:
         f"{config.scenario}/{config.solver}/T={config.duration_s:g}/"
         f"noise={config.noise_std_m:g}/seed={config.seed}"
     )
-    return key if config.plant == "kinematic" else f"{key}/plant={config.plant}"
+    key = key if config.plant == "kinematic" else f"{key}/plant={config.plant}"
+    return key if config.choice.default else f"{key}/{config.choice.key}"
 
 
 def configurations(
@@ -219,6 +226,7 @@ def configurations(
     csv_every: int,
     figures: bool,
     plants: Sequence[str] = ("kinematic",),
+    choice: runner.RobotChoice = runner.OWN_ROBOTS,
 ) -> list[Config]:
     """Plant × scenario × solver; the runs of :func:`panel_solvers` draw the chapter's panels."""
     shown = panel_solvers(solvers)
@@ -237,6 +245,7 @@ def configurations(
                     figures and s in shown,
                     str(out.absolute()),  # workers elsewhere (Dask) need no working directory
                     plant,
+                    choice,
                 )
                 for s in solvers
             ]
@@ -529,9 +538,16 @@ def _label(row: SummaryRow) -> str:
 
 
 def write_outputs(
-    results: Path, table: list[dict[str, str]], order: Sequence[str], figures: bool
+    results: Path,
+    table: list[dict[str, str]],
+    order: Sequence[str],
+    figures: bool,
+    robot: str | None = None,
 ) -> Path:
-    """claims.csv, the comparison figures and report.md from summary.csv's rows."""
+    """claims.csv, the comparison figures and report.md from summary.csv's rows.
+
+    ``robot``: the label of the robot and task ``--robot`` chose (the report's title says it).
+    """
     folder = results.parent
     rank = {key: i for i, key in enumerate(order)}
     rows = sorted(
@@ -541,7 +557,9 @@ def write_outputs(
     write_rows(folder / "claims.csv", claims, ClaimRow)
     shown = _figures(folder, rows) if figures else {}
     firsts = first_call_times(folder, rows)
-    report = write_reproduction_report(folder / "report.md", rows, claims, shown, firsts)
+    report = write_reproduction_report(
+        folder / "report.md", rows, claims, shown, firsts, robot=robot
+    )
     if importlib.util.find_spec("markdown") is not None:  # the viz extra
         from rr_toolkit.html_report import write_html_report
 
@@ -564,6 +582,7 @@ def build_parser() -> runner.StudyParser:
     runner.add_study_arguments(parser, "results")
     parser.add_argument("--solvers", nargs="+", help="solver names (default: rnn + all available)")
     parser.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), help="scenarios")
+    runner.add_robot_arguments(parser)
     runner.add_duration_argument(parser, None, QUICK_DURATION_S)
     parser.add_argument(
         "--noise", type=runner.non_negative_float, default=0.0, help="measurement noise std [m] (0)"
@@ -600,6 +619,7 @@ def check_settings(scenario: Scenario) -> None:
 
 
 def _run(args: Any) -> int:
+    choice = runner.robot_choice(args)
     with runner.usage_checks():
         solvers = solvers_to_run(args.solvers, args.quick)
         for name in args.scenarios:
@@ -614,11 +634,17 @@ def _run(args: Any) -> int:
             args.csv_every,
             not args.no_figures,
             list(dict.fromkeys(args.plant)),
+            choice,
         )
         for config in configs[:: len(solvers)]:  # one per scenario: its settings checked now
             check_settings(config.build())
     sweep = runner.Sweep(run_one, configs, run_key, SummaryRow, error_row, name="summary")
-    write = partial(write_outputs, order=[run_key(c) for c in configs], figures=not args.no_figures)
+    write = partial(
+        write_outputs,
+        order=[run_key(c) for c in configs],
+        figures=not args.no_figures,
+        robot=None if choice.default else choice.label(configs[0].build().task),
+    )
     return runner.run_study(sweep, args, write, lambda results, rows: None, outputs=OUTPUTS)
 
 

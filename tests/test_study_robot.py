@@ -1,0 +1,102 @@
+"""``--robot/--frame/--lock-joint/--task`` on the studies (issue 27, item 3).
+
+A study given a robot runs its scenarios on that robot and titles its report by it; without
+the flags it runs exactly its own robots (same run keys, so old results files still resume).
+The UR5 is example-robot-data's, loaded by path as a user would.
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import pytest
+from rr_toolkit.robots import example_robot_data_dir
+from rr_toolkit.studies import reproduce_chapter
+
+from rr_toolkit import sweep
+
+UR5 = example_robot_data_dir() / "ur_description" / "urdf" / "ur5_robot.urdf"
+UR5_FLAGS = ["--robot", str(UR5), "--frame", "tool0"]
+UR5_TITLE = "ur5_robot (tool0), position task"
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+def _first_line(path: Path) -> str:
+    return path.read_text(encoding="utf-8").splitlines()[0]
+
+
+# ------------------------------------------------------------------------- the shared hook
+def test_no_flag_is_the_studies_own_robots() -> None:
+    parser = reproduce_chapter.build_parser()
+    choice = sweep.robot_choice(parser.parse_args([]))
+    assert choice == sweep.OWN_ROBOTS
+    assert choice.default and choice.key == ""
+
+
+def test_a_urdf_by_path_is_a_table_with_its_frame() -> None:
+    parser = reproduce_chapter.build_parser()
+    choice = sweep.robot_choice(parser.parse_args([*UR5_FLAGS, "--task", "pose"]))
+    assert choice.spec == {"urdf": str(UR5), "frame": "tool0", "lock_joints": []}
+    assert choice.label() == "ur5_robot (tool0), pose task"
+    assert choice.key == f"robot={UR5}#tool0/task=pose"
+    assert hash(choice) == hash(sweep.RobotChoice(dict(choice.spec), "pose"))
+
+
+def test_a_registered_robot_by_name() -> None:
+    parser = reproduce_chapter.build_parser()
+    choice = sweep.robot_choice(parser.parse_args(["--robot", "kinova"]))
+    assert choice.spec == "kinova"
+    assert choice.label("pose") == "kinova, pose task"
+
+
+@pytest.mark.parametrize(
+    ("flags", "says"),
+    [
+        (["--robot", "nonsense"], "unknown robot 'nonsense'; valid robots are: jaco2"),
+        (["--robot", str(UR5)], "name its end-effector frame with --frame"),
+        (["--frame", "tool0"], "--frame and --lock-joint need --robot FILE.urdf"),
+        ([*UR5_FLAGS[:3], "nope"], "unknown frame 'nope'; valid frames are: "),
+        (["--task", "both"], "invalid choice: 'both'"),
+    ],
+)
+def test_a_bad_robot_is_one_line_and_exit_2(
+    flags: list[str], says: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert reproduce_chapter.main([*flags, "--quick", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert says in err and "Traceback" not in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "out" / "summary.csv").exists()
+
+
+# ------------------------------------------------------------------------------ reproduce
+def test_reproduce_keys_without_flags_are_todays() -> None:
+    configs = reproduce_chapter.configurations(
+        Path("out"), ["exact"], ["regulation"], None, 0.0, 0, 10, False
+    )
+    assert [reproduce_chapter.run_key(c) for c in configs] == [
+        "regulation/exact/T=20/noise=0/seed=0"
+    ]
+    assert configs[0].build().robot == "jaco2"
+
+
+def test_reproduce_on_the_ur5_by_path(tmp_path: Path) -> None:
+    out = tmp_path / "ur5"
+    argv = [*UR5_FLAGS, "--quick", "--no-figures", "--no-progress", "--out", str(out)]
+    assert reproduce_chapter.main([*argv, "--solvers", "exact", "rnn"]) == 0
+    rows = _rows(out / "summary.csv")
+    assert [(r["scenario"], r["solver"]) for r in rows] == [
+        (s, solver) for s in ("regulation", "circle", "square") for solver in ("exact", "rnn")
+    ]
+    assert {r["status"] for r in rows} == {"ok"}
+    assert {r["robot"] for r in rows} == {"ur5_robot"}
+    assert all(r["run_key"].endswith(f"/robot={UR5}#tool0/task=scenario") for r in rows)
+    title = _first_line(out / "report.md")
+    assert (
+        title
+        == f"# rr-toolkit: the chapter's scenarios (regulation, circle, square) on {UR5_TITLE}"
+    )
