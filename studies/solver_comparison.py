@@ -560,11 +560,18 @@ def replay(config: Config) -> ComparisonRow:
 
 
 # ----------------------------------------------------------------------------- recording
-def scenarios(seed: int, quick: bool) -> list[Scenario]:
-    """The recorded runs: the chapter's three, :data:`PANDA_SCENARIO`, :data:`POSE_SCENARIO`."""
-    runs = [load_scenario(name) for name in JACO2_SCENARIOS]
-    runs.append(dataclasses.replace(PANDA_SCENARIO, perturb_seed=seed))
-    runs.append(load_scenario(POSE_SCENARIO).with_overrides(perturb_seed=seed))
+def scenarios(
+    seed: int, quick: bool, choice: runner.RobotChoice = runner.OWN_ROBOTS
+) -> list[Scenario]:
+    """The recorded runs: the chapter's three, :data:`PANDA_SCENARIO`, :data:`POSE_SCENARIO`.
+
+    With a ``--robot``/``--task`` ``choice``: the chapter's three (relative to the robot) on
+    that robot and task only, in place of the JACO2 and Panda runs.
+    """
+    runs = [load_scenario(name).with_overrides(**choice.overrides()) for name in JACO2_SCENARIOS]
+    if choice.default:
+        runs.append(dataclasses.replace(PANDA_SCENARIO, perturb_seed=seed))
+        runs.append(load_scenario(POSE_SCENARIO).with_overrides(perturb_seed=seed))
     if quick:
         runs = [s.with_overrides(duration_s=QUICK_DURATION_S) for s in runs]
     return [s.with_overrides(seed=seed) for s in runs]
@@ -705,10 +712,14 @@ def answer(rows: Sequence[dict[str, str]]) -> list[str]:
     return lines
 
 
-def write_summary(path: Path, rows: Sequence[dict[str, str]], header: Sequence[str]) -> Path:
+def write_summary(
+    path: Path, rows: Sequence[dict[str, str]], header: Sequence[str], robot: str | None = None
+) -> Path:
     """The Markdown summary: the answer and the ranking at 1e-6, then the details.
 
     Details: per-tier rankings, the RNN's track use, failed configurations, settings.
+    ``robot``: the robot and task ``--robot`` chose, named in the title (``None``: the
+    study's own, the JACO2 and the Panda).
     """
     ranked, _ = ranking(rows, ANSWER_TIER)
     first = Column("rank: solver", lambda r: f"{r.rank}. {r.label}")
@@ -751,9 +762,10 @@ def write_summary(path: Path, rows: Sequence[dict[str, str]], header: Sequence[s
     lines += ["### Settings", "", "| run_key | settings |", "|---|---|"]
     lines += [f"| {r['run_key']} | {r['settings']} |" for r in rows]
     figure = path.with_suffix(".png").name if any(r["status"] == "ok" for r in rows) else None
-    page = study_report(
-        "Which solver should my control loop use?", answer(rows), main, lines, figure
-    )
+    title = "Which solver should my control loop use?"
+    if robot is not None:
+        title += f" On {robot}"
+    page = study_report(title, answer(rows), main, lines, figure)
     return write_text_atomic(path, "\n".join(page) + "\n")
 
 
@@ -799,6 +811,7 @@ def build_parser() -> runner.StudyParser:
         "OUT/qps/.",
     )
     runner.add_study_arguments(parser, "results/solver_comparison")
+    runner.add_robot_arguments(parser)
     parser.add_argument(
         "--solvers", nargs="+", help="solver names to compare (default: every available)"
     )
@@ -840,19 +853,23 @@ def _summary_header(folder: Path, every: int, configs: int, args: Any, start: fl
 
 def _run(args: Any) -> int:
     start = time.perf_counter()
+    choice = runner.robot_choice(args)
     with runner.usage_checks():
         solvers = list(iter_solvers(args.solvers))
     folder = Path(args.out)
-    runs = scenarios(args.seed, args.quick)
+    runs = scenarios(args.seed, args.quick, choice)
     every = EVERY_QUICK if args.quick else EVERY
-    recipe = {"seed": args.seed, "quick": args.quick, "every": every}
+    recipe: dict[str, Any] = {"seed": args.seed, "quick": args.quick, "every": every}
+    if not choice.default:  # the study's own robots: the recipe of older runs, unchanged
+        recipe["robot"] = choice.key
+    robot = None if choice.default else choice.label(runs[0].task)
     data = folder / "qps"
     configs = configurations(solvers, data, every, runs[0].dt_s, runs[0].epsilon_s, args.quick)
     sweep = runner.Sweep(replay, configs, lambda c: c.key, ComparisonRow, error_row)
 
     def report(results: Path, rows: list[dict[str, str]]) -> Path:
         header = _summary_header(folder, every, len(configs), args, start)
-        return write_summary(results.with_suffix(".md"), rows, header)
+        return write_summary(results.with_suffix(".md"), rows, header, robot)
 
     return runner.run_study(
         sweep,

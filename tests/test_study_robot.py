@@ -12,9 +12,10 @@ from pathlib import Path
 
 import pytest
 from rr_toolkit.robots import example_robot_data_dir
-from rr_toolkit.studies import reproduce_chapter
+from rr_toolkit.studies import reproduce_chapter, solver_comparison
 
 from rr_toolkit import sweep
+from rr_toolkit.recording import load_records
 
 UR5 = example_robot_data_dir() / "ur_description" / "urdf" / "ur5_robot.urdf"
 UR5_FLAGS = ["--robot", str(UR5), "--frame", "tool0"]
@@ -100,3 +101,32 @@ def test_reproduce_on_the_ur5_by_path(tmp_path: Path) -> None:
         title
         == f"# rr-toolkit: the chapter's scenarios (regulation, circle, square) on {UR5_TITLE}"
     )
+
+
+# ---------------------------------------------------------------------- solver_comparison
+def test_solver_comparison_records_its_own_robots_without_flags() -> None:
+    runs = solver_comparison.scenarios(0, quick=True)
+    assert [(r.name, r.robot) for r in runs] == [
+        ("regulation", "jaco2"),
+        ("circle", "jaco2"),
+        ("square", "jaco2"),
+        ("panda-circle", "panda"),
+        ("panda-pose", "panda"),
+    ]
+
+
+def test_solver_comparison_on_the_ur5_by_path(tmp_path: Path) -> None:
+    out = tmp_path / "ur5"
+    argv = [*UR5_FLAGS, "--quick", "--no-progress", "--out", str(out), "--solvers", "exact"]
+    assert solver_comparison.main([*argv, "daqp"]) == 0
+    rows = _rows(out / "solver_comparison.csv")
+    assert {r["label"] for r in rows} == {"exact", "daqp"}
+    assert {r["status"] for r in rows} == {"ok"}
+    assert all(int(r["problems"]) > 0 for r in rows)
+    recorded = {r.scenario: r.robot for r in load_records(out / "qps" / "recorded_qps.npz")}
+    assert recorded == dict.fromkeys(("regulation", "circle", "square"), "ur5_robot")
+    title = _first_line(out / "solver_comparison.md")
+    assert title == f"# Which solver should my control loop use? On {UR5_TITLE}"
+    # another robot in the same folder is not the recorded one: --resume refuses it
+    again = ["--robot", "kinova", "--quick", "--out", str(out), "--solvers", "exact", "--resume"]
+    assert solver_comparison.main(again) == 2
