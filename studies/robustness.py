@@ -78,6 +78,7 @@ import math
 import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -93,7 +94,7 @@ from rr_toolkit.reporting import (
     to_float,
     write_study_report,
 )
-from rr_toolkit.robot import load_robot
+from rr_toolkit.robot import load_robot_spec
 from rr_toolkit.scenarios import load_scenario, run_scenario
 from rr_toolkit.simulator import SimulationLog
 
@@ -123,9 +124,18 @@ class Config:
     sigma_m: float
     seed: int
     duration_s: float
-    #: The robot (always the chapter's JACO2 from the command line; named in the key): no column.
+    #: The robot (the chapter's JACO2 unless ``--robot``; named in the key): no column.
     robot: str = dataclasses.field(default="jaco2", metadata=runner.NOT_A_COLUMN)
     plant: str = "kinematic"  # one of PLANT_CHOICES
+    #: The robot and task of ``--robot``/``--task`` (in place of ``robot``; in the key): no column.
+    choice: runner.RobotChoice = dataclasses.field(
+        default=runner.OWN_ROBOTS, metadata=runner.NOT_A_COLUMN
+    )
+
+    @property
+    def robot_spec(self) -> str | dict[str, Any]:
+        """The scenario's ``robot``: ``--robot``'s when given, else :attr:`robot`."""
+        return self.robot if self.choice.spec is None else self.choice.spec
 
 
 #: The plant dimension: the chapter's kinematic plant, the dynamic one (rr_toolkit.plant), and
@@ -159,12 +169,19 @@ class Row(Config, runner.RunRow):
     wall_time_s: float
 
 
+def _robot_key(config: Config) -> str:
+    """The robot's part of the key: its name or ``URDF#frame``, then ``/task=`` if given."""
+    spec = config.robot_spec
+    robot = spec if isinstance(spec, str) else runner.spec_text(spec)
+    return robot if config.choice.task is None else f"{robot}/task={config.choice.task}"
+
+
 def run_key(config: Config) -> str:
     """Unique key of a configuration (the CSV's first column)."""
     sigma = "nan" if math.isnan(config.sigma_m) else f"{config.sigma_m * 1e3:g}mm"
     adapt = "adapt" if config.adapt else "fixed"
     key = (
-        f"{config.case}/{config.scenario}/{config.robot}/sigma={sigma}/seed={config.seed}/"
+        f"{config.case}/{config.scenario}/{_robot_key(config)}/sigma={sigma}/seed={config.seed}/"
         f"{config.solver}/{adapt}/T={config.duration_s:g}"
     )
     return key if config.plant == "kinematic" else f"{key}/plant={config.plant}"
@@ -179,6 +196,7 @@ def configurations(
     scenario: str = "regulation",
     robot: str = "jaco2",
     plant_choices: Sequence[str] = ("kinematic",),
+    choice: runner.RobotChoice = runner.OWN_ROBOTS,
 ) -> list[Config]:
     """The grid: the chapter's case, then σ × seeds (σ = 0 once), × solvers × adaptation × plant."""
     plants: list[tuple[str, float, int]] = [("chapter", math.nan, base_seed)]
@@ -188,7 +206,7 @@ def configurations(
         else:
             plants += [("perturbed", float(sigma), base_seed + i) for i in range(seeds)]
     return [
-        Config(case, scenario, solver, adapt, sigma, seed, duration_s, robot, plant)
+        Config(case, scenario, solver, adapt, sigma, seed, duration_s, robot, plant, choice)
         for plant in plant_choices
         for case, sigma, seed in plants
         for solver in solvers
@@ -209,10 +227,11 @@ def identifiable_projector(log: SimulationLog, regressor: Any) -> tuple[np.ndarr
 
 def run_one(config: Config) -> Row:
     """Run one configuration and measure it (module-level: picklable for worker processes)."""
-    robot = load_robot(config.robot)
+    robot = load_robot_spec(config.robot_spec)
     kind, plant_settings = PLANT_CHOICES[config.plant]
     scenario = load_scenario(config.scenario).with_overrides(
-        robot=config.robot,
+        robot=config.robot_spec,
+        task=config.choice.task,
         adapt=config.adapt,
         duration_s=config.duration_s,
         plant=kind,
@@ -450,8 +469,11 @@ def _sigma_mm(row: dict[str, str]) -> str:
     return "" if row["sigma_m"] in ("", "nan") else f"{float(row['sigma_m']) * 1e3:g}"
 
 
-def write_report(out: Path, rows: Sequence[dict[str, str]]) -> Path:
-    """``<stem>.md`` next to the CSV: the answer, one row per controller, then the medians."""
+def write_report(out: Path, rows: Sequence[dict[str, str]], robot: str | None = None) -> Path:
+    """``<stem>.md`` next to the CSV: the answer, one row per controller, then the medians.
+
+    ``robot``: the robot and task ``--robot`` chose, named in the title (``None``: the JACO2).
+    """
     ranked = by_controller(rows)
     first = Column("controller", lambda r: r.solver)
     details = [
@@ -484,7 +506,8 @@ def write_report(out: Path, rows: Sequence[dict[str, str]]) -> Path:
     ]
     return write_study_report(
         out,
-        "Robustness: each controller as the model gets worse",
+        "Robustness: each controller as the model gets worse"
+        + ("" if robot is None else f", on {robot}"),
         answer(rows, ranked),
         table(ranked, CONTROLLER_COLUMNS, first) if ranked else "",
         details,
@@ -529,6 +552,7 @@ def build_parser() -> runner.StudyParser:
     runner.add_grid_argument(parser, "--seeds", SEEDS, 1, runner.positive_int, "seeds per σ > 0")
     runner.add_duration_argument(parser, DURATION_S, QUICK_DURATION_S)
     parser.add_argument("--scenario", default="regulation", help="built-in scenario (regulation)")
+    runner.add_robot_arguments(parser)
     plants = (("kinematic",), ("kinematic", "dynamic-delay1"))
     what = "plants to run each configuration on"
     runner.add_grid_argument(parser, "--plants", *plants, what=what, choices=tuple(PLANT_CHOICES))
@@ -537,8 +561,9 @@ def build_parser() -> runner.StudyParser:
 
 def _run(args: Any) -> int:
     runner.check_solvers(args.solvers)
+    choice = runner.robot_choice(args)
     with runner.usage_checks():
-        load_scenario(args.scenario)
+        scenario = load_scenario(args.scenario).with_overrides(**choice.overrides())
     sigmas = [s * 1e-3 for s in args.sigmas_mm]
     configs = configurations(
         args.solvers,
@@ -548,9 +573,11 @@ def _run(args: Any) -> int:
         args.duration,
         args.scenario,
         plant_choices=args.plants,
+        choice=choice,
     )
     sweep = runner.Sweep(run_one, configs, run_key, Row, error_row)
-    return runner.run_study(sweep, args, write_report, plot)
+    robot = None if choice.default else choice.label(scenario.task)
+    return runner.run_study(sweep, args, partial(write_report, robot=robot), plot)
 
 
 #: ``main(argv=None) -> int``: run the study (``--help`` lists its flags and exit status).

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 from rr_toolkit.robots import example_robot_data_dir
-from rr_toolkit.studies import reproduce_chapter, solver_comparison
+from rr_toolkit.studies import reproduce_chapter, robustness, solver_comparison
 
 from rr_toolkit import sweep
 from rr_toolkit.recording import load_records
@@ -130,3 +130,21 @@ def test_solver_comparison_on_the_ur5_by_path(tmp_path: Path) -> None:
     # another robot in the same folder is not the recorded one: --resume refuses it
     again = ["--robot", "kinova", "--quick", "--out", str(out), "--solvers", "exact", "--resume"]
     assert solver_comparison.main(again) == 2
+
+
+# ----------------------------------------------------------------------------- robustness
+def test_robustness_keys_without_flags_are_todays() -> None:
+    (config,) = robustness.configurations(["exact"], [], 1, 0, 6.0)[:1]
+    assert robustness.run_key(config) == "chapter/regulation/jaco2/sigma=nan/seed=0/exact/adapt/T=6"
+
+
+def test_robustness_on_the_ur5_by_path(tmp_path: Path) -> None:
+    out = tmp_path / "rob"
+    argv = [*UR5_FLAGS, "--solvers", "exact", "--sigmas-mm", "0", "--duration", "0.3"]
+    assert robustness.main([*argv, "--no-progress", "--out", str(out)]) == 0
+    rows = _rows(out / "robustness.csv")
+    assert [r["case"] for r in rows] == ["chapter", "chapter", "perturbed", "perturbed"]
+    assert {r["status"] for r in rows} == {"ok"}
+    assert all(f"/{UR5}#tool0/" in r["run_key"] for r in rows)
+    title = _first_line(out / "robustness.md")
+    assert title == f"# Robustness: each controller as the model gets worse, on {UR5_TITLE}"
