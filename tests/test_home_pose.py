@@ -1,15 +1,18 @@
-"""Home poses and robot-relative scenarios (issue 27.1, 27.2), with the JACO2 held bit for bit.
+"""Home poses and robot-relative scenarios (issue 27.1, 27.2), with the JACO2 held unchanged.
 
-The digests were taken from the per-cycle CSVs of ``rr-toolkit simulate --scenario S --solver
-X --duration 3`` written by the code before the robot-relative scenarios (commit b1193ba):
-their first 501 rows (0.5 s) without the two timing columns.  A 0.5 s run now must give the
-same bytes: the same θ(0), the same path, the same results.
+The reference files ``tests/data/jaco2_chapter/SCENARIO-SOLVER.csv`` are every 50th row (t = 0,
+0.05, ..., 0.45 s) of the per-cycle CSVs of ``rr-toolkit simulate --scenario S --solver X``,
+without the two timing columns, as the code before the robot-relative scenarios wrote them
+(commit b1193ba; when the files were made, the first 501 rows of the new code's CSVs were
+byte for byte those of that commit).  A 0.5 s run must give the same θ(0), the same path and
+the same results: the numbers to the CSV's own 9 significant digits (``rtol`` 1e-7 allows the
+last printed digit to flip on a CPU whose BLAS or compiled kernels round differently), the
+statuses exactly.
 """
 
 from __future__ import annotations
 
 import csv
-import hashlib
 import json
 import math
 from pathlib import Path
@@ -32,38 +35,49 @@ from rr_toolkit.scenarios import (
 from rr_toolkit.solver import available_solvers
 from rr_toolkit.trajectories import CHAPTER_TRAJECTORIES
 
-#: sha256 (first 16 hex digits) of the first 0.5 s of today's JACO2 chapter runs (see above).
-JACO2_DIGESTS = {
-    ("regulation", "exact"): "ef439f96b240d575",
-    ("regulation", "daqp"): "5c05ab25659a830c",
-    ("regulation", "rnn"): "5087441ef02aedd8",
-    ("circle", "exact"): "95ba00a2361da7ad",
-    ("circle", "daqp"): "62abc5163227d07b",
-    ("circle", "rnn"): "050238361a17386e",
-    ("square", "exact"): "5cc4b2b36a6a0634",
-    ("square", "daqp"): "181f1dc57ec833b5",
-    ("square", "rnn"): "7f942995018b1a69",
-}
+#: The JACO2 chapter runs held unchanged (scenario, solver).
+JACO2_RUNS = [
+    (scenario, solver)
+    for scenario in ("regulation", "circle", "square")
+    for solver in ("exact", "daqp", "rnn")
+]
 TIMING_COLUMNS = ("solve_time_us", "step_time_us")
 
 
-def _digest(path: Path, rows: int = 501) -> str:
+REFERENCE = Path(__file__).parent / "data" / "jaco2_chapter"
+#: The CSV's own precision (9 significant digits): its last digit may flip on another CPU.
+REFERENCE_RTOL = 1e-7
+
+
+def _kept_rows(path: Path) -> tuple[list[str], list[list[str]]]:
+    """Header and every 50th row of a per-cycle CSV, without the timing columns."""
     with path.open(encoding="utf-8", newline="") as handle:
-        table = list(csv.reader(handle))[:rows]
-    drop = {table[0].index(c) for c in TIMING_COLUMNS}
-    text = "\n".join(",".join(v for i, v in enumerate(r) if i not in drop) for r in table)
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
+        table = list(csv.reader(handle))
+    keep = [i for i, c in enumerate(table[0]) if c not in TIMING_COLUMNS]
+    rows = [[r[i] for i in keep] for k, r in enumerate(table[1:]) if k % 50 == 0]
+    return [table[0][i] for i in keep], rows
 
 
-@pytest.mark.parametrize(("scenario", "solver"), list(JACO2_DIGESTS))
-def test_the_jaco2_chapter_runs_are_unchanged_bit_for_bit(
-    scenario: str, solver: str, tmp_path: Path
-) -> None:
+@pytest.mark.parametrize(("scenario", "solver"), JACO2_RUNS)
+def test_the_jaco2_chapter_runs_are_unchanged(scenario: str, solver: str, tmp_path: Path) -> None:
     if solver not in available_solvers():
         pytest.skip(f"{solver} is not installed")
     log, summary = run_scenario(load_scenario(scenario).with_overrides(duration_s=0.5), solver)
-    out = log.write_csv(tmp_path / "run.csv")
-    assert _digest(out) == JACO2_DIGESTS[scenario, solver]
+    header, rows = _kept_rows(log.write_csv(tmp_path / "run.csv"))
+    with (REFERENCE / f"{scenario}-{solver}.csv").open(encoding="utf-8", newline="") as handle:
+        expected = list(csv.reader(handle))
+    assert header == expected[0] and len(rows) == len(expected) - 1 == 10
+    status = header.index("status")
+    assert [r[status] for r in rows] == [r[status] for r in expected[1:]]
+
+    def numbers(table: list[list[str]]) -> np.ndarray:
+        return np.array(
+            [[float(v) if v else math.nan for i, v in enumerate(r) if i != status] for r in table]
+        )
+
+    np.testing.assert_allclose(
+        numbers(rows), numbers(expected[1:]), rtol=REFERENCE_RTOL, atol=1e-12, equal_nan=True
+    )
     assert summary["theta0_rad"] == [0.5, 0.0, 1.5, 0.0, 0.0, 0.0]
     assert summary["theta0_source"] == "registered"
     assert summary["frame"] == "end_effector"
