@@ -53,6 +53,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
@@ -72,7 +73,7 @@ from rr_toolkit.reporting import (
     to_float,
     write_study_report,
 )
-from rr_toolkit.robot import Robot, load_robot, robot_definition
+from rr_toolkit.robot import Robot, load_robot, load_robot_spec, robot_definition, robot_label
 from rr_toolkit.scenarios import CHAPTER_SCENARIOS, Scenario, load_scenario, make_solver
 from rr_toolkit.simulator import SimulationLog, simulate
 from rr_toolkit.trajectories import SQUARE_CORNERS
@@ -119,9 +120,13 @@ WORKSPACES: dict[str, dict[str, Any]] = {
 }
 
 
-def task(robot: str, name: str) -> Scenario:
-    """The task ``name`` (regulation, circle, square) for ``robot``: see the module docstring."""
-    if robot not in WORKSPACES:
+def task(robot: str | dict[str, Any], name: str) -> Scenario:
+    """The task ``name`` (regulation, circle, square) for ``robot``: see the module docstring.
+
+    ``robot``: a registered name or a URDF table (``--robot``: the built-in scenario, relative
+    to the robot).
+    """
+    if not isinstance(robot, str) or robot not in WORKSPACES:
         return load_scenario(name).with_overrides(robot=robot)
     space = WORKSPACES[robot]
     c = np.asarray(space["center"])
@@ -166,6 +171,15 @@ class Config:
     settings: tuple[tuple[str, float], ...] = dataclasses.field(metadata=runner.NOT_A_COLUMN)
     duration_s: float
     window_s: float
+    #: The robot and task of ``--robot``/``--task`` (no column: ``robot`` is its short name).
+    choice: runner.RobotChoice = dataclasses.field(
+        default=runner.OWN_ROBOTS, metadata=runner.NOT_A_COLUMN
+    )
+
+    @property
+    def robot_spec(self) -> str | dict[str, Any]:
+        """The scenario's ``robot``: ``--robot``'s when given, else :attr:`robot`."""
+        return self.robot if self.choice.spec is None else self.choice.spec
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -195,10 +209,11 @@ class Row(Config, runner.RunRow):
 def run_key(config: Config) -> str:
     """Unique key of a configuration (the CSV's first column)."""
     sigma = "chapter" if config.case == "chapter" else f"sigma={config.sigma_m * 1e3:g}mm"
-    return (
+    key = (
         f"{config.robot}/{config.scenario}/{sigma}/seed={config.seed}/{config.law}/"
         f"a_hat0={config.a_hat0}/{config.solver}/T={config.duration_s:g}"
     )
+    return key if config.choice.default else f"{key}/{config.choice.key}"
 
 
 def _law_settings(law: str, case: str, sigma_m: float) -> tuple[tuple[str, float], ...]:
@@ -218,8 +233,14 @@ def configurations(
     duration_s: float,
     window_s: float,
     solvers: Sequence[str] = ("exact",),
+    choice: runner.RobotChoice = runner.OWN_ROBOTS,
 ) -> list[Config]:
-    """The grid: robots × plants × tasks × solvers × laws × â(0)."""
+    """The grid: robots × plants × tasks × solvers × laws × â(0).
+
+    ``choice`` (``--robot``): its one robot in place of ``robots``.
+    """
+    if choice.spec is not None:
+        robots = [robot_label(choice.spec)]
     configs = []
     for robot in robots:
         plants = [("chapter", math.nan, base_seed)] if robot == "jaco2" else []
@@ -232,7 +253,9 @@ def configurations(
             if name == "regulation":
                 times = (min(duration_s, REGULATION_DURATION_S), min(window_s, REGULATION_WINDOW_S))
             configs.append(
-                Config(robot, name, case, sigma, seed, law, a_hat0, solver, settings, *times)
+                Config(
+                    robot, name, case, sigma, seed, law, a_hat0, solver, settings, *times, choice
+                )
             )
     return configs
 
@@ -253,7 +276,7 @@ def window_rms(log: SimulationLog, window_s: float) -> list[tuple[float, float]]
 
 def _plant(config: Config) -> tuple[Robot, np.ndarray]:
     """The plant and a⁰ of the configuration's case."""
-    robot = load_robot(config.robot)
+    robot = load_robot_spec(config.robot_spec)
     if config.case == "chapter":
         return robot, robot.nominal_parameters
     return robot.perturbed(config.sigma_m, config.seed), robot.urdf_parameters.copy()
@@ -263,7 +286,9 @@ def simulate_config(config: Config) -> tuple[SimulationLog, Robot, np.ndarray, n
     """Run one configuration: the log, the plant, a⁰ and â(0)."""
     plant, a0 = _plant(config)
     a_start = a0 if config.a_hat0 == "a0" else plant.true_parameters
-    scenario = task(config.robot, config.scenario).with_overrides(duration_s=config.duration_s)
+    scenario = task(config.robot_spec, config.scenario).with_overrides(
+        duration_s=config.duration_s, task=config.choice.task
+    )
     settings: dict[str, Any] = dict(config.settings)
     if config.law in ("sigma", "projection"):
         settings["center_m"] = a0.tolist()
@@ -438,8 +463,20 @@ def verdict(rows: Sequence[dict[str, str]]) -> list[str]:
     return lines
 
 
-def identifiability(rows: Sequence[dict[str, str]]) -> list[str]:
-    """Per robot: rank of ∫YᵀY dt, the parameters never excited, the smallest eigenvalue."""
+def _robot(name: str, choice: runner.RobotChoice) -> Robot:
+    """The robot a row's ``robot`` names: ``--robot``'s when it is its short name."""
+    if choice.spec is not None and name == robot_label(choice.spec):
+        return load_robot_spec(choice.spec)
+    return load_robot(name)
+
+
+def identifiability(
+    rows: Sequence[dict[str, str]], choice: runner.RobotChoice = runner.OWN_ROBOTS
+) -> list[str]:
+    """Per robot: rank of ∫YᵀY dt, the parameters never excited, the smallest eigenvalue.
+
+    ``choice``: the ``--robot`` the rows ran on (its rows name it by its short name).
+    """
     lines = ["### What is identifiable", ""]
     for (robot,), members in _groups(rows, "robot").items():
         unexcited = dict.fromkeys(r["unexcited_parameters"] or "(none)" for r in members)
@@ -447,7 +484,7 @@ def identifiability(rows: Sequence[dict[str, str]]) -> list[str]:
         smallest = nan_median(to_float(r["smallest_excited_eigenvalue"]) for r in members)
         lines.append(
             f"- {robot}: rank {'–'.join(str(k) for k in (ranks[0], ranks[-1]))} of "
-            f"l = {load_robot(robot).l} parameters over the runs; never excited: "
+            f"l = {_robot(robot, choice).l} parameters over the runs; never excited: "
             f"{'; '.join(unexcited)}; median smallest excited eigenvalue {smallest:.3g} 1/s."
         )
     lines += [
@@ -552,8 +589,13 @@ def answer(rows: Sequence[dict[str, str]], ranked: Sequence[LawRow]) -> list[str
     return lines
 
 
-def write_report(out: Path, rows: Sequence[dict[str, str]]) -> Path:
-    """``adaptation.md`` next to the CSV: the answer, one row per law, then the details."""
+def write_report(
+    out: Path, rows: Sequence[dict[str, str]], choice: runner.RobotChoice = runner.OWN_ROBOTS
+) -> Path:
+    """``adaptation.md`` next to the CSV: the answer, one row per law, then the details.
+
+    ``choice``: the robot and task of ``--robot``, named in the title.
+    """
     laws = list(dict.fromkeys(r["law"] for r in rows))
     columns = ["robot", "task", "plant", "a_hat0", "runs", *laws]
     ranked = law_ranking(rows)
@@ -563,7 +605,7 @@ def write_report(out: Path, rows: Sequence[dict[str, str]]) -> Path:
         "",
         *verdict(rows),
         "",
-        *identifiability(rows),
+        *identifiability(rows, choice),
     ]
     for title, column, scale in TABLES:
         details += ["", f"### {title}", "", markdown_table(law_table(rows, column, scale), columns)]
@@ -571,7 +613,7 @@ def write_report(out: Path, rows: Sequence[dict[str, str]]) -> Path:
     groups = group_identical(ranked, lambda r: [c.value(r) for c in LAW_COLUMNS])
     return write_study_report(
         out,
-        "Does the adaptation help?",
+        "Does the adaptation help?" + ("" if choice.default else f" On {choice.label()}"),
         answer(rows, ranked),
         table(ranked, LAW_COLUMNS, first, groups)
         if ranked
@@ -614,6 +656,7 @@ def build_parser() -> runner.StudyParser:
     """The study's command line (the shared study flags plus the grid's)."""
     parser = runner.study_parser("adaptation", __doc__, "results/adaptation")
     runner.add_grid_argument(parser, "--robots", ROBOTS, QUICK_ROBOTS)
+    runner.add_robot_arguments(parser)
     runner.add_grid_argument(parser, "--tasks", TASKS, QUICK_TASKS)
     parser.add_argument("--laws", nargs="+", help="default: every adaptation law")
     parser.add_argument("--solvers", nargs="+", default=["exact"], help="default: exact")
@@ -640,6 +683,7 @@ def _run(args: Any) -> int:
                 raise UnknownNameError("adaptation law", law, adaptation_names())
         for robot in args.robots:
             robot_definition(robot)
+    choice = runner.robot_choice(args)
     configs = configurations(
         args.robots,
         args.tasks,
@@ -650,9 +694,10 @@ def _run(args: Any) -> int:
         args.duration,
         args.window,
         args.solvers,
+        choice,
     )
     sweep = runner.Sweep(run_one, configs, run_key, Row, error_row)
-    return runner.run_study(sweep, args, write_report, plot)
+    return runner.run_study(sweep, args, partial(write_report, choice=choice), plot)
 
 
 #: ``main(argv=None) -> int``: run the study (``--help`` lists its flags and exit status).

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 from rr_toolkit.robots import example_robot_data_dir
-from rr_toolkit.studies import reproduce_chapter, robustness, solver_comparison
+from rr_toolkit.studies import adaptation, reproduce_chapter, robustness, solver_comparison
 
 from rr_toolkit import sweep
 from rr_toolkit.recording import load_records
@@ -148,3 +148,28 @@ def test_robustness_on_the_ur5_by_path(tmp_path: Path) -> None:
     assert all(f"/{UR5}#tool0/" in r["run_key"] for r in rows)
     title = _first_line(out / "robustness.md")
     assert title == f"# Robustness: each controller as the model gets worse, on {UR5_TITLE}"
+
+
+# ----------------------------------------------------------------------------- adaptation
+def test_adaptation_robot_replaces_its_list_of_robots() -> None:
+    own = adaptation.configurations(["jaco2", "panda"], ["circle"], ["off"], [0.005], 1, 0, 1, 1)
+    assert {c.robot for c in own} == {"jaco2", "panda"}
+    assert all("/robot=" not in adaptation.run_key(c) for c in own)
+    kinova = sweep.RobotChoice("kinova")
+    mine = adaptation.configurations(
+        ["jaco2", "panda"], ["circle"], ["off"], [0.005], 1, 0, 1, 1, choice=kinova
+    )
+    assert {c.robot for c in mine} == {"kinova"}
+    assert all(adaptation.run_key(c).endswith("/robot=kinova/task=scenario") for c in mine)
+
+
+def test_adaptation_on_the_ur5_by_path(tmp_path: Path) -> None:
+    out = tmp_path / "adapt"
+    argv = [*UR5_FLAGS, "--quick", "--laws", "off", "chapter", "--tasks", "regulation"]
+    assert adaptation.main([*argv, "--no-progress", "--out", str(out)]) == 0
+    rows = _rows(out / "adaptation.csv")
+    assert len(rows) == 4 and {r["status"] for r in rows} == {"ok"}
+    assert {r["robot"] for r in rows} == {"ur5_robot"}
+    report = (out / "adaptation.md").read_text(encoding="utf-8")
+    assert report.splitlines()[0] == f"# Does the adaptation help? On {UR5_TITLE}"
+    assert "- ur5_robot: rank " in report
