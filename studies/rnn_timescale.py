@@ -129,6 +129,10 @@ class Config:
     #: The run length (the report states it) and the seed: the same in every run, no columns.
     duration_s: float = dataclasses.field(metadata=runner.NOT_A_COLUMN)
     seed: int = dataclasses.field(default=0, metadata=runner.NOT_A_COLUMN)
+    #: The robot and task of ``--robot``/``--task`` (no column; in the key when given).
+    choice: runner.RobotChoice = dataclasses.field(
+        default=runner.OWN_ROBOTS, metadata=runner.NOT_A_COLUMN
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -162,11 +166,13 @@ class Row(Config, runner.RunRow):
 def run_key(config: Config) -> str:
     """Unique key of a configuration (the CSV's first column)."""
     if config.solver == "exact":
-        return f"{config.scenario}/exact/dt={config.dt_s:g}/T={config.duration_s:g}"
-    return (
-        f"{config.scenario}/rnn/{config.integrator}/eps={config.epsilon_s:g}/dt={config.dt_s:g}/"
-        f"s={config.steps_per_period}/T={config.duration_s:g}"
-    )
+        key = f"{config.scenario}/exact/dt={config.dt_s:g}/T={config.duration_s:g}"
+    else:
+        key = (
+            f"{config.scenario}/rnn/{config.integrator}/eps={config.epsilon_s:g}/"
+            f"dt={config.dt_s:g}/s={config.steps_per_period}/T={config.duration_s:g}"
+        )
+    return key if config.choice.default else f"{key}/{config.choice.key}"
 
 
 def configurations(
@@ -177,28 +183,41 @@ def configurations(
     other_dt: Sequence[float],
     duration_s: float,
     seed: int = 0,
+    choice: runner.RobotChoice = runner.OWN_ROBOTS,
 ) -> list[Config]:
     """Exact references first (scenario × dt), then the RNN grid (see the module docstring)."""
     dts = [BASE_DT_S, *other_dt]
     configs = [
-        Config(sc, "exact", "", math.nan, dt, 1, duration_s, seed) for sc in scenarios for dt in dts
+        Config(sc, "exact", "", math.nan, dt, 1, duration_s, seed, choice)
+        for sc in scenarios
+        for dt in dts
     ]
     for sc in scenarios:
         for integ in integrators:
             for eps in epsilons:
                 configs += [
-                    Config(sc, "rnn", integ, eps, BASE_DT_S, s, duration_s, seed) for s in steps
+                    Config(sc, "rnn", integ, eps, BASE_DT_S, s, duration_s, seed, choice)
+                    for s in steps
                 ]
                 configs += [
-                    Config(sc, "rnn", integ, eps, dt, 1, duration_s, seed) for dt in other_dt
+                    Config(sc, "rnn", integ, eps, dt, 1, duration_s, seed, choice)
+                    for dt in other_dt
                 ]
     return configs
 
 
 @functools.lru_cache(maxsize=64)
-def exact_reference(scenario: str, dt_s: float, duration_s: float, seed: int) -> dict[str, Any]:
+def exact_reference(
+    scenario: str,
+    dt_s: float,
+    duration_s: float,
+    seed: int,
+    choice: runner.RobotChoice = runner.OWN_ROBOTS,
+) -> dict[str, Any]:
     """The exact-QP controller on the same closed loop (cached per worker process)."""
-    sc = load_scenario(scenario).with_overrides(dt_s=dt_s, duration_s=duration_s, seed=seed)
+    sc = load_scenario(scenario).with_overrides(
+        **choice.overrides(), dt_s=dt_s, duration_s=duration_s, seed=seed
+    )
     start = time.perf_counter()
     log, summary = run_scenario(sc, "exact")
     summary["wall_s"] = time.perf_counter() - start
@@ -221,7 +240,9 @@ def _measured(summary: dict[str, Any]) -> dict[str, Any]:
 
 def _exact_columns(config: Config) -> tuple[dict[str, Any], dict[str, Any]]:
     """The exact reference's summary and the ``exact_*`` columns it gives every row."""
-    ref = exact_reference(config.scenario, config.dt_s, config.duration_s, config.seed)
+    ref = exact_reference(
+        config.scenario, config.dt_s, config.duration_s, config.seed, config.choice
+    )
     return ref, {
         "exact_convergence_time_s": to_float(ref["convergence_time_s"]),
         "exact_error_rms_last_half_m": to_float(ref["error_rms_last_half_m"]),
@@ -283,6 +304,7 @@ def run_one(config: Config) -> Row:
         return _exact_row(config)
     _, exact_cols = _exact_columns(config)
     sc = load_scenario(config.scenario).with_overrides(
+        **config.choice.overrides(),
         dt_s=config.dt_s,
         duration_s=config.duration_s,
         seed=config.seed,
@@ -398,8 +420,14 @@ def best_table(rows: Sequence[dict[str, str]]) -> list[BestRow]:
     return sorted(best.values(), key=lambda r: (r.scenario, r.integrator))
 
 
-def write_report(out: Path, rows: Sequence[dict[str, str]], duration_s: float) -> Path:
-    """``<stem>.md``: stability check, the best settings, the dt = 1 ms one-step rows."""
+def write_report(
+    out: Path, rows: Sequence[dict[str, str]], duration_s: float, robot: str | None = None
+) -> Path:
+    """``<stem>.md``: stability check, the best settings, the dt = 1 ms one-step rows.
+
+    ``robot``: the robot and task ``--robot`` chose, named in the title (``None``: the
+    scenarios' own).
+    """
 
     @dataclass
     class Line:
@@ -430,7 +458,7 @@ def write_report(out: Path, rows: Sequence[dict[str, str]], duration_s: float) -
         in (("stable", "True"), ("unstable", "False"))
     ]
     text = [
-        "# RNN time scales: ε, integrator, h/ε and dt",
+        "# RNN time scales: ε, integrator, h/ε and dt" + ("" if robot is None else f" on {robot}"),
         "",
         f"{duration_s:g} s per run, the chapter's set-up otherwise (see the study's docstring).",
         "",
@@ -513,13 +541,16 @@ def build_parser() -> runner.StudyParser:
     eps = (EPSILONS_S, QUICK_EPSILONS_S)
     runner.add_grid_argument(parser, "--epsilons", *eps, runner.positive_float, "ε values [s]")
     runner.add_duration_argument(parser, DURATION_S, QUICK_DURATION_S)
+    runner.add_robot_arguments(parser)
     return parser
 
 
 def _run(args: Any) -> int:
+    choice = runner.robot_choice(args)
     with runner.usage_checks():
         for name in args.scenarios:
             load_scenario(name)  # unknown names fail here, before any run
+        task = load_scenario(args.scenarios[0]).with_overrides(**choice.overrides()).task
     q = args.quick
     configs = configurations(
         args.scenarios,
@@ -529,9 +560,12 @@ def _run(args: Any) -> int:
         QUICK_OTHER_DT_S if q else OTHER_DT_S,
         args.duration,
         args.seed,
+        choice,
     )
     sweep = runner.Sweep(run_one, configs, run_key, Row, error_row)
-    return runner.run_study(sweep, args, partial(write_report, duration_s=args.duration), plot)
+    robot = None if choice.default else choice.label(task)
+    write = partial(write_report, duration_s=args.duration, robot=robot)
+    return runner.run_study(sweep, args, write, plot)
 
 
 #: ``main(argv=None) -> int``: run the study (``--help`` lists its flags and exit status).

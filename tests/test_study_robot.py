@@ -12,7 +12,13 @@ from pathlib import Path
 
 import pytest
 from rr_toolkit.robots import example_robot_data_dir
-from rr_toolkit.studies import adaptation, reproduce_chapter, robustness, solver_comparison
+from rr_toolkit.studies import (
+    adaptation,
+    reproduce_chapter,
+    rnn_timescale,
+    robustness,
+    solver_comparison,
+)
 
 from rr_toolkit import sweep
 from rr_toolkit.recording import load_records
@@ -173,3 +179,25 @@ def test_adaptation_on_the_ur5_by_path(tmp_path: Path) -> None:
     report = (out / "adaptation.md").read_text(encoding="utf-8")
     assert report.splitlines()[0] == f"# Does the adaptation help? On {UR5_TITLE}"
     assert "- ur5_robot: rank " in report
+
+
+# -------------------------------------------------------------------------- rnn_timescale
+def test_rnn_timescale_keys_without_flags_are_todays() -> None:
+    configs = rnn_timescale.configurations(["regulation"], ["euler"], [0.008], [1], [], 1.0)
+    assert [rnn_timescale.run_key(c) for c in configs] == [
+        "regulation/exact/dt=0.001/T=1",
+        "regulation/rnn/euler/eps=0.008/dt=0.001/s=1/T=1",
+    ]
+
+
+def test_rnn_timescale_on_the_ur5_by_path(tmp_path: Path) -> None:
+    out = tmp_path / "rnn"
+    argv = [*UR5_FLAGS, "--quick", "--integrators", "rk4", "--epsilons", "0.008"]
+    assert rnn_timescale.main([*argv, "--duration", "0.3", "--no-progress", "--out", str(out)]) == 0
+    rows = _rows(out / "rnn_timescale.csv")
+    assert {r["solver"] for r in rows} == {"exact", "rnn"}
+    assert all(r["status"] != "error" for r in rows)
+    assert {r["status"] for r in rows if r["solver"] == "exact"} == {"ok"}
+    assert all(r["run_key"].endswith(f"/robot={UR5}#tool0/task=scenario") for r in rows)
+    title = _first_line(out / "rnn_timescale.md")
+    assert title == f"# RNN time scales: ε, integrator, h/ε and dt on {UR5_TITLE}"
