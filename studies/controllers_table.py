@@ -65,6 +65,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -132,6 +133,16 @@ class Config:
     start: str
     duration_s: float
     seed: int = dataclasses.field(default=0, metadata=runner.NOT_A_COLUMN)
+    #: The robot and task (m) of ``--robot``/``--task`` (no column; in the key when given).
+    choice: runner.RobotChoice = dataclasses.field(
+        default=runner.OWN_ROBOTS, metadata=runner.NOT_A_COLUMN
+    )
+
+    def scenario(self) -> Scenario:
+        """The built-in scenario ``task`` with this run's settings, robot and task."""
+        return load_scenario(self.task).with_overrides(
+            **self.choice.overrides(), adapt=self.adapt, duration_s=self.duration_s, seed=self.seed
+        )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -168,7 +179,8 @@ class Row(Config, runner.RunRow):
 def run_key(config: Config) -> str:
     """Unique key of a configuration (the CSV's first column)."""
     adapt = "adapt" if config.adapt else "fixed"
-    return f"{config.controller}/{adapt}/{config.task}/{config.start}/T={config.duration_s:g}"
+    key = f"{config.controller}/{adapt}/{config.task}/{config.start}/T={config.duration_s:g}"
+    return key if config.choice.default else f"{key}/{config.choice.key}"
 
 
 def configurations(
@@ -178,10 +190,11 @@ def configurations(
     duration_s: float,
     adapts: Sequence[bool] = (True, False),
     seed: int = 0,
+    choice: runner.RobotChoice = runner.OWN_ROBOTS,
 ) -> list[Config]:
-    """Controller × adaptation × task × start."""
+    """Controller × adaptation × task × start (on ``choice``'s robot when given)."""
     return [
-        Config(c, a, t, s, duration_s, seed)
+        Config(c, a, t, s, duration_s, seed, choice)
         for c in controllers
         for a in adapts
         for t in tasks
@@ -227,9 +240,7 @@ def _measure(scenario: Scenario, controller: str, threshold_m: float) -> dict[st
 def run_one(config: Config) -> Row:
     """Both runs of one configuration (module-level: picklable for worker processes)."""
     start = time.perf_counter()
-    base = load_scenario(config.task).with_overrides(
-        adapt=config.adapt, duration_s=config.duration_s, seed=config.seed
-    )
+    base = config.scenario()
     robot = base.build_robot()
     theta0 = robot.default_theta if base.theta0_rad is None else np.asarray(base.theta0_rad)
     if config.start == "on":
@@ -361,12 +372,15 @@ def chapter_table(rows: Sequence[dict[str, str]]) -> list[TableRow]:
     return table
 
 
-def write_report(out: Path, rows: Sequence[dict[str, str]]) -> Path:
-    """``<stem>.md``: the chapter-style table, the on-path starts, failures."""
+def write_report(out: Path, rows: Sequence[dict[str, str]], robot: str | None = None) -> Path:
+    """``<stem>.md``: the chapter-style table, the on-path starts, failures.
+
+    ``robot``: the robot and task ``--robot`` chose, named in the title (``None``: the JACO2).
+    """
     errors = [r for r in rows if r["status"] == "error"]
     starts = {r["task"]: r["theta0_rad"] for r in rows if r["start"] == "on" and r["theta0_rad"]}
     lines = [
-        "# The chapter's Table 2.2, measured",
+        "# The chapter's Table 2.2, measured" + ("" if robot is None else f" on {robot}"),
         "",
         f"{', '.join(sorted({r['duration_s'] for r in rows}))} s per run, the chapter's set-up "
         "(see the study's docstring). Cells: "
@@ -416,15 +430,20 @@ def build_parser() -> runner.StudyParser:
     runner.add_grid_argument(parser, "--controllers", CONTROLLERS, QUICK_CONTROLLERS)
     runner.add_grid_argument(parser, "--tasks", TASKS, QUICK_TASKS, choices=TASKS)
     runner.add_duration_argument(parser, DURATION_S, QUICK_DURATION_S)
+    runner.add_robot_arguments(parser)
     return parser
 
 
 def _run(args: Any) -> int:
     runner.check_solvers(args.controllers)
+    choice = runner.robot_choice(args)
     adapts = (True,) if args.quick else (True, False)
-    configs = configurations(args.controllers, args.tasks, STARTS, args.duration, adapts, args.seed)
+    configs = configurations(
+        args.controllers, args.tasks, STARTS, args.duration, adapts, args.seed, choice
+    )
     sweep = runner.Sweep(run_one, configs, run_key, Row, error_row)
-    return runner.run_study(sweep, args, write_report, plot)
+    robot = None if choice.default else choice.label(configs[0].scenario().task)
+    return runner.run_study(sweep, args, partial(write_report, robot=robot), plot)
 
 
 #: ``main(argv=None) -> int``: run the study (``--help`` lists its flags and exit status).

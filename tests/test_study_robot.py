@@ -14,6 +14,7 @@ import pytest
 from rr_toolkit.robots import example_robot_data_dir
 from rr_toolkit.studies import (
     adaptation,
+    controllers_table,
     reproduce_chapter,
     rnn_timescale,
     robustness,
@@ -201,3 +202,22 @@ def test_rnn_timescale_on_the_ur5_by_path(tmp_path: Path) -> None:
     assert all(r["run_key"].endswith(f"/robot={UR5}#tool0/task=scenario") for r in rows)
     title = _first_line(out / "rnn_timescale.md")
     assert title == f"# RNN time scales: ε, integrator, h/ε and dt on {UR5_TITLE}"
+
+
+# ---------------------------------------------------------------------- controllers_table
+def test_controllers_table_keys_without_flags_are_todays() -> None:
+    (config,) = controllers_table.configurations(["exact"], ["circle"], ["on"], 2.0, (True,))
+    assert controllers_table.run_key(config) == "exact/adapt/circle/on/T=2"
+    assert config.scenario().robot == "jaco2"
+
+
+def test_controllers_table_on_the_ur5_by_path(tmp_path: Path) -> None:
+    out = tmp_path / "table"
+    argv = [*UR5_FLAGS, "--quick", "--controllers", "exact", "--tasks", "regulation"]
+    assert controllers_table.main([*argv, "--duration", "0.3", "--out", str(out)]) == 0
+    rows = _rows(out / "controllers_table.csv")
+    assert [r["start"] for r in rows] == ["off", "on"]
+    assert {r["status"] for r in rows} == {"ok"}
+    assert all(r["run_key"].endswith(f"/robot={UR5}#tool0/task=scenario") for r in rows)
+    title = _first_line(out / "controllers_table.md")
+    assert title == f"# The chapter's Table 2.2, measured on {UR5_TITLE}"
