@@ -37,6 +37,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -73,6 +74,10 @@ class Config:
     gamma: float  # 0: no adaptation
     duration_s: float
     window_s: float
+    #: The robot and task of ``--robot``/``--task`` (no column; in the key when given).
+    choice: runner.RobotChoice = dataclasses.field(
+        default=runner.OWN_ROBOTS, metadata=runner.NOT_A_COLUMN
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -94,7 +99,8 @@ class Row(Config, runner.RunRow):
 
 def run_key(config: Config) -> str:
     """Unique key of a configuration (the CSV's first column)."""
-    return f"{config.solver}/k={config.k:g}/gamma={config.gamma:g}/T={config.duration_s:g}"
+    key = f"{config.solver}/k={config.k:g}/gamma={config.gamma:g}/T={config.duration_s:g}"
+    return key if config.choice.default else f"{key}/{config.choice.key}"
 
 
 def configurations(
@@ -103,10 +109,11 @@ def configurations(
     gammas: Sequence[float],
     duration_s: float,
     window_s: float,
+    choice: runner.RobotChoice = runner.OWN_ROBOTS,
 ) -> list[Config]:
-    """The grid: solvers × k × γ."""
+    """The grid: solvers × k × γ (on ``choice``'s robot when given)."""
     return [
-        Config(solver, float(k), float(gamma), duration_s, window_s)
+        Config(solver, float(k), float(gamma), duration_s, window_s, choice)
         for solver, k, gamma in itertools.product(solvers, ks, gammas)
     ]
 
@@ -124,7 +131,10 @@ def decay_time(rms: Sequence[float], window_s: float) -> float:
 def run_one(config: Config) -> Row:
     """Run and measure one configuration (module-level: picklable for worker processes)."""
     scenario = load_scenario("circle").with_overrides(
-        k=config.k, duration_s=config.duration_s, adapt=config.gamma > 0
+        **config.choice.overrides(),
+        k=config.k,
+        duration_s=config.duration_s,
+        adapt=config.gamma > 0,
     )
     if config.gamma > 0:
         scenario = scenario.with_overrides(gamma=config.gamma)
@@ -249,12 +259,15 @@ def _sort_time(value: float) -> float:
     return math.inf if math.isnan(value) else value
 
 
-def write_report(out: Path, rows: Sequence[dict[str, str]]) -> Path:
-    """``circle_convergence.md`` next to the CSV: the answer and the table."""
+def write_report(out: Path, rows: Sequence[dict[str, str]], robot: str | None = None) -> Path:
+    """``circle_convergence.md`` next to the CSV: the answer and the table.
+
+    ``robot``: the robot and task ``--robot`` chose, named in the title (``None``: the JACO2).
+    """
     runs = table(rows)
     durations = ", ".join(sorted({r["duration_s"] for r in rows}))
     lines = [
-        "# The chapter's circle over a long run",
+        "# The chapter's circle over a long run" + ("" if robot is None else f" on {robot}"),
         "",
         f"{len(rows)} runs of {durations} s (set-up in the study's docstring); RMS of ‖e‖ per "
         f"{', '.join(sorted({r['window_s'] for r in rows}))} s window.",
@@ -300,14 +313,17 @@ def build_parser() -> runner.StudyParser:
     runner.add_grid_argument(parser, "--gammas", GAMMAS, QUICK_GAMMAS, gamma, "γ values, 0 = off")
     runner.add_grid_argument(parser, "--ks", KS, QUICK_KS, k, "position gains k [1/s]")
     add_run_length_arguments(parser, (DURATION_S, QUICK_DURATION_S), (WINDOW_S, QUICK_WINDOW_S))
+    runner.add_robot_arguments(parser)
     return parser
 
 
 def _run(args: Any) -> int:
     runner.check_solvers(args.solvers)
-    configs = configurations(args.solvers, args.ks, args.gammas, args.duration, args.window)
+    choice = runner.robot_choice(args)
+    configs = configurations(args.solvers, args.ks, args.gammas, args.duration, args.window, choice)
     sweep = runner.Sweep(run_one, configs, run_key, Row, error_row)
-    return runner.run_study(sweep, args, write_report, plot)
+    robot = None if choice.default else choice.label(load_scenario("circle").task)
+    return runner.run_study(sweep, args, partial(write_report, robot=robot), plot)
 
 
 #: ``main(argv=None) -> int``: run the study (``--help`` lists its flags and exit status).

@@ -14,6 +14,7 @@ import pytest
 from rr_toolkit.robots import example_robot_data_dir
 from rr_toolkit.studies import (
     adaptation,
+    circle_convergence,
     controllers_table,
     reproduce_chapter,
     rnn_timescale,
@@ -221,3 +222,20 @@ def test_controllers_table_on_the_ur5_by_path(tmp_path: Path) -> None:
     assert all(r["run_key"].endswith(f"/robot={UR5}#tool0/task=scenario") for r in rows)
     title = _first_line(out / "controllers_table.md")
     assert title == f"# The chapter's Table 2.2, measured on {UR5_TITLE}"
+
+
+# --------------------------------------------------------------------- circle_convergence
+def test_circle_convergence_keys_without_flags_are_todays() -> None:
+    (config,) = circle_convergence.configurations(["exact"], [8.0], [0.5], 20.0, 2.0)
+    assert circle_convergence.run_key(config) == "exact/k=8/gamma=0.5/T=20"
+
+
+def test_circle_convergence_on_the_ur5_by_path(tmp_path: Path) -> None:
+    out = tmp_path / "circle"
+    argv = [*UR5_FLAGS, "--quick", "--solvers", "exact", "--gammas", "0.5", "--ks", "8"]
+    assert circle_convergence.main([*argv, "--no-progress", "--out", str(out)]) == 0
+    rows = _rows(out / "circle_convergence.csv")
+    assert len(rows) == 1 and rows[0]["status"] == "ok"
+    assert rows[0]["run_key"].endswith(f"/robot={UR5}#tool0/task=scenario")
+    title = _first_line(out / "circle_convergence.md")
+    assert title == f"# The chapter's circle over a long run on {UR5_TITLE}"
