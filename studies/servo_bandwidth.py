@@ -37,10 +37,12 @@ Run: ``python studies/servo_bandwidth.py --workers 2 --out results/servo_bandwid
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -91,6 +93,10 @@ class Config:
     delay_periods: int
     solver: str
     duration_s: float
+    #: The robot and task of ``--robot``/``--task`` (no column; in the key when given).
+    choice: runner.RobotChoice = dataclasses.field(
+        default=runner.OWN_ROBOTS, metadata=runner.NOT_A_COLUMN
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -108,16 +114,17 @@ class Row(Config, runner.RunRow):
 
 def run_key(config: Config) -> str:
     """Unique key of a configuration (the CSV's first column)."""
-    return (
+    key = (
         f"{config.scenario}/{config.plant}/{config.servo}/bw={config.bandwidth_hz:g}Hz/"
         f"delay={config.delay_periods}/{config.solver}/T={config.duration_s:g}"
     )
+    return key if config.choice.default else f"{key}/{config.choice.key}"
 
 
-def configurations(args: Any) -> list[Config]:
-    """The grid of the parsed flags."""
+def configurations(args: Any, choice: runner.RobotChoice = runner.OWN_ROBOTS) -> list[Config]:
+    """The grid of the parsed flags (on ``choice``'s robot and task when given)."""
     return [
-        Config(scenario, plant, servo, float(bw), int(delay), solver, args.duration)
+        Config(scenario, plant, servo, float(bw), int(delay), solver, args.duration, choice)
         for scenario in args.scenarios
         for plant in args.plants
         for servo in args.servos
@@ -135,7 +142,10 @@ def run_one(config: Config) -> Row:
         "delay_periods": config.delay_periods,
     }
     scenario = load_scenario(config.scenario).with_overrides(
-        duration_s=config.duration_s, plant=config.plant, plant_settings=settings
+        **config.choice.overrides(),
+        duration_s=config.duration_s,
+        plant=config.plant,
+        plant_settings=settings,
     )
     start = time.perf_counter()
     log, summary = run_scenario(scenario, config.solver)
@@ -258,12 +268,16 @@ def answer(lowest: Sequence[Lowest]) -> list[str]:
     return lines
 
 
-def write_report(out: Path, rows: Sequence[dict[str, str]]) -> Path:
-    """``<stem>.md`` next to the CSV: the answer, the lowest bandwidths, then every run."""
+def write_report(out: Path, rows: Sequence[dict[str, str]], robot: str | None = None) -> Path:
+    """``<stem>.md`` next to the CSV: the answer, the lowest bandwidths, then every run.
+
+    ``robot``: the robot and task ``--robot`` chose, named in the title (``None``: the JACO2).
+    """
     lowest = lowest_bandwidths(rows)
     details = [
-        f"jaco2, {', '.join(sorted({r['duration_s'] for r in rows}))} s per run, the chapter's "
-        "set-up otherwise (see the study's docstring). Every value at full precision: "
+        f"{robot or 'jaco2'}, {', '.join(sorted({r['duration_s'] for r in rows}))} s per run, "
+        "the chapter's set-up otherwise (see the study's docstring). Every value at full "
+        "precision: "
         f"{out.with_suffix('.csv').name}.",
         "",
         "### Every run",
@@ -272,7 +286,8 @@ def write_report(out: Path, rows: Sequence[dict[str, str]]) -> Path:
     ]
     return write_study_report(
         out,
-        "Servo bandwidth: the chapter's claims on an arm with mass",
+        "Servo bandwidth: the chapter's claims on an arm with mass"
+        + ("" if robot is None else f", on {robot}"),
         answer(lowest),
         table(lowest, LOWEST_COLUMNS) if lowest else "",
         details,
@@ -316,13 +331,17 @@ def build_parser() -> runner.StudyParser:
     delays = runner.non_negative_int
     runner.add_grid_argument(parser, "--delays", DELAYS, (0,), delays, "delays [periods]")
     runner.add_duration_argument(parser, DURATION_S, QUICK_DURATION_S)
+    runner.add_robot_arguments(parser)
     return parser
 
 
 def _run(args: Any) -> int:
     runner.check_solvers(args.solvers)
-    sweep = runner.Sweep(run_one, configurations(args), run_key, Row, error_row)
-    return runner.run_study(sweep, args, write_report, plot)
+    choice = runner.robot_choice(args)
+    sweep = runner.Sweep(run_one, configurations(args, choice), run_key, Row, error_row)
+    task = load_scenario(args.scenarios[0]).with_overrides(**choice.overrides()).task
+    robot = None if choice.default else choice.label(task)
+    return runner.run_study(sweep, args, partial(write_report, robot=robot), plot)
 
 
 #: ``main(argv=None) -> int``: run the study (``--help`` lists its flags and exit status).

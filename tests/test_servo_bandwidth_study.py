@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import csv
-import dataclasses
 from pathlib import Path
 
 import pytest
@@ -11,13 +10,15 @@ import pytest
 pytest.importorskip("mujoco", reason="pip install 'rr-toolkit[mujoco]'")
 from rr_toolkit.studies import servo_bandwidth  # noqa: E402
 
+from rr_toolkit.sweep import columns  # noqa: E402
+
 
 def test_a_small_grid_writes_rows_and_the_lowest_bandwidths(tmp_path: Path) -> None:
     argv = ["--quick", "--bandwidths-hz", "20", "--duration", "0.7", "--out", str(tmp_path)]
     assert servo_bandwidth.main(argv) == 0
     with open(tmp_path / "servo_bandwidth.csv", newline="") as handle:
         rows = list(csv.DictReader(handle))
-    assert list(rows[0]) == [f.name for f in dataclasses.fields(servo_bandwidth.Row)]
+    assert list(rows[0]) == columns(servo_bandwidth.Row)  # the fields but no-column settings
     assert {r["plant"] for r in rows} == {"dynamic", "mujoco"}
     assert all(r["status"] == "ok" for r in rows)
     conv = {r["plant"]: float(r["convergence_time_s"]) for r in rows}

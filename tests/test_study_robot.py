@@ -19,6 +19,7 @@ from rr_toolkit.studies import (
     reproduce_chapter,
     rnn_timescale,
     robustness,
+    servo_bandwidth,
     solver_comparison,
 )
 
@@ -239,3 +240,20 @@ def test_circle_convergence_on_the_ur5_by_path(tmp_path: Path) -> None:
     assert rows[0]["run_key"].endswith(f"/robot={UR5}#tool0/task=scenario")
     title = _first_line(out / "circle_convergence.md")
     assert title == f"# The chapter's circle over a long run on {UR5_TITLE}"
+
+
+# ------------------------------------------------------------------------ servo_bandwidth
+def test_servo_bandwidth_on_the_ur5_by_path(tmp_path: Path) -> None:
+    out = tmp_path / "servo"
+    argv = [*UR5_FLAGS, "--quick", "--plants", "dynamic", "--bandwidths-hz", "30"]
+    assert (
+        servo_bandwidth.main([*argv, "--duration", "0.3", "--no-progress", "--out", str(out)]) == 0
+    )
+    rows = _rows(out / "servo_bandwidth.csv")
+    assert len(rows) == 1 and rows[0]["status"] == "ok"
+    assert rows[0]["run_key"] == (
+        f"regulation/dynamic/computed-torque/bw=30Hz/delay=0/exact/T=0.3/robot={UR5}#tool0/"
+        "task=scenario"
+    )
+    title = _first_line(out / "servo_bandwidth.md")
+    assert title == f"# Servo bandwidth: the chapter's claims on an arm with mass, on {UR5_TITLE}"
