@@ -26,6 +26,10 @@ Writes into ``--out``:
 
 ``--quick``: :data:`QUICK_SOLVERS`, :data:`QUICK_DURATION_S` s runs.
 
+``--robot NAME|FILE.urdf`` (with ``--frame``, ``--lock-joint``) and ``--task position|pose``:
+the same scenarios, relative to that robot, on that robot and task; the report's title names
+them and the run keys end in ``robot=.../task=...`` (without the flags: the JACO2, as above).
+
 Run: ``python studies/reproduce_chapter.py --out results`` (same as ``rr-toolkit reproduce``).
 """
 

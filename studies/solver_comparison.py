@@ -25,6 +25,11 @@ inside Ω, the start of each run) stays in the sequence (a warm-started solver m
 loop too) but is left out of every accuracy and time statistic; ``infeasible_reported`` counts
 how many of them the solver said were infeasible.
 
+**Your robot.**  ``--robot NAME|FILE.urdf`` (with ``--frame``, ``--lock-joint``) and ``--task
+position|pose`` record the chapter's three scenarios, relative to that robot, on it instead of
+the JACO2 and Panda runs; the report's title names the robot and task, and
+``qps/recipe.json`` records them (``--resume`` refuses QPs of another robot).
+
 **Configurations** (one sweep run each; :func:`rr_toolkit.sweep.run_sweep`, so ``--workers``,
 ``--scheduler`` and ``--resume`` work): every available solver × tier × mode.
 
