@@ -93,7 +93,9 @@ def _write_lock() -> int:
         subprocess.run([*_pip(python), "install", "-q", f"{ROOT}[test]"], check=True)
         frozen = subprocess.run(
             [*_pip(python), "freeze", "--exclude", "rr-toolkit"],
-            check=True, capture_output=True, text=True,
+            check=True,
+            capture_output=True,
+            text=True,
         ).stdout
     pins = sorted((line for line in frozen.splitlines() if "==" in line), key=str.lower)
     header = [

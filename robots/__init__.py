@@ -1,4 +1,4 @@
-"""The built-in robots: one :class:`~rr_toolkit.robot.RobotDefinition` each.
+"""The built-in robots: one :class:`~rr_toolkit.model.robot.RobotDefinition` each.
 
 Each definition is registered as an entry point in the group ``rr_toolkit.robots`` of this
 project's ``pyproject.toml`` (the same table a third-party robot package uses), and
@@ -8,7 +8,7 @@ kinematic parameters, and the named parameter sets.  ``jaco2`` is generated from
 DH table (committed URDF + ``generate_jaco2_urdf.py``) and carries the chapter's Sect. 2.4
 paths as its own built-in scenarios; ``kinova`` and ``panda`` are example-robot-data's URDFs,
 found where the installed wheel puts them (never copied), whose built-in scenarios are derived
-from their θ(0) and reach (:func:`rr_toolkit.scenarios.robot_trajectory`).
+from their θ(0) and reach (:func:`rr_toolkit.loop.scenarios.robot_trajectory`).
 """
 
 from __future__ import annotations
@@ -16,9 +16,10 @@ from __future__ import annotations
 import importlib.metadata
 from pathlib import Path
 
-from ..errors import ModelFileError
-from ..robot import ParameterSpec, RobotDefinition
-from ..trajectories import CHAPTER_TRAJECTORIES
+from rr_toolkit.core.errors import ModelFileError
+from rr_toolkit.loop.trajectories import CHAPTER_TRAJECTORIES
+from rr_toolkit.model.robot import ParameterSpec, RobotDefinition
+
 from . import jaco2
 
 __all__ = ["JACO2", "KINOVA", "PANDA", "example_robot_data_dir"]

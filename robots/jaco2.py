@@ -7,7 +7,7 @@ onto a URDF joint exactly: joint ``i+1``'s origin relative to joint ``i`` is
 frame sits at ``(a_6, 0, d_6)``, ``rpy = (α_6, 0, 0)`` on joint 6.  The chapter's six uncertain
 lengths ``[d1, a2, d3, d4, d5, d6]`` are therefore six joint-placement translation components.
 
-Masses, inertias and torque limits (for the dynamic plant, :mod:`rr_toolkit.plant`) come from
+Masses, inertias and torque limits (for the dynamic plant, :mod:`rr_toolkit.loop.plant`) come from
 example-robot-data's ``kinova.urdf`` (Kinova's figures for the JACO2 j2s6s200, the same
 actuators and links with a spherical wrist), mapped link by link onto the DH links: see
 :data:`LINK_INERTIAS`.  They change no kinematics.

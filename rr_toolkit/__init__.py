@@ -12,19 +12,25 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from .controller import Controller, ControllerConfig
-    from .errors import (
+    from rr_toolkit.core.errors import (
         InvalidInputError,
         ModelFileError,
         RRToolkitError,
         SolverUnavailableError,
         UnknownNameError,
     )
-    from .families import CATEGORIES, FamilyQP, qp_family
-    from .plant import PLANTS, DynamicPlant, KinematicPlant, Plant, PlantStatistics, make_plant
-    from .problem import VelocityQP, build_velocity_qp, velocity_box
-    from .result import MalformedResultError, SolveResult, Status, malformed
-    from .robot import (
+    from rr_toolkit.loop.controller import Controller, ControllerConfig
+    from rr_toolkit.loop.plant import (
+        PLANTS,
+        DynamicPlant,
+        KinematicPlant,
+        Plant,
+        PlantStatistics,
+        make_plant,
+    )
+    from rr_toolkit.loop.scenarios import Scenario, load_scenario, run_scenario, scenario_names
+    from rr_toolkit.loop.simulator import SimulationConfig, SimulationLog, simulate
+    from rr_toolkit.model.robot import (
         ROBOT_ENTRY_POINT_GROUP,
         ROBOT_TABLE_KEYS,
         DynamicModel,
@@ -40,9 +46,10 @@ if TYPE_CHECKING:
         robot_label,
         robot_names,
     )
-    from .scenarios import Scenario, load_scenario, run_scenario, scenario_names
-    from .simulator import SimulationConfig, SimulationLog, simulate
-    from .solver import (
+    from rr_toolkit.qp.families import CATEGORIES, FamilyQP, qp_family
+    from rr_toolkit.qp.problem import VelocityQP, build_velocity_qp, velocity_box
+    from rr_toolkit.qp.result import MalformedResultError, SolveResult, Status, malformed
+    from rr_toolkit.qp.solver import (
         CONTRACT,
         ENTRY_POINT_GROUP,
         INT32_MAX,
@@ -131,7 +138,7 @@ __all__ = [
 
 #: The module each public name is defined in.
 _HOME = {
-    **dict.fromkeys(("Controller", "ControllerConfig"), "controller"),
+    **dict.fromkeys(("Controller", "ControllerConfig"), "loop.controller"),
     **dict.fromkeys(
         (
             "InvalidInputError",
@@ -140,15 +147,15 @@ _HOME = {
             "SolverUnavailableError",
             "UnknownNameError",
         ),
-        "errors",
+        "core.errors",
     ),
-    **dict.fromkeys(("CATEGORIES", "FamilyQP", "qp_family"), "families"),
+    **dict.fromkeys(("CATEGORIES", "FamilyQP", "qp_family"), "qp.families"),
     **dict.fromkeys(
         ("PLANTS", "DynamicPlant", "KinematicPlant", "Plant", "PlantStatistics", "make_plant"),
-        "plant",
+        "loop.plant",
     ),
-    **dict.fromkeys(("VelocityQP", "build_velocity_qp", "velocity_box"), "problem"),
-    **dict.fromkeys(("MalformedResultError", "SolveResult", "Status", "malformed"), "result"),
+    **dict.fromkeys(("VelocityQP", "build_velocity_qp", "velocity_box"), "qp.problem"),
+    **dict.fromkeys(("MalformedResultError", "SolveResult", "Status", "malformed"), "qp.result"),
     **dict.fromkeys(
         (
             "ROBOT_ENTRY_POINT_GROUP",
@@ -166,10 +173,12 @@ _HOME = {
             "robot_label",
             "robot_names",
         ),
-        "robot",
+        "model.robot",
     ),
-    **dict.fromkeys(("Scenario", "load_scenario", "run_scenario", "scenario_names"), "scenarios"),
-    **dict.fromkeys(("SimulationConfig", "SimulationLog", "simulate"), "simulator"),
+    **dict.fromkeys(
+        ("Scenario", "load_scenario", "run_scenario", "scenario_names"), "loop.scenarios"
+    ),
+    **dict.fromkeys(("SimulationConfig", "SimulationLog", "simulate"), "loop.simulator"),
     **dict.fromkeys(
         (
             "CONTRACT",
@@ -190,7 +199,7 @@ _HOME = {
             "setting_kind",
             "solver_class",
         ),
-        "solver",
+        "qp.solver",
     ),
 }
 

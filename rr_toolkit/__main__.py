@@ -1,5 +1,5 @@
 """``python -m rr_toolkit``: the same as the ``rr-toolkit`` command."""
 
-from .cli import main
+from rr_toolkit.cli import main
 
 raise SystemExit(main())

@@ -2,7 +2,7 @@
 
 Each adapter of a library with a status enum (OSQP, ProxSuite, Clarabel, HiGHS, PIQP)
 declares, as a class constant, which members of that enum mean which
-:class:`~rr_toolkit.result.Status`, by name (so the class does not import the backend);
+:class:`~rr_toolkit.qp.result.Status`, by name (so the class does not import the backend);
 :class:`StatusTable` resolves the names when the solver is built.  Adapters that check their
 settings against the library's settings object read its defaults with :func:`settings_of`.
 """
@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from rr_toolkit.result import Status
+from rr_toolkit.qp.result import Status
 
 __all__ = [
     "ITERATION_BOUND_S",

@@ -2,15 +2,15 @@
 
 Imported lazily (the first baseline solve): importing numba costs ≈ 0.3 s, which the CLI must
 not pay at start-up.  ``cache=True``: compiled once per install; without numba the same
-functions run as plain Python (:func:`rr_toolkit.compiled.jit`).  Each is held equal to its
-NumPy reference by ``tests/test_baseline_kernels.py``:
+functions run as plain Python (:func:`rr_toolkit.core.compiled.jit`).  Each is held equal to its
+NumPy reference by ``tests/solvers/test_baseline_kernels.py``:
 
 * :func:`baseline` — ``u_raw = Jᵀ(JJᵀ + μ²I)⁻¹b`` (Cholesky of the m×m matrix and one step of
   iterative refinement), then ``u = P_Ω(u_raw)``, the clip count and amount, both equality
   residuals, the optimality test and, only when it fails, the certificate search, in one
   call; references ``J.T @ np.linalg.solve(J @ J.T + mu2 * I, b)`` (μ = 0 and full row rank:
   ``np.linalg.pinv(J) @ b``), ``VelocityQP.project`` and ``VelocityQP.equality_residual``;
-* :func:`certificate` — :func:`rr_toolkit.kernels.infeasibility_certificate` on the
+* :func:`certificate` — :func:`rr_toolkit.qp.kernels.infeasibility_certificate` on the
   candidates ``b − J u_raw``, ``b − J u``, ``b``, formed one at a time.
 """
 
@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from rr_toolkit.compiled import jit
+from rr_toolkit.core.compiled import jit
 
 __all__ = ["PIVOT_RTOL", "baseline", "certificate"]
 
@@ -172,7 +172,7 @@ def certificate(
     """Index (0, 1, 2) of the first of ``b − J u_raw``, ``b − J u``, ``b`` proving infeasibility.
 
     The winner, normalised, is left in ``d``; −1 if none.  The test is
-    :func:`rr_toolkit.kernels.infeasibility_certificate`'s: ``dᵀb − max_{u∈Ω} dᵀJu >
+    :func:`rr_toolkit.qp.kernels.infeasibility_certificate`'s: ``dᵀb − max_{u∈Ω} dᵀJu >
     1e-9 · max(1, |dᵀb|)`` for the normalised d.
     """
     m, n = J.shape

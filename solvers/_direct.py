@@ -14,11 +14,11 @@ from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 
-from rr_toolkit.compiled import compiled
-from rr_toolkit.errors import InvalidInputError, UnknownNameError
-from rr_toolkit.problem import VelocityQP
-from rr_toolkit.result import SolveResult, Status
-from rr_toolkit.solver import INT32_MAX, BaseSolver, check_numeric_name, check_setting
+from rr_toolkit.core.compiled import compiled
+from rr_toolkit.core.errors import InvalidInputError, UnknownNameError
+from rr_toolkit.qp.problem import VelocityQP
+from rr_toolkit.qp.result import SolveResult, Status
+from rr_toolkit.qp.solver import INT32_MAX, BaseSolver, check_numeric_name, check_setting
 
 __all__ = [
     "DirectSolver",
@@ -40,7 +40,7 @@ _SlotT = TypeVar("_SlotT")
 # ------------------------------------------------------------------ compiled buffer kernels
 # One compiled call instead of three to six NumPy calls (0.3-1.3 µs each here) per solve:
 # the inputs of a backend written into an adapter's reused buffers.  Each has the NumPy
-# reference it equals (tests/test_direct_adapters.py).
+# reference it equals (tests/solvers/test_direct_adapters.py).
 
 
 def _stack_loop(
@@ -196,7 +196,7 @@ def check_backend_settings(
 
     ``reference`` maps the backend's setting names to their default values (read from the
     library itself, so the list cannot drift from the installed version).  Ranges are the
-    shared rules of :func:`~rr_toolkit.solver.check_numeric_name`; integers up to ``int_max``
+    shared rules of :func:`~rr_toolkit.qp.solver.check_numeric_name`; integers up to ``int_max``
     (a C ``int`` by default).
     """
     for key, value in settings.items():

@@ -12,9 +12,9 @@ from typing import Protocol, TypeVar
 
 import numpy as np
 
-from rr_toolkit.errors import InvalidInputError
-from rr_toolkit.problem import VelocityQP
-from rr_toolkit.result import SolveResult, Status
+from rr_toolkit.core.errors import InvalidInputError
+from rr_toolkit.qp.problem import VelocityQP
+from rr_toolkit.qp.result import SolveResult, Status
 
 __all__ = ["reusable_slot", "seed_multipliers", "seed_u", "usable"]
 

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rr_toolkit.compiled import jit
+from rr_toolkit.core.compiled import jit
 
 __all__ = ["EULER", "HEUN", "RK4", "run"]
 

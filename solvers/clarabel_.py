@@ -11,7 +11,7 @@ saves the set-up (equilibration structure, symbolic factorisation), not iteratio
 
 Multipliers: Clarabel's stationarity is ``P x + q + Aᵀz = 0``, so ``lam = z[:m]`` and
 ``z_box = z_upper − z_lower`` (positive at an upper bound), the convention of
-:mod:`rr_toolkit.problem`.
+:mod:`rr_toolkit.qp.problem`.
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from rr_toolkit.problem import VelocityQP
-from rr_toolkit.result import SolveResult, Status
+from rr_toolkit.qp.problem import VelocityQP
+from rr_toolkit.qp.result import SolveResult, Status
 
 from ._backend import StatusNames, StatusTable, settings_of
 from ._direct import (

@@ -8,7 +8,7 @@ n rows simple bounds (``upper = [ub; b]``, ``lower = [lb; b]``) and the last m r
 DAQP's warm start from the previous period (its primal/dual start).
 
 Multipliers: DAQP's ``info["lam"]`` satisfies ``W u + [I; J]ᵀ lam = 0`` (positive at an upper
-bound), the convention of :mod:`rr_toolkit.problem`: ``z_box = lam[:n]``, ``lam = lam[n:]``.
+bound), the convention of :mod:`rr_toolkit.qp.problem`: ``z_box = lam[:n]``, ``lam = lam[n:]``.
 """
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from rr_toolkit.problem import VelocityQP
-from rr_toolkit.result import SolveResult, Status
-from rr_toolkit.solver import BackendFailure
+from rr_toolkit.qp.problem import VelocityQP
+from rr_toolkit.qp.result import SolveResult, Status
+from rr_toolkit.qp.solver import BackendFailure
 
 from ._direct import (
     DirectSolver,

@@ -15,8 +15,8 @@ pattern (``warm_start=True``), or from "all free" (the minimum-norm solution J�
 (position tasks) the reference kernel is plain Python on floats: for a 3×7 problem that is
 cheaper than the dozen NumPy calls per iteration a vectorised version needs.  Setting
 ``kernel``: ``"compiled"`` (default) runs the same iteration, for any m, as one numba-compiled
-call (:func:`rr_toolkit._box_kernels.pdas`, with the infeasibility test's least squares
-(:mod:`rr_toolkit.boxqp`) and margin compiled too); ``"numpy"`` runs the readable reference
+call (:func:`rr_toolkit.qp._box_kernels.pdas`, with the infeasibility test's least squares
+(:mod:`rr_toolkit.qp.boxqp`) and margin compiled too); ``"numpy"`` runs the readable reference
 (``_pdas3`` / ``_pdas_np``, the NumPy least squares and margin).
 
 **Robust path** (singular or ill-conditioned J_F J_Fᵀ, no convergence within ``max_iter``
@@ -43,8 +43,8 @@ from typing import Any
 
 import numpy as np
 
-from rr_toolkit.errors import InvalidInputError, UnknownNameError
-from rr_toolkit.kernels import (
+from rr_toolkit.core.errors import InvalidInputError, UnknownNameError
+from rr_toolkit.qp.kernels import (
     box_least_squares,
     dual_newton,
     infeasibility_margin,
@@ -54,9 +54,9 @@ from rr_toolkit.kernels import (
     regularised_box_least_squares,
     regularised_box_least_squares_reference,
 )
-from rr_toolkit.problem import VelocityQP
-from rr_toolkit.result import SolveResult, Status
-from rr_toolkit.solver import BaseSolver
+from rr_toolkit.qp.problem import VelocityQP
+from rr_toolkit.qp.result import SolveResult, Status
+from rr_toolkit.qp.solver import BaseSolver
 
 __all__ = ["KERNELS", "LEAST_SQUARES_POINT", "ExactSolver"]
 
@@ -187,8 +187,8 @@ def _pdas_np(
 
 @functools.cache
 def _compiled_kernels() -> ModuleType:
-    """:mod:`rr_toolkit._box_kernels`, imported on first use (it imports numba)."""
-    from rr_toolkit import _box_kernels
+    """:mod:`rr_toolkit.qp._box_kernels`, imported on first use (it imports numba)."""
+    from rr_toolkit.qp import _box_kernels
 
     return _box_kernels
 
@@ -196,7 +196,7 @@ def _compiled_kernels() -> ModuleType:
 # -------------------------------------------------------------------------------- solver
 #: ``extras`` key of an INFEASIBLE result holding the regularised box least-squares point the
 #: certificate was read from (W = I only): the controller's default fallback reuses it instead
-#: of solving again (:data:`rr_toolkit.controller.FALLBACK_POINT` names the same key).
+#: of solving again (:data:`rr_toolkit.loop.controller.FALLBACK_POINT` names the same key).
 LEAST_SQUARES_POINT = "least_squares_u"
 
 
@@ -211,7 +211,7 @@ class ExactSolver(BaseSolver):
             the reported KKT residual is always ≤ 1e-10 when the status is OPTIMAL.
         max_iter: Newton steps on the hot path before the robust path takes over [>= 1].
         kernel: ``"compiled"`` (numba, default) or ``"numpy"`` (the reference); the same
-            iteration, the same statuses and answers (tests/test_compiled.py).
+            iteration, the same statuses and answers (tests/core/test_compiled.py).
 
     ``backend_time_s`` is the numerical kernel: everything but building the result.
     """
@@ -316,7 +316,7 @@ class ExactSolver(BaseSolver):
     def _newton_compiled(
         self, J: np.ndarray, b: np.ndarray, lb: np.ndarray, ub: np.ndarray, s: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, int, float] | None:
-        """:func:`rr_toolkit._box_kernels.pdas` on work buffers kept per shape (s in place)."""
+        """:func:`rr_toolkit.qp._box_kernels.pdas` on work buffers kept per shape (s in place)."""
         m, n = J.shape
         H, r = self._work
         if r.size != m:
@@ -358,7 +358,7 @@ class ExactSolver(BaseSolver):
         """
         if not (np.isfinite(lb).all() and np.isfinite(ub).all()):
             return None
-        if self._compiled:  # rr_toolkit.boxqp's compiled active set
+        if self._compiled:  # rr_toolkit.qp.boxqp's compiled active set
             u_ls = regularised_box_least_squares(J, qp.b, lb, ub)
         else:
             u_ls = regularised_box_least_squares_reference(J, qp.b, lb, ub)

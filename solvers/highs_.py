@@ -9,7 +9,7 @@ docstring); the solver is cleared before every run (a stale basis gave wrong sto
 
 Multipliers: HiGHS's duals satisfy ``Q x + c − Aᵀ row_dual − col_dual = 0``, so
 ``lam = −row_dual`` and ``z_box = −col_dual`` (positive at an upper bound), the convention of
-:mod:`rr_toolkit.problem`.
+:mod:`rr_toolkit.qp.problem`.
 """
 
 from __future__ import annotations
@@ -19,9 +19,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from rr_toolkit.errors import InvalidInputError
-from rr_toolkit.problem import VelocityQP
-from rr_toolkit.result import SolveResult, Status
+from rr_toolkit.core.errors import InvalidInputError
+from rr_toolkit.qp.problem import VelocityQP
+from rr_toolkit.qp.result import SolveResult, Status
 
 from ._backend import StatusNames, StatusTable, settings_of
 from ._direct import DirectSolver, check_backend_settings, result_of, seed_of, tier_settings

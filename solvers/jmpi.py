@@ -22,9 +22,9 @@ from typing import Any
 
 import numpy as np
 
-from rr_toolkit.problem import VelocityQP
-from rr_toolkit.result import SolveResult, Status
-from rr_toolkit.solver import BaseSolver
+from rr_toolkit.qp.problem import VelocityQP
+from rr_toolkit.qp.result import SolveResult, Status
+from rr_toolkit.qp.solver import BaseSolver
 
 __all__ = ["EXACT_TOL", "Checks", "JMPISolver", "answer", "baseline_result", "result_of"]
 
@@ -98,7 +98,7 @@ def baseline_result(
     minimum-norm solution, W = I), nothing was clipped and ``‖J u − b‖∞ ≤ EXACT_TOL``
     (then u is the minimum-norm solution of J u = b and lies in Ω).  INFEASIBLE only when a
     certificate proves it (tried along ``b − J u_raw``, ``b − J u`` and ``b``, as
-    :func:`rr_toolkit.kernels.infeasibility_certificate` tries them; sought only when not
+    :func:`rr_toolkit.qp.kernels.infeasibility_certificate` tries them; sought only when not
     optimal).  INACCURATE otherwise.  In every case ``u`` is the clipped answer (finite): a
     baseline always has a command, which the controller applies as published unless told to
     put the baseline behind the fallback policy.  ``lam`` is ``None``: these methods have no
@@ -114,7 +114,7 @@ class JMPISolver(BaseSolver):
 
     ``J⁺b`` by :func:`answer` (μ = 0) when JJᵀ factorises safely, else
     ``numpy.linalg.pinv(J) @ b`` (its default cut-off, ``rcond = 1e-15``); the two agree to
-    round-off where both apply (``tests/test_baseline_kernels.py``).  No settings, no
+    round-off where both apply (``tests/solvers/test_baseline_kernels.py``).  No settings, no
     multiplier, no iterations.  ``backend_time_s`` is the compiled call (the solve, the
     clipping and the status checks: one kernel); building the result is the rest of
     ``solve_time_s``.  ``W`` is ignored (the chapter's JMPI is the plain pseudo-inverse), so a

@@ -7,7 +7,7 @@ stored, explicit zeros included), so every later call is ``update(l, u, Ax, Px)`
 object, never a new set-up, even when J has exact zeros.
 
 Multipliers: OSQP's Lagrangian is ``½uᵀWu + yᵀ(A u − z)``, so ``W u + Jᵀ y[:m] + y[m:] = 0`` —
-the convention of :mod:`rr_toolkit.problem`: ``lam = y[:m]``, ``z_box = y[m:]`` (positive at ub).
+the convention of :mod:`rr_toolkit.qp.problem`: ``lam = y[:m]``, ``z_box = y[m:]`` (positive at ub).
 """
 
 from __future__ import annotations
@@ -16,11 +16,11 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from rr_toolkit.compiled import compiled
-from rr_toolkit.errors import InvalidInputError, UnknownNameError
-from rr_toolkit.problem import VelocityQP
-from rr_toolkit.result import SolveResult, Status
-from rr_toolkit.solver import INT32_MAX, BaseSolver, check_setting
+from rr_toolkit.core.compiled import compiled
+from rr_toolkit.core.errors import InvalidInputError, UnknownNameError
+from rr_toolkit.qp.problem import VelocityQP
+from rr_toolkit.qp.result import SolveResult, Status
+from rr_toolkit.qp.solver import INT32_MAX, BaseSolver, check_setting
 
 from ._backend import StatusNames, StatusTable, settings_of
 from ._persistent import reusable_slot, seed_multipliers, seed_u

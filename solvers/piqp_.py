@@ -7,7 +7,7 @@ reuses PIQP's allocations and factorisation structure.  PIQP (a proximal interio
 takes no primal or dual start: there is no warm start, only the skipped set-up.
 
 Multipliers: PIQP's stationarity is ``P x + c + Aᵀy + z_bu − z_bl = 0`` (z_bl, z_bu ≥ 0), the
-convention of :mod:`rr_toolkit.problem`: ``lam = y``, ``z_box = z_bu − z_bl``.
+convention of :mod:`rr_toolkit.qp.problem`: ``lam = y``, ``z_box = z_bu − z_bl``.
 """
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from rr_toolkit.problem import VelocityQP
-from rr_toolkit.result import SolveResult, Status
+from rr_toolkit.qp.problem import VelocityQP
+from rr_toolkit.qp.result import SolveResult, Status
 
 from ._backend import StatusNames, StatusTable, settings_of
 from ._direct import (

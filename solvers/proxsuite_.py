@@ -4,7 +4,7 @@ One ``proxsuite.proxqp.dense.QP(n, n_eq=m, n_in=0, box_constraints=True)`` per p
 ``init`` once, then ``update(H, g, A, b, C, l, u, l_box, u_box)`` and ``solve`` each call.
 
 Multipliers: ProxQP's stationarity is ``H x + g + Aᵀy + z = 0`` (box part of z positive at the
-upper bound), the convention of :mod:`rr_toolkit.problem`: ``lam = results.y``,
+upper bound), the convention of :mod:`rr_toolkit.qp.problem`: ``lam = results.y``,
 ``z_box = results.z`` (with ``n_in = 0`` the whole of z is the box multiplier).
 """
 
@@ -14,10 +14,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from rr_toolkit.errors import InvalidInputError, UnknownNameError
-from rr_toolkit.problem import VelocityQP
-from rr_toolkit.result import SolveResult, Status
-from rr_toolkit.solver import BaseSolver, check_setting
+from rr_toolkit.core.errors import InvalidInputError, UnknownNameError
+from rr_toolkit.qp.problem import VelocityQP
+from rr_toolkit.qp.result import SolveResult, Status
+from rr_toolkit.qp.solver import BaseSolver, check_setting
 
 from ._backend import StatusNames, StatusTable, proxqp_caps, settings_of
 from ._persistent import reusable_slot, seed_multipliers, seed_u

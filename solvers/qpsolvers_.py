@@ -3,7 +3,7 @@
 Each backend is one row of :data:`BACKENDS` and one class (``CLARABEL``, ``DAQP``, ...) made from
 it; the class names are the entry points listed in ``pyproject.toml``.  All go through
 ``qpsolvers.solve_problem(Problem(P, q, None, None, A=J, b=b, lb=lb, ub=ub), solver=backend)``,
-so the multiplier convention is qpsolvers' — the same as :mod:`rr_toolkit.problem`
+so the multiplier convention is qpsolvers' — the same as :mod:`rr_toolkit.qp.problem`
 (``W u + Jᵀ y + z_box = 0``, z_box positive at the upper bound): ``lam = solution.y``,
 ``z_box = solution.z_box``.
 """
@@ -20,10 +20,10 @@ from typing import Any
 
 import numpy as np
 
-from rr_toolkit.errors import SolverUnavailableError
-from rr_toolkit.problem import VelocityQP
-from rr_toolkit.result import SolveResult, Status
-from rr_toolkit.solver import INT32_MAX, BackendFailure, BaseSolver, check_numeric_name
+from rr_toolkit.core.errors import SolverUnavailableError
+from rr_toolkit.qp.problem import VelocityQP
+from rr_toolkit.qp.result import SolveResult, Status
+from rr_toolkit.qp.solver import INT32_MAX, BackendFailure, BaseSolver, check_numeric_name
 
 from ._backend import iteration_budget
 from ._direct import writable

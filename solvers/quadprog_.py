@@ -8,7 +8,7 @@ library keeps nothing between calls (no warm start exists); the adapter keeps on
 Multipliers: quadprog's ``lagrangian`` is ≥ 0 on the inequalities and satisfies
 ``G x − a = C lagrangian``; hence ``lam = −lagrangian[:m]`` and
 ``z_box = lagrangian[m:m+n] − lagrangian[m+n:]`` (positive at an upper bound), the convention of
-:mod:`rr_toolkit.problem`.  An infinite bound gives a constraint quadprog never activates.
+:mod:`rr_toolkit.qp.problem`.  An infinite bound gives a constraint quadprog never activates.
 """
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from rr_toolkit.problem import VelocityQP
-from rr_toolkit.result import SolveResult, Status
-from rr_toolkit.solver import BackendFailure
+from rr_toolkit.qp.problem import VelocityQP
+from rr_toolkit.qp.result import SolveResult, Status
+from rr_toolkit.qp.solver import BackendFailure
 
 from ._direct import DirectSolver, columns_and_rhs, result_of, split_multipliers, writable
 

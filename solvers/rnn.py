@@ -6,7 +6,7 @@ Dynamics (time in seconds, ε > 0 [s]):
 * (2.12b)  ``ε λ̇ = J u − b``
 
 Its equilibria are the KKT points of (2.10): ``u = P_Ω(−Jᵀλ)`` and ``J u = b`` (λ is the
-equality multiplier in the convention of :mod:`rr_toolkit.problem`).  Weights: a diagonal
+equality multiplier in the convention of :mod:`rr_toolkit.qp.problem`).  Weights: a diagonal
 ``W = diag(w)`` is handled by the change of variables ``ũ = W^½ u`` (the chapter's network for
 ``J W^-½`` and the scaled box), which in u reads ``ε u̇ = −u + P_Ω(−W⁻¹Jᵀλ)``,
 ``ε λ̇ = J u − b``; its equilibria are the KKT points of the weighted QP.  A non-diagonal W is
@@ -66,10 +66,10 @@ from typing import Any
 
 import numpy as np
 
-from rr_toolkit.errors import InvalidInputError, UnknownNameError
-from rr_toolkit.problem import VelocityQP
-from rr_toolkit.result import SolveResult, Status
-from rr_toolkit.solver import BaseSolver
+from rr_toolkit.core.errors import InvalidInputError, UnknownNameError
+from rr_toolkit.qp.problem import VelocityQP
+from rr_toolkit.qp.result import SolveResult, Status
+from rr_toolkit.qp.solver import BaseSolver
 
 from .osqp_ import TIME_LIMIT_S
 
@@ -82,7 +82,7 @@ __all__ = ["INTEGRATORS", "KERNELS", "MODES", "RNNSolver", "max_stable_step", "r
 INTEGRATORS = ("euler", "heun", "rk4")
 MODES = ("track", "converge")
 #: Implementations of the integration loop: numba-compiled (:mod:`._rnn_kernels`) or the
-#: NumPy reference (``_Stepper``); the same arithmetic, held equal by tests/test_compiled.py.
+#: NumPy reference (``_Stepper``); the same arithmetic, held equal by tests/core/test_compiled.py.
 KERNELS = ("compiled", "numpy")
 
 _STABILITY_POLYNOMIALS = {

@@ -30,10 +30,10 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from rr_toolkit.problem import VelocityQP
-from rr_toolkit.robot import robot_definition
-from rr_toolkit.scenarios import Scenario
-from rr_toolkit.solver import get_solver
+from rr_toolkit.loop.scenarios import Scenario
+from rr_toolkit.model.robot import robot_definition
+from rr_toolkit.qp.problem import VelocityQP
+from rr_toolkit.qp.solver import get_solver
 
 __all__ = [
     "AnswerQuality",

@@ -2,11 +2,11 @@
 
 Question (issue 17): with the plant's kinematics different from the controller's model, does
 the chapter's law (2.9) track better than no adaptation at all, on which tasks, and which of the
-robust variants adaptive control uses (:mod:`rr_toolkit.adaptation`) should one run?
+robust variants adaptive control uses (:mod:`rr_toolkit.loop.adaptation`) should one run?
 
 **Grid** (one closed-loop run each): law × task × robot × plant × â(0).
 
-* Laws: every name of :data:`rr_toolkit.adaptation.ADAPTATION_LAWS` at its default settings
+* Laws: every name of :data:`rr_toolkit.loop.adaptation.ADAPTATION_LAWS` at its default settings
   (``dead-zone`` 1 mm, ``sigma`` σ = 0.1, i.e. a leakage time constant 1/(Γσ) = 20 s), except
   ``projection``, whose box must contain the truth to be a fair use of it: radius 0.25 m around
   a⁰ in the ``chapter`` case (‖a − a⁰‖∞ = 0.21 m, a₂) and 4σ in the perturbed ones.  ``sigma``
@@ -34,7 +34,7 @@ runs, 2 s windows, as it settles within a second whatever the law) window
 circle's error keeps falling for minutes, issue 14), the fallback cycles and how long the
 infeasible start lasted (``infeasible_until_s``: end of the last fallback cycle), and the
 parameter error ‖â − a‖ in full and projected onto the subspace the run excited
-(:func:`rr_toolkit.adaptation.excitation_from_log`, Y sampled every 10th cycle, eigenvalues of
+(:func:`rr_toolkit.loop.adaptation.excitation_from_log`, Y sampled every 10th cycle, eigenvalues of
 ∫YᵀY dt ≥ 1e-6 of the largest): (2.9) can move â only there, so that is where "â converged"
 is judged.
 
@@ -60,23 +60,23 @@ from typing import Any
 
 import numpy as np
 
-from rr_toolkit import sweep as runner
-from rr_toolkit.adaptation import adaptation_names, excitation_from_log
-from rr_toolkit.controller import Controller
-from rr_toolkit.errors import UnknownNameError
-from rr_toolkit.plotting import pyplot
-from rr_toolkit.report_tables import Column, group_identical, readable, table
-from rr_toolkit.reporting import (
+from rr_toolkit import runner
+from rr_toolkit.core.errors import UnknownNameError
+from rr_toolkit.loop.adaptation import adaptation_names, excitation_from_log
+from rr_toolkit.loop.controller import Controller
+from rr_toolkit.loop.scenarios import CHAPTER_SCENARIOS, Scenario, load_scenario, make_solver
+from rr_toolkit.loop.simulator import SimulationLog, simulate
+from rr_toolkit.loop.trajectories import SQUARE_CORNERS
+from rr_toolkit.model.robot import Robot, load_robot, load_robot_spec, robot_definition, robot_label
+from rr_toolkit.viz.plotting import pyplot
+from rr_toolkit.viz.report_tables import Column, group_identical, readable, table
+from rr_toolkit.viz.reporting import (
     markdown_table,
     nan_median,
     save_figure,
     to_float,
     write_study_report,
 )
-from rr_toolkit.robot import Robot, load_robot, load_robot_spec, robot_definition, robot_label
-from rr_toolkit.scenarios import CHAPTER_SCENARIOS, Scenario, load_scenario, make_solver
-from rr_toolkit.simulator import SimulationLog, simulate
-from rr_toolkit.trajectories import SQUARE_CORNERS
 
 __all__ = [
     "WORKSPACES",

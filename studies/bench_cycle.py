@@ -101,21 +101,21 @@ import numpy as np
 import pinocchio as pin
 from rr_toolkit.studies import _peers
 
-from rr_toolkit import sweep as runner
-from rr_toolkit.compiled import kernel
-from rr_toolkit.controller import Controller
-from rr_toolkit.errors import UnknownNameError
-from rr_toolkit.problem import VelocityQP
-from rr_toolkit.reporting import (
+from rr_toolkit import runner
+from rr_toolkit.core.compiled import kernel
+from rr_toolkit.core.errors import UnknownNameError
+from rr_toolkit.loop.controller import Controller
+from rr_toolkit.loop.scenarios import Scenario, load_scenario, make_solver, run_scenario
+from rr_toolkit.model.robot import Robot
+from rr_toolkit.qp.problem import VelocityQP
+from rr_toolkit.qp.solver import available_solvers, get_solver, solver_class
+from rr_toolkit.viz.reporting import (
     failed_runs,
     markdown_table,
     row_from_csv,
     save_figure,
     write_text_atomic,
 )
-from rr_toolkit.robot import Robot
-from rr_toolkit.scenarios import Scenario, load_scenario, make_solver, run_scenario
-from rr_toolkit.solver import available_solvers, get_solver, solver_class
 
 #: A reachable circle for the Panda (its workspace is not the JACO2's): centre below the default
 #: tool position, radius 0.1 m, plane turned 45° about x, 0.5 rad/s.
@@ -786,7 +786,7 @@ def _step_kernels(controller: Controller, rec: Recorded) -> list[RawCall]:
 
     (e, b₀) of (2.6), the two (cos, sin) angle maps (estimate and regressor), the answer
     check of the solver's result, the (2.9) update over dJ and the write of â into the
-    estimate's placements; each called through :func:`rr_toolkit.compiled.kernel` as the
+    estimate's placements; each called through :func:`rr_toolkit.core.compiled.kernel` as the
     step calls it.
     """
     robot = controller.robot
@@ -1318,7 +1318,7 @@ def write_report(results: Path, rows: list[dict[str, str]]) -> Path:
 
 def plot(results: Path, rows: list[dict[str, str]]) -> Path:
     """``bench_cycle.png``: per robot and solver, its raw call, adapter and whole step [µs]."""
-    from rr_toolkit.plotting import pyplot
+    from rr_toolkit.viz.plotting import pyplot
 
     table = [r for r in table_rows(rows) if r.status == "ok"]
     robots = list(dict.fromkeys(r.robot for r in table)) or ["(no rows)"]

@@ -18,7 +18,7 @@ its rounds timed in one process.  Columns, one row per duration (printed as a ta
   ``--plot`` [s].
 * ``simulate_cpu_s``, ``plot_cpu_s`` — median CPU time (user + system) of the same processes
   [s], the figure process that ``simulate --plot`` waits for included
-  (:mod:`rr_toolkit.figure_process`): steadier than wall time on a shared machine.  That
+  (:mod:`rr_toolkit.viz.figure_process`): steadier than wall time on a shared machine.  That
   process takes the drawing off the run's path (wall time), not off the CPU.
 * ``added_wall_s``, ``added_cpu_s`` — median over rounds of (with ``--plot`` − without) [s].
 * ``added_ratio_wall``, ``added_ratio_cpu`` — median over rounds of that difference over the
@@ -39,10 +39,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from rr_toolkit import sweep as runner
-from rr_toolkit.errors import RRToolkitError
-from rr_toolkit.reporting import markdown_table, row_from_csv, save_figure, write_markdown
-from rr_toolkit.scenarios import load_scenario
+from rr_toolkit import runner
+from rr_toolkit.core.errors import RRToolkitError
+from rr_toolkit.loop.scenarios import load_scenario
+from rr_toolkit.viz.reporting import markdown_table, row_from_csv, save_figure, write_markdown
 
 __all__ = ["Config", "PlotCostRow", "build_parser", "main", "measure", "run_one"]
 
@@ -169,7 +169,7 @@ def write_report(results: Path, rows: list[dict[str, str]]) -> Path:
 
 def plot(results: Path, rows: list[dict[str, str]]) -> Path:
     """``bench_plot.png``: added / simulate (wall and CPU) per duration, against the target."""
-    from rr_toolkit.plotting import pyplot
+    from rr_toolkit.viz.plotting import pyplot
 
     ok = [row_from_csv(PlotCostRow, r) for r in rows if r["status"] == "ok"]
     fig, ax = pyplot().subplots(figsize=(5, 3))

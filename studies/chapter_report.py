@@ -13,14 +13,14 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from rr_toolkit.report_tables import (
+from rr_toolkit.viz.report_tables import (
     Column,
     group_identical,
     matrix,
     readable,
     table,
 )
-from rr_toolkit.reporting import write_text_atomic
+from rr_toolkit.viz.reporting import write_text_atomic
 
 __all__ = [
     "EXPLANATIONS",

@@ -20,7 +20,7 @@ Columns (one row per solver × k × γ):
 * ``decay_time_s``: time constant of the windows' RMS, a least-squares fit of log RMS against
   time over the windows after the first (empty when it does not fall); ``fallback_count``.
 * ``a_err_excited_initial_m``, ``a_err_excited_final_m``: ‖P(â − a)‖ in the subspace the run
-  excited (:func:`rr_toolkit.adaptation.excitation_from_log`), at the start and the end;
+  excited (:func:`rr_toolkit.loop.adaptation.excitation_from_log`), at the start and the end;
   ``smallest_excited_eigenvalue``: of ∫YᵀY dt [1/s]; ``wall_time_s``.
 
 Written into ``--out`` (a folder): ``circle_convergence.csv``, ``.md`` (the answer and the table)
@@ -44,11 +44,11 @@ from typing import Any
 import numpy as np
 from rr_toolkit.studies.adaptation import add_run_length_arguments, window_rms
 
-from rr_toolkit import sweep as runner
-from rr_toolkit.adaptation import excitation_from_log
-from rr_toolkit.plotting import pyplot
-from rr_toolkit.reporting import markdown_table, save_figure, to_float, write_markdown
-from rr_toolkit.scenarios import load_scenario, run_scenario
+from rr_toolkit import runner
+from rr_toolkit.loop.adaptation import excitation_from_log
+from rr_toolkit.loop.scenarios import load_scenario, run_scenario
+from rr_toolkit.viz.plotting import pyplot
+from rr_toolkit.viz.reporting import markdown_table, save_figure, to_float, write_markdown
 
 __all__ = ["Config", "Row", "configurations", "main", "run_one"]
 

@@ -7,7 +7,7 @@ loop?
 
 Writes into ``--out``:
 
-* ``summary.csv`` — the study's results file (:mod:`rr_toolkit.sweep`: ``--resume``,
+* ``summary.csv`` — the study's results file (:mod:`rr_toolkit.runner.sweep`: ``--resume``,
   ``--overwrite``, the folder lock): one row per scenario × solver (:class:`SummaryRow`; units
   in the column names: ``_s`` seconds, ``_m`` metres, ``_rad_s`` rad/s, ``_us``
   microseconds), with the settings the run used and every measurement the claims and the
@@ -48,12 +48,12 @@ from typing import Any
 import numpy as np
 from rr_toolkit.studies.chapter_report import write_reproduction_report
 
-from rr_toolkit import sweep as runner
-from rr_toolkit.plant import PLANTS
-from rr_toolkit.reporting import row_from_csv, to_float, write_rows
-from rr_toolkit.scenarios import CHAPTER_SCENARIOS, Scenario, load_scenario, run_scenario
-from rr_toolkit.simulator import SimulationLog
-from rr_toolkit.solver import available_solvers, get_solver
+from rr_toolkit import runner
+from rr_toolkit.loop.plant import PLANTS
+from rr_toolkit.loop.scenarios import CHAPTER_SCENARIOS, Scenario, load_scenario, run_scenario
+from rr_toolkit.loop.simulator import SimulationLog
+from rr_toolkit.qp.solver import available_solvers, get_solver
+from rr_toolkit.viz.reporting import row_from_csv, to_float, write_rows
 
 __all__ = [
     "ClaimRow",
@@ -97,8 +97,8 @@ class Config:
         csv_every: keep every k-th cycle in runs/*.csv.
         figure: draw the chapter's panels of this run (no column).
         out: the output folder (no column: the rows name files relative to it).
-        plant: ``kinematic`` (the chapter's), ``dynamic`` (rr_toolkit.plant.DynamicPlant) or
-            ``mujoco`` (rr_toolkit.mujoco_plant.MujocoPlant).
+        plant: ``kinematic`` (the chapter's), ``dynamic`` (rr_toolkit.loop.plant.DynamicPlant) or
+            ``mujoco`` (rr_toolkit.loop.mujoco_plant.MujocoPlant).
         choice: the robot and task of ``--robot/--frame/--lock-joint/--task`` (no column:
             the ``robot`` column names the robot; in the run key when given).
     """
@@ -372,7 +372,7 @@ def run_one(config: Config) -> SummaryRow:
         stem += f"-{config.plant}"
     path = log.write_csv(out / "runs" / f"{stem}.csv", every=config.csv_every)
     if config.figure and log.cycles:
-        from rr_toolkit.plotting import plot_run
+        from rr_toolkit.viz.plotting import plot_run
 
         robot = scenario.build_robot()
         plot_run(
@@ -382,7 +382,7 @@ def run_one(config: Config) -> SummaryRow:
             f"{scenario.name}: {config.solver} (cf. the chapter's Figs 2.3-2.5)",
         )
         if importlib.util.find_spec("meshcat") is not None:  # the viz extra
-            from rr_toolkit.animation import mesh_source, write_animation
+            from rr_toolkit.viz.animation import mesh_source, write_animation
 
             write_animation(
                 log,
@@ -503,7 +503,7 @@ def read_run(path: Path) -> SimulationLog:
 
 def _figures(folder: Path, rows: Sequence[SummaryRow]) -> dict[str, list[str]]:
     """Per scenario: the panels the workers drew, and the comparison across solvers."""
-    from rr_toolkit.plotting import plot_comparison
+    from rr_toolkit.viz.plotting import plot_comparison
 
     figures: dict[str, list[str]] = {}
     for scenario in dict.fromkeys(r.scenario for r in rows):
@@ -565,7 +565,7 @@ def write_outputs(
         folder / "report.md", rows, claims, shown, firsts, robot=robot
     )
     if importlib.util.find_spec("markdown") is not None:  # the viz extra
-        from rr_toolkit.html_report import write_html_report
+        from rr_toolkit.viz.html_report import write_html_report
 
         write_html_report(report)
     return report

@@ -71,11 +71,17 @@ from typing import Any
 import numpy as np
 from rr_toolkit.solvers.rnn import INTEGRATORS, max_stable_step
 
-from rr_toolkit import sweep as runner
-from rr_toolkit.plotting import pyplot
-from rr_toolkit.reporting import markdown_table, row_from_csv, save_figure, to_float, write_markdown
-from rr_toolkit.scenarios import Scenario, load_scenario, run_scenario
-from rr_toolkit.simulator import SimulationLog
+from rr_toolkit import runner
+from rr_toolkit.loop.scenarios import Scenario, load_scenario, run_scenario
+from rr_toolkit.loop.simulator import SimulationLog
+from rr_toolkit.viz.plotting import pyplot
+from rr_toolkit.viz.reporting import (
+    markdown_table,
+    row_from_csv,
+    save_figure,
+    to_float,
+    write_markdown,
+)
 
 SCENARIOS = ("circle", "regulation")
 EPSILONS_S = (

@@ -49,7 +49,7 @@ Columns (one row per case × σ × seed × solver × adaptation; ``_s`` seconds,
 * ``run_key``, ``status`` (``ok``, ``diverged`` — the state went non-finite — or ``error``),
   ``message`` (the exception of an ``error`` row).
 * ``plant``: ``kinematic`` (the chapter's θ ← θ + u·dt, the default), ``dynamic`` (the arm's
-  rigid-body dynamics under the computed-torque joint servo, :mod:`rr_toolkit.servo`) or
+  rigid-body dynamics under the computed-torque joint servo, :mod:`rr_toolkit.loop.servo`) or
   ``dynamic-delay1`` (the same, the command one control period late): ``--plants``.
 * ``case``, ``scenario``, ``solver``, ``adapt`` (adaptation (2.9) on/off), ``sigma_m`` (σ of
   the perturbation; empty in the ``chapter`` case), ``seed`` (perturbation seed), ``duration_s``.
@@ -84,19 +84,19 @@ from typing import Any
 
 import numpy as np
 
-from rr_toolkit import sweep as runner
-from rr_toolkit.plotting import pyplot
-from rr_toolkit.report_tables import Column, quantity, table
-from rr_toolkit.reporting import (
+from rr_toolkit import runner
+from rr_toolkit.loop.scenarios import load_scenario, run_scenario
+from rr_toolkit.loop.simulator import SimulationLog
+from rr_toolkit.model.robot import load_robot_spec
+from rr_toolkit.viz.plotting import pyplot
+from rr_toolkit.viz.report_tables import Column, quantity, table
+from rr_toolkit.viz.reporting import (
     markdown_table,
     nan_median,
     save_figure,
     to_float,
     write_study_report,
 )
-from rr_toolkit.robot import load_robot_spec
-from rr_toolkit.scenarios import load_scenario, run_scenario
-from rr_toolkit.simulator import SimulationLog
 
 DEFAULT_SOLVERS = ("exact", "rnn", "osqp", "proxsuite", "qpsolvers:daqp", "jmpi", "dls")
 QUICK_SOLVERS = ("exact", "rnn", "jmpi")
@@ -138,7 +138,7 @@ class Config:
         return self.robot if self.choice.spec is None else self.choice.spec
 
 
-#: The plant dimension: the chapter's kinematic plant, the dynamic one (rr_toolkit.plant), and
+#: The plant dimension: the chapter's kinematic plant, the dynamic one (rr_toolkit.loop.plant), and
 #: the dynamic one with the command arriving one control period late.
 PLANT_CHOICES: dict[str, tuple[str, dict[str, int]]] = {
     "kinematic": ("kinematic", {}),

@@ -1,7 +1,7 @@
 """Servo bandwidth: how fast the joint servo must be for the chapter's claims to hold.
 
 Question: on an arm with mass (``--plant dynamic``, Pinocchio, or ``mujoco``), the controllers
-of the chapter command joint velocities u that a joint servo tracks (:mod:`rr_toolkit.servo`).
+of the chapter command joint velocities u that a joint servo tracks (:mod:`rr_toolkit.loop.servo`).
 From which servo bandwidth on does each claim of Sect. 2.4 hold (regulation below 1 mm within
 about 0.5 s, the circle's error small after its transient, the square's corner peaks), for
 which servo law, and does the ranking of the solvers change against the kinematic plant?
@@ -46,12 +46,12 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
-from rr_toolkit import sweep as runner
-from rr_toolkit.plotting import pyplot
-from rr_toolkit.report_tables import Column, table
-from rr_toolkit.reporting import save_figure, to_float, write_study_report
-from rr_toolkit.scenarios import load_scenario, run_scenario
-from rr_toolkit.servo import SERVO_LAWS
+from rr_toolkit import runner
+from rr_toolkit.loop.scenarios import load_scenario, run_scenario
+from rr_toolkit.loop.servo import SERVO_LAWS
+from rr_toolkit.viz.plotting import pyplot
+from rr_toolkit.viz.report_tables import Column, table
+from rr_toolkit.viz.reporting import save_figure, to_float, write_study_report
 
 BANDWIDTHS_HZ = (5.0, 10.0, 20.0, 30.0, 50.0, 100.0, 200.0, 500.0)
 QUICK_BANDWIDTHS_HZ = (10.0, 30.0)

@@ -30,7 +30,7 @@ position|pose`` record the chapter's three scenarios, relative to that robot, on
 the JACO2 and Panda runs; the report's title names the robot and task, and
 ``qps/recipe.json`` records them (``--resume`` refuses QPs of another robot).
 
-**Configurations** (one sweep run each; :func:`rr_toolkit.sweep.run_sweep`, so ``--workers``,
+**Configurations** (one sweep run each; :func:`rr_toolkit.runner.sweep.run_sweep`, so ``--workers``,
 ``--scheduler`` and ``--resume`` work): every available solver × tier × mode.
 
 * Tiers (qpbenchmark's): ``low`` 1e-3, ``mid`` 1e-6, ``high`` 1e-9, set through the solver's
@@ -138,14 +138,14 @@ from typing import Any
 
 import numpy as np
 
-from rr_toolkit import sweep as runner
-from rr_toolkit.errors import InvalidInputError
-from rr_toolkit.recording import RecordedQP, load_records, record_qps, save_records
-from rr_toolkit.report_tables import Column, quantity, readable, study_report, table
-from rr_toolkit.reporting import markdown_table, to_float, write_text_atomic
-from rr_toolkit.result import Status
-from rr_toolkit.scenarios import CHAPTER_SCENARIOS, Scenario, load_scenario
-from rr_toolkit.solver import BaseSolver, available_solvers, get_solver, solver_class
+from rr_toolkit import runner
+from rr_toolkit.analysis.recording import RecordedQP, load_records, record_qps, save_records
+from rr_toolkit.core.errors import InvalidInputError
+from rr_toolkit.loop.scenarios import CHAPTER_SCENARIOS, Scenario, load_scenario
+from rr_toolkit.qp.result import Status
+from rr_toolkit.qp.solver import BaseSolver, available_solvers, get_solver, solver_class
+from rr_toolkit.viz.report_tables import Column, quantity, readable, study_report, table
+from rr_toolkit.viz.reporting import markdown_table, to_float, write_text_atomic
 
 __all__ = [
     "HOT_SETTINGS",
@@ -777,11 +777,11 @@ def write_summary(
 def write_figure(path: Path, rows: Sequence[dict[str, str]]) -> Path | None:
     """Solve time against accuracy and success rate, one colour and marker per solver.
 
-    :func:`rr_toolkit.plotting.plot_solver_comparison` of the modes a control loop runs
+    :func:`rr_toolkit.viz.plotting.plot_solver_comparison` of the modes a control loop runs
     (``hot`` unfilled, ``warm`` filled; ``cold`` only for a solver with no other mode);
     ``None`` when no configuration ran.
     """
-    from rr_toolkit.plotting import plot_solver_comparison
+    from rr_toolkit.viz.plotting import plot_solver_comparison
 
     if not any(r["status"] == "ok" for r in rows):
         return None

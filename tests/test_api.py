@@ -23,8 +23,9 @@ def test_all_names_exist_and_are_documented() -> None:
 
 def test_every_public_definition_is_exported() -> None:
     exported = set(rr_toolkit.__all__)
-    for module_name in ("errors", "families", "robot", "problem", "result", "solver"):
-        module = getattr(rr_toolkit, module_name)
+    homes = ("core.errors", "qp.families", "model.robot", "qp.problem", "qp.result", "qp.solver")
+    for module_name in homes:
+        module = importlib.import_module(f"rr_toolkit.{module_name}")
         for name in getattr(module, "__all__", []):
             assert name in exported, f"{module_name}.{name} is public but not in rr_toolkit"
 
@@ -39,10 +40,10 @@ def test_the_package_imports_its_names_on_first_use() -> None:
         " if m in sys.modules]\n"
         "assert not heavy, f'imported with the package: {heavy}'\n"
         "assert set(rr_toolkit.__all__) <= set(dir(rr_toolkit))\n"
-        "assert 'rr_toolkit.trajectories' not in sys.modules\n"
-        "assert rr_toolkit.trajectories.__name__ == 'rr_toolkit.trajectories'  # a submodule\n"
+        "assert 'rr_toolkit.loop' not in sys.modules\n"
+        "assert rr_toolkit.loop.__name__ == 'rr_toolkit.loop'  # a subpackage, imported on use\n"
         "from rr_toolkit import Robot\n"
-        "assert Robot.__module__ == 'rr_toolkit.robot' and 'pinocchio' in sys.modules\n"
+        "assert Robot.__module__ == 'rr_toolkit.model.robot' and 'pinocchio' in sys.modules\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
 
@@ -73,7 +74,7 @@ def test_the_type_checkers_imports_name_the_same_homes() -> None:
     tree = ast.parse(Path(rr_toolkit.__file__).read_text(encoding="utf-8"))
     block = next(node for node in tree.body if isinstance(node, ast.If))
     seen = {
-        alias.name: node.module
+        alias.name: (node.module or "").removeprefix("rr_toolkit.")
         for node in block.body
         if isinstance(node, ast.ImportFrom)
         for alias in node.names

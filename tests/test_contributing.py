@@ -15,8 +15,8 @@ from test_plugins import DEMO
 from test_robot_registry import install_two_link
 
 from rr_toolkit import Scenario, available_solvers, robot_names, run_scenario
-from rr_toolkit.solver import ENTRY_POINT_GROUP
-from rr_toolkit.trajectories import TRAJECTORY_KINDS, Key, number, register_trajectory
+from rr_toolkit.loop.trajectories import TRAJECTORY_KINDS, Key, number, register_trajectory
+from rr_toolkit.qp.solver import ENTRY_POINT_GROUP
 
 
 @pytest.fixture

@@ -26,7 +26,7 @@ import pytest
 import yaml
 from distributions import write_distribution
 
-from rr_toolkit.errors import RRToolkitError
+from rr_toolkit.core.errors import RRToolkitError
 
 if sys.version_info >= (3, 11):
     import tomllib

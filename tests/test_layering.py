@@ -14,10 +14,10 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-CORE = sorted((ROOT / "rr_toolkit").glob("*.py"))
+CORE = sorted((ROOT / "rr_toolkit").rglob("*.py"))
 ABOVE = ("rr_toolkit.solvers", "rr_toolkit.studies")
 #: Core modules allowed to import what is above the core, and why.
-EXCEPTIONS = {"cli.py": "the command line dispatches to the study scripts (reproduce)"}
+EXCEPTIONS = {"cli/__init__.py": "the command line dispatches to the study scripts (reproduce)"}
 
 
 def _imports(path: Path) -> list[str]:
@@ -40,10 +40,13 @@ def test_the_walk_sees_function_level_and_relative_imports(tmp_path: Path) -> No
     assert "rr_toolkit.solvers.exact" in _imports(probe)
 
 
-@pytest.mark.parametrize("path", CORE, ids=[p.name for p in CORE])
+@pytest.mark.parametrize(
+    "path", CORE, ids=[p.relative_to(ROOT / "rr_toolkit").as_posix() for p in CORE]
+)
 def test_core_module_does_not_import_solvers_or_studies(path: Path) -> None:
-    if path.name in EXCEPTIONS:
-        pytest.skip(EXCEPTIONS[path.name])
+    name = path.relative_to(ROOT / "rr_toolkit").as_posix()
+    if name in EXCEPTIONS:
+        pytest.skip(EXCEPTIONS[name])
     bad = sorted({n for n in _imports(path) if n.startswith(ABOVE)})
     assert not bad, f"{path.name} imports {bad}: use the registry (get_solver) or the kernels"
 
@@ -53,7 +56,7 @@ MAX_FUNCTION_LINES = 80
 PACKAGE = sorted(
     p
     for folder in ("rr_toolkit", "solvers", "robots", "studies")
-    for p in (ROOT / folder).glob("*.py")
+    for p in (ROOT / folder).rglob("*.py")
 )
 
 

@@ -1,7 +1,7 @@
 """The ONE tolerance table of the solver tests: how close to u* each solver must come.
 
 Distances are ``‖u − u*‖∞`` [rad/s] with u* from the ``exact`` solver, on the seeded family of
-:func:`rr_toolkit.families.qp_family` (speed boxes of ±0.6…±2.6 rad/s).  ``well_conditioned``
+:func:`rr_toolkit.qp.families.qp_family` (speed boxes of ±0.6…±2.6 rad/s).  ``well_conditioned``
 applies to the ``box_inactive`` and ``box_active`` categories, ``near_singular`` to that one
 (σ_min/σ_max < 5e-3: a residual r in J u = b moves u by up to about r/σ_min).  A solver must
 report OPTIMAL on every category in ``optimal_on``; wherever it reports OPTIMAL, the distance
@@ -50,7 +50,7 @@ TOLERANCES: dict[str, Tolerance] = {
         1e-6,
         1e-6,
         "default track use integrates one 1 ms period, not to convergence: not a plain solver",
-        skip="cross-validated in tests/test_rnn.py",
+        skip="cross-validated in tests/solvers/test_rnn.py",
     ),
     "qpsolvers:daqp": _DIRECT,
     # Direct adapters (solvers/daqp_.py ...): measured on the family at their defaults,
@@ -180,7 +180,7 @@ def tolerance(name: str) -> Tolerance:
     return TOLERANCES.get(name, DEFAULT)
 
 
-# --- tests/test_exact.py and tests/test_rnn.py (appended by the exact/RNN work) -------------
+# --- tests/solvers/test_exact.py and tests/solvers/test_rnn.py (the exact/RNN work) ---
 #: exact vs quadprog.solve_qp, box_inactive/box_active: two direct KKT solves, round-off only.
 EXACT_VS_QUADPROG_WELL = 1e-9
 #: exact vs quadprog on near_singular: quadprog's round-off residual r moves u by ~r/σ_min
@@ -192,7 +192,7 @@ RNN_CONVERGE_DIST = 1e-6
 #: singular direction of J (2.1e-5 measured at 20000 Euler steps; that mode itself needs > 5e5).
 RNN_NEAR_SINGULAR_FAST_MODES = 1e-4
 
-# --- tests/test_closed_loop.py ------------------------------------------------------------
+# --- tests/loop/test_closed_loop.py ------------------------------------------------------------
 #: RNN track use in the closed loop, default RK4 with one 1 ms step per period (h/ε = 0.125):
 #: RK4 is not a convex combination, so u may overshoot a bound by the stage error; the bound in
 #: solvers/rnn.py is ν(h/ε)·max(ub − lb); 1e-6 rad/s leaves margin over what the chapter's three

@@ -1,0 +1,561 @@
+"""Adaptation laws for â, and what a run can identify of a at all.
+
+**Laws** (one per class, registered by name in :data:`ADAPTATION_LAWS`).  Each is the explicit
+Euler step over one control period (u held) of a continuous law; Γ is the positive diagonal gain
+(2.9), ``Yᵀe = Y(θ, u)ᵀ e`` (:meth:`rr_toolkit.Robot.regressor_transpose_times`), ``a⁰`` is the
+controller's initial estimate â(0) (the chapter's nominal a⁰ by default; ``sigma`` and
+``projection`` take another as their setting ``center_m``), and ``solved`` says
+whether this cycle's QP (2.10) was solved (no fallback fired and the solver's status was
+``optimal``, so Ĵu = b₀ to the solver's tolerance):
+
+* ``chapter`` — (2.9)/(2.12c): ``â ← â − dt Γ Yᵀe``.  Its Lyapunov argument (V₃ of (2.26),
+  V̇₃ = −k|e|²) needs Ĵu = b₀ on every cycle.
+* ``feasible-only`` — (2.9) on solved cycles only, ``â`` held otherwise: the update runs exactly
+  where the chapter's proof holds (while (2.10) is infeasible, Ĵu ≠ b₀ and a large e can drive
+  â away from a).  The RNN in track use reports ``optimal`` only when its KKT residual is below
+  its ``tol`` (1e-9), which it does not reach within one period on the chapter's circle (every
+  cycle ``inaccurate``): with the RNN this law leaves â at â(0).
+* ``dead-zone`` — (2.9) only while ``‖e‖ > threshold_m``: the classical dead zone against noise
+  and small unmodelled residuals (Peterson & Narendra, "Bounded error adaptive control", IEEE
+  TAC 27(6), 1982; Ioannou & Sun, *Robust Adaptive Control*, 1996, §8.5.4).
+* ``sigma`` — fixed σ-modification, leakage toward a⁰: ``dâ/dt = −Γ (Yᵀe + σ (â − a⁰))``
+  (Ioannou & Kokotović, Automatica 20(5), 1984; Ioannou & Sun §8.5.2).  The leakage part is
+  integrated exactly over the period, ``â − a⁰ ← exp(−dt Γ σ)(â − a⁰)``, so any σ ≥ 0 is
+  stable; σ = 0 is ``chapter``.
+* ``projection`` — (2.9) projected onto a box around a⁰, ``â ← clip(â − dt Γ Yᵀe, lower,
+  upper)`` (Ioannou & Sun §4.11.3 and §8.5.3; for a diagonal Γ the Γ⁻¹-metric projection onto
+  a box is the component-wise clip).  Bounds: ``radius_m`` (half-width, scalar or one per
+  parameter, around a⁰) or absolute ``lower_m`` and ``upper_m``.
+* ``off`` — no adaptation: â stays at â(0) (``ControllerConfig(adapt=False)``, ``--no-adapt``).
+
+Settings are validated where a law is built (:func:`make_adaptation`); unknown names and keys
+raise :class:`~rr_toolkit.core.errors.UnknownNameError` listing the valid ones.
+
+**Identifiability.**  (2.9) moves â only inside the span of the Y(θ, u)ᵀ seen along the run.
+:class:`ExcitationAccumulator` builds the excitation matrix ``M = ∫ Yᵀ(θ, u) Y(θ, u) dt`` (sampled
+every ``every``-th cycle, weight ``every·dt``); :class:`Excitation` gives its eigen-decomposition,
+rank, the excited subspace, the parameters never excited (d1 on the ``jaco2``: its column of Y
+is identically zero) and the parameter error in full and projected onto the excited subspace.
+:func:`excitation_from_log` computes it from a :class:`~rr_toolkit.loop.simulator.SimulationLog`.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+
+from rr_toolkit.core._validation import as_vector
+from rr_toolkit.core.errors import InvalidInputError, UnknownNameError
+
+if TYPE_CHECKING:
+    from rr_toolkit.loop.simulator import SimulationLog
+    from rr_toolkit.model.robot import Robot
+
+__all__ = [
+    "ADAPTATION_LAWS",
+    "EXCITATION_EVERY",
+    "RANK_RTOL",
+    "AdaptationLaw",
+    "ChapterLaw",
+    "DeadZoneLaw",
+    "Excitation",
+    "ExcitationAccumulator",
+    "FeasibleOnlyLaw",
+    "OffLaw",
+    "ProjectionLaw",
+    "SigmaLaw",
+    "adaptation_names",
+    "check_adaptation",
+    "excitation_from_log",
+    "excitation_summary",
+    "make_adaptation",
+]
+
+
+# ------------------------------------------------------------------------------- settings
+def _number(law: str, key: str, value: Any, low: float, strict: bool) -> float:
+    """``value`` as a finite float ≥ ``low`` (> ``low`` if ``strict``); strings are parsed."""
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        number = math.nan
+    ok = math.isfinite(number) and (number > low if strict else number >= low)
+    if not ok or isinstance(value, bool):
+        bound = f"> {low:g}" if strict else f">= {low:g}"
+        raise InvalidInputError(
+            f"adaptation law {law!r}: setting {key!r} must be a finite number {bound}, "
+            f"got {value!r}"
+        )
+    return number
+
+
+def _numbers(law: str, key: str, value: Any) -> float | list[float]:
+    """A finite number or a list of finite numbers (lengths checked when l is known)."""
+    if isinstance(value, str) and "," in value:
+        value = value.split(",")
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [_number(law, key, v, -math.inf, strict=True) for v in value]
+    return _number(law, key, value, -math.inf, strict=True)
+
+
+@dataclass(frozen=True)
+class _Setting:
+    """One setting of a law: its default, its check, and the help text naming its range."""
+
+    default: Any
+    check: Callable[[str, str, Any], Any]
+    help: str
+
+
+#: The centre a⁰ of the laws that pull toward it (``sigma``, ``projection``).
+_CENTER = _Setting(
+    None,
+    lambda law, key, v: _numbers(law, key, v),
+    "centre a⁰ [m], one value per parameter (default: the controller's â(0))",
+)
+
+
+class AdaptationLaw(ABC):
+    """One update rule for â per control period.
+
+    Subclasses set :attr:`name`, :attr:`SETTINGS` and implement :meth:`update`.
+
+    Args:
+        gamma: diagonal of Γ, shape (l,), > 0.
+        a0: the centre a⁰ of leakage and projection (the controller's â(0)) [m], shape (l,).
+        settings: the law's settings (keys of :attr:`SETTINGS`); missing keys take defaults.
+    """
+
+    #: Registry name.
+    name: ClassVar[str] = ""
+    #: Whether the law ever changes â (``off`` does not: the controller skips Yᵀe).
+    adapts: ClassVar[bool] = True
+    #: Setting name -> default, check and help (the valid keys of ``settings``).
+    SETTINGS: ClassVar[dict[str, _Setting]] = {}
+
+    def __init__(
+        self, gamma: np.ndarray, a0: np.ndarray, settings: Mapping[str, Any] | None = None
+    ) -> None:
+        self.gamma = np.asarray(gamma, dtype=float).copy()
+        if self.gamma.ndim != 1 or np.any(~np.isfinite(self.gamma)) or np.any(self.gamma <= 0):
+            raise InvalidInputError(f"gamma must be a vector of finite values > 0, got {gamma}")
+        self.l = self.gamma.size
+        self.settings = self.check_settings(settings or {})
+        self.reset(a0)
+
+    @classmethod
+    def check_settings(cls, settings: Mapping[str, Any]) -> dict[str, Any]:
+        """``settings`` checked (unknown keys, ranges) and completed with the defaults."""
+        out = {}
+        for key in settings:
+            if key not in cls.SETTINGS:
+                raise UnknownNameError(f"setting of adaptation law {cls.name!r}", key, cls.SETTINGS)
+        for key, spec in cls.SETTINGS.items():
+            value = settings.get(key, spec.default)
+            out[key] = None if value is None else spec.check(cls.name, key, value)
+        return out
+
+    def reset(self, a0: np.ndarray) -> None:
+        """Start again from â(0) = ``a0`` [m]: the centre a⁰, unless ``center_m`` sets it."""
+        center = self.settings.get("center_m")
+        self.a0 = as_vector(
+            a0 if center is None else center, self.l, "a0 (centre of the adaptation law)"
+        ).copy()
+
+    @abstractmethod
+    def update(
+        self, a_hat: np.ndarray, yte: np.ndarray, e: np.ndarray, dt_s: float, solved: bool
+    ) -> bool:
+        """One period: update ``a_hat`` in place; return whether it changed.
+
+        Args:
+            a_hat: the estimate â [m], shape (l,), updated in place.
+            yte: ``Y(θ, u)ᵀ e``, shape (l,).
+            e: the position error x_d − x [m], shape (m,).
+            dt_s: the control period [s].
+            solved: this cycle's QP was solved (no fallback, status ``optimal``).
+        """
+
+    def euler_gain(self, dt_s: float) -> np.ndarray | None:
+        """``G`` when every update of this law is exactly ``â ← â − G Y(θ, u)ᵀ e``, else None.
+
+        The controller then runs the update as one compiled pass over the regressor's
+        Pinocchio output (:func:`~rr_toolkit.core.compiled.adaptation_step`) instead of forming
+        Yᵀe and calling :meth:`update`: the same arithmetic, fewer calls per cycle.
+        """
+        del dt_s
+        return None
+
+    def describe(self) -> dict[str, Any]:
+        """Name and settings, JSON-ready."""
+        return {"adaptation": self.name, "adaptation_settings": dict(self.settings)}
+
+
+class ChapterLaw(AdaptationLaw):
+    """(2.9)/(2.12c): ``â ← â − dt Γ Y(θ, u)ᵀ e`` every cycle."""
+
+    name = "chapter"
+    #: The period ``_dt_gamma = dt Γ`` was computed for [s].
+    _dt_s = math.nan
+    _dt_gamma = np.ones(0)
+
+    def update(
+        self, a_hat: np.ndarray, yte: np.ndarray, e: np.ndarray, dt_s: float, solved: bool
+    ) -> bool:
+        """See :meth:`AdaptationLaw.update`."""
+        a_hat -= self._gain(dt_s) * yte
+        return True
+
+    def euler_gain(self, dt_s: float) -> np.ndarray | None:
+        """``dt Γ`` for (2.9) itself; None for a subclass that changes :meth:`update`."""
+        return self._gain(dt_s) if type(self).update is ChapterLaw.update else None
+
+    def _gain(self, dt_s: float) -> np.ndarray:
+        if dt_s != self._dt_s:  # dt Γ, kept: the period rarely changes
+            self._dt_s, self._dt_gamma = dt_s, dt_s * self.gamma
+        return self._dt_gamma
+
+
+class FeasibleOnlyLaw(ChapterLaw):
+    """(2.9) on the cycles whose QP (2.10) was solved (Ĵu = b₀), where the proof holds."""
+
+    name = "feasible-only"
+
+    def update(
+        self, a_hat: np.ndarray, yte: np.ndarray, e: np.ndarray, dt_s: float, solved: bool
+    ) -> bool:
+        """See :meth:`AdaptationLaw.update`; no change when ``solved`` is False."""
+        return solved and super().update(a_hat, yte, e, dt_s, solved)
+
+
+class DeadZoneLaw(ChapterLaw):
+    """(2.9) only while ``‖e‖ > threshold_m`` (Peterson & Narendra 1982)."""
+
+    name = "dead-zone"
+    SETTINGS = {
+        "threshold_m": _Setting(
+            1e-3,
+            lambda law, key, v: _number(law, key, v, 0.0, strict=False),
+            "no update while ‖e‖ ≤ threshold_m [m]; >= 0 (default 1e-3)",
+        )
+    }
+
+    def update(
+        self, a_hat: np.ndarray, yte: np.ndarray, e: np.ndarray, dt_s: float, solved: bool
+    ) -> bool:
+        """See :meth:`AdaptationLaw.update`; no change while ‖e‖ ≤ ``threshold_m``."""
+        if float(np.linalg.norm(e)) <= self.settings["threshold_m"]:
+            return False
+        return super().update(a_hat, yte, e, dt_s, solved)
+
+
+class SigmaLaw(AdaptationLaw):
+    """σ-modification: ``dâ/dt = −Γ (Yᵀe + σ (â − a⁰))`` (Ioannou & Kokotović 1984).
+
+    The leakage is integrated exactly over the period (``exp(−dt Γ σ)``), the Yᵀe term by Euler.
+    """
+
+    name = "sigma"
+    SETTINGS = {
+        "sigma": _Setting(
+            0.1,
+            lambda law, key, v: _number(law, key, v, 0.0, strict=False),
+            "leakage rate σ [1/s per unit Γ]; >= 0 (default 0.1: time constant 1/(Γσ) = 20 s at "
+            "Γ = 0.5)",
+        ),
+        "center_m": _CENTER,
+    }
+
+    #: The period the leakage factor ``exp(−dt Γ σ)`` was computed for [s].
+    _dt_s = math.nan
+    _decay = np.ones(0)
+
+    def update(
+        self, a_hat: np.ndarray, yte: np.ndarray, e: np.ndarray, dt_s: float, solved: bool
+    ) -> bool:
+        """See :meth:`AdaptationLaw.update`."""
+        if dt_s != self._dt_s:
+            self._dt_s = dt_s
+            self._decay = np.exp(-dt_s * self.gamma * self.settings["sigma"])
+        a_hat[:] = self.a0 + self._decay * (a_hat - self.a0) - dt_s * self.gamma * yte
+        return True
+
+
+class ProjectionLaw(ChapterLaw):
+    """(2.9) projected onto the box ``lower ≤ â ≤ upper`` (component-wise clip, Γ diagonal)."""
+
+    name = "projection"
+    SETTINGS = {
+        "radius_m": _Setting(
+            0.25,
+            lambda law, key, v: _numbers(law, key, v),
+            "half-width of the box around a⁰ [m], a number or one per parameter, > 0 "
+            "(default 0.25; ignored where lower_m/upper_m are given)",
+        ),
+        "lower_m": _Setting(
+            None, lambda law, key, v: _numbers(law, key, v), "absolute lower bounds [m]"
+        ),
+        "upper_m": _Setting(
+            None, lambda law, key, v: _numbers(law, key, v), "absolute upper bounds [m]"
+        ),
+        "center_m": _CENTER,
+    }
+
+    def reset(self, a0: np.ndarray) -> None:
+        """New centre ``a0`` [m]; the box moves with it (unless absolute bounds were given)."""
+        super().reset(a0)
+        s = self.settings
+        radius = self._per_parameter("radius_m")
+        if np.any(radius <= 0):
+            raise InvalidInputError(
+                f"adaptation law 'projection': radius_m must be > 0, got {radius}"
+            )
+        bounds = []
+        for key, default in (("lower_m", self.a0 - radius), ("upper_m", self.a0 + radius)):
+            if s[key] is None:
+                bounds.append(default)
+                continue
+            bounds.append(self._per_parameter(key))
+        self.lower, self.upper = bounds
+        if np.any(self.lower >= self.upper):
+            raise InvalidInputError(
+                f"adaptation law 'projection': lower_m must be < upper_m, got {self.lower} and "
+                f"{self.upper}"
+            )
+
+    def _per_parameter(self, key: str) -> np.ndarray:
+        """Setting ``key`` as l values: one number for all, or one per parameter."""
+        value = np.asarray(self.settings[key], dtype=float)
+        if value.ndim == 0:
+            return np.full(self.l, float(value))
+        return as_vector(value, self.l, f"adaptation law 'projection' setting {key!r}").copy()
+
+    def update(
+        self, a_hat: np.ndarray, yte: np.ndarray, e: np.ndarray, dt_s: float, solved: bool
+    ) -> bool:
+        """See :meth:`AdaptationLaw.update`; â is clipped to the box afterwards."""
+        super().update(a_hat, yte, e, dt_s, solved)
+        np.clip(a_hat, self.lower, self.upper, out=a_hat)
+        return True
+
+
+class OffLaw(AdaptationLaw):
+    """No adaptation: â stays at â(0)."""
+
+    name = "off"
+    adapts = False
+
+    def update(
+        self, a_hat: np.ndarray, yte: np.ndarray, e: np.ndarray, dt_s: float, solved: bool
+    ) -> bool:
+        """See :meth:`AdaptationLaw.update`: never changes ``a_hat``."""
+        return False
+
+
+#: Adaptation laws by name (the ``--adaptation`` choices).
+ADAPTATION_LAWS: dict[str, type[AdaptationLaw]] = {
+    law.name: law
+    for law in (ChapterLaw, FeasibleOnlyLaw, DeadZoneLaw, SigmaLaw, ProjectionLaw, OffLaw)
+}
+
+
+def adaptation_names() -> list[str]:
+    """Names of the adaptation laws."""
+    return list(ADAPTATION_LAWS)
+
+
+def _law_class(name: str) -> type[AdaptationLaw]:
+    try:
+        return ADAPTATION_LAWS[name]
+    except KeyError:
+        raise UnknownNameError("adaptation law", name, ADAPTATION_LAWS) from None
+
+
+def check_adaptation(name: str, settings: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """Check a law's name and settings before any robot exists; returns the completed settings."""
+    return _law_class(name).check_settings(settings or {})
+
+
+def make_adaptation(
+    name: str,
+    gamma: np.ndarray,
+    a0: np.ndarray,
+    settings: Mapping[str, Any] | None = None,
+) -> AdaptationLaw:
+    """The law ``name`` of :data:`ADAPTATION_LAWS` with diagonal Γ ``gamma`` and centre ``a0``."""
+    return _law_class(name)(gamma, a0, settings)
+
+
+# ------------------------------------------------------------------------- identifiability
+#: Eigenvalues of M below this fraction of the largest count as "not excited".  It is the
+#: square of the robustness study's 1e-3 on singular values of the stacked regressor.
+RANK_RTOL = 1e-6
+#: Default sampling of Y along a logged run: every 10th control cycle (10 ms at 1 kHz).
+EXCITATION_EVERY = 10
+
+
+@dataclass(frozen=True)
+class Excitation:
+    """The excitation matrix ``M = ∫ YᵀY dt`` of a run and what follows from it.
+
+    Attributes:
+        matrix: M, shape (l, l) [1/s] (Y is in m/s per m, so YᵀY dt is in 1/s).
+        eigenvalues: of M, descending, shape (l,).
+        eigenvectors: the matching unit eigenvectors as columns, shape (l, l).
+        rtol: eigenvalues ≥ ``rtol`` × the largest are excited.
+        parameter_names: labels of the l parameters.
+    """
+
+    matrix: np.ndarray
+    eigenvalues: np.ndarray
+    eigenvectors: np.ndarray
+    rtol: float
+    parameter_names: tuple[str, ...]
+
+    @classmethod
+    def from_matrix(
+        cls, matrix: np.ndarray, parameter_names: Sequence[str], rtol: float = RANK_RTOL
+    ) -> Excitation:
+        """Eigen-decompose a symmetric positive semi-definite M."""
+        if not 0 < rtol < 1:
+            raise InvalidInputError(f"rtol must be in (0, 1), got {rtol}")
+        values, vectors = np.linalg.eigh(0.5 * (matrix + matrix.T))
+        order = np.argsort(values)[::-1]
+        return cls(
+            matrix.copy(),
+            np.maximum(values[order], 0.0),
+            vectors[:, order],
+            rtol,
+            tuple(parameter_names),
+        )
+
+    @property
+    def threshold(self) -> float:
+        """The smallest eigenvalue that counts as excited [1/s]."""
+        top = float(self.eigenvalues[0]) if self.eigenvalues.size else 0.0
+        return self.rtol * top if top > 0 else math.inf
+
+    @property
+    def rank(self) -> int:
+        """Number of excited directions."""
+        return int(np.sum(self.eigenvalues >= self.threshold))
+
+    @property
+    def smallest_excited_eigenvalue(self) -> float:
+        """The smallest eigenvalue above the threshold [1/s]; NaN when nothing is excited."""
+        return float(self.eigenvalues[self.rank - 1]) if self.rank else math.nan
+
+    @property
+    def basis(self) -> np.ndarray:
+        """Orthonormal basis of the excited subspace, shape (l, rank)."""
+        return self.eigenvectors[:, : self.rank]
+
+    def projector(self) -> np.ndarray:
+        """P onto the excited subspace, shape (l, l)."""
+        basis = self.basis
+        return basis @ basis.T
+
+    @property
+    def unexcited_parameters(self) -> list[str]:
+        """Parameters whose own column of Y stayed (relatively) zero: ``M_ii < threshold``."""
+        return [
+            name
+            for name, value in zip(self.parameter_names, np.diag(self.matrix), strict=True)
+            if value < self.threshold
+        ]
+
+    def parameter_errors(self, a_hat: np.ndarray, a_true: np.ndarray) -> tuple[float, float]:
+        """``(‖â − a‖, ‖P(â − a)‖)`` [m]: in full and in the excited subspace."""
+        error = np.asarray(a_hat, dtype=float) - np.asarray(a_true, dtype=float)
+        return float(np.linalg.norm(error)), float(np.linalg.norm(self.basis.T @ error))
+
+    def describe(self) -> dict[str, Any]:
+        """JSON-ready summary: eigenvalues, rank, smallest excited eigenvalue, unexcited."""
+        return {
+            "eigenvalues": self.eigenvalues.tolist(),
+            "rank": self.rank,
+            "rtol": self.rtol,
+            "smallest_excited_eigenvalue": self.smallest_excited_eigenvalue,
+            "unexcited_parameters": self.unexcited_parameters,
+        }
+
+
+class ExcitationAccumulator:
+    """Running ``M = Σ Yᵀ(θ_k, u_k) Y(θ_k, u_k) · dt_k`` over a run (:class:`Excitation`)."""
+
+    def __init__(self, parameter_names: Sequence[str]) -> None:
+        self.parameter_names = tuple(parameter_names)
+        l = len(self.parameter_names)
+        self.matrix = np.zeros((l, l))
+        self.duration_s = 0.0
+
+    def add(self, Y: np.ndarray, dt_s: float) -> None:
+        """Add one sample ``Yᵀ Y dt_s`` (Y of shape (m, l), held for ``dt_s`` [s])."""
+        self.matrix += dt_s * (Y.T @ Y)
+        self.duration_s += dt_s
+
+    def result(self, rtol: float = RANK_RTOL) -> Excitation:
+        """The excitation so far."""
+        return Excitation.from_matrix(self.matrix, self.parameter_names, rtol)
+
+
+def excitation_from_log(
+    log: SimulationLog,
+    robot: Robot,
+    every: int = EXCITATION_EVERY,
+    rtol: float = RANK_RTOL,
+    start: int = 0,
+) -> Excitation:
+    """``∫ YᵀY dt`` of a logged run, from cycle ``start`` on, sampling every ``every``-th cycle.
+
+    Y(θ_k, u_k) from ``robot.regressor`` on ``log.theta[k]``, ``log.u[k]``; each sample stands
+    for ``every`` periods (weight ``every · dt``), so M does not depend on ``every`` beyond the
+    sampling error.
+    """
+    if every < 1:
+        raise InvalidInputError(f"every must be >= 1, got {every}")
+    dt = float(log.t[1] - log.t[0]) if log.cycles > 1 else 0.0
+    acc = ExcitationAccumulator(robot.parameter_names)
+    for k in range(start, log.cycles, every):
+        acc.add(robot.regressor(log.theta[k], log.u[k]), every * dt)
+    return acc.result(rtol)
+
+
+def excitation_summary(
+    log: SimulationLog, robot: Robot, every: int = EXCITATION_EVERY
+) -> dict[str, Any]:
+    """What a run identified, for its JSON summary (all values strict JSON: no NaN).
+
+    ``excitation_rank`` (excited directions of ``∫YᵀY dt``, :data:`RANK_RTOL`),
+    ``smallest_excited_eigenvalue_per_s`` (``None`` when nothing was excited),
+    ``unexcited_parameters`` (names whose own column of Y stayed relatively zero),
+    ``parameter_error_m`` and ``excited_parameter_error_m`` (``‖â − a‖`` in full and projected
+    on the excited subspace, at the last cycle; a is the TRUE robot's parameters) and
+    ``excitation_sample_every`` (Y is evaluated on every ``every``-th cycle).  An empty log has
+    rank 0 and no errors.
+    """
+    if log.cycles == 0:
+        return {
+            "excitation_rank": 0,
+            "smallest_excited_eigenvalue_per_s": None,
+            "unexcited_parameters": list(robot.parameter_names),
+            "parameter_error_m": None,
+            "excited_parameter_error_m": None,
+            "excitation_sample_every": every,
+        }
+    excitation = excitation_from_log(log, robot, every)
+    full, excited = excitation.parameter_errors(log.a_hat[-1], robot.true_parameters)
+    smallest = excitation.smallest_excited_eigenvalue
+    return {
+        "excitation_rank": excitation.rank,
+        "smallest_excited_eigenvalue_per_s": None if math.isnan(smallest) else smallest,
+        "unexcited_parameters": excitation.unexcited_parameters,
+        "parameter_error_m": full,
+        "excited_parameter_error_m": excited,
+        "excitation_sample_every": every,
+    }

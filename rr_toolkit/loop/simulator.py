@@ -1,0 +1,607 @@
+"""The closed loop: the TRUE robot as the plant, a controller, a trajectory, and the log.
+
+The per-cycle :class:`SimulationLog` writes itself to CSV and summarises itself.
+
+Plant: ``θ̇ = u`` with u held over each control period (so ``θ ← θ + u dt`` is exact), x from the
+TRUE model f(θ, a), optionally plus seeded Gaussian measurement noise.  The controller only sees
+θ, the measured x, x_d and ẋ_d; for the pose task (m = 6) also the plant's orientation R(θ) and
+the trajectory's R_d, ω_d (:class:`~rr_toolkit.loop.trajectories.PoseTrajectory`), and the log gains
+the orientation error ``e_o`` and six-row ``b0``/``J_hat_u``.  A robot with angle limits adds
+the time spent at a limit and the largest excursion past one to the summary.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rr_toolkit.core._validation import check_int, check_number
+from rr_toolkit.core.compiled import kernel
+from rr_toolkit.core.errors import InvalidInputError, RRToolkitError
+from rr_toolkit.core.limits import MAX_CONTROL_CYCLES
+from rr_toolkit.core.outputs import atomic_output
+from rr_toolkit.loop.controller import Controller, orientation_error
+from rr_toolkit.loop.plant import KinematicPlant, Plant
+from rr_toolkit.loop.trajectories import Trajectory, sample_path
+from rr_toolkit.model.robot import Limits
+from rr_toolkit.qp.result import Status
+
+__all__ = [
+    "A_HAT_DRIFT_FACTOR",
+    "JOINT_LIMIT_BAND_RAD",
+    "MAX_LOG_BYTES",
+    "STATUSES",
+    "STATUS_CODES",
+    "THETA_LIMIT_RAD",
+    "U_LIMIT_FACTOR",
+    "SimulationConfig",
+    "SimulationLog",
+    "cycle_count",
+    "joint_limit_summary",
+    "log_bytes",
+    "parameter_limit_m",
+    "simulate",
+]
+
+#: The statuses in the order of their integer codes in :attr:`SimulationLog.status`.
+STATUSES: tuple[Status, ...] = tuple(Status)
+#: Status -> integer code stored per cycle in :attr:`SimulationLog.status`.
+STATUS_CODES: dict[Status, int] = {status: i for i, status in enumerate(STATUSES)}
+
+#: The sane range of a run (beyond it the run stops, ``diverged``): ``|â − a⁰|∞`` (a⁰ the
+#: robot's nominal parameters) at most this factor times ``max(|a⁰|∞, 0.1 m)`` (a parameter
+#: ten times the arm's size is no estimate of it); :func:`parameter_limit_m`.
+A_HAT_DRIFT_FACTOR = 10.0
+#: ``|θ|∞`` at most this [rad] (about 1600 turns: no joint winds up that far in a run).
+THETA_LIMIT_RAD = 1e4
+#: ``|u|∞`` at most this factor times ``max(speed limit, 1 rad/s)`` (the largest |Ω| can be).
+U_LIMIT_FACTOR = 10.0
+#: Default cap on the memory of a run's log [bytes] (2 GiB, about 5 million cycles of a
+#: 6-joint arm: 5000 s at 1 kHz); :class:`SimulationConfig` ``max_log_bytes`` changes it.
+MAX_LOG_BYTES = 2 * 1024**3
+#: Rows formatted at a time by :meth:`SimulationLog.write_csv`.
+_CSV_CHUNK_ROWS = 4096
+
+
+@dataclass
+class SimulationConfig:
+    """Run length and measurement model.
+
+    Attributes:
+        duration_s: simulated time [s]; at least one control period.
+        noise_std_m: standard deviation of the Gaussian noise on the measured x [m].
+        seed: seed of the noise (an integer >= 0).
+        record_accuracy: also solve every cycle's QP with the ``exact`` solver and log
+            ‖u − u*‖∞ (outside the timed step; off in timing runs).
+        max_log_bytes: refuse a run whose log would need more memory than this [bytes]
+            (default :data:`MAX_LOG_BYTES`); the estimate is :func:`log_bytes`.
+    """
+
+    duration_s: float = 20.0
+    noise_std_m: float = 0.0
+    seed: int = 0
+    record_accuracy: bool = False
+    max_log_bytes: int = MAX_LOG_BYTES
+
+    def __post_init__(self) -> None:
+        check_number(self.duration_s, "duration_s", minimum=0.0, strict=True)
+        check_number(self.noise_std_m, "noise_std_m", minimum=0.0)
+        check_int(self.seed, "seed", minimum=0)
+        check_int(self.max_log_bytes, "max_log_bytes", minimum=1)
+        if not isinstance(self.record_accuracy, (bool, np.bool_)):
+            raise InvalidInputError(
+                f"record_accuracy must be true or false, got {self.record_accuracy!r}"
+            )
+
+
+def log_bytes(cycles: int, n: int, l: int, m: int = 3) -> int:
+    """Memory [bytes] of a :class:`SimulationLog` of ``cycles`` rows (estimated before a run)."""
+    one_row = SimulationLog(1, n, l, m)
+    return cycles * sum(a.nbytes for a in vars(one_row).values() if isinstance(a, np.ndarray))
+
+
+class SimulationLog:
+    """Per-cycle arrays (one row per control period), the CSV writer and the summary."""
+
+    def __init__(self, cycles: int, n: int, l: int, m: int = 3) -> None:
+        if m not in (3, 6):
+            raise InvalidInputError(f"m must be 3 (position) or 6 (pose), got {m!r}")
+        self.n, self.l, self.m = n, l, m
+        self.t = np.zeros(cycles)
+        # Position rows: x_d, x, e; the pose task (m = 6) adds the orientation error e_o.
+        self.x_d = np.zeros((cycles, 3))
+        self.x = np.zeros((cycles, 3))
+        self.e = np.zeros((cycles, 3))
+        #: Orientation error log₃(R_d Rᵀ) per cycle [rad] (pose task; zero rows otherwise).
+        self.e_o = np.zeros((cycles, 3 if m == 6 else 0))
+        self.theta = np.zeros((cycles, n))
+        self.u = np.zeros((cycles, n))
+        self.lb = np.zeros((cycles, n))
+        self.ub = np.zeros((cycles, n))
+        self.b0 = np.zeros((cycles, m))
+        self.J_hat_u = np.zeros((cycles, m))
+        self.a_hat = np.zeros((cycles, l))
+        self.status = np.zeros(cycles, dtype=int)
+        self.iterations = np.zeros(cycles, dtype=int)
+        self.solve_time_s = np.zeros(cycles)
+        self.step_time_s = np.zeros(cycles)
+        self.fallback = np.zeros(cycles, dtype=bool)
+        #: How far the solver's answer was outside Ω before the controller clipped it [rad/s].
+        self.clip = np.zeros(cycles)
+        #: ‖θ̇ − u‖ at the end of each period [rad/s] (0 for the kinematic plant).
+        self.velocity_error = np.zeros(cycles)
+        self.box_violation = np.zeros(cycles)
+        self.equality_residual = np.zeros(cycles)
+        self.dist_to_exact = np.full(cycles, np.nan)
+        self.cycles = 0
+        self.diverged = False
+        self.meta: dict[str, Any] = {}
+
+    def trimmed(self) -> SimulationLog:
+        """Drop unused rows (a diverged run stops early)."""
+        k = self.cycles
+        for name, value in vars(self).items():
+            if isinstance(value, np.ndarray):
+                setattr(self, name, value[:k])
+        return self
+
+    # ---------------------------------------------------------------------- CSV and tables
+    def columns(self) -> list[str]:
+        """CSV header: units in the names."""
+        return [name for names, _, _ in self._blocks() for name in names]
+
+    def _blocks(self) -> list[tuple[list[str], np.ndarray, str]]:
+        """(column names, 2-D values, CSV format) of every column group, in CSV order."""
+        axes = "xyz"
+        task_rows = [f"{a}_m_s" for a in axes]
+        if self.m == 6:
+            task_rows += [f"w{a}_rad_s" for a in axes]
+        joints = range(1, self.n + 1)
+        numeric = [
+            (["t_s"], self.t[:, None]),
+            ([f"xd_{a}_m" for a in axes], self.x_d),
+            ([f"x_{a}_m" for a in axes], self.x),
+            ([f"e_{a}_m" for a in axes], self.e),
+            ([f"e_o_{a}_rad" for a in axes if self.m == 6], self.e_o),
+            ([f"theta_{i}_rad" for i in joints], self.theta),
+            ([f"u_{i}_rad_s" for i in joints], self.u),
+            ([f"b0_{r}" for r in task_rows], self.b0),
+            ([f"Jhat_u_{r}" for r in task_rows], self.J_hat_u),
+            ([f"a_hat_{i}_m" for i in range(1, self.l + 1)], self.a_hat),
+        ]
+        blocks = [(names, values, ".9g") for names, values in numeric]
+        blocks += [
+            (["status"], self.status_names()[:, None], "s"),
+            (["iterations"], self.iterations[:, None], "d"),
+            (["solve_time_us"], self.solve_time_s[:, None] * 1e6, ".2f"),
+            (["step_time_us"], self.step_time_s[:, None] * 1e6, ".2f"),
+            (["fallback"], self.fallback[:, None].astype(int), "d"),
+            (
+                ["box_violation_rad_s", "equality_residual_m_s", "dist_to_exact_rad_s"],
+                np.column_stack([self.box_violation, self.equality_residual, self.dist_to_exact]),
+                ".3g",
+            ),
+            (["velocity_error_rad_s"], self.velocity_error[:, None], ".3g"),
+        ]
+        return blocks
+
+    def status_names(self) -> np.ndarray:
+        """Per-cycle status as its name (``"optimal"``, ``"infeasible"``...; see STATUSES)."""
+        names = np.array([status.value for status in STATUSES], dtype=object)
+        return names[self.status]
+
+    def to_dict(self) -> dict[str, np.ndarray]:
+        """Column name (the CSV header's, units in the names) -> 1-D array of one row per cycle.
+
+        ``status`` holds the names; :attr:`meta` (scenario, solver, dt_s...) is not included.
+        """
+        return {
+            name: values[:, i]
+            for names, values, _ in self._blocks()
+            for i, name in enumerate(names)
+        }
+
+    def to_dataframe(self) -> Any:
+        """The log as a ``pandas.DataFrame`` (columns of :meth:`to_dict`; ``attrs`` = meta).
+
+        Raises:
+            ImportError: pandas is not installed (``pip install pandas``).
+        """
+        try:
+            import pandas as pd
+        except ImportError as exc:
+            raise ImportError(
+                "SimulationLog.to_dataframe needs pandas: pip install pandas"
+            ) from exc
+        frame = pd.DataFrame(self.to_dict())
+        frame.attrs.update(self.meta)
+        return frame
+
+    def write_csv(self, path: str | Path, every: int = 1) -> Path:
+        """Write the log (every ``every``-th cycle; 1 = all), atomically: never a partial file.
+
+        The destination rule is :mod:`rr_toolkit.core.outputs` (a regular file or a new path;
+        symbolic links followed; the umask respected).  Returns the file written.
+        """
+        if isinstance(every, bool) or not isinstance(every, int) or every < 1:
+            raise InvalidInputError(f"every must be an integer >= 1, got {every!r}")
+        blocks = self._blocks()
+        with atomic_output(path, what="CSV file") as handle:
+            writer = csv.writer(handle)
+            writer.writerow(self.columns())
+            # In chunks of rows: the text of a long run never sits in memory all at once.
+            for start in range(0, self.t.shape[0], _CSV_CHUNK_ROWS * every):
+                rows = slice(start, start + _CSV_CHUNK_ROWS * every, every)
+                cells = [
+                    [format(v, fmt) for v in column]
+                    for _, values, fmt in blocks
+                    for column in values[rows].T.tolist()
+                ]
+                writer.writerows(zip(*cells, strict=True))
+        return Path(os.path.realpath(path))
+
+    # -------------------------------------------------------------------------- summary
+    def error_norm(self) -> np.ndarray:
+        """‖e(t)‖ per cycle [m]."""
+        return np.linalg.norm(self.e, axis=1)
+
+    def convergence_time_s(self, threshold_m: float = 1e-3) -> float | None:
+        """First time after which ‖e‖ stays below ``threshold_m``; None if it never does."""
+        above = np.flatnonzero(self.error_norm() >= threshold_m)
+        if above.size == 0:
+            return float(self.t[0]) if self.cycles else None
+        last = above[-1]
+        if last + 1 >= self.cycles:
+            return None
+        return float(self.t[last + 1])
+
+    def lyapunov_v3(self, true_parameters: np.ndarray, gamma: np.ndarray) -> np.ndarray:
+        """V₃ = ½eᵀe + ½ãᵀΓ⁻¹ã per cycle (2.26), with ã = â − a."""
+        a_tilde = self.a_hat - true_parameters
+        return 0.5 * np.sum(self.e**2, axis=1) + 0.5 * np.sum(a_tilde**2 / gamma, axis=1)
+
+    def summary(self, threshold_m: float = 1e-3, transient_s: float = 1.0) -> dict[str, Any]:
+        """The JSON summary of the run (SPEC §4 closed-loop metrics).
+
+        ``error_*_last_half`` are over t ≥ duration/2; ``peak_abs_error_after_transient_m`` per
+        axis over t ≥ ``transient_s`` (where the chapter reads its square-corner peaks).
+        """
+        norm = self.error_norm()
+        last_half = self.t >= self.t[-1] / 2 if self.cycles else np.zeros(0, dtype=bool)
+        orientation = self._orientation_summary(last_half)
+        after = self.t >= transient_s
+        dt = float(self.t[1] - self.t[0]) if self.cycles > 1 else 0.0
+        step_us = self.step_time_s * 1e6
+        statuses = {s.value: int(np.sum(self.status == c)) for s, c in STATUS_CODES.items()}
+        return {
+            **self.meta,
+            "cycles": int(self.cycles),
+            "diverged": bool(self.diverged),
+            "convergence_time_s": self.convergence_time_s(threshold_m),
+            "convergence_threshold_m": threshold_m,
+            "error_rms_last_half_m": float(np.sqrt(np.mean(norm[last_half] ** 2)))
+            if last_half.any()
+            else None,
+            "error_max_last_half_m": float(norm[last_half].max()) if last_half.any() else None,
+            "peak_abs_error_after_transient_m": (
+                np.abs(self.e[after]).max(axis=0).tolist() if after.any() else None
+            ),
+            "transient_s": transient_s,
+            "max_abs_u_rad_s": float(np.abs(self.u).max()) if self.cycles else None,
+            "max_box_violation_rad_s": float(self.box_violation.max()) if self.cycles else None,
+            "time_outside_omega_s": float(np.sum(self.box_violation > 1e-9) * dt),
+            "max_equality_residual_m_s": float(self.equality_residual.max())
+            if self.cycles
+            else None,
+            "max_dist_to_exact_rad_s": (
+                float(np.nanmax(self.dist_to_exact))
+                if np.isfinite(self.dist_to_exact).any()
+                else None
+            ),
+            "fallback_count": int(self.fallback.sum()),
+            "clipped_count": int(np.sum(self.clip > 0.0)),
+            "status_counts": {k: v for k, v in statuses.items() if v},
+            "final_a_hat_m": self.a_hat[-1].tolist() if self.cycles else None,
+            "median_step_time_us": float(np.median(step_us)) if self.cycles else None,
+            "p95_step_time_us": float(np.percentile(step_us, 95)) if self.cycles else None,
+            "median_solve_time_us": float(np.median(self.solve_time_s) * 1e6)
+            if self.cycles
+            else None,
+            **orientation,
+        }
+
+    def _orientation_summary(self, last_half: np.ndarray) -> dict[str, Any]:
+        """Orientation-error metrics of a pose run [rad] (empty for a position run)."""
+        if self.m != 6:
+            return {}
+        norm = np.linalg.norm(self.e_o, axis=1)
+        some = bool(last_half.any())
+        return {
+            "orientation_error_rms_last_half_rad": float(np.sqrt(np.mean(norm[last_half] ** 2)))
+            if some
+            else None,
+            "orientation_error_max_last_half_rad": float(norm[last_half].max()) if some else None,
+        }
+
+
+def cycle_count(duration_s: float, dt_s: float) -> int:
+    """Control cycles in ``duration_s`` at period ``dt_s``.
+
+    A duration shorter than one period, or a ratio that is not finite or exceeds
+    :data:`~rr_toolkit.core.limits.MAX_CONTROL_CYCLES`, is an error naming the estimate (the same
+    rule :class:`~rr_toolkit.loop.scenarios.Scenario` applies to its values).
+    """
+    ratio = duration_s / dt_s if dt_s > 0 else math.inf
+    if not ratio <= MAX_CONTROL_CYCLES:
+        raise InvalidInputError(
+            f"duration_s / dt_s = {duration_s:g} s / {dt_s:g} s = {ratio:g} control cycles, "
+            f"over the limit of {MAX_CONTROL_CYCLES:g} (rr_toolkit.core.limits.MAX_CONTROL_CYCLES)"
+        )
+    if duration_s < dt_s:
+        raise InvalidInputError(
+            f"duration_s = {duration_s:g} s is shorter than one control period "
+            f"dt_s = {dt_s:g} s: the run would have no cycle"
+        )
+    return int(round(ratio))
+
+
+def parameter_limit_m(nominal: np.ndarray) -> float:
+    """Largest ``|â − a⁰|∞`` [m] of the sane range around the nominal parameters a⁰."""
+    return A_HAT_DRIFT_FACTOR * max(float(np.max(np.abs(nominal), initial=0.0)), 0.1)
+
+
+class _SaneRange:
+    """The sane range of one run (module constants) and a cheap per-cycle test of it."""
+
+    def __init__(self, controller: Controller) -> None:
+        self.a0 = controller.robot.nominal_parameters
+        self.a_limit_m = parameter_limit_m(self.a0)
+        limits = controller.speed_limits
+        box = max(float(np.max(np.abs(limits.lower))), float(np.max(np.abs(limits.upper))), 1.0)
+        self.u_limit_rad_s = U_LIMIT_FACTOR * box
+        self._inside = kernel("in_range")  # compiled; reference: compiled.in_range_reference
+        self._limits = np.array([self.a_limit_m, THETA_LIMIT_RAD, self.u_limit_rad_s])
+
+    def violation(self, theta: np.ndarray, u: np.ndarray, a_hat: np.ndarray) -> str:
+        """Why the state is outside the range, or ``""`` (NaN fails every comparison)."""
+        if self._inside(theta, u, a_hat, self.a0, self._limits):
+            return ""
+        drift = np.abs(a_hat - self.a0).max()
+        big_theta = np.abs(theta).max()
+        big_u = np.abs(u).max()
+        if not (np.isfinite(drift) and np.isfinite(big_theta) and np.isfinite(big_u)):
+            return "non-finite u, theta or a_hat"
+        if drift > self.a_limit_m:
+            return f"|a_hat - a_nominal| = {drift:.3g} m > {self.a_limit_m:.3g} m"
+        if big_theta > THETA_LIMIT_RAD:
+            return f"|theta| = {big_theta:.3g} rad > {THETA_LIMIT_RAD:g} rad"
+        return f"|u| = {big_u:.3g} rad/s > {self.u_limit_rad_s:.3g} rad/s"
+
+
+def simulate(
+    controller: Controller,
+    trajectory: Trajectory,
+    theta0: np.ndarray,
+    config: SimulationConfig | None = None,
+    progress: Callable[[int], None] | None = None,
+    plant: Plant | None = None,
+) -> SimulationLog:
+    """Run the closed loop for ``config.duration_s`` and return the log.
+
+    The plant (default :class:`~rr_toolkit.loop.plant.KinematicPlant`: θ ← θ + u·dt, u held, the
+    chapter's) is the TRUE robot; each period it receives u and the controller's â (for a
+    dynamic plant's gravity compensation) and returns θ at the next period.
+
+    A run whose state leaves the sane range stops there with ``log.diverged = True`` and the
+    reason in ``log.meta["diverged_reason"]``; the log holds the cycles before it.  The range:
+    u, θ and â finite, ``|â − a⁰|∞ ≤`` :func:`parameter_limit_m` (a⁰: nominal parameters),
+    ``|θ|∞ ≤`` :data:`THETA_LIMIT_RAD`, ``|u|∞ ≤`` :data:`U_LIMIT_FACTOR` ``· max(speed limit
+    [rad/s], 1)``.
+
+    Args:
+        controller: the controller (its robot's TRUE model is the plant).
+        trajectory: the desired path x_d(t), ẋ_d(t).
+        theta0: θ(0) [rad].
+        config: run length and measurement model (default :class:`SimulationConfig`).
+        progress: called now and then with the number of cycles done (a progress bar).
+        plant: the plant (:mod:`rr_toolkit.loop.plant`); its statistics go into
+            ``log.meta["plant_statistics"]``.
+
+    Raises:
+        InvalidInputError: fewer than one cycle, or a log over ``config.max_log_bytes``
+            (checked before anything is allocated).
+    """
+    cfg = config or SimulationConfig()
+    robot = controller.robot
+    dt = controller.config.dt_s
+    theta = robot.check_theta(theta0).copy()
+    cycles = cycle_count(cfg.duration_s, dt)
+    need = log_bytes(cycles, robot.n, robot.l, controller.m)
+    if need > cfg.max_log_bytes:
+        raise InvalidInputError(
+            f"a run of {cycles:.3g} cycles ({cfg.duration_s:g} s at dt = {dt:g} s) needs about "
+            f"{need / 1024**3:.3g} GiB for its log, over the limit of "
+            f"{cfg.max_log_bytes / 1024**3:.3g} GiB: shorten duration_s or raise max_log_bytes"
+        )
+    if controller.m == 6 and not callable(getattr(trajectory, "rotation", None)):
+        raise InvalidInputError(
+            "the pose task needs a trajectory with a rotation(t) -> (R_d, omega_d) method "
+            "(rr_toolkit.loop.trajectories.PoseTrajectory)"
+        )
+    log = SimulationLog(cycles, robot.n, robot.l, controller.m)
+    plant = KinematicPlant(robot) if plant is None else plant
+    plant.check_run(dt, cycles)  # an inner rate or run length the plant refuses: before the run
+    plant.reset(theta)
+    with np.errstate(over="ignore", invalid="ignore"):
+        _run(controller, trajectory, plant, cfg, log, progress)
+    log.meta["dt_s"] = dt
+    log.meta["plant"] = getattr(plant, "name", type(plant).__name__)
+    log.meta["plant_statistics"] = plant.statistics().to_dict()
+    log.meta["solver_error_count"] = controller.solver_error_count
+    log.meta["first_solver_error"] = controller.first_solver_error
+    log.meta["fallback_policy"] = controller.config.fallback
+    log.meta["baselines_behind_fallback"] = controller.config.fallback_for_baselines
+    log.meta["outside_omega_policy"] = controller.config.outside_omega
+    log.trimmed()
+    # Residuals vectorised over the run (kept out of the cycle).  The box violation is the
+    # solver's answer's: what it left outside Ω, even where the controller's Ω policy clipped
+    # it before the plant (then the applied u itself is inside).
+    log.box_violation = np.maximum(
+        log.clip, np.maximum(log.lb - log.u, log.u - log.ub).max(axis=1, initial=0.0)
+    )
+    log.equality_residual = np.abs(log.J_hat_u - log.b0).max(axis=1, initial=0.0)
+    log.meta.update(joint_limit_summary(log.theta, robot.joint_limits, dt))
+    return log
+
+
+#: A joint within this distance of an angle limit counts as "at the limit" [rad] (0.57°).
+JOINT_LIMIT_BAND_RAD = 0.01
+
+
+def joint_limit_summary(theta: np.ndarray, limits: Limits, dt_s: float) -> dict[str, Any]:
+    """Angle-limit metrics of a run: time at a limit [s], joints there, largest excursion [rad].
+
+    "At the limit" is within :data:`JOINT_LIMIT_BAND_RAD`; the excursion past a limit is 0
+    inside the limits.  Empty when the robot has no angle limits.
+    """
+    lower, upper = limits.lower, limits.upper
+    if not (np.isfinite(lower).any() or np.isfinite(upper).any()):
+        return {}
+    with np.errstate(invalid="ignore"):
+        distance = np.minimum(theta - lower, upper - theta)  # >= 0 inside, < 0 past a limit
+    near = distance <= JOINT_LIMIT_BAND_RAD
+    return {
+        "time_at_joint_limit_s": float(np.sum(near.any(axis=1)) * dt_s),
+        "joints_at_limit": [int(j) + 1 for j in np.flatnonzero(near.any(axis=0))],
+        "max_joint_limit_violation_rad": max(0.0, -float(np.min(distance, initial=0.0))),
+    }
+
+
+def _row_arrays(log: SimulationLog) -> tuple[np.ndarray, ...]:
+    """The per-cycle arrays :func:`_record` writes, in its order (looked up once per run)."""
+    return (
+        *(log.x, log.theta, log.u, log.lb, log.ub, log.b0, log.J_hat_u, log.a_hat),
+        *(log.status, log.iterations, log.solve_time_s, log.step_time_s, log.fallback, log.clip),
+    )
+
+
+def _record(
+    rows: tuple[np.ndarray, ...],
+    k: int,
+    x_true: np.ndarray,
+    theta: np.ndarray,
+    step: tuple[np.ndarray, Any, Any, bool, float, float],
+    a_hat: np.ndarray,
+    fixed_lb: np.ndarray | None,
+) -> None:
+    """Write cycle k's row of the log into ``rows`` (:func:`_row_arrays`).
+
+    ``step`` is the tuple of :meth:`Controller._advance`.  t, x_d and e are filled for the
+    whole run outside the loop (:func:`_run`), and so is Ω when it is the same every period.
+    """
+    x, th, uu, lb, ub, b0, ju, ah, status, iterations, solve_s, step_s, fb, clip = rows
+    u, qp, result, fallback, clipped, elapsed = step
+    x[k] = x_true
+    th[k] = theta
+    uu[k] = u
+    if qp.lb is not fixed_lb:
+        lb[k] = qp.lb
+        ub[k] = qp.ub
+    b0[k] = qp.b
+    np.dot(qp.J, u, out=ju[k])
+    ah[k] = a_hat
+    status[k] = STATUS_CODES[result.status]
+    iterations[k] = result.iterations
+    solve_s[k] = result.solve_time_s
+    step_s[k] = elapsed
+    fb[k] = fallback
+    clip[k] = clipped
+
+
+def _run(
+    controller: Controller,
+    trajectory: Trajectory,
+    plant: Plant,
+    cfg: SimulationConfig,
+    log: SimulationLog,
+    progress: Callable[[int], None] | None,
+) -> None:
+    """The cycles of :func:`simulate`, filling ``log`` in place.
+
+    The desired path is sampled for the whole run first (:func:`sample_path`), and Ω
+    too when the controller's is fixed; the loop then measures, steps and records.
+    """
+    robot, dt = controller.robot, controller.config.dt_s
+    true_model = robot.true_model
+    theta = plant.theta
+    dynamic = not isinstance(plant, KinematicPlant)
+    rng = np.random.default_rng(cfg.seed)
+    exact = None
+    if cfg.record_accuracy:
+        from rr_toolkit.qp.solver import get_solver
+
+        exact = get_solver("exact")
+    sane = _SaneRange(controller)
+    pose = controller.m == 6
+    times = np.arange(log.t.shape[0]) * dt  # t_k = k dt, as the loop's k * dt
+    log.x_d[:], path_velocity = sample_path(trajectory, times)
+    log.t[:] = times
+    fixed = controller.fixed_box
+    fixed_lb = None if fixed is None else fixed[0]
+    rows = _row_arrays(log)
+    wall = time.perf_counter()
+    for k in range(log.t.shape[0]):
+        x_d, xd_dot = log.x_d[k], path_velocity[k]
+        x_true = true_model.position(theta)
+        x = x_true + rng.normal(0.0, cfg.noise_std_m, 3) if cfg.noise_std_m else x_true
+        orientation = None
+        if pose:
+            rotation_d, omega_d = trajectory.rotation(k * dt)  # type: ignore[attr-defined]
+            orientation = (true_model.rotation(theta), rotation_d, omega_d)
+            log.e_o[k] = orientation_error(orientation[0], rotation_d)
+        try:
+            step = controller._advance(theta, x, x_d, xd_dot, orientation)
+        except OverflowError:  # a gain so large that a Python float overflows (Gamma = 1e300)
+            log.diverged = True
+            log.meta["diverged_reason"] = "overflow in the controller step"
+            break
+        u, qp, result, fallback = step[:4]
+        # The range applies to the solver's own answer (before the controller's Ω policy
+        # clipped it): a network that answers 1e6 rad/s has diverged, clipped or not.
+        reason = sane.violation(theta, u if fallback else result.u, controller.a_hat)
+        if reason:
+            log.diverged = True
+            log.meta["diverged_reason"] = f"cycle {k} (t = {k * dt:g} s): {reason}"
+            break
+        _record(rows, k, x_true, theta, step, controller.a_hat, fixed_lb)
+        if exact is not None:
+            star = exact.solve(qp)
+            if star.ok:
+                log.dist_to_exact[k] = float(np.max(np.abs(u - star.u)))
+        log.cycles = k + 1
+        if dynamic:
+            plant.set_estimate(controller.a_hat.copy())
+        try:
+            theta = plant.step(u, dt)
+        except RRToolkitError as exc:  # the dynamic plant's own divergence check
+            log.diverged = True
+            log.meta["diverged_reason"] = f"cycle {k} (t = {k * dt:g} s): the plant diverged: {exc}"
+            break
+        if dynamic:
+            log.velocity_error[k] = float(np.linalg.norm(plant.velocity - u))
+        if progress is not None and k % 256 == 255:
+            progress(k + 1)
+    log.meta["wall_time_s"] = time.perf_counter() - wall
+    if fixed is not None:
+        log.lb[:], log.ub[:] = fixed
+    log.e[:] = log.x_d - log.x
+    if progress is not None:
+        progress(log.cycles)

@@ -1,0 +1,211 @@
+"""studies/bench_cycle.py on the shared runner: its rows, its configurations, its own flags.
+
+No timing is asserted (a benchmark's figures are not a test's): only that each group of rows
+is produced, that every ratio's figures come from one configuration, that a failing
+configuration is an error row, and that the bench's own flags are checked before any work.
+The quick run is the session's (``study_runs.quick_run``, shared with test_every_study.py).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import shutil
+from pathlib import Path
+
+import pytest
+from rr_toolkit.studies import bench_cycle
+from study_runs import quick_run, results_file
+
+from rr_toolkit.qp.solver import available_solvers
+from rr_toolkit.runner.sweep import read_rows
+
+pytest.importorskip("matplotlib", reason="the bench's figure needs matplotlib")
+
+
+def _quick_rows(factory: pytest.TempPathFactory) -> list[dict[str, str]]:
+    if "daqp" not in available_solvers():
+        pytest.skip("daqp not installed (pip install daqp)")
+    _, out = quick_run(bench_cycle, factory)
+    return read_rows(results_file(out))
+
+
+def test_quick_run_writes_every_group(tmp_path_factory: pytest.TempPathFactory) -> None:
+    rows = _quick_rows(tmp_path_factory)
+    assert {row["status"] for row in rows} == {"ok"}
+    groups = {row["group"] for row in rows}
+    assert {"raw", "piece", "solver", "step", "infeasible", "kernel", "scenario"} <= groups
+    assert {"overhead", "baseline"} <= groups
+    by_name = {row["name"]: row for row in rows}
+    daqp = by_name["daqp"]
+    assert math.isfinite(float(daqp["ratio"])) and float(daqp["ratio"]) > 0
+    assert 0 < float(daqp["backend_us"]) <= float(daqp["median_us"])
+    assert "daqp: Model.update+solve" in by_name and "daqp: raw+conv" in by_name
+    assert math.isfinite(float(by_name["infeasible step: exact"]["ratio"]))
+    targets = [  # issue 16: each target's ratio is printed
+        *(f"rnn track {i}: numpy" for i in ("euler", "heun", "rk4")),
+        *(f"rnn integration step {i}: numpy" for i in ("euler", "heun", "rk4")),
+        "rnn converge: numpy",
+        "exact (compiled) vs daqp.solve",
+        "controller step: exact (compiled)",
+        "controller step: exact / every raw call it makes",
+    ]
+    for name in targets:
+        assert float(by_name[name]["ratio"]) > 0, name
+    assert all(row["machine"] for row in rows)
+
+
+@pytest.mark.parametrize("peer", ["pink", "mink"])
+def test_peers_are_timed_on_equal_boundaries(
+    tmp_path_factory: pytest.TempPathFactory, peer: str
+) -> None:
+    """Each peer: its whole call, its ratio to each toolkit step's whole call, its answers."""
+    if importlib.util.find_spec(peer) is None:
+        pytest.skip(f"{peer} not installed (pip install 'rr-toolkit[peers]')")
+    rows = [r for r in _quick_rows(tmp_path_factory) if r["group"] == "peers"]
+    by_name = {r["name"]: r for r in rows}
+    assert len({r["run_key"] for r in rows}) == 1  # every ratio within one configuration
+    for step in ("daqp", "exact"):
+        whole = by_name[f"Controller.step whole call: {step}"]
+        own = by_name[f"Controller.step step_time_s: {step}"]
+        assert float(whole["ratio"]) == pytest.approx(
+            float(whole["median_us"]) / float(own["median_us"]), rel=1e-9
+        )
+        ratio = by_name[f"{peer} / Controller.step {step}"]
+        assert float(ratio["ratio"]) == pytest.approx(
+            float(ratio["median_us"]) / float(whole["median_us"]), rel=1e-9
+        )
+    note = by_name[f"{peer} solve_ik whole call (daqp)"]["note"]
+    assert "|v-u*|inf median" in note and "|Jv-b0|inf max" in note
+
+
+def test_overhead_and_baseline_rows(tmp_path_factory: pytest.TempPathFactory) -> None:
+    rows = _quick_rows(tmp_path_factory)
+    by_name = {r["name"]: r for r in rows}
+    overhead = by_name["daqp: solve_time_s - raw call"]
+    assert overhead["run_key"] == by_name["daqp"]["run_key"]  # timed with its raw call
+    assert "p10" in overhead["note"] and "p90" in overhead["note"]
+    assert float(overhead["ratio"]) > 0
+    for baseline in ("jmpi", "dls"):
+        for qps in ("feasible", "infeasible"):
+            row = by_name[f"{baseline} / exact ({qps} QPs)"]
+            assert float(row["ratio"]) > 0 and "exact median" in row["note"]
+
+
+def test_overhead_distribution_is_over_the_qps() -> None:
+    """Per QP the median over its reps, then percentiles over the QPs (µs from ns)."""
+    rows = bench_cycle.Rows("jaco2")
+    solve = [3000.0, 5000.0, 3000.0, 5000.0, 3000.0, 5000.0]  # items 0, 1, 0, 1, 0, 1
+    raw = [1000.0, 1000.0, 1000.0, 1000.0, 1000.0, 1000.0]
+    bench_cycle.overhead_rows(rows, "x", solve, raw, 2)
+    (row,) = rows
+    assert row.median_us == pytest.approx(3.0)  # QP 0: 2 µs, QP 1: 4 µs
+    assert row.ratio == pytest.approx(4.0)  # per-QP ratios 3 and 5
+    assert "max 5.00" in row.note
+
+
+def test_a_solver_its_raw_calls_and_its_step_share_one_configuration(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> None:
+    """A ratio's figures are timed in one process: the adapter, its raw calls, its step."""
+    rows = _quick_rows(tmp_path_factory)
+    solvers = [row for row in rows if row["group"] == "solver"]
+    assert {row["name"] for row in solvers} == {"daqp", "exact"}
+    for solver in solvers:
+        name, key = solver["name"], solver["run_key"]
+        assert key.startswith(f"jaco2/solver/{name}/")
+        mine = [row for row in rows if row["run_key"] == key]
+        assert {row["group"] for row in mine} >= {"solver", "step", "infeasible", "scenario"}
+        raws = [r for r in rows if r["group"] == "raw" and r["name"].startswith(f"{name}: ")]
+        assert all(row["run_key"] == key for row in raws)
+        assert [row["name"] for row in mine if row["group"] == "step"] == [
+            f"controller step: {name}"
+        ]
+    assert len({row["run_key"] for row in rows}) == len(
+        bench_cycle.configurations(
+            bench_cycle.QUICK_ROBOTS,
+            bench_cycle.QUICK_SOLVERS,
+            bench_cycle.QUICK_REPS,
+            bench_cycle.QUICK_QPS,
+            bench_cycle.QUICK_SCENARIO_S,
+        )
+    )
+
+
+def test_workers_above_one_warn_on_stderr_and_still_run(
+    tmp_path_factory: pytest.TempPathFactory, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """--workers 2 runs (here: one configuration missing from a resumed file) with a warning."""
+    rows = _quick_rows(tmp_path_factory)
+    _, out = quick_run(bench_cycle, tmp_path_factory)
+    mine = tmp_path / "out"
+    shutil.copytree(out, mine)
+    for report in ("bench_cycle.md", "bench_cycle.png"):  # a copy is not the study's own file
+        (mine / report).unlink()
+    results = results_file(mine)
+    lines = results.read_text().splitlines(keepends=True)
+    missing = next(r["run_key"] for r in rows if r["run_key"].startswith("jaco2/solver/exact/"))
+    kept = [line for line in lines if not line.startswith(f"{missing},")]
+    results.write_text("".join(kept))
+    capsys.readouterr()
+    argv = ["--quick", "--no-progress", "--out", str(mine), "--resume", "--workers", "2"]
+    assert bench_cycle.main(argv) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--workers 2" in err[0] and "perturbed" in err[0], err
+    after = results.read_text()
+    assert after.startswith("".join(kept))  # the runs kept are untouched, the missing one added
+    assert {r["run_key"] for r in read_rows(results)} == {r["run_key"] for r in rows}
+    assert "--workers N > 1" in " ".join(bench_cycle.build_parser().format_help().split())
+
+
+#: The bench's own flags, a bad value each -> what its one-line error must name.
+BAD_FLAGS = {
+    "--robots kinova": "valid robots are: jaco2, panda",
+    "--solvers osq": "valid solvers are: clarabel, daqp",
+    "--reps 0": "--reps",
+    "--qps -1": "--qps",
+    "--scenario-s 0": "--scenario-s",
+}
+
+
+@pytest.mark.parametrize(("flags", "named"), BAD_FLAGS.items())
+def test_the_bench_flags_are_checked_before_any_work(
+    flags: str, named: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "out"
+    assert bench_cycle.main(["--quick", "--out", str(out), *flags.split()]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("bench_cycle: error: ") and named in lines[0]
+    assert not out.exists()
+
+
+def _boom(rows: bench_cycle.Rows, config: bench_cycle.Config) -> None:
+    raise RuntimeError(f"no {config.part} today")
+
+
+def _one_row(rows: bench_cycle.Rows, config: bench_cycle.Config) -> None:
+    rows.add("solver", config.solvers[0], [1000.0, 2000.0, 3000.0])
+
+
+def _nothing(rows: bench_cycle.Rows, config: bench_cycle.Config) -> None:
+    """A part that times nothing (its configuration writes no row)."""
+
+
+def test_a_failing_configuration_is_an_error_row(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    for part in bench_cycle.PARTS:
+        monkeypatch.setitem(bench_cycle.PARTS, part, _nothing)
+    monkeypatch.setitem(bench_cycle.PARTS, "pieces", _boom)
+    monkeypatch.setitem(bench_cycle.PARTS, "solver", _one_row)
+    out = tmp_path / "out"
+    argv = ["--quick", "--no-progress", "--solvers", "exact", "--out", str(out)]
+    assert bench_cycle.main(argv) == 0
+    rows = read_rows(out / "bench_cycle.csv")
+    assert [(r["group"], r["status"]) for r in rows] == [("pieces", "error"), ("solver", "ok")]
+    assert "RuntimeError: no pieces today" in rows[0]["message"]
+    assert float(rows[1]["median_us"]) == 2.0  # the median of 1, 2, 3 µs (exact in binary)
+    assert "no pieces today" in (out / "bench_cycle.md").read_text()
+    assert "ERROR: RuntimeError: no pieces today" in capsys.readouterr().out
+    monkeypatch.setitem(bench_cycle.PARTS, "solver", _boom)
+    assert bench_cycle.main([*argv, "--overwrite"]) == 1  # every configuration failed
