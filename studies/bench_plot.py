@@ -169,7 +169,7 @@ def write_report(results: Path, rows: list[dict[str, str]]) -> Path:
 
 def plot(results: Path, rows: list[dict[str, str]]) -> Path:
     """``bench_plot.png``: added / simulate (wall and CPU) per duration, against the target."""
-    from rr_toolkit.viz.plotting import pyplot
+    from rr_toolkit.viz.figure_style import pyplot
 
     ok = [row_from_csv(PlotCostRow, r) for r in rows if r["status"] == "ok"]
     fig, ax = pyplot().subplots(figsize=(5, 3))

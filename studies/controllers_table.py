@@ -75,7 +75,7 @@ from rr_toolkit import runner
 from rr_toolkit.core.errors import RRToolkitError
 from rr_toolkit.loop.scenarios import CHAPTER_SCENARIOS, Scenario, load_scenario, run_scenario
 from rr_toolkit.model.robot import Robot
-from rr_toolkit.viz.plotting import pyplot
+from rr_toolkit.viz.figure_style import pyplot
 from rr_toolkit.viz.reporting import markdown_table, save_figure, to_float, write_markdown
 
 CONTROLLERS = ("jmpi", "dls", "rnn", "exact", "osqp", "proxsuite", "qpsolvers:daqp")

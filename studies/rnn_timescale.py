@@ -74,7 +74,7 @@ from rr_toolkit.solvers.rnn import INTEGRATORS, max_stable_step
 from rr_toolkit import runner
 from rr_toolkit.loop.scenarios import Scenario, load_scenario, run_scenario
 from rr_toolkit.loop.simulator import SimulationLog
-from rr_toolkit.viz.plotting import pyplot
+from rr_toolkit.viz.figure_style import pyplot
 from rr_toolkit.viz.reporting import (
     markdown_table,
     row_from_csv,

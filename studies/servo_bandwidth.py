@@ -49,7 +49,7 @@ from typing import Any
 from rr_toolkit import runner
 from rr_toolkit.loop.scenarios import load_scenario, run_scenario
 from rr_toolkit.loop.servo import SERVO_LAWS
-from rr_toolkit.viz.plotting import pyplot
+from rr_toolkit.viz.figure_style import pyplot
 from rr_toolkit.viz.report_tables import Column, table
 from rr_toolkit.viz.reporting import save_figure, to_float, write_study_report
 

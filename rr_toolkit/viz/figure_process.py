@@ -13,15 +13,15 @@ The command line starts the process before it even parses its arguments
 On a machine that gives this process one core, the second process could only compete with the
 run: :meth:`RunFigureProcess.start` returns ``None`` there (and when
 ``RR_TOOLKIT_PLOT_PROCESS=0`` is set), and the caller draws in its own process with
-:func:`rr_toolkit.viz.plotting.plot_run`.  Both ways write the same file, byte for byte.
+:func:`rr_toolkit.viz.run_figure.plot_run`.  Both ways write the same file, byte for byte.
 
 The protocol: the parent may first send the run's frame, known before the run (its time axis,
-legends, titles: :func:`rr_toolkit.viz.plotting._planned_frame`), as a line ``frame <JSON>``; the
+legends, titles: :func:`rr_toolkit.viz.run_figure._planned_frame`), as a line ``frame <JSON>``; the
 process draws it while the run goes on.  Then the parent pickles ``(the log's arrays, arm
 poses, parameter names, path, title)`` into a temporary file and writes that file's name as
 one line to the process's standard input; the process answers one line on its standard
 output, ``ok`` or ``error: <reason>``.  A process that finds its input closed without a line
-(the parent gave up) exits at once.  The process imports the plotting module of the
+(the parent gave up) exits at once.  The process imports the run figure's modules of the
 parent's copy of the toolkit (the folder this module is in), whatever its ``sys.path`` holds.
 """
 
@@ -51,7 +51,7 @@ _OK = "ok"
 #: How the line that gives the run's frame (:meth:`RunFigureProcess.prepare`) starts.
 _FRAME = "frame "
 #: The process's start: the package as a bare module over this folder, so that the process
-#: imports the parent's copy of the plotting module and nothing else of the toolkit; then
+#: imports the parent's copy of the figure modules and nothing else of the toolkit; then
 #: :func:`main`.
 _BOOT = """\
 import os, signal, sys, types
@@ -104,7 +104,7 @@ def _cores() -> int:
 
 
 class RunFigureProcess:
-    """A second process drawing one run's figure (:func:`~rr_toolkit.viz.plotting.plot_run`).
+    """A second process drawing one run's figure (:func:`~rr_toolkit.viz.run_figure.plot_run`).
 
     Use::
 
@@ -153,7 +153,7 @@ class RunFigureProcess:
     def prepare(self, frame: Any) -> None:
         """Tell the process the run's frame: it draws the time axes, legends and titles.
 
-        The frame is known before the run (:func:`rr_toolkit.viz.plotting._planned_frame`), and
+        The frame is known before the run (:func:`rr_toolkit.viz.run_figure._planned_frame`), and
         the process draws it while the run goes on.  Optional, once, before :meth:`submit`.
         A frame that turns out not to be the run's (a run that stopped early) costs the
         process a second start, not a wrong figure.
@@ -170,7 +170,7 @@ class RunFigureProcess:
 
     def submit(self, log: Any, robot: Any, path: str | Path, title: str = "") -> None:
         """Hand the process the run: it draws ``plot_run(log, robot, path, title)``."""
-        from rr_toolkit.viz.plotting import _robot_inputs, _run_data
+        from rr_toolkit.viz.run_figure import _robot_inputs, _run_data
 
         if self._submitted is not None:
             raise RRToolkitError("this figure process has already been given its run")
@@ -210,7 +210,7 @@ class RunFigureProcess:
 
                 raise OutputWriteError(f"the figure could not be written: {reason}")
             raise RRToolkitError(f"the figure could not be drawn: {reason}")
-        from rr_toolkit.viz.plotting import _draw_run
+        from rr_toolkit.viz.run_figure import _draw_run
 
         _draw_run(*self._submitted)
 
@@ -259,9 +259,9 @@ def _warm_up() -> None:
     (The frame's drawing, :func:`_prepared`, then loads the fonts: a small figure drawn here
     to load them beforehand only added its own 0.04 s.)
     """
-    from rr_toolkit.viz.plotting import _matplotlib
+    from rr_toolkit.viz.figure_style import import_matplotlib
 
-    _matplotlib()
+    import_matplotlib()
     import matplotlib.backends.backend_agg  # noqa: F401
     import matplotlib.figure  # noqa: F401
     import mpl_toolkits.mplot3d  # noqa: F401
@@ -269,7 +269,7 @@ def _warm_up() -> None:
 
 def _prepared(built: Any, text: str) -> Any:
     """The built panels with the frame that ``text`` (JSON) gives drawn."""
-    from rr_toolkit.viz.plotting import _prepare, _RunFrame
+    from rr_toolkit.viz.run_figure import _prepare, _RunFrame
 
     fields: dict[str, Any] = {
         key: tuple(value) if isinstance(value, list) else value
@@ -295,7 +295,7 @@ def main(stdin: IO[str] | None = None, stdout: IO[str] | None = None) -> int:
     ready: Any = None
     failure: Exception | None = None
     try:
-        from rr_toolkit.viz.plotting import run_axes
+        from rr_toolkit.viz.run_figure import run_axes
 
         _warm_up()
         ready = run_axes()  # the panels without data, ready before the run ends
@@ -315,7 +315,7 @@ def main(stdin: IO[str] | None = None, stdout: IO[str] | None = None) -> int:
     try:
         if failure is not None:
             raise failure
-        from rr_toolkit.viz.plotting import _draw_run
+        from rr_toolkit.viz.run_figure import _draw_run
 
         with open(name, "rb") as handle:
             log, arm, names, path, title = pickle.load(handle)

@@ -203,7 +203,7 @@ def run_files(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from rr_toolkit.loop.scenarios import load_scenario, run_scenario
     from rr_toolkit.viz.animation import write_animation
     from rr_toolkit.viz.html_report import write_html_report
-    from rr_toolkit.viz.plotting import plot_run
+    from rr_toolkit.viz.run_figure import plot_run
 
     folder = tmp_path_factory.mktemp("results")
     scenario = load_scenario("circle").with_overrides(duration_s=4.0)

@@ -20,8 +20,8 @@ from rr_toolkit.core.errors import InvalidInputError, RRToolkitError  # noqa: E4
 from rr_toolkit.loop.scenarios import load_scenario, run_scenario  # noqa: E402
 from rr_toolkit.viz import figure_process  # noqa: E402
 from rr_toolkit.viz.figure_process import PROCESS_SWITCH, RunFigureProcess  # noqa: E402
-from rr_toolkit.viz.plotting import (  # noqa: E402
-    FIGURE_SUFFIXES,
+from rr_toolkit.viz.figure_style import FIGURE_SUFFIXES  # noqa: E402
+from rr_toolkit.viz.run_figure import (  # noqa: E402
     _frame_of,
     _planned_frame,
     _robot_inputs,
@@ -308,9 +308,11 @@ def test_the_command_line_starts_the_figure_process_before_parsing(
 def test_pgf_without_latex_is_refused_before_the_run(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    import shutil
+
     from rr_toolkit import cli
 
-    monkeypatch.setattr(cli.shutil, "which", lambda name: None)
+    monkeypatch.setattr(shutil, "which", lambda name: None)  # no LaTeX on PATH
     assert cli.main(["simulate", "--duration", "0.05", "--plot", str(tmp_path / "a.pgf")]) == 2
     err = capsys.readouterr().err
     assert "through LaTeX" in err and "xelatex, lualatex, pdflatex" in err

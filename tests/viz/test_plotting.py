@@ -22,18 +22,16 @@ from rr_toolkit.core.errors import InvalidInputError  # noqa: E402
 from rr_toolkit.loop.controller import TASK_DIMENSIONS  # noqa: E402
 from rr_toolkit.loop.scenarios import load_scenario, run_scenario  # noqa: E402
 from rr_toolkit.loop.simulator import SimulationLog  # noqa: E402
-from rr_toolkit.viz.plotting import (  # noqa: E402
+from rr_toolkit.viz.comparison_figure import plot_comparison  # noqa: E402
+from rr_toolkit.viz.figure_style import (  # noqa: E402
     FIGURE_SUFFIXES,
     MAX_POINTS,
-    _frame_of,
-    _gc_paused,
-    _planned_frame,
     _power_of_ten,
     decimate,
-    plot_comparison,
-    plot_run,
-    plot_solver_comparison,
+    gc_paused,
 )
+from rr_toolkit.viz.run_figure import _frame_of, _planned_frame, plot_run  # noqa: E402
+from rr_toolkit.viz.solver_figure import plot_solver_comparison  # noqa: E402
 
 # Two boxes "overlap" when they share more than this many pixels each way: text boxes carry
 # about a pixel of antialiasing margin, so touching edges are not an overlap.
@@ -183,7 +181,7 @@ def test_figures_pause_the_garbage_collector_and_restore_it() -> None:
         seen.append(gc.isenabled())
         return 1 / 0 if fail else 1.0
 
-    watched = _gc_paused(record)
+    watched = gc_paused(record)
     assert gc.isenabled()
     assert watched(False) == 1
     with pytest.raises(ZeroDivisionError):
@@ -409,24 +407,24 @@ def test_a_figure_prepared_with_the_runs_frame_is_drawn_on_as_it_is(
 ) -> None:
     """The figure process's saving: a prepared frame that is the run's is not drawn again;
     another frame is, on a new figure."""
-    from rr_toolkit.viz import plotting
+    from rr_toolkit.viz import run_figure as figure_module
 
     log, robot = run
-    arm, names = plotting._robot_inputs(log, robot)
+    arm, names = figure_module._robot_inputs(log, robot)
     frame = _frame_of(log, names, "t")
-    prepared = plotting._prepare(plotting.run_axes(), frame)
-    other = plotting._prepare(plotting.run_axes(), dataclasses.replace(frame, t_last=9.0))
+    prepared = figure_module._prepare(figure_module.run_axes(), frame)
+    other = figure_module._prepare(figure_module.run_axes(), dataclasses.replace(frame, t_last=9.0))
     calls: list[Any] = []
-    prepare = plotting._prepare
+    prepare = figure_module._prepare
 
     def counted(*args: Any) -> Any:
         calls.append(args)
         return prepare(*args)
 
-    monkeypatch.setattr(plotting, "_prepare", counted)
-    assert plotting._draw_run(log, arm, names, None, "t", prepared) is prepared.fig
+    monkeypatch.setattr(figure_module, "_prepare", counted)
+    assert figure_module._draw_run(log, arm, names, None, "t", prepared) is prepared.fig
     assert calls == []
-    assert plotting._draw_run(log, arm, names, None, "t", other) is not other.fig
+    assert figure_module._draw_run(log, arm, names, None, "t", other) is not other.fig
     assert len(calls) == 1 and calls[0][1] == frame
 
 
