@@ -30,6 +30,7 @@ nav:
   - Contributing:
       - Adding a robot, solver, trajectory or study: contributing.md
       - Writing a study: studies.md
+      - Architecture (the layers): guide/architecture.md
   - Benchmarks: benchmarks.md
   - API reference:
       - Overview: api/index.md
