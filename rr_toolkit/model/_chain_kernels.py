@@ -6,18 +6,19 @@ compiled once per install (:func:`rr_toolkit.core.compiled.jit`).  Pinocchio is 
 :class:`rr_toolkit.model.chain.SerialChain` holds every kernel equal to it at random
 configurations before it is used, and tests/model/test_chain.py on every built-in robot.
 
-A chain is one float64 array ``chain`` of :data:`WIDTH` columns (built by
-:meth:`rr_toolkit.model.chain.SerialChain.from_model`; one array, because each array argument
-adds about 0.1 µs to a compiled call's dispatch):
+A chain is one float64 array ``chain`` of ``WIDTH`` columns (built by
+:meth:`rr_toolkit.model.chain.SerialChain.from_model`, which names the column numbers; one
+array, because each array argument adds about 0.1 µs to a compiled call's dispatch):
 
 * rows ``j = 1 … nj−1``, one per Pinocchio joint: the placement's rotation in its parent
   (columns 0–8, row major), the joint's unit axis in its own frame (9–11), the placement's
   translation [m] (12–14: where the uncertain parameters live), the parent joint (15), the kind
-  (16: :data:`REVOLUTE` or :data:`PRISMATIC`) and the joint's index in θ (17);
+  (16: ``REVOLUTE`` or ``PRISMATIC``) and the joint's index in θ (17);
 * row ``nj`` (the frame row, ``F = chain[0, 15]``): the end-effector frame's placement on its
-  parent joint, kind :data:`FIXED`;
-* rows ``F + 1 + c``, one per parameter c: the body p whose axes it is expressed in (15) and the
-  axis j (16), for the regressor's column ``ω_p × R_p e_j``.
+  parent joint, kind ``FIXED``;
+* rows ``F + 1 + c``, one per parameter c: the body p whose axes it is expressed in (15), the
+  axis j (16), for the regressor's column ``ω_p × R_p e_j``, and the row whose translation
+  component j holds its value (17: a joint's row, or F).
 
 Row 0 is the universe (identity; its column 15 holds F).  The kernels index arrays by these
 numbers without bounds checks (as every kernel of :mod:`rr_toolkit.core.compiled`): callers pass
@@ -32,30 +33,26 @@ import math
 import numpy as np
 
 from rr_toolkit.core.compiled import jit
+from rr_toolkit.model.chain import (
+    AXIS,
+    FIXED,
+    KIND,
+    PARENT,
+    PRISMATIC,
+    REVOLUTE,
+    THETA,
+    TRANSLATION,
+)
 
 __all__ = [
-    "AXIS",
-    "FIXED",
-    "KIND",
-    "PARENT",
-    "PRISMATIC",
-    "REVOLUTE",
-    "THETA",
-    "TRANSLATION",
-    "WIDTH",
     "forward",
     "frame_jacobian",
     "pose_jacobian",
     "position",
     "regressor",
+    "regressor_columns",
+    "write_parameters",
 ]
-
-#: Joint kinds in column :data:`KIND`.
-FIXED, REVOLUTE, PRISMATIC = 0, 1, 2
-#: First columns of a row's fields (see the module docstring).
-AXIS, TRANSLATION, PARENT, KIND, THETA = 9, 12, 15, 16, 17
-#: Columns of the chain array.
-WIDTH = 18
 
 
 @jit
@@ -225,6 +222,15 @@ def regressor_columns(
         out[1, c] = w2 * e0 - w0 * e2
         out[2, c] = w0 * e1 - w1 * e0
     return finite
+
+
+@jit
+def write_parameters(params: np.ndarray, chain: np.ndarray) -> None:
+    """Write the parameter values a [m] into their placements' translations, in place."""
+    frame = int(chain[0, PARENT])
+    for c in range(params.size):
+        row = chain[frame + 1 + c]
+        chain[int(row[THETA]), TRANSLATION + int(row[KIND])] = params[c]
 
 
 @jit

@@ -22,22 +22,41 @@ its Jacobian column is zero, as Pinocchio's.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from types import ModuleType
-from typing import Protocol
+from typing import Any, Protocol, cast
 
 import numpy as np
 import pinocchio as pin
 
+from rr_toolkit.core._validation import FLOAT64
+
 __all__ = [
+    "AXIS",
+    "FIXED",
+    "KIND",
+    "PARENT",
+    "PRISMATIC",
+    "REVOLUTE",
+    "THETA",
+    "TRANSLATION",
+    "WIDTH",
     "CHAIN_TOLERANCE",
     "CHECK_CONFIGURATIONS",
     "SUPPORTED_JOINTS",
     "ChainSlot",
+    "FastKinematics",
     "SerialChain",
     "chain_kernels",
     "pinocchio_configuration",
 ]
+
+#: Joint kinds in column :data:`KIND` of a chain array (layout: :mod:`._chain_kernels`).
+FIXED, REVOLUTE, PRISMATIC = 0, 1, 2
+#: First columns of a chain row's fields: rotation 0-8, then these.
+AXIS, TRANSLATION, PARENT, KIND, THETA = 9, 12, 15, 16, 17
+#: Columns of a chain array.
+WIDTH = 18
 
 #: Largest difference [m, m/rad, rad] between the compiled path and Pinocchio accepted at build.
 CHAIN_TOLERANCE = 1e-12
@@ -133,7 +152,7 @@ class SerialChain:
     @classmethod
     def unsupported(cls, reason: str) -> SerialChain:
         """A chain that represents nothing, saying ``reason``."""
-        return cls(np.empty((0, 18)), 0, 0, reason)
+        return cls(np.empty((0, WIDTH)), 0, 0, reason)
 
     @classmethod
     def from_model(
@@ -149,14 +168,6 @@ class SerialChain:
 
         Never raises for a model it cannot represent: the chain's :attr:`reason` says why.
         """
-        from rr_toolkit.model._chain_kernels import (  # numba is not imported by these names
-            AXIS,
-            KIND,
-            PARENT,
-            TRANSLATION,
-            WIDTH,
-        )
-
         nj = model.njoints
         array = np.zeros((nj + 1 + len(slots), WIDTH))
         array[0, [0, 4, 8]] = 1.0
@@ -175,14 +186,21 @@ class SerialChain:
             array[jid, :AXIS] = placement.rotation.reshape(9)
             array[jid, AXIS:TRANSLATION] = axis
             array[jid, TRANSLATION:PARENT] = placement.translation
-            array[jid, PARENT:] = (model.parents[jid], 1 if kind == "revolute" else 2, joint.idx_v)
+            array[jid, PARENT:] = (
+                model.parents[jid],
+                REVOLUTE if kind == "revolute" else PRISMATIC,
+                joint.idx_v,
+            )
         frame = model.frames[frame_id]
         array[nj, :AXIS] = frame.placement.rotation.reshape(9)
         array[nj, TRANSLATION:PARENT] = frame.placement.translation
         array[nj, PARENT] = frame.parentJoint
         for c, slot in enumerate(slots):
-            array[nj + 1 + c, PARENT] = slot.parent_joint
-            array[nj + 1 + c, KIND] = slot.axis
+            array[nj + 1 + c, PARENT:] = (
+                slot.parent_joint,
+                slot.axis,
+                nj if slot.is_frame else slot.index,
+            )
         chain = cls(array, int(model.nv), len(slots))
         chain.cells = (
             np.array([nj if s.is_frame else s.index for s in slots], dtype=int),
@@ -195,7 +213,7 @@ class SerialChain:
     @property
     def frame_row(self) -> int:
         """Row of the end-effector frame in :attr:`array` (Pinocchio's ``njoints``)."""
-        return int(self.array[0, 15])
+        return int(self.array[0, PARENT])
 
     def with_parameters(self, params: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """The chain array carrying ``params`` [m] (unchecked; written into ``out`` if given)."""
@@ -306,19 +324,104 @@ class SerialChain:
         """Write the translations of ``array`` into ``model``'s placements (for :meth:`check`)."""
         nj = model.njoints
         for jid in range(1, nj):
-            model.jointPlacements[jid].translation = array[jid, 12:15]
+            model.jointPlacements[jid].translation = array[jid, TRANSLATION:PARENT]
         frame = model.frames[frame_id]
         placement = frame.placement
-        placement.translation = array[nj, 12:15]
+        placement.translation = array[nj, TRANSLATION:PARENT]
         frame.placement = placement
         model.frames[frame_id] = frame
 
     def _regressor_reference(self, data: pin.Data) -> np.ndarray:
         """Pinocchio's Y: column c is ``ω_p × R_p e_j`` from its body velocities (6 rows)."""
         y = np.zeros((6, self.l))
-        rows = self.array[self.frame_row + 1 :, 15:17].astype(int).tolist()
+        rows = self.array[self.frame_row + 1 :, PARENT:THETA].astype(int).tolist()
         for c, (body, axis) in enumerate(rows):
             rotation = data.oMi[body].rotation
             omega = rotation @ data.v[body].angular
             y[:3, c] = np.cross(omega, rotation[:, axis])
         return y
+
+
+class _ChainKernel:
+    """A class attribute holding kernel ``name`` of the chain kernels, bound on first access.
+
+    The first access imports :mod:`rr_toolkit.model._chain_kernels` (numba) and puts the
+    kernel on the class as a plain static attribute, so every later call is the kernel's own
+    dispatch (as :class:`rr_toolkit.core.compiled.LazyKernel` does for the core kernels).
+    """
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self.attribute = ""
+
+    def __set_name__(self, owner: type, attribute: str) -> None:
+        self.attribute = attribute
+
+    def __get__(self, instance: object, owner: type) -> Callable[..., Any]:
+        fn = getattr(chain_kernels(), self.name)
+        setattr(owner, self.attribute, staticmethod(fn))
+        return cast("Callable[..., Any]", fn)
+
+
+class FastKinematics:
+    """A robot's compiled kinematics with cheap checks: one chain array, the kernels bound.
+
+    Each method answers only for θ (and u) given as float64 NumPy arrays of shape (n,); their
+    finiteness is tested inside the compiled call.  It returns ``None`` for anything else (a
+    list, another dtype or shape, a non-finite value): the caller then takes its fully checked
+    Pinocchio path, which converts the input or raises the error that names it.  So a caller
+    that validates with its own checks on ``None`` keeps every check of its Pinocchio path
+    for about the cost of one type test.
+    """
+
+    def __init__(self, chain: SerialChain, params: np.ndarray) -> None:
+        self.chain = chain
+        #: The chain array carrying the parameters the answers are for (:meth:`set_parameters`).
+        self.array = chain.with_parameters(params)
+        self._shape = (chain.n,)
+        self._jacobian_shape = (3, chain.n)
+        self._pose_shape = (6, chain.n)
+        self._regressor_shape = (3, chain.l)
+        self._pose_regressor_shape = (6, chain.l)
+
+    _position = _ChainKernel("position")
+    _jacobian = _ChainKernel("frame_jacobian")
+    _pose_jacobian = _ChainKernel("pose_jacobian")
+    _regressor = _ChainKernel("regressor")
+
+    def set_parameters(self, params: np.ndarray) -> None:
+        """Carry ``params`` [m] (unchecked: l finite values, as the caller validated)."""
+        self.chain.with_parameters(params, self.array)
+
+    def _fits(self, value: object) -> bool:
+        return type(value) is np.ndarray and value.dtype is FLOAT64 and value.shape == self._shape
+
+    def position(self, theta: object) -> np.ndarray | None:
+        """x(θ, a) [m], a fresh (3,) array, or ``None`` (see the class docstring)."""
+        if not self._fits(theta):
+            return None
+        out = np.empty(3)
+        return out if self._position(theta, self.array, out) else None
+
+    def jacobian(self, theta: object) -> np.ndarray | None:
+        """(3, n) position Jacobian [m/rad], a fresh array, or ``None``."""
+        if not self._fits(theta):
+            return None
+        out = np.empty(self._jacobian_shape)
+        return out if self._jacobian(theta, self.array, out) else None
+
+    def pose(self, theta: object) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """``(x, R, J)``: position, rotation and (6, n) frame Jacobian, fresh, or ``None``."""
+        if not self._fits(theta):
+            return None
+        x, rotation, jac = np.empty(3), np.empty((3, 3)), np.empty(self._pose_shape)
+        if self._pose_jacobian(theta, self.array, x, rotation, jac):
+            return x, rotation, jac
+        return None
+
+    def regressor(self, theta: object, u: object, rows: int = 3) -> np.ndarray | None:
+        """Y(θ, u) of ``rows`` (3, or 6 for the pose task) rows, a fresh array, or ``None``."""
+        if not (self._fits(theta) and self._fits(u)):
+            return None
+        out = np.empty(self._regressor_shape if rows == 3 else self._pose_regressor_shape)
+        return out if self._regressor(theta, u, self.array, out) else None

@@ -20,8 +20,11 @@ from rr_toolkit.robots import example_robot_data_dir
 from rr_toolkit import load_robot, robot_names
 from rr_toolkit.core.errors import RRToolkitError
 from rr_toolkit.model.chain import (
+    AXIS,
     CHAIN_TOLERANCE,
+    PARENT,
     SUPPORTED_JOINTS,
+    THETA,
     SerialChain,
     pinocchio_configuration,
 )
@@ -65,7 +68,7 @@ def _pinocchio_answers(
     placement = pin.updateFramePlacement(model, data, frame_id)
     jac = pin.getFrameJacobian(model, data, frame_id, pin.LOCAL_WORLD_ALIGNED)
     y = np.zeros((6, chain.l))
-    rows = chain.array[chain.frame_row + 1 :, 15:17].astype(int).tolist()
+    rows = chain.array[chain.frame_row + 1 :, PARENT:THETA].astype(int).tolist()
     for c, (body, axis) in enumerate(rows):
         rotation = data.oMi[body].rotation
         y[:3, c] = np.cross(rotation @ data.v[body].angular, rotation[:, axis])
@@ -203,6 +206,6 @@ def test_a_chain_that_disagrees_with_pinocchio_says_so() -> None:
     model, frame_id = _hand_built([(0, pin.JointModelRZ()), (1, pin.JointModelRY())])
     chain = SerialChain.from_model(model, frame_id)
     assert chain.supported
-    chain.array[2, 9:12] = (0.0, 0.0, 1.0)  # joint 2 turned about z instead of y
+    chain.array[2, AXIS : AXIS + 3] = (0.0, 0.0, 1.0)  # joint 2 turned about z instead of y
     reason = chain.check(model, frame_id)
     assert reason.startswith("the compiled position differs from Pinocchio's by")
