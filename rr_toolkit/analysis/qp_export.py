@@ -38,11 +38,9 @@ qpbenchmark::
 
 from __future__ import annotations
 
-import argparse
 import csv
 import os
 import stat
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -66,11 +64,10 @@ from rr_toolkit.viz.reporting import format_cell
 __all__ = [
     "TEST_SET_CLASS",
     "TEST_SET_MODULE",
-    "add_export_parser",
     "check_export_folder",
     "export_qps",
+    "export_runs",
     "load_exported",
-    "run_export",
     "to_qpsolvers",
 ]
 
@@ -351,41 +348,7 @@ def load_exported(out: str | Path) -> list[tuple[str, VelocityQP]]:
     return loaded
 
 
-# ------------------------------------------------------------------------------------ CLI
-def add_export_parser(sub: argparse._SubParsersAction) -> None:
-    """Register the ``export-qps`` verb on the CLI's sub-parsers."""
-    from rr_toolkit.cli import add_scenario_arguments
-
-    p = sub.add_parser(
-        "export-qps",
-        help="record the QPs of closed-loop runs and write them as a qpbenchmark test set",
-        description="Run each --scenario closed loop (the exact solver closing the loop), keep "
-        "every K-th QP (2.10) the controller poses, and write DIR/problems/NAME.npz (qpsolvers "
-        "format: P = W, q = 0, A = J_hat, b = b0, lb, ub), DIR/index.csv (where each QP was "
-        f"recorded), DIR/{TEST_SET_MODULE}.py (a qpbenchmark TestSet subclass "
-        f"{TEST_SET_CLASS} yielding the problems) and DIR/README.md. Then: pip install "
-        f"qpbenchmark; qpbenchmark DIR/{TEST_SET_MODULE}.py run.",
-    )
-    add_scenario_arguments(p, repeatable=True)
-    p.add_argument(
-        "--every",
-        type=int,
-        default=10,
-        metavar="K",
-        help="keep every K-th control period's QP (default 10: 2000 QPs per 20 s run)",
-    )
-    p.add_argument("--duration", type=float, help="override each run's length [s]")
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
-    p.add_argument(
-        "--overwrite",
-        action="store_true",
-        help="replace the files of an earlier export in DIR (index.csv, README.md, the test "
-        "set, problems/NAME.npz) and remove the problems its index listed; other files are "
-        "never touched. Without it an existing file export-qps would write is refused",
-    )
-    p.set_defaults(handler=run_export)
-
-
+# ------------------------------------------------------------------------------- the runs
 def _planned_names(scenarios: Sequence[Any], every: int) -> list[str]:
     """The names of the problems the runs will record (every ``every``-th cycle of each)."""
     names = []
@@ -398,7 +361,7 @@ def _planned_names(scenarios: Sequence[Any], every: int) -> list[str]:
 
 
 def _refuse_inputs_inside(
-    folder: Path, scenarios: Sequence[Any], specs: Sequence[str | None]
+    folder: Path, scenarios: Sequence[Any], specs: Sequence[str | None], what: str
 ) -> None:
     """Refuse an export whose files would replace one of its runs' inputs (``--overwrite``)."""
     from rr_toolkit.core.outputs import refuse_collisions
@@ -409,41 +372,38 @@ def _refuse_inputs_inside(
         for scenario, spec in zip(scenarios, specs, strict=True)
         for item in scenario_inputs(scenario, spec)
     ]
-    written = [(f"--out: the file {name}", folder / name) for name in _EXPORT_FILES]
+    written = [(f"{what}: the file {name}", folder / name) for name in _EXPORT_FILES]
     refuse_collisions(inputs, written)
 
 
-def run_export(args: argparse.Namespace) -> int:
-    """The ``export-qps`` handler: every argument and the output folder checked before any run."""
-    from rr_toolkit.cli import robot_from_args, say
-    from rr_toolkit.core.progress import terminal_progress
-    from rr_toolkit.loop.scenarios import load_scenario
+def export_runs(
+    scenarios: Sequence[Any],
+    specs: Sequence[str | None],
+    out: str | Path,
+    every: int,
+    overwrite: bool = False,
+    what: str = "export folder",
+) -> tuple[int, Path] | None:
+    """Run each scenario, keep every ``every``-th QP, and export them all into ``out``.
 
-    if args.every < 1:
-        raise InvalidInputError(f"--every must be >= 1, got {args.every}")
-    check_export_folder(args.out, what="--out", overwrite=args.overwrite)
-    scenarios = []
-    specs: list[str | None] = list(args.scenario or [None])
-    for spec in specs:
-        scenario = load_scenario(spec or "regulation").with_overrides(
-            robot=robot_from_args(args), duration_s=args.duration
-        )
-        scenario.check()
-        scenarios.append(scenario)
-    folder = check_export_folder(
-        args.out, "--out", args.overwrite, _planned_names(scenarios, args.every)
-    )
-    _refuse_inputs_inside(folder, scenarios, specs)
-    folders = existing_folders([("--out", folder / "index.csv")])
+    ``specs`` are the names or files the scenarios came from (``None``: the built-in default),
+    checked not to be among the files the export writes.  Everything is checked before the
+    first run: the folder (:func:`check_export_folder`, ``what`` names it in errors) with the
+    problems the runs will record, and the inputs.  Returns the number of QPs and the test
+    set's path, or ``None`` if the runs recorded no QP (nothing written).  A folder removed
+    during the runs is not made again (:class:`~rr_toolkit.core.outputs.OutputWriteError`).
+    """
+    from rr_toolkit.core.progress import terminal_progress
+
+    folder = check_export_folder(out, what, overwrite, _planned_names(scenarios, every))
+    _refuse_inputs_inside(folder, scenarios, specs, what)
+    folders = existing_folders([(what, folder / "index.csv")])
     records: list[RecordedQP] = []
     for scenario in scenarios:
         cycles = max(1, round(scenario.duration_s / scenario.dt_s))
         with terminal_progress(cycles, f"export {scenario.name}") as progress:
-            records += record_qps(scenario, every=args.every, progress=progress)
+            records += record_qps(scenario, every=every, progress=progress)
     if not records:
-        print("rr-toolkit export-qps: the runs recorded no QP (exit 1)", file=sys.stderr)
-        return 1
+        return None
     refuse_vanished(folders)  # a folder removed during the runs is not made again
-    module = export_qps(records, folder, args.every, overwrite=args.overwrite)
-    say(f"wrote {len(records)} QPs to {args.out / 'problems'}; test set: {module}")
-    return 0
+    return len(records), export_qps(records, folder, every, overwrite=overwrite)

@@ -75,7 +75,7 @@ def add_robot_arguments(p: argparse.ArgumentParser, required: bool = False) -> N
 
     A registered robot by name, or any URDF by path with its end-effector frame.
     """
-    from rr_toolkit.model.robot import robot_names
+    from rr_toolkit.model.registry import robot_names
 
     robot_help = (
         f"robot name ({', '.join(robot_names())}) or a URDF file, given as a path: with a '/' "
@@ -148,7 +148,7 @@ def robot_from_args(args: argparse.Namespace) -> str | dict[str, Any] | None:
     absolute: it is relative to the current folder); ``--frame`` is required with it and
     refused without it.  A joint given twice to ``--lock-joint`` is refused.
     """
-    from rr_toolkit.model.robot import robot_names
+    from rr_toolkit.model.registry import robot_names
 
     text = args.robot
     if text is None:
