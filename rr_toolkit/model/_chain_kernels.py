@@ -47,7 +47,9 @@ from rr_toolkit.model.chain import (
 __all__ = [
     "forward",
     "frame_jacobian",
+    "jacobian_columns",
     "pose_jacobian",
+    "poses",
     "position",
     "regressor",
     "regressor_columns",
@@ -109,7 +111,7 @@ def forward(
 
 
 @jit
-def _poses(theta: np.ndarray, chain: np.ndarray) -> tuple[bool, np.ndarray, np.ndarray]:
+def poses(theta: np.ndarray, chain: np.ndarray) -> tuple[bool, np.ndarray, np.ndarray]:
     """:func:`forward` into fresh work arrays: ``(finite, rotations, origins)``."""
     rows = int(chain[0, PARENT]) + 1
     rotations = np.empty((rows, 3, 3))
@@ -121,7 +123,7 @@ def _poses(theta: np.ndarray, chain: np.ndarray) -> tuple[bool, np.ndarray, np.n
 @jit
 def position(theta: np.ndarray, chain: np.ndarray, out: np.ndarray) -> bool:
     """The frame's origin x(θ, a) [m] in the base frame into ``out`` (3,); False: θ not finite."""
-    finite, _, origins = _poses(theta, chain)
+    finite, _, origins = poses(theta, chain)
     frame = int(chain[0, PARENT])
     for i in range(3):
         out[i] = origins[frame, i]
@@ -129,7 +131,7 @@ def position(theta: np.ndarray, chain: np.ndarray, out: np.ndarray) -> bool:
 
 
 @jit
-def _jacobian_columns(
+def jacobian_columns(
     chain: np.ndarray, rotations: np.ndarray, origins: np.ndarray, jac: np.ndarray
 ) -> None:
     """The frame's ``LOCAL_WORLD_ALIGNED`` Jacobian rows (``jac.shape[0]``: 3 or 6), in place.
@@ -164,8 +166,8 @@ def _jacobian_columns(
 @jit
 def frame_jacobian(theta: np.ndarray, chain: np.ndarray, jac: np.ndarray) -> bool:
     """The frame Jacobian J(θ, a) into ``jac`` (3 or 6 rows, n columns); False: θ not finite."""
-    finite, rotations, origins = _poses(theta, chain)
-    _jacobian_columns(chain, rotations, origins, jac)
+    finite, rotations, origins = poses(theta, chain)
+    jacobian_columns(chain, rotations, origins, jac)
     return finite
 
 
@@ -174,13 +176,13 @@ def pose_jacobian(
     theta: np.ndarray, chain: np.ndarray, x: np.ndarray, rotation: np.ndarray, jac: np.ndarray
 ) -> bool:
     """Position (3,), rotation (3, 3) and Jacobian (3 or 6, n) of the frame, one pass."""
-    finite, rotations, origins = _poses(theta, chain)
+    finite, rotations, origins = poses(theta, chain)
     frame = int(chain[0, PARENT])
     for i in range(3):
         x[i] = origins[frame, i]
         for k in range(3):
             rotation[i, k] = rotations[frame, i, k]
-    _jacobian_columns(chain, rotations, origins, jac)
+    jacobian_columns(chain, rotations, origins, jac)
     return finite
 
 
@@ -236,5 +238,5 @@ def write_parameters(params: np.ndarray, chain: np.ndarray) -> None:
 @jit
 def regressor(theta: np.ndarray, u: np.ndarray, chain: np.ndarray, out: np.ndarray) -> bool:
     """Y(θ, u) (3 or 6 rows, l) into ``out``; False if θ or u is not finite."""
-    finite, rotations, _ = _poses(theta, chain)
+    finite, rotations, _ = poses(theta, chain)
     return regressor_columns(u, chain, rotations, out) and finite

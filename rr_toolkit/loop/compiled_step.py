@@ -1,0 +1,239 @@
+"""The controller's period as one compiled call, for the ``exact`` solver (issue 29.2).
+
+:class:`CompiledStep` runs what :meth:`rr_toolkit.loop.controller.Controller._advance` runs —
+error and b₀, Ĵ, the QP, the solve, the answer check, the clip onto Ω, the adaptation update
+and the parameter write — in one numba call (:func:`rr_toolkit.loop._step_kernels.exact_step`),
+with the same arithmetic in the same order.  It applies when:
+
+* the solver is the built-in ``exact`` solver with ``kernel = "compiled"`` and the base
+  solver's acceptance tolerance (the default);
+* the robot's kinematics are a compiled chain (:class:`rr_toolkit.model.chain.SerialChain`,
+  checked against Pinocchio to 1e-12 when built; otherwise :attr:`CompiledStep.reason`);
+* the adaptation law is ``off`` or an exact Euler step ``â ← â − dt Γ Yᵀe`` (``chapter``).
+
+A period the hot path does not cover (the Newton iteration fails, the previous QP was
+infeasible, an answer that fails its check, a non-finite input...) returns ``None`` with the
+controller's state untouched, and the Python step runs it: its answer is then exactly the
+Python path's.  The results equal the Python path's to round-off (Ĵ and Y come from the chain
+instead of Pinocchio: 1e-16 apart), held to 1e-12 by tests/loop/test_compiled_step.py.
+
+**Timing**: the returned step time is the whole period (``time.perf_counter`` around it, as in
+the Python path); the result's ``solve_time_s`` and ``backend_time_s`` are both the compiled
+call's duration — the kinematics, the solve and the update together, since they are one call.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from rr_toolkit.model.chain import SerialChain
+from rr_toolkit.qp.problem import VelocityQP
+from rr_toolkit.qp.result import SolveResult, Status
+from rr_toolkit.qp.solver import BaseSolver
+
+if TYPE_CHECKING:
+    from rr_toolkit.loop.controller import Controller
+
+__all__ = ["CompiledStep"]
+
+#: What :meth:`CompiledStep.advance` returns: ``(u, qp, result, fallback, clip, time [s])``.
+Advance = tuple[np.ndarray, VelocityQP, SolveResult, bool, float, float]
+
+
+def _why_not(controller: Controller) -> str:
+    """Why ``controller``'s periods cannot be compiled (``""``: they can)."""
+    from rr_toolkit.solvers.exact import ExactSolver
+
+    solver = controller.solver
+    if type(solver) is not ExactSolver:
+        return f"the solver is {getattr(solver, 'name', type(solver).__name__)!r}, not 'exact'"
+    if solver.settings["kernel"] != "compiled":
+        return "the exact solver runs its NumPy kernel (kernel = 'numpy')"
+    if not (type(solver)._relative_tolerance and "acceptance_tolerance" not in vars(solver)):
+        return "the exact solver's acceptance tolerance is not the base formula"
+    if type(solver).solve is not BaseSolver.solve:
+        return "the solver's solve() is its own"
+    return ""
+
+
+class CompiledStep:
+    """A controller's period in one compiled call (see the module docstring).
+
+    Build with :meth:`for_controller`; :attr:`reason` says why it does not apply (``""``: it
+    does).  :meth:`advance` returns what ``Controller._advance`` returns, or ``None`` when the
+    Python step must run the period.
+    """
+
+    def __init__(self, controller: Controller, chain: SerialChain | None, reason: str) -> None:
+        self.controller = controller
+        #: Why the compiled period is not used (``""``: it is).
+        self.reason = reason
+        if reason or chain is None:
+            return
+        robot, cfg = controller.robot, controller.config
+        self.chain = chain.with_parameters(controller.a_hat)
+        self.m = 6 if cfg.task == "pose" else 3
+        n = robot.n
+        self._n = n
+        self._pattern = np.zeros((2, n), dtype=np.int64)
+        self._row = self._pattern[0]  # the solver's pattern while the compiled path runs
+        solver = controller.solver
+        a, r, floor = solver.acceptance_terms()
+        settings = solver.settings
+        self._settings = np.array(
+            [
+                cfg.k,
+                cfg.rho,
+                cfg.k_o,
+                settings["max_iter"],
+                settings["tol"],
+                a,
+                r,
+                floor,
+                1.0 if settings["warm_start"] else 0.0,
+                0.0,
+                1.0 if controller._clip else 0.0,
+            ],
+            dtype=float,
+        )
+        m = self.m
+        self._size = m * n + 2 * m + 2 * n + 3 + 5
+        self._no_orientation = np.empty(0)
+        self._no_gain = np.empty(0)
+        self._orientation = np.empty(6)
+        self._kernel: Any = None
+
+    @classmethod
+    def for_controller(
+        cls, controller: Controller, chain: SerialChain | None = None
+    ) -> CompiledStep:
+        """The compiled period of ``controller`` (its robot's chain built if not given)."""
+        reason = _why_not(controller)
+        if not reason and chain is None:
+            robot = controller.robot
+            chain = SerialChain.from_model(robot.pinocchio_model, robot.frame_id, robot._slots)
+        if not reason and chain is not None and not chain.supported:
+            reason = f"the robot's kinematics are not a compiled chain: {chain.reason}"
+        return cls(controller, chain, reason)
+
+    def _gain(self) -> np.ndarray | None:
+        """The gain dt Γ of an exact Euler law, empty for no adaptation, None otherwise."""
+        controller = self.controller
+        law = controller.adaptation
+        if not law.adapts:
+            self._settings[9] = 0.0
+            return self._no_gain
+        gain = law.euler_gain(controller.config.dt_s)
+        self._settings[9] = 1.0
+        return gain
+
+    def _sync_pattern(self) -> bool:
+        """Hand the solver this step's pattern row; False if the Python path must run."""
+        solver: Any = self.controller.solver
+        if solver._last_infeasible and solver.settings["warm_start"]:
+            return False  # the solver tries its cheap infeasibility test first
+        held = solver._pattern
+        if held is not self._row:
+            usable = held is not None and solver._shape == (self.m, self._n)
+            self._row[:] = held if usable and solver.settings["warm_start"] else 0
+        return True
+
+    def advance(
+        self,
+        theta: np.ndarray,
+        x: np.ndarray,
+        x_d: np.ndarray,
+        xd_dot: np.ndarray,
+        e_o: np.ndarray | None,
+        omega_d: np.ndarray | None,
+    ) -> Advance | None:
+        """The period's ``(u, qp, result, fallback, clip, time [s])``, or ``None`` (Python path).
+
+        Arguments as ``Controller._advance`` checked them, with the pose task's orientation
+        error ``e_o`` [rad] and ``ω_d`` [rad/s] (``None`` for the position task).
+        """
+        start = time.perf_counter()
+        controller = self.controller
+        gain = self._gain()
+        if gain is None or not self._sync_pattern():
+            return None
+        if self.m == 6:
+            if e_o is None or omega_d is None:
+                return None
+            orientation = self._orientation
+            orientation[:3], orientation[3:] = e_o, omega_d
+        else:
+            orientation = self._no_orientation
+        lb, ub = self._box(theta)
+        kernel = self._kernel
+        if kernel is None:
+            from rr_toolkit.loop._step_kernels import exact_step
+
+            kernel = self._kernel = exact_step
+        out = np.empty(self._size)
+        kernel_start = time.perf_counter()
+        code = kernel(
+            theta,
+            x,
+            x_d,
+            xd_dot,
+            orientation,
+            self.chain,
+            lb,
+            ub,
+            self._pattern,
+            controller.a_hat,
+            gain,
+            self._settings,
+            out,
+        )
+        kernel_s = time.perf_counter() - kernel_start
+        if code != 0:
+            return None
+        return self._finish(out, lb, ub, kernel_s, start)
+
+    def _box(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Ω of this period: the controller's fixed box, or (2.10c) with the angle limits."""
+        controller = self.controller
+        box = controller._fixed_box
+        if box is not None:
+            return box
+        lo, hi = controller.speed_limits, controller.joint_limits
+        assert hi is not None and controller.config.alpha is not None
+        alpha = float(controller.config.alpha)
+        return controller._velocity_box(theta, lo.lower, lo.upper, hi.lower, hi.upper, alpha)
+
+    def _finish(
+        self, out: np.ndarray, lb: np.ndarray, ub: np.ndarray, kernel_s: float, start: float
+    ) -> Advance:
+        """The Python objects of a compiled period and the bookkeeping of the solver and law."""
+        controller = self.controller
+        m, n = self.m, self._n
+        at = m * n
+        jac = out[:at].reshape(m, n)
+        b0, u, cmd = out[at : at + m], out[at + m : at + m + n], out[at + m + n : at + m + 2 * n]
+        lam = out[at + m + 2 * n : at + 2 * m + 2 * n]
+        iterations, res, eq, box, clip = out[at + 2 * m + 2 * n + 3 :].tolist()
+        result = SolveResult(
+            u,
+            lam,
+            Status.OPTIMAL,
+            int(iterations),
+            extras={"path": "newton", "equality_residual": res},
+        )
+        result.residuals = (eq, box)
+        result.solve_time_s = result.backend_time_s = kernel_s
+        solver: Any = controller.solver
+        solver._pattern, solver._shape = self._row, (m, n)
+        solver._last_infeasible = False
+        solver._backend_s = kernel_s
+        if clip > 0.0:
+            controller.clipped_count += 1
+        if self._settings[9] != 0.0:
+            controller.estimate.set_parameters(controller.a_hat)
+        controller.cycles += 1
+        qp = VelocityQP.trusted(jac, b0, lb, ub)
+        return cmd if clip > 0.0 else u, qp, result, False, clip, time.perf_counter() - start

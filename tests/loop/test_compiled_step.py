@@ -1,0 +1,117 @@
+"""The compiled period (rr_toolkit.loop.compiled_step) against the Python Controller._advance.
+
+Two controllers of the same robot, solver settings and configuration see the same inputs every
+period of a closed loop (a kinematic plant driven by the Python controller's command): the
+compiled one's u, b₀, Ĵ, Ω, iterations, â and counters equal the Python one's to 1e-12 (the
+multiplier λ to 1e-12 relative to 1 + ‖λ‖∞: near a singularity it is large, and the 1e-16
+difference of the two Ĵ is amplified by (ĴĴᵀ)⁻¹).  A circle from a far start (infeasible
+periods, which the compiled step hands to the Python path), the position and pose tasks, with and without adaptation, with the
+angle limits of (2.10c), and the fallback clip policy.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from rr_toolkit import get_solver, load_robot
+from rr_toolkit.loop.compiled_step import CompiledStep
+from rr_toolkit.loop.controller import Controller, ControllerConfig
+
+#: Largest difference accepted between the two paths [m, rad, rad/s, m/s].
+TOLERANCE = 1e-12
+#: Periods per run (0.4 s at 1 kHz): the far start's infeasible periods, then tracking.
+PERIODS = 400
+
+CASES = {
+    "jaco2-position-adapt": ("jaco2", {"task": "position"}),
+    "jaco2-position-off": ("jaco2", {"task": "position", "adapt": False}),
+    "panda-position-adapt": ("panda", {"task": "position"}),
+    "panda-pose-adapt": ("panda", {"task": "pose"}),
+    "jaco2-pose-off": ("jaco2", {"task": "pose", "adapt": False}),
+    "panda-angle-limits": ("panda", {"task": "position", "alpha": 5.0}),
+    "kinova-rho": ("kinova", {"task": "position", "rho": 0.7}),
+    "panda-no-clip": ("panda", {"task": "position", "outside_omega": "fallback"}),
+}
+
+
+def _pair(name: str, settings: dict[str, Any]) -> tuple[Any, Controller, Controller]:
+    robot = load_robot(name)
+    config = ControllerConfig(**settings)
+    python = Controller(robot, get_solver("exact"), config)
+    compiled = Controller(robot, get_solver("exact"), ControllerConfig(**settings))
+    return robot, python, compiled
+
+
+def _close(mine: Any, reference: Any, what: str) -> None:
+    np.testing.assert_allclose(mine, reference, rtol=0, atol=TOLERANCE, err_msg=what)
+
+
+def _compare(step: tuple, reference: tuple, ours: Controller, theirs: Controller) -> None:
+    u, qp, result, fallback, clip, _ = step
+    u_ref, qp_ref, result_ref, fallback_ref, clip_ref, _ = reference
+    assert fallback == fallback_ref and result.status is result_ref.status
+    assert result.iterations == result_ref.iterations
+    _close(u, u_ref, "u")
+    _close(result.u, result_ref.u, "result.u")
+    _close(qp.J, qp_ref.J, "J")
+    _close(qp.b, qp_ref.b, "b0")
+    _close(qp.lb, qp_ref.lb, "lb")
+    _close(qp.ub, qp_ref.ub, "ub")
+    if result_ref.lam is not None:  # λ ≈ (ĴĴᵀ)⁻¹…: relative, its condition number amplifies
+        scale = 1.0 + float(np.max(np.abs(result_ref.lam)))
+        np.testing.assert_allclose(result.lam, result_ref.lam, rtol=0, atol=TOLERANCE * scale)
+    _close(clip, clip_ref, "clip")
+    _close(ours.a_hat, theirs.a_hat, "a_hat")
+    _close(ours.estimate.parameters, theirs.estimate.parameters, "estimate")
+    assert (ours.fallback_count, ours.clipped_count, ours.cycles) == (
+        theirs.fallback_count,
+        theirs.clipped_count,
+        theirs.cycles,
+    )
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_the_compiled_period_equals_the_python_period(case: str) -> None:
+    """Every period of a closed loop: the same command, QP, result and estimate."""
+    name, settings = CASES[case]
+    robot, python, compiled = _pair(name, settings)
+    fast = CompiledStep.for_controller(compiled)
+    assert fast.reason == ""
+    theta = robot.default_theta.copy()
+    x0 = robot.position(theta)
+    rotation_d = robot.rotation(theta)
+    centre = x0 + np.array([0.0, 0.0, -0.15])  # a far start: infeasible periods first
+    dt = python.config.dt_s
+    ran = 0
+    for k in range(PERIODS):
+        t = k * dt
+        x_d = centre + 0.1 * np.array([np.cos(2 * t), np.sin(2 * t), 0.0])
+        xd_dot = 0.2 * np.array([-np.sin(2 * t), np.cos(2 * t), 0.0])
+        x = robot.position(theta)
+        orientation = (robot.rotation(theta), rotation_d, np.zeros(3))
+        e_o = omega_d = None
+        if settings["task"] == "pose":
+            from rr_toolkit.loop.controller import orientation_error
+
+            e_o, omega_d = orientation_error(orientation[0], rotation_d), np.zeros(3)
+        reference = python._advance(theta, x, x_d, xd_dot, orientation)
+        step = fast.advance(theta, x, x_d, xd_dot, e_o, omega_d)
+        if step is None:
+            step = compiled._advance(theta, x, x_d, xd_dot, orientation)
+        else:
+            ran += 1
+        _compare(step, reference, compiled, python)
+        theta = theta + dt * reference[0]
+    assert ran > PERIODS // 10, ran  # the compiled path ran (the rest: infeasible periods)
+    assert python.fallback_count > 0 or case.endswith(("off", "limits", "rho"))
+
+
+def test_another_solver_says_why_it_is_not_compiled() -> None:
+    robot = load_robot("jaco2")
+    controller = Controller(robot, get_solver("dls"), ControllerConfig())
+    assert "not 'exact'" in CompiledStep.for_controller(controller).reason
+    numpy_kernel = Controller(robot, get_solver("exact", kernel="numpy"), ControllerConfig())
+    assert "NumPy kernel" in CompiledStep.for_controller(numpy_kernel).reason
