@@ -5,8 +5,8 @@ period of a closed loop (a kinematic plant driven by the Python controller's com
 compiled one's u, b₀, Ĵ, Ω, iterations, â and counters equal the Python one's to 1e-12 (the
 multiplier λ to 1e-12 relative to 1 + ‖λ‖∞: near a singularity it is large, and the 1e-16
 difference of the two Ĵ is amplified by (ĴĴᵀ)⁻¹).  A circle from a far start (infeasible
-periods, which the compiled step hands to the Python path), the position and pose tasks, with and without adaptation, with the
-angle limits of (2.10c), and the fallback clip policy.
+periods, which the compiled step hands to the Python path), the position and pose tasks,
+with and without adaptation, with the angle limits of (2.10c), and the fallback clip policy.
 """
 
 from __future__ import annotations
