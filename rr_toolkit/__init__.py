@@ -19,7 +19,8 @@ if TYPE_CHECKING:
         SolverUnavailableError,
         UnknownNameError,
     )
-    from rr_toolkit.loop.controller import Controller, ControllerConfig
+    from rr_toolkit.loop.controller import Controller
+    from rr_toolkit.loop.controller_config import ControllerConfig
     from rr_toolkit.loop.plant import (
         PLANTS,
         DynamicPlant,
@@ -28,7 +29,9 @@ if TYPE_CHECKING:
         PlantStatistics,
         make_plant,
     )
-    from rr_toolkit.loop.scenarios import Scenario, load_scenario, run_scenario, scenario_names
+    from rr_toolkit.loop.scenario import Scenario
+    from rr_toolkit.loop.scenario_run import run_scenario
+    from rr_toolkit.loop.scenarios import load_scenario, scenario_names
     from rr_toolkit.loop.simulator import SimulationConfig, SimulationLog, simulate
     from rr_toolkit.model.robot import (
         ROBOT_ENTRY_POINT_GROUP,
@@ -138,7 +141,8 @@ __all__ = [
 
 #: The module each public name is defined in.
 _HOME = {
-    **dict.fromkeys(("Controller", "ControllerConfig"), "loop.controller"),
+    "Controller": "loop.controller",
+    "ControllerConfig": "loop.controller_config",
     **dict.fromkeys(
         (
             "InvalidInputError",
@@ -175,9 +179,9 @@ _HOME = {
         ),
         "model.robot",
     ),
-    **dict.fromkeys(
-        ("Scenario", "load_scenario", "run_scenario", "scenario_names"), "loop.scenarios"
-    ),
+    "Scenario": "loop.scenario",
+    **dict.fromkeys(("load_scenario", "scenario_names"), "loop.scenarios"),
+    "run_scenario": "loop.scenario_run",
     **dict.fromkeys(("SimulationConfig", "SimulationLog", "simulate"), "loop.simulator"),
     **dict.fromkeys(
         (

@@ -23,7 +23,6 @@ from __future__ import annotations
 import math
 import sys
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -32,227 +31,31 @@ import pinocchio as pin
 
 from rr_toolkit.core._validation import as_shaped, as_vector, real_array
 from rr_toolkit.core.compiled import LazyKernel
-from rr_toolkit.core.errors import InvalidInputError, UnknownNameError
-from rr_toolkit.loop.adaptation import check_adaptation, make_adaptation
-from rr_toolkit.model.robot import Limits, Robot
-from rr_toolkit.qp.kernels import box_least_squares, regularised_box_least_squares
+from rr_toolkit.core.errors import InvalidInputError
+from rr_toolkit.loop.adaptation import make_adaptation
+from rr_toolkit.loop.controller_config import TASK_DIMENSIONS, ControllerConfig
+from rr_toolkit.loop.fallbacks import (
+    FALLBACK_POINT,
+    FALLBACK_POLICIES,
+    damped_box_least_squares,
+    fallback_damping,
+)
+from rr_toolkit.model.definition import Limits
+from rr_toolkit.model.robot import Robot
 from rr_toolkit.qp.problem import VelocityQP, velocity_box
 from rr_toolkit.qp.result import SolveResult, Status, malformed
 from rr_toolkit.qp.solver import SOLVER_ERROR, BaseSolver, _SigintWatch
 
 __all__ = [
-    "FALLBACK_POINT",
-    "FALLBACK_POLICIES",
-    "OMEGA_POLICIES",
-    "TASK_DIMENSIONS",
     "USABLE",
     "Controller",
-    "check_solver",
-    "ControllerConfig",
-    "damped_box_least_squares",
-    "fallback_damping",
     "StepOutput",
+    "check_solver",
     "orientation_error",
 ]
 
-#: Task name -> its dimension m: ``position`` (the chapter's) and ``pose`` (SPEC §5).
-TASK_DIMENSIONS = {"position": 3, "pose": 6}
-
 #: Statuses whose u the controller applies (after the Ω policy).
 USABLE = (Status.OPTIMAL, Status.INACCURATE)
-
-#: ``extras`` key of a solver result holding a box least-squares point the solver computed
-#: anyway (the ``exact`` solver's infeasibility test): the ``least_squares`` fallback reuses it
-#: instead of solving again, so an infeasible cycle costs about what a feasible one does.
-FALLBACK_POINT = "least_squares_u"
-
-#: What the controller does with a usable answer outside Ω (see ``ControllerConfig``).
-OMEGA_POLICIES = ("clip", "fallback")
-
-
-def _fallback_box_least_squares(qp: VelocityQP, hint: np.ndarray | None = None) -> np.ndarray:
-    """Lexicographic: u ∈ Ω minimising ‖Ĵu − b₀‖, then the least ‖u‖ among those (exact, slow)."""
-    del hint
-    return box_least_squares(qp)
-
-
-def _fallback_least_squares(qp: VelocityQP, hint: np.ndarray | None = None) -> np.ndarray:
-    """Box least squares on the task, lightly regularised: ``min ‖Ĵu − b₀‖² + δ‖u‖²`` over Ω.
-
-    δ = 1e-8‖Ĵ‖²_F/m (:func:`~rr_toolkit.qp.kernels.regularised_box_least_squares`); the
-    exact lexicographic :func:`~rr_toolkit.qp.kernels.box_least_squares` if its check fails.
-    ``hint`` is that same point when the solver computed it already (``FALLBACK_POINT``).
-    """
-    if hint is not None:
-        return hint
-    u = regularised_box_least_squares(qp.J, qp.b, qp.lb, qp.ub)
-    return box_least_squares(qp) if u is None else u
-
-
-def fallback_damping(J: np.ndarray, sigma_min_m: float, damping_max: float) -> float:
-    """λ² of the damped fallback: ``λ_max² (1 − (σ_min/ε)²)`` if σ_min(Ĵ) < ε, else 0.
-
-    The classic rule (Nakamura & Hanafusa; Chiaverini): damping grows smoothly from 0 at
-    σ_min = ε to λ_max² at a singularity; a well-conditioned Ĵ (σ_min ≥ ε) is left
-    undamped, so the fallback there is exactly :func:`_fallback_least_squares`.  ε and λ_max
-    are in Ĵ's units (m/rad for the position rows).
-    """
-    if damping_max <= 0.0 or sigma_min_m <= 0.0:
-        return 0.0
-    sigma = float(np.linalg.svd(J, compute_uv=False)[-1])
-    if sigma >= sigma_min_m:
-        return 0.0
-    return damping_max**2 * (1.0 - (sigma / sigma_min_m) ** 2)
-
-
-def damped_box_least_squares(qp: VelocityQP, damping: float) -> np.ndarray | None:
-    """``argmin_{u∈Ω} ‖Ĵu − b₀‖² + λ²‖u‖²`` (λ² = ``damping`` > 0), or ``None`` if not solved.
-
-    A strictly convex box QP (Hessian ĴᵀĴ + λ²I) by the compiled active set of
-    :func:`rr_toolkit.qp.boxqp.box_qp`; finite bounds only (else ``None``).
-    """
-    from rr_toolkit.qp.boxqp import box_qp
-
-    if not (np.isfinite(qp.lb).all() and np.isfinite(qp.ub).all()):
-        return None
-    H = qp.J.T @ qp.J + damping * np.eye(qp.n)
-    u, residual, _ = box_qp(H, -(qp.J.T @ qp.b), qp.lb, qp.ub)
-    if not math.isfinite(residual) or residual > 1e-9 * (1.0 + float(np.max(np.abs(H)))):
-        return None
-    return np.minimum(np.maximum(u, qp.lb), qp.ub)
-
-
-def _fallback_task_scaling(qp: VelocityQP, hint: np.ndarray | None = None) -> np.ndarray:
-    """Largest s in [0, 1] with s·b₀ reachable in Ω (bisection), then the QP's optimum at s·b₀.
-
-    Reachability of s·b₀ is decided by the regularised box least-squares residual (a point
-    with ‖Ĵu − s b₀‖ at round-off level exists); the optimum at the largest such s is
-    :func:`~rr_toolkit.qp.kernels.box_least_squares`, which is the optimum of (2.10) for a
-    feasible right-hand side.  Needs 0 ∈ Ω (else: the lexicographic box least squares).
-    """
-    del hint
-    if not (np.all(qp.lb <= 0) and np.all(qp.ub >= 0)):
-        return box_least_squares(qp)
-    low, high = 0.0, 1.0
-    scale = 1e-9 * (1.0 + float(np.max(np.abs(qp.b))))
-    for _ in range(30):
-        mid = 0.5 * (low + high)
-        u = regularised_box_least_squares(qp.J, mid * qp.b, qp.lb, qp.ub)
-        if u is not None and float(np.max(np.abs(qp.J @ u - mid * qp.b))) <= scale:
-            low = mid
-        else:
-            high = mid
-    return box_least_squares(VelocityQP.trusted(qp.J, low * qp.b, qp.lb, qp.ub, qp.W))
-
-
-def _fallback_zero(qp: VelocityQP, hint: np.ndarray | None = None) -> np.ndarray:
-    """Stop: u = P_Ω(0)."""
-    del hint
-    return qp.project(np.zeros(qp.n))
-
-
-#: Fallback policies for cycles a discrete solver cannot solve (name -> function of the QP and
-#: of the solver's least-squares point if it has one).
-FALLBACK_POLICIES: dict[str, Callable[[VelocityQP, np.ndarray | None], np.ndarray]] = {
-    "least_squares": _fallback_least_squares,
-    "box_least_squares": _fallback_box_least_squares,
-    "task_scaling": _fallback_task_scaling,
-    "zero": _fallback_zero,
-}
-
-
-@dataclass
-class ControllerConfig:
-    """Gains and options; defaults are the chapter's set-up (Sect. 2.4.1).
-
-    Attributes:
-        k: position-loop gain [1/s] (2.6).
-        rho: exponent of the finite-time variant ``k |e|^ρ sgn(e)``; 1 is (2.6).
-        gamma: adaptation gain Γ (scalar or diagonal, length l) (2.9).
-        adapt: run the adaptation law; False is the law ``off`` whatever ``adaptation`` says.
-        adaptation: name in :data:`rr_toolkit.loop.adaptation.ADAPTATION_LAWS` (``chapter``: (2.9),
-            ``feasible-only``, ``dead-zone``, ``sigma``, ``projection``, ``off``).
-        adaptation_settings: the law's settings (e.g. ``{"threshold_m": 1e-3}``), checked here.
-        speed_limit_rad_s: symmetric speed box ±value; ``None`` uses the robot's URDF limits.
-        alpha: angle-limit gain α [1/s] of (2.10c); ``None`` = speed box only (the chapter).
-        fallback: name in :data:`FALLBACK_POLICIES`, applied to every discrete solver alike:
-            ``least_squares`` (default: box least squares on the task, regularised by
-            1e-8‖Ĵ‖²‖u‖²), ``box_least_squares`` (lexicographic, exact but slower),
-            ``task_scaling`` (largest feasible fraction of b₀, bisection), ``zero`` (stop).
-            ``least_squares`` is damped near singularities: ``+ λ²‖u‖²`` with
-            λ² = λ_max²(1 − (σ_min(Ĵ)/ε)²) while σ_min(Ĵ) < ε (:func:`fallback_damping`;
-            ε = ``fallback_damping_sigma``, λ_max = ``fallback_damping_max``, 0 = off).
-            It replaces u when the solver returns no usable answer: a status other than
-            optimal/inaccurate, a non-finite or malformed u, or an exception (counted, the
-            first message kept).
-        fallback_for_baselines: put the JMPI/DLS baselines (solvers that always answer) behind
-            the fallback policy too; default ``False``: they apply their own clipped answer
-            every cycle, as published.
-        outside_omega: what to do with a usable answer outside Ω (by more than 1e-12 rad/s):
-            ``clip`` (default: project it onto Ω and count the cycle and the amount) or
-            ``fallback`` (treat it as unusable).  The plant never receives u outside Ω.
-        fallback_damping_sigma: ε [Ĵ's units, m/rad] below which σ_min(Ĵ) damps the
-            ``least_squares`` fallback; default 0 (undamped, as before).  Scenarios resolve it
-            per robot (:meth:`rr_toolkit.loop.scenarios.Scenario.controller_config`: 0.2 m/rad on
-            every robot but the chapter's JACO2).
-        fallback_damping_max: λ_max [m/rad], the damping at a singularity (default 0.05).
-        dt_s: control period [s].
-        task: ``position`` (m = 3) or ``pose`` (m = 6: position and orientation, SPEC §5).
-        k_o: orientation-loop gain [1/s] of the pose task (``ω_d + k_o e_o``).
-    """
-
-    k: float = 8.0
-    rho: float = 1.0
-    gamma: float | list[float] = 0.5
-    adapt: bool = True
-    adaptation: str = "chapter"
-    adaptation_settings: dict[str, Any] = field(default_factory=dict)
-    speed_limit_rad_s: float | None = 2.0
-    alpha: float | None = None
-    fallback: str = "least_squares"
-    fallback_for_baselines: bool = False
-    outside_omega: str = "clip"
-    fallback_damping_sigma: float = 0.0
-    fallback_damping_max: float = 0.05
-    dt_s: float = 1e-3
-    task: str = "position"
-    k_o: float = 8.0
-
-    def __post_init__(self) -> None:
-        if self.task not in TASK_DIMENSIONS:
-            raise UnknownNameError("task", str(self.task), TASK_DIMENSIONS)
-        for name in ("k", "rho", "dt_s", "k_o"):
-            value = getattr(self, name)
-            number = isinstance(value, (int, float)) and not isinstance(value, bool)
-            if not (number and math.isfinite(value) and value > 0):
-                raise InvalidInputError(
-                    f"controller {name} must be a finite number > 0, got {value!r}"
-                )
-        for name in ("fallback_damping_sigma", "fallback_damping_max"):
-            value = getattr(self, name)
-            number = isinstance(value, (int, float)) and not isinstance(value, bool)
-            if not (number and math.isfinite(value) and value >= 0):
-                raise InvalidInputError(
-                    f"controller {name} must be a finite number >= 0, got {value!r}"
-                )
-        if self.fallback not in FALLBACK_POLICIES:
-            raise UnknownNameError("fallback policy", self.fallback, FALLBACK_POLICIES)
-        if self.outside_omega not in OMEGA_POLICIES:
-            raise UnknownNameError("outside-Omega policy", self.outside_omega, OMEGA_POLICIES)
-        if not isinstance(self.fallback_for_baselines, bool):
-            raise InvalidInputError(
-                f"fallback_for_baselines must be true or false, got {self.fallback_for_baselines!r}"
-            )
-        check_adaptation(self.adaptation, self.adaptation_settings)
-        if self.speed_limit_rad_s is not None and not self.speed_limit_rad_s > 0:
-            raise InvalidInputError(f"speed_limit_rad_s must be > 0, got {self.speed_limit_rad_s}")
-        if self.alpha is not None and not self.alpha > 0:
-            raise InvalidInputError(f"alpha must be > 0 [1/s], got {self.alpha}")
-
-    @property
-    def adaptation_law(self) -> str:
-        """The law the controller runs: ``adaptation``, or ``off`` when ``adapt`` is False."""
-        return self.adaptation if self.adapt else "off"
 
 
 def orientation_error(rotation: np.ndarray, rotation_d: np.ndarray) -> np.ndarray:

@@ -23,13 +23,12 @@ from rr_toolkit.robots import example_robot_data_dir
 
 from rr_toolkit.cli import main
 from rr_toolkit.core.errors import UnknownNameError
-from rr_toolkit.loop.scenarios import (
+from rr_toolkit.loop.robot_paths import (
     CIRCLE_RADIUS_PER_REACH,
     REGULATION_OFFSET_PER_REACH,
-    load_scenario,
     robot_trajectory,
-    run_scenario,
 )
+from rr_toolkit.loop.scenarios import load_scenario, run_scenario
 from rr_toolkit.loop.trajectories import CHAPTER_TRAJECTORIES
 from rr_toolkit.model import home_pose as hp
 from rr_toolkit.model.robot import Robot, load_robot

@@ -1,0 +1,118 @@
+"""The controller's settings: :class:`ControllerConfig` (the chapter's set-up as defaults).
+
+Its fields are the controller settings of :data:`rr_toolkit.loop.settings.SETTINGS` under the
+same names (a test holds the defaults equal); a scenario builds one with
+:meth:`rr_toolkit.loop.scenario.Scenario.controller_config`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from rr_toolkit.core.errors import InvalidInputError, UnknownNameError
+from rr_toolkit.loop.adaptation import check_adaptation
+from rr_toolkit.loop.fallbacks import FALLBACK_POLICIES
+
+__all__ = ["OMEGA_POLICIES", "TASK_DIMENSIONS", "ControllerConfig"]
+
+#: Task name -> its dimension m: ``position`` (the chapter's) and ``pose`` (SPEC §5).
+TASK_DIMENSIONS = {"position": 3, "pose": 6}
+
+#: What the controller does with a usable answer outside Ω (see ``ControllerConfig``).
+OMEGA_POLICIES = ("clip", "fallback")
+
+
+@dataclass
+class ControllerConfig:
+    """Gains and options; defaults are the chapter's set-up (Sect. 2.4.1).
+
+    Attributes:
+        k: position-loop gain [1/s] (2.6).
+        rho: exponent of the finite-time variant ``k |e|^ρ sgn(e)``; 1 is (2.6).
+        gamma: adaptation gain Γ (scalar or diagonal, length l) (2.9).
+        adapt: run the adaptation law; False is the law ``off`` whatever ``adaptation`` says.
+        adaptation: name in :data:`rr_toolkit.loop.adaptation.ADAPTATION_LAWS` (``chapter``: (2.9),
+            ``feasible-only``, ``dead-zone``, ``sigma``, ``projection``, ``off``).
+        adaptation_settings: the law's settings (e.g. ``{"threshold_m": 1e-3}``), checked here.
+        speed_limit_rad_s: symmetric speed box ±value; ``None`` uses the robot's URDF limits.
+        alpha: angle-limit gain α [1/s] of (2.10c); ``None`` = speed box only (the chapter).
+        fallback: name in :data:`FALLBACK_POLICIES`, applied to every discrete solver alike:
+            ``least_squares`` (default: box least squares on the task, regularised by
+            1e-8‖Ĵ‖²‖u‖²), ``box_least_squares`` (lexicographic, exact but slower),
+            ``task_scaling`` (largest feasible fraction of b₀, bisection), ``zero`` (stop).
+            ``least_squares`` is damped near singularities: ``+ λ²‖u‖²`` with
+            λ² = λ_max²(1 − (σ_min(Ĵ)/ε)²) while σ_min(Ĵ) < ε (:func:`fallback_damping`;
+            ε = ``fallback_damping_sigma``, λ_max = ``fallback_damping_max``, 0 = off).
+            It replaces u when the solver returns no usable answer: a status other than
+            optimal/inaccurate, a non-finite or malformed u, or an exception (counted, the
+            first message kept).
+        fallback_for_baselines: put the JMPI/DLS baselines (solvers that always answer) behind
+            the fallback policy too; default ``False``: they apply their own clipped answer
+            every cycle, as published.
+        outside_omega: what to do with a usable answer outside Ω (by more than 1e-12 rad/s):
+            ``clip`` (default: project it onto Ω and count the cycle and the amount) or
+            ``fallback`` (treat it as unusable).  The plant never receives u outside Ω.
+        fallback_damping_sigma: ε [Ĵ's units, m/rad] below which σ_min(Ĵ) damps the
+            ``least_squares`` fallback; default 0 (undamped, as before).  Scenarios resolve it
+            per robot (:meth:`rr_toolkit.loop.scenarios.Scenario.controller_config`: 0.2 m/rad on
+            every robot but the chapter's JACO2).
+        fallback_damping_max: λ_max [m/rad], the damping at a singularity (default 0.05).
+        dt_s: control period [s].
+        task: ``position`` (m = 3) or ``pose`` (m = 6: position and orientation, SPEC §5).
+        k_o: orientation-loop gain [1/s] of the pose task (``ω_d + k_o e_o``).
+    """
+
+    k: float = 8.0
+    rho: float = 1.0
+    gamma: float | list[float] = 0.5
+    adapt: bool = True
+    adaptation: str = "chapter"
+    adaptation_settings: dict[str, Any] = field(default_factory=dict)
+    speed_limit_rad_s: float | None = 2.0
+    alpha: float | None = None
+    fallback: str = "least_squares"
+    fallback_for_baselines: bool = False
+    outside_omega: str = "clip"
+    fallback_damping_sigma: float = 0.0
+    fallback_damping_max: float = 0.05
+    dt_s: float = 1e-3
+    task: str = "position"
+    k_o: float = 8.0
+
+    def __post_init__(self) -> None:
+        if self.task not in TASK_DIMENSIONS:
+            raise UnknownNameError("task", str(self.task), TASK_DIMENSIONS)
+        for name in ("k", "rho", "dt_s", "k_o"):
+            value = getattr(self, name)
+            number = isinstance(value, (int, float)) and not isinstance(value, bool)
+            if not (number and math.isfinite(value) and value > 0):
+                raise InvalidInputError(
+                    f"controller {name} must be a finite number > 0, got {value!r}"
+                )
+        for name in ("fallback_damping_sigma", "fallback_damping_max"):
+            value = getattr(self, name)
+            number = isinstance(value, (int, float)) and not isinstance(value, bool)
+            if not (number and math.isfinite(value) and value >= 0):
+                raise InvalidInputError(
+                    f"controller {name} must be a finite number >= 0, got {value!r}"
+                )
+        if self.fallback not in FALLBACK_POLICIES:
+            raise UnknownNameError("fallback policy", self.fallback, FALLBACK_POLICIES)
+        if self.outside_omega not in OMEGA_POLICIES:
+            raise UnknownNameError("outside-Omega policy", self.outside_omega, OMEGA_POLICIES)
+        if not isinstance(self.fallback_for_baselines, bool):
+            raise InvalidInputError(
+                f"fallback_for_baselines must be true or false, got {self.fallback_for_baselines!r}"
+            )
+        check_adaptation(self.adaptation, self.adaptation_settings)
+        if self.speed_limit_rad_s is not None and not self.speed_limit_rad_s > 0:
+            raise InvalidInputError(f"speed_limit_rad_s must be > 0, got {self.speed_limit_rad_s}")
+        if self.alpha is not None and not self.alpha > 0:
+            raise InvalidInputError(f"alpha must be > 0 [1/s], got {self.alpha}")
+
+    @property
+    def adaptation_law(self) -> str:
+        """The law the controller runs: ``adaptation``, or ``off`` when ``adapt`` is False."""
+        return self.adaptation if self.adapt else "off"
