@@ -5,7 +5,12 @@ never over a file it did not create (unless ``--overwrite``).  The rules, checke
 first configuration runs (:func:`check_destinations`) and again before the report and figure
 are written:
 
-* **The lock** ``DIR/.lock`` (:func:`open_lock`) is opened with ``O_NOFOLLOW | O_CREAT``: a lock
+* **The folder** ``--out DIR`` (:func:`check_folder`) is created if needed; a path that is not
+  a folder (or names a ``.csv``) is refused.
+* **The lock.**  For the whole run the study holds an exclusive lock (:func:`output_lock`:
+  ``fcntl.flock`` on ``DIR/.lock``, which stays behind, empty but for the holder's process
+  id): a second run on the same folder stops at once with an error naming the holder.  The
+  lock file (:func:`open_lock`) is opened with ``O_NOFOLLOW | O_CREAT``: a lock
   that is a symbolic link, a hard link (``st_nlink > 1``), not a regular file, or that holds
   anything but a process id is not the toolkit's and is refused, left byte for byte as it was.
 * **A file destination** (``NAME.md``, ``NAME.png``...) may be absent or a regular file with a
@@ -19,32 +24,42 @@ are written:
   ``overwrite``.  Nothing inside it may be a symbolic link, a device, a FIFO or a hard link.
 
 Errors are :class:`~rr_toolkit.core.errors.InvalidInputError` with one line naming the path,
-why, and what to do (the study runner turns them into usage errors, exit 2).
+why, and what to do (the study runner turns them into usage errors, exit 2; :func:`check_folder`
+and :func:`output_lock` raise :class:`~rr_toolkit.runner.exit_status.UsageError` themselves).
 """
 
 from __future__ import annotations
 
 import contextlib
 import errno
+import fcntl
 import json
 import os
 import re
 import stat
 import tempfile
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 from rr_toolkit.core.errors import InvalidInputError
 from rr_toolkit.core.outputs import file_kind, new_file_mode
+from rr_toolkit.runner.exit_status import UsageError, usage_checks
 
 __all__ = [
+    "LOCK_NAME",
     "RECORD_NAME",
     "check_destinations",
+    "check_folder",
     "check_private_file",
+    "close_inherited_locks",
     "create_folders",
     "open_lock",
+    "output_lock",
     "record_written",
 ]
+
+#: The lock file every study holds in its output folder.
+LOCK_NAME = ".lock"
 
 #: The record of what each study wrote in its folder: ``{study: {name: identity}}``, a file's
 #: identity ``[device, inode, size, mtime_ns]`` as it was written (an inode number is reused
@@ -124,6 +139,71 @@ def open_lock(path: Path) -> int:
         os.close(fd)
         raise
     return fd
+
+
+_HELD: dict[Path, list[int]] = {}  # folder -> [lock fd, depth] held by this process
+
+
+def close_inherited_locks() -> None:
+    """In a forked worker: drop the parent's lock descriptors (the lock dies with the parent)."""
+    for fd, _ in _HELD.values():
+        with contextlib.suppress(OSError):
+            os.close(fd)
+    _HELD.clear()
+
+
+@contextlib.contextmanager
+def output_lock(folder: Path) -> Iterator[None]:
+    """Hold the exclusive lock of an output folder (re-entrant within this process).
+
+    The lock file is opened without following links and refused when it is not the toolkit's
+    (:func:`open_lock`): a user's file is never rewritten.
+    """
+    key = Path(folder).resolve()
+    if key in _HELD:
+        _HELD[key][1] += 1
+        try:
+            yield
+        finally:
+            _HELD[key][1] -= 1
+        return
+    path = key / LOCK_NAME
+    with usage_checks():
+        fd = open_lock(path)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
+        os.close(fd)
+        raise UsageError(
+            f"{folder} is in use by another run (process {holder} holds {path}); wait for it "
+            "to finish or choose another --out"
+        ) from None
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+    _HELD[key] = [fd, 1]
+    try:
+        yield
+    finally:
+        del _HELD[key]
+        os.close(fd)  # releases the lock
+
+
+def check_folder(folder: Path) -> Path:
+    """``folder`` (``--out``), created if needed; a :class:`UsageError` if it cannot be one."""
+    folder = Path(folder)
+    if folder.suffix.lower() == ".csv" and not folder.is_dir():
+        raise UsageError(
+            f"--out is a folder (the study writes its CSV, report and figure inside it), "
+            f"got {folder}"
+        )
+    if folder.exists() and not folder.is_dir():
+        raise UsageError(f"--out {folder} exists and is not a folder")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"cannot create the output folder {folder}: {exc.strerror}") from exc
+    return folder
 
 
 # ------------------------------------------------------------------------------ the record

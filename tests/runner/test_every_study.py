@@ -25,7 +25,7 @@ from rr_toolkit.studies import (
 )
 from study_runs import docs_study, quick_run, results_file, study_name
 
-from rr_toolkit.runner.sweep import read_rows
+from rr_toolkit.runner.results_file import read_rows
 
 pytest.importorskip("matplotlib", reason="the studies' figures need matplotlib")
 

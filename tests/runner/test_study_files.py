@@ -21,16 +21,11 @@ from rr_toolkit.studies import rnn_timescale
 from study_runs import ToyRow
 
 from rr_toolkit.core.errors import InvalidInputError
-from rr_toolkit.runner.sweep import (
-    EXIT_ALL_FAILED,
-    LOCK_NAME,
-    Sweep,
-    UsageError,
-    open_output,
-    read_rows,
-    run_study,
-    run_sweep,
-)
+from rr_toolkit.runner.exit_status import EXIT_ALL_FAILED, UsageError
+from rr_toolkit.runner.results_file import read_rows
+from rr_toolkit.runner.study import open_output, run_study
+from rr_toolkit.runner.study_files import LOCK_NAME
+from rr_toolkit.runner.sweep import Sweep, run_sweep
 from rr_toolkit.viz.reporting import write_rows, write_text_atomic
 
 Row = ToyRow

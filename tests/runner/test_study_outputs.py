@@ -22,23 +22,20 @@ from typing import Any
 
 import pytest
 
-from rr_toolkit.core.outputs import OutputWriteError
 from rr_toolkit import runner
-from rr_toolkit.runner.study_files import RECORD_NAME
-from rr_toolkit.runner.sweep import (
+from rr_toolkit.core.outputs import OutputWriteError
+from rr_toolkit.runner import results_file
+from rr_toolkit.runner.exit_status import (
     EXIT_ALL_FAILED,
     EXIT_OK,
     EXIT_USAGE,
     EXIT_WRITE_FAILED,
-    LOCK_NAME,
-    RunRow,
-    Sweep,
     UsageError,
-    run_study,
-    run_sweep,
-    study_main,
-    study_parser,
 )
+from rr_toolkit.runner.flags import study_parser
+from rr_toolkit.runner.study import run_study, study_main
+from rr_toolkit.runner.study_files import LOCK_NAME, RECORD_NAME
+from rr_toolkit.runner.sweep import RunRow, Sweep, run_sweep
 
 PRECIOUS = b"the user's own file: every byte must stay\n"
 #: Configurations the toy function ran in this process (cleared by the fixture).
@@ -306,7 +303,7 @@ def test_a_destination_that_turns_into_a_link_during_the_run_is_not_written_thro
 
 # ------------------------------------------------------------------------- a full disk
 class _FullDisk:
-    """``os`` as the runner sees it, whose ``write`` fails once ``budget`` bytes are written."""
+    """``os`` as the results file sees it: ``write`` fails once ``budget`` bytes are written."""
 
     def __init__(self, budget: int, code: int = errno.ENOSPC) -> None:
         self.budget, self.code = budget, code
@@ -341,7 +338,7 @@ def test_a_full_disk_while_writing_a_row_is_one_line_and_the_rows_before_stay(
     results.write_bytes(b"".join(lines[:2]))  # header + the first configuration's row
     before = results.read_bytes()
     capsys.readouterr()
-    monkeypatch.setattr(runner, "os", _FullDisk(budget, code))
+    monkeypatch.setattr(results_file, "os", _FullDisk(budget, code))
     parser = study_parser("toy", "", str(tmp_path))
     argv = ["--out", str(tmp_path), "--no-progress", "--resume"]
     assert study_main(parser, argv, lambda args: study(tmp_path, resume=True)) == EXIT_WRITE_FAILED
@@ -372,7 +369,7 @@ def test_a_stop_signal_between_two_partial_writes_leaves_whole_rows(
     lines = results.read_bytes().splitlines(keepends=True)
     results.write_bytes(b"".join(lines[:2]))
     capsys.readouterr()
-    monkeypatch.setattr(runner, "os", _InterruptedWrite(len(lines[2])))  # one more row, then
+    monkeypatch.setattr(results_file, "os", _InterruptedWrite(len(lines[2])))  # one more row, then
     parser = study_parser("toy", "", str(tmp_path))
     argv = ["--out", str(tmp_path), "--no-progress", "--resume"]
     assert study_main(parser, argv, lambda args: study(tmp_path, resume=True)) == 130

@@ -24,7 +24,7 @@ from rr_toolkit.studies import (
 )
 
 from rr_toolkit.analysis.recording import load_records
-from rr_toolkit.runner import sweep
+from rr_toolkit.runner import study_robot
 
 UR5 = example_robot_data_dir() / "ur_description" / "urdf" / "ur5_robot.urdf"
 UR5_FLAGS = ["--robot", str(UR5), "--frame", "tool0"]
@@ -43,23 +43,23 @@ def _first_line(path: Path) -> str:
 # ------------------------------------------------------------------------- the shared hook
 def test_no_flag_is_the_studies_own_robots() -> None:
     parser = reproduce_chapter.build_parser()
-    choice = sweep.robot_choice(parser.parse_args([]))
-    assert choice == sweep.OWN_ROBOTS
+    choice = study_robot.robot_choice(parser.parse_args([]))
+    assert choice == study_robot.OWN_ROBOTS
     assert choice.default and choice.key == ""
 
 
 def test_a_urdf_by_path_is_a_table_with_its_frame() -> None:
     parser = reproduce_chapter.build_parser()
-    choice = sweep.robot_choice(parser.parse_args([*UR5_FLAGS, "--task", "pose"]))
+    choice = study_robot.robot_choice(parser.parse_args([*UR5_FLAGS, "--task", "pose"]))
     assert choice.spec == {"urdf": str(UR5), "frame": "tool0", "lock_joints": []}
     assert choice.label() == "ur5_robot (tool0), pose task"
     assert choice.key == f"robot={UR5}#tool0/task=pose"
-    assert hash(choice) == hash(sweep.RobotChoice(dict(choice.spec), "pose"))
+    assert hash(choice) == hash(study_robot.RobotChoice(dict(choice.spec), "pose"))
 
 
 def test_a_registered_robot_by_name() -> None:
     parser = reproduce_chapter.build_parser()
-    choice = sweep.robot_choice(parser.parse_args(["--robot", "kinova"]))
+    choice = study_robot.robot_choice(parser.parse_args(["--robot", "kinova"]))
     assert choice.spec == "kinova"
     assert choice.label("pose") == "kinova, pose task"
 
@@ -164,7 +164,7 @@ def test_adaptation_robot_replaces_its_list_of_robots() -> None:
     own = adaptation.configurations(["jaco2", "panda"], ["circle"], ["off"], [0.005], 1, 0, 1, 1)
     assert {c.robot for c in own} == {"jaco2", "panda"}
     assert all("/robot=" not in adaptation.run_key(c) for c in own)
-    kinova = sweep.RobotChoice("kinova")
+    kinova = study_robot.RobotChoice("kinova")
     mine = adaptation.configurations(
         ["jaco2", "panda"], ["circle"], ["off"], [0.005], 1, 0, 1, 1, choice=kinova
     )

@@ -19,7 +19,9 @@ import psutil
 import pytest
 from rr_toolkit.studies import rnn_timescale
 
-from rr_toolkit.runner.sweep import Sweep, open_output, read_rows
+from rr_toolkit.runner.results_file import read_rows
+from rr_toolkit.runner.study import open_output
+from rr_toolkit.runner.sweep import Sweep
 
 ROOT = Path(__file__).resolve().parents[2]
 DURATION_S = "2"

@@ -15,23 +15,25 @@ import pytest
 from study_runs import ToyRow
 
 from rr_toolkit.core.errors import InvalidInputError
+from rr_toolkit.runner.exit_status import UsageError
+from rr_toolkit.runner.flags import (
+    add_duration_argument,
+    add_grid_argument,
+    check_solvers,
+    positive_float,
+    study_parser,
+)
+from rr_toolkit.runner.results_file import read_rows
+from rr_toolkit.runner.study import study_main
+from rr_toolkit.runner.study_files import output_lock
 from rr_toolkit.runner.sweep import (
     NOT_A_COLUMN,
     RunRow,
     Sweep,
-    UsageError,
-    add_duration_argument,
-    add_grid_argument,
-    check_solvers,
     columns,
     config_row,
     empty_row,
-    output_lock,
-    positive_float,
-    read_rows,
     run_sweep,
-    study_main,
-    study_parser,
 )
 from rr_toolkit.viz.reporting import row_from_csv
 
@@ -152,7 +154,8 @@ def test_a_second_run_on_the_same_folder_is_refused(tmp_path: Path) -> None:
 LOCK_PROBE = """
 import sys
 from pathlib import Path
-from rr_toolkit.runner.sweep import UsageError, output_lock
+from rr_toolkit.runner.exit_status import UsageError
+from rr_toolkit.runner.study_files import output_lock
 try:
     with output_lock(Path(sys.argv[1])):
         raise SystemExit(0)
