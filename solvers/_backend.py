@@ -9,19 +9,24 @@ settings against the library's settings object read its defaults with :func:`set
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 from rr_toolkit.qp.result import Status
 
 __all__ = [
     "ITERATION_BOUND_S",
+    "RawCall",
     "StatusNames",
     "StatusTable",
     "iteration_budget",
     "proxqp_caps",
     "settings_of",
 ]
+
+#: One raw backend call of an adapter's ``raw_calls``: (its label, ``call(i)`` solving QP i).
+#: ``studies/bench_cycle.py`` times them beside the adapter, the reference of its ratio.
+RawCall = tuple[str, Callable[[int], Any]]
 
 #: Status -> the names of the backend's status-enum members that mean it.
 StatusNames = Mapping[Status, tuple[str, ...]]

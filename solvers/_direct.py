@@ -20,6 +20,8 @@ from rr_toolkit.qp.problem import VelocityQP
 from rr_toolkit.qp.result import SolveResult, Status
 from rr_toolkit.qp.solver import INT32_MAX, BaseSolver, check_numeric_name, check_setting
 
+from ._qpsolvers_table import BACKENDS
+
 __all__ = [
     "DirectSolver",
     "apply_checked",
@@ -225,11 +227,9 @@ def apply_checked(
 def tier_settings(backend: str, tolerance: float) -> dict[str, Any]:
     """A backend's settings at a tolerance tier, from the one table of them.
 
-    The table is :data:`~rr_toolkit.solvers.qpsolvers_.BACKENDS` (qpbenchmark's names), shared
-    with the ``qpsolvers:<backend>`` adapters so a backend's tier settings are declared once.
+    The table is :data:`~rr_toolkit.solvers._qpsolvers_table.BACKENDS` (qpbenchmark's names),
+    shared with the ``qpsolvers:<backend>`` adapters so a backend's tier settings are declared once.
     """
-    from .qpsolvers_ import BACKENDS
-
     make = BACKENDS[backend].tolerance
     if make is None:
         raise InvalidInputError(f"backend {backend!r} has no tolerance setting")

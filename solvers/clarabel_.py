@@ -16,6 +16,7 @@ Multipliers: Clarabel's stationarity is ``P x + q + Aᵀz = 0``, so ``lam = z[:m
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import numpy as np
@@ -23,7 +24,7 @@ import numpy as np
 from rr_toolkit.qp.problem import VelocityQP
 from rr_toolkit.qp.result import SolveResult, Status
 
-from ._backend import StatusNames, StatusTable, settings_of
+from ._backend import RawCall, StatusNames, StatusTable, settings_of
 from ._direct import (
     DirectSolver,
     apply_checked,
@@ -35,7 +36,7 @@ from ._direct import (
 )
 from .osqp_ import TIME_LIMIT_S
 
-__all__ = ["ClarabelSolver"]
+__all__ = ["ClarabelSolver", "raw_calls"]
 
 #: Settings this adapter needs for in-place updates (a user value is overridden).
 _UPDATABLE = {"presolve_enable": False, "input_sparse_dropzeros": False}
@@ -199,3 +200,51 @@ def _update_and_solve(backend: Any, values: np.ndarray, rhs: np.ndarray) -> Any:
     """Clarabel's two calls of one period (timed together as the backend call)."""
     backend.update(A=values, b=rhs)
     return backend.solve()
+
+
+def raw_calls(qps: Sequence[VelocityQP]) -> list[RawCall]:
+    """The adapter's raw backend call(s), timed beside it by ``studies/bench_cycle.py``.
+
+    Clarabel ``DefaultSolver.update`` + ``solve`` on a persistent solver with the adapter's
+    settings, on inputs already in the library's format (prepared before timing), reading the
+    answer the adapter reads; ``raw+conv`` (where listed) adds the conversion a direct user
+    would write inside the loop.  Returns ``[(label, call(i))]``, ``call(i)`` solving
+    ``qps[i]``.
+    """
+    import clarabel
+    import scipy.sparse as spa
+
+    n, m = qps[0].n, qps[0].m
+    ones = np.ones((1, n))
+
+    def values(qp: VelocityQP) -> np.ndarray:
+        return np.vstack([qp.J, ones, -ones]).T.ravel()
+
+    def rhs(qp: VelocityQP) -> np.ndarray:
+        return np.concatenate([qp.b, qp.ub, -qp.lb])
+
+    qp0 = qps[0]
+    indices = np.concatenate([np.r_[np.arange(m), m + j, m + n + j] for j in range(n)])
+    A = spa.csc_matrix(
+        (values(qp0), indices, np.arange(0, (m + 2) * n + 1, m + 2)), shape=(m + 2 * n, n)
+    )
+    settings = clarabel.DefaultSettings()
+    settings.verbose = settings.presolve_enable = settings.input_sparse_dropzeros = False
+    settings.time_limit = ClarabelSolver().settings["time_limit"]
+    cones = [clarabel.ZeroConeT(m), clarabel.NonnegativeConeT(2 * n)]
+    solver = clarabel.DefaultSolver(
+        spa.csc_matrix(np.eye(n)), np.zeros(n), A, rhs(qp0), cones, settings
+    )
+    prepared = [(values(qp), rhs(qp)) for qp in qps]
+
+    def native(i: int) -> Any:
+        solver.update(A=prepared[i][0], b=prepared[i][1])
+        solution = solver.solve()
+        return solution.x, solution.z, solution.status
+
+    def converted(i: int) -> Any:
+        solver.update(A=values(qps[i]), b=rhs(qps[i]))
+        solution = solver.solve()
+        return solution.x, solution.z, solution.status
+
+    return [("DefaultSolver.update+solve", native), ("raw+conv", converted)]

@@ -13,6 +13,7 @@ bound), the convention of :mod:`rr_toolkit.qp.problem`: ``z_box = lam[:n]``, ``l
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -21,6 +22,7 @@ from rr_toolkit.qp.problem import VelocityQP
 from rr_toolkit.qp.result import SolveResult, Status
 from rr_toolkit.qp.solver import BackendFailure
 
+from ._backend import RawCall
 from ._direct import (
     DirectSolver,
     check_backend_settings,
@@ -32,7 +34,7 @@ from ._direct import (
 )
 from .osqp_ import TIME_LIMIT_S
 
-__all__ = ["DAQPSolver"]
+__all__ = ["DAQPSolver", "raw_calls"]
 
 #: DAQP's constraint-sense flags (``daqp.h``): ACTIVE, ACTIVE | LOWER, ACTIVE | IMMUTABLE.
 _AT_UPPER, _AT_LOWER, _EQUALITY = 1, 3, 5
@@ -182,3 +184,52 @@ class DAQPSolver(DirectSolver):
             sense[:n][u >= qp.ub - scale] = _AT_UPPER
             sense[:n][u <= qp.lb + scale] = _AT_LOWER
         return sense
+
+
+def raw_calls(qps: Sequence[VelocityQP]) -> list[RawCall]:
+    """The adapter's raw backend call(s), timed beside it by ``studies/bench_cycle.py``.
+
+    DAQP ``Model.update`` + ``Model.solve`` on a persistent ``Model``, the adapter's
+    ``time_limit``, on inputs already in the library's format (prepared before timing), reading
+    the answer the adapter reads; ``raw+conv`` (where listed) adds the conversion a direct user
+    would write inside the loop.  Returns ``[(label, call(i))]``, ``call(i)`` solving
+    ``qps[i]``.
+    """
+    import daqp
+
+    n, m = qps[0].n, qps[0].m
+    sense = np.zeros(n + m, dtype=np.intc)
+    sense[n:] = 5  # equality rows
+    upper = [np.concatenate([qp.ub, qp.b]) for qp in qps]
+    lower = [np.concatenate([qp.lb, qp.b]) for qp in qps]
+    # DAQP's Cython interface refuses read-only buffers, and a VelocityQP's are read-only: a
+    # direct user's J is their own writable array, so writable copies are prepared here.
+    jacobians = [np.array(qp.J) for qp in qps]
+    model = daqp.Model()
+    model.setup(np.eye(n), np.zeros(n), jacobians[0], upper[0], lower[0], sense)
+    model.settings = {"time_limit": DAQPSolver().settings["time_limit"]}
+    H, f = np.eye(n), np.zeros(n)
+
+    def native(i: int) -> Any:
+        model.update(A=jacobians[i], bupper=upper[i], blower=lower[i])
+        x, _, flag, info = model.solve()
+        return x, info["lam"], flag
+
+    def converted(i: int) -> Any:
+        qp = qps[i]
+        up, lo = np.concatenate([qp.ub, qp.b]), np.concatenate([qp.lb, qp.b])
+        model.update(A=jacobians[i], bupper=up, blower=lo)
+        x, _, flag, info = model.solve()
+        return x, info["lam"], flag
+
+    def one_shot(i: int) -> Any:
+        qp = qps[i]
+        up, lo = np.concatenate([qp.ub, qp.b]), np.concatenate([qp.lb, qp.b])
+        x, _, flag, info = daqp.solve(H, f, jacobians[i], up, lo, sense)
+        return x, info["lam"], flag
+
+    return [
+        ("Model.update+solve", native),
+        ("raw+conv", converted),
+        ("daqp.solve one-shot+conv", one_shot),
+    ]

@@ -15,6 +15,7 @@ Multipliers: HiGHS's duals satisfy ``Q x + c − Aᵀ row_dual − col_dual = 0`
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import numpy as np
@@ -23,11 +24,19 @@ from rr_toolkit.core.errors import InvalidInputError
 from rr_toolkit.qp.problem import VelocityQP
 from rr_toolkit.qp.result import SolveResult, Status
 
-from ._backend import StatusNames, StatusTable, settings_of
+from ._backend import RawCall, StatusNames, StatusTable, settings_of
 from ._direct import DirectSolver, check_backend_settings, result_of, seed_of, tier_settings
 from .osqp_ import TIME_LIMIT_S
 
-__all__ = ["HiGHSSolver", "Slot", "build_model", "new_highs", "quietly", "replace_and_run"]
+__all__ = [
+    "HiGHSSolver",
+    "Slot",
+    "build_model",
+    "new_highs",
+    "quietly",
+    "replace_and_run",
+    "raw_calls",
+]
 
 
 def quietly(fn: Any) -> Any:
@@ -260,3 +269,27 @@ class HiGHSSolver(DirectSolver):
         seed.col_value = u
         seed.value_valid = True
         return seed
+
+
+def raw_calls(qps: Sequence[VelocityQP]) -> list[RawCall]:
+    """The adapter's raw backend call(s), timed beside it by ``studies/bench_cycle.py``.
+
+    HiGHS row/bound replacement + ``setSolution`` + ``run`` + ``getSolution``, the adapter's own
+    helpers, on inputs already in the library's format (prepared before timing), reading the
+    answer the adapter reads; ``raw+conv`` (where listed) adds the conversion a direct user
+    would write inside the loop.  Returns ``[(label, call(i))]``, ``call(i)`` solving
+    ``qps[i]``.
+    """
+    qp0 = qps[0]
+    backend = new_highs(HiGHSSolver().backend_settings())
+    backend.passModel(build_model(qp0))
+    backend.run()
+    slot = Slot(backend, qp0.m, qp0.n)
+    last: list[Any] = [backend.getSolution()]
+
+    def native(i: int) -> Any:
+        replace_and_run(backend, slot, qps[i], last[0])
+        solution = last[0] = backend.getSolution()
+        return backend.getModelStatus(), solution.col_value, solution.row_dual
+
+    return [("rows+bounds+setSolution+run", native)]

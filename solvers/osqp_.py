@@ -12,6 +12,7 @@ the convention of :mod:`rr_toolkit.qp.problem`: ``lam = y[:m]``, ``z_box = y[m:]
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import numpy as np
@@ -22,10 +23,10 @@ from rr_toolkit.qp.problem import VelocityQP
 from rr_toolkit.qp.result import SolveResult, Status
 from rr_toolkit.qp.solver import INT32_MAX, BaseSolver, check_setting
 
-from ._backend import StatusNames, StatusTable, settings_of
+from ._backend import RawCall, StatusNames, StatusTable, settings_of
 from ._persistent import reusable_slot, seed_multipliers, seed_u
 
-__all__ = ["TIME_LIMIT_S", "OSQPSolver"]
+__all__ = ["TIME_LIMIT_S", "OSQPSolver", "raw_calls"]
 
 #: Default time limit of one solve [s]: 200 periods at 1 kHz.  A cycle that takes longer
 #: is lost anyway; without it a hard QP could hold the loop for seconds.
@@ -265,3 +266,67 @@ class OSQPSolver(BaseSolver):
         )
         slot.last = result
         return result
+
+
+def _osqp_matrices(qp: VelocityQP) -> tuple[Any, Any]:
+    """OSQP's P (upper triangle of I) and A = [J; I] as CSC with every entry of J stored."""
+    import scipy.sparse as spa
+
+    m, n = qp.m, qp.n
+    P = spa.csc_matrix(np.eye(n))
+    data = np.vstack([qp.J, np.ones((1, n))]).T.ravel()
+    indices = np.concatenate([np.r_[np.arange(m), m + j] for j in range(n)])
+    A = spa.csc_matrix((data, indices, np.arange(0, (m + 1) * n + 1, m + 1)), shape=(m + n, n))
+    return P, A
+
+
+def raw_calls(qps: Sequence[VelocityQP]) -> list[RawCall]:
+    """The adapter's raw backend call(s), timed beside it by ``studies/bench_cycle.py``.
+
+    OSQP ``update`` + ``solve`` on a persistent ``OSQP`` object, the adapter's ``time_limit``,
+    on inputs already in the library's format (prepared before timing), reading the answer the
+    adapter reads; ``raw+conv`` (where listed) adds the conversion a direct user would write
+    inside the loop.  Returns ``[(label, call(i))]``, ``call(i)`` solving ``qps[i]``.
+    """
+    import osqp
+
+    qp0 = qps[0]
+    n = qp0.n
+    P, A = _osqp_matrices(qp0)
+    solver = osqp.OSQP()
+    solver.setup(
+        P=P,
+        q=np.zeros(n),
+        A=A,
+        l=np.concatenate([qp0.b, qp0.lb]),
+        u=np.concatenate([qp0.b, qp0.ub]),
+        verbose=False,
+        time_limit=OSQPSolver().settings["time_limit"],
+    )
+    ones = np.ones((1, n))
+    prepared = [
+        (
+            np.concatenate([qp.b, qp.lb]),
+            np.concatenate([qp.b, qp.ub]),
+            np.vstack([qp.J, ones]).T.ravel(),
+        )
+        for qp in qps
+    ]
+
+    def native(i: int) -> Any:
+        lo, hi, ax = prepared[i]
+        solver.update(l=lo, u=hi, Ax=ax)
+        res = solver.solve(raise_error=False)
+        return res.x, res.y, res.info.status_val
+
+    def converted(i: int) -> Any:
+        qp = qps[i]
+        solver.update(
+            l=np.concatenate([qp.b, qp.lb]),
+            u=np.concatenate([qp.b, qp.ub]),
+            Ax=np.vstack([qp.J, ones]).T.ravel(),
+        )
+        res = solver.solve(raise_error=False)
+        return res.x, res.y, res.info.status_val
+
+    return [("OSQP update+solve", native), ("raw+conv", converted)]

@@ -12,6 +12,7 @@ convention of :mod:`rr_toolkit.qp.problem`: ``lam = y``, ``z_box = z_bu − z_bl
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import numpy as np
@@ -19,7 +20,7 @@ import numpy as np
 from rr_toolkit.qp.problem import VelocityQP
 from rr_toolkit.qp.result import SolveResult, Status
 
-from ._backend import StatusNames, StatusTable, settings_of
+from ._backend import RawCall, StatusNames, StatusTable, settings_of
 from ._direct import (
     DirectSolver,
     apply_checked,
@@ -28,7 +29,7 @@ from ._direct import (
     tier_settings,
 )
 
-__all__ = ["PIQPSolver"]
+__all__ = ["PIQPSolver", "raw_calls"]
 
 
 class _Slot:
@@ -138,3 +139,36 @@ class PIQPSolver(DirectSolver):
         # x and y are views into PIQP's workspace (the next solve overwrites them): copied.
         x, y = res.x.copy(), res.y.copy()
         return result_of(x, y, status, res.info.iter, res.z_bu - res.z_bl, raw)
+
+
+def raw_calls(qps: Sequence[VelocityQP]) -> list[RawCall]:
+    """The adapter's raw backend call(s), timed beside it by ``studies/bench_cycle.py``.
+
+    PIQP ``DenseSolver.update`` + ``solve`` on a persistent solver (Fortran-ordered J), on
+    inputs already in the library's format (prepared before timing), reading the answer the
+    adapter reads; ``raw+conv`` (where listed) adds the conversion a direct user would write
+    inside the loop.  Returns ``[(label, call(i))]``, ``call(i)`` solving ``qps[i]``.
+    """
+    import piqp
+
+    n = qps[0].n
+    J_f = [np.asfortranarray(qp.J) for qp in qps]
+    solver = piqp.DenseSolver()
+    qp0 = qps[0]
+    solver.setup(np.eye(n, order="F"), np.zeros(n), J_f[0], qp0.b, None, None, None, qp0.lb, qp0.ub)
+
+    def read() -> Any:
+        res = solver.result
+        return res.x, res.y, res.z_bu - res.z_bl, res.info.iter
+
+    def native(i: int) -> Any:
+        qp = qps[i]
+        solver.update(A=J_f[i], b=qp.b, x_l=qp.lb, x_u=qp.ub)
+        return solver.solve(), read()
+
+    def converted(i: int) -> Any:
+        qp = qps[i]
+        solver.update(A=qp.J, b=qp.b, x_l=qp.lb, x_u=qp.ub)  # PIQP converts C-ordered J
+        return solver.solve(), read()
+
+    return [("DenseSolver.update+solve", native), ("raw+conv", converted)]

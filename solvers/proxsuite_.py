@@ -10,6 +10,7 @@ upper bound), the convention of :mod:`rr_toolkit.qp.problem`: ``lam = results.y`
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import numpy as np
@@ -19,11 +20,11 @@ from rr_toolkit.qp.problem import VelocityQP
 from rr_toolkit.qp.result import SolveResult, Status
 from rr_toolkit.qp.solver import BaseSolver, check_setting
 
-from ._backend import StatusNames, StatusTable, proxqp_caps, settings_of
+from ._backend import RawCall, StatusNames, StatusTable, proxqp_caps, settings_of
 from ._persistent import reusable_slot, seed_multipliers, seed_u
 from .osqp_ import TIME_LIMIT_S
 
-__all__ = ["ProxSuiteSolver"]
+__all__ = ["ProxSuiteSolver", "raw_calls"]
 
 #: ProxSuite's initial-guess modes by their setting value (lower-case enum names).
 INITIAL_GUESSES = (
@@ -270,3 +271,33 @@ class ProxSuiteSolver(BaseSolver):
             return None
         lam, z = seed_multipliers(qp, source, x)
         return x, lam, z
+
+
+def raw_calls(qps: Sequence[VelocityQP]) -> list[RawCall]:
+    """The adapter's raw backend call(s), timed beside it by ``studies/bench_cycle.py``.
+
+    ProxQP ``update`` + ``solve`` on a persistent dense QP, warm-started from the previous
+    result, on inputs already in the library's format (prepared before timing), reading the
+    answer the adapter reads; ``raw+conv`` (where listed) adds the conversion a direct user
+    would write inside the loop.  Returns ``[(label, call(i))]``, ``call(i)`` solving
+    ``qps[i]``.
+    """
+    from proxsuite import proxqp
+
+    qp0 = qps[0]
+    solver = proxqp.dense.QP(qp0.n, qp0.m, 0, True)
+    solver.settings.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+    solver.settings.check_duality_gap = True
+    solver.init(np.eye(qp0.n), None, qp0.J, qp0.b, None, None, None, qp0.lb, qp0.ub)
+    s = solver.settings
+    proximal = {"rho": s.default_rho, "mu_eq": s.default_mu_eq, "mu_in": s.default_mu_in}
+
+    def native(i: int) -> Any:
+        qp = qps[i]
+        box = {"l_box": qp.lb, "u_box": qp.ub}
+        solver.update(A=qp.J, b=qp.b, **box, update_preconditioner=False, **proximal)
+        solver.solve()
+        res = solver.results
+        return res.x, res.y, res.z, res.info.status
+
+    return [("ProxQP update+solve", native)]

@@ -13,6 +13,7 @@ Multipliers: quadprog's ``lagrangian`` is ≥ 0 on the inequalities and satisfie
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import numpy as np
@@ -21,9 +22,10 @@ from rr_toolkit.qp.problem import VelocityQP
 from rr_toolkit.qp.result import SolveResult, Status
 from rr_toolkit.qp.solver import BackendFailure
 
+from ._backend import RawCall
 from ._direct import DirectSolver, columns_and_rhs, result_of, split_multipliers, writable
 
-__all__ = ["QuadprogSolver"]
+__all__ = ["QuadprogSolver", "raw_calls"]
 
 #: quadprog's ValueError text for a QP without solution (anything else it raises is an error).
 _INCONSISTENT = "constraints are inconsistent"
@@ -88,3 +90,33 @@ class QuadprogSolver(DirectSolver):
             return SolveResult.failed(n, Status.INFEASIBLE, raw_status=str(exc))
         lam, box = split_multipliers(lagrangian, m, n, -1.0)
         return result_of(x, lam, Status.OPTIMAL, int(iterations[0]), box, "solved")
+
+
+def raw_calls(qps: Sequence[VelocityQP]) -> list[RawCall]:
+    """The adapter's raw backend call(s), timed beside it by ``studies/bench_cycle.py``.
+
+    ``quadprog.solve_qp`` on prepared G, a, C and the right-hand side, on inputs already in the
+    library's format (prepared before timing), reading the answer the adapter reads;
+    ``raw+conv`` (where listed) adds the conversion a direct user would write inside the loop.
+    Returns ``[(label, call(i))]``, ``call(i)`` solving ``qps[i]``.
+    """
+    import quadprog
+
+    n, m = qps[0].n, qps[0].m
+    G, a, eye = np.eye(n), np.zeros(n), np.eye(n)
+    C = [np.hstack([qp.J.T, -eye, eye]) for qp in qps]
+    rhs = [np.concatenate([qp.b, -qp.ub, qp.lb]) for qp in qps]
+
+    def native(i: int) -> Any:
+        x, _, _, _, lagrangian, _ = quadprog.solve_qp(G, a, C[i], rhs[i], m)
+        return x, lagrangian
+
+    def converted(i: int) -> Any:
+        qp = qps[i]
+        C_i = np.hstack([qp.J.T, -eye, eye])
+        x, _, _, _, lagrangian, _ = quadprog.solve_qp(
+            G, a, C_i, np.concatenate([qp.b, -qp.ub, qp.lb]), m
+        )
+        return x, lagrangian
+
+    return [("quadprog.solve_qp", native), ("raw+conv", converted)]

@@ -128,24 +128,28 @@ Run: ``python studies/solver_comparison.py --out results/solver_comparison --wor
 from __future__ import annotations
 
 import dataclasses
-import json
-import math
 import time
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+from rr_toolkit.studies._comparison_configs import (
+    HOT_SETTINGS,
+    MODES,
+    TIERS,
+    ComparisonRow,
+    Config,
+    configurations,
+    error_row,
+    mode_settings,
+)
+from rr_toolkit.studies._comparison_replay import NOT_APPLICABLE, prepare_qps, replay
+from rr_toolkit.studies._comparison_report import write_figure, write_summary
 
 from rr_toolkit import runner
-from rr_toolkit.analysis.recording import RecordedQP, load_records, record_qps, save_records
-from rr_toolkit.core.errors import InvalidInputError
+from rr_toolkit.analysis.recording import load_records
 from rr_toolkit.loop.scenarios import CHAPTER_SCENARIOS, Scenario, load_scenario
-from rr_toolkit.qp.result import Status
-from rr_toolkit.qp.solver import BaseSolver, available_solvers, get_solver, solver_class
-from rr_toolkit.viz.report_tables import Column, quantity, readable, study_report, table
-from rr_toolkit.viz.reporting import markdown_table, to_float, write_text_atomic
+from rr_toolkit.qp.solver import available_solvers, get_solver
 
 __all__ = [
     "HOT_SETTINGS",
@@ -162,36 +166,11 @@ __all__ = [
     "replay",
 ]
 
-#: qpbenchmark's tolerance tiers (its low/mid/high_accuracy settings).
-TIERS: dict[str, float] = {"low": 1e-3, "mid": 1e-6, "high": 1e-9}
-#: The modes a solver can be run in by a control loop (module docstring, "Modes").
-MODES = ("cold", "hot", "warm")
-#: Settings that give ``hot`` (object reused, no starting point) where ``warm_start = False``
-#: would not: OSQP's and ProxSuite's adapters set up a fresh object when it is off.
-HOT_SETTINGS: dict[str, dict[str, Any]] = {
-    "osqp": {"warm_start": True, "warm_starting": False},
-    "proxsuite": {"warm_start": True, "initial_guess": "equality_constrained_initial_guess"},
-}
-#: Solvers without a ``hot`` mode: the RNN has no backend object, its state is its start.
-NO_HOT = ("rnn",)
-#: The dual columns of a row whose solver returned no multiplier on any feasible QP.
-NOT_APPLICABLE = "n/a"
-#: qpbenchmark's "default" tier validates at 1.0 (primal, dual and gap).
-DEFAULT_TOLERANCE = 1.0
-#: Time charged to a QP not solved, in the shifted geometric mean: one control period [µs].
-TIME_LIMIT_US = 1000.0
-#: Shift of the shifted geometric mean (qpbenchmark's), here in µs.
-SHIFT = 10.0
 #: Recording period in control cycles (full form, --quick).
 EVERY = 10
 EVERY_QUICK = 20
 #: Run length of the recorded scenarios under --quick [s].
 QUICK_DURATION_S = 0.6
-#: RNN converge use: step cap (full form, --quick) and the stride through the recorded QPs.
-RNN_MAX_STEPS = 3000
-RNN_MAX_STEPS_QUICK = 200
-RNN_STRIDE = 1
-RNN_STRIDE_QUICK = 1
 JACO2_SCENARIOS = CHAPTER_SCENARIOS
 #: The built-in pose-tracking scenario (m = 6: position and orientation) recorded on the Panda.
 POSE_SCENARIO = "panda-pose"
@@ -213,357 +192,6 @@ PANDA_SCENARIO = Scenario(
 )
 
 
-# ------------------------------------------------------------------------------------ rows
-@dataclass(frozen=True)
-class Config:
-    """One configuration of the sweep (picklable: plain values only).
-
-    Attributes:
-        solver: registry name; label: name in the tables; use: qp | converge | track.
-        tier, tolerance: the tolerance tier and its value (default: 1.0, no setting changed).
-        mode: ``cold`` (reset before every QP: a fresh backend object), ``hot`` (one object
-            reused through each run, no starting point) or ``warm`` (reused and warm-started).
-        solver_settings: solver settings as ``(key, value)`` pairs (no column: the rows'
-            ``settings`` is the solver's own label of them).
-        explicit_warm: pass the previous result to ``solve`` (solvers that do not carry
-            state themselves; no column).
-        periods_per_solve: control periods one call covers (track use: EVERY).
-        data: folder with ``recorded_qps.npz`` and ``reference.npz`` (no column).
-        stride: replay every stride-th recorded QP (RNN converge use), in order.
-    """
-
-    solver: str
-    label: str
-    use: str
-    tier: str
-    tolerance: float
-    mode: str
-    solver_settings: tuple[tuple[str, Any], ...] = dataclasses.field(metadata=runner.NOT_A_COLUMN)
-    explicit_warm: bool = dataclasses.field(metadata=runner.NOT_A_COLUMN)
-    periods_per_solve: int
-    data: str = dataclasses.field(metadata=runner.NOT_A_COLUMN)
-    stride: int = 1
-
-    @property
-    def key(self) -> str:
-        """``LABEL|TIER|MODE``."""
-        return f"{self.label}|{self.tier}|{self.mode}"
-
-
-@dataclass(frozen=True, kw_only=True)
-class ComparisonRow(Config, runner.RunRow):
-    """One configuration and its statistics over the recorded QPs (columns: module docstring)."""
-
-    settings: str
-    problems: int
-    infeasible_problems: int
-    infeasible_reported: int
-    optimal_rate: float
-    success_rate: float
-    success_rate_low: float
-    success_rate_mid: float
-    success_rate_high: float
-    median_solve_time_us: float
-    p95_solve_time_us: float
-    shgeom_time_us: float
-    median_dist_to_exact_rad_s: float
-    max_dist_to_exact_rad_s: float
-    max_equality_residual_m_s: float
-    max_box_violation_rad_s: float
-    max_primal_residual: float
-    max_dual_residual: float | str
-    max_duality_gap: float | str
-    no_multiplier: int
-    nonfinite_u: int
-    median_iterations: float
-    wall_time_s: float
-
-
-def error_row(config: Config, key: str, message: str) -> ComparisonRow:
-    """The row of a configuration that raised: its labels, the message, NaN statistics."""
-    values = {
-        "settings": ";".join(f"{k}={v}" for k, v in config.solver_settings),
-        "problems": 0,
-        "infeasible_problems": 0,
-        "infeasible_reported": 0,
-        "no_multiplier": 0,
-        "nonfinite_u": 0,
-    }
-    return runner.empty_row(ComparisonRow, key, message, config, **values)
-
-
-# ------------------------------------------------------------------------- configurations
-def _can_warm_start(solver: str) -> tuple[bool, bool]:
-    """``(can warm-start, needs the previous result passed in)`` for a registry name."""
-    cls = solver_class(solver)
-    if "warm_start" in cls.defaults:
-        return True, False
-    backend = getattr(cls, "backend", None)
-    if backend is not None and getattr(backend, "initvals", False):
-        return True, True
-    return False, False
-
-
-def mode_settings(solver: str, mode: str) -> tuple[dict[str, Any], bool] | None:
-    """``(settings, pass the previous result)`` that run ``solver`` in ``mode``, or ``None``.
-
-    ``cold``: ``warm_start = False`` where the solver has that setting (the study resets it
-    before every QP).  ``hot``: :data:`HOT_SETTINGS`, else ``warm_start = False``; none for a
-    solver that carries nothing (its ``reset`` is the base class's no-op: reusing it is cold)
-    or is in :data:`NO_HOT`.  ``warm``: ``warm_start = True``, or the previous result passed in
-    for a qpsolvers backend that takes a primal guess; none for a solver with neither.
-    """
-    cls = solver_class(solver)
-    has_setting = "warm_start" in cls.defaults
-    off = {"warm_start": False} if has_setting else {}
-    if mode == "cold":
-        return off, False
-    if mode == "hot":
-        if cls.reset is BaseSolver.reset or solver in NO_HOT:
-            return None
-        return dict(HOT_SETTINGS.get(solver, off)), False
-    can_warm, explicit = _can_warm_start(solver)
-    if not can_warm:
-        return None
-    return ({"warm_start": True} if has_setting else {}), explicit
-
-
-def _variants(
-    solver: str,
-    label: str,
-    use: str,
-    tier: str,
-    tol: float,
-    settings: dict[str, Any],
-    data: Path,
-    modes: tuple[str, ...] = MODES,
-    periods: int = 1,
-    stride: int = 1,
-) -> list[Config]:
-    """The configurations of one setting in every mode of ``modes`` that applies."""
-    out = []
-    for mode in modes:
-        applies = mode_settings(solver, mode)
-        if applies is None:
-            continue
-        values = {**settings, **applies[0]}
-        out.append(
-            Config(
-                solver=solver,
-                label=label,
-                use=use,
-                tier=tier,
-                tolerance=tol,
-                mode=mode,
-                solver_settings=tuple(sorted(values.items())),
-                explicit_warm=applies[1],
-                periods_per_solve=periods,
-                data=str(data),
-                stride=stride,
-            )
-        )
-    return out
-
-
-def configurations(
-    solvers: Sequence[str], data: Path, every: int, dt_s: float, epsilon_s: float, quick: bool
-) -> list[Config]:
-    """Every solver × tier × mode (see the module docstring)."""
-    out: list[Config] = []
-    cap = RNN_MAX_STEPS_QUICK if quick else RNN_MAX_STEPS
-    stride = RNN_STRIDE_QUICK if quick else RNN_STRIDE
-    for solver in solvers:
-        if solver == "rnn":
-            base = {"epsilon": epsilon_s}
-            for tier, tol in TIERS.items():
-                settings = {**base, "mode": "converge", "tol": tol, "max_steps": cap}
-                out += _variants(
-                    solver, "rnn[converge]", "converge", tier, tol, settings, data, stride=stride
-                )
-            track = {**base, "mode": "track", "horizon_s": every * dt_s}
-            out += _variants(
-                solver,
-                "rnn[track]",
-                "track",
-                "default",
-                DEFAULT_TOLERANCE,
-                track,
-                data,
-                modes=("warm",),
-                periods=every,
-            )
-        elif solver_class(solver).tolerance_settings(1e-6) is not None:
-            for tier, tol in TIERS.items():
-                settings = solver_class(solver).tolerance_settings(tol) or {}
-                out += _variants(solver, solver, "qp", tier, tol, settings, data)
-        else:
-            out += _variants(solver, solver, "qp", "default", DEFAULT_TOLERANCE, {}, data)
-    return out
-
-
-# -------------------------------------------------------------------------------- replay
-_LOADED: dict[str, tuple[list[RecordedQP], list[np.ndarray | None]]] = {}
-
-
-def _load(data: str) -> tuple[list[RecordedQP], list[np.ndarray | None]]:
-    """The recorded QPs and their u* (``None`` = infeasible), loaded once per process."""
-    if data not in _LOADED:
-        folder = Path(data)
-        records = load_records(folder / "recorded_qps.npz")
-        with np.load(folder / "reference.npz", allow_pickle=False) as ref:
-            u_star, feasible = ref["u_star"], ref["feasible"]
-        if len(records) != len(feasible):
-            raise InvalidInputError(
-                f"{folder}: {len(records)} recorded QPs but {len(feasible)} reference optima"
-            )
-        stars = [u_star[i, : r.qp.n].copy() if feasible[i] else None for i, r in enumerate(records)]
-        _LOADED.clear()
-        _LOADED[data] = (records, stars)
-    return _LOADED[data]
-
-
-def shgeom(values: np.ndarray, shift: float = SHIFT) -> float:
-    """The shifted geometric mean of qpbenchmark ``exp(mean(log(v + sh))) − sh`` (v ≥ 0)."""
-    values = np.asarray(values, dtype=float)
-    if values.size == 0:
-        return math.nan
-    return float(np.exp(np.mean(np.log(values + shift))) - shift)
-
-
-def _success(found: np.ndarray, judged: np.ndarray, tol: float) -> float:
-    """Fraction with ``found`` and every judged quantity ≤ tol (NaN fails)."""
-    if found.size == 0:
-        return math.nan
-    ok = found & np.all(np.nan_to_num(judged, nan=np.inf) <= tol, axis=1)
-    return float(np.mean(ok))
-
-
-def _nanmax(values: list[float]) -> float:
-    finite = [v for v in values if not math.isnan(v)]
-    return max(finite) if finite else math.nan
-
-
-@dataclass
-class Answers:
-    """What one configuration's solver returned on the recorded QPs (feasible ones only)."""
-
-    found: list[bool] = dataclasses.field(default_factory=list)
-    times_us: list[float] = dataclasses.field(default_factory=list)
-    iterations: list[float] = dataclasses.field(default_factory=list)
-    dist: list[float] = dataclasses.field(default_factory=list)
-    eq: list[float] = dataclasses.field(default_factory=list)
-    box: list[float] = dataclasses.field(default_factory=list)
-    residuals: list[tuple[float, float, float]] = dataclasses.field(default_factory=list)
-    judged: list[tuple[float, float, float]] = dataclasses.field(default_factory=list)
-    infeasible: int = 0
-    reported: int = 0
-    nonfinite: int = 0
-    no_multiplier: int = 0
-
-    def add(self, config: Config, qp: Any, result: Any, star: np.ndarray | None) -> None:
-        """Check one answer against u* and the QP's own residuals (module docstring).
-
-        ``judged`` holds what success is decided on: (primal, dual, gap), or with no
-        multiplier (primal, ‖u − u*‖∞, ‖u − u*‖∞).
-        """
-        if star is None:
-            self.infeasible += 1
-            self.reported += result.status is Status.INFEASIBLE
-            return
-        self.found.append(result.status is Status.OPTIMAL)
-        self.times_us.append(result.solve_time_us / config.periods_per_solve)
-        self.iterations.append(float(result.iterations))
-        u = result.u
-        self.no_multiplier += result.lam is None
-        if not np.all(np.isfinite(u)):
-            self.nonfinite += 1
-            self.residuals.append((math.nan, math.nan, math.nan))
-            self.judged.append((math.nan, math.nan, math.nan))
-            return
-        dist = float(np.max(np.abs(u - star)))
-        self.dist.append(dist)
-        self.eq.append(qp.equality_residual(u))
-        self.box.append(qp.box_violation(u))
-        primal = qp.primal_residual(u)
-        if result.lam is None:  # no multiplier: judged by the primal residual and u*
-            self.residuals.append((primal, math.nan, math.nan))
-            self.judged.append((primal, dist, dist))
-            return
-        if np.all(np.isfinite(result.lam)):
-            dual = qp.dual_residual(u, result.lam, result.z_box)
-            gap = qp.duality_gap(u, result.lam, result.z_box)
-        else:
-            dual = gap = math.nan
-        self.residuals.append((primal, dual, gap))
-        self.judged.append((primal, dual, gap))
-
-
-def _solve_all(config: Config, solver: Any) -> Answers:
-    """Every ``stride``-th recorded QP through ``solver`` in the configuration's mode.
-
-    ``cold``: ``reset()`` before every QP (the adapters drop their backend objects);
-    ``hot`` and ``warm``: ``reset()`` only between runs; ``warm`` with ``explicit_warm`` also
-    passes the previous result.
-    """
-    records, stars = _load(config.data)
-    answers = Answers()
-    previous = None
-    sequence = None
-    for record, star in list(zip(records, stars, strict=True))[:: config.stride]:
-        if config.mode == "cold" or (record.scenario, record.robot) != sequence:
-            solver.reset()
-            previous = None
-        sequence = (record.scenario, record.robot)
-        result = solver.solve(record.qp, previous if config.explicit_warm else None)
-        previous = result
-        answers.add(config, record.qp, result, star)
-    return answers
-
-
-def _median(values: list[float]) -> float:
-    return float(np.median(values)) if values else math.nan
-
-
-def replay(config: Config) -> ComparisonRow:
-    """Solve every recorded QP with one configuration and summarise (the sweep's function)."""
-    wall = time.perf_counter()
-    solver = get_solver(config.solver, **dict(config.solver_settings))
-    answers = _solve_all(config, solver)
-    found = np.array(answers.found, dtype=bool)
-    res = np.array(answers.residuals, dtype=float).reshape(-1, 3)
-    judged = np.array(answers.judged, dtype=float).reshape(-1, 3)
-    times = np.array(answers.times_us, dtype=float)
-    dual_na = answers.no_multiplier == len(found) and len(found) > 0
-    return runner.config_row(
-        ComparisonRow,
-        config,
-        status="ok",
-        settings=solver.settings_label(),
-        problems=len(found),
-        infeasible_problems=answers.infeasible,
-        infeasible_reported=answers.reported,
-        optimal_rate=float(np.mean(found)) if found.size else math.nan,
-        success_rate=_success(found, judged, config.tolerance),
-        success_rate_low=_success(found, judged, TIERS["low"]),
-        success_rate_mid=_success(found, judged, TIERS["mid"]),
-        success_rate_high=_success(found, judged, TIERS["high"]),
-        median_solve_time_us=_median(answers.times_us),
-        p95_solve_time_us=float(np.percentile(times, 95)) if times.size else math.nan,
-        shgeom_time_us=shgeom(np.where(found, times, TIME_LIMIT_US)),
-        median_dist_to_exact_rad_s=_median(answers.dist),
-        max_dist_to_exact_rad_s=_nanmax(answers.dist),
-        max_equality_residual_m_s=_nanmax(answers.eq),
-        max_box_violation_rad_s=_nanmax(answers.box),
-        max_primal_residual=_nanmax(res[:, 0].tolist()),
-        max_dual_residual=NOT_APPLICABLE if dual_na else _nanmax(res[:, 1].tolist()),
-        max_duality_gap=NOT_APPLICABLE if dual_na else _nanmax(res[:, 2].tolist()),
-        no_multiplier=answers.no_multiplier,
-        nonfinite_u=answers.nonfinite,
-        median_iterations=_median(answers.iterations),
-        wall_time_s=time.perf_counter() - wall,
-    )
-
-
 # ----------------------------------------------------------------------------- recording
 def scenarios(
     seed: int, quick: bool, choice: runner.RobotChoice = runner.OWN_ROBOTS
@@ -580,219 +208,6 @@ def scenarios(
     if quick:
         runs = [s.with_overrides(duration_s=QUICK_DURATION_S) for s in runs]
     return [s.with_overrides(seed=seed) for s in runs]
-
-
-def record(folder: Path, runs: Sequence[Scenario], every: int) -> int:
-    """Record the QPs of ``runs`` and their exact optima into ``folder``; returns the count."""
-    records: list[RecordedQP] = []
-    for scenario in runs:
-        records += record_qps(scenario, every=every, solver="exact")
-    exact = get_solver("exact", warm_start=False)
-    n_max = max(r.qp.n for r in records)
-    u_star = np.full((len(records), n_max), np.nan)
-    feasible = np.zeros(len(records), dtype=bool)
-    for i, r in enumerate(records):
-        result = exact.solve(r.qp)
-        if result.status is Status.OPTIMAL:
-            u_star[i, : r.qp.n] = result.u
-            feasible[i] = True
-        elif result.status is not Status.INFEASIBLE:
-            raise InvalidInputError(
-                f"exact returned {result.status} on {r.name}: no reference optimum"
-            )
-    folder.mkdir(parents=True, exist_ok=True)
-    save_records(folder / "recorded_qps.npz", records)
-    np.savez_compressed(folder / "reference.npz", u_star=u_star, feasible=feasible)
-    return len(records)
-
-
-# ------------------------------------------------------------------------------- reports
-@dataclass
-class RankRow:
-    """One line of a tier's ranking in the Markdown summary (the label's fastest mode)."""
-
-    rank: int
-    label: str
-    mode: str
-    run_at: str
-    shgeom_time_us: float
-    median_solve_time_us: float
-    p95_solve_time_us: float
-    max_dist_to_exact_rad_s: float
-    median_iterations: float
-    cold_shgeom_time_us: float
-    modes_succeeding: str
-
-
-def ranking(rows: Sequence[dict[str, str]], tier: str) -> tuple[list[RankRow], list[str]]:
-    """Per label, its fastest mode succeeding on every feasible QP at ``tier``, ranked by time.
-
-    Rows run at ``tier`` or at defaults are candidates.  A label is ranked by the fastest of
-    its modes (by ``shgeom_time_us``) with success rate 1: the mode a control loop would run
-    it in; the line also gives the cold time and every mode that succeeded.  Returns the
-    ranking and one line per candidate row that did not succeed.
-    """
-    key = f"success_rate_{tier}"
-    candidates = [r for r in rows if r["status"] == "ok" and r["tier"] in (tier, "default")]
-    passed = [r for r in candidates if to_float(r[key]) >= 1.0]
-    best: dict[str, dict[str, str]] = {}
-    for r in sorted(passed, key=lambda r: to_float(r["shgeom_time_us"])):
-        best.setdefault(r["label"], r)
-    cold = {r["label"]: to_float(r["shgeom_time_us"]) for r in candidates if r["mode"] == "cold"}
-    out = [
-        RankRow(
-            i + 1,
-            r["label"],
-            r["mode"],
-            r["tier"],
-            to_float(r["shgeom_time_us"]),
-            to_float(r["median_solve_time_us"]),
-            to_float(r["p95_solve_time_us"]),
-            to_float(r["max_dist_to_exact_rad_s"]),
-            to_float(r["median_iterations"]),
-            cold.get(r["label"], math.nan),
-            ",".join(p["mode"] for p in passed if p["label"] == r["label"]),
-        )
-        for i, r in enumerate(best.values())
-    ]
-    failed = [
-        f"{r['label']} ({r['tier']}, {r['mode']}): {100 * to_float(r[key]):.1f} %"
-        for r in candidates
-        if not to_float(r[key]) >= 1.0
-    ]
-    return out, failed
-
-
-#: The tier the answer and the main table rank at (a control loop's accuracy: 1e-6).
-ANSWER_TIER = "mid"
-#: The main table's columns (units chosen per column).
-RANK_COLUMNS = (
-    Column("mode", lambda r: r.mode),
-    Column("time per QP, shifted geometric mean", lambda r: 1e-6 * r.shgeom_time_us, "s"),
-    Column("median", lambda r: 1e-6 * r.median_solve_time_us, "s"),
-    Column("95th percentile", lambda r: 1e-6 * r.p95_solve_time_us, "s"),
-    Column("cold (a fresh object per QP)", lambda r: 1e-6 * r.cold_shgeom_time_us, "s"),
-    Column("largest ‖u − u*‖∞", lambda r: r.max_dist_to_exact_rad_s, unit="rad/s"),
-)
-
-
-def answer(rows: Sequence[dict[str, str]]) -> list[str]:
-    """What the comparison found: the fastest solver succeeding at each tier, the recommendation."""
-    fastest = {tier: ranking(rows, tier)[0] for tier in TIERS}
-    tolerance = readable(TIERS[ANSWER_TIER], 1)
-    lines: list[str] = []
-    ranked = fastest[ANSWER_TIER]
-    if ranked:
-        best = ranked[0]
-        text = (
-            f"**Recommendation: {best.label} ({best.mode} mode)** for a control loop that needs "
-            f"{tolerance}: it solves every feasible recorded QP to that tolerance in "
-            f"{quantity(1e-6 * best.shgeom_time_us, 's')} (shifted geometric mean; "
-            f"{quantity(1e-6 * best.median_solve_time_us, 's')} median), "
-            f"{len(ranked)} solvers succeed there"
-        )
-        if len(ranked) > 1:
-            second = ranked[1]
-            text += (
-                f"; next: {second.label} ({second.mode}, "
-                f"{quantity(1e-6 * second.shgeom_time_us, 's')})"
-            )
-        lines.append(text + ".")
-    else:
-        lines.append(f"**No solver succeeded on every feasible QP at {tolerance}.**")
-    others = [
-        f"at {readable(tol, 1)}, {top[0].label} ({quantity(1e-6 * top[0].shgeom_time_us, 's')})"
-        if top
-        else f"at {readable(tol, 1)}, none succeeds"
-        for (tier, tol), top in zip(TIERS.items(), fastest.values(), strict=True)
-        if tier != ANSWER_TIER
-    ]
-    lines += ["", "Fastest at the other tiers: " + "; ".join(others) + "."]
-    lines += [
-        "",
-        "The table ranks every solver that succeeds at "
-        f"{tolerance}, each in its fastest mode (`hot` = one backend object reused, "
-        "`warm` = reused and warm-started, `cold` = a fresh object per QP).",
-    ]
-    return lines
-
-
-def write_summary(
-    path: Path, rows: Sequence[dict[str, str]], header: Sequence[str], robot: str | None = None
-) -> Path:
-    """The Markdown summary: the answer and the ranking at 1e-6, then the details.
-
-    Details: per-tier rankings, the RNN's track use, failed configurations, settings.
-    ``robot``: the robot and task ``--robot`` chose, named in the title (``None``: the
-    study's own, the JACO2 and the Panda).
-    """
-    ranked, _ = ranking(rows, ANSWER_TIER)
-    first = Column("rank: solver", lambda r: f"{r.rank}. {r.label}")
-    main = table(ranked, RANK_COLUMNS, first) if ranked else ""
-    lines = [*header, ""]
-    for tier, tol in TIERS.items():
-        ranked, failed = ranking(rows, tier)
-        lines += [
-            f"### Tier {tier} ({tol:g}): success rate 1, ranked by shifted geometric mean time",
-            "",
-            "Each solver in its fastest mode that succeeds (`mode`: `hot` = one backend object "
-            "reused, no starting point; `warm` = reused and warm-started; `cold` = a fresh "
-            "object per QP); `cold_shgeom_time_us` is its cold time for comparison.",
-            "",
-            markdown_table(ranked, [f.name for f in dataclasses.fields(RankRow)])
-            if ranked
-            else "No solver succeeded on every feasible QP.",
-            "",
-        ]
-        if failed:
-            lines += ["Success rate below 1 at this tier: " + "; ".join(failed) + ".", ""]
-    track = [r for r in rows if r["use"] == "track" and r["status"] == "ok"]
-    if track:
-        r = track[0]
-        lines += [
-            "### The RNN in track use (the chapter's controller)",
-            "",
-            f"Per control period: median {to_float(r['median_solve_time_us']):.1f} µs, p95 "
-            f"{to_float(r['p95_solve_time_us']):.1f} µs; lag behind u*: median "
-            f"{to_float(r['median_dist_to_exact_rad_s']):.2e} rad/s, max "
-            f"{to_float(r['max_dist_to_exact_rad_s']):.2e} rad/s (state carried through each "
-            f"run, {r['periods_per_solve']} periods integrated per recorded QP).",
-            "",
-        ]
-    errors = [r for r in rows if r["status"] == "error"]
-    if errors:
-        lines += ["### Failed configurations", ""]
-        lines += [f"- {r['run_key']}: {r['message']}" for r in errors]
-        lines.append("")
-    lines += ["### Settings", "", "| run_key | settings |", "|---|---|"]
-    lines += [f"| {r['run_key']} | {r['settings']} |" for r in rows]
-    figure = path.with_suffix(".png").name if any(r["status"] == "ok" for r in rows) else None
-    title = "Which solver should my control loop use?"
-    if robot is not None:
-        title += f" On {robot}"
-    page = study_report(title, answer(rows), main, lines, figure)
-    return write_text_atomic(path, "\n".join(page) + "\n")
-
-
-def write_figure(path: Path, rows: Sequence[dict[str, str]]) -> Path | None:
-    """Solve time against accuracy and success rate, one colour and marker per solver.
-
-    :func:`rr_toolkit.viz.plotting.plot_solver_comparison` of the modes a control loop runs
-    (``hot`` unfilled, ``warm`` filled; ``cold`` only for a solver with no other mode);
-    ``None`` when no configuration ran.
-    """
-    from rr_toolkit.viz.plotting import plot_solver_comparison
-
-    if not any(r["status"] == "ok" for r in rows):
-        return None
-    looped = {r["label"] for r in rows if r["status"] == "ok" and r["mode"] != "cold"}
-    shown = [
-        {**r, "warm_start": str(r["mode"] == "warm")}
-        for r in rows
-        if r["mode"] != "cold" or r["label"] not in looped
-    ]
-    plot_solver_comparison(shown, path)
-    return path
 
 
 # ---------------------------------------------------------------------------------- main
@@ -823,25 +238,6 @@ def build_parser() -> runner.StudyParser:
     return parser
 
 
-def prepare_qps(
-    folder: Path, runs: Sequence[Scenario], recipe: dict[str, Any], resume: bool
-) -> None:
-    """Record the QPs into ``folder/qps`` (``resume``: reuse them if their recipe matches)."""
-    data = folder / "qps"
-    recipe_path = data / "recipe.json"
-    if resume and (data / "reference.npz").exists():
-        found = json.loads(recipe_path.read_text()) if recipe_path.exists() else None
-        if found != recipe:
-            raise runner.UsageError(
-                f"cannot resume: {data} holds QPs recorded with {found}, this run asks for "
-                f"{recipe}; rerun without --resume or use another --out"
-            )
-    else:
-        record(data, runs, int(recipe["every"]))
-        write_text_atomic(recipe_path, json.dumps(recipe))
-    _LOADED.pop(str(data), None)
-
-
 def _summary_header(folder: Path, every: int, configs: int, args: Any, start: float) -> list[str]:
     records = load_records(folder / "qps" / "recorded_qps.npz")
     counts: dict[str, int] = {}
@@ -870,7 +266,9 @@ def _run(args: Any) -> int:
     robot = None if choice.default else choice.label(runs[0].task)
     data = folder / "qps"
     configs = configurations(solvers, data, every, runs[0].dt_s, runs[0].epsilon_s, args.quick)
-    sweep = runner.Sweep(replay, configs, lambda c: c.key, ComparisonRow, error_row)
+    sweep = runner.Sweep(
+        replay, configs, lambda c: c.key, ComparisonRow, error_row, name="solver_comparison"
+    )
 
     def report(results: Path, rows: list[dict[str, str]]) -> Path:
         header = _summary_header(folder, every, len(configs), args, start)

@@ -17,7 +17,7 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 from rr_toolkit.solvers._backend import iteration_budget
-from rr_toolkit.solvers.qpsolvers_ import (
+from rr_toolkit.solvers._qpsolvers_table import (
     BACKENDS,
     CVXOPT_ITERATION_S,
     ECOS_ITERATION_S,

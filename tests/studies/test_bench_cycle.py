@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 from rr_toolkit.studies import bench_cycle
+from rr_toolkit.studies._bench_solver import overhead_rows
 from study_runs import quick_run, results_file
 
 from rr_toolkit.qp.solver import available_solvers
@@ -97,7 +98,7 @@ def test_overhead_distribution_is_over_the_qps() -> None:
     rows = bench_cycle.Rows("jaco2")
     solve = [3000.0, 5000.0, 3000.0, 5000.0, 3000.0, 5000.0]  # items 0, 1, 0, 1, 0, 1
     raw = [1000.0, 1000.0, 1000.0, 1000.0, 1000.0, 1000.0]
-    bench_cycle.overhead_rows(rows, "x", solve, raw, 2)
+    overhead_rows(rows, "x", solve, raw, 2)
     (row,) = rows
     assert row.median_us == pytest.approx(3.0)  # QP 0: 2 µs, QP 1: 4 µs
     assert row.ratio == pytest.approx(4.0)  # per-QP ratios 3 and 5

@@ -16,6 +16,8 @@ from typing import Any
 import numpy as np
 import pytest
 from distributions import write_distribution
+from rr_toolkit.studies import _comparison_replay as replay
+from rr_toolkit.studies import _comparison_report as report
 from rr_toolkit.studies import solver_comparison as study
 
 from rr_toolkit.qp.result import SolveResult, Status
@@ -84,7 +86,7 @@ def test_the_plugin_is_ranked_beside_exact(plugin_run: Path) -> None:
 
 def test_a_wrong_answer_without_multiplier_does_not_succeed() -> None:
     """The distance to u* is what fails an answer whose primal residual is fine."""
-    answers = study.Answers()
+    answers = replay.Answers()
     config = _config("cold")
     J = np.array([[1.0, 1.0]])
     qp = _qp(J)
@@ -93,7 +95,7 @@ def test_a_wrong_answer_without_multiplier_does_not_succeed() -> None:
     answers.add(config, qp, off, star)
     judged = np.array(answers.judged)
     assert judged[0, 0] == 0.0 and judged[0, 1] == 0.5  # primal 0, distance 0.5
-    assert study._success(np.array(answers.found), judged, 1e-3) == 0.0
+    assert replay._success(np.array(answers.found), judged, 1e-3) == 0.0
 
 
 def _qp(J: np.ndarray) -> Any:
@@ -141,10 +143,10 @@ def test_modes_reset_and_seed_as_named(
 ) -> None:
     """cold: reset before every QP; hot and warm: once per run; warm: the previous result."""
     data = str(plugin_run / "qps")
-    records, _ = study._load(data)
+    records, _ = replay._load(data)
     runs = len({(r.scenario, r.robot) for r in records})
     stub = _Stub()
-    study._solve_all(_config(mode, data, explicit), stub)
+    replay._solve_all(_config(mode, data, explicit), stub)
     assert stub.resets == (len(records) if per_qp_resets else runs)
     assert stub.seeded == ((len(records) - runs) if seeds else 0)
 
@@ -202,7 +204,7 @@ def test_ranking_takes_each_solvers_fastest_succeeding_mode() -> None:
         _rank_row("b", "cold", 30.0, 1.0),
         _rank_row("b", "warm", 15.0, 1.0),
     ]
-    ranked, failed = study.ranking(rows, "low")
+    ranked, failed = report.ranking(rows, "low")
     assert [(r.label, r.mode, r.shgeom_time_us) for r in ranked] == [
         ("b", "warm", 15.0),
         ("a", "hot", 20.0),

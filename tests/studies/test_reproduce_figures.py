@@ -10,6 +10,7 @@ pytest.importorskip("matplotlib")
 
 from PIL import Image  # noqa: E402
 from rr_toolkit.studies import reproduce_chapter as study  # noqa: E402
+from rr_toolkit.studies._reproduce_outputs import first_call_times  # noqa: E402
 
 
 def test_each_scenario_gets_its_timing_and_accuracy_figure(tmp_path: Path) -> None:
@@ -21,7 +22,7 @@ def test_each_scenario_gets_its_timing_and_accuracy_figure(tmp_path: Path) -> No
         width, height = Image.open(figure).size
         assert height > 0.6 * width  # two rows of panels: the timing row is there
         assert f"(figures/{scenario}-comparison.png)" in report
-    firsts = study.first_call_times(tmp_path, study_rows(tmp_path))
+    firsts = first_call_times(tmp_path, study_rows(tmp_path))
     assert set(firsts) == {(s, c) for s in ("exact", "jmpi") for c in ("circle", "square")}
     assert all(v > 0 for v in firsts.values())
 

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from rr_toolkit.studies import _comparison_configs as configs
+from rr_toolkit.studies import _comparison_replay as replay
 from rr_toolkit.studies import solver_comparison as study
 from study_runs import quick_run
 
@@ -67,7 +69,7 @@ def test_every_available_solver_ran_without_error(quick: Path) -> None:
         uses = {r["label"]: r["use"] for r in rows if r["solver"] == "rnn"}
         assert uses == {"rnn[converge]": "converge", "rnn[track]": "track"}
         assert all(
-            f"max_steps={study.RNN_MAX_STEPS_QUICK}" in r["settings"]
+            f"max_steps={configs.RNN_MAX_STEPS_QUICK}" in r["settings"]
             for r in rows
             if r["label"] == "rnn[converge]"
         )
@@ -166,8 +168,8 @@ def test_summary_and_figure(quick: Path) -> None:
 def test_shgeom_is_qpbenchmarks_formula() -> None:
     times = np.array([1.0, 10.0, 100.0])
     expected = np.exp(np.mean(np.log(times + 10.0))) - 10.0
-    assert study.shgeom(times) == pytest.approx(expected, rel=1e-15)
-    assert study.shgeom(np.full(4, 7.0)) == pytest.approx(7.0, rel=1e-12)
+    assert replay.shgeom(times) == pytest.approx(expected, rel=1e-15)
+    assert replay.shgeom(np.full(4, 7.0)) == pytest.approx(7.0, rel=1e-12)
 
 
 def test_resume_keeps_rows_and_recorded_qps(

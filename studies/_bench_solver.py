@@ -1,0 +1,328 @@
+"""One solver's cost against its raw backend call(s), and the pieces of a step.
+
+The raw calls are the adapters' own (``raw_calls`` in ``solvers/<name>_.py``, looked up by
+:func:`raw_calls`); the rows are ``raw``, ``solver``, ``overhead``, ``piece``, ``step``,
+``infeasible``, ``baseline`` and ``scenario`` of ``studies/bench_cycle.py``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+from collections.abc import Sequence
+from functools import partial
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+from rr_toolkit.solvers._backend import RawCall
+from rr_toolkit.studies._bench_recording import (
+    Recorded,
+    exact_answers,
+    recording,
+    scenario_for,
+    time_steps,
+)
+from rr_toolkit.studies._bench_rows import Rows, solve_into, stats_us, time_calls
+
+from rr_toolkit.loop.controller import Controller
+from rr_toolkit.loop.scenarios import Scenario, make_solver, run_scenario
+from rr_toolkit.model.robot import Robot
+from rr_toolkit.qp.problem import VelocityQP
+from rr_toolkit.qp.solver import get_solver, solver_class
+
+#: The baselines timed against ``exact`` on the same QPs (``ROBOT/baselines``).
+BASELINES = ("jmpi", "dls")
+
+
+def calls_for(name: str, reps: int) -> int:
+    """Timed calls for solver ``name``: fewer for the slow ones (HiGHS, through qpsolvers)."""
+    return max(reps // 8, 100) if name.startswith("qpsolvers:") or "highs" in name else reps
+
+
+def solver_rows(rows: Rows, solvers: Sequence[str], rec: Recorded, reps: int) -> dict[str, float]:
+    """``solver`` rows (solve_time_s, backend_time_s, ratio to the raw call); raw medians [µs]."""
+    raw_us: dict[str, float] = {}
+    for name in solvers:
+        if solver_class(name).continuous:
+            continue
+        solver = get_solver(name)
+        raws = raw_calls(name, rec.qps)
+        results: list[Any] = []
+
+        def adapter(i: int, s: Any = solver, out: list[Any] = results) -> None:
+            out.append(s.solve(rec.qps[i]))
+
+        calls = calls_for(name, reps)
+        samples = time_calls([adapter, *(fn for _, fn in raws)], len(rec), calls)
+        results = results[-calls:]
+        solve_ns = [r.solve_time_s * 1e9 for r in results]
+        backend_ns = [r.backend_time_s * 1e9 for r in results]
+        if not raws:
+            raw_us[name] = stats_us(solve_ns)[0]
+            rows.add(
+                "solver", name, solve_ns, note="the toolkit's own kernel", backend_ns=backend_ns
+            )
+            continue
+        medians = [
+            rows.add("raw", f"{name}: {label}", s)
+            for (label, _), s in zip(raws, samples[1:], strict=True)
+        ]
+        raw_us[name] = medians[0]
+        solve_med = stats_us(solve_ns)[0]
+        ratios = "; ".join(
+            f"{solve_med / m:.2f}x {label}" for (label, _), m in zip(raws, medians, strict=True)
+        )
+        rows.add(
+            "solver",
+            name,
+            solve_ns,
+            solve_med / medians[0],
+            f"solve_time_s / {raws[0][0]}",
+            note=ratios,
+            backend_ns=backend_ns,
+        )
+        overhead_rows(rows, name, solve_ns, samples[1], len(rec))
+    return raw_us
+
+
+def _pinocchio_raw(robot: Robot, rec: Recorded, us: Sequence[np.ndarray]) -> list[RawCall]:
+    """Raw Pinocchio calls of a step: position + frame Jacobian, and the regressor's dJ call.
+
+    Through the public hooks ``KinematicModel.pinocchio()``/``configuration()`` and
+    ``Robot.regressor_pinocchio()``, inputs prepared beforehand.
+    """
+    est = robot.model(robot.nominal_parameters)
+    model, data, fid = est.pinocchio()
+    qs = [est.configuration(t) for t in rec.theta]
+    calls = [robot.regressor_pinocchio(t, u) for t, u in zip(rec.theta, us, strict=True)]
+    reg_model, reg_data = calls[0][0], calls[0][1]
+    qa = [c[2] for c in calls]
+    vs = [c[3] for c in calls]
+
+    def jac(i: int) -> Any:
+        pin.computeJointJacobians(model, data, qs[i])
+        pin.updateFramePlacement(model, data, fid)
+        return pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+
+    def regressor(i: int) -> Any:
+        return pin.computeJointJacobiansTimeVariation(reg_model, reg_data, qa[i], vs[i])
+
+    return [
+        ("pinocchio position+jacobian (raw)", jac),
+        ("pinocchio regressor dJ call (raw)", regressor),
+    ]
+
+
+def piece_rows(rows: Rows, scenario: Scenario, rec: Recorded, reps: int) -> float:
+    """Pinocchio and toolkit pieces of a step; returns the raw Pinocchio sum [µs]."""
+    robot = scenario.build_robot()
+    us = exact_answers(rec)
+    est = robot.model(robot.nominal_parameters)
+    controller = Controller(robot, get_solver("exact"), scenario.controller_config())
+    errors = [xd - x for xd, x in zip(rec.x_d, rec.x, strict=True)]
+    a_hat = robot.nominal_parameters
+    dt_gamma = controller.config.dt_s * controller.gamma
+    pieces: list[RawCall] = [
+        *_pinocchio_raw(robot, rec, us),
+        ("Robot.jacobian (checked)", lambda i: robot.jacobian(rec.theta[i])),
+        ("KinematicModel.jacobian", lambda i: est.jacobian(rec.theta[i])),
+        ("Robot.regressor (checked)", lambda i: robot.regressor(rec.theta[i], us[i])),
+        (
+            "Robot.regressor_transpose_times",
+            lambda i: robot.regressor_transpose_times(rec.theta[i], us[i], errors[i]),
+        ),
+        (
+            "Controller.build_qp",
+            lambda i: controller.build_qp(rec.theta[i], errors[i], rec.xd_dot[i]),
+        ),
+        (
+            "adaptation update (Y^T e, a_hat, set_parameters)",
+            lambda i: est.set_parameters(
+                a_hat - dt_gamma * robot.regressor_transpose_times(rec.theta[i], us[i], errors[i])
+            ),
+        ),
+    ]
+    samples = time_calls([fn for _, fn in pieces], len(rec), reps)
+    medians = [
+        rows.add("raw" if "(raw)" in name else "piece", name, s)
+        for (name, _), s in zip(pieces, samples, strict=True)
+    ]
+    return medians[0] + medians[1]
+
+
+def pinocchio_raw_us(scenario: Scenario, rec: Recorded, reps: int) -> float:
+    """The raw Pinocchio calls of a step (as in :func:`piece_rows`), timed interleaved here.
+
+    Returns the sum of their medians [µs]: the Pinocchio part of a step's reference, measured
+    in the configuration whose step it is the reference of.
+    """
+    raws = _pinocchio_raw(scenario.build_robot(), rec, exact_answers(rec))
+    samples = time_calls([fn for _, fn in raws], len(rec), reps)
+    return sum(stats_us(s)[0] for s in samples)
+
+
+def step_rows(
+    rows: Rows,
+    scenario: Scenario,
+    solvers: Sequence[str],
+    rec: Recorded,
+    reps: int,
+    raw_us: dict[str, float],
+    pin_raw_us: float,
+) -> dict[str, float]:
+    """Whole controller steps per solver; returns their medians [µs]."""
+    robot = scenario.build_robot()
+    out: dict[str, float] = {}
+    for name in solvers:
+        solver = make_solver(scenario, name)
+        controller = Controller(robot, solver, scenario.controller_config())
+        samples = time_steps(controller, rec, calls_for(name, reps))
+        reference = pin_raw_us + raw_us.get(name, 0.0)
+        what = "pinocchio jacobian + regressor" + (" + solver raw call" if name in raw_us else "")
+        out[name] = rows.add(
+            "step",
+            f"controller step: {name}",
+            samples,
+            stats_us(samples)[0] / reference,
+            f"whole step / ({what})",
+            note=solver.settings_label(),
+        )
+    return out
+
+
+def infeasible_rows(
+    rows: Rows, scenario: Scenario, solvers: Sequence[str], reps: int, count: int
+) -> None:
+    """A step on the infeasible QPs at the chapter's θ(0) vs one on feasible QPs, per solver.
+
+    Both sets come from ``regulation`` with ``exact``: the infeasible cycles of its first
+    0.3 s, and feasible cycles after it.  The same controller runs both, interleaved.
+    """
+    regulation = scenario_for(scenario.robot_name, "regulation")
+    bad = recording(scenario.robot_name, "regulation", count, (0.0, 0.3), True)
+    good = recording(scenario.robot_name, "regulation", count, (0.3, 1.0), False)
+    if not len(bad) or not len(good):
+        return
+    robot = regulation.build_robot()
+    for name in solvers:
+        controller = Controller(
+            robot, make_solver(regulation, name), regulation.controller_config()
+        )
+        block = max(calls_for(name, reps) // 4, 1)
+        slow: list[float] = []
+        fast: list[float] = []
+        for _ in range(4):  # alternate blocks so load drift hits both sets alike
+            slow += time_steps(controller, bad, block, warmup=10)
+            fast += time_steps(controller, good, block, warmup=10)
+        ratio = stats_us(slow)[0] / stats_us(fast)[0]
+        rows.add(
+            "infeasible",
+            f"infeasible step: {name}",
+            slow,
+            ratio,
+            "infeasible step / feasible step (same solver)",
+            note=f"feasible step median {stats_us(fast)[0]:.1f} us",
+        )
+
+
+def baseline_rows(rows: Rows, feasible: Recorded, infeasible: Recorded, reps: int) -> None:
+    """JMPI and DLS against ``exact`` on the same QPs: ``solve_time_s``, timed interleaved.
+
+    Two sets: the circle's feasible QPs and the infeasible QPs of ``regulation``'s start (where
+    the baselines' certificate search runs).  The ratio is the baseline's median over exact's.
+    """
+    solvers = {name: get_solver(name) for name in (*BASELINES, "exact")}
+    for label, rec in (("feasible", feasible), ("infeasible", infeasible)):
+        if not len(rec):
+            continue
+        results: dict[str, list[Any]] = {name: [] for name in solvers}
+        fns = [
+            partial(solve_into, solver, rec.qps, results[name]) for name, solver in solvers.items()
+        ]
+        time_calls(fns, len(rec), reps)
+        times = {n: [r.solve_time_s * 1e9 for r in out[-reps:]] for n, out in results.items()}
+        exact_us = stats_us(times["exact"])[0]
+        for name in BASELINES:
+            rows.add(
+                "baseline",
+                f"{name} / exact ({label} QPs)",
+                times[name],
+                stats_us(times[name])[0] / exact_us,
+                f"{name} solve_time_s / exact solve_time_s (medians)",
+                note=f"exact median {exact_us:.2f} us on the same {len(rec)} QPs",
+            )
+
+
+def overhead_rows(
+    rows: Rows, name: str, solve_ns: Sequence[float], raw_ns: Sequence[float], items: int
+) -> None:
+    """The distribution over the recorded QPs of ``solve_time_s − raw call`` [µs].
+
+    ``solve_ns[r]`` and ``raw_ns[r]`` are timed in the same rep r, on item ``r % items``; per
+    QP the median over its reps, then over the QPs: median (``median_us``), p95 (``p95_us``),
+    p10 and p90 (note), and the per-QP adapter/raw ratio (median as ``ratio``, max in note).
+    """
+    diff = np.asarray(solve_ns, dtype=float) - np.asarray(raw_ns, dtype=float)
+    ratio = np.asarray(solve_ns, dtype=float) / np.asarray(raw_ns, dtype=float)
+    per_qp = [np.median(diff[i::items]) / 1e3 for i in range(min(items, diff.size))]
+    per_ratio = [float(np.median(ratio[i::items])) for i in range(len(per_qp))]
+    p10, med, p90, p95 = np.percentile(per_qp, [10, 50, 90, 95])
+    rows.timed(
+        "overhead",
+        f"{name}: solve_time_s - raw call",
+        float(med),
+        float(p95),
+        diff.size,
+        float(np.median(per_ratio)),
+        "solve_time_s / raw call, median over the QPs",
+        f"over {len(per_qp)} QPs: p10 {p10:.2f} us, p90 {p90:.2f} us; "
+        f"adapter/raw per QP max {max(per_ratio):.2f}",
+    )
+
+
+def scenario_rows(rows: Rows, scenario: Scenario, solvers: Sequence[str], seconds: float) -> None:
+    """A whole chapter scenario per solver: wall time per cycle, simulated s per wall s."""
+    run = scenario.with_overrides(duration_s=seconds)
+    for name in solvers:
+        log, summary = run_scenario(run, name)
+        wall = summary["wall_time_s"]
+        rows.timed(
+            "scenario",
+            f"{run.name} {seconds:g} s: {name}",
+            wall / log.cycles * 1e6,
+            float(np.percentile(log.step_time_s * 1e6, 95)),
+            log.cycles,
+            seconds / wall,
+            "simulated s per wall s",
+            f"wall {wall:.2f} s for {log.cycles} cycles (whole loop incl. plant+log)",
+        )
+
+
+#: The solvers whose adapter module (``solvers/<module>.py``) has ``raw_calls(qps)``.
+_RAW_MODULES = {
+    "daqp": "daqp_",
+    "quadprog": "quadprog_",
+    "piqp": "piqp_",
+    "clarabel": "clarabel_",
+    "highs": "highs_",
+    "osqp": "osqp_",
+    "proxsuite": "proxsuite_",
+}
+
+
+def raw_calls(name: str, qps: Sequence[VelocityQP]) -> list[RawCall]:
+    """The raw backend call(s) of solver ``name``: its adapter module's ``raw_calls``; [] if none.
+
+    ``qpsolvers:<backend>``: :func:`rr_toolkit.solvers.qpsolvers_.raw_calls` of the backend.
+    """
+    if name.startswith("qpsolvers:"):
+        from rr_toolkit.solvers import qpsolvers_
+
+        return qpsolvers_.raw_calls(name.split(":", 1)[1], qps)
+    module = _RAW_MODULES.get(name)
+    if module is None:
+        return []
+    adapter = importlib.import_module(f"rr_toolkit.solvers.{module}")
+    calls: list[RawCall] = adapter.raw_calls(qps)
+    return calls
