@@ -45,7 +45,7 @@ import numpy as np
 from rr_toolkit.studies.adaptation import add_run_length_arguments, window_rms
 
 from rr_toolkit import runner
-from rr_toolkit.loop.adaptation import excitation_from_log
+from rr_toolkit.loop.identifiability import excitation_from_log
 from rr_toolkit.loop.scenarios import load_scenario, run_scenario
 from rr_toolkit.viz.figure_style import pyplot
 from rr_toolkit.viz.reporting import markdown_table, save_figure, to_float, write_markdown
