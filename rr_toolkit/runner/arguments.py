@@ -17,6 +17,7 @@ from typing import Any
 from rr_toolkit.core.errors import InvalidInputError, RRToolkitError, UnknownNameError
 
 __all__ = [
+    "HELD_OUTPUT",
     "add_robot_arguments",
     "add_scenario_arguments",
     "looks_like_path",
