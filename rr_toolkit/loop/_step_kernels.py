@@ -70,23 +70,24 @@ def exact_step(
     xd_dot: np.ndarray,
     orientation: np.ndarray,
     chain: np.ndarray,
-    lb: np.ndarray,
-    ub: np.ndarray,
+    box: np.ndarray,
     pattern: np.ndarray,
     a_hat: np.ndarray,
-    gain: np.ndarray,
     settings: np.ndarray,
     out: np.ndarray,
 ) -> int:
     """One period (see the module docstring); :data:`DONE` or :data:`PYTHON_PATH`.
 
-    ``orientation`` is ``[e_o; ω_d]`` (6,) for the pose task, empty for the position task.
+    ``orientation`` is ``[e_o; ω_d]`` (6,) for the pose task, empty for the position task;
+    ``box`` (2, n) is Ω (rows lb, ub); ``settings`` holds :data:`SETTINGS`, then the gain dt Γ
+    (l) of the adaptation law.
     ``pattern`` (2, n) int64: row 0 the solver's box pattern (updated), row 1 scratch.  ``out``
     (fresh, float64) receives, in order: Ĵ (m·n, row major), b₀ (m), the solver's u (n), the
     command u (n), λ (m), e (3) and :data:`STATS`.  ``chain`` is the estimate's: ``a_hat`` is
-    written into it first, and both are updated in place when the law adapts (``gain`` = dt Γ).
+    written into it first, and both are updated in place when the law adapts.
     """
     n = theta.size
+    lb, ub = box[0], box[1]
     m = 3 + orientation.size // 2
     jac = out[: m * n].reshape((m, n))
     at = m * n
@@ -112,18 +113,18 @@ def exact_step(
     if iterations == 0:
         s[:] = pattern[1]
         return PYTHON_PATH
-    eq, box, tol = _answer_check(jac, u, b0, lb, ub, settings[5], settings[6], settings[7])
-    if not (eq <= tol and box <= tol) or (box > 1e-12 and settings[10] == 0.0):
+    eq, outside, tol = _answer_check(jac, u, b0, lb, ub, settings[5], settings[6], settings[7])
+    if not (eq <= tol and outside <= tol) or (outside > 1e-12 and settings[10] == 0.0):
         s[:] = pattern[1]
         return PYTHON_PATH
     clip = 0.0
     for j in range(n):
         cmd[j] = u[j]
-    if box > 1e-12:  # clip onto Ω, as qp.project
-        clip = box
+    if outside > 1e-12:  # clip onto Ω, as qp.project
+        clip = outside
         for j in range(n):
             cmd[j] = min(max(u[j], lb[j]), ub[j])
-    stats[0], stats[1], stats[2], stats[3], stats[4] = iterations, res, eq, box, clip
+    stats[0], stats[1], stats[2], stats[3], stats[4] = iterations, res, eq, outside, clip
     if settings[9] != 0.0:
         y = np.empty((3, a_hat.size))
         regressor_columns(cmd, chain, rotations, y)
@@ -131,6 +132,6 @@ def exact_step(
             total = 0.0
             for i in range(3):
                 total += e[i] * y[i, c]
-            a_hat[c] -= gain[c] * total
+            a_hat[c] -= settings[len(SETTINGS) + c] * total
         write_parameters(a_hat, chain)
     return DONE

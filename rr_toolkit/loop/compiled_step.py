@@ -83,24 +83,29 @@ class CompiledStep:
         solver = controller.solver
         a, r, floor = solver.acceptance_terms()
         settings = solver.settings
-        self._settings = np.array(
-            [
-                cfg.k,
-                cfg.rho,
-                cfg.k_o,
-                settings["max_iter"],
-                settings["tol"],
-                a,
-                r,
-                floor,
-                1.0 if settings["warm_start"] else 0.0,
-                0.0,
-                1.0 if controller._clip else 0.0,
-            ],
-            dtype=float,
+        self._settings = np.zeros(11 + robot.l)  # the kernel's SETTINGS, then dt Γ
+        self._settings[:11] = (
+            cfg.k,
+            cfg.rho,
+            cfg.k_o,
+            settings["max_iter"],
+            settings["tol"],
+            a,
+            r,
+            floor,
+            1.0 if settings["warm_start"] else 0.0,
+            0.0,
+            1.0 if controller._clip else 0.0,
         )
+        self._gain_of: object = None  # the law's gain array last copied into the settings
+        self._box_rows = np.empty((2, n))
+        fixed = controller._fixed_box
+        self._fixed_rows = None if fixed is None else np.vstack(fixed)
         m = self.m
-        self._size = m * n + 2 * m + 2 * n + 3 + 5
+        self._at = m * n  # where b₀ starts in the kernel's output; its stats at the end
+        self._stats = m * n + 2 * m + 2 * n + 3
+        self._size = self._stats + 5
+        self._estimate = controller.estimate
         self._no_orientation = np.empty(0)
         self._no_gain = np.empty(0)
         self._orientation = np.empty(6)
@@ -119,16 +124,21 @@ class CompiledStep:
             reason = f"the robot's kinematics are not a compiled chain: {chain.reason}"
         return cls(controller, chain, reason)
 
-    def _gain(self) -> np.ndarray | None:
-        """The gain dt Γ of an exact Euler law, empty for no adaptation, None otherwise."""
+    def _adaptation(self) -> bool:
+        """Set the settings' adapt flag and dt Γ; False if the law is not an exact Euler step."""
         controller = self.controller
         law = controller.adaptation
         if not law.adapts:
             self._settings[9] = 0.0
-            return self._no_gain
+            return True
         gain = law.euler_gain(controller.config.dt_s)
+        if gain is None:
+            return False
+        if gain is not self._gain_of:  # the law keeps one array per period value
+            self._settings[11:] = gain
+            self._gain_of = gain
         self._settings[9] = 1.0
-        return gain
+        return True
 
     def _sync_pattern(self) -> bool:
         """Hand the solver this step's pattern row; False if the Python path must run."""
@@ -157,8 +167,7 @@ class CompiledStep:
         """
         start = time.perf_counter()
         controller = self.controller
-        gain = self._gain()
-        if gain is None or not self._sync_pattern():
+        if not (self._adaptation() and self._sync_pattern()):
             return None
         if self.m == 6:
             if e_o is None or omega_d is None:
@@ -167,7 +176,7 @@ class CompiledStep:
             orientation[:3], orientation[3:] = e_o, omega_d
         else:
             orientation = self._no_orientation
-        lb, ub = self._box(theta)
+        lb, ub, box = self._box(theta)
         kernel = self._kernel
         if kernel is None:
             from rr_toolkit.loop._step_kernels import exact_step
@@ -182,11 +191,9 @@ class CompiledStep:
             xd_dot,
             orientation,
             self.chain,
-            lb,
-            ub,
+            box,
             self._pattern,
             controller.a_hat,
-            gain,
             self._settings,
             out,
         )
@@ -195,37 +202,51 @@ class CompiledStep:
             return None
         return self._finish(out, lb, ub, kernel_s, start)
 
-    def _box(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Ω of this period: the controller's fixed box, or (2.10c) with the angle limits."""
+    def _write_estimate(self, a_hat: np.ndarray) -> None:
+        """Write â into the controller's estimated Pinocchio model (compiled where it can)."""
+        estimate: Any = self._estimate
+        if estimate is not self.controller.estimate:
+            self._estimate = estimate = self.controller.estimate
+        blocks = estimate._blocks
+        if blocks is None:
+            estimate.set_parameters(a_hat)
+        else:  # KinematicModel.set_parameters' compiled store, its checks known to hold here
+            estimate._scatter(a_hat, *blocks, estimate._params)
+
+    def _box(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Ω of this period as ``(lb, ub, rows)``: the fixed box, or (2.10c) with angle limits."""
         controller = self.controller
-        box = controller._fixed_box
-        if box is not None:
-            return box
+        fixed = controller._fixed_box
+        if fixed is not None and self._fixed_rows is not None:
+            return fixed[0], fixed[1], self._fixed_rows
         lo, hi = controller.speed_limits, controller.joint_limits
         assert hi is not None and controller.config.alpha is not None
         alpha = float(controller.config.alpha)
-        return controller._velocity_box(theta, lo.lower, lo.upper, hi.lower, hi.upper, alpha)
+        lb, ub = controller._velocity_box(theta, lo.lower, lo.upper, hi.lower, hi.upper, alpha)
+        rows = self._box_rows
+        rows[0], rows[1] = lb, ub
+        return lb, ub, rows
 
     def _finish(
         self, out: np.ndarray, lb: np.ndarray, ub: np.ndarray, kernel_s: float, start: float
     ) -> Advance:
         """The Python objects of a compiled period and the bookkeeping of the solver and law."""
         controller = self.controller
-        m, n = self.m, self._n
-        at = m * n
-        jac = out[:at].reshape(m, n)
+        m, n, at = self.m, self._n, self._at
         b0, u, cmd = out[at : at + m], out[at + m : at + m + n], out[at + m + n : at + m + 2 * n]
-        lam = out[at + m + 2 * n : at + 2 * m + 2 * n]
-        iterations, res, eq, box, clip = out[at + 2 * m + 2 * n + 3 :].tolist()
-        result = SolveResult(
-            u,
-            lam,
-            Status.OPTIMAL,
-            int(iterations),
-            extras={"path": "newton", "equality_residual": res},
-        )
-        result.residuals = (eq, box)
-        result.solve_time_s = result.backend_time_s = kernel_s
+        iterations, res, eq, box, clip = out[self._stats :].tolist()
+        result = SolveResult.__new__(SolveResult)  # its fields are well-formed: no checks
+        result.__dict__ = {
+            "u": u,
+            "lam": out[at + m + 2 * n : at + 2 * m + 2 * n],
+            "status": Status.OPTIMAL,
+            "iterations": int(iterations),
+            "solve_time_s": kernel_s,
+            "z_box": None,
+            "extras": {"path": "newton", "equality_residual": res},
+            "backend_time_s": kernel_s,
+            "residuals": (eq, box),
+        }
         solver: Any = controller.solver
         solver._pattern, solver._shape = self._row, (m, n)
         solver._last_infeasible = False
@@ -233,7 +254,7 @@ class CompiledStep:
         if clip > 0.0:
             controller.clipped_count += 1
         if self._settings[9] != 0.0:
-            controller.estimate.set_parameters(controller.a_hat)
+            self._write_estimate(controller.a_hat)
         controller.cycles += 1
-        qp = VelocityQP.trusted(jac, b0, lb, ub)
+        qp = VelocityQP.trusted(out[:at].reshape(m, n), b0, lb, ub)
         return cmd if clip > 0.0 else u, qp, result, False, clip, time.perf_counter() - start

@@ -11,6 +11,7 @@ with and without adaptation, with the angle limits of (2.10c), and the fallback 
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -19,6 +20,7 @@ import pytest
 from rr_toolkit import get_solver, load_robot
 from rr_toolkit.loop.compiled_step import CompiledStep
 from rr_toolkit.loop.controller import Controller, ControllerConfig
+from rr_toolkit.qp.result import SolveResult, malformed
 
 #: Largest difference accepted between the two paths [m, rad, rad/s, m/s].
 TOLERANCE = 1e-12
@@ -107,6 +109,20 @@ def test_the_compiled_period_equals_the_python_period(case: str) -> None:
         theta = theta + dt * reference[0]
     assert ran > PERIODS // 10, ran  # the compiled path ran (the rest: infeasible periods)
     assert python.fallback_count > 0 or case.endswith(("off", "limits", "rho"))
+
+
+def test_the_compiled_result_has_every_field_of_a_solve_result() -> None:
+    """The compiled period builds its SolveResult field by field: none may be missing."""
+    robot, _, compiled = _pair("panda", {"task": "position"})
+    theta = robot.default_theta
+    x = robot.position(theta)
+    step = CompiledStep.for_controller(compiled).advance(
+        theta, x, x + 1e-3, np.zeros(3), None, None
+    )
+    assert step is not None
+    result = step[2]
+    assert set(vars(result)) == {f.name for f in dataclasses.fields(SolveResult)}
+    assert malformed(result, robot.n, 3) is None
 
 
 def test_another_solver_says_why_it_is_not_compiled() -> None:
