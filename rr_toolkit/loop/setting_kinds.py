@@ -262,7 +262,19 @@ SEED = ValueKind("integer >= 0", _seed, int)
 BOOL = ValueKind("true or false", check_bool)
 TEXT = ValueKind("text", check_str)
 PARAMETERS = ValueKind("set name or l numbers [m]", _parameter_spec, None, _parameter_text)
-TABLE = ValueKind("table", _settings_table)
+
+
+def _key_value_text(text: str, flag: str) -> tuple[str, Any]:
+    """One ``KEY=VALUE`` of a table flag (``--adaptation-setting``)."""
+    return parse_key_value(text)
+
+
+def _plant_setting_text(text: str, flag: str) -> tuple[str, Any]:
+    """One ``KEY=VALUE`` of ``--plant-setting`` (:func:`plant_setting`)."""
+    return plant_setting(text)
+
+
+TABLE = ValueKind("table", _settings_table, None, _key_value_text)
 
 TASK = _choice("task", lambda: TASKS)
 FALLBACK = _choice("fallback policy", lambda: tuple(FALLBACK_POLICIES))
@@ -280,4 +292,6 @@ OPTIONAL_SIGMA = ValueKind("number >= 0 [m]", _optional(_non_negative), float)
 GAMMA = ValueKind("number > 0 or l of them", _gamma, float)
 OPTIONAL_DAMPING = ValueKind("number >= 0 [m/rad]", _optional(_non_negative))
 PERIOD = ValueKind(f"number in (0, {MAX_DT_S:g}] [s]", _period, float)
-PLANT_SETTINGS = ValueKind("table of dynamic-plant settings", _plant_settings)
+PLANT_SETTINGS = ValueKind(
+    "table of dynamic-plant settings", _plant_settings, None, _plant_setting_text
+)

@@ -51,8 +51,6 @@ from rr_toolkit.loop.setting_kinds import (
     TEXT,
     TRAJECTORY,
     ValueKind,
-    parse_key_value,
-    plant_setting,
 )
 from rr_toolkit.qp.solver import solver_class
 
@@ -545,8 +543,8 @@ def _flag_value(setting: Setting, flag: Flag, given: Any) -> Any:
     if flag.style == "on":
         return True if given else None
     if flag.style == "repeat":
-        pairs = [plant_setting(t) if setting.merge else parse_key_value(t) for t in given]
-        return dict(pairs) or None
+        assert setting.kind.from_text is not None  # a table kind parses KEY=VALUE
+        return dict(setting.kind.from_text(text, flag.name) for text in given) or None
     if given is None:
         return None
     if flag.style == "item":

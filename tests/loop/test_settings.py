@@ -100,6 +100,13 @@ def test_every_simulate_flag_is_a_setting_or_a_run_flag() -> None:
     given = {option for action in simulate._actions for option in action.option_strings}
     declared = {flag.name for setting in SETTINGS for flag in setting.flags}
     assert given - RUN_FLAGS == declared
+    helps = {
+        option: action.help for action in simulate._actions for option in action.option_strings
+    }
+    for setting in SETTINGS:
+        for flag in setting.flags:
+            if flag.style != "robot":  # the robot flags' help: the command line's robot arguments
+                assert helps[flag.name] == setting.flag_help(flag), flag.name
 
 
 def test_a_flag_and_a_toml_value_go_through_one_parser() -> None:
