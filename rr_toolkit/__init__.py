@@ -21,27 +21,20 @@ if TYPE_CHECKING:
     )
     from rr_toolkit.loop.controller import Controller
     from rr_toolkit.loop.controller_config import ControllerConfig
-    from rr_toolkit.loop.plant import (
-        PLANTS,
-        DynamicPlant,
-        KinematicPlant,
-        Plant,
-        PlantStatistics,
-        make_plant,
-    )
+    from rr_toolkit.loop.dynamic_plant import DynamicPlant
+    from rr_toolkit.loop.kinematic_plant import KinematicPlant
+    from rr_toolkit.loop.log import SimulationLog
+    from rr_toolkit.loop.plant import PLANTS, Plant, PlantStatistics, make_plant
     from rr_toolkit.loop.scenario import Scenario
     from rr_toolkit.loop.scenario_run import run_scenario
     from rr_toolkit.loop.scenarios import load_scenario, scenario_names
-    from rr_toolkit.loop.simulator import SimulationConfig, SimulationLog, simulate
-    from rr_toolkit.model.robot import (
+    from rr_toolkit.loop.simulator import SimulationConfig, simulate
+    from rr_toolkit.model.definition import Limits, ParameterSpec, RobotDefinition
+    from rr_toolkit.model.dynamics import DynamicModel
+    from rr_toolkit.model.kinematics import KinematicModel
+    from rr_toolkit.model.registry import (
         ROBOT_ENTRY_POINT_GROUP,
         ROBOT_TABLE_KEYS,
-        DynamicModel,
-        KinematicModel,
-        Limits,
-        ParameterSpec,
-        Robot,
-        RobotDefinition,
         check_robot_spec,
         load_robot,
         load_robot_spec,
@@ -49,6 +42,7 @@ if TYPE_CHECKING:
         robot_label,
         robot_names,
     )
+    from rr_toolkit.model.robot import Robot
     from rr_toolkit.qp.families import CATEGORIES, FamilyQP, qp_family
     from rr_toolkit.qp.problem import VelocityQP, build_velocity_qp, velocity_box
     from rr_toolkit.qp.result import MalformedResultError, SolveResult, Status, malformed
@@ -154,22 +148,19 @@ _HOME = {
         "core.errors",
     ),
     **dict.fromkeys(("CATEGORIES", "FamilyQP", "qp_family"), "qp.families"),
-    **dict.fromkeys(
-        ("PLANTS", "DynamicPlant", "KinematicPlant", "Plant", "PlantStatistics", "make_plant"),
-        "loop.plant",
-    ),
+    **dict.fromkeys(("PLANTS", "Plant", "PlantStatistics", "make_plant"), "loop.plant"),
+    "DynamicPlant": "loop.dynamic_plant",
+    "KinematicPlant": "loop.kinematic_plant",
+    "SimulationLog": "loop.log",
     **dict.fromkeys(("VelocityQP", "build_velocity_qp", "velocity_box"), "qp.problem"),
     **dict.fromkeys(("MalformedResultError", "SolveResult", "Status", "malformed"), "qp.result"),
+    **dict.fromkeys(("Limits", "ParameterSpec", "RobotDefinition"), "model.definition"),
+    "DynamicModel": "model.dynamics",
+    "KinematicModel": "model.kinematics",
     **dict.fromkeys(
         (
             "ROBOT_ENTRY_POINT_GROUP",
             "ROBOT_TABLE_KEYS",
-            "DynamicModel",
-            "KinematicModel",
-            "Limits",
-            "ParameterSpec",
-            "Robot",
-            "RobotDefinition",
             "check_robot_spec",
             "load_robot",
             "load_robot_spec",
@@ -177,12 +168,13 @@ _HOME = {
             "robot_label",
             "robot_names",
         ),
-        "model.robot",
+        "model.registry",
     ),
+    "Robot": "model.robot",
     "Scenario": "loop.scenario",
     **dict.fromkeys(("load_scenario", "scenario_names"), "loop.scenarios"),
     "run_scenario": "loop.scenario_run",
-    **dict.fromkeys(("SimulationConfig", "SimulationLog", "simulate"), "loop.simulator"),
+    **dict.fromkeys(("SimulationConfig", "simulate"), "loop.simulator"),
     **dict.fromkeys(
         (
             "CONTRACT",

@@ -1,8 +1,10 @@
-"""docs/contributing.md in practice: one robot, one solver, one trajectory and one study added
-from inside the test suite (one file plus one registration each), then used together."""
+"""docs/contributing.md in practice: one robot, one solver, one trajectory, one plant, one
+adaptation law and one study added from inside the test suite (one file plus one registration
+each), then used together."""
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, ClassVar
@@ -11,12 +13,70 @@ import numpy as np
 import pytest
 from distributions import write_distribution
 from study_runs import docs_study
-from test_plugins import DEMO
-from test_robot_registry import install_two_link
 
-from rr_toolkit import Scenario, available_solvers, robot_names, run_scenario
+from rr_toolkit import PLANTS, Scenario, available_solvers, robot_names, run_scenario
+from rr_toolkit.loop import setting_kinds
+from rr_toolkit.loop.adaptation import ADAPTATION_ENTRY_POINT_GROUP, adaptation_names
+from rr_toolkit.loop.plant import PLANT_ENTRY_POINT_GROUP
 from rr_toolkit.loop.trajectories import TRAJECTORY_KINDS, Key, number, register_trajectory
 from rr_toolkit.qp.solver import ENTRY_POINT_GROUP
+
+# The robot's and the solver's fixtures live beside their own tests (found when run alone too).
+sys.path[:0] = [str(Path(__file__).parent / layer) for layer in ("solvers", "model")]
+from test_plugins import DEMO  # noqa: E402
+from test_robot_registry import install_two_link  # noqa: E402
+
+#: docs/contributing.md's plant: θ̇ follows u through a first-order lag of ``tau_s``.
+LAGGED_PLANT = """
+    import numpy as np
+
+    from rr_toolkit import PlantStatistics
+
+
+    class LaggedPlant:
+        name = "lagged"
+        dynamics = True  # θ̇ is not u: the simulator logs ‖θ̇ − u‖
+
+        def __init__(self, robot, *, tau_s=0.01, estimate=None):
+            self.robot, self.tau_s = robot, tau_s
+            self.reset(robot.default_theta)
+
+        def reset(self, theta0):
+            self.theta = np.array(theta0, dtype=float)
+            self.velocity = np.zeros(self.robot.n)
+            self.periods = 0
+
+        def check_run(self, dt_s, cycles):
+            pass
+
+        def set_estimate(self, params):
+            pass
+
+        def step(self, u, dt_s):
+            self.velocity = self.velocity + (u - self.velocity) * min(dt_s / self.tau_s, 1.0)
+            self.theta = self.theta + self.velocity * dt_s
+            self.periods += 1
+            return self.theta.copy()
+
+        def statistics(self):
+            zeros = (0.0,) * self.robot.n
+            return PlantStatistics(self.periods, self.periods, 0.0, 0.0, zeros, zeros)
+"""
+
+#: docs/contributing.md's adaptation law: (2.9) at half the gain.
+HALF_GAIN_LAW = """
+    from rr_toolkit.loop.adaptation import AdaptationLaw
+
+
+    class HalfGainLaw(AdaptationLaw):
+        \"\"\"(2.9) at half the gain: a <- a - dt Gamma Y^T e / 2.\"\"\"
+
+        name = "half-gain"
+
+        def update(self, a_hat, yte, e, dt_s, solved):
+            a_hat -= 0.5 * dt_s * self.gamma * yte
+            return True
+"""
 
 
 @pytest.fixture
@@ -26,7 +86,22 @@ def plugins(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
     write_distribution(
         tmp_path, "rr_plugin_kkt", DEMO, ENTRY_POINT_GROUP, "kkt = rr_plugin_kkt:DemoSolver"
     )
+    write_distribution(
+        tmp_path,
+        "rr_plugin_plant",
+        LAGGED_PLANT,
+        PLANT_ENTRY_POINT_GROUP,
+        "lagged = rr_plugin_plant:LaggedPlant",
+    )
+    write_distribution(
+        tmp_path,
+        "rr_plugin_law",
+        HALF_GAIN_LAW,
+        ADAPTATION_ENTRY_POINT_GROUP,
+        "half-gain = rr_plugin_law:HalfGainLaw",
+    )
     monkeypatch.syspath_prepend(str(tmp_path))
+    setting_kinds._adaptation_names.cache_clear()  # the scenario check's list of laws
 
     @register_trajectory
     class Hover:
@@ -47,10 +122,11 @@ def plugins(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
 
     yield
     TRAJECTORY_KINDS.pop("hover")
+    setting_kinds._adaptation_names.cache_clear()
 
 
-def test_a_new_robot_solver_and_trajectory_run_a_closed_loop_together(plugins: None) -> None:
-    assert "twolink" in robot_names() and "kkt" in available_solvers()
+def _hover_run(**settings: Any) -> tuple[Any, dict[str, Any]]:
+    """The new robot holding the new trajectory with the new solver, for 1 s (1000 cycles)."""
     scenario = Scenario(
         name="contrib",
         robot="twolink",
@@ -58,10 +134,25 @@ def test_a_new_robot_solver_and_trajectory_run_a_closed_loop_together(plugins: N
         duration_s=1.0,
         speed_limit_rad_s=1.5,
         k=4.0,
+        **settings,
     )
     log, summary = run_scenario(scenario, "kkt")
     assert summary["cycles"] == 1000 and not summary["diverged"]
     assert np.linalg.norm(log.e[-1]) < 0.05 * np.linalg.norm(log.e[0])  # exp(-k t) ≈ 0.018
+    return log, summary
+
+
+def test_a_new_robot_solver_and_trajectory_run_a_closed_loop_together(plugins: None) -> None:
+    assert "twolink" in robot_names() and "kkt" in available_solvers()
+    _hover_run()
+
+
+def test_a_new_plant_and_adaptation_law_run_a_closed_loop_together(plugins: None) -> None:
+    """One file and one entry point each: listed, then driven by the simulator like a built-in."""
+    assert "lagged" in PLANTS and "half-gain" in adaptation_names()
+    log, _ = _hover_run(plant="lagged", adaptation="half-gain")
+    assert log.meta["plant"] == "lagged" and log.velocity_error[:10].max() > 0.0
+    assert not np.array_equal(log.a_hat[-1], log.a_hat[0])  # the law moved the estimate
 
 
 def test_a_new_study_runs_on_the_shared_runner(

@@ -1,6 +1,6 @@
 """Adaptation laws for â, and what a run can identify of a at all.
 
-**Laws** (one per class, registered by name in :data:`ADAPTATION_LAWS`).  Each is the explicit
+**Laws** (one per class, found by name in :data:`ADAPTATION_LAWS`).  Each is the explicit
 Euler step over one control period (u held) of a continuous law; Γ is the positive diagonal gain
 (2.9), ``Yᵀe = Y(θ, u)ᵀ e`` (:meth:`rr_toolkit.Robot.regressor_transpose_times`), ``a⁰`` is the
 controller's initial estimate â(0) (the chapter's nominal a⁰ by default; ``sigma`` and
@@ -31,48 +31,38 @@ whether this cycle's QP (2.10) was solved (no fallback fired and the solver's st
 Settings are validated where a law is built (:func:`make_adaptation`); unknown names and keys
 raise :class:`~rr_toolkit.core.errors.UnknownNameError` listing the valid ones.
 
-**Identifiability.**  (2.9) moves â only inside the span of the Y(θ, u)ᵀ seen along the run.
-:class:`ExcitationAccumulator` builds the excitation matrix ``M = ∫ Yᵀ(θ, u) Y(θ, u) dt`` (sampled
-every ``every``-th cycle, weight ``every·dt``); :class:`Excitation` gives its eigen-decomposition,
-rank, the excited subspace, the parameters never excited (d1 on the ``jaco2``: its column of Y
-is identically zero) and the parameter error in full and projected onto the excited subspace.
-:func:`excitation_from_log` computes it from a :class:`~rr_toolkit.loop.simulator.SimulationLog`.
+:data:`ADAPTATION_LAWS` is a :class:`~rr_toolkit.core.registry.Registry` of the entry-point group
+:data:`ADAPTATION_ENTRY_POINT_GROUP`: the built-ins are declared in ``pyproject.toml``, and a new
+law is one :class:`AdaptationLaw` subclass (its ``name`` the entry point's) plus one entry point.
+What a run can identify of a at all is :mod:`rr_toolkit.loop.identifiability`.
 """
 
 from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
 from rr_toolkit.core._validation import as_vector
-from rr_toolkit.core.errors import InvalidInputError, UnknownNameError
-
-if TYPE_CHECKING:
-    from rr_toolkit.loop.simulator import SimulationLog
-    from rr_toolkit.model.robot import Robot
+from rr_toolkit.core.errors import InvalidInputError, RRToolkitError, UnknownNameError
+from rr_toolkit.core.registry import Registry
 
 __all__ = [
+    "ADAPTATION_ENTRY_POINT_GROUP",
     "ADAPTATION_LAWS",
-    "EXCITATION_EVERY",
-    "RANK_RTOL",
     "AdaptationLaw",
     "ChapterLaw",
     "DeadZoneLaw",
-    "Excitation",
-    "ExcitationAccumulator",
     "FeasibleOnlyLaw",
     "OffLaw",
     "ProjectionLaw",
     "SigmaLaw",
     "adaptation_names",
     "check_adaptation",
-    "excitation_from_log",
-    "excitation_summary",
     "make_adaptation",
 ]
 
@@ -357,23 +347,38 @@ class OffLaw(AdaptationLaw):
         return False
 
 
+#: The entry-point group of adaptation laws.
+ADAPTATION_ENTRY_POINT_GROUP = "rr_toolkit.adaptation_laws"
+
+
+def _law(name: str, value: str, obj: object) -> type[AdaptationLaw]:
+    """What an adaptation-law entry point must hold: an AdaptationLaw subclass named ``name``."""
+    if not (isinstance(obj, type) and issubclass(obj, AdaptationLaw)):
+        raise RRToolkitError(
+            f"adaptation-law entry point {name!r} ({value}) holds {obj!r}, not a subclass of "
+            "rr_toolkit.loop.adaptation.AdaptationLaw"
+        )
+    if obj.name != name:
+        raise RRToolkitError(
+            f"adaptation-law entry point {name!r} ({value}) holds the law named {obj.name!r}: "
+            "the class's name must be the entry point's"
+        )
+    return obj
+
+
 #: Adaptation laws by name (the ``--adaptation`` choices).
-ADAPTATION_LAWS: dict[str, type[AdaptationLaw]] = {
-    law.name: law
-    for law in (ChapterLaw, FeasibleOnlyLaw, DeadZoneLaw, SigmaLaw, ProjectionLaw, OffLaw)
-}
+ADAPTATION_LAWS: Registry[type[AdaptationLaw]] = Registry(
+    ADAPTATION_ENTRY_POINT_GROUP, "adaptation law", check=_law
+)
 
 
 def adaptation_names() -> list[str]:
-    """Names of the adaptation laws."""
-    return list(ADAPTATION_LAWS)
+    """Names of the adaptation laws, sorted."""
+    return ADAPTATION_LAWS.names()
 
 
 def _law_class(name: str) -> type[AdaptationLaw]:
-    try:
-        return ADAPTATION_LAWS[name]
-    except KeyError:
-        raise UnknownNameError("adaptation law", name, ADAPTATION_LAWS) from None
+    return ADAPTATION_LAWS.get(name)
 
 
 def check_adaptation(name: str, settings: Mapping[str, Any] | None = None) -> dict[str, Any]:
@@ -389,173 +394,3 @@ def make_adaptation(
 ) -> AdaptationLaw:
     """The law ``name`` of :data:`ADAPTATION_LAWS` with diagonal Γ ``gamma`` and centre ``a0``."""
     return _law_class(name)(gamma, a0, settings)
-
-
-# ------------------------------------------------------------------------- identifiability
-#: Eigenvalues of M below this fraction of the largest count as "not excited".  It is the
-#: square of the robustness study's 1e-3 on singular values of the stacked regressor.
-RANK_RTOL = 1e-6
-#: Default sampling of Y along a logged run: every 10th control cycle (10 ms at 1 kHz).
-EXCITATION_EVERY = 10
-
-
-@dataclass(frozen=True)
-class Excitation:
-    """The excitation matrix ``M = ∫ YᵀY dt`` of a run and what follows from it.
-
-    Attributes:
-        matrix: M, shape (l, l) [1/s] (Y is in m/s per m, so YᵀY dt is in 1/s).
-        eigenvalues: of M, descending, shape (l,).
-        eigenvectors: the matching unit eigenvectors as columns, shape (l, l).
-        rtol: eigenvalues ≥ ``rtol`` × the largest are excited.
-        parameter_names: labels of the l parameters.
-    """
-
-    matrix: np.ndarray
-    eigenvalues: np.ndarray
-    eigenvectors: np.ndarray
-    rtol: float
-    parameter_names: tuple[str, ...]
-
-    @classmethod
-    def from_matrix(
-        cls, matrix: np.ndarray, parameter_names: Sequence[str], rtol: float = RANK_RTOL
-    ) -> Excitation:
-        """Eigen-decompose a symmetric positive semi-definite M."""
-        if not 0 < rtol < 1:
-            raise InvalidInputError(f"rtol must be in (0, 1), got {rtol}")
-        values, vectors = np.linalg.eigh(0.5 * (matrix + matrix.T))
-        order = np.argsort(values)[::-1]
-        return cls(
-            matrix.copy(),
-            np.maximum(values[order], 0.0),
-            vectors[:, order],
-            rtol,
-            tuple(parameter_names),
-        )
-
-    @property
-    def threshold(self) -> float:
-        """The smallest eigenvalue that counts as excited [1/s]."""
-        top = float(self.eigenvalues[0]) if self.eigenvalues.size else 0.0
-        return self.rtol * top if top > 0 else math.inf
-
-    @property
-    def rank(self) -> int:
-        """Number of excited directions."""
-        return int(np.sum(self.eigenvalues >= self.threshold))
-
-    @property
-    def smallest_excited_eigenvalue(self) -> float:
-        """The smallest eigenvalue above the threshold [1/s]; NaN when nothing is excited."""
-        return float(self.eigenvalues[self.rank - 1]) if self.rank else math.nan
-
-    @property
-    def basis(self) -> np.ndarray:
-        """Orthonormal basis of the excited subspace, shape (l, rank)."""
-        return self.eigenvectors[:, : self.rank]
-
-    def projector(self) -> np.ndarray:
-        """P onto the excited subspace, shape (l, l)."""
-        basis = self.basis
-        return basis @ basis.T
-
-    @property
-    def unexcited_parameters(self) -> list[str]:
-        """Parameters whose own column of Y stayed (relatively) zero: ``M_ii < threshold``."""
-        return [
-            name
-            for name, value in zip(self.parameter_names, np.diag(self.matrix), strict=True)
-            if value < self.threshold
-        ]
-
-    def parameter_errors(self, a_hat: np.ndarray, a_true: np.ndarray) -> tuple[float, float]:
-        """``(‖â − a‖, ‖P(â − a)‖)`` [m]: in full and in the excited subspace."""
-        error = np.asarray(a_hat, dtype=float) - np.asarray(a_true, dtype=float)
-        return float(np.linalg.norm(error)), float(np.linalg.norm(self.basis.T @ error))
-
-    def describe(self) -> dict[str, Any]:
-        """JSON-ready summary: eigenvalues, rank, smallest excited eigenvalue, unexcited."""
-        return {
-            "eigenvalues": self.eigenvalues.tolist(),
-            "rank": self.rank,
-            "rtol": self.rtol,
-            "smallest_excited_eigenvalue": self.smallest_excited_eigenvalue,
-            "unexcited_parameters": self.unexcited_parameters,
-        }
-
-
-class ExcitationAccumulator:
-    """Running ``M = Σ Yᵀ(θ_k, u_k) Y(θ_k, u_k) · dt_k`` over a run (:class:`Excitation`)."""
-
-    def __init__(self, parameter_names: Sequence[str]) -> None:
-        self.parameter_names = tuple(parameter_names)
-        l = len(self.parameter_names)
-        self.matrix = np.zeros((l, l))
-        self.duration_s = 0.0
-
-    def add(self, Y: np.ndarray, dt_s: float) -> None:
-        """Add one sample ``Yᵀ Y dt_s`` (Y of shape (m, l), held for ``dt_s`` [s])."""
-        self.matrix += dt_s * (Y.T @ Y)
-        self.duration_s += dt_s
-
-    def result(self, rtol: float = RANK_RTOL) -> Excitation:
-        """The excitation so far."""
-        return Excitation.from_matrix(self.matrix, self.parameter_names, rtol)
-
-
-def excitation_from_log(
-    log: SimulationLog,
-    robot: Robot,
-    every: int = EXCITATION_EVERY,
-    rtol: float = RANK_RTOL,
-    start: int = 0,
-) -> Excitation:
-    """``∫ YᵀY dt`` of a logged run, from cycle ``start`` on, sampling every ``every``-th cycle.
-
-    Y(θ_k, u_k) from ``robot.regressor`` on ``log.theta[k]``, ``log.u[k]``; each sample stands
-    for ``every`` periods (weight ``every · dt``), so M does not depend on ``every`` beyond the
-    sampling error.
-    """
-    if every < 1:
-        raise InvalidInputError(f"every must be >= 1, got {every}")
-    dt = float(log.t[1] - log.t[0]) if log.cycles > 1 else 0.0
-    acc = ExcitationAccumulator(robot.parameter_names)
-    for k in range(start, log.cycles, every):
-        acc.add(robot.regressor(log.theta[k], log.u[k]), every * dt)
-    return acc.result(rtol)
-
-
-def excitation_summary(
-    log: SimulationLog, robot: Robot, every: int = EXCITATION_EVERY
-) -> dict[str, Any]:
-    """What a run identified, for its JSON summary (all values strict JSON: no NaN).
-
-    ``excitation_rank`` (excited directions of ``∫YᵀY dt``, :data:`RANK_RTOL`),
-    ``smallest_excited_eigenvalue_per_s`` (``None`` when nothing was excited),
-    ``unexcited_parameters`` (names whose own column of Y stayed relatively zero),
-    ``parameter_error_m`` and ``excited_parameter_error_m`` (``‖â − a‖`` in full and projected
-    on the excited subspace, at the last cycle; a is the TRUE robot's parameters) and
-    ``excitation_sample_every`` (Y is evaluated on every ``every``-th cycle).  An empty log has
-    rank 0 and no errors.
-    """
-    if log.cycles == 0:
-        return {
-            "excitation_rank": 0,
-            "smallest_excited_eigenvalue_per_s": None,
-            "unexcited_parameters": list(robot.parameter_names),
-            "parameter_error_m": None,
-            "excited_parameter_error_m": None,
-            "excitation_sample_every": every,
-        }
-    excitation = excitation_from_log(log, robot, every)
-    full, excited = excitation.parameter_errors(log.a_hat[-1], robot.true_parameters)
-    smallest = excitation.smallest_excited_eigenvalue
-    return {
-        "excitation_rank": excitation.rank,
-        "smallest_excited_eigenvalue_per_s": None if math.isnan(smallest) else smallest,
-        "unexcited_parameters": excitation.unexcited_parameters,
-        "parameter_error_m": full,
-        "excited_parameter_error_m": excited,
-        "excitation_sample_every": every,
-    }

@@ -1,10 +1,10 @@
 """The dynamic plant simulated by MuJoCo: ``--plant mujoco`` (``pip install 'rr-toolkit[mujoco]'``).
 
-:class:`MujocoPlant` is :class:`~rr_toolkit.loop.plant.DynamicPlant` with MuJoCo, not Pinocchio,
-integrating the TRUE arm: the same servo laws (:mod:`rr_toolkit.loop.servo`) compute τ from the
-controller's estimated model each inner step and MuJoCo applies it (``qfrc_applied``, held
-over the step), integrating with ``implicitfast`` (viscous friction as joint damping, which
-that integrator treats implicitly) at ``timestep = 1/inner_rate_hz``.
+:class:`MujocoPlant` is :class:`~rr_toolkit.loop.dynamic_plant.DynamicPlant` with MuJoCo, not
+Pinocchio, integrating the TRUE arm: the same servo laws (:mod:`rr_toolkit.loop.servo`) compute
+τ from the controller's estimated model each inner step and MuJoCo applies it
+(``qfrc_applied``, held over the step), integrating with ``implicitfast`` (viscous friction as
+joint damping, which that integrator treats implicitly) at ``timestep = 1/inner_rate_hz``.
 
 The MuJoCo model is compiled from the robot's URDF as Pinocchio read it (:func:`mjcf_from_model`):
 one body per joint, placed by the TRUE joint placements (the parameters â estimates; a URDF
@@ -20,6 +20,7 @@ parser against this model.
 from __future__ import annotations
 
 import importlib
+import inspect
 from types import ModuleType
 from typing import Any
 from xml.sax.saxutils import quoteattr
@@ -28,8 +29,8 @@ import numpy as np
 import pinocchio as pin
 
 from rr_toolkit.core.errors import InvalidInputError, SolverUnavailableError
-from rr_toolkit.loop.plant import _ServoPlant
-from rr_toolkit.model.robot import DynamicModel
+from rr_toolkit.loop.dynamic_plant import _ServoPlant
+from rr_toolkit.model.dynamics import DynamicModel
 
 __all__ = ["MUJOCO_INTEGRATORS", "MujocoPlant", "mjcf_from_model", "mujoco_module"]
 
@@ -135,17 +136,20 @@ def mjcf_from_model(model: DynamicModel, friction_Nms_per_rad: np.ndarray) -> st
 class MujocoPlant(_ServoPlant):
     """The TRUE arm simulated by MuJoCo under the same joint servo (module doc).
 
-    Settings: those of :class:`~rr_toolkit.loop.plant.DynamicPlant`; ``integrator`` is one of
-    :data:`MUJOCO_INTEGRATORS` (default ``implicitfast``).
+    Settings: those of :class:`~rr_toolkit.loop.dynamic_plant.DynamicPlant`; ``integrator`` is
+    one of :data:`MUJOCO_INTEGRATORS` (default ``implicitfast``).
 
     Raises:
         SolverUnavailableError: MuJoCo is not installed (names the pip command).
-        InvalidInputError: as :class:`~rr_toolkit.loop.plant.DynamicPlant`, or a joint MuJoCo's
-            hinge/slide cannot express.
+        InvalidInputError: as :class:`~rr_toolkit.loop.dynamic_plant.DynamicPlant`, or a joint
+            MuJoCo's hinge/slide cannot express.
     """
 
     name = "mujoco"
     integrators = MUJOCO_INTEGRATORS
+
+    #: Its settings are the servo plant's (what make_plant checks a plant's settings against).
+    __signature__ = inspect.signature(_ServoPlant)
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         self._mujoco = mujoco_module()

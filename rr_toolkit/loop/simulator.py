@@ -1,6 +1,9 @@
 """The closed loop: the TRUE robot as the plant, a controller, a trajectory, and the log.
 
-The per-cycle :class:`SimulationLog` writes itself to CSV and summarises itself.
+The per-cycle log is :class:`~rr_toolkit.loop.log.SimulationLog` (re-exported here with
+:data:`STATUSES`, :data:`STATUS_CODES` and :func:`log_bytes`).  The simulator drives any plant
+through the :class:`~rr_toolkit.loop.plant.Plant` protocol and the controller through its
+public :meth:`~rr_toolkit.loop.controller.Controller.step`.
 
 Plant: ``θ̇ = u`` with u held over each control period (so ``θ ← θ + u dt`` is exact), x from the
 TRUE model f(θ, a), optionally plus seeded Gaussian measurement noise.  The controller only sees
@@ -12,13 +15,10 @@ the time spent at a limit and the largest excursion past one to the summary.
 
 from __future__ import annotations
 
-import csv
 import math
-import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -27,12 +27,12 @@ from rr_toolkit.core._validation import check_int, check_number
 from rr_toolkit.core.compiled import kernel
 from rr_toolkit.core.errors import InvalidInputError, RRToolkitError
 from rr_toolkit.core.limits import MAX_CONTROL_CYCLES
-from rr_toolkit.core.outputs import atomic_output
-from rr_toolkit.loop.controller import Controller, orientation_error
-from rr_toolkit.loop.plant import KinematicPlant, Plant
+from rr_toolkit.loop.controller import Controller, StepOutput, orientation_error
+from rr_toolkit.loop.kinematic_plant import KinematicPlant
+from rr_toolkit.loop.log import STATUS_CODES, STATUSES, SimulationLog, log_bytes
+from rr_toolkit.loop.plant import Plant
 from rr_toolkit.loop.trajectories import Trajectory, sample_path
-from rr_toolkit.model.robot import Limits
-from rr_toolkit.qp.result import Status
+from rr_toolkit.model.definition import Limits
 
 __all__ = [
     "A_HAT_DRIFT_FACTOR",
@@ -51,10 +51,6 @@ __all__ = [
     "simulate",
 ]
 
-#: The statuses in the order of their integer codes in :attr:`SimulationLog.status`.
-STATUSES: tuple[Status, ...] = tuple(Status)
-#: Status -> integer code stored per cycle in :attr:`SimulationLog.status`.
-STATUS_CODES: dict[Status, int] = {status: i for i, status in enumerate(STATUSES)}
 
 #: The sane range of a run (beyond it the run stops, ``diverged``): ``|â − a⁰|∞`` (a⁰ the
 #: robot's nominal parameters) at most this factor times ``max(|a⁰|∞, 0.1 m)`` (a parameter
@@ -67,8 +63,6 @@ U_LIMIT_FACTOR = 10.0
 #: Default cap on the memory of a run's log [bytes] (2 GiB, about 5 million cycles of a
 #: 6-joint arm: 5000 s at 1 kHz); :class:`SimulationConfig` ``max_log_bytes`` changes it.
 MAX_LOG_BYTES = 2 * 1024**3
-#: Rows formatted at a time by :meth:`SimulationLog.write_csv`.
-_CSV_CHUNK_ROWS = 4096
 
 
 @dataclass
@@ -100,236 +94,6 @@ class SimulationConfig:
             raise InvalidInputError(
                 f"record_accuracy must be true or false, got {self.record_accuracy!r}"
             )
-
-
-def log_bytes(cycles: int, n: int, l: int, m: int = 3) -> int:
-    """Memory [bytes] of a :class:`SimulationLog` of ``cycles`` rows (estimated before a run)."""
-    one_row = SimulationLog(1, n, l, m)
-    return cycles * sum(a.nbytes for a in vars(one_row).values() if isinstance(a, np.ndarray))
-
-
-class SimulationLog:
-    """Per-cycle arrays (one row per control period), the CSV writer and the summary."""
-
-    def __init__(self, cycles: int, n: int, l: int, m: int = 3) -> None:
-        if m not in (3, 6):
-            raise InvalidInputError(f"m must be 3 (position) or 6 (pose), got {m!r}")
-        self.n, self.l, self.m = n, l, m
-        self.t = np.zeros(cycles)
-        # Position rows: x_d, x, e; the pose task (m = 6) adds the orientation error e_o.
-        self.x_d = np.zeros((cycles, 3))
-        self.x = np.zeros((cycles, 3))
-        self.e = np.zeros((cycles, 3))
-        #: Orientation error log₃(R_d Rᵀ) per cycle [rad] (pose task; zero rows otherwise).
-        self.e_o = np.zeros((cycles, 3 if m == 6 else 0))
-        self.theta = np.zeros((cycles, n))
-        self.u = np.zeros((cycles, n))
-        self.lb = np.zeros((cycles, n))
-        self.ub = np.zeros((cycles, n))
-        self.b0 = np.zeros((cycles, m))
-        self.J_hat_u = np.zeros((cycles, m))
-        self.a_hat = np.zeros((cycles, l))
-        self.status = np.zeros(cycles, dtype=int)
-        self.iterations = np.zeros(cycles, dtype=int)
-        self.solve_time_s = np.zeros(cycles)
-        self.step_time_s = np.zeros(cycles)
-        self.fallback = np.zeros(cycles, dtype=bool)
-        #: How far the solver's answer was outside Ω before the controller clipped it [rad/s].
-        self.clip = np.zeros(cycles)
-        #: ‖θ̇ − u‖ at the end of each period [rad/s] (0 for the kinematic plant).
-        self.velocity_error = np.zeros(cycles)
-        self.box_violation = np.zeros(cycles)
-        self.equality_residual = np.zeros(cycles)
-        self.dist_to_exact = np.full(cycles, np.nan)
-        self.cycles = 0
-        self.diverged = False
-        self.meta: dict[str, Any] = {}
-
-    def trimmed(self) -> SimulationLog:
-        """Drop unused rows (a diverged run stops early)."""
-        k = self.cycles
-        for name, value in vars(self).items():
-            if isinstance(value, np.ndarray):
-                setattr(self, name, value[:k])
-        return self
-
-    # ---------------------------------------------------------------------- CSV and tables
-    def columns(self) -> list[str]:
-        """CSV header: units in the names."""
-        return [name for names, _, _ in self._blocks() for name in names]
-
-    def _blocks(self) -> list[tuple[list[str], np.ndarray, str]]:
-        """(column names, 2-D values, CSV format) of every column group, in CSV order."""
-        axes = "xyz"
-        task_rows = [f"{a}_m_s" for a in axes]
-        if self.m == 6:
-            task_rows += [f"w{a}_rad_s" for a in axes]
-        joints = range(1, self.n + 1)
-        numeric = [
-            (["t_s"], self.t[:, None]),
-            ([f"xd_{a}_m" for a in axes], self.x_d),
-            ([f"x_{a}_m" for a in axes], self.x),
-            ([f"e_{a}_m" for a in axes], self.e),
-            ([f"e_o_{a}_rad" for a in axes if self.m == 6], self.e_o),
-            ([f"theta_{i}_rad" for i in joints], self.theta),
-            ([f"u_{i}_rad_s" for i in joints], self.u),
-            ([f"b0_{r}" for r in task_rows], self.b0),
-            ([f"Jhat_u_{r}" for r in task_rows], self.J_hat_u),
-            ([f"a_hat_{i}_m" for i in range(1, self.l + 1)], self.a_hat),
-        ]
-        blocks = [(names, values, ".9g") for names, values in numeric]
-        blocks += [
-            (["status"], self.status_names()[:, None], "s"),
-            (["iterations"], self.iterations[:, None], "d"),
-            (["solve_time_us"], self.solve_time_s[:, None] * 1e6, ".2f"),
-            (["step_time_us"], self.step_time_s[:, None] * 1e6, ".2f"),
-            (["fallback"], self.fallback[:, None].astype(int), "d"),
-            (
-                ["box_violation_rad_s", "equality_residual_m_s", "dist_to_exact_rad_s"],
-                np.column_stack([self.box_violation, self.equality_residual, self.dist_to_exact]),
-                ".3g",
-            ),
-            (["velocity_error_rad_s"], self.velocity_error[:, None], ".3g"),
-        ]
-        return blocks
-
-    def status_names(self) -> np.ndarray:
-        """Per-cycle status as its name (``"optimal"``, ``"infeasible"``...; see STATUSES)."""
-        names = np.array([status.value for status in STATUSES], dtype=object)
-        return names[self.status]
-
-    def to_dict(self) -> dict[str, np.ndarray]:
-        """Column name (the CSV header's, units in the names) -> 1-D array of one row per cycle.
-
-        ``status`` holds the names; :attr:`meta` (scenario, solver, dt_s...) is not included.
-        """
-        return {
-            name: values[:, i]
-            for names, values, _ in self._blocks()
-            for i, name in enumerate(names)
-        }
-
-    def to_dataframe(self) -> Any:
-        """The log as a ``pandas.DataFrame`` (columns of :meth:`to_dict`; ``attrs`` = meta).
-
-        Raises:
-            ImportError: pandas is not installed (``pip install pandas``).
-        """
-        try:
-            import pandas as pd
-        except ImportError as exc:
-            raise ImportError(
-                "SimulationLog.to_dataframe needs pandas: pip install pandas"
-            ) from exc
-        frame = pd.DataFrame(self.to_dict())
-        frame.attrs.update(self.meta)
-        return frame
-
-    def write_csv(self, path: str | Path, every: int = 1) -> Path:
-        """Write the log (every ``every``-th cycle; 1 = all), atomically: never a partial file.
-
-        The destination rule is :mod:`rr_toolkit.core.outputs` (a regular file or a new path;
-        symbolic links followed; the umask respected).  Returns the file written.
-        """
-        if isinstance(every, bool) or not isinstance(every, int) or every < 1:
-            raise InvalidInputError(f"every must be an integer >= 1, got {every!r}")
-        blocks = self._blocks()
-        with atomic_output(path, what="CSV file") as handle:
-            writer = csv.writer(handle)
-            writer.writerow(self.columns())
-            # In chunks of rows: the text of a long run never sits in memory all at once.
-            for start in range(0, self.t.shape[0], _CSV_CHUNK_ROWS * every):
-                rows = slice(start, start + _CSV_CHUNK_ROWS * every, every)
-                cells = [
-                    [format(v, fmt) for v in column]
-                    for _, values, fmt in blocks
-                    for column in values[rows].T.tolist()
-                ]
-                writer.writerows(zip(*cells, strict=True))
-        return Path(os.path.realpath(path))
-
-    # -------------------------------------------------------------------------- summary
-    def error_norm(self) -> np.ndarray:
-        """‖e(t)‖ per cycle [m]."""
-        return np.linalg.norm(self.e, axis=1)
-
-    def convergence_time_s(self, threshold_m: float = 1e-3) -> float | None:
-        """First time after which ‖e‖ stays below ``threshold_m``; None if it never does."""
-        above = np.flatnonzero(self.error_norm() >= threshold_m)
-        if above.size == 0:
-            return float(self.t[0]) if self.cycles else None
-        last = above[-1]
-        if last + 1 >= self.cycles:
-            return None
-        return float(self.t[last + 1])
-
-    def lyapunov_v3(self, true_parameters: np.ndarray, gamma: np.ndarray) -> np.ndarray:
-        """V₃ = ½eᵀe + ½ãᵀΓ⁻¹ã per cycle (2.26), with ã = â − a."""
-        a_tilde = self.a_hat - true_parameters
-        return 0.5 * np.sum(self.e**2, axis=1) + 0.5 * np.sum(a_tilde**2 / gamma, axis=1)
-
-    def summary(self, threshold_m: float = 1e-3, transient_s: float = 1.0) -> dict[str, Any]:
-        """The JSON summary of the run (SPEC §4 closed-loop metrics).
-
-        ``error_*_last_half`` are over t ≥ duration/2; ``peak_abs_error_after_transient_m`` per
-        axis over t ≥ ``transient_s`` (where the chapter reads its square-corner peaks).
-        """
-        norm = self.error_norm()
-        last_half = self.t >= self.t[-1] / 2 if self.cycles else np.zeros(0, dtype=bool)
-        orientation = self._orientation_summary(last_half)
-        after = self.t >= transient_s
-        dt = float(self.t[1] - self.t[0]) if self.cycles > 1 else 0.0
-        step_us = self.step_time_s * 1e6
-        statuses = {s.value: int(np.sum(self.status == c)) for s, c in STATUS_CODES.items()}
-        return {
-            **self.meta,
-            "cycles": int(self.cycles),
-            "diverged": bool(self.diverged),
-            "convergence_time_s": self.convergence_time_s(threshold_m),
-            "convergence_threshold_m": threshold_m,
-            "error_rms_last_half_m": float(np.sqrt(np.mean(norm[last_half] ** 2)))
-            if last_half.any()
-            else None,
-            "error_max_last_half_m": float(norm[last_half].max()) if last_half.any() else None,
-            "peak_abs_error_after_transient_m": (
-                np.abs(self.e[after]).max(axis=0).tolist() if after.any() else None
-            ),
-            "transient_s": transient_s,
-            "max_abs_u_rad_s": float(np.abs(self.u).max()) if self.cycles else None,
-            "max_box_violation_rad_s": float(self.box_violation.max()) if self.cycles else None,
-            "time_outside_omega_s": float(np.sum(self.box_violation > 1e-9) * dt),
-            "max_equality_residual_m_s": float(self.equality_residual.max())
-            if self.cycles
-            else None,
-            "max_dist_to_exact_rad_s": (
-                float(np.nanmax(self.dist_to_exact))
-                if np.isfinite(self.dist_to_exact).any()
-                else None
-            ),
-            "fallback_count": int(self.fallback.sum()),
-            "clipped_count": int(np.sum(self.clip > 0.0)),
-            "status_counts": {k: v for k, v in statuses.items() if v},
-            "final_a_hat_m": self.a_hat[-1].tolist() if self.cycles else None,
-            "median_step_time_us": float(np.median(step_us)) if self.cycles else None,
-            "p95_step_time_us": float(np.percentile(step_us, 95)) if self.cycles else None,
-            "median_solve_time_us": float(np.median(self.solve_time_s) * 1e6)
-            if self.cycles
-            else None,
-            **orientation,
-        }
-
-    def _orientation_summary(self, last_half: np.ndarray) -> dict[str, Any]:
-        """Orientation-error metrics of a pose run [rad] (empty for a position run)."""
-        if self.m != 6:
-            return {}
-        norm = np.linalg.norm(self.e_o, axis=1)
-        some = bool(last_half.any())
-        return {
-            "orientation_error_rms_last_half_rad": float(np.sqrt(np.mean(norm[last_half] ** 2)))
-            if some
-            else None,
-            "orientation_error_max_last_half_rad": float(norm[last_half].max()) if some else None,
-        }
 
 
 def cycle_count(duration_s: float, dt_s: float) -> int:
@@ -443,7 +207,7 @@ def simulate(
     with np.errstate(over="ignore", invalid="ignore"):
         _run(controller, trajectory, plant, cfg, log, progress)
     log.meta["dt_s"] = dt
-    log.meta["plant"] = getattr(plant, "name", type(plant).__name__)
+    log.meta["plant"] = plant.name
     log.meta["plant_statistics"] = plant.statistics().to_dict()
     log.meta["solver_error_count"] = controller.solver_error_count
     log.meta["first_solver_error"] = controller.first_solver_error
@@ -485,45 +249,35 @@ def joint_limit_summary(theta: np.ndarray, limits: Limits, dt_s: float) -> dict[
     }
 
 
-def _row_arrays(log: SimulationLog) -> tuple[np.ndarray, ...]:
-    """The per-cycle arrays :func:`_record` writes, in its order (looked up once per run)."""
-    return (
-        *(log.x, log.theta, log.u, log.lb, log.ub, log.b0, log.J_hat_u, log.a_hat),
-        *(log.status, log.iterations, log.solve_time_s, log.step_time_s, log.fallback, log.clip),
-    )
-
-
 def _record(
-    rows: tuple[np.ndarray, ...],
+    log: SimulationLog,
     k: int,
     x_true: np.ndarray,
     theta: np.ndarray,
-    step: tuple[np.ndarray, Any, Any, bool, float, float],
-    a_hat: np.ndarray,
+    step: StepOutput,
     fixed_lb: np.ndarray | None,
 ) -> None:
-    """Write cycle k's row of the log into ``rows`` (:func:`_row_arrays`).
+    """Write cycle k's row of ``log`` from the controller's :class:`StepOutput`.
 
-    ``step`` is the tuple of :meth:`Controller._advance`.  t, x_d and e are filled for the
-    whole run outside the loop (:func:`_run`), and so is Ω when it is the same every period.
+    t, x_d and e are filled for the whole run outside the loop (:func:`_run`), and so is Ω when
+    it is the same every period.
     """
-    x, th, uu, lb, ub, b0, ju, ah, status, iterations, solve_s, step_s, fb, clip = rows
-    u, qp, result, fallback, clipped, elapsed = step
-    x[k] = x_true
-    th[k] = theta
-    uu[k] = u
+    qp, result = step.qp, step.result
+    log.x[k] = x_true
+    log.theta[k] = theta
+    log.u[k] = step.u
     if qp.lb is not fixed_lb:
-        lb[k] = qp.lb
-        ub[k] = qp.ub
-    b0[k] = qp.b
-    np.dot(qp.J, u, out=ju[k])
-    ah[k] = a_hat
-    status[k] = STATUS_CODES[result.status]
-    iterations[k] = result.iterations
-    solve_s[k] = result.solve_time_s
-    step_s[k] = elapsed
-    fb[k] = fallback
-    clip[k] = clipped
+        log.lb[k] = qp.lb
+        log.ub[k] = qp.ub
+    log.b0[k] = step.b0
+    log.J_hat_u[k] = step.J_hat_u
+    log.a_hat[k] = step.a_hat
+    log.status[k] = STATUS_CODES[result.status]
+    log.iterations[k] = result.iterations
+    log.solve_time_s[k] = result.solve_time_s
+    log.step_time_s[k] = step.step_time_s
+    log.fallback[k] = step.fallback_used
+    log.clip[k] = step.clip_rad_s
 
 
 def _run(
@@ -542,7 +296,7 @@ def _run(
     robot, dt = controller.robot, controller.config.dt_s
     true_model = robot.true_model
     theta = plant.theta
-    dynamic = not isinstance(plant, KinematicPlant)
+    dynamics = bool(plant.dynamics)  # the plant's own: it takes â and its θ̇ may lag u
     rng = np.random.default_rng(cfg.seed)
     exact = None
     if cfg.record_accuracy:
@@ -556,7 +310,6 @@ def _run(
     log.t[:] = times
     fixed = controller.fixed_box
     fixed_lb = None if fixed is None else fixed[0]
-    rows = _row_arrays(log)
     wall = time.perf_counter()
     for k in range(log.t.shape[0]):
         x_d, xd_dot = log.x_d[k], path_velocity[k]
@@ -568,34 +321,34 @@ def _run(
             orientation = (true_model.rotation(theta), rotation_d, omega_d)
             log.e_o[k] = orientation_error(orientation[0], rotation_d)
         try:
-            step = controller._advance(theta, x, x_d, xd_dot, orientation)
+            step = controller.step(theta, x, x_d, xd_dot, orientation)
         except OverflowError:  # a gain so large that a Python float overflows (Gamma = 1e300)
             log.diverged = True
             log.meta["diverged_reason"] = "overflow in the controller step"
             break
-        u, qp, result, fallback = step[:4]
+        u = step.u
         # The range applies to the solver's own answer (before the controller's Ω policy
         # clipped it): a network that answers 1e6 rad/s has diverged, clipped or not.
-        reason = sane.violation(theta, u if fallback else result.u, controller.a_hat)
+        reason = sane.violation(theta, u if step.fallback_used else step.result.u, step.a_hat)
         if reason:
             log.diverged = True
             log.meta["diverged_reason"] = f"cycle {k} (t = {k * dt:g} s): {reason}"
             break
-        _record(rows, k, x_true, theta, step, controller.a_hat, fixed_lb)
+        _record(log, k, x_true, theta, step, fixed_lb)
         if exact is not None:
-            star = exact.solve(qp)
+            star = exact.solve(step.qp)
             if star.ok:
                 log.dist_to_exact[k] = float(np.max(np.abs(u - star.u)))
         log.cycles = k + 1
-        if dynamic:
-            plant.set_estimate(controller.a_hat.copy())
+        if dynamics:
+            plant.set_estimate(step.a_hat)
         try:
             theta = plant.step(u, dt)
         except RRToolkitError as exc:  # the dynamic plant's own divergence check
             log.diverged = True
             log.meta["diverged_reason"] = f"cycle {k} (t = {k * dt:g} s): the plant diverged: {exc}"
             break
-        if dynamic:
+        if dynamics:
             log.velocity_error[k] = float(np.linalg.norm(plant.velocity - u))
         if progress is not None and k % 256 == 255:
             progress(k + 1)

@@ -12,14 +12,12 @@ from rr_toolkit.loop import adaptation as adaptation_module
 from rr_toolkit.loop.adaptation import (
     ADAPTATION_LAWS,
     AdaptationLaw,
-    Excitation,
-    ExcitationAccumulator,
     ProjectionLaw,
     adaptation_names,
-    excitation_from_log,
     make_adaptation,
 )
 from rr_toolkit.loop.controller import Controller, ControllerConfig
+from rr_toolkit.loop.identifiability import Excitation, ExcitationAccumulator, excitation_from_log
 from rr_toolkit.loop.scenarios import load_scenario
 from rr_toolkit.loop.simulator import SimulationConfig, SimulationLog, simulate
 from rr_toolkit.loop.trajectories import FixedPoint
@@ -46,13 +44,14 @@ def _inputs(seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
 def test_registry_has_every_law() -> None:
     assert adaptation_names() == [
         "chapter",
-        "feasible-only",
         "dead-zone",
-        "sigma",
-        "projection",
+        "feasible-only",
         "off",
+        "projection",
+        "sigma",
     ]
-    for name, cls in ADAPTATION_LAWS.items():
+    for name in ADAPTATION_LAWS:
+        cls = ADAPTATION_LAWS.get(name)
         assert cls.name == name and cls.__doc__
 
 

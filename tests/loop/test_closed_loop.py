@@ -452,10 +452,10 @@ def test_python_m_rr_toolkit_is_the_cli() -> None:
 
 @pytest.mark.parametrize("every", [1, 2, 3, 7, 50])
 def test_csv_written_in_chunks_has_every_kth_row_once(every: int, tmp_path, monkeypatch) -> None:
-    from rr_toolkit.loop import simulator
-    from rr_toolkit.loop.simulator import SimulationLog
+    from rr_toolkit.loop import log as log_module
+    from rr_toolkit.loop.log import SimulationLog
 
-    monkeypatch.setattr(simulator, "_CSV_CHUNK_ROWS", 4)  # many chunk boundaries in 45 rows
+    monkeypatch.setattr(log_module, "_CSV_CHUNK_ROWS", 4)  # many chunk boundaries in 45 rows
     log = SimulationLog(45, 6, 6)
     log.cycles = 45
     log.t[:] = np.arange(45) * 1e-3

@@ -14,9 +14,11 @@ import pytest
 
 import rr_toolkit
 from rr_toolkit.core.errors import SolverUnavailableError
-from rr_toolkit.loop.plant import DynamicPlant, make_plant
+from rr_toolkit.loop.dynamic_plant import DynamicPlant
+from rr_toolkit.loop.plant import make_plant
 from rr_toolkit.loop.scenarios import load_scenario, run_scenario
-from rr_toolkit.model.robot import Robot, load_robot
+from rr_toolkit.model.registry import load_robot
+from rr_toolkit.model.robot import Robot
 
 mujoco = pytest.importorskip("mujoco", reason="pip install 'rr-toolkit[mujoco]'")
 from rr_toolkit.loop.mujoco_plant import MujocoPlant  # noqa: E402

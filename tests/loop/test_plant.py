@@ -12,16 +12,12 @@ import scipy.linalg
 import rr_toolkit
 from rr_toolkit.cli import main
 from rr_toolkit.core.errors import InvalidInputError, RRToolkitError, UnknownNameError
-from rr_toolkit.loop.plant import (
-    MAX_DELAY_PERIODS,
-    MAX_INNER_STEPS_PER_RUN,
-    DynamicPlant,
-    KinematicPlant,
-    Plant,
-    make_plant,
-)
+from rr_toolkit.loop.dynamic_plant import MAX_DELAY_PERIODS, MAX_INNER_STEPS_PER_RUN, DynamicPlant
+from rr_toolkit.loop.kinematic_plant import KinematicPlant
+from rr_toolkit.loop.plant import Plant, make_plant
 from rr_toolkit.loop.servo import SERVO_LAWS
-from rr_toolkit.model.robot import Robot, load_robot
+from rr_toolkit.model.registry import load_robot
+from rr_toolkit.model.robot import Robot
 
 ROBOTS = rr_toolkit.robot_names()
 DT_S = 1e-3  # the controller's default period

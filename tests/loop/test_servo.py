@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import rr_toolkit
-from rr_toolkit.loop.plant import DynamicPlant
+from rr_toolkit.loop.dynamic_plant import DynamicPlant
 from rr_toolkit.loop.servo import (
     ComputedTorqueServo,
     implicit_acceleration,
@@ -17,7 +17,8 @@ from rr_toolkit.loop.servo import (
     saturation_scale,
     servo_gains,
 )
-from rr_toolkit.model.robot import Robot, load_robot
+from rr_toolkit.model.registry import load_robot
+from rr_toolkit.model.robot import Robot
 
 ROBOTS = rr_toolkit.robot_names()
 DT_S = 1e-3

@@ -1,0 +1,60 @@
+"""The chapter's plant: ``θ ← θ + u·dt``, u applied exactly and at once, held over the period."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from rr_toolkit.core._validation import FLOAT64, as_shaped
+from rr_toolkit.core.compiled import LazyKernel
+from rr_toolkit.loop.plant import JointState, PlantStatistics, check_period
+from rr_toolkit.model.robot import Robot
+
+__all__ = ["KinematicPlant"]
+
+
+class KinematicPlant(JointState):
+    """The chapter's plant: ``θ ← θ + u·dt``, u held over the period (θ̇ = u exactly)."""
+
+    name = "kinematic"
+    dynamics = False
+
+    def __init__(self, robot: Robot) -> None:
+        self._robot = robot
+        self.reset(robot.default_theta)
+
+    def reset(self, theta0: np.ndarray) -> None:
+        """Start at rest at ``theta0`` [rad]."""
+        self._theta = self._robot.check_theta(theta0).copy()
+        self._v = np.zeros(self._robot.n)
+        self._periods = 0
+        self._dt_s = math.nan  # the last checked control period [s]
+
+    def check_run(self, dt_s: float, cycles: int) -> None:
+        """Any positive period will do: one step per period."""
+        check_period(dt_s)
+
+    def set_estimate(self, params: np.ndarray) -> None:
+        """Nothing to do: the kinematic plant has no model-based joint controller."""
+
+    def step(self, u: np.ndarray, dt_s: float) -> np.ndarray:
+        """``θ ← θ + u·dt_s``; returns θ [rad] (a copy).
+
+        One compiled call (:func:`~rr_toolkit.core.compiled.euler_step_reference`) for a float64
+        u of length n, the simulator's; anything else is converted first.
+        """
+        if dt_s != self._dt_s:  # checked once per period value, not every cycle
+            self._dt_s = check_period(dt_s)
+        if not (type(u) is np.ndarray and u.dtype is FLOAT64 and u.shape == self._v.shape):
+            u = as_shaped(u, self._v.shape, "u", " (one speed per joint)")
+        self._euler_step(self._theta, u, self._dt_s, self._v)  # both updated in place
+        self._periods += 1
+        return self._theta.copy()
+
+    _euler_step = LazyKernel("euler_step")
+
+    def statistics(self) -> PlantStatistics:
+        """One step per period, no tracking error, no torques."""
+        zeros = (0.0,) * self._robot.n
+        return PlantStatistics(self._periods, self._periods, 0.0, 0.0, zeros, zeros)
