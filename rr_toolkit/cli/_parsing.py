@@ -18,6 +18,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NoReturn
 
+from rr_toolkit.core.text_values import is_set_name
+
 __all__ = [
     "EXIT_CODES",
     "EXIT_OUTPUT_FAILED",
@@ -101,17 +103,6 @@ class Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
         """One line on stderr, exit 2 (argparse's default also prints the usage)."""
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
-
-
-def is_set_name(text: str) -> bool:
-    """A parameter-set name (``nominal``, ``firmware``...), not a number like ``nan`` or ``inf``."""
-    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_-]*", text):
-        return False
-    try:
-        float(text)
-    except ValueError:
-        return True
-    return False
 
 
 _Arguments = Callable[[argparse.ArgumentParser], None]

@@ -9,7 +9,6 @@ The settings themselves are :data:`rr_toolkit.loop.settings.SETTINGS`.
 from __future__ import annotations
 
 import functools
-import re
 from collections.abc import Callable, Collection
 from dataclasses import dataclass
 from typing import Any
@@ -24,7 +23,8 @@ from rr_toolkit.core._validation import (
     check_str,
     parse_float_list,
 )
-from rr_toolkit.core.errors import InvalidInputError, RRToolkitError, UnknownNameError
+from rr_toolkit.core.errors import InvalidInputError, UnknownNameError
+from rr_toolkit.core.text_values import is_set_name, parse_setting
 from rr_toolkit.loop.controller_config import OMEGA_POLICIES, TASK_DIMENSIONS
 from rr_toolkit.loop.dynamic_plant import DYNAMIC_PLANT_SETTINGS
 from rr_toolkit.loop.fallbacks import FALLBACK_POLICIES
@@ -36,8 +36,6 @@ __all__ = [
     "MAX_DT_S",
     "TASKS",
     "ValueKind",
-    "is_set_name",
-    "parse_key_value",
     "plant_setting",
 ]
 
@@ -102,17 +100,6 @@ def _numbers(value: Any, name: str) -> list[float]:
 
 def _vector3(value: Any, name: str) -> list[float]:
     return check_numbers(value, name, 3)
-
-
-def is_set_name(text: str) -> bool:
-    """A parameter-set name (``nominal``, ``firmware``...), not a number like ``nan`` or ``inf``."""
-    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_-]*", text):
-        return False
-    try:
-        float(text)
-    except ValueError:
-        return True
-    return False
 
 
 def _parameter_spec(value: Any, name: str) -> str | list[float]:
@@ -226,31 +213,13 @@ def _trajectory_table(value: Any, name: str) -> dict[str, Any]:
     return dict(value)
 
 
-def parse_key_value(text: str) -> tuple[str, Any]:
-    """Parse ``key=value`` (value: int, float, true/false, none, or a string)."""
-    key, sep, raw = text.partition("=")
-    if not sep or not key:
-        raise RRToolkitError(f"settings are key=value, got {text!r}")
-    lowered = raw.strip().lower()
-    if lowered in ("true", "false"):
-        return key, lowered == "true"
-    if lowered in ("none", "null"):
-        return key, None
-    for kind in (int, float):
-        try:
-            return key, kind(raw)
-        except ValueError:
-            pass
-    return key, raw
-
-
 #: Dynamic-plant settings whose values are names (kept as text: ``gravity=true`` names the model).
 _PLANT_CHOICE_SETTINGS = ("gravity", "integrator", "torque_limits")
 
 
 def plant_setting(text: str) -> tuple[str, Any]:
     """``--plant-setting KEY=VALUE``: numbers parsed, the choice settings kept as names."""
-    key, value = parse_key_value(text)
+    key, value = parse_setting(text)
     if key in _PLANT_CHOICE_SETTINGS:
         return key, text.partition("=")[2].strip()
     return key, value
@@ -266,7 +235,7 @@ PARAMETERS = ValueKind("set name or l numbers [m]", _parameter_spec, None, _para
 
 def _key_value_text(text: str, flag: str) -> tuple[str, Any]:
     """One ``KEY=VALUE`` of a table flag (``--adaptation-setting``)."""
-    return parse_key_value(text)
+    return parse_setting(text)
 
 
 def _plant_setting_text(text: str, flag: str) -> tuple[str, Any]:

@@ -14,7 +14,8 @@ import io
 import os
 from typing import Any
 
-from rr_toolkit.core.errors import InvalidInputError, RRToolkitError, UnknownNameError
+from rr_toolkit.core.errors import InvalidInputError, UnknownNameError
+from rr_toolkit.core.text_values import parse_setting
 
 __all__ = [
     "HELD_OUTPUT",
@@ -50,24 +51,6 @@ def repeatable(
 ) -> None:
     """Add ``flag``, one value each time it is given, collected in a list (``[]`` if never)."""
     p.add_argument(flag, action="append", default=[], metavar=metavar, help=help)
-
-
-def parse_setting(text: str) -> tuple[str, Any]:
-    """Parse ``key=value`` (value: int, float, true/false, none, or a string)."""
-    key, sep, raw = text.partition("=")
-    if not sep or not key:
-        raise RRToolkitError(f"settings are key=value, got {text!r}")
-    lowered = raw.strip().lower()
-    if lowered in ("true", "false"):
-        return key, lowered == "true"
-    if lowered in ("none", "null"):
-        return key, None
-    for kind in (int, float):
-        try:
-            return key, kind(raw)
-        except ValueError:
-            pass
-    return key, raw
 
 
 # ------------------------------------------------------------------------- robot arguments
