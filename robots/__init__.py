@@ -1,4 +1,4 @@
-"""The built-in robots: one :class:`~rr_toolkit.model.robot.RobotDefinition` each.
+"""The built-in robots: one :class:`~rr_toolkit.model.definition.RobotDefinition` each.
 
 Each definition is registered as an entry point in the group ``rr_toolkit.robots`` of this
 project's ``pyproject.toml`` (the same table a third-party robot package uses), and
@@ -18,7 +18,7 @@ from pathlib import Path
 
 from rr_toolkit.core.errors import ModelFileError
 from rr_toolkit.loop.trajectories import CHAPTER_TRAJECTORIES
-from rr_toolkit.model.robot import ParameterSpec, RobotDefinition
+from rr_toolkit.model.definition import ParameterSpec, RobotDefinition
 
 from . import jaco2
 

@@ -31,7 +31,7 @@ import numpy as np
 import pinocchio as pin
 
 from rr_toolkit.loop.scenarios import Scenario
-from rr_toolkit.model.robot import robot_definition
+from rr_toolkit.model.registry import robot_definition
 from rr_toolkit.qp.problem import VelocityQP
 from rr_toolkit.qp.solver import get_solver
 

@@ -23,7 +23,18 @@ def test_all_names_exist_and_are_documented() -> None:
 
 def test_every_public_definition_is_exported() -> None:
     exported = set(rr_toolkit.__all__)
-    homes = ("core.errors", "qp.families", "model.robot", "qp.problem", "qp.result", "qp.solver")
+    homes = (
+        "core.errors",
+        "qp.families",
+        "model.definition",
+        "model.dynamics",
+        "model.kinematics",
+        "model.registry",
+        "model.robot",
+        "qp.problem",
+        "qp.result",
+        "qp.solver",
+    )
     for module_name in homes:
         module = importlib.import_module(f"rr_toolkit.{module_name}")
         for name in getattr(module, "__all__", []):

@@ -264,8 +264,9 @@ def scatter_reference(
 
     ``at`` is a (2, k) integer array: row 0 the places written, row 1 the values written
     there.  A parameter vector written into the blocks of Pinocchio's placements it lives in
-    (:class:`rr_toolkit.model.robot.KinematicModel`), and kept.  The kernel (``kernel("scatter")``)
-    takes two blocks, spelled out: ``(values, first, first_at, second, second_at, copy)``.
+    (:class:`rr_toolkit.model.kinematics.KinematicModel`), and kept.  The kernel
+    (``kernel("scatter")``) takes two blocks, spelled out:
+    ``(values, first, first_at, second, second_at, copy)``.
     """
     for block, at in blocks:
         block[at[0]] = values[at[1]]

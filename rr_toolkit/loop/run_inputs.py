@@ -87,7 +87,7 @@ def _robot_file(robot: str | Mapping[str, Any]) -> list[tuple[str, Path]]:
     if isinstance(robot, Mapping):
         return [("the URDF (--robot)", Path(str(robot.get("urdf"))))]
     from rr_toolkit.core.errors import RRToolkitError
-    from rr_toolkit.model.robot import robot_definition
+    from rr_toolkit.model.registry import robot_definition
 
     try:
         return [(f"robot {robot}'s URDF", Path(robot_definition(robot).urdf()))]

@@ -38,7 +38,8 @@ import math
 
 import numpy as np
 
-from rr_toolkit.model.robot import DynamicModel, Robot
+from rr_toolkit.model.dynamics import DynamicModel
+from rr_toolkit.model.robot import Robot
 
 __all__ = [
     "DEFAULT_DAMPING_RATIO",

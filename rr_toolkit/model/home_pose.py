@@ -2,8 +2,9 @@
 
 Rule, in order:
 
-1. ``registered``: a registered robot whose :class:`~rr_toolkit.model.robot.RobotDefinition` gives
-   ``default_theta`` (the JACO2's is the chapter's [0.5, 0, 1.5, 0, 0, 0] rad).
+1. ``registered``: a registered robot whose
+   :class:`~rr_toolkit.model.definition.RobotDefinition` gives ``default_theta``
+   (the JACO2's is the chapter's [0.5, 0, 1.5, 0, 0, 0] rad).
 2. ``srdf:<state>``: the first ``<group_state>`` of the SRDF shipped with the URDF (same stem,
    beside it or in ``../srdf/``, example-robot-data's layout) that names every joint of the arm,
    lies inside the angle limits shrunk by :data:`LIMIT_MARGIN` of each range, and is far from a
@@ -32,14 +33,17 @@ import tempfile
 import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
+from rr_toolkit.model.definition import Limits
+
 if TYPE_CHECKING:
-    from rr_toolkit.model.robot import Robot
+    import pinocchio as pin
 
 __all__ = [
+    "Arm",
     "HomePose",
     "LIMIT_MARGIN",
     "SRDF_MIN_SIGMA",
@@ -64,6 +68,37 @@ SEARCH_REFINED = 3
 _SEARCH_VERSION = 2
 
 
+class Arm(Protocol):
+    """What the home pose reads of a robot: a :class:`~rr_toolkit.model.robot.Robot` is one.
+
+    Declared here, not imported, so that the robot can ask for its home pose while it is built
+    without this module depending on it.
+    """
+
+    n: int
+    frame: str
+    joint_limits: Limits
+
+    @property
+    def joint_names(self) -> list[str]:
+        """Names of the n joints, in θ's order."""
+        ...
+
+    @property
+    def pinocchio_model(self) -> pin.Model:
+        """The nominal Pinocchio model (its placements: the URDF's)."""
+        ...
+
+    @property
+    def frame_id(self) -> int:
+        """Pinocchio index of the end-effector frame."""
+        ...
+
+    def frame_jacobian(self, theta: np.ndarray) -> np.ndarray:
+        """(6, n) frame Jacobian [J_v; J_ω] in world-aligned axes at ``theta``."""
+        ...
+
+
 @dataclass(frozen=True)
 class HomePose:
     """A home pose: the angles [rad] and how they were chosen (see the module's rule)."""
@@ -72,7 +107,7 @@ class HomePose:
     source: str
 
 
-def reach_m(robot: Robot) -> float:
+def reach_m(robot: Arm) -> float:
     """The arm's reach L [m]: the sum of the joint-to-joint and last-joint-to-frame distances.
 
     An upper bound on the distance from the first joint to the end effector (its nominal
@@ -87,14 +122,14 @@ def reach_m(robot: Robot) -> float:
     return total
 
 
-def scaled_jacobian(robot: Robot, theta: np.ndarray, length_m: float | None = None) -> np.ndarray:
+def scaled_jacobian(robot: Arm, theta: np.ndarray, length_m: float | None = None) -> np.ndarray:
     """J_s = [J_v / L; J_ω] (n ≥ 6) or J_v / L (n < 6) at ``theta``: dimensionless [1/rad]."""
     length = reach_m(robot) if length_m is None else length_m
     jac = np.reshape(robot.frame_jacobian(theta), (6, robot.n))
     return np.vstack([jac[:3] / length, jac[3:]]) if robot.n >= 6 else jac[:3] / length
 
 
-def manipulability_score(robot: Robot, theta: np.ndarray, length_m: float | None = None) -> float:
+def manipulability_score(robot: Arm, theta: np.ndarray, length_m: float | None = None) -> float:
     """Σ log σ_i of the dimensionless task Jacobian at ``theta`` (−inf if singular).
 
     The sum runs over its min(m, n) singular values: ½ log det(J_s J_sᵀ) when m ≤ n.
@@ -111,7 +146,7 @@ def _shrunk(lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return lower + LIMIT_MARGIN * span, upper - LIMIT_MARGIN * span
 
 
-def _box(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
+def _box(robot: Arm) -> tuple[np.ndarray, np.ndarray]:
     """The search box: the shrunk angle limits within [−π, π] (continuous joints: [−π, π])."""
     lower, upper = _shrunk(robot.joint_limits.lower, robot.joint_limits.upper)
     return np.maximum(lower, -math.pi), np.minimum(upper, math.pi)
@@ -142,7 +177,7 @@ def srdf_states(urdf: Path) -> list[tuple[str, dict[str, float]]]:
     return []
 
 
-def _from_srdf(robot: Robot, urdf: Path, length: float) -> HomePose | None:
+def _from_srdf(robot: Arm, urdf: Path, length: float) -> HomePose | None:
     lower, upper = _shrunk(robot.joint_limits.lower, robot.joint_limits.upper)
     for name, values in srdf_states(urdf):
         if not all(joint in values for joint in robot.joint_names):
@@ -155,7 +190,7 @@ def _from_srdf(robot: Robot, urdf: Path, length: float) -> HomePose | None:
     return None
 
 
-def _search(robot: Robot, length: float) -> tuple[float, ...]:
+def _search(robot: Arm, length: float) -> tuple[float, ...]:
     """The seeded manipulability search (deterministic: seed 0, fixed iteration counts)."""
     from scipy.optimize import minimize
 
@@ -196,7 +231,7 @@ def _cache_key(urdf: Path, frame: str, locked_joints: tuple[str, ...]) -> str:
     return digest.hexdigest()
 
 
-def _read_cache(path: Path, robot: Robot) -> tuple[float, ...] | None:
+def _read_cache(path: Path, robot: Arm) -> tuple[float, ...] | None:
     """A cached θ (n finite angles inside the joint limits), else ``None``.
 
     ``None`` for a missing, unreadable, malformed or out-of-range entry.
@@ -231,7 +266,7 @@ def _write_cache(path: Path, theta: tuple[float, ...], urdf: Path) -> None:
 _MEMO: dict[str, tuple[float, ...]] = {}
 
 
-def home_pose(robot: Robot, urdf: Path, locked_joints: tuple[str, ...] = ()) -> HomePose:
+def home_pose(robot: Arm, urdf: Path, locked_joints: tuple[str, ...] = ()) -> HomePose:
     """The home pose of ``robot`` read from ``urdf`` (rules 2 and 3 of the module docstring)."""
     length = reach_m(robot)
     from_srdf = _from_srdf(robot, urdf, length)

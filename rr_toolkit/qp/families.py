@@ -18,7 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rr_toolkit.model.robot import Robot, load_robot
+from rr_toolkit.model.registry import load_robot
+from rr_toolkit.model.robot import Robot
 from rr_toolkit.qp.kernels import support
 from rr_toolkit.qp.problem import VelocityQP
 

@@ -22,7 +22,9 @@ import numpy as np
 from rr_toolkit.core._validation import as_matrix, as_shaped, as_vector, real_array
 from rr_toolkit.core.compiled import LazyKernel, residuals
 from rr_toolkit.core.errors import InvalidInputError
-from rr_toolkit.model.robot import KinematicModel, Limits, Robot
+from rr_toolkit.model.definition import Limits
+from rr_toolkit.model.kinematics import KinematicModel
+from rr_toolkit.model.robot import Robot
 
 __all__ = ["VelocityQP", "build_velocity_qp", "velocity_box"]
 

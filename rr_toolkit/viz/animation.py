@@ -26,7 +26,9 @@ import pinocchio as pin
 from rr_toolkit.core.errors import InvalidInputError, RRToolkitError, UnknownNameError
 from rr_toolkit.core.outputs import atomic_output
 from rr_toolkit.loop.simulator import SimulationLog
-from rr_toolkit.model.robot import Robot, _AngleMap, robot_definition
+from rr_toolkit.model.kinematics import _AngleMap
+from rr_toolkit.model.registry import robot_definition
+from rr_toolkit.model.robot import Robot
 
 __all__ = [
     "CAMERA_FOV_DEG",

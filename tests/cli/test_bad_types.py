@@ -363,7 +363,7 @@ def test_a_controller_step_checks_its_arguments(bad: dict, fragment: str) -> Non
 
 @pytest.mark.parametrize("robot_name", ["jaco2", "panda"])
 def test_a_kinematic_model_checks_lengths_before_its_compiled_calls(robot_name: str) -> None:
-    from rr_toolkit.model.robot import load_robot
+    from rr_toolkit.model.registry import load_robot
 
     robot = load_robot(robot_name)
     model = robot.model(robot.nominal_parameters)
@@ -383,7 +383,7 @@ def test_a_kinematic_model_checks_lengths_before_its_compiled_calls(robot_name: 
 
 
 def test_a_qp_residual_and_the_regressor_pass_check_their_lengths() -> None:
-    from rr_toolkit.model.robot import load_robot
+    from rr_toolkit.model.registry import load_robot
     from rr_toolkit.qp.problem import VelocityQP
 
     qp = VelocityQP(np.eye(3, 6), np.ones(3), -np.ones(6), np.ones(6))

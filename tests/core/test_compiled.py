@@ -35,7 +35,8 @@ from rr_toolkit.core.compiled import (
     velocity_box,
 )
 from rr_toolkit.core.errors import UnknownNameError
-from rr_toolkit.model.robot import Limits, load_robot
+from rr_toolkit.model.definition import Limits
+from rr_toolkit.model.registry import load_robot
 from rr_toolkit.qp import _box_kernels
 from rr_toolkit.qp.families import FamilyQP
 from rr_toolkit.qp.kernels import infeasibility_margin_arrays, infeasibility_margin_compiled

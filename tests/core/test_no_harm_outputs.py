@@ -35,7 +35,7 @@ from rr_toolkit.core.outputs import (
     refuse_collisions,
     same_file,
 )
-from rr_toolkit.model.robot import robot_definition
+from rr_toolkit.model.registry import robot_definition
 
 #: A short run: enough cycles to write every output, fast enough for many cases.
 SHORT = ["--duration", "0.01"]

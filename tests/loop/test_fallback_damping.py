@@ -16,7 +16,7 @@ from rr_toolkit.robots import example_robot_data_dir
 from rr_toolkit.core.errors import InvalidInputError
 from rr_toolkit.loop.controller import ControllerConfig, fallback_damping
 from rr_toolkit.loop.scenarios import DEFAULT_FALLBACK_DAMPING_SIGMA, Scenario, run_scenario
-from rr_toolkit.model.robot import load_robot
+from rr_toolkit.model.registry import load_robot
 
 FAR = {"kind": "fixed", "point": [0.3, 0.4, 0.4]}
 #: The issue's target for the damped fallback [rad/s per cycle].

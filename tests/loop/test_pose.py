@@ -15,7 +15,8 @@ from rr_toolkit.loop.controller import Controller, ControllerConfig, orientation
 from rr_toolkit.loop.scenarios import Scenario, load_scenario, run_scenario
 from rr_toolkit.loop.simulator import SimulationConfig, simulate
 from rr_toolkit.loop.trajectories import FixedPoint, OrientationPath, PoseTrajectory
-from rr_toolkit.model.robot import Robot, load_robot
+from rr_toolkit.model.registry import load_robot
+from rr_toolkit.model.robot import Robot
 from rr_toolkit.qp.problem import VelocityQP
 from rr_toolkit.qp.result import Status
 from rr_toolkit.qp.solver import BaseSolver, get_solver, known_solvers

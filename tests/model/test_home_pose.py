@@ -31,7 +31,8 @@ from rr_toolkit.loop.robot_paths import (
 from rr_toolkit.loop.scenarios import load_scenario, run_scenario
 from rr_toolkit.loop.trajectories import CHAPTER_TRAJECTORIES
 from rr_toolkit.model import home_pose as hp
-from rr_toolkit.model.robot import Robot, load_robot
+from rr_toolkit.model.registry import load_robot
+from rr_toolkit.model.robot import Robot
 from rr_toolkit.qp.solver import available_solvers
 
 #: The JACO2 chapter runs held unchanged (scenario, solver).
@@ -195,7 +196,7 @@ def test_the_summary_says_where_theta0_came_from(cache: Path, capsys) -> None:
 
 
 def test_a_registered_robot_without_default_theta_gets_the_home_pose(cache: Path) -> None:
-    from rr_toolkit.model.robot import RobotDefinition
+    from rr_toolkit.model.definition import RobotDefinition
 
     ur5 = _erd("ur_description/urdf/ur5_robot.urdf")
     definition = RobotDefinition(

@@ -10,7 +10,7 @@ import pytest
 from rr_toolkit.cli import main
 from rr_toolkit.loop.scenarios import DEFAULT_ALPHA_PER_S, Scenario, load_scenario, run_scenario
 from rr_toolkit.loop.simulator import JOINT_LIMIT_BAND_RAD
-from rr_toolkit.model.robot import load_robot
+from rr_toolkit.model.registry import load_robot
 
 #: Per cycle θ ← θ + u dt with u ≤ α (θ_max − θ) and α dt = 0.01 < 1, so θ_max − θ never
 #: changes sign: a limit is never crossed, up to the round-off of one addition.

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from rr_toolkit.loop.controller import Controller, ControllerConfig
-from rr_toolkit.model.robot import load_robot
+from rr_toolkit.model.registry import load_robot
 from rr_toolkit.qp.solver import get_solver
 
 COPIES: dict[str, Callable[[Any], Any]] = {

@@ -17,7 +17,8 @@ from distributions import write_distribution
 
 import rr_toolkit
 from rr_toolkit.core.errors import RRToolkitError, UnknownNameError
-from rr_toolkit.model.robot import ROBOT_ENTRY_POINT_GROUP, Robot, load_robot, robot_names
+from rr_toolkit.model.registry import ROBOT_ENTRY_POINT_GROUP, load_robot, robot_names
+from rr_toolkit.model.robot import Robot
 
 # A planar two-link arm: joint 2 sits 0.3 m along joint 1's x, the tool 0.2 m along joint 2's.
 TWO_LINK_URDF = """<?xml version="1.0"?>
@@ -42,7 +43,7 @@ TWO_LINK_MODULE = '''
 """A third-party robot: one RobotDefinition next to its URDF."""
 from pathlib import Path
 
-from rr_toolkit.model.robot import ParameterSpec, RobotDefinition
+from rr_toolkit.model.definition import ParameterSpec, RobotDefinition
 
 TWOLINK = RobotDefinition(
     name="twolink",

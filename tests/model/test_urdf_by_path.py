@@ -19,7 +19,8 @@ from rr_toolkit.robots import example_robot_data_dir
 from rr_toolkit.cli import main
 from rr_toolkit.core.errors import InvalidInputError, ModelFileError, UnknownNameError
 from rr_toolkit.loop.scenarios import DEFAULT_PERTURB_SIGMA_M, Scenario, load_scenario, run_scenario
-from rr_toolkit.model.robot import Robot, load_robot_spec
+from rr_toolkit.model.registry import load_robot_spec
+from rr_toolkit.model.robot import Robot
 
 #: A UR5 configuration away from the stretched-out (singular) zero pose [rad].
 THETA0 = [0.0, -1.0, 1.0, -1.5, -1.5, 0.0]

@@ -3,8 +3,8 @@
 A mimic joint (Pinocchio would make it independent), a joint axis of length zero, limits with
 lower > upper and, with ``speed_limit_rad_s = "urdf"``, a speed limit of 0 (URDF's "no
 limit") are refused naming the joint, exit 2 from the command line.  Robots with
-``n + l`` above :data:`rr_toolkit.model.robot.AUGMENTED_REGRESSOR_MAX_NV` form Y body by body
-(:class:`rr_toolkit.model.robot._BodyRegressor`); both forms satisfy (2.3) and agree.
+``n + l`` above :data:`rr_toolkit.model.regressor.AUGMENTED_REGRESSOR_MAX_NV` form Y body by body
+(:class:`rr_toolkit.model.regressor._BodyRegressor`); both forms satisfy (2.3) and agree.
 """
 
 from __future__ import annotations
@@ -20,13 +20,9 @@ from rr_toolkit.cli import main
 from rr_toolkit.core.errors import InvalidInputError, ModelFileError, RRToolkitError
 from rr_toolkit.core.limits import MAX_URDF_BYTES
 from rr_toolkit.loop.scenarios import Scenario, load_scenario, run_scenario
-from rr_toolkit.model.robot import (
-    AUGMENTED_REGRESSOR_MAX_NV,
-    Robot,
-    _BodyRegressor,
-    _Regressor,
-    load_robot,
-)
+from rr_toolkit.model.registry import load_robot
+from rr_toolkit.model.regressor import AUGMENTED_REGRESSOR_MAX_NV, _BodyRegressor, _Regressor
+from rr_toolkit.model.robot import Robot
 
 #: A three-joint chain whose second joint (j1) is edited per case.
 CHAIN = chain_urdf(3)

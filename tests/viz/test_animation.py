@@ -18,7 +18,7 @@ import umsgpack  # noqa: E402  (a meshcat dependency: its scene commands are msg
 from rr_toolkit.core.errors import InvalidInputError, UnknownNameError  # noqa: E402
 from rr_toolkit.loop.scenarios import load_scenario, run_scenario  # noqa: E402
 from rr_toolkit.loop.simulator import SimulationLog  # noqa: E402
-from rr_toolkit.model.robot import robot_definition  # noqa: E402
+from rr_toolkit.model.registry import robot_definition  # noqa: E402
 from rr_toolkit.viz.animation import (  # noqa: E402
     CAMERA_FOV_DEG,
     camera_view,

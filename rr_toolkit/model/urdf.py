@@ -1,10 +1,12 @@
-"""Checks of a URDF's XML before Pinocchio reads it: what it would read silently wrong.
+"""Reading a URDF file into Pinocchio, its XML checked first for what Pinocchio reads wrong.
 
-Pinocchio (through urdfdom) turns a ``<mimic>`` joint into an independent joint, keeps a joint
-axis of length zero, accepts limits with ``lower > upper``, and prints lines of its own on
-stderr for a malformed number or a nameless ``<robot>`` before it raises.  :func:`check_urdf`
-refuses each of these with one message naming the joint (or attribute) and the file, and a
-model over the size limits of :mod:`rr_toolkit.core.limits`.
+:func:`read_urdf` is the one way a URDF becomes a Pinocchio model here: the file's size, its
+XML (:func:`check_urdf`), then Pinocchio, then the locked joints.  Pinocchio (through urdfdom)
+turns a ``<mimic>`` joint into an independent joint, keeps a joint axis of length zero, accepts
+limits with ``lower > upper``, and prints lines of its own on stderr for a malformed number or a
+nameless ``<robot>`` before it raises.  :func:`check_urdf` refuses each of these with one message
+naming the joint (or attribute) and the file, and a model over the size limits of
+:mod:`rr_toolkit.core.limits`.
 """
 
 from __future__ import annotations
@@ -13,10 +15,47 @@ import math
 import xml.etree.ElementTree as ElementTree
 from pathlib import Path
 
-from rr_toolkit.core.errors import InvalidInputError, ModelFileError
-from rr_toolkit.core.limits import MAX_JOINTS, MAX_PLACEMENT_M
+import pinocchio as pin
 
-__all__ = ["check_urdf"]
+from rr_toolkit.core.errors import InvalidInputError, ModelFileError, UnknownNameError
+from rr_toolkit.core.limits import MAX_JOINTS, MAX_PLACEMENT_M, MAX_URDF_BYTES
+
+__all__ = ["check_urdf", "read_urdf"]
+
+
+def read_urdf(path: Path, locked_joints: tuple[str, ...]) -> pin.Model:
+    """The Pinocchio model of a URDF file, checked first (:func:`check_urdf`).
+
+    ``locked_joints`` are held at their neutral value (a reduced model).
+    """
+    if not path.is_file():
+        raise ModelFileError(f"URDF file not found: {path}")
+    size = path.stat().st_size
+    if size > MAX_URDF_BYTES:
+        raise InvalidInputError(
+            f"URDF file {path} has {size} bytes, over the limit of {MAX_URDF_BYTES} "
+            "(rr_toolkit.core.limits.MAX_URDF_BYTES)"
+        )
+    try:
+        tree = ElementTree.parse(path)
+    except ElementTree.ParseError as exc:
+        raise ModelFileError(f"URDF file {path} is not well-formed XML: {exc}") from exc
+    check_urdf(tree.getroot(), path, locked_joints)
+    try:
+        model = pin.buildModelFromUrdf(str(path))
+    except (ValueError, RuntimeError) as exc:
+        raise ModelFileError(f"Pinocchio cannot read URDF {path}: {exc}") from exc
+    if len(set(locked_joints)) != len(locked_joints):
+        twice = next(j for j in locked_joints if locked_joints.count(j) > 1)
+        raise InvalidInputError(f"joint {twice!r} is locked twice (lock_joints of {path})")
+    if locked_joints:
+        names = list(model.names)
+        missing = [j for j in locked_joints if j not in names]
+        if missing:
+            raise UnknownNameError("joint", missing[0], names[1:])
+        ids = [model.getJointId(j) for j in locked_joints]
+        model = pin.buildReducedModel(model, ids, pin.neutral(model))
+    return model
 
 
 def check_urdf(root: ElementTree.Element, path: Path, locked_joints: tuple[str, ...]) -> None:
