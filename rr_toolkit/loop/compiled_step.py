@@ -124,6 +124,10 @@ class CompiledStep:
             reason = f"the robot's kinematics are not a compiled chain: {chain.reason}"
         return cls(controller, chain, reason)
 
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickle/copy without the compiled kernel (found again on first use)."""
+        return {**self.__dict__, "_kernel": None}
+
     def _adaptation(self) -> bool:
         """Set the settings' adapt flag and dt Γ; False if the law is not an exact Euler step."""
         controller = self.controller
@@ -159,13 +163,16 @@ class CompiledStep:
         xd_dot: np.ndarray,
         e_o: np.ndarray | None,
         omega_d: np.ndarray | None,
+        start: float | None = None,
     ) -> Advance | None:
         """The period's ``(u, qp, result, fallback, clip, time [s])``, or ``None`` (Python path).
 
         Arguments as ``Controller._advance`` checked them, with the pose task's orientation
-        error ``e_o`` [rad] and ``ω_d`` [rad/s] (``None`` for the position task).
+        error ``e_o`` [rad] and ``ω_d`` [rad/s] (``None`` for the position task); ``start``
+        is the period's ``time.perf_counter()`` start (default: now).
         """
-        start = time.perf_counter()
+        if start is None:
+            start = time.perf_counter()
         controller = self.controller
         if not (self._adaptation() and self._sync_pattern()):
             return None

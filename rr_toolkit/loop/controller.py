@@ -31,8 +31,9 @@ import pinocchio as pin
 
 from rr_toolkit.core._validation import as_shaped, as_vector, real_array
 from rr_toolkit.core.compiled import LazyKernel
-from rr_toolkit.core.errors import InvalidInputError
+from rr_toolkit.core.errors import InvalidInputError, UnknownNameError
 from rr_toolkit.loop.adaptation import make_adaptation
+from rr_toolkit.loop.compiled_step import CompiledStep
 from rr_toolkit.loop.controller_config import TASK_DIMENSIONS, ControllerConfig
 from rr_toolkit.loop.fallbacks import (
     FALLBACK_POINT,
@@ -47,12 +48,18 @@ from rr_toolkit.qp.result import SolveResult, Status, malformed
 from rr_toolkit.qp.solver import SOLVER_ERROR, BaseSolver, _SigintWatch
 
 __all__ = [
+    "ENGINES",
     "USABLE",
     "Controller",
     "StepOutput",
     "check_solver",
     "orientation_error",
 ]
+
+#: How a controller runs its periods: ``compiled`` (one compiled call where it applies: the
+#: ``exact`` solver on a compiled kinematic chain, :mod:`rr_toolkit.loop.compiled_step`; the
+#: Python path otherwise) or ``python`` (always the Python path, the reference).
+ENGINES = ("compiled", "python")
 
 #: Statuses whose u the controller applies (after the Ω policy).
 USABLE = (Status.OPTIMAL, Status.INACCURATE)
@@ -142,7 +149,11 @@ class Controller:
         solver: BaseSolver,
         config: ControllerConfig | None = None,
         a_hat0: np.ndarray | None = None,
+        *,
+        engine: str = "compiled",
     ) -> None:
+        if engine not in ENGINES:
+            raise UnknownNameError("controller engine", str(engine), ENGINES)
         self.robot = robot
         self.solver = check_solver(solver)
         #: Whether the solver's own ``solve`` is BaseSolver's (it checks its results itself).
@@ -188,6 +199,10 @@ class Controller:
             bool(getattr(solver, "always_answers", False)) and not cfg.fallback_for_baselines
         )
         self._clip = cfg.outside_omega == "clip"
+        #: ``compiled``: periods the compiled step covers run as one call
+        #: (:mod:`rr_toolkit.loop.compiled_step`); ``python``: every period on the Python path.
+        self.engine = engine
+        self._fast: CompiledStep | None | bool = engine == "compiled"  # True: not built yet
         self._reset_counts()
 
     def _reset_counts(self) -> None:
@@ -213,6 +228,26 @@ class Controller:
         self.adaptation.reset(a0)
         self.solver.reset()
         self._reset_counts()
+
+    @property
+    def compiled_step(self) -> CompiledStep | None:
+        """The compiled period this controller runs (built on first use), or ``None``.
+
+        ``None`` for ``engine = "python"`` or when it does not apply (its
+        :attr:`~rr_toolkit.loop.compiled_step.CompiledStep.reason` is in :attr:`engine_note`).
+        """
+        fast = self._fast
+        if fast is True:
+            built = CompiledStep.for_controller(self)
+            self._engine_note = built.reason
+            fast = self._fast = None if built.reason else built
+        return fast if isinstance(fast, CompiledStep) else None
+
+    @property
+    def engine_note(self) -> str:
+        """Why the compiled period is not used (``""`` when it is, or not yet decided)."""
+        self.compiled_step  # noqa: B018 - decides it
+        return getattr(self, "_engine_note", "engine = python" if self.engine == "python" else "")
 
     @property
     def fixed_box(self) -> tuple[np.ndarray, np.ndarray] | None:
@@ -317,12 +352,17 @@ class Controller:
         """
         start = time.perf_counter()
         cfg = self.config
-        e, b0 = np.empty(3), np.empty(3)
-        self._task_velocity(x_d, x, xd_dot, float(cfg.k), float(cfg.rho), e, b0)
         e_o = omega_d = None
         if orientation is not None and cfg.task == "pose":
             rotation, rotation_d, omega_d = orientation
             e_o = orientation_error(rotation, rotation_d)
+        fast = self._fast if self._fast is not True else self.compiled_step
+        if fast:  # one compiled call, or None: this period on the Python path
+            done = fast.advance(theta, x, x_d, xd_dot, e_o, omega_d, start)
+            if done is not None:
+                return done
+        e, b0 = np.empty(3), np.empty(3)
+        self._task_velocity(x_d, x, xd_dot, float(cfg.k), float(cfg.rho), e, b0)
         qp = self._assemble(theta, b0, e_o, omega_d)
         result = self._solve(qp)
         u, fallback, clip = self._command(qp, result)

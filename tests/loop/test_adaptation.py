@@ -163,10 +163,12 @@ def test_off_never_changes_a_hat() -> None:
 
 
 # ---------------------------------------------------------------------- in the closed loop
-def _run(law: str, settings: dict | None = None, duration_s: float = 0.5) -> SimulationLog:
+def _run(
+    law: str, settings: dict | None = None, duration_s: float = 0.5, engine: str = "compiled"
+) -> SimulationLog:
     robot = load_robot("jaco2")
     config = ControllerConfig(adaptation=law, adaptation_settings=settings or {})
-    controller = Controller(robot, get_solver("exact"), config)
+    controller = Controller(robot, get_solver("exact"), config, engine=engine)
     return simulate(
         controller,
         FixedPoint(np.array([0.3, 0.4, 0.4])),
@@ -195,7 +197,8 @@ def test_every_law_closes_the_chapter_regulation(law: str) -> None:
 def test_the_compiled_chapter_update_equals_the_law_update_in_the_loop() -> None:
     """The controller runs (2.9) as one compiled pass over dJ when the law says it may
     (``euler_gain``); a law with the same update but no such gain takes the generic path
-    (Yᵀe, then ``update``).  The same operations in the same order: bit for bit."""
+    (Yᵀe, then ``update``).  The same operations in the same order: bit for bit (both on the
+    Python engine; the compiled one's Ĵ and Y come from the compiled chain, 1e-16 apart)."""
 
     class SameAsChapter(adaptation_module.ChapterLaw):
         def update(
@@ -208,9 +211,9 @@ def test_the_compiled_chapter_update_equals_the_law_update_in_the_loop() -> None
     np.testing.assert_array_equal(law.euler_gain(DT), DT * GAMMA)
     for name in ("feasible-only", "dead-zone", "projection", "sigma", "off"):
         assert _law(name).euler_gain(DT) is None, name
-    fused = _run("chapter")
+    fused = _run("chapter", engine="python")
     robot = load_robot("jaco2")
-    controller = Controller(robot, get_solver("exact"), ControllerConfig())
+    controller = Controller(robot, get_solver("exact"), ControllerConfig(), engine="python")
     controller.adaptation = SameAsChapter(controller.gamma, robot.nominal_parameters)
     assert controller.adaptation.euler_gain(DT) is None
     generic = simulate(

@@ -12,12 +12,14 @@ with and without adaptation, with the angle limits of (2.10c), and the fallback 
 from __future__ import annotations
 
 import dataclasses
+import pickle
 from typing import Any
 
 import numpy as np
 import pytest
 
 from rr_toolkit import get_solver, load_robot
+from rr_toolkit.core.errors import UnknownNameError
 from rr_toolkit.loop.compiled_step import CompiledStep
 from rr_toolkit.loop.controller import Controller, ControllerConfig
 from rr_toolkit.qp.result import SolveResult, malformed
@@ -27,7 +29,7 @@ TOLERANCE = 1e-12
 #: Periods per run (0.4 s at 1 kHz): the far start's infeasible periods, then tracking.
 PERIODS = 400
 
-CASES = {
+CASES: dict[str, tuple[str, dict[str, Any]]] = {
     "jaco2-position-adapt": ("jaco2", {"task": "position"}),
     "jaco2-position-off": ("jaco2", {"task": "position", "adapt": False}),
     "panda-position-adapt": ("panda", {"task": "position"}),
@@ -42,7 +44,7 @@ CASES = {
 def _pair(name: str, settings: dict[str, Any]) -> tuple[Any, Controller, Controller]:
     robot = load_robot(name)
     config = ControllerConfig(**settings)
-    python = Controller(robot, get_solver("exact"), config)
+    python = Controller(robot, get_solver("exact"), config, engine="python")
     compiled = Controller(robot, get_solver("exact"), ControllerConfig(**settings))
     return robot, python, compiled
 
@@ -80,34 +82,35 @@ def test_the_compiled_period_equals_the_python_period(case: str) -> None:
     """Every period of a closed loop: the same command, QP, result and estimate."""
     name, settings = CASES[case]
     robot, python, compiled = _pair(name, settings)
-    fast = CompiledStep.for_controller(compiled)
-    assert fast.reason == ""
+    fast = compiled.compiled_step
+    assert fast is not None and compiled.engine_note == ""
+    ran: list[bool] = []  # per period: did the compiled call run it
+    advance = fast.advance
+
+    def counted(*args: Any) -> Any:
+        done = advance(*args)
+        ran.append(done is not None)
+        return done
+
+    fast.advance = counted  # type: ignore[method-assign,assignment]
     theta = robot.default_theta.copy()
     x0 = robot.position(theta)
     rotation_d = robot.rotation(theta)
     centre = x0 + np.array([0.0, 0.0, -0.15])  # a far start: infeasible periods first
     dt = python.config.dt_s
-    ran = 0
     for k in range(PERIODS):
         t = k * dt
         x_d = centre + 0.1 * np.array([np.cos(2 * t), np.sin(2 * t), 0.0])
         xd_dot = 0.2 * np.array([-np.sin(2 * t), np.cos(2 * t), 0.0])
         x = robot.position(theta)
         orientation = (robot.rotation(theta), rotation_d, np.zeros(3))
-        e_o = omega_d = None
-        if settings["task"] == "pose":
-            from rr_toolkit.loop.controller import orientation_error
-
-            e_o, omega_d = orientation_error(orientation[0], rotation_d), np.zeros(3)
         reference = python._advance(theta, x, x_d, xd_dot, orientation)
-        step = fast.advance(theta, x, x_d, xd_dot, e_o, omega_d)
-        if step is None:
-            step = compiled._advance(theta, x, x_d, xd_dot, orientation)
-        else:
-            ran += 1
+        step = compiled._advance(theta, x, x_d, xd_dot, orientation)
         _compare(step, reference, compiled, python)
         theta = theta + dt * reference[0]
-    assert ran > PERIODS // 10, ran  # the compiled path ran (the rest: infeasible periods)
+    assert len(ran) == PERIODS  # every period tried the compiled path first
+    assert sum(ran) > PERIODS // 10  # and it ran them (the rest: infeasible periods)
+    assert python.compiled_step is None and python.engine_note == "engine = python"
     assert python.fallback_count > 0 or case.endswith(("off", "limits", "rho"))
 
 
@@ -128,6 +131,24 @@ def test_the_compiled_result_has_every_field_of_a_solve_result() -> None:
 def test_another_solver_says_why_it_is_not_compiled() -> None:
     robot = load_robot("jaco2")
     controller = Controller(robot, get_solver("dls"), ControllerConfig())
-    assert "not 'exact'" in CompiledStep.for_controller(controller).reason
+    assert controller.compiled_step is None and "not 'exact'" in controller.engine_note
     numpy_kernel = Controller(robot, get_solver("exact", kernel="numpy"), ControllerConfig())
-    assert "NumPy kernel" in CompiledStep.for_controller(numpy_kernel).reason
+    assert "NumPy kernel" in numpy_kernel.engine_note
+
+
+def test_an_unknown_engine_names_the_choices() -> None:
+    with pytest.raises(UnknownNameError, match="compiled"):
+        Controller(load_robot("jaco2"), get_solver("exact"), engine="numba")
+
+
+def test_a_controller_that_ran_compiled_periods_pickles() -> None:
+    robot, _, compiled = _pair("jaco2", {"task": "position"})
+    theta = robot.default_theta
+    x = robot.position(theta)
+    compiled.step(theta, x, x + 1e-3, np.zeros(3))
+    copy = pickle.loads(pickle.dumps(compiled))
+    one, two = (
+        compiled.step(theta, x, x + 2e-3, np.zeros(3)),
+        copy.step(theta, x, x + 2e-3, np.zeros(3)),
+    )
+    np.testing.assert_array_equal(one.u, two.u)
