@@ -12,6 +12,7 @@ from typing import Any, ClassVar
 import numpy as np
 import pytest
 from distributions import write_distribution
+from rr_toolkit.studies import STUDIES, STUDY_ENTRY_POINT_GROUP
 from study_runs import docs_study
 
 from rr_toolkit import PLANTS, Scenario, available_solvers, robot_names, run_scenario
@@ -158,10 +159,26 @@ def test_a_new_plant_and_adaptation_law_run_a_closed_loop_together(plugins: None
 def test_a_new_study_runs_on_the_shared_runner(
     plugins: None, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """The study of docs/studies.md, run with the new solver: one file, the shared flags."""
-    module = docs_study(monkeypatch)
+    """The study of docs/studies.md, run with the new solver: one file, the shared flags, and
+    one entry point (here naming the module the page's code became)."""
+    docs_study(monkeypatch)
+    write_distribution(
+        tmp_path, "rr_plugin_study", "", STUDY_ENTRY_POINT_GROUP, "damping = damping"
+    )
+    module = STUDIES.get("damping")
     out = tmp_path / "study"
     assert module.main(["--quick", "--no-progress", "--out", str(out)]) == 0
     assert (out / "damping.csv").read_text().startswith("run_key,")
     args: Any = module.build_parser().parse_args(["--out", str(out), "--resume"])
     assert args.resume
+
+
+def test_every_study_file_is_registered() -> None:
+    """Each study module in studies/ (public, with ``main``) is an entry point of the group."""
+    folder = Path(__file__).parents[1] / "studies"
+    files = {
+        path.stem
+        for path in folder.glob("[a-z]*.py")
+        if "\nmain = " in path.read_text(encoding="utf-8")
+    }
+    assert files == set(STUDIES.names())

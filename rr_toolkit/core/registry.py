@@ -23,10 +23,13 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Generic, TypeVar
 
-import tomllib
-
 from rr_toolkit.core._entry_points import entry_points, load_entry_point
 from rr_toolkit.core.errors import InvalidInputError, UnknownNameError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
 
 __all__ = ["Registry"]
 
@@ -102,14 +105,21 @@ class Registry(Generic[T]):
             self._cache = (key, found)
         return self._cache[1]
 
+    @property
+    def registered(self) -> dict[str, T]:
+        """The in-code registrations by name (the live dict; entry points are not in it)."""
+        return self._registered
+
     def register(self, name: str, obj: T) -> T:
         """Register ``obj`` as ``name`` in code; returns ``obj`` (for decorators).
 
+        An in-code registration takes precedence over an entry point of the same name.
+
         Raises:
-            InvalidInputError: ``name`` is already taken by another object.
+            InvalidInputError: ``name`` is already registered in code for another object.
         """
         taken = self._registered.get(name)
-        if (taken is not None and taken is not obj) or name in self.entry_points():
+        if taken is not None and taken is not obj:
             raise InvalidInputError(f"{self.kind} {name!r} is already registered")
         self._registered[name] = obj
         return obj

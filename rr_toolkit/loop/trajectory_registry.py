@@ -20,10 +20,13 @@ import numpy as np
 import pinocchio as pin
 
 from rr_toolkit.core._validation import as_vector
-from rr_toolkit.core.errors import InvalidInputError, UnknownNameError
+from rr_toolkit.core.errors import InvalidInputError, RRToolkitError, UnknownNameError
+from rr_toolkit.core.registry import Registry
 from rr_toolkit.loop.trajectory_keys import REQUIRED, Key
 
 __all__ = [
+    "TRAJECTORIES",
+    "TRAJECTORY_ENTRY_POINT_GROUP",
     "TRAJECTORY_KINDS",
     "OrientationPath",
     "PoseTrajectory",
@@ -141,8 +144,27 @@ class PoseTrajectory:
         return self.orientation.rotation(t)
 
 
-#: Trajectory kind -> its class (filled by :func:`register_trajectory`).
-TRAJECTORY_KINDS: dict[str, type] = {}
+#: The entry-point group of trajectory kinds a third-party package adds (each a class with
+#: ``KIND``, ``KEYS`` and ``from_keys``; the built-ins register with :func:`register_trajectory`).
+TRAJECTORY_ENTRY_POINT_GROUP = "rr_toolkit.trajectories"
+
+
+def _kind_checked(name: str, value: str, cls: object) -> type:
+    """What a trajectory entry point must hold: a class whose ``KIND`` is the entry point's."""
+    if not isinstance(cls, type) or getattr(cls, "KIND", None) != name:
+        raise RRToolkitError(
+            f"trajectory entry point {name!r} ({value}) holds {cls!r}, not a class with "
+            f"KIND = {name!r}, KEYS and from_keys"
+        )
+    return cls
+
+
+#: Trajectory kinds by name: :func:`register_trajectory`'s plus the entry points'.
+TRAJECTORIES: Registry[type] = Registry(
+    TRAJECTORY_ENTRY_POINT_GROUP, "trajectory kind", check=_kind_checked
+)
+#: Trajectory kind -> its class, as registered in code (:func:`register_trajectory`).
+TRAJECTORY_KINDS: dict[str, type] = TRAJECTORIES.registered
 
 
 def register_trajectory(cls: type) -> type:
@@ -154,10 +176,7 @@ def register_trajectory(cls: type) -> type:
     kind = getattr(cls, "KIND", None)
     if not isinstance(kind, str) or not isinstance(getattr(cls, "KEYS", None), dict):
         raise TypeError(f"{cls.__name__} needs KIND (a string) and KEYS (a dict of Key)")
-    if kind in TRAJECTORY_KINDS and TRAJECTORY_KINDS[kind] is not cls:
-        raise ValueError(f"trajectory kind {kind!r} is already registered")
-    TRAJECTORY_KINDS[kind] = cls
-    return cls
+    return TRAJECTORIES.register(kind, cls)
 
 
 def trajectory_kinds() -> dict[str, dict[str, str]]:
@@ -167,8 +186,8 @@ def trajectory_kinds() -> dict[str, dict[str, str]]:
     ``durations``, ``boolean``, ``text``...).
     """
     out: dict[str, dict[str, str]] = {}
-    for kind, cls in sorted(TRAJECTORY_KINDS.items()):
-        keys: dict[str, Key] = cls.KEYS  # type: ignore[attr-defined]
+    for kind in TRAJECTORIES.names():
+        keys: dict[str, Key] = TRAJECTORIES.get(kind).KEYS  # type: ignore[attr-defined]
         out[kind] = {}
         for name, key in keys.items():
             line = f"{getattr(key.check, '__name__', 'value')}: {key.doc}"
@@ -179,16 +198,14 @@ def trajectory_kinds() -> dict[str, dict[str, str]]:
 
 
 def _kind_class(spec: Mapping[str, Any], where: str) -> type:
-    kind = spec.get("kind")
-    if not isinstance(kind, str) or kind not in TRAJECTORY_KINDS:
-        raise UnknownNameError("trajectory kind", str(kind), TRAJECTORY_KINDS, hint=f"(in {where})")
-    return TRAJECTORY_KINDS[kind]
+    return TRAJECTORIES.get(spec.get("kind"), hint=f"(in {where})")  # type: ignore[arg-type]
 
 
 def resolve_paths(spec: Mapping[str, Any], base_dir: Path) -> dict[str, Any]:
     """A copy of the table with its file-path keys made relative to ``base_dir``."""
     out = dict(spec)
-    cls = TRAJECTORY_KINDS.get(str(spec.get("kind")))
+    kind = spec.get("kind")
+    cls = TRAJECTORIES.get(kind) if kind in TRAJECTORIES else None
     if cls is not None:
         for name, key in cls.KEYS.items():  # type: ignore[attr-defined]
             if key.relative is not None and name in out:
