@@ -42,13 +42,34 @@ class ClaimRow:
     plant: str = "kinematic"
 
 
-def claim_rows(row: SummaryRow) -> Iterator[ClaimRow]:
+#: The verdicts of a claim that holds: on the chapter's arm it ``agrees`` with the chapter; on
+#: another arm the chapter's threshold is only applied to it, and ``meets`` (else ``misses``).
+PASSING = ("agrees", "meets")
+
+
+def _applied(claim: ClaimRow, arm: str) -> ClaimRow:
+    """``claim`` as the chapter's (JACO2) threshold applied to ``arm``: no claim about that arm."""
+    return dataclasses.replace(
+        claim,
+        claim=f"{claim.claim} (the chapter's JACO2 threshold)",
+        chapter_value=f"{claim.chapter_value} (on the JACO2)",
+        verdict="meets" if claim.verdict == "agrees" else "misses",
+        rule=f"{claim.rule}; the chapter's JACO2 threshold applied to {arm}",
+    )
+
+
+def claim_rows(row: SummaryRow, applied_to: str | None = None) -> Iterator[ClaimRow]:
     """The chapter's claims that concern this row's scenario, measured on this run.
 
     Runs on the dynamic plant say so in the claim's text and ``plant`` column, so their
-    verdicts are grouped apart from the chapter's kinematic plant.
+    verdicts are grouped apart from the chapter's kinematic plant.  ``applied_to``: the label
+    of the arm and task the run is on when they are not the chapter's (the JACO2's position
+    task): the chapter made no claim about that arm, so each claim is its JACO2 threshold
+    applied to it, said in the text and values, with the verdict ``meets`` or ``misses``.
     """
     for claim in _claims(row):
+        if applied_to is not None:
+            claim = _applied(claim, applied_to)
         if row.plant == "kinematic":
             yield claim
         else:

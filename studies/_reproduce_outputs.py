@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import csv
 import importlib.util
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 from rr_toolkit.studies._reproduce_claims import ClaimRow, claim_rows
-from rr_toolkit.studies._reproduce_run import SummaryRow, panel_solvers
+from rr_toolkit.studies._reproduce_run import SummaryRow, panel_solvers, run_stem
 from rr_toolkit.studies.chapter_report import write_reproduction_report
 
 from rr_toolkit.loop.simulator import SimulationLog
@@ -39,8 +39,13 @@ def read_run(path: Path) -> SimulationLog:
     return log
 
 
-def _figures(folder: Path, rows: Sequence[SummaryRow]) -> dict[str, list[str]]:
-    """Per scenario: the panels the workers drew, and the comparison across solvers."""
+def _figures(
+    folder: Path, rows: Sequence[SummaryRow], tags: Mapping[str, str]
+) -> dict[str, list[str]]:
+    """Per scenario: the panels the workers drew, and the comparison across solvers.
+
+    ``tags``: per scenario, what its file names add (:func:`~._reproduce_run.file_tag`).
+    """
     from rr_toolkit.viz.comparison_figure import plot_comparison
 
     figures: dict[str, list[str]] = {}
@@ -49,10 +54,11 @@ def _figures(folder: Path, rows: Sequence[SummaryRow]) -> dict[str, list[str]]:
         if not ran:
             continue
         shown = panel_solvers([r.solver for r in rows if r.scenario == scenario])
-        stems = [f"{scenario}-{r.solver.replace(':', '_')}" for r in ran if r.solver in shown]
+        tag = tags.get(scenario, "")
+        stems = [run_stem(scenario, tag, r.solver) for r in ran if r.solver in shown]
         panels = [f"figures/{s}.png" for s in stems if (folder / "figures" / f"{s}.png").exists()]
         logs = {r.solver: read_run(folder / r.csv) for r in ran if (folder / r.csv).is_file()}
-        path = folder / "figures" / f"{scenario}-comparison.png"
+        path = folder / "figures" / f"{scenario}{tag}-comparison.png"
         plot_comparison(logs, path, f"{scenario}: every solver")
         figures[scenario] = [*panels, str(path.relative_to(folder))]
     return figures
@@ -85,22 +91,29 @@ def write_outputs(
     order: Sequence[str],
     figures: bool,
     robot: str | None = None,
+    tags: Mapping[str, str] | None = None,
+    applied_to: Mapping[str, str] | None = None,
 ) -> Path:
     """claims.csv, the comparison figures and report.md from summary.csv's rows.
 
     ``robot``: the label of the robot and task ``--robot`` chose (the report's title says it).
+    ``tags``: per scenario, what its file names add for ``--robot``/``--task``.
+    ``applied_to``: per scenario off the chapter's arm and task, that arm's label: its claims
+    are the chapter's (JACO2) thresholds applied to it (:func:`~._reproduce_claims.claim_rows`).
     """
+    applied_to = applied_to or {}
     folder = results.parent
     rank = {key: i for i, key in enumerate(order)}
     rows = sorted(
         (row_from_csv(SummaryRow, r) for r in table), key=lambda r: rank.get(r.run_key, -1)
     )
-    claims = [c for row in rows for c in claim_rows(row)]
+    claims = [c for row in rows for c in claim_rows(row, applied_to.get(row.scenario))]
     write_rows(folder / "claims.csv", claims, ClaimRow)
-    shown = _figures(folder, rows) if figures else {}
+    shown = _figures(folder, rows, tags or {}) if figures else {}
     firsts = first_call_times(folder, rows)
+    arms = ", ".join(dict.fromkeys(applied_to.values())) or None
     report = write_reproduction_report(
-        folder / "report.md", rows, claims, shown, firsts, robot=robot
+        folder / "report.md", rows, claims, shown, firsts, robot=robot or arms, applied_to=arms
     )
     if importlib.util.find_spec("markdown") is not None:  # the viz extra
         from rr_toolkit.viz.html_report import write_html_report

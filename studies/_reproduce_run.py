@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import importlib.util
 import math
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -225,24 +226,66 @@ _MEASURED = (
 )
 
 
+#: The arm and task the chapter's Sect. 2.4 is about: its claims are claims about these only.
+CHAPTER_ARM = ("jaco2", "position")
+
+
+def on_chapter_arm(scenario: Scenario) -> bool:
+    """Whether ``scenario`` runs on the chapter's arm and task (the registered jaco2, position)."""
+    return (scenario.robot, scenario.task) == CHAPTER_ARM
+
+
+def arm_label(scenario: Scenario) -> str:
+    """``ur5_robot (tool0), position task``: the robot, its frame (a URDF by path), the task."""
+    spec = scenario.robot
+    robot = spec if isinstance(spec, str) else f"{scenario.robot_name} ({spec['frame']})"
+    return f"{robot}, {scenario.task} task"
+
+
+def file_tag(scenario: Scenario, choice: runner.RobotChoice) -> str:
+    """What the run's file names add for ``--robot``/``--task``: ``-ROBOT-TASK``, or nothing.
+
+    Nothing without the flags or on the chapter's arm and task (today's names: the chapter's
+    reproduction is unchanged); else the robot's short name (and frame, for a URDF by path)
+    and the task, e.g. ``-ur5_robot_tool0-position``.
+    """
+    if choice.default or on_chapter_arm(scenario):
+        return ""
+    spec = scenario.robot
+    robot = (
+        scenario.robot_name if isinstance(spec, str) else f"{scenario.robot_name}_{spec['frame']}"
+    )
+    return "".join("-" + re.sub(r"[^\w.]+", "_", part) for part in (robot, scenario.task))
+
+
+def run_stem(scenario: str, tag: str, solver: str, plant: str = "kinematic") -> str:
+    """A run's file name without suffix: ``SCENARIO[-ROBOT-TASK]-SOLVER[-PLANT]``."""
+    stem = f"{scenario}{tag}-{solver.replace(':', '_')}"
+    return stem if plant == "kinematic" else f"{stem}-{plant}"
+
+
 def run_one(config: Config) -> SummaryRow:
-    """One scenario × solver run: its per-cycle CSV, its panels, its row (picklable)."""
+    """One scenario × solver run: its per-cycle CSV, its panels, its row (picklable).
+
+    Files: ``runs/STEM.csv`` and ``figures/STEM.png`` (:func:`run_stem`; the robot and task
+    in the name for ``--robot``/``--task``, :func:`file_tag`).
+    """
     scenario = config.build()
     log, summary = run_scenario(scenario, config.solver, record_accuracy=True)
     out = Path(config.out)
-    stem = f"{scenario.name}-{config.solver.replace(':', '_')}"
-    if config.plant != "kinematic":
-        stem += f"-{config.plant}"
+    tag = file_tag(scenario, config.choice)
+    stem = run_stem(scenario.name, tag, config.solver, config.plant)
     path = log.write_csv(out / "runs" / f"{stem}.csv", every=config.csv_every)
     if config.figure and log.cycles:
         from rr_toolkit.viz.run_figure import plot_run
 
         robot = scenario.build_robot()
+        where = f" on {arm_label(scenario)}" if tag else ""
         plot_run(
             log,
             robot,
             out / "figures" / f"{stem}.png",
-            f"{scenario.name}: {config.solver} (cf. the chapter's Figs 2.3-2.5)",
+            f"{scenario.name}{where}: {config.solver} (cf. the chapter's Figs 2.3-2.5)",
         )
         if importlib.util.find_spec("meshcat") is not None:  # the viz extra
             from rr_toolkit.viz.animation import mesh_source, write_animation

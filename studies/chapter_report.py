@@ -13,6 +13,8 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from rr_toolkit.studies._reproduce_claims import PASSING
+
 from rr_toolkit.viz.report_tables import (
     Column,
     group_identical,
@@ -254,18 +256,26 @@ def explain(claim: Any, row: Any) -> str:
     return EXPLANATIONS[claim.claim_id](row, row.solver == "rnn")
 
 
-def _disagreements(claims: Sequence[Any], rows: Sequence[Any]) -> list[str]:
-    """One paragraph per disagreeing claim: the RNN apart, the discrete solvers together."""
+def _disagreements(
+    claims: Sequence[Any], rows: Sequence[Any], applied_to: str | None = None
+) -> list[str]:
+    """One paragraph per disagreeing claim: the RNN apart, the discrete solvers together.
+
+    ``applied_to``: the arm the chapter's (JACO2) thresholds were applied to, if not its own.
+    """
     by_key = {(r.scenario, r.solver): r for r in rows}
     groups: dict[tuple[str, str], list[Any]] = {}
     for claim in claims:
-        if claim.verdict != "agrees":
+        if claim.verdict not in PASSING:
             groups.setdefault((claim.claim_id, claim.scenario), []).append(claim)
     if not groups:
+        if applied_to is not None:
+            return ["Nowhere: every solver meets every threshold of the chapter's."]
         return ["Nowhere: every claim agrees for every solver."]
+    source = "chapter" if applied_to is None else "the chapter, on the JACO2"
     lines: list[str] = []
     for items in groups.values():
-        lines += [f"**{items[0].claim}** (chapter: {items[0].chapter_value})", ""]
+        lines += [f"**{items[0].claim}** ({source}: {items[0].chapter_value})", ""]
         others = [c for c in items if c.solver != "rnn"]
         if others:
             rep = next((c for c in others if c.solver == "exact"), others[0])
@@ -328,18 +338,27 @@ def _controller_groups(rows: Sequence[Any]) -> list[list[str]]:
     return group_identical(solvers, values)
 
 
-def _matrix(claims: Sequence[Any], rows: Sequence[Any], groups: Sequence[Sequence[str]]) -> str:
-    """Claim × controller: ✓ or ✗ and the measured value (controllers agreeing share a column)."""
+def _matrix(
+    claims: Sequence[Any],
+    rows: Sequence[Any],
+    groups: Sequence[Sequence[str]],
+    applied_to: str | None = None,
+) -> str:
+    """Claim × controller: ✓ or ✗ and the measured value (controllers agreeing share a column).
+
+    ``applied_to``: the arm the chapter's (JACO2) thresholds were applied to, if not its own.
+    """
     by_key = {(r.scenario, r.plant, r.solver): r for r in rows}
     cells = {
         (c.claim, c.solver): (
-            c.verdict == "agrees",
+            c.verdict in PASSING,
             claim_value(c, by_key[(c.scenario, c.plant, c.solver)]),
         )
         for c in claims
     }
     labels = list(dict.fromkeys(c.claim for c in claims))
-    return matrix("chapter's claim", labels, groups, cells, "– (run failed)")
+    corner = "chapter's claim" if applied_to is None else "the chapter's JACO2 threshold"
+    return matrix(corner, labels, groups, cells, "– (run failed)")
 
 
 def _ranking(
@@ -359,7 +378,7 @@ def _ranking(
         ranked.append(
             {
                 "solver": solver,
-                "met": sum(c.verdict == "agrees" for c in met),
+                "met": sum(c.verdict in PASSING for c in met),
                 "claims": len(met),
                 "error_m": max(errors) if errors else math.nan,
                 "time_s": 1e-6 * float(sorted(times)[len(times) // 2]) if times else math.nan,
@@ -377,9 +396,10 @@ def _ranking(
     return ranked
 
 
-def _ranking_table(ranked: Sequence[dict[str, Any]]) -> str:
+def _ranking_table(ranked: Sequence[dict[str, Any]], applied_to: str | None = None) -> str:
+    met = "claims met" if applied_to is None else "JACO2 thresholds met"
     columns = (
-        Column("claims met", lambda r: f"{r['met']} of {r['claims']}"),
+        Column(met, lambda r: f"{r['met']} of {r['claims']}"),
         Column("RMS error, last half, worst scenario", lambda r: r["error_m"], "m"),
         Column("median time per cycle", lambda r: r["time_s"], "s"),
         Column("first call (not in the median)", lambda r: r["first_s"], "s"),
@@ -389,8 +409,9 @@ def _ranking_table(ranked: Sequence[dict[str, Any]]) -> str:
     return table(numbered, columns, first)
 
 
-def _recommendation(ranked: Sequence[dict[str, Any]]) -> str:
+def _recommendation(ranked: Sequence[dict[str, Any]], applied_to: str | None = None) -> str:
     best = ranked[0]
+    claims = "claims" if applied_to is None else "of the chapter's JACO2 thresholds"
     tied = [
         r["solver"]
         for r in ranked[1:]
@@ -398,7 +419,7 @@ def _recommendation(ranked: Sequence[dict[str, Any]]) -> str:
     ]
     text = (
         f"**Recommendation: {best['solver']}.** It meets {best['met']} of {best['claims']} "
-        f"claims, its RMS error over the last half is {readable(1e3 * best['error_m'])} mm in "
+        f"{claims}, its RMS error over the last half is {readable(1e3 * best['error_m'])} mm in "
         f"its worst scenario, and a cycle takes it {readable(1e6 * best['time_s'])} µs (median)"
     )
     if tied:
@@ -433,12 +454,15 @@ def answer_section(
     claims: Sequence[Any],
     folder: Path | None = None,
     first_call_us: Mapping[tuple[str, str], float] | None = None,
+    applied_to: str | None = None,
 ) -> list[str]:
     """The report's opening: what the run found, the claim × controller matrix, the ranking.
 
     ``first_call_us`` maps ``(solver, scenario)`` to the first cycle's time [µs], reported
     apart from the median (it holds the imports and set-up); ``folder`` is searched for the
-    solver comparison (:data:`SOLVER_COMPARISON`) to link to.
+    solver comparison (:data:`SOLVER_COMPARISON`) to link to.  ``applied_to``: the arm the
+    runs were on when it is not the chapter's (the claims are then the chapter's JACO2
+    thresholds applied to it, verdict ``meets``/``misses``).
     """
     ran = [r for r in rows if r.status != "error"]
     groups = _controller_groups(rows)
@@ -446,7 +470,7 @@ def answer_section(
     everyone = [
         c
         for c in dict.fromkeys(c.claim for c in claims)
-        if all(x.verdict == "agrees" for x in claims if x.claim == c)
+        if all(x.verdict in PASSING for x in claims if x.claim == c)
     ]
     durations = sorted({r.duration_s for r in ran})
     found = [
@@ -457,6 +481,13 @@ def answer_section(
         f"- {len(everyone)} of {len(dict.fromkeys(c.claim for c in claims))} claims hold for "
         "every controller; ✗ below marks where a measurement disagrees (explained further down).",
     ]
+    if applied_to is not None:
+        found[-1] = (
+            f"- The chapter's claims are about the JACO2: here its thresholds are applied to "
+            f"{applied_to}, not claims the chapter made about it. {len(everyone)} of "
+            f"{len(dict.fromkeys(c.claim for c in claims))} are met by every controller; ✗ "
+            "below marks where one is missed (explained further down)."
+        )
     merged = [g for g in groups if len(g) > 1]
     if merged:
         found.append(
@@ -467,14 +498,18 @@ def answer_section(
     return [
         "## The answer",
         "",
-        _recommendation(ranked) if ranked and not math.isnan(ranked[0]["time_s"]) else "",
+        _recommendation(ranked, applied_to)
+        if ranked and not math.isnan(ranked[0]["time_s"])
+        else "",
         "",
         *found,
         f"- {_comparison_link(folder)}",
         "",
-        _matrix(claims, rows, groups) if claims else "No claim was measured (every run failed).",
+        _matrix(claims, rows, groups, applied_to)
+        if claims
+        else "No claim was measured (every run failed).",
         "",
-        _ranking_table(ranked) if ranked else "",
+        _ranking_table(ranked, applied_to) if ranked else "",
         "",
     ]
 
@@ -490,6 +525,30 @@ def _results_tables(rows: Sequence[Any]) -> list[str]:
     return lines
 
 
+def _claim_sections(
+    claims: Sequence[Any], rows: Sequence[Any], applied_to: str | None
+) -> list[str]:
+    """The claims' rules and where a measurement disagrees (or misses a JACO2 threshold)."""
+    rules = {c.claim_id: c.rule for c in claims}
+    chapter = applied_to is None
+    head = "the rules" if chapter else f"the chapter's JACO2 thresholds applied to {applied_to}"
+    where = "the measurement disagrees with the chapter"
+    if not chapter:
+        where = f"{applied_to} misses the chapter's JACO2 thresholds"
+    value = "the chapter's value" if chapter else "the chapter's value on the JACO2"
+    return [
+        f"## Claims: {head}",
+        "",
+        f"Per claim and controller, with {value} and the measured one: claims.csv.",
+        "",
+        *[f"- *{k}*: {rule}." for k, rule in sorted(rules.items())],
+        "",
+        f"## Where {where}",
+        "",
+        *_disagreements(claims, rows, applied_to),
+    ]
+
+
 def write_reproduction_report(
     path: Path,
     rows: Sequence[Any],
@@ -497,13 +556,15 @@ def write_reproduction_report(
     figures: Mapping[str, Sequence[str]],
     first_call_us: Mapping[tuple[str, str], float] | None = None,
     robot: str | None = None,
+    applied_to: str | None = None,
 ) -> Path:
     """``report.md``: the answer first, then set-up, results, explained disagreements, figures.
 
     ``robot``: the robot and task ``--robot`` chose (``ur5_robot (tool0), position task``),
-    named in the title; ``None``: the chapter's own (the JACO2).
+    named in the title; ``None``: the chapter's own (the JACO2).  ``applied_to``: the arm the
+    runs were on when it is not the chapter's: the claims are the chapter's JACO2 thresholds
+    applied to it, and the report says so wherever it names them.
     """
-    rules = {c.claim_id: c.rule for c in claims}
     scenarios = ", ".join(dict.fromkeys(r.scenario for r in rows))
     title = (
         "rr-toolkit: the chapter's Sect. 2.4 reproduced"
@@ -513,7 +574,7 @@ def write_reproduction_report(
     lines = [
         f"# {title}",
         "",
-        *answer_section(rows, claims, Path(path).parent, first_call_us),
+        *answer_section(rows, claims, Path(path).parent, first_call_us, applied_to),
         "## Set-up",
         "",
         setup_paragraph(rows),
@@ -524,15 +585,7 @@ def write_reproduction_report(
         "differs, and is in the ranking above. Every value in summary.csv, at full precision.",
         "",
         *_results_tables(rows),
-        "## Claims: the rules",
-        "",
-        "Per claim and controller, with the chapter's value and the measured one: claims.csv.",
-        "",
-        *[f"- *{k}*: {rule}." for k, rule in sorted(rules.items())],
-        "",
-        "## Where the measurement disagrees with the chapter",
-        "",
-        *_disagreements(claims, rows),
+        *_claim_sections(claims, rows, applied_to),
     ]
     failed = [r for r in rows if r.status == "error"]
     if failed:

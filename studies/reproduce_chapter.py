@@ -29,6 +29,14 @@ Writes into ``--out``:
 ``--robot NAME|FILE.urdf`` (with ``--frame``, ``--lock-joint``) and ``--task position|pose``:
 the same scenarios, relative to that robot, on that robot and task; the report's title names
 them and the run keys end in ``robot=.../task=...`` (without the flags: the JACO2, as above).
+Off the chapter's arm and task (the JACO2, position) the files name them too:
+``runs/SCENARIO-ROBOT-TASK-SOLVER.csv``, ``figures/SCENARIO-ROBOT-TASK-SOLVER.png`` and
+``figures/SCENARIO-ROBOT-TASK-comparison.png`` (ROBOT: the short name, and the frame of a URDF
+by path, e.g. ``circle-ur5_robot_tool0-position-exact.csv``); without the flags, or with
+``--robot jaco2`` and the position task, today's names.  The chapter's claims are claims about
+the JACO2: on another arm or task (by ``--robot``/``--task`` or a scenario file's ``robot``)
+each is reported as the chapter's JACO2 threshold applied to that arm, with the verdict
+``meets``/``misses`` (not ``agrees``/``disagrees``), in claims.csv and report.md alike.
 
 Run: ``python studies/reproduce_chapter.py --out results`` (same as ``rr-toolkit reproduce``).
 """
@@ -45,7 +53,10 @@ from rr_toolkit.studies._reproduce_outputs import OUTPUTS, write_outputs
 from rr_toolkit.studies._reproduce_run import (
     Config,
     SummaryRow,
+    arm_label,
     error_row,
+    file_tag,
+    on_chapter_arm,
     panel_solvers,
     run_one,
 )
@@ -53,7 +64,7 @@ from rr_toolkit.studies._reproduce_run import (
 from rr_toolkit import runner
 from rr_toolkit.loop.plant import PLANTS
 from rr_toolkit.loop.scenarios import CHAPTER_SCENARIOS, Scenario, load_scenario
-from rr_toolkit.qp.solver import available_solvers, get_solver
+from rr_toolkit.qp.registry import available_solvers, get_solver
 
 __all__ = [
     "ClaimRow",
@@ -145,7 +156,10 @@ def build_parser() -> runner.StudyParser:
     parser = runner.StudyParser(
         prog="reproduce_chapter",
         description=__doc__.split("\n\n")[0] + " Writes summary.csv, claims.csv, runs/, "
-        "figures/ and report.md into --out.",
+        "figures/ and report.md into --out. With --robot/--task off the chapter's arm and task "
+        "(the JACO2, position), the run and figure files are named SCENARIO-ROBOT-TASK-SOLVER "
+        "and the claims are reported as the chapter's JACO2 thresholds applied to that robot "
+        "(verdict meets/misses).",
     )
     runner.add_study_arguments(parser, "results")
     parser.add_argument("--solvers", nargs="+", help="solver names (default: rnn + all available)")
@@ -207,11 +221,14 @@ def _run(args: Any) -> int:
         for config in configs[:: len(solvers)]:  # one per scenario: its settings checked now
             check_settings(config.build())
     sweep = runner.Sweep(run_one, configs, run_key, SummaryRow, error_row, name="summary")
+    built = {c.scenario: c.build() for c in configs}
     write = partial(
         write_outputs,
         order=[run_key(c) for c in configs],
         figures=not args.no_figures,
         robot=None if choice.default else choice.label(configs[0].build().task),
+        tags={name: file_tag(s, choice) for name, s in built.items()},
+        applied_to={name: arm_label(s) for name, s in built.items() if not on_chapter_arm(s)},
     )
     return runner.run_study(sweep, args, write, lambda results, rows: None, outputs=OUTPUTS)
 

@@ -101,3 +101,63 @@ def test_reproduce_runs_the_pose_scenario(tmp_path: Path) -> None:
     text = (out / "summary.csv").read_text()
     assert "panda-pose/exact" in text and ",error," not in text
     assert "panda-pose: u never leaves Omega" in (out / "claims.csv").read_text()
+
+
+# ------------------------------------------------- another arm: its file names, its thresholds
+def test_the_chapters_own_run_keeps_its_names_and_verdicts(short: Path) -> None:
+    """Without --robot: runs/SCENARIO-SOLVER.csv and the chapter's claims, as before."""
+    rows = read(short / "summary.csv")
+    assert {r["csv"] for r in rows if r["solver"] == "exact"} == {
+        f"runs/{s}-exact.csv" for s in ("regulation", "circle", "square")
+    }
+    assert (short / "figures" / "regulation-comparison.png").is_file()
+    report = (short / "report.md").read_text()
+    assert "## Where the measurement disagrees with the chapter" in report
+    assert "JACO2 threshold" not in report + (short / "claims.csv").read_text()
+
+
+def test_another_arm_names_its_files_and_applies_the_chapters_thresholds(tmp_path: Path) -> None:
+    """--robot kinova: the files carry robot and task; the claims are JACO2 thresholds."""
+    out = tmp_path / "kinova"
+    argv = ["--robot", "kinova", "--quick", "--scenarios", "regulation", "--solvers", "exact"]
+    assert study.main([*argv, "--no-progress", "--out", str(out)]) == 0
+    (row,) = read(out / "summary.csv")
+    assert row["csv"] == "runs/regulation-kinova-position-exact.csv"
+    assert (out / row["csv"]).is_file() and not (out / "runs" / "regulation-exact.csv").exists()
+    figures = sorted(p.name for p in (out / "figures").glob("*.png"))
+    assert figures == [
+        "regulation-kinova-position-comparison.png",
+        "regulation-kinova-position-exact.png",
+    ]
+    claims = read(out / "claims.csv")
+    assert claims and {c["verdict"] for c in claims} <= {"meets", "misses"}
+    assert all(c["chapter_value"].endswith("(on the JACO2)") for c in claims)
+    assert all("the chapter's JACO2 threshold" in c["claim"] for c in claims)
+    assert all(c["rule"].endswith("applied to kinova, position task") for c in claims)
+    report = (out / "report.md").read_text()
+    assert report.startswith("# rr-toolkit: the chapter's scenarios (regulation) on kinova")
+    assert "## Claims: the chapter's JACO2 thresholds applied to kinova, position task" in report
+    assert "disagrees with the chapter" not in report and "agrees" not in report
+    assert "(figures/regulation-kinova-position-comparison.png)" in report
+
+
+@pytest.mark.parametrize(
+    ("robot", "task", "tag"),
+    [
+        ("jaco2", None, ""),  # --robot jaco2: the chapter's arm and task, today's names
+        ("jaco2", "pose", "-jaco2-pose"),
+        ({"urdf": "/arms/ur5_robot.urdf", "frame": "tool0", "lock_joints": ()}, None, None),
+    ],
+)
+def test_file_tag_names_robot_frame_and_task(robot: object, task: str | None, tag: str) -> None:
+    from rr_toolkit.studies._reproduce_run import file_tag, on_chapter_arm
+
+    from rr_toolkit.loop.scenarios import load_scenario
+    from rr_toolkit.runner import RobotChoice
+
+    choice = RobotChoice(robot, task)  # type: ignore[arg-type]
+    scenario = load_scenario("circle").with_overrides(**choice.overrides())
+    expected = "-ur5_robot_tool0-position" if tag is None else tag
+    assert file_tag(scenario, choice) == expected
+    assert on_chapter_arm(scenario) == (expected == "")
+    assert file_tag(load_scenario("circle"), RobotChoice()) == ""
