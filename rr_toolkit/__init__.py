@@ -43,27 +43,25 @@ if TYPE_CHECKING:
         robot_names,
     )
     from rr_toolkit.model.robot import Robot
+    from rr_toolkit.qp.contract import CONTRACT, SOLVER_ERROR, BackendFailure, BaseSolver, Solver
     from rr_toolkit.qp.families import CATEGORIES, FamilyQP, qp_family
     from rr_toolkit.qp.problem import VelocityQP, build_velocity_qp, velocity_box
-    from rr_toolkit.qp.result import MalformedResultError, SolveResult, Status, malformed
-    from rr_toolkit.qp.solver import (
-        CONTRACT,
+    from rr_toolkit.qp.registry import (
         ENTRY_POINT_GROUP,
+        SolverInfo,
+        available_solvers,
+        get_solver,
+        known_solvers,
+        solver_class,
+    )
+    from rr_toolkit.qp.result import MalformedResultError, SolveResult, Status, malformed
+    from rr_toolkit.qp.solver_settings import (
         INT32_MAX,
         INT64_MAX,
         MAX_TIME_LIMIT_S,
-        SOLVER_ERROR,
-        BackendFailure,
-        BaseSolver,
-        Solver,
-        SolverInfo,
-        available_solvers,
         check_numeric_name,
         check_setting,
-        get_solver,
-        known_solvers,
         setting_kind,
-        solver_class,
     )
 
 __version__ = "0.1.0"
@@ -176,26 +174,29 @@ _HOME = {
     "run_scenario": "loop.scenario_run",
     **dict.fromkeys(("SimulationConfig", "simulate"), "loop.simulator"),
     **dict.fromkeys(
+        ("CONTRACT", "SOLVER_ERROR", "BackendFailure", "BaseSolver", "Solver"), "qp.contract"
+    ),
+    **dict.fromkeys(
         (
-            "CONTRACT",
             "ENTRY_POINT_GROUP",
+            "SolverInfo",
+            "available_solvers",
+            "get_solver",
+            "known_solvers",
+            "solver_class",
+        ),
+        "qp.registry",
+    ),
+    **dict.fromkeys(
+        (
             "INT32_MAX",
             "INT64_MAX",
             "MAX_TIME_LIMIT_S",
-            "SOLVER_ERROR",
-            "BackendFailure",
-            "BaseSolver",
-            "Solver",
-            "SolverInfo",
-            "available_solvers",
             "check_numeric_name",
             "check_setting",
-            "get_solver",
-            "known_solvers",
             "setting_kind",
-            "solver_class",
         ),
-        "qp.solver",
+        "qp.solver_settings",
     ),
 }
 

@@ -16,9 +16,10 @@ import numpy as np
 
 from rr_toolkit.core.compiled import compiled
 from rr_toolkit.core.errors import InvalidInputError, UnknownNameError
+from rr_toolkit.qp.contract import BaseSolver
 from rr_toolkit.qp.problem import VelocityQP
 from rr_toolkit.qp.result import SolveResult, Status
-from rr_toolkit.qp.solver import INT32_MAX, BaseSolver, check_numeric_name, check_setting
+from rr_toolkit.qp.solver_settings import INT32_MAX, check_numeric_name, check_setting
 
 from ._qpsolvers_table import BACKENDS
 
@@ -198,8 +199,8 @@ def check_backend_settings(
 
     ``reference`` maps the backend's setting names to their default values (read from the
     library itself, so the list cannot drift from the installed version).  Ranges are the
-    shared rules of :func:`~rr_toolkit.qp.solver.check_numeric_name`; integers up to ``int_max``
-    (a C ``int`` by default).
+    shared rules of :func:`~rr_toolkit.qp.solver_settings.check_numeric_name`; integers up to
+    ``int_max`` (a C ``int`` by default).
     """
     for key, value in settings.items():
         if key not in reference:

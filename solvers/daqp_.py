@@ -18,9 +18,9 @@ from typing import Any
 
 import numpy as np
 
+from rr_toolkit.qp.contract import BackendFailure
 from rr_toolkit.qp.problem import VelocityQP
 from rr_toolkit.qp.result import SolveResult, Status
-from rr_toolkit.qp.solver import BackendFailure
 
 from ._backend import RawCall
 from ._direct import (

@@ -17,9 +17,9 @@ import time
 import numpy as np
 
 from rr_toolkit.core.errors import InvalidInputError
+from rr_toolkit.qp.contract import BaseSolver
 from rr_toolkit.qp.problem import VelocityQP
 from rr_toolkit.qp.result import SolveResult, Status
-from rr_toolkit.qp.solver import BaseSolver
 
 from .jmpi import EXACT_TOL, answer, result_of
 

@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 
 from rr_toolkit.core.errors import InvalidInputError, UnknownNameError
+from rr_toolkit.qp.contract import BaseSolver
 from rr_toolkit.qp.kernels import (
     box_least_squares,
     dual_newton,
@@ -56,7 +57,6 @@ from rr_toolkit.qp.kernels import (
 )
 from rr_toolkit.qp.problem import VelocityQP
 from rr_toolkit.qp.result import SolveResult, Status
-from rr_toolkit.qp.solver import BaseSolver
 
 __all__ = ["KERNELS", "LEAST_SQUARES_POINT", "ExactSolver"]
 

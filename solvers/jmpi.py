@@ -22,9 +22,9 @@ from typing import Any
 
 import numpy as np
 
+from rr_toolkit.qp.contract import BaseSolver
 from rr_toolkit.qp.problem import VelocityQP
 from rr_toolkit.qp.result import SolveResult, Status
-from rr_toolkit.qp.solver import BaseSolver
 
 __all__ = ["EXACT_TOL", "Checks", "JMPISolver", "answer", "baseline_result", "result_of"]
 

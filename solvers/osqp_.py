@@ -19,9 +19,10 @@ import numpy as np
 
 from rr_toolkit.core.compiled import compiled
 from rr_toolkit.core.errors import InvalidInputError, UnknownNameError
+from rr_toolkit.qp.contract import BaseSolver
 from rr_toolkit.qp.problem import VelocityQP
 from rr_toolkit.qp.result import SolveResult, Status
-from rr_toolkit.qp.solver import INT32_MAX, BaseSolver, check_setting
+from rr_toolkit.qp.solver_settings import INT32_MAX, check_setting
 
 from ._backend import RawCall, StatusNames, StatusTable, settings_of
 from ._persistent import reusable_slot, seed_multipliers, seed_u

@@ -16,9 +16,10 @@ from typing import Any, ClassVar
 import numpy as np
 
 from rr_toolkit.core.errors import InvalidInputError, UnknownNameError
+from rr_toolkit.qp.contract import BaseSolver
 from rr_toolkit.qp.problem import VelocityQP
 from rr_toolkit.qp.result import SolveResult, Status
-from rr_toolkit.qp.solver import BaseSolver, check_setting
+from rr_toolkit.qp.solver_settings import check_setting
 
 from ._backend import RawCall, StatusNames, StatusTable, proxqp_caps, settings_of
 from ._persistent import reusable_slot, seed_multipliers, seed_u

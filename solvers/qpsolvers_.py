@@ -20,9 +20,10 @@ from typing import Any
 import numpy as np
 
 from rr_toolkit.core.errors import SolverUnavailableError
+from rr_toolkit.qp.contract import BackendFailure, BaseSolver
 from rr_toolkit.qp.problem import VelocityQP
 from rr_toolkit.qp.result import SolveResult, Status
-from rr_toolkit.qp.solver import INT32_MAX, BackendFailure, BaseSolver, check_numeric_name
+from rr_toolkit.qp.solver_settings import INT32_MAX, check_numeric_name
 
 from ._backend import RawCall
 from ._direct import writable

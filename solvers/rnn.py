@@ -67,9 +67,9 @@ from typing import Any
 import numpy as np
 
 from rr_toolkit.core.errors import InvalidInputError, UnknownNameError
+from rr_toolkit.qp.contract import BaseSolver
 from rr_toolkit.qp.problem import VelocityQP
 from rr_toolkit.qp.result import SolveResult, Status
-from rr_toolkit.qp.solver import BaseSolver
 
 from .osqp_ import TIME_LIMIT_S
 

@@ -19,7 +19,7 @@ from rr_toolkit.studies._bench_rows import Rows, solve_item, stats_us, time_call
 from rr_toolkit.core.compiled import kernel
 from rr_toolkit.loop.controller import Controller
 from rr_toolkit.loop.scenarios import Scenario, make_solver, run_scenario
-from rr_toolkit.qp.solver import available_solvers, get_solver
+from rr_toolkit.qp.registry import available_solvers, get_solver
 
 
 def _kernel_pair(rows: Rows, label: str, pair: Sequence[Any], rec: Recorded, reps: int) -> None:

@@ -16,7 +16,7 @@ import numpy as np
 from rr_toolkit.loop.controller import Controller
 from rr_toolkit.loop.scenarios import Scenario, load_scenario, run_scenario
 from rr_toolkit.qp.problem import VelocityQP
-from rr_toolkit.qp.solver import get_solver
+from rr_toolkit.qp.registry import get_solver
 
 #: A reachable circle for the Panda (its workspace is not the JACO2's): centre below the default
 #: tool position, radius 0.1 m, plane turned 45° about x, 0.5 rad/s.

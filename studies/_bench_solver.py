@@ -29,7 +29,7 @@ from rr_toolkit.loop.controller import Controller
 from rr_toolkit.loop.scenarios import Scenario, make_solver, run_scenario
 from rr_toolkit.model.robot import Robot
 from rr_toolkit.qp.problem import VelocityQP
-from rr_toolkit.qp.solver import get_solver, solver_class
+from rr_toolkit.qp.registry import get_solver, solver_class
 
 #: The baselines timed against ``exact`` on the same QPs (``ROBOT/baselines``).
 BASELINES = ("jmpi", "dls")

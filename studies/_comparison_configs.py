@@ -15,7 +15,8 @@ from pathlib import Path
 from typing import Any
 
 from rr_toolkit import runner
-from rr_toolkit.qp.solver import BaseSolver, solver_class
+from rr_toolkit.qp.contract import BaseSolver
+from rr_toolkit.qp.registry import solver_class
 
 #: qpbenchmark's tolerance tiers (its low/mid/high_accuracy settings).
 TIERS: dict[str, float] = {"low": 1e-3, "mid": 1e-6, "high": 1e-9}

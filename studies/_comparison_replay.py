@@ -24,8 +24,8 @@ from rr_toolkit import runner
 from rr_toolkit.analysis.recording import RecordedQP, load_records, record_qps, save_records
 from rr_toolkit.core.errors import InvalidInputError
 from rr_toolkit.loop.scenarios import Scenario
+from rr_toolkit.qp.registry import get_solver
 from rr_toolkit.qp.result import Status
-from rr_toolkit.qp.solver import get_solver
 from rr_toolkit.viz.reporting import write_text_atomic
 
 #: The dual columns of a row whose solver returned no multiplier on any feasible QP.

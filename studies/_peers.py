@@ -33,7 +33,7 @@ import pinocchio as pin
 from rr_toolkit.loop.scenarios import Scenario
 from rr_toolkit.model.registry import robot_definition
 from rr_toolkit.qp.problem import VelocityQP
-from rr_toolkit.qp.solver import get_solver
+from rr_toolkit.qp.registry import get_solver
 
 __all__ = [
     "AnswerQuality",

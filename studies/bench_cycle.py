@@ -114,7 +114,7 @@ from rr_toolkit.studies._bench_solver import (
 from rr_toolkit import runner
 from rr_toolkit.core.errors import UnknownNameError
 from rr_toolkit.loop.scenarios import Scenario
-from rr_toolkit.qp.solver import available_solvers, get_solver, solver_class
+from rr_toolkit.qp.registry import available_solvers, get_solver, solver_class
 from rr_toolkit.viz.reporting import (
     failed_runs,
     markdown_table,

@@ -149,7 +149,7 @@ from rr_toolkit.studies._comparison_report import write_figure, write_summary
 from rr_toolkit import runner
 from rr_toolkit.analysis.recording import load_records
 from rr_toolkit.loop.scenarios import CHAPTER_SCENARIOS, Scenario, load_scenario
-from rr_toolkit.qp.solver import available_solvers, get_solver
+from rr_toolkit.qp.registry import available_solvers, get_solver
 
 __all__ = [
     "HOT_SETTINGS",

@@ -8,9 +8,10 @@ from typing import Any
 import numpy as np
 import pytest
 
+from rr_toolkit.qp.contract import BaseSolver
 from rr_toolkit.qp.families import FamilyQP, qp_family
+from rr_toolkit.qp.registry import get_solver, known_solvers, solver_class
 from rr_toolkit.qp.result import Status
-from rr_toolkit.qp.solver import BaseSolver, get_solver, known_solvers, solver_class
 
 
 @pytest.fixture(scope="session")

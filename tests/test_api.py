@@ -32,8 +32,10 @@ def test_every_public_definition_is_exported() -> None:
         "model.registry",
         "model.robot",
         "qp.problem",
+        "qp.contract",
+        "qp.registry",
         "qp.result",
-        "qp.solver",
+        "qp.solver_settings",
     )
     for module_name in homes:
         module = importlib.import_module(f"rr_toolkit.{module_name}")

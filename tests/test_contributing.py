@@ -20,7 +20,7 @@ from rr_toolkit.loop import setting_kinds
 from rr_toolkit.loop.adaptation import ADAPTATION_ENTRY_POINT_GROUP, adaptation_names
 from rr_toolkit.loop.plant import PLANT_ENTRY_POINT_GROUP
 from rr_toolkit.loop.trajectories import TRAJECTORY_KINDS, Key, number, register_trajectory
-from rr_toolkit.qp.solver import ENTRY_POINT_GROUP
+from rr_toolkit.qp.registry import ENTRY_POINT_GROUP
 
 # The robot's and the solver's fixtures live beside their own tests (found when run alone too).
 sys.path[:0] = [str(Path(__file__).parent / layer) for layer in ("solvers", "model")]

@@ -41,7 +41,7 @@ register_robots = listing(
 
 # ----------------------------------------------------------------------------------- solvers
 def _solver_rows() -> list[dict[str, Any]]:
-    from rr_toolkit.qp.solver import known_solvers
+    from rr_toolkit.qp.registry import known_solvers
 
     return [dataclasses.asdict(info) for info in known_solvers()]
 

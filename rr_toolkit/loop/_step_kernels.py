@@ -9,7 +9,7 @@ the ``exact`` solver's hot path, the same arithmetic as the Python path in the s
    frame Jacobian to 1e-12);
 3. the ``exact`` solver's semismooth Newton from its carried box pattern
    (:func:`rr_toolkit.qp._box_kernels.pdas`) and the base solver's answer check (residuals and
-   acceptance tolerance, :func:`rr_toolkit.qp.solver._answer_check_loop`);
+   acceptance tolerance, :func:`rr_toolkit.qp.contract._answer_check_loop`);
 4. the controller's command: a usable answer outside Ω by more than 1e-12 is clipped onto it;
 5. the adaptation law (2.9) over the regressor Y(θ, u) of the same chain poses (Y does not
    depend on â), and â written into the estimate's chain.
@@ -32,7 +32,7 @@ from rr_toolkit.model._chain_kernels import (
     write_parameters,
 )
 from rr_toolkit.qp._box_kernels import pdas
-from rr_toolkit.qp.solver import _answer_check_loop
+from rr_toolkit.qp.contract import _answer_check_loop
 
 __all__ = ["DONE", "PYTHON_PATH", "SETTINGS", "STATS", "exact_step"]
 

@@ -43,9 +43,9 @@ from rr_toolkit.loop.fallbacks import (
 )
 from rr_toolkit.model.definition import Limits
 from rr_toolkit.model.robot import Robot
+from rr_toolkit.qp.contract import SOLVER_ERROR, BaseSolver, _SigintWatch
 from rr_toolkit.qp.problem import VelocityQP, velocity_box
 from rr_toolkit.qp.result import SolveResult, Status, malformed
-from rr_toolkit.qp.solver import SOLVER_ERROR, BaseSolver, _SigintWatch
 
 __all__ = [
     "ENGINES",
@@ -393,7 +393,7 @@ class Controller:
 
         Counted in :attr:`solver_error_count` (first message kept): an exception out of
         ``solve`` (``SystemExit`` included; a ``KeyboardInterrupt`` only when it is not the
-        user's Ctrl-C, see :class:`~rr_toolkit.qp.solver.BaseSolver`), a result that is not a
+        user's Ctrl-C, see :class:`~rr_toolkit.qp.contract.BaseSolver`), a result that is not a
         well-formed :class:`SolveResult` (:func:`~rr_toolkit.qp.result.malformed`), and a result
         :meth:`BaseSolver.solve` itself marked so (``extras["solver_error"]``).
         """

@@ -13,7 +13,7 @@ from rr_toolkit.loop.scenario import Scenario
 from rr_toolkit.loop.simulator import SimulationLog, simulate
 from rr_toolkit.model.registry import load_robot_spec
 from rr_toolkit.model.robot import Robot
-from rr_toolkit.qp.solver import get_solver, solver_class
+from rr_toolkit.qp.registry import get_solver, solver_class
 
 __all__ = ["failure_hint", "make_solver", "run_scenario"]
 

@@ -52,7 +52,7 @@ from rr_toolkit.loop.setting_kinds import (
     TRAJECTORY,
     ValueKind,
 )
-from rr_toolkit.qp.solver import solver_class
+from rr_toolkit.qp.registry import solver_class
 
 __all__ = [
     "BY_NAME",

@@ -300,7 +300,7 @@ def _run(
     rng = np.random.default_rng(cfg.seed)
     exact = None
     if cfg.record_accuracy:
-        from rr_toolkit.qp.solver import get_solver
+        from rr_toolkit.qp.registry import get_solver
 
         exact = get_solver("exact")
     sane = _SaneRange(controller)

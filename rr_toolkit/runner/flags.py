@@ -17,7 +17,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
-from rr_toolkit.qp.solver import get_solver
+from rr_toolkit.qp.registry import get_solver
 from rr_toolkit.runner.exit_status import EXIT_STATUS_HELP, UsageError, usage_checks
 
 __all__ = [

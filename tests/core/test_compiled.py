@@ -436,7 +436,7 @@ def test_numba_is_not_imported_until_a_compiled_kernel_runs() -> None:
     code = (
         "import sys\n"
         "import rr_toolkit.cli\n"
-        "from rr_toolkit.qp.solver import get_solver, known_solvers\n"
+        "from rr_toolkit.qp.registry import get_solver, known_solvers\n"
         "known_solvers(); get_solver('rnn'); get_solver('exact')\n"
         "from rr_toolkit.loop.scenarios import load_scenario\n"
         "robot = load_scenario('circle').build_robot(); robot.model(robot.nominal_parameters)\n"

@@ -21,7 +21,7 @@ from rr_toolkit.loop.identifiability import Excitation, ExcitationAccumulator, e
 from rr_toolkit.loop.scenarios import load_scenario
 from rr_toolkit.loop.simulator import SimulationConfig, SimulationLog, simulate
 from rr_toolkit.loop.trajectories import FixedPoint
-from rr_toolkit.qp.solver import get_solver
+from rr_toolkit.qp.registry import get_solver
 
 L = 6
 DT = 1e-3

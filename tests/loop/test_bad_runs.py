@@ -23,7 +23,7 @@ from rr_toolkit.loop.simulator import (
     simulate,
 )
 from rr_toolkit.loop.trajectories import FixedPoint
-from rr_toolkit.qp.solver import get_solver
+from rr_toolkit.qp.registry import get_solver
 
 
 @pytest.mark.parametrize(

@@ -18,9 +18,10 @@ from rr_toolkit import load_robot
 from rr_toolkit.loop.controller import Controller, ControllerConfig
 from rr_toolkit.loop.simulator import SimulationConfig, simulate
 from rr_toolkit.loop.trajectories import FixedPoint
+from rr_toolkit.qp.contract import BaseSolver
 from rr_toolkit.qp.problem import VelocityQP
+from rr_toolkit.qp.registry import get_solver
 from rr_toolkit.qp.result import SolveResult, Status
-from rr_toolkit.qp.solver import BaseSolver, get_solver
 
 CYCLES = 40
 

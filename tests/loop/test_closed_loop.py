@@ -20,7 +20,7 @@ from rr_toolkit.loop.trajectories import (
     chapter_square,
     waypoints_from_csv,
 )
-from rr_toolkit.qp.solver import get_solver
+from rr_toolkit.qp.registry import get_solver
 
 SUMMARY_KEYS = {
     "convergence_time_s",

@@ -17,9 +17,10 @@ from rr_toolkit.loop.simulator import SimulationConfig, simulate
 from rr_toolkit.loop.trajectories import FixedPoint, OrientationPath, PoseTrajectory
 from rr_toolkit.model.registry import load_robot
 from rr_toolkit.model.robot import Robot
+from rr_toolkit.qp.contract import BaseSolver
 from rr_toolkit.qp.problem import VelocityQP
+from rr_toolkit.qp.registry import get_solver, known_solvers
 from rr_toolkit.qp.result import Status
-from rr_toolkit.qp.solver import BaseSolver, get_solver, known_solvers
 
 NAMES = [info.name for info in known_solvers()]
 EPS = 0.008  # the chapter's ε [s]

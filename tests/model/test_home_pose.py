@@ -33,7 +33,7 @@ from rr_toolkit.loop.trajectories import CHAPTER_TRAJECTORIES
 from rr_toolkit.model import home_pose as hp
 from rr_toolkit.model.registry import load_robot
 from rr_toolkit.model.robot import Robot
-from rr_toolkit.qp.solver import available_solvers
+from rr_toolkit.qp.registry import available_solvers
 
 #: The JACO2 chapter runs held unchanged (scenario, solver).
 JACO2_RUNS = [

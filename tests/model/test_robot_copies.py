@@ -14,7 +14,7 @@ import pytest
 
 from rr_toolkit.loop.controller import Controller, ControllerConfig
 from rr_toolkit.model.registry import load_robot
-from rr_toolkit.qp.solver import get_solver
+from rr_toolkit.qp.registry import get_solver
 
 COPIES: dict[str, Callable[[Any], Any]] = {
     "pickle": lambda obj: pickle.loads(pickle.dumps(obj)),

@@ -17,10 +17,11 @@ import numpy as np
 import pytest
 
 from rr_toolkit.core.errors import InvalidInputError, UnknownNameError
+from rr_toolkit.qp.contract import CONTRACT, BaseSolver
 from rr_toolkit.qp.families import FamilyQP
 from rr_toolkit.qp.problem import VelocityQP
+from rr_toolkit.qp.registry import known_solvers, solver_class
 from rr_toolkit.qp.result import Status
-from rr_toolkit.qp.solver import CONTRACT, BaseSolver, known_solvers, solver_class
 
 NAMES = [info.name for info in known_solvers()]
 MakeSolver = Callable[..., BaseSolver]

@@ -13,8 +13,8 @@ from hypothesis import strategies as st
 
 from rr_toolkit.core.errors import InvalidInputError
 from rr_toolkit.qp.problem import VelocityQP
+from rr_toolkit.qp.registry import get_solver
 from rr_toolkit.qp.result import Status
-from rr_toolkit.qp.solver import get_solver
 
 J0 = np.array([[1.0, 0.0, 0.5, 0.2], [0.0, 1.0, -0.3, 0.1], [0.2, 0.1, 1.0, 0.4]])
 B0 = np.array([0.1, -0.2, 0.05])

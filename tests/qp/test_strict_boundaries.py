@@ -28,9 +28,10 @@ from rr_toolkit.core.errors import InvalidInputError, RRToolkitError
 from rr_toolkit.loop.controller import Controller, ControllerConfig
 from rr_toolkit.loop.simulator import SimulationConfig, simulate
 from rr_toolkit.loop.trajectories import FixedPoint
+from rr_toolkit.qp.contract import SOLVER_ERROR, BaseSolver, _SigintWatch
 from rr_toolkit.qp.problem import VelocityQP
+from rr_toolkit.qp.registry import get_solver
 from rr_toolkit.qp.result import SolveResult, Status, malformed
-from rr_toolkit.qp.solver import SOLVER_ERROR, BaseSolver, _SigintWatch, get_solver
 
 CYCLES = 30
 J = np.array(

@@ -21,8 +21,9 @@ from rr_toolkit.solvers.exact import ExactSolver
 
 from rr_toolkit import BaseSolver, VelocityQP, get_solver
 from rr_toolkit.core.compiled import residuals_reference
+from rr_toolkit.qp.contract import SOLVER_ERROR
+from rr_toolkit.qp.registry import solver_class
 from rr_toolkit.qp.result import SolveResult, Status
-from rr_toolkit.qp.solver import SOLVER_ERROR, solver_class
 
 #: The toolkit's direct and persistent adapters that declare ``trusted_results``.
 TRUSTED = ("daqp", "quadprog", "piqp", "clarabel", "highs", "osqp", "proxsuite")

@@ -7,8 +7,8 @@ import enum
 import pytest
 from rr_toolkit.solvers._backend import StatusTable, settings_of
 
+from rr_toolkit.qp.registry import get_solver, solver_class
 from rr_toolkit.qp.result import Status
-from rr_toolkit.qp.solver import get_solver, solver_class
 
 #: The adapters that declare ``statuses`` by member name of their library's status enum.
 TABLED = ("osqp", "proxsuite", "clarabel", "highs", "piqp")

@@ -19,8 +19,8 @@ from rr_toolkit.solvers import jmpi as jmpi_module
 
 from rr_toolkit.qp.kernels import infeasibility_certificate
 from rr_toolkit.qp.problem import VelocityQP
+from rr_toolkit.qp.registry import get_solver
 from rr_toolkit.qp.result import Status
-from rr_toolkit.qp.solver import get_solver
 
 SHAPES = [(3, 6), (3, 7), (6, 6), (6, 7)]
 #: Relative agreement with the reference on well-conditioned J (κ ≤ 1e3; module docstring).

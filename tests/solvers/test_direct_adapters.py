@@ -17,10 +17,11 @@ import pytest
 from tolerances import tolerance
 
 from rr_toolkit.core.errors import InvalidInputError, UnknownNameError
+from rr_toolkit.qp.contract import BaseSolver
 from rr_toolkit.qp.families import FamilyQP
 from rr_toolkit.qp.problem import VelocityQP
+from rr_toolkit.qp.registry import get_solver
 from rr_toolkit.qp.result import Status
-from rr_toolkit.qp.solver import BaseSolver, get_solver
 
 DIRECT = ("daqp", "quadprog", "piqp", "clarabel", "highs")
 #: Adapters whose backend takes a starting point (the others: see their docstrings).

@@ -19,15 +19,15 @@ from distributions import write_distribution
 
 from rr_toolkit.core.errors import RRToolkitError, SolverUnavailableError, UnknownNameError
 from rr_toolkit.qp.families import FamilyQP
+from rr_toolkit.qp.registry import available_solvers, get_solver, known_solvers
 from rr_toolkit.qp.result import Status
-from rr_toolkit.qp.solver import available_solvers, get_solver, known_solvers
 
 DEMO = '''
 """A third-party solver: a plain KKT solve of the equality-constrained QP (box ignored)."""
 import numpy as np
 
 from rr_toolkit.qp.result import SolveResult, Status
-from rr_toolkit.qp.solver import BaseSolver
+from rr_toolkit.qp.contract import BaseSolver
 
 
 class DemoSolver(BaseSolver):
@@ -88,12 +88,12 @@ BAD_CLASSES = {
         "must subclass rr_toolkit.BaseSolver",
     ),
     "overrides_solve": (
-        "from rr_toolkit.qp.solver import BaseSolver\n"
+        "from rr_toolkit.qp.contract import BaseSolver\n"
         "class S(BaseSolver):\n    def solve(self, qp, warm_start=None):\n        return None\n",
         "overrides solve\\(\\); implement _solve\\(\\)",
     ),
     "no_solve_at_all": (
-        "from rr_toolkit.qp.solver import BaseSolver\nclass S(BaseSolver):\n    pass\n",
+        "from rr_toolkit.qp.contract import BaseSolver\nclass S(BaseSolver):\n    pass\n",
         "lacks _solve",
     ),
 }
@@ -144,7 +144,7 @@ def test_known_but_unavailable_solver_gives_the_install_command(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     source = """
-        from rr_toolkit.qp.solver import BaseSolver
+        from rr_toolkit.qp.contract import BaseSolver
 
         class GhostSolver(BaseSolver):
             \"\"\"A solver whose backend module is not installed.\"\"\"

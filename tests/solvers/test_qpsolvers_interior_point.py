@@ -24,10 +24,11 @@ from rr_toolkit.solvers._qpsolvers_table import (
 )
 
 from rr_toolkit.core.errors import InvalidInputError
+from rr_toolkit.qp.contract import BaseSolver
 from rr_toolkit.qp.families import FamilyQP
 from rr_toolkit.qp.problem import VelocityQP
 from rr_toolkit.qp.result import Status
-from rr_toolkit.qp.solver import BaseSolver, setting_kind
+from rr_toolkit.qp.solver_settings import setting_kind
 
 MakeSolver = Callable[..., BaseSolver]
 #: qpsolvers name -> (its iteration-cap setting, its default, the bound of one iteration [s]).
@@ -107,7 +108,7 @@ def test_ecos_on_a_zero_jacobian_answers_and_keeps_the_process_alive() -> None:
     code = (
         "import numpy as np\n"
         "from rr_toolkit.qp.problem import VelocityQP\n"
-        "from rr_toolkit.qp.solver import get_solver\n"
+        "from rr_toolkit.qp.registry import get_solver\n"
         "solver = get_solver('qpsolvers:ecos')\n"
         "box = (-np.ones(6), np.ones(6))\n"
         "for _ in range(25):\n"

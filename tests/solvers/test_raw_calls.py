@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from rr_toolkit.qp.families import FamilyQP
-from rr_toolkit.qp.solver import get_solver
+from rr_toolkit.qp.registry import get_solver
 
 #: Adapter module -> the backend module it imports.
 MODULES = {

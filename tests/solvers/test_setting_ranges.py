@@ -1,10 +1,11 @@
 """Settings passed through to a backend are typed and ranged by one shared rule (issue 23, 5).
 
-:func:`rr_toolkit.qp.solver.check_numeric_name` holds for every adapter: integers within a signed
-64-bit range (32-bit for the C ``int`` backends: DAQP, HiGHS, OSQP, Clarabel, the qpsolvers
-backends), iteration caps integers >= 1, tolerances >= 0, time limits in (0, 3600] s, floats
-finite.  A value outside is an ``InvalidInputError`` naming the setting when the solver is
-built, never a numba ``TypingError``, an ``OverflowError`` or a pybind11 ``TypeError`` later.
+:func:`rr_toolkit.qp.solver_settings.check_numeric_name` holds for every adapter: integers
+within a signed 64-bit range (32-bit for the C ``int`` backends: DAQP, HiGHS, OSQP, Clarabel,
+the qpsolvers backends), iteration caps integers >= 1, tolerances >= 0, time limits in
+(0, 3600] s, floats finite.  A value outside is an ``InvalidInputError`` naming the setting
+when the solver is built, never a numba ``TypingError``, an ``OverflowError`` or a pybind11
+``TypeError`` later.
 """
 
 from __future__ import annotations
@@ -16,9 +17,10 @@ import numpy as np
 import pytest
 
 from rr_toolkit.core.errors import InvalidInputError
+from rr_toolkit.qp.contract import BaseSolver
 from rr_toolkit.qp.problem import VelocityQP
 from rr_toolkit.qp.result import Status
-from rr_toolkit.qp.solver import INT32_MAX, BaseSolver, check_numeric_name, setting_kind
+from rr_toolkit.qp.solver_settings import INT32_MAX, check_numeric_name, setting_kind
 
 MakeSolver = Callable[..., BaseSolver]
 

@@ -13,10 +13,11 @@ import pytest
 from tolerances import TOLERANCES, tolerance
 
 from rr_toolkit.core.errors import InvalidInputError, UnknownNameError
+from rr_toolkit.qp.contract import BaseSolver, Solver
 from rr_toolkit.qp.families import FamilyQP
 from rr_toolkit.qp.problem import VelocityQP
+from rr_toolkit.qp.registry import get_solver, known_solvers
 from rr_toolkit.qp.result import SolveResult, Status
-from rr_toolkit.qp.solver import BaseSolver, Solver, get_solver, known_solvers
 
 NAMES = [info.name for info in known_solvers()]
 WARM_STARTED = ("osqp", "proxsuite")

@@ -23,9 +23,10 @@ from rr_toolkit.solvers._backend import iteration_budget, proxqp_caps
 from rr_toolkit.solvers.osqp_ import TIME_LIMIT_S
 from rr_toolkit.solvers.proxsuite_ import ProxSuiteSolver
 
+from rr_toolkit.qp.contract import BaseSolver
 from rr_toolkit.qp.problem import VelocityQP
+from rr_toolkit.qp.registry import get_solver, known_solvers, solver_class
 from rr_toolkit.qp.result import Status
-from rr_toolkit.qp.solver import BaseSolver, get_solver, known_solvers, solver_class
 
 MakeSolver = Callable[..., BaseSolver]
 NAMES = [info.name for info in known_solvers()]

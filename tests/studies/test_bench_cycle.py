@@ -18,7 +18,7 @@ from rr_toolkit.studies import bench_cycle
 from rr_toolkit.studies._bench_solver import overhead_rows
 from study_runs import quick_run, results_file
 
-from rr_toolkit.qp.solver import available_solvers
+from rr_toolkit.qp.registry import available_solvers
 from rr_toolkit.runner.sweep import read_rows
 
 pytest.importorskip("matplotlib", reason="the bench's figure needs matplotlib")

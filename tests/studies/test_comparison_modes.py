@@ -20,8 +20,8 @@ from rr_toolkit.studies import _comparison_replay as replay
 from rr_toolkit.studies import _comparison_report as report
 from rr_toolkit.studies import solver_comparison as study
 
+from rr_toolkit.qp.registry import available_solvers
 from rr_toolkit.qp.result import SolveResult, Status
-from rr_toolkit.qp.solver import available_solvers
 
 NO_LAM = '''
 """The exact solver's answers without the multiplier (a method that has none)."""

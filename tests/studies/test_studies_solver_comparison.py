@@ -13,7 +13,7 @@ from rr_toolkit.studies import solver_comparison as study
 from study_runs import quick_run
 
 from rr_toolkit.analysis.recording import load_records
-from rr_toolkit.qp.solver import available_solvers
+from rr_toolkit.qp.registry import available_solvers
 from rr_toolkit.runner.sweep import columns
 
 

@@ -1,61 +1,41 @@
-"""The one solver interface: the :class:`Solver` protocol, a base class, and the registry.
+"""The solver contract: the :class:`Solver` protocol and :class:`BaseSolver`, timed and checked.
 
-Every solver — built-in or third-party — is registered in exactly one place: an entry point in
-the group ``rr_toolkit.solvers`` whose value is a :class:`BaseSolver` subclass (built-ins are
-listed in this project's ``pyproject.toml``).  Adapter modules import their backend lazily, so
-a solver whose backend is missing is still *known* and is listed as unavailable with the pip
-command that installs it.  An adapter that fails to import is a bug and raises; it never
-vanishes from the list.
+Every solver — built-in or third-party — subclasses :class:`BaseSolver` and implements
+:meth:`BaseSolver._solve`; :meth:`BaseSolver.solve` times the whole call, turns a backend's
+exception (:class:`BackendFailure`) into status ``ERROR``, demotes an ``OPTIMAL`` answer that
+fails the QP's own checks, and refuses a malformed result.  Settings are checked where a solver
+is built, by the rules of :mod:`rr_toolkit.qp.solver_settings` (a setting's type from its
+default's, its range from its name).  :data:`CONTRACT` lists the members the registry
+(:mod:`rr_toolkit.qp.registry`) requires of a registered class.
 """
 
 from __future__ import annotations
 
-import importlib.metadata
 import importlib.util
 import math
 import signal
 import sys
 import threading
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
 from time import perf_counter
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
-from rr_toolkit.core._entry_points import entry_points, load_entry_point
 from rr_toolkit.core._validation import FLOAT64
 from rr_toolkit.core.compiled import compiled
-from rr_toolkit.core.errors import (
-    InvalidInputError,
-    RRToolkitError,
-    SolverUnavailableError,
-    UnknownNameError,
-)
+from rr_toolkit.core.errors import RRToolkitError, UnknownNameError
 from rr_toolkit.qp.problem import VelocityQP
 from rr_toolkit.qp.result import MalformedResultError, SolveResult, Status, malformed
+from rr_toolkit.qp.solver_settings import check_numeric_name, check_setting
 
 __all__ = [
     "CONTRACT",
-    "ENTRY_POINT_GROUP",
-    "INT32_MAX",
-    "INT64_MAX",
-    "MAX_TIME_LIMIT_S",
     "SOLVER_ERROR",
     "BackendFailure",
     "BaseSolver",
     "Solver",
-    "SolverInfo",
-    "available_solvers",
-    "check_numeric_name",
-    "check_setting",
-    "get_solver",
-    "known_solvers",
-    "setting_kind",
-    "solver_class",
 ]
-
-ENTRY_POINT_GROUP = "rr_toolkit.solvers"
 
 
 @runtime_checkable
@@ -182,109 +162,6 @@ class BackendFailure(RRToolkitError):
     ``extras["exception"]``: a backend that fails on a QP is an outcome, not a crash.  An
     exception anywhere else in an adapter is a bug and propagates.
     """
-
-
-def _number(value: Any) -> bool:
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
-        value, (bool, np.bool_)
-    )
-
-
-#: Largest integer setting by default: a signed 64-bit integer (numba's and ProxSuite's ints).
-INT64_MAX = 2**63 - 1
-#: Largest integer setting of a backend whose C interface takes a 32-bit ``int`` (DAQP,
-#: HiGHS, OSQP, Clarabel's ``u32``, and the qpsolvers backends): passed as ``int_max``.
-INT32_MAX = 2**31 - 1
-#: Largest time limit a solver setting may have [s]: finite, and short of "no limit at all".
-MAX_TIME_LIMIT_S = 3600.0
-
-
-#: Fragments of a setting name that make it an iteration or step cap (:func:`setting_kind`).
-_ITERATION_WORDS = ("max_iter", "maxiter", "iter_limit", "iteration_limit", "max_steps")
-
-
-def setting_kind(key: str) -> str:
-    """What a setting's name says it is: ``"tolerance"``, ``"iterations"``, ``"time"`` or ``""``.
-
-    ``tol``/``eps`` in the name: a tolerance (>= 0); an iteration or step cap (``max_iter``,
-    ``iter_limit``, ``iteration_limit``, ``max_steps``, ``max_iters``, CVXOPT's
-    ``maxiters``): >= 1; a time limit (``time_limit``, ``max_time``, ``time_limit_secs``):
-    > 0 [s].
-    """
-    lowered = key.lower()
-    if "time_limit" in lowered or "max_time" in lowered:
-        return "time"
-    if any(word in lowered for word in _ITERATION_WORDS):
-        return "iterations"
-    if "tol" in lowered or "eps" in lowered:
-        return "tolerance"
-    return ""
-
-
-def check_setting(
-    solver: str, key: str, value: Any, default: Any, *, int_max: int = INT64_MAX
-) -> None:
-    """Check ``value`` against the type of ``default`` and the range its name implies; raise.
-
-    bool defaults take bools only; int defaults take integers (not bools, not 2.5); float
-    defaults take finite real numbers (not bools); str defaults take strings; a ``None``
-    default takes anything the name rules allow (:func:`check_numeric_name`: integers within
-    ``±int_max``, tolerances >= 0, iteration caps >= 1, time limits > 0 and finite).
-    """
-    where = f"setting {key!r} of solver {solver!r}"
-    if isinstance(default, bool):
-        if not isinstance(value, (bool, np.bool_)):
-            raise InvalidInputError(f"{where} must be true or false, got {value!r}")
-        return
-    if isinstance(default, int) and not isinstance(value, bool):
-        if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool)):
-            raise InvalidInputError(f"{where} must be an integer, got {value!r}")
-    elif isinstance(default, float):
-        if not _number(value) or not math.isfinite(float(value)):
-            raise InvalidInputError(f"{where} must be a finite number, got {value!r}")
-    elif isinstance(default, str) and not isinstance(value, str):
-        raise InvalidInputError(f"{where} must be a string, got {value!r}")
-    check_numeric_name(solver, key, value, int_max=int_max)
-
-
-def check_numeric_name(solver: str, key: str, value: Any, *, int_max: int = INT64_MAX) -> None:
-    """The range rules every solver setting obeys, by type and by name (:func:`setting_kind`).
-
-    An integer must lie within ``[−int_max − 1, int_max]`` (signed 64-bit by default, 32-bit
-    for C ``int`` backends): ``max_iter=10**30`` is refused here, not by a backend's
-    ``OverflowError`` or numba's ``TypingError`` later.  A float must be finite.  Tolerances
-    must be >= 0, iteration caps >= 1 and integers, time limits > 0 [s]; a string or a bool
-    where the name asks for a number is refused.
-    """
-    where = f"setting {key!r} of solver {solver!r}"
-    kind = setting_kind(key)
-    if isinstance(value, str):
-        if kind:
-            raise InvalidInputError(f"{where} must be a number, got the string {value!r}")
-        return
-    if kind and isinstance(value, (bool, np.bool_)):
-        raise InvalidInputError(f"{where} must be a number, got {value!r}")
-    if not _number(value):
-        return
-    if kind == "iterations" and not isinstance(value, (int, np.integer)):
-        raise InvalidInputError(f"{where} is an iteration cap: an integer, got {value!r}")
-    if isinstance(value, (int, np.integer)):
-        low = 1 if kind == "iterations" else -int_max - 1
-        if not low <= value <= int_max:
-            what = "an iteration cap: an integer" if kind == "iterations" else "an integer"
-            raise InvalidInputError(
-                f"{where} is {what} from {low} to {int_max}, got {value!r}"
-                if kind == "iterations"
-                else f"{where} must be {what} from {low} to {int_max}, got {value!r}"
-            )
-    elif not math.isfinite(float(value)):
-        raise InvalidInputError(f"{where} must be finite, got {value!r}")
-    if kind == "tolerance" and value < 0:
-        raise InvalidInputError(f"{where} is a tolerance and must be >= 0, got {value!r}")
-    if kind == "time" and not 0 < value <= MAX_TIME_LIMIT_S:
-        raise InvalidInputError(
-            f"{where} is a time limit and must be > 0 and <= {MAX_TIME_LIMIT_S:g} s, got {value!r}"
-        )
 
 
 #: Module prefix of the toolkit's own adapters (the only ones ``trusted_results`` applies to).
@@ -570,97 +447,3 @@ class BaseSolver:
     def _solve(self, qp: VelocityQP, warm_start: SolveResult | None) -> SolveResult:
         """The adapter's solve (every subclass implements it)."""
         raise NotImplementedError(f"{type(self).__name__} does not implement _solve()")
-
-
-@dataclass(frozen=True)
-class SolverInfo:
-    """One row of :func:`known_solvers`."""
-
-    name: str
-    available: bool
-    description: str
-    install: str
-    missing: str | None
-    entry_point: str
-
-
-def _entry_points() -> dict[str, importlib.metadata.EntryPoint]:
-    return entry_points(ENTRY_POINT_GROUP)
-
-
-def solver_class(name: str) -> type[BaseSolver]:
-    """The class registered as ``name`` (loading its entry point; errors propagate)."""
-    points = _entry_points()
-    if name not in points:
-        available = [n for n in sorted(points) if _load(points[n]).missing_backend() is None]
-        hint = "'rr-toolkit solvers' lists every known one with its install command"
-        raise UnknownNameError("solver", name, available, hint=hint)
-    return _load(points[name])
-
-
-def _load(ep: importlib.metadata.EntryPoint) -> type[BaseSolver]:
-    cls = load_entry_point(ep, "solver adapter")
-    if not (isinstance(cls, type) and issubclass(cls, BaseSolver)):
-        raise RRToolkitError(
-            f"entry point {ep.name!r} ({ep.value}) is not a solver class: it must subclass "
-            "rr_toolkit.BaseSolver (see docs/plugins.md)"
-        )
-    missing = [m for m in CONTRACT if not hasattr(cls, m)]
-    if cls._solve is BaseSolver._solve:
-        missing.append("_solve")
-    if cls.solve is not BaseSolver.solve:
-        raise RRToolkitError(
-            f"solver {ep.name!r} ({ep.value}) overrides solve(); implement _solve() instead "
-            "(BaseSolver.solve times the whole call and checks the answer for every solver)"
-        )
-    if missing:
-        raise RRToolkitError(
-            f"solver {ep.name!r} ({ep.value}) lacks {', '.join(missing)} of the solver contract"
-        )
-    return cls
-
-
-def known_solvers() -> list[SolverInfo]:
-    """Every registered solver, installed or not, sorted by name."""
-    infos = []
-    for name, ep in sorted(_entry_points().items()):
-        cls = _load(ep)
-        missing = cls.missing_backend()
-        infos.append(
-            SolverInfo(
-                name=name,
-                available=missing is None,
-                description=cls.description,
-                install=cls.install,
-                missing=missing,
-                entry_point=ep.value,
-            )
-        )
-    return infos
-
-
-def available_solvers() -> list[str]:
-    """Names of the solvers whose backends are installed."""
-    return [info.name for info in known_solvers() if info.available]
-
-
-def get_solver(name: str, **settings: Any) -> BaseSolver:
-    """A new solver instance by name, with ``settings`` applied.
-
-    Raises:
-        UnknownNameError: no solver of that name (lists the available ones), or an unknown
-            setting (lists the valid ones).
-        InvalidInputError: a setting of the wrong type or out of its range.
-        SolverUnavailableError: known, but its backend is not installed (gives the pip command).
-    """
-    cls = solver_class(name)
-    missing = cls.missing_backend()
-    if missing is not None:
-        raise SolverUnavailableError(
-            f"solver {name!r} needs the Python module {missing!r}, which is not installed; "
-            f"install it with: {cls.install}"
-        )
-    solver = cls.__new__(cls)
-    solver.name = name  # type: ignore[misc]  # the registry name, e.g. "qpsolvers:daqp"
-    solver.__init__(**settings)  # type: ignore[misc]  # errors name the registry name
-    return solver
