@@ -42,11 +42,15 @@ Written into ``--out`` (a folder): ``adaptation.csv``, ``adaptation.md`` (the an
 per law first, then the answers per task and tables of medians over plants) and
 ``adaptation.png`` (median window RMS against time per law).
 
+``--robot NAME|FILE.urdf`` (with ``--frame``, ``--lock-joint``, ``--task``) runs that one
+robot in place of the ``--robots`` list; giving both is a usage error (exit 2).
+
 Run: ``python studies/adaptation.py --workers 2 --out results/adaptation``.
 """
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import itertools
 import math
@@ -430,10 +434,20 @@ def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
     return save_figure(fig, out.with_suffix(".png"))
 
 
+class _Given(argparse.Action):
+    """Store the values and remember that the flag was given (``--robots`` beside ``--robot``)."""
+
+    def __call__(self, parser: Any, namespace: Any, values: Any, option: Any = None) -> None:
+        setattr(namespace, self.dest, values)
+        setattr(namespace, f"{self.dest}_given", True)
+
+
 def build_parser() -> runner.StudyParser:
     """The study's command line (the shared study flags plus the grid's)."""
     parser = runner.study_parser("adaptation", __doc__, "results/adaptation")
-    runner.add_grid_argument(parser, "--robots", ROBOTS, QUICK_ROBOTS)
+    what = "robots (not with --robot, which runs its one robot in their place)"
+    runner.add_grid_argument(parser, "--robots", ROBOTS, QUICK_ROBOTS, str, what, action=_Given)
+    parser.set_defaults(robots_given=False)
     runner.add_robot_arguments(parser)
     runner.add_grid_argument(parser, "--tasks", TASKS, QUICK_TASKS)
     parser.add_argument("--laws", nargs="+", help="default: every adaptation law")
@@ -454,6 +468,11 @@ def add_run_length_arguments(
 
 
 def _run(args: Any) -> int:
+    if args.robot is not None and args.robots_given:
+        raise runner.UsageError(
+            "--robot and --robots exclude each other: --robot runs its one robot in place of "
+            "the --robots list"
+        )
     with runner.usage_checks():
         runner.check_solvers(args.solvers)
         for law in args.laws or ():

@@ -114,3 +114,20 @@ def test_circle_convergence_grid(circle_run: tuple[Path, Rows]) -> None:
         last = float(r["error_rms_windows_m"].split()[-1])
         assert _f(r["error_rms_last_window_m"]) == pytest.approx(last, rel=1e-3)  # 4 digits
     assert "## Answer" in (out / "circle_convergence.md").read_text(encoding="utf-8")
+
+
+def test_robot_and_robots_together_are_a_usage_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--robot`` runs its one robot in place of ``--robots``: both given is exit 2, one line."""
+    out = tmp_path / "never"
+    argv = ["--robot", "kinova", "--robots", "jaco2", "--quick", "--out", str(out)]
+    assert adaptation.main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    assert "--robot and --robots exclude each other" in err
+    assert not out.exists()
+    help_text = adaptation.build_parser().format_help()
+    assert "not with --robot, which runs its one robot in their place" in " ".join(
+        help_text.split()
+    )
