@@ -115,11 +115,10 @@ class CompiledStep:
     def for_controller(
         cls, controller: Controller, chain: SerialChain | None = None
     ) -> CompiledStep:
-        """The compiled period of ``controller`` (its robot's chain built if not given)."""
+        """The compiled period of ``controller`` (on its robot's chain by default)."""
         reason = _why_not(controller)
         if not reason and chain is None:
-            robot = controller.robot
-            chain = SerialChain.from_model(robot.pinocchio_model, robot.frame_id, robot._slots)
+            chain = controller.robot.chain
         if not reason and chain is not None and not chain.supported:
             reason = f"the robot's kinematics are not a compiled chain: {chain.reason}"
         return cls(controller, chain, reason)

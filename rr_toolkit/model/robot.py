@@ -26,6 +26,7 @@ import pinocchio as pin
 from rr_toolkit.core._validation import as_vector
 from rr_toolkit.core.errors import InvalidInputError, RRToolkitError, UnknownNameError
 from rr_toolkit.core.limits import MAX_JOINTS
+from rr_toolkit.model.chain import FastKinematics, SerialChain
 from rr_toolkit.model.definition import Limits, ParameterSpec, RobotDefinition
 from rr_toolkit.model.dynamics import DynamicModel
 from rr_toolkit.model.home_pose import home_pose
@@ -104,6 +105,36 @@ class Robot:
         self.true_model = self.model(self.true_parameters)
         self._query = self.model(self.true_parameters)
         self._regressor = _make_regressor(model, self._slots)
+        #: The compiled kinematics of the true parameters (:mod:`rr_toolkit.model.chain`), built
+        #: and checked against Pinocchio on first use; ``None``: Pinocchio answers.
+        self._fast: FastKinematics | None = None
+        self._fast_built = False
+        self._chain: SerialChain | None = None
+
+    @property
+    def chain(self) -> SerialChain:
+        """The robot's compiled kinematic chain, built and checked against Pinocchio on first use.
+
+        Its :attr:`~rr_toolkit.model.chain.SerialChain.reason` says why the compiled path is not
+        used (``""`` when it is): :attr:`kinematics_path`.
+        """
+        if self._chain is None:
+            self._chain = SerialChain.from_model(self._model, self._frame_id, self._slots)
+        return self._chain
+
+    @property
+    def kinematics_path(self) -> str:
+        """``compiled`` (the checked chain answers), or ``pinocchio: <why>``."""
+        reason = self.chain.reason
+        return "compiled" if not reason else f"pinocchio: {reason}"
+
+    def _compiled(self) -> FastKinematics | None:
+        """The compiled kinematics of the true parameters, or None (built on first use)."""
+        if not self._fast_built:
+            chain = self.chain
+            self._fast = FastKinematics(chain, self.true_parameters) if chain.supported else None
+            self._fast_built = True
+        return self._fast
 
     @property
     def joint_names(self) -> list[str]:
@@ -239,6 +270,7 @@ class Robot:
             self.name, self._model, self.frame, self.default_theta, self._specs, sets, params
         )
         robot.parameter_sets["nominal"] = self.nominal_parameters
+        robot._chain = self._chain  # the same model and parameter slots: its check holds
         return robot._keep_extras(self)
 
     # ----------------------------------------------------------------------------- parameters
@@ -278,16 +310,36 @@ class Robot:
         self._query.set_parameters(self.check_parameters(params))
         return self._query
 
+    # The default (true) parameters are answered by the compiled chain when it represents the
+    # robot (:mod:`rr_toolkit.model.chain`, equal to Pinocchio to 1e-12) and θ, u are float64
+    # (n,) arrays, their finiteness tested inside the compiled call; anything else (other
+    # parameters, a list, a wrong shape, a non-finite value) takes the checked Pinocchio path,
+    # which converts the input or raises the error naming it.
     def position(self, theta: object, params: np.ndarray | None = None) -> np.ndarray:
         """End-effector position x = f(θ, a) [m] in the base frame (default a: true values)."""
+        fast = self._fast if self._fast_built else self._compiled()
+        if fast is not None and params is None:
+            x = fast.position(theta)
+            if x is not None:
+                return x
         return self._with(params).position(self.check_theta(theta))
 
     def jacobian(self, theta: object, params: np.ndarray | None = None) -> np.ndarray:
         """(3, n) position Jacobian J(θ, a) [m/rad] in the base frame (default a: true)."""
+        fast = self._fast if self._fast_built else self._compiled()
+        if fast is not None and params is None:
+            jac = fast.jacobian(theta)
+            if jac is not None:
+                return jac
         return self._with(params).jacobian(self.check_theta(theta)).copy()
 
     def regressor(self, theta: object, u: object) -> np.ndarray:
         """Kinematic regressor Y(θ, u), shape (3, l): ``J(θ, a) u == Y(θ, u) a`` for all a (2.3)."""
+        fast = self._fast if self._fast_built else self._compiled()
+        if fast is not None:
+            y = fast.regressor(theta, u)
+            if y is not None:
+                return y
         return self._regressor(self.check_theta(theta), self.check_velocity(u))
 
     def pose_regressor(self, theta: object, u: object) -> np.ndarray:

@@ -314,10 +314,12 @@ def test_columns_times_and_the_live_dJ_equal_the_regressor(name: str) -> None:
         a = columns_times(dJ, columns, e)
         b = columns_times_reference(dJ, columns, e)
         np.testing.assert_allclose(a, b, rtol=0, atol=SAME_OPS * _scale(b))
-        formed = robot.regressor(theta, u)  # a second Pinocchio call: dJ now holds its values
-        np.testing.assert_allclose(dJ[:3, columns], formed, rtol=0, atol=0)
-        np.testing.assert_allclose(a, formed.T @ e, rtol=0, atol=SAME_OPS * _scale(b))
+        formed = robot.regressor(theta, u)  # the compiled chain's: 1e-16 from Pinocchio's
+        np.testing.assert_allclose(dJ[:3, columns], formed, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(a, formed.T @ e, rtol=0, atol=1e-12 * _scale(b))
         np.testing.assert_array_equal(robot.regressor_transpose_times(theta, u, e), a)
+        again, _ = robot.regressor_time_variation(-theta, u)  # a second Pinocchio call
+        np.testing.assert_array_equal(dJ, again)  # dJ is the live matrix: it holds its values
 
 
 def test_cos_sin_equals_the_reference_and_the_angle_map() -> None:
@@ -379,7 +381,7 @@ def test_the_compiled_parameter_write_equals_one_store_per_parameter(name: str) 
 
 
 def test_euler_step_equals_the_reference_and_the_plant() -> None:
-    from rr_toolkit.loop.plant import KinematicPlant
+    from rr_toolkit.loop.kinematic_plant import KinematicPlant
 
     rng = np.random.default_rng(15)
     step = kernel("euler_step")

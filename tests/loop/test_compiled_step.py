@@ -2,11 +2,12 @@
 
 Two controllers of the same robot, solver settings and configuration see the same inputs every
 period of a closed loop (a kinematic plant driven by the Python controller's command): the
-compiled one's u, b₀, Ĵ, Ω, iterations, â and counters equal the Python one's to 1e-12 (the
-multiplier λ to 1e-12 relative to 1 + ‖λ‖∞: near a singularity it is large, and the 1e-16
-difference of the two Ĵ is amplified by (ĴĴᵀ)⁻¹).  A circle from a far start (infeasible
-periods, which the compiled step hands to the Python path), the position and pose tasks,
-with and without adaptation, with the angle limits of (2.10c), and the fallback clip policy.
+compiled one's b₀, Ĵ, Ω, iterations, â and counters equal the Python one's to 1e-12, u and
+the multiplier λ to 1e-12 · (1 + their size): the two Ĵ are 1e-16 apart, and (ĴĴᵀ)⁻¹
+amplifies that near a singularity (1.1e-12 seen on u = 1.7 rad/s, jaco2's square pose task).
+A circle from a far start (infeasible periods, which the compiled step hands to the Python
+path), the position and pose tasks, with and without adaptation, with the angle limits of
+(2.10c), and the fallback clip policy.
 """
 
 from __future__ import annotations
@@ -49,8 +50,10 @@ def _pair(name: str, settings: dict[str, Any]) -> tuple[Any, Controller, Control
     return robot, python, compiled
 
 
-def _close(mine: Any, reference: Any, what: str) -> None:
-    np.testing.assert_allclose(mine, reference, rtol=0, atol=TOLERANCE, err_msg=what)
+def _close(mine: Any, reference: Any, what: str, relative: bool = False) -> None:
+    """Equal to TOLERANCE, or (``relative``) to TOLERANCE · (1 + ‖reference‖∞)."""
+    scale = 1.0 + float(np.max(np.abs(reference))) if relative else 1.0
+    np.testing.assert_allclose(mine, reference, rtol=0, atol=TOLERANCE * scale, err_msg=what)
 
 
 def _compare(step: tuple, reference: tuple, ours: Controller, theirs: Controller) -> None:
@@ -58,15 +61,14 @@ def _compare(step: tuple, reference: tuple, ours: Controller, theirs: Controller
     u_ref, qp_ref, result_ref, fallback_ref, clip_ref, _ = reference
     assert fallback == fallback_ref and result.status is result_ref.status
     assert result.iterations == result_ref.iterations
-    _close(u, u_ref, "u")
-    _close(result.u, result_ref.u, "result.u")
+    _close(u, u_ref, "u", relative=True)
+    _close(result.u, result_ref.u, "result.u", relative=True)
     _close(qp.J, qp_ref.J, "J")
     _close(qp.b, qp_ref.b, "b0")
     _close(qp.lb, qp_ref.lb, "lb")
     _close(qp.ub, qp_ref.ub, "ub")
-    if result_ref.lam is not None:  # λ ≈ (ĴĴᵀ)⁻¹…: relative, its condition number amplifies
-        scale = 1.0 + float(np.max(np.abs(result_ref.lam)))
-        np.testing.assert_allclose(result.lam, result_ref.lam, rtol=0, atol=TOLERANCE * scale)
+    if result_ref.lam is not None:
+        _close(result.lam, result_ref.lam, "lambda", relative=True)
     _close(clip, clip_ref, "clip")
     _close(ours.a_hat, theirs.a_hat, "a_hat")
     _close(ours.estimate.parameters, theirs.estimate.parameters, "estimate")
