@@ -121,9 +121,9 @@ def _simulate_arguments(p: argparse.ArgumentParser) -> None:
     """``simulate``'s flags: scenario and robot, every setting of the table, the run's own.
 
     The settings' flags and their help come from :data:`rr_toolkit.loop.settings.SETTINGS`
-    (:func:`~rr_toolkit.loop.settings.add_setting_flags`); the run's: solver, outputs.
+    (:func:`~rr_toolkit.loop.setting_flags.add_setting_flags`); the run's: solver, outputs.
     """
-    from rr_toolkit.loop.settings import add_setting_flags
+    from rr_toolkit.loop.setting_flags import add_setting_flags
     from rr_toolkit.runner.arguments import add_scenario_arguments, repeatable
 
     add_scenario_arguments(p)
@@ -151,7 +151,7 @@ def _simulate_arguments(p: argparse.ArgumentParser) -> None:
 def _scenario_from_args(args: argparse.Namespace) -> Any:
     """The ``--scenario`` with every setting flag given in place (and the robot flags')."""
     from rr_toolkit.loop.scenarios import load_scenario
-    from rr_toolkit.loop.settings import apply_settings, settings_from_args
+    from rr_toolkit.loop.setting_flags import apply_settings, settings_from_args
     from rr_toolkit.runner.arguments import robot_from_args
 
     values = settings_from_args(args)

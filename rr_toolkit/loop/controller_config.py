@@ -1,27 +1,20 @@
 """The controller's settings: :class:`ControllerConfig` (the chapter's set-up as defaults).
 
 Its fields are the controller settings of :data:`rr_toolkit.loop.settings.SETTINGS` under the
-same names (a test holds the defaults equal); a scenario builds one with
+same names: their defaults and checks come from the table; a scenario builds one with
 :meth:`rr_toolkit.loop.scenario.Scenario.controller_config`.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
-from rr_toolkit.core.errors import InvalidInputError, UnknownNameError
 from rr_toolkit.loop.adaptation import check_adaptation
-from rr_toolkit.loop.fallbacks import FALLBACK_POLICIES
+from rr_toolkit.loop.setting_kinds import OMEGA_POLICIES, TASK_DIMENSIONS
+from rr_toolkit.loop.settings import check_config, config_field
 
 __all__ = ["OMEGA_POLICIES", "TASK_DIMENSIONS", "ControllerConfig"]
-
-#: Task name -> its dimension m: ``position`` (the chapter's) and ``pose`` (SPEC §5).
-TASK_DIMENSIONS = {"position": 3, "pose": 6}
-
-#: What the controller does with a usable answer outside Ω (see ``ControllerConfig``).
-OMEGA_POLICIES = ("clip", "fallback")
 
 
 @dataclass
@@ -64,53 +57,26 @@ class ControllerConfig:
         k_o: orientation-loop gain [1/s] of the pose task (``ω_d + k_o e_o``).
     """
 
-    k: float = 8.0
-    rho: float = 1.0
-    gamma: float | list[float] = 0.5
-    adapt: bool = True
-    adaptation: str = "chapter"
-    adaptation_settings: dict[str, Any] = field(default_factory=dict)
-    speed_limit_rad_s: float | None = 2.0
-    alpha: float | None = None
-    fallback: str = "least_squares"
-    fallback_for_baselines: bool = False
-    outside_omega: str = "clip"
-    fallback_damping_sigma: float = 0.0
-    fallback_damping_max: float = 0.05
-    dt_s: float = 1e-3
-    task: str = "position"
-    k_o: float = 8.0
+    k: float = config_field("k")
+    rho: float = config_field("rho")
+    gamma: float | list[float] = config_field("gamma")
+    adapt: bool = config_field("adapt")
+    adaptation: str = config_field("adaptation")
+    adaptation_settings: dict[str, Any] = config_field("adaptation_settings")
+    speed_limit_rad_s: float | None = config_field("speed_limit_rad_s")
+    alpha: float | None = config_field("alpha")
+    fallback: str = config_field("fallback")
+    fallback_for_baselines: bool = config_field("fallback_for_baselines")
+    outside_omega: str = config_field("outside_omega")
+    fallback_damping_sigma: float = config_field("fallback_damping_sigma")
+    fallback_damping_max: float = config_field("fallback_damping_max")
+    dt_s: float = config_field("dt_s")
+    task: str = config_field("task")
+    k_o: float = config_field("k_o")
 
     def __post_init__(self) -> None:
-        if self.task not in TASK_DIMENSIONS:
-            raise UnknownNameError("task", str(self.task), TASK_DIMENSIONS)
-        for name in ("k", "rho", "dt_s", "k_o"):
-            value = getattr(self, name)
-            number = isinstance(value, (int, float)) and not isinstance(value, bool)
-            if not (number and math.isfinite(value) and value > 0):
-                raise InvalidInputError(
-                    f"controller {name} must be a finite number > 0, got {value!r}"
-                )
-        for name in ("fallback_damping_sigma", "fallback_damping_max"):
-            value = getattr(self, name)
-            number = isinstance(value, (int, float)) and not isinstance(value, bool)
-            if not (number and math.isfinite(value) and value >= 0):
-                raise InvalidInputError(
-                    f"controller {name} must be a finite number >= 0, got {value!r}"
-                )
-        if self.fallback not in FALLBACK_POLICIES:
-            raise UnknownNameError("fallback policy", self.fallback, FALLBACK_POLICIES)
-        if self.outside_omega not in OMEGA_POLICIES:
-            raise UnknownNameError("outside-Omega policy", self.outside_omega, OMEGA_POLICIES)
-        if not isinstance(self.fallback_for_baselines, bool):
-            raise InvalidInputError(
-                f"fallback_for_baselines must be true or false, got {self.fallback_for_baselines!r}"
-            )
-        check_adaptation(self.adaptation, self.adaptation_settings)
-        if self.speed_limit_rad_s is not None and not self.speed_limit_rad_s > 0:
-            raise InvalidInputError(f"speed_limit_rad_s must be > 0, got {self.speed_limit_rad_s}")
-        if self.alpha is not None and not self.alpha > 0:
-            raise InvalidInputError(f"alpha must be > 0 [1/s], got {self.alpha}")
+        check_adaptation(self.adaptation, self.adaptation_settings)  # the law and its settings
+        check_config(self, "controller")  # each field by its setting's kind
 
     @property
     def adaptation_law(self) -> str:

@@ -25,7 +25,6 @@ from rr_toolkit.core._validation import (
 )
 from rr_toolkit.core.errors import InvalidInputError, UnknownNameError
 from rr_toolkit.core.text_values import is_set_name, parse_setting
-from rr_toolkit.loop.controller_config import OMEGA_POLICIES, TASK_DIMENSIONS
 from rr_toolkit.loop.dynamic_plant import DYNAMIC_PLANT_SETTINGS
 from rr_toolkit.loop.fallbacks import FALLBACK_POLICIES
 from rr_toolkit.loop.plant import PLANTS
@@ -34,13 +33,21 @@ from rr_toolkit.model.registry import check_robot_spec
 
 __all__ = [
     "MAX_DT_S",
+    "OMEGA_POLICIES",
     "TASKS",
+    "TASK_DIMENSIONS",
     "ValueKind",
     "plant_setting",
 ]
 
+#: Task name -> its dimension m: ``position`` (the chapter's) and ``pose`` (SPEC §5).
+TASK_DIMENSIONS = {"position": 3, "pose": 6}
+
 #: The tasks a scenario can name: ``position`` (m = 3) and ``pose`` (m = 6).
 TASKS = tuple(TASK_DIMENSIONS)
+
+#: What the controller does with a usable answer outside Ω (see ``ControllerConfig``).
+OMEGA_POLICIES = ("clip", "fallback")
 
 #: Longest control period a scenario accepts [s] (the chapter's is 1 ms; a period over a second
 #: is no velocity control loop, and a continuous solver would integrate for that long a cycle).
@@ -264,3 +271,9 @@ PERIOD = ValueKind(f"number in (0, {MAX_DT_S:g}] [s]", _period, float)
 PLANT_SETTINGS = ValueKind(
     "table of dynamic-plant settings", _plant_settings, None, _plant_setting_text
 )
+
+# The kinds of the lower-level dataclasses' fields where they differ from the Scenario's
+# (ControllerConfig takes a resolved alpha and damping, and its Controller checks gamma
+# against the robot's l).
+OPTIONAL_POSITIVE = ValueKind("number > 0 or None", _optional(_positive), float)
+CHECKED_LATER = ValueKind("checked where it is used", lambda value, name: value)

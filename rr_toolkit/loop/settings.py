@@ -3,16 +3,15 @@
 :data:`SETTINGS` is the one table.  From it come the :class:`~rr_toolkit.loop.scenario.Scenario`
 field defaults (:func:`scenario_field`), the checks of its TOML keys and Python values
 (:data:`SCENARIO_KEYS`), and the ``rr-toolkit simulate`` flags with their help
-(:func:`add_setting_flags`, :func:`settings_from_args`, :func:`apply_settings`).
-``ControllerConfig`` and ``SimulationConfig`` keep their own defaults (they are the
-lower-level Python API); tests/loop/test_settings.py holds them equal to the table's
-(:attr:`Setting.config`, :attr:`Setting.lower_default`).  How each kind of value is parsed,
-from a file or a flag alike: :mod:`rr_toolkit.loop.setting_kinds`.
+(:mod:`rr_toolkit.loop.setting_flags`).
+``ControllerConfig`` takes its defaults and checks from it too (:func:`config_field`,
+:func:`check_config`); ``SimulationConfig`` keeps its own, which tests/loop/test_settings.py
+holds equal to the table's (:attr:`Setting.config`, :attr:`Setting.lower_default`).  How each
+kind of value is parsed, from a file or a flag alike: :mod:`rr_toolkit.loop.setting_kinds`.
 """
 
 from __future__ import annotations
 
-import argparse
 import copy
 import dataclasses
 import functools
@@ -20,13 +19,13 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from rr_toolkit.loop.controller_config import OMEGA_POLICIES
 from rr_toolkit.loop.fallbacks import FALLBACK_POLICIES
 from rr_toolkit.loop.plant import PLANTS
 from rr_toolkit.loop.setting_kinds import (
     ALPHA,
     ANGULAR_VELOCITY,
     BOOL,
+    CHECKED_LATER,
     FALLBACK,
     GAMMA,
     JOINT_ANGLES,
@@ -34,7 +33,9 @@ from rr_toolkit.loop.setting_kinds import (
     MAX_DT_S,
     NON_NEGATIVE,
     OMEGA,
+    OMEGA_POLICIES,
     OPTIONAL_DAMPING,
+    OPTIONAL_POSITIVE,
     OPTIONAL_SIGMA,
     ORIENTATION,
     PARAMETERS,
@@ -64,10 +65,9 @@ __all__ = [
     "Flag",
     "Setting",
     "ValueKind",
-    "add_setting_flags",
-    "apply_settings",
+    "check_config",
+    "config_field",
     "scenario_field",
-    "settings_from_args",
 ]
 
 
@@ -114,7 +114,8 @@ class Setting:
         config: the lower-level dataclass holding it too (``controller``: ``ControllerConfig``,
             ``simulation``: ``SimulationConfig``), under the same name; ``""`` for none.
         config_default: that dataclass's default where the scenario resolves it per robot
-            (``alpha``: ``"auto"`` here, ``None`` there); :data:`FACTORY`... = the same.
+            (``alpha``: ``"auto"`` here, ``None`` there); :data:`FACTORY` = the same.
+        config_kind: that dataclass's kind where it differs (``None``: :attr:`kind`).
         default_factory: gives the default when ``default`` is :data:`FACTORY`.
         default_text: the default as ``--help`` says it (``None``: ``default`` itself).
         merge: a flag's table entries are merged into the scenario's (else they replace it).
@@ -128,6 +129,7 @@ class Setting:
     flags: tuple[Flag, ...] = ()
     config: str = ""
     config_default: Any = FACTORY
+    config_kind: ValueKind | None = None
     default_factory: Callable[[], Any] | None = None
     default_text: str | None = None
     merge: bool = False
@@ -282,6 +284,7 @@ SETTINGS: tuple[Setting, ...] = (
         "adaptation gain: one number > 0 or l of them",
         flags=_value("--gamma", help="adaptation gain, Gamma = gamma I (default 0.5)"),
         config="controller",
+        config_kind=CHECKED_LATER,  # the Controller checks it against l
     ),
     Setting(
         "adapt",
@@ -346,6 +349,7 @@ SETTINGS: tuple[Setting, ...] = (
         ),
         "controller",
         config_default=None,
+        config_kind=OPTIONAL_POSITIVE,
     ),
     Setting(
         "fallback",
@@ -396,6 +400,7 @@ SETTINGS: tuple[Setting, ...] = (
         "m/rad",
         config="controller",
         config_default=0.0,
+        config_kind=NON_NEGATIVE,
     ),
     Setting(
         "fallback_damping_max",
@@ -507,81 +512,24 @@ def scenario_field(name: str) -> Any:
     return dataclasses.field(default=setting.default)
 
 
-# ---------------------------------------------------------------------------- command line
-def _dest(flag: Flag) -> str:
-    return flag.name.lstrip("-").replace("-", "_")
+def config_field(name: str) -> Any:
+    """The ``dataclasses.field`` of ``ControllerConfig``/``SimulationConfig`` field ``name``.
 
-
-def add_setting_flags(parser: argparse.ArgumentParser) -> None:
-    """Add every setting's ``simulate`` flag (but the robot's) to ``parser``, with its help."""
-    for setting in SETTINGS:
-        for flag in setting.flags:
-            text = setting.flag_help(flag)
-            if flag.style == "robot":
-                continue
-            if flag.style in ("off", "on"):
-                parser.add_argument(flag.name, action="store_true", help=text)
-            elif flag.style == "repeat":
-                parser.add_argument(
-                    flag.name, action="append", default=[], metavar=flag.metavar, help=text
-                )
-            else:
-                kind = setting.kind
-                options: dict[str, Any] = {"metavar": flag.metavar, "help": text}
-                flag_type = int if flag.style == "item" else kind.flag_type
-                if flag_type is not None:
-                    options["type"] = flag_type
-                if flag.choices and kind.choices is not None:
-                    options["choices"] = tuple(kind.choices())
-                parser.add_argument(flag.name, **options)
-
-
-def _flag_value(setting: Setting, flag: Flag, given: Any) -> Any:
-    """The value ``flag`` gives ``setting`` (``None``: not given)."""
-    if flag.style == "off":
-        return False if given else None
-    if flag.style == "on":
-        return True if given else None
-    if flag.style == "repeat":
-        assert setting.kind.from_text is not None  # a table kind parses KEY=VALUE
-        return dict(setting.kind.from_text(text, flag.name) for text in given) or None
-    if given is None:
-        return None
-    if flag.style == "item":
-        return {flag.key: given}
-    from_text = setting.kind.from_text
-    return from_text(given, flag.name) if from_text is not None else given
-
-
-def settings_from_args(args: argparse.Namespace) -> dict[str, Any]:
-    """The settings the ``simulate`` flags give (those not given are absent; not the robot's).
-
-    Text values are parsed by their kind (:attr:`ValueKind.from_text`); the kind's check runs
-    when they reach the Scenario (:func:`apply_settings`).  A table setting's flags are merged.
+    Its default is the table's :attr:`Setting.lower_default`.
     """
-    values: dict[str, Any] = {}
-    for setting in SETTINGS:
-        for flag in setting.flags:
-            if flag.style == "robot":
-                continue
-            value = _flag_value(setting, flag, getattr(args, _dest(flag)))
-            if value is None:
-                continue
-            if isinstance(value, dict) and setting.name in values:
-                values[setting.name] = {**values[setting.name], **value}
-            else:
-                values[setting.name] = value
-    return values
+    default = BY_NAME[name].lower_default
+    if isinstance(default, (dict, list)):
+        return dataclasses.field(default_factory=lambda: copy.deepcopy(default))
+    return dataclasses.field(default=default)
 
 
-def apply_settings(scenario: Any, values: dict[str, Any]) -> Any:
-    """``scenario`` with ``values`` (:func:`settings_from_args`'s) in place, every key checked.
+def check_config(config: Any, owner: str) -> None:
+    """Check (and normalise) every field of ``config`` the table marks as ``owner``'s.
 
-    A :attr:`Setting.merge` table is merged into the scenario's own (a flag adds to the file's
-    ``plant_settings``); any other value replaces the scenario's.
+    Each by its setting's lower-level kind (:attr:`Setting.config_kind`, else its kind): the
+    same checks and messages as a scenario's key.
     """
-    merged = dict(values)
-    for name, value in values.items():
-        if BY_NAME[name].merge:
-            merged[name] = {**getattr(scenario, name), **value}
-    return scenario.with_overrides(**merged)
+    for setting in SETTINGS:
+        if setting.config == owner:
+            kind = setting.config_kind or setting.kind
+            setattr(config, setting.name, kind.check(getattr(config, setting.name), setting.name))

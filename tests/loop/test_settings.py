@@ -3,28 +3,24 @@
 Rule (issue 26.3): each scenario/controller setting is declared once, in
 :data:`rr_toolkit.loop.settings.SETTINGS` (name = TOML key, kind, unit, default, help, flags);
 the Scenario's fields and defaults, :data:`SCENARIO_KEYS`, the ``simulate`` flags and their help
-come from it, and ``ControllerConfig``/``SimulationConfig`` (their own defaults, the lower-level
-API) agree with it field by field.  And vice versa: nothing is declared outside the table.
+come from it, ``ControllerConfig`` takes its defaults and checks from it, and
+``SimulationConfig`` (its own defaults) agrees with it field by field.  And vice versa:
+nothing is declared outside the table.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+from typing import Any
 
 import pytest
 
 from rr_toolkit.core.errors import RRToolkitError
 from rr_toolkit.loop.controller_config import ControllerConfig
 from rr_toolkit.loop.scenario import Scenario
-from rr_toolkit.loop.settings import (
-    BY_NAME,
-    SCENARIO_KEYS,
-    SETTINGS,
-    add_setting_flags,
-    apply_settings,
-    settings_from_args,
-)
+from rr_toolkit.loop.setting_flags import add_setting_flags, apply_settings, settings_from_args
+from rr_toolkit.loop.settings import BY_NAME, SCENARIO_KEYS, SETTINGS
 from rr_toolkit.loop.simulator import SimulationConfig
 
 #: ``simulate`` flags that are no scenario setting: the run's solver, outputs and scenario file.
@@ -139,3 +135,22 @@ def test_table_flags_merge_and_switches_set_booleans() -> None:
     merged = apply_settings(base, values).plant_settings
     assert merged == {"inner_rate_hz": 5000.0, "gravity": "true", "delay_periods": 2}
     assert settings_from_args(_parser().parse_args([])) == {}
+
+
+@pytest.mark.parametrize(
+    ("name", "value"),
+    [
+        ("rho", -1.0),
+        ("k", True),
+        ("dt_s", 2.0),
+        ("speed_limit_rad_s", 0.0),
+        ("task", "orientation"),
+    ],
+)
+def test_the_controller_config_checks_as_the_scenario_does(name: str, value: Any) -> None:
+    """One check per setting: ControllerConfig refuses with the scenario key's own words."""
+    with pytest.raises(RRToolkitError) as scenario:
+        Scenario(**{name: value})
+    with pytest.raises(RRToolkitError) as config:
+        ControllerConfig(**{name: value})
+    assert str(config.value) == str(scenario.value)
