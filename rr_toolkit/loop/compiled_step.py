@@ -25,7 +25,7 @@ call's duration — the kinematics, the solve and the update together, since the
 from __future__ import annotations
 
 import time
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -34,8 +34,9 @@ from rr_toolkit.qp.contract import BaseSolver
 from rr_toolkit.qp.problem import VelocityQP
 from rr_toolkit.qp.result import SolveResult, Status
 
-if TYPE_CHECKING:
-    from rr_toolkit.loop.controller import Controller
+#: The controller a compiled step serves (:class:`rr_toolkit.loop.controller.Controller`, which
+#: imports this module: named here without an import, so that the two form no circle).
+Controller = Any
 
 __all__ = ["CompiledStep"]
 

@@ -7,7 +7,7 @@ compiled once per install (:func:`rr_toolkit.core.compiled.jit`).  Pinocchio is 
 configurations before it is used, and tests/model/test_chain.py on every built-in robot.
 
 A chain is one float64 array ``chain`` of ``WIDTH`` columns (built by
-:meth:`rr_toolkit.model.chain.SerialChain.from_model`, which names the column numbers; one
+:meth:`rr_toolkit.model.chain.SerialChain.from_model`; column numbers in ``_chain_layout``; one
 array, because each array argument adds about 0.1 µs to a compiled call's dispatch):
 
 * rows ``j = 1 … nj−1``, one per Pinocchio joint: the placement's rotation in its parent
@@ -33,7 +33,7 @@ import math
 import numpy as np
 
 from rr_toolkit.core.compiled import jit
-from rr_toolkit.model.chain import (
+from rr_toolkit.model._chain_layout import (
     AXIS,
     FIXED,
     KIND,

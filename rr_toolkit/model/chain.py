@@ -30,6 +30,17 @@ import numpy as np
 import pinocchio as pin
 
 from rr_toolkit.core._validation import FLOAT64
+from rr_toolkit.model._chain_layout import (
+    AXIS,
+    FIXED,
+    KIND,
+    PARENT,
+    PRISMATIC,
+    REVOLUTE,
+    THETA,
+    TRANSLATION,
+    WIDTH,
+)
 
 __all__ = [
     "AXIS",
@@ -50,13 +61,6 @@ __all__ = [
     "chain_kernels",
     "pinocchio_configuration",
 ]
-
-#: Joint kinds in column :data:`KIND` of a chain array (layout: :mod:`._chain_kernels`).
-FIXED, REVOLUTE, PRISMATIC = 0, 1, 2
-#: First columns of a chain row's fields: rotation 0-8, then these.
-AXIS, TRANSLATION, PARENT, KIND, THETA = 9, 12, 15, 16, 17
-#: Columns of a chain array.
-WIDTH = 18
 
 #: Largest difference [m, m/rad, rad] between the compiled path and Pinocchio accepted at build.
 CHAIN_TOLERANCE = 1e-12
