@@ -204,7 +204,7 @@ def _kind_class(spec: Mapping[str, Any], where: str) -> type:
 def resolve_paths(spec: Mapping[str, Any], base_dir: Path) -> dict[str, Any]:
     """A copy of the table with its file-path keys made relative to ``base_dir``."""
     out = dict(spec)
-    kind = spec.get("kind")
+    kind = str(spec.get("kind"))
     cls = TRAJECTORIES.get(kind) if kind in TRAJECTORIES else None
     if cls is not None:
         for name, key in cls.KEYS.items():  # type: ignore[attr-defined]

@@ -14,8 +14,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import cast
 
-from rr_toolkit.core._entry_points import entry_points, load_entry_point
 from rr_toolkit.core.errors import InvalidInputError, RRToolkitError, UnknownNameError
+from rr_toolkit.core.registry import Registry
 from rr_toolkit.model.definition import RobotDefinition
 from rr_toolkit.model.robot import Robot
 
@@ -35,9 +35,28 @@ __all__ = [
 ROBOT_ENTRY_POINT_GROUP = "rr_toolkit.robots"
 
 
+def _definition(name: str, value: str, definition: object) -> RobotDefinition:
+    """What a robot entry point must hold: the :class:`RobotDefinition` of that name."""
+    if not isinstance(definition, RobotDefinition):
+        raise RRToolkitError(
+            f"robot entry point {name!r} ({value}) holds a {type(definition).__name__}, "
+            "not a RobotDefinition"
+        )
+    if definition.name != name:
+        raise RRToolkitError(
+            f"robot entry point {name!r} ({value}) holds the definition of "
+            f"{definition.name!r}; the two names must agree"
+        )
+    return definition
+
+
+#: The robots by name (:class:`~rr_toolkit.core.registry.Registry` of the group above).
+_ROBOTS: Registry[RobotDefinition] = Registry(ROBOT_ENTRY_POINT_GROUP, "robot", check=_definition)
+
+
 def robot_names() -> list[str]:
     """Names of the registered robots (entry points in ``rr_toolkit.robots``), sorted."""
-    return sorted(entry_points(ROBOT_ENTRY_POINT_GROUP))
+    return _ROBOTS.names()
 
 
 def robot_definition(name: str) -> RobotDefinition:
@@ -47,22 +66,7 @@ def robot_definition(name: str) -> RobotDefinition:
         UnknownNameError: no robot of that name (lists the registered ones).
         RRToolkitError: the entry point cannot be imported or holds something else.
     """
-    points = entry_points(ROBOT_ENTRY_POINT_GROUP)
-    if name not in points:
-        raise UnknownNameError("robot", name, points)
-    ep = points[name]
-    definition = load_entry_point(ep, "robot")
-    if not isinstance(definition, RobotDefinition):
-        raise RRToolkitError(
-            f"robot entry point {name!r} ({ep.value}) holds a {type(definition).__name__}, "
-            "not a RobotDefinition"
-        )
-    if definition.name != name:
-        raise RRToolkitError(
-            f"robot entry point {name!r} ({ep.value}) holds the definition of "
-            f"{definition.name!r}; the two names must agree"
-        )
-    return definition
+    return _ROBOTS.get(name)
 
 
 def load_robot(name: str) -> Robot:

@@ -11,12 +11,11 @@ the contract (:data:`~rr_toolkit.qp.contract.CONTRACT`).
 
 from __future__ import annotations
 
-import importlib.metadata
 from dataclasses import dataclass
 from typing import Any
 
-from rr_toolkit.core._entry_points import entry_points, load_entry_point
 from rr_toolkit.core.errors import RRToolkitError, SolverUnavailableError, UnknownNameError
+from rr_toolkit.core.registry import Registry
 from rr_toolkit.qp.contract import CONTRACT, BaseSolver
 
 __all__ = [
@@ -45,25 +44,11 @@ class SolverInfo:
     entry_point: str
 
 
-def _entry_points() -> dict[str, importlib.metadata.EntryPoint]:
-    return entry_points(ENTRY_POINT_GROUP)
-
-
-def solver_class(name: str) -> type[BaseSolver]:
-    """The class registered as ``name`` (loading its entry point; errors propagate)."""
-    points = _entry_points()
-    if name not in points:
-        available = [n for n in sorted(points) if _load(points[n]).missing_backend() is None]
-        hint = "'rr-toolkit solvers' lists every known one with its install command"
-        raise UnknownNameError("solver", name, available, hint=hint)
-    return _load(points[name])
-
-
-def _load(ep: importlib.metadata.EntryPoint) -> type[BaseSolver]:
-    cls = load_entry_point(ep, "solver adapter")
+def _solver_class(name: str, value: str, cls: object) -> type[BaseSolver]:
+    """What a solver entry point must hold: a BaseSolver subclass meeting the contract."""
     if not (isinstance(cls, type) and issubclass(cls, BaseSolver)):
         raise RRToolkitError(
-            f"entry point {ep.name!r} ({ep.value}) is not a solver class: it must subclass "
+            f"entry point {name!r} ({value}) is not a solver class: it must subclass "
             "rr_toolkit.BaseSolver (see docs/plugins.md)"
         )
     missing = [m for m in CONTRACT if not hasattr(cls, m)]
@@ -71,21 +56,37 @@ def _load(ep: importlib.metadata.EntryPoint) -> type[BaseSolver]:
         missing.append("_solve")
     if cls.solve is not BaseSolver.solve:
         raise RRToolkitError(
-            f"solver {ep.name!r} ({ep.value}) overrides solve(); implement _solve() instead "
+            f"solver {name!r} ({value}) overrides solve(); implement _solve() instead "
             "(BaseSolver.solve times the whole call and checks the answer for every solver)"
         )
     if missing:
         raise RRToolkitError(
-            f"solver {ep.name!r} ({ep.value}) lacks {', '.join(missing)} of the solver contract"
+            f"solver {name!r} ({value}) lacks {', '.join(missing)} of the solver contract"
         )
     return cls
+
+
+#: The solvers by name (:class:`~rr_toolkit.core.registry.Registry` of the group above).
+_SOLVERS: Registry[type[BaseSolver]] = Registry(
+    ENTRY_POINT_GROUP, "solver", check=_solver_class, load_kind="solver adapter"
+)
+
+
+def solver_class(name: str) -> type[BaseSolver]:
+    """The class registered as ``name`` (loading its entry point; errors propagate)."""
+    if name not in _SOLVERS:
+        available = [n for n in _SOLVERS.names() if _SOLVERS.get(n).missing_backend() is None]
+        hint = "'rr-toolkit solvers' lists every known one with its install command"
+        raise UnknownNameError("solver", name, available, hint=hint)
+    return _SOLVERS.get(name)
 
 
 def known_solvers() -> list[SolverInfo]:
     """Every registered solver, installed or not, sorted by name."""
     infos = []
-    for name, ep in sorted(_entry_points().items()):
-        cls = _load(ep)
+    points = _SOLVERS.entry_points()
+    for name in _SOLVERS.names():
+        cls = _SOLVERS.get(name)
         missing = cls.missing_backend()
         infos.append(
             SolverInfo(
@@ -94,7 +95,7 @@ def known_solvers() -> list[SolverInfo]:
                 description=cls.description,
                 install=cls.install,
                 missing=missing,
-                entry_point=ep.value,
+                entry_point=points[name].value if name in points else cls.__qualname__,
             )
         )
     return infos
