@@ -41,8 +41,9 @@ class Config:
         csv_every: keep every k-th cycle in runs/*.csv.
         figure: draw the chapter's panels of this run (no column).
         out: the output folder (no column: the rows name files relative to it).
-        plant: ``kinematic`` (the chapter's), ``dynamic`` (rr_toolkit.loop.plant.DynamicPlant) or
-            ``mujoco`` (rr_toolkit.loop.mujoco_plant.MujocoPlant).
+        plant: ``kinematic`` (the chapter's), ``dynamic``
+            (rr_toolkit.loop.dynamic_plant.DynamicPlant) or ``mujoco``
+            (rr_toolkit.loop.mujoco_plant.MujocoPlant).
         choice: the robot and task of ``--robot/--frame/--lock-joint/--task`` (no column:
             the ``robot`` column names the robot; in the run key when given).
     """

@@ -34,9 +34,9 @@ runs, 2 s windows, as it settles within a second whatever the law) window
 circle's error keeps falling for minutes, issue 14), the fallback cycles and how long the
 infeasible start lasted (``infeasible_until_s``: end of the last fallback cycle), and the
 parameter error ‖â − a‖ in full and projected onto the subspace the run excited
-(:func:`rr_toolkit.loop.adaptation.excitation_from_log`, Y sampled every 10th cycle, eigenvalues of
-∫YᵀY dt ≥ 1e-6 of the largest): (2.9) can move â only there, so that is where "â converged"
-is judged.
+(:func:`rr_toolkit.loop.identifiability.excitation_from_log`, Y sampled every 10th cycle,
+eigenvalues of ∫YᵀY dt ≥ 1e-6 of the largest): (2.9) can move â only there, so that is where
+"â converged" is judged.
 
 Written into ``--out`` (a folder): ``adaptation.csv``, ``adaptation.md`` (the answer and one row
 per law first, then the answers per task and tables of medians over plants) and

@@ -20,7 +20,7 @@ Columns (one row per solver × k × γ):
 * ``decay_time_s``: time constant of the windows' RMS, a least-squares fit of log RMS against
   time over the windows after the first (empty when it does not fall); ``fallback_count``.
 * ``a_err_excited_initial_m``, ``a_err_excited_final_m``: ‖P(â − a)‖ in the subspace the run
-  excited (:func:`rr_toolkit.loop.adaptation.excitation_from_log`), at the start and the end;
+  excited (:func:`rr_toolkit.loop.identifiability.excitation_from_log`), at the start and the end;
   ``smallest_excited_eigenvalue``: of ∫YᵀY dt [1/s]; ``wall_time_s``.
 
 Written into ``--out`` (a folder): ``circle_convergence.csv``, ``.md`` (the answer and the table)

@@ -343,8 +343,8 @@ class Scenario:
         """The plant of this scenario for ``robot`` (its TRUE parameters; SPEC §5 "Plants").
 
         ``kinematic`` is the chapter's θ ← θ + u·dt; ``dynamic`` the arm with mass of
-        :class:`rr_toolkit.loop.plant.DynamicPlant` with ``plant_settings``, its gravity model
-        starting from â(0).
+        :class:`rr_toolkit.loop.dynamic_plant.DynamicPlant` with ``plant_settings``, its gravity
+        model starting from â(0).
         """
         if self.plant == "kinematic":
             if self.plant_settings:

@@ -473,7 +473,8 @@ SETTINGS: tuple[Setting, ...] = (
         "plant_settings",
         PLANT_SETTINGS,
         {},
-        "settings of the dynamic plant (rr_toolkit.loop.plant.DynamicPlant), e.g. delay_periods",
+        "settings of the dynamic plant (rr_toolkit.loop.dynamic_plant.DynamicPlant), "
+        "e.g. delay_periods",
         flags=(
             Flag(
                 "--plant-setting",

@@ -160,9 +160,10 @@ def simulate(
 ) -> SimulationLog:
     """Run the closed loop for ``config.duration_s`` and return the log.
 
-    The plant (default :class:`~rr_toolkit.loop.plant.KinematicPlant`: θ ← θ + u·dt, u held, the
-    chapter's) is the TRUE robot; each period it receives u and the controller's â (for a
-    dynamic plant's gravity compensation) and returns θ at the next period.
+    The plant (default :class:`~rr_toolkit.loop.kinematic_plant.KinematicPlant`: θ ← θ + u·dt,
+    u held, the chapter's) is the TRUE robot; each period it receives u and, if it has dynamics,
+    the controller's â (for a dynamic plant's gravity compensation), and returns θ at the next
+    period.
 
     A run whose state leaves the sane range stops there with ``log.diverged = True`` and the
     reason in ``log.meta["diverged_reason"]``; the log holds the cycles before it.  The range:

@@ -52,7 +52,7 @@ __all__ = ["plot_run", "run_axes"]
 _ARM_POSES = 6
 
 
-#: What of a :class:`~rr_toolkit.loop.simulator.SimulationLog` the run figure draws.
+#: What of a :class:`~rr_toolkit.loop.log.SimulationLog` the run figure draws.
 _RUN_FIELDS = (
     *("t", "x", "x_d", "e", "theta", "u", "lb", "ub", "b0", "J_hat_u", "a_hat", "step_time_s"),
     *("n", "m", "l", "cycles"),
