@@ -17,7 +17,6 @@ import importlib.metadata
 from pathlib import Path
 
 from rr_toolkit.core.errors import ModelFileError
-from rr_toolkit.loop.trajectories import CHAPTER_TRAJECTORIES
 from rr_toolkit.model.definition import ParameterSpec, RobotDefinition
 
 from . import jaco2
@@ -66,7 +65,7 @@ JACO2 = RobotDefinition(
     ),
     parameter_sets={"nominal": jaco2.NOMINAL_LENGTHS, "firmware": jaco2.FIRMWARE_LENGTHS},
     # The chapter's Sect. 2.4 numbers are the JACO2's own built-in scenarios (SPEC §3).
-    scenario_trajectories=CHAPTER_TRAJECTORIES,
+    scenario_trajectories=jaco2.CHAPTER_TRAJECTORIES,
     # The chapter's runs fall back (undamped) in their first 0.3 s with sigma_min(J_hat) down
     # to 1.9e-3 m/rad, inside the damped range of every other robot: the JACO2 keeps the
     # chapter's undamped fallback, so its results stay the chapter reproduction's.

@@ -17,8 +17,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 __all__ = [
+    "CHAPTER_TRAJECTORIES",
+    "SQUARE_CORNERS",
     "DH_TABLE",
     "DHRow",
     "FIRMWARE_LENGTHS",
@@ -162,3 +165,22 @@ def urdf_text() -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+#: Corners of the chapter's square (Sect. 2.4.4) [m].
+SQUARE_CORNERS = ((0.3, 0.4, 0.4), (0.4, 0.3, 0.4), (0.3, 0.2, 0.2), (0.2, 0.3, 0.3))
+
+#: The chapter's Sect. 2.4 paths on the JACO2, as trajectory tables [m, rad/s, s]: the
+#: registered ``jaco2`` carries them as its own ``scenario_trajectories`` (robots/__init__.py),
+#: so the built-in ``regulation``, ``circle`` and ``square`` run exactly these on it.
+CHAPTER_TRAJECTORIES: dict[str, dict[str, Any]] = {
+    "regulation": {"kind": "fixed", "point": [0.3, 0.4, 0.4]},
+    "circle": {
+        "kind": "circle",
+        "center": [0.3, 0.3, 0.3],
+        "radius_m": 0.1732,
+        "omega_rad_s": 0.5,
+        "tilt_rad": math.pi / 4,
+    },
+    "square": {"kind": "square", "period_s": 12.56},
+}

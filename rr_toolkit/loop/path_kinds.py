@@ -1,6 +1,7 @@
 """The built-in trajectory kinds: ``fixed``, ``circle``, ``waypoints``, ``square``, ``robot``.
 
-With the chapter's numbers: :data:`SQUARE_CORNERS`, :data:`CHAPTER_TRAJECTORIES`.  The file-based
+The chapter's numbers (:data:`SQUARE_CORNERS`, :data:`CHAPTER_TRAJECTORIES`) are the JACO2's
+(:mod:`rr_toolkit.robots.jaco2`).  The file-based
 kinds are :mod:`rr_toolkit.loop.waypoint_files` (``csv``) and
 :mod:`rr_toolkit.loop.function_trajectory` (``python``).
 """
@@ -9,7 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import numpy as np
 
@@ -27,10 +28,9 @@ from rr_toolkit.loop.trajectory_keys import (
     vector3,
 )
 from rr_toolkit.loop.trajectory_registry import register_trajectory
+from rr_toolkit.robots.jaco2 import SQUARE_CORNERS
 
 __all__ = [
-    "CHAPTER_TRAJECTORIES",
-    "SQUARE_CORNERS",
     "Circle",
     "FixedPoint",
     "RobotScenarioPath",
@@ -185,25 +185,6 @@ class Waypoints:
         i = min(int(np.searchsorted(times, t, side="right")) - 1, len(times) - 2)
         v = self._velocities[i]  # type: ignore[attr-defined]
         return self._starts[i] + v * (t - times[i]), v.copy()  # type: ignore[attr-defined]
-
-
-#: Corners of the chapter's square (Sect. 2.4.4) [m].
-SQUARE_CORNERS = ((0.3, 0.4, 0.4), (0.4, 0.3, 0.4), (0.3, 0.2, 0.2), (0.2, 0.3, 0.3))
-
-#: The chapter's Sect. 2.4 paths on the JACO2, as trajectory tables [m, rad/s, s]: the
-#: registered ``jaco2`` carries them as its own ``scenario_trajectories`` (robots/__init__.py),
-#: so the built-in ``regulation``, ``circle`` and ``square`` run exactly these on it.
-CHAPTER_TRAJECTORIES: dict[str, dict[str, Any]] = {
-    "regulation": {"kind": "fixed", "point": [0.3, 0.4, 0.4]},
-    "circle": {
-        "kind": "circle",
-        "center": [0.3, 0.3, 0.3],
-        "radius_m": 0.1732,
-        "omega_rad_s": 0.5,
-        "tilt_rad": math.pi / 4,
-    },
-    "square": {"kind": "square", "period_s": 12.56},
-}
 
 
 @register_trajectory

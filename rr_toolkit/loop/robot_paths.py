@@ -14,8 +14,8 @@ from typing import Any
 import numpy as np
 
 from rr_toolkit.core.errors import UnknownNameError
-from rr_toolkit.loop.trajectories import CHAPTER_TRAJECTORIES, SQUARE_CORNERS
 from rr_toolkit.model.robot import Robot
+from rr_toolkit.robots.jaco2 import CHAPTER_TRAJECTORIES, SQUARE_CORNERS
 
 __all__ = [
     "CIRCLE_RADIUS_PER_REACH",

@@ -33,8 +33,6 @@ from __future__ import annotations
 
 from rr_toolkit.loop.function_trajectory import FunctionTrajectory
 from rr_toolkit.loop.path_kinds import (
-    CHAPTER_TRAJECTORIES,
-    SQUARE_CORNERS,
     Circle,
     FixedPoint,
     RobotScenarioPath,
@@ -66,6 +64,7 @@ from rr_toolkit.loop.trajectory_registry import (
     trajectory_kinds,
 )
 from rr_toolkit.loop.waypoint_files import WaypointFile, waypoints_from_csv
+from rr_toolkit.robots.jaco2 import CHAPTER_TRAJECTORIES, SQUARE_CORNERS
 
 __all__ = [
     "CHAPTER_TRAJECTORIES",
