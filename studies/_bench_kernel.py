@@ -99,7 +99,10 @@ def kernel_rows(
             "exact / daqp.solve one-shot",
         )
     kernel_ns = [exact[0].solve(qp).backend_time_s * 1e9 for qp in rec.qps]
-    controller = Controller(scenario.build_robot(), exact[0], scenario.controller_config())
+    # The Python engine: these rows weigh the Python between the raw calls it makes (the
+    # compiled engine's one-call step is the ``step`` group's "controller step: exact").
+    config = scenario.controller_config()
+    controller = Controller(scenario.build_robot(), exact[0], config, engine="python")
     steps = time_steps(controller, rec, reps)
     kernel_us = stats_us(kernel_ns)[0]
     rows.add(

@@ -25,7 +25,7 @@ from rr_toolkit.studies._bench_recording import (
 )
 from rr_toolkit.studies._bench_rows import Rows, solve_into, stats_us, time_calls
 
-from rr_toolkit.loop.controller import Controller
+from rr_toolkit.loop.controller import ENGINES, Controller
 from rr_toolkit.loop.scenarios import Scenario, make_solver, run_scenario
 from rr_toolkit.model.robot import Robot
 from rr_toolkit.qp.problem import VelocityQP
@@ -123,8 +123,18 @@ def piece_rows(rows: Rows, scenario: Scenario, rec: Recorded, reps: int) -> floa
     errors = [xd - x for xd, x in zip(rec.x_d, rec.x, strict=True)]
     a_hat = robot.nominal_parameters
     dt_gamma = controller.config.dt_s * controller.gamma
+    model, data, fid = robot.true_model.pinocchio()
+    qs = [robot.true_model.configuration(t) for t in rec.theta]
     pieces: list[RawCall] = [
         *_pinocchio_raw(robot, rec, us),
+        (
+            "pinocchio position (raw)",
+            lambda i: (
+                pin.forwardKinematics(model, data, qs[i]),
+                pin.updateFramePlacement(model, data, fid),
+            ),
+        ),
+        ("Robot.position (checked)", lambda i: robot.position(rec.theta[i])),
         ("Robot.jacobian (checked)", lambda i: robot.jacobian(rec.theta[i])),
         ("KinematicModel.jacobian", lambda i: est.jacobian(rec.theta[i])),
         ("Robot.regressor (checked)", lambda i: robot.regressor(rec.theta[i], us[i])),
@@ -144,11 +154,18 @@ def piece_rows(rows: Rows, scenario: Scenario, rec: Recorded, reps: int) -> floa
         ),
     ]
     samples = time_calls([fn for _, fn in pieces], len(rec), reps)
-    medians = [
-        rows.add("raw" if "(raw)" in name else "piece", name, s)
-        for (name, _), s in zip(pieces, samples, strict=True)
-    ]
-    return medians[0] + medians[1]
+    raw = {name: stats_us(s)[0] for (name, _), s in zip(pieces, samples, strict=True)}
+    wraps = {  # the public API against the raw Pinocchio calls it wraps (issue 29.5: <= 1.5)
+        "Robot.position (checked)": "pinocchio position (raw)",
+        "Robot.jacobian (checked)": "pinocchio position+jacobian (raw)",
+        "Robot.regressor (checked)": "pinocchio regressor dJ call (raw)",
+    }
+    for (name, _), sample in zip(pieces, samples, strict=True):
+        of = wraps.get(name, "")
+        ratio = raw[name] / raw[of] if of else float("nan")
+        note = f"kinematics: {robot.kinematics_path}" if of else ""
+        rows.add("raw" if "(raw)" in name else "piece", name, sample, ratio, of, note)
+    return raw["pinocchio position+jacobian (raw)"] + raw["pinocchio regressor dJ call (raw)"]
 
 
 def pinocchio_raw_us(scenario: Scenario, rec: Recorded, reps: int) -> float:
@@ -174,20 +191,34 @@ def step_rows(
     """Whole controller steps per solver; returns their medians [µs]."""
     robot = scenario.build_robot()
     out: dict[str, float] = {}
+    fk_jacobian = _pinocchio_raw(robot, rec, exact_answers(rec))[0][1]
+    fk_jacobian_us = stats_us(time_calls([fk_jacobian], len(rec), reps)[0])[0]
     for name in solvers:
-        solver = make_solver(scenario, name)
-        controller = Controller(robot, solver, scenario.controller_config())
-        samples = time_steps(controller, rec, calls_for(name, reps))
-        reference = pin_raw_us + raw_us.get(name, 0.0)
-        what = "pinocchio jacobian + regressor" + (" + solver raw call" if name in raw_us else "")
-        out[name] = rows.add(
-            "step",
-            f"controller step: {name}",
-            samples,
-            stats_us(samples)[0] / reference,
-            f"whole step / ({what})",
-            note=solver.settings_label(),
-        )
+        for engine in ENGINES if name == "exact" else ENGINES[:1]:
+            solver = make_solver(scenario, name)
+            controller = Controller(robot, solver, scenario.controller_config(), engine=engine)
+            samples = time_steps(controller, rec, calls_for(name, reps))
+            reference = pin_raw_us + raw_us.get(name, 0.0)
+            what = "pinocchio jacobian + regressor"
+            what += " + solver raw call" if name in raw_us else ""
+            label = f"controller step: {name}" + ("" if engine == "compiled" else " (python)")
+            note = solver.settings_label() + f"; engine={engine}"
+            if engine == "compiled" and controller.engine_note:
+                note += f" ({controller.engine_note})"
+            note += (
+                f"; {stats_us(samples)[0] / fk_jacobian_us:.2f}x one pinocchio FK+J call "
+                f"({fk_jacobian_us:.2f} us, timed just before)"
+            )
+            median = rows.add(
+                "step",
+                label,
+                samples,
+                stats_us(samples)[0] / reference,
+                f"whole step / ({what})",
+                note,
+            )
+            if engine == "compiled":
+                out[name] = median
     return out
 
 

@@ -50,6 +50,12 @@ def test_quick_run_writes_every_group(tmp_path_factory: pytest.TempPathFactory) 
         "exact (compiled) vs daqp.solve",
         "controller step: exact (compiled)",
         "controller step: exact / every raw call it makes",
+        # issue 29: the public kinematics against the raw calls they wrap, both engines' steps
+        "Robot.position (checked)",
+        "Robot.jacobian (checked)",
+        "Robot.regressor (checked)",
+        "controller step: exact",
+        "controller step: exact (python)",
     ]
     for name in targets:
         assert float(by_name[name]["ratio"]) > 0, name
@@ -119,8 +125,9 @@ def test_a_solver_its_raw_calls_and_its_step_share_one_configuration(
         assert {row["group"] for row in mine} >= {"solver", "step", "infeasible", "scenario"}
         raws = [r for r in rows if r["group"] == "raw" and r["name"].startswith(f"{name}: ")]
         assert all(row["run_key"] == key for row in raws)
+        engines = [""] + ([" (python)"] if name == "exact" else [])  # exact: both engines
         assert [row["name"] for row in mine if row["group"] == "step"] == [
-            f"controller step: {name}"
+            f"controller step: {name}{engine}" for engine in engines
         ]
     assert len({row["run_key"] for row in rows}) == len(
         bench_cycle.configurations(
