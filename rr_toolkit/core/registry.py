@@ -10,9 +10,8 @@ adds one by declaring an entry point in the same group, and code may register on
 that cannot be imported (or holds something of the wrong kind) raises an
 :class:`~rr_toolkit.core.errors.RRToolkitError` naming it: a broken plugin never vanishes.
 
-An editable install whose metadata predates a group (``pyproject.toml`` gained it since the last
-``python3 dev.py setup``) still finds the built-ins: the group is then read from the source
-tree's ``pyproject.toml``, the same declaration.
+The built-ins are found through the installed metadata, like a plugin: after a change of the
+entry-point tables, reinstall (``python3 dev.py`` does so when ``pyproject.toml`` changed).
 """
 
 from __future__ import annotations
@@ -20,53 +19,14 @@ from __future__ import annotations
 import importlib.metadata
 import sys
 from collections.abc import Callable, Iterator
-from pathlib import Path
 from typing import Generic, TypeVar
 
 from rr_toolkit.core._entry_points import entry_points, load_entry_point
 from rr_toolkit.core.errors import InvalidInputError, UnknownNameError
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
-
 __all__ = ["Registry"]
 
 T = TypeVar("T")
-
-#: The distribution whose ``pyproject.toml`` declares the built-ins.
-_DISTRIBUTION = "rr-toolkit"
-_PYPROJECT = Path(__file__).resolve().parents[2] / "pyproject.toml"
-
-
-def _source_declared(group: str) -> dict[str, importlib.metadata.EntryPoint]:
-    """``group``'s entry points as the source tree's ``pyproject.toml`` declares them.
-
-    Used only when the installed metadata of the toolkit has no such group (a stale editable
-    install); empty when there is no source tree or it does not declare the group.
-    """
-    try:
-        declared = tomllib.loads(_PYPROJECT.read_text(encoding="utf-8"))
-    except (OSError, tomllib.TOMLDecodeError):
-        return {}
-    project = declared.get("project", {})
-    if project.get("name") != _DISTRIBUTION:
-        return {}
-    table = project.get("entry-points", {}).get(group, {})
-    return {
-        name: importlib.metadata.EntryPoint(name=name, value=value, group=group)
-        for name, value in table.items()
-    }
-
-
-def _installed_groups() -> set[str]:
-    try:
-        text = importlib.metadata.distribution(_DISTRIBUTION).read_text("entry_points.txt")
-    except importlib.metadata.PackageNotFoundError:
-        return set()
-    return {line.strip()[1:-1] for line in (text or "").splitlines() if line.startswith("[")}
-
 
 class Registry(Generic[T]):
     """Named extension points of one kind: in-code registrations plus an entry-point group.
@@ -99,10 +59,7 @@ class Registry(Generic[T]):
         """The group's entry points by name (re-read whenever ``sys.path`` changed)."""
         key = tuple(sys.path)
         if self._cache is None or self._cache[0] != key:
-            found = entry_points(self.group)
-            if self.group not in _installed_groups():
-                found = {**_source_declared(self.group), **found}
-            self._cache = (key, found)
+            self._cache = (key, entry_points(self.group))
         return self._cache[1]
 
     @property

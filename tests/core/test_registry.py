@@ -8,7 +8,6 @@ from pathlib import Path
 import pytest
 from distributions import write_distribution
 
-from rr_toolkit.core import registry as registry_module
 from rr_toolkit.core.errors import InvalidInputError, RRToolkitError, UnknownNameError
 from rr_toolkit.core.registry import Registry
 
@@ -75,9 +74,9 @@ def test_entry_points_are_found_loaded_and_checked(
         things.get("broken")
 
 
-def test_the_built_in_groups_are_pyprojects(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The plants and laws listed are the entry points pyproject.toml declares, and a stale
-    editable install (metadata without the group) reads them from pyproject.toml itself."""
+def test_the_built_in_groups_are_pyprojects() -> None:
+    """The plants and laws listed are the entry points pyproject.toml declares (found through
+    the installed metadata, as a plugin's are), and every one of them loads."""
     from rr_toolkit.loop.adaptation import ADAPTATION_ENTRY_POINT_GROUP, ADAPTATION_LAWS
     from rr_toolkit.loop.plant import PLANT_ENTRY_POINT_GROUP, PLANTS
 
@@ -89,9 +88,6 @@ def test_the_built_in_groups_are_pyprojects(monkeypatch: pytest.MonkeyPatch) -> 
         assert set(declared[group]) <= set(reg.names())
         for name in declared[group]:
             reg.get(name)  # every built-in loads
-        monkeypatch.setattr(registry_module, "_installed_groups", set)
-        stale = Registry(group, "x")
-        assert set(stale.names()) == set(declared[group])
 
 
 DOT = """
