@@ -22,9 +22,12 @@ the Python step then runs the period from the same state and gives exactly its a
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from rr_toolkit.core.compiled import KERNELS, jit
+from rr_toolkit.loop._step_layout import GAIN
 from rr_toolkit.model._chain_kernels import (
     jacobian_columns,
     poses,
@@ -33,33 +36,75 @@ from rr_toolkit.model._chain_kernels import (
 )
 from rr_toolkit.qp._box_kernels import pdas
 from rr_toolkit.qp.contract import _answer_check_loop
+from rr_toolkit.solvers._baseline_kernels import baseline
 
-__all__ = ["DONE", "PYTHON_PATH", "SETTINGS", "STATS", "exact_step"]
+__all__ = ["DONE", "PYTHON_PATH", "baseline_step", "exact_step"]
 
-#: :func:`exact_step`'s outcomes: the period is done, or the Python step must run it.
+#: The kernels' outcomes: the period is done, or the Python step must run it.
 DONE, PYTHON_PATH = 0, 1
-
-#: Positions in the ``settings`` array: gains, the Newton's cap and tolerance, the answer
-#: check's ``(a, r, floor)``, flags (warm start, adapt, clip policy).
-SETTINGS = (
-    "k",
-    "rho",
-    "k_o",
-    "max_iter",
-    "tol",
-    "check_a",
-    "check_r",
-    "check_floor",
-    "warm_start",
-    "adapt",
-    "clip",
-)
-#: Positions in the ``stats`` output: Newton iterations, its residual, the answer check's
-#: equality residual and box violation, the amount clipped [rad/s].
-STATS = ("iterations", "equality_residual", "eq", "box", "clip")
 
 _task_velocity = jit(KERNELS["task_velocity"])
 _answer_check = jit(_answer_check_loop)
+
+
+@jit
+def _views(
+    n: int, m: int, out: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``out``'s parts: Ĵ (m, n), b₀ (m), u (n), a second n-vector, an m-vector, e (3), stats."""
+    at = m * n
+    jac = out[:at].reshape((m, n))
+    b0, u, cmd = out[at : at + m], out[at + m : at + m + n], out[at + m + n : at + m + 2 * n]
+    lam = out[at + m + 2 * n : at + 2 * m + 2 * n]
+    e = out[at + 2 * m + 2 * n : at + 2 * m + 2 * n + 3]
+    return jac, b0, u, cmd, lam, e, out[at + 2 * m + 2 * n + 3 :]
+
+
+@jit
+def _prologue(
+    theta: np.ndarray,
+    x: np.ndarray,
+    x_d: np.ndarray,
+    xd_dot: np.ndarray,
+    orientation: np.ndarray,
+    chain: np.ndarray,
+    a_hat: np.ndarray,
+    settings: np.ndarray,
+    jac: np.ndarray,
+    b0: np.ndarray,
+    e: np.ndarray,
+) -> tuple[bool, np.ndarray]:
+    """â into the chain, e and b₀, Ĵ; ``(θ finite, the chain's rotations)``."""
+    write_parameters(a_hat, chain)  # â as the controller holds it (it may have been set)
+    _task_velocity(x_d, x, xd_dot, settings[0], settings[1], e, b0[:3])
+    for i in range(b0.size - 3):
+        b0[3 + i] = orientation[3 + i] + settings[2] * orientation[i]
+    finite, rotations, origins = poses(theta, chain)
+    if finite:
+        jacobian_columns(chain, rotations, origins, jac)
+    return finite, rotations
+
+
+@jit
+def _adapt(
+    cmd: np.ndarray,
+    chain: np.ndarray,
+    rotations: np.ndarray,
+    e: np.ndarray,
+    a_hat: np.ndarray,
+    settings: np.ndarray,
+) -> None:
+    """(2.9): ``â ← â − dt Γ Y(θ, u)ᵀ e`` over the chain's Y, then â into the chain."""
+    if settings[9] == 0.0:
+        return
+    y = np.empty((3, a_hat.size))
+    regressor_columns(cmd, chain, rotations, y)
+    for c in range(a_hat.size):
+        total = 0.0
+        for i in range(3):
+            total += e[i] * y[i, c]
+        a_hat[c] -= settings[GAIN + c] * total
+    write_parameters(a_hat, chain)
 
 
 @jit
@@ -76,33 +121,26 @@ def exact_step(
     settings: np.ndarray,
     out: np.ndarray,
 ) -> int:
-    """One period (see the module docstring); :data:`DONE` or :data:`PYTHON_PATH`.
+    """One ``exact`` period (see the module docstring); :data:`DONE` or :data:`PYTHON_PATH`.
 
     ``orientation`` is ``[e_o; ω_d]`` (6,) for the pose task, empty for the position task;
-    ``box`` (2, n) is Ω (rows lb, ub); ``settings`` holds :data:`SETTINGS`, then the gain dt Γ
-    (l) of the adaptation law.
+    ``box`` (2, n) is Ω (rows lb, ub); ``settings`` holds ``SETTINGS``, then the gain dt Γ
+    (l) of the adaptation law (:mod:`rr_toolkit.loop._step_layout`).
     ``pattern`` (2, n) int64: row 0 the solver's box pattern (updated), row 1 scratch.  ``out``
     (fresh, float64) receives, in order: Ĵ (m·n, row major), b₀ (m), the solver's u (n), the
-    command u (n), λ (m), e (3) and :data:`STATS`.  ``chain`` is the estimate's: ``a_hat`` is
-    written into it first, and both are updated in place when the law adapts.
+    command u (n), λ (m), e (3) and ``STATS`` (Newton iterations and residual in s0, s1).
+    ``chain`` is the estimate's: ``a_hat`` is written into it first, and both are updated in
+    place when the law adapts.
     """
     n = theta.size
     lb, ub = box[0], box[1]
     m = 3 + orientation.size // 2
-    jac = out[: m * n].reshape((m, n))
-    at = m * n
-    b0, u, cmd = out[at : at + m], out[at + m : at + m + n], out[at + m + n : at + m + 2 * n]
-    lam = out[at + m + 2 * n : at + 2 * m + 2 * n]
-    e = out[at + 2 * m + 2 * n : at + 2 * m + 2 * n + 3]
-    stats = out[at + 2 * m + 2 * n + 3 :]
-    write_parameters(a_hat, chain)  # â as the controller holds it (it may have been set)
-    _task_velocity(x_d, x, xd_dot, settings[0], settings[1], e, b0[:3])
-    for i in range(m - 3):
-        b0[3 + i] = orientation[3 + i] + settings[2] * orientation[i]
-    finite, rotations, origins = poses(theta, chain)
+    jac, b0, u, cmd, lam, e, stats = _views(n, m, out)
+    finite, rotations = _prologue(
+        theta, x, x_d, xd_dot, orientation, chain, a_hat, settings, jac, b0, e
+    )
     if not finite:
         return PYTHON_PATH
-    jacobian_columns(chain, rotations, origins, jac)
     s = pattern[0]
     if settings[8] == 0.0:
         s[:] = 0
@@ -124,14 +162,64 @@ def exact_step(
         clip = outside
         for j in range(n):
             cmd[j] = min(max(u[j], lb[j]), ub[j])
-    stats[0], stats[1], stats[2], stats[3], stats[4] = iterations, res, eq, outside, clip
-    if settings[9] != 0.0:
-        y = np.empty((3, a_hat.size))
-        regressor_columns(cmd, chain, rotations, y)
-        for c in range(a_hat.size):
-            total = 0.0
-            for i in range(3):
-                total += e[i] * y[i, c]
-            a_hat[c] -= settings[len(SETTINGS) + c] * total
-        write_parameters(a_hat, chain)
+    stats[0], stats[1], stats[2], stats[3], stats[4] = eq, outside, clip, iterations, res
+    _adapt(cmd, chain, rotations, e, a_hat, settings)
+    return DONE
+
+
+@jit
+def baseline_step(
+    theta: np.ndarray,
+    x: np.ndarray,
+    x_d: np.ndarray,
+    xd_dot: np.ndarray,
+    orientation: np.ndarray,
+    chain: np.ndarray,
+    box: np.ndarray,
+    pattern: np.ndarray,
+    a_hat: np.ndarray,
+    settings: np.ndarray,
+    out: np.ndarray,
+) -> int:
+    """One JMPI/DLS period (their own clipped answer applied as published).
+
+    Arguments as :func:`exact_step` (``pattern`` unused); ``out``'s second n-vector is
+    ``u_raw``, its m-vector the certificate d, and ``STATS`` s0–s4 the baseline kernel's
+    ``(clipped, amount, ‖Ju − b‖∞, ‖Ju_raw − b‖∞, proof)``.  :data:`PYTHON_PATH` when the
+    m×m factorisation is refused (the solver's pinv / LU path), when an optimal answer fails
+    its check, when the status would rest on a round-off direction (``b − J u_raw`` at
+    round-off level and the answer not optimal), or when θ is not finite.
+    """
+    n = theta.size
+    lb, ub = box[0], box[1]
+    m = 3 + orientation.size // 2
+    jac, b0, u, u_raw, d, e, stats = _views(n, m, out)
+    finite, rotations = _prologue(
+        theta, x, x_d, xd_dot, orientation, chain, a_hat, settings, jac, b0, e
+    )
+    if not finite:
+        return PYTHON_PATH
+    solved, clipped, amount, eq, eq_raw, proof = baseline(
+        jac, b0, lb, ub, settings[11], True, settings[12], u_raw, u, d
+    )
+    if not solved:
+        return PYTHON_PATH
+    scale = 0.0
+    for i in range(m):
+        scale = max(scale, abs(b0[i]))
+    if proof != -2 and eq_raw <= 1e-9 * (1.0 + scale):
+        # The certificate search's first candidate b − J u_raw is round-off here: its direction
+        # (and so the status, infeasible or inaccurate) follows the last bits of Ĵ, which differ
+        # from Pinocchio's; the Python path gives its own answer.
+        return PYTHON_PATH
+    check_eq, outside, tol = _answer_check(
+        jac, u, b0, lb, ub, settings[5], settings[6], settings[7]
+    )
+    if proof == -2 and not (check_eq <= tol and outside <= tol):
+        return PYTHON_PATH  # BaseSolver's check of an optimal answer: the Python path decides
+    if not (math.isfinite(check_eq) and outside <= 1e-12):
+        return PYTHON_PATH  # not finite, or outside Ω: the controller's policies decide
+    stats[0], stats[1], stats[2] = check_eq, outside, 0.0
+    stats[3], stats[4], stats[5], stats[6], stats[7] = clipped, amount, eq, eq_raw, proof
+    _adapt(u, chain, rotations, e, a_hat, settings)
     return DONE

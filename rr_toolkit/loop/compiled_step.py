@@ -29,10 +29,12 @@ from typing import Any
 
 import numpy as np
 
+from rr_toolkit.loop._step_layout import GAIN, STATS
 from rr_toolkit.model.chain import SerialChain
 from rr_toolkit.qp.contract import BaseSolver
 from rr_toolkit.qp.problem import VelocityQP
 from rr_toolkit.qp.result import SolveResult, Status
+from rr_toolkit.solvers.jmpi import EXACT_TOL, JMPISolver, result_of
 
 #: The controller a compiled step serves (:class:`rr_toolkit.loop.controller.Controller`, which
 #: imports this module: named here without an import, so that the two form no circle).
@@ -44,20 +46,28 @@ __all__ = ["CompiledStep"]
 Advance = tuple[np.ndarray, VelocityQP, SolveResult, bool, float, float]
 
 
-def _why_not(controller: Controller) -> str:
-    """Why ``controller``'s periods cannot be compiled (``""``: they can)."""
+def _kind(controller: Controller) -> tuple[str, str]:
+    """``(kind, why not)``: ``exact`` or ``baseline`` and ``""``, or ``""`` and the reason."""
+    from rr_toolkit.solvers.dls import DLSSolver
     from rr_toolkit.solvers.exact import ExactSolver
 
     solver = controller.solver
-    if type(solver) is not ExactSolver:
-        return f"the solver is {getattr(solver, 'name', type(solver).__name__)!r}, not 'exact'"
-    if solver.settings["kernel"] != "compiled":
-        return "the exact solver runs its NumPy kernel (kernel = 'numpy')"
+    name = getattr(solver, "name", type(solver).__name__)
+    if type(solver) is ExactSolver:
+        if solver.settings["kernel"] != "compiled":
+            return "", "the exact solver runs its NumPy kernel (kernel = 'numpy')"
+        kind = "exact"
+    elif type(solver) in (JMPISolver, DLSSolver):
+        if not controller._own_answer:
+            return "", f"{name} is behind the fallback policy (fallback_for_baselines)"
+        kind = "baseline"
+    else:
+        return "", f"the solver is {name!r}, not 'exact', 'jmpi' or 'dls'"
     if not (type(solver)._relative_tolerance and "acceptance_tolerance" not in vars(solver)):
-        return "the exact solver's acceptance tolerance is not the base formula"
+        return "", f"{name}'s acceptance tolerance is not the base formula"
     if type(solver).solve is not BaseSolver.solve:
-        return "the solver's solve() is its own"
-    return ""
+        return "", "the solver's solve() is its own"
+    return kind, ""
 
 
 class CompiledStep:
@@ -68,10 +78,14 @@ class CompiledStep:
     Python step must run the period.
     """
 
-    def __init__(self, controller: Controller, chain: SerialChain | None, reason: str) -> None:
+    def __init__(
+        self, controller: Controller, chain: SerialChain | None, reason: str, kind: str = "exact"
+    ) -> None:
         self.controller = controller
         #: Why the compiled period is not used (``""``: it is).
         self.reason = reason
+        #: ``exact`` (the exact solver's Newton) or ``baseline`` (JMPI, DLS).
+        self.kind = kind
         if reason or chain is None:
             return
         robot, cfg = controller.robot, controller.config
@@ -83,9 +97,12 @@ class CompiledStep:
         self._row = self._pattern[0]  # the solver's pattern while the compiled path runs
         solver = controller.solver
         a, r, floor = solver.acceptance_terms()
-        settings = solver.settings
-        self._settings = np.zeros(11 + robot.l)  # the kernel's SETTINGS, then dt Γ
-        self._settings[:11] = (
+        settings = {"max_iter": 0, "tol": 0.0, "warm_start": False, **solver.settings}
+        mu2 = float(settings.get("damping", 0.0)) ** 2
+        self._extras = {"damping": settings["damping"]} if "damping" in settings else {}
+        can_be_exact = mu2 == 0.0  # JMPI, and DLS without damping (W = I: the controller's)
+        self._settings = np.zeros(GAIN + robot.l)  # the kernel's SETTINGS, then dt Γ
+        self._settings[:GAIN] = (
             cfg.k,
             cfg.rho,
             cfg.k_o,
@@ -97,6 +114,8 @@ class CompiledStep:
             1.0 if settings["warm_start"] else 0.0,
             0.0,
             1.0 if controller._clip else 0.0,
+            mu2,
+            EXACT_TOL if can_be_exact else -1.0,
         )
         self._gain_of: object = None  # the law's gain array last copied into the settings
         self._box_rows = np.empty((2, n))
@@ -105,7 +124,7 @@ class CompiledStep:
         m = self.m
         self._at = m * n  # where b₀ starts in the kernel's output; its stats at the end
         self._stats = m * n + 2 * m + 2 * n + 3
-        self._size = self._stats + 5
+        self._size = self._stats + len(STATS)
         self._estimate = controller.estimate
         self._no_orientation = np.empty(0)
         self._no_gain = np.empty(0)
@@ -117,12 +136,12 @@ class CompiledStep:
         cls, controller: Controller, chain: SerialChain | None = None
     ) -> CompiledStep:
         """The compiled period of ``controller`` (on its robot's chain by default)."""
-        reason = _why_not(controller)
+        kind, reason = _kind(controller)
         if not reason and chain is None:
             chain = controller.robot.chain
         if not reason and chain is not None and not chain.supported:
             reason = f"the robot's kinematics are not a compiled chain: {chain.reason}"
-        return cls(controller, chain, reason)
+        return cls(controller, chain, reason, kind)
 
     def __getstate__(self) -> dict[str, Any]:
         """Pickle/copy without the compiled kernel (found again on first use)."""
@@ -139,7 +158,7 @@ class CompiledStep:
         if gain is None:
             return False
         if gain is not self._gain_of:  # the law keeps one array per period value
-            self._settings[11:] = gain
+            self._settings[GAIN:] = gain
             self._gain_of = gain
         self._settings[9] = 1.0
         return True
@@ -174,7 +193,7 @@ class CompiledStep:
         if start is None:
             start = time.perf_counter()
         controller = self.controller
-        if not (self._adaptation() and self._sync_pattern()):
+        if not (self._adaptation() and (self.kind == "baseline" or self._sync_pattern())):
             return None
         if self.m == 6:
             if e_o is None or omega_d is None:
@@ -186,9 +205,9 @@ class CompiledStep:
         lb, ub, box = self._box(theta)
         kernel = self._kernel
         if kernel is None:
-            from rr_toolkit.loop._step_kernels import exact_step
+            from rr_toolkit.loop import _step_kernels
 
-            kernel = self._kernel = exact_step
+            kernel = self._kernel = getattr(_step_kernels, f"{self.kind}_step")
         out = np.empty(self._size)
         kernel_start = time.perf_counter()
         code = kernel(
@@ -240,23 +259,31 @@ class CompiledStep:
         """The Python objects of a compiled period and the bookkeeping of the solver and law."""
         controller = self.controller
         m, n, at = self.m, self._n, self._at
-        b0, u, cmd = out[at : at + m], out[at + m : at + m + n], out[at + m + n : at + m + 2 * n]
-        iterations, res, eq, box, clip = out[self._stats :].tolist()
-        result = SolveResult.__new__(SolveResult)  # its fields are well-formed: no checks
-        result.__dict__ = {
-            "u": u,
-            "lam": out[at + m + 2 * n : at + 2 * m + 2 * n],
-            "status": Status.OPTIMAL,
-            "iterations": int(iterations),
-            "solve_time_s": kernel_s,
-            "z_box": None,
-            "extras": {"path": "newton", "equality_residual": res},
-            "backend_time_s": kernel_s,
-            "residuals": (eq, box),
-        }
+        b0, u, second = out[at : at + m], out[at + m : at + m + n], out[at + m + n : at + m + 2 * n]
+        eq, box, clip, *own = out[self._stats :].tolist()
         solver: Any = controller.solver
-        solver._pattern, solver._shape = self._row, (m, n)
-        solver._last_infeasible = False
+        if self.kind == "exact":
+            result = SolveResult.__new__(SolveResult)  # its fields are well-formed: no checks
+            result.__dict__ = {
+                "u": u,
+                "lam": out[at + m + 2 * n : at + 2 * m + 2 * n],
+                "status": Status.OPTIMAL,
+                "iterations": int(own[0]),
+                "solve_time_s": kernel_s,
+                "z_box": None,
+                "extras": {"path": "newton", "equality_residual": own[1]},
+                "backend_time_s": kernel_s,
+                "residuals": (eq, box),
+            }
+            solver._pattern, solver._shape = self._row, (m, n)
+            solver._last_infeasible = False
+        else:  # the baselines' own result from their kernel's checks
+            clipped, amount, residual, raw_residual, proof = own
+            checks = (True, int(clipped), amount, residual, raw_residual, int(proof))
+            d = out[at + m + 2 * n : at + 2 * m + 2 * n]
+            result = result_of(checks, u, d, dict(self._extras))
+            result.residuals = (eq, box) if result.status is Status.OPTIMAL else None
+            result.solve_time_s = result.backend_time_s = kernel_s
         solver._backend_s = kernel_s
         if clip > 0.0:
             controller.clipped_count += 1
@@ -264,4 +291,4 @@ class CompiledStep:
             self._write_estimate(controller.a_hat)
         controller.cycles += 1
         qp = VelocityQP.trusted(out[:at].reshape(m, n), b0, lb, ub)
-        return cmd if clip > 0.0 else u, qp, result, False, clip, time.perf_counter() - start
+        return second if clip > 0.0 else u, qp, result, False, clip, time.perf_counter() - start

@@ -23,6 +23,7 @@ from rr_toolkit import get_solver, load_robot
 from rr_toolkit.core.errors import UnknownNameError
 from rr_toolkit.loop.compiled_step import CompiledStep
 from rr_toolkit.loop.controller import Controller, ControllerConfig
+from rr_toolkit.qp.kernels import infeasibility_margin
 from rr_toolkit.qp.result import SolveResult, malformed
 
 #: Largest difference accepted between the two paths [m, rad, rad/s, m/s].
@@ -30,23 +31,32 @@ TOLERANCE = 1e-12
 #: Periods per run (0.4 s at 1 kHz): the far start's infeasible periods, then tracking.
 PERIODS = 400
 
-CASES: dict[str, tuple[str, dict[str, Any]]] = {
-    "jaco2-position-adapt": ("jaco2", {"task": "position"}),
-    "jaco2-position-off": ("jaco2", {"task": "position", "adapt": False}),
-    "panda-position-adapt": ("panda", {"task": "position"}),
-    "panda-pose-adapt": ("panda", {"task": "pose"}),
-    "jaco2-pose-off": ("jaco2", {"task": "pose", "adapt": False}),
-    "panda-angle-limits": ("panda", {"task": "position", "alpha": 5.0}),
-    "kinova-rho": ("kinova", {"task": "position", "rho": 0.7}),
-    "panda-no-clip": ("panda", {"task": "position", "outside_omega": "fallback"}),
+#: Case -> (robot, controller settings, solver, solver settings).
+CASES: dict[str, tuple[str, dict[str, Any], str, dict[str, Any]]] = {
+    "jaco2-position-adapt": ("jaco2", {"task": "position"}, "exact", {}),
+    "jaco2-position-off": ("jaco2", {"task": "position", "adapt": False}, "exact", {}),
+    "panda-position-adapt": ("panda", {"task": "position"}, "exact", {}),
+    "panda-pose-adapt": ("panda", {"task": "pose"}, "exact", {}),
+    "jaco2-pose-off": ("jaco2", {"task": "pose", "adapt": False}, "exact", {}),
+    "panda-angle-limits": ("panda", {"task": "position", "alpha": 5.0}, "exact", {}),
+    "kinova-rho": ("kinova", {"task": "position", "rho": 0.7}, "exact", {}),
+    "panda-no-clip": ("panda", {"task": "position", "outside_omega": "fallback"}, "exact", {}),
+    "jaco2-jmpi": ("jaco2", {"task": "position"}, "jmpi", {}),
+    "panda-jmpi-limits": ("panda", {"task": "position", "alpha": 5.0}, "jmpi", {}),
+    "panda-dls": ("panda", {"task": "position"}, "dls", {}),
+    "panda-dls-pose": ("panda", {"task": "pose"}, "dls", {}),
+    "jaco2-dls-undamped": ("jaco2", {"task": "position"}, "dls", {"damping": 0.0}),
 }
 
 
-def _pair(name: str, settings: dict[str, Any]) -> tuple[Any, Controller, Controller]:
+def _pair(
+    name: str, settings: dict[str, Any], solver: str = "exact", options: dict | None = None
+) -> tuple[Any, Controller, Controller]:
     robot = load_robot(name)
     config = ControllerConfig(**settings)
-    python = Controller(robot, get_solver("exact"), config, engine="python")
-    compiled = Controller(robot, get_solver("exact"), ControllerConfig(**settings))
+    options = options or {}
+    python = Controller(robot, get_solver(solver, **options), config, engine="python")
+    compiled = Controller(robot, get_solver(solver, **options), ControllerConfig(**settings))
     return robot, python, compiled
 
 
@@ -69,6 +79,17 @@ def _compare(step: tuple, reference: tuple, ours: Controller, theirs: Controller
     _close(qp.ub, qp_ref.ub, "ub")
     if result_ref.lam is not None:
         _close(result.lam, result_ref.lam, "lambda", relative=True)
+    assert result.extras.keys() == result_ref.extras.keys()
+    for key, value in result_ref.extras.items():
+        if key == "infeasibility_certificate" and value is not None:
+            # both proofs, not one vector: b − J u_raw is 1e-14 here, and normalising it
+            # turns the two Ĵ's 1e-16 difference into another direction (either may prove)
+            assert infeasibility_margin(qp, result.extras[key]) > 0.0
+        elif isinstance(value, int | str):
+            assert result.extras[key] == value, key
+        elif value is not None:
+            _close(result.extras[key], value, key, relative=True)
+    assert (result.residuals is None) == (result_ref.residuals is None)
     _close(clip, clip_ref, "clip")
     _close(ours.a_hat, theirs.a_hat, "a_hat")
     _close(ours.estimate.parameters, theirs.estimate.parameters, "estimate")
@@ -82,8 +103,8 @@ def _compare(step: tuple, reference: tuple, ours: Controller, theirs: Controller
 @pytest.mark.parametrize("case", CASES)
 def test_the_compiled_period_equals_the_python_period(case: str) -> None:
     """Every period of a closed loop: the same command, QP, result and estimate."""
-    name, settings = CASES[case]
-    robot, python, compiled = _pair(name, settings)
+    name, settings, solver, options = CASES[case]
+    robot, python, compiled = _pair(name, settings, solver, options)
     fast = compiled.compiled_step
     assert fast is not None and compiled.engine_note == ""
     ran: list[bool] = []  # per period: did the compiled call run it
@@ -113,7 +134,7 @@ def test_the_compiled_period_equals_the_python_period(case: str) -> None:
     assert len(ran) == PERIODS  # every period tried the compiled path first
     assert sum(ran) > PERIODS // 10  # and it ran them (the rest: infeasible periods)
     assert python.compiled_step is None and python.engine_note == "engine = python"
-    assert python.fallback_count > 0 or case.endswith(("off", "limits", "rho"))
+    assert python.fallback_count > 0 or case.endswith(("off", "limits", "rho")) or solver != "exact"
 
 
 def test_the_compiled_result_has_every_field_of_a_solve_result() -> None:
@@ -132,8 +153,10 @@ def test_the_compiled_result_has_every_field_of_a_solve_result() -> None:
 
 def test_another_solver_says_why_it_is_not_compiled() -> None:
     robot = load_robot("jaco2")
-    controller = Controller(robot, get_solver("dls"), ControllerConfig())
+    controller = Controller(robot, get_solver("daqp"), ControllerConfig())
     assert controller.compiled_step is None and "not 'exact'" in controller.engine_note
+    behind = Controller(robot, get_solver("dls"), ControllerConfig(fallback_for_baselines=True))
+    assert "behind the fallback policy" in behind.engine_note
     numpy_kernel = Controller(robot, get_solver("exact", kernel="numpy"), ControllerConfig())
     assert "NumPy kernel" in numpy_kernel.engine_note
 
