@@ -1,7 +1,8 @@
 """One control period as one compiled call: the kernel of :mod:`rr_toolkit.loop.compiled_step`.
 
-Imported lazily (it imports numba).  :func:`exact_step` is the controller's whole period for
-the ``exact`` solver's hot path, the same arithmetic as the Python path in the same order:
+Imported lazily (it imports numba).  :func:`period` is the controller's whole period for the
+``exact`` solver's hot path (and the JMPI/DLS baselines' answer in step 3), the same arithmetic
+as the Python path in the same order:
 
 1. ``e = x_d − x`` and ``b₀ = ẋ_d + k|e|^ρ sgn(e)`` (the compiled ``task_velocity`` kernel
    of :mod:`rr_toolkit.core.compiled`), and for the pose task the rows ``ω_d + k_o e_o``;
@@ -38,7 +39,7 @@ from rr_toolkit.qp._box_kernels import pdas
 from rr_toolkit.qp.contract import _answer_check_loop
 from rr_toolkit.solvers._baseline_kernels import baseline
 
-__all__ = ["DONE", "PYTHON_PATH", "baseline_step", "exact_step"]
+__all__ = ["BASELINE", "DONE", "EXACT", "PYTHON_PATH", "period"]
 
 #: The kernels' outcomes: the period is done, or the Python step must run it.
 DONE, PYTHON_PATH = 0, 1
@@ -107,8 +108,13 @@ def _adapt(
     write_parameters(a_hat, chain)
 
 
+#: The solvers :func:`period` runs.
+EXACT, BASELINE = 0, 1
+
+
 @jit
-def exact_step(
+def period(
+    kind: int,
     theta: np.ndarray,
     x: np.ndarray,
     x_d: np.ndarray,
@@ -121,26 +127,57 @@ def exact_step(
     settings: np.ndarray,
     out: np.ndarray,
 ) -> int:
-    """One ``exact`` period (see the module docstring); :data:`DONE` or :data:`PYTHON_PATH`.
+    """One period (see the module docstring); :data:`DONE` or :data:`PYTHON_PATH`.
 
-    ``orientation`` is ``[e_o; ω_d]`` (6,) for the pose task, empty for the position task;
-    ``box`` (2, n) is Ω (rows lb, ub); ``settings`` holds ``SETTINGS``, then the gain dt Γ
-    (l) of the adaptation law (:mod:`rr_toolkit.loop._step_layout`).
-    ``pattern`` (2, n) int64: row 0 the solver's box pattern (updated), row 1 scratch.  ``out``
-    (fresh, float64) receives, in order: Ĵ (m·n, row major), b₀ (m), the solver's u (n), the
-    command u (n), λ (m), e (3) and ``STATS`` (Newton iterations and residual in s0, s1).
-    ``chain`` is the estimate's: ``a_hat`` is written into it first, and both are updated in
-    place when the law adapts.
+    ``kind``: :data:`EXACT` or :data:`BASELINE` (JMPI, DLS).  ``orientation`` is
+    ``[e_o; ω_d]`` (6,) for the pose task, empty for the position task; ``box`` (2, n) is Ω
+    (rows lb, ub); ``settings`` holds ``SETTINGS``, then the gain dt Γ (l) of the adaptation
+    law (:mod:`rr_toolkit.loop._step_layout`).  ``pattern`` (2, n) int64: row 0 the exact
+    solver's box pattern (updated), row 1 scratch.  ``out`` (fresh, float64) receives, in
+    order: Ĵ (m·n, row major), b₀ (m), the solver's u (n), a second n-vector (exact: the
+    command; baselines: u_raw), an m-vector (exact: λ; baselines: the certificate d), e (3)
+    and ``STATS``.  ``chain`` is the estimate's: ``a_hat`` is written into it first, and both
+    are updated in place when the law adapts.
     """
     n = theta.size
-    lb, ub = box[0], box[1]
     m = 3 + orientation.size // 2
-    jac, b0, u, cmd, lam, e, stats = _views(n, m, out)
+    jac, b0, u, second, vector, e, stats = _views(n, m, out)
     finite, rotations = _prologue(
         theta, x, x_d, xd_dot, orientation, chain, a_hat, settings, jac, b0, e
     )
     if not finite:
         return PYTHON_PATH
+    if kind == EXACT:
+        code = _exact(jac, b0, box, pattern, settings, u, second, vector, stats)
+        command = second
+    else:
+        code = _baseline(jac, b0, box, settings, u, second, vector, stats)
+        command = u
+    if code == DONE:
+        _adapt(command, chain, rotations, e, a_hat, settings)
+    return code
+
+
+@jit
+def _exact(
+    jac: np.ndarray,
+    b0: np.ndarray,
+    box: np.ndarray,
+    pattern: np.ndarray,
+    settings: np.ndarray,
+    u: np.ndarray,
+    cmd: np.ndarray,
+    lam: np.ndarray,
+    stats: np.ndarray,
+) -> int:
+    """The exact solver's Newton from its pattern, the answer check, the clip onto Ω.
+
+    ``STATS`` s0, s1: Newton iterations and residual.  :data:`PYTHON_PATH` (the pattern
+    restored) when the Newton fails, the answer fails its check, or it is outside Ω under the
+    ``fallback`` policy.
+    """
+    m, n = jac.shape
+    lb, ub = box[0], box[1]
     s = pattern[0]
     if settings[8] == 0.0:
         s[:] = 0
@@ -163,49 +200,35 @@ def exact_step(
         for j in range(n):
             cmd[j] = min(max(u[j], lb[j]), ub[j])
     stats[0], stats[1], stats[2], stats[3], stats[4] = eq, outside, clip, iterations, res
-    _adapt(cmd, chain, rotations, e, a_hat, settings)
     return DONE
 
 
 @jit
-def baseline_step(
-    theta: np.ndarray,
-    x: np.ndarray,
-    x_d: np.ndarray,
-    xd_dot: np.ndarray,
-    orientation: np.ndarray,
-    chain: np.ndarray,
+def _baseline(
+    jac: np.ndarray,
+    b0: np.ndarray,
     box: np.ndarray,
-    pattern: np.ndarray,
-    a_hat: np.ndarray,
     settings: np.ndarray,
-    out: np.ndarray,
+    u: np.ndarray,
+    u_raw: np.ndarray,
+    d: np.ndarray,
+    stats: np.ndarray,
 ) -> int:
-    """One JMPI/DLS period (their own clipped answer applied as published).
+    """A JMPI/DLS answer (their own clipped one, applied as published) and its checks.
 
-    Arguments as :func:`exact_step` (``pattern`` unused); ``out``'s second n-vector is
-    ``u_raw``, its m-vector the certificate d, and ``STATS`` s0–s4 the baseline kernel's
-    ``(clipped, amount, ‖Ju − b‖∞, ‖Ju_raw − b‖∞, proof)``.  :data:`PYTHON_PATH` when the
-    m×m factorisation is refused (the solver's pinv / LU path), when an optimal answer fails
-    its check, when the status would rest on a round-off direction (``b − J u_raw`` at
-    round-off level and the answer not optimal), or when θ is not finite.
+    ``STATS`` s0–s4: the baseline kernel's ``(clipped, amount, ‖Ju − b‖∞, ‖Ju_raw − b‖∞,
+    proof)``.  :data:`PYTHON_PATH` when the m×m factorisation is refused (the solver's pinv /
+    LU path), when an optimal answer fails its check, or when the status would rest on a
+    round-off direction (``b − J u_raw`` at round-off level and the answer not optimal).
     """
-    n = theta.size
     lb, ub = box[0], box[1]
-    m = 3 + orientation.size // 2
-    jac, b0, u, u_raw, d, e, stats = _views(n, m, out)
-    finite, rotations = _prologue(
-        theta, x, x_d, xd_dot, orientation, chain, a_hat, settings, jac, b0, e
-    )
-    if not finite:
-        return PYTHON_PATH
     solved, clipped, amount, eq, eq_raw, proof = baseline(
         jac, b0, lb, ub, settings[11], True, settings[12], u_raw, u, d
     )
     if not solved:
         return PYTHON_PATH
     scale = 0.0
-    for i in range(m):
+    for i in range(b0.size):
         scale = max(scale, abs(b0[i]))
     if proof != -2 and eq_raw <= 1e-9 * (1.0 + scale):
         # The certificate search's first candidate b − J u_raw is round-off here: its direction
@@ -221,5 +244,4 @@ def baseline_step(
         return PYTHON_PATH  # not finite, or outside Ω: the controller's policies decide
     stats[0], stats[1], stats[2] = check_eq, outside, 0.0
     stats[3], stats[4], stats[5], stats[6], stats[7] = clipped, amount, eq, eq_raw, proof
-    _adapt(u, chain, rotations, e, a_hat, settings)
     return DONE

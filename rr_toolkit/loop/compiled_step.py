@@ -1,12 +1,13 @@
-"""The controller's period as one compiled call, for the ``exact`` solver (issue 29.2).
+"""The controller's period as one compiled call: ``exact``, ``jmpi``, ``dls`` (issue 29.2).
 
 :class:`CompiledStep` runs what :meth:`rr_toolkit.loop.controller.Controller._advance` runs —
 error and b₀, Ĵ, the QP, the solve, the answer check, the clip onto Ω, the adaptation update
-and the parameter write — in one numba call (:func:`rr_toolkit.loop._step_kernels.exact_step`),
+and the parameter write — in one numba call (:func:`rr_toolkit.loop._step_kernels.period`),
 with the same arithmetic in the same order.  It applies when:
 
-* the solver is the built-in ``exact`` solver with ``kernel = "compiled"`` and the base
-  solver's acceptance tolerance (the default);
+* the solver is the built-in ``exact`` solver with ``kernel = "compiled"``, or the JMPI or DLS
+  baseline applying its own answer (not behind the fallback policy), with the base solver's
+  acceptance tolerance (the default);
 * the robot's kinematics are a compiled chain (:class:`rr_toolkit.model.chain.SerialChain`,
   checked against Pinocchio to 1e-12 when built; otherwise :attr:`CompiledStep.reason`);
 * the adaptation law is ``off`` or an exact Euler step ``â ← â − dt Γ Yᵀe`` (``chapter``).
@@ -130,6 +131,7 @@ class CompiledStep:
         self._no_gain = np.empty(0)
         self._orientation = np.empty(6)
         self._kernel: Any = None
+        self._kind_code = 0 if kind == "exact" else 1  # _step_kernels.EXACT, BASELINE
 
     @classmethod
     def for_controller(
@@ -207,10 +209,11 @@ class CompiledStep:
         if kernel is None:
             from rr_toolkit.loop import _step_kernels
 
-            kernel = self._kernel = getattr(_step_kernels, f"{self.kind}_step")
+            kernel = self._kernel = _step_kernels.period
         out = np.empty(self._size)
         kernel_start = time.perf_counter()
         code = kernel(
+            self._kind_code,
             theta,
             x,
             x_d,
