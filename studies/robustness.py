@@ -83,12 +83,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from rr_toolkit.viz.plotting import pyplot
 
 from rr_toolkit import runner
 from rr_toolkit.loop.scenarios import load_scenario, run_scenario
 from rr_toolkit.loop.simulator import SimulationLog
 from rr_toolkit.model.registry import load_robot_spec
+from rr_toolkit.viz.figure_style import pyplot
 from rr_toolkit.viz.report_tables import Column, quantity, table
 from rr_toolkit.viz.reporting import (
     markdown_table,
