@@ -1,9 +1,10 @@
 """One run of ``studies/reproduce_chapter.py``: its configuration, its log and figures, its row.
 
 :class:`Config` is one scenario × solver run (plain values, picklable for worker processes);
-:func:`run_one` runs it, writes its per-cycle CSV and (for :func:`panel_solvers`) the
-chapter's panels, and returns its :class:`SummaryRow`: the settings the run used and every
-measurement the claims and the report need, computed from all cycles in the worker.
+:func:`run_one` runs it, writes its per-cycle CSV (and the CSV's sidecar, the run's identity)
+and (for :func:`panel_solvers`) the chapter's panels, and returns its :class:`SummaryRow`: the
+settings the run used and every measurement the claims and the report need, computed from all
+cycles in the worker.
 """
 
 from __future__ import annotations
@@ -268,15 +269,17 @@ def run_stem(scenario: str, tag: str, solver: str, plant: str = "kinematic") -> 
 def run_one(config: Config) -> SummaryRow:
     """One scenario × solver run: its per-cycle CSV, its panels, its row (picklable).
 
-    Files: ``runs/STEM.csv`` and ``figures/STEM.png`` (:func:`run_stem`; the robot and task
-    in the name for ``--robot``/``--task``, :func:`file_tag`).
+    Files: ``runs/STEM.csv``, its sidecar ``runs/STEM.csv.meta.json`` (robot, frame, θ(0),
+    trajectory, solver... of the run: :meth:`SimulationLog.describe`) and ``figures/STEM.png``
+    (:func:`run_stem`; the robot and task in the name for ``--robot``/``--task``,
+    :func:`file_tag`).
     """
     scenario = config.build()
     log, summary = run_scenario(scenario, config.solver, record_accuracy=True)
     out = Path(config.out)
     tag = file_tag(scenario, config.choice)
     stem = run_stem(scenario.name, tag, config.solver, config.plant)
-    path = log.write_csv(out / "runs" / f"{stem}.csv", every=config.csv_every)
+    path = log.write_csv(out / "runs" / f"{stem}.csv", every=config.csv_every, meta=True)
     if config.figure and log.cycles:
         from rr_toolkit.viz.run_figure import plot_run
 

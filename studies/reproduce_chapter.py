@@ -14,7 +14,9 @@ Writes into ``--out``:
   report need (computed from all cycles in the worker).  A run that raises becomes a row with
   ``status = error`` and the message.
 * ``claims.csv`` — claim, chapter value, measured value per solver, verdict (:class:`ClaimRow`).
-* ``runs/SCENARIO-SOLVER.csv`` — the per-cycle logs (columns: ``SimulationLog.columns``).
+* ``runs/SCENARIO-SOLVER.csv`` — the per-cycle logs (columns: ``SimulationLog.columns``),
+  each with its sidecar ``runs/SCENARIO-SOLVER.csv.meta.json`` (robot, frame, task, θ(0),
+  trajectory, solver, dt, plant, adaptation law, columns: ``SimulationLog.describe``).
 * ``figures/`` — per scenario, the chapter-style panels for the RNN and ``exact`` (Figs
   2.3–2.5, drawn by the worker from the full log) and ``SCENARIO-comparison.png`` across
   controllers (from runs/*.csv): ‖e(t)‖ and max |u| (identical trajectories drawn once), the

@@ -16,6 +16,7 @@ from typing import Any
 
 from rr_toolkit.cli._parsing import command, output_file, print_json
 from rr_toolkit.cli.simulate_outputs import (
+    csv_meta_target,
     figure_inputs,
     plot_target,
     write_animation,
@@ -68,13 +69,15 @@ def _failure(summary: dict[str, Any]) -> str:
 def run_simulate(args: argparse.Namespace) -> int:
     """The ``simulate`` handler: outputs and inputs checked, the run, its outputs, exit 0 or 1."""
     out = None if args.out is None else check_output_file(args.out, what="--out")
+    out_meta = None if args.out is None else csv_meta_target(args.out)
     plot = None if args.plot is None else plot_target(args.plot)
     animate = (
         None
         if args.animate is None
         else check_output_file(args.animate, what="--animate", suffixes=(".html",))
     )
-    outputs = [("--out", out), ("--plot", plot), ("--animate", animate)]
+    outputs = [("--out", out), ("--out's sidecar", out_meta), ("--plot", plot)]
+    outputs.append(("--animate", animate))
     refuse_collisions([], outputs)
     folders = existing_folders(outputs)
     from rr_toolkit.core.progress import terminal_progress
@@ -98,7 +101,7 @@ def run_simulate(args: argparse.Namespace) -> int:
                 scenario, args.solver, settings, record_accuracy=args.accuracy, progress=progress
             )
         refuse_vanished(folders)
-        write_outputs(args, (log, summary), out, plot, drawing, figure)
+        write_outputs(args, (log, summary), (out, out_meta), plot, drawing, figure)
     if animate is not None and log.cycles:
         summary["animation"] = write_animation(args, log, scenario, animate)
     print_json(summary, indent=1)

@@ -1,7 +1,9 @@
 """``rr-toolkit simulate``'s outputs: ``--plot`` checked before the run, then drawn beside it.
 
 The figure process (:class:`rr_toolkit.viz.figure_process.RunFigureProcess`) draws while the
-per-cycle CSV (``--out``) is written; ``--animate`` writes the 3-D animation after the run.
+per-cycle CSV (``--out``) and its sidecar (``<--out>.meta.json``, the run's identity:
+:meth:`rr_toolkit.loop.log.SimulationLog.describe`) are written; ``--animate`` writes the 3-D
+animation after the run.
 """
 
 from __future__ import annotations
@@ -18,7 +20,14 @@ from typing import Any
 from rr_toolkit.core.errors import InvalidInputError
 from rr_toolkit.core.outputs import atomic_path, check_output_file
 
-__all__ = ["TEX_SYSTEMS", "figure_inputs", "plot_target", "write_animation", "write_outputs"]
+__all__ = [
+    "TEX_SYSTEMS",
+    "csv_meta_target",
+    "figure_inputs",
+    "plot_target",
+    "write_animation",
+    "write_outputs",
+]
 
 
 #: The LaTeX programs matplotlib's PGF backend can measure text with (``pgf.texsystem``).
@@ -49,6 +58,13 @@ def plot_target(path: Path) -> Path:
     return checked
 
 
+def csv_meta_target(out: Path) -> Path:
+    """``--out``'s sidecar ``OUT.meta.json``, checked before the run as ``--out`` is."""
+    from rr_toolkit.loop.log import csv_meta_path
+
+    return check_output_file(csv_meta_path(out), what="--out's sidecar")
+
+
 def figure_inputs(
     args: argparse.Namespace, scenario: Any, cycles: int, figure: Any
 ) -> tuple[Any, str]:
@@ -68,16 +84,21 @@ def figure_inputs(
 def write_outputs(
     args: argparse.Namespace,
     run: tuple[Any, dict[str, Any]],
-    out: Path | None,
+    csv: tuple[Path | None, Path | None],
     plot: Path | None,
     drawing: tuple[Any, str],
     figure: Any,
 ) -> None:
     """``--out`` and ``--plot``: the figure process (if any) draws while the CSV is written.
 
-    ``drawing`` is :func:`figure_inputs`'s robot and title (unused without ``--plot``).
+    ``csv`` is the checked ``--out`` and its sidecar (:func:`csv_meta_target`), both written
+    or neither; ``drawing`` is :func:`figure_inputs`'s robot and title (unused without
+    ``--plot``).
     """
+    from rr_toolkit.loop.log import csv_meta_path
+
     log, summary = run
+    out, out_meta = csv
     target = plot if plot is not None and log.cycles > 0 else None
     with contextlib.ExitStack() as stack:
         if target is not None:
@@ -86,8 +107,9 @@ def write_outputs(
             if figure is not None:
                 figure.submit(log, robot, tmp, title)
         if out is not None:
-            log.write_csv(out)
+            log.write_csv(out, meta=out_meta or True)
             summary["csv"] = str(args.out)
+            summary["csv_meta"] = str(csv_meta_path(args.out))
         if target is not None and figure is not None:
             figure.wait()
         elif target is not None:

@@ -1,12 +1,16 @@
 """The log of a closed-loop run: one row per control period, its CSV file and its summary.
 
 :class:`SimulationLog` is what :func:`rr_toolkit.loop.simulator.simulate` fills; it writes
-itself to CSV (:meth:`SimulationLog.write_csv`) and summarises itself.
+itself to CSV (:meth:`SimulationLog.write_csv`, with ``meta=True`` also the CSV's sidecar
+``<csv name>.meta.json``: the run's identity, :meth:`SimulationLog.describe`) and summarises
+itself.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import json
 import os
 from pathlib import Path
 from typing import Any
@@ -17,7 +21,15 @@ from rr_toolkit.core.errors import InvalidInputError
 from rr_toolkit.core.outputs import atomic_output
 from rr_toolkit.qp.result import Status
 
-__all__ = ["STATUSES", "STATUS_CODES", "SimulationLog", "log_bytes"]
+__all__ = [
+    "CSV_META_KEYS",
+    "CSV_META_SUFFIX",
+    "STATUSES",
+    "STATUS_CODES",
+    "SimulationLog",
+    "csv_meta_path",
+    "log_bytes",
+]
 
 #: The statuses in the order of their integer codes in :attr:`SimulationLog.status`.
 STATUSES: tuple[Status, ...] = tuple(Status)
@@ -25,6 +37,41 @@ STATUSES: tuple[Status, ...] = tuple(Status)
 STATUS_CODES: dict[Status, int] = {status: i for i, status in enumerate(STATUSES)}
 #: Rows formatted at a time by :meth:`SimulationLog.write_csv`.
 _CSV_CHUNK_ROWS = 4096
+#: What the per-cycle CSV's sidecar adds to the CSV's name: ``run.csv`` -> ``run.csv.meta.json``
+#: (never ``run.json``, a name a user may give the JSON summary).
+CSV_META_SUFFIX = ".meta.json"
+#: The run's identity in the sidecar (:meth:`SimulationLog.describe`): keys of
+#: :attr:`SimulationLog.meta` (``None`` where the run did not set one).
+CSV_META_KEYS = (
+    "robot",
+    "frame",
+    "task",
+    "scenario",
+    "solver",
+    "solver_settings",
+    "theta0_rad",
+    "theta0_source",
+    "trajectory",
+    "dt_s",
+    "plant",
+    "adapt",
+    "adaptation",
+)
+
+
+def csv_meta_path(csv_path: str | os.PathLike[str]) -> Path:
+    """The sidecar of the per-cycle CSV ``csv_path``: the same path + ``.meta.json``."""
+    return Path(os.fspath(csv_path) + CSV_META_SUFFIX)
+
+
+def _strict_json(payload: object) -> str:
+    """Strict JSON (RFC 8259) of ``payload``: NaN and ±inf become ``null``, arrays lists."""
+
+    def plain(value: object) -> object:
+        return value.tolist() if isinstance(value, (np.ndarray, np.generic)) else str(value)
+
+    loose = json.dumps(payload, default=plain)  # NaN / Infinity tokens, read back as None
+    return json.dumps(json.loads(loose, parse_constant=lambda _: None), indent=2) + "\n"
 
 
 def log_bytes(cycles: int, n: int, l: int, m: int = 3) -> int:
@@ -150,28 +197,69 @@ class SimulationLog:
         frame.attrs.update(self.meta)
         return frame
 
-    def write_csv(self, path: str | Path, every: int = 1) -> Path:
+    def describe(self, every: int = 1) -> dict[str, Any]:
+        """The per-cycle CSV's sidecar: which run wrote it, and its columns.
+
+        Every key of :data:`CSV_META_KEYS` from :attr:`meta` (``None`` where the run did not
+        set one: :func:`~rr_toolkit.loop.scenario_run.run_scenario` sets them all), then
+        ``cycles`` (of the run), ``csv_every`` (every ``every``-th cycle is a row) and
+        ``columns`` (the CSV's header, :meth:`columns`).
+        """
+        return {
+            **{key: self.meta.get(key) for key in CSV_META_KEYS},
+            "cycles": int(self.cycles),
+            "csv_every": every,
+            "columns": self.columns(),
+        }
+
+    def write_csv(
+        self, path: str | Path, every: int = 1, meta: bool | str | os.PathLike[str] = False
+    ) -> Path:
         """Write the log (every ``every``-th cycle; 1 = all), atomically: never a partial file.
 
         The destination rule is :mod:`rr_toolkit.core.outputs` (a regular file or a new path;
-        symbolic links followed; the umask respected).  Returns the file written.
+        symbolic links followed; the umask respected).  The CSV is plain: one header line, one
+        row per kept cycle (``pandas.read_csv`` and :class:`csv.DictReader` read it as is).
+
+        ``meta=True`` also writes its sidecar :func:`csv_meta_path` (``run.csv.meta.json``
+        beside ``path`` as given), ``meta=PATH`` writes it at PATH: the strict JSON (NaN as
+        ``null``) of :meth:`describe`, under the same rule.  Both destinations are checked
+        before either is written, and both files are complete before either replaces its
+        target.  Returns the CSV file written.
         """
         if isinstance(every, bool) or not isinstance(every, int) or every < 1:
             raise InvalidInputError(f"every must be an integer >= 1, got {every!r}")
-        blocks = self._blocks()
-        with atomic_output(path, what="CSV file") as handle:
-            writer = csv.writer(handle)
-            writer.writerow(self.columns())
-            # In chunks of rows: the text of a long run never sits in memory all at once.
-            for start in range(0, self.t.shape[0], _CSV_CHUNK_ROWS * every):
-                rows = slice(start, start + _CSV_CHUNK_ROWS * every, every)
-                cells = [
-                    [format(v, fmt) for v in column]
-                    for _, values, fmt in blocks
-                    for column in values[rows].T.tolist()
-                ]
-                writer.writerows(zip(*cells, strict=True))
+        sidecar: str | os.PathLike[str] | None = None
+        if meta is True:
+            sidecar = csv_meta_path(path)
+        elif not isinstance(meta, bool):
+            sidecar = meta
+        with contextlib.ExitStack() as stack:  # both checked and complete, then both renamed
+            handle = stack.enter_context(atomic_output(path, what="CSV file"))
+            meta_handle = (
+                None
+                if sidecar is None
+                else stack.enter_context(atomic_output(sidecar, what="the CSV's sidecar"))
+            )
+            self._write_rows(handle, every)
+            if meta_handle is not None:
+                meta_handle.write(_strict_json(self.describe(every)))
         return Path(os.path.realpath(path))
+
+    def _write_rows(self, handle: Any, every: int) -> None:
+        """The CSV text: the header, then every ``every``-th row in chunks of rows."""
+        blocks = self._blocks()
+        writer = csv.writer(handle)
+        writer.writerow(self.columns())
+        # In chunks of rows: the text of a long run never sits in memory all at once.
+        for start in range(0, self.t.shape[0], _CSV_CHUNK_ROWS * every):
+            rows = slice(start, start + _CSV_CHUNK_ROWS * every, every)
+            cells = [
+                [format(v, fmt) for v in column]
+                for _, values, fmt in blocks
+                for column in values[rows].T.tolist()
+            ]
+            writer.writerows(zip(*cells, strict=True))
 
     # -------------------------------------------------------------------------- summary
     def error_norm(self) -> np.ndarray:

@@ -224,7 +224,7 @@ def test_simulate_plot_writes_the_figure_either_way(
     assert main(argv) == 0
     assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert table.read_text().count("\n") == 51  # the header and 50 cycles
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.csv", "run.png"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.csv", "run.csv.meta.json", "run.png"]
 
 
 def test_a_format_beyond_the_known_suffixes_asks_the_installed_matplotlib(tmp_path: Path) -> None:
