@@ -87,6 +87,8 @@ class CompiledStep:
         self.reason = reason
         #: ``exact`` (the exact solver's Newton) or ``baseline`` (JMPI, DLS).
         self.kind = kind
+        #: Periods this compiled step ran (the others ran on the Python path).
+        self.periods = 0
         if reason or chain is None:
             return
         robot, cfg = controller.robot, controller.config
@@ -293,5 +295,6 @@ class CompiledStep:
         if self._settings[9] != 0.0:
             self._write_estimate(controller.a_hat)
         controller.cycles += 1
+        self.periods += 1
         qp = VelocityQP.trusted(out[:at].reshape(m, n), b0, lb, ub)
         return second if clip > 0.0 else u, qp, result, False, clip, time.perf_counter() - start

@@ -215,6 +215,14 @@ def simulate(
     log.meta["fallback_policy"] = controller.config.fallback
     log.meta["baselines_behind_fallback"] = controller.config.fallback_for_baselines
     log.meta["outside_omega_policy"] = controller.config.outside_omega
+    # how the periods ran: the compiled kinematics and controller step, or why not (issue 29)
+    log.meta["kinematics"] = robot.kinematics_path
+    fast = controller.compiled_step
+    note = controller.engine_note
+    log.meta["engine"] = (
+        "compiled" if fast is not None else f"python ({note})" if note else "python"
+    )
+    log.meta["compiled_periods"] = 0 if fast is None else fast.periods
     log.trimmed()
     # Residuals vectorised over the run (kept out of the cycle).  The box violation is the
     # solver's answer's: what it left outside Ω, even where the controller's Ω policy clipped
