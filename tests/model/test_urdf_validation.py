@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_resource_limits import chain_urdf
+from urdfs import chain_urdf
 
 from rr_toolkit.cli import main
 from rr_toolkit.core.errors import InvalidInputError, ModelFileError, RRToolkitError
