@@ -15,6 +15,13 @@ as the Python path in the same order:
 5. the adaptation law (2.9) over the regressor Y(θ, u) of the same chain poses (Y does not
    depend on â), and â written into the estimate's chain.
 
+**Cache caveat.**  numba's on-disk cache (``cache=True``) keys a kernel on its own file only:
+:func:`period` compiles in the kernels it calls from :mod:`rr_toolkit.model._chain_kernels`,
+:mod:`rr_toolkit.qp._box_kernels`, :mod:`rr_toolkit.solvers._baseline_kernels` and
+:mod:`rr_toolkit.qp.contract`, and an edit there alone leaves the cached :func:`period` stale
+until this file changes or the ``__pycache__/_step_kernels.*.nb*`` files are removed.
+tests/loop/test_compiled_step.py compares the two engines, so a stale cache shows there.
+
 Whatever the hot path does not cover — the Newton iteration fails (infeasible, singular, no
 convergence), the answer fails its check, a clip under the ``fallback`` policy, a non-finite
 input — returns :data:`PYTHON_PATH` with every state (pattern, â, chain) as it was, so that
