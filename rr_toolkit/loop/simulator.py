@@ -45,6 +45,7 @@ __all__ = [
     "SimulationConfig",
     "SimulationLog",
     "cycle_count",
+    "engine_summary",
     "joint_limit_summary",
     "log_bytes",
     "parameter_limit_m",
@@ -215,14 +216,7 @@ def simulate(
     log.meta["fallback_policy"] = controller.config.fallback
     log.meta["baselines_behind_fallback"] = controller.config.fallback_for_baselines
     log.meta["outside_omega_policy"] = controller.config.outside_omega
-    # how the periods ran: the compiled kinematics and controller step, or why not (issue 29)
-    log.meta["kinematics"] = robot.kinematics_path
-    fast = controller.compiled_step
-    note = controller.engine_note
-    log.meta["engine"] = (
-        "compiled" if fast is not None else f"python ({note})" if note else "python"
-    )
-    log.meta["compiled_periods"] = 0 if fast is None else fast.periods
+    log.meta.update(engine_summary(controller))
     log.trimmed()
     # Residuals vectorised over the run (kept out of the cycle).  The box violation is the
     # solver's answer's: what it left outside Ω, even where the controller's Ω policy clipped
@@ -233,6 +227,22 @@ def simulate(
     log.equality_residual = np.abs(log.J_hat_u - log.b0).max(axis=1, initial=0.0)
     log.meta.update(joint_limit_summary(log.theta, robot.joint_limits, dt))
     return log
+
+
+def engine_summary(controller: Controller) -> dict[str, Any]:
+    """How a run's periods ran (issue 29): ``kinematics``, ``engine``, ``compiled_periods``.
+
+    ``kinematics``: ``compiled`` or ``pinocchio: <why>`` (:attr:`Robot.kinematics_path`);
+    ``engine``: ``compiled`` or ``python (<why>)`` (:attr:`Controller.engine_note`);
+    ``compiled_periods``: the periods the compiled step ran (the others: the Python path).
+    """
+    fast = controller.compiled_step
+    note = controller.engine_note
+    return {
+        "kinematics": controller.robot.kinematics_path,
+        "engine": "compiled" if fast is not None else f"python ({note})" if note else "python",
+        "compiled_periods": 0 if fast is None else fast.periods,
+    }
 
 
 #: A joint within this distance of an angle limit counts as "at the limit" [rad] (0.57°).
