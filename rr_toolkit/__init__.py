@@ -8,8 +8,9 @@ paying for them.  ``from rr_toolkit import Robot`` works as usual.
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from rr_toolkit.core.lazy_names import lazy_names
 
 if TYPE_CHECKING:
     from rr_toolkit.core.errors import (
@@ -201,23 +202,5 @@ _HOME = {
 }
 
 
-def __getattr__(name: str) -> Any:
-    """A public name, imported from its module on first use; or a submodule by name."""
-    home = _HOME.get(name)
-    if home is None:
-        if name.startswith("__"):
-            raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-        try:
-            return importlib.import_module(f"{__name__}.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name != f"{__name__}.{name}":
-                raise  # the submodule exists and failed to import something itself
-            raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
-    value = getattr(importlib.import_module(f"{__name__}.{home}"), name)
-    globals()[name] = value  # later look-ups skip this function
-    return value
-
-
-def __dir__() -> list[str]:
-    """The public names with what is already here (``dir(rr_toolkit)`` lists them unused)."""
-    return sorted(set(globals()) | set(__all__))
+#: ``rr_toolkit.NAME`` imports NAME's module on first use; ``dir(rr_toolkit)`` lists them all.
+__getattr__, __dir__ = lazy_names(__name__, _HOME, __all__)
