@@ -45,6 +45,8 @@ def scenario_from(
     path = Path(key)
     if not path.suffix and not path.exists():
         raise UnknownNameError("scenario", key, builtins, hint="or give a .toml file")
+    if path.is_dir():
+        raise InvalidInputError(f"scenario file {path} is a directory; give a .toml file")
     if not path.is_file():
         raise InvalidInputError(f"scenario file not found: {path}")
     resolved = path.resolve()

@@ -41,6 +41,7 @@ BAD_INVOCATIONS: list[tuple[list[str], str]] = [
     (["simulate", "--out", "{tmp}/x.png", "--plot", "{tmp}/x.png"], "name the same file"),
     (["simulate", "--scenario", "{tmp}/ok.toml", "--out", "{tmp}/ok.toml"], "an input of this run"),
     (["simulate", "--scenario", "{tmp}/self.toml"], "cycle through 'base'"),
+    (["simulate", "--scenario", "{tmp}"], "is a directory; give a .toml file"),
     (["simulate", "--scenario", "{tmp}/adapt.toml"], "adapt must be true or false"),
     (["export-qps", "--out", "/dev/null"], "is a device"),
     (["export-qps", "--out", "{tmp}/qps", "--every", "0"], "--every must be >= 1"),
