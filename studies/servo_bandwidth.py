@@ -296,13 +296,21 @@ def write_report(out: Path, rows: Sequence[dict[str, str]], robot: str | None = 
 
 
 def plot(out: Path, rows: Sequence[dict[str, str]]) -> Path:
-    """``<stem>.png``: convergence time and last-half RMS against the bandwidth (exact)."""
+    """``<stem>.png``: convergence time and last-half RMS against the bandwidth.
+
+    The ``exact`` solver's runs, one line per scenario × plant × servo × delay; a grid run
+    without ``exact`` draws each solver's.
+    """
     plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     series: dict[str, list[dict[str, str]]] = {}
+    # The exact solver's runs; a grid without it (--solvers other ones) draws every solver's.
+    drawn = {"exact"} if any(r["solver"] == "exact" for r in rows) else {r["solver"] for r in rows}
     for row in rows:
-        if row["solver"] == "exact" and row["status"] != "error":
+        if row["solver"] in drawn and row["status"] != "error":
             label = f"{row['scenario']} {row['plant']} {row['servo']} delay={row['delay_periods']}"
+            if drawn != {"exact"}:
+                label += f" {row['solver']}"
             series.setdefault(label, []).append(row)
     for label, members in series.items():
         members.sort(key=lambda r: float(r["bandwidth_hz"]))

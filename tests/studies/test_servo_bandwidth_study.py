@@ -45,3 +45,33 @@ def test_the_lowest_bandwidth_needs_every_higher_one_to_hold() -> None:
     assert servo_bandwidth.lowest_bandwidths(rows)[0].lowest_bandwidth_hz == "10"
     rows[3]["status"] = "diverged"
     assert servo_bandwidth.lowest_bandwidths(rows)[0].lowest_bandwidth_hz == "none"
+
+
+def test_a_grid_without_exact_still_draws_its_lines(
+    tmp_path: Path, recwarn: pytest.WarningsRecorder
+) -> None:
+    """``--solvers dls osqp`` (no ``exact``): the figure draws those solvers' runs, with a
+    legend, instead of empty panels (matplotlib warned "No artists with labels")."""
+    pytest.importorskip("matplotlib")
+    import matplotlib.pyplot as plt
+
+    def row(solver: str, bandwidth: str) -> dict[str, str]:
+        return {
+            "solver": solver, "status": "ok", "scenario": "circle", "plant": "dynamic",
+            "servo": "computed-torque", "delay_periods": "0", "bandwidth_hz": bandwidth,
+            "convergence_time_s": "", "error_rms_last_half_m": "0.005",
+        }  # fmt: skip
+
+    rows = [row(s, b) for s in ("dls", "osqp") for b in ("10.0", "30.0")]
+    drawn = []
+    original = plt.Figure.savefig
+
+    def keep(fig: plt.Figure, *args: object, **kwargs: object) -> None:
+        drawn.append(sum(len(ax.get_lines()) for ax in fig.axes))
+        original(fig, *args, **kwargs)
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(plt.Figure, "savefig", keep)
+        servo_bandwidth.plot(tmp_path / "servo_bandwidth.csv", rows)
+    assert drawn == [4]  # two solvers x two panels
+    assert not [w for w in recwarn if "No artists" in str(w.message)]
