@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -66,7 +67,7 @@ def test_a_grid_without_exact_still_draws_its_lines(
     drawn = []
     original = plt.Figure.savefig
 
-    def keep(fig: plt.Figure, *args: object, **kwargs: object) -> None:
+    def keep(fig: plt.Figure, *args: Any, **kwargs: Any) -> None:
         drawn.append(sum(len(ax.get_lines()) for ax in fig.axes))
         original(fig, *args, **kwargs)
 
