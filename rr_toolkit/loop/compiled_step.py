@@ -43,6 +43,8 @@ Controller = Any
 
 __all__ = ["CompiledStep"]
 
+_OPTIMAL = Status.OPTIMAL
+
 #: What :meth:`CompiledStep.advance` returns: ``(u, qp, result, fallback, clip, time [s])``.
 Advance = tuple[np.ndarray, VelocityQP, SolveResult, bool, float, float]
 
@@ -128,6 +130,16 @@ class CompiledStep:
         self._at = m * n  # where b₀ starts in the kernel's output; its stats at the end
         self._stats = m * n + 2 * m + 2 * n + 3
         self._size = self._stats + len(STATS)
+        self._shape = (m, n)
+        # Where J, b₀, u, the second (clipped) u, λ and the stats lie in the kernel's output.
+        self._slices = (
+            slice(0, m * n),
+            slice(m * n, m * n + m),
+            slice(m * n + m, m * n + m + n),
+            slice(m * n + m + n, m * n + m + 2 * n),
+            slice(m * n + m + 2 * n, m * n + 2 * m + 2 * n),
+            slice(self._stats, None),
+        )
         self._estimate = controller.estimate
         self._no_orientation = np.empty(0)
         self._no_gain = np.empty(0)
@@ -263,16 +275,16 @@ class CompiledStep:
     ) -> Advance:
         """The Python objects of a compiled period and the bookkeeping of the solver and law."""
         controller = self.controller
-        m, n, at = self.m, self._n, self._at
-        b0, u, second = out[at : at + m], out[at + m : at + m + n], out[at + m + n : at + m + 2 * n]
-        eq, box, clip, *own = out[self._stats :].tolist()
+        J_at, b0_at, u_at, second_at, lam_at, stats_at = self._slices
+        u = out[u_at]
+        eq, box, clip, *own = out[stats_at].tolist()
         solver: Any = controller.solver
         if self.kind == "exact":
             result = SolveResult.__new__(SolveResult)  # its fields are well-formed: no checks
             result.__dict__ = {
                 "u": u,
-                "lam": out[at + m + 2 * n : at + 2 * m + 2 * n],
-                "status": Status.OPTIMAL,
+                "lam": out[lam_at],
+                "status": _OPTIMAL,
                 "iterations": int(own[0]),
                 "solve_time_s": kernel_s,
                 "z_box": None,
@@ -280,14 +292,13 @@ class CompiledStep:
                 "backend_time_s": kernel_s,
                 "residuals": (eq, box),
             }
-            solver._pattern, solver._shape = self._row, (m, n)
+            solver._pattern, solver._shape = self._row, self._shape
             solver._last_infeasible = False
         else:  # the baselines' own result from their kernel's checks
             clipped, amount, residual, raw_residual, proof = own
             checks = (True, int(clipped), amount, residual, raw_residual, int(proof))
-            d = out[at + m + 2 * n : at + 2 * m + 2 * n]
-            result = result_of(checks, u, d, dict(self._extras))
-            result.residuals = (eq, box) if result.status is Status.OPTIMAL else None
+            result = result_of(checks, u, out[lam_at], dict(self._extras))
+            result.residuals = (eq, box) if result.status is _OPTIMAL else None
             result.solve_time_s = result.backend_time_s = kernel_s
         solver._backend_s = kernel_s
         if clip > 0.0:
@@ -296,5 +307,6 @@ class CompiledStep:
             self._write_estimate(controller.a_hat)
         controller.cycles += 1
         self.periods += 1
-        qp = VelocityQP.trusted(out[:at].reshape(m, n), b0, lb, ub)
-        return second if clip > 0.0 else u, qp, result, False, clip, time.perf_counter() - start
+        qp = VelocityQP.trusted(out[J_at].reshape(self._shape), out[b0_at], lb, ub)
+        command = out[second_at] if clip > 0.0 else u
+        return command, qp, result, False, clip, time.perf_counter() - start

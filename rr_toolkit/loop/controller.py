@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from rr_toolkit.core._validation import as_shaped, as_vector, real_array
+from rr_toolkit.core._validation import FLOAT64, as_shaped, as_vector, real_array
 from rr_toolkit.core.compiled import LazyKernel
 from rr_toolkit.core.errors import InvalidInputError, UnknownNameError
 from rr_toolkit.loop.adaptation import make_adaptation
@@ -108,19 +108,22 @@ def checked_orientation(
             "orientation must be a tuple (R, R_d, omega_d): measured and desired 3x3 rotations "
             f"and the desired angular velocity [rad/s], got {type(orientation).__name__}"
         )
-    rotation, rotation_d, omega_d = (
-        as_shaped(value, shape, name)
-        for value, shape, name in zip(
-            orientation,
-            ((3, 3), (3, 3), (3,)),
-            ("orientation R", "orientation R_d", "omega_d"),
-            strict=True,
-        )
+    rotation, rotation_d, omega_d = orientation
+    return (
+        _shaped(rotation, (3, 3), "orientation R"),
+        _shaped(rotation_d, (3, 3), "orientation R_d"),
+        _shaped(omega_d, (3,), "omega_d"),
     )
-    return rotation, rotation_d, omega_d
 
 
-@dataclass
+def _shaped(value: Any, shape: tuple[int, ...], name: str) -> np.ndarray:
+    """:func:`as_shaped` with its common case first: a float array of ``shape`` as it is."""
+    if type(value) is np.ndarray and value.dtype is FLOAT64 and value.shape == shape:
+        return value
+    return as_shaped(value, shape, name)
+
+
+@dataclass(slots=True)
 class StepOutput:
     """What one control period produced (arrays are fresh copies)."""
 
@@ -326,10 +329,10 @@ class Controller:
         :func:`~rr_toolkit.core.compiled.columns_times_reference`.
         """
         theta = as_vector(theta, self.robot.n, "theta", finite=False)
-        x, x_d, xd_dot = (  # the compiled arithmetic indexes them by their lengths: checked
-            as_vector(value, 3, name, finite=False)
-            for value, name in ((x, "x"), (x_d, "x_d"), (xd_dot, "xd_dot"))
-        )
+        # The compiled arithmetic indexes them by their lengths: checked.
+        x = as_vector(x, 3, "x", finite=False)
+        x_d = as_vector(x_d, 3, "x_d", finite=False)
+        xd_dot = as_vector(xd_dot, 3, "xd_dot", finite=False)
         if orientation is not None and self.config.task == "pose":
             orientation = checked_orientation(orientation)
         u, qp, result, fallback, clip, elapsed = self._advance(theta, x, x_d, xd_dot, orientation)
@@ -344,18 +347,21 @@ class Controller:
         x_d: np.ndarray,
         xd_dot: np.ndarray,
         orientation: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+        e_o: np.ndarray | None = None,
     ) -> tuple[np.ndarray, VelocityQP, SolveResult, bool, float, float]:
         """:meth:`step` without its copies: ``(u, qp, result, fallback used, clip, time [s])``.
 
         ``u`` may be the solver's own array and â is :attr:`a_hat` itself (the simulator
-        copies both into its log at once).
+        copies both into its log at once).  ``e_o``: the pose task's
+        :func:`orientation_error` of ``orientation`` when the caller has it already (the
+        simulator logs it), else computed here.
         """
         start = time.perf_counter()
         cfg = self.config
-        e_o = omega_d = None
+        given, e_o, omega_d = e_o, None, None
         if orientation is not None and cfg.task == "pose":
             rotation, rotation_d, omega_d = orientation
-            e_o = orientation_error(rotation, rotation_d)
+            e_o = orientation_error(rotation, rotation_d) if given is None else given
         fast = self._fast if self._fast is not True else self.compiled_step
         if fast:  # one compiled call, or None: this period on the Python path
             done = fast.advance(theta, x, x_d, xd_dot, e_o, omega_d, start)

@@ -3,7 +3,9 @@
 The per-cycle log is :class:`~rr_toolkit.loop.log.SimulationLog` (re-exported here with
 :data:`STATUSES`, :data:`STATUS_CODES` and :func:`log_bytes`).  The simulator drives any plant
 through the :class:`~rr_toolkit.loop.plant.Plant` protocol and the controller through its
-public :meth:`~rr_toolkit.loop.controller.Controller.step`.
+public :meth:`~rr_toolkit.loop.controller.Controller.step` (when that is ``Controller.step``
+itself, the same step without the copies and checks the loop's own arrays do not need:
+:func:`_stepper`).
 
 Plant: ``θ̇ = u`` with u held over each control period (so ``θ ← θ + u dt`` is exact), x from the
 TRUE model f(θ, a), optionally plus seeded Gaussian measurement noise.  The controller only sees
@@ -23,11 +25,16 @@ from typing import Any
 
 import numpy as np
 
-from rr_toolkit.core._validation import check_int, check_number
+from rr_toolkit.core._validation import as_vector, check_int, check_number
 from rr_toolkit.core.compiled import kernel
 from rr_toolkit.core.errors import InvalidInputError, RRToolkitError
 from rr_toolkit.core.limits import MAX_CONTROL_CYCLES
-from rr_toolkit.loop.controller import Controller, StepOutput, orientation_error
+from rr_toolkit.loop.controller import (
+    Controller,
+    StepOutput,
+    checked_orientation,
+    orientation_error,
+)
 from rr_toolkit.loop.kinematic_plant import KinematicPlant
 from rr_toolkit.loop.log import STATUS_CODES, STATUSES, SimulationLog, log_bytes
 from rr_toolkit.loop.plant import Plant
@@ -268,6 +275,44 @@ def joint_limit_summary(theta: np.ndarray, limits: Limits, dt_s: float) -> dict[
     }
 
 
+#: A controller period as the loop calls it: ``(θ, x, x_d, ẋ_d, orientation, e_o)`` to a
+#: StepOutput (``e_o``: the orientation error the loop logged, or None).
+Stepper = Callable[..., StepOutput]
+
+
+def _stepper(controller: Controller, plant: Plant) -> Stepper:
+    """``controller.step``, or the same step without the copies the loop does not need.
+
+    When ``step`` is :meth:`Controller.step` itself, the loop calls its ``_advance`` with the
+    checks the loop's own arrays do not already pass: x, x_d and ẋ_d are float vectors of
+    length 3 here (the true model's position, :func:`sample_path`'s rows), and θ is one too
+    when the plant is the kinematic plant (a fresh copy of its state); another plant's θ, and
+    the pose task's orientation (the trajectory's), are checked every period as ``step`` does,
+    and the orientation error the loop has logged is not computed twice.
+    u and â are handed over as they are (the log copies them at once) unless another plant
+    receives them.  The result is the same StepOutput ``step`` would give.
+    """
+    if type(controller).step is not Controller.step:
+        return lambda theta, x, x_d, xd_dot, orientation, e_o: controller.step(
+            theta, x, x_d, xd_dot, orientation
+        )
+    advance, n = controller._advance, controller.robot.n
+    own_plant = type(plant) is KinematicPlant  # it keeps neither u nor â, returns a fresh θ
+    pose = controller.config.task == "pose"
+
+    def step(theta: Any, x: Any, x_d: Any, xd_dot: Any, orientation: Any, e_o: Any) -> StepOutput:
+        if not own_plant:
+            theta = as_vector(theta, n, "theta", finite=False)
+        if orientation is not None and pose:
+            orientation = checked_orientation(orientation)
+        u, qp, result, fallback, clip, elapsed = advance(theta, x, x_d, xd_dot, orientation, e_o)
+        a_hat = controller.a_hat if own_plant else controller.a_hat.copy()
+        u_out = u if own_plant else u.copy()
+        return StepOutput(u_out, a_hat, qp.b, qp.J @ u, result, qp, fallback, elapsed, clip)
+
+    return step
+
+
 def _record(
     log: SimulationLog,
     k: int,
@@ -329,18 +374,19 @@ def _run(
     log.t[:] = times
     fixed = controller.fixed_box
     fixed_lb = None if fixed is None else fixed[0]
+    stepper = _stepper(controller, plant)
     wall = time.perf_counter()
     for k in range(log.t.shape[0]):
         x_d, xd_dot = log.x_d[k], path_velocity[k]
         x_true = true_model.position(theta)
         x = x_true + rng.normal(0.0, cfg.noise_std_m, 3) if cfg.noise_std_m else x_true
-        orientation = None
+        orientation = e_o = None
         if pose:
             rotation_d, omega_d = trajectory.rotation(k * dt)  # type: ignore[attr-defined]
             orientation = (true_model.rotation(theta), rotation_d, omega_d)
-            log.e_o[k] = orientation_error(orientation[0], rotation_d)
+            log.e_o[k] = e_o = orientation_error(orientation[0], rotation_d)
         try:
-            step = controller.step(theta, x, x_d, xd_dot, orientation)
+            step = stepper(theta, x, x_d, xd_dot, orientation, e_o)
         except OverflowError:  # a gain so large that a Python float overflows (Gamma = 1e300)
             log.diverged = True
             log.meta["diverged_reason"] = "overflow in the controller step"
