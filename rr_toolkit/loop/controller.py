@@ -333,12 +333,34 @@ class Controller:
         x = as_vector(x, 3, "x", finite=False)
         x_d = as_vector(x_d, 3, "x_d", finite=False)
         xd_dot = as_vector(xd_dot, 3, "xd_dot", finite=False)
+        out = self.step_trusted(theta, x, x_d, xd_dot, orientation)
+        out.u, out.a_hat = out.u.copy(), out.a_hat.copy()
+        return out
+
+    def step_trusted(
+        self,
+        theta: np.ndarray,
+        x: np.ndarray,
+        x_d: np.ndarray,
+        xd_dot: np.ndarray,
+        orientation: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+        e_o: np.ndarray | None = None,
+    ) -> StepOutput:
+        """:meth:`step` for a loop whose arrays are already right, without the checks and copies.
+
+        The fast path of a loop that builds its own inputs (the simulator's): θ, x, x_d and
+        ẋ_d must be float64 vectors of length n, 3, 3, 3 (they are not checked: the compiled
+        arithmetic indexes them by those lengths); the pose task's ``orientation`` is checked as
+        in :meth:`step`.  ``u`` and ``a_hat`` of the result are the controller's own arrays,
+        valid until the next call (copy them to keep them).  ``e_o``: the pose task's
+        :func:`orientation_error` of ``orientation`` when the caller has it already.
+        """
         if orientation is not None and self.config.task == "pose":
             orientation = checked_orientation(orientation)
-        u, qp, result, fallback, clip, elapsed = self._advance(theta, x, x_d, xd_dot, orientation)
-        return StepOutput(
-            u.copy(), self.a_hat.copy(), qp.b, qp.J @ u, result, qp, fallback, elapsed, clip
+        u, qp, result, fallback, clip, elapsed = self._advance(
+            theta, x, x_d, xd_dot, orientation, e_o
         )
+        return StepOutput(u, self.a_hat, qp.b, qp.J @ u, result, qp, fallback, elapsed, clip)
 
     def _advance(
         self,

@@ -19,6 +19,10 @@ class KinematicPlant(JointState):
 
     name = "kinematic"
     dynamics = False
+    #: Each :meth:`step` returns a new float64 θ of length n and keeps neither u nor â, so the
+    #: simulator neither checks θ nor copies u and â for it (the optional ``fresh_state`` of a
+    #: plant; absent means False).
+    fresh_state = True
 
     def __init__(self, robot: Robot) -> None:
         self._robot = robot

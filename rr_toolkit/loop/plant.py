@@ -80,6 +80,8 @@ class Plant(Protocol):
     #: Whether the plant has dynamics of its own: the simulator then calls :meth:`set_estimate`
     #: with â every period and logs ‖θ̇ − u‖ (``log.velocity_error``).  ``False``: θ̇ = u exactly.
     dynamics: bool
+    # Optional: ``fresh_state = True`` when each :meth:`step` returns a new float64 θ of length n
+    # and the plant keeps neither u nor â (the simulator then skips checking θ and copying u, â).
 
     @property
     def theta(self) -> np.ndarray:

@@ -32,7 +32,6 @@ from rr_toolkit.core.limits import MAX_CONTROL_CYCLES
 from rr_toolkit.loop.controller import (
     Controller,
     StepOutput,
-    checked_orientation,
     orientation_error,
 )
 from rr_toolkit.loop.kinematic_plant import KinematicPlant
@@ -281,34 +280,29 @@ Stepper = Callable[..., StepOutput]
 
 
 def _stepper(controller: Controller, plant: Plant) -> Stepper:
-    """``controller.step``, or the same step without the copies the loop does not need.
+    """``controller.step``, or :meth:`Controller.step_trusted` where the loop's arrays are right.
 
-    When ``step`` is :meth:`Controller.step` itself, the loop calls its ``_advance`` with the
-    checks the loop's own arrays do not already pass: x, x_d and ẋ_d are float vectors of
-    length 3 here (the true model's position, :func:`sample_path`'s rows), and θ is one too
-    when the plant is the kinematic plant (a fresh copy of its state); another plant's θ, and
-    the pose task's orientation (the trajectory's), are checked every period as ``step`` does,
-    and the orientation error the loop has logged is not computed twice.
-    u and â are handed over as they are (the log copies them at once) unless another plant
-    receives them.  The result is the same StepOutput ``step`` would give.
+    When ``step`` is :meth:`Controller.step` itself (a subclass's own ``step`` is always
+    called), the loop calls ``step_trusted``: x, x_d and ẋ_d are float vectors of length 3 here
+    (the true model's position, :func:`sample_path`'s rows); θ is checked every period unless
+    the plant says its state is fresh (``fresh_state``: a new float64 θ of length n from each
+    ``step``, and u and â not kept), and u and â are copied for a plant that is not.  The
+    orientation error the loop has logged is not computed twice.
     """
     if type(controller).step is not Controller.step:
         return lambda theta, x, x_d, xd_dot, orientation, e_o: controller.step(
             theta, x, x_d, xd_dot, orientation
         )
-    advance, n = controller._advance, controller.robot.n
-    own_plant = type(plant) is KinematicPlant  # it keeps neither u nor â, returns a fresh θ
-    pose = controller.config.task == "pose"
+    trusted, n = controller.step_trusted, controller.robot.n
+    fresh = getattr(plant, "fresh_state", False) is True
 
     def step(theta: Any, x: Any, x_d: Any, xd_dot: Any, orientation: Any, e_o: Any) -> StepOutput:
-        if not own_plant:
+        if not fresh:
             theta = as_vector(theta, n, "theta", finite=False)
-        if orientation is not None and pose:
-            orientation = checked_orientation(orientation)
-        u, qp, result, fallback, clip, elapsed = advance(theta, x, x_d, xd_dot, orientation, e_o)
-        a_hat = controller.a_hat if own_plant else controller.a_hat.copy()
-        u_out = u if own_plant else u.copy()
-        return StepOutput(u_out, a_hat, qp.b, qp.J @ u, result, qp, fallback, elapsed, clip)
+        out = trusted(theta, x, x_d, xd_dot, orientation, e_o)
+        if not fresh:
+            out.u, out.a_hat = out.u.copy(), out.a_hat.copy()
+        return out
 
     return step
 
