@@ -151,3 +151,10 @@ def stop_workers(pool: cf.ProcessPoolExecutor) -> None:
                 process.kill()
                 process.join(1.0)
     pool.shutdown(wait=False, cancel_futures=True)
+    # The pool's manager thread closes its wake-up pipe on its way out; the interpreter's exit
+    # hook writes to that pipe, so an exit racing the close printed "Exception ignored ...
+    # OSError: [Errno 9] Bad file descriptor" after the one-line stop message.  Its workers are
+    # gone, so it ends at once: wait for it (bounded).
+    manager = getattr(pool, "_executor_manager_thread", None)
+    if manager is not None:
+        manager.join(WORKER_GRACE_S)
