@@ -7,7 +7,7 @@ loop?
 
 Writes into ``--out``:
 
-* ``summary.csv`` — the study's results file (:mod:`rr_toolkit.runner.sweep`: ``--resume``,
+* ``summary.csv`` — the study's results file (:mod:`rr_toolkit.runner.results_file`: ``--resume``,
   ``--overwrite``, the folder lock): one row per scenario × solver (:class:`SummaryRow`; units
   in the column names: ``_s`` seconds, ``_m`` metres, ``_rad_s`` rad/s, ``_us``
   microseconds), with the settings the run used and every measurement the claims and the
