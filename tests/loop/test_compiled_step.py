@@ -3,8 +3,10 @@
 Two controllers of the same robot, solver settings and configuration see the same inputs every
 period of a closed loop (a kinematic plant driven by the Python controller's command): the
 compiled one's b₀, Ĵ, Ω, iterations, â and counters equal the Python one's to 1e-12, u and
-the multiplier λ to 1e-12 · (1 + their size): the two Ĵ are 1e-16 apart, and (ĴĴᵀ)⁻¹
-amplifies that near a singularity (1.1e-12 seen on u = 1.7 rad/s, jaco2's square pose task).
+the multiplier λ to 1e-10 · (1 + their size): the two Ĵ (numba's and Pinocchio's) are a few
+ulps apart, and (ĴĴᵀ)⁻¹ amplifies that near a singularity (1.1e-12 seen here on u = 1.7 rad/s,
+jaco2's square pose task); numba compiles for the host CPU (whether a multiply-add is fused
+differs between CPUs), so another machine's last bits differ more. A wrong term costs >= 1e-6.
 A circle from a far start (infeasible periods, which the compiled step hands to the Python
 path), the position and pose tasks, with and without adaptation, with the angle limits of
 (2.10c), and the fallback clip policy.
@@ -28,6 +30,9 @@ from rr_toolkit.qp.result import SolveResult, malformed
 
 #: Largest difference accepted between the two paths [m, rad, rad/s, m/s].
 TOLERANCE = 1e-12
+#: The same for u and λ, relative to 1 + their size: the solve amplifies Ĵ's last bits
+#: (module docstring); 90x the largest difference seen on this machine.
+SOLVE_TOLERANCE = 1e-10
 #: Periods per run (0.4 s at 1 kHz): the far start's infeasible periods, then tracking.
 PERIODS = 400
 
@@ -61,9 +66,12 @@ def _pair(
 
 
 def _close(mine: Any, reference: Any, what: str, relative: bool = False) -> None:
-    """Equal to TOLERANCE, or (``relative``) to TOLERANCE · (1 + ‖reference‖∞)."""
-    scale = 1.0 + float(np.max(np.abs(reference))) if relative else 1.0
-    np.testing.assert_allclose(mine, reference, rtol=0, atol=TOLERANCE * scale, err_msg=what)
+    """Equal to TOLERANCE, or (``relative``) to SOLVE_TOLERANCE · (1 + ‖reference‖∞)."""
+    if relative:
+        atol = SOLVE_TOLERANCE * (1.0 + float(np.max(np.abs(reference))))
+    else:
+        atol = TOLERANCE
+    np.testing.assert_allclose(mine, reference, rtol=0, atol=atol, err_msg=what)
 
 
 def _compare(step: tuple, reference: tuple, ours: Controller, theirs: Controller) -> None:
