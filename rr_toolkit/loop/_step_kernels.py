@@ -12,14 +12,18 @@ as the Python path in the same order:
    (:func:`rr_toolkit.qp._box_kernels.pdas`) and the base solver's answer check (residuals and
    acceptance tolerance, :func:`rr_toolkit.qp.contract._answer_check_loop`);
 4. the controller's command: a usable answer outside Ω by more than 1e-12 is clipped onto it;
-5. the adaptation law (2.9) over the regressor Y(θ, u) of the same chain poses (Y does not
-   depend on â), and â written into the estimate's chain.
+5. the adaptation law — every built-in one (``chapter`` (2.9), ``feasible-only``,
+   ``dead-zone``, ``sigma``, ``projection``; ``off``) with its Python ``update``'s arithmetic
+   (:func:`_update`) — over the regressor Y(θ, u) of the same chain poses (Y does not depend
+   on â), and â written into the estimate's chain.
 
 **Cache caveat.**  numba's on-disk cache (``cache=True``) keys a kernel on its own file only:
 :func:`period` compiles in the kernels it calls from :mod:`rr_toolkit.model._chain_kernels`,
 :mod:`rr_toolkit.qp._box_kernels`, :mod:`rr_toolkit.solvers._baseline_kernels` and
 :mod:`rr_toolkit.qp.contract`, and an edit there alone leaves the cached :func:`period` stale
-until this file changes or the ``__pycache__/_step_kernels.*.nb*`` files are removed.
+until this file changes or the ``__pycache__/_step_kernels.*.nb*`` files are removed (the
+same for the constants of :mod:`rr_toolkit.loop._step_layout`, frozen in at compile time).
+When testing an edit of a callee in another file, remove those files first.
 tests/loop/test_compiled_step.py compares the two engines, so a stale cache shows there.
 
 Whatever the hot path does not cover — the Newton iteration fails (infeasible, singular, no
@@ -35,7 +39,7 @@ import math
 import numpy as np
 
 from rr_toolkit.core.compiled import KERNELS, jit
-from rr_toolkit.loop._step_layout import GAIN
+from rr_toolkit.loop._step_layout import ADAPT, ADAPTED, GAIN, LAW_CODES
 from rr_toolkit.model._chain_kernels import (
     jacobian_columns,
     poses,
@@ -102,17 +106,62 @@ def _adapt(
     a_hat: np.ndarray,
     settings: np.ndarray,
 ) -> None:
-    """(2.9): ``â ← â − dt Γ Y(θ, u)ᵀ e`` over the chain's Y, then â into the chain."""
-    if settings[9] == 0.0:
-        return
-    y = np.empty((3, a_hat.size))
+    """The adaptation law of ``settings`` for a period whose QP was solved (:func:`_update`)."""
+    _update(cmd, chain, rotations, e, a_hat, settings, True)
+
+
+#: The adaptation laws' codes (:data:`rr_toolkit.loop._step_layout.LAW_CODES`).
+_OFF, _FEASIBLE_ONLY = LAW_CODES["off"], LAW_CODES["feasible-only"]
+_DEAD_ZONE, _SIGMA, _PROJECTION = (
+    LAW_CODES["dead-zone"],
+    LAW_CODES["sigma"],
+    LAW_CODES["projection"],
+)
+
+
+@jit
+def _update(
+    cmd: np.ndarray,
+    chain: np.ndarray,
+    rotations: np.ndarray,
+    e: np.ndarray,
+    a_hat: np.ndarray,
+    settings: np.ndarray,
+    solved: bool,
+) -> bool:
+    """The law's update over the chain's Y(θ, u), then â into the chain; whether it updated.
+
+    The arithmetic of the law's Python ``update`` (:mod:`rr_toolkit.loop.adaptation`), with
+    ``dt Γ`` and the law's numbers from ``settings`` (:mod:`rr_toolkit.loop._step_layout`):
+    ``chapter`` (2.9) ``â ← â − dt Γ Yᵀe``; ``feasible-only`` that when ``solved`` (the
+    period's QP solved: no fallback, status optimal); ``dead-zone`` that while ‖e‖ > its
+    threshold; ``sigma`` ``â ← a⁰ + exp(−dt Γ σ)(â − a⁰) − dt Γ Yᵀe``; ``projection`` (2.9)
+    then the clip onto ``[lower, upper]``.  False (â and the chain untouched) when the law
+    holds â (``off``, unsolved, inside the dead zone), as the Python ``update`` returns.
+    """
+    code = settings[ADAPT]
+    if code == _OFF or (code == _FEASIBLE_ONLY and not solved):
+        return False
+    l = a_hat.size
+    at = GAIN + l  # the law's own numbers
+    if code == _DEAD_ZONE and math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) <= settings[at]:
+        return False
+    y = np.empty((3, l))
     regressor_columns(cmd, chain, rotations, y)
-    for c in range(a_hat.size):
+    for c in range(l):
         total = 0.0
         for i in range(3):
             total += e[i] * y[i, c]
-        a_hat[c] -= settings[GAIN + c] * total
+        step = settings[GAIN + c] * total
+        if code == _SIGMA:
+            centre = settings[at + l + c]
+            a_hat[c] = centre + settings[at + c] * (a_hat[c] - centre) - step
+        else:
+            a_hat[c] -= step
+            if code == _PROJECTION:  # np.clip: minimum(maximum(â, lower), upper)
+                a_hat[c] = min(max(a_hat[c], settings[at + c]), settings[at + l + c])
     write_parameters(a_hat, chain)
+    return True
 
 
 #: The solvers :func:`period` runs.
@@ -138,13 +187,14 @@ def period(
 
     ``kind``: :data:`EXACT` or :data:`BASELINE` (JMPI, DLS).  ``orientation`` is
     ``[e_o; ω_d]`` (6,) for the pose task, empty for the position task; ``box`` (2, n) is Ω
-    (rows lb, ub); ``settings`` holds ``SETTINGS``, then the gain dt Γ (l) of the adaptation
-    law (:mod:`rr_toolkit.loop._step_layout`).  ``pattern`` (2, n) int64: row 0 the exact
-    solver's box pattern (updated), row 1 scratch.  ``out`` (fresh, float64) receives, in
-    order: Ĵ (m·n, row major), b₀ (m), the solver's u (n), a second n-vector (exact: the
-    command; baselines: u_raw), an m-vector (exact: λ; baselines: the certificate d), e (3)
-    and ``STATS``.  ``chain`` is the estimate's: ``a_hat`` is written into it first, and both
-    are updated in place when the law adapts.
+    (rows lb, ub); ``settings`` holds ``SETTINGS`` (``adapt``: the law's code), then the gain
+    dt Γ (l) of the adaptation law and its own numbers (:mod:`rr_toolkit.loop._step_layout`).
+    ``pattern`` (2, n) int64: row 0 the exact solver's box pattern (updated), row 1 scratch.
+    ``out`` (fresh, float64) receives, in order: Ĵ (m·n, row major), b₀ (m), the solver's u
+    (n), a second n-vector (exact: the command; baselines: u_raw), an m-vector (exact: λ;
+    baselines: the certificate d), e (3) and ``STATS`` (its last, ``adapted``, only when
+    ``out`` has room for it).  ``chain`` is the estimate's: ``a_hat`` is written into it
+    first, and both are updated in place when the law adapts.
     """
     n = theta.size
     m = 3 + orientation.size // 2
@@ -160,8 +210,11 @@ def period(
     else:
         code = _baseline(jac, b0, box, settings, u, second, vector, stats)
         command = u
-    if code == DONE:
-        _adapt(command, chain, rotations, e, a_hat, settings)
+    if code == DONE:  # the baselines' QP is solved when optimal (proof −2, jmpi.result_of)
+        solved = kind == EXACT or stats[7] == -2.0
+        adapted = _update(command, chain, rotations, e, a_hat, settings, solved)
+        if stats.size > ADAPTED:
+            stats[ADAPTED] = 1.0 if adapted else 0.0
     return code
 
 

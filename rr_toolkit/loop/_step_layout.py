@@ -1,16 +1,26 @@
 """Where the compiled period's numbers sit in its arrays (:mod:`rr_toolkit.loop._step_kernels`).
 
 Their own module, imported by :mod:`rr_toolkit.loop.compiled_step` (which fills the arrays and
-imports no numba) and by the kernels.
+imports no numba) and by the kernels.  (The kernels freeze these constants when they compile:
+after an edit here, remove ``rr_toolkit/loop/__pycache__/_step_kernels.*.nb*``.)
 """
 
 from __future__ import annotations
 
-__all__ = ["GAIN", "SETTINGS", "STATS"]
+__all__ = [
+    "ADAPT",
+    "ADAPTED",
+    "GAIN",
+    "LAW_CODES",
+    "SETTINGS",
+    "STATS",
+    "settings_size",
+]
 
 #: Positions in the ``settings`` array: the gains, the ``exact`` Newton's cap and tolerance,
 #: the answer check's ``(a, r, floor)``, flags (warm start, adapt, clip policy), the
-#: baselines' μ² and exact tolerance (−1: never optimal).
+#: baselines' μ² and exact tolerance (−1: never optimal).  ``adapt`` is the adaptation law's
+#: code (:data:`LAW_CODES`; 0: no adaptation).
 SETTINGS = (
     "k",
     "rho",
@@ -26,10 +36,34 @@ SETTINGS = (
     "mu2",
     "exact_tol",
 )
-#: Where the gain dt Γ (l) of the adaptation law starts in ``settings``.
+#: Where the law's code sits in ``settings``.
+ADAPT = SETTINGS.index("adapt")
+#: Where the gain dt Γ (l) of the adaptation law starts in ``settings``; the law's own numbers
+#: follow it, at ``GAIN + l``: ``dead-zone`` its threshold [m]; ``sigma`` the leakage
+#: factors exp(−dt Γ σ) (l), then the centre a⁰ (l); ``projection`` the box's lower (l), then
+#: upper (l) bounds.  These are :meth:`rr_toolkit.loop.adaptation.AdaptationLaw.compiled_form`'s
+#: numbers, in its order.
 GAIN = len(SETTINGS)
+#: The compiled adaptation rules by code (the ``adapt`` setting): the built-in laws whose
+#: ``update`` the kernel runs (:meth:`~rr_toolkit.loop.adaptation.AdaptationLaw.compiled_form`).
+LAW_CODES = {
+    "off": 0,
+    "chapter": 1,
+    "feasible-only": 2,
+    "dead-zone": 3,
+    "sigma": 4,
+    "projection": 5,
+}
 #: Positions in the ``stats`` output: the answer check's equality residual and box violation,
 #: the amount clipped [rad/s], then the solver's own numbers (``exact``: Newton iterations and
 #: residual; the baselines: their kernel's ``(clipped, amount, ‖Ju − b‖∞, ‖Ju_raw − b‖∞,
-#: proof)``).
-STATS = ("eq", "box", "clip", "s0", "s1", "s2", "s3", "s4")
+#: proof)``), then whether the adaptation law updated â (1.0) or held it (0.0) — the Python
+#: ``update``'s return value.
+STATS = ("eq", "box", "clip", "s0", "s1", "s2", "s3", "s4", "adapted")
+#: Where that flag sits in ``stats``.
+ADAPTED = STATS.index("adapted")
+
+
+def settings_size(l: int) -> int:
+    """The length of ``settings`` for ``l`` parameters: room for every law's numbers."""
+    return GAIN + 3 * l

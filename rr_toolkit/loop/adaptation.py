@@ -39,6 +39,7 @@ What a run can identify of a at all is :mod:`rr_toolkit.loop.identifiability`.
 
 from __future__ import annotations
 
+import functools
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
@@ -56,10 +57,12 @@ __all__ = [
     "ADAPTATION_LAWS",
     "AdaptationLaw",
     "ChapterLaw",
+    "CompiledForm",
     "DeadZoneLaw",
     "FeasibleOnlyLaw",
     "OffLaw",
     "ProjectionLaw",
+    "RULES",
     "SigmaLaw",
     "adaptation_names",
     "check_adaptation",
@@ -110,6 +113,10 @@ _CENTER = _Setting(
 )
 
 
+#: :meth:`AdaptationLaw.compiled_form`: ``(rule, numbers)``.
+CompiledForm = tuple[str, np.ndarray]
+
+
 class AdaptationLaw(ABC):
     """One update rule for â per control period.
 
@@ -156,6 +163,7 @@ class AdaptationLaw(ABC):
         self.a0 = as_vector(
             a0 if center is None else center, self.l, "a0 (centre of the adaptation law)"
         ).copy()
+        self._compiled: tuple[tuple[float, Any], CompiledForm] | None = None
 
     @abstractmethod
     def update(
@@ -180,6 +188,33 @@ class AdaptationLaw(ABC):
         """
         del dt_s
         return None
+
+    def compiled_form(self, dt_s: float) -> CompiledForm | None:
+        """The law's update as ``(rule, numbers)`` for a compiled period, or None.
+
+        ``rule`` names the built-in law whose :meth:`update` this law runs (:data:`RULES`): a
+        built-in law, or a subclass that keeps its :meth:`update` (the rule of
+        :meth:`euler_gain`); None when the class's own :meth:`update` is not a built-in one.
+        ``numbers``: the gain ``dt Γ`` (l), then the rule's own numbers — ``dead-zone``:
+        ``threshold_m``; ``sigma``: ``exp(−dt Γ σ)`` (l) and a⁰ (l); ``projection``: ``lower``
+        (l) and ``upper`` (l); none for the others (``off``: no gain either).  A compiled period
+        (:mod:`rr_toolkit.loop.compiled_step`) runs the rule with :meth:`update`'s arithmetic.
+        The form is kept per period ``dt_s`` (and threshold) until :meth:`reset`: the same tuple
+        while nothing changed.
+        """
+        owner = _owner(type(self))
+        if owner is None:
+            return None
+        key = (dt_s, self.settings.get("threshold_m"))
+        kept = self._compiled
+        if kept is None or kept[0] != key:
+            numbers = owner._own_numbers(self, dt_s)
+            kept = self._compiled = (key, (RULES[owner], np.concatenate(numbers)))
+        return kept[1]
+
+    def _own_numbers(self, dt_s: float) -> list[np.ndarray]:
+        """:meth:`compiled_form`'s numbers of this class's rule (``update``'s expressions)."""
+        return [dt_s * self.gamma]
 
     def describe(self) -> dict[str, Any]:
         """Name and settings, JSON-ready."""
@@ -243,6 +278,9 @@ class DeadZoneLaw(ChapterLaw):
             return False
         return super().update(a_hat, yte, e, dt_s, solved)
 
+    def _own_numbers(self, dt_s: float) -> list[np.ndarray]:
+        return [dt_s * self.gamma, np.array([self.settings["threshold_m"]], dtype=float)]
+
 
 class SigmaLaw(AdaptationLaw):
     """σ-modification: ``dâ/dt = −Γ (Yᵀe + σ (â − a⁰))`` (Ioannou & Kokotović 1984).
@@ -274,6 +312,10 @@ class SigmaLaw(AdaptationLaw):
             self._decay = np.exp(-dt_s * self.gamma * self.settings["sigma"])
         a_hat[:] = self.a0 + self._decay * (a_hat - self.a0) - dt_s * self.gamma * yte
         return True
+
+    def _own_numbers(self, dt_s: float) -> list[np.ndarray]:
+        decay = np.exp(-dt_s * self.gamma * self.settings["sigma"])
+        return [dt_s * self.gamma, decay, self.a0]
 
 
 class ProjectionLaw(ChapterLaw):
@@ -333,6 +375,9 @@ class ProjectionLaw(ChapterLaw):
         np.clip(a_hat, self.lower, self.upper, out=a_hat)
         return True
 
+    def _own_numbers(self, dt_s: float) -> list[np.ndarray]:
+        return [dt_s * self.gamma, self.lower, self.upper]
+
 
 class OffLaw(AdaptationLaw):
     """No adaptation: â stays at â(0)."""
@@ -345,6 +390,24 @@ class OffLaw(AdaptationLaw):
     ) -> bool:
         """See :meth:`AdaptationLaw.update`: never changes ``a_hat``."""
         return False
+
+    def _own_numbers(self, dt_s: float) -> list[np.ndarray]:
+        return [np.zeros(0)]
+
+
+#: The built-in laws by the rule of their own :meth:`~AdaptationLaw.update`
+#: (:meth:`AdaptationLaw.compiled_form`).
+RULES: dict[type[AdaptationLaw], str] = {
+    law: law.name
+    for law in (ChapterLaw, FeasibleOnlyLaw, DeadZoneLaw, SigmaLaw, ProjectionLaw, OffLaw)
+}
+
+
+@functools.cache
+def _owner(cls: type[AdaptationLaw]) -> type[AdaptationLaw] | None:
+    """The built-in law whose ``update`` ``cls`` runs, or None (``cls`` has its own update)."""
+    owner = next(c for c in cls.__mro__ if "update" in vars(c))
+    return owner if owner in RULES else None
 
 
 #: The entry-point group of adaptation laws.

@@ -10,7 +10,10 @@ with the same arithmetic in the same order.  It applies when:
   acceptance tolerance (the default);
 * the robot's kinematics are a compiled chain (:class:`rr_toolkit.model.chain.SerialChain`,
   checked against Pinocchio to 1e-12 when built; otherwise :attr:`CompiledStep.reason`);
-* the adaptation law is ``off`` or an exact Euler step ``â ← â − dt Γ Yᵀe`` (``chapter``).
+* the adaptation law is a built-in one or a subclass keeping its ``update``
+  (:meth:`~rr_toolkit.loop.adaptation.AdaptationLaw.compiled_form`): ``chapter``,
+  ``dead-zone``, ``sigma``, ``projection``, ``off``, and ``feasible-only`` for the ``exact``
+  and baseline kinds (whose kernels know whether the period's QP was solved).
 
 A period the hot path does not cover (the Newton iteration fails, the previous QP was
 infeasible, an answer that fails its check, a non-finite input...) returns ``None`` with the
@@ -30,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from rr_toolkit.loop._step_layout import GAIN, STATS
+from rr_toolkit.loop._step_layout import ADAPT, ADAPTED, GAIN, LAW_CODES, STATS, settings_size
 from rr_toolkit.model.chain import SerialChain
 from rr_toolkit.qp.contract import BaseSolver
 from rr_toolkit.qp.problem import VelocityQP
@@ -106,7 +109,7 @@ class CompiledStep:
         mu2 = float(settings.get("damping", 0.0)) ** 2
         self._extras = {"damping": settings["damping"]} if "damping" in settings else {}
         can_be_exact = mu2 == 0.0  # JMPI, and DLS without damping (W = I: the controller's)
-        self._settings = np.zeros(GAIN + robot.l)  # the kernel's SETTINGS, then dt Γ
+        self._settings = np.zeros(settings_size(robot.l))  # SETTINGS, dt Γ, the law's numbers
         self._settings[:GAIN] = (
             cfg.k,
             cfg.rho,
@@ -122,7 +125,7 @@ class CompiledStep:
             mu2,
             EXACT_TOL if can_be_exact else -1.0,
         )
-        self._gain_of: object = None  # the law's gain array last copied into the settings
+        self._form_of: object = None  # the law's compiled form last copied into the settings
         self._box_rows = np.empty((2, n))
         fixed = controller._fixed_box
         self._fixed_rows = None if fixed is None else np.vstack(fixed)
@@ -164,20 +167,39 @@ class CompiledStep:
         return {**self.__dict__, "_kernel": None}
 
     def _adaptation(self) -> bool:
-        """Set the settings' adapt flag and dt Γ; False if the law is not an exact Euler step."""
+        """Set the settings' law code and numbers; False if the Python path must run the law.
+
+        That is a law without a compiled form (its own ``update``), or ``feasible-only`` for
+        a kind whose kernel does not tell whether the QP was solved (only ``exact`` and the
+        baselines do).
+        """
         controller = self.controller
         law = controller.adaptation
         if not law.adapts:
-            self._settings[9] = 0.0
+            self._settings[ADAPT] = 0.0
+            self._form_of = None
             return True
-        gain = law.euler_gain(controller.config.dt_s)
-        if gain is None:
+        form = law.compiled_form(controller.config.dt_s)
+        if form is None:
             return False
-        if gain is not self._gain_of:  # the law keeps one array per period value
-            self._settings[GAIN:] = gain
-            self._gain_of = gain
-        self._settings[9] = 1.0
+        if form is not self._form_of:  # the law keeps its form while nothing changed
+            rule, numbers = form
+            if rule == "feasible-only" and self.kind not in ("exact", "baseline"):
+                return False
+            self._settings[ADAPT] = LAW_CODES[rule]
+            self._settings[GAIN : GAIN + numbers.size] = numbers
+            self._form_of = form
         return True
+
+    def _law_updated(self, out: np.ndarray) -> bool:
+        """Whether the law updated â this period (the Python ``update``'s answer).
+
+        The kernel's ``adapted`` stat for the ``exact`` and baseline kinds; otherwise whenever
+        the law adapts (writing an unchanged â into the estimate changes nothing).
+        """
+        if self._settings[ADAPT] == 0.0:
+            return False
+        return self.kind not in ("exact", "baseline") or out[self._stats + ADAPTED] != 0.0
 
     def _sync_pattern(self) -> bool:
         """Hand the solver this step's pattern row; False if the Python path must run."""
@@ -295,7 +317,7 @@ class CompiledStep:
             solver._pattern, solver._shape = self._row, self._shape
             solver._last_infeasible = False
         else:  # the baselines' own result from their kernel's checks
-            clipped, amount, residual, raw_residual, proof = own
+            clipped, amount, residual, raw_residual, proof = own[:5]
             checks = (True, int(clipped), amount, residual, raw_residual, int(proof))
             result = result_of(checks, u, out[lam_at], dict(self._extras))
             result.residuals = (eq, box) if result.status is _OPTIMAL else None
@@ -303,7 +325,7 @@ class CompiledStep:
         solver._backend_s = kernel_s
         if clip > 0.0:
             controller.clipped_count += 1
-        if self._settings[9] != 0.0:
+        if self._law_updated(out):
             self._write_estimate(controller.a_hat)
         controller.cycles += 1
         self.periods += 1

@@ -108,11 +108,12 @@ def _compare(step: tuple, reference: tuple, ours: Controller, theirs: Controller
     )
 
 
-@pytest.mark.parametrize("case", CASES)
-def test_the_compiled_period_equals_the_python_period(case: str) -> None:
-    """Every period of a closed loop: the same command, QP, result and estimate."""
-    name, settings, solver, options = CASES[case]
-    robot, python, compiled = _pair(name, settings, solver, options)
+def closed_loop(robot: Any, python: Controller, compiled: Controller, periods: int) -> list[bool]:
+    """A closed loop of both engines on the far-start circle, compared every period.
+
+    The plant follows the Python controller's command; returns, per period, whether the
+    compiled call ran it (every period tries it first).
+    """
     fast = compiled.compiled_step
     assert fast is not None and compiled.engine_note == ""
     ran: list[bool] = []  # per period: did the compiled call run it
@@ -129,7 +130,7 @@ def test_the_compiled_period_equals_the_python_period(case: str) -> None:
     rotation_d = robot.rotation(theta)
     centre = x0 + np.array([0.0, 0.0, -0.15])  # a far start: infeasible periods first
     dt = python.config.dt_s
-    for k in range(PERIODS):
+    for k in range(periods):
         t = k * dt
         x_d = centre + 0.1 * np.array([np.cos(2 * t), np.sin(2 * t), 0.0])
         xd_dot = 0.2 * np.array([-np.sin(2 * t), np.cos(2 * t), 0.0])
@@ -139,7 +140,16 @@ def test_the_compiled_period_equals_the_python_period(case: str) -> None:
         step = compiled._advance(theta, x, x_d, xd_dot, orientation)
         _compare(step, reference, compiled, python)
         theta = theta + dt * reference[0]
-    assert len(ran) == PERIODS  # every period tried the compiled path first
+    assert len(ran) == periods  # every period tried the compiled path first
+    return ran
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_the_compiled_period_equals_the_python_period(case: str) -> None:
+    """Every period of a closed loop: the same command, QP, result and estimate."""
+    name, settings, solver, options = CASES[case]
+    robot, python, compiled = _pair(name, settings, solver, options)
+    ran = closed_loop(robot, python, compiled, PERIODS)
     assert sum(ran) > PERIODS // 10  # and it ran them (the rest: infeasible periods)
     assert python.compiled_step is None and python.engine_note == "engine = python"
     assert python.fallback_count > 0 or case.endswith(("off", "limits", "rho")) or solver != "exact"
