@@ -134,6 +134,8 @@ class AdaptationLaw(ABC):
     adapts: ClassVar[bool] = True
     #: Setting name -> default, check and help (the valid keys of ``settings``).
     SETTINGS: ClassVar[dict[str, _Setting]] = {}
+    #: :meth:`compiled_form`'s kept ``(key, form)`` (dropped by :meth:`reset`).
+    _compiled: tuple[tuple[float, Any], CompiledForm] | None = None
 
     def __init__(
         self, gamma: np.ndarray, a0: np.ndarray, settings: Mapping[str, Any] | None = None
@@ -163,7 +165,7 @@ class AdaptationLaw(ABC):
         self.a0 = as_vector(
             a0 if center is None else center, self.l, "a0 (centre of the adaptation law)"
         ).copy()
-        self._compiled: tuple[tuple[float, Any], CompiledForm] | None = None
+        self._compiled = None
 
     @abstractmethod
     def update(

@@ -18,6 +18,7 @@ import pytest
 from test_compiled_step import PERIODS, _pair, closed_loop
 
 from rr_toolkit import load_robot
+from rr_toolkit.loop._step_layout import ADAPT, LAW_CODES
 from rr_toolkit.loop.adaptation import (
     ChapterLaw,
     DeadZoneLaw,
@@ -200,3 +201,15 @@ def test_the_compiled_form_of_each_law() -> None:
     assert _HalvedChapter(gamma, a0).compiled_form(dt) is None
     kept = _KeptDeadZone(gamma, a0).compiled_form(dt)
     assert kept is not None and kept[0] == "dead-zone"
+
+
+def test_feasible_only_runs_compiled_only_where_the_kernel_knows_solved() -> None:
+    """Another kind's kernel (``_adapt``: solved assumed) hands feasible-only to Python."""
+    config = {"task": "position", "adaptation": "feasible-only"}
+    _, _, compiled = _pair("panda", config)
+    fast = compiled.compiled_step
+    assert fast is not None and fast.kind == "exact"
+    fast.kind = "another"
+    assert not fast._adaptation()
+    fast.kind = "exact"
+    assert fast._adaptation() and fast._settings[ADAPT] == LAW_CODES["feasible-only"]
