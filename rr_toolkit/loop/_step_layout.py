@@ -12,6 +12,7 @@ __all__ = [
     "ADAPTED",
     "GAIN",
     "LAW_CODES",
+    "RNN_SETTINGS",
     "SETTINGS",
     "STATS",
     "settings_size",
@@ -57,11 +58,16 @@ LAW_CODES = {
 #: Positions in the ``stats`` output: the answer check's equality residual and box violation,
 #: the amount clipped [rad/s], then the solver's own numbers (``exact``: Newton iterations and
 #: residual; the baselines: their kernel's ``(clipped, amount, ‖Ju − b‖∞, ‖Ju_raw − b‖∞,
-#: proof)``), then whether the adaptation law updated â (1.0) or held it (0.0) — the Python
-#: ``update``'s return value.
+#: proof)``; the RNN: steps, kkt_residual, its run's box violation, status (0 OPTIMAL,
+#: 1 INACCURATE)), then whether the adaptation law updated â (1.0) or held it (0.0) — the
+#: Python ``update``'s return value (not written by the RNN's period).
 STATS = ("eq", "box", "clip", "s0", "s1", "s2", "s3", "s4", "adapted")
 #: Where that flag sits in ``stats``.
 ADAPTED = STATS.index("adapted")
+#: Positions in the RNN's own array (the ``rnn`` of ``_rnn_step_kernels.rnn_period``): the
+#: step ratio k = h/ε, the integrator's code (the order of ``rnn.INTEGRATORS``), converge (0/1),
+#: the steps of a call (track: per period; converge: the cap), check_every, tol, warm_start (0/1).
+RNN_SETTINGS = ("k", "integrator", "converge", "steps", "check_every", "tol", "warm_start")
 
 
 def settings_size(l: int) -> int:

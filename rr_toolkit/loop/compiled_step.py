@@ -1,4 +1,4 @@
-"""The controller's period as one compiled call: ``exact``, ``jmpi``, ``dls`` (issue 29.2).
+"""The controller's period as one compiled call: ``exact``, ``jmpi``, ``dls``, ``rnn`` (issue 29.2).
 
 :class:`CompiledStep` runs what :meth:`rr_toolkit.loop.controller.Controller._advance` runs —
 error and b₀, Ĵ, the QP, the solve, the answer check, the clip onto Ω, the adaptation update
@@ -7,7 +7,9 @@ with the same arithmetic in the same order.  It applies when:
 
 * the solver is the built-in ``exact`` solver with ``kernel = "compiled"``, or the JMPI or DLS
   baseline applying its own answer (not behind the fallback policy), with the base solver's
-  acceptance tolerance (the default);
+  acceptance tolerance (the default); or the RNN with ``kernel = "compiled"`` in either use
+  (:func:`rr_toolkit.loop._rnn_step_kernels.rnn_period`: its own compiled integration from its
+  carried state, the state written back only when the period is done);
 * the robot's kinematics are a compiled chain (:class:`rr_toolkit.model.chain.SerialChain`,
   checked against Pinocchio to 1e-12 when built; otherwise :attr:`CompiledStep.reason`);
 * the adaptation law is a built-in one or a subclass keeping its ``update``
@@ -33,7 +35,15 @@ from typing import Any
 
 import numpy as np
 
-from rr_toolkit.loop._step_layout import ADAPT, ADAPTED, GAIN, LAW_CODES, STATS, settings_size
+from rr_toolkit.loop._step_layout import (
+    ADAPT,
+    ADAPTED,
+    GAIN,
+    LAW_CODES,
+    RNN_SETTINGS,
+    STATS,
+    settings_size,
+)
 from rr_toolkit.model.chain import SerialChain
 from rr_toolkit.qp.contract import BaseSolver
 from rr_toolkit.qp.problem import VelocityQP
@@ -53,9 +63,10 @@ Advance = tuple[np.ndarray, VelocityQP, SolveResult, bool, float, float]
 
 
 def _kind(controller: Controller) -> tuple[str, str]:
-    """``(kind, why not)``: ``exact`` or ``baseline`` and ``""``, or ``""`` and the reason."""
+    """``(kind, why not)``: ``exact``, ``baseline`` or ``rnn`` and ``""``, or ``""`` and why not."""
     from rr_toolkit.solvers.dls import DLSSolver
     from rr_toolkit.solvers.exact import ExactSolver
+    from rr_toolkit.solvers.rnn import RNNSolver
 
     solver = controller.solver
     name = getattr(solver, "name", type(solver).__name__)
@@ -67,13 +78,50 @@ def _kind(controller: Controller) -> tuple[str, str]:
         if not controller._own_answer:
             return "", f"{name} is behind the fallback policy (fallback_for_baselines)"
         kind = "baseline"
+    elif type(solver) is RNNSolver:
+        if solver.settings["kernel"] != "compiled":
+            return "", "the RNN runs its NumPy kernel (kernel = 'numpy')"
+        if controller._is_rnn != (solver.settings["mode"] == "track"):
+            return "", "the RNN's mode is not the one the controller was built with"
+        kind = "rnn"
     else:
-        return "", f"the solver is {name!r}, not 'exact', 'jmpi' or 'dls'"
-    if not (type(solver)._relative_tolerance and "acceptance_tolerance" not in vars(solver)):
+        return "", f"the solver is {name!r}, not 'exact', 'jmpi', 'dls' or 'rnn'"
+    own_formula = kind == "rnn" or type(solver)._relative_tolerance  # rnn: its tol's formula
+    if not (own_formula and "acceptance_tolerance" not in vars(solver)):
         return "", f"{name}'s acceptance tolerance is not the base formula"
     if type(solver).solve is not BaseSolver.solve:
         return "", "the solver's solve() is its own"
     return kind, ""
+
+
+def _rnn_settings(solver: Any) -> np.ndarray:
+    """The RNN's ``rnn`` array of :func:`~rr_toolkit.loop._rnn_step_kernels.rnn_period`.
+
+    Converge use: the cap of one call is the steps its Python solve runs before it first reads
+    the clock (a first check period, then one chunk), so that a done period is the Python
+    path's whatever its time limit.
+    """
+    from rr_toolkit.solvers.rnn import _CHUNK_STEPS, INTEGRATORS
+
+    s = solver.settings
+    converge = s["mode"] == "converge"
+    every = int(s["check_every"])
+    if converge:
+        steps = min(int(s["max_steps"]), every + every * max(1, _CHUNK_STEPS // every))
+        k = float(s["step_s"]) / float(s["epsilon"])
+    else:
+        steps, h = solver._track_steps()
+        k = h / float(s["epsilon"])
+    values = {
+        "k": k,
+        "integrator": INTEGRATORS.index(s["integrator"]),
+        "converge": converge,
+        "steps": steps,
+        "check_every": every,
+        "tol": float(s["tol"]),
+        "warm_start": bool(s["warm_start"]),
+    }
+    return np.array([float(values[name]) for name in RNN_SETTINGS])
 
 
 class CompiledStep:
@@ -90,7 +138,7 @@ class CompiledStep:
         self.controller = controller
         #: Why the compiled period is not used (``""``: it is).
         self.reason = reason
-        #: ``exact`` (the exact solver's Newton) or ``baseline`` (JMPI, DLS).
+        #: ``exact`` (the exact solver's Newton), ``baseline`` (JMPI, DLS) or ``rnn``.
         self.kind = kind
         #: Periods this compiled step ran (the others ran on the Python path).
         self.periods = 0
@@ -149,6 +197,7 @@ class CompiledStep:
         self._orientation = np.empty(6)
         self._kernel: Any = None
         self._kind_code = 0 if kind == "exact" else 1  # _step_kernels.EXACT, BASELINE
+        self._rnn = _rnn_settings(solver) if kind == "rnn" else self._no_gain
 
     @classmethod
     def for_controller(
@@ -231,7 +280,7 @@ class CompiledStep:
         if start is None:
             start = time.perf_counter()
         controller = self.controller
-        if not (self._adaptation() and (self.kind == "baseline" or self._sync_pattern())):
+        if not (self._adaptation() and (self.kind != "exact" or self._sync_pattern())):
             return None
         if self.m == 6:
             if e_o is None or omega_d is None:
@@ -243,29 +292,52 @@ class CompiledStep:
         lb, ub, box = self._box(theta)
         kernel = self._kernel
         if kernel is None:
-            from rr_toolkit.loop import _step_kernels
-
-            kernel = self._kernel = _step_kernels.period
+            kernel = self._kernel = self._load_kernel()
         out = np.empty(self._size)
-        kernel_start = time.perf_counter()
-        code = kernel(
-            self._kind_code,
-            theta,
-            x,
-            x_d,
-            xd_dot,
-            orientation,
-            self.chain,
-            box,
-            self._pattern,
-            controller.a_hat,
-            self._settings,
-            out,
-        )
+        if self.kind == "rnn":
+            x_rnn, buf = self._rnn_state()
+            kernel_start = time.perf_counter()
+            code = kernel(
+                theta, x, x_d, xd_dot, orientation, self.chain, box, controller.a_hat,
+                self._settings, self._rnn, x_rnn, buf, out,
+            )  # fmt: skip
+        else:
+            kernel_start = time.perf_counter()
+            code = kernel(
+                self._kind_code, theta, x, x_d, xd_dot, orientation, self.chain, box,
+                self._pattern, controller.a_hat, self._settings, out,
+            )  # fmt: skip
         kernel_s = time.perf_counter() - kernel_start
         if code != 0:
             return None
         return self._finish(out, lb, ub, kernel_s, start)
+
+    def _load_kernel(self) -> Any:
+        """The kind's compiled period (importing numba on first use)."""
+        if self.kind == "rnn":
+            from rr_toolkit.loop import _rnn_step_kernels
+
+            return _rnn_step_kernels.rnn_period
+        from rr_toolkit.loop import _step_kernels
+
+        return _step_kernels.period
+
+    def _rnn_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """The RNN's carried ξ = [u; λ] and its kernel buffer, as its own ``_solve`` finds them.
+
+        A new problem size gets a fresh stepper; without a carried state ξ is zero (what the
+        Python path's solve would do first: harmless when this period goes there).
+        """
+        solver: Any = self.controller.solver
+        stepper = solver._stepper
+        if stepper is None or stepper.n != self._n or stepper.m != self.m:
+            from rr_toolkit.solvers.rnn import _Stepper
+
+            stepper = solver._stepper = _Stepper(self._n, self.m)
+            solver._has_state = False
+        if not solver._has_state:
+            stepper.x[:] = 0.0
+        return stepper.x, stepper.buf
 
     def _write_estimate(self, a_hat: np.ndarray) -> None:
         """Write â into the controller's estimated Pinocchio model (compiled where it can)."""
@@ -316,6 +388,22 @@ class CompiledStep:
             }
             solver._pattern, solver._shape = self._row, self._shape
             solver._last_infeasible = False
+        elif self.kind == "rnn":  # RNNSolver._solve's result, checked as BaseSolver.solve
+            steps, kkt, run_box, inaccurate = own[:4]
+            status = Status.INACCURATE if inaccurate else _OPTIMAL
+            result = SolveResult.__new__(SolveResult)
+            result.__dict__ = {
+                "u": u,
+                "lam": out[lam_at],
+                "status": status,
+                "iterations": int(steps),
+                "solve_time_s": kernel_s,
+                "z_box": None,
+                "extras": {"kkt_residual": kkt, "steps": int(steps), "box_violation": run_box},
+                "backend_time_s": kernel_s,
+                "residuals": (eq, box) if status is _OPTIMAL else None,
+            }
+            solver._has_state = True
         else:  # the baselines' own result from their kernel's checks
             clipped, amount, residual, raw_residual, proof = own[:5]
             checks = (True, int(clipped), amount, residual, raw_residual, int(proof))
