@@ -73,3 +73,9 @@ RNN_SETTINGS = ("k", "integrator", "converge", "steps", "check_every", "tol", "w
 def settings_size(l: int) -> int:
     """The length of ``settings`` for ``l`` parameters: room for every law's numbers."""
     return GAIN + 3 * l
+
+
+#: The outcomes of the compiled period (``_step_kernels.period``) and of the compiled loop's
+#: call (``_loop_kernels.cycles``): done, the Python path runs the next period, the state left
+#: the run's sane range (the loop's only).
+DONE, PYTHON_PATH, DIVERGED = 0, 1, 2

@@ -420,3 +420,54 @@ class CompiledStep:
         qp = VelocityQP.trusted(out[J_at].reshape(self._shape), out[b0_at], lb, ub)
         command = out[second_at] if clip > 0.0 else u
         return command, qp, result, False, clip, time.perf_counter() - start
+
+    # The compiled closed loop's side (rr_toolkit.loop.compiled_loop): the same period, many
+    # per call, with the per-period bookkeeping of _finish done once per call.
+
+    @property
+    def kind_code(self) -> int:
+        """The kernel's solver code (``_step_kernels.EXACT``, ``BASELINE``)."""
+        return self._kind_code
+
+    @property
+    def settings(self) -> np.ndarray:
+        """The kernel's ``settings`` array (gains, checks, flags, then the law's gain)."""
+        return self._settings
+
+    @property
+    def pattern(self) -> np.ndarray:
+        """The ``exact`` solver's box pattern (row 0) and scratch (row 1), int64 (2, n)."""
+        return self._pattern
+
+    @property
+    def out(self) -> np.ndarray:
+        """A reusable output array of the kernel's size (the compiled loop's)."""
+        out = getattr(self, "_loop_out", None)
+        if out is None:
+            out = self._loop_out = np.empty(self._size)
+        return out
+
+    def prepare_period(self) -> bool:
+        """The settings and pattern of the next periods; False if the Python path must run.
+
+        What :meth:`advance` does before its kernel call (the law's gain, the solver's carried
+        pattern); it holds for every period of a compiled loop's call, since only the kernel
+        changes the state in between.
+        """
+        return self._adaptation() and (self.kind == "baseline" or self._sync_pattern())
+
+    def finish_periods(self, periods: int, clipped: int, seconds: float) -> None:
+        """The bookkeeping of ``periods`` compiled periods (:meth:`_finish`'s, at once)."""
+        if periods <= 0:
+            return
+        controller = self.controller
+        solver: Any = controller.solver
+        if self.kind == "exact":
+            solver._pattern, solver._shape = self._row, self._shape
+            solver._last_infeasible = False
+        solver._backend_s = seconds / periods
+        controller.clipped_count += clipped
+        if self._settings[ADAPT] != 0.0:  # â as the kernel left it (unchanged: same values)
+            self._write_estimate(controller.a_hat)
+        controller.cycles += periods
+        self.periods += periods

@@ -34,7 +34,7 @@ from rr_toolkit.core.compiled import LazyKernel
 from rr_toolkit.core.errors import InvalidInputError, UnknownNameError
 from rr_toolkit.loop.adaptation import make_adaptation
 from rr_toolkit.loop.compiled_step import CompiledStep
-from rr_toolkit.loop.controller_config import TASK_DIMENSIONS, ControllerConfig
+from rr_toolkit.loop.controller_config import ENGINES, TASK_DIMENSIONS, ControllerConfig
 from rr_toolkit.loop.fallbacks import (
     FALLBACK_POINT,
     FALLBACK_POLICIES,
@@ -55,11 +55,6 @@ __all__ = [
     "check_solver",
     "orientation_error",
 ]
-
-#: How a controller runs its periods: ``compiled`` (one compiled call where it applies: the
-#: ``exact`` solver on a compiled kinematic chain, :mod:`rr_toolkit.loop.compiled_step`; the
-#: Python path otherwise) or ``python`` (always the Python path, the reference).
-ENGINES = ("compiled", "python")
 
 #: Statuses whose u the controller applies (after the Ω policy).
 USABLE = (Status.OPTIMAL, Status.INACCURATE)
@@ -143,7 +138,8 @@ class Controller:
     """Position loop + redundancy resolution by ``solver`` + online adaptation, for ``robot``.
 
     The controller owns a separate estimated Pinocchio model carrying â (the plant's model is
-    never touched).  ``a_hat0`` defaults to the robot's nominal parameters.
+    never touched).  ``a_hat0`` defaults to the robot's nominal parameters.  ``engine``
+    (``compiled`` or ``python``, :data:`ENGINES`) overrides the config's ``engine``.
     """
 
     def __init__(
@@ -153,10 +149,8 @@ class Controller:
         config: ControllerConfig | None = None,
         a_hat0: np.ndarray | None = None,
         *,
-        engine: str = "compiled",
+        engine: str | None = None,
     ) -> None:
-        if engine not in ENGINES:
-            raise UnknownNameError("controller engine", str(engine), ENGINES)
         self.robot = robot
         self.solver = check_solver(solver)
         #: Whether the solver's own ``solve`` is BaseSolver's (it checks its results itself).
@@ -167,6 +161,9 @@ class Controller:
             )
         self.config = config or ControllerConfig()
         cfg = self.config
+        engine = cfg.engine if engine is None else engine
+        if engine not in ENGINES:
+            raise UnknownNameError("controller engine", str(engine), ENGINES)
         a0 = robot.nominal_parameters if a_hat0 is None else robot.check_parameters(a_hat0)
         self.a_hat = a0.copy()
         self.estimate = robot.model(a0)

@@ -11,10 +11,10 @@ from dataclasses import dataclass
 from typing import Any
 
 from rr_toolkit.loop.adaptation import check_adaptation
-from rr_toolkit.loop.setting_kinds import OMEGA_POLICIES, TASK_DIMENSIONS
+from rr_toolkit.loop.setting_kinds import ENGINES, OMEGA_POLICIES, TASK_DIMENSIONS
 from rr_toolkit.loop.settings import check_config, config_field
 
-__all__ = ["OMEGA_POLICIES", "TASK_DIMENSIONS", "ControllerConfig"]
+__all__ = ["ENGINES", "OMEGA_POLICIES", "TASK_DIMENSIONS", "ControllerConfig"]
 
 
 @dataclass
@@ -68,6 +68,7 @@ class ControllerConfig:
     fallback: str = config_field("fallback")
     fallback_for_baselines: bool = config_field("fallback_for_baselines")
     outside_omega: str = config_field("outside_omega")
+    engine: str = config_field("engine")
     fallback_damping_sigma: float = config_field("fallback_damping_sigma")
     fallback_damping_max: float = config_field("fallback_damping_max")
     dt_s: float = config_field("dt_s")

@@ -58,6 +58,18 @@ class KinematicPlant(JointState):
 
     _euler_step = LazyKernel("euler_step")
 
+    def state_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """θ and θ̇ themselves (not copies), for a compiled loop that steps this plant in place.
+
+        (:class:`rr_toolkit.loop.compiled_loop.CompiledLoop`: ``θ ← θ + u·dt``, θ̇ = u, the
+        arithmetic of :meth:`step`; it then calls :meth:`count_periods`.)
+        """
+        return self._theta, self._v
+
+    def count_periods(self, periods: int) -> None:
+        """Count ``periods`` steps made on :meth:`state_arrays` outside :meth:`step`."""
+        self._periods += periods
+
     def statistics(self) -> PlantStatistics:
         """One step per period, no tracking error, no torques."""
         zeros = (0.0,) * self._robot.n

@@ -135,6 +135,7 @@ class Scenario:
     fallback: str = scenario_field("fallback")
     fallback_for_baselines: bool = scenario_field("fallback_for_baselines")
     outside_omega: str = scenario_field("outside_omega")
+    engine: str = scenario_field("engine")
     fallback_damping_sigma: float | None = scenario_field("fallback_damping_sigma")
     fallback_damping_max: float = scenario_field("fallback_damping_max")
     dt_s: float = scenario_field("dt_s")

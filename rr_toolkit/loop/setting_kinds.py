@@ -33,6 +33,8 @@ from rr_toolkit.model.registry import check_robot_spec
 
 __all__ = [
     "MAX_DT_S",
+    "ENGINES",
+    "ENGINE",
     "OMEGA_POLICIES",
     "TASKS",
     "TASK_DIMENSIONS",
@@ -48,6 +50,11 @@ TASKS = tuple(TASK_DIMENSIONS)
 
 #: What the controller does with a usable answer outside Ω (see ``ControllerConfig``).
 OMEGA_POLICIES = ("clip", "fallback")
+
+#: How a run's periods and cycles run: ``compiled`` (one compiled call per period where it
+#: applies, and many cycles per call on the kinematic plant: :mod:`rr_toolkit.loop.compiled_step`,
+#: :mod:`rr_toolkit.loop.compiled_loop`) or ``python`` (the Python path, the reference).
+ENGINES = ("compiled", "python")
 
 #: Longest control period a scenario accepts [s] (the chapter's is 1 ms; a period over a second
 #: is no velocity control loop, and a continuous solver would integrate for that long a cycle).
@@ -255,6 +262,7 @@ TABLE = ValueKind("table", _settings_table, None, _key_value_text)
 TASK = _choice("task", lambda: TASKS)
 FALLBACK = _choice("fallback policy", lambda: tuple(FALLBACK_POLICIES))
 OMEGA = _choice("outside-Omega policy", lambda: OMEGA_POLICIES)
+ENGINE = _choice("engine", lambda: ENGINES)
 PLANT = _choice("plant", lambda: tuple(PLANTS))
 LAW = _choice("adaptation law", _adaptation_names)
 SPEED_LIMIT = ValueKind("number > 0 [rad/s] or 'urdf'", _speed_limit, None, _speed_limit_text)

@@ -26,6 +26,8 @@ from rr_toolkit.loop.setting_kinds import (
     ANGULAR_VELOCITY,
     BOOL,
     CHECKED_LATER,
+    ENGINE,
+    ENGINES,
     FALLBACK,
     GAMMA,
     JOINT_ANGLES,
@@ -387,6 +389,22 @@ SETTINGS: tuple[Setting, ...] = (
             "--outside-omega",
             help="a usable answer outside Omega is clipped onto it and counted (clip, default) "
             "or replaced by the fallback (fallback)",
+            choices=True,
+        ),
+        config="controller",
+    ),
+    Setting(
+        "engine",
+        ENGINE,
+        "compiled",
+        "how the run is computed: " + ", ".join(ENGINES) + " (default compiled: one compiled "
+        "call per period where it applies, many cycles per call on the kinematic plant; python: "
+        "the reference path, the same run to round-off)",
+        flags=_value(
+            "--engine",
+            help="compiled (default: the controller's period as one compiled call for exact, "
+            "jmpi and dls, and on the kinematic plant many cycles per call) or python "
+            "(the reference path; the same run to round-off, slower)",
             choices=True,
         ),
         config="controller",

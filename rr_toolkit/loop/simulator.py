@@ -29,6 +29,8 @@ from rr_toolkit.core._validation import as_vector, check_int, check_number
 from rr_toolkit.core.compiled import kernel
 from rr_toolkit.core.errors import InvalidInputError, RRToolkitError
 from rr_toolkit.core.limits import MAX_CONTROL_CYCLES
+from rr_toolkit.loop._step_layout import DIVERGED, DONE
+from rr_toolkit.loop.compiled_loop import CompiledLoop
 from rr_toolkit.loop.controller import (
     Controller,
     StepOutput,
@@ -139,11 +141,12 @@ class _SaneRange:
         box = max(float(np.max(np.abs(limits.lower))), float(np.max(np.abs(limits.upper))), 1.0)
         self.u_limit_rad_s = U_LIMIT_FACTOR * box
         self._inside = kernel("in_range")  # compiled; reference: compiled.in_range_reference
-        self._limits = np.array([self.a_limit_m, THETA_LIMIT_RAD, self.u_limit_rad_s])
+        #: ``[a limit, θ limit, u limit]`` as the compiled test reads them.
+        self.limits = np.array([self.a_limit_m, THETA_LIMIT_RAD, self.u_limit_rad_s])
 
     def violation(self, theta: np.ndarray, u: np.ndarray, a_hat: np.ndarray) -> str:
         """Why the state is outside the range, or ``""`` (NaN fails every comparison)."""
-        if self._inside(theta, u, a_hat, self.a0, self._limits):
+        if self._inside(theta, u, a_hat, self.a0, self.limits):
             return ""
         drift = np.abs(a_hat - self.a0).max()
         big_theta = np.abs(theta).max()
@@ -348,72 +351,128 @@ def _run(
 ) -> None:
     """The cycles of :func:`simulate`, filling ``log`` in place.
 
-    The desired path is sampled for the whole run first (:func:`sample_path`), and Ω
-    too when the controller's is fixed; the loop then measures, steps and records.
+    The desired path is sampled for the whole run first (:func:`sample_path`), the measurement
+    noise drawn for it (the rows the cycles read in turn: the draws a per-cycle
+    ``rng.normal(0, σ, 3)`` gives), and Ω too when the controller's is fixed.  The compiled
+    loop (:class:`~rr_toolkit.loop.compiled_loop.CompiledLoop`) runs the cycles it covers,
+    many per call; :func:`_python_cycle` runs the others (all of them when it does not apply,
+    its reason in ``log.meta["loop"]``).
     """
-    robot, dt = controller.robot, controller.config.dt_s
-    true_model = robot.true_model
-    theta = plant.theta
-    dynamics = bool(plant.dynamics)  # the plant's own: it takes â and its θ̇ may lag u
+    dt = controller.config.dt_s
+    cycles = log.t.shape[0]
     rng = np.random.default_rng(cfg.seed)
-    exact = None
-    if cfg.record_accuracy:
-        from rr_toolkit.qp.registry import get_solver
-
-        exact = get_solver("exact")
-    sane = _SaneRange(controller)
-    pose = controller.m == 6
-    times = np.arange(log.t.shape[0]) * dt  # t_k = k dt, as the loop's k * dt
+    times = np.arange(cycles) * dt  # t_k = k dt, as the loop's k * dt
     log.x_d[:], path_velocity = sample_path(trajectory, times)
     log.t[:] = times
+    noise = rng.normal(0.0, cfg.noise_std_m, (cycles, 3)) if cfg.noise_std_m else np.empty((0, 3))
     fixed = controller.fixed_box
-    fixed_lb = None if fixed is None else fixed[0]
-    stepper = _stepper(controller, plant)
+    cycle = _PythonCycle(controller, trajectory, plant, cfg, log, path_velocity, noise)
+    path = (log.x_d, path_velocity, noise)
+    sane = (cycle.sane.a0, cycle.sane.limits)
+    fast = CompiledLoop.for_run(controller, plant, log, path, trajectory, sane, cfg.record_accuracy)
+    log.meta["loop"] = "compiled" if not fast.reason else f"python ({fast.reason})"
     wall = time.perf_counter()
-    for k in range(log.t.shape[0]):
-        x_d, xd_dot = log.x_d[k], path_velocity[k]
-        x_true = true_model.position(theta)
-        x = x_true + rng.normal(0.0, cfg.noise_std_m, 3) if cfg.noise_std_m else x_true
-        orientation = e_o = None
-        if pose:
-            rotation_d, omega_d = trajectory.rotation(k * dt)  # type: ignore[attr-defined]
-            orientation = (true_model.rotation(theta), rotation_d, omega_d)
-            log.e_o[k] = e_o = orientation_error(orientation[0], rotation_d)
-        try:
-            step = stepper(theta, x, x_d, xd_dot, orientation, e_o)
-        except OverflowError:  # a gain so large that a Python float overflows (Gamma = 1e300)
-            log.diverged = True
-            log.meta["diverged_reason"] = "overflow in the controller step"
+    k = 0
+    while k < cycles:
+        if not fast.reason:
+            k, outcome = fast.run(k, cycles)
+            log.cycles = k
+            if outcome == DIVERGED:
+                theta, answer = fast.answer()
+                reason = cycle.sane.violation(theta, answer, controller.a_hat)
+                log.diverged = True
+                log.meta["diverged_reason"] = f"cycle {k} (t = {k * dt:g} s): {reason}"
+                break
+            if progress is not None:
+                progress(k)
+            if k >= cycles or outcome == DONE:
+                continue
+            cycle.theta = plant.theta
+        if not cycle.run(k):
             break
-        u = step.u
-        # The range applies to the solver's own answer (before the controller's Ω policy
-        # clipped it): a network that answers 1e6 rad/s has diverged, clipped or not.
-        reason = sane.violation(theta, u if step.fallback_used else step.result.u, step.a_hat)
-        if reason:
-            log.diverged = True
-            log.meta["diverged_reason"] = f"cycle {k} (t = {k * dt:g} s): {reason}"
-            break
-        _record(log, k, x_true, theta, step, fixed_lb)
-        if exact is not None:
-            star = exact.solve(step.qp)
-            if star.ok:
-                log.dist_to_exact[k] = float(np.max(np.abs(u - star.u)))
-        log.cycles = k + 1
-        if dynamics:
-            plant.set_estimate(step.a_hat)
-        try:
-            theta = plant.step(u, dt)
-        except RRToolkitError as exc:  # the dynamic plant's own divergence check
-            log.diverged = True
-            log.meta["diverged_reason"] = f"cycle {k} (t = {k * dt:g} s): the plant diverged: {exc}"
-            break
-        if dynamics:
-            log.velocity_error[k] = float(np.linalg.norm(plant.velocity - u))
-        if progress is not None and k % 256 == 255:
-            progress(k + 1)
+        k += 1
+        if progress is not None and k % 256 == 0:
+            progress(k)
     log.meta["wall_time_s"] = time.perf_counter() - wall
+    log.meta["compiled_loop_cycles"] = fast.cycles
     if fixed is not None:
         log.lb[:], log.ub[:] = fixed
     log.e[:] = log.x_d - log.x
     if progress is not None:
         progress(log.cycles)
+
+
+class _PythonCycle:
+    """One cycle of the Python loop (the reference; the cycles the compiled loop leaves)."""
+
+    def __init__(
+        self,
+        controller: Controller,
+        trajectory: Trajectory,
+        plant: Plant,
+        cfg: SimulationConfig,
+        log: SimulationLog,
+        path_velocity: np.ndarray,
+        noise: np.ndarray,
+    ) -> None:
+        self.controller, self.trajectory, self.plant, self.log = controller, trajectory, plant, log
+        self.path_velocity, self.noise = path_velocity, noise
+        self.dt = controller.config.dt_s
+        self.true_model = controller.robot.true_model
+        self.dynamics = bool(plant.dynamics)  # the plant's own: it takes â, θ̇ may lag u
+        self.exact: Any = None
+        if cfg.record_accuracy:
+            from rr_toolkit.qp.registry import get_solver
+
+            self.exact = get_solver("exact")
+        self.sane = _SaneRange(controller)
+        self.pose = controller.m == 6
+        fixed = controller.fixed_box
+        self.fixed_lb = None if fixed is None else fixed[0]
+        self.stepper = _stepper(controller, plant)
+        #: θ of the next cycle (the plant's state; each step returns the next).
+        self.theta = plant.theta
+
+    def run(self, k: int) -> bool:
+        """Cycle k: measure, step, record, move the plant; False when the run stops here."""
+        log, dt, theta = self.log, self.dt, self.theta
+        x_d, xd_dot = log.x_d[k], self.path_velocity[k]
+        x_true = self.true_model.position(theta)
+        x = x_true + self.noise[k] if self.noise.shape[0] else x_true
+        orientation = e_o = None
+        if self.pose:
+            rotation_d, omega_d = self.trajectory.rotation(k * dt)  # type: ignore[attr-defined]
+            orientation = (self.true_model.rotation(theta), rotation_d, omega_d)
+            log.e_o[k] = e_o = orientation_error(orientation[0], rotation_d)
+        try:
+            step = self.stepper(theta, x, x_d, xd_dot, orientation, e_o)
+        except OverflowError:  # a gain so large that a Python float overflows (Gamma = 1e300)
+            log.diverged = True
+            log.meta["diverged_reason"] = "overflow in the controller step"
+            return False
+        u = step.u
+        # The range applies to the solver's own answer (before the controller's Ω policy
+        # clipped it): a network that answers 1e6 rad/s has diverged, clipped or not.
+        reason = self.sane.violation(theta, u if step.fallback_used else step.result.u, step.a_hat)
+        if reason:
+            log.diverged = True
+            log.meta["diverged_reason"] = f"cycle {k} (t = {k * dt:g} s): {reason}"
+            return False
+        _record(log, k, x_true, theta, step, self.fixed_lb)
+        if self.exact is not None:
+            star = self.exact.solve(step.qp)
+            if star.ok:
+                log.dist_to_exact[k] = float(np.max(np.abs(u - star.u)))
+        log.cycles = k + 1
+        plant = self.plant
+        if self.dynamics:
+            plant.set_estimate(step.a_hat)
+        try:
+            self.theta = plant.step(u, dt)
+        except RRToolkitError as exc:  # the dynamic plant's own divergence check
+            log.diverged = True
+            log.meta["diverged_reason"] = f"cycle {k} (t = {k * dt:g} s): the plant diverged: {exc}"
+            return False
+        if self.dynamics:
+            log.velocity_error[k] = float(np.linalg.norm(plant.velocity - u))
+        return True
