@@ -403,7 +403,7 @@ SETTINGS: tuple[Setting, ...] = (
         flags=_value(
             "--engine",
             help="compiled (default: the controller's period as one compiled call for exact, "
-            "jmpi and dls, and on the kinematic plant many cycles per call) or python "
+            "jmpi, dls and rnn, and on the kinematic plant many cycles per call) or python "
             "(the reference path; the same run to round-off, slower)",
             choices=True,
         ),
