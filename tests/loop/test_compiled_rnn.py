@@ -22,6 +22,7 @@ tolerance, is far above round-off and far below a wrong term (≥ 1e-6).
 from __future__ import annotations
 
 import dataclasses
+import pickle
 from typing import Any
 
 import numpy as np
@@ -183,6 +184,20 @@ def test_a_converge_period_not_done_before_the_clock_is_read_goes_to_the_python_
     assert fast.advance(theta, x, far, np.zeros(3), None, None) is None
     assert compiled.solver.state is None and fast.periods == 0
     assert fast._rnn[RNN_SETTINGS.index("steps")] == 2010  # the cap: 10 steps, one chunk of 2000
+
+
+def test_a_controller_that_ran_compiled_rnn_periods_pickles_with_its_state() -> None:
+    robot, _, compiled = _pair("jaco2", {"task": "position"}, "rnn", {})
+    theta = robot.default_theta
+    x = robot.position(theta)
+    for _ in range(3):
+        compiled.step(theta, x, x + 1e-3, np.zeros(3))
+    copy = pickle.loads(pickle.dumps(compiled))
+    one = compiled.step(theta, x, x + 2e-3, np.zeros(3))
+    two = copy.step(theta, x, x + 2e-3, np.zeros(3))
+    np.testing.assert_array_equal(one.u, two.u)
+    ours, theirs = compiled.compiled_step, copy.compiled_step
+    assert ours is not None and theirs is not None and ours.periods == theirs.periods == 4
 
 
 def test_the_numpy_kernel_says_why_it_is_not_compiled() -> None:
