@@ -34,7 +34,12 @@ from rr_toolkit.core.compiled import LazyKernel
 from rr_toolkit.core.errors import InvalidInputError, UnknownNameError
 from rr_toolkit.loop.adaptation import make_adaptation
 from rr_toolkit.loop.compiled_step import CompiledStep
-from rr_toolkit.loop.controller_config import ENGINES, TASK_DIMENSIONS, ControllerConfig
+from rr_toolkit.loop.controller_config import (
+    ENGINES,
+    TASK_DIMENSIONS,
+    ControllerConfig,
+    engine_override,
+)
 from rr_toolkit.loop.fallbacks import (
     FALLBACK_POINT,
     FALLBACK_POLICIES,
@@ -139,7 +144,9 @@ class Controller:
 
     The controller owns a separate estimated Pinocchio model carrying â (the plant's model is
     never touched).  ``a_hat0`` defaults to the robot's nominal parameters.  ``engine``
-    (``compiled`` or ``python``, :data:`ENGINES`) overrides the config's ``engine``.
+    (``compiled`` or ``python``, :data:`ENGINES`) overrides the config's ``engine`` and the
+    environment's (``RR_TOOLKIT_ENGINE``, :func:`~rr_toolkit.loop.setting_kinds.engine_override`),
+    which overrides the config's.
     """
 
     def __init__(
@@ -161,7 +168,8 @@ class Controller:
             )
         self.config = config or ControllerConfig()
         cfg = self.config
-        engine = cfg.engine if engine is None else engine
+        if engine is None:
+            engine = engine_override() or cfg.engine
         if engine not in ENGINES:
             raise UnknownNameError("controller engine", str(engine), ENGINES)
         a0 = robot.nominal_parameters if a_hat0 is None else robot.check_parameters(a_hat0)

@@ -11,10 +11,23 @@ from dataclasses import dataclass
 from typing import Any
 
 from rr_toolkit.loop.adaptation import check_adaptation
-from rr_toolkit.loop.setting_kinds import ENGINES, OMEGA_POLICIES, TASK_DIMENSIONS
+from rr_toolkit.loop.setting_kinds import (
+    ENGINE_ENVIRONMENT,
+    ENGINES,
+    OMEGA_POLICIES,
+    TASK_DIMENSIONS,
+    engine_override,
+)
 from rr_toolkit.loop.settings import check_config, config_field
 
-__all__ = ["ENGINES", "OMEGA_POLICIES", "TASK_DIMENSIONS", "ControllerConfig"]
+__all__ = [
+    "ENGINES",
+    "ENGINE_ENVIRONMENT",
+    "OMEGA_POLICIES",
+    "TASK_DIMENSIONS",
+    "ControllerConfig",
+    "engine_override",
+]
 
 
 @dataclass

@@ -9,6 +9,7 @@ The settings themselves are :data:`rr_toolkit.loop.settings.SETTINGS`.
 from __future__ import annotations
 
 import functools
+import os
 from collections.abc import Callable, Collection
 from dataclasses import dataclass
 from typing import Any
@@ -33,8 +34,10 @@ from rr_toolkit.model.registry import check_robot_spec
 
 __all__ = [
     "MAX_DT_S",
-    "ENGINES",
     "ENGINE",
+    "ENGINES",
+    "ENGINE_ENVIRONMENT",
+    "engine_override",
     "OMEGA_POLICIES",
     "TASKS",
     "TASK_DIMENSIONS",
@@ -55,6 +58,32 @@ OMEGA_POLICIES = ("clip", "fallback")
 #: applies, and many cycles per call on the kinematic plant: :mod:`rr_toolkit.loop.compiled_step`,
 #: :mod:`rr_toolkit.loop.compiled_loop`) or ``python`` (the Python path, the reference).
 ENGINES = ("compiled", "python")
+
+#: The environment variable that, when set, gives every controller of the process (and of the
+#: worker processes it starts) its engine, over the configured one: ``python`` checks a whole
+#: study against the reference path (a study's ``--engine`` sets it).  An explicit
+#: ``Controller(engine=...)`` still wins.
+ENGINE_ENVIRONMENT = "RR_TOOLKIT_ENGINE"
+
+
+def engine_override() -> str | None:
+    """The engine :data:`ENGINE_ENVIRONMENT` names, or ``None`` when it is unset or empty.
+
+    Raises:
+        UnknownNameError: it names no engine (the error lists :data:`ENGINES`).
+    """
+    value = os.environ.get(ENGINE_ENVIRONMENT, "")
+    if not value:
+        return None
+    if value not in ENGINES:
+        raise UnknownNameError(
+            "engine",
+            value,
+            ENGINES,
+            f"(set by the environment variable {ENGINE_ENVIRONMENT}: unset it or name one)",
+        )
+    return value
+
 
 #: Longest control period a scenario accepts [s] (the chapter's is 1 ms; a period over a second
 #: is no velocity control loop, and a continuous solver would integrate for that long a cycle).

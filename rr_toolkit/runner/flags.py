@@ -2,10 +2,13 @@
 
 **Flags** (:func:`add_study_arguments`, every study): ``--out DIR``, ``--workers N``,
 ``--scheduler ADDRESS``, ``--resume``, ``--overwrite``, ``--quick``, ``--seed``,
-``--no-progress``.  Options whose default depends on ``--quick`` are :func:`add_grid_argument`
-and :func:`add_duration_argument` (a :class:`QuickDefault`, replaced by its value once parsed:
-:func:`parse_study_args`).  A bad flag is a :class:`~rr_toolkit.runner.exit_status.UsageError`
-(exit status 2): :class:`StudyParser` prints the exit statuses in ``--help``.
+``--no-progress``, ``--engine`` (``compiled`` or ``python``: it sets ``RR_TOOLKIT_ENGINE``,
+:func:`rr_toolkit.loop.setting_kinds.engine_override`, which the local worker processes inherit;
+a Dask cluster's workers read their own environment).  Options whose default depends on
+``--quick`` are :func:`add_grid_argument` and :func:`add_duration_argument` (a
+:class:`QuickDefault`, replaced by its value once parsed: :func:`parse_study_args`).  A bad
+flag is a :class:`~rr_toolkit.runner.exit_status.UsageError` (exit status 2):
+:class:`StudyParser` prints the exit statuses in ``--help``.
 """
 
 from __future__ import annotations
@@ -13,10 +16,12 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
+from rr_toolkit.loop.setting_kinds import ENGINE_ENVIRONMENT, ENGINES
 from rr_toolkit.qp.registry import get_solver
 from rr_toolkit.runner.exit_status import EXIT_STATUS_HELP, UsageError, usage_checks
 
@@ -108,6 +113,8 @@ def parse_study_args(parser: argparse.ArgumentParser, argv: Sequence[str] | None
     args = parser.parse_args(argv)
     if getattr(args, "resume", False) and getattr(args, "overwrite", False):
         raise UsageError("--resume and --overwrite exclude each other")
+    if getattr(args, "engine", None):
+        os.environ[ENGINE_ENVIRONMENT] = args.engine  # the workers started later inherit it
     _fill_quick_defaults(args)
     return args
 
@@ -188,6 +195,14 @@ def add_study_arguments(parser: Any, default_out: str) -> None:
     )
     parser.add_argument("--quick", action="store_true", help="a small grid for a smoke run")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--engine",
+        choices=ENGINES,
+        help="run every controller on this engine: compiled (one compiled call per period, many "
+        "cycles per call on the kinematic plant, where it applies) or python (the reference "
+        f"path, to check results against); sets {ENGINE_ENVIRONMENT} for this process and its "
+        "local workers (default: each scenario's, compiled)",
+    )
 
 
 def add_duration_argument(parser: Any, full_s: float | None, quick_s: float) -> None:

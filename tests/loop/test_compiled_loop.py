@@ -191,3 +191,38 @@ def test_loop_object_counts_and_plant_state() -> None:
     assert plant.statistics().periods == log.cycles == controller.cycles
     last = log.theta[log.cycles - 1] + log.u[log.cycles - 1] * controller.config.dt_s
     np.testing.assert_allclose(plant.theta, last, rtol=0, atol=1e-15)
+
+
+def test_environment_engine_override(monkeypatch: pytest.MonkeyPatch) -> None:
+    from rr_toolkit.core.errors import UnknownNameError
+    from rr_toolkit.loop.setting_kinds import ENGINE_ENVIRONMENT
+
+    scenario = dataclasses.replace(load_scenario("circle"), duration_s=0.05)
+    monkeypatch.setenv(ENGINE_ENVIRONMENT, "python")
+    assert run_scenario(scenario, "exact")[0].meta["loop"] == "python (engine = python)"
+    assert _controller().engine == "python"
+    robot = load_robot("jaco2")
+    mine = Controller(robot, make_solver(scenario, "exact"), engine="compiled")
+    assert mine.engine == "compiled"  # an explicit engine wins over the environment
+    monkeypatch.setenv(ENGINE_ENVIRONMENT, "fast")
+    with pytest.raises(UnknownNameError, match="'fast'.*compiled, python.*RR_TOOLKIT_ENGINE"):
+        _controller()
+    monkeypatch.setenv(ENGINE_ENVIRONMENT, "")
+    assert _controller().engine == "compiled"
+
+
+def test_study_engine_flag_sets_the_environment(monkeypatch: pytest.MonkeyPatch) -> None:
+    import os
+
+    from rr_toolkit.loop.setting_kinds import ENGINE_ENVIRONMENT
+    from rr_toolkit.runner.exit_status import UsageError
+    from rr_toolkit.runner.flags import parse_study_args, study_parser
+
+    monkeypatch.delenv(ENGINE_ENVIRONMENT, raising=False)
+    parser = study_parser("a-study", "A study.", "results/x")
+    parse_study_args(parser, [])
+    assert ENGINE_ENVIRONMENT not in os.environ  # without the flag: each scenario's engine
+    parse_study_args(parser, ["--engine", "python"])
+    assert os.environ[ENGINE_ENVIRONMENT] == "python"
+    with pytest.raises(UsageError, match="invalid choice: 'numba'"):
+        parse_study_args(parser, ["--engine", "numba"])
