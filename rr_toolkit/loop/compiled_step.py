@@ -58,6 +58,9 @@ __all__ = ["CompiledStep"]
 
 _OPTIMAL = Status.OPTIMAL
 
+#: The most periods the RNN's converge use skips after one it could not finish.
+_MAX_SKIP = 64
+
 #: What :meth:`CompiledStep.advance` returns: ``(u, qp, result, fallback, clip, time [s])``.
 Advance = tuple[np.ndarray, VelocityQP, SolveResult, bool, float, float]
 
@@ -142,6 +145,8 @@ class CompiledStep:
         self.kind = kind
         #: Periods this compiled step ran (the others ran on the Python path).
         self.periods = 0
+        #: Of the others, those it did not try (the RNN's converge use, :meth:`_back_off`).
+        self.skipped = 0
         if reason or chain is None:
             return
         robot, cfg = controller.robot, controller.config
@@ -198,6 +203,8 @@ class CompiledStep:
         self._kernel: Any = None
         self._kind_code = 0 if kind == "exact" else 1  # _step_kernels.EXACT, BASELINE
         self._rnn = _rnn_settings(solver) if kind == "rnn" else self._no_gain
+        self._converge = kind == "rnn" and solver.settings["mode"] == "converge"
+        self._backoff = self._skip = 0  # periods the converge use skips (_back_off)
 
     @classmethod
     def for_controller(
@@ -280,6 +287,10 @@ class CompiledStep:
         if start is None:
             start = time.perf_counter()
         controller = self.controller
+        if self._skip:  # the RNN's converge use after periods it could not finish
+            self._skip -= 1
+            self.skipped += 1
+            return None
         if not (self._adaptation() and (self.kind != "exact" or self._sync_pattern())):
             return None
         if self.m == 6:
@@ -308,9 +319,22 @@ class CompiledStep:
                 self._pattern, controller.a_hat, self._settings, out,
             )  # fmt: skip
         kernel_s = time.perf_counter() - kernel_start
+        if self._converge:
+            self._back_off(code != 0)
         if code != 0:
             return None
         return self._finish(out, lb, ub, kernel_s, start)
+
+    def _back_off(self, failed: bool) -> None:
+        """The RNN's converge use: after a period it handed over, skip the next 1, 2, 4... 64.
+
+        A converge period the compiled call cannot finish (not converged within the steps
+        before the Python solve's first clock read) costs those steps twice; where one period
+        needs more, the next usually does too.  Any choice of periods is exact: a skipped one
+        runs on the Python path.  A period done resets it.
+        """
+        self._backoff = min(2 * self._backoff or 1, _MAX_SKIP) if failed else 0
+        self._skip = self._backoff
 
     def _load_kernel(self) -> Any:
         """The kind's compiled period (importing numba on first use)."""

@@ -38,8 +38,11 @@ PERIODS = 400
 #: The converge use's settings in these loops.
 _CONVERGE = {"mode": "converge", "max_steps": 2000}
 
-#: Case -> (robot, controller settings, RNN settings, start offset below the circle [m]).
-CASES: dict[str, tuple[str, dict[str, Any], dict[str, Any], float]] = {
+#: (robot, controller settings, RNN settings, start offset below the circle [m]).
+Case = tuple[str, dict[str, Any], dict[str, Any], float]
+
+#: Name -> case.
+CASES: dict[str, Case] = {
     "jaco2-track-position-adapt": ("jaco2", {"task": "position"}, {}, 0.15),
     "jaco2-track-position-off": ("jaco2", {"task": "position", "adapt": False}, {}, 0.15),
     "panda-track-pose-adapt": ("panda", {"task": "pose"}, {}, 0.15),
@@ -103,9 +106,9 @@ def _same_result(result: SolveResult, reference: SolveResult) -> None:
     assert result.solve_time_s == result.backend_time_s > 0.0
 
 
-def _run(case: str) -> tuple[Any, Any, list[Status]]:
-    """The closed loop of ``case``: both controllers, every period compared."""
-    name, settings, options, offset = CASES[case]
+def _run(case: Case) -> tuple[Any, Any, list[Status]]:
+    """The closed loop of a case of CASES: both controllers, every period compared."""
+    name, settings, options, offset = case
     robot, python, compiled = _pair(name, settings, "rnn", options)
     fast = compiled.compiled_step
     assert fast is not None and fast.kind == "rnn" and compiled.engine_note == ""
@@ -138,7 +141,7 @@ def _run(case: str) -> tuple[Any, Any, list[Status]]:
 @pytest.mark.parametrize("case", CASES)
 def test_the_compiled_rnn_period_equals_the_python_period(case: str) -> None:
     """Every period of a closed loop: the same command, QP, result, state and estimate."""
-    python, compiled, statuses = _run(case)
+    python, compiled, statuses = _run(CASES[case])
     fast = compiled.compiled_step
     # it did not silently fall back to the Python path (which runs the converge use's periods
     # that end in max_iter, the pose task's first 56 here, and the fallback policy's)
@@ -150,6 +153,22 @@ def test_the_compiled_rnn_period_equals_the_python_period(case: str) -> None:
         assert Status.OPTIMAL in statuses and set(statuses) <= {Status.OPTIMAL, Status.MAX_ITER}
     else:
         assert Status.INACCURATE in statuses
+
+
+def test_converge_periods_it_cannot_finish_make_it_skip_the_next_ones() -> None:
+    """Far from the circle, jaco2's QPs need more steps than one call runs: it backs off."""
+    spec: Case = (
+        "jaco2",
+        {"task": "position", "adapt": False},
+        {**_CONVERGE, "max_steps": 3000},
+        0.15,
+    )
+    python, compiled, statuses = _run(spec)  # still the Python path's periods, every one
+    fast = compiled.compiled_step
+    tried = PERIODS - fast.skipped
+    assert Status.MAX_ITER in statuses and python.fallback_count > 0
+    assert fast.skipped > 0 and tried < PERIODS // 4
+    assert fast.periods < tried  # most tries failed, each skipping the next 1, 2, 4... 64
 
 
 def test_a_period_left_to_the_python_path_leaves_the_state_as_it_was() -> None:
