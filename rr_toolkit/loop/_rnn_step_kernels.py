@@ -81,20 +81,23 @@ def rnn_period(
     * ``chain``: the estimate's chain array (:meth:`SerialChain.with_parameters`); ``a_hat`` (l)
       is written into it first, and both are updated in place when the law adapts;
     * ``box`` (2, n): Ω as rows lb, ub [rad/s];
-    * ``settings``: the controller's ``SETTINGS`` then the law's gain
+    * ``settings``: the controller's ``SETTINGS``, then the law's gain and numbers
       (:mod:`rr_toolkit.loop._step_layout`; of ``SETTINGS`` this kernel reads k, rho, k_o,
-      adapt and clip);
+      adapt (the law's code) and clip);
     * ``rnn`` (7): the RNN's ``RNN_SETTINGS`` (same module): k = h/ε, integrator code (the order of
       ``rnn.INTEGRATORS``), converge (0 track, 1 converge), steps (track: per period; converge:
       the cap of this call), check_every, tol, warm_start (0/1);
     * ``state`` (n + m): the carried ξ = [u; λ] (``RNNSolver._stepper.x``), updated in place
-      only when DONE is returned;
+      only when DONE is returned; zero when the solver carries none (``_has_state`` false:
+      the caller zeroes it, and sets ``_has_state`` after a DONE, as
+      :meth:`CompiledStep._rnn_state` and ``_finish`` do);
     * ``buf``: the RNN's kernel buffer, length 2nm + 2n + m + 5(n + m) (``_Stepper.buf``;
       scratch);
     * ``out`` (float64, length mn + 2m + 2n + 3 + len(STATS)): receives Ĵ (m·n, row major),
       b₀ (m), the solver's u (n), the command (n: u, or u clipped onto Ω), λ (m), e (3) and
       ``STATS``: eq, box violation, clip [rad/s], then steps, kkt_residual, the run's box
-      violation, status (0 OPTIMAL, 1 INACCURATE), 0 (the rest left as it was).
+      violation, status (0 OPTIMAL, 1 INACCURATE), 0 (``adapted`` not written: the law's
+      update is :func:`_adapt`'s).
     """
     n = theta.size
     m = 3 + orientation.size // 2
