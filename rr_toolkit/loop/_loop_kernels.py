@@ -9,7 +9,8 @@ in the same order:
    reads it); for the pose task R(θ) and ``e_o = log₃(R_d Rᵀ)`` (:func:`log3`);
 2. the controller's period: Ω (fixed, or (2.10c) with the angle limits: the compiled
    ``velocity_box``), then :func:`rr_toolkit.loop._step_kernels.period` (e, b₀, Ĵ, the solve,
-   the answer check, the clip, the adaptation and the parameter write);
+   the answer check, the clip, the adaptation and the parameter write) or, for the RNN,
+   :func:`rr_toolkit.loop._rnn_step_kernels.rnn_period`;
 3. the sane range of the run on θ, the solver's answer and â (the compiled ``in_range``);
 4. the log row, and the plant's step ``θ ← θ + u·dt`` (the compiled ``euler_step``).
 
@@ -42,13 +43,16 @@ from numba import types
 from numba.extending import intrinsic
 
 from rr_toolkit.core.compiled import KERNELS, jit
-from rr_toolkit.loop._step_kernels import BASELINE, EXACT, period
-from rr_toolkit.loop._step_layout import DIVERGED, DONE, PYTHON_PATH
+from rr_toolkit.loop._rnn_step_kernels import rnn_period
+from rr_toolkit.loop._step_kernels import BASELINE, period
+from rr_toolkit.loop._step_layout import DIVERGED, DONE, KIND_CODES, PYTHON_PATH
 from rr_toolkit.model._chain_kernels import forward
 from rr_toolkit.model._chain_layout import PARENT
 
 __all__ = ["LOG3_PI_MARGIN", "cycles", "log3"]
 
+#: The RNN's code in :func:`cycles`' ``kind`` (after the period kernel's EXACT and BASELINE).
+RNN = KIND_CODES["rnn"]
 #: Within this angle of π [rad] the orientation error is left to Pinocchio's ``log3`` (there
 #: θ/sin θ amplifies the rounding of R: 3e-12 at 0.011 rad from π, 1e-14 at 0.1 rad).
 LOG3_PI_MARGIN = 0.1
@@ -129,6 +133,31 @@ def _orientation(
 
 
 @jit
+def _period(
+    kind: int,
+    theta: np.ndarray,
+    x: np.ndarray,
+    x_d: np.ndarray,
+    xd_dot: np.ndarray,
+    orientation: np.ndarray,
+    chain: np.ndarray,
+    box: np.ndarray,
+    pattern: np.ndarray,
+    a_hat: np.ndarray,
+    settings: np.ndarray,
+    network: tuple[np.ndarray, np.ndarray, np.ndarray],
+    out: np.ndarray,
+) -> int:
+    """The controller's period of ``kind``: the period kernel's, or the RNN's own."""
+    if kind == RNN:
+        rnn, state, buf = network
+        return rnn_period(theta, x, x_d, xd_dot, orientation, chain, box, a_hat, settings, rnn,
+                          state, buf, out)  # fmt: skip
+    return period(kind, theta, x, x_d, xd_dot, orientation, chain, box, pattern, a_hat,
+                  settings, out)  # fmt: skip
+
+
+@jit
 def cycles(
     kind: int,
     start: int,
@@ -140,6 +169,7 @@ def cycles(
     pattern: np.ndarray,
     a_hat: np.ndarray,
     constants: tuple[np.ndarray, np.ndarray, np.ndarray],
+    network: tuple[np.ndarray, np.ndarray, np.ndarray],
     out: np.ndarray,
     log: tuple[np.ndarray, ...],
     counts: np.ndarray,
@@ -148,17 +178,17 @@ def cycles(
 
     Arguments (n joints, m task rows, l parameters, K cycles of the run):
 
-    * ``kind``: :data:`~rr_toolkit.loop._step_kernels.EXACT` or ``BASELINE``;
+    * ``kind``: :data:`~rr_toolkit.loop._step_layout.KIND_CODES`' exact, baseline or rnn;
     * ``state``: θ and θ̇ (n each) of the plant, updated in place;
     * ``chains``: the TRUE chain and the estimate's (the period's ``chain``);
     * ``path``: x_d (K, 3), ẋ_d (K, 3), the noise rows (K, 3) or (0, 3), and the pose task's
       ``[R_d row major; ω_d]`` rows (K, 12) or (0, 12) for the position task;
     * ``box`` (2, n): Ω's rows, fixed, or overwritten each cycle when ``limits`` has rows;
-    * ``pattern``, ``a_hat``: as :func:`~rr_toolkit.loop._step_kernels.period`'s;
+    * ``pattern``, ``a_hat``, ``out``: as :func:`~rr_toolkit.loop._step_kernels.period`'s;
     * ``constants``: the period's ``settings``; ``limits`` (4, n) speed lower/upper and angle
       lower/upper (or (0, n): Ω fixed); ``run`` = [dt, α, use_ticks, a_limit, θ_limit,
       u_limit, a⁰ (l)...] with the status codes of OPTIMAL, INFEASIBLE, INACCURATE after a⁰;
-    * ``out``: the period's output array (its size for m and n);
+    * ``network``: the RNN's settings, carried ξ and buffer (``rnn_period``'s), or empties;
     * ``log``: the log's x, θ, u, lb, ub, b₀, Ĵu, â, e_o, status, iterations, clip, ticks;
     * ``counts`` (int64, 2): cycles clipped onto Ω and the ticks of the whole call, added to.
 
@@ -166,11 +196,11 @@ def cycles(
     Python loop's) or :data:`DIVERGED` (the next cycle's state left the sane range: its period
     ran — â, the pattern and ``out`` are after it — but nothing of it was logged).
     """
-    first = _ticks()
     settings, limits, run = constants
     (true_chain, chain), (x_d, xd_dot, noise, desired), log_ticks = chains, path, log[12]
     (theta, velocity), n, l = state, state[0].size, a_hat.size
     dt, alpha, use_ticks = run[0], run[1], run[2] != 0.0
+    first = _ticks() if use_ticks else 0  # the counter read only where it is rdtsc
     sane, a0, codes = run[3:6], run[6 : 6 + l], run[6 + l :]
     m = 6 if desired.shape[0] else 3
     rows = int(true_chain[0, PARENT]) + 1
@@ -184,16 +214,15 @@ def cycles(
         for i in range(3):
             x[i] = x_true[i] + noise[k, i] if noise.shape[0] else x_true[i]
         if m == 6 and not _orientation(rotation, desired[k], relative, orientation):
-            outcome = PYTHON_PATH
+            outcome = PYTHON_PATH  # e_o near π: Pinocchio's log3 (the Python cycle)
             break
         tick = _ticks() if use_ticks else 0
         if limits.shape[0]:
             lb, ub = _velocity_box(theta, limits[0], limits[1], limits[2], limits[3], alpha)
             box[0], box[1] = lb, ub
-        code = period(kind, theta, x, x_d[k], xd_dot[k], orientation, chain, box, pattern,
-                      a_hat, settings, out)  # fmt: skip
-        if use_ticks:
-            log_ticks[k] = _ticks() - tick
+        code = _period(kind, theta, x, x_d[k], xd_dot[k], orientation, chain, box, pattern,
+                       a_hat, settings, network, out)  # fmt: skip
+        log_ticks[k] = _ticks() - tick if use_ticks else 0
         if code != DONE:
             outcome = PYTHON_PATH
             break
@@ -201,13 +230,12 @@ def cycles(
         if not _in_range(theta, solver_u, a_hat, a0, sane):
             outcome = DIVERGED
             break
-        command = out[at + m + n : at + m + 2 * n] if kind == EXACT else solver_u
+        command = out[at + m + n : at + m + 2 * n] if kind != BASELINE else solver_u
         _record(k, kind, m, theta, x_true, command, a_hat, box, out, orientation, codes, log)
         counts[0] += 1 if out[at + 2 * m + 2 * n + 5] > 0.0 else 0  # the clip stat
         _euler_step(theta, command, dt, velocity)
         k += 1
-    if use_ticks:
-        counts[1] += _ticks() - first
+    counts[1] += _ticks() - first if use_ticks else 0
     return k, outcome
 
 
@@ -252,6 +280,9 @@ def _record(
     if kind == BASELINE:
         proof = stats[7]
         log_status[k] = int(codes[0] if proof == -2 else codes[1] if proof >= 0 else codes[2])
+    elif kind == RNN:  # its steps, and OPTIMAL or INACCURATE
+        log_status[k] = int(codes[0] if stats[6] == 0.0 else codes[2])
+        log_iterations[k] = int(stats[3])
     else:
         log_status[k] = int(codes[0])
         log_iterations[k] = int(stats[3])

@@ -79,3 +79,6 @@ def settings_size(l: int) -> int:
 #: call (``_loop_kernels.cycles``): done, the Python path runs the next period, the state left
 #: the run's sane range (the loop's only).
 DONE, PYTHON_PATH, DIVERGED = 0, 1, 2
+#: The compiled loop's solver codes (``_loop_kernels.cycles``' ``kind``): the period kernel's
+#: EXACT and BASELINE, and the RNN's own period (``_rnn_step_kernels.rnn_period``).
+KIND_CODES = {"exact": 0, "baseline": 1, "rnn": 2}

@@ -6,7 +6,8 @@
 row and the plant's step, for a stretch of cycles per call.  It applies when:
 
 * the controller's engine is ``compiled`` and its compiled period applies
-  (:attr:`rr_toolkit.loop.controller.Controller.compiled_step`), and the controller's
+  (:attr:`rr_toolkit.loop.controller.Controller.compiled_step`: exact, jmpi, dls, and the RNN
+  in its track use, the chapter's), and the controller's
   ``step`` is :meth:`~rr_toolkit.loop.controller.Controller.step` itself (not a subclass's);
 * the plant is the kinematic plant itself
   (:class:`~rr_toolkit.loop.kinematic_plant.KinematicPlant`, not a subclass);
@@ -32,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from rr_toolkit.loop._step_layout import DIVERGED, PYTHON_PATH
+from rr_toolkit.loop._step_layout import DIVERGED, KIND_CODES, PYTHON_PATH
 from rr_toolkit.loop.kinematic_plant import KinematicPlant
 from rr_toolkit.loop.log import STATUS_CODES, SimulationLog
 from rr_toolkit.qp.result import Status
@@ -60,8 +61,8 @@ def _why_not(controller: Controller, plant: object, record_accuracy: bool) -> st
     fast = controller.compiled_step
     if fast is None:
         return f"the period is not compiled ({controller.engine_note})"
-    if fast.kind not in ("exact", "baseline"):
-        return f"the compiled loop does not run the {fast.kind!r} period"
+    if fast.kind == "rnn" and fast.converge:
+        return "the RNN's converge use runs period by period (its back-off after a long solve)"
     if type(plant) is not KinematicPlant:
         return f"the plant is {getattr(plant, 'name', type(plant).__name__)!r}, not 'kinematic'"
     if record_accuracy:
@@ -97,7 +98,7 @@ class CompiledLoop:
         self.cycles = 0
         self.controller = controller
         self.plant = plant
-        self._kernel: Any = None
+        self._compiled = False  # the kernel called once (compiled or loaded from its cache)
 
     @classmethod
     def for_run(
@@ -187,25 +188,26 @@ class CompiledLoop:
         stop = min(stop, start + CHUNK_CYCLES)
         if not fast.prepare_period():
             return start, PYTHON_PATH
-        state = self.plant.state_arrays()
-        self._counts[1] = 0
-        clipped = int(self._counts[0])
-        began = time.perf_counter()
-        k, outcome = _loop_kernels.cycles(
-            fast.kind_code,
-            start,
-            stop,
-            state,
+        arguments = (
             (self._true_chain, fast.chain),
             self._path,
             self._box,
             fast.pattern,
             self.controller.a_hat,
             (fast.settings, self._limits, self._run),
+            fast.network_arrays(),
             fast.out,
             self._log,
             self._counts,
         )
+        state, kind = self.plant.state_arrays(), KIND_CODES[fast.kind]
+        if not self._compiled:  # a call of no cycle compiles (or loads) it, outside the timing
+            _loop_kernels.cycles(kind, start, start, state, *arguments)
+            self._compiled = True
+        self._counts[1] = 0
+        clipped = int(self._counts[0])
+        began = time.perf_counter()
+        k, outcome = _loop_kernels.cycles(kind, start, stop, state, *arguments)
         seconds = time.perf_counter() - began
         done = k - start + (1 if outcome == DIVERGED else 0)
         self._times(start, k, seconds)

@@ -449,9 +449,16 @@ class CompiledStep:
     # per call, with the per-period bookkeeping of _finish done once per call.
 
     @property
-    def kind_code(self) -> int:
-        """The kernel's solver code (``_step_kernels.EXACT``, ``BASELINE``)."""
-        return self._kind_code
+    def converge(self) -> bool:
+        """Whether this is the RNN in its converge use (the others: False)."""
+        return self._converge
+
+    def network_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The RNN's ``rnn`` settings, carried ξ and kernel buffer (empty for other kinds)."""
+        if self.kind != "rnn":
+            empty = self._no_gain
+            return empty, empty, empty
+        return (self._rnn, *self._rnn_state())
 
     @property
     def settings(self) -> np.ndarray:
@@ -478,7 +485,9 @@ class CompiledStep:
         pattern); it holds for every period of a compiled loop's call, since only the kernel
         changes the state in between.
         """
-        return self._adaptation() and (self.kind == "baseline" or self._sync_pattern())
+        if self._skip:  # the RNN's converge use (which the compiled loop does not run)
+            return False
+        return self._adaptation() and (self.kind != "exact" or self._sync_pattern())
 
     def finish_periods(self, periods: int, clipped: int, seconds: float) -> None:
         """The bookkeeping of ``periods`` compiled periods (:meth:`_finish`'s, at once)."""
@@ -489,6 +498,8 @@ class CompiledStep:
         if self.kind == "exact":
             solver._pattern, solver._shape = self._row, self._shape
             solver._last_infeasible = False
+        elif self.kind == "rnn":
+            solver._has_state = True
         solver._backend_s = seconds / periods
         controller.clipped_count += clipped
         if self._settings[ADAPT] != 0.0:  # â as the kernel left it (unchanged: same values)

@@ -83,6 +83,9 @@ def test_every_scenario_same_run(name: str, adapt: bool) -> None:
         ("circle", "exact", {"noise_std_m": 1e-4, "seed": 3}),
         ("square", "exact", {"rho": 0.7}),
         ("panda-pose", "exact", {"adaptation": "dead-zone"}),
+        ("circle", "rnn", {}),
+        ("panda-pose", "rnn", {}),
+        ("panda-limits", "rnn", {"adaptation": "sigma"}),
     ],
 )
 def test_solvers_noise_and_laws_same_run(name: str, solver: str, settings: dict) -> None:
@@ -140,6 +143,9 @@ def test_where_it_does_not_apply_says_why() -> None:
         assert log.meta["compiled_loop_cycles"] == 0
     log = run_scenario(dataclasses.replace(scenario, duration_s=0.05), "exact", None, True)[0]
     assert "record_accuracy" in log.meta["loop"]
+    short = dataclasses.replace(scenario, duration_s=0.05)
+    log = run_scenario(short, "rnn", {"mode": "converge"})[0]
+    assert "converge use" in log.meta["loop"]
 
     class Own(Controller):
         def step(self, *args: Any, **kwargs: Any) -> Any:
@@ -218,7 +224,8 @@ def test_study_engine_flag_sets_the_environment(monkeypatch: pytest.MonkeyPatch)
     from rr_toolkit.runner.exit_status import UsageError
     from rr_toolkit.runner.flags import parse_study_args, study_parser
 
-    monkeypatch.delenv(ENGINE_ENVIRONMENT, raising=False)
+    monkeypatch.setenv(ENGINE_ENVIRONMENT, "")  # recorded: undone after the test, whatever it sets
+    monkeypatch.delenv(ENGINE_ENVIRONMENT)
     parser = study_parser("a-study", "A study.", "results/x")
     parse_study_args(parser, [])
     assert ENGINE_ENVIRONMENT not in os.environ  # without the flag: each scenario's engine
@@ -226,3 +233,14 @@ def test_study_engine_flag_sets_the_environment(monkeypatch: pytest.MonkeyPatch)
     assert os.environ[ENGINE_ENVIRONMENT] == "python"
     with pytest.raises(UsageError, match="invalid choice: 'numba'"):
         parse_study_args(parser, ["--engine", "numba"])
+
+
+def test_step_times_without_the_counter(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Where the time-stamp counter is not read, a call's cycles share its mean time."""
+    from rr_toolkit.loop import compiled_loop
+
+    monkeypatch.setattr(compiled_loop, "USE_TICKS", False)
+    log = run_scenario(dataclasses.replace(load_scenario("circle"), duration_s=2.0), "exact")[0]
+    tracking = log.step_time_s[1000:2000]  # one compiled call (CHUNK_CYCLES > 1603)
+    assert log.meta["compiled_loop_cycles"] >= 1500 and np.all(tracking > 0.0)
+    assert np.unique(tracking).size == 1
