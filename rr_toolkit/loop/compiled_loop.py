@@ -23,6 +23,7 @@ Python loop's to round-off (tests/loop/test_compiled_loop.py holds it to 1e-12).
 count of the CPU's time-stamp counter around Ω and the period, inside the compiled loop, scaled
 to seconds by the call's ``time.perf_counter`` duration over the call's whole count; where the
 counter is not read (not x86-64) each cycle gets the call's duration divided by its cycles.
+``log.meta["step_time_measured"]`` says which.
 """
 
 from __future__ import annotations

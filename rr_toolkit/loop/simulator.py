@@ -395,11 +395,23 @@ def _run(
             progress(k)
     log.meta["wall_time_s"] = time.perf_counter() - wall
     log.meta["compiled_loop_cycles"] = fast.cycles
+    log.meta["step_time_measured"] = _STEP_TIMES[bool(fast.cycles)]
     if fixed is not None:
         log.lb[:], log.ub[:] = fixed
     log.e[:] = log.x_d - log.x
     if progress is not None:
         progress(log.cycles)
+
+
+#: How ``step_time_s`` was measured (``log.meta["step_time_measured"]``): on the Python path
+#: around the controller's step; in the compiled loop, inside it
+#: (:mod:`rr_toolkit.loop.compiled_loop`).
+_STEP_TIMES = {
+    False: "time.perf_counter around each controller step",
+    True: "compiled-loop cycles: the CPU time-stamp counter around the controller's part of "
+    "each cycle, scaled to seconds by the call's perf_counter time (the call's mean per cycle "
+    "where the counter is not read); the other cycles: perf_counter around the step",
+}
 
 
 class _PythonCycle:
