@@ -2,7 +2,8 @@
 
 ``rnn`` per track call, converge solve and integration step; ``exact`` against its NumPy twin
 and DAQP's one-shot call; the whole ``exact`` step against every raw call it makes; the circle
-per kernel (``studies/bench_cycle.py``).
+per kernel and engine, against one raw Pinocchio FK + frame Jacobian call
+(``studies/_bench_circle.py``; ``studies/bench_cycle.py``).
 """
 
 from __future__ import annotations
@@ -13,12 +14,14 @@ from typing import Any
 
 import numpy as np
 from rr_toolkit.solvers._backend import RawCall
+from rr_toolkit.studies._bench_circle import run_rows
 from rr_toolkit.studies._bench_recording import Recorded, time_steps
 from rr_toolkit.studies._bench_rows import Rows, solve_item, stats_us, time_calls
+from rr_toolkit.studies._bench_solver import PinocchioRaw
 
 from rr_toolkit.core.compiled import kernel
 from rr_toolkit.loop.controller import Controller
-from rr_toolkit.loop.scenarios import Scenario, make_solver, run_scenario
+from rr_toolkit.loop.scenarios import Scenario, make_solver
 from rr_toolkit.qp.registry import available_solvers, get_solver
 
 
@@ -68,11 +71,12 @@ def kernel_rows(
     rec: Recorded,
     reps: int,
     scenario_s: float,
-    pin_raw_us: float,
+    pin_raw: PinocchioRaw,
 ) -> None:
     """Compiled vs NumPy kernels of ``rnn`` and ``exact`` (their ``kernel`` setting).
 
-    ``exact`` is also timed beside ``daqp.solve`` when DAQP is installed.
+    ``exact`` is also timed beside ``daqp.solve`` when DAQP is installed; the whole circle
+    with ``exact`` per kernel and engine (:func:`circle_rows`).
     """
     kernels = ("compiled", "numpy")
     for integrator in ("euler", "heun", "rk4"):
@@ -104,10 +108,10 @@ def kernel_rows(
     config = scenario.controller_config()
     controller = Controller(scenario.build_robot(), exact[0], config, engine="python")
     steps = time_steps(controller, rec, reps)
-    kernel_us = stats_us(kernel_ns)[0]
+    kernel_us, pin_raw_us = stats_us(kernel_ns)[0], pin_raw.step_us
     rows.add(
         "kernel",
-        "controller step: exact (compiled)",
+        "controller step: exact (compiled kernel, python engine)",
         steps,
         stats_us(steps)[0] / (pin_raw_us + kernel_us),
         "whole step / (pinocchio jacobian + regressor + exact kernel)",
@@ -122,18 +126,19 @@ def kernel_rows(
         "whole step / (pinocchio calls + exact kernel + the step's other compiled kernels)",
         note=f"raw calls {every_us:.2f} us; the rest is Python between them",
     )
-    for k in kernels:
-        run = scenario.with_overrides(duration_s=scenario_s)
-        log, summary = run_scenario(run, "exact", {"kernel": k})
-        wall = summary["wall_time_s"]
-        rows.add(
-            "kernel",
-            f"{run.name} {scenario_s:g} s at 1 kHz: exact ({k})",
-            [wall / log.cycles * 1e9],
-            scenario_s / wall,
-            "simulated s per wall s",
-            note=f"wall {wall:.2f} s",
-        )
+    circle_rows(rows, scenario.with_overrides(duration_s=scenario_s), pin_raw.fk_jacobian_us)
+
+
+def circle_rows(rows: Rows, run: Scenario, fk_jacobian_us: float) -> None:
+    """The whole ``run`` with ``exact``: compiled kernel on both engines, NumPy kernel.
+
+    The NumPy kernel runs on the Python engine (the compiled period and loop are the compiled
+    kernel's); ratios against ``fk_jacobian_us`` (:func:`run_rows`).
+    """
+    for k, engine in (("compiled", "compiled"), ("compiled", "python"), ("numpy", "python")):
+        label = f"{run.name} {run.duration_s:g} s: exact, {k} kernel, {engine} engine"
+        engine_run = run.with_overrides(engine=engine)
+        run_rows(rows, "kernel", label, engine_run, "exact", fk_jacobian_us, {"kernel": k})
 
 
 def _step_kernels(controller: Controller, rec: Recorded) -> list[RawCall]:

@@ -10,12 +10,14 @@ from __future__ import annotations
 import importlib
 import importlib.util
 from collections.abc import Sequence
+from dataclasses import dataclass
 from functools import partial
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 from rr_toolkit.solvers._backend import RawCall
+from rr_toolkit.studies._bench_circle import run_rows
 from rr_toolkit.studies._bench_recording import (
     Recorded,
     exact_answers,
@@ -26,13 +28,15 @@ from rr_toolkit.studies._bench_recording import (
 from rr_toolkit.studies._bench_rows import Rows, solve_into, stats_us, time_calls
 
 from rr_toolkit.loop.controller import ENGINES, Controller
-from rr_toolkit.loop.scenarios import Scenario, make_solver, run_scenario
+from rr_toolkit.loop.scenarios import Scenario, make_solver
 from rr_toolkit.model.robot import Robot
 from rr_toolkit.qp.problem import VelocityQP
 from rr_toolkit.qp.registry import get_solver, solver_class
 
 #: The baselines timed against ``exact`` on the same QPs (``ROBOT/baselines``).
 BASELINES = ("jmpi", "dls")
+#: The solvers whose whole scenario runs on both engines (issue 29; the chapter's RNN).
+BOTH_ENGINES = ("exact", "rnn")
 
 
 def calls_for(name: str, reps: int) -> int:
@@ -168,15 +172,32 @@ def piece_rows(rows: Rows, scenario: Scenario, rec: Recorded, reps: int) -> floa
     return raw["pinocchio position+jacobian (raw)"] + raw["pinocchio regressor dJ call (raw)"]
 
 
-def pinocchio_raw_us(scenario: Scenario, rec: Recorded, reps: int) -> float:
+@dataclass(frozen=True)
+class PinocchioRaw:
+    """The raw Pinocchio calls of a step, medians [µs] timed interleaved in one configuration.
+
+    ``fk_jacobian_us`` is ONE forward kinematics + frame Jacobian call (``pinocchio
+    position+jacobian (raw)``): issue 29's reference for the step and for a whole run.
+    """
+
+    fk_jacobian_us: float
+    regressor_us: float
+
+    @property
+    def step_us(self) -> float:
+        """Both calls [µs]: the Pinocchio part of a step's reference."""
+        return self.fk_jacobian_us + self.regressor_us
+
+
+def pinocchio_raw(scenario: Scenario, rec: Recorded, reps: int) -> PinocchioRaw:
     """The raw Pinocchio calls of a step (as in :func:`piece_rows`), timed interleaved here.
 
-    Returns the sum of their medians [µs]: the Pinocchio part of a step's reference, measured
-    in the configuration whose step it is the reference of.
+    Measured in the configuration whose rows they are the reference of.
     """
     raws = _pinocchio_raw(scenario.build_robot(), rec, exact_answers(rec))
     samples = time_calls([fn for _, fn in raws], len(rec), reps)
-    return sum(stats_us(s)[0] for s in samples)
+    fk_jacobian_us, regressor_us = (stats_us(s)[0] for s in samples)
+    return PinocchioRaw(fk_jacobian_us, regressor_us)
 
 
 def step_rows(
@@ -186,19 +207,22 @@ def step_rows(
     rec: Recorded,
     reps: int,
     raw_us: dict[str, float],
-    pin_raw_us: float,
+    pin_raw: PinocchioRaw,
 ) -> dict[str, float]:
-    """Whole controller steps per solver; returns their medians [µs]."""
+    """Whole controller steps per solver (``exact``: both engines); returns their medians [µs].
+
+    The ratio is against the step's raw calls; the note gives the step over ONE Pinocchio FK +
+    frame Jacobian call (issue 29's reference, ``pin_raw.fk_jacobian_us``).
+    """
     robot = scenario.build_robot()
     out: dict[str, float] = {}
-    fk_jacobian = _pinocchio_raw(robot, rec, exact_answers(rec))[0][1]
-    fk_jacobian_us = stats_us(time_calls([fk_jacobian], len(rec), reps)[0])[0]
+    fk_jacobian_us = pin_raw.fk_jacobian_us
     for name in solvers:
         for engine in ENGINES if name == "exact" else ENGINES[:1]:
             solver = make_solver(scenario, name)
             controller = Controller(robot, solver, scenario.controller_config(), engine=engine)
             samples = time_steps(controller, rec, calls_for(name, reps))
-            reference = pin_raw_us + raw_us.get(name, 0.0)
+            reference = pin_raw.step_us + raw_us.get(name, 0.0)
             what = "pinocchio jacobian + regressor"
             what += " + solver raw call" if name in raw_us else ""
             label = f"controller step: {name}" + ("" if engine == "compiled" else " (python)")
@@ -207,7 +231,7 @@ def step_rows(
                 note += f" ({controller.engine_note})"
             note += (
                 f"; {stats_us(samples)[0] / fk_jacobian_us:.2f}x one pinocchio FK+J call "
-                f"({fk_jacobian_us:.2f} us, timed just before)"
+                f"(issue 29: <= 3); FK+J {fk_jacobian_us:.3f} us (this configuration's reference)"
             )
             median = rows.add(
                 "step",
@@ -312,22 +336,29 @@ def overhead_rows(
     )
 
 
-def scenario_rows(rows: Rows, scenario: Scenario, solvers: Sequence[str], seconds: float) -> None:
-    """A whole chapter scenario per solver: wall time per cycle, simulated s per wall s."""
+def scenario_rows(
+    rows: Rows, scenario: Scenario, solvers: Sequence[str], seconds: float, fk_jacobian_us: float
+) -> None:
+    """A whole chapter scenario per solver and engine (:func:`run_rows`: after a warm-up).
+
+    ``exact`` and ``rnn`` (the chapter's method, track use) run on both engines, the others on
+    the default; a run the compiled loop covered also gives its in-loop step row.  The ratios
+    are against ``fk_jacobian_us``, ONE raw Pinocchio FK + frame Jacobian call timed in this
+    configuration (the ``step`` rows' reference too).
+    """
     run = scenario.with_overrides(duration_s=seconds)
     for name in solvers:
-        log, summary = run_scenario(run, name)
-        wall = summary["wall_time_s"]
-        rows.timed(
-            "scenario",
-            f"{run.name} {seconds:g} s: {name}",
-            wall / log.cycles * 1e6,
-            float(np.percentile(log.step_time_s * 1e6, 95)),
-            log.cycles,
-            seconds / wall,
-            "simulated s per wall s",
-            f"wall {wall:.2f} s for {log.cycles} cycles (whole loop incl. plant+log)",
-        )
+        for engine in ENGINES if name in BOTH_ENGINES else ENGINES[:1]:
+            label = f"{run.name} {seconds:g} s: {name}, {engine} engine"
+            run_rows(
+                rows,
+                "scenario",
+                label,
+                run.with_overrides(engine=engine),
+                name,
+                fk_jacobian_us,
+                step_label=f"{run.name} {seconds:g} s: {name} step in the compiled loop",
+            )
 
 
 #: The solvers whose adapter module (``solvers/<module>.py``) has ``raw_calls(qps)``.

@@ -17,8 +17,10 @@ computed inside one configuration, so rows resumed from another run never meet i
   ``solve_time_s − raw call`` (``overhead``: per QP the median over its reps, then median,
   p10, p90 and p95 over the QPs, and the per-QP adapter/raw ratio), its whole controller step
   with the raw Pinocchio calls of the step's reference timed again in this configuration
-  (``step``), its step on infeasible against feasible QPs (``infeasible``) and a whole
-  scenario (``scenario``);
+  (``step``; ``exact`` on both engines), its step on infeasible against feasible QPs
+  (``infeasible``) and a whole scenario after a warm-up run (``scenario``; ``exact`` and
+  ``rnn`` on both engines, and the step inside the compiled loop where it ran:
+  ``studies/_bench_circle.py``);
 * ``jaco2/peers/NAMES`` — Pink's and mink's whole ``solve_ik`` period (``studies/_peers.py``:
   same URDF, for mink through MuJoCo; same position task and speed box; DAQP) beside the
   toolkit's whole ``Controller.step`` call and, separately, its ``step_time_s``, all timed
@@ -30,7 +32,8 @@ computed inside one configuration, so rows resumed from another run never meet i
   infeasible QPs of ``regulation``'s start (``baseline`` rows, always run);
 * ``ROBOT/kernel`` — compiled against NumPy kernels of ``rnn`` (per track call, per converge
   solve and per integration step) and ``exact``, the whole ``exact`` step against its raw
-  calls, and the 20 s circle, with its own raw Pinocchio reference;
+  calls, and the 20 s circle with ``exact`` per kernel and engine, with its own raw Pinocchio
+  reference;
 * ``ROBOT/rnn_track`` — the RNN per integrator and step (when ``rnn`` is benched).
 
 The key also names ``--reps``, ``--qps`` and ``--scenario-s``: resuming with other values is
@@ -70,8 +73,10 @@ is printed on stdout too.  Columns:
   mink's ``solve_ik`` and the toolkit step's whole call on the same position task),
   ``baseline`` (JMPI/DLS against ``exact``), ``kernel`` (compiled vs NumPy kernels),
   ``rnn_track``, ``scenario`` (a whole chapter scenario); ``name``.
-* ``median_us``, ``p95_us`` — per call [µs] (``solver`` rows: ``solve_time_s``; ``scenario``:
-  wall time per cycle of the whole loop, p95 of the step alone).
+* ``median_us``, ``p95_us`` — per call [µs] (``solver`` rows: ``solve_time_s``; a whole run,
+  ``scenario`` and the circle's ``kernel`` rows: the loop's wall time per cycle, p95 of
+  ``step_time_s``; the step in the compiled loop: its ``step_time_s`` over the cycles the
+  compiled loop ran).
 * ``backend_us`` — ``solver`` rows: median ``backend_time_s`` (``median_us − backend_us`` is
   the interface cost).
 * ``calls`` — timed calls.
@@ -79,11 +84,17 @@ is printed on stdout too.  Columns:
   step / (raw Pinocchio Jacobian + regressor + the solver's raw call); ``infeasible``:
   infeasible step / feasible step; ``overhead``: adapter/raw per QP, median over the QPs;
   ``peers``: a peer's whole call / the toolkit step's whole call, or the step's whole call /
-  its ``step_time_s``; ``baseline``: baseline / exact ``solve_time_s``); ``note``.
+  its ``step_time_s``; ``baseline``: baseline / exact ``solve_time_s``; a whole run: loop wall /
+  (cycles × 4 × one raw Pinocchio FK + frame Jacobian call), issue 29's target ≤ 1; the step
+  in the compiled loop: its median / one such call, target ≤ 3, as the ``step`` rows' note);
+  ``note`` (a run's: its engine, ``log.meta["loop"]``, ``compiled_loop_cycles``).  The FK +
+  frame Jacobian call is timed once per configuration, so a ``step`` row and the runs of its
+  configuration share it.
 * ``machine`` — where the configuration ran (CPU, cores, Python, NumPy, Pinocchio).
 
 Run: ``python studies/bench_cycle.py --out results/bench_cycle`` (``--quick``: jaco2, ``daqp``
-and ``exact``, few repetitions, 0.2 s scenarios).
+and ``exact``, few repetitions, 0.5 s scenarios: past the chapter's infeasible start, so the
+compiled loop runs).
 """
 
 from __future__ import annotations
@@ -105,7 +116,7 @@ from rr_toolkit.studies._bench_solver import (
     baseline_rows,
     infeasible_rows,
     piece_rows,
-    pinocchio_raw_us,
+    pinocchio_raw,
     scenario_rows,
     solver_rows,
     step_rows,
@@ -131,7 +142,7 @@ ROBOTS = ("jaco2", "panda")
 REPS, QPS, SCENARIO_S = 4000, 100, 20.0
 #: The --quick form: one robot, two solvers, few repetitions, short scenarios.
 QUICK_ROBOTS, QUICK_SOLVERS = ("jaco2",), ("daqp", "exact")
-QUICK_REPS, QUICK_QPS, QUICK_SCENARIO_S = 60, 10, 0.2
+QUICK_REPS, QUICK_QPS, QUICK_SCENARIO_S = 60, 10, 0.5
 #: The toolkit steps Pink's and mink's ``solve_ik`` are compared with (those benched).
 PEER_STEPS = ("daqp", "qpsolvers:daqp", "exact")
 
@@ -178,12 +189,12 @@ def _solver(rows: Rows, config: Config) -> None:
     """A solver's raw calls, adapter, step, infeasible step and scenario, in one process."""
     scenario, rec = _circle(config)
     solvers = list(config.solvers)
-    pin_raw_us = pinocchio_raw_us(scenario, rec, config.reps)
+    pin_raw = pinocchio_raw(scenario, rec, config.reps)
     raw_us = solver_rows(rows, solvers, rec, config.reps)
-    step_rows(rows, scenario, solvers, rec, config.reps, raw_us, pin_raw_us)
+    step_rows(rows, scenario, solvers, rec, config.reps, raw_us, pin_raw)
     discrete = [s for s in solvers if not solver_class(s).continuous]
     infeasible_rows(rows, scenario, discrete, config.reps, config.qps)
-    scenario_rows(rows, scenario, solvers, config.scenario_s)
+    scenario_rows(rows, scenario, solvers, config.scenario_s, pin_raw.fk_jacobian_us)
 
 
 def _peers_part(rows: Rows, config: Config) -> None:
@@ -199,8 +210,8 @@ def _baselines(rows: Rows, config: Config) -> None:
 
 def _kernel(rows: Rows, config: Config) -> None:
     scenario, rec = _circle(config)
-    pin_raw_us = pinocchio_raw_us(scenario, rec, config.reps)
-    kernel_rows(rows, scenario, rec, config.reps, config.scenario_s, pin_raw_us)
+    pin_raw = pinocchio_raw(scenario, rec, config.reps)
+    kernel_rows(rows, scenario, rec, config.reps, config.scenario_s, pin_raw)
 
 
 def _rnn_track(rows: Rows, config: Config) -> None:
@@ -286,18 +297,18 @@ def table_rows(rows: Sequence[dict[str, str]]) -> list[BenchRow]:
 def print_table(rows: Sequence[BenchRow]) -> None:
     """The rows as an aligned text table."""
     head = (
-        f"{'robot':6} {'group':10} {'name':56} {'median_us':>10} {'p95_us':>9} "
+        f"{'robot':6} {'group':10} {'name':60} {'median_us':>10} {'p95_us':>9} "
         f"{'backend':>8} {'ratio':>7}"
     )
     print(head + "  ratio_of / note")
     for r in rows:
         if r.status == "error":
-            print(f"{r.robot:6} {r.group:10} {r.name[:56]:56} ERROR: {r.message}")
+            print(f"{r.robot:6} {r.group:10} {r.name[:60]:60} ERROR: {r.message}")
             continue
         ratio = "" if math.isnan(r.ratio) else f"{r.ratio:7.2f}"
         backend = "" if math.isnan(r.backend_us) else f"{r.backend_us:8.2f}"
         cells = (
-            f"{r.robot:6} {r.group:10} {r.name[:56]:56} {r.median_us:10.2f} "
+            f"{r.robot:6} {r.group:10} {r.name[:60]:60} {r.median_us:10.2f} "
             f"{r.p95_us:9.2f} {backend:>8} {ratio:>7}"
         )
         print(f"{cells}  {r.ratio_of}{' | ' + r.note if r.note else ''}")

@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import importlib.util
 import math
+import re
 import shutil
 from pathlib import Path
 
 import pytest
 from rr_toolkit.studies import bench_cycle
-from rr_toolkit.studies._bench_solver import overhead_rows
+from rr_toolkit.studies._bench_recording import scenario_for
+from rr_toolkit.studies._bench_solver import overhead_rows, scenario_rows
 from study_runs import quick_run, results_file
 
 from rr_toolkit.qp.registry import available_solvers
@@ -48,7 +50,7 @@ def test_quick_run_writes_every_group(tmp_path_factory: pytest.TempPathFactory) 
         *(f"rnn integration step {i}: numpy" for i in ("euler", "heun", "rk4")),
         "rnn converge: numpy",
         "exact (compiled) vs daqp.solve",
-        "controller step: exact (compiled)",
+        "controller step: exact (compiled kernel, python engine)",
         "controller step: exact / every raw call it makes",
         # issue 29: the public kinematics against the raw calls they wrap, both engines' steps
         "Robot.position (checked)",
@@ -60,6 +62,70 @@ def test_quick_run_writes_every_group(tmp_path_factory: pytest.TempPathFactory) 
     for name in targets:
         assert float(by_name[name]["ratio"]) > 0, name
     assert all(row["machine"] for row in rows)
+
+
+def _fk_jacobian_us(row: dict[str, str]) -> float:
+    """The FK + frame Jacobian reference [µs] a row's note names (issue 29's one call)."""
+    found = re.findall(r"FK\+J ([0-9.]+) us \(this configuration's reference\)", row["note"])
+    assert len(found) == 1, row["note"]
+    return float(found[0])
+
+
+def _run_ratio_holds(row: dict[str, str], per: float) -> None:
+    """The row's ratio is its median over ``per`` FK+J calls, its reference from its note."""
+    ratio = float(row["ratio"])
+    assert math.isfinite(ratio) and ratio > 0, row["name"]
+    fk_j = _fk_jacobian_us(row)
+    assert ratio == pytest.approx(float(row["median_us"]) / (per * fk_j), rel=2e-3), row["name"]
+
+
+def test_issue_29_rows_share_one_reference(tmp_path_factory: pytest.TempPathFactory) -> None:
+    """The exact step (both engines), the circle (both engines) and the in-loop step of one
+    configuration against the same FK + frame Jacobian call; the engine and loop in the notes.
+    """
+    rows = _quick_rows(tmp_path_factory)
+    seconds = f"circle {bench_cycle.QUICK_SCENARIO_S:g} s"
+    key = next(r["run_key"] for r in rows if r["run_key"].startswith("jaco2/solver/exact/"))
+    mine = {r["name"]: r for r in rows if r["run_key"] == key}
+    compiled, python = (mine[f"{seconds}: exact, {e} engine"] for e in ("compiled", "python"))
+    in_loop = mine[f"{seconds}: exact step in the compiled loop"]
+    steps = [mine["controller step: exact"], mine["controller step: exact (python)"]]
+    assert len({_fk_jacobian_us(r) for r in [compiled, python, in_loop, *steps]}) == 1
+    for run in (compiled, python):
+        _run_ratio_holds(run, 4)
+        assert "warm-up run" in run["note"] and int(run["calls"]) > 0
+    assert "engine=compiled; loop: compiled; compiled_loop_cycles " in compiled["note"]
+    cycles = int(re.findall(r"compiled_loop_cycles (\d+) of", compiled["note"])[0])
+    assert 0 < cycles < int(compiled["calls"])  # the infeasible start ran on the Python loop
+    assert "loop: python (engine = python); compiled_loop_cycles 0 of" in python["note"]
+    _run_ratio_holds(in_loop, 1)
+    assert int(in_loop["calls"]) == cycles
+    kernel = {r["name"]: r for r in rows if r["group"] == "kernel"}
+    for label in ("compiled kernel, compiled engine", "compiled kernel, python engine"):
+        _run_ratio_holds(kernel[f"{seconds}: exact, {label}"], 4)
+    numpy_run = kernel[f"{seconds}: exact, numpy kernel, python engine"]
+    _run_ratio_holds(numpy_run, 4)
+    assert "loop: python" in numpy_run["note"]
+
+
+def test_the_rnn_circle_runs_on_both_engines() -> None:
+    """The chapter's method: its whole run per engine, and its step in the compiled loop."""
+    rows = bench_cycle.Rows("jaco2")
+    scenario_rows(rows, scenario_for("jaco2"), ["rnn"], 0.3, 2.0)
+    by_name = {row.name: row for row in rows}
+    assert list(by_name) == [
+        "circle 0.3 s: rnn, compiled engine",
+        "circle 0.3 s: rnn step in the compiled loop",
+        "circle 0.3 s: rnn, python engine",
+    ]
+    compiled = by_name["circle 0.3 s: rnn, compiled engine"]
+    assert "loop: compiled; compiled_loop_cycles 300 of 300" in compiled.note
+    assert "loop: python (engine = python)" in by_name["circle 0.3 s: rnn, python engine"].note
+    for row in rows:
+        assert math.isfinite(row.ratio) and row.ratio > 0, row.name
+    in_loop = by_name["circle 0.3 s: rnn step in the compiled loop"]
+    assert in_loop.calls == 300 and in_loop.ratio == pytest.approx(in_loop.median_us / 2.0)
+    assert compiled.ratio == pytest.approx(compiled.median_us / (4 * 2.0))
 
 
 @pytest.mark.parametrize("peer", ["pink", "mink"])
