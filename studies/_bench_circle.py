@@ -17,6 +17,7 @@ Each timed run follows a warm-up run of the same scenario, solver and engine (at
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -24,6 +25,7 @@ from rr_toolkit.studies._bench_rows import Rows, stats_us
 
 from rr_toolkit.loop.log import SimulationLog
 from rr_toolkit.loop.scenarios import Scenario, run_scenario
+from rr_toolkit.loop.setting_kinds import engine_override
 
 #: The warm-up run before each timed one is this long at most [s].
 WARMUP_S = 0.5
@@ -33,6 +35,16 @@ FK_J_PER_CYCLE = 4
 RUN_RATIO = "loop wall / (cycles x 4 x one pinocchio FK+J call); issue 29: <= 1"
 #: What the in-loop step row's ratio is.
 STEP_RATIO = "median step_time_s in the compiled loop / one pinocchio FK+J call; issue 29: <= 3"
+
+
+def run_engines(wanted: Sequence[str]) -> tuple[str, ...]:
+    """The engines the runs can have: ``wanted``, or the one ``--engine`` forces.
+
+    ``--engine`` (``RR_TOOLKIT_ENGINE``) gives every scenario's controller its engine, so a
+    row named for another engine would not be what ran.
+    """
+    forced = engine_override()
+    return (forced,) if forced else tuple(wanted)
 
 
 def compiled_cycles(log: SimulationLog) -> np.ndarray:

@@ -14,13 +14,13 @@ from typing import Any
 
 import numpy as np
 from rr_toolkit.solvers._backend import RawCall
-from rr_toolkit.studies._bench_circle import run_rows
+from rr_toolkit.studies._bench_circle import run_engines, run_rows
 from rr_toolkit.studies._bench_recording import Recorded, time_steps
 from rr_toolkit.studies._bench_rows import Rows, solve_item, stats_us, time_calls
 from rr_toolkit.studies._bench_solver import PinocchioRaw
 
 from rr_toolkit.core.compiled import kernel
-from rr_toolkit.loop.controller import Controller
+from rr_toolkit.loop.controller import ENGINES, Controller
 from rr_toolkit.loop.scenarios import Scenario, make_solver
 from rr_toolkit.qp.registry import available_solvers, get_solver
 
@@ -133,9 +133,13 @@ def circle_rows(rows: Rows, run: Scenario, fk_jacobian_us: float) -> None:
     """The whole ``run`` with ``exact``: compiled kernel on both engines, NumPy kernel.
 
     The NumPy kernel runs on the Python engine (the compiled period and loop are the compiled
-    kernel's); ratios against ``fk_jacobian_us`` (:func:`run_rows`).
+    kernel's); ratios against ``fk_jacobian_us`` (:func:`run_rows`).  Under ``--engine`` every
+    run is on that engine (:func:`run_engines`).
     """
-    for k, engine in (("compiled", "compiled"), ("compiled", "python"), ("numpy", "python")):
+    wanted = (("compiled", "compiled"), ("compiled", "python"), ("numpy", "python"))
+    forced = run_engines(ENGINES)
+    runs = dict.fromkeys((k, e if e in forced else forced[0]) for k, e in wanted)
+    for k, engine in runs:
         label = f"{run.name} {run.duration_s:g} s: exact, {k} kernel, {engine} engine"
         engine_run = run.with_overrides(engine=engine)
         run_rows(rows, "kernel", label, engine_run, "exact", fk_jacobian_us, {"kernel": k})

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 from rr_toolkit.solvers._backend import RawCall
-from rr_toolkit.studies._bench_circle import run_rows
+from rr_toolkit.studies._bench_circle import run_engines, run_rows
 from rr_toolkit.studies._bench_recording import (
     Recorded,
     exact_answers,
@@ -348,7 +348,7 @@ def scenario_rows(
     """
     run = scenario.with_overrides(duration_s=seconds)
     for name in solvers:
-        for engine in ENGINES if name in BOTH_ENGINES else ENGINES[:1]:
+        for engine in run_engines(ENGINES if name in BOTH_ENGINES else ENGINES[:1]):
             label = f"{run.name} {seconds:g} s: {name}, {engine} engine"
             run_rows(
                 rows,

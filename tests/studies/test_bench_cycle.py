@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 from rr_toolkit.studies import bench_cycle
+from rr_toolkit.studies._bench_kernel import circle_rows
 from rr_toolkit.studies._bench_recording import scenario_for
 from rr_toolkit.studies._bench_solver import overhead_rows, scenario_rows
 from study_runs import quick_run, results_file
@@ -126,6 +127,21 @@ def test_the_rnn_circle_runs_on_both_engines() -> None:
     in_loop = by_name["circle 0.3 s: rnn step in the compiled loop"]
     assert in_loop.calls == 300 and in_loop.ratio == pytest.approx(in_loop.median_us / 2.0)
     assert compiled.ratio == pytest.approx(compiled.median_us / (4 * 2.0))
+
+
+def test_a_forced_engine_names_the_runs(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Under --engine python (RR_TOOLKIT_ENGINE) every run is python's, and named so."""
+    monkeypatch.setenv("RR_TOOLKIT_ENGINE", "python")
+    rows = bench_cycle.Rows("jaco2")
+    run = scenario_for("jaco2").with_overrides(duration_s=0.05)
+    scenario_rows(rows, run, ["exact"], 0.05, 2.0)
+    circle_rows(rows, run, 2.0)
+    assert [row.name for row in rows] == [
+        "circle 0.05 s: exact, python engine",
+        "circle 0.05 s: exact, compiled kernel, python engine",
+        "circle 0.05 s: exact, numpy kernel, python engine",
+    ]
+    assert all("loop: python (engine = python)" in row.note for row in rows)
 
 
 @pytest.mark.parametrize("peer", ["pink", "mink"])
