@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from tolerances import CORRECTNESS_TIME_LIMIT_S
 
 from rr_toolkit.qp.contract import BaseSolver
 from rr_toolkit.qp.families import FamilyQP, qp_family
@@ -32,13 +33,6 @@ def u_star(family: list[FamilyQP]) -> dict[str, np.ndarray]:
         assert result.status is Status.OPTIMAL, f"exact failed on {item.label}: {result.status}"
         out[item.label] = result.u.copy()
     return out
-
-
-#: The time limit [s] the correctness tests give every solver that has one.  The adapters'
-#: default (200 ms) bounds a control cycle; a correctness test asks for the answer, and on a
-#: loaded shared machine HiGHS has hit 200 ms on a well-conditioned 3x6 QP.  The tests of the
-#: limit itself pass ``time_limit`` explicitly.
-CORRECTNESS_TIME_LIMIT_S = 30.0
 
 
 def _solver_or_skip(name: str, **settings: Any) -> BaseSolver:

@@ -198,3 +198,12 @@ RNN_NEAR_SINGULAR_FAST_MODES = 1e-4
 #: solvers/rnn.py is ν(h/ε)·max(ub − lb); 1e-6 rad/s leaves margin over what the chapter's three
 #: scenarios show (0 measured on regulation/square at 2 s).
 RNN_BOX_TOL_RAD_S = 1e-6
+
+
+#: The time limit [s] the correctness tests give every solver that has one (conftest's
+#: ``make_solver``, and the tests that build an RNN in converge use themselves).  The adapters'
+#: default (200 ms) bounds a control cycle; a correctness test asks for the answer, and on a
+#: loaded shared machine HiGHS has hit 200 ms on a well-conditioned 3x6 QP, and the RNN's NumPy
+#: reference 200 ms after 1 350 of its 1 500 RK4 steps.  The tests of the limit itself pass
+#: ``time_limit`` explicitly.
+CORRECTNESS_TIME_LIMIT_S = 30.0

@@ -19,6 +19,7 @@ import pytest
 from rr_toolkit.solvers import _rnn_kernels
 from rr_toolkit.solvers.exact import ExactSolver, _pdas3, _pdas_np
 from rr_toolkit.solvers.rnn import INTEGRATORS, RNNSolver
+from tolerances import CORRECTNESS_TIME_LIMIT_S
 
 from rr_toolkit.core.compiled import (
     adaptation_step,
@@ -57,6 +58,7 @@ def _scale(*arrays: np.ndarray) -> float:
 
 # ----------------------------------------------------------------------------------- RNN
 def _rnn_pair(**settings: object) -> tuple[RNNSolver, RNNSolver]:
+    settings.setdefault("time_limit", CORRECTNESS_TIME_LIMIT_S)  # converge use: the answer
     return RNNSolver(kernel="compiled", **settings), RNNSolver(kernel="numpy", **settings)
 
 

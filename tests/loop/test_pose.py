@@ -8,7 +8,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from rr_toolkit.solvers.rnn import RNNSolver, max_stable_step
-from tolerances import RNN_CONVERGE_DIST, tolerance
+from tolerances import CORRECTNESS_TIME_LIMIT_S, RNN_CONVERGE_DIST, tolerance
 
 from rr_toolkit.core.errors import InvalidInputError
 from rr_toolkit.loop.controller import Controller, ControllerConfig, orientation_error
@@ -128,7 +128,7 @@ def test_rnn_converge_use_agrees_with_the_qp_optimum_on_m6(
         h = 0.9 * max_stable_step(qp.J, EPS, "euler")
         solver = RNNSolver(
             mode="converge", integrator="euler", step_s=h, tol=1e-9, max_steps=200_000,
-            check_every=50,
+            check_every=50, time_limit=CORRECTNESS_TIME_LIMIT_S,
         )  # fmt: skip
         result = solver.solve(qp)
         dist = float(np.max(np.abs(result.u - u_star)))

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from rr_toolkit.solvers.rnn import RNNSolver, max_stable_step, rnn_vector_field
-from tolerances import RNN_CONVERGE_DIST, RNN_NEAR_SINGULAR_FAST_MODES
+from tolerances import CORRECTNESS_TIME_LIMIT_S, RNN_CONVERGE_DIST, RNN_NEAR_SINGULAR_FAST_MODES
 
 from rr_toolkit.core.errors import InvalidInputError, UnknownNameError
 from rr_toolkit.qp.families import FamilyQP
@@ -83,8 +83,9 @@ def test_stability_bound_is_sharp(family: list[FamilyQP], integrator: str) -> No
 def _euler_converge(qp: VelocityQP, cap: int) -> tuple[RNNSolver, SolveResult]:
     h = 0.9 * max_stable_step(qp.J, EPS, "euler")
     solver = RNNSolver(
-        mode="converge", integrator="euler", step_s=h, tol=1e-9, max_steps=cap, check_every=50
-    )
+        mode="converge", integrator="euler", step_s=h, tol=1e-9, max_steps=cap, check_every=50,
+        time_limit=CORRECTNESS_TIME_LIMIT_S,
+    )  # fmt: skip
     return solver, solver.solve(qp)
 
 
