@@ -77,7 +77,22 @@ def _ensure_venv() -> None:
         )
         subprocess.run([*pip, "install", "-q", "--upgrade", "pip"], check=True)
         subprocess.run([*pip, "install", "-q", "-e", f"{ROOT}[test]"], check=True)
+    _compile_kernels()
     STAMP.write_text(digest)
+
+
+def _compile_kernels() -> None:
+    """Compile the closed loop's numba kernels once, at install, into numba's on-disk cache.
+
+    Otherwise the first ``simulate``/``reproduce`` of a fresh install pays it (about a minute on
+    a loaded 2-core machine); a failure here is not fatal: the run that needs them compiles.
+    """
+    print("[dev] compiling the numba kernels once (later runs load them)", flush=True)
+    for solver in ("exact", "rnn"):
+        command = [str(BIN / "rr-toolkit"), "simulate", "--scenario", "circle", "--solver", solver]
+        done = subprocess.run([*command, "--duration", "0.01"], stdout=subprocess.DEVNULL)
+        if done.returncode != 0:
+            print(f"[dev] warning: {' '.join(command)} failed; kernels compile on first use")
 
 
 def _write_lock() -> int:
