@@ -159,17 +159,37 @@ def piece_rows(rows: Rows, scenario: Scenario, rec: Recorded, reps: int) -> floa
     ]
     samples = time_calls([fn for _, fn in pieces], len(rec), reps)
     raw = {name: stats_us(s)[0] for (name, _), s in zip(pieces, samples, strict=True)}
-    wraps = {  # the public API against the raw Pinocchio calls it wraps (issue 29.5: <= 1.5)
-        "Robot.position (checked)": "pinocchio position (raw)",
-        "Robot.jacobian (checked)": "pinocchio position+jacobian (raw)",
-        "Robot.regressor (checked)": "pinocchio regressor dJ call (raw)",
-    }
+    paired = _paired_ratios(dict(pieces), len(rec), reps)
     for (name, _), sample in zip(pieces, samples, strict=True):
-        of = wraps.get(name, "")
-        ratio = raw[name] / raw[of] if of else float("nan")
-        note = f"kinematics: {robot.kinematics_path}" if of else ""
+        of = WRAPS.get(name, "")
+        ratio, note = paired.get(name, (float("nan"), ""))
+        note = f"kinematics: {robot.kinematics_path}; {note}" if of else ""
         rows.add("raw" if "(raw)" in name else "piece", name, sample, ratio, of, note)
     return raw["pinocchio position+jacobian (raw)"] + raw["pinocchio regressor dJ call (raw)"]
+
+
+#: The public API against the raw Pinocchio calls it wraps (issue 29.5: <= 1.5).
+WRAPS = {
+    "Robot.position (checked)": "pinocchio position (raw)",
+    "Robot.jacobian (checked)": "pinocchio position+jacobian (raw)",
+    "Robot.regressor (checked)": "pinocchio regressor dJ call (raw)",
+}
+
+
+def _paired_ratios(calls: dict[str, Any], items: int, reps: int) -> dict[str, tuple[float, str]]:
+    """Per :data:`WRAPS` entry: (public / raw median, note), the two timed as a pair.
+
+    In the pieces' interleave a call runs after whichever piece precedes it (the raw FK + J
+    after the heaviest, the adaptation update: caches cold, Panda's median 2-3x its paired
+    one), so a ratio of two of its medians weighs their places; two calls alternating share
+    one context.
+    """
+    out: dict[str, tuple[float, str]] = {}
+    for name, of in WRAPS.items():
+        raw, public = (stats_us(s)[0] for s in time_calls([calls[of], calls[name]], items, reps))
+        note = f"ratio timed as a pair, alternating: {public:.2f} vs {raw:.2f} us"
+        out[name] = (public / raw, note)
+    return out
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,9 @@ are the ones the chapter's circle scenario produces (recorded along a closed-loo
 **Configurations** (one ``run_key`` each, the unit ``--resume`` keeps or runs; every ratio is
 computed inside one configuration, so rows resumed from another run never meet in a ratio):
 
-* ``ROBOT/pieces`` — the raw Pinocchio calls and the toolkit's pieces of a step;
+* ``ROBOT/pieces`` — the raw Pinocchio calls and the toolkit's pieces of a step (the ratio of
+  ``Robot.position``/``jacobian``/``regressor`` to the raw call each wraps: the two timed again
+  as an alternating pair);
 * ``ROBOT/solver/NAME`` — one solver: its raw backend call(s) and the adapter timed
   interleaved (``raw``, ``solver`` rows), the distribution over the recorded QPs of
   ``solve_time_s − raw call`` (``overhead``: per QP the median over its reps, then median,

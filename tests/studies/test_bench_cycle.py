@@ -101,6 +101,11 @@ def test_issue_29_rows_share_one_reference(tmp_path_factory: pytest.TempPathFact
     assert "loop: python (engine = python); compiled_loop_cycles 0 of" in python["note"]
     _run_ratio_holds(in_loop, 1)
     assert int(in_loop["calls"]) == cycles
+    for public in ("Robot.position", "Robot.jacobian", "Robot.regressor"):  # issue 29 (e)
+        row = next(r for r in rows if r["name"] == f"{public} (checked)")
+        paired = re.findall(r"timed as a pair, alternating: ([0-9.]+) vs ([0-9.]+) us", row["note"])
+        ratio = float(paired[0][0]) / float(paired[0][1])
+        assert float(row["ratio"]) == pytest.approx(ratio, rel=2e-2), public
     kernel = {r["name"]: r for r in rows if r["group"] == "kernel"}
     for label in ("compiled kernel, compiled engine", "compiled kernel, python engine"):
         _run_ratio_holds(kernel[f"{seconds}: exact, {label}"], 4)
