@@ -267,12 +267,14 @@ def raw_calls(backend: str, qps: Sequence[VelocityQP]) -> list[RawCall]:
     sparse = BACKENDS[backend].sparse
     inputs = []
     for qp in qps:
-        P, J = np.eye(qp.n), qp.J
+        # Writable copies, prepared before timing: a QP's arrays may be read-only (the bench's
+        # recorded ones are), and some backends (DAQP) refuse a read-only buffer.
+        P, J = np.eye(qp.n), qp.J.copy()
         if sparse:
             import scipy.sparse as spa
 
             P, J = spa.csc_matrix(P), spa.csc_matrix(J)
-        inputs.append((P, np.zeros(qp.n), J, qp.b, qp.lb, qp.ub))
+        inputs.append((P, np.zeros(qp.n), J, qp.b.copy(), qp.lb.copy(), qp.ub.copy()))
 
     def solve_qp(i: int) -> Any:
         P, q, J, b, lb, ub = inputs[i]

@@ -66,13 +66,18 @@ def test_raw_calls_solve_the_adapters_qp(module: str, family: list[FamilyQP]) ->
             assert gap <= TOL.get(module, 1e-6), f"{module} {label} QP {i}: {gap:.2e}"
 
 
-def test_qpsolvers_raw_call_solves_the_adapters_qp(family: list[FamilyQP]) -> None:
+@pytest.mark.parametrize("backend", ["quadprog", "daqp"])
+def test_qpsolvers_raw_call_solves_the_adapters_qp(family: list[FamilyQP], backend: str) -> None:
+    """Also on read-only arrays (the bench's recorded QPs): DAQP refuses a read-only buffer."""
     pytest.importorskip("qpsolvers", reason="pip install qpsolvers")
-    pytest.importorskip("quadprog", reason="pip install quadprog")
+    pytest.importorskip(backend, reason=f"pip install {backend}")
     from rr_toolkit.solvers import qpsolvers_
 
     qps = _qps(family)
-    ((label, call),) = qpsolvers_.raw_calls("quadprog", qps)
+    for qp in qps:
+        for array in (qp.J, qp.b, qp.lb, qp.ub):
+            array.flags.writeable = False
+    ((label, call),) = qpsolvers_.raw_calls(backend, qps)
     assert label == "qpsolvers.solve_qp"
     for i, qp in enumerate(qps):
         assert np.max(np.abs(call(i) - get_solver("exact").solve(qp).u)) <= 1e-6
