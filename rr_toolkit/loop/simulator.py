@@ -56,6 +56,7 @@ __all__ = [
     "engine_summary",
     "joint_limit_summary",
     "log_bytes",
+    "run_bytes",
     "parameter_limit_m",
     "simulate",
 ]
@@ -85,7 +86,7 @@ class SimulationConfig:
         record_accuracy: also solve every cycle's QP with the ``exact`` solver and log
             ‖u − u*‖∞ (outside the timed step; off in timing runs).
         max_log_bytes: refuse a run whose log would need more memory than this [bytes]
-            (default :data:`MAX_LOG_BYTES`); the estimate is :func:`log_bytes`.
+            (default :data:`MAX_LOG_BYTES`); the estimate is :func:`run_bytes`.
     """
 
     duration_s: float = 20.0
@@ -124,6 +125,16 @@ def cycle_count(duration_s: float, dt_s: float) -> int:
             f"dt_s = {dt_s:g} s: the run would have no cycle"
         )
     return int(round(ratio))
+
+
+def run_bytes(cycles: int, n: int, l: int, m: int = 3) -> int:  # noqa: E741 - the chapter's l
+    """Memory [bytes] a run of ``cycles`` needs (estimated before it; ``max_log_bytes`` caps it).
+
+    Its log (:func:`log_bytes`) and what :func:`simulate` samples beside it for the whole run:
+    the path's velocity and the noise rows (3 floats each), the compiled loop's per-cycle
+    ticks and, for the pose task (m = 6), the desired R_d and ω_d (12 floats).
+    """
+    return log_bytes(cycles, n, l, m) + cycles * 8 * (3 + 3 + 1 + (12 if m == 6 else 0))
 
 
 def parameter_limit_m(nominal: np.ndarray) -> float:
@@ -199,7 +210,7 @@ def simulate(
     dt = controller.config.dt_s
     theta = robot.check_theta(theta0).copy()
     cycles = cycle_count(cfg.duration_s, dt)
-    need = log_bytes(cycles, robot.n, robot.l, controller.m)
+    need = run_bytes(cycles, robot.n, robot.l, controller.m)
     if need > cfg.max_log_bytes:
         raise InvalidInputError(
             f"a run of {cycles:.3g} cycles ({cfg.duration_s:g} s at dt = {dt:g} s) needs about "

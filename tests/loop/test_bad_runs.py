@@ -20,6 +20,7 @@ from rr_toolkit.loop.simulator import (
     SimulationConfig,
     SimulationLog,
     log_bytes,
+    run_bytes,
     simulate,
 )
 from rr_toolkit.loop.trajectories import FixedPoint
@@ -124,7 +125,8 @@ def test_an_over_large_log_is_refused_with_the_estimate(
     config = SimulationConfig(duration_s=duration_s)
     if max_log_bytes is not None:
         config = SimulationConfig(duration_s=duration_s, max_log_bytes=max_log_bytes)
-    need = log_bytes(round(duration_s / 1e-3), robot.n, robot.l, robot.m)
+    need = run_bytes(round(duration_s / 1e-3), robot.n, robot.l, robot.m)
+    assert need > log_bytes(round(duration_s / 1e-3), robot.n, robot.l, robot.m)
     with pytest.raises(InvalidInputError, match="GiB for its log") as info:
         simulate(controller, target, robot.default_theta, config)
     assert f"{need / 1024**3:.3g} GiB" in str(info.value)
