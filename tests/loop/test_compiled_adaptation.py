@@ -69,7 +69,7 @@ def _counting_writes(controller: Controller) -> list[bool]:
         writes[-1] = True
         write(a_hat)
 
-    fast._finish = finished  # type: ignore[method-assign]
+    fast._finish = finished  # type: ignore[method-assign, assignment]
     fast._write_estimate = written  # type: ignore[method-assign]
     return writes
 
