@@ -220,9 +220,16 @@ def _details(found: Comparison, every_column: bool) -> None:
 def build_parser() -> argparse.ArgumentParser:
     """The command line (``--help``)."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n", 1)[0])
-    parser.add_argument("--out", type=Path, default=Path("results/engine_equality"))
+    parser.add_argument(
+        "--out", type=Path, default=Path("results/engine_equality"),
+        help="folder of the runs: STUDY_python/, STUDY_default/ and their logs "
+        "(default results/engine_equality)",
+    )  # fmt: skip
     parser.add_argument("--studies", nargs="+", help="default: every study but bench_cycle")
-    parser.add_argument("--tolerance", type=float, default=1e-9)
+    parser.add_argument(
+        "--tolerance", type=float, default=1e-9,
+        help="a cell agrees when |a - b| <= tolerance * (1 + |b|) (default 1e-9)",
+    )  # fmt: skip
     parser.add_argument("--workers", type=int, help="passed to each study (default: its own)")
     parser.add_argument(
         "--compare", nargs=2, type=Path, metavar=("TEST", "REFERENCE"),
