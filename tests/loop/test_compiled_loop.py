@@ -244,3 +244,24 @@ def test_step_times_without_the_counter(monkeypatch: pytest.MonkeyPatch) -> None
     tracking = log.step_time_s[1000:2000]  # one compiled call (CHUNK_CYCLES > 1603)
     assert log.meta["compiled_loop_cycles"] >= 1500 and np.all(tracking > 0.0)
     assert np.unique(tracking).size == 1
+
+
+def test_an_orientation_error_near_pi_is_left_to_pinocchio() -> None:
+    """A pose target 3.1 rad away: those cycles run on the Python loop (Pinocchio's log3)."""
+    from rr_toolkit.loop.trajectories import FixedPoint, OrientationPath, PoseTrajectory
+
+    logs = []
+    for engine in ("python", "compiled"):
+        robot = load_robot("panda")
+        theta0 = robot.default_theta
+        turn = pin.exp3(np.array([0.0, 0.0, 3.1])) @ robot.rotation(theta0)
+        target = PoseTrajectory(FixedPoint(robot.position(theta0)), OrientationPath(turn))
+        scenario = dataclasses.replace(load_scenario("panda-pose"), engine=engine)
+        controller = Controller(robot, make_solver(scenario, "exact"),
+                                scenario.controller_config(robot))  # fmt: skip
+        logs.append(simulate(controller, target, theta0, SimulationConfig(duration_s=1.5)))
+    python, compiled = logs
+    _same(python, compiled)
+    near_pi = np.linalg.norm(compiled.e_o[: compiled.cycles], axis=1) >= np.pi - 0.1
+    assert near_pi[0] and not near_pi[-1]  # it starts near π and turns away from it
+    assert 0 < compiled.meta["compiled_loop_cycles"] <= compiled.cycles - int(near_pi.sum())
