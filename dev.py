@@ -81,6 +81,15 @@ def _ensure_venv() -> None:
     STAMP.write_text(digest)
 
 
+#: The runs that compile the closed loop's kernels at install: each must exit 0 and run on the
+#: compiled loop (tests/test_dev_warm_up.py checks both). 0.5 s of the chapter's circle: its
+#: first ~0.1 s fall back (θ(0) is near singular), so a shorter run never reaches the solver.
+WARM_UP_RUNS = tuple(
+    ("simulate", "--scenario", "circle", "--solver", solver, "--duration", "0.5")
+    for solver in ("exact", "rnn")
+)
+
+
 def _compile_kernels() -> None:
     """Compile the closed loop's numba kernels once, at install, into numba's on-disk cache.
 
@@ -88,11 +97,12 @@ def _compile_kernels() -> None:
     a loaded 2-core machine); a failure here is not fatal: the run that needs them compiles.
     """
     print("[dev] compiling the numba kernels once (later runs load them)", flush=True)
-    for solver in ("exact", "rnn"):
-        command = [str(BIN / "rr-toolkit"), "simulate", "--scenario", "circle", "--solver", solver]
-        done = subprocess.run([*command, "--duration", "0.01"], stdout=subprocess.DEVNULL)
+    for run in WARM_UP_RUNS:
+        command = [str(BIN / "rr-toolkit"), *run]
+        done = subprocess.run(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         if done.returncode != 0:
-            print(f"[dev] warning: {' '.join(command)} failed; kernels compile on first use")
+            reason = done.stderr.strip().splitlines()[-1:] or ["no message"]
+            print(f"[dev] warning: {' '.join(run)} failed ({reason[0]}); kernels compile on first use")
 
 
 def _write_lock() -> int:
