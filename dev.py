@@ -102,7 +102,8 @@ def _compile_kernels() -> None:
         done = subprocess.run(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         if done.returncode != 0:
             reason = done.stderr.strip().splitlines()[-1:] or ["no message"]
-            print(f"[dev] warning: {' '.join(run)} failed ({reason[0]}); kernels compile on first use")
+            said = f"{' '.join(run)} failed ({reason[0]})"
+            print(f"[dev] warning: {said}; kernels compile on first use")
 
 
 def _write_lock() -> int:
