@@ -10,6 +10,7 @@ from __future__ import annotations
 __all__ = [
     "ADAPT",
     "ADAPTED",
+    "CLIP",
     "GAIN",
     "LAW_CODES",
     "RNN_SETTINGS",
@@ -64,6 +65,8 @@ LAW_CODES = {
 STATS = ("eq", "box", "clip", "s0", "s1", "s2", "s3", "s4", "adapted")
 #: Where that flag sits in ``stats``.
 ADAPTED = STATS.index("adapted")
+#: Where the amount clipped onto Ω [rad/s] sits in ``stats`` (0.0: the answer was in Ω).
+CLIP = STATS.index("clip")
 #: Positions in the RNN's own array (the ``rnn`` of ``_rnn_step_kernels.rnn_period``): the
 #: step ratio k = h/ε, the integrator's code (the order of ``rnn.INTEGRATORS``), converge (0/1),
 #: the steps of a call (track: per period; converge: the cap), check_every, tol, warm_start (0/1).

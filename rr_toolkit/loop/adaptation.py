@@ -135,7 +135,7 @@ class AdaptationLaw(ABC):
     #: Setting name -> default, check and help (the valid keys of ``settings``).
     SETTINGS: ClassVar[dict[str, _Setting]] = {}
     #: :meth:`compiled_form`'s kept ``(key, form)`` (dropped by :meth:`reset`).
-    _compiled: tuple[tuple[float, Any], CompiledForm] | None = None
+    _compiled: tuple[tuple[float, Any, type], CompiledForm] | None = None
 
     def __init__(
         self, gamma: np.ndarray, a0: np.ndarray, settings: Mapping[str, Any] | None = None
@@ -204,12 +204,12 @@ class AdaptationLaw(ABC):
         The form is kept per period ``dt_s`` (and threshold) until :meth:`reset`: the same tuple
         while nothing changed.
         """
-        owner = _owner(type(self))
-        if owner is None:
-            return None
-        key = (dt_s, self.settings.get("threshold_m"))
+        key = (dt_s, self.settings.get("threshold_m"), type(self))
         kept = self._compiled
-        if kept is None or kept[0] != key:
+        if kept is None or kept[0] != key:  # the class is in the key: its owner is too
+            owner = _owner(type(self))
+            if owner is None:
+                return None
             numbers = owner._own_numbers(self, dt_s)
             kept = self._compiled = (key, (RULES[owner], np.concatenate(numbers)))
         return kept[1]

@@ -38,6 +38,7 @@ import numpy as np
 from rr_toolkit.loop._step_layout import (
     ADAPT,
     ADAPTED,
+    CLIP,
     GAIN,
     LAW_CODES,
     RNN_SETTINGS,
@@ -286,6 +287,48 @@ class CompiledStep:
         """
         if start is None:
             start = time.perf_counter()
+        ran = self._run(theta, x, x_d, xd_dot, e_o, omega_d)
+        if ran is None:
+            return None
+        out, lb, ub, kernel_s = ran
+        clip = self._bookkeep(out, kernel_s)
+        result, qp = self.result_of(out, kernel_s), self.qp_of(out, lb, ub)
+        command = out[self._slices[3]] if clip > 0.0 else result.u
+        return command, qp, result, False, clip, time.perf_counter() - start
+
+    def step_output(
+        self,
+        theta: np.ndarray,
+        x: np.ndarray,
+        x_d: np.ndarray,
+        xd_dot: np.ndarray,
+        e_o: np.ndarray | None,
+        omega_d: np.ndarray | None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, np.ndarray, float] | None:
+        """The public ``Controller.step``'s period: ``(out, lb, ub, kernel [s], u, clip)``, or None.
+
+        What :meth:`advance` does up to its Python objects: the controller's and solver's
+        state is updated at once, ``u`` is a fresh copy of the command, and the result and QP
+        are built from ``out`` by :meth:`result_of` and :meth:`qp_of` when they are read.
+        """
+        ran = self._run(theta, x, x_d, xd_dot, e_o, omega_d)
+        if ran is None:
+            return None
+        out, lb, ub, kernel_s = ran
+        clip = self._bookkeep(out, kernel_s)
+        command = out[self._slices[3] if clip > 0.0 else self._slices[2]].copy()
+        return out, lb, ub, kernel_s, command, clip
+
+    def _run(
+        self,
+        theta: np.ndarray,
+        x: np.ndarray,
+        x_d: np.ndarray,
+        xd_dot: np.ndarray,
+        e_o: np.ndarray | None,
+        omega_d: np.ndarray | None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float] | None:
+        """The kernel's call: ``(out, lb, ub, kernel time [s])``, or ``None`` (Python path)."""
         controller = self.controller
         if self._skip:  # the RNN's converge use after periods it could not finish
             self._skip -= 1
@@ -323,7 +366,7 @@ class CompiledStep:
             self._back_off(code != 0)
         if code != 0:
             return None
-        return self._finish(out, lb, ub, kernel_s, start)
+        return out, lb, ub, kernel_s
 
     def _back_off(self, failed: bool) -> None:
         """The RNN's converge use: after a period it handed over, skip the next 1, 2, 4... 64.
@@ -388,15 +431,32 @@ class CompiledStep:
         rows[0], rows[1] = lb, ub
         return lb, ub, rows
 
-    def _finish(
-        self, out: np.ndarray, lb: np.ndarray, ub: np.ndarray, kernel_s: float, start: float
-    ) -> Advance:
-        """The Python objects of a compiled period and the bookkeeping of the solver and law."""
+    def _bookkeep(self, out: np.ndarray, kernel_s: float) -> float:
+        """A done period's state: the solver's and law's, â in the estimate; returns the clip."""
         controller = self.controller
-        J_at, b0_at, u_at, second_at, lam_at, stats_at = self._slices
-        u = out[u_at]
-        eq, box, clip, *own = out[stats_at].tolist()
         solver: Any = controller.solver
+        if self.kind == "exact":
+            solver._pattern, solver._shape = self._row, self._shape
+            solver._last_infeasible = False
+        elif self.kind == "rnn":
+            solver._has_state = True
+        solver._backend_s = kernel_s
+        stats = self._stats
+        clip = float(out[stats + CLIP])
+        if clip > 0.0:
+            controller.clipped_count += 1
+        # _law_updated, inline (this runs every period)
+        if self._settings[ADAPT] != 0.0 and (self.kind == "rnn" or out[stats + ADAPTED] != 0.0):
+            self._write_estimate(controller.a_hat)
+        controller.cycles += 1
+        self.periods += 1
+        return clip
+
+    def result_of(self, out: np.ndarray, kernel_s: float) -> SolveResult:
+        """The solver's result of a done period from the kernel's ``out`` (no checks needed)."""
+        _, _, u_at, _, lam_at, stats_at = self._slices
+        u = out[u_at]
+        eq, box, _, *own = out[stats_at].tolist()
         if self.kind == "exact":
             result = SolveResult.__new__(SolveResult)  # its fields are well-formed: no checks
             result.__dict__ = {
@@ -410,8 +470,6 @@ class CompiledStep:
                 "backend_time_s": kernel_s,
                 "residuals": (eq, box),
             }
-            solver._pattern, solver._shape = self._row, self._shape
-            solver._last_infeasible = False
         elif self.kind == "rnn":  # RNNSolver._solve's result, checked as BaseSolver.solve
             steps, kkt, run_box, inaccurate = own[:4]
             status = Status.INACCURATE if inaccurate else _OPTIMAL
@@ -427,23 +485,18 @@ class CompiledStep:
                 "backend_time_s": kernel_s,
                 "residuals": (eq, box) if status is _OPTIMAL else None,
             }
-            solver._has_state = True
         else:  # the baselines' own result from their kernel's checks
             clipped, amount, residual, raw_residual, proof = own[:5]
             checks = (True, int(clipped), amount, residual, raw_residual, int(proof))
             result = result_of(checks, u, out[lam_at], dict(self._extras))
             result.residuals = (eq, box) if result.status is _OPTIMAL else None
             result.solve_time_s = result.backend_time_s = kernel_s
-        solver._backend_s = kernel_s
-        if clip > 0.0:
-            controller.clipped_count += 1
-        if self._law_updated(out):
-            self._write_estimate(controller.a_hat)
-        controller.cycles += 1
-        self.periods += 1
-        qp = VelocityQP.trusted(out[J_at].reshape(self._shape), out[b0_at], lb, ub)
-        command = out[second_at] if clip > 0.0 else u
-        return command, qp, result, False, clip, time.perf_counter() - start
+        return result
+
+    def qp_of(self, out: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> VelocityQP:
+        """The period's QP from the kernel's ``out`` (Ĵ and b₀) and Ω."""
+        J_at, b0_at = self._slices[:2]
+        return VelocityQP.trusted(out[J_at].reshape(self._shape), out[b0_at], lb, ub)
 
     # The compiled closed loop's side (rr_toolkit.loop.compiled_loop): the same period, many
     # per call, with the per-period bookkeeping of _finish done once per call.

@@ -123,6 +123,10 @@ def _shaped(value: Any, shape: tuple[int, ...], name: str) -> np.ndarray:
     return as_shaped(value, shape, name)
 
 
+_NDARRAY = np.ndarray
+_THREE = (3,)
+
+
 @dataclass(slots=True)
 class StepOutput:
     """What one control period produced (arrays are fresh copies)."""
@@ -137,6 +141,58 @@ class StepOutput:
     step_time_s: float = 0.0
     clip_rad_s: float = 0.0
     extras: dict[str, float] = field(default_factory=dict)
+
+
+def _built_on_read(name: str, build: Any) -> property:
+    """A :class:`StepOutput` field of :class:`_CompiledStepOutput`: ``build(self)`` on first read.
+
+    The value lives in StepOutput's own slot (so equality, ``repr``, pickling and
+    ``dataclasses.replace`` see an ordinary field); while the slot is empty it is built.
+    """
+    slot = StepOutput.__dict__[name]  # the slot's member descriptor
+
+    def get(self: _CompiledStepOutput) -> Any:
+        try:
+            return slot.__get__(self, StepOutput)
+        except AttributeError:  # not read yet
+            value = build(self)
+            slot.__set__(self, value)
+            return value
+
+    def put(self: _CompiledStepOutput, value: Any) -> None:
+        slot.__set__(self, value)
+
+    return property(get, put, doc=f"StepOutput.{name}, built from the compiled period when read.")
+
+
+class _CompiledStepOutput(StepOutput):
+    """:meth:`Controller.step`'s result of a compiled period (issue 29.5).
+
+    ``u``, ``a_hat``, ``fallback_used``, ``step_time_s`` and ``clip_rad_s`` are set at once;
+    ``result``, ``qp``, ``b0``, ``J_hat_u`` and ``extras`` are built from the kernel's output
+    array (this period's own, fresh) when first read — the same values the Python objects of
+    :meth:`Controller.step_trusted` carry, without their cost for a loop that reads only u.
+    """
+
+    __slots__ = ("_period", "_done")
+
+    _period: CompiledStep
+    #: :meth:`CompiledStep.step_output`'s ``(out, lb, ub, kernel time [s], u, clip)``.
+    _done: tuple[np.ndarray, np.ndarray, np.ndarray, float, np.ndarray, float]
+
+    def _result(self) -> SolveResult:
+        out, _, _, kernel_s, _, _ = self._done
+        return self._period.result_of(out, kernel_s)
+
+    def _qp(self) -> VelocityQP:
+        out, lb, ub, _, _, _ = self._done
+        return self._period.qp_of(out, lb, ub)
+
+    result = _built_on_read("result", _result)
+    qp = _built_on_read("qp", _qp)
+    b0 = _built_on_read("b0", lambda self: self.qp.b)
+    J_hat_u = _built_on_read("J_hat_u", lambda self: self.qp.J @ self.u)
+    extras = _built_on_read("extras", lambda self: {})
 
 
 class Controller:
@@ -159,6 +215,7 @@ class Controller:
         engine: str | None = None,
     ) -> None:
         self.robot = robot
+        self._theta_shape = (robot.n,)  # what step() checks θ against
         self.solver = check_solver(solver)
         #: Whether the solver's own ``solve`` is BaseSolver's (it checks its results itself).
         self._checked = isinstance(solver, BaseSolver) and type(solver).solve is BaseSolver.solve
@@ -332,15 +389,48 @@ class Controller:
         (:mod:`rr_toolkit.core.compiled`: b₀ and e, Ω with angle limits, Yᵀe); its NumPy
         references are :meth:`build_qp` and
         :func:`~rr_toolkit.core.compiled.columns_times_reference`.
+
+        When the period runs as one compiled call (:attr:`compiled_step`), the result's
+        ``result``, ``qp``, ``b0``, ``J_hat_u`` and ``extras`` are built from that call's own
+        output when first read (the same values; a loop that reads only ``u`` does not pay
+        for them); ``u`` and ``a_hat`` are fresh copies either way.
         """
-        theta = as_vector(theta, self.robot.n, "theta", finite=False)
-        # The compiled arithmetic indexes them by their lengths: checked.
-        x = as_vector(x, 3, "x", finite=False)
-        x_d = as_vector(x_d, 3, "x_d", finite=False)
-        xd_dot = as_vector(xd_dot, 3, "xd_dot", finite=False)
-        out = self.step_trusted(theta, x, x_d, xd_dot, orientation)
-        out.u, out.a_hat = out.u.copy(), out.a_hat.copy()
-        return out
+        # The compiled arithmetic indexes them by their lengths: checked (float64 vectors of
+        # the right lengths, the common case, in one expression; anything else by as_vector).
+        if not (
+            type(theta) is _NDARRAY
+            and type(x) is _NDARRAY
+            and type(x_d) is _NDARRAY
+            and type(xd_dot) is _NDARRAY
+            and theta.dtype is FLOAT64
+            and x.dtype is FLOAT64
+            and x_d.dtype is FLOAT64
+            and xd_dot.dtype is FLOAT64
+            and theta.shape == self._theta_shape
+            and x.shape == x_d.shape == xd_dot.shape == _THREE
+        ):
+            theta = as_vector(theta, self.robot.n, "theta", finite=False)
+            x = as_vector(x, 3, "x", finite=False)
+            x_d = as_vector(x_d, 3, "x_d", finite=False)
+            xd_dot = as_vector(xd_dot, 3, "xd_dot", finite=False)
+        start = time.perf_counter()  # as the Python path's: from after the checks
+        e_o = omega_d = None
+        if orientation is not None and self.config.task == "pose":
+            orientation = checked_orientation(orientation)
+            rotation, rotation_d, omega_d = orientation
+            e_o = orientation_error(rotation, rotation_d)
+        fast: Any = self._fast if self._fast is not True else self.compiled_step
+        done = fast.step_output(theta, x, x_d, xd_dot, e_o, omega_d) if fast else None
+        if done is None:  # the Python path (not the compiled call again)
+            out = self._output(theta, x, x_d, xd_dot, orientation, e_o, compiled=False)
+            out.u, out.a_hat = out.u.copy(), out.a_hat.copy()
+            return out
+        # One compiled call: the result and QP objects are built when read.
+        lazy = _CompiledStepOutput.__new__(_CompiledStepOutput)
+        lazy._period, lazy._done, lazy.u, lazy.clip_rad_s = fast, done, done[4], done[5]
+        lazy.a_hat, lazy.fallback_used = self.a_hat.copy(), False
+        lazy.step_time_s = time.perf_counter() - start
+        return lazy
 
     def step_trusted(
         self,
@@ -362,8 +452,21 @@ class Controller:
         """
         if orientation is not None and self.config.task == "pose":
             orientation = checked_orientation(orientation)
+        return self._output(theta, x, x_d, xd_dot, orientation, e_o)
+
+    def _output(
+        self,
+        theta: np.ndarray,
+        x: np.ndarray,
+        x_d: np.ndarray,
+        xd_dot: np.ndarray,
+        orientation: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+        e_o: np.ndarray | None,
+        compiled: bool = True,
+    ) -> StepOutput:
+        """:meth:`step_trusted` after its check (``compiled=False``: the Python path only)."""
         u, qp, result, fallback, clip, elapsed = self._advance(
-            theta, x, x_d, xd_dot, orientation, e_o
+            theta, x, x_d, xd_dot, orientation, e_o, compiled
         )
         return StepOutput(u, self.a_hat, qp.b, qp.J @ u, result, qp, fallback, elapsed, clip)
 
@@ -375,13 +478,15 @@ class Controller:
         xd_dot: np.ndarray,
         orientation: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
         e_o: np.ndarray | None = None,
+        compiled: bool = True,
     ) -> tuple[np.ndarray, VelocityQP, SolveResult, bool, float, float]:
         """:meth:`step` without its copies: ``(u, qp, result, fallback used, clip, time [s])``.
 
         ``u`` may be the solver's own array and â is :attr:`a_hat` itself (the simulator
         copies both into its log at once).  ``e_o``: the pose task's
         :func:`orientation_error` of ``orientation`` when the caller has it already (the
-        simulator logs it), else computed here.
+        simulator logs it), else computed here.  ``compiled=False``: the Python path, the
+        compiled period not tried (its caller tried it already).
         """
         start = time.perf_counter()
         cfg = self.config
@@ -389,7 +494,7 @@ class Controller:
         if orientation is not None and cfg.task == "pose":
             rotation, rotation_d, omega_d = orientation
             e_o = orientation_error(rotation, rotation_d) if given is None else given
-        fast = self._fast if self._fast is not True else self.compiled_step
+        fast = (self._fast if self._fast is not True else self.compiled_step) if compiled else None
         if fast:  # one compiled call, or None: this period on the Python path
             done = fast.advance(theta, x, x_d, xd_dot, e_o, omega_d, start)
             if done is not None:

@@ -59,17 +59,17 @@ def _counting_writes(controller: Controller) -> list[bool]:
     fast = controller.compiled_step
     assert fast is not None
     writes: list[bool] = []
-    finish, write = fast._finish, fast._write_estimate
+    bookkeep, write = fast._bookkeep, fast._write_estimate
 
     def finished(*args: Any) -> Any:
         writes.append(False)
-        return finish(*args)
+        return bookkeep(*args)
 
     def written(a_hat: np.ndarray) -> None:
         writes[-1] = True
         write(a_hat)
 
-    fast._finish = finished  # type: ignore[method-assign, assignment]
+    fast._bookkeep = finished  # type: ignore[method-assign, assignment]
     fast._write_estimate = written  # type: ignore[method-assign]
     return writes
 
