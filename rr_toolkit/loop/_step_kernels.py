@@ -15,7 +15,10 @@ as the Python path in the same order:
 5. the adaptation law — every built-in one (``chapter`` (2.9), ``feasible-only``,
    ``dead-zone``, ``sigma``, ``projection``; ``off``) with its Python ``update``'s arithmetic
    (:func:`_update`) — over the regressor Y(θ, u) of the same chain poses (Y does not depend
-   on â), and â written into the estimate's chain.
+   on â), and â written into the estimate's chain;
+6. (:func:`period_stored`, the public ``Controller.step``'s) â written into the estimate's
+   Pinocchio placements too, when the law updated it — what ``KinematicModel.set_parameters``
+   does with its compiled store (the ``scatter`` kernel of :mod:`rr_toolkit.core.compiled`).
 
 **Cache caveat.**  numba's on-disk cache (``cache=True``) keys a kernel on its own file only:
 :func:`period` compiles in the kernels it calls from :mod:`rr_toolkit.model._chain_kernels`,
@@ -39,7 +42,7 @@ import math
 import numpy as np
 
 from rr_toolkit.core.compiled import KERNELS, jit
-from rr_toolkit.loop._step_layout import ADAPT, ADAPTED, GAIN, LAW_CODES
+from rr_toolkit.loop._step_layout import ADAPT, ADAPTED, GAIN, LAW_CODES, STATS
 from rr_toolkit.model._chain_kernels import (
     jacobian_columns,
     poses,
@@ -50,13 +53,16 @@ from rr_toolkit.qp._box_kernels import pdas
 from rr_toolkit.qp.contract import _answer_check_loop
 from rr_toolkit.solvers._baseline_kernels import baseline
 
-__all__ = ["BASELINE", "DONE", "EXACT", "PYTHON_PATH", "period"]
+__all__ = ["BASELINE", "DONE", "EXACT", "PYTHON_PATH", "period", "period_stored"]
 
 #: The kernels' outcomes: the period is done, or the Python step must run it.
 DONE, PYTHON_PATH = 0, 1
+#: How many stats end a period's ``out``.
+_STATS = len(STATS)
 
 _task_velocity = jit(KERNELS["task_velocity"])
 _answer_check = jit(_answer_check_loop)
+_scatter = jit(KERNELS["scatter"])
 
 
 @jit
@@ -215,6 +221,39 @@ def period(
         adapted = _update(command, chain, rotations, e, a_hat, settings, solved)
         if stats.size > ADAPTED:
             stats[ADAPTED] = 1.0 if adapted else 0.0
+    return code
+
+
+@jit
+def period_stored(
+    kind: int,
+    theta: np.ndarray,
+    x: np.ndarray,
+    x_d: np.ndarray,
+    xd_dot: np.ndarray,
+    orientation: np.ndarray,
+    chain: np.ndarray,
+    box: np.ndarray,
+    pattern: np.ndarray,
+    a_hat: np.ndarray,
+    settings: np.ndarray,
+    out: np.ndarray,
+    joints: np.ndarray,
+    joints_at: np.ndarray,
+    frames: np.ndarray,
+    frames_at: np.ndarray,
+    params: np.ndarray,
+) -> int:
+    """:func:`period`, then â into the estimate's placements if the law updated it (step 6).
+
+    ``joints, joints_at, frames, frames_at`` are the estimate's placement blocks
+    (``rr_toolkit.model.kinematics._placement_blocks``) and ``params`` its parameter copy: the
+    arguments of its compiled ``set_parameters`` after â.  ``out`` has room for ``STATS``.
+    """
+    code = period(kind, theta, x, x_d, xd_dot, orientation, chain, box, pattern, a_hat,
+                  settings, out)  # fmt: skip
+    if code == DONE and out[out.size - _STATS + ADAPTED] != 0.0:
+        _scatter(a_hat, joints, joints_at, frames, frames_at, params)
     return code
 
 

@@ -2,7 +2,9 @@
 
 :class:`CompiledStep` runs what :meth:`rr_toolkit.loop.controller.Controller._advance` runs —
 error and b₀, Ĵ, the QP, the solve, the answer check, the clip onto Ω, the adaptation update
-and the parameter write — in one numba call (:func:`rr_toolkit.loop._step_kernels.period`),
+and the parameter write — in one numba call (:func:`rr_toolkit.loop._step_kernels.period_stored`:
+the period and â written into the estimate's Pinocchio placements; the RNN's period, and an
+estimate whose placements are not laid out for the compiled store, write it from Python),
 with the same arithmetic in the same order.  It applies when:
 
 * the solver is the built-in ``exact`` solver with ``kernel = "compiled"``, or the JMPI or DLS
@@ -202,6 +204,9 @@ class CompiledStep:
         self._no_gain = np.empty(0)
         self._orientation = np.empty(6)
         self._kernel: Any = None
+        self._stored_kernel: Any = None
+        #: Whether the last period's kernel wrote â into the estimate (period_stored).
+        self._stored = False
         self._kind_code = 0 if kind == "exact" else 1  # _step_kernels.EXACT, BASELINE
         self._rnn = _rnn_settings(solver) if kind == "rnn" else self._no_gain
         self._converge = kind == "rnn" and solver.settings["mode"] == "converge"
@@ -221,7 +226,7 @@ class CompiledStep:
 
     def __getstate__(self) -> dict[str, Any]:
         """Pickle/copy without the compiled kernel (found again on first use)."""
-        return {**self.__dict__, "_kernel": None}
+        return {**self.__dict__, "_kernel": None, "_stored_kernel": None}
 
     def _adaptation(self) -> bool:
         """Set the settings' law code and numbers; False if the Python path must run the law.
@@ -356,11 +361,24 @@ class CompiledStep:
                 self._settings, self._rnn, x_rnn, buf, out,
             )  # fmt: skip
         else:
+            estimate: Any = controller.estimate
+            blocks = estimate._blocks
+            # The stored kernel writes â into the estimate itself (else _bookkeep does).
+            self._stored = blocks is not None
+            if self._stored:
+                kernel = self._stored_kernel
             kernel_start = time.perf_counter()
-            code = kernel(
-                self._kind_code, theta, x, x_d, xd_dot, orientation, self.chain, box,
-                self._pattern, controller.a_hat, self._settings, out,
-            )  # fmt: skip
+            if self._stored:
+                code = kernel(
+                    self._kind_code, theta, x, x_d, xd_dot, orientation, self.chain, box,
+                    self._pattern, controller.a_hat, self._settings, out, *blocks,
+                    estimate._params,
+                )  # fmt: skip
+            else:
+                code = kernel(
+                    self._kind_code, theta, x, x_d, xd_dot, orientation, self.chain, box,
+                    self._pattern, controller.a_hat, self._settings, out,
+                )  # fmt: skip
         kernel_s = time.perf_counter() - kernel_start
         if self._converge:
             self._back_off(code != 0)
@@ -380,13 +398,19 @@ class CompiledStep:
         self._skip = self._backoff
 
     def _load_kernel(self) -> Any:
-        """The kind's compiled period (importing numba on first use)."""
+        """The kind's compiled period (importing numba on first use).
+
+        The ``exact`` and baseline kinds also keep :func:`~rr_toolkit.loop._step_kernels.
+        period_stored` (the period and â's write into the estimate, one call) as
+        ``_stored_kernel``.
+        """
         if self.kind == "rnn":
             from rr_toolkit.loop import _rnn_step_kernels
 
             return _rnn_step_kernels.rnn_period
         from rr_toolkit.loop import _step_kernels
 
+        self._stored_kernel = _step_kernels.period_stored
         return _step_kernels.period
 
     def _rnn_state(self) -> tuple[np.ndarray, np.ndarray]:
@@ -445,9 +469,10 @@ class CompiledStep:
         clip = float(out[stats + CLIP])
         if clip > 0.0:
             controller.clipped_count += 1
-        # _law_updated, inline (this runs every period)
-        if self._settings[ADAPT] != 0.0 and (self.kind == "rnn" or out[stats + ADAPTED] != 0.0):
-            self._write_estimate(controller.a_hat)
+        # _law_updated, inline (this runs every period); the stored kernel wrote â itself
+        if self._settings[ADAPT] != 0.0 and not self._stored:
+            if self.kind == "rnn" or out[stats + ADAPTED] != 0.0:
+                self._write_estimate(controller.a_hat)
         controller.cycles += 1
         self.periods += 1
         return clip

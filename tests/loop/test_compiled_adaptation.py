@@ -5,12 +5,14 @@ estimate every period) with each law and settings that bite: a dead zone that ho
 periods, a projection box that clips, σ > 0, ``feasible-only`` on the ``exact`` solver and on
 the baselines (whose compiled status decides whether the QP was solved).  Each asserts that
 the compiled call ran the periods (so a law that silently fell back to the Python path fails),
-and that the estimate is written exactly on the periods the law updated â.  A user's subclass
+and that the estimate's Pinocchio placements change exactly on the periods the law updated â
+and then carry â (written by the compiled period itself, ``period_stored``).  A user's subclass
 with its own ``update`` runs on the Python path, and is still right.
 """
 
 from __future__ import annotations
 
+import copy
 from typing import Any
 
 import numpy as np
@@ -54,23 +56,38 @@ CASES: dict[str, tuple[str, str, dict[str, Any], str, dict[str, Any], int]] = {
 }
 
 
+def _placements_of(model: Any) -> np.ndarray:
+    """Every joint and frame translation of a KinematicModel's Pinocchio model (where â is
+    written), read from Pinocchio."""
+    pinocchio = model.pinocchio()[0]
+    joints = [p.translation for p in pinocchio.jointPlacements]
+    return np.concatenate(joints + [f.placement.translation for f in pinocchio.frames])
+
+
+def _placements(controller: Controller) -> np.ndarray:
+    return _placements_of(controller.estimate)
+
+
 def _counting_writes(controller: Controller) -> list[bool]:
-    """Per compiled period: did it write â into the estimate (the law updated â)."""
+    """Per compiled period: did it write â into the estimate's placements (they changed)."""
     fast = controller.compiled_step
     assert fast is not None
     writes: list[bool] = []
-    bookkeep, write = fast._bookkeep, fast._write_estimate
+    advance = fast.advance
 
-    def finished(*args: Any) -> Any:
-        writes.append(False)
-        return bookkeep(*args)
+    def watched(*args: Any) -> Any:
+        before = _placements(controller)
+        done = advance(*args)
+        if done is not None:
+            writes.append(not np.array_equal(before, _placements(controller)))
+            # the placements carry â itself, as the Python store would write it
+            twin = copy.deepcopy(controller.estimate)
+            twin._store_parameters(controller.a_hat.copy())
+            np.testing.assert_array_equal(_placements(controller), _placements_of(twin))
+            np.testing.assert_array_equal(controller.estimate.parameters, controller.a_hat)
+        return done
 
-    def written(a_hat: np.ndarray) -> None:
-        writes[-1] = True
-        write(a_hat)
-
-    fast._bookkeep = finished  # type: ignore[method-assign, assignment]
-    fast._write_estimate = written  # type: ignore[method-assign]
+    fast.advance = watched  # type: ignore[method-assign,assignment]
     return writes
 
 
