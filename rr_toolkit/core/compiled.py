@@ -352,10 +352,11 @@ def _velocity_box_loop(
     lo_j: np.ndarray,
     hi_j: np.ndarray,
     a: float,
-) -> tuple[np.ndarray, np.ndarray]:
+    rows: np.ndarray,
+) -> None:
     n = theta.size  # speed limits [lo_s, hi_s], angle limits [lo_j, hi_j], gain a = α
-    lb = np.empty(n)
-    ub = np.empty(n)
+    lb = rows[0]  # Ω written into rows (2, n): lb, then ub
+    ub = rows[1]
     for i in range(n):
         lo, hi = lo_s[i], hi_s[i]
         v = a * (lo_j[i] - theta[i])
@@ -370,7 +371,6 @@ def _velocity_box_loop(
             lo = hi = mid
         lb[i] = lo
         ub[i] = hi
-    return lb, ub
 
 
 def velocity_box(
@@ -381,13 +381,17 @@ def velocity_box(
     joint_upper: np.ndarray,
     alpha: float,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Ω of (2.10c) with the angle limits, compiled: ``(lb, ub)`` [rad/s], two fresh arrays.
+    """Ω of (2.10c) with the angle limits, compiled: ``(lb, ub)`` [rad/s].
+
+    They are the two rows of one fresh (2, n) array (the kernel writes into the one it is given).
 
     The reference is :func:`rr_toolkit.qp.problem.velocity_box` (with ``joint_limits`` and
     ``alpha`` given; ``alpha > 0`` is checked where the controller is configured).
     """
     kernel = compiled("velocity_box", _velocity_box_loop)
-    return kernel(theta, speed_lower, speed_upper, joint_lower, joint_upper, float(alpha))
+    rows = np.empty((2, theta.size))
+    kernel(theta, speed_lower, speed_upper, joint_lower, joint_upper, float(alpha), rows)
+    return rows[0], rows[1]
 
 
 #: Name -> the loop that :func:`kernel` compiles (each has a ``*_reference`` above).

@@ -218,8 +218,7 @@ def cycles(
             break
         tick = _ticks() if use_ticks else 0
         if limits.shape[0]:
-            lb, ub = _velocity_box(theta, limits[0], limits[1], limits[2], limits[3], alpha)
-            box[0], box[1] = lb, ub
+            _velocity_box(theta, limits[0], limits[1], limits[2], limits[3], alpha, box)
         code = _period(kind, theta, x, x_d[k], xd_dot[k], orientation, chain, box, pattern,
                        a_hat, settings, network, out)  # fmt: skip
         log_ticks[k] = _ticks() - tick if use_ticks else 0

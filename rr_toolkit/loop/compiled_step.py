@@ -182,7 +182,6 @@ class CompiledStep:
             EXACT_TOL if can_be_exact else -1.0,
         )
         self._form_of: object = None  # the law's compiled form last copied into the settings
-        self._box_rows = np.empty((2, n))
         fixed = controller._fixed_box
         self._fixed_rows = None if fixed is None else np.vstack(fixed)
         m = self.m
@@ -450,10 +449,9 @@ class CompiledStep:
         lo, hi = controller.speed_limits, controller.joint_limits
         assert hi is not None and controller.config.alpha is not None
         alpha = float(controller.config.alpha)
-        lb, ub = controller._velocity_box(theta, lo.lower, lo.upper, hi.lower, hi.upper, alpha)
-        rows = self._box_rows
-        rows[0], rows[1] = lb, ub
-        return lb, ub, rows
+        rows = np.empty((2, self._n))  # fresh: the period's QP holds its rows
+        controller._velocity_box(theta, lo.lower, lo.upper, hi.lower, hi.upper, alpha, rows)
+        return rows[0], rows[1], rows
 
     def _bookkeep(self, out: np.ndarray, kernel_s: float) -> float:
         """A done period's state: the solver's and law's, â in the estimate; returns the clip."""

@@ -368,9 +368,11 @@ class Controller:
         else:
             assert self.joint_limits is not None and cfg.alpha is not None
             lo, hi = self.speed_limits, self.joint_limits
-            lb, ub = self._velocity_box(
-                theta, lo.lower, lo.upper, hi.lower, hi.upper, float(cfg.alpha)
+            rows = np.empty((2, theta.size))
+            self._velocity_box(
+                theta, lo.lower, lo.upper, hi.lower, hi.upper, float(cfg.alpha), rows
             )
+            lb, ub = rows
         return VelocityQP.trusted(J_hat, b0, lb, ub)
 
     def step(
