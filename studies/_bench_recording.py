@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -108,18 +109,26 @@ def exact_answers(rec: Recorded) -> list[np.ndarray]:
     return [exact.solve(qp).u for qp in rec.qps]
 
 
-def time_steps(controller: Controller, rec: Recorded, reps: int, warmup: int = 50) -> list[float]:
+def time_steps(
+    controller: Controller, rec: Recorded, reps: int, warmup: int = 50, whole: bool = False
+) -> list[float]:
     """``step_time_s`` [ns] of controller steps over the recorded states.
 
-    Before each step (outside the timed region) the estimate is set back to the one recorded
-    with the state, so repeated steps do not drift the adaptation away from the recorded run.
+    ``whole``: the whole ``Controller.step`` call instead (``time.perf_counter_ns`` around it,
+    with its input checks and the building of its result).  Before each step (outside the timed
+    region) the estimate is set back to the one recorded with the state, so repeated steps do
+    not drift the adaptation away from the recorded run.
     """
     samples: list[float] = []
+    clock = time.perf_counter_ns
     for r in range(warmup + reps):
         i = r % len(rec)
         controller.a_hat[:] = rec.a_hat[i]
         controller.estimate.set_parameters(rec.a_hat[i])
-        out = controller.step(rec.theta[i], rec.x[i], rec.x_d[i], rec.xd_dot[i])
+        theta, x, x_d, xd_dot = rec.theta[i], rec.x[i], rec.x_d[i], rec.xd_dot[i]
+        start = clock()
+        out = controller.step(theta, x, x_d, xd_dot)
+        stop = clock()
         if r >= warmup:
-            samples.append(out.step_time_s * 1e9)
+            samples.append(float(stop - start) if whole else out.step_time_s * 1e9)
     return samples

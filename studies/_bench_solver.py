@@ -263,6 +263,17 @@ def step_rows(
             )
             if engine == "compiled":
                 out[name] = median
+            if name == "exact":  # issue 29's figure: the whole public call, alone
+                whole = time_steps(controller, rec, calls_for(name, reps), whole=True)
+                rows.add(
+                    "step",
+                    label.replace("controller step", "Controller.step whole call"),
+                    whole,
+                    stats_us(whole)[0] / fk_jacobian_us,
+                    "whole Controller.step call / one pinocchio FK+J call; issue 29: <= 3",
+                    f"engine={engine}; perf_counter_ns around the call (its checks, its "
+                    f"result); FK+J {fk_jacobian_us:.3f} us (this configuration's reference)",
+                )
     return out
 
 

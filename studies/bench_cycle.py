@@ -19,7 +19,8 @@ computed inside one configuration, so rows resumed from another run never meet i
   ``solve_time_s − raw call`` (``overhead``: per QP the median over its reps, then median,
   p10, p90 and p95 over the QPs, and the per-QP adapter/raw ratio), its whole controller step
   with the raw Pinocchio calls of the step's reference timed again in this configuration
-  (``step``; ``exact`` on both engines), its step on infeasible against feasible QPs
+  (``step``; ``exact`` on both engines: its ``step_time_s``, and the whole ``Controller.step``
+  call alone, over one FK + frame Jacobian call), its step on infeasible against feasible QPs
   (``infeasible``) and a whole scenario after a warm-up run (``scenario``; ``exact`` and
   ``rnn`` on both engines, and the step inside the compiled loop where it ran:
   ``studies/_bench_circle.py``);

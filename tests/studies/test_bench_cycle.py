@@ -91,7 +91,11 @@ def test_issue_29_rows_share_one_reference(tmp_path_factory: pytest.TempPathFact
     compiled, python = (mine[f"{seconds}: exact, {e} engine"] for e in ("compiled", "python"))
     in_loop = mine[f"{seconds}: exact step in the compiled loop"]
     steps = [mine["controller step: exact"], mine["controller step: exact (python)"]]
-    assert len({_fk_jacobian_us(r) for r in [compiled, python, in_loop, *steps]}) == 1
+    whole = [mine[f"Controller.step whole call: exact{e}"] for e in ("", " (python)")]
+    assert len({_fk_jacobian_us(r) for r in [compiled, python, in_loop, *steps, *whole]}) == 1
+    for call, step in zip(whole, steps, strict=True):
+        _run_ratio_holds(call, 1)  # the whole call over one FK+J call
+        assert float(call["median_us"]) >= 0.9 * float(step["median_us"])  # it holds the step
     for run in (compiled, python):
         _run_ratio_holds(run, 4)
         assert "warm-up run" in run["note"] and int(run["calls"]) > 0
@@ -213,9 +217,12 @@ def test_a_solver_its_raw_calls_and_its_step_share_one_configuration(
         raws = [r for r in rows if r["group"] == "raw" and r["name"].startswith(f"{name}: ")]
         assert all(row["run_key"] == key for row in raws)
         engines = [""] + ([" (python)"] if name == "exact" else [])  # exact: both engines
-        assert [row["name"] for row in mine if row["group"] == "step"] == [
-            f"controller step: {name}{engine}" for engine in engines
-        ]
+        expected = []
+        for engine in engines:  # exact: its step_time_s, then the whole public call
+            expected.append(f"controller step: {name}{engine}")
+            if name == "exact":
+                expected.append(f"Controller.step whole call: {name}{engine}")
+        assert [row["name"] for row in mine if row["group"] == "step"] == expected
     assert len({row["run_key"] for row in rows}) == len(
         bench_cycle.configurations(
             bench_cycle.QUICK_ROBOTS,
