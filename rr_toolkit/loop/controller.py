@@ -23,7 +23,6 @@ from __future__ import annotations
 import math
 import sys
 import time
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -46,6 +45,7 @@ from rr_toolkit.loop.fallbacks import (
     damped_box_least_squares,
     fallback_damping,
 )
+from rr_toolkit.loop.step_output import StepOutput, _CompiledStepOutput
 from rr_toolkit.model.definition import Limits
 from rr_toolkit.model.robot import Robot
 from rr_toolkit.qp.contract import SOLVER_ERROR, BaseSolver, _SigintWatch
@@ -125,74 +125,6 @@ def _shaped(value: Any, shape: tuple[int, ...], name: str) -> np.ndarray:
 
 _NDARRAY = np.ndarray
 _THREE = (3,)
-
-
-@dataclass(slots=True)
-class StepOutput:
-    """What one control period produced (arrays are fresh copies)."""
-
-    u: np.ndarray
-    a_hat: np.ndarray
-    b0: np.ndarray
-    J_hat_u: np.ndarray
-    result: SolveResult
-    qp: VelocityQP
-    fallback_used: bool
-    step_time_s: float = 0.0
-    clip_rad_s: float = 0.0
-    extras: dict[str, float] = field(default_factory=dict)
-
-
-def _built_on_read(name: str, build: Any) -> property:
-    """A :class:`StepOutput` field of :class:`_CompiledStepOutput`: ``build(self)`` on first read.
-
-    The value lives in StepOutput's own slot (so equality, ``repr``, pickling and
-    ``dataclasses.replace`` see an ordinary field); while the slot is empty it is built.
-    """
-    slot = StepOutput.__dict__[name]  # the slot's member descriptor
-
-    def get(self: _CompiledStepOutput) -> Any:
-        try:
-            return slot.__get__(self, StepOutput)
-        except AttributeError:  # not read yet
-            value = build(self)
-            slot.__set__(self, value)
-            return value
-
-    def put(self: _CompiledStepOutput, value: Any) -> None:
-        slot.__set__(self, value)
-
-    return property(get, put, doc=f"StepOutput.{name}, built from the compiled period when read.")
-
-
-class _CompiledStepOutput(StepOutput):
-    """:meth:`Controller.step`'s result of a compiled period (issue 29.5).
-
-    ``u``, ``a_hat``, ``fallback_used``, ``step_time_s`` and ``clip_rad_s`` are set at once;
-    ``result``, ``qp``, ``b0``, ``J_hat_u`` and ``extras`` are built from the kernel's output
-    array (this period's own, fresh) when first read — the same values the Python objects of
-    :meth:`Controller.step_trusted` carry, without their cost for a loop that reads only u.
-    """
-
-    __slots__ = ("_period", "_done")
-
-    _period: CompiledStep
-    #: :meth:`CompiledStep.step_output`'s ``(out, lb, ub, kernel time [s], u, clip)``.
-    _done: tuple[np.ndarray, np.ndarray, np.ndarray, float, np.ndarray, float]
-
-    def _result(self) -> SolveResult:
-        out, _, _, kernel_s, _, _ = self._done
-        return self._period.result_of(out, kernel_s)
-
-    def _qp(self) -> VelocityQP:
-        out, lb, ub, _, _, _ = self._done
-        return self._period.qp_of(out, lb, ub)
-
-    result = _built_on_read("result", _result)
-    qp = _built_on_read("qp", _qp)
-    b0 = _built_on_read("b0", lambda self: self.qp.b)
-    J_hat_u = _built_on_read("J_hat_u", lambda self: self.qp.J @ self.u)
-    extras = _built_on_read("extras", lambda self: {})
 
 
 class Controller:
