@@ -180,6 +180,11 @@ def tolerance(name: str) -> Tolerance:
     return TOLERANCES.get(name, DEFAULT)
 
 
+#: The compiled serial chain's kinematics against Pinocchio's: the chain is checked against
+#: Pinocchio at model build to this (issue 29.1); a float64 FK/Jacobian differs by round-off,
+#: ~1e-16 per operation over a 6-7 joint chain (5.6e-17 measured on the jaco2's Jacobian).
+CHAIN_VS_PINOCCHIO = 1e-12
+
 # --- tests/solvers/test_exact.py and tests/solvers/test_rnn.py (the exact/RNN work) ---
 #: exact vs quadprog.solve_qp, box_inactive/box_active: two direct KKT solves, round-off only.
 EXACT_VS_QUADPROG_WELL = 1e-9

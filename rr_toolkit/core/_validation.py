@@ -18,6 +18,7 @@ __all__ = [
     "check_number",
     "check_numbers",
     "check_str",
+    "contiguous",
     "parse_float_list",
     "real_array",
 ]
@@ -70,6 +71,17 @@ def real_array(value: Any, name: str, kind: str = "an array") -> np.ndarray:
     return array.astype(FLOAT64, copy=False)
 
 
+def contiguous(array: np.ndarray) -> np.ndarray:
+    """``array`` itself when C-contiguous, else a C-contiguous copy.
+
+    The compiled kernels are specialised by their arguments' memory layout: a strided view
+    (a column of a matrix, ``q[::2]``) handed to one would make numba compile that kernel
+    again for the new layout, seconds of stall on the first call.  Every check that lets an
+    array through to a kernel makes it contiguous first (or sends it the uncompiled way).
+    """
+    return array if array.flags.c_contiguous else np.ascontiguousarray(array)
+
+
 def _float_array(value: Any, ndim: int, name: str) -> np.ndarray:
     """``value`` as a float array of ``ndim`` dimensions, or InvalidInputError naming ``name``.
 
@@ -88,11 +100,12 @@ def as_shaped(value: Any, shape: tuple[int, ...], name: str, what: str = "") -> 
     The slow side of the hot paths' length checks: a caller first tests its own fast case
     (already a float array of the right shape) and calls this only when that fails, before a
     compiled kernel that indexes by the length.  ``what`` follows the shape in the message.
+    The array is C-contiguous (:func:`contiguous`).
     """
     array = real_array(value, name)
     if array.shape != shape:
         raise InvalidInputError(f"{name} must have shape {shape}{what}, got {array.shape}")
-    return array
+    return contiguous(array)
 
 
 def as_vector(
@@ -101,7 +114,8 @@ def as_vector(
     """Return ``value`` as a 1-D float array of ``size`` entries, or raise a clear error.
 
     Non-finite entries are an error unless ``allow_inf`` (±inf allowed) or ``finite=False``
-    (NaN and ±inf allowed: the caller handles them, a controller step's measurement).
+    (NaN and ±inf allowed: the caller handles them, a controller step's measurement).  The
+    array is C-contiguous (:func:`contiguous`).
     """
     if type(value) is np.ndarray and value.dtype is FLOAT64 and value.ndim == 1:
         array = value  # the hot path's case (a controller step's measurements): no call
@@ -109,13 +123,12 @@ def as_vector(
         array = _float_array(value, 1, name)
     if size is not None and array.shape[0] != size:
         raise InvalidInputError(f"{name} must have {size} entries, got {array.shape[0]}")
-    if not finite:
-        return array
-    bad = np.isnan(array) if allow_inf else ~np.isfinite(array)
-    if bad.any():
-        where = np.flatnonzero(bad).tolist()
-        raise InvalidInputError(f"{name} has non-finite entries at indices {where}: {array}")
-    return array
+    if finite:
+        bad = np.isnan(array) if allow_inf else ~np.isfinite(array)
+        if bad.any():
+            where = np.flatnonzero(bad).tolist()
+            raise InvalidInputError(f"{name} has non-finite entries at indices {where}: {array}")
+    return contiguous(array)
 
 
 def as_matrix(value: Any, shape: tuple[int | None, int | None], name: str) -> np.ndarray:

@@ -118,7 +118,12 @@ def checked_orientation(
 
 def _shaped(value: Any, shape: tuple[int, ...], name: str) -> np.ndarray:
     """:func:`as_shaped` with its common case first: a float array of ``shape`` as it is."""
-    if type(value) is np.ndarray and value.dtype is FLOAT64 and value.shape == shape:
+    if (
+        type(value) is np.ndarray
+        and value.dtype is FLOAT64
+        and value.shape == shape
+        and value.flags.c_contiguous
+    ):
         return value
     return as_shaped(value, shape, name)
 
@@ -342,6 +347,12 @@ class Controller:
             and xd_dot.dtype is FLOAT64
             and theta.shape == self._theta_shape
             and x.shape == x_d.shape == xd_dot.shape == _THREE
+            # contiguous (a strided view would compile the kernels anew): an array owning
+            # its memory (base None, the common case: no flags object built) always is
+            and (theta.base is None or theta.flags.c_contiguous)
+            and (x.base is None or x.flags.c_contiguous)
+            and (x_d.base is None or x_d.flags.c_contiguous)
+            and (xd_dot.base is None or xd_dot.flags.c_contiguous)
         ):
             theta = as_vector(theta, self.robot.n, "theta", finite=False)
             x = as_vector(x, 3, "x", finite=False)

@@ -50,7 +50,12 @@ class KinematicPlant(JointState):
         """
         if dt_s != self._dt_s:  # checked once per period value, not every cycle
             self._dt_s = check_period(dt_s)
-        if not (type(u) is np.ndarray and u.dtype is FLOAT64 and u.shape == self._v.shape):
+        if not (
+            type(u) is np.ndarray
+            and u.dtype is FLOAT64
+            and u.shape == self._v.shape
+            and u.flags.c_contiguous
+        ):
             u = as_shaped(u, self._v.shape, "u", " (one speed per joint)")
         self._euler_step(self._theta, u, self._dt_s, self._v)  # both updated in place
         self._periods += 1

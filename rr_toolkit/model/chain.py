@@ -398,7 +398,12 @@ class FastKinematics:
         self.chain.with_parameters(params, self.array)
 
     def _fits(self, value: object) -> bool:
-        return type(value) is np.ndarray and value.dtype is FLOAT64 and value.shape == self._shape
+        return (
+            type(value) is np.ndarray
+            and value.dtype is FLOAT64
+            and value.shape == self._shape
+            and value.flags.c_contiguous  # a strided view would compile the kernel anew
+        )
 
     def position(self, theta: object) -> np.ndarray | None:
         """x(θ, a) [m], a fresh (3,) array, or ``None`` (see the class docstring)."""

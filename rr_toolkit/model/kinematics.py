@@ -115,7 +115,12 @@ class _AngleMap:
     _cos_sin = LazyKernel("cos_sin")
 
     def __call__(self, theta: np.ndarray) -> np.ndarray:
-        if not (type(theta) is np.ndarray and theta.shape == self.shape):  # written by length
+        if not (  # written by length; a strided or integer θ would compile the kernel anew
+            type(theta) is np.ndarray
+            and theta.dtype is FLOAT64
+            and theta.shape == self.shape
+            and theta.flags.c_contiguous
+        ):
             theta = as_shaped(theta, self.shape, "theta", " (one angle per joint)")
         q = self.q
         strided = self.strided
@@ -238,7 +243,11 @@ class KinematicModel:
         placements the parameters live in form at most two evenly laid out blocks (the joints'
         and the frames': :func:`_placement_blocks`), else one store per parameter.
         """
-        fits = type(params) is np.ndarray and params.shape == self._params.shape
+        fits = (
+            type(params) is np.ndarray
+            and params.shape == self._params.shape
+            and params.flags.c_contiguous
+        )
         if self._blocks is not None and fits and params.dtype is FLOAT64:
             self._scatter(params, *self._blocks, self._params)  # indexes by the lengths: checked
         else:

@@ -22,7 +22,7 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
-from rr_toolkit.core._validation import FLOAT64
+from rr_toolkit.core._validation import FLOAT64, contiguous
 from rr_toolkit.core.compiled import compiled
 from rr_toolkit.core.errors import RRToolkitError, UnknownNameError
 from rr_toolkit.qp.problem import VelocityQP
@@ -169,11 +169,11 @@ _BUILT_IN_ADAPTERS = "rr_toolkit.solvers."
 
 
 def _shaped_u(result: Any, n: int) -> bool:
-    """``result`` is a SolveResult whose u is a float64 vector of shape (n,) (nothing else)."""
+    """``result`` is a SolveResult whose u is a C-contiguous float64 vector of shape (n,)."""
     if type(result) is not SolveResult:
         return False
     u = result.u
-    return type(u) is np.ndarray and u.dtype is FLOAT64 and u.shape == (n,)
+    return type(u) is np.ndarray and u.dtype is FLOAT64 and u.shape == (n,) and u.flags.c_contiguous
 
 
 def _answer_check_loop(
@@ -398,6 +398,10 @@ class BaseSolver:
             defect = None  # a built-in adapter's result: only its u needed checking
         else:
             defect = malformed(result, qp.n, qp.m)
+            if defect is None:  # a strided u or λ would compile the answer check anew
+                result.u = contiguous(result.u)
+                if result.lam is not None:
+                    result.lam = contiguous(result.lam)
         if defect is not None:
             result = SolveResult.failed(qp.n, Status.ERROR, **{SOLVER_ERROR: defect})
         elif result.status is Status.OPTIMAL:

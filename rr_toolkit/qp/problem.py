@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from rr_toolkit.core._validation import as_matrix, as_shaped, as_vector, real_array
+from rr_toolkit.core._validation import FLOAT64, as_matrix, as_shaped, as_vector, real_array
 from rr_toolkit.core.compiled import LazyKernel, residuals
 from rr_toolkit.core.errors import InvalidInputError
 from rr_toolkit.model.definition import Limits
@@ -186,8 +186,17 @@ class VelocityQP:
         return self._residuals(self.J, u, self.b, self.lb, self.ub)  # Python floats
 
     def _checked_u(self, u: np.ndarray) -> np.ndarray:
-        """``u`` as a float vector of length n (the compiled pass indexes it by n unchecked)."""
-        if type(u) is not np.ndarray or u.shape != self.lb.shape:
+        """``u`` as a contiguous float64 vector of length n, for the compiled pass.
+
+        The pass indexes it by n unchecked; another dtype or a strided view would compile it
+        anew.
+        """
+        if not (
+            type(u) is np.ndarray
+            and u.dtype is FLOAT64
+            and u.shape == self.lb.shape
+            and u.flags.c_contiguous
+        ):
             u = as_shaped(u, self.lb.shape, "u")
         return u
 
