@@ -29,6 +29,7 @@ __all__ = [
     "compiled",
     "cos_sin_reference",
     "euler_step_reference",
+    "finite_reference",
     "in_range_reference",
     "jit",
     "kernel",
@@ -319,6 +320,16 @@ def cos_sin_reference(theta: np.ndarray, q: np.ndarray, start: int, stride: int)
     q[start + 1 : stop + 1 : stride] = np.sin(theta)
 
 
+def finite_reference(theta: np.ndarray, x: np.ndarray, x_d: np.ndarray, xd_dot: np.ndarray) -> bool:
+    """Every entry of the four vectors finite (a controller step's measurements)."""
+    return bool(
+        np.isfinite(theta).all()
+        and np.isfinite(x).all()
+        and np.isfinite(x_d).all()
+        and np.isfinite(xd_dot).all()
+    )
+
+
 def in_range_reference(
     theta: np.ndarray, u: np.ndarray, a_hat: np.ndarray, a0: np.ndarray, limits: np.ndarray
 ) -> bool:
@@ -342,6 +353,14 @@ def _in_range_loop(
     for i in range(u.size):
         if not abs(u[i]) <= limits[2]:
             return False
+    return True
+
+
+def _finite_loop(theta: np.ndarray, x: np.ndarray, x_d: np.ndarray, xd_dot: np.ndarray) -> bool:
+    for vector in (theta, x, x_d, xd_dot):
+        for value in vector:
+            if not abs(value) < math.inf:  # NaN fails the comparison, ±inf is not below inf
+                return False
     return True
 
 
@@ -404,5 +423,6 @@ KERNELS: dict[str, Callable[..., Any]] = {
     "euler_step": _euler_step_loop,
     "scatter": _scatter_loop,
     "in_range": _in_range_loop,
+    "finite": _finite_loop,
     "velocity_box": _velocity_box_loop,
 }

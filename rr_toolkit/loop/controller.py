@@ -116,6 +116,24 @@ def checked_orientation(
     )
 
 
+def _refuse_non_finite(
+    theta: np.ndarray,
+    x: np.ndarray,
+    x_d: np.ndarray,
+    xd_dot: np.ndarray,
+    orientation: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+) -> None:
+    """Raise InvalidInputError naming the first of the step's inputs with a non-finite entry."""
+    named = [("theta", theta), ("x", x), ("x_d", x_d), ("xd_dot", xd_dot)]
+    if orientation is not None:
+        named += zip(("orientation R", "orientation R_d", "omega_d"), orientation, strict=True)
+    for name, value in named:
+        bad = ~np.isfinite(value)
+        if bad.any():
+            where = [list(map(int, i)) if value.ndim > 1 else int(i[0]) for i in np.argwhere(bad)]
+            raise InvalidInputError(f"{name} has non-finite entries at indices {where}: {value}")
+
+
 def _shaped(value: Any, shape: tuple[int, ...], name: str) -> np.ndarray:
     """:func:`as_shaped` with its common case first: a float array of ``shape`` as it is."""
     if (
@@ -333,6 +351,11 @@ class Controller:
         ``result``, ``qp``, ``b0``, ``J_hat_u`` and ``extras`` are built from that call's own
         output when first read (the same values; a loop that reads only ``u`` does not pay
         for them); ``u`` and ``a_hat`` are fresh copies either way.
+
+        Raises:
+            InvalidInputError: an input of the wrong length or kind, or a measurement or
+                target with a NaN or infinite entry (named, with its indices); the
+                controller's state (â, the estimate, the solver's) is then unchanged.
         """
         # The compiled arithmetic indexes them by their lengths: checked (float64 vectors of
         # the right lengths, the common case, in one expression; anything else by as_vector).
@@ -354,10 +377,10 @@ class Controller:
             and (x_d.base is None or x_d.flags.c_contiguous)
             and (xd_dot.base is None or xd_dot.flags.c_contiguous)
         ):
-            theta = as_vector(theta, self.robot.n, "theta", finite=False)
-            x = as_vector(x, 3, "x", finite=False)
-            x_d = as_vector(x_d, 3, "x_d", finite=False)
-            xd_dot = as_vector(xd_dot, 3, "xd_dot", finite=False)
+            theta = as_vector(theta, self.robot.n, "theta")
+            x = as_vector(x, 3, "x")
+            x_d = as_vector(x_d, 3, "x_d")
+            xd_dot = as_vector(xd_dot, 3, "xd_dot")
         start = time.perf_counter()  # as the Python path's: from after the checks
         e_o = omega_d = None
         if orientation is not None and self.config.task == "pose":
@@ -367,6 +390,13 @@ class Controller:
         fast: Any = self._fast if self._fast is not True else self.compiled_step
         done = fast.step_output(theta, x, x_d, xd_dot, e_o, omega_d) if fast else None
         if done is None:  # the Python path (not the compiled call again)
+            # the compiled call hands back a non-finite input untouched; here it would turn
+            # â and the estimate into NaN for every later period: refused, naming it
+            pose = orientation if e_o is not None else None  # checked_orientation's arrays
+            if not self._finite(theta, x, x_d, xd_dot) or (
+                pose is not None and not all(np.isfinite(part).all() for part in pose)
+            ):
+                _refuse_non_finite(theta, x, x_d, xd_dot, pose)
             out = self._output(theta, x, x_d, xd_dot, orientation, e_o, compiled=False)
             out.u, out.a_hat = out.u.copy(), out.a_hat.copy()
             return out
@@ -470,6 +500,7 @@ class Controller:
     _task_velocity = LazyKernel("task_velocity")
     _adaptation_step = LazyKernel("adaptation_step")
     _velocity_box = LazyKernel("velocity_box")
+    _finite = LazyKernel("finite")
 
     def _solve(self, qp: VelocityQP) -> SolveResult:
         """The solver's result; an exception or a malformed result becomes status ERROR.

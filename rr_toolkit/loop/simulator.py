@@ -473,6 +473,16 @@ class _PythonCycle:
             log.diverged = True
             log.meta["diverged_reason"] = "overflow in the controller step"
             return False
+        except InvalidInputError:
+            # a controller subclass's public step refuses a non-finite state (a third-party
+            # plant's NaN θ): the run diverged there, as the sane range says of the others
+            if np.isfinite(theta).all() and np.isfinite(x).all():
+                raise
+            log.diverged = True
+            log.meta["diverged_reason"] = (
+                f"cycle {k} (t = {k * dt:g} s): non-finite theta or x before the controller step"
+            )
+            return False
         u = step.u
         # The range applies to the solver's own answer (before the controller's Ω policy
         # clipped it): a network that answers 1e6 rad/s has diverged, clipped or not.

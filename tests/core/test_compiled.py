@@ -28,6 +28,7 @@ from rr_toolkit.core.compiled import (
     columns_times_reference,
     cos_sin_reference,
     euler_step_reference,
+    finite_reference,
     in_range_reference,
     kernel,
     scatter_reference,
@@ -433,6 +434,23 @@ def test_in_range_equals_the_reference_at_its_edges() -> None:
         assert got == in_range_reference(theta, u, a_hat, a0, limits)
         answers.append(got)
     assert answers == [True, True, False, True, False, True, False, False, False, False]
+
+
+def test_finite_equals_the_reference() -> None:
+    """The public step's check of its measurements: any NaN or ±inf in any of the four."""
+    finite = kernel("finite")
+    base = [np.linspace(-1.0, 1.0, 6), np.ones(3), np.zeros(3), np.full(3, -2.0)]
+    answers = []
+    for which, value in [(None, 0.0), (0, 1.7e308), (3, -1.7e308)] + [
+        (which, value) for which in range(4) for value in (np.nan, np.inf, -np.inf)
+    ]:
+        case = [arr.copy() for arr in base]
+        if which is not None:
+            case[which][-1] = value
+        got = finite(*case)
+        assert got == finite_reference(*case)
+        answers.append(got)
+    assert answers == [True, True, True] + [False] * 12
 
 
 # ------------------------------------------------------------------------- lazy import
