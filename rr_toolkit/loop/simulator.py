@@ -311,8 +311,8 @@ def _stepper(controller: Controller, plant: Plant) -> Stepper:
     fresh = getattr(plant, "fresh_state", False) is True
 
     def step(theta: Any, x: Any, x_d: Any, xd_dot: Any, orientation: Any, e_o: Any) -> StepOutput:
-        if not fresh:
-            theta = as_vector(theta, n, "theta", finite=False)
+        if not fresh:  # a NaN θ is refused here (the run then stops as diverged, in run)
+            theta = as_vector(theta, n, "theta")
         out = trusted(theta, x, x_d, xd_dot, orientation, e_o)
         if not fresh:
             out.u, out.a_hat = out.u.copy(), out.a_hat.copy()
@@ -474,8 +474,9 @@ class _PythonCycle:
             log.meta["diverged_reason"] = "overflow in the controller step"
             return False
         except InvalidInputError:
-            # a controller subclass's public step refuses a non-finite state (a third-party
-            # plant's NaN θ): the run diverged there, as the sane range says of the others
+            # the step refused a non-finite state (a plant's NaN θ; the plants whose state is
+            # not fresh are checked before the step, a controller subclass's public step
+            # checks itself): the run diverged there, as the sane range says of the others
             if np.isfinite(theta).all() and np.isfinite(x).all():
                 raise
             log.diverged = True

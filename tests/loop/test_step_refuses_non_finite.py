@@ -5,8 +5,9 @@ placements and every later command became NaN, silently.  Now the step raises
 InvalidInputError naming the input and its indices, on either engine and for a solver with or
 without a compiled period, and the controller is as it was: â, the estimate, the period count,
 and the next valid step's command equal a twin controller's that never saw the bad input.  A
-closed loop whose third-party plant hands a NaN θ to a controller subclass's public step stops
-as diverged, as the built-in loop does.
+closed loop whose third-party plant hands it a NaN θ stops as diverged before the step, with
+the built-in controller and with a subclass's public step (no LAPACK call on the NaN state, which
+printed OpenBLAS's "DLASCL parameter number 4" complaint to the terminal).
 """
 
 from __future__ import annotations
@@ -120,7 +121,9 @@ class _Subclass(Controller):
 
 
 @pytest.mark.parametrize("cls", [Controller, _Subclass])
-def test_a_plants_nan_state_ends_the_run_as_diverged(cls: type[Controller]) -> None:
+def test_a_plants_nan_state_ends_the_run_as_diverged(
+    cls: type[Controller], capfd: pytest.CaptureFixture[str]
+) -> None:
     scenario = load_scenario("regulation")
     robot = scenario.build_robot()
     controller = cls(robot, get_solver("exact"), scenario.controller_config())
@@ -132,4 +135,6 @@ def test_a_plants_nan_state_ends_the_run_as_diverged(cls: type[Controller]) -> N
         plant=_NaNAfter(robot),
     )
     assert log.diverged
-    assert log.meta["diverged_reason"].startswith("cycle 5 (t = 0.005 s): non-finite")
+    reason = "cycle 5 (t = 0.005 s): non-finite theta or x before the controller step"
+    assert log.meta["diverged_reason"] == reason
+    assert "DLASCL" not in "".join(capfd.readouterr())  # no LAPACK call on the NaN state
