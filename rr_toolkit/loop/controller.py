@@ -294,8 +294,19 @@ class Controller:
 
         For the pose task ``e_o`` [rad] and ``omega_d`` [rad/s] give the orientation rows
         ``ω_d + k_o e_o`` of b₀ and Ĵ is the (6, n) frame Jacobian.
+
+        Raises:
+            InvalidInputError: an input of the wrong length or kind, or with a NaN or
+                infinite entry (the QP it returns is not checked again before a solve).
         """
         cfg = self.config
+        theta = as_vector(theta, self.robot.n, "theta")
+        e = as_vector(e, 3, "e")
+        xd_dot = as_vector(xd_dot, 3, "xd_dot")
+        if e_o is not None:
+            e_o = as_vector(e_o, 3, "e_o")
+        if omega_d is not None:
+            omega_d = as_vector(omega_d, 3, "omega_d")
         if cfg.rho == 1.0:
             b0 = xd_dot + cfg.k * e
         else:

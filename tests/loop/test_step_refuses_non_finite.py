@@ -138,3 +138,36 @@ def test_a_plants_nan_state_ends_the_run_as_diverged(
     reason = "cycle 5 (t = 0.005 s): non-finite theta or x before the controller step"
     assert log.meta["diverged_reason"] == reason
     assert "DLASCL" not in "".join(capfd.readouterr())  # no LAPACK call on the NaN state
+
+
+@pytest.mark.parametrize(
+    ("index", "value", "message"),
+    [
+        (0, np.zeros(20), "theta must have 7 entries, got 20"),
+        (0, np.zeros(3), "theta must have 7 entries, got 3"),
+        (1, np.zeros(7), "e must have 3 entries, got 7"),
+        (2, np.array([0.0, np.inf, 0.0]), "xd_dot has non-finite entries at indices [1]"),
+        (0, np.full(7, np.nan), "theta has non-finite entries"),
+        (1, "abc", "e must be a vector of numbers"),
+    ],
+)
+def test_build_qp_checks_what_its_unchecked_qp_is_built_from(
+    index: int, value: Any, message: str
+) -> None:
+    """build_qp returns a trusted (unchecked) QP: its own inputs are checked instead.
+
+    (Panda with angle limits: a θ longer than n reached the compiled Ω unchecked, a NaN θ an
+    exact solve that raised LinAlgError, a wrong e a NumPy broadcast error.)
+    """
+    arm = load_robot("panda")
+    controller = Controller(arm, get_solver("exact"), ControllerConfig(alpha=5.0))
+    theta = arm.default_theta.copy()
+    args: list[Any] = [theta, np.array([1e-3, 0.0, 0.0]), np.zeros(3)]
+    good = controller.build_qp(*args)
+    assert get_solver("exact").solve(good).status.name == "OPTIMAL"
+    as_lists: list[Any] = [a.tolist() for a in args]
+    np.testing.assert_array_equal(controller.build_qp(*as_lists).b, good.b)
+    args[index] = value
+    with pytest.raises(InvalidInputError) as refused:
+        controller.build_qp(*args)
+    assert message in str(refused.value)
