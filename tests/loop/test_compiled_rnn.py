@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from test_compiled_step import _close, _compare, _pair
+from test_compiled_step import _close, _compare, _pair, circle_inputs
 
 from rr_toolkit.loop._step_layout import RNN_SETTINGS
 from rr_toolkit.qp.result import SolveResult, Status
@@ -119,11 +119,7 @@ def _run(case: Case) -> tuple[Any, Any, list[Status]]:
     dt = python.config.dt_s
     statuses = []
     for k in range(PERIODS):
-        t = k * dt
-        x_d = centre + 0.1 * np.array([np.cos(2 * t), np.sin(2 * t), 0.0])
-        xd_dot = 0.2 * np.array([-np.sin(2 * t), np.cos(2 * t), 0.0])
-        x = robot.position(theta)
-        orientation = (robot.rotation(theta), rotation_d, np.zeros(3))
+        x, x_d, xd_dot, orientation = circle_inputs(robot, theta, k * dt, centre, rotation_d)
         reference = python._advance(theta, x, x_d, xd_dot, orientation)
         periods = fast.periods
         step = compiled._advance(theta, x, x_d, xd_dot, orientation)

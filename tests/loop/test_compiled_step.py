@@ -65,6 +65,19 @@ def _pair(
     return robot, python, compiled
 
 
+def circle_inputs(
+    robot: Any, theta: np.ndarray, t: float, centre: np.ndarray, rotation_d: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """The closed loops' inputs at t: ``(x, x_d, ẋ_d, (R, R_d, ω_d = 0))``.
+
+    x_d runs a 0.1 m circle about ``centre`` at 2 rad/s; R is the measured rotation at θ.
+    """
+    x_d = centre + 0.1 * np.array([np.cos(2 * t), np.sin(2 * t), 0.0])
+    xd_dot = 0.2 * np.array([-np.sin(2 * t), np.cos(2 * t), 0.0])
+    orientation = (robot.rotation(theta), rotation_d, np.zeros(3))
+    return robot.position(theta), x_d, xd_dot, orientation
+
+
 def _close(mine: Any, reference: Any, what: str, relative: bool = False) -> None:
     """Equal to TOLERANCE, or (``relative``) to SOLVE_TOLERANCE · (1 + ‖reference‖∞)."""
     if relative:
@@ -131,11 +144,7 @@ def closed_loop(robot: Any, python: Controller, compiled: Controller, periods: i
     centre = x0 + np.array([0.0, 0.0, -0.15])  # a far start: infeasible periods first
     dt = python.config.dt_s
     for k in range(periods):
-        t = k * dt
-        x_d = centre + 0.1 * np.array([np.cos(2 * t), np.sin(2 * t), 0.0])
-        xd_dot = 0.2 * np.array([-np.sin(2 * t), np.cos(2 * t), 0.0])
-        x = robot.position(theta)
-        orientation = (robot.rotation(theta), rotation_d, np.zeros(3))
+        x, x_d, xd_dot, orientation = circle_inputs(robot, theta, k * dt, centre, rotation_d)
         reference = python._advance(theta, x, x_d, xd_dot, orientation)
         step = compiled._advance(theta, x, x_d, xd_dot, orientation)
         _compare(step, reference, compiled, python)

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from test_compiled_step import _close, _compare, _pair
+from test_compiled_step import _close, _compare, _pair, circle_inputs
 
 from rr_toolkit.loop.controller import Controller, StepOutput, _CompiledStepOutput
 
@@ -43,12 +43,6 @@ def _as_tuple(out: StepOutput) -> tuple:
     return out.u, out.qp, out.result, out.fallback_used, out.clip_rad_s, out.step_time_s
 
 
-def _inputs(robot: Any, theta: np.ndarray, t: float, centre: np.ndarray) -> tuple:
-    x_d = centre + 0.1 * np.array([np.cos(2 * t), np.sin(2 * t), 0.0])
-    xd_dot = 0.2 * np.array([-np.sin(2 * t), np.cos(2 * t), 0.0])
-    return robot.position(theta), x_d, xd_dot
-
-
 def _loop(case: str) -> tuple[list[StepOutput], list[StepOutput], Controller, Controller]:
     """Both engines' public step outputs over the closed loop, nothing read until the end."""
     name, settings, solver, options = CASES[case]
@@ -59,8 +53,8 @@ def _loop(case: str) -> tuple[list[StepOutput], list[StepOutput], Controller, Co
     ours: list[StepOutput] = []
     theirs: list[StepOutput] = []
     for k in range(PERIODS):
-        x, x_d, xd_dot = _inputs(robot, theta, k * python.config.dt_s, centre)
-        orientation = (robot.rotation(theta), rotation_d, np.zeros(3))
+        t = k * python.config.dt_s
+        x, x_d, xd_dot, orientation = circle_inputs(robot, theta, t, centre, rotation_d)
         theirs.append(python.step(theta, x, x_d, xd_dot, orientation))
         ours.append(compiled.step(theta, x, x_d, xd_dot, orientation))
         theta = theta + python.config.dt_s * theirs[-1].u
@@ -92,8 +86,8 @@ def test_each_period_equals_the_python_step_read_at_once(case: str) -> None:
     centre = robot.position(theta) + np.array([0.0, 0.0, -0.15])
     rotation_d = robot.rotation(theta)
     for k in range(PERIODS):
-        x, x_d, xd_dot = _inputs(robot, theta, k * python.config.dt_s, centre)
-        orientation = (robot.rotation(theta), rotation_d, np.zeros(3))
+        t = k * python.config.dt_s
+        x, x_d, xd_dot, orientation = circle_inputs(robot, theta, t, centre, rotation_d)
         reference = python.step(theta, x, x_d, xd_dot, orientation)
         mine = compiled.step(theta, x, x_d, xd_dot, orientation)
         _compare(_as_tuple(mine), _as_tuple(reference), compiled, python)
