@@ -72,14 +72,16 @@ def real_array(value: Any, name: str, kind: str = "an array") -> np.ndarray:
 
 
 def contiguous(array: np.ndarray) -> np.ndarray:
-    """``array`` itself when C-contiguous, else a C-contiguous copy.
+    """``array`` itself when C-contiguous, aligned and writable, else such a copy.
 
-    The compiled kernels are specialised by their arguments' memory layout: a strided view
-    (a column of a matrix, ``q[::2]``) handed to one would make numba compile that kernel
-    again for the new layout, seconds of stall on the first call.  Every check that lets an
-    array through to a kernel makes it contiguous first (or sends it the uncompiled way).
+    The compiled kernels are specialised by their arguments' types, the memory layout and
+    writability among them: a strided view (a column of a matrix, ``q[::2]``), an unaligned
+    buffer or a read-only array handed to one would make numba compile that kernel again for
+    the new type, seconds of stall on the first call.  Every check that lets an array through
+    to a kernel makes it such an array first (numpy's ``flags.carray``), or sends it the
+    uncompiled way.
     """
-    return array if array.flags.c_contiguous else np.ascontiguousarray(array)
+    return array if array.flags.carray else np.array(array, order="C")
 
 
 def _float_array(value: Any, ndim: int, name: str) -> np.ndarray:

@@ -42,7 +42,17 @@ import math
 import numpy as np
 
 from rr_toolkit.core.compiled import KERNELS, jit
-from rr_toolkit.loop._step_layout import ADAPT, ADAPTED, GAIN, LAW_CODES, STATS
+from rr_toolkit.loop._step_layout import (
+    ADAPT,
+    ADAPTED,
+    CLIP,
+    CLIPPED,
+    GAIN,
+    HEADER,
+    LAW_CODES,
+    STATS,
+    WRONG_INPUT,
+)
 from rr_toolkit.model._chain_kernels import (
     jacobian_columns,
     poses,
@@ -53,16 +63,28 @@ from rr_toolkit.qp._box_kernels import pdas
 from rr_toolkit.qp.contract import _answer_check_loop
 from rr_toolkit.solvers._baseline_kernels import baseline
 
-__all__ = ["BASELINE", "DONE", "EXACT", "PYTHON_PATH", "period", "period_stored"]
+__all__ = [
+    "BASELINE",
+    "DONE",
+    "EXACT",
+    "PYTHON_PATH",
+    "period",
+    "period_public",
+    "period_stored",
+]
 
-#: The kernels' outcomes: the period is done, or the Python step must run it.
+#: The kernels' outcomes: the period is done, or the Python step must run it (for
+#: :func:`period_public` also ``_step_layout.WRONG_INPUT`` and ``CLIPPED``).
 DONE, PYTHON_PATH = 0, 1
 #: How many stats end a period's ``out``.
 _STATS = len(STATS)
+#: Where the pattern starts in the packed ``ints`` (after its header).
+_HEADER = len(HEADER)
 
 _task_velocity = jit(KERNELS["task_velocity"])
 _answer_check = jit(_answer_check_loop)
 _scatter = jit(KERNELS["scatter"])
+_velocity_box = jit(KERNELS["velocity_box"])
 
 
 @jit
@@ -254,6 +276,73 @@ def period_stored(
                   settings, out)  # fmt: skip
     if code == DONE and out[out.size - _STATS + ADAPTED] != 0.0:
         _scatter(a_hat, joints, joints_at, frames, frames_at, params)
+    return code
+
+
+@jit
+def period_public(
+    theta: np.ndarray,
+    x: np.ndarray,
+    x_d: np.ndarray,
+    xd_dot: np.ndarray,
+    a_hat: np.ndarray,
+    floats: np.ndarray,
+    ints: np.ndarray,
+    out: np.ndarray,
+    joints: np.ndarray,
+    frames: np.ndarray,
+    params: np.ndarray,
+) -> int:
+    """The public ``Controller.step``'s position-task period (:mod:`rr_toolkit.loop.hot_step`).
+
+    ``floats``, ``ints``: the period's packed arrays (``_step_layout.packed``: the chain,
+    settings, Ω, the pattern, and in ``ints``' tail the estimate's placement index pairs, as
+    many as its header says).  The lengths are checked first (:data:`WRONG_INPUT`, nothing
+    touched: θ of n, x, x_d, ẋ_d of 3, â of l = ``params``' size); Ω is the packed fixed rows,
+    or with angle limits computed into ``out``'s last 2n.  Then :func:`period_stored` runs on
+    ``out``'s head (all but its last n + l, and those 2n) and for a done period the command and
+    â are copied into the n + l after it (the result's own arrays).
+    """
+    kind, n, rows, width = ints[0], ints[1], ints[2], ints[3]
+    length, k_joints, k_frames, limits = ints[4], ints[5], ints[6], ints[7]
+    l = params.size  # noqa: E741 - the chapter's l
+    tail = n + l + (2 * n if limits else 0)  # command, â, and Ω's rows when it has limits
+    if not (
+        theta.size == n
+        and x.size == 3
+        and x_d.size == 3
+        and xd_dot.size == 3
+        and a_hat.size == l
+        and out.size > tail
+    ):
+        return WRONG_INPUT
+    size = out.size - tail
+    at = rows * width
+    chain = floats[:at].reshape((rows, width))
+    settings = floats[at : at + length]
+    at += length
+    if limits:  # (2.10c) at this θ, into out's last 2n (the period's QP holds them)
+        box = out[size + n + l :].reshape((2, n))
+        lim = floats[at + 2 * n : at + 6 * n]
+        _velocity_box(theta, lim[:n], lim[n : 2 * n], lim[2 * n : 3 * n], lim[3 * n :],
+                      floats[at + 6 * n], box)  # fmt: skip
+    else:
+        box = floats[at : at + 2 * n].reshape((2, n))
+    head = _HEADER
+    pattern = ints[head : head + 2 * n].reshape((2, n))
+    head += 2 * n
+    joints_at = ints[head : head + 2 * k_joints].reshape((2, k_joints))
+    head += 2 * k_joints
+    frames_at = ints[head : head + 2 * k_frames].reshape((2, k_frames))
+    part = out[:size]
+    code = period_stored(kind, theta, x, x_d, xd_dot, np.empty(0), chain, box, pattern, a_hat,
+                         settings, part, joints, joints_at, frames, frames_at, params)  # fmt: skip
+    if code == DONE:
+        first = 3 * n + 3 + (n if kind == EXACT else 0)  # the exact solver's command, or u
+        out[size : size + n] = part[first : first + n]
+        out[size + n : size + n + l] = a_hat
+        if part[size - _STATS + CLIP] > 0.0:
+            return CLIPPED
     return code
 
 

@@ -43,9 +43,11 @@ from rr_toolkit.loop._step_layout import (
     CLIP,
     GAIN,
     LAW_CODES,
-    RNN_SETTINGS,
     STATS,
+    packed,
+    rnn_settings,
     settings_size,
+    views,
 )
 from rr_toolkit.model.chain import SerialChain
 from rr_toolkit.qp.contract import BaseSolver
@@ -100,36 +102,6 @@ def _kind(controller: Controller) -> tuple[str, str]:
     return kind, ""
 
 
-def _rnn_settings(solver: Any) -> np.ndarray:
-    """The RNN's ``rnn`` array of :func:`~rr_toolkit.loop._rnn_step_kernels.rnn_period`.
-
-    Converge use: the cap of one call is the steps its Python solve runs before it first reads
-    the clock (a first check period, then one chunk), so that a done period is the Python
-    path's whatever its time limit.
-    """
-    from rr_toolkit.solvers.rnn import _CHUNK_STEPS, INTEGRATORS
-
-    s = solver.settings
-    converge = s["mode"] == "converge"
-    every = int(s["check_every"])
-    if converge:
-        steps = min(int(s["max_steps"]), every + every * max(1, _CHUNK_STEPS // every))
-        k = float(s["step_s"]) / float(s["epsilon"])
-    else:
-        steps, h = solver._track_steps()
-        k = h / float(s["epsilon"])
-    values = {
-        "k": k,
-        "integrator": INTEGRATORS.index(s["integrator"]),
-        "converge": converge,
-        "steps": steps,
-        "check_every": every,
-        "tol": float(s["tol"]),
-        "warm_start": bool(s["warm_start"]),
-    }
-    return np.array([float(values[name]) for name in RNN_SETTINGS])
-
-
 class CompiledStep:
     """A controller's period in one compiled call (see the module docstring).
 
@@ -137,6 +109,14 @@ class CompiledStep:
     does).  :meth:`advance` returns what ``Controller._advance`` returns, or ``None`` when the
     Python step must run the period.
     """
+
+    # Views into the packed buffers (_views): the estimate's chain, the kernel's settings, Ω's
+    # fixed rows (None with angle limits), the exact solver's pattern and its row 0.
+    chain: np.ndarray
+    _settings: np.ndarray
+    _fixed_rows: np.ndarray | None
+    _pattern: np.ndarray
+    _row: np.ndarray
 
     def __init__(
         self, controller: Controller, chain: SerialChain | None, reason: str, kind: str = "exact"
@@ -153,20 +133,23 @@ class CompiledStep:
         if reason or chain is None:
             return
         robot, cfg = controller.robot, controller.config
-        self.chain = chain.with_parameters(controller.a_hat)
         self.m = 6 if cfg.task == "pose" else 3
         n = robot.n
         self._n = n
-        self._pattern = np.zeros((2, n), dtype=np.int64)
-        self._row = self._pattern[0]  # the solver's pattern while the compiled path runs
+        self._kind_code = 0 if kind == "exact" else 1  # _step_kernels.EXACT, BASELINE
+        # The chain, settings, Ω and pattern: views into two buffers (the hot path's two args).
+        self._floats, self._ints = packed(
+            self._kind_code, chain.with_parameters(controller.a_hat), settings_size(robot.l),
+            n, robot.l,
+        )  # fmt: skip
+        self._views()
         solver = controller.solver
         a, r, floor = solver.acceptance_terms()
         settings = {"max_iter": 0, "tol": 0.0, "warm_start": False, **solver.settings}
         mu2 = float(settings.get("damping", 0.0)) ** 2
         self._extras = {"damping": settings["damping"]} if "damping" in settings else {}
         can_be_exact = mu2 == 0.0  # JMPI, and DLS without damping (W = I: the controller's)
-        self._settings = np.zeros(settings_size(robot.l))  # SETTINGS, dt Γ, the law's numbers
-        self._settings[:GAIN] = (
+        self._settings[:GAIN] = (  # SETTINGS, then dt Γ and the law's numbers
             cfg.k,
             cfg.rho,
             cfg.k_o,
@@ -183,7 +166,10 @@ class CompiledStep:
         )
         self._form_of: object = None  # the law's compiled form last copied into the settings
         fixed = controller._fixed_box
-        self._fixed_rows = None if fixed is None else np.vstack(fixed)
+        if fixed is not None and self._fixed_rows is not None:
+            self._fixed_rows[:] = fixed
+        else:
+            self._fixed_rows = None
         m = self.m
         self._at = m * n  # where b₀ starts in the kernel's output; its stats at the end
         self._stats = m * n + 2 * m + 2 * n + 3
@@ -196,7 +182,7 @@ class CompiledStep:
             slice(m * n + m, m * n + m + n),
             slice(m * n + m + n, m * n + m + 2 * n),
             slice(m * n + m + 2 * n, m * n + 2 * m + 2 * n),
-            slice(self._stats, None),
+            slice(self._stats, self._size),
         )
         self._estimate = controller.estimate
         self._no_orientation = np.empty(0)
@@ -206,8 +192,7 @@ class CompiledStep:
         self._stored_kernel: Any = None
         #: Whether the last period's kernel wrote â into the estimate (period_stored).
         self._stored = False
-        self._kind_code = 0 if kind == "exact" else 1  # _step_kernels.EXACT, BASELINE
-        self._rnn = _rnn_settings(solver) if kind == "rnn" else self._no_gain
+        self._rnn = rnn_settings(solver) if kind == "rnn" else self._no_gain
         self._converge = kind == "rnn" and solver.settings["mode"] == "converge"
         self._backoff = self._skip = 0  # periods the converge use skips (_back_off)
 
@@ -223,9 +208,24 @@ class CompiledStep:
             reason = f"the robot's kinematics are not a compiled chain: {chain.reason}"
         return cls(controller, chain, reason, kind)
 
+    def _views(self) -> None:
+        """The chain, settings, Ω rows and pattern as views into the two packed buffers."""
+        self.chain, self._settings, self._fixed_rows, self._pattern = views(
+            self._floats, self._ints
+        )
+        self._row = self._pattern[0]  # the solver's pattern while the compiled path runs
+
     def __getstate__(self) -> dict[str, Any]:
         """Pickle/copy without the compiled kernel (found again on first use)."""
         return {**self.__dict__, "_kernel": None, "_stored_kernel": None}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """Restore a pickled or copied period: its arrays made views into its buffers again."""
+        self.__dict__.update(state)
+        if "_floats" in state:
+            fixed = self._fixed_rows is not None
+            self._views()
+            self._fixed_rows = self._fixed_rows if fixed else None
 
     def _adaptation(self) -> bool:
         """Set the settings' law code and numbers; False if the Python path must run the law.

@@ -23,12 +23,12 @@ from __future__ import annotations
 import math
 import sys
 import time
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import pinocchio as pin
 
-from rr_toolkit.core._validation import FLOAT64, as_shaped, as_vector, real_array
+from rr_toolkit.core._validation import as_vector, real_array
 from rr_toolkit.core.compiled import LazyKernel
 from rr_toolkit.core.errors import InvalidInputError, UnknownNameError
 from rr_toolkit.loop.adaptation import make_adaptation
@@ -45,6 +45,8 @@ from rr_toolkit.loop.fallbacks import (
     damped_box_least_squares,
     fallback_damping,
 )
+from rr_toolkit.loop.hot_step import HotStep, disarming
+from rr_toolkit.loop.step_inputs import checked_orientation, ready, refuse_non_finite
 from rr_toolkit.loop.step_output import StepOutput, _CompiledStepOutput
 from rr_toolkit.model.definition import Limits
 from rr_toolkit.model.robot import Robot
@@ -99,54 +101,13 @@ def check_solver(solver: Any) -> Any:
     return solver
 
 
-def checked_orientation(
-    orientation: Any,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(R, R_d, ω_d)`` as real float arrays of shapes (3, 3), (3, 3), (3,); else a clear error."""
-    if not isinstance(orientation, (tuple, list)) or len(orientation) != 3:
-        raise InvalidInputError(
-            "orientation must be a tuple (R, R_d, omega_d): measured and desired 3x3 rotations "
-            f"and the desired angular velocity [rad/s], got {type(orientation).__name__}"
-        )
-    rotation, rotation_d, omega_d = orientation
-    return (
-        _shaped(rotation, (3, 3), "orientation R"),
-        _shaped(rotation_d, (3, 3), "orientation R_d"),
-        _shaped(omega_d, (3,), "omega_d"),
-    )
+def _frozen(limits: Limits) -> Limits:
+    """Read-only copies of ``limits``: every path reads Ω from them (assign new Limits instead)."""
+    lower, upper = limits.lower.copy(), limits.upper.copy()
+    lower.flags.writeable = upper.flags.writeable = False
+    return Limits(lower, upper)
 
 
-def _refuse_non_finite(
-    theta: np.ndarray,
-    x: np.ndarray,
-    x_d: np.ndarray,
-    xd_dot: np.ndarray,
-    orientation: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
-) -> None:
-    """Raise InvalidInputError naming the first of the step's inputs with a non-finite entry."""
-    named = [("theta", theta), ("x", x), ("x_d", x_d), ("xd_dot", xd_dot)]
-    if orientation is not None:
-        named += zip(("orientation R", "orientation R_d", "omega_d"), orientation, strict=True)
-    for name, value in named:
-        bad = ~np.isfinite(value)
-        if bad.any():
-            where = [list(map(int, i)) if value.ndim > 1 else int(i[0]) for i in np.argwhere(bad)]
-            raise InvalidInputError(f"{name} has non-finite entries at indices {where}: {value}")
-
-
-def _shaped(value: Any, shape: tuple[int, ...], name: str) -> np.ndarray:
-    """:func:`as_shaped` with its common case first: a float array of ``shape`` as it is."""
-    if (
-        type(value) is np.ndarray
-        and value.dtype is FLOAT64
-        and value.shape == shape
-        and value.flags.c_contiguous
-    ):
-        return value
-    return as_shaped(value, shape, name)
-
-
-_NDARRAY = np.ndarray
 _THREE = (3,)
 
 
@@ -198,11 +159,11 @@ class Controller:
         if np.any(self.gamma <= 0):
             raise InvalidInputError(f"gamma must be > 0, got {self.gamma}")
         if cfg.speed_limit_rad_s is None:
-            self.speed_limits = robot.speed_limits
+            self.speed_limits = _frozen(robot.speed_limits)
         else:
             v = np.full(robot.n, float(cfg.speed_limit_rad_s))
-            self.speed_limits = Limits(-v, v)
-        self.joint_limits = robot.joint_limits if cfg.alpha is not None else None
+            self.speed_limits = _frozen(Limits(-v, v))
+        self.joint_limits = _frozen(robot.joint_limits) if cfg.alpha is not None else None
         # Without angle limits Ω is the same every period: build it once, read-only.
         self._fixed_box: tuple[np.ndarray, np.ndarray] | None = None
         if self.joint_limits is None:
@@ -223,7 +184,20 @@ class Controller:
         #: (:mod:`rr_toolkit.loop.compiled_step`); ``python``: every period on the Python path.
         self.engine = engine
         self._fast: CompiledStep | None | bool = engine == "compiled"  # True: not built yet
+        self._hot: HotStep | Literal[False] | None = None  # False: it never serves this one
         self._reset_counts()
+
+    # Assigning one of these drops the hot path, which holds the objects it was armed with.
+    solver = disarming("solver", "The solver of (2.10) (a solver instance; see check_solver).")
+    adaptation = disarming("adaptation", "The adaptation law (:class:`AdaptationLaw`).")
+    estimate = disarming("estimate", "The estimated Pinocchio model carrying â.")
+    config = disarming("config", "The :class:`ControllerConfig` the controller was built with.")
+    speed_limits = disarming(
+        "speed_limits", "Ω's speed limits [rad/s] (read-only :class:`Limits`)."
+    )
+    joint_limits = disarming(
+        "joint_limits", "The angle limits of (2.10c) [rad] (read-only), or None."
+    )
 
     def _reset_counts(self) -> None:
         #: Cycles whose u the fallback policy replaced.
@@ -358,35 +332,30 @@ class Controller:
         references are :meth:`build_qp` and
         :func:`~rr_toolkit.core.compiled.columns_times_reference`.
 
-        When the period runs as one compiled call (:attr:`compiled_step`), the result's
-        ``result``, ``qp``, ``b0``, ``J_hat_u`` and ``extras`` are built from that call's own
-        output when first read (the same values; a loop that reads only ``u`` does not pay
-        for them); ``u`` and ``a_hat`` are fresh copies either way.
+        When the period runs as one compiled call (:attr:`compiled_step`; for the position
+        task with ``exact``, ``jmpi`` or ``dls`` the whole call, :mod:`~rr_toolkit.loop.hot_step`),
+        the result's ``a_hat``, ``result``, ``qp``, ``b0``, ``J_hat_u`` and ``extras`` are built
+        from that call's own output when first read (the same values; a loop that reads only
+        ``u`` does not pay for them); ``u`` and ``a_hat`` are the result's own arrays either way.
 
         Raises:
             InvalidInputError: an input of the wrong length or kind, or a measurement or
                 target with a NaN or infinite entry (named, with its indices); the
                 controller's state (â, the estimate, the solver's) is then unchanged.
         """
+        hot = self._hot
+        if hot:  # one compiled call whose dispatcher and kernel check the inputs (hot_step)
+            done = hot.step(theta, x, x_d, xd_dot)
+            if done is not None:
+                return done
         # The compiled arithmetic indexes them by their lengths: checked (float64 vectors of
-        # the right lengths, the common case, in one expression; anything else by as_vector).
+        # the right lengths, the common case, by `ready`; anything else by as_vector).
+        shape = self._theta_shape
         if not (
-            type(theta) is _NDARRAY
-            and type(x) is _NDARRAY
-            and type(x_d) is _NDARRAY
-            and type(xd_dot) is _NDARRAY
-            and theta.dtype is FLOAT64
-            and x.dtype is FLOAT64
-            and x_d.dtype is FLOAT64
-            and xd_dot.dtype is FLOAT64
-            and theta.shape == self._theta_shape
-            and x.shape == x_d.shape == xd_dot.shape == _THREE
-            # contiguous (a strided view would compile the kernels anew): an array owning
-            # its memory (base None, the common case: no flags object built) always is
-            and (theta.base is None or theta.flags.c_contiguous)
-            and (x.base is None or x.flags.c_contiguous)
-            and (x_d.base is None or x_d.flags.c_contiguous)
-            and (xd_dot.base is None or xd_dot.flags.c_contiguous)
+            ready(theta, shape)
+            and ready(x, _THREE)
+            and ready(x_d, _THREE)
+            and ready(xd_dot, _THREE)
         ):
             theta = as_vector(theta, self.robot.n, "theta")
             x = as_vector(x, 3, "x")
@@ -407,7 +376,7 @@ class Controller:
             if not self._finite(theta, x, x_d, xd_dot) or (
                 pose is not None and not all(np.isfinite(part).all() for part in pose)
             ):
-                _refuse_non_finite(theta, x, x_d, xd_dot, pose)
+                refuse_non_finite(theta, x, x_d, xd_dot, pose)
             out = self._output(theta, x, x_d, xd_dot, orientation, e_o, compiled=False)
             out.u, out.a_hat = out.u.copy(), out.a_hat.copy()
             return out
@@ -416,6 +385,8 @@ class Controller:
         lazy._period, lazy._done, lazy.u, lazy.clip_rad_s = fast, done, done[4], done[5]
         lazy.a_hat, lazy.fallback_used = self.a_hat.copy(), False
         lazy.step_time_s = time.perf_counter() - start
+        if hot is None or (hot and hot.stale):  # the next periods' hot path, from this state
+            self._hot = HotStep.arm(fast)
         return lazy
 
     def step_trusted(

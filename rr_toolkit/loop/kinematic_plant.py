@@ -54,7 +54,7 @@ class KinematicPlant(JointState):
             type(u) is np.ndarray
             and u.dtype is FLOAT64
             and u.shape == self._v.shape
-            and u.flags.c_contiguous
+            and u.flags.carray
         ):
             u = as_shaped(u, self._v.shape, "u", " (one speed per joint)")
         self._euler_step(self._theta, u, self._dt_s, self._v)  # both updated in place

@@ -83,8 +83,10 @@ class _CompiledStepOutput(StepOutput):
     __slots__ = ("_period", "_done")
 
     _period: CompiledStep
-    #: :meth:`CompiledStep.step_output`'s ``(out, lb, ub, kernel time [s], u, clip)``.
-    _done: tuple[np.ndarray, np.ndarray, np.ndarray, float, np.ndarray, float]
+    #: :meth:`CompiledStep.step_output`'s ``(out, lb, ub, kernel time [s], u, clip)``; from
+    #: :class:`~rr_toolkit.loop.hot_step.HotStep` the fifth is the slice of ``out`` holding â, and
+    #: with angle limits ``lb`` and ``ub`` are the slices of ``out`` holding Ω.
+    _done: tuple[np.ndarray, Any, Any, float, Any, float]
 
     def _result(self) -> SolveResult:
         out, _, _, kernel_s, _, _ = self._done
@@ -92,8 +94,16 @@ class _CompiledStepOutput(StepOutput):
 
     def _qp(self) -> VelocityQP:
         out, lb, ub, _, _, _ = self._done
+        if type(lb) is slice:  # the hot path's Ω with angle limits: rows of its out
+            lb, ub = out[lb], out[ub]
         return self._period.qp_of(out, lb, ub)
 
+    def _a_hat(self) -> np.ndarray:
+        """â after the period: the tail of the hot path's ``out`` (the others set ``a_hat``)."""
+        out, _, _, _, a_at, _ = self._done
+        return out[a_at]
+
+    a_hat = _built_on_read("a_hat", _a_hat)
     result = _built_on_read("result", _result)
     qp = _built_on_read("qp", _qp)
     b0 = _built_on_read("b0", lambda self: self.qp.b)

@@ -402,7 +402,7 @@ class FastKinematics:
             type(value) is np.ndarray
             and value.dtype is FLOAT64
             and value.shape == self._shape
-            and value.flags.c_contiguous  # a strided view would compile the kernel anew
+            and value.flags.carray  # a strided or read-only view would compile the kernel anew
         )
 
     def position(self, theta: object) -> np.ndarray | None:

@@ -119,7 +119,7 @@ class _AngleMap:
             type(theta) is np.ndarray
             and theta.dtype is FLOAT64
             and theta.shape == self.shape
-            and theta.flags.c_contiguous
+            and theta.flags.carray
         ):
             theta = as_shaped(theta, self.shape, "theta", " (one angle per joint)")
         q = self.q
@@ -246,7 +246,7 @@ class KinematicModel:
         fits = (
             type(params) is np.ndarray
             and params.shape == self._params.shape
-            and params.flags.c_contiguous
+            and params.flags.carray
         )
         if self._blocks is not None and fits and params.dtype is FLOAT64:
             self._scatter(params, *self._blocks, self._params)  # indexes by the lengths: checked

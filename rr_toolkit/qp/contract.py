@@ -173,7 +173,7 @@ def _shaped_u(result: Any, n: int) -> bool:
     if type(result) is not SolveResult:
         return False
     u = result.u
-    return type(u) is np.ndarray and u.dtype is FLOAT64 and u.shape == (n,) and u.flags.c_contiguous
+    return type(u) is np.ndarray and u.dtype is FLOAT64 and u.shape == (n,) and u.flags.carray
 
 
 def _answer_check_loop(

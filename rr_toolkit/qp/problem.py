@@ -195,7 +195,7 @@ class VelocityQP:
             type(u) is np.ndarray
             and u.dtype is FLOAT64
             and u.shape == self.lb.shape
-            and u.flags.c_contiguous
+            and u.flags.carray
         ):
             u = as_shaped(u, self.lb.shape, "u")
         return u

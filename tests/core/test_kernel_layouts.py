@@ -1,14 +1,16 @@
 """No input layout makes numba compile a kernel again.
 
-numba specialises a compiled kernel by its arguments' types, an array's memory layout among
-them: a strided view (a column of a matrix, ``q[::2]``) or an integer array that reached a
-kernel compiled for contiguous float64 vectors would make numba compile it anew, seconds of
-stall on the first such call (11 s for ``Controller.step`` on this project's machine).  The
-rule (:func:`rr_toolkit.core._validation.contiguous`): every check that lets a user's array
-through to a kernel makes it a C-contiguous float64 array first, or sends it the uncompiled way.
+numba specialises a compiled kernel by its arguments' types, an array's memory layout and
+writability among them: a strided view (a column of a matrix, ``q[::2]``), a read-only array
+or an integer array that reached a kernel compiled for contiguous writable float64 vectors
+would make numba compile it anew, seconds of stall on the first such call (11 s for
+``Controller.step`` on this project's machine).  The rule
+(:func:`rr_toolkit.core._validation.contiguous`): every check that lets a user's array through
+to a kernel makes it a C-contiguous, aligned, writable float64 array first (``flags.carray``),
+or sends it the uncompiled way.
 
 Each case calls a public entry point once with ordinary arrays (loading its kernels), records
-every kernel's compiled signatures, calls it with strided and integer arrays of the same
+every kernel's compiled signatures, calls it with strided, read-only and integer arrays of the same
 values and asserts that no kernel gained a signature and that the answers are the same (to
 round-off where the odd array takes the Pinocchio path instead of the compiled chain).
 """
@@ -60,10 +62,17 @@ def _strided(values: np.ndarray) -> np.ndarray:
     return view
 
 
+def _readonly(values: np.ndarray) -> np.ndarray:
+    """The same values in an array owning its memory, made read-only (numba types it apart)."""
+    out = values.copy()
+    out.flags.writeable = False
+    return out
+
+
 def _variants(values: np.ndarray) -> list[np.ndarray]:
-    """Strided views of ``values``, and an integer copy when they are whole numbers."""
+    """Strided and read-only views of ``values``, an integer copy when they are whole numbers."""
     reversed_view = values[::-1].copy()[::-1]  # negative stride
-    out = [_strided(values), reversed_view]
+    out = [_strided(values), reversed_view, _readonly(values)]
     if np.all(values == np.round(values)):
         out.append(values.astype(np.int64))
     return out
@@ -136,6 +145,11 @@ def test_controller_step_takes_any_layout(chapter: Any) -> None:
         want, got = _no_new_kernels(
             lambda: plain.step(THETA, x, x_d, xd_dot),
             again=lambda: odd.step(_strided(THETA), _strided(x), _strided(x_d), _strided(xd_dot)),
+        )
+        np.testing.assert_array_equal(got.u, want.u)
+        want, got = _no_new_kernels(
+            lambda: plain.step(THETA, x, x_d, xd_dot),
+            again=lambda: odd.step(_readonly(THETA), _readonly(x), _readonly(x_d), xd_dot),
         )
         np.testing.assert_array_equal(got.u, want.u)
         np.testing.assert_array_equal(got.a_hat, want.a_hat)

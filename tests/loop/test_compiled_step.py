@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import pickle
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -76,6 +77,35 @@ def circle_inputs(
     xd_dot = 0.2 * np.array([-np.sin(2 * t), np.cos(2 * t), 0.0])
     orientation = (robot.rotation(theta), rotation_d, np.zeros(3))
     return robot.position(theta), x_d, xd_dot, orientation
+
+
+def closed_loops(
+    robot: Any,
+    python: Controller,
+    compiled: Controller,
+    periods: int,
+    between: Callable[[int, Controller], None] | None = None,
+) -> tuple[list[Any], list[Any]]:
+    """Both controllers' public step outputs over the circle loop, θ moved by the Python one's u.
+
+    ``between(k, controller)`` acts on each controller before period k (then on the other).
+    Returns ``(compiled's outputs, Python's outputs)``, nothing read from them.
+    """
+    theta = robot.default_theta.copy()
+    centre = robot.position(theta) + np.array([0.0, 0.0, -0.15])
+    rotation_d = robot.rotation(theta)
+    ours: list[Any] = []
+    theirs: list[Any] = []
+    for k in range(periods):
+        if between is not None:
+            between(k, python)
+            between(k, compiled)
+        t = k * python.config.dt_s
+        x, x_d, xd_dot, orientation = circle_inputs(robot, theta, t, centre, rotation_d)
+        theirs.append(python.step(theta, x, x_d, xd_dot, orientation))
+        ours.append(compiled.step(theta, x, x_d, xd_dot, orientation))
+        theta = theta + python.config.dt_s * theirs[-1].u
+    return ours, theirs
 
 
 def _close(mine: Any, reference: Any, what: str, relative: bool = False) -> None:

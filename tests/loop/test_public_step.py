@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from test_compiled_step import _close, _compare, _pair, circle_inputs
+from test_compiled_step import _close, _compare, _pair, circle_inputs, closed_loops
 
 from rr_toolkit.loop.controller import Controller, StepOutput, _CompiledStepOutput
 
@@ -47,17 +47,7 @@ def _loop(case: str) -> tuple[list[StepOutput], list[StepOutput], Controller, Co
     """Both engines' public step outputs over the closed loop, nothing read until the end."""
     name, settings, solver, options = CASES[case]
     robot, python, compiled = _pair(name, settings, solver, options)
-    theta = robot.default_theta.copy()
-    centre = robot.position(theta) + np.array([0.0, 0.0, -0.15])
-    rotation_d = robot.rotation(theta)
-    ours: list[StepOutput] = []
-    theirs: list[StepOutput] = []
-    for k in range(PERIODS):
-        t = k * python.config.dt_s
-        x, x_d, xd_dot, orientation = circle_inputs(robot, theta, t, centre, rotation_d)
-        theirs.append(python.step(theta, x, x_d, xd_dot, orientation))
-        ours.append(compiled.step(theta, x, x_d, xd_dot, orientation))
-        theta = theta + python.config.dt_s * theirs[-1].u
+    ours, theirs = closed_loops(robot, python, compiled, PERIODS)
     return ours, theirs, python, compiled
 
 
