@@ -22,6 +22,7 @@ import numpy as np
 __all__ = [
     "KERNELS",
     "LazyKernel",
+    "Refusals",
     "adaptation_step",
     "adaptation_step_reference",
     "columns_times",
@@ -37,6 +38,7 @@ __all__ = [
     "residuals_and_scale",
     "residuals_reference",
     "scatter_reference",
+    "strict",
     "task_velocity",
     "task_velocity_reference",
     "velocity_box",
@@ -91,6 +93,51 @@ def jit(fn: _F) -> _F:
     except ImportError:  # pragma: no cover - numba is a dependency; plain Python otherwise
         return fn
     return cast(_F, numba.njit(cache=True, nogil=True, error_model="numpy")(fn))
+
+
+def strict(kernel: Any, example: tuple[Any, ...]) -> Any:
+    """``kernel`` (a numba dispatcher) compiled for ``example``'s types and for no others.
+
+    After this its dispatcher refuses (``TypeError``) arguments of any other type — an integer,
+    strided or read-only array, a list — instead of compiling the kernel for them: a hot path
+    lets the dispatcher's own type test be its check, and takes its checked path on the
+    ``TypeError``.  (A refusal costs the dispatcher's search, about 0.7 ms here: callers back
+    off, :class:`Refusals`.)  Idempotent: a kernel already strict is returned as it is.
+    """
+    if getattr(kernel, "_can_compile", False):
+        import numba
+
+        kernel.compile(tuple(numba.typeof(value) for value in example))
+        kernel.disable_compile()
+    return kernel
+
+
+class Refusals:
+    """The back-off of a strict kernel's caller: after a refused call, skip 16, 64, ... 4096.
+
+    ``skip()`` is true while the caller should take its checked path without trying the
+    kernel; ``refused()`` records a ``TypeError`` from the kernel.  (A caller whose inputs are
+    always of another type then pays the refusal once per 4096 calls.)
+    """
+
+    __slots__ = ("_backoff", "_skip")
+
+    #: The longest wait, in calls.
+    LONGEST = 4096
+
+    def __init__(self) -> None:
+        self._backoff = self._skip = 0
+
+    def skip(self) -> bool:
+        """Whether to skip the kernel this call (counting the call)."""
+        if self._skip:
+            self._skip -= 1
+            return True
+        return False
+
+    def refused(self) -> None:
+        """The kernel refused this call's types: wait longer before the next try."""
+        self._backoff = self._skip = min(4 * self._backoff or 16, self.LONGEST)
 
 
 _CACHE: dict[str, Callable[..., Any]] = {}

@@ -37,6 +37,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from rr_toolkit.core.compiled import Refusals, strict
 from rr_toolkit.loop._step_layout import CLIP, CLIPPED, HEADER
 from rr_toolkit.loop.compiled_step import CompiledStep
 from rr_toolkit.loop.step_output import StepOutput, _CompiledStepOutput
@@ -51,29 +52,14 @@ _LAZY = _CompiledStepOutput
 #: :func:`~rr_toolkit.loop._step_kernels.period_public`, compiled for its one signature.
 _KERNEL: Any = None
 
-#: The most periods the hot path leaves to the checked step after inputs of another type (a
-#: refused call costs the dispatcher's type search, ~0.7 ms: after 16, 64, ... periods it is
-#: tried again, so a loop whose inputs are lists or read-only pays it rarely).
-_MAX_SKIP = 4096
-
 
 def _kernel(args: tuple[Any, ...]) -> Any:
-    """The compiled kernel, built for the types of ``args`` (float64 vectors...) and no others.
-
-    After this, the dispatcher refuses (``TypeError``) arguments of any other type — an integer
-    or strided θ, a read-only array, a list — instead of compiling the kernel for them: the
-    check of :meth:`Controller.step`'s fast branch, at no cost of its own.
-    """
+    """The compiled kernel, made strict for the types of ``args`` (float64 vectors...)."""
     global _KERNEL
     if _KERNEL is None:
-        import numba
-
         from rr_toolkit.loop import _step_kernels
 
-        kernel: Any = _step_kernels.period_public
-        kernel.compile(tuple(numba.typeof(a) for a in args))
-        kernel.disable_compile()
-        _KERNEL = kernel
+        _KERNEL = strict(_step_kernels.period_public, args)
     return _KERNEL
 
 
@@ -103,7 +89,6 @@ class HotStep:
 
     __slots__ = (
         "_a_at",
-        "_backoff",
         "_clip_at",
         "_controller",
         "_estimate",
@@ -116,9 +101,9 @@ class HotStep:
         "_law",
         "_lb",
         "_period",
+        "_refusals",
         "_row",
         "_size",
-        "_skip",
         "_solver",
         "_threshold",
         "_u_at",
@@ -155,7 +140,7 @@ class HotStep:
         n, l = controller.robot.n, controller.robot.l  # noqa: E741 - the chapter's l
         #: Whether the state changed since this was armed (Controller.step then arms anew).
         self.stale = False
-        self._skip = self._backoff = 0  # periods not tried after inputs of another type
+        self._refusals = Refusals()  # periods not tried after inputs of another type
         self._period, self._controller = period, controller
         self._solver, self._law = controller.solver, law
         self._kept, self._threshold = law._compiled, law.settings.get("threshold_m")
@@ -197,8 +182,7 @@ class HotStep:
     ) -> StepOutput | None:
         """``Controller.step(theta, x, x_d, xd_dot)`` as one compiled call, or None (not run)."""
         start = _clock()
-        if self._skip:  # inputs of another type lately: the checked step for a while
-            self._skip -= 1
+        if self._refusals.skip():  # inputs of another type lately: the checked step for a while
             return None
         controller = self._controller
         solver: Any = self._solver
@@ -218,7 +202,7 @@ class HotStep:
                 self._joints, self._frames, self._estimate._params,
             )  # fmt: skip
         except TypeError:  # not float64 C-contiguous writable vectors: the checked step
-            self._backoff = self._skip = min(4 * self._backoff or 16, _MAX_SKIP)
+            self._refusals.refused()
             return None
         kernel_s = _clock() - kernel_start
         clip = 0.0

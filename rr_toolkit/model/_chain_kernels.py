@@ -52,6 +52,7 @@ __all__ = [
     "poses",
     "position",
     "regressor",
+    "regressor_checked",
     "regressor_columns",
     "write_parameters",
 ]
@@ -240,3 +241,18 @@ def regressor(theta: np.ndarray, u: np.ndarray, chain: np.ndarray, out: np.ndarr
     """Y(θ, u) (3 or 6 rows, l) into ``out``; False if θ or u is not finite."""
     finite, rotations, _ = poses(theta, chain)
     return regressor_columns(u, chain, rotations, out) and finite
+
+
+@jit
+def regressor_checked(
+    theta: np.ndarray, u: np.ndarray, chain: np.ndarray, out: np.ndarray, n: int
+) -> bool:
+    """:func:`regressor`, False (``out`` untouched) unless θ and u have n entries each.
+
+    The public ``Robot.regressor``'s call (``FastKinematics.regressor``): made strict
+    (:func:`rr_toolkit.core.compiled.strict`), its dispatcher is the type check and this the
+    length check.
+    """
+    if theta.size != n or u.size != n:
+        return False
+    return regressor(theta, u, chain, out)

@@ -30,6 +30,7 @@ import numpy as np
 import pinocchio as pin
 
 from rr_toolkit.core._validation import FLOAT64
+from rr_toolkit.core.compiled import Refusals, strict
 from rr_toolkit.model._chain_layout import (
     AXIS,
     FIXED,
@@ -84,6 +85,11 @@ SUPPORTED_JOINTS: dict[str, tuple[str, tuple[float, float, float] | None]] = {
     "JointModelPZ": ("prismatic", (0.0, 0.0, 1.0)),
     "JointModelPrismaticUnaligned": ("prismatic", None),
 }
+
+
+#: The strict kernels of :class:`FastKinematics` (:func:`~rr_toolkit.core.compiled.strict`),
+#: made on first use.
+_STRICT: dict[str, Any] = {}
 
 
 def chain_kernels() -> ModuleType:
@@ -387,6 +393,7 @@ class FastKinematics:
         self._pose_shape = (6, chain.n)
         self._regressor_shape = (3, chain.l)
         self._pose_regressor_shape = (6, chain.l)
+        self._refusals = Refusals()
 
     _position = _ChainKernel("position")
     _jacobian = _ChainKernel("frame_jacobian")
@@ -429,8 +436,25 @@ class FastKinematics:
         return None
 
     def regressor(self, theta: object, u: object, rows: int = 3) -> np.ndarray | None:
-        """Y(θ, u) of ``rows`` (3, or 6 for the pose task) rows, a fresh array, or ``None``."""
-        if not (self._fits(theta) and self._fits(u)):
+        """Y(θ, u) of ``rows`` (3, or 6 for the pose task) rows, a fresh array, or ``None``.
+
+        The checks are the compiled call's (:func:`~rr_toolkit.core.compiled.strict`: its
+        dispatcher takes only float64 C-contiguous writable vectors, the kernel checks their
+        lengths and finiteness); anything else is ``None``, after a refused type for a while
+        (:class:`~rr_toolkit.core.compiled.Refusals`).
+        """
+        refusals = self._refusals
+        if refusals.skip():
             return None
         out = np.empty(self._regressor_shape if rows == 3 else self._pose_regressor_shape)
-        return out if self._regressor(theta, u, self.array, out) else None
+        n = self._shape[0]
+        kernel = _STRICT.get("regressor")
+        if kernel is None:
+            example = (np.empty(n), np.empty(n), self.array, out, n)
+            kernel = _STRICT["regressor"] = strict(chain_kernels().regressor_checked, example)
+        try:
+            done = kernel(theta, u, self.array, out, n)
+        except TypeError:  # not float64 C-contiguous writable vectors
+            refusals.refused()
+            return None
+        return out if done else None

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from odd_arrays import readonly, strided
 from tolerances import CHAIN_VS_PINOCCHIO
 
 from rr_toolkit.loop.controller import Controller
@@ -53,26 +54,10 @@ def _signatures() -> dict[str, tuple[Any, ...]]:
     return found
 
 
-def _strided(values: np.ndarray) -> np.ndarray:
-    """The same values as a non-contiguous view (every other element of a wider array)."""
-    wide = np.zeros(2 * values.size)
-    wide[::2] = values
-    view = wide[::2]
-    assert not view.flags.c_contiguous
-    return view
-
-
-def _readonly(values: np.ndarray) -> np.ndarray:
-    """The same values in an array owning its memory, made read-only (numba types it apart)."""
-    out = values.copy()
-    out.flags.writeable = False
-    return out
-
-
 def _variants(values: np.ndarray) -> list[np.ndarray]:
     """Strided and read-only views of ``values``, an integer copy when they are whole numbers."""
     reversed_view = values[::-1].copy()[::-1]  # negative stride
-    out = [_strided(values), reversed_view, _readonly(values)]
+    out = [strided(values), reversed_view, readonly(values)]
     if np.all(values == np.round(values)):
         out.append(values.astype(np.int64))
     return out
@@ -132,7 +117,7 @@ def test_estimate_parameters_take_any_layout(chapter: Any) -> None:
     want = estimate.position(THETA)
     estimate.set_parameters(a - 0.01)
     _no_new_kernels(
-        partial(estimate.set_parameters, a), again=partial(estimate.set_parameters, _strided(a))
+        partial(estimate.set_parameters, a), again=partial(estimate.set_parameters, strided(a))
     )
     np.testing.assert_array_equal(estimate.position(THETA), want)
 
@@ -144,12 +129,12 @@ def test_controller_step_takes_any_layout(chapter: Any) -> None:
     for _ in range(3):  # plain's step loads the kernels; odd's gets strided views
         want, got = _no_new_kernels(
             lambda: plain.step(THETA, x, x_d, xd_dot),
-            again=lambda: odd.step(_strided(THETA), _strided(x), _strided(x_d), _strided(xd_dot)),
+            again=lambda: odd.step(strided(THETA), strided(x), strided(x_d), strided(xd_dot)),
         )
         np.testing.assert_array_equal(got.u, want.u)
         want, got = _no_new_kernels(
             lambda: plain.step(THETA, x, x_d, xd_dot),
-            again=lambda: odd.step(_readonly(THETA), _readonly(x), _readonly(x_d), xd_dot),
+            again=lambda: odd.step(readonly(THETA), readonly(x), readonly(x_d), xd_dot),
         )
         np.testing.assert_array_equal(got.u, want.u)
         np.testing.assert_array_equal(got.a_hat, want.a_hat)
@@ -166,7 +151,7 @@ def test_kinematic_plant_takes_any_layout(chapter: Any) -> None:
     plain.reset(THETA)
     odd.reset(THETA)
     want, got = _no_new_kernels(
-        lambda: plain.step(U, 1e-3), again=lambda: odd.step(_strided(U), 1e-3)
+        lambda: plain.step(U, 1e-3), again=lambda: odd.step(strided(U), 1e-3)
     )
     np.testing.assert_array_equal(got, want)
 
@@ -178,7 +163,7 @@ class _StridedAnswer(BaseSolver):
 
     def _solve(self, qp: VelocityQP, warm_start: SolveResult | None = None) -> SolveResult:
         u, lam = _min_norm(qp)
-        return SolveResult(_strided(u), _strided(lam), Status.OPTIMAL, iterations=1)
+        return SolveResult(strided(u), strided(lam), Status.OPTIMAL, iterations=1)
 
 
 def _min_norm(qp: VelocityQP) -> tuple[np.ndarray, np.ndarray]:

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from odd_arrays import ODD, WRONG, signatures
 from test_compiled_step import _close, _compare, _pair, closed_loops
 
 from rr_toolkit.core.errors import InvalidInputError
@@ -108,42 +109,7 @@ def _armed(case: str = "jaco2-exact") -> tuple[Any, Controller, Controller, list
 def _signatures() -> int:
     from rr_toolkit.loop import _step_kernels
 
-    kernel: Any = _step_kernels.period_public
-    return len(kernel.signatures)
-
-
-def _readonly(a: np.ndarray) -> np.ndarray:
-    b = a.copy()
-    b.flags.writeable = False
-    return b
-
-
-def _strided(a: np.ndarray) -> np.ndarray:
-    wide = np.zeros(2 * a.size)
-    wide[::2] = a
-    return wide[::2]
-
-
-#: Inputs the checked step takes (the same values in another form): the same answer.
-ODD: dict[str, Callable[[np.ndarray], Any]] = {
-    "strided": _strided,
-    "reversed": lambda a: a[::-1].copy()[::-1],
-    "read-only": _readonly,
-    "list": lambda a: a.tolist(),
-    "float32 of whole numbers": lambda a: np.round(a).astype(np.float32),
-    "int64 of whole numbers": lambda a: np.round(a).astype(np.int64),
-}
-
-#: Inputs the checked step refuses: the same error, nothing changed.
-WRONG: dict[str, Callable[[np.ndarray], Any]] = {
-    "one short": lambda a: a[:-1].copy(),
-    "one long": lambda a: np.append(a, 0.0),
-    "a column": lambda a: a.reshape(-1, 1).copy(),
-    "NaN": lambda a: np.where(np.arange(a.size) == 1, np.nan, a),
-    "inf": lambda a: np.where(np.arange(a.size) == 0, np.inf, a),
-    "complex": lambda a: a.astype(complex) + 1j,
-    "text": lambda a: "0.1 0.2",
-}
+    return signatures(_step_kernels, "period_public")
 
 
 def _state(c: Controller, theta: np.ndarray) -> tuple:
