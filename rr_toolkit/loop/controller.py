@@ -101,6 +101,15 @@ def check_solver(solver: Any) -> Any:
     return solver
 
 
+def _assigned_a_hat(controller: Controller, value: object) -> np.ndarray:
+    """An assigned â checked, and carried by the estimate (once it exists) as by every period."""
+    a_hat = controller.robot.check_parameters(value)
+    estimate = controller.__dict__.get("estimate")
+    if estimate is not None:
+        estimate.set_parameters(a_hat)
+    return a_hat
+
+
 def _frozen(limits: Limits) -> Limits:
     """Read-only copies of ``limits``: every path reads Ω from them (assign new Limits instead)."""
     lower, upper = limits.lower.copy(), limits.upper.copy()
@@ -194,6 +203,13 @@ class Controller:
     config = disarming("config", "The :class:`ControllerConfig` the controller was built with.")
     speed_limits = disarming(
         "speed_limits", "Ω's speed limits [rad/s] (read-only :class:`Limits`)."
+    )
+    a_hat = disarming(
+        "a_hat",
+        "The estimate â [m] (l,), updated in place every period.  An assigned one is checked "
+        "(l finite numbers, stored as a float64 array) and written into :attr:`estimate`; "
+        "after writing into it in place, call ``estimate.set_parameters(a_hat)`` yourself.",
+        lambda controller, value: _assigned_a_hat(controller, value),
     )
     joint_limits = disarming(
         "joint_limits", "The angle limits of (2.10c) [rad] (read-only), or None."

@@ -14,8 +14,9 @@ those checks and the state's bookkeeping cost more than the compiled call itself
   hot path waits 16, 64, ... 4096 periods before it tries again (the dispatcher's refusal
   costs about 0.7 ms);
 * the **state** the compiled period reads is the one :meth:`HotStep.arm` saw after a period
-  :class:`CompiledStep` ran: the solver, law, estimate, configuration and limits by identity
-  (assigning any of these controller attributes drops the hot path, :func:`disarming`), the
+  :class:`CompiledStep` ran: the solver, law, estimate, configuration, limits and â by
+  identity (assigning any of these controller attributes drops the hot path,
+  :func:`disarming`; an assigned â is checked first), the
   law's compiled form, the exact solver's carried pattern and a dead-zone threshold checked
   every period;
 * the **result** is the lazy one of a compiled period: ``u`` a view of this period's fresh
@@ -33,6 +34,7 @@ pose task and the RNN run :class:`CompiledStep`'s period from ``Controller.step`
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any, Literal
 
 import numpy as np
@@ -63,12 +65,14 @@ def _kernel(args: tuple[Any, ...]) -> Any:
     return _KERNEL
 
 
-def disarming(name: str, doc: str) -> property:
+def disarming(name: str, doc: str, check: Callable[[Any, Any], Any] | None = None) -> property:
     """A controller attribute whose assignment drops its hot path (armed again when it applies).
 
     :class:`HotStep` holds the objects the attribute named when it was armed; assigning another
-    (a new solver, law, estimate, configuration or limits) must reach the checked step, which
-    reads them afresh.  The value lives in the instance's ``__dict__`` under ``name``.
+    (a new solver, law, estimate, configuration, limits or â) must reach the checked step, which
+    reads them afresh.  The value lives in the instance's ``__dict__`` under ``name``;
+    ``check(controller, value)``, if given, validates an assigned value and returns what is
+    stored (raising the error that names what is wrong).
     """
 
     def get(self: Any) -> Any:
@@ -78,7 +82,7 @@ def disarming(name: str, doc: str) -> property:
             raise AttributeError(name) from None
 
     def put(self: Any, value: Any) -> None:
-        self.__dict__[name] = value
+        self.__dict__[name] = value if check is None else check(self, value)
         self.__dict__["_hot"] = None
 
     return property(get, put, doc=doc)
@@ -89,6 +93,7 @@ class HotStep:
 
     __slots__ = (
         "_a_at",
+        "_a_hat",
         "_clip_at",
         "_controller",
         "_estimate",
@@ -142,6 +147,7 @@ class HotStep:
         self.stale = False
         self._refusals = Refusals()  # periods not tried after inputs of another type
         self._period, self._controller = period, controller
+        self._a_hat = controller.a_hat  # updated in place; assigning another disarms
         self._solver, self._law = controller.solver, law
         self._kept, self._threshold = law._compiled, law.settings.get("threshold_m")
         self._estimate = estimate = controller.estimate
@@ -198,7 +204,7 @@ class HotStep:
         kernel_start = _clock()
         try:
             code = _KERNEL(
-                theta, x, x_d, xd_dot, controller.a_hat, self._floats, self._ints, out,
+                theta, x, x_d, xd_dot, self._a_hat, self._floats, self._ints, out,
                 self._joints, self._frames, self._estimate._params,
             )  # fmt: skip
         except TypeError:  # not float64 C-contiguous writable vectors: the checked step

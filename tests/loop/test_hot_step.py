@@ -212,3 +212,31 @@ def test_a_controller_copied_mid_run_goes_on_as_the_original(how: str) -> None:
         theta = theta + 1e-3 * a.u
     assert isinstance(twin._hot, HotStep) and twin._hot._floats is not compiled._hot._floats
     np.testing.assert_array_equal(twin.a_hat, compiled.a_hat)
+
+
+@pytest.mark.parametrize(
+    "value, error",
+    [
+        (lambda a: a[:-1].copy(), "entries"),
+        (lambda a: np.where(np.arange(a.size) == 0, np.nan, a), "non-finite"),
+        (lambda a: "0.1", "vector"),
+    ],
+)
+def test_an_assigned_a_hat_is_checked(value: Callable, error: str) -> None:
+    _, _, compiled, _ = _armed()
+    before = compiled.a_hat.copy()
+    with pytest.raises(InvalidInputError, match=error):
+        compiled.a_hat = value(before)
+    np.testing.assert_array_equal(compiled.a_hat, before)
+
+
+@pytest.mark.parametrize("form", ["list", "read-only", "strided"])
+def test_an_assigned_a_hat_of_another_form_adapts_as_a_float_one(form: str) -> None:
+    _, python, compiled, inputs = _armed()
+    start = python.a_hat + 1e-3
+    python.a_hat = start.copy()
+    compiled.a_hat = ODD[form](start)
+    assert compiled.a_hat.dtype == np.float64 and compiled.a_hat.flags.carray
+    for _ in range(3):  # â moves as the float one does, on the hot path too
+        _close(compiled.step(*inputs).a_hat, python.step(*inputs).a_hat, "a_hat")
+    assert isinstance(compiled._hot, HotStep)
