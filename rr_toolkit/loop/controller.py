@@ -46,7 +46,15 @@ from rr_toolkit.loop.fallbacks import (
     fallback_damping,
 )
 from rr_toolkit.loop.hot_step import HotStep, disarming
-from rr_toolkit.loop.step_inputs import checked_orientation, ready, refuse_non_finite
+from rr_toolkit.loop.step_inputs import (
+    checked_config,
+    checked_estimate,
+    checked_law,
+    checked_limits,
+    checked_orientation,
+    ready,
+    refuse_non_finite,
+)
 from rr_toolkit.loop.step_output import StepOutput, _CompiledStepOutput
 from rr_toolkit.model.definition import Limits
 from rr_toolkit.model.robot import Robot
@@ -110,13 +118,6 @@ def _assigned_a_hat(controller: Controller, value: object) -> np.ndarray:
     return a_hat
 
 
-def _frozen(limits: Limits) -> Limits:
-    """Read-only copies of ``limits``: every path reads Ω from them (assign new Limits instead)."""
-    lower, upper = limits.lower.copy(), limits.upper.copy()
-    lower.flags.writeable = upper.flags.writeable = False
-    return Limits(lower, upper)
-
-
 _THREE = (3,)
 
 
@@ -168,11 +169,11 @@ class Controller:
         if np.any(self.gamma <= 0):
             raise InvalidInputError(f"gamma must be > 0, got {self.gamma}")
         if cfg.speed_limit_rad_s is None:
-            self.speed_limits = _frozen(robot.speed_limits)
+            self.speed_limits = robot.speed_limits
         else:
             v = np.full(robot.n, float(cfg.speed_limit_rad_s))
-            self.speed_limits = _frozen(Limits(-v, v))
-        self.joint_limits = _frozen(robot.joint_limits) if cfg.alpha is not None else None
+            self.speed_limits = Limits(-v, v)
+        self.joint_limits = robot.joint_limits if cfg.alpha is not None else None
         # Without angle limits Ω is the same every period: build it once, read-only.
         self._fixed_box: tuple[np.ndarray, np.ndarray] | None = None
         if self.joint_limits is None:
@@ -196,13 +197,29 @@ class Controller:
         self._hot: HotStep | Literal[False] | None = None  # False: it never serves this one
         self._reset_counts()
 
-    # Assigning one of these drops the hot path, which holds the objects it was armed with.
-    solver = disarming("solver", "The solver of (2.10) (a solver instance; see check_solver).")
-    adaptation = disarming("adaptation", "The adaptation law (:class:`AdaptationLaw`).")
-    estimate = disarming("estimate", "The estimated Pinocchio model carrying â.")
-    config = disarming("config", "The :class:`ControllerConfig` the controller was built with.")
+    # Assigning one of these drops the hot path, which holds the objects it was armed with;
+    # an assigned value is checked (step_inputs), the limits kept as read-only copies.
+    solver = disarming(
+        "solver",
+        "The solver of (2.10) (a solver instance; see check_solver).",
+        lambda controller, value: check_solver(value),
+    )
+    adaptation = disarming(
+        "adaptation", "The adaptation law (:class:`AdaptationLaw`).", checked_law
+    )
+    estimate = disarming("estimate", "The estimated Pinocchio model carrying â.", checked_estimate)
+    config = disarming(
+        "config", "The :class:`ControllerConfig` the controller was built with.", checked_config
+    )
     speed_limits = disarming(
-        "speed_limits", "Ω's speed limits [rad/s] (read-only :class:`Limits`)."
+        "speed_limits",
+        "Ω's speed limits [rad/s] (:class:`Limits`, read-only copies).",
+        checked_limits("speed_limits", optional=False),
+    )
+    joint_limits = disarming(
+        "joint_limits",
+        "The angle limits of (2.10c) [rad] (:class:`Limits`, read-only copies), or None.",
+        checked_limits("joint_limits", optional=True),
     )
     a_hat = disarming(
         "a_hat",
@@ -210,9 +227,6 @@ class Controller:
         "(l finite numbers, stored as a float64 array) and written into :attr:`estimate`; "
         "after writing into it in place, call ``estimate.set_parameters(a_hat)`` yourself.",
         lambda controller, value: _assigned_a_hat(controller, value),
-    )
-    joint_limits = disarming(
-        "joint_limits", "The angle limits of (2.10c) [rad] (read-only), or None."
     )
 
     def _reset_counts(self) -> None:

@@ -1,7 +1,9 @@
-"""The checks of :meth:`rr_toolkit.loop.controller.Controller.step`'s inputs beyond their types.
+"""The checks of a :class:`~rr_toolkit.loop.controller.Controller`'s inputs beyond their types.
 
-The pose task's orientation tuple, and the error naming a non-finite input (the step refuses a
-NaN or infinite θ, x, x_d, ẋ_d or orientation with the controller's state unchanged).
+The step's: the pose task's orientation tuple, and the error naming a non-finite input (the
+step refuses a NaN or infinite θ, x, x_d, ẋ_d or orientation with the controller's state
+unchanged).  The controller's attributes when assigned (``attribute_checks``): a law, a
+configuration, an estimate, limits of the robot's size, each named when it is something else.
 """
 
 from __future__ import annotations
@@ -10,10 +12,23 @@ from typing import Any
 
 import numpy as np
 
-from rr_toolkit.core._validation import FLOAT64, as_shaped
+from rr_toolkit.core._validation import FLOAT64, as_shaped, as_vector
 from rr_toolkit.core.errors import InvalidInputError
+from rr_toolkit.loop.adaptation import AdaptationLaw, adaptation_names
+from rr_toolkit.loop.controller_config import ControllerConfig
+from rr_toolkit.model.definition import Limits
+from rr_toolkit.model.kinematics import KinematicModel
 
-__all__ = ["checked_orientation", "ready", "refuse_non_finite"]
+__all__ = [
+    "checked_config",
+    "checked_estimate",
+    "checked_law",
+    "checked_limits",
+    "checked_orientation",
+    "frozen",
+    "ready",
+    "refuse_non_finite",
+]
 
 
 def checked_orientation(
@@ -76,3 +91,68 @@ def _shaped(value: Any, shape: tuple[int, ...], name: str) -> np.ndarray:
     ):
         return value
     return as_shaped(value, shape, name)
+
+
+def checked_law(controller: Any, value: Any) -> AdaptationLaw:
+    """An assigned ``adaptation``: an :class:`~rr_toolkit.loop.adaptation.AdaptationLaw`."""
+    if not isinstance(value, AdaptationLaw):
+        raise InvalidInputError(
+            f"adaptation must be an AdaptationLaw instance, got {type(value).__name__}; make one "
+            f"with rr_toolkit.loop.adaptation.make_adaptation(name, gamma, a0), name one of "
+            f"{', '.join(adaptation_names())}"
+        )
+    if value.l != controller.robot.l:
+        raise InvalidInputError(
+            f"adaptation must adapt {controller.robot.l} parameters, this law has {value.l}"
+        )
+    return value
+
+
+def checked_config(controller: Any, value: Any) -> ControllerConfig:
+    """An assigned ``config``: a :class:`ControllerConfig`."""
+    if not isinstance(value, ControllerConfig):
+        raise InvalidInputError(f"config must be a ControllerConfig, got {type(value).__name__}")
+    return value
+
+
+def checked_estimate(controller: Any, value: Any) -> KinematicModel:
+    """An assigned ``estimate``: a model of the controller's robot (``robot.model(a)``)."""
+    if not isinstance(value, KinematicModel) or value.n != controller.robot.n:
+        raise InvalidInputError(
+            f"estimate must be the robot's model with {controller.robot.n} joints "
+            f"(controller.robot.model(a_hat)), got {type(value).__name__}"
+        )
+    return value
+
+
+def frozen(limits: Limits) -> Limits:
+    """Read-only copies of ``limits``: every path reads Ω from them (assign new Limits instead)."""
+    lower, upper = limits.lower.copy(), limits.upper.copy()
+    lower.flags.writeable = upper.flags.writeable = False
+    return Limits(lower, upper)
+
+
+def checked_limits(name: str, optional: bool) -> Any:
+    """The check of an assigned ``name`` (``speed_limits``; ``joint_limits``, None allowed).
+
+    Limits of n numbers each (±inf allowed, not NaN), lower ≤ upper, kept as :func:`frozen`
+    copies.
+    """
+
+    def check(controller: Any, value: Any) -> Limits | None:
+        if value is None and optional:
+            return None
+        n = controller.robot.n
+        if not isinstance(value, Limits):
+            none = " or None" if optional else ""
+            raise InvalidInputError(
+                f"{name} must be a rr_toolkit Limits(lower, upper) of {n} values each{none}, "
+                f"got {type(value).__name__}"
+            )
+        lower = as_vector(value.lower, n, f"{name}.lower", allow_inf=True)
+        upper = as_vector(value.upper, n, f"{name}.upper", allow_inf=True)
+        if np.any(lower > upper):
+            raise InvalidInputError(f"{name} must have lower <= upper, got {lower} > {upper}")
+        return frozen(Limits(lower, upper))
+
+    return check

@@ -26,6 +26,8 @@ from rr_toolkit.core.errors import InvalidInputError
 from rr_toolkit.loop.adaptation import make_adaptation
 from rr_toolkit.loop.controller import Controller, StepOutput
 from rr_toolkit.loop.hot_step import HotStep
+from rr_toolkit.model.definition import Limits
+from rr_toolkit.qp.registry import get_solver
 
 numba = pytest.importorskip("numba")
 
@@ -240,3 +242,42 @@ def test_an_assigned_a_hat_of_another_form_adapts_as_a_float_one(form: str) -> N
     for _ in range(3):  # â moves as the float one does, on the hot path too
         _close(compiled.step(*inputs).a_hat, python.step(*inputs).a_hat, "a_hat")
     assert isinstance(compiled._hot, HotStep)
+
+
+#: Attribute -> values of the wrong kind, each named by an InvalidInputError on assignment.
+WRONG_ATTRIBUTES: dict[str, list[Any]] = {
+    "solver": ["exact", None, get_solver],
+    "adaptation": ["chapter", None],
+    "config": [None, {"k": 1.0}],
+    "estimate": [None, "jaco2"],
+    "speed_limits": [None, (np.zeros(6), np.ones(6))],
+    "joint_limits": ["none", Limits(np.ones(6), np.zeros(6)), Limits(np.zeros(5), np.ones(5))],
+}
+
+
+@pytest.mark.parametrize(
+    "attribute, value",
+    [(name, value) for name, values in WRONG_ATTRIBUTES.items() for value in values],
+)
+def test_an_assigned_attribute_of_the_wrong_kind_is_named(attribute: str, value: Any) -> None:
+    _, python, compiled, inputs = _armed()
+    before = getattr(compiled, attribute)
+    with pytest.raises(InvalidInputError, match=attribute):
+        setattr(compiled, attribute, value)
+    assert getattr(compiled, attribute) is before
+    _close(compiled.step(*inputs).u, python.step(*inputs).u, "u", relative=True)
+
+
+def test_assigned_limits_are_seen_by_both_paths_and_kept_read_only() -> None:
+    _, python, compiled, inputs = _armed("panda-limits-exact")
+    tight = Limits(-0.01 * np.ones(7), 0.01 * np.ones(7))
+    for controller in (python, compiled):
+        controller.speed_limits = tight
+    assert not compiled.speed_limits.lower.flags.writeable
+    with pytest.raises(ValueError):
+        compiled.speed_limits.upper[0] = 1.0
+    for _ in range(3):
+        mine, reference = compiled.step(*inputs), python.step(*inputs)
+        _close(mine.qp.ub, reference.qp.ub, "ub")
+        _close(mine.u, reference.u, "u", relative=True)
+        assert np.all(np.abs(mine.u) <= 0.01 + 1e-12)
