@@ -115,29 +115,30 @@ def strict(kernel: Any, example: tuple[Any, ...]) -> Any:
 class Refusals:
     """The back-off of a strict kernel's caller: after a refused call, skip 16, 64, ... 4096.
 
-    ``skip()`` is true while the caller should take its checked path without trying the
-    kernel; ``refused()`` records a ``TypeError`` from the kernel.  (A caller whose inputs are
-    always of another type then pays the refusal once per 4096 calls.)
+    ``waiting`` is the number of calls still to take the checked path without trying the
+    kernel (a per-call hot path reads it, and calls ``skip()`` only when it is not 0);
+    ``refused()`` records a ``TypeError`` from the kernel.  (A caller whose inputs are always
+    of another type then pays the refusal once per 4096 calls.)
     """
 
-    __slots__ = ("_backoff", "_skip")
+    __slots__ = ("_backoff", "waiting")
 
     #: The longest wait, in calls.
     LONGEST = 4096
 
     def __init__(self) -> None:
-        self._backoff = self._skip = 0
+        self._backoff = self.waiting = 0
 
     def skip(self) -> bool:
         """Whether to skip the kernel this call (counting the call)."""
-        if self._skip:
-            self._skip -= 1
+        if self.waiting:
+            self.waiting -= 1
             return True
         return False
 
     def refused(self) -> None:
         """The kernel refused this call's types: wait longer before the next try."""
-        self._backoff = self._skip = min(4 * self._backoff or 16, self.LONGEST)
+        self._backoff = self.waiting = min(4 * self._backoff or 16, self.LONGEST)
 
 
 _CACHE: dict[str, Callable[..., Any]] = {}

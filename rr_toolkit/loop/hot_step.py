@@ -188,7 +188,8 @@ class HotStep:
     ) -> StepOutput | None:
         """``Controller.step(theta, x, x_d, xd_dot)`` as one compiled call, or None (not run)."""
         start = _clock()
-        if self._refusals.skip():  # inputs of another type lately: the checked step for a while
+        refusals = self._refusals  # inputs of another type lately: the checked step a while
+        if refusals.waiting and refusals.skip():
             return None
         controller = self._controller
         solver: Any = self._solver
@@ -208,7 +209,7 @@ class HotStep:
                 self._joints, self._frames, self._estimate._params,
             )  # fmt: skip
         except TypeError:  # not float64 C-contiguous writable vectors: the checked step
-            self._refusals.refused()
+            refusals.refused()
             return None
         kernel_s = _clock() - kernel_start
         clip = 0.0

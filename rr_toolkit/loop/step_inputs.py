@@ -83,14 +83,7 @@ def refuse_non_finite(
 
 def _shaped(value: Any, shape: tuple[int, ...], name: str) -> np.ndarray:
     """:func:`as_shaped` with its common case first: a float array of ``shape`` as it is."""
-    if (
-        type(value) is np.ndarray
-        and value.dtype is FLOAT64
-        and value.shape == shape
-        and value.flags.carray
-    ):
-        return value
-    return as_shaped(value, shape, name)
+    return value if ready(value, shape) else as_shaped(value, shape, name)
 
 
 def checked_law(controller: Any, value: Any) -> AdaptationLaw:

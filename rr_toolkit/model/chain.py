@@ -444,7 +444,7 @@ class FastKinematics:
         (:class:`~rr_toolkit.core.compiled.Refusals`).
         """
         refusals = self._refusals
-        if refusals.skip():
+        if refusals.waiting and refusals.skip():
             return None
         out = np.empty(self._regressor_shape if rows == 3 else self._pose_regressor_shape)
         n = self._shape[0]
